@@ -1,0 +1,1 @@
+"""The wicket cell controller."""

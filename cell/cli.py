@@ -1,0 +1,74 @@
+"""The `wicket-cell` command-line dispatcher.
+
+Each subcommand lives in its own module, imported only when that subcommand runs, so that the
+controller's commands never load a simulator and `--help` stays fast. A subcommand module offers
+`main(argv: list[str], prog: str) -> int`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Subcommand:
+    words: tuple[str, ...]
+    module: str
+    summary: str
+
+
+SUBCOMMANDS: tuple[Subcommand, ...] = (
+    Subcommand(("demo",), "simulators.demo", "render a simulated pallet, find its wickets and compare with the truth"),
+    Subcommand(("vision", "measure-pin"), "cell.vision_cli", "measure the pins in a close-up image"),
+    Subcommand(("vision", "find-wickets"), "cell.vision_cli", "find wickets (marker and both pins) in an overview image"),
+    Subcommand(("vision", "annotate"), "cell.vision_cli", "draw what the vision found into a PNG"),
+    Subcommand(("sim", "render"), "simulators.scene.cli", "render simulated pallet images with their ground truth"),
+    Subcommand(("bench", "accuracy"), "simulators.bench.accuracy", "accuracy of the pin measurement against the thesis"),
+    Subcommand(("bench", "vision"), "simulators.bench.speed", "time per overview frame and per close-up"),
+)
+
+
+def _usage() -> str:
+    width = max(len(" ".join(s.words)) for s in SUBCOMMANDS)
+    lines = ["usage: wicket-cell COMMAND [ARGS...]", "", "commands:"]
+    lines += [f"  {' '.join(s.words):<{width}}  {s.summary}" for s in SUBCOMMANDS]
+    lines += ["", "`wicket-cell COMMAND --help` describes one command."]
+    return "\n".join(lines)
+
+
+def find_subcommand(argv: list[str]) -> tuple[Subcommand, list[str]] | None:
+    """The subcommand whose words start `argv` (longest match), and the arguments after them."""
+    best: Subcommand | None = None
+    for sub in SUBCOMMANDS:
+        n = len(sub.words)
+        if tuple(argv[:n]) == sub.words and (best is None or n > len(best.words)):
+            best = sub
+    return None if best is None else (best, argv[len(best.words):])
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(_usage())
+        return 0
+    found = find_subcommand(args)
+    if found is None:
+        print(f"wicket-cell: unknown command {' '.join(args[:2])!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    sub, rest = found
+    from vision.errors import CellError
+
+    module = importlib.import_module(sub.module)
+    try:
+        return int(module.main(rest, prog="wicket-cell " + " ".join(sub.words)))
+    except CellError as exc:
+        print(f"wicket-cell {' '.join(sub.words)}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Device drivers: one Protocol per device kind and its real implementations."""

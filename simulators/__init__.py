@@ -1,0 +1,1 @@
+"""The cell's digital twin: world model, renderer and protocol servers."""

@@ -1,0 +1,528 @@
+"""Renderer: what the wrist camera sees of a pallet, as a Mono8 image, with exact ground truth.
+
+Rays are cast through every raw (distorted) pixel, so perspective and lens distortion are exact.
+Pins are ray-traced with supersampling (their edges carry the accuracy), surfaces and markers are
+texture-mapped. Then the optics: defocus from the thin-lens circle of confusion at each pixel's
+depth (thesis eq. 2.7) combined with diffraction (Airy disk 2.44 lambda N), and the nuisances:
+vignetting, shadows, glossy reflections, printed artwork and sensor noise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from vision.camera import CameraModel
+from vision.geometry import Array, apply_transform, invert_transform
+from simulators.scene.world import Pallet, Pin, Wicket
+
+FLOOR_ALBEDO = 0.35
+WALL_ALBEDO = 0.55
+OUTSIDE_ALBEDO = 0.18
+HEAD_ALBEDO = 0.07
+SHAFT_ALBEDO = 0.92
+TEXTURE_PX_PER_MM = 2.0
+MARKER_PX_PER_MM = 12.0
+MARKER_QUIET_ZONE = 0.25  # white border around the marker, as a fraction of its side
+
+
+@dataclass(frozen=True)
+class Optics:
+    """Lens settings; the lens focal length follows from the camera's image distance and the focus."""
+
+    f_number: float = 8.0
+    focus_distance_mm: float = 300.0
+    wavelength_nm: float = 550.0
+    pixel_size_um: float = 4.4
+
+    def focal_length_mm(self, camera: CameraModel) -> float:
+        image_distance_mm = camera.focal_px * self.pixel_size_um / 1000.0
+        return image_distance_mm * self.focus_distance_mm / (image_distance_mm + self.focus_distance_mm)
+
+    def blur_circle_px(self, camera: CameraModel, depth_mm: Array) -> Array:
+        """Thin-lens circle of confusion (diameter, px) of points at `depth_mm` from the lens."""
+        f = self.focal_length_mm(camera)
+        s = self.focus_distance_mm
+        c_mm = f * f * np.abs(depth_mm - s) / (self.f_number * (s - f) * np.maximum(depth_mm, 1e-6))
+        return c_mm * 1000.0 / self.pixel_size_um
+
+    @property
+    def airy_diameter_px(self) -> float:
+        return 2.44 * self.wavelength_nm / 1000.0 * self.f_number / self.pixel_size_um
+
+
+@dataclass(frozen=True)
+class Nuisances:
+    """Everything that makes a real image worse than the geometry; `scaled(k)` turns them up."""
+
+    noise_sd: float = 2.0  # read noise, grey levels
+    shot_noise: float = 0.15  # shot noise variance per grey level
+    vignetting: float = 0.25  # relative fall-off at the image corner
+    reflections: float = 1.0  # glossy streaks per wicket (mean count scale) and strength
+    artwork: float = 0.5  # contrast of the printed artwork
+    wrinkles: float = 1.0  # shading of the bag's wrinkles
+    shadow: float = 0.0  # depth of a soft shadow band across the scene, 0..1
+    exposure: float = 1.0
+
+    def scaled(self, k: float) -> Nuisances:
+        return Nuisances(
+            noise_sd=self.noise_sd * k,
+            shot_noise=self.shot_noise * k,
+            vignetting=min(0.6, self.vignetting * k),
+            reflections=self.reflections * k,
+            artwork=min(1.0, self.artwork * k),
+            wrinkles=self.wrinkles * k,
+            shadow=self.shadow,
+            exposure=self.exposure,
+        )
+
+
+HARSH = Nuisances().scaled(2.0)
+
+
+@dataclass
+class RenderResult:
+    image: np.ndarray
+    truth: dict
+    depth: np.ndarray = field(repr=False)
+
+
+@lru_cache(maxsize=8)
+def _camera_rays(camera_key: tuple) -> np.ndarray:
+    size, k, dist = camera_key
+    camera = CameraModel(size, np.array(k).reshape(3, 3), np.array(dist))
+    return camera.pixel_grid_rays().astype(np.float32)
+
+
+def camera_rays(camera: CameraModel) -> np.ndarray:
+    key = (tuple(camera.image_size), tuple(camera.camera_matrix.ravel()), tuple(camera.dist_coeffs))
+    return _camera_rays(key)
+
+
+# --- textures -------------------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=256)
+def _marker_texture(dictionary: str, marker_id: int) -> np.ndarray:
+    """The printed marker with its white quiet zone, as float32 reflectance."""
+    aruco_dict = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary))
+    modules = aruco_dict.markerSize + 2
+    side = modules * 24
+    marker = cv2.aruco.generateImageMarker(aruco_dict, marker_id, side)
+    border = int(round(side * MARKER_QUIET_ZONE))
+    sticker = cv2.copyMakeBorder(marker, border, border, border, border, cv2.BORDER_CONSTANT, value=255)
+    return (sticker.astype(np.float32) / 255.0) * 0.86 + 0.04
+
+
+def _bag_texture(wicket: Wicket, seed: int, nuisances: Nuisances) -> np.ndarray:
+    """Reflectance of a wicket's top bag: wrinkle shading, printed artwork, glossy streaks."""
+    rng = np.random.default_rng([seed, wicket.index, 7919])
+    w = int(wicket.recipe.wicket.width_mm * TEXTURE_PX_PER_MM)
+    h = int(wicket.recipe.wicket.length_mm * TEXTURE_PX_PER_MM)
+    base = np.full((h, w), 0.78, np.float32)
+    # Wrinkles: smooth random shading.
+    coarse = rng.normal(0.0, 1.0, (max(2, h // 40), max(2, w // 40))).astype(np.float32)
+    shading = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_CUBIC)
+    base += 0.05 * nuisances.wrinkles * shading
+    # Printed artwork: blocks, discs and lettering in grey levels (mono camera), away from the marker.
+    if nuisances.artwork > 0:
+        ink = np.zeros((h, w), np.uint8)  # 255 = full ink
+        for _ in range(int(rng.integers(3, 9))):
+            level = int(rng.integers(50, 255))
+            x, y = int(rng.integers(0, w)), int(rng.integers(h // 3, h))
+            if rng.random() < 0.5:
+                cv2.rectangle(ink, (x, y), (x + int(rng.integers(20, w // 2 + 21)), y + int(rng.integers(10, 80))), level, -1)
+            else:
+                cv2.circle(ink, (x, y), int(rng.integers(10, 60)), level, -1)
+        for _ in range(int(rng.integers(1, 4))):
+            org = (int(rng.integers(0, max(1, w - 200))), int(rng.integers(h // 2, h)))
+            cv2.putText(ink, "SOFT BABY", org, cv2.FONT_HERSHEY_SIMPLEX, float(rng.uniform(0.8, 2.5)), int(rng.integers(150, 255)), 3)
+        base -= nuisances.artwork * 0.6 * ink.astype(np.float32) / 255.0
+    # Glossy reflections: thin bright curved streaks along the wrinkles.
+    streaks = np.zeros_like(base)
+    count = rng.poisson(4.0 * nuisances.reflections) if nuisances.reflections > 0 else 0
+    for _ in range(count):
+        x0, y0 = rng.uniform(0, w), rng.uniform(0, h)
+        angle = rng.uniform(0, math.pi)
+        length = rng.uniform(0.2, 0.8) * max(w, h)
+        bend = rng.uniform(-0.3, 0.3)
+        t = np.linspace(-0.5, 0.5, 24)
+        xs = x0 + t * length * math.cos(angle) - bend * length * t * t * math.sin(angle)
+        ys = y0 + t * length * math.sin(angle) + bend * length * t * t * math.cos(angle)
+        pts = np.column_stack([xs, ys]).astype(np.int32)
+        cv2.polylines(streaks, [pts], False, float(rng.uniform(0.3, 0.8)), int(rng.integers(2, 7)))
+    streaks = cv2.GaussianBlur(streaks, (0, 0), 1.5)
+    base += min(1.0, nuisances.reflections) * streaks * 1.2
+    return np.clip(base, 0.02, 1.6)
+
+
+# --- ray casting ----------------------------------------------------------------------------------
+
+
+class _Frame:
+    """Buffers of one render: radiance and depth (distance along the ray) per raw pixel."""
+
+    def __init__(self, camera: CameraModel, T_pallet_camera: Array) -> None:
+        self.camera = camera
+        self.T_pallet_camera = T_pallet_camera
+        self.T_camera_pallet = invert_transform(T_pallet_camera)
+        self.rays_cam = camera_rays(camera)
+        rotation = T_pallet_camera[:3, :3].astype(np.float32)
+        self.rays = self.rays_cam @ rotation.T  # pallet frame
+        self.origin = T_pallet_camera[:3, 3].astype(np.float32)
+        shape = (camera.height, camera.width)
+        self.radiance = np.full(shape, OUTSIDE_ALBEDO * 0.6, np.float32)
+        self.depth = np.full(shape, np.inf, np.float32)
+
+    def bbox(self, points_pallet: Array, margin: int = 4) -> tuple[slice, slice] | None:
+        """Pixel rows and columns that can see these points (None when none is in front or in view)."""
+        cam = apply_transform(self.T_camera_pallet, points_pallet)
+        if np.all(cam[:, 2] <= 1.0):
+            return None
+        if np.any(cam[:, 2] <= 1.0):
+            return slice(0, self.camera.height), slice(0, self.camera.width)
+        px = self.camera.project(cam)
+        u0, v0 = np.floor(px.min(axis=0)).astype(int) - margin
+        u1, v1 = np.ceil(px.max(axis=0)).astype(int) + margin
+        u0, v0 = max(u0, 0), max(v0, 0)
+        u1, v1 = min(u1, self.camera.width), min(v1, self.camera.height)
+        if u0 >= u1 or v0 >= v1:
+            return None
+        return slice(v0, v1), slice(u0, u1)
+
+    def plane(self, rows: slice, cols: slice, T_pallet_local: Array) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Distance along the ray and local (x, y) where the rays of a window meet a local z = 0 plane."""
+        local = invert_transform(T_pallet_local).astype(np.float32)
+        d = self.rays[rows, cols] @ local[:3, :3].T
+        o = local[:3, :3] @ self.origin + local[:3, 3]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = -o[2] / d[..., 2]
+        t = np.where(t > 0, t, np.inf).astype(np.float32)
+        x = o[0] + t * d[..., 0]
+        y = o[1] + t * d[..., 1]
+        return t, x, y
+
+    def paint(self, rows: slice, cols: slice, t: np.ndarray, value: np.ndarray) -> None:
+        window_depth = self.depth[rows, cols]
+        closer = t < window_depth
+        window_depth[closer] = t[closer]
+        self.radiance[rows, cols][closer] = value[closer]
+
+
+def _draw_pallet(frame: _Frame, pallet: Pallet) -> None:
+    x_max, y_max = pallet.inner_mm
+    # Floor of the cell (outside) and of the pallet (inside), then the four walls.
+    rows, cols = slice(0, frame.camera.height), slice(0, frame.camera.width)
+    t, x, y = frame.plane(rows, cols, np.eye(4))
+    inside = (x >= 0) & (x <= x_max) & (y >= 0) & (y <= y_max)
+    planks = 0.9 + 0.1 * np.cos(x / 95.0 * 2 * math.pi) ** 2
+    frame.paint(rows, cols, t, np.where(inside, FLOOR_ALBEDO * planks, OUTSIDE_ALBEDO).astype(np.float32))
+    height = pallet.wall_height_mm
+    walls = [
+        (np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1.0]]), (0, x_max)),  # y = 0
+        (np.array([[1, 0, 0, 0], [0, 0, -1, y_max], [0, 1, 0, 0], [0, 0, 0, 1.0]]), (0, x_max)),  # y = max
+        (np.array([[0, 0, 1, 0], [1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 0, 1.0]]), (0, y_max)),  # x = 0
+        (np.array([[0, 0, 1, x_max], [1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 0, 1.0]]), (0, y_max)),  # x = max
+    ]
+    for T, (lo, hi) in walls:
+        corners = apply_transform(T, np.array([[lo, 0, 0], [hi, 0, 0], [hi, height, 0], [lo, height, 0.0]]))
+        box = frame.bbox(corners)
+        if box is None:
+            continue
+        t, a, b = frame.plane(*box, T)
+        on_wall = (a >= lo) & (a <= hi) & (b >= 0) & (b <= height)
+        frame.paint(*box, np.where(on_wall, t, np.inf), np.full(t.shape, WALL_ALBEDO, np.float32))
+
+
+def _sample(texture: np.ndarray, x_px: np.ndarray, y_px: np.ndarray) -> np.ndarray:
+    return cv2.remap(texture, x_px.astype(np.float32), y_px.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def _draw_wicket(frame: _Frame, wicket: Wicket, seed: int, nuisances: Nuisances, cache: dict) -> None:
+    box = frame.bbox(wicket.footprint)
+    if box is None:
+        return
+    t, x, y = frame.plane(*box, wicket.T_pallet_marker)
+    corners = wicket.footprint_local
+    x0, y0 = corners[0, 0], corners[0, 1]
+    inside = (x >= x0) & (x <= corners[2, 0]) & (y >= y0) & (y <= corners[2, 1])
+    if not inside.any():
+        return
+    key = (seed, wicket.index, nuisances)
+    if key not in cache:
+        cache[key] = _bag_texture(wicket, seed, nuisances)
+    texture = cache[key]
+    # Texture rows run along +y of the marker frame; the marker frame's y is "up" in the print, so flip.
+    tex = _sample(texture, (x - x0) * TEXTURE_PX_PER_MM, (corners[2, 1] - y) * TEXTURE_PX_PER_MM)
+    # The marker sticker (with its quiet zone) is printed on the bag around the marker frame's origin.
+    sticker = _marker_texture(wicket.recipe.marker.dictionary, wicket.recipe.marker.id)
+    half = wicket.recipe.marker.size_mm * (0.5 + MARKER_QUIET_ZONE)
+    on_sticker = (np.abs(x) <= half) & (np.abs(y) <= half)
+    if on_sticker.any():
+        scale = sticker.shape[1] / (2 * half)
+        tex = np.where(on_sticker, _sample(sticker, (x + half) * scale - 0.5, (half - y) * scale - 0.5), tex)
+    frame.paint(*box, np.where(inside, t, np.inf), tex.astype(np.float32))
+
+
+def _intersect_pin(o: np.ndarray, d: np.ndarray, pin: Pin) -> tuple[np.ndarray, np.ndarray]:
+    """Distance along the rays to a pin (inf for a miss) and the radiance there (ring light at the camera).
+
+    `o` is the ray origin (3,) and `d` the unit directions (..., 3), both in the pin's frame:
+    origin at the top centre, z along the axis.
+    """
+    r = pin.top_diameter_mm / 2
+    rs = pin.shaft_diameter_mm / 2
+    th = pin.head_thickness_mm
+    best = np.full(d.shape[:-1], np.inf, np.float32)
+    shade = np.zeros(d.shape[:-1], np.float32)
+
+    def disk(z_plane: float, r_in: float, r_out: float, normal_z: float, albedo: float) -> None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (z_plane - o[2]) / d[..., 2]
+        px = o[0] + t * d[..., 0]
+        py = o[1] + t * d[..., 1]
+        rho2 = px * px + py * py
+        hit = (t > 0) & (rho2 <= r_out * r_out) & (rho2 >= r_in * r_in) & (t < best)
+        best[hit] = t[hit]
+        shade[hit] = albedo * (0.25 + 0.75 * np.abs(d[..., 2][hit] * normal_z))
+
+    def tube(radius: float, z_lo: float, z_hi: float, albedo: float) -> None:
+        a = d[..., 0] ** 2 + d[..., 1] ** 2
+        b = 2 * (o[0] * d[..., 0] + o[1] * d[..., 1])
+        c = o[0] ** 2 + o[1] ** 2 - radius * radius
+        disc = b * b - 4 * a * c
+        ok = (disc >= 0) & (a > 1e-12)
+        sq = np.sqrt(np.where(ok, disc, 0))
+        for sign in (-1.0, 1.0):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (-b + sign * sq) / (2 * a)
+            z = o[2] + t * d[..., 2]
+            hit = ok & (t > 0) & (z >= z_lo) & (z <= z_hi) & (t < best)
+            if not hit.any():
+                continue
+            nx = (o[0] + t * d[..., 0]) / radius
+            ny = (o[1] + t * d[..., 1]) / radius
+            cosine = np.abs(nx * d[..., 0] + ny * d[..., 1])
+            best[hit] = t[hit]
+            shade[hit] = albedo * (0.25 + 0.75 * cosine[hit])
+
+    disk(0.0, 0.0, r, 1.0, HEAD_ALBEDO)  # upper face of the head
+    tube(r, -th, 0.0, HEAD_ALBEDO * 1.3)  # rim of the head
+    disk(-th, rs, r, -1.0, HEAD_ALBEDO)  # lower face of the head
+    tube(rs, -th - pin.shaft_length_mm, -th, SHAFT_ALBEDO)  # the white shaft
+    return best, shade
+
+
+def _pin_frame(pin: Pin) -> Array:
+    z = pin.axis
+    x = np.cross([0.0, 1.0, 0.0], z) if abs(z[1]) < 0.9 else np.cross([1.0, 0.0, 0.0], z)
+    x = x / np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, y, z])
+    T[:3, 3] = pin.top_center
+    return T
+
+
+def _pin_outline(pin: Pin, samples: int = 72) -> Array:
+    """Points on the head rims and the shaft end, pallet frame: what bounds the pin's image."""
+    T = _pin_frame(pin)
+    a = np.linspace(0, 2 * math.pi, samples, endpoint=False)
+    r = pin.top_diameter_mm / 2
+    rim = np.column_stack([r * np.cos(a), r * np.sin(a), np.zeros_like(a)])
+    low = rim - [0, 0, pin.head_thickness_mm]
+    end = np.array([[0.0, 0.0, -pin.head_thickness_mm - pin.shaft_length_mm]])
+    rs = pin.shaft_diameter_mm / 2
+    shaft_end = end + np.column_stack([rs * np.cos(a[::9]), rs * np.sin(a[::9]), np.zeros(len(a[::9]))])
+    return apply_transform(T, np.vstack([rim, low, shaft_end]))
+
+
+def _draw_pin(frame: _Frame, pin: Pin) -> None:
+    box = frame.bbox(_pin_outline(pin), margin=3)
+    if box is None:
+        return
+    rows, cols = box
+    h, w = rows.stop - rows.start, cols.stop - cols.start
+    span = max(h, w)
+    ss = 4 if span > 120 else 3
+    # Supersample positions (raw pixel coordinates), rays interpolated from the per-pixel ray grid.
+    offsets = (np.arange(ss) + 0.5) / ss - 0.5
+    us = (cols.start + np.arange(w)[:, None] + offsets[None, :]).ravel()
+    vs = (rows.start + np.arange(h)[:, None] + offsets[None, :]).ravel()
+    map_u, map_v = np.meshgrid(us.astype(np.float32), vs.astype(np.float32))
+    rays = cv2.remap(frame.rays, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
+    T_local = invert_transform(_pin_frame(pin)).astype(np.float32)
+    d = rays @ T_local[:3, :3].T
+    o = T_local[:3, :3] @ frame.origin + T_local[:3, 3]
+    t, shade = _intersect_pin(o, d, pin)
+    # Depth test per sample against the surface behind (per pixel), then average the samples.
+    background_depth = np.repeat(np.repeat(frame.depth[rows, cols], ss, axis=0), ss, axis=1)
+    background = np.repeat(np.repeat(frame.radiance[rows, cols], ss, axis=0), ss, axis=1)
+    visible = t < background_depth
+    samples = np.where(visible, shade, background)
+    radiance = samples.reshape(h, ss, w, ss).mean(axis=(1, 3))
+    covered = visible.reshape(h, ss, w, ss).any(axis=(1, 3))
+    nearest = np.where(visible, t, np.inf).reshape(h, ss, w, ss).min(axis=(1, 3))
+    frame.radiance[rows, cols] = np.where(covered, radiance, frame.radiance[rows, cols])
+    frame.depth[rows, cols] = np.where(covered, nearest, frame.depth[rows, cols])
+
+
+# --- optics and sensor ----------------------------------------------------------------------------
+
+
+def _psf_blur(image: np.ndarray, blur_circle_px: float, airy_px: float) -> np.ndarray:
+    out = image
+    if blur_circle_px >= 1.0:
+        radius = blur_circle_px / 2
+        n = int(math.ceil(radius))
+        yy, xx = np.mgrid[-n : n + 1, -n : n + 1]
+        # Area-weighted disk so that small circles of confusion blur by the right amount.
+        kernel = np.clip(radius + 0.5 - np.hypot(xx, yy), 0.0, 1.0).astype(np.float32)
+        out = cv2.filter2D(out, -1, kernel / kernel.sum(), borderType=cv2.BORDER_REPLICATE)
+    sigma = math.hypot(0.42 / 2.44 * airy_px, 0.0 if blur_circle_px >= 1.0 else blur_circle_px / 4)
+    if sigma > 0.2:
+        out = cv2.GaussianBlur(out, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    return out
+
+
+def _apply_optics(frame: _Frame, optics: Optics) -> np.ndarray:
+    z = frame.depth * frame.rays_cam[..., 2]
+    finite = np.isfinite(z)
+    z = np.where(finite, z, np.nanmax(np.where(finite, z, np.nan)) if finite.any() else optics.focus_distance_mm)
+    circle = optics.blur_circle_px(frame.camera, z)
+    levels = np.round(np.log1p(circle / 0.5) / np.log1p(0.3)).astype(np.int32)
+    out = np.empty_like(frame.radiance)
+    for level in np.unique(levels):
+        mask = levels == level
+        value = float(np.median(circle[mask]))
+        rows, cols = np.nonzero(mask)
+        pad = int(value) + 8
+        r0, r1 = max(rows.min() - pad, 0), min(rows.max() + pad + 1, out.shape[0])
+        c0, c1 = max(cols.min() - pad, 0), min(cols.max() + pad + 1, out.shape[1])
+        blurred = _psf_blur(frame.radiance[r0:r1, c0:c1], value, optics.airy_diameter_px)
+        window = mask[r0:r1, c0:c1]
+        out[r0:r1, c0:c1][window] = blurred[window]
+    return out
+
+
+def _shadow(frame: _Frame, strength: float, seed: int) -> np.ndarray:
+    """A soft band of shadow on the scene (the arm between the light and the pallet), world-fixed."""
+    rng = np.random.default_rng([seed, 31])
+    points = frame.origin + frame.depth[..., None] * frame.rays
+    angle = rng.uniform(0, math.pi)
+    offset = rng.uniform(200, 900)
+    distance = points[..., 0] * math.cos(angle) + points[..., 1] * math.sin(angle) - offset
+    width = rng.uniform(60, 160)
+    inside = 1.0 / (1.0 + np.exp((np.abs(distance) - width) / 15.0))
+    inside = np.where(np.isfinite(inside), inside, 0.0)
+    return (1.0 - strength * inside).astype(np.float32)
+
+
+def _sensor(radiance: np.ndarray, nuisances: Nuisances, rng: np.random.Generator) -> np.ndarray:
+    h, w = radiance.shape
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    r2 = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
+    signal = radiance * (1.0 - nuisances.vignetting * r2) * 235.0 * nuisances.exposure
+    signal = np.maximum(signal, 0.0)
+    sd = np.sqrt(nuisances.noise_sd**2 + nuisances.shot_noise * signal)
+    noisy = signal + rng.standard_normal(signal.shape, dtype=np.float32) * sd
+    return np.clip(np.round(noisy), 0, 255).astype(np.uint8)
+
+
+# --- truth ----------------------------------------------------------------------------------------
+
+
+def _ellipse_truth(camera: CameraModel, pin_cam_top: Array, axis_cam: Array, radius: float) -> dict:
+    """The image of the head's upper rim, as the ellipse fitted to its exactly projected points."""
+    z = axis_cam
+    x = np.cross([0.0, 1.0, 0.0], z) if abs(z[1]) < 0.9 else np.cross([1.0, 0.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    a = np.linspace(0, 2 * math.pi, 360, endpoint=False)
+    rim = pin_cam_top + radius * (np.cos(a)[:, None] * x + np.sin(a)[:, None] * y)
+    px = camera.project(rim).astype(np.float32)
+    (cu, cv), (d1, d2), angle = cv2.fitEllipse(px)
+    major, minor = max(d1, d2), min(d1, d2)
+    if d2 > d1:
+        angle += 90.0
+    return {"center": [float(cu), float(cv)], "axes": [float(major), float(minor)], "angle_deg": float(angle % 180.0)}
+
+
+def scene_truth(pallet: Pallet, camera: CameraModel, T_pallet_camera: Array) -> dict:
+    """Ground truth in the camera frame for every wicket and pin in front of the camera."""
+    T_cam_pallet = invert_transform(T_pallet_camera)
+    wickets = []
+    for wicket in pallet.wickets:
+        T_cam_marker = T_cam_pallet @ wicket.T_pallet_marker
+        center = T_cam_marker[:3, 3]
+        if center[2] <= 0:
+            continue
+        marker_x = T_cam_marker[:3, 0]
+        pins = []
+        for pin in wicket.pins:
+            top = apply_transform(T_cam_pallet, pin.top_center)
+            axis = T_cam_pallet[:3, :3] @ pin.axis
+            grip = top - pin.grip_offset_mm * axis
+            u, v = camera.project(top)[0]
+            pins.append(
+                {
+                    "top_center_mm": top.tolist(),
+                    "axis": axis.tolist(),
+                    "theta_deg": math.degrees(math.acos(max(-1.0, min(1.0, -float(axis[2]))))),
+                    "grip_point_mm": grip.tolist(),
+                    "pixel": [float(u), float(v)],
+                    "in_image": bool(0 <= u < camera.width and 0 <= v < camera.height and top[2] > 0),
+                    "ellipse_px": _ellipse_truth(camera, top, axis, pin.top_diameter_mm / 2) if top[2] > 0 else None,
+                    "tilt_in_pallet_deg": pin.tilt_deg,
+                }
+            )
+        u, v = camera.project(center)[0]
+        wickets.append(
+            {
+                "index": wicket.index,
+                "layer": wicket.layer,
+                "recipe": wicket.recipe.name,
+                "marker_id": wicket.recipe.marker.id,
+                "marker_center_mm": center.tolist(),
+                "marker_yaw_deg": math.degrees(math.atan2(marker_x[1], marker_x[0])),
+                "T_camera_marker": T_cam_marker.tolist(),
+                "marker_in_image": bool(0 <= u < camera.width and 0 <= v < camera.height),
+                "pins": pins,
+            }
+        )
+    return {"T_pallet_camera": np.asarray(T_pallet_camera).tolist(), "wickets": wickets}
+
+
+# --- entry point ----------------------------------------------------------------------------------
+
+
+class Renderer:
+    """Renders views of pallets; keeps the bag textures of the pallets it has seen."""
+
+    def __init__(self, camera: CameraModel, optics: Optics | None = None, nuisances: Nuisances | None = None) -> None:
+        self.camera = camera
+        self.optics = optics or Optics()
+        self.nuisances = nuisances or Nuisances()
+        self._textures: dict = {}
+
+    def render(self, pallet: Pallet, T_pallet_camera: Array, seed: int = 0, extra_pins: tuple[Pin, ...] = ()) -> RenderResult:
+        """One image of `pallet` from a camera at `T_pallet_camera`; `seed` draws the noise and shadow."""
+        frame = _Frame(self.camera, np.asarray(T_pallet_camera, dtype=float))
+        _draw_pallet(frame, pallet)
+        camera_position = frame.origin.astype(float)
+        by_distance = sorted(pallet.wickets, key=lambda w: -np.linalg.norm(w.marker_center - camera_position))
+        for wicket in sorted(pallet.wickets, key=lambda w: w.layer):
+            _draw_wicket(frame, wicket, pallet.seed, self.nuisances, self._textures)
+        pins = [pin for wicket in by_distance for pin in wicket.pins] + list(extra_pins)
+        for pin in sorted(pins, key=lambda p: -np.linalg.norm(p.top_center - camera_position)):
+            _draw_pin(frame, pin)
+        radiance = _apply_optics(frame, self.optics)
+        if self.nuisances.shadow > 0:
+            radiance *= _shadow(frame, self.nuisances.shadow, seed)
+        image = _sensor(radiance, self.nuisances, np.random.default_rng([seed, pallet.seed, 101]))
+        return RenderResult(image, scene_truth(pallet, self.camera, frame.T_pallet_camera), frame.depth)

@@ -1,0 +1,101 @@
+"""Rigid transforms and rotations shared by vision and the simulators (4x4 matrices, mm, rad)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+
+def make_transform(rotation: ArrayLike, translation: ArrayLike) -> Array:
+    """A 4x4 homogeneous transform from a 3x3 rotation and a translation."""
+    transform = np.eye(4)
+    transform[:3, :3] = np.asarray(rotation, dtype=float)
+    transform[:3, 3] = np.asarray(translation, dtype=float)
+    return transform
+
+
+def invert_transform(transform: ArrayLike) -> Array:
+    """The inverse of a rigid transform, without a general matrix inverse."""
+    t = np.asarray(transform, dtype=float)
+    rotation = t[:3, :3].T
+    return make_transform(rotation, -rotation @ t[:3, 3])
+
+
+def apply_transform(transform: ArrayLike, points: ArrayLike) -> Array:
+    """Map points (N x 3 or 3) by a 4x4 transform."""
+    t = np.asarray(transform, dtype=float)
+    p = np.asarray(points, dtype=float)
+    return p @ t[:3, :3].T + t[:3, 3]
+
+
+def rot_x(angle_rad: float) -> Array:
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(angle_rad: float) -> Array:
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(angle_rad: float) -> Array:
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def axis_angle_matrix(axis: ArrayLike, angle_rad: float) -> Array:
+    """Rodrigues' rotation about a (not necessarily unit) axis."""
+    k = np.asarray(axis, dtype=float)
+    norm = np.linalg.norm(k)
+    if norm == 0.0 or angle_rad == 0.0:
+        return np.eye(3)
+    k = k / norm
+    cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle_rad) * cross + (1.0 - math.cos(angle_rad)) * cross @ cross
+
+
+def tilt_matrix(tilt_rad: float, azimuth_rad: float) -> Array:
+    """Rotation that tips +z by `tilt_rad` toward the direction `azimuth_rad` in the x-y plane."""
+    return axis_angle_matrix([-math.sin(azimuth_rad), math.cos(azimuth_rad), 0.0], tilt_rad)
+
+
+def unit(vector: ArrayLike) -> Array:
+    v = np.asarray(vector, dtype=float)
+    return v / np.linalg.norm(v)
+
+
+def angle_between_rad(a: ArrayLike, b: ArrayLike) -> float:
+    cosine = float(np.dot(unit(a), unit(b)))
+    return math.acos(max(-1.0, min(1.0, cosine)))
+
+
+def euler_zyx_deg(rotation: ArrayLike) -> tuple[float, float, float]:
+    """Yaw, pitch, roll (Z-Y-X intrinsic) of a rotation matrix, in degrees."""
+    r = np.asarray(rotation, dtype=float)
+    pitch = math.asin(max(-1.0, min(1.0, -r[2, 0])))
+    if abs(r[2, 0]) < 1.0 - 1e-12:
+        yaw = math.atan2(r[1, 0], r[0, 0])
+        roll = math.atan2(r[2, 1], r[2, 2])
+    else:  # gimbal lock: put all the rotation about z into yaw
+        yaw = math.atan2(-r[0, 1], r[1, 1])
+        roll = 0.0
+    return math.degrees(yaw), math.degrees(pitch), math.degrees(roll)
+
+
+def look_at(eye: ArrayLike, target: ArrayLike, down_hint: ArrayLike = (0.0, -1.0, 0.0)) -> Array:
+    """`T_world_camera` of an OpenCV camera at `eye` whose optical axis (+z) points at `target`.
+
+    The camera's +y (image down) is kept as close to `down_hint` as the viewing direction allows,
+    so a camera looking straight down on a pallet has its x along the pallet's x.
+    """
+    z_axis = unit(np.asarray(target, dtype=float) - np.asarray(eye, dtype=float))
+    x_axis = np.cross(np.asarray(down_hint, dtype=float), z_axis)
+    if np.linalg.norm(x_axis) < 1e-9:
+        x_axis = np.cross([1.0, 0.0, 0.0] if abs(z_axis[0]) < 0.9 else [0.0, 1.0, 0.0], z_axis)
+    x_axis = unit(x_axis)
+    y_axis = np.cross(z_axis, x_axis)
+    return make_transform(np.column_stack([x_axis, y_axis, z_axis]), eye)

@@ -1,0 +1,170 @@
+"""`wicket-cell bench accuracy`: the thesis' tests 3-5 on the digital twin, against exact truth.
+
+Test 3: pins from the first capture distance, camera translated in z, x, xy, xyz, and under shadow.
+Tests 4-5: pin top, gripping point and theta from the second capture distance, for pins tilted 0 to
+80 deg and lying anywhere within +-20 mm of the image centre (and +-20 mm in distance). Errors are
+against the renderer's truth: 4.5 sigma is 4.5 x the sample SD of the error, max the largest |error|.
+The thesis' own scaling model runs on the same images for comparison.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from vision.config import load_camera, load_recipes
+from vision.pins import measure_pins
+from vision.stats import error_summary
+from vision.wickets import find_wickets
+from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
+from simulators.scene.render import HARSH, Nuisances, Optics, Renderer
+from simulators.scene.views import view_over
+from simulators.scene.world import generate_pallet
+
+ROOT = Path(__file__).resolve().parents[2]
+FIRST_DISTANCE_MM = 650.0
+SECOND_DISTANCE_MM = 300.0
+THETAS_DEG = (0.0, 10.0, 28.0, 45.0, 67.0, 80.0)
+SEED_BASE = 900_000  # no test uses seeds this high
+# Thesis Tables 5.8 (first distance, max 4.5 sigma), 5.10 (top centre, with error correction) and
+# 5.13 (gripping point, with error correction), mm.
+THESIS_FIRST = {"x": 18.524, "y": 18.752, "z": 40.650}
+THESIS_TOP = {0: (1.086, 1.677, 1.707), 28: (0.945, 1.661, 1.608), 45: (1.162, 1.728, 1.160), 67: (0.958, 1.7203, 0.933)}
+THESIS_GRIP = {0: (1.086, 1.677, 1.814), 28: (1.285, 3.401, 3.438), 45: (1.382, 1.485, 4.451), 67: (2.065, 1.589, 5.949)}
+THESIS_THETA_MAX = {0: 4.222, 28: 4.450, 45: 4.609, 67: 5.010}
+
+
+def _summary(errors: list[np.ndarray]) -> dict:
+    data = np.array(errors)
+    out = {}
+    for i, axis in enumerate("xyz"[: data.shape[1]] if data.ndim == 2 else "v"):
+        s = error_summary(data[:, i] if data.ndim == 2 else data)
+        out[axis] = {"mean": round(s.mean, 4), "sd": round(s.sd, 4), "4.5sigma": round(s.four_five_sigma, 4), "max": round(s.max_abs, 4)}
+    return out
+
+
+def first_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
+    camera = load_camera(ROOT / "config" / "camera-8mm.yaml")
+    book = load_recipes(ROOT / "recipes")
+    renderer = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=250.0), nuisances)
+    rng = np.random.default_rng(seed0)
+    results: dict[str, dict] = {}
+    for v_index, variation in enumerate(("z", "x", "xy", "xyz", "shadow")):
+        errors, lost = [], 0
+        for k in range(samples):
+            pallet = generate_pallet(list(book.recipes), seed=seed0 + 17 * k + 1000 * v_index, layers=2)
+            wicket = top_layer_wickets(pallet)[int(rng.integers(len(top_layer_wickets(pallet))))]
+            dx = rng.uniform(-60, 60) if "x" in variation else 0.0
+            dy = rng.uniform(-40, 40) if "y" in variation else 0.0
+            dz = rng.uniform(-50, 50) if "z" in variation else 0.0
+            shadow = float(rng.uniform(0.2, 0.6)) if variation == "shadow" else 0.0
+            if shadow:
+                renderer.nuisances = Nuisances(**{**nuisances.__dict__, "shadow": shadow})
+            view = view_over(wicket.marker_center, FIRST_DISTANCE_MM + dz, (dx, dy, 0.0))
+            result = renderer.render(pallet, view, seed=k)
+            renderer.nuisances = nuisances
+            truth = next(t for t in result.truth["wickets"] if t["index"] == wicket.index)
+            search = find_wickets(result.image, camera, book)
+            match = [w for w in search.wickets if np.linalg.norm(w.marker.center_mm - truth["marker_center_mm"]) < 30]
+            if not match:
+                lost += 1
+                continue
+            for pin, pin_truth in zip(match[0].pins, truth["pins"]):
+                errors.append(pin.top_center_mm - np.array(pin_truth["top_center_mm"]))
+        results[variation] = {"pins": len(errors), "wickets_lost": lost, "top": _summary(errors) if len(errors) > 1 else None}
+    return results
+
+
+def second_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
+    camera = load_camera(ROOT / "config" / "camera-12mm.yaml")
+    book = load_recipes(ROOT / "recipes")
+    recipe = book.by_name("s4-medium")
+    renderer = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=SECOND_DISTANCE_MM), nuisances)
+    rng = np.random.default_rng(seed0)
+    results = {}
+    for theta in THETAS_DEG:
+        top, grip, tilt, thesis_top, thesis_grip, thesis_tilt = [], [], [], [], [], []
+        lost = 0
+        for k in range(samples):
+            pallet = generate_pallet([recipe], seed=seed0 + 31 * k + int(theta), layers=1)
+            wicket = top_layer_wickets(pallet)[int(rng.integers(len(pallet.wickets)))]
+            side = 1 if rng.random() < 0.5 else -1
+            pallet = with_pin_tilt(pallet, wicket.index, side, theta, rng.uniform(0, 2 * math.pi))
+            pin = next(w for w in pallet.wickets if w.index == wicket.index).pins[0 if side > 0 else 1]
+            offset = (rng.uniform(-20, 20), rng.uniform(-20, 20), 0.0)
+            view = view_over(pin.top_center, SECOND_DISTANCE_MM + rng.uniform(-20, 20), offset)
+            result = renderer.render(pallet, view, seed=k)
+            truth = next(t for t in result.truth["wickets"] if t["index"] == wicket.index)["pins"][0 if side > 0 else 1]
+            pins = measure_pins(result.image, camera, recipe.pin)
+            near = [p for p in pins if np.linalg.norm(p.top_center_mm - truth["top_center_mm"]) < 10]
+            if not near:
+                lost += 1
+                continue
+            p = near[0]
+            top.append(p.top_center_mm - truth["top_center_mm"])
+            grip.append(p.grip_point_mm - truth["grip_point_mm"])
+            tilt.append(np.array([p.theta_deg - truth["theta_deg"]]))
+            thesis_top.append(p.thesis.top_center_mm - truth["top_center_mm"])
+            thesis_grip.append(p.thesis.grip_point_mm - truth["grip_point_mm"])
+            thesis_tilt.append(np.array([p.thesis.theta_deg - truth["theta_deg"]]))
+        results[f"{theta:g}"] = {
+            "pins": len(top),
+            "lost": lost,
+            "top": _summary(top),
+            "grip": _summary(grip),
+            "theta": _summary(tilt)["x"],
+            "thesis_model": {"top": _summary(thesis_top), "grip": _summary(thesis_grip), "theta": _summary(thesis_tilt)["x"]},
+        }
+    return results
+
+
+def _table(report: dict) -> str:
+    lines = []
+    for setting, data in report.items():
+        lines.append(f"== {setting} ==")
+        lines.append("First capture distance (~650 mm, 8 mm lens): pin top, 4.5 sigma / max |error| [mm]; thesis Table 5.8 max 4.5 sigma (18.5, 18.8, 40.7)")
+        lines.append(f"{'moved':<8}{'pins':>6}{'x 4.5s':>9}{'x max':>8}{'y 4.5s':>9}{'y max':>8}{'z 4.5s':>9}{'z max':>8}")
+        for variation, row in data["first_distance"].items():
+            t = row["top"]
+            if t is None:
+                lines.append(f"{variation:<8}{row['pins']:>6}  (too few pins)")
+                continue
+            lines.append(f"{variation:<8}{row['pins']:>6}" + "".join(f"{t[a]['4.5sigma']:>9.2f}{t[a]['max']:>8.2f}" for a in "xyz"))
+        lines.append("")
+        lines.append("Second capture distance (300 +- 20 mm, 12 mm lens, pin within +-20 mm of the centre): 4.5 sigma [mm, deg]")
+        lines.append(f"{'theta':>6}{'pins':>6} | {'top x':>7}{'top y':>7}{'top z':>7} | {'grip x':>7}{'grip y':>7}{'grip z':>7} | {'theta':>6} | thesis model grip x/y/z, theta | thesis tables grip x/y/z")
+        for theta, row in data["second_distance"].items():
+            th = row["thesis_model"]
+            ref = THESIS_GRIP.get(int(float(theta)))
+            ref_text = " ".join(f"{v:.2f}" for v in ref) if ref else "-"
+            lines.append(
+                f"{theta:>6}{row['pins']:>6} | " + "".join(f"{row['top'][a]['4.5sigma']:>7.3f}" for a in "xyz")
+                + " | " + "".join(f"{row['grip'][a]['4.5sigma']:>7.3f}" for a in "xyz")
+                + f" | {row['theta']['4.5sigma']:>6.2f} | " + " ".join(f"{th['grip'][a]['4.5sigma']:.2f}" for a in "xyz")
+                + f", {th['theta']['4.5sigma']:.2f} | {ref_text}"
+            )
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str], prog: str) -> int:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=30, help="scenes per row of the tables (default 30)")
+    parser.add_argument("--seed", type=int, default=SEED_BASE)
+    parser.add_argument("--settings", choices=["nominal", "harsh", "both"], default="both")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    settings = {"nominal": Nuisances(), "harsh": HARSH}
+    chosen = settings if args.settings == "both" else {args.settings: settings[args.settings]}
+    report = {}
+    for name, nuisances in chosen.items():
+        report[name] = {
+            "first_distance": first_distance(args.samples, nuisances, args.seed),
+            "second_distance": second_distance(args.samples, nuisances, args.seed + 50_000),
+        }
+    print(json.dumps(report, indent=1) if args.json else _table(report))
+    return 0

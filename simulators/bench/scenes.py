@@ -1,0 +1,42 @@
+"""Scenes the benchmarks and the demo share: a single pin with a chosen tilt, seen from a chosen pose."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from vision.geometry import Array, apply_transform, invert_transform, tilt_matrix
+from vision.recipes import Recipe
+from simulators.scene.world import Pallet, Wicket, generate_pallet, make_pin
+
+
+def with_pin_tilt(pallet: Pallet, wicket_index: int, side: int, tilt_deg: float, azimuth_rad: float) -> Pallet:
+    """The pallet with one pin of one wicket re-tilted (in the pallet frame), its top left in place."""
+    wickets = []
+    for wicket in pallet.wickets:
+        if wicket.index == wicket_index:
+            pins = list(wicket.pins)
+            old = pins[0 if side > 0 else 1]
+            axis = tilt_matrix(math.radians(tilt_deg), azimuth_rad) @ np.array([0.0, 0.0, 1.0])
+            pins[0 if side > 0 else 1] = make_pin(wicket.recipe, old.top_center, axis)
+            wicket = replace(wicket, pins=(pins[0], pins[1]))
+        wickets.append(wicket)
+    return replace(pallet, wickets=tuple(wickets))
+
+
+def top_layer_wickets(pallet: Pallet) -> list[Wicket]:
+    return [w for w in pallet.wickets if w.layer == pallet.top_layer]
+
+
+def single_layer_pallet(recipes: list[Recipe], seed: int) -> Pallet:
+    return generate_pallet(recipes, seed=seed, layers=2)
+
+
+def to_camera(T_pallet_camera: Array, point_pallet: Array) -> Array:
+    return apply_transform(invert_transform(T_pallet_camera), point_pallet)
+
+
+def to_pallet(T_pallet_camera: Array, point_camera: Array) -> Array:
+    return apply_transform(T_pallet_camera, point_camera)

@@ -1,0 +1,192 @@
+"""Finding wickets: marker -> search regions (thesis eq. 4.10-4.14, in 3D) -> pins -> assignment.
+
+Pins are assigned only inside their own marker's regions and only when their 3D position fits the
+wicket (height over the marker plane, distance from the predicted spot, spacing to the partner);
+a region whose candidates these checks cannot separate is reported ambiguous, never guessed.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from vision.camera import CameraModel
+from vision.geometry import Array, apply_transform, invert_transform
+from vision.grip import CommonGrip, common_grip
+from vision.images import check_image
+from vision.markers import MarkerDetection, detect_markers
+from vision.pins import PinMeasurement, expected_diameter_px, find_blobs, measure_blob
+from vision.recipes import Recipe, RecipeBook
+
+SIDES = (+1, -1)  # the pin at +a first, then the one at -a
+
+
+@dataclass(frozen=True)
+class AssignmentTolerances:
+    height_mm: float = 30.0  # |pin top height over the marker plane - recipe height|
+    spacing_mm: float = 40.0  # |pin spacing - 2a|
+    ambiguity_margin_mm: float = 6.0  # a runner-up within this of the best is a tie
+
+
+@dataclass(frozen=True)
+class SearchRegion:
+    side: int
+    center_mm: Array  # predicted pin top, camera frame
+    corners_mm: Array = field(repr=False)  # 4 x 3, camera frame, at the pins' height
+    polygon_px: Array = field(repr=False)  # 4 x 2 raw pixels
+
+    def contains_px(self, pixel: tuple[float, float]) -> bool:
+        return cv2.pointPolygonTest(self.polygon_px.astype(np.float32), (float(pixel[0]), float(pixel[1])), False) >= 0
+
+
+@dataclass(frozen=True)
+class Wicket:
+    recipe: Recipe
+    marker: MarkerDetection
+    pins: tuple[PinMeasurement, PinMeasurement]  # at +a, at -a
+    grip: CommonGrip
+
+
+@dataclass(frozen=True)
+class IncompleteWicket:
+    marker: MarkerDetection
+    reason: str
+    pins: tuple[PinMeasurement | None, PinMeasurement | None] = (None, None)
+
+
+@dataclass(frozen=True)
+class WicketSearch:
+    wickets: tuple[Wicket, ...]
+    incomplete: tuple[IncompleteWicket, ...]
+    markers: tuple[MarkerDetection, ...]
+    regions: dict[int, tuple[SearchRegion, SearchRegion]] = field(repr=False)  # by marker index
+
+
+def search_regions(marker: MarkerDetection, recipe: Recipe, camera: CameraModel) -> tuple[SearchRegion, SearchRegion]:
+    """The two regions at (+a, -b) and (-a, -b) of the marker frame, at the pins' height, projected."""
+    width, height = recipe.pins.search_region_mm
+    regions = []
+    for side in SIDES:
+        cx, cy, cz = side * recipe.pins.a_mm, -recipe.pins.b_mm, recipe.pins.height_mm
+        local = np.array([[cx - width / 2, cy + height / 2, cz], [cx + width / 2, cy + height / 2, cz],
+                          [cx + width / 2, cy - height / 2, cz], [cx - width / 2, cy - height / 2, cz]])
+        corners = apply_transform(marker.T_camera_marker, local)
+        center = apply_transform(marker.T_camera_marker, np.array([cx, cy, cz]))
+        regions.append(SearchRegion(side, center, corners, camera.project(corners)))
+    return regions[0], regions[1]
+
+
+def _in_marker_frame(marker: MarkerDetection, point: Array) -> Array:
+    return apply_transform(invert_transform(marker.T_camera_marker), point)
+
+
+def _fits(marker: MarkerDetection, recipe: Recipe, side: int, pin: PinMeasurement, tol: AssignmentTolerances) -> float | None:
+    """In-plane distance of a pin from its predicted spot, or None when it cannot be this wicket's pin."""
+    local = _in_marker_frame(marker, pin.top_center_mm)
+    if abs(local[2] - recipe.pins.height_mm) > tol.height_mm:
+        return None  # a lower layer seen through a gap, or something standing on the wicket
+    width, height = recipe.pins.search_region_mm
+    dx, dy = local[0] - side * recipe.pins.a_mm, local[1] + recipe.pins.b_mm
+    if abs(dx) > width / 2 or abs(dy) > height / 2:
+        return None
+    return float(np.hypot(dx, dy))
+
+
+def _region_in_image(region: SearchRegion, camera: CameraModel) -> bool:
+    u, v = camera.project(region.center_mm)[0]
+    return 0 <= u < camera.width and 0 <= v < camera.height
+
+
+def find_wickets(
+    image: np.ndarray, camera: CameraModel, recipes: RecipeBook, tolerances: AssignmentTolerances | None = None
+) -> WicketSearch:
+    tol = tolerances or AssignmentTolerances()
+    image = check_image(image, camera)
+    markers = tuple(detect_markers(image, camera, recipes))
+    regions: dict[int, tuple[SearchRegion, SearchRegion]] = {}
+    for index, marker in enumerate(markers):
+        if marker.recipe is not None:
+            regions[index] = search_regions(marker, marker.recipe, camera)
+    if not markers:
+        return WicketSearch((), (), markers, regions)
+    depths = [m.center_mm[2] for m in markers]
+    spec = next(m.recipe.pin for m in markers if m.recipe is not None) if regions else None
+    blobs = find_blobs(image, expected_diameter_px(camera, spec, (min(depths) * 0.7, max(depths) * 1.3))) if spec else []
+    # Measure only blobs inside some region, each once.
+    measured: dict[int, PinMeasurement] = {}
+    for b_index, blob in enumerate(blobs):
+        if any(r.contains_px(blob.ellipse.center) for pair in regions.values() for r in pair):
+            pin = measure_blob(image, camera, blob, spec)
+            if pin is not None:
+                measured[b_index] = pin
+    # Candidates per (marker, side) that pass the 3D checks.
+    candidates: dict[tuple[int, int], list[tuple[float, int]]] = {}
+    for index, pair in regions.items():
+        marker = markers[index]
+        for region in pair:
+            found = []
+            for b_index, pin in measured.items():
+                if region.contains_px(pin.pixel):
+                    distance = _fits(marker, marker.recipe, region.side, pin, tol)
+                    if distance is not None:
+                        found.append((distance, b_index))
+            candidates[(index, region.side)] = sorted(found)
+    choices: dict[int, tuple[int, int, float]] = {}
+    incomplete: list[IncompleteWicket] = []
+    for index, marker in enumerate(markers):
+        if marker.recipe is None:
+            incomplete.append(IncompleteWicket(marker, f"marker {marker.dictionary} id {marker.marker_id} names no known recipe"))
+            continue
+        recipe = marker.recipe
+        plus, minus = candidates[(index, +1)], candidates[(index, -1)]
+        missing = [("+a", region) for side, region, c in zip(SIDES, regions[index], (plus, minus)) if not c]
+        if missing:
+            name, region = missing[0]
+            where = "inside the image" if _region_in_image(region, camera) else "outside the image"
+            single = measured[plus[0][1]] if plus else None, measured[minus[0][1]] if minus else None
+            names = " and ".join("+a" if r.side > 0 else "-a" for _, r in missing)
+            incomplete.append(IncompleteWicket(marker, f"no pin found in the {names} region ({where})", single))
+            continue
+        pairs = []
+        for (da, ia), (db, ib) in itertools.product(plus, minus):
+            if ia == ib:
+                continue
+            spacing = float(np.linalg.norm(measured[ia].top_center_mm - measured[ib].top_center_mm))
+            if abs(spacing - recipe.pin_spacing_mm) > tol.spacing_mm:
+                continue
+            pairs.append((da + db + abs(spacing - recipe.pin_spacing_mm), ia, ib))
+        pairs.sort()
+        if not pairs:
+            incomplete.append(IncompleteWicket(marker, "the pins found are not the recipe's spacing apart"))
+            continue
+        if len(pairs) > 1 and pairs[1][0] - pairs[0][0] < tol.ambiguity_margin_mm and {pairs[1][1], pairs[1][2]} != {pairs[0][1], pairs[0][2]}:
+            incomplete.append(IncompleteWicket(marker, "ambiguous: two candidates in a region fit the wicket equally well"))
+            continue
+        choices[index] = (pairs[0][1], pairs[0][2], pairs[0][0])
+    # A pin claimed by two wickets goes to neither unless one fits clearly better.
+    claims: dict[int, list[int]] = {}
+    for index, (ia, ib, _) in choices.items():
+        claims.setdefault(ia, []).append(index)
+        claims.setdefault(ib, []).append(index)
+    rejected: set[int] = set()
+    for b_index, owners in claims.items():
+        if len(owners) > 1:
+            owners.sort(key=lambda i: choices[i][2])
+            best, runner = owners[0], owners[1]
+            if choices[runner][2] - choices[best][2] < tol.ambiguity_margin_mm:
+                rejected.update(owners)
+            else:
+                rejected.update(owners[1:])
+    wickets = []
+    for index, (ia, ib, _) in choices.items():
+        marker = markers[index]
+        if index in rejected:
+            incomplete.append(IncompleteWicket(marker, "ambiguous: a pin in its region belongs to a neighbouring wicket as well"))
+            continue
+        pa, pb = measured[ia], measured[ib]
+        grip = common_grip(pa.grip_point_mm, pa.axis, pb.grip_point_mm, pb.axis)
+        wickets.append(Wicket(marker.recipe, marker, (pa, pb), grip))
+    return WicketSearch(tuple(wickets), tuple(incomplete), markers, regions)

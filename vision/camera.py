@@ -67,9 +67,7 @@ class CameraModel:
         px = np.ascontiguousarray(np.asarray(pixels, dtype=float).reshape(-1, 1, 2))
         if not np.any(self.dist_coeffs):
             k = self.camera_matrix
-            out = (px.reshape(-1, 2) - k[:2, 2]) / np.array([k[0, 0], k[1, 1]])
-            out[:, 0] -= k[0, 1] / k[0, 0] * out[:, 1]
-            return out
+            return (px.reshape(-1, 2) - k[:2, 2]) / np.array([k[0, 0], k[1, 1]])
         out = cv2.undistortPoints(px, self.camera_matrix, self.dist_coeffs, None, None, None, _UNDISTORT_CRITERIA)
         return out.reshape(-1, 2)
 
@@ -77,7 +75,7 @@ class CameraModel:
         """Pixels of an ideal (distortion-free) camera with the same camera matrix."""
         xy = self.normalized(pixels)
         k = self.camera_matrix
-        return np.column_stack([k[0, 0] * xy[:, 0] + k[0, 1] * xy[:, 1] + k[0, 2], k[1, 1] * xy[:, 1] + k[1, 2]])
+        return np.column_stack([k[0, 0] * xy[:, 0] + k[0, 2], k[1, 1] * xy[:, 1] + k[1, 2]])
 
     def rays(self, pixels: ArrayLike) -> Array:
         """Unit viewing directions (N x 3) through raw pixels."""

@@ -50,7 +50,9 @@ class CameraFile(_Strict):
         if k[0, 0] <= 0 or k[1, 1] <= 0:
             raise ValueError("camera_matrix: fx and fy must be positive")
         if k[1, 0] != 0 or k[2, 0] != 0 or k[2, 1] != 0 or k[2, 2] != 1:
-            raise ValueError("camera_matrix: must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]]")
+            raise ValueError("camera_matrix: must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]")
+        if k[0, 1] != 0:
+            raise ValueError("camera_matrix: skew must be 0 (OpenCV's projection and undistortion ignore it)")
         width, height = self.image_size
         if not (0 <= k[0, 2] <= width and 0 <= k[1, 2] <= height):
             raise ValueError("camera_matrix: principal point (cx, cy) must lie inside the image")

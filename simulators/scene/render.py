@@ -418,7 +418,7 @@ def _shadow(frame: _Frame, strength: float, seed: int) -> np.ndarray:
     offset = rng.uniform(200, 900)
     distance = points[..., 0] * math.cos(angle) + points[..., 1] * math.sin(angle) - offset
     width = rng.uniform(60, 160)
-    inside = 1.0 / (1.0 + np.exp((np.abs(distance) - width) / 15.0))
+    inside = 1.0 / (1.0 + np.exp(np.clip((np.abs(distance) - width) / 15.0, -50.0, 50.0)))
     inside = np.where(np.isfinite(inside), inside, 0.0)
     return (1.0 - strength * inside).astype(np.float32)
 

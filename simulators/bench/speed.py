@@ -1,0 +1,71 @@
+"""`wicket-cell bench vision`: time per overview frame (find-wickets) and per close-up (measure-pin).
+
+Frames are rendered first, then the vision alone is timed on one thread, frame by frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vision.config import load_camera, load_recipes
+from vision.pins import measure_pins
+from vision.wickets import find_wickets
+from simulators.bench.scenes import top_layer_wickets
+from simulators.scene.render import Optics, Renderer
+from simulators.scene.views import view_over
+from simulators.scene.world import generate_pallet
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _timings(function, frames: list[np.ndarray], repeats: int) -> dict:
+    times = []
+    for _ in range(repeats):
+        for frame in frames:
+            start = time.perf_counter()
+            function(frame)
+            times.append(time.perf_counter() - start)
+    ms = np.array(times) * 1000
+    return {"frames": len(times), "median_ms": round(float(np.median(ms)), 2), "p95_ms": round(float(np.percentile(ms, 95)), 2)}
+
+
+def main(argv: list[str], prog: str) -> int:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=10, help="distinct frames of each kind (default 10)")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=800_000)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    cv2.setNumThreads(1)
+    book = load_recipes(ROOT / "recipes")
+    wide = load_camera(ROOT / "config" / "camera-8mm.yaml")
+    close = load_camera(ROOT / "config" / "camera-12mm.yaml")
+    overview_renderer = Renderer(wide, Optics(f_number=11.0, focus_distance_mm=250.0))
+    closeup_renderer = Renderer(close, Optics(f_number=11.0, focus_distance_mm=300.0))
+    overviews, closeups = [], []
+    for k in range(args.frames):
+        pallet = generate_pallet(list(book.recipes), seed=args.seed + k, layers=2)
+        wicket = top_layer_wickets(pallet)[0]
+        overviews.append(overview_renderer.render(pallet, view_over(wicket.marker_center, 650.0), seed=k).image)
+        closeups.append(closeup_renderer.render(pallet, view_over(wicket.pins[0].top_center, 300.0), seed=k).image)
+    report = {
+        "image_px": list(wide.image_size),
+        "threads": 1,
+        "overview_find_wickets": _timings(lambda f: find_wickets(f, wide, book), overviews, args.repeats),
+        "closeup_measure_pin": _timings(lambda f: measure_pins(f, close), closeups, args.repeats),
+        "targets_ms": {"overview_median": 50.0, "closeup_median": 10.0},
+    }
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        print(f"Vision time per 1600 x 1200 Mono8 frame, one thread ({args.frames} frames x {args.repeats}):")
+        for key, label, target in (("overview_find_wickets", "overview (find-wickets)", 50.0), ("closeup_measure_pin", "close-up (measure-pin)", 10.0)):
+            row = report[key]
+            print(f"  {label:<26} median {row['median_ms']:7.2f} ms   p95 {row['p95_ms']:7.2f} ms   target median <= {target:g} ms")
+    return 0

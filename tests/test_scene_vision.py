@@ -1,0 +1,142 @@
+"""The vision against the simulator's exact truth: close-ups, overviews, and pin assignment."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from vision.errors import VisionError
+from vision.images import check_image
+from vision.pins import measure_pins
+from vision.wickets import find_wickets
+from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
+from simulators.scene.views import view_over
+from simulators.scene.world import generate_pallet, make_pin
+
+
+def test_render_is_deterministic(close_renderer, book) -> None:
+    pallet = generate_pallet([book.by_name("s4-medium")], seed=3, layers=1)
+    view = view_over(pallet.wickets[0].pins[0].top_center, 300.0)
+    a = close_renderer.render(pallet, view, seed=5)
+    b = close_renderer.render(pallet, view, seed=5)
+    c = close_renderer.render(pallet, view, seed=6)
+    assert np.array_equal(a.image, b.image)
+    assert not np.array_equal(a.image, c.image)
+    pin = a.truth["wickets"][0]["pins"][0]
+    assert pin["in_image"] and np.allclose(pin["pixel"], [800.0, 600.0], atol=0.5)
+    assert pin["top_center_mm"][2] == pytest.approx(300.0)
+
+
+@pytest.mark.parametrize(("tilt_deg", "offset"), [(30.0, (0.0, 0.0)), (45.0, (15.0, -12.0)), (60.0, (-18.0, 10.0)), (75.0, (8.0, 16.0))])
+def test_close_up_measurement_matches_truth(close_renderer, close_camera, book, tilt_deg, offset) -> None:
+    recipe = book.by_name("s4-medium")
+    pallet = with_pin_tilt(generate_pallet([recipe], seed=11, layers=1), 0, +1, tilt_deg, azimuth_rad=1.0 + tilt_deg / 20)
+    pin = pallet.wickets[0].pins[0]
+    result = close_renderer.render(pallet, view_over(pin.top_center, 290.0, (*offset, 0.0)), seed=1)
+    truth = result.truth["wickets"][0]["pins"][0]
+    measured = measure_pins(result.image, close_camera, recipe.pin)
+    assert measured, "no pin found"
+    best = measured[0]
+    assert np.linalg.norm(best.top_center_mm - truth["top_center_mm"]) < 0.4
+    assert np.linalg.norm(best.grip_point_mm - truth["grip_point_mm"]) < 0.6
+    assert abs(best.theta_deg - truth["theta_deg"]) < 1.0
+    assert np.allclose(best.ellipse_px.center, truth["ellipse_px"]["center"], atol=0.5)
+    assert abs(best.ellipse_px.axes[0] - truth["ellipse_px"]["axes"][0]) < 1.0
+
+
+def test_overview_finds_wickets_and_assigns_their_own_pins(wide_renderer, wide_camera, book) -> None:
+    pallet = generate_pallet([book.by_name("s1-mini")], seed=21, layers=2)
+    wicket = top_layer_wickets(pallet)[6]
+    result = wide_renderer.render(pallet, view_over(wicket.marker_center, 650.0), seed=2)
+    search = find_wickets(result.image, wide_camera, book)
+    assert len(search.wickets) >= 2
+    truths = result.truth["wickets"]
+    for found in search.wickets:
+        truth = min(truths, key=lambda t: np.linalg.norm(np.array(t["marker_center_mm"]) - found.marker.center_mm))
+        assert np.linalg.norm(found.marker.center_mm - truth["marker_center_mm"]) < 6.0
+        assert truth["recipe"] == found.recipe.name == "s1-mini"
+        for pin, pin_truth in zip(found.pins, truth["pins"]):
+            error = pin.top_center_mm - np.array(pin_truth["top_center_mm"])
+            assert np.all(np.abs(error[:2]) < 3.0) and abs(error[2]) < 10.0
+
+
+def _moved_pin(pallet, wicket_index: int, side: int, new_top: np.ndarray):
+    wickets = []
+    for w in pallet.wickets:
+        if w.index == wicket_index:
+            pins = list(w.pins)
+            old = pins[0 if side > 0 else 1]
+            pins[0 if side > 0 else 1] = make_pin(w.recipe, new_top, old.axis)
+            w = replace(w, pins=(pins[0], pins[1]))
+        wickets.append(w)
+    return replace(pallet, wickets=tuple(wickets))
+
+
+def test_foreign_pin_below_in_region_is_never_assigned(wide_renderer, wide_camera, book) -> None:
+    """The wicket's own +a pin is gone; a pin 80 mm lower stands inside its region: no assignment."""
+    recipe = book.by_name("s4-medium")
+    pallet = generate_pallet([recipe], seed=5, layers=1)
+    wicket = pallet.wickets[0]
+    own = wicket.pins[0]
+    pallet = _moved_pin(pallet, wicket.index, +1, own.top_center + np.array([0.0, 0.0, -500.0]))
+    foreign = make_pin(recipe, own.top_center + np.array([4.0, 3.0, -80.0]), np.array([0.0, 0.0, 1.0]))
+    result = wide_renderer.render(pallet, view_over(wicket.marker_center, 650.0), seed=3, extra_pins=(foreign,))
+    search = find_wickets(result.image, wide_camera, book)
+    mine = [w for w in search.wickets if np.linalg.norm(w.marker.center_mm - result.truth["wickets"][0]["marker_center_mm"]) < 10]
+    assert mine == []
+    assert any("no pin found in the +a region" in item.reason for item in search.incomplete)
+
+
+def test_two_equal_candidates_are_reported_ambiguous(wide_renderer, wide_camera, book) -> None:
+    """A second pin at the same height, as close to the predicted spot: ambiguous, never a guess."""
+    recipe = book.by_name("s4-medium")
+    pallet = generate_pallet([recipe], seed=5, layers=1)
+    wicket = pallet.wickets[0]
+    nominal = wicket.T_pallet_marker[:3, :3] @ np.array([recipe.pins.a_mm, -recipe.pins.b_mm, recipe.pins.height_mm]) + wicket.T_pallet_marker[:3, 3]
+    x_dir = wicket.T_pallet_marker[:3, 0]
+    pallet = _moved_pin(pallet, wicket.index, +1, nominal + 12.0 * x_dir)
+    twin = make_pin(recipe, nominal - 12.0 * x_dir, wicket.T_pallet_marker[:3, 2])
+    result = wide_renderer.render(pallet, view_over(wicket.marker_center, 650.0), seed=4, extra_pins=(twin,))
+    search = find_wickets(result.image, wide_camera, book)
+    centre = np.array(result.truth["wickets"][0]["marker_center_mm"])
+    assert not [w for w in search.wickets if np.linalg.norm(w.marker.center_mm - centre) < 10]
+    assert any(item.reason.startswith("ambiguous") for item in search.incomplete)
+
+
+@pytest.mark.parametrize(
+    ("image", "words"),
+    [
+        (np.zeros((0, 0), np.uint8), "empty"),
+        (np.zeros((1200, 1600), np.uint8), "black"),
+        (np.full((1200, 1600), 255, np.uint8), "saturated"),
+        (np.full((600, 800), 128, np.uint8), "800 x 600 px but the camera model is 1600 x 1200"),
+        (np.zeros((1200, 1600), np.float32), "8-bit"),
+        (np.full((1200, 1600), 128, np.uint8), "no contrast"),
+    ],
+)
+def test_bad_images_are_refused(close_camera, image, words) -> None:
+    with pytest.raises(VisionError, match=words):
+        check_image(image, close_camera)
+
+
+def test_image_without_marker_finds_nothing(close_renderer, close_camera, book) -> None:
+    pallet = generate_pallet([book.by_name("s4-medium")], seed=3, layers=1)
+    pin = pallet.wickets[0].pins[0]
+    result = close_renderer.render(pallet, view_over(pin.top_center, 300.0), seed=5)
+    search = find_wickets(result.image, close_camera, book)
+    assert search.markers == () and search.wickets == ()
+
+
+def test_tilt_sampling_is_realistic(book) -> None:
+    pallet = generate_pallet(list(book.recipes), seed=1, layers=6)
+    tilts = np.array([p.tilt_deg for w in pallet.wickets for p in w.pins])
+    assert np.mean(tilts < 30) > 0.8 and tilts.max() <= 80.0 and tilts.max() > 30.0
+    offsets = []
+    for w in pallet.wickets:
+        for side, pin in zip((1, -1), w.pins):
+            local = np.linalg.solve(w.T_pallet_marker[:3, :3], pin.top_center - w.T_pallet_marker[:3, 3])
+            offsets.append(math.hypot(local[0] - side * w.recipe.pins.a_mm, local[1] + w.recipe.pins.b_mm))
+    assert max(offsets) <= 15.0 + 1e-9 and max(offsets) > 8.0

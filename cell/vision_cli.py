@@ -79,7 +79,8 @@ def find(argv: list[str], prog: str) -> int:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     camera = load_camera(args.camera)
-    search = find_wickets(read_image(args.image, camera), camera, load_recipes(args.recipes))
+    book = load_recipes(args.recipes)
+    search = find_wickets(read_image(args.image, camera), camera, book)
     if args.json:
         print(json.dumps(search_dict(search)))
     else:
@@ -97,9 +98,10 @@ def annotate(argv: list[str], prog: str) -> int:
     parser.add_argument("-o", "--output", required=True)
     args = parser.parse_args(argv)
     camera = load_camera(args.camera)
+    book = load_recipes(args.recipes) if args.recipes else None
     image = read_image(args.image, camera)
-    if args.recipes:
-        picture = draw_search(image, camera, find_wickets(image, camera, load_recipes(args.recipes)))
+    if book is not None:
+        picture = draw_search(image, camera, find_wickets(image, camera, book))
     else:
         picture = draw_pins(image, camera, measure_pins(image, camera))
     if not cv2.imwrite(args.output, picture):

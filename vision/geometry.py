@@ -68,6 +68,11 @@ def unit(vector: ArrayLike) -> Array:
     return v / np.linalg.norm(v)
 
 
+def cross3(a: ArrayLike, b: ArrayLike) -> Array:
+    """Cross product of two 3-vectors; np.cross costs ten times more on single vectors."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]], dtype=float)
+
+
 def angle_between_rad(a: ArrayLike, b: ArrayLike) -> float:
     cosine = float(np.dot(unit(a), unit(b)))
     return math.acos(max(-1.0, min(1.0, cosine)))

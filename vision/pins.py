@@ -23,7 +23,7 @@ import numpy as np
 
 from vision.camera import CameraModel
 from vision.conic import CirclePose, Ellipse, circle_poses, conic_distance, conic_to_ellipse, fit_conic
-from vision.geometry import Array
+from vision.geometry import Array, cross3
 from vision.recipes import DEFAULT_PIN, PinSpec
 
 MIN_EDGE_POINTS = 24
@@ -176,9 +176,9 @@ def _robust_conic(points: np.ndarray, iterations: int = 3) -> tuple[np.ndarray, 
 
 
 def _basis(normal: Array) -> tuple[Array, Array]:
-    x = np.cross(normal, [1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.cross(normal, [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
-    return x, np.cross(normal, x)
+    x = cross3(normal, (1.0, 0.0, 0.0)) if abs(normal[0]) < 0.9 else cross3(normal, (0.0, 1.0, 0.0))
+    x /= math.sqrt(float(x @ x))
+    return x, cross3(normal, x)
 
 
 def _rim_pixels(camera: CameraModel, center: Array, normal: Array, radius: float, depth: float, samples: int) -> tuple[Array, Array]:
@@ -229,7 +229,7 @@ def _pose_from_params(base: CirclePose, params: Array) -> CirclePose:
     normal = base.normal
     if angle > 0:
         k = rotation / angle
-        normal = normal * math.cos(angle) + np.cross(k, normal) * math.sin(angle) + k * (k @ normal) * (1 - math.cos(angle))
+        normal = normal * math.cos(angle) + cross3(k, normal) * math.sin(angle) + k * (k @ normal) * (1 - math.cos(angle))
     return CirclePose(base.center + params[:3], normal / np.linalg.norm(normal))
 
 
@@ -348,12 +348,18 @@ def expected_diameter_px(camera: CameraModel, spec: PinSpec, depth_range_mm: tup
     return d / far * 0.9, d / near * 1.1
 
 
+def _touches_border(blob: Blob, camera: CameraModel) -> bool:
+    """A head cut by the image border cannot be measured: its outline is incomplete."""
+    u, v = blob.ellipse.center
+    r = blob.ellipse.axes[0] / 2 + 3
+    return u - r < 0 or v - r < 0 or u + r >= camera.width or v + r >= camera.height
+
+
 def measure_pins(
     image: np.ndarray, camera: CameraModel, spec: PinSpec = DEFAULT_PIN, depth_range_mm: tuple[float, float] = (120.0, 1200.0)
 ) -> list[PinMeasurement]:
     """Every pin in an image, sorted by distance from the image centre."""
-    blobs = find_blobs(image, expected_diameter_px(camera, spec, depth_range_mm))
-    _, _, bag = contrast_converted(image)
+    blobs = [b for b in find_blobs(image, expected_diameter_px(camera, spec, depth_range_mm)) if not _touches_border(b, camera)]
     pins = [m for m in (measure_blob(image, camera, b, spec, None) for b in blobs) if m is not None]
     centre = np.array([camera.width / 2, camera.height / 2])
     return sorted(pins, key=lambda m: float(np.linalg.norm(np.asarray(m.pixel) - centre)))

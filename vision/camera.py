@@ -93,9 +93,6 @@ class CameraModel:
         """Points (N x 3) where the rays through raw pixels meet a plane (camera frame)."""
         return intersect_rays_plane(np.zeros(3), self.rays(pixels), plane_point, plane_normal)
 
-    def undistort_image(self, image: NDArray) -> NDArray:
-        return cv2.undistort(image, self.camera_matrix, self.dist_coeffs)
-
     def pixel_grid_rays(self, step: int = 1) -> Array:
         """Unit rays for every `step`-th raw pixel centre, shape (H', W', 3); for renderers."""
         us = np.arange(0, self.width, step, dtype=float)

@@ -7,9 +7,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from vision.geometry import Array, apply_transform, invert_transform, tilt_matrix
-from vision.recipes import Recipe
-from simulators.scene.world import Pallet, Wicket, generate_pallet, make_pin
+from vision.geometry import Array, apply_transform, tilt_matrix
+from simulators.scene.world import Pallet, Wicket, make_pin
 
 
 def with_pin_tilt(pallet: Pallet, wicket_index: int, side: int, tilt_deg: float, azimuth_rad: float) -> Pallet:
@@ -28,14 +27,6 @@ def with_pin_tilt(pallet: Pallet, wicket_index: int, side: int, tilt_deg: float,
 
 def top_layer_wickets(pallet: Pallet) -> list[Wicket]:
     return [w for w in pallet.wickets if w.layer == pallet.top_layer]
-
-
-def single_layer_pallet(recipes: list[Recipe], seed: int) -> Pallet:
-    return generate_pallet(recipes, seed=seed, layers=2)
-
-
-def to_camera(T_pallet_camera: Array, point_pallet: Array) -> Array:
-    return apply_transform(invert_transform(T_pallet_camera), point_pallet)
 
 
 def to_pallet(T_pallet_camera: Array, point_camera: Array) -> Array:

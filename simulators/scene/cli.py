@@ -7,7 +7,6 @@ import json
 from pathlib import Path
 
 import cv2
-import numpy as np
 
 from vision.config import load_camera, load_recipes, save_camera
 from vision.errors import ConfigError

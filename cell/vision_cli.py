@@ -10,16 +10,13 @@ import cv2
 import numpy as np
 
 from vision.camera import CameraModel
-from vision.config import load_camera, load_recipe, load_recipes
+from vision.config import SHIPPED_RECIPES, load_camera, load_recipe, load_recipes
 from vision.errors import VisionError
 from vision.images import check_image
 from vision.pins import PinMeasurement, measure_pins
 from vision.recipes import DEFAULT_PIN
 from vision.report import pin_dict, search_dict
 from vision.wickets import WicketSearch, find_wickets
-
-DEFAULT_RECIPES = Path(__file__).resolve().parents[1] / "recipes"
-
 
 def read_image(path: str, camera: CameraModel) -> np.ndarray:
     if not Path(path).is_file():
@@ -54,10 +51,16 @@ def _print_search(search: WicketSearch) -> None:
         print(f"incomplete: marker {item.marker.marker_id}: {item.reason}")
 
 
-def measure_pin(argv: list[str], prog: str) -> int:
-    parser = argparse.ArgumentParser(prog=prog, description="Measure every pin in a close-up image (camera frame, mm).")
+def _parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """The arguments every vision command takes: an image and its camera file."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
     parser.add_argument("image")
     parser.add_argument("--camera", required=True, help="camera YAML (image_size, camera_matrix, dist_coeffs)")
+    return parser
+
+
+def measure_pin(argv: list[str], prog: str) -> int:
+    parser = _parser(prog, "Measure every pin in a close-up image (camera frame, mm).")
     parser.add_argument("--recipe", help="recipe YAML for the pin geometry (default: 19.8 mm top, 25 mm grip offset, 2 mm head)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
@@ -72,10 +75,8 @@ def measure_pin(argv: list[str], prog: str) -> int:
 
 
 def find(argv: list[str], prog: str) -> int:
-    parser = argparse.ArgumentParser(prog=prog, description="Find wickets (marker and both pins) in an overview image.")
-    parser.add_argument("image")
-    parser.add_argument("--camera", required=True)
-    parser.add_argument("--recipes", default=str(DEFAULT_RECIPES), help="folder of recipe YAML files (default: the shipped ones)")
+    parser = _parser(prog, "Find wickets (marker and both pins) in an overview image.")
+    parser.add_argument("--recipes", default=str(SHIPPED_RECIPES), help="folder of recipe YAML files (default: the shipped ones)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     camera = load_camera(args.camera)
@@ -91,9 +92,7 @@ def find(argv: list[str], prog: str) -> int:
 def annotate(argv: list[str], prog: str) -> int:
     from vision.annotate import draw_pins, draw_search
 
-    parser = argparse.ArgumentParser(prog=prog, description="Draw what the vision found (markers, regions, ellipses, axes, grip points).")
-    parser.add_argument("image")
-    parser.add_argument("--camera", required=True)
+    parser = _parser(prog, "Draw what the vision found (markers, regions, ellipses, axes, grip points).")
     parser.add_argument("--recipes", help="folder of recipes: find wickets; without it: measure pins")
     parser.add_argument("-o", "--output", required=True)
     args = parser.parse_args(argv)

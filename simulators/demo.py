@@ -9,20 +9,18 @@ estimate at the second capture distance, measures, and re-centres until the pin 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 
-from vision.config import load_camera, load_recipes
+from vision.geometry import apply_transform
+from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
 from vision.grip import common_grip
 from vision.pins import measure_pins
 from vision.wickets import find_wickets
-from simulators.bench.scenes import to_pallet
 from simulators.scene.render import Optics, Renderer
 from simulators.scene.views import quadrant_views, view_over
 from simulators.scene.world import generate_pallet
 
-ROOT = Path(__file__).resolve().parents[1]
 RECENTER_TOLERANCE_MM = 1.0
 MAX_ITERATIONS = 3
 
@@ -36,9 +34,9 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--layers", type=int, default=2)
     args = parser.parse_args(argv)
-    book = load_recipes(ROOT / "recipes")
-    wide = load_camera(ROOT / "config" / "camera-8mm.yaml")
-    close = load_camera(ROOT / "config" / "camera-12mm.yaml")
+    book = load_recipes(SHIPPED_RECIPES)
+    wide = load_camera(WIDE_CAMERA)
+    close = load_camera(CLOSE_CAMERA)
     overview = Renderer(wide, Optics(f_number=11.0, focus_distance_mm=250.0))
     closeup = Renderer(close, Optics(f_number=11.0, focus_distance_mm=300.0))
     pallet = generate_pallet(list(book.recipes), seed=args.seed, layers=args.layers)
@@ -51,7 +49,7 @@ def main(argv: list[str], prog: str) -> int:
         print(f"shot {shot}: {len(search.markers)} markers, {len(search.wickets)} wickets complete, {len(search.incomplete)} incomplete")
         for wicket in search.wickets:
             truth = min(result.truth["wickets"], key=lambda t: np.linalg.norm(np.array(t["marker_center_mm"]) - wicket.marker.center_mm))
-            estimates = [to_pallet(view, p.top_center_mm) for p in wicket.pins]
+            estimates = [apply_transform(view, p.top_center_mm) for p in wicket.pins]
             found.setdefault(truth["index"], (wicket.recipe, estimates))
     print()
     print("first distance -> step strategy at the second distance (errors against the truth, pallet frame, mm)")
@@ -70,14 +68,14 @@ def main(argv: list[str], prog: str) -> int:
                 if not pins:
                     break
                 measured = pins[0]
-                target = to_pallet(view, measured.top_center_mm)
+                target = apply_transform(view, measured.top_center_mm)
                 offset = np.linalg.norm(measured.top_center_mm[:2])
                 if offset < RECENTER_TOLERANCE_MM:
                     break
             if measured is None:
                 print(f"  pin {label}: lost at the second distance")
                 continue
-            grip = to_pallet(view, measured.grip_point_mm)
+            grip = apply_transform(view, measured.grip_point_mm)
             axis = view[:3, :3] @ measured.axis
             grips.append(grip)
             axes.append(axis)

@@ -33,7 +33,7 @@ def test_camera_round_trip(tmp_path: Path) -> None:
     np.testing.assert_array_equal(again.camera_matrix, camera.camera_matrix)
     np.testing.assert_array_equal(again.dist_coeffs, [-0.06, 0.08, 0.0, 0.0, 0.0])
     assert again.pixel_size_um == 4.4
-    assert camera.focal_length_mm == pytest.approx(12.4652)
+    assert camera.image_distance_mm == pytest.approx(12.4652)
 
 
 @pytest.mark.parametrize(

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from vision.camera import CameraModel, intersect_rays_plane
-from vision.conic import Ellipse, circle_poses, conic_to_ellipse, ellipse_points, fit_conic
+from vision.conic import Ellipse, circle_poses, conic_to_ellipse, fit_conic
 from vision.geometry import (
     angle_between_rad,
     axis_angle_matrix,
@@ -40,6 +40,16 @@ def ideal_corner_points(depth_mm: float) -> np.ndarray:
 def angle_diff_deg(a: float, b: float) -> float:
     """Difference of two axis angles, which are only defined modulo 180 deg."""
     return abs((a - b + 90.0) % 180.0 - 90.0)
+
+
+def ellipse_points(ellipse: Ellipse, count: int = 64) -> np.ndarray:
+    """Exact points of an ellipse, for fits with a known answer."""
+    a = np.linspace(0, 2 * math.pi, count, endpoint=False)
+    phi = math.radians(ellipse.angle_deg)
+    ca, sa = math.cos(phi), math.sin(phi)
+    x = ellipse.axes[0] / 2 * np.cos(a)
+    y = ellipse.axes[1] / 2 * np.sin(a)
+    return np.column_stack([ellipse.center[0] + ca * x - sa * y, ellipse.center[1] + sa * x + ca * y])
 
 
 # --- camera -------------------------------------------------------------------------------------

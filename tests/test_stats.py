@@ -27,7 +27,7 @@ def test_describe_x_p_matches_thesis() -> None:
     assert s.sd == pytest.approx(4.1165, abs=1e-4)
     assert s.four_five_sigma == pytest.approx(18.5243, abs=1e-3)
     assert s.four_five_sigma == pytest.approx(4.5 * s.sd, rel=1e-12)
-    assert s.max_abs_error == pytest.approx(50.175222 - 42.293, abs=1e-5)
+    assert s.max_abs == pytest.approx(50.175222 - 42.293, abs=1e-5)
 
 
 def test_describe_y_p_matches_thesis() -> None:
@@ -72,7 +72,7 @@ def test_closed_form_sample_sd() -> None:
     assert s.count == 4
     assert s.mean == pytest.approx(2.5, abs=1e-12)
     assert s.sd == pytest.approx(1.2909944487, abs=1e-9)  # sqrt(5 / 3)
-    assert s.max_abs_error == pytest.approx(1.5, abs=1e-12)
+    assert s.max_abs == pytest.approx(1.5, abs=1e-12)
 
 
 def test_error_summary_measures_worst_case_from_the_truth() -> None:

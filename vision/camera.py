@@ -50,7 +50,8 @@ class CameraModel:
         return self.camera_matrix[:2, 2].copy()
 
     @property
-    def focal_length_mm(self) -> float | None:
+    def image_distance_mm(self) -> float | None:
+        """The image distance i in mm (for a lens focused near, larger than its focal length)."""
         return None if self.pixel_size_um is None else self.focal_px * self.pixel_size_um / 1000.0
 
     def with_distortion(self, dist_coeffs: ArrayLike) -> CameraModel:

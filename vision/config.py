@@ -18,6 +18,10 @@ from vision.errors import ConfigError, RecipeError
 from vision.recipes import MarkerSpec, PinLayout, PinSpec, Recipe, RecipeBook, WicketSize
 
 _DIST_LENGTHS = (4, 5, 8, 12, 14)
+SHIPPED_RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+SHIPPED_CAMERAS = Path(__file__).resolve().parents[1] / "config"
+WIDE_CAMERA = SHIPPED_CAMERAS / "camera-8mm.yaml"  # quadrant shots from the first capture distance
+CLOSE_CAMERA = SHIPPED_CAMERAS / "camera-12mm.yaml"  # close-ups from the second capture distance
 
 
 class _Strict(BaseModel):

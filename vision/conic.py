@@ -8,12 +8,14 @@ both solutions are returned, and the caller chooses with other evidence (the pin
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
-from vision.geometry import Array
+from vision.geometry import Array, circle_points
 
 
 @dataclass(frozen=True)
@@ -63,6 +65,17 @@ def fit_conic(points: ArrayLike) -> Array:
     return conic / np.linalg.norm(conic)
 
 
+def fit_ellipse(points: ArrayLike) -> Ellipse:
+    """OpenCV's ellipse fit, as an Ellipse: axes ordered major first, angle of the major axis in [0, 180)."""
+    (cu, cv), (d1, d2), angle = cv2.fitEllipse(np.asarray(points, dtype=np.float32).reshape(-1, 2))
+    return Ellipse((float(cu), float(cv)), (float(max(d1, d2)), float(min(d1, d2))), float((angle + (90.0 if d2 > d1 else 0.0)) % 180.0))
+
+
+def image_of_circle(project: Callable[[Array], Array], center: ArrayLike, normal: ArrayLike, radius: float) -> Ellipse:
+    """The ellipse fitted to a 3D circle's projected points: `ellipse_px` of the truth and of a measurement."""
+    return fit_ellipse(project(circle_points(center, normal, radius, 360)))
+
+
 def conic_to_ellipse(conic: ArrayLike) -> Ellipse:
     c = np.asarray(conic, dtype=float)
     a2 = c[:2, :2]
@@ -75,15 +88,6 @@ def conic_to_ellipse(conic: ArrayLike) -> Ellipse:
     major_dir = vectors[:, 0]
     angle = math.degrees(math.atan2(major_dir[1], major_dir[0])) % 180.0
     return Ellipse((float(center[0]), float(center[1])), (float(2 * semi[0]), float(2 * semi[1])), angle)
-
-
-def ellipse_points(ellipse: Ellipse, count: int = 64) -> Array:
-    a = np.linspace(0, 2 * math.pi, count, endpoint=False)
-    phi = math.radians(ellipse.angle_deg)
-    ca, sa = math.cos(phi), math.sin(phi)
-    x = ellipse.axes[0] / 2 * np.cos(a)
-    y = ellipse.axes[1] / 2 * np.sin(a)
-    return np.column_stack([ellipse.center[0] + ca * x - sa * y, ellipse.center[1] + sa * x + ca * y])
 
 
 def conic_distance(conic: ArrayLike, points: ArrayLike) -> Array:

@@ -73,6 +73,21 @@ def cross3(a: ArrayLike, b: ArrayLike) -> Array:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]], dtype=float)
 
 
+def orthonormal_basis(normal: ArrayLike) -> tuple[Array, Array]:
+    """Two unit vectors that, with `normal`, form a right-handed orthonormal frame."""
+    n = np.asarray(normal, dtype=float)
+    x = cross3(n, (1.0, 0.0, 0.0)) if abs(n[0]) < 0.9 else cross3(n, (0.0, 1.0, 0.0))
+    x /= math.sqrt(float(x @ x))
+    return x, cross3(n, x)
+
+
+def circle_points(center: ArrayLike, normal: ArrayLike, radius: float, count: int) -> Array:
+    """`count` points (count x 3) evenly spaced on a 3D circle."""
+    x, y = orthonormal_basis(normal)
+    a = np.linspace(0.0, 2.0 * math.pi, count, endpoint=False)
+    return np.asarray(center, dtype=float) + radius * (np.cos(a)[:, None] * x + np.sin(a)[:, None] * y)
+
+
 def angle_between_rad(a: ArrayLike, b: ArrayLike) -> float:
     cosine = float(np.dot(unit(a), unit(b)))
     return math.acos(max(-1.0, min(1.0, cosine)))

@@ -6,9 +6,9 @@
 2. Edges: the head's outline refined to sub-pixel precision along its normals (the maximum of the
    directional derivative, parabolic interpolation), with robust outlier rejection.
 3. Pose: the full-perspective circle pose of the head's upper face from its conic (two solutions),
-   in undistorted coordinates; the head's thickness is modelled (its visible rim widens the dark
-   outline on one side, and only the arcs where the upper rim is the outline are fitted), and the
-   solution whose predicted outline fits all edges best is chosen.
+   in undistorted coordinates. Each solution starts a Levenberg-Marquardt fit of the head's whole
+   predicted outline (the convex hull of its upper and lower rims: the head's thickness is
+   modelled) to all edge points; the solution whose outline fits best is chosen.
 4. The thesis' own model alongside (z from scaling, eq. 4.2; x, y for that z, eq. 4.9; theta from the
    axis ratio, eq. 4.21; gripping point, eq. 4.23/4.24), for comparison.
 """
@@ -22,8 +22,8 @@ import cv2
 import numpy as np
 
 from vision.camera import CameraModel
-from vision.conic import CirclePose, Ellipse, circle_poses, conic_distance, conic_to_ellipse, fit_conic
-from vision.geometry import Array, cross3
+from vision.conic import CirclePose, Ellipse, circle_poses, conic_distance, conic_to_ellipse, fit_conic, fit_ellipse, image_of_circle
+from vision.geometry import Array, circle_points, cross3, orthonormal_basis
 from vision.recipes import DEFAULT_PIN, PinSpec
 
 MIN_EDGE_POINTS = 24
@@ -63,37 +63,25 @@ class Blob:
     area_px: float
 
 
-def contrast_converted(image: np.ndarray, mask: np.ndarray | None = None) -> tuple[np.ndarray, float, float]:
+def contrast_converted(image: np.ndarray) -> tuple[np.ndarray, float, float]:
     """The image with every grey level above the bag's median clipped to it; and the dark and bag levels."""
-    values = image[mask > 0] if mask is not None else image.ravel()[::7]
-    if values.size == 0:
-        values = image.ravel()[::7]
+    values = image.ravel()[::7]
     bag = float(np.median(values))
     dark = float(np.percentile(values, 0.5))
     return np.minimum(image, np.uint8(bag)), dark, bag
 
 
-def find_blobs(
-    image: np.ndarray, diameter_px: tuple[float, float], mask: np.ndarray | None = None, offset: tuple[int, int] = (0, 0)
-) -> list[Blob]:
-    """Dark elliptical blobs whose major axis lies in `diameter_px` (raw pixels of the full image).
-
-    `image` may be a window of the full image starting at `offset` (u, v); `mask` selects its pixels.
-    """
+def find_blobs(image: np.ndarray, diameter_px: tuple[float, float]) -> list[Blob]:
+    """Dark elliptical blobs whose major axis lies in `diameter_px` (raw pixels)."""
     scale = 1
     while diameter_px[0] / (scale * 2) >= 16 and scale < 8:
         scale *= 2
     small = cv2.resize(image, (image.shape[1] // scale, image.shape[0] // scale), interpolation=cv2.INTER_AREA) if scale > 1 else image
-    small_mask = None
-    if mask is not None:
-        small_mask = cv2.resize(mask, (small.shape[1], small.shape[0]), interpolation=cv2.INTER_NEAREST) if scale > 1 else mask
-    clipped, dark, bag = contrast_converted(small, small_mask)
+    clipped, dark, bag = contrast_converted(small)
     if bag - dark < 25:
         return []
     threshold = dark + 0.45 * (bag - dark)
     binary = (clipped < threshold).astype(np.uint8)
-    if small_mask is not None:
-        binary &= (small_mask > 0).astype(np.uint8)
     binary = cv2.morphologyEx(binary, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     blobs = []
@@ -108,14 +96,13 @@ def find_blobs(
         if hull_area <= 0 or area / hull_area < 0.85:
             continue
         points = (contour.reshape(-1, 2).astype(np.float32) + 0.5) * scale - 0.5
-        (cu, cv), (d1, d2), angle = cv2.fitEllipse(points)
-        major, minor = max(d1, d2), min(d1, d2)
+        ellipse = fit_ellipse(points)
+        major, minor = ellipse.axes
         if not (lo <= major <= hi) or minor < 0.12 * major:
             continue
         if abs(math.pi * major * minor / 4 - area) > 0.25 * area:
-            continue  # not elliptical (two blobs merged, a blob cut by the window edge)
-        angle = (angle + (90.0 if d2 > d1 else 0.0)) % 180.0
-        blobs.append(Blob(Ellipse((cu + offset[0], cv + offset[1]), (major, minor), angle), area))
+            continue  # not elliptical (two blobs merged, a blob cut by the image edge)
+        blobs.append(Blob(ellipse, area))
     return blobs
 
 
@@ -175,23 +162,15 @@ def _robust_conic(points: np.ndarray, iterations: int = 3) -> tuple[np.ndarray, 
     return conic, keep
 
 
-def _basis(normal: Array) -> tuple[Array, Array]:
-    x = cross3(normal, (1.0, 0.0, 0.0)) if abs(normal[0]) < 0.9 else cross3(normal, (0.0, 1.0, 0.0))
-    x /= math.sqrt(float(x @ x))
-    return x, cross3(normal, x)
-
-
 def _rim_pixels(camera: CameraModel, center: Array, normal: Array, radius: float, depth: float, samples: int) -> tuple[Array, Array]:
     """Undistorted pixels of the upper and lower rims of a head of this pose."""
-    x, y = _basis(normal)
-    a = np.linspace(0, 2 * math.pi, samples, endpoint=False)
-    ring = radius * (np.cos(a)[:, None] * x + np.sin(a)[:, None] * y)
     k = camera.camera_matrix
 
     def to_px(points: Array) -> Array:
         return (points[:, :2] / points[:, 2:3]) * [k[0, 0], k[1, 1]] + k[:2, 2]
 
-    return to_px(center + ring), to_px(center - depth * normal + ring)
+    top = circle_points(center, normal, radius, samples)
+    return to_px(top), to_px(top - depth * normal)
 
 
 def _outline_polygon(top: Array, bottom: Array) -> Array:
@@ -223,7 +202,7 @@ def _radial_residuals(points: Array, polygon: Array) -> Array:
 
 
 def _pose_from_params(base: CirclePose, params: Array) -> CirclePose:
-    e1, e2 = _basis(base.normal)
+    e1, e2 = orthonormal_basis(base.normal)
     rotation = params[3] * e1 + params[4] * e2
     angle = float(np.linalg.norm(rotation))
     normal = base.normal
@@ -293,13 +272,11 @@ def thesis_estimate(camera: CameraModel, ellipse_undistorted: Ellipse, spec: Pin
     return ThesisEstimate(top, math.degrees(math.acos(cos_theta)), grip)
 
 
-def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSpec = DEFAULT_PIN, bag_level: float | None = None) -> PinMeasurement | None:
+def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSpec = DEFAULT_PIN) -> PinMeasurement | None:
     """Measure one pin from a candidate blob; None when its outline is not a pin head's."""
-    if bag_level is None:
-        r = int(blob.ellipse.axes[0])
-        u, v = (int(c) for c in blob.ellipse.center)
-        window = image[max(v - 2 * r, 0) : v + 2 * r, max(u - 2 * r, 0) : u + 2 * r]
-        bag_level = float(np.median(window))
+    r = int(blob.ellipse.axes[0])
+    u, v = (int(c) for c in blob.ellipse.center)
+    bag_level = float(np.median(image[max(v - 2 * r, 0) : v + 2 * r, max(u - 2 * r, 0) : u + 2 * r]))  # the bag around the head
     raw = _subpixel_edges(image, blob.ellipse, bag_level)
     if len(raw) < MIN_EDGE_POINTS:
         return None
@@ -309,7 +286,6 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
     except ValueError:
         return None
     points = points[inliers]
-    raw = raw[inliers]
     if len(points) < MIN_EDGE_POINTS:
         return None
     radius = spec.top_diameter_mm / 2
@@ -324,17 +300,12 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
     axis = pose.normal
     theta = math.degrees(math.acos(max(-1.0, min(1.0, -float(axis[2])))))
     grip = pose.center - spec.grip_offset_mm * axis
-    x, y = _basis(axis)
-    a = np.linspace(0, 2 * math.pi, 120, endpoint=False)
-    rim = pose.center + radius * (np.cos(a)[:, None] * x + np.sin(a)[:, None] * y)
-    (cu, cv), (d1, d2), angle = cv2.fitEllipse(camera.project(rim).astype(np.float32))
-    ellipse_raw = Ellipse((cu, cv), (max(d1, d2), min(d1, d2)), (angle + (90.0 if d2 > d1 else 0.0)) % 180.0)
     return PinMeasurement(
         top_center_mm=pose.center,
         axis=axis,
         theta_deg=theta,
         grip_point_mm=grip,
-        ellipse_px=ellipse_raw,
+        ellipse_px=image_of_circle(camera.project, pose.center, axis, radius),
         edge_points=int(len(points)),
         residual_px=residual,
         alternative_residual_px=alternative,
@@ -360,6 +331,6 @@ def measure_pins(
 ) -> list[PinMeasurement]:
     """Every pin in an image, sorted by distance from the image centre."""
     blobs = [b for b in find_blobs(image, expected_diameter_px(camera, spec, depth_range_mm)) if not _touches_border(b, camera)]
-    pins = [m for m in (measure_blob(image, camera, b, spec, None) for b in blobs) if m is not None]
+    pins = [m for m in (measure_blob(image, camera, b, spec) for b in blobs) if m is not None]
     centre = np.array([camera.width / 2, camera.height / 2])
     return sorted(pins, key=lambda m: float(np.linalg.norm(np.asarray(m.pixel) - centre)))

@@ -23,13 +23,13 @@ SIGMA_FACTOR = 4.5
 
 @dataclass(frozen=True)
 class Summary:
-    """Spread of repeated measurements about their own mean."""
+    """Mean, sample SD, 4.5 sigma and the worst case of a series of values."""
 
     count: int
     mean: float
     sd: float  # sample standard deviation (ddof=1)
     four_five_sigma: float
-    max_abs_error: float  # largest |value - mean|
+    max_abs: float  # largest |value - reference|: the mean for `describe`, zero for `error_summary`
 
 
 @dataclass(frozen=True)
@@ -44,23 +44,10 @@ class StepSummary:
     max_deviation: float
 
 
-@dataclass(frozen=True)
-class ErrorSummary:
-    """Errors against a known truth: the mean is the bias, max_abs the worst case."""
-
-    count: int
-    mean: float
-    sd: float  # sample standard deviation (ddof=1)
-    four_five_sigma: float
-    max_abs: float  # largest |error|
-
-
 def describe(values: ArrayLike) -> Summary:
     """Mean, sample SD and 4.5 sigma of repeated measurements, as the thesis tabulates them."""
     v = _series(values, "values")
-    mean = float(v.mean())
-    sd = float(v.std(ddof=1))
-    return Summary(len(v), mean, sd, SIGMA_FACTOR * sd, float(np.abs(v - mean).max()))
+    return _summary(v, reference=float(v.mean()))
 
 
 def step_deviation(measured_positions: ArrayLike, commanded_step: float) -> StepSummary:
@@ -81,15 +68,18 @@ def step_deviation(measured_positions: ArrayLike, commanded_step: float) -> Step
     return StepSummary(float(commanded_step), steps, deviations, mean, SIGMA_FACTOR * mean, float(deviations.max()))
 
 
-def error_summary(errors: ArrayLike) -> ErrorSummary:
+def error_summary(errors: ArrayLike) -> Summary:
     """Bias, sample SD, 4.5 sigma and worst case of errors against a known truth.
 
     Unlike `describe`, the worst case is measured from zero (the truth), not from the mean, so a
     systematic offset shows in it.
     """
-    e = _series(errors, "errors")
-    sd = float(e.std(ddof=1))
-    return ErrorSummary(len(e), float(e.mean()), sd, SIGMA_FACTOR * sd, float(np.abs(e).max()))
+    return _summary(_series(errors, "errors"), reference=0.0)
+
+
+def _summary(v: Array, reference: float) -> Summary:
+    sd = float(v.std(ddof=1))
+    return Summary(len(v), float(v.mean()), sd, SIGMA_FACTOR * sd, float(np.abs(v - reference).max()))
 
 
 def _series(values: ArrayLike, name: str) -> Array:

@@ -142,12 +142,11 @@ def find_wickets(
             continue
         recipe = marker.recipe
         plus, minus = candidates[(index, +1)], candidates[(index, -1)]
-        missing = [("+a", region) for side, region, c in zip(SIDES, regions[index], (plus, minus)) if not c]
+        missing = [region for region, found in zip(regions[index], (plus, minus)) if not found]
         if missing:
-            name, region = missing[0]
-            where = "inside the image" if _region_in_image(region, camera) else "outside the image"
+            where = "inside the image" if _region_in_image(missing[0], camera) else "outside the image"
             single = measured[plus[0][1]] if plus else None, measured[minus[0][1]] if minus else None
-            names = " and ".join("+a" if r.side > 0 else "-a" for _, r in missing)
+            names = " and ".join("+a" if r.side > 0 else "-a" for r in missing)
             incomplete.append(IncompleteWicket(marker, f"no pin found in the {names} region ({where})", single))
             continue
         pairs = []

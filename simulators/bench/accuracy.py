@@ -12,11 +12,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
+from dataclasses import replace
 
 import numpy as np
 
-from vision.config import load_camera, load_recipes
+from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
 from vision.pins import measure_pins
 from vision.stats import error_summary
 from vision.wickets import find_wickets
@@ -25,7 +25,6 @@ from simulators.scene.render import HARSH, Nuisances, Optics, Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet
 
-ROOT = Path(__file__).resolve().parents[2]
 FIRST_DISTANCE_MM = 650.0
 SECOND_DISTANCE_MM = 300.0
 THETAS_DEG = (0.0, 10.0, 28.0, 45.0, 67.0, 80.0)
@@ -48,8 +47,8 @@ def _summary(errors: list[np.ndarray]) -> dict:
 
 
 def first_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
-    camera = load_camera(ROOT / "config" / "camera-8mm.yaml")
-    book = load_recipes(ROOT / "recipes")
+    camera = load_camera(WIDE_CAMERA)
+    book = load_recipes(SHIPPED_RECIPES)
     renderer = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=250.0), nuisances)
     rng = np.random.default_rng(seed0)
     results: dict[str, dict] = {}
@@ -62,11 +61,9 @@ def first_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
             dy = rng.uniform(-40, 40) if "y" in variation else 0.0
             dz = rng.uniform(-50, 50) if "z" in variation else 0.0
             shadow = float(rng.uniform(0.2, 0.6)) if variation == "shadow" else 0.0
-            if shadow:
-                renderer.nuisances = Nuisances(**{**nuisances.__dict__, "shadow": shadow})
+            renderer.nuisances = replace(nuisances, shadow=shadow)
             view = view_over(wicket.marker_center, FIRST_DISTANCE_MM + dz, (dx, dy, 0.0))
             result = renderer.render(pallet, view, seed=k)
-            renderer.nuisances = nuisances
             truth = next(t for t in result.truth["wickets"] if t["index"] == wicket.index)
             search = find_wickets(result.image, camera, book)
             match = [w for w in search.wickets if np.linalg.norm(w.marker.center_mm - truth["marker_center_mm"]) < 30]
@@ -80,8 +77,8 @@ def first_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
 
 
 def second_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
-    camera = load_camera(ROOT / "config" / "camera-12mm.yaml")
-    book = load_recipes(ROOT / "recipes")
+    camera = load_camera(CLOSE_CAMERA)
+    book = load_recipes(SHIPPED_RECIPES)
     recipe = book.by_name("s4-medium")
     renderer = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=SECOND_DISTANCE_MM), nuisances)
     rng = np.random.default_rng(seed0)
@@ -118,6 +115,11 @@ def second_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
             "grip": _summary(grip),
             "theta": _summary(tilt)["x"],
             "thesis_model": {"top": _summary(thesis_top), "grip": _summary(thesis_grip), "theta": _summary(thesis_tilt)["x"]},
+            "thesis_tables": {
+                "top_4.5sigma": THESIS_TOP.get(int(theta)),
+                "grip_4.5sigma": THESIS_GRIP.get(int(theta)),
+                "theta_max_error": THESIS_THETA_MAX.get(int(theta)),
+            },
         }
     return results
 
@@ -126,7 +128,8 @@ def _table(report: dict) -> str:
     lines = []
     for setting, data in report.items():
         lines.append(f"== {setting} ==")
-        lines.append("First capture distance (~650 mm, 8 mm lens): pin top, 4.5 sigma / max |error| [mm]; thesis Table 5.8 max 4.5 sigma (18.5, 18.8, 40.7)")
+        thesis = ", ".join(f"{THESIS_FIRST[a]:.1f}" for a in "xyz")
+        lines.append(f"First capture distance (~650 mm, 8 mm lens): pin top, 4.5 sigma / max |error| [mm]; thesis Table 5.8 max 4.5 sigma ({thesis})")
         lines.append(f"{'moved':<8}{'pins':>6}{'x 4.5s':>9}{'x max':>8}{'y 4.5s':>9}{'y max':>8}{'z 4.5s':>9}{'z max':>8}")
         for variation, row in data["first_distance"].items():
             t = row["top"]
@@ -139,7 +142,7 @@ def _table(report: dict) -> str:
         lines.append(f"{'theta':>6}{'pins':>6} | {'top x':>7}{'top y':>7}{'top z':>7} | {'grip x':>7}{'grip y':>7}{'grip z':>7} | {'theta':>6} | thesis model grip x/y/z, theta | thesis tables grip x/y/z")
         for theta, row in data["second_distance"].items():
             th = row["thesis_model"]
-            ref = THESIS_GRIP.get(int(float(theta)))
+            ref = row["thesis_tables"]["grip_4.5sigma"]
             ref_text = " ".join(f"{v:.2f}" for v in ref) if ref else "-"
             lines.append(
                 f"{theta:>6}{row['pins']:>6} | " + "".join(f"{row['top'][a]['4.5sigma']:>7.3f}" for a in "xyz")

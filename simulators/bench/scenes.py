@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from vision.geometry import Array, apply_transform, tilt_matrix
+from vision.geometry import tilt_matrix
 from simulators.scene.world import Pallet, Wicket, make_pin
 
 
@@ -27,7 +27,3 @@ def with_pin_tilt(pallet: Pallet, wicket_index: int, side: int, tilt_deg: float,
 
 def top_layer_wickets(pallet: Pallet) -> list[Wicket]:
     return [w for w in pallet.wickets if w.layer == pallet.top_layer]
-
-
-def to_pallet(T_pallet_camera: Array, point_camera: Array) -> Array:
-    return apply_transform(T_pallet_camera, point_camera)

@@ -8,12 +8,11 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
 
-from vision.config import load_camera, load_recipes
+from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
 from vision.pins import measure_pins
 from vision.wickets import find_wickets
 from simulators.bench.scenes import top_layer_wickets
@@ -21,7 +20,6 @@ from simulators.scene.render import Optics, Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet
 
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def _timings(function, frames: list[np.ndarray], repeats: int) -> dict:
@@ -43,9 +41,9 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     cv2.setNumThreads(1)
-    book = load_recipes(ROOT / "recipes")
-    wide = load_camera(ROOT / "config" / "camera-8mm.yaml")
-    close = load_camera(ROOT / "config" / "camera-12mm.yaml")
+    book = load_recipes(SHIPPED_RECIPES)
+    wide = load_camera(WIDE_CAMERA)
+    close = load_camera(CLOSE_CAMERA)
     overview_renderer = Renderer(wide, Optics(f_number=11.0, focus_distance_mm=250.0))
     closeup_renderer = Renderer(close, Optics(f_number=11.0, focus_distance_mm=300.0))
     overviews, closeups = [], []

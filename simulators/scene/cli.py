@@ -8,20 +8,18 @@ from pathlib import Path
 
 import cv2
 
-from vision.config import load_camera, load_recipes, save_camera
+from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes, save_camera
 from vision.errors import ConfigError
 from simulators.scene.render import Nuisances, Optics, Renderer
 from simulators.scene.views import quadrant_views, view_over
 from simulators.scene.world import generate_pallet
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def main(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description="Render a simulated pallet: PNG images plus truth JSON.")
     parser.add_argument("--seed", type=int, required=True, help="pallet seed: the same seed gives the same images")
     parser.add_argument("--layers", type=int, default=3)
-    parser.add_argument("--recipes", default=str(ROOT / "recipes"))
+    parser.add_argument("--recipes", default=str(SHIPPED_RECIPES))
     parser.add_argument("--shots", choices=["quadrants", "closeups"], default="quadrants",
                         help="quadrants: four overview shots; closeups: one shot over each top-layer pin")
     parser.add_argument("--camera", help="camera YAML (default: 8 mm lens for quadrants, 12 mm for close-ups)")
@@ -35,7 +33,7 @@ def main(argv: list[str], prog: str) -> int:
     if args.layers < 1:
         raise ConfigError("--layers", "", "expected at least 1 layer")
     closeups = args.shots == "closeups"
-    camera = load_camera(args.camera or ROOT / "config" / ("camera-12mm.yaml" if closeups else "camera-8mm.yaml"))
+    camera = load_camera(args.camera or (CLOSE_CAMERA if closeups else WIDE_CAMERA))
     distance = args.distance_mm or (300.0 if closeups else 650.0)
     focus = args.focus_mm or (300.0 if closeups else 250.0)
     nuisances = Nuisances(shadow=args.shadow).scaled(args.nuisance_scale)

@@ -17,7 +17,9 @@ import cv2
 import numpy as np
 
 from vision.camera import CameraModel
-from vision.geometry import Array, apply_transform, invert_transform
+from vision.conic import image_of_circle
+from vision.geometry import Array, apply_transform, circle_points, invert_transform, make_transform, orthonormal_basis
+from vision.report import ellipse_dict
 from simulators.scene.world import Pallet, Pin, Wicket
 
 FLOOR_ALBEDO = 0.35
@@ -37,10 +39,9 @@ class Optics:
     f_number: float = 8.0
     focus_distance_mm: float = 300.0
     wavelength_nm: float = 550.0
-    pixel_size_um: float = 4.4
 
     def focal_length_mm(self, camera: CameraModel) -> float:
-        image_distance_mm = camera.focal_px * self.pixel_size_um / 1000.0
+        image_distance_mm = _image_distance_mm(camera)
         return image_distance_mm * self.focus_distance_mm / (image_distance_mm + self.focus_distance_mm)
 
     def blur_circle_px(self, camera: CameraModel, depth_mm: Array) -> Array:
@@ -48,11 +49,21 @@ class Optics:
         f = self.focal_length_mm(camera)
         s = self.focus_distance_mm
         c_mm = f * f * np.abs(depth_mm - s) / (self.f_number * (s - f) * np.maximum(depth_mm, 1e-6))
-        return c_mm * 1000.0 / self.pixel_size_um
+        return c_mm * 1000.0 / _pixel_size_um(camera)
 
-    @property
-    def airy_diameter_px(self) -> float:
-        return 2.44 * self.wavelength_nm / 1000.0 * self.f_number / self.pixel_size_um
+    def airy_diameter_px(self, camera: CameraModel) -> float:
+        return 2.44 * self.wavelength_nm / 1000.0 * self.f_number / _pixel_size_um(camera)
+
+
+def _pixel_size_um(camera: CameraModel) -> float:
+    if camera.pixel_size_um is None:
+        raise ValueError("the renderer needs the camera's pixel_size_um for its optics")
+    return camera.pixel_size_um
+
+
+def _image_distance_mm(camera: CameraModel) -> float:
+    _pixel_size_um(camera)
+    return float(camera.image_distance_mm)
 
 
 @dataclass(frozen=True)
@@ -318,27 +329,16 @@ def _intersect_pin(o: np.ndarray, d: np.ndarray, pin: Pin) -> tuple[np.ndarray, 
 
 
 def _pin_frame(pin: Pin) -> Array:
-    z = pin.axis
-    x = np.cross([0.0, 1.0, 0.0], z) if abs(z[1]) < 0.9 else np.cross([1.0, 0.0, 0.0], z)
-    x = x / np.linalg.norm(x)
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, :3] = np.column_stack([x, y, z])
-    T[:3, 3] = pin.top_center
-    return T
+    x, y = orthonormal_basis(pin.axis)
+    return make_transform(np.column_stack([x, y, pin.axis]), pin.top_center)
 
 
 def _pin_outline(pin: Pin, samples: int = 72) -> Array:
     """Points on the head rims and the shaft end, pallet frame: what bounds the pin's image."""
-    T = _pin_frame(pin)
-    a = np.linspace(0, 2 * math.pi, samples, endpoint=False)
-    r = pin.top_diameter_mm / 2
-    rim = np.column_stack([r * np.cos(a), r * np.sin(a), np.zeros_like(a)])
-    low = rim - [0, 0, pin.head_thickness_mm]
-    end = np.array([[0.0, 0.0, -pin.head_thickness_mm - pin.shaft_length_mm]])
-    rs = pin.shaft_diameter_mm / 2
-    shaft_end = end + np.column_stack([rs * np.cos(a[::9]), rs * np.sin(a[::9]), np.zeros(len(a[::9]))])
-    return apply_transform(T, np.vstack([rim, low, shaft_end]))
+    rim = circle_points(pin.top_center, pin.axis, pin.top_diameter_mm / 2, samples)
+    low = rim - pin.head_thickness_mm * pin.axis
+    shaft_end = circle_points(pin.top_center - (pin.head_thickness_mm + pin.shaft_length_mm) * pin.axis, pin.axis, pin.shaft_diameter_mm / 2, 8)
+    return np.vstack([rim, low, shaft_end])
 
 
 def _draw_pin(frame: _Frame, pin: Pin) -> None:
@@ -404,7 +404,7 @@ def _apply_optics(frame: _Frame, optics: Optics) -> np.ndarray:
         pad = int(value) + 8
         r0, r1 = max(rows.min() - pad, 0), min(rows.max() + pad + 1, out.shape[0])
         c0, c1 = max(cols.min() - pad, 0), min(cols.max() + pad + 1, out.shape[1])
-        blurred = _psf_blur(frame.radiance[r0:r1, c0:c1], value, optics.airy_diameter_px)
+        blurred = _psf_blur(frame.radiance[r0:r1, c0:c1], value, optics.airy_diameter_px(frame.camera))
         window = mask[r0:r1, c0:c1]
         out[r0:r1, c0:c1][window] = blurred[window]
     return out
@@ -437,22 +437,6 @@ def _sensor(radiance: np.ndarray, nuisances: Nuisances, rng: np.random.Generator
 # --- truth ----------------------------------------------------------------------------------------
 
 
-def _ellipse_truth(camera: CameraModel, pin_cam_top: Array, axis_cam: Array, radius: float) -> dict:
-    """The image of the head's upper rim, as the ellipse fitted to its exactly projected points."""
-    z = axis_cam
-    x = np.cross([0.0, 1.0, 0.0], z) if abs(z[1]) < 0.9 else np.cross([1.0, 0.0, 0.0], z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    a = np.linspace(0, 2 * math.pi, 360, endpoint=False)
-    rim = pin_cam_top + radius * (np.cos(a)[:, None] * x + np.sin(a)[:, None] * y)
-    px = camera.project(rim).astype(np.float32)
-    (cu, cv), (d1, d2), angle = cv2.fitEllipse(px)
-    major, minor = max(d1, d2), min(d1, d2)
-    if d2 > d1:
-        angle += 90.0
-    return {"center": [float(cu), float(cv)], "axes": [float(major), float(minor)], "angle_deg": float(angle % 180.0)}
-
-
 def scene_truth(pallet: Pallet, camera: CameraModel, T_pallet_camera: Array) -> dict:
     """Ground truth in the camera frame for every wicket and pin in front of the camera."""
     T_cam_pallet = invert_transform(T_pallet_camera)
@@ -477,7 +461,7 @@ def scene_truth(pallet: Pallet, camera: CameraModel, T_pallet_camera: Array) -> 
                     "grip_point_mm": grip.tolist(),
                     "pixel": [float(u), float(v)],
                     "in_image": bool(0 <= u < camera.width and 0 <= v < camera.height and top[2] > 0),
-                    "ellipse_px": _ellipse_truth(camera, top, axis, pin.top_diameter_mm / 2) if top[2] > 0 else None,
+                    "ellipse_px": ellipse_dict(image_of_circle(camera.project, top, axis, pin.top_diameter_mm / 2)) if top[2] > 0 else None,
                     "tilt_in_pallet_deg": pin.tilt_deg,
                 }
             )
@@ -515,10 +499,9 @@ class Renderer:
         frame = _Frame(self.camera, np.asarray(T_pallet_camera, dtype=float))
         _draw_pallet(frame, pallet)
         camera_position = frame.origin.astype(float)
-        by_distance = sorted(pallet.wickets, key=lambda w: -np.linalg.norm(w.marker_center - camera_position))
         for wicket in sorted(pallet.wickets, key=lambda w: w.layer):
             _draw_wicket(frame, wicket, pallet.seed, self.nuisances, self._textures)
-        pins = [pin for wicket in by_distance for pin in wicket.pins] + list(extra_pins)
+        pins = [pin for wicket in pallet.wickets for pin in wicket.pins] + list(extra_pins)
         for pin in sorted(pins, key=lambda p: -np.linalg.norm(p.top_center - camera_position)):
             _draw_pin(frame, pin)
         radiance = _apply_optics(frame, self.optics)

@@ -128,7 +128,7 @@ def _table(report: dict) -> str:
     lines = []
     for setting, data in report.items():
         lines.append(f"== {setting} ==")
-        thesis = ", ".join(f"{THESIS_FIRST[a]:.1f}" for a in "xyz")
+        thesis = ", ".join(f"{THESIS_FIRST[a]:.2f}" for a in "xyz")
         lines.append(f"First capture distance (~650 mm, 8 mm lens): pin top, 4.5 sigma / max |error| [mm]; thesis Table 5.8 max 4.5 sigma ({thesis})")
         lines.append(f"{'moved':<8}{'pins':>6}{'x 4.5s':>9}{'x max':>8}{'y 4.5s':>9}{'y max':>8}{'z 4.5s':>9}{'z max':>8}")
         for variation, row in data["first_distance"].items():

@@ -78,6 +78,13 @@ class CameraModel:
         k = self.camera_matrix
         return np.column_stack([k[0, 0] * xy[:, 0] + k[0, 2], k[1, 1] * xy[:, 1] + k[1, 2]])
 
+    def distort_pixels(self, pixels: ArrayLike) -> Array:
+        """Raw pixels of ideal (distortion-free) pixels: the inverse of `undistort_pixels`."""
+        px = np.asarray(pixels, dtype=float).reshape(-1, 2)
+        k = self.camera_matrix
+        xy = (px - k[:2, 2]) / np.array([k[0, 0], k[1, 1]])
+        return self.project(np.column_stack([xy, np.ones(len(xy))]))
+
     def rays(self, pixels: ArrayLike) -> Array:
         """Unit viewing directions (N x 3) through raw pixels."""
         xy = self.normalized(pixels)

@@ -23,10 +23,14 @@ import numpy as np
 
 from vision.camera import CameraModel
 from vision.conic import CirclePose, Ellipse, circle_poses, conic_distance, conic_to_ellipse, fit_conic, fit_ellipse, image_of_circle
-from vision.geometry import Array, circle_points, cross3, orthonormal_basis
+from vision.geometry import Array, angle_between_rad
+from vision.outline import HeadShape, OutlineFit, exact_directions, outline_samples, starting_normals
+from vision.outline import fit as fit_outline
 from vision.recipes import DEFAULT_PIN, PinSpec
 
 MIN_EDGE_POINTS = 24
+BAG_PERCENTILE = 95.0
+EDGE_SEARCH_PX = 3.0  # along the fitted outline's normals
 
 
 @dataclass(frozen=True)
@@ -106,18 +110,21 @@ def find_blobs(image: np.ndarray, diameter_px: tuple[float, float]) -> list[Blob
     return blobs
 
 
-def _subpixel_edges(image: np.ndarray, ellipse: Ellipse, bag_level: float) -> np.ndarray:
-    """Points of steepest dark-to-bright ascent along the normals of a coarse ellipse (raw pixels)."""
+def _ellipse_samples(ellipse: Ellipse) -> tuple[Array, Array]:
+    """Points about 1.5 px apart on an ellipse and its outward unit normals."""
     a, b = ellipse.axes[0] / 2, ellipse.axes[1] / 2
     perimeter = math.pi * (3 * (a + b) - math.sqrt((3 * a + b) * (a + 3 * b)))
-    count = int(np.clip(perimeter / 1.5, 48, 480))
-    half = max(4.0, 0.12 * b + 3.0)
-    t = np.linspace(0, 2 * math.pi, count, endpoint=False)
+    t = np.linspace(0, 2 * math.pi, int(np.clip(perimeter / 1.5, 48, 480)), endpoint=False)
     phi = math.radians(ellipse.angle_deg)
     rot = np.array([[math.cos(phi), -math.sin(phi)], [math.sin(phi), math.cos(phi)]])
     base = np.column_stack([a * np.cos(t), b * np.sin(t)]) @ rot.T + ellipse.center
     normal = np.column_stack([b * np.cos(t), a * np.sin(t)]) @ rot.T
-    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    return base, normal / np.linalg.norm(normal, axis=1, keepdims=True)
+
+
+def _edges_along(image: np.ndarray, base: Array, normal: Array, half: float, bag_level: float) -> np.ndarray:
+    """Points of steepest dark-to-bright ascent within +-half px along each normal (raw pixels)."""
+    count = len(base)
     steps = np.arange(-half, half + 1e-9, 0.5)
     u0, v0 = base.min(axis=0) - half - 3
     u1, v1 = base.max(axis=0) + half + 3
@@ -147,6 +154,12 @@ def _subpixel_edges(image: np.ndarray, ellipse: Ellipse, bag_level: float) -> np
     return edges[good]
 
 
+def _subpixel_edges(image: np.ndarray, ellipse: Ellipse, bag_level: float) -> np.ndarray:
+    """Edges along the normals of a coarse ellipse (raw pixels)."""
+    base, normal = _ellipse_samples(ellipse)
+    return _edges_along(image, base, normal, max(4.0, 0.06 * ellipse.axes[1] + 3.0), bag_level)
+
+
 def _robust_conic(points: np.ndarray, iterations: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """A conic fitted with outliers rejected (MAD of Sampson distances); returns it and the inlier mask."""
     keep = np.ones(len(points), bool)
@@ -162,102 +175,12 @@ def _robust_conic(points: np.ndarray, iterations: int = 3) -> tuple[np.ndarray, 
     return conic, keep
 
 
-def _rim_pixels(camera: CameraModel, center: Array, normal: Array, radius: float, depth: float, samples: int) -> tuple[Array, Array]:
-    """Undistorted pixels of the upper and lower rims of a head of this pose."""
-    k = camera.camera_matrix
-
-    def to_px(points: Array) -> Array:
-        return (points[:, :2] / points[:, 2:3]) * [k[0, 0], k[1, 1]] + k[:2, 2]
-
-    top = circle_points(center, normal, radius, samples)
-    return to_px(top), to_px(top - depth * normal)
-
-
-def _outline_polygon(top: Array, bottom: Array) -> Array:
-    """The head's predicted outline: the convex hull of both rims' images."""
-    hull = cv2.convexHull(np.vstack([top, bottom]).astype(np.float32))
-    return hull.reshape(-1, 2).astype(float)
-
-
-def _radial_residuals(points: Array, polygon: Array) -> Array:
-    """Signed distance of each point from a convex polygon, measured along the ray from its centroid."""
-    centre = polygon.mean(axis=0)
-    rel = polygon - centre
-    angles = np.arctan2(rel[:, 1], rel[:, 0])
-    order = np.argsort(angles)
-    angles, rel = angles[order], rel[order]
-    angles = np.concatenate([angles, angles[:1] + 2 * math.pi])
-    rel = np.vstack([rel, rel[:1]])
-    q = points - centre
-    theta = np.arctan2(q[:, 1], q[:, 0])
-    theta = np.where(theta < angles[0], theta + 2 * math.pi, theta)
-    i = np.clip(np.searchsorted(angles, theta) - 1, 0, len(angles) - 2)
-    a, b = rel[i], rel[i + 1]
-    direction = np.column_stack([np.cos(theta), np.sin(theta)])
-    edge = b - a
-    # Solve a + s * edge = r * direction for r.
-    cross = direction[:, 0] * edge[:, 1] - direction[:, 1] * edge[:, 0]
-    r = (a[:, 0] * edge[:, 1] - a[:, 1] * edge[:, 0]) / np.where(np.abs(cross) < 1e-12, 1e-12, cross)
-    return np.linalg.norm(q, axis=1) - r
-
-
-def _pose_from_params(base: CirclePose, params: Array) -> CirclePose:
-    e1, e2 = orthonormal_basis(base.normal)
-    rotation = params[3] * e1 + params[4] * e2
-    angle = float(np.linalg.norm(rotation))
-    normal = base.normal
-    if angle > 0:
-        k = rotation / angle
-        normal = normal * math.cos(angle) + cross3(k, normal) * math.sin(angle) + k * (k @ normal) * (1 - math.cos(angle))
-    return CirclePose(base.center + params[:3], normal / np.linalg.norm(normal))
-
-
-def _fit_outline(
-    camera: CameraModel, points: Array, start: CirclePose, spec: PinSpec, iterations: int = 12
-) -> tuple[CirclePose, float]:
-    """Levenberg-Marquardt fit of the head's whole outline (upper rim, lower rim, tangents) to the edges.
-
-    Returns the pose and the RMS residual in pixels (residuals clipped at 3 px against outliers).
-    """
-    radius = spec.top_diameter_mm / 2
-
-    def residuals(pose: CirclePose) -> Array:
-        top, bottom = _rim_pixels(camera, pose.center, pose.normal, radius, spec.head_thickness_mm, 96)
-        return np.clip(_radial_residuals(points, _outline_polygon(top, bottom)), -3.0, 3.0)
-
-    pose = start
-    current = residuals(pose)
-    cost = float(current @ current)
-    damping = 1e-3
-    depth = float(pose.center[2])
-    steps = np.array([depth * 2e-4, depth * 2e-4, depth * 1e-3, 1e-4, 1e-4])
-    for _ in range(iterations):
-        jacobian = np.empty((len(points), 5))
-        for j in range(5):
-            delta = np.zeros(5)
-            delta[j] = steps[j]
-            jacobian[:, j] = (residuals(_pose_from_params(pose, delta)) - current) / steps[j]
-        jtj = jacobian.T @ jacobian
-        gradient = jacobian.T @ current
-        improved = False
-        for _ in range(6):
-            try:
-                update = -np.linalg.solve(jtj + damping * np.diag(np.diag(jtj) + 1e-12), gradient)
-            except np.linalg.LinAlgError:
-                damping *= 10
-                continue
-            candidate = _pose_from_params(pose, update)
-            trial = residuals(candidate)
-            trial_cost = float(trial @ trial)
-            if trial_cost < cost:
-                pose, current, cost = candidate, trial, trial_cost
-                damping = max(damping / 10, 1e-7)
-                improved = True
-                break
-            damping *= 10
-        if not improved or np.all(np.abs(update) < steps * 0.01):
-            break
-    return pose, math.sqrt(cost / len(points))
+def _conic_normals(conic: Array, points: Array) -> Array:
+    """Outward unit normals of a conic at points near it."""
+    gradient = points @ conic[:2, :2] + conic[:2, 2]
+    normals = gradient / np.linalg.norm(gradient, axis=1, keepdims=True)
+    outward = np.einsum("ij,ij->i", normals, points - points.mean(axis=0)) >= 0
+    return np.where(outward[:, None], normals, -normals)
 
 
 def thesis_estimate(camera: CameraModel, ellipse_undistorted: Ellipse, spec: PinSpec) -> ThesisEstimate:
@@ -272,11 +195,29 @@ def thesis_estimate(camera: CameraModel, ellipse_undistorted: Ellipse, spec: Pin
     return ThesisEstimate(top, math.degrees(math.acos(cos_theta)), grip)
 
 
+def _refine(k: Array, shape: HeadShape, center: Array, normal: Array, points: Array, directions: Array, rounds: int = 3) -> OutlineFit:
+    """The outline fit from one pose, alternating exact edge directions and Levenberg-Marquardt."""
+    for _ in range(rounds):
+        directions = exact_directions(k, shape, center, normal, points, directions)
+        fitted = fit_outline(k, shape, center[None], normal[None], points, directions, iterations=8)
+        center, normal = fitted.centers[0], fitted.normals[0]
+    return fitted
+
+
+def _distorted_normals(camera: CameraModel, points: Array, normals: Array) -> Array:
+    """Unit normals in raw pixels of curves given in undistorted pixels."""
+    ahead = camera.distort_pixels(points + 0.5 * normals) - camera.distort_pixels(points - 0.5 * normals)
+    return ahead / np.linalg.norm(ahead, axis=1, keepdims=True)
+
+
 def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSpec = DEFAULT_PIN) -> PinMeasurement | None:
     """Measure one pin from a candidate blob; None when its outline is not a pin head's."""
     r = int(blob.ellipse.axes[0])
     u, v = (int(c) for c in blob.ellipse.center)
-    bag_level = float(np.median(image[max(v - 2 * r, 0) : v + 2 * r, max(u - 2 * r, 0) : u + 2 * r]))  # the bag around the head
+    # The bright end of the bag's own grey levels around the head: reflections above it are clipped
+    # (thesis sec. 3.3.5). Clipping lower, at the bag's median, would flatten the top of the edge
+    # profile on a textured bag and pull the edges inward.
+    bag_level = float(np.percentile(image[max(v - 2 * r, 0) : v + 2 * r : 2, max(u - 2 * r, 0) : u + 2 * r : 2], BAG_PERCENTILE))
     raw = _subpixel_edges(image, blob.ellipse, bag_level)
     if len(raw) < MIN_EDGE_POINTS:
         return None
@@ -285,18 +226,41 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
         conic, inliers = _robust_conic(points)
     except ValueError:
         return None
-    points = points[inliers]
-    if len(points) < MIN_EDGE_POINTS:
+    if inliers.sum() < MIN_EDGE_POINTS:
         return None
     radius = spec.top_diameter_mm / 2
     k = camera.camera_matrix
     try:
-        starts = circle_poses(k.T @ conic @ k, radius)
+        solutions = circle_poses(k.T @ conic @ k, radius)
     except ValueError:
         return None
-    results = sorted((_fit_outline(camera, points, start, spec) for start in starts), key=lambda r: r[1])
-    pose, residual = results[0]
-    alternative = results[1][1] if len(results) > 1 else float("inf")
+    shape = HeadShape(radius, spec.head_thickness_mm)
+    hull = conic_to_ellipse(conic)
+    major_dir = (math.cos(math.radians(hull.angle_deg)), math.sin(math.radians(hull.angle_deg)))
+    starts = [p.normal for p in solutions] + starting_normals(solutions[0].center, major_dir, hull.axes[0] / hull.axes[1], shape)
+    centers = np.array([solutions[0].center] * len(starts))
+    directions = _conic_normals(conic, points)
+    search = fit_outline(k, shape, centers, np.array(starts), points, directions)
+    facing = np.einsum("ij,ij->i", search.normals, search.centers) < 0  # the upper face must face the camera
+    if not facing.any():
+        return None
+    order = [i for i in np.argsort(search.costs) if facing[i]]
+    rivals = [i for i in order[1:] if angle_between_rad(search.normals[i], search.normals[order[0]]) > math.radians(1.0)]
+    finals = sorted((_refine(k, shape, search.centers[i], search.normals[i], points, directions) for i in [order[0]] + rivals[:1]), key=lambda f: float(f.costs[0]))
+    alternative = float(finals[1].rms_px[0]) if len(finals) > 1 else float("inf")
+    # Edges once more, searched along the chosen outline's own normals: at the sharp ends of a
+    # strongly tilted head the coarse ellipse's normals cross the outline obliquely.
+    center, normal = finals[0].centers[0], finals[0].normals[0]
+    base, base_normals = outline_samples(k, shape, center, normal)
+    raw = _edges_along(image, camera.distort_pixels(base), _distorted_normals(camera, base, base_normals), EDGE_SEARCH_PX, bag_level)
+    if len(raw) >= MIN_EDGE_POINTS:
+        points = camera.undistort_pixels(raw)
+        nearest = np.argmin(((points[:, None, :] - base[None, :, :]) ** 2).sum(axis=2), axis=1)
+        final = _refine(k, shape, center, normal, points, base_normals[nearest])
+    else:
+        final = finals[0]
+    pose = CirclePose(final.centers[0], final.normals[0])
+    residual = float(final.rms_px[0])
     axis = pose.normal
     theta = math.degrees(math.acos(max(-1.0, min(1.0, -float(axis[2])))))
     grip = pose.center - spec.grip_offset_mm * axis

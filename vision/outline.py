@@ -23,6 +23,7 @@ from vision.geometry import Array
 
 HUBER_PX = 0.5  # residuals beyond it count linearly: edges of shadows, the shaft, reflections
 INLIER_PX = 1.5
+CROSSOVER_AZIMUTHS = 8
 
 
 @dataclass(frozen=True)
@@ -228,7 +229,7 @@ def starting_normals(center: Array, hull_major_dir_px: tuple[float, float], axis
     Where the thickness dominates (tilt from the viewing ray below 2 atan(t / D), about 11.5 deg for
     the standard head), the outline is longest along the tilt, and major / minor = cos a + (t / D) sin a
     has two roots a in that range; both, with both signs of the azimuth along the outline's major axis.
-    Where the outline is nearly round the azimuth is not known at all: the four diagonals at the
+    Where the outline is nearly round the azimuth is not known at all: a ring of azimuths at the
     crossover tilt.
     """
     ray = center / np.linalg.norm(center)
@@ -247,7 +248,8 @@ def starting_normals(center: Array, hull_major_dir_px: tuple[float, float], axis
     for tilt in tilts:
         for sign in (1.0, -1.0):
             normals.append(math.cos(tilt) * toward_camera + math.sin(tilt) * sign * along)
-    for azimuth in (0.25, 0.75, 1.25, 1.75):
-        direction = math.cos(azimuth * math.pi) * along + math.sin(azimuth * math.pi) * across
+    for j in range(CROSSOVER_AZIMUTHS):
+        azimuth = 2 * math.pi * (j + 0.5) / CROSSOVER_AZIMUTHS
+        direction = math.cos(azimuth) * along + math.sin(azimuth) * across
         normals.append(math.cos(crossover) * toward_camera + math.sin(crossover) * direction)
     return normals

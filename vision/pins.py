@@ -23,13 +23,14 @@ import numpy as np
 
 from vision.camera import CameraModel
 from vision.conic import CirclePose, Ellipse, circle_poses, conic_distance, conic_to_ellipse, fit_conic, fit_ellipse, image_of_circle
-from vision.geometry import Array, angle_between_rad
+from vision.geometry import Array, angle_between_rad, unit
 from vision.outline import HeadShape, OutlineFit, exact_directions, outline_samples, starting_normals
 from vision.outline import fit as fit_outline
 from vision.recipes import DEFAULT_PIN, PinSpec
 
 MIN_EDGE_POINTS = 24
 BAG_PERCENTILE = 95.0
+DECISIVE_EVIDENCE = 20.0  # chi-square units; below it the circle-pose solutions are averaged
 EDGE_SEARCH_PX = 3.0  # along the fitted outline's normals
 
 
@@ -122,8 +123,9 @@ def _ellipse_samples(ellipse: Ellipse) -> tuple[Array, Array]:
     return base, normal / np.linalg.norm(normal, axis=1, keepdims=True)
 
 
-def _edges_along(image: np.ndarray, base: Array, normal: Array, half: float, bag_level: float) -> np.ndarray:
-    """Points of steepest dark-to-bright ascent within +-half px along each normal (raw pixels)."""
+def _edges_along(image: np.ndarray, base: Array, normal: Array, half: float, bag_level: float) -> tuple[Array, Array]:
+    """Points of steepest dark-to-bright ascent within +-half px along each normal (raw pixels), and
+    which normals gave one."""
     count = len(base)
     steps = np.arange(-half, half + 1e-9, 0.5)
     u0, v0 = base.min(axis=0) - half - 3
@@ -131,7 +133,7 @@ def _edges_along(image: np.ndarray, base: Array, normal: Array, half: float, bag
     c0, r0 = max(int(u0), 0), max(int(v0), 0)
     c1, r1 = min(int(u1) + 2, image.shape[1]), min(int(v1) + 2, image.shape[0])
     if c1 - c0 < 8 or r1 - r0 < 8:
-        return np.empty((0, 2))
+        return np.empty((0, 2)), np.zeros(count, bool)
     window = np.minimum(image[r0:r1, c0:c1], np.uint8(min(bag_level, 255))).astype(np.float32)
     window = cv2.GaussianBlur(window, (0, 0), 0.8)
     su = (base[:, None, 0] + steps[None, :] * normal[:, None, 0] - c0).astype(np.float32)
@@ -150,14 +152,13 @@ def _edges_along(image: np.ndarray, base: Array, normal: Array, half: float, bag
     shift = np.where(np.abs(denom) > 1e-9, 0.5 * (left - right) / np.where(denom == 0, 1, denom), 0.0)
     good = interior & (strength > 0.35 * np.median(strength[interior]) if interior.any() else interior)
     s = steps[peak] + np.clip(shift, -0.5, 0.5) * 0.5
-    edges = base + s[:, None] * normal
-    return edges[good]
+    return base[good] + s[good, None] * normal[good], good
 
 
 def _subpixel_edges(image: np.ndarray, ellipse: Ellipse, bag_level: float) -> np.ndarray:
     """Edges along the normals of a coarse ellipse (raw pixels)."""
     base, normal = _ellipse_samples(ellipse)
-    return _edges_along(image, base, normal, max(4.0, 0.06 * ellipse.axes[1] + 3.0), bag_level)
+    return _edges_along(image, base, normal, max(4.0, 0.06 * ellipse.axes[1] + 3.0), bag_level)[0]
 
 
 def _robust_conic(points: np.ndarray, iterations: int = 3) -> tuple[np.ndarray, np.ndarray]:
@@ -204,6 +205,11 @@ def _refine(k: Array, shape: HeadShape, center: Array, normal: Array, points: Ar
     return fitted
 
 
+def _evidence(best: OutlineFit, rival: OutlineFit) -> float:
+    """How much better the best fit explains the edges: the chi-square difference, in units of its own noise."""
+    return 2 * float(rival.costs[0] - best.costs[0]) / max(float(best.rms_px[0]) ** 2, 1e-6)
+
+
 def _distorted_normals(camera: CameraModel, points: Array, normals: Array) -> Array:
     """Unit normals in raw pixels of curves given in undistorted pixels."""
     ahead = camera.distort_pixels(points + 0.5 * normals) - camera.distort_pixels(points - 0.5 * normals)
@@ -247,30 +253,35 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
     order = [i for i in np.argsort(search.costs) if facing[i]]
     rivals = [i for i in order[1:] if angle_between_rad(search.normals[i], search.normals[order[0]]) > math.radians(1.0)]
     finals = sorted((_refine(k, shape, search.centers[i], search.normals[i], points, directions) for i in [order[0]] + rivals[:1]), key=lambda f: float(f.costs[0]))
-    alternative = float(finals[1].rms_px[0]) if len(finals) > 1 else float("inf")
-    # Edges once more, searched along the chosen outline's own normals: at the sharp ends of a
-    # strongly tilted head the coarse ellipse's normals cross the outline obliquely.
-    center, normal = finals[0].centers[0], finals[0].normals[0]
-    base, base_normals = outline_samples(k, shape, center, normal)
-    raw = _edges_along(image, camera.distort_pixels(base), _distorted_normals(camera, base, base_normals), EDGE_SEARCH_PX, bag_level)
+    # Edges once more, searched close to the best outline along its own normals and with nothing
+    # clipped: at the sharp ends of a strongly tilted head the coarse ellipse's normals cross the
+    # outline obliquely, and next to a reflection the clipping pulls the edge inward.
+    base, base_normals = outline_samples(k, shape, finals[0].centers[0], finals[0].normals[0])
+    raw, found = _edges_along(image, camera.distort_pixels(base), _distorted_normals(camera, base, base_normals), EDGE_SEARCH_PX, 255.0)
     if len(raw) >= MIN_EDGE_POINTS:
-        points = camera.undistort_pixels(raw)
-        nearest = np.argmin(((points[:, None, :] - base[None, :, :]) ** 2).sum(axis=2), axis=1)
-        final = _refine(k, shape, center, normal, points, base_normals[nearest])
-    else:
-        final = finals[0]
-    pose = CirclePose(final.centers[0], final.normals[0])
-    residual = float(final.rms_px[0])
+        points, directions = camera.undistort_pixels(raw), base_normals[found]
+        finals = sorted((_refine(k, shape, f.centers[0], f.normals[0], points, directions) for f in finals), key=lambda f: float(f.costs[0]))
+    best = finals[0]
+    pose = CirclePose(best.centers[0], best.normals[0])
+    alternative = float(finals[1].rms_px[0]) if len(finals) > 1 else float("inf")
+    if len(finals) > 1 and _evidence(best, finals[1]) < DECISIVE_EVIDENCE:
+        # Tilted only slightly from the viewing ray, the lower rim hides (or nearly) inside the upper
+        # rim's image, and both solutions explain the outline alike: their mean is the estimate whose
+        # error is smallest whichever is true (half the angle between them).
+        pose = CirclePose((best.centers[0] + finals[1].centers[0]) / 2, unit(best.normals[0] + finals[1].normals[0]))
+    return _measurement(camera, pose, spec, conic, len(points), float(best.rms_px[0]), alternative)
+
+
+def _measurement(camera: CameraModel, pose: CirclePose, spec: PinSpec, conic: Array, edge_points: int, residual: float, alternative: float) -> PinMeasurement:
     axis = pose.normal
     theta = math.degrees(math.acos(max(-1.0, min(1.0, -float(axis[2])))))
-    grip = pose.center - spec.grip_offset_mm * axis
     return PinMeasurement(
         top_center_mm=pose.center,
         axis=axis,
         theta_deg=theta,
-        grip_point_mm=grip,
-        ellipse_px=image_of_circle(camera.project, pose.center, axis, radius),
-        edge_points=int(len(points)),
+        grip_point_mm=pose.center - spec.grip_offset_mm * axis,
+        ellipse_px=image_of_circle(camera.project, pose.center, axis, spec.top_diameter_mm / 2),
+        edge_points=edge_points,
         residual_px=residual,
         alternative_residual_px=alternative,
         thesis=thesis_estimate(camera, conic_to_ellipse(conic), spec),

@@ -6,10 +6,11 @@ lines give the support function h(u) = max over the rim of u.x in closed form, e
 perspective. The hull's support is the larger of the two rims' supports, and an edge point p with
 outward normal u lies at signed distance u.p - h(u) from the predicted outline.
 
-The fit is a Levenberg-Marquardt search run for many starting poses at once (the arrays carry a
-leading axis of starts), because the cost has several minima at small tilts: there the head's
+The fit is a Levenberg-Marquardt search run from many starting poses, because the cost has
+several minima at small tilts: there the head's
 thickness, not the foreshortening, shapes the outline, and a start from the outline's conic alone
-can settle in the wrong one.
+can settle in the wrong one. Its inner loops are compiled (numba): a close-up is measured in
+milliseconds.
 """
 
 from __future__ import annotations
@@ -18,12 +19,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from vision.geometry import Array
 
 HUBER_PX = 0.5  # residuals beyond it count linearly: edges of shadows, the shaft, reflections
 INLIER_PX = 1.5
 CROSSOVER_AZIMUTHS = 8
+CONVERGED = 1e-6  # relative decrease of the cost below which a fit stops
 
 
 @dataclass(frozen=True)
@@ -39,124 +42,236 @@ class OutlineFit:
     costs: Array  # S: robust (Huber) cost over all edges
     rms_px: Array  # S: RMS distance of the inliers to the outline
 
-
-def _bases(normals: Array) -> tuple[Array, Array]:
-    """Per start, two unit vectors orthogonal to the normal."""
-    helper = np.where(np.abs(normals[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    e1 = np.cross(normals, helper)
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    return e1, np.cross(normals, e1)
+    def row(self, i: int) -> OutlineFit:
+        return OutlineFit(self.centers[i : i + 1], self.normals[i : i + 1], self.costs[i : i + 1], self.rms_px[i : i + 1])
 
 
-def _sym(a: Array, b: Array) -> Array:
-    """a b^T + b a^T for stacks of vectors (S x 3 x 3)."""
-    outer = a[:, :, None] * b[:, None, :]
-    return outer + outer.transpose(0, 2, 1)
+@njit(cache=True)
+def _entries_of(k: Array, m: Array, out: Array) -> None:
+    """The six distinct entries of K m K^T (m symmetric)."""
+    km = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(3):
+            for l in range(3):
+                km[i, j] += k[i, l] * m[l, j]
+    for index, (i, j) in enumerate(((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))):
+        out[index] = km[i, 0] * k[j, 0] + km[i, 1] * k[j, 1] + km[i, 2] * k[j, 2]
 
 
-def _entries(k: Array, m: Array) -> Array:
-    """The six distinct entries of K m K^T for a stack of symmetric m (S x 6, or S x 6 x P for S x P x 3 x 3)."""
-    d = k @ m @ k.T
-    return np.stack([d[..., 0, 0], d[..., 0, 1], d[..., 1, 1], d[..., 0, 2], d[..., 1, 2], d[..., 2, 2]], axis=-1)
+@njit(cache=True)
+def _rim_entries(k: Array, c: Array, n: Array, radius: float, out: Array) -> None:
+    m = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            m[i, j] = radius * radius * ((1.0 if i == j else 0.0) - n[i] * n[j]) - c[i] * c[j]
+    _entries_of(k, m, out)
 
 
-def _support(q: Array, u: Array) -> tuple[Array, Array]:
-    """Support h (S x N) of each start's rim ellipse (entries q, S x 6) at unit directions u (N x 2), and dh/dq (S x N x 6)."""
-    u0, u1 = u[:, 0], u[:, 1]
-    uu = np.stack([u0 * u0, 2 * u0 * u1, u1 * u1], axis=1)  # N x 3
-    a = q[:, :3] @ uu.T
-    beta = q[:, 3:5] @ u.T
-    gamma = q[:, 5:6]  # negative for a circle in front of the camera
-    root = np.sqrt(np.maximum(beta * beta - gamma * a, 1e-300))
-    h = (beta - root) / gamma  # the outer of the two tangents
+@njit(cache=True)
+def _basis(n: Array) -> tuple[Array, Array]:
+    """Two unit vectors orthogonal to n (the tilt directions)."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(n, helper)
+    e1 /= math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2])
+    return e1, np.cross(n, e1)
+
+
+@njit(cache=True)
+def _rim_jacobian(k: Array, c: Array, n: Array, e1: Array, e2: Array, radius: float, thickness_shift: float, out: Array) -> None:
+    """d(entries)/d(centre x, y, z, tilt along e1, tilt along e2) into out (6 x 5).
+
+    `thickness_shift` is t for the lower rim, whose centre c - t n moves with the tilt, else 0.
+    """
+    column = np.empty(6)
+    m = np.empty((3, 3))
+    for p in range(5):
+        for i in range(3):
+            for j in range(3):
+                if p < 3:
+                    m[i, j] = -((1.0 if i == p else 0.0) * c[j] + c[i] * (1.0 if j == p else 0.0))
+                else:
+                    e = e1 if p == 3 else e2
+                    m[i, j] = -radius * radius * (e[i] * n[j] + n[i] * e[j]) + thickness_shift * (e[i] * c[j] + c[i] * e[j])
+        _entries_of(k, m, column)
+        out[:, p] = column
+
+
+@njit(cache=True)
+def _support_and_gradient(q: Array, u0: float, u1: float, gradient: Array) -> float:
+    """The rim ellipse's support h(u) = max over it of u.x (the outer tangent), and dh/dq into gradient."""
+    a = q[0] * u0 * u0 + 2.0 * q[1] * u0 * u1 + q[2] * u1 * u1
+    beta = q[3] * u0 + q[4] * u1
+    gamma = q[5]  # negative for a circle in front of the camera
+    root = math.sqrt(max(beta * beta - gamma * a, 1e-300))
     dh_da = 0.5 / root
-    dh_dbeta = (1 - beta / root) / gamma
-    dh_dgamma = (a * gamma / (2 * root) - beta + root) / (gamma * gamma)
-    jacobian = np.concatenate([dh_da[..., None] * uu, dh_dbeta[..., None] * u, dh_dgamma[..., None]], axis=2)
-    return h, jacobian
+    dh_dbeta = (1.0 - beta / root) / gamma
+    gradient[0], gradient[1], gradient[2] = dh_da * u0 * u0, 2.0 * dh_da * u0 * u1, dh_da * u1 * u1
+    gradient[3], gradient[4] = dh_dbeta * u0, dh_dbeta * u1
+    gradient[5] = (a * gamma / (2.0 * root) - beta + root) / (gamma * gamma)
+    return (beta - root) / gamma
 
 
-def _rim(k: Array, centers: Array, normals: Array, radius: float) -> Array:
-    eye = np.eye(3)[None]
-    m = radius * radius * (eye - normals[:, :, None] * normals[:, None, :]) - centers[:, :, None] * centers[:, None, :]
-    return _entries(k, m)
+@njit(cache=True)
+def _support(q: Array, u0: float, u1: float) -> float:
+    a = q[0] * u0 * u0 + 2.0 * q[1] * u0 * u1 + q[2] * u1 * u1
+    beta = q[3] * u0 + q[4] * u1
+    return (beta - math.sqrt(max(beta * beta - q[5] * a, 1e-300))) / q[5]
 
 
-def _rim_jacobian(k: Array, centers: Array, normals: Array, e1: Array, e2: Array, radius: float) -> Array:
-    """d(entries)/d(centre x, y, z, tilt along e1, tilt along e2), S x 6 x 5."""
-    s = len(centers)
-    axes = np.broadcast_to(np.eye(3)[None], (s, 3, 3))
-    dm = [-_sym(axes[:, j], centers) for j in range(3)]
-    dm += [-radius * radius * _sym(e, normals) for e in (e1, e2)]
-    return _entries(k, np.stack(dm, axis=1)).transpose(0, 2, 1)
+@njit(cache=True)
+def _evaluate(k, radius, thickness, c, n, points, directions, with_jacobian, jtj, gradient) -> tuple[float, float, int]:
+    """Huber cost of the edges against the outline of pose (c, n); with the Jacobian, also the
+    IRLS normal equations (jtj, gradient). Returns the cost, the inliers' sum of squares and count."""
+    q_top, q_bottom = np.empty(6), np.empty(6)
+    bottom = c - thickness * n
+    _rim_entries(k, c, n, radius, q_top)
+    _rim_entries(k, bottom, n, radius, q_bottom)
+    d_top, d_bottom = np.zeros((6, 5)), np.zeros((6, 5))
+    if with_jacobian:
+        e1, e2 = _basis(n)
+        _rim_jacobian(k, c, n, e1, e2, radius, 0.0, d_top)
+        _rim_jacobian(k, bottom, n, e1, e2, radius, thickness, d_bottom)
+        jtj[:, :] = 0.0
+        gradient[:] = 0.0
+    g_top, g_bottom, row = np.empty(6), np.empty(6), np.empty(5)
+    cost, inlier_squares, inliers = 0.0, 0.0, 0
+    for i in range(points.shape[0]):
+        u0, u1 = directions[i, 0], directions[i, 1]
+        h_top = _support(q_top, u0, u1)
+        h_bottom = _support(q_bottom, u0, u1)
+        lower = h_bottom > h_top
+        r = u0 * points[i, 0] + u1 * points[i, 1] - (h_bottom if lower else h_top)
+        magnitude = abs(r)
+        if magnitude <= HUBER_PX:
+            cost += 0.5 * r * r
+            weight = 1.0
+        else:
+            cost += HUBER_PX * (magnitude - 0.5 * HUBER_PX)
+            weight = HUBER_PX / magnitude
+        if magnitude <= INLIER_PX:
+            inlier_squares += r * r
+            inliers += 1
+        if with_jacobian:
+            g, d = (g_bottom, d_bottom) if lower else (g_top, d_top)
+            _support_and_gradient(q_bottom if lower else q_top, u0, u1, g)
+            for p in range(5):
+                row[p] = -(g[0] * d[0, p] + g[1] * d[1, p] + g[2] * d[2, p] + g[3] * d[3, p] + g[4] * d[4, p] + g[5] * d[5, p])
+            for a in range(5):
+                weighted = weight * row[a]
+                gradient[a] += weighted * r
+                for b in range(a + 1):
+                    jtj[a, b] += weighted * row[b]
+    if with_jacobian:
+        for a in range(5):
+            for b in range(a + 1, 5):
+                jtj[a, b] = jtj[b, a]
+    return cost, inlier_squares, inliers
 
 
-def residuals(
-    k: Array, shape: HeadShape, centers: Array, normals: Array, points: Array, directions: Array, with_jacobian: bool
-) -> tuple[Array, Array | None]:
-    """Signed distances (S x N, px) of the edges from each start's predicted outline, and their Jacobian (S x N x 5)."""
-    bottoms = centers - shape.thickness_mm * normals
-    q_top = _rim(k, centers, normals, shape.radius_mm)
-    q_bottom = _rim(k, bottoms, normals, shape.radius_mm)
-    h_top, j_top = _support(q_top, directions)
-    h_bottom, j_bottom = _support(q_bottom, directions)
-    lower_outside = h_bottom > h_top
-    projection = np.einsum("ij,ij->i", directions, points)[None, :]
-    residual = projection - np.where(lower_outside, h_bottom, h_top)
-    if not with_jacobian:
-        return residual, None
-    e1, e2 = _bases(normals)
-    d_top = _rim_jacobian(k, centers, normals, e1, e2, shape.radius_mm)
-    d_bottom = _rim_jacobian(k, bottoms, normals, e1, e2, shape.radius_mm)
-    # The lower rim's centre c - t n moves with the tilt too.
-    d_bottom[:, :, 3:] += np.stack([_entries(k, shape.thickness_mm * _sym(e, bottoms)) for e in (e1, e2)], axis=2)
-    jacobian = -np.where(lower_outside[..., None], j_bottom @ d_bottom, j_top @ d_top)
-    return residual, jacobian
+@njit(cache=True)
+def _moved(c: Array, n: Array, step: Array) -> tuple[Array, Array]:
+    e1, e2 = _basis(n)
+    moved = n + step[3] * e1 + step[4] * e2
+    return c + step[:3], moved / math.sqrt(moved[0] * moved[0] + moved[1] * moved[1] + moved[2] * moved[2])
 
 
-def _huber(residual: Array) -> tuple[Array, Array]:
-    """Per start cost and per point IRLS weight."""
-    magnitude = np.abs(residual)
-    inlier = magnitude <= HUBER_PX
-    cost = np.where(inlier, 0.5 * residual * residual, HUBER_PX * (magnitude - 0.5 * HUBER_PX)).sum(axis=1)
-    return cost, np.where(inlier, 1.0, HUBER_PX / np.maximum(magnitude, 1e-12))
+@njit(cache=True)
+def _solve(a: Array, b: Array) -> Array:
+    """a x = b for a small symmetric positive definite a (Cholesky; numba's own solver needs BLAS)."""
+    size = b.shape[0]
+    low = np.zeros((size, size))
+    for i in range(size):
+        for j in range(i + 1):
+            total = a[i, j]
+            for l in range(j):
+                total -= low[i, l] * low[j, l]
+            low[i, j] = math.sqrt(max(total, 1e-300)) if i == j else total / low[j, j]
+    y = np.empty(size)
+    for i in range(size):
+        total = b[i]
+        for l in range(i):
+            total -= low[i, l] * y[l]
+        y[i] = total / low[i, i]
+    x = np.empty(size)
+    for i in range(size - 1, -1, -1):
+        total = y[i]
+        for l in range(i + 1, size):
+            total -= low[l, i] * x[l]
+        x[i] = total / low[i, i]
+    return x
 
 
-def _moved(centers: Array, normals: Array, steps: Array) -> tuple[Array, Array]:
-    e1, e2 = _bases(normals)
-    moved = normals + steps[:, 3:4] * e1 + steps[:, 4:5] * e2
-    return centers + steps[:, :3], moved / np.linalg.norm(moved, axis=1, keepdims=True)
+@njit(cache=True)
+def _fit_all(k, radius, thickness, centers, normals, points, directions, iterations, costs, rms) -> None:
+    """Levenberg-Marquardt from every start (rows of centers, normals: updated in place)."""
+    jtj, gradient = np.empty((5, 5)), np.empty(5)
+    unused_jtj, unused_gradient = np.empty((5, 5)), np.empty(5)
+    for s in range(centers.shape[0]):
+        c, n = centers[s].copy(), normals[s].copy()
+        cost, squares, count = _evaluate(k, radius, thickness, c, n, points, directions, True, jtj, gradient)
+        damping = 1e-3
+        for _ in range(iterations):
+            system = jtj.copy()
+            for a in range(5):
+                system[a, a] += damping * (jtj[a, a] + 1e-12)
+            step = -_solve(system, gradient)
+            c2, n2 = _moved(c, n, step)
+            cost2, squares2, count2 = _evaluate(k, radius, thickness, c2, n2, points, directions, False, unused_jtj, unused_gradient)
+            if cost2 < cost:
+                converged = cost - cost2 < CONVERGED * cost
+                c, n = c2, n2
+                cost, squares, count = _evaluate(k, radius, thickness, c, n, points, directions, True, jtj, gradient)
+                damping = max(damping / 10.0, 1e-9)
+                if converged:
+                    break
+            else:
+                damping *= 10.0
+                if damping > 1e8:
+                    break
+        centers[s], normals[s] = c, n
+        costs[s] = cost
+        rms[s] = math.sqrt(squares / max(count, 1))
 
 
-def fit(
-    k: Array, shape: HeadShape, centers: Array, normals: Array, points: Array, directions: Array, iterations: int = 20
-) -> OutlineFit:
-    """Levenberg-Marquardt from every start at once, Huber-weighted; `directions` are the edges' outward normals."""
-    centers, normals = np.array(centers, dtype=float), np.array(normals, dtype=float)
-    residual, jacobian = residuals(k, shape, centers, normals, points, directions, True)
-    cost, weight = _huber(residual)
-    damping = np.full(len(centers), 1e-3)
-    eye = np.eye(5)[None]
-    for _ in range(iterations):
-        weighted = jacobian * weight[..., None]
-        jtj = weighted.transpose(0, 2, 1) @ jacobian
-        gradient = np.einsum("snp,sn->sp", weighted, residual)
-        diagonal = jtj * eye + 1e-12 * eye
-        steps = -np.linalg.solve(jtj + damping[:, None, None] * diagonal, gradient[..., None])[..., 0]
-        trial_centers, trial_normals = _moved(centers, normals, steps)
-        trial, _ = residuals(k, shape, trial_centers, trial_normals, points, directions, False)
-        trial_cost, _ = _huber(trial)
-        better = trial_cost < cost
-        if not better.any() and damping.min() > 1e6:
-            break
-        centers = np.where(better[:, None], trial_centers, centers)
-        normals = np.where(better[:, None], trial_normals, normals)
-        damping = np.where(better, np.maximum(damping / 10, 1e-9), damping * 10)
-        residual, jacobian = residuals(k, shape, centers, normals, points, directions, True)
-        cost, weight = _huber(residual)
-    inliers = np.abs(residual) <= INLIER_PX
-    rms = np.sqrt((residual * residual * inliers).sum(axis=1) / np.maximum(inliers.sum(axis=1), 1))
-    return OutlineFit(centers, normals, cost, rms)
+@njit(cache=True)
+def _exact_directions(k, radius, thickness, c, n, points, directions) -> None:
+    """In place: each direction turned to maximise u.p - h(u) (a shrinking three-point search on its angle)."""
+    q_top, q_bottom = np.empty(6), np.empty(6)
+    _rim_entries(k, c, n, radius, q_top)
+    _rim_entries(k, c - thickness * n, n, radius, q_bottom)
+    for i in range(points.shape[0]):
+        px, py = points[i, 0], points[i, 1]
+        angle = math.atan2(directions[i, 1], directions[i, 0])
+        u0, u1 = math.cos(angle), math.sin(angle)
+        best = u0 * px + u1 * py - max(_support(q_top, u0, u1), _support(q_bottom, u0, u1))
+        step = math.radians(8.0)
+        for _ in range(7):
+            for candidate in (angle - step, angle + step):
+                u0, u1 = math.cos(candidate), math.sin(candidate)
+                value = u0 * px + u1 * py - max(_support(q_top, u0, u1), _support(q_bottom, u0, u1))
+                if value > best:
+                    best, angle = value, candidate
+            step /= 2.0
+        directions[i, 0], directions[i, 1] = math.cos(angle), math.sin(angle)
+
+
+def fit(k: Array, shape: HeadShape, centers: Array, normals: Array, points: Array, directions: Array, iterations: int = 20) -> OutlineFit:
+    """Levenberg-Marquardt from every start, Huber-weighted; `directions` are the edges' outward normals."""
+    centers = np.array(centers, dtype=float).reshape(-1, 3)
+    normals = np.array(normals, dtype=float).reshape(-1, 3)
+    costs, rms = np.empty(len(centers)), np.empty(len(centers))
+    _fit_all(np.asarray(k, float), shape.radius_mm, shape.thickness_mm, centers, normals, np.ascontiguousarray(points, dtype=float), np.ascontiguousarray(directions, dtype=float), iterations, costs, rms)
+    return OutlineFit(centers, normals, costs, rms)
+
+
+def residuals(k: Array, shape: HeadShape, center: Array, normal: Array, points: Array, directions: Array) -> Array:
+    """Signed distances (px) of the edges from the outline of one pose, along their directions."""
+    q_top, q_bottom = np.empty(6), np.empty(6)
+    _rim_entries(np.asarray(k, float), np.asarray(center, float), np.asarray(normal, float), shape.radius_mm, q_top)
+    _rim_entries(np.asarray(k, float), np.asarray(center, float) - shape.thickness_mm * np.asarray(normal, float), np.asarray(normal, float), shape.radius_mm, q_bottom)
+    u = np.asarray(directions, float)
+    h = np.maximum(*(np.array([_support(q, a, b) for a, b in u]) for q in (q_top, q_bottom)))
+    return np.einsum("ij,ij->i", u, np.asarray(points, float)) - h
 
 
 def outline_samples(k: Array, shape: HeadShape, center: Array, normal: Array, spacing_px: float = 1.5) -> tuple[Array, Array]:
@@ -169,11 +284,12 @@ def outline_samples(k: Array, shape: HeadShape, center: Array, normal: Array, sp
     u = np.column_stack([np.cos(angles), np.sin(angles)])
     poles = []
     for c in (center, center - shape.thickness_mm * normal):
-        q = _rim(k, c[None], normal[None], shape.radius_mm)[0]
-        h, _ = _support(q[None], u)
+        q = np.empty(6)
+        _rim_entries(np.asarray(k, float), np.asarray(c, float), np.asarray(normal, float), shape.radius_mm, q)
+        h = (u @ q[3:5] - np.sqrt(np.maximum((u @ q[3:5]) ** 2 - q[5] * (q[0] * u[:, 0] ** 2 + 2 * q[1] * u[:, 0] * u[:, 1] + q[2] * u[:, 1] ** 2), 1e-300))) / q[5]
         dual = np.array([[q[0], q[1], q[3]], [q[1], q[2], q[4]], [q[3], q[4], q[5]]])
-        pole = np.column_stack([u, -h[0]]) @ dual.T
-        poles.append((h[0], pole[:, :2] / pole[:, 2:3]))
+        pole = np.column_stack([u, -h]) @ dual.T
+        poles.append((h, pole[:, :2] / pole[:, 2:3]))
     (h_top, x_top), (h_bottom, x_bottom) = poles
     support = np.where((h_bottom > h_top)[:, None], x_bottom, x_top)
     following = np.roll(support, -1, axis=0)
@@ -192,35 +308,15 @@ def outline_samples(k: Array, shape: HeadShape, center: Array, normal: Array, sp
     return points[keep], normals[keep]
 
 
-def _outline_support(k: Array, shape: HeadShape, center: Array, normal: Array, directions: Array) -> Array:
-    centers, normals = center[None], normal[None]
-    h_top, _ = _support(_rim(k, centers, normals, shape.radius_mm), directions)
-    h_bottom, _ = _support(_rim(k, centers - shape.thickness_mm * normals, normals, shape.radius_mm), directions)
-    return np.maximum(h_top, h_bottom)[0]
-
-
-def exact_directions(k: Array, shape: HeadShape, center: Array, normal: Array, points: Array, directions: Array, rounds: int = 7) -> Array:
+def exact_directions(k: Array, shape: HeadShape, center: Array, normal: Array, points: Array, directions: Array) -> Array:
     """Per edge point, the direction u that maximises u.p - h(u): its signed distance to the convex outline.
 
     With the conic's normals instead, points on the straight tangents between the two rims, where
     the conic's normal is off, would read as lying inside the outline.
     """
-    angle = np.arctan2(directions[:, 1], directions[:, 0])
-    step = math.radians(8.0)
-
-    def score(a: Array) -> Array:
-        u = np.column_stack([np.cos(a), np.sin(a)])
-        return np.einsum("ij,ij->i", u, points) - _outline_support(k, shape, center, normal, u)
-
-    best = score(angle)
-    for _ in range(rounds):
-        for candidate in (angle - step, angle + step):
-            value = score(candidate)
-            better = value > best
-            angle = np.where(better, candidate, angle)
-            best = np.where(better, value, best)
-        step /= 2
-    return np.column_stack([np.cos(angle), np.sin(angle)])
+    out = np.array(directions, dtype=float)
+    _exact_directions(np.asarray(k, float), shape.radius_mm, shape.thickness_mm, np.asarray(center, float), np.asarray(normal, float), np.asarray(points, float), out)
+    return out
 
 
 def starting_normals(center: Array, hull_major_dir_px: tuple[float, float], axis_ratio: float, shape: HeadShape) -> list[Array]:

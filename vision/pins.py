@@ -29,9 +29,11 @@ from vision.outline import fit as fit_outline
 from vision.recipes import DEFAULT_PIN, PinSpec
 
 MIN_EDGE_POINTS = 24
+LEVEL_SAMPLES = 12_000  # pixels sampled for the image's dark and bag grey levels
 BAG_PERCENTILE = 95.0
 DECISIVE_EVIDENCE = 20.0  # chi-square units; below it the circle-pose solutions are averaged
-EDGE_SEARCH_PX = 3.0  # along the fitted outline's normals
+EDGE_SEARCH_PX = 3.0
+SEARCH_ITERATIONS = 12  # along the fitted outline's normals
 
 
 @dataclass(frozen=True)
@@ -70,9 +72,8 @@ class Blob:
 
 def contrast_converted(image: np.ndarray) -> tuple[np.ndarray, float, float]:
     """The image with every grey level above the bag's median clipped to it; and the dark and bag levels."""
-    values = image.ravel()[::7]
-    bag = float(np.median(values))
-    dark = float(np.percentile(values, 0.5))
+    values = image.ravel()[:: max(image.size // LEVEL_SAMPLES, 1)]
+    dark, bag = (float(v) for v in np.percentile(values, [0.5, 50.0]))
     return np.minimum(image, np.uint8(bag)), dark, bag
 
 
@@ -196,7 +197,7 @@ def thesis_estimate(camera: CameraModel, ellipse_undistorted: Ellipse, spec: Pin
     return ThesisEstimate(top, math.degrees(math.acos(cos_theta)), grip)
 
 
-def _refine(k: Array, shape: HeadShape, center: Array, normal: Array, points: Array, directions: Array, rounds: int = 3) -> OutlineFit:
+def _refine(k: Array, shape: HeadShape, center: Array, normal: Array, points: Array, directions: Array, rounds: int = 2) -> OutlineFit:
     """The outline fit from one pose, alternating exact edge directions and Levenberg-Marquardt."""
     for _ in range(rounds):
         directions = exact_directions(k, shape, center, normal, points, directions)
@@ -223,7 +224,7 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
     # The bright end of the bag's own grey levels around the head: reflections above it are clipped
     # (thesis sec. 3.3.5). Clipping lower, at the bag's median, would flatten the top of the edge
     # profile on a textured bag and pull the edges inward.
-    bag_level = float(np.percentile(image[max(v - 2 * r, 0) : v + 2 * r : 2, max(u - 2 * r, 0) : u + 2 * r : 2], BAG_PERCENTILE))
+    bag_level = float(np.percentile(image[max(v - 2 * r, 0) : v + 2 * r : 4, max(u - 2 * r, 0) : u + 2 * r : 4], BAG_PERCENTILE))
     raw = _subpixel_edges(image, blob.ellipse, bag_level)
     if len(raw) < MIN_EDGE_POINTS:
         return None
@@ -246,13 +247,14 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
     starts = [p.normal for p in solutions] + starting_normals(solutions[0].center, major_dir, hull.axes[0] / hull.axes[1], shape)
     centers = np.array([solutions[0].center] * len(starts))
     directions = _conic_normals(conic, points)
-    search = fit_outline(k, shape, centers, np.array(starts), points, directions)
+    # The search among the starts needs only every other edge; the refinement uses them all.
+    search = fit_outline(k, shape, centers, np.array(starts), points[::2], directions[::2], iterations=SEARCH_ITERATIONS)
     facing = np.einsum("ij,ij->i", search.normals, search.centers) < 0  # the upper face must face the camera
     if not facing.any():
         return None
     order = [i for i in np.argsort(search.costs) if facing[i]]
     rivals = [i for i in order[1:] if angle_between_rad(search.normals[i], search.normals[order[0]]) > math.radians(1.0)]
-    finals = sorted((_refine(k, shape, search.centers[i], search.normals[i], points, directions) for i in [order[0]] + rivals[:1]), key=lambda f: float(f.costs[0]))
+    finals = [_refine(k, shape, search.centers[order[0]], search.normals[order[0]], points, directions, rounds=1)] + [search.row(i) for i in rivals[:1]]
     # Edges once more, searched close to the best outline along its own normals and with nothing
     # clipped: at the sharp ends of a strongly tilted head the coarse ellipse's normals cross the
     # outline obliquely, and next to a reflection the clipping pulls the edge inward.
@@ -260,6 +262,8 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
     raw, found = _edges_along(image, camera.distort_pixels(base), _distorted_normals(camera, base, base_normals), EDGE_SEARCH_PX, 255.0)
     if len(raw) >= MIN_EDGE_POINTS:
         points, directions = camera.undistort_pixels(raw), base_normals[found]
+        finals = sorted((_refine(k, shape, f.centers[0], f.normals[0], points, directions) for f in finals), key=lambda f: float(f.costs[0]))
+    else:
         finals = sorted((_refine(k, shape, f.centers[0], f.normals[0], points, directions) for f in finals), key=lambda f: float(f.costs[0]))
     best = finals[0]
     pose = CirclePose(best.centers[0], best.normals[0])

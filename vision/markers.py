@@ -34,15 +34,33 @@ class MarkerDetection:
         return math.degrees(math.atan2(x[1], x[0]))
 
 
+DETECTION_SCALE = 2  # markers are found on an image this many times smaller, their corners refined on the full one
+_CORNER_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+
+
 @lru_cache(maxsize=16)
 def _detector(dictionary: str) -> cv2.aruco.ArucoDetector:
     params = cv2.aruco.DetectorParameters()
-    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-    params.cornerRefinementWinSize = 4
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
     params.adaptiveThreshWinSizeMin = 5
-    params.adaptiveThreshWinSizeMax = 45
-    params.adaptiveThreshWinSizeStep = 8
+    params.adaptiveThreshWinSizeMax = 25
+    params.adaptiveThreshWinSizeStep = 10
     return cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary)), params)
+
+
+def _find(image: np.ndarray, small: np.ndarray, dictionary: str) -> list[tuple[Array, int]]:
+    """(corners in full-image raw pixels, id) of each marker of the dictionary."""
+    corners, ids, _ = _detector(dictionary).detectMarkers(small)
+    if ids is None:
+        return []
+    found = []
+    for quad, marker_id in zip(corners, ids.ravel()):
+        full = ((quad.reshape(4, 1, 2) + 0.5) * DETECTION_SCALE - 0.5).astype(np.float32)
+        side = float(np.min(np.linalg.norm(full[:, 0] - np.roll(full[:, 0], 1, axis=0), axis=1)))
+        window = int(max(2, min(6, side / 12)))
+        cv2.cornerSubPix(image, full, (window, window), (-1, -1), _CORNER_CRITERIA)
+        found.append((full.reshape(4, 2).astype(float), int(marker_id)))
+    return found
 
 
 def marker_object_points(size_mm: float) -> Array:
@@ -71,15 +89,12 @@ def marker_pose(corners_px: Array, size_mm: float, camera: CameraModel) -> tuple
 def detect_markers(image: np.ndarray, camera: CameraModel, recipes: RecipeBook | None, size_mm: float = 30.0) -> list[MarkerDetection]:
     """All markers of the recipes' dictionaries (or DICT_4X4_250 without recipes), with their poses."""
     dictionaries = recipes.dictionaries if recipes is not None and recipes.recipes else ("DICT_4X4_250",)
+    small = cv2.resize(image, (image.shape[1] // DETECTION_SCALE, image.shape[0] // DETECTION_SCALE), interpolation=cv2.INTER_AREA)
     found: list[MarkerDetection] = []
     for dictionary in dictionaries:
-        corners, ids, _ = _detector(dictionary).detectMarkers(image)
-        if ids is None:
-            continue
-        for quad, marker_id in zip(corners, ids.ravel()):
-            recipe = recipes.by_marker(dictionary, int(marker_id)) if recipes is not None else None
+        for quad, marker_id in _find(image, small, dictionary):
+            recipe = recipes.by_marker(dictionary, marker_id) if recipes is not None else None
             side = recipe.marker.size_mm if recipe is not None else size_mm
-            quad = quad.reshape(4, 2).astype(float)
             transform, error = marker_pose(quad, side, camera)
-            found.append(MarkerDetection(dictionary, int(marker_id), quad, transform, error, recipe))
+            found.append(MarkerDetection(dictionary, marker_id, quad, transform, error, recipe))
     return found

@@ -328,24 +328,20 @@ def starting_normals(center: Array, hull_major_dir_px: tuple[float, float], axis
     Where the outline is nearly round the azimuth is not known at all: a ring of azimuths at the
     crossover tilt.
     """
-    ray = center / np.linalg.norm(center)
+    ray = center / math.sqrt(float(center @ center))
     toward_camera = -ray
     along = np.array([hull_major_dir_px[0], hull_major_dir_px[1], 0.0])
-    along -= (along @ ray) * ray
-    along /= np.linalg.norm(along)
-    across = np.cross(ray, along)
+    along -= float(along @ ray) * ray
+    along /= math.sqrt(float(along @ along))
+    across = np.array([ray[1] * along[2] - ray[2] * along[1], ray[2] * along[0] - ray[0] * along[2], ray[0] * along[1] - ray[1] * along[0]])
     slope = shape.thickness_mm / (2 * shape.radius_mm)
     crossover = 2 * math.atan(slope)
     # cos a + slope sin a = rho  <=>  sqrt(1 + slope^2) cos(a - atan(slope)) = rho
     rho = min(max(axis_ratio, 1.0), math.sqrt(1 + slope * slope))
     offset = math.acos(min(rho / math.sqrt(1 + slope * slope), 1.0))
     tilts = {max(math.atan(slope) - offset, 0.0), math.atan(slope) + offset}
-    normals = []
-    for tilt in tilts:
-        for sign in (1.0, -1.0):
-            normals.append(math.cos(tilt) * toward_camera + math.sin(tilt) * sign * along)
+    normals = [math.cos(tilt) * toward_camera + math.sin(tilt) * sign * along for tilt in tilts for sign in (1.0, -1.0)]
     for j in range(CROSSOVER_AZIMUTHS):
         azimuth = 2 * math.pi * (j + 0.5) / CROSSOVER_AZIMUTHS
-        direction = math.cos(azimuth) * along + math.sin(azimuth) * across
-        normals.append(math.cos(crossover) * toward_camera + math.sin(crossover) * direction)
+        normals.append(math.cos(crossover) * toward_camera + math.sin(crossover) * (math.cos(azimuth) * along + math.sin(azimuth) * across))
     return normals

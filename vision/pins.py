@@ -29,10 +29,13 @@ from vision.outline import fit as fit_outline
 from vision.recipes import DEFAULT_PIN, PinSpec
 
 MIN_EDGE_POINTS = 24
+MIN_DARK_FRACTION = 0.9  # of a candidate head's region
+MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are searched in
 LEVEL_SAMPLES = 12_000  # pixels sampled for the image's dark and bag grey levels
 BAG_PERCENTILE = 95.0
 DECISIVE_EVIDENCE = 20.0  # chi-square units; below it the circle-pose solutions are averaged
 EDGE_SEARCH_PX = 3.0
+COARSE_SPACING_PX = 2.0  # between the first edges, along the blob's ellipse (the final ones: 1.5 px along the outline)
 SEARCH_ITERATIONS = 12  # along the fitted outline's normals
 
 
@@ -77,12 +80,22 @@ def contrast_converted(image: np.ndarray) -> tuple[np.ndarray, float, float]:
     return np.minimum(image, np.uint8(bag)), dark, bag
 
 
+def _dark_fraction(binary: np.ndarray, contour: np.ndarray) -> float:
+    """The share of the region inside an outer contour that is dark itself."""
+    x, y, w, h = cv2.boundingRect(contour)
+    inside = np.zeros((h, w), np.uint8)
+    cv2.drawContours(inside, [contour - [x, y]], -1, 1, thickness=-1)
+    filled = int(np.count_nonzero(inside))
+    return int(np.count_nonzero(binary[y : y + h, x : x + w] & inside)) / max(filled, 1)
+
+
 def find_blobs(image: np.ndarray, diameter_px: tuple[float, float]) -> list[Blob]:
     """Dark elliptical blobs whose major axis lies in `diameter_px` (raw pixels)."""
     scale = 1
-    while diameter_px[0] / (scale * 2) >= 16 and scale < 8:
+    while diameter_px[0] / (scale * 2) >= MIN_BLOB_PX and scale < 8:
         scale *= 2
-    small = cv2.resize(image, (image.shape[1] // scale, image.shape[0] // scale), interpolation=cv2.INTER_AREA) if scale > 1 else image
+    # Bilinear, not area averaging: four times faster, and the opening below removes the extra noise.
+    small = cv2.resize(image, (image.shape[1] // scale, image.shape[0] // scale), interpolation=cv2.INTER_LINEAR) if scale > 1 else image
     clipped, dark, bag = contrast_converted(small)
     if bag - dark < 25:
         return []
@@ -108,15 +121,17 @@ def find_blobs(image: np.ndarray, diameter_px: tuple[float, float]) -> list[Blob
             continue
         if abs(math.pi * major * minor / 4 - area) > 0.25 * area:
             continue  # not elliptical (two blobs merged, a blob cut by the image edge)
+        if _dark_fraction(binary, contour) < MIN_DARK_FRACTION:
+            continue  # light inside: a marker's pattern, printed artwork, not a head
         blobs.append(Blob(ellipse, area))
     return blobs
 
 
-def _ellipse_samples(ellipse: Ellipse) -> tuple[Array, Array]:
-    """Points about 1.5 px apart on an ellipse and its outward unit normals."""
+def _ellipse_samples(ellipse: Ellipse, spacing_px: float) -> tuple[Array, Array]:
+    """Points about `spacing_px` apart on an ellipse and its outward unit normals."""
     a, b = ellipse.axes[0] / 2, ellipse.axes[1] / 2
     perimeter = math.pi * (3 * (a + b) - math.sqrt((3 * a + b) * (a + 3 * b)))
-    t = np.linspace(0, 2 * math.pi, int(np.clip(perimeter / 1.5, 48, 480)), endpoint=False)
+    t = np.linspace(0, 2 * math.pi, int(np.clip(perimeter / spacing_px, 48, 480)), endpoint=False)
     phi = math.radians(ellipse.angle_deg)
     rot = np.array([[math.cos(phi), -math.sin(phi)], [math.sin(phi), math.cos(phi)]])
     base = np.column_stack([a * np.cos(t), b * np.sin(t)]) @ rot.T + ellipse.center
@@ -158,7 +173,7 @@ def _edges_along(image: np.ndarray, base: Array, normal: Array, half: float, bag
 
 def _subpixel_edges(image: np.ndarray, ellipse: Ellipse, bag_level: float) -> np.ndarray:
     """Edges along the normals of a coarse ellipse (raw pixels)."""
-    base, normal = _ellipse_samples(ellipse)
+    base, normal = _ellipse_samples(ellipse, COARSE_SPACING_PX)
     return _edges_along(image, base, normal, max(4.0, 0.06 * ellipse.axes[1] + 3.0), bag_level)[0]
 
 
@@ -262,7 +277,7 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
     raw, found = _edges_along(image, camera.distort_pixels(base), _distorted_normals(camera, base, base_normals), EDGE_SEARCH_PX, 255.0)
     if len(raw) >= MIN_EDGE_POINTS:
         points, directions = camera.undistort_pixels(raw), base_normals[found]
-        finals = sorted((_refine(k, shape, f.centers[0], f.normals[0], points, directions) for f in finals), key=lambda f: float(f.costs[0]))
+        finals = sorted((_refine(k, shape, f.centers[0], f.normals[0], points, directions, rounds=1) for f in finals), key=lambda f: float(f.costs[0]))
     else:
         finals = sorted((_refine(k, shape, f.centers[0], f.normals[0], points, directions) for f in finals), key=lambda f: float(f.costs[0]))
     best = finals[0]

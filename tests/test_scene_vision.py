@@ -30,7 +30,9 @@ def test_render_is_deterministic(close_renderer, book) -> None:
     assert pin["top_center_mm"][2] == pytest.approx(300.0)
 
 
-@pytest.mark.parametrize(("tilt_deg", "offset"), [(30.0, (0.0, 0.0)), (45.0, (15.0, -12.0)), (60.0, (-18.0, 10.0)), (75.0, (8.0, 16.0))])
+@pytest.mark.parametrize(
+    ("tilt_deg", "offset"), [(12.0, (-14.0, 9.0)), (30.0, (0.0, 0.0)), (45.0, (15.0, -12.0)), (60.0, (-18.0, 10.0)), (75.0, (8.0, 16.0)), (80.0, (-10.0, -8.0))]
+)
 def test_close_up_measurement_matches_truth(close_renderer, close_camera, book, tilt_deg, offset) -> None:
     recipe = book.by_name("s4-medium")
     pallet = with_pin_tilt(generate_pallet([recipe], seed=11, layers=1), 0, +1, tilt_deg, azimuth_rad=1.0 + tilt_deg / 20)
@@ -45,6 +47,32 @@ def test_close_up_measurement_matches_truth(close_renderer, close_camera, book, 
     assert abs(best.theta_deg - truth["theta_deg"]) < 1.0
     assert np.allclose(best.ellipse_px.center, truth["ellipse_px"]["center"], atol=0.5)
     assert abs(best.ellipse_px.axes[0] - truth["ellipse_px"]["axes"][0]) < 1.0
+
+
+@pytest.mark.parametrize(("tilt_deg", "offset"), [(0.0, (15.0, -12.0)), (3.0, (-18.0, 10.0)), (6.0, (5.0, 17.0))])
+def test_close_up_at_low_tilt_keeps_the_grip_within_its_floor(close_renderer, close_camera, book, tilt_deg, offset) -> None:
+    """Nearly along the viewing ray the two circle-pose solutions explain the outline alike: the
+    gripping point still stays within 1.5 mm, the tilt within a few degrees."""
+    recipe = book.by_name("s4-medium")
+    pallet = with_pin_tilt(generate_pallet([recipe], seed=12, layers=1), 0, -1, tilt_deg, azimuth_rad=2.0)
+    pin = pallet.wickets[0].pins[1]
+    result = close_renderer.render(pallet, view_over(pin.top_center, 305.0, (*offset, 0.0)), seed=2)
+    truth = result.truth["wickets"][0]["pins"][1]
+    best = min(measure_pins(result.image, close_camera, recipe.pin), key=lambda m: float(np.linalg.norm(m.top_center_mm - truth["top_center_mm"])))
+    assert np.linalg.norm(best.top_center_mm - truth["top_center_mm"]) < 0.4
+    assert np.linalg.norm(best.grip_point_mm - truth["grip_point_mm"]) < 1.5
+    assert abs(best.theta_deg - truth["theta_deg"]) < 4.0
+
+
+def test_a_marker_in_a_close_up_is_not_a_pin(close_renderer, close_camera, book) -> None:
+    """The marker's black square is a dark, nearly round blob, but light inside: no pin there."""
+    recipe = book.by_name("s4-medium")
+    pallet = generate_pallet([recipe], seed=3, layers=1)
+    wicket = pallet.wickets[0]
+    result = close_renderer.render(pallet, view_over(wicket.marker_center, 300.0), seed=1)
+    marker_px = close_camera.project(np.array(result.truth["wickets"][0]["marker_center_mm"]))[0]
+    found = measure_pins(result.image, close_camera, recipe.pin)
+    assert all(np.linalg.norm(np.asarray(m.pixel) - marker_px) > 60 for m in found)
 
 
 def test_overview_finds_wickets_and_assigns_their_own_pins(wide_renderer, wide_camera, book) -> None:

@@ -28,6 +28,8 @@ from simulators.scene.world import generate_pallet
 FIRST_DISTANCE_MM = 650.0
 SECOND_DISTANCE_MM = 300.0
 THETAS_DEG = (0.0, 10.0, 28.0, 45.0, 67.0, 80.0)
+MOTIONS = ("z", "x", "xy", "xyz", "shadow")
+MOTION_TILT_DEG = 28.0
 SEED_BASE = 900_000  # no test uses seeds this high
 # Thesis Tables 5.8 (first distance, max 4.5 sigma), 5.10 (top centre, with error correction) and
 # 5.13 (gripping point, with error correction), mm.
@@ -52,7 +54,7 @@ def first_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
     renderer = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=250.0), nuisances)
     rng = np.random.default_rng(seed0)
     results: dict[str, dict] = {}
-    for v_index, variation in enumerate(("z", "x", "xy", "xyz", "shadow")):
+    for v_index, variation in enumerate(MOTIONS):
         errors, lost = [], 0
         for k in range(samples):
             pallet = generate_pallet(list(book.recipes), seed=seed0 + 17 * k + 1000 * v_index, layers=2)
@@ -76,52 +78,72 @@ def first_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
     return results
 
 
-def second_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
-    camera = load_camera(CLOSE_CAMERA)
-    book = load_recipes(SHIPPED_RECIPES)
-    recipe = book.by_name("s4-medium")
-    renderer = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=SECOND_DISTANCE_MM), nuisances)
+def _close_up_errors(camera, recipe, renderer: Renderer, nuisances: Nuisances, theta: float, variation: str, samples: int, seed0: int) -> dict:
+    """Errors of the pins measured in close-ups of one tilt, the camera moved as `variation` says."""
     rng = np.random.default_rng(seed0)
+    top, grip, tilt, thesis_top, thesis_grip, thesis_tilt = [], [], [], [], [], []
+    lost = 0
+    for k in range(samples):
+        pallet = generate_pallet([recipe], seed=seed0 + 31 * k + int(theta), layers=1)
+        wicket = top_layer_wickets(pallet)[int(rng.integers(len(pallet.wickets)))]
+        side = 1 if rng.random() < 0.5 else -1
+        pallet = with_pin_tilt(pallet, wicket.index, side, theta, rng.uniform(0, 2 * math.pi))
+        pin = next(w for w in pallet.wickets if w.index == wicket.index).pins[0 if side > 0 else 1]
+        dx = rng.uniform(-20, 20) if "x" in variation else 0.0
+        dy = rng.uniform(-20, 20) if "y" in variation else 0.0
+        dz = rng.uniform(-20, 20) if "z" in variation else 0.0
+        renderer.nuisances = replace(nuisances, shadow=float(rng.uniform(0.2, 0.6)) if variation == "shadow" else nuisances.shadow)
+        result = renderer.render(pallet, view_over(pin.top_center, SECOND_DISTANCE_MM + dz, (dx, dy, 0.0)), seed=k)
+        truth = next(t for t in result.truth["wickets"] if t["index"] == wicket.index)["pins"][0 if side > 0 else 1]
+        near = [p for p in measure_pins(result.image, camera, recipe.pin) if np.linalg.norm(p.top_center_mm - truth["top_center_mm"]) < 10]
+        if not near:
+            lost += 1
+            continue
+        p = near[0]
+        top.append(p.top_center_mm - truth["top_center_mm"])
+        grip.append(p.grip_point_mm - truth["grip_point_mm"])
+        tilt.append(np.array([p.theta_deg - truth["theta_deg"]]))
+        thesis_top.append(p.thesis.top_center_mm - truth["top_center_mm"])
+        thesis_grip.append(p.thesis.grip_point_mm - truth["grip_point_mm"])
+        thesis_tilt.append(np.array([p.thesis.theta_deg - truth["theta_deg"]]))
+    if len(top) < 2:
+        return {"pins": len(top), "lost": lost, "top": None, "grip": None, "theta": None, "thesis_model": None}
+    return {
+        "pins": len(top),
+        "lost": lost,
+        "top": _summary(top),
+        "grip": _summary(grip),
+        "theta": _summary(tilt)["x"],
+        "thesis_model": {"top": _summary(thesis_top), "grip": _summary(thesis_grip), "theta": _summary(thesis_tilt)["x"]},
+    }
+
+
+def second_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
+    """Per tilt, the pin anywhere within +-20 mm of the image centre and +-20 mm in distance."""
+    camera = load_camera(CLOSE_CAMERA)
+    recipe = load_recipes(SHIPPED_RECIPES).by_name("s4-medium")
+    renderer = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=SECOND_DISTANCE_MM), nuisances)
     results = {}
     for theta in THETAS_DEG:
-        top, grip, tilt, thesis_top, thesis_grip, thesis_tilt = [], [], [], [], [], []
-        lost = 0
-        for k in range(samples):
-            pallet = generate_pallet([recipe], seed=seed0 + 31 * k + int(theta), layers=1)
-            wicket = top_layer_wickets(pallet)[int(rng.integers(len(pallet.wickets)))]
-            side = 1 if rng.random() < 0.5 else -1
-            pallet = with_pin_tilt(pallet, wicket.index, side, theta, rng.uniform(0, 2 * math.pi))
-            pin = next(w for w in pallet.wickets if w.index == wicket.index).pins[0 if side > 0 else 1]
-            offset = (rng.uniform(-20, 20), rng.uniform(-20, 20), 0.0)
-            view = view_over(pin.top_center, SECOND_DISTANCE_MM + rng.uniform(-20, 20), offset)
-            result = renderer.render(pallet, view, seed=k)
-            truth = next(t for t in result.truth["wickets"] if t["index"] == wicket.index)["pins"][0 if side > 0 else 1]
-            pins = measure_pins(result.image, camera, recipe.pin)
-            near = [p for p in pins if np.linalg.norm(p.top_center_mm - truth["top_center_mm"]) < 10]
-            if not near:
-                lost += 1
-                continue
-            p = near[0]
-            top.append(p.top_center_mm - truth["top_center_mm"])
-            grip.append(p.grip_point_mm - truth["grip_point_mm"])
-            tilt.append(np.array([p.theta_deg - truth["theta_deg"]]))
-            thesis_top.append(p.thesis.top_center_mm - truth["top_center_mm"])
-            thesis_grip.append(p.thesis.grip_point_mm - truth["grip_point_mm"])
-            thesis_tilt.append(np.array([p.thesis.theta_deg - truth["theta_deg"]]))
-        results[f"{theta:g}"] = {
-            "pins": len(top),
-            "lost": lost,
-            "top": _summary(top),
-            "grip": _summary(grip),
-            "theta": _summary(tilt)["x"],
-            "thesis_model": {"top": _summary(thesis_top), "grip": _summary(thesis_grip), "theta": _summary(thesis_tilt)["x"]},
-            "thesis_tables": {
-                "top_4.5sigma": THESIS_TOP.get(int(theta)),
-                "grip_4.5sigma": THESIS_GRIP.get(int(theta)),
-                "theta_max_error": THESIS_THETA_MAX.get(int(theta)),
-            },
+        row = _close_up_errors(camera, recipe, renderer, nuisances, theta, "xyz", samples, seed0 + int(theta) * 1000)
+        row["thesis_tables"] = {
+            "top_4.5sigma": THESIS_TOP.get(int(theta)),
+            "grip_4.5sigma": THESIS_GRIP.get(int(theta)),
+            "theta_max_error": THESIS_THETA_MAX.get(int(theta)),
         }
+        results[f"{theta:g}"] = row
     return results
+
+
+def second_distance_motions(samples: int, nuisances: Nuisances, seed0: int) -> dict:
+    """The thesis' test 4: one tilt (28 deg), the camera moved in z, x, xy, xyz (+-20 mm) and under shadow."""
+    camera = load_camera(CLOSE_CAMERA)
+    recipe = load_recipes(SHIPPED_RECIPES).by_name("s4-medium")
+    renderer = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=SECOND_DISTANCE_MM), nuisances)
+    return {
+        variation: _close_up_errors(camera, recipe, renderer, nuisances, MOTION_TILT_DEG, variation, samples, seed0 + 7919 * index)
+        for index, variation in enumerate(MOTIONS)
+    }
 
 
 def _table(report: dict) -> str:
@@ -138,10 +160,22 @@ def _table(report: dict) -> str:
                 continue
             lines.append(f"{variation:<8}{row['pins']:>6}" + "".join(f"{t[a]['4.5sigma']:>9.2f}{t[a]['max']:>8.2f}" for a in "xyz"))
         lines.append("")
+        lines.append(f"Second capture distance (300 mm, 12 mm lens), pin tilted {MOTION_TILT_DEG:g} deg, camera moved +-20 mm: 4.5 sigma / max |error| [mm, deg]")
+        lines.append(f"{'moved':<8}{'pins':>6} | {'grip x':>7}{'max':>7}{'grip y':>7}{'max':>7}{'grip z':>7}{'max':>7} | {'theta':>6}{'max':>6}")
+        for variation, row in data["second_distance_motions"].items():
+            g = row["grip"]
+            if g is None:
+                lines.append(f"{variation:<8}{row['pins']:>6}  (too few pins)")
+                continue
+            lines.append(f"{variation:<8}{row['pins']:>6} | " + "".join(f"{g[a]['4.5sigma']:>7.3f}{g[a]['max']:>7.3f}" for a in "xyz") + f" | {row['theta']['4.5sigma']:>6.2f}{row['theta']['max']:>6.2f}")
+        lines.append("")
         lines.append("Second capture distance (300 +- 20 mm, 12 mm lens, pin within +-20 mm of the centre): 4.5 sigma [mm, deg]")
         lines.append(f"{'theta':>6}{'pins':>6} | {'top x':>7}{'top y':>7}{'top z':>7} | {'grip x':>7}{'grip y':>7}{'grip z':>7} | {'theta':>6} | thesis model grip x/y/z, theta | thesis tables grip x/y/z")
         for theta, row in data["second_distance"].items():
             th = row["thesis_model"]
+            if th is None:
+                lines.append(f"{theta:>6}{row['pins']:>6}  (too few pins)")
+                continue
             ref = row["thesis_tables"]["grip_4.5sigma"]
             ref_text = " ".join(f"{v:.2f}" for v in ref) if ref else "-"
             lines.append(
@@ -167,6 +201,7 @@ def main(argv: list[str], prog: str) -> int:
     for name, nuisances in chosen.items():
         report[name] = {
             "first_distance": first_distance(args.samples, nuisances, args.seed),
+            "second_distance_motions": second_distance_motions(args.samples, nuisances, args.seed + 30_000),
             "second_distance": second_distance(args.samples, nuisances, args.seed + 50_000),
         }
     print(json.dumps(report, indent=1) if args.json else _table(report))

@@ -21,7 +21,6 @@ from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet
 
 
-
 def _timings(function, frames: list[np.ndarray], repeats: int) -> dict:
     times = []
     for _ in range(repeats):
@@ -52,8 +51,13 @@ def main(argv: list[str], prog: str) -> int:
         wicket = top_layer_wickets(pallet)[0]
         overviews.append(overview_renderer.render(pallet, view_over(wicket.marker_center, 650.0), seed=k).image)
         closeups.append(closeup_renderer.render(pallet, view_over(wicket.pins[0].top_center, 300.0), seed=k).image)
+    # The first call loads the compiled outline fit (or compiles it once after an install): not per frame.
+    start = time.perf_counter()
+    measure_pins(closeups[0], close)
+    warm_up_s = time.perf_counter() - start
     report = {
         "image_px": list(wide.image_size),
+        "warm_up_s": round(warm_up_s, 2),
         "threads": 1,
         "overview_find_wickets": _timings(lambda f: find_wickets(f, wide, book), overviews, args.repeats),
         "closeup_measure_pin": _timings(lambda f: measure_pins(f, close), closeups, args.repeats),
@@ -62,7 +66,7 @@ def main(argv: list[str], prog: str) -> int:
     if args.json:
         print(json.dumps(report, indent=1))
     else:
-        print(f"Vision time per 1600 x 1200 Mono8 frame, one thread ({args.frames} frames x {args.repeats}):")
+        print(f"Vision time per 1600 x 1200 Mono8 frame, one thread ({args.frames} frames x {args.repeats}; first call {warm_up_s:.2f} s, not counted):")
         for key, label, target in (("overview_find_wickets", "overview (find-wickets)", 50.0), ("closeup_measure_pin", "close-up (measure-pin)", 10.0)):
             row = report[key]
             print(f"  {label:<26} median {row['median_ms']:7.2f} ms   p95 {row['p95_ms']:7.2f} ms   target median <= {target:g} ms")

@@ -30,6 +30,7 @@ from vision.recipes import DEFAULT_PIN, PinSpec
 
 MIN_EDGE_POINTS = 24
 MIN_DARK_FRACTION = 0.9  # of a candidate head's region
+BLOB_THRESHOLD = 0.3  # from the darkest grey (heads) toward the bag's: printed artwork stays above it
 MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are searched in
 LEVEL_SAMPLES = 12_000  # pixels sampled for the image's dark and bag grey levels
 BAG_PERCENTILE = 95.0
@@ -99,7 +100,7 @@ def find_blobs(image: np.ndarray, diameter_px: tuple[float, float]) -> list[Blob
     clipped, dark, bag = contrast_converted(small)
     if bag - dark < 25:
         return []
-    threshold = dark + 0.45 * (bag - dark)
+    threshold = dark + BLOB_THRESHOLD * (bag - dark)
     binary = (clipped < threshold).astype(np.uint8)
     binary = cv2.morphologyEx(binary, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)

@@ -19,6 +19,7 @@ from vision.recipes import Recipe
 PALLET_INNER_MM = (1130.0, 730.0)
 PALLET_WALL_MM = 250.0  # wall height above the floor
 HEADER_MARGIN_MM = 30.0  # from the pin line to the wicket's edge on the pin side
+BAG_CLEARANCE_MM = 1.0  # of a head's lowest rim point over the bag surface
 
 
 @dataclass(frozen=True)
@@ -107,6 +108,15 @@ def sample_tilt_deg(rng: np.random.Generator, d: Disturbance) -> float:
     return float(min(abs(rng.normal(0.0, d.tilt_sd_deg)), 30.0))
 
 
+def clear_of_bag(recipe: Recipe, local_top: Array, local_axis: Array) -> Array:
+    """The top (marker frame) raised where a tilted head would dip into the bag: a head rests on it."""
+    spec = recipe.pin
+    cos_tilt = float(local_axis[2]) / float(np.linalg.norm(local_axis))
+    sin_tilt = math.sqrt(max(0.0, 1.0 - cos_tilt * cos_tilt))
+    lowest = local_top[2] - spec.head_thickness_mm * cos_tilt - spec.top_diameter_mm / 2 * sin_tilt
+    return local_top + np.array([0.0, 0.0, max(0.0, BAG_CLEARANCE_MM - lowest)])
+
+
 def make_pin(recipe: Recipe, top_center: Array, axis: Array, surface_z_local: float = 0.0) -> Pin:
     """A pin of this recipe whose shaft reaches well below the bag surface."""
     spec = recipe.pin
@@ -137,6 +147,7 @@ def place_wicket(
         )
         tilt = math.radians(sample_tilt_deg(rng, d))
         local_axis = tilt_matrix(tilt, rng.uniform(0.0, 2.0 * math.pi)) @ np.array([0.0, 0.0, 1.0])
+        local_top = clear_of_bag(recipe, local_top, local_axis)
         pins.append(make_pin(recipe, apply_transform(T_pallet_marker, local_top), T_pallet_marker[:3, :3] @ local_axis))
     return Wicket(index, layer, recipe, T_pallet_marker, (pins[0], pins[1]))
 

@@ -30,6 +30,9 @@ from vision.recipes import DEFAULT_PIN, PinSpec
 
 MIN_EDGE_POINTS = 24
 MIN_DARK_FRACTION = 0.9  # of a candidate head's region
+# On the twin, heads fit their outline to 0.10-0.46 px RMS (harsh nuisances included); heads merged
+# with dark artwork or partly hidden fit to 0.74 px and worse.
+MAX_OUTLINE_RMS_PX = 0.6
 BLOB_THRESHOLD = 0.3  # from the darkest grey (heads) toward the bag's: printed artwork stays above it
 MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are searched in
 LEVEL_SAMPLES = 12_000  # pixels sampled for the image's dark and bag grey levels
@@ -289,6 +292,8 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
         # rim's image, and both solutions explain the outline alike: their mean is the estimate whose
         # error is smallest whichever is true (half the angle between them).
         pose = CirclePose((best.centers[0] + finals[1].centers[0]) / 2, unit(best.normals[0] + finals[1].normals[0]))
+    if float(best.rms_px[0]) > MAX_OUTLINE_RMS_PX:
+        return None  # not a head's outline: a head merged with dark artwork, partly hidden, a dark print
     return _measurement(camera, pose, spec, conic, len(points), float(best.rms_px[0]), alternative)
 
 

@@ -5,10 +5,10 @@
    reduced image for speed.
 2. Edges: the head's outline refined to sub-pixel precision along its normals (the maximum of the
    directional derivative, parabolic interpolation), with robust outlier rejection.
-3. Pose: the full-perspective circle pose of the head's upper face from its conic (two solutions),
-   in undistorted coordinates. Each solution starts a Levenberg-Marquardt fit of the head's whole
-   predicted outline (the convex hull of its upper and lower rims: the head's thickness is
-   modelled) to all edge points; the solution whose outline fits best is chosen.
+3. Pose: the head's exact perspective outline (the hull of both rims, `vision/outline.py`) fitted
+   to the edges from many starts (the conic's two circle-pose solutions among them), refined on
+   edges re-detected along the fitted outline; the two circle-pose solutions averaged where the
+   edges cannot tell them apart.
 4. The thesis' own model alongside (z from scaling, eq. 4.2; x, y for that z, eq. 4.9; theta from the
    axis ratio, eq. 4.21; gripping point, eq. 4.23/4.24), for comparison.
 """
@@ -236,6 +236,26 @@ def _distorted_normals(camera: CameraModel, points: Array, normals: Array) -> Ar
     return ahead / np.linalg.norm(ahead, axis=1, keepdims=True)
 
 
+def _search(k: Array, shape: HeadShape, conic: Array, points: Array) -> list[OutlineFit]:
+    """The best outline fit from all starts, and the best distinct rival (the other minimum), if any."""
+    try:
+        solutions = circle_poses(k.T @ conic @ k, shape.radius_mm)
+    except ValueError:
+        return []
+    hull = conic_to_ellipse(conic)
+    major_dir = (math.cos(math.radians(hull.angle_deg)), math.sin(math.radians(hull.angle_deg)))
+    starts = [p.normal for p in solutions] + starting_normals(solutions[0].center, major_dir, hull.axes[0] / hull.axes[1], shape)
+    directions = _conic_normals(conic, points)
+    # The search among the starts needs only every other edge; the refinement uses them all.
+    search = fit_outline(k, shape, np.array([solutions[0].center] * len(starts)), np.array(starts), points[::2], directions[::2], iterations=SEARCH_ITERATIONS)
+    facing = np.einsum("ij,ij->i", search.normals, search.centers) < 0  # the upper face must face the camera
+    order = [i for i in np.argsort(search.costs) if facing[i]]
+    if not order:
+        return []
+    rivals = [i for i in order[1:] if angle_between_rad(search.normals[i], search.normals[order[0]]) > math.radians(1.0)]
+    return [_refine(k, shape, search.centers[order[0]], search.normals[order[0]], points, directions, rounds=1)] + [search.row(i) for i in rivals[:1]]
+
+
 def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSpec = DEFAULT_PIN) -> PinMeasurement | None:
     """Measure one pin from a candidate blob; None when its outline is not a pin head's."""
     r = int(blob.ellipse.axes[0])
@@ -254,37 +274,23 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
         return None
     if inliers.sum() < MIN_EDGE_POINTS:
         return None
-    radius = spec.top_diameter_mm / 2
     k = camera.camera_matrix
-    try:
-        solutions = circle_poses(k.T @ conic @ k, radius)
-    except ValueError:
+    shape = HeadShape(spec.top_diameter_mm / 2, spec.head_thickness_mm)
+    finals = _search(k, shape, conic, points)
+    if not finals:
         return None
-    shape = HeadShape(radius, spec.head_thickness_mm)
-    hull = conic_to_ellipse(conic)
-    major_dir = (math.cos(math.radians(hull.angle_deg)), math.sin(math.radians(hull.angle_deg)))
-    starts = [p.normal for p in solutions] + starting_normals(solutions[0].center, major_dir, hull.axes[0] / hull.axes[1], shape)
-    centers = np.array([solutions[0].center] * len(starts))
-    directions = _conic_normals(conic, points)
-    # The search among the starts needs only every other edge; the refinement uses them all.
-    search = fit_outline(k, shape, centers, np.array(starts), points[::2], directions[::2], iterations=SEARCH_ITERATIONS)
-    facing = np.einsum("ij,ij->i", search.normals, search.centers) < 0  # the upper face must face the camera
-    if not facing.any():
-        return None
-    order = [i for i in np.argsort(search.costs) if facing[i]]
-    rivals = [i for i in order[1:] if angle_between_rad(search.normals[i], search.normals[order[0]]) > math.radians(1.0)]
-    finals = [_refine(k, shape, search.centers[order[0]], search.normals[order[0]], points, directions, rounds=1)] + [search.row(i) for i in rivals[:1]]
     # Edges once more, searched close to the best outline along its own normals and with nothing
     # clipped: at the sharp ends of a strongly tilted head the coarse ellipse's normals cross the
     # outline obliquely, and next to a reflection the clipping pulls the edge inward.
     base, base_normals = outline_samples(k, shape, finals[0].centers[0], finals[0].normals[0])
     raw, found = _edges_along(image, camera.distort_pixels(base), _distorted_normals(camera, base, base_normals), EDGE_SEARCH_PX, 255.0)
-    if len(raw) >= MIN_EDGE_POINTS:
-        points, directions = camera.undistort_pixels(raw), base_normals[found]
-        finals = sorted((_refine(k, shape, f.centers[0], f.normals[0], points, directions, rounds=1) for f in finals), key=lambda f: float(f.costs[0]))
-    else:
-        finals = sorted((_refine(k, shape, f.centers[0], f.normals[0], points, directions) for f in finals), key=lambda f: float(f.costs[0]))
+    if len(raw) < MIN_EDGE_POINTS:
+        return None
+    points = camera.undistort_pixels(raw)
+    finals = sorted((_refine(k, shape, f.centers[0], f.normals[0], points, base_normals[found], rounds=1) for f in finals), key=lambda f: float(f.costs[0]))
     best = finals[0]
+    if float(best.rms_px[0]) > MAX_OUTLINE_RMS_PX:
+        return None  # not a head's outline: a head merged with dark artwork, partly hidden, a dark print
     pose = CirclePose(best.centers[0], best.normals[0])
     alternative = float(finals[1].rms_px[0]) if len(finals) > 1 else float("inf")
     if len(finals) > 1 and _evidence(best, finals[1]) < DECISIVE_EVIDENCE:
@@ -292,8 +298,6 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
         # rim's image, and both solutions explain the outline alike: their mean is the estimate whose
         # error is smallest whichever is true (half the angle between them).
         pose = CirclePose((best.centers[0] + finals[1].centers[0]) / 2, unit(best.normals[0] + finals[1].normals[0]))
-    if float(best.rms_px[0]) > MAX_OUTLINE_RMS_PX:
-        return None  # not a head's outline: a head merged with dark artwork, partly hidden, a dark print
     return _measurement(camera, pose, spec, conic, len(points), float(best.rms_px[0]), alternative)
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from vision.errors import VisionError
 from vision.images import check_image
-from vision.pins import measure_pins
+from vision.pins import expected_diameter_px, find_blobs, measure_blob, measure_pins
 from vision.wickets import find_wickets
 from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
 from simulators.scene.views import view_over
@@ -168,3 +168,18 @@ def test_tilt_sampling_is_realistic(book) -> None:
             local = np.linalg.solve(w.T_pallet_marker[:3, :3], pin.top_center - w.T_pallet_marker[:3, 3])
             offsets.append(math.hypot(local[0] - side * w.recipe.pins.a_mm, local[1] + w.recipe.pins.b_mm))
     assert max(offsets) <= 15.0 + 1e-9 and max(offsets) > 8.0
+
+
+def test_a_head_merged_with_dark_print_is_refused_not_mismeasured(close_renderer, close_camera, book) -> None:
+    """Dark print over a third of the head's outline: the outline no longer fits, so no pin is reported."""
+    recipe = book.by_name("s4-medium")
+    pallet = with_pin_tilt(generate_pallet([recipe], seed=11, layers=1), 0, +1, 40.0, azimuth_rad=0.5)
+    pin = pallet.wickets[0].pins[0]
+    image = close_renderer.render(pallet, view_over(pin.top_center, 300.0), seed=1).image
+    blob = min(find_blobs(image, expected_diameter_px(close_camera, recipe.pin, (120.0, 1200.0))), key=lambda b: np.hypot(b.ellipse.center[0] - 800, b.ellipse.center[1] - 600))
+    assert measure_blob(image, close_camera, blob, recipe.pin) is not None
+    printed = image.copy()
+    u, v = (int(c) for c in blob.ellipse.center)
+    half = int(blob.ellipse.axes[0] / 2)
+    printed[v - half - 20 : v + half + 20, u + half // 3 : u + half + 60] = int(np.percentile(image[v - 5 : v + 5, u - 5 : u + 5], 50)) + 10
+    assert measure_blob(printed, close_camera, blob, recipe.pin) is None

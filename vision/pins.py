@@ -26,6 +26,7 @@ from vision.conic import CirclePose, Ellipse, circle_poses, conic_distance, coni
 from vision.geometry import Array, angle_between_rad, unit
 from vision.outline import HeadShape, OutlineFit, exact_directions, outline_samples, starting_normals
 from vision.outline import fit as fit_outline
+from vision.outline import residuals as outline_residuals
 from vision.recipes import DEFAULT_PIN, PinSpec
 
 MIN_EDGE_POINTS = 24
@@ -33,6 +34,7 @@ MIN_DARK_FRACTION = 0.9  # of a candidate head's region
 # On the twin, heads fit their outline to 0.10-0.46 px RMS (harsh nuisances included); heads merged
 # with dark artwork or partly hidden fit to 0.74 px and worse.
 MAX_OUTLINE_RMS_PX = 0.6
+MIN_OUTLINE_SUPPORT = 0.7  # share of the fitted outline along which an edge lies within 1 px (heads: 0.76-1.0)
 BLOB_THRESHOLD = 0.3  # from the darkest grey (heads) toward the bag's: printed artwork stays above it
 MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are searched in
 LEVEL_SAMPLES = 12_000  # pixels sampled for the image's dark and bag grey levels
@@ -289,7 +291,8 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
     points = camera.undistort_pixels(raw)
     finals = sorted((_refine(k, shape, f.centers[0], f.normals[0], points, base_normals[found], rounds=1) for f in finals), key=lambda f: float(f.costs[0]))
     best = finals[0]
-    if float(best.rms_px[0]) > MAX_OUTLINE_RMS_PX:
+    on_outline = np.abs(outline_residuals(k, shape, best.centers[0], best.normals[0], points, base_normals[found])) <= 1.0
+    if float(best.rms_px[0]) > MAX_OUTLINE_RMS_PX or np.count_nonzero(on_outline) < MIN_OUTLINE_SUPPORT * len(base):
         return None  # not a head's outline: a head merged with dark artwork, partly hidden, a dark print
     pose = CirclePose(best.centers[0], best.normals[0])
     alternative = float(finals[1].rms_px[0]) if len(finals) > 1 else float("inf")

@@ -274,38 +274,60 @@ def residuals(k: Array, shape: HeadShape, center: Array, normal: Array, points: 
     return np.einsum("ij,ij->i", u, np.asarray(points, float)) - h
 
 
+@njit(cache=True)
+def _pole(q: Array, u0: float, u1: float, h: float) -> tuple[float, float]:
+    """The point where the rim touches its tangent (u, -h): the pole C* (u, -h)."""
+    x = q[0] * u0 + q[1] * u1 - q[3] * h
+    y = q[1] * u0 + q[2] * u1 - q[4] * h
+    w = q[3] * u0 + q[4] * u1 - q[5] * h
+    return x / w, y / w
+
+
+@njit(cache=True)
+def _outline_samples(k, radius, thickness, c, n, spacing, directions):
+    q_top, q_bottom = np.empty(6), np.empty(6)
+    _rim_entries(k, c, n, radius, q_top)
+    _rim_entries(k, c - thickness * n, n, radius, q_bottom)
+    support = np.empty((directions, 2))
+    u = np.empty((directions, 2))
+    for i in range(directions):
+        angle = -math.pi + 2.0 * math.pi * i / directions
+        u0, u1 = math.cos(angle), math.sin(angle)
+        u[i, 0], u[i, 1] = u0, u1
+        h_top, h_bottom = _support(q_top, u0, u1), _support(q_bottom, u0, u1)
+        support[i, 0], support[i, 1] = _pole(q_bottom, u0, u1, h_bottom) if h_bottom > h_top else _pole(q_top, u0, u1, h_top)
+    points = np.empty((4 * directions + 4096, 2))
+    normals = np.empty_like(points)
+    count, travelled, last = 0, 0.0, -1.0
+    for i in range(directions):
+        j = (i + 1) % directions
+        dx, dy = support[j, 0] - support[i, 0], support[j, 1] - support[i, 1]
+        length = math.sqrt(dx * dx + dy * dy)
+        # The chord's own normal where the support jumps (a straight tangent between the rims).
+        nx, ny = (dy / length, -dx / length) if length > 1e-12 else (u[i, 0], u[i, 1])
+        if nx * u[i, 0] + ny * u[i, 1] < 0:
+            nx, ny = -nx, -ny
+        pieces = max(int(length // spacing), 1)
+        for p in range(pieces):
+            t = p / pieces
+            if travelled + t * length - last >= spacing or last < 0:  # one point per `spacing` of arc
+                if count == points.shape[0]:
+                    break
+                points[count, 0], points[count, 1] = support[i, 0] + t * dx, support[i, 1] + t * dy
+                normals[count, 0], normals[count, 1] = (u[i, 0], u[i, 1]) if p == 0 else (nx, ny)
+                last = travelled + t * length
+                count += 1
+        travelled += length
+    return points[:count].copy(), normals[:count].copy()
+
+
 def outline_samples(k: Array, shape: HeadShape, center: Array, normal: Array, spacing_px: float = 1.5) -> tuple[Array, Array]:
     """Points about `spacing_px` apart along the predicted outline (undistorted pixels), with outward normals.
 
     The support point of a rim for direction u is the pole C* (u, -h) of its tangent; the straight
     tangents between the rims, where the support jumps from one rim to the other, are filled in.
     """
-    angles = np.linspace(-math.pi, math.pi, 720, endpoint=False)
-    u = np.column_stack([np.cos(angles), np.sin(angles)])
-    poles = []
-    for c in (center, center - shape.thickness_mm * normal):
-        q = np.empty(6)
-        _rim_entries(np.asarray(k, float), np.asarray(c, float), np.asarray(normal, float), shape.radius_mm, q)
-        h = (u @ q[3:5] - np.sqrt(np.maximum((u @ q[3:5]) ** 2 - q[5] * (q[0] * u[:, 0] ** 2 + 2 * q[1] * u[:, 0] * u[:, 1] + q[2] * u[:, 1] ** 2), 1e-300))) / q[5]
-        dual = np.array([[q[0], q[1], q[3]], [q[1], q[2], q[4]], [q[3], q[4], q[5]]])
-        pole = np.column_stack([u, -h]) @ dual.T
-        poles.append((h, pole[:, :2] / pole[:, 2:3]))
-    (h_top, x_top), (h_bottom, x_bottom) = poles
-    support = np.where((h_bottom > h_top)[:, None], x_bottom, x_top)
-    following = np.roll(support, -1, axis=0)
-    chord = following - support
-    length = np.linalg.norm(chord, axis=1)
-    chord_normal = np.column_stack([chord[:, 1], -chord[:, 0]]) / np.maximum(length, 1e-12)[:, None]
-    chord_normal *= np.sign(np.einsum("ij,ij->i", chord_normal, u))[:, None]
-    pieces = np.maximum(length // spacing_px, 1).astype(int)
-    index = np.repeat(np.arange(len(u)), pieces)
-    fraction = (np.arange(len(index)) - np.repeat(np.cumsum(pieces) - pieces, pieces)) / pieces[index]
-    points = support[index] + chord[index] * fraction[:, None]
-    normals = np.where((fraction == 0)[:, None], u[index], chord_normal[index])
-    # Keep one point per `spacing_px` of arc: the directions crowd where the outline bends sharply.
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
-    keep = np.concatenate([[True], np.diff(np.floor(arc / spacing_px)) > 0])
-    return points[keep], normals[keep]
+    return _outline_samples(np.asarray(k, float), shape.radius_mm, shape.thickness_mm, np.asarray(center, float), np.asarray(normal, float), spacing_px, 720)
 
 
 def exact_directions(k: Array, shape: HeadShape, center: Array, normal: Array, points: Array, directions: Array) -> Array:

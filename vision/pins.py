@@ -36,6 +36,7 @@ MIN_DARK_FRACTION = 0.9  # of a candidate head's region
 MAX_OUTLINE_RMS_PX = 0.6
 MIN_OUTLINE_SUPPORT = 0.7  # share of the fitted outline along which an edge lies within 1 px (heads: 0.76-1.0)
 BLOB_THRESHOLD = 0.3  # from the darkest grey (heads) toward the bag's: printed artwork stays above it
+HIDING_AREA_HEADS = 6.0  # dark regions up to this many of the largest heads can hide one
 MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are searched in
 LEVEL_SAMPLES = 12_000  # pixels sampled for the image's dark and bag grey levels
 BAG_PERCENTILE = 95.0
@@ -95,8 +96,10 @@ def _dark_fraction(binary: np.ndarray, contour: np.ndarray) -> float:
     return int(np.count_nonzero(binary[y : y + h, x : x + w] & inside)) / max(filled, 1)
 
 
-def find_blobs(image: np.ndarray, diameter_px: tuple[float, float]) -> list[Blob]:
-    """Dark elliptical blobs whose major axis lies in `diameter_px` (raw pixels)."""
+def find_candidates(image: np.ndarray, diameter_px: tuple[float, float]) -> tuple[list[Blob], list[Array]]:
+    """Dark elliptical blobs whose major axis lies in `diameter_px` (raw pixels), and the outlines of
+    the other dark regions of about a head's size, which could hide a head (merged with a marker
+    or dark print)."""
     scale = 1
     while diameter_px[0] / (scale * 2) >= MIN_BLOB_PX and scale < 8:
         scale *= 2
@@ -104,33 +107,44 @@ def find_blobs(image: np.ndarray, diameter_px: tuple[float, float]) -> list[Blob
     small = cv2.resize(image, (image.shape[1] // scale, image.shape[0] // scale), interpolation=cv2.INTER_LINEAR) if scale > 1 else image
     clipped, dark, bag = contrast_converted(small)
     if bag - dark < 25:
-        return []
+        return [], []
     threshold = dark + BLOB_THRESHOLD * (bag - dark)
     binary = (clipped < threshold).astype(np.uint8)
     binary = cv2.morphologyEx(binary, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    blobs = []
+    blobs, others = [], []
     lo, hi = diameter_px
     for contour in contours:
         if len(contour) < 8:
             continue
         area = cv2.contourArea(contour) * scale * scale
         if not (0.08 * math.pi * lo * lo / 4 <= area <= 1.3 * math.pi * hi * hi / 4):
-            continue
-        hull_area = cv2.contourArea(cv2.convexHull(contour)) * scale * scale
-        if hull_area <= 0 or area / hull_area < 0.85:
+            if 0.3 * math.pi * lo * lo / 4 <= area <= HIDING_AREA_HEADS * math.pi * hi * hi / 4:
+                others.append((contour.reshape(-1, 2).astype(float) + 0.5) * scale - 0.5)
             continue
         points = (contour.reshape(-1, 2).astype(np.float32) + 0.5) * scale - 0.5
-        ellipse = fit_ellipse(points)
-        major, minor = ellipse.axes
-        if not (lo <= major <= hi) or minor < 0.12 * major:
-            continue
-        if abs(math.pi * major * minor / 4 - area) > 0.25 * area:
-            continue  # not elliptical (two blobs merged, a blob cut by the image edge)
-        if _dark_fraction(binary, contour) < MIN_DARK_FRACTION:
-            continue  # light inside: a marker's pattern, printed artwork, not a head
-        blobs.append(Blob(ellipse, area))
-    return blobs
+        if _is_head_blob(binary, contour, points, area, diameter_px, scale):
+            blobs.append(Blob(fit_ellipse(points), area))
+        else:
+            others.append(points.astype(float))
+    return blobs, others
+
+
+def _is_head_blob(binary: np.ndarray, contour: np.ndarray, points: Array, area: float, diameter_px: tuple[float, float], scale: int) -> bool:
+    hull_area = cv2.contourArea(cv2.convexHull(contour)) * scale * scale
+    if hull_area <= 0 or area / hull_area < 0.85:
+        return False
+    major, minor = fit_ellipse(points).axes
+    if not (diameter_px[0] <= major <= diameter_px[1]) or minor < 0.12 * major:
+        return False
+    if abs(math.pi * major * minor / 4 - area) > 0.25 * area:
+        return False  # not elliptical (two blobs merged, a blob cut by the image edge)
+    return _dark_fraction(binary, contour) >= MIN_DARK_FRACTION  # light inside: a marker's pattern, printed artwork
+
+
+def find_blobs(image: np.ndarray, diameter_px: tuple[float, float]) -> list[Blob]:
+    """Dark elliptical blobs whose major axis lies in `diameter_px` (raw pixels)."""
+    return find_candidates(image, diameter_px)[0]
 
 
 def _ellipse_samples(ellipse: Ellipse, spacing_px: float) -> tuple[Array, Array]:

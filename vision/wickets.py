@@ -18,7 +18,7 @@ from vision.geometry import Array, apply_transform, invert_transform
 from vision.grip import CommonGrip, common_grip
 from vision.images import check_image
 from vision.markers import MarkerDetection, detect_markers
-from vision.pins import PinMeasurement, expected_diameter_px, find_blobs, measure_blob
+from vision.pins import PinMeasurement, expected_diameter_px, find_candidates, measure_blob
 from vision.recipes import Recipe, RecipeBook
 
 SIDES = (+1, -1)  # the pin at +a first, then the one at -a
@@ -28,7 +28,9 @@ SIDES = (+1, -1)  # the pin at +a first, then the one at -a
 class AssignmentTolerances:
     height_mm: float = 30.0  # |pin top height over the marker plane - recipe height|
     spacing_mm: float = 40.0  # |pin spacing - 2a|
-    ambiguity_margin_mm: float = 6.0  # a runner-up within this of the best is a tie
+    # In the marker plane, from the predicted spot: wrinkles move a pin up to 15 mm, and the marker's
+    # pose and the pin's own measurement from the first distance add a few mm.
+    spot_mm: float = 22.0
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,12 @@ class SearchRegion:
 
     def contains_px(self, pixel: tuple[float, float]) -> bool:
         return cv2.pointPolygonTest(self.polygon_px.astype(np.float32), (float(pixel[0]), float(pixel[1])), False) >= 0
+
+    def contains_any_px(self, points: Array) -> bool:
+        """Whether any of these pixels lies in the region."""
+        lo, hi = self.polygon_px.min(axis=0), self.polygon_px.max(axis=0)
+        near = points[np.all((points >= lo) & (points <= hi), axis=1)]
+        return any(self.contains_px(p) for p in near[:: max(len(near) // 32, 1)])
 
 
 @dataclass(frozen=True)
@@ -90,9 +98,10 @@ def _fits(marker: MarkerDetection, recipe: Recipe, side: int, pin: PinMeasuremen
         return None  # a lower layer seen through a gap, or something standing on the wicket
     width, height = recipe.pins.search_region_mm
     dx, dy = local[0] - side * recipe.pins.a_mm, local[1] + recipe.pins.b_mm
-    if abs(dx) > width / 2 or abs(dy) > height / 2:
+    distance = float(np.hypot(dx, dy))
+    if abs(dx) > width / 2 or abs(dy) > height / 2 or distance > tol.spot_mm:
         return None
-    return float(np.hypot(dx, dy))
+    return distance
 
 
 def _region_in_image(region: SearchRegion, camera: CameraModel) -> bool:
@@ -114,7 +123,7 @@ def find_wickets(
         return WicketSearch((), (), markers, regions)
     depths = [m.center_mm[2] for m in markers]
     spec = next(m.recipe.pin for m in markers if m.recipe is not None) if regions else None
-    blobs = find_blobs(image, expected_diameter_px(camera, spec, (min(depths) * 0.7, max(depths) * 1.3))) if spec else []
+    blobs, hiding = find_candidates(image, expected_diameter_px(camera, spec, (min(depths) * 0.7, max(depths) * 1.3))) if spec else ([], [])
     # Measure only blobs inside some region, each once.
     measured: dict[int, PinMeasurement] = {}
     for b_index, blob in enumerate(blobs):
@@ -143,6 +152,11 @@ def find_wickets(
         recipe = marker.recipe
         plus, minus = candidates[(index, +1)], candidates[(index, -1)]
         missing = [region for region, found in zip(regions[index], (plus, minus)) if not found]
+        obscured = [region for region in regions[index] if any(region.contains_any_px(outline) for outline in hiding)]
+        if obscured and not missing:
+            names = " and ".join("+a" if r.side > 0 else "-a" for r in obscured)
+            incomplete.append(IncompleteWicket(marker, f"ambiguous: a dark region in the {names} region could hide the wicket's own pin"))
+            continue
         if missing:
             where = "inside the image" if _region_in_image(missing[0], camera) else "outside the image"
             single = measured[plus[0][1]] if plus else None, measured[minus[0][1]] if minus else None
@@ -161,24 +175,18 @@ def find_wickets(
         if not pairs:
             incomplete.append(IncompleteWicket(marker, "the pins found are not the recipe's spacing apart"))
             continue
-        if len(pairs) > 1 and pairs[1][0] - pairs[0][0] < tol.ambiguity_margin_mm and {pairs[1][1], pairs[1][2]} != {pairs[0][1], pairs[0][2]}:
-            incomplete.append(IncompleteWicket(marker, "ambiguous: two candidates in a region fit the wicket equally well"))
+        if len({ia for _, ia, _ in pairs}) > 1 or len({ib for _, _, ib in pairs}) > 1:
+            # Two heads in one region that both pass the 3D checks: which is the wicket's own is
+            # not for the nearer one to decide (a neighbour's can stand nearer the spot).
+            incomplete.append(IncompleteWicket(marker, "ambiguous: two candidates in a region fit the wicket"))
             continue
         choices[index] = (pairs[0][1], pairs[0][2], pairs[0][0])
-    # A pin claimed by two wickets goes to neither unless one fits clearly better.
+    # A pin claimed by two wickets goes to neither: which wicket it stands on is not for the fit to say.
     claims: dict[int, list[int]] = {}
     for index, (ia, ib, _) in choices.items():
         claims.setdefault(ia, []).append(index)
         claims.setdefault(ib, []).append(index)
-    rejected: set[int] = set()
-    for b_index, owners in claims.items():
-        if len(owners) > 1:
-            owners.sort(key=lambda i: choices[i][2])
-            best, runner = owners[0], owners[1]
-            if choices[runner][2] - choices[best][2] < tol.ambiguity_margin_mm:
-                rejected.update(owners)
-            else:
-                rejected.update(owners[1:])
+    rejected = {index for owners in claims.values() if len(owners) > 1 for index in owners}
     wickets = []
     for index, (ia, ib, _) in choices.items():
         marker = markers[index]

@@ -2,7 +2,8 @@
 
 Each pallet is rendered from the first capture distance over one top-layer wicket, and every wicket
 the vision reports complete is checked: each of its pins must be its own wicket's pin at that side
-(within 10 mm in 3D) and nearer to it than to any other pin in the scene. A wicket reported
+(within 10 mm across the view and 25 mm in depth: the first distance's accuracy) and nearer to
+it than to any other pin in the scene. A wicket reported
 incomplete or ambiguous is not wrong; it is counted apart. Three kinds of pallet:
 
 - random: as transport leaves them;
@@ -34,7 +35,10 @@ from simulators.scene.world import HEADER_MARGIN_MM, Pallet, Pin, Wicket, genera
 
 SEED_BASE = 700_000  # no test uses seeds this high
 KINDS = ("random", "neighbour", "gap")
-OWN_PIN_TOLERANCE_MM = 10.0
+# A reported pin is its own wicket's pin when no other pin is nearer and it lies within the first
+# distance's accuracy of it: 10 mm across the view, 25 mm in depth.
+OWN_PIN_ACROSS_MM = 10.0
+OWN_PIN_DEPTH_MM = 25.0
 HEAD_CLEARANCE_MM = 8.0  # between the heads: touching heads merge into one blob, which is no test of the assignment
 
 
@@ -167,9 +171,10 @@ def _check(index: int, kind: str, seed0: int) -> Outcome:
         truth = min(result.truth["wickets"], key=lambda t: float(np.linalg.norm(np.array(t["marker_center_mm"]) - found.marker.center_mm)))
         for slot, pin in enumerate(found.pins):
             own = np.array(truth["pins"][slot]["top_center_mm"])
-            error = float(np.linalg.norm(pin.top_center_mm - own))
+            offset = pin.top_center_mm - own
+            error = float(np.linalg.norm(offset))
             nearest_other = min((float(np.linalg.norm(pin.top_center_mm - p)) for p in all_pins if not np.allclose(p, own)), default=math.inf)
-            if error > OWN_PIN_TOLERANCE_MM or nearest_other < error:
+            if float(np.linalg.norm(offset[:2])) > OWN_PIN_ACROSS_MM or abs(float(offset[2])) > OWN_PIN_DEPTH_MM or nearest_other < error:
                 wrong += 1
                 details.append(f"seed {seed} wicket {truth['index']} slot {slot}: {error:.1f} mm from its own pin, {nearest_other:.1f} mm from another")
     ambiguous = sum(item.reason.startswith("ambiguous") for item in search.incomplete)

@@ -183,3 +183,26 @@ def test_a_head_merged_with_dark_print_is_refused_not_mismeasured(close_renderer
     half = int(blob.ellipse.axes[0] / 2)
     printed[v - half - 20 : v + half + 20, u + half // 3 : u + half + 60] = int(np.percentile(image[v - 5 : v + 5, u - 5 : u + 5], 50)) + 10
     assert measure_blob(printed, close_camera, blob, recipe.pin) is None
+
+
+def test_a_dark_region_that_could_hide_the_own_pin_makes_the_wicket_ambiguous(wide_renderer, wide_camera, book) -> None:
+    """A head-dark patch in a region (a neighbour's marker, a head merged with print) could be the
+    wicket's own pin: the wicket is reported ambiguous, not assigned whatever else stands there."""
+    recipe = book.by_name("s4-medium")
+    pallet = generate_pallet([recipe], seed=5, layers=1)
+    wicket = pallet.wickets[0]
+    result = wide_renderer.render(pallet, view_over(wicket.marker_center, 650.0), seed=3)
+    centre = np.array(result.truth["wickets"][0]["marker_center_mm"])
+    before = find_wickets(result.image, wide_camera, book)
+    mine = [w for w in before.wickets if np.linalg.norm(w.marker.center_mm - centre) < 10]
+    assert mine, "the wicket is complete without the patch"
+    region = before.regions[before.markers.index(mine[0].marker)][0]
+    own = np.asarray(mine[0].pins[0].pixel)
+    corner = region.polygon_px.mean(axis=0) + 0.8 * (region.polygon_px[0] - region.polygon_px.mean(axis=0))
+    patched = result.image.copy()
+    u, v = (int(c) for c in corner)
+    assert np.linalg.norm(corner - own) > 60  # away from the own pin
+    patched[v - 14 : v + 14, u - 30 : u + 30] = int(np.percentile(result.image, 0.5))
+    after = find_wickets(patched, wide_camera, book)
+    assert not [w for w in after.wickets if np.linalg.norm(w.marker.center_mm - centre) < 10]
+    assert any("could hide" in item.reason for item in after.incomplete)

@@ -131,6 +131,8 @@ def find_wickets(
             pin = measure_blob(image, camera, blob, spec)
             if pin is not None:
                 measured[b_index] = pin
+            else:
+                hiding.append(np.array([blob.ellipse.center]))  # a dark blob that is no measurable head
     # Candidates per (marker, side) that pass the 3D checks.
     candidates: dict[tuple[int, int], list[tuple[float, int]]] = {}
     for index, pair in regions.items():

@@ -198,11 +198,13 @@ def test_a_dark_region_that_could_hide_the_own_pin_makes_the_wicket_ambiguous(wi
     assert mine, "the wicket is complete without the patch"
     region = before.regions[before.markers.index(mine[0].marker)][0]
     own = np.asarray(mine[0].pins[0].pixel)
-    corner = region.polygon_px.mean(axis=0) + 0.8 * (region.polygon_px[0] - region.polygon_px.mean(axis=0))
+    spot = wide_camera.project(region.center_mm)[0]
+    away = spot - own if np.linalg.norm(spot - own) > 5 else np.array([1.0, 0.0])
+    patch = own + 75.0 * away / np.linalg.norm(away)  # clear of the own head, where another could stand
+    assert region.contains_px(tuple(patch))
     patched = result.image.copy()
-    u, v = (int(c) for c in corner)
-    assert np.linalg.norm(corner - own) > 60  # away from the own pin
-    patched[v - 14 : v + 14, u - 30 : u + 30] = int(np.percentile(result.image, 0.5))
+    u, v = (int(c) for c in patch)
+    patched[v - 14 : v + 14, u - 22 : u + 22] = int(np.percentile(result.image, 0.5))
     after = find_wickets(patched, wide_camera, book)
     assert not [w for w in after.wickets if np.linalg.norm(w.marker.center_mm - centre) < 10]
     assert any("could hide" in item.reason for item in after.incomplete)

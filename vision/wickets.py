@@ -104,6 +104,15 @@ def _fits(marker: MarkerDetection, recipe: Recipe, side: int, pin: PinMeasuremen
     return distance
 
 
+def _could_hide(region: SearchRegion, outline: Array, recipe: Recipe, camera: CameraModel, tol: AssignmentTolerances) -> bool:
+    """Whether a dark region reaches where the wicket's own head could be: within the spot
+    tolerance, plus a head's radius, of the predicted spot, and inside the search region."""
+    spot = camera.project(region.center_mm)[0]
+    reach = (tol.spot_mm + recipe.pin.top_diameter_mm / 2) * camera.focal_px / float(region.center_mm[2])
+    near = outline[np.linalg.norm(outline - spot, axis=1) <= reach]
+    return len(near) > 0 and region.contains_any_px(near)
+
+
 def _region_in_image(region: SearchRegion, camera: CameraModel) -> bool:
     u, v = camera.project(region.center_mm)[0]
     return 0 <= u < camera.width and 0 <= v < camera.height
@@ -154,7 +163,7 @@ def find_wickets(
         recipe = marker.recipe
         plus, minus = candidates[(index, +1)], candidates[(index, -1)]
         missing = [region for region, found in zip(regions[index], (plus, minus)) if not found]
-        obscured = [region for region in regions[index] if any(region.contains_any_px(outline) for outline in hiding)]
+        obscured = [region for region in regions[index] if any(_could_hide(region, outline, recipe, camera, tol) for outline in hiding)]
         if obscured and not missing:
             names = " and ".join("+a" if r.side > 0 else "-a" for r in obscured)
             incomplete.append(IncompleteWicket(marker, f"ambiguous: a dark region in the {names} region could hide the wicket's own pin"))

@@ -264,14 +264,22 @@ def fit(k: Array, shape: HeadShape, centers: Array, normals: Array, points: Arra
     return OutlineFit(centers, normals, costs, rms)
 
 
+@njit(cache=True)
+def _residuals(k, radius, thickness, c, n, points, directions, out) -> None:
+    q_top, q_bottom = np.empty(6), np.empty(6)
+    _rim_entries(k, c, n, radius, q_top)
+    _rim_entries(k, c - thickness * n, n, radius, q_bottom)
+    for i in range(points.shape[0]):
+        u0, u1 = directions[i, 0], directions[i, 1]
+        out[i] = u0 * points[i, 0] + u1 * points[i, 1] - max(_support(q_top, u0, u1), _support(q_bottom, u0, u1))
+
+
 def residuals(k: Array, shape: HeadShape, center: Array, normal: Array, points: Array, directions: Array) -> Array:
     """Signed distances (px) of the edges from the outline of one pose, along their directions."""
-    q_top, q_bottom = np.empty(6), np.empty(6)
-    _rim_entries(np.asarray(k, float), np.asarray(center, float), np.asarray(normal, float), shape.radius_mm, q_top)
-    _rim_entries(np.asarray(k, float), np.asarray(center, float) - shape.thickness_mm * np.asarray(normal, float), np.asarray(normal, float), shape.radius_mm, q_bottom)
-    u = np.asarray(directions, float)
-    h = np.maximum(*(np.array([_support(q, a, b) for a, b in u]) for q in (q_top, q_bottom)))
-    return np.einsum("ij,ij->i", u, np.asarray(points, float)) - h
+    points = np.ascontiguousarray(points, dtype=float).reshape(-1, 2)
+    out = np.empty(len(points))
+    _residuals(np.asarray(k, float), shape.radius_mm, shape.thickness_mm, np.asarray(center, float), np.asarray(normal, float), points, np.ascontiguousarray(directions, dtype=float).reshape(-1, 2), out)
+    return out
 
 
 @njit(cache=True)

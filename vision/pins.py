@@ -246,10 +246,12 @@ def _evidence(best: OutlineFit, rival: OutlineFit) -> float:
     return 2 * float(rival.costs[0] - best.costs[0]) / max(float(best.rms_px[0]) ** 2, 1e-6)
 
 
-def _distorted_normals(camera: CameraModel, points: Array, normals: Array) -> Array:
-    """Unit normals in raw pixels of curves given in undistorted pixels."""
-    ahead = camera.distort_pixels(points + 0.5 * normals) - camera.distort_pixels(points - 0.5 * normals)
-    return ahead / np.linalg.norm(ahead, axis=1, keepdims=True)
+def _distorted(camera: CameraModel, points: Array, normals: Array) -> tuple[Array, Array]:
+    """Raw pixels of points given in undistorted pixels, and their normals there (one projection)."""
+    raw = camera.distort_pixels(np.vstack([points, points + 0.5 * normals, points - 0.5 * normals]))
+    count = len(points)
+    ahead = raw[count : 2 * count] - raw[2 * count :]
+    return raw[:count], ahead / np.linalg.norm(ahead, axis=1, keepdims=True)
 
 
 def _search(k: Array, shape: HeadShape, conic: Array, points: Array) -> list[OutlineFit]:
@@ -299,7 +301,7 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
     # clipped: at the sharp ends of a strongly tilted head the coarse ellipse's normals cross the
     # outline obliquely, and next to a reflection the clipping pulls the edge inward.
     base, base_normals = outline_samples(k, shape, finals[0].centers[0], finals[0].normals[0])
-    raw, found = _edges_along(image, camera.distort_pixels(base), _distorted_normals(camera, base, base_normals), EDGE_SEARCH_PX, 255.0)
+    raw, found = _edges_along(image, *_distorted(camera, base, base_normals), EDGE_SEARCH_PX, 255.0)
     if len(raw) < MIN_EDGE_POINTS:
         return None
     points = camera.undistort_pixels(raw)

@@ -1,0 +1,1 @@
+"""A Universal Robots e-Series controller simulator: kinematics first."""

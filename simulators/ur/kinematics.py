@@ -1,0 +1,103 @@
+"""Forward and analytic inverse kinematics of the UR e-Series arms, from UR's published DH parameters.
+
+Standard DH: T_i = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i). Poses are of the flange (no TCP offset) in
+the base frame, metres, as the controller reports them. The inverse is the closed form for the
+UR's geometry (three parallel middle joints, a spherical-free wrist): up to eight solutions,
+shoulder left/right x elbow up/down x wrist flipped or not.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vision.geometry import Array
+
+ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
+JOINT_LIMIT_RAD = 2 * math.pi  # every e-Series joint turns +-360 deg
+
+
+@dataclass(frozen=True)
+class ArmModel:
+    name: str
+    d: tuple[float, float, float, float, float, float]
+    a: tuple[float, float, float, float, float, float]
+    reach_m: float
+
+
+# UR's "DH parameters for calculations of kinematics and dynamics" (universal-robots.com).
+MODELS = {
+    "ur3e": ArmModel("ur3e", (0.15185, 0.0, 0.0, 0.13105, 0.08535, 0.0921), (0.0, -0.24355, -0.2132, 0.0, 0.0, 0.0), 0.500),
+    "ur5e": ArmModel("ur5e", (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996), (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0), 0.850),
+    "ur10e": ArmModel("ur10e", (0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655), (0.0, -0.6127, -0.57155, 0.0, 0.0, 0.0), 1.300),
+    "ur16e": ArmModel("ur16e", (0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655), (0.0, -0.4784, -0.36, 0.0, 0.0, 0.0), 0.900),
+}
+
+
+def _link(model: ArmModel, i: int, q: float) -> Array:
+    c, s = math.cos(q), math.sin(q)
+    ca, sa = math.cos(ALPHA[i]), math.sin(ALPHA[i])
+    return np.array([[c, -s * ca, s * sa, model.a[i] * c], [s, c * ca, -c * sa, model.a[i] * s], [0.0, sa, ca, model.d[i]], [0.0, 0.0, 0.0, 1.0]])
+
+
+def forward(model: ArmModel, joints: Array) -> Array:
+    """T_base_flange (4 x 4, metres) for six joint angles (radians)."""
+    transform = np.eye(4)
+    for i, q in enumerate(joints):
+        transform = transform @ _link(model, i, float(q))
+    return transform
+
+
+def inverse(model: ArmModel, T_base_flange: Array, tolerance: float = 1e-9) -> list[Array]:
+    """Every joint solution (each in (-pi, pi]) that puts the flange at this pose; [] if unreachable."""
+    t = np.asarray(T_base_flange, dtype=float)
+    d1, d4, d5, d6 = model.d[0], model.d[3], model.d[4], model.d[5]
+    a2, a3 = model.a[1], model.a[2]
+    wrist = t[:3, 3] - d6 * t[:3, 2]  # origin of frame 5
+    radius = math.hypot(wrist[0], wrist[1])
+    if radius < abs(d4) - tolerance:
+        return []  # the wrist inside the cylinder the shoulder offset sweeps
+    solutions = []
+    for shoulder in (1.0, -1.0):
+        q1 = math.atan2(wrist[1], wrist[0]) + shoulder * math.acos(max(-1.0, min(1.0, d4 / max(radius, 1e-12)))) + math.pi / 2
+        s1, c1 = math.sin(q1), math.cos(q1)
+        cos5 = (t[0, 3] * s1 - t[1, 3] * c1 - d4) / d6
+        if abs(cos5) > 1.0 + tolerance:
+            continue
+        for wrist_sign in (1.0, -1.0):
+            q5 = wrist_sign * math.acos(max(-1.0, min(1.0, cos5)))
+            s5 = math.sin(q5)
+            if abs(s5) < 1e-10:
+                q6 = 0.0  # wrist singular: q4 and q6 turn about one axis; take q6 = 0
+            else:
+                q6 = math.atan2(-(t[0, 1] * s1 - t[1, 1] * c1) / s5, (t[0, 0] * s1 - t[1, 0] * c1) / s5)
+            t14 = np.linalg.inv(_link(model, 0, q1)) @ t @ np.linalg.inv(_link(model, 5, q6)) @ np.linalg.inv(_link(model, 4, q5))
+            p13 = t14 @ np.array([0.0, -d4, 0.0, 1.0])
+            x, y = p13[0], p13[1]
+            cos3 = (x * x + y * y - a2 * a2 - a3 * a3) / (2 * a2 * a3)
+            if abs(cos3) > 1.0 + tolerance:
+                continue
+            for elbow in (1.0, -1.0):
+                q3 = elbow * math.acos(max(-1.0, min(1.0, cos3)))
+                q2 = math.atan2(y, x) - math.atan2(a3 * math.sin(q3), a2 + a3 * math.cos(q3))
+                t34 = np.linalg.inv(_link(model, 1, q2) @ _link(model, 2, q3)) @ t14
+                q4 = math.atan2(t34[1, 0], t34[0, 0])
+                joints = np.array([q1, q2, q3, q4, q5, q6])
+                solutions.append(np.arctan2(np.sin(joints), np.cos(joints)))
+    return [s for s in solutions if np.allclose(forward(model, s), t, atol=1e-6)]
+
+
+def nearest(solutions: list[Array], current: Array) -> Array | None:
+    """The solution closest to the current joints, each joint taken within +-360 deg the short way."""
+    best, best_distance = None, math.inf
+    current = np.asarray(current, dtype=float)
+    for solution in solutions:
+        wrapped = current + np.arctan2(np.sin(solution - current), np.cos(solution - current))
+        if np.any(np.abs(wrapped) > JOINT_LIMIT_RAD):
+            wrapped = np.where(np.abs(wrapped) > JOINT_LIMIT_RAD, wrapped - np.sign(wrapped) * 2 * math.pi, wrapped)
+        distance = float(np.max(np.abs(wrapped - current)))
+        if distance < best_distance:
+            best, best_distance = wrapped, distance
+    return best

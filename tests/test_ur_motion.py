@@ -1,0 +1,68 @@
+"""Trapezoidal profiles of moveJ and moveL: durations in closed form, paths that end on target."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vision.geometry import axis_angle_matrix
+from simulators.ur.motion import JointMove, LinearMove, Trapezoid
+
+
+def test_trapezoid_and_triangle_durations() -> None:
+    # 1 m at 0.5 m/s and 1 m/s^2: 0.5 s up, 1.5 s cruising, 0.5 s down.
+    assert Trapezoid.plan(1.0, 0.5, 1.0).duration == pytest.approx(2.5)
+    # 0.1 m cannot reach 1 m/s at 1 m/s^2: a triangle of 2 sqrt(0.1) s.
+    triangle = Trapezoid.plan(0.1, 1.0, 1.0)
+    assert triangle.speed == pytest.approx(math.sqrt(0.1)) and triangle.duration == pytest.approx(2 * math.sqrt(0.1))
+    assert Trapezoid.plan(0.0, 1.0, 1.0).duration == 0.0
+    with pytest.raises(ValueError):
+        Trapezoid.plan(1.0, 0.0, 1.0)
+
+
+@pytest.mark.parametrize(("distance", "speed", "acceleration"), [(1.0, 0.5, 1.0), (0.1, 1.0, 1.0), (2.0, 1.05, 1.4)])
+def test_profile_is_continuous_monotonic_and_symmetric(distance: float, speed: float, acceleration: float) -> None:
+    profile = Trapezoid.plan(distance, speed, acceleration)
+    t = np.linspace(0, profile.duration, 2001)
+    s = np.array([profile.fraction(x) for x in t])
+    assert s[0] == 0.0 and s[-1] == 1.0 and np.all(np.diff(s) >= -1e-12)
+    velocity = np.diff(s) * distance / np.diff(t)
+    assert velocity.max() <= profile.speed * 1.001 and np.abs(np.diff(velocity)).max() < 0.01 * distance + 1e-3
+    assert profile.fraction(profile.duration / 2) == pytest.approx(0.5)
+
+
+def test_move_j_is_timed_by_the_joint_that_travels_farthest() -> None:
+    start = np.zeros(6)
+    target = np.array([0.2, -1.0, 0.5, 0.0, 0.1, 0.0])
+    move = JointMove.plan(start, target, speed=1.0, acceleration=2.0)
+    assert move.duration == pytest.approx(Trapezoid.plan(1.0, 1.0, 2.0).duration)
+    assert np.allclose(move.at(move.duration), target) and np.allclose(move.at(0.0), start)
+    middle = move.at(move.duration / 2)
+    assert np.allclose(middle, target / 2)  # all joints in step
+
+
+def test_move_l_keeps_the_tool_on_a_straight_line_and_turns_it_in_step() -> None:
+    start = np.eye(4)
+    target = np.eye(4)
+    target[:3, 3] = [0.3, -0.2, 0.1]
+    target[:3, :3] = axis_angle_matrix([0.0, 0.0, 1.0], math.radians(40.0))
+    move = LinearMove.plan(start, target, speed=0.25, acceleration=1.2)
+    assert move.duration == pytest.approx(Trapezoid.plan(math.sqrt(0.14), 0.25, 1.2).duration)
+    for t in np.linspace(0, move.duration, 9):
+        pose = move.at(t)
+        offset = pose[:3, 3]
+        assert np.linalg.norm(np.cross(offset, target[:3, 3])) < 1e-12  # on the line
+        turned = math.degrees(math.acos(max(-1.0, min(1.0, (np.trace(pose[:3, :3]) - 1) / 2))))
+        assert turned == pytest.approx(40.0 * np.linalg.norm(offset) / np.linalg.norm(target[:3, 3]), abs=1e-6)
+    assert np.allclose(move.at(move.duration), target)
+
+
+def test_move_l_that_only_turns_is_timed_by_the_angle() -> None:
+    start = np.eye(4)
+    target = np.eye(4)
+    target[:3, :3] = axis_angle_matrix([1.0, 0.0, 0.0], 1.0)
+    move = LinearMove.plan(start, target, speed=0.5, acceleration=1.0)
+    assert move.duration == pytest.approx(Trapezoid.plan(1.0, 0.5, 1.0).duration)
+    assert np.allclose(move.at(move.duration), target)

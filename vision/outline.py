@@ -119,13 +119,26 @@ def _support(q: Array, u0: float, u1: float) -> float:
 
 
 @njit(cache=True)
+def _rims(k: Array, c: Array, n: Array, radius: float, thickness: float) -> tuple[Array, Array]:
+    """Dual-conic entries of the upper rim (centre c) and of the lower rim (c - t n)."""
+    q_top, q_bottom = np.empty(6), np.empty(6)
+    _rim_entries(k, c, n, radius, q_top)
+    _rim_entries(k, c - thickness * n, n, radius, q_bottom)
+    return q_top, q_bottom
+
+
+@njit(cache=True)
+def _distance(q_top: Array, q_bottom: Array, px: float, py: float, u0: float, u1: float) -> float:
+    """u.p - h(u): the point's signed distance from the outline, measured along u."""
+    return u0 * px + u1 * py - max(_support(q_top, u0, u1), _support(q_bottom, u0, u1))
+
+
+@njit(cache=True)
 def _evaluate(k, radius, thickness, c, n, points, directions, with_jacobian, jtj, gradient) -> tuple[float, float, int]:
     """Huber cost of the edges against the outline of pose (c, n); with the Jacobian, also the
     IRLS normal equations (jtj, gradient). Returns the cost, the inliers' sum of squares and count."""
-    q_top, q_bottom = np.empty(6), np.empty(6)
+    q_top, q_bottom = _rims(k, c, n, radius, thickness)
     bottom = c - thickness * n
-    _rim_entries(k, c, n, radius, q_top)
-    _rim_entries(k, bottom, n, radius, q_bottom)
     d_top, d_bottom = np.zeros((6, 5)), np.zeros((6, 5))
     if with_jacobian:
         e1, e2 = _basis(n)
@@ -236,19 +249,15 @@ def _fit_all(k, radius, thickness, centers, normals, points, directions, iterati
 @njit(cache=True)
 def _exact_directions(k, radius, thickness, c, n, points, directions) -> None:
     """In place: each direction turned to maximise u.p - h(u) (a shrinking three-point search on its angle)."""
-    q_top, q_bottom = np.empty(6), np.empty(6)
-    _rim_entries(k, c, n, radius, q_top)
-    _rim_entries(k, c - thickness * n, n, radius, q_bottom)
+    q_top, q_bottom = _rims(k, c, n, radius, thickness)
     for i in range(points.shape[0]):
         px, py = points[i, 0], points[i, 1]
         angle = math.atan2(directions[i, 1], directions[i, 0])
-        u0, u1 = math.cos(angle), math.sin(angle)
-        best = u0 * px + u1 * py - max(_support(q_top, u0, u1), _support(q_bottom, u0, u1))
+        best = _distance(q_top, q_bottom, px, py, math.cos(angle), math.sin(angle))
         step = math.radians(8.0)
         for _ in range(7):
             for candidate in (angle - step, angle + step):
-                u0, u1 = math.cos(candidate), math.sin(candidate)
-                value = u0 * px + u1 * py - max(_support(q_top, u0, u1), _support(q_bottom, u0, u1))
+                value = _distance(q_top, q_bottom, px, py, math.cos(candidate), math.sin(candidate))
                 if value > best:
                     best, angle = value, candidate
             step /= 2.0
@@ -266,12 +275,9 @@ def fit(k: Array, shape: HeadShape, centers: Array, normals: Array, points: Arra
 
 @njit(cache=True)
 def _residuals(k, radius, thickness, c, n, points, directions, out) -> None:
-    q_top, q_bottom = np.empty(6), np.empty(6)
-    _rim_entries(k, c, n, radius, q_top)
-    _rim_entries(k, c - thickness * n, n, radius, q_bottom)
+    q_top, q_bottom = _rims(k, c, n, radius, thickness)
     for i in range(points.shape[0]):
-        u0, u1 = directions[i, 0], directions[i, 1]
-        out[i] = u0 * points[i, 0] + u1 * points[i, 1] - max(_support(q_top, u0, u1), _support(q_bottom, u0, u1))
+        out[i] = _distance(q_top, q_bottom, points[i, 0], points[i, 1], directions[i, 0], directions[i, 1])
 
 
 def residuals(k: Array, shape: HeadShape, center: Array, normal: Array, points: Array, directions: Array) -> Array:
@@ -293,9 +299,7 @@ def _pole(q: Array, u0: float, u1: float, h: float) -> tuple[float, float]:
 
 @njit(cache=True)
 def _outline_samples(k, radius, thickness, c, n, spacing, directions):
-    q_top, q_bottom = np.empty(6), np.empty(6)
-    _rim_entries(k, c, n, radius, q_top)
-    _rim_entries(k, c - thickness * n, n, radius, q_bottom)
+    q_top, q_bottom = _rims(k, c, n, radius, thickness)
     support = np.empty((directions, 2))
     u = np.empty((directions, 2))
     for i in range(directions):

@@ -41,9 +41,9 @@ MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are sear
 LEVEL_SAMPLES = 12_000  # pixels sampled for the image's dark and bag grey levels
 BAG_PERCENTILE = 95.0
 DECISIVE_EVIDENCE = 20.0  # chi-square units; below it the circle-pose solutions are averaged
-EDGE_SEARCH_PX = 3.0
+EDGE_SEARCH_PX = 3.0  # along the fitted outline's normals
 COARSE_SPACING_PX = 2.0  # between the first edges, along the blob's ellipse (the final ones: 1.5 px along the outline)
-SEARCH_ITERATIONS = 12  # along the fitted outline's normals
+SEARCH_ITERATIONS = 12
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,6 @@ class PinMeasurement:
     ellipse_px: Ellipse  # image of the upper rim, raw pixels
     edge_points: int
     residual_px: float  # RMS distance of the edges to the predicted outline
-    alternative_residual_px: float  # the same for the other circle-pose solution
     thesis: ThesisEstimate
 
     @property
@@ -77,7 +76,6 @@ class Blob:
     """A dark, roughly elliptical region that may be a pin head (raw pixels)."""
 
     ellipse: Ellipse
-    area_px: float
 
 
 def contrast_converted(image: np.ndarray) -> tuple[np.ndarray, float, float]:
@@ -123,18 +121,19 @@ def find_candidates(image: np.ndarray, diameter_px: tuple[float, float]) -> tupl
                 others.append((contour.reshape(-1, 2).astype(float) + 0.5) * scale - 0.5)
             continue
         points = (contour.reshape(-1, 2).astype(np.float32) + 0.5) * scale - 0.5
-        if _is_head_blob(binary, contour, points, area, diameter_px, scale):
-            blobs.append(Blob(fit_ellipse(points), area))
+        ellipse = fit_ellipse(points)
+        if _is_head_blob(binary, contour, ellipse, area, diameter_px, scale):
+            blobs.append(Blob(ellipse))
         else:
             others.append(points.astype(float))
     return blobs, others
 
 
-def _is_head_blob(binary: np.ndarray, contour: np.ndarray, points: Array, area: float, diameter_px: tuple[float, float], scale: int) -> bool:
+def _is_head_blob(binary: np.ndarray, contour: np.ndarray, ellipse: Ellipse, area: float, diameter_px: tuple[float, float], scale: int) -> bool:
     hull_area = cv2.contourArea(cv2.convexHull(contour)) * scale * scale
     if hull_area <= 0 or area / hull_area < 0.85:
         return False
-    major, minor = fit_ellipse(points).axes
+    major, minor = ellipse.axes
     if not (diameter_px[0] <= major <= diameter_px[1]) or minor < 0.12 * major:
         return False
     if abs(math.pi * major * minor / 4 - area) > 0.25 * area:
@@ -232,13 +231,10 @@ def thesis_estimate(camera: CameraModel, ellipse_undistorted: Ellipse, spec: Pin
     return ThesisEstimate(top, math.degrees(math.acos(cos_theta)), grip)
 
 
-def _refine(k: Array, shape: HeadShape, center: Array, normal: Array, points: Array, directions: Array, rounds: int = 2) -> OutlineFit:
-    """The outline fit from one pose, alternating exact edge directions and Levenberg-Marquardt."""
-    for _ in range(rounds):
-        directions = exact_directions(k, shape, center, normal, points, directions)
-        fitted = fit_outline(k, shape, center[None], normal[None], points, directions, iterations=8)
-        center, normal = fitted.centers[0], fitted.normals[0]
-    return fitted
+def _refine(k: Array, shape: HeadShape, center: Array, normal: Array, points: Array, directions: Array) -> OutlineFit:
+    """The outline fit from one pose, with each edge's direction made exact for that pose first."""
+    directions = exact_directions(k, shape, center, normal, points, directions)
+    return fit_outline(k, shape, center[None], normal[None], points, directions, iterations=8)
 
 
 def _evidence(best: OutlineFit, rival: OutlineFit) -> float:
@@ -271,7 +267,7 @@ def _search(k: Array, shape: HeadShape, conic: Array, points: Array) -> list[Out
     if not order:
         return []
     rivals = [i for i in order[1:] if angle_between_rad(search.normals[i], search.normals[order[0]]) > math.radians(1.0)]
-    return [_refine(k, shape, search.centers[order[0]], search.normals[order[0]], points, directions, rounds=1)] + [search.row(i) for i in rivals[:1]]
+    return [_refine(k, shape, search.centers[order[0]], search.normals[order[0]], points, directions)] + [search.row(i) for i in rivals[:1]]
 
 
 def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSpec = DEFAULT_PIN) -> PinMeasurement | None:
@@ -305,22 +301,21 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
     if len(raw) < MIN_EDGE_POINTS:
         return None
     points = camera.undistort_pixels(raw)
-    finals = sorted((_refine(k, shape, f.centers[0], f.normals[0], points, base_normals[found], rounds=1) for f in finals), key=lambda f: float(f.costs[0]))
+    finals = sorted((_refine(k, shape, f.centers[0], f.normals[0], points, base_normals[found]) for f in finals), key=lambda f: float(f.costs[0]))
     best = finals[0]
     on_outline = np.abs(outline_residuals(k, shape, best.centers[0], best.normals[0], points, base_normals[found])) <= 1.0
     if float(best.rms_px[0]) > MAX_OUTLINE_RMS_PX or np.count_nonzero(on_outline) < MIN_OUTLINE_SUPPORT * len(base):
         return None  # not a head's outline: a head merged with dark artwork, partly hidden, a dark print
     pose = CirclePose(best.centers[0], best.normals[0])
-    alternative = float(finals[1].rms_px[0]) if len(finals) > 1 else float("inf")
     if len(finals) > 1 and _evidence(best, finals[1]) < DECISIVE_EVIDENCE:
         # Tilted only slightly from the viewing ray, the lower rim hides (or nearly) inside the upper
         # rim's image, and both solutions explain the outline alike: their mean is the estimate whose
         # error is smallest whichever is true (half the angle between them).
         pose = CirclePose((best.centers[0] + finals[1].centers[0]) / 2, unit(best.normals[0] + finals[1].normals[0]))
-    return _measurement(camera, pose, spec, conic, len(points), float(best.rms_px[0]), alternative)
+    return _measurement(camera, pose, spec, conic, len(points), float(best.rms_px[0]))
 
 
-def _measurement(camera: CameraModel, pose: CirclePose, spec: PinSpec, conic: Array, edge_points: int, residual: float, alternative: float) -> PinMeasurement:
+def _measurement(camera: CameraModel, pose: CirclePose, spec: PinSpec, conic: Array, edge_points: int, residual: float) -> PinMeasurement:
     axis = pose.normal
     theta = math.degrees(math.acos(max(-1.0, min(1.0, -float(axis[2])))))
     return PinMeasurement(
@@ -331,7 +326,6 @@ def _measurement(camera: CameraModel, pose: CirclePose, spec: PinSpec, conic: Ar
         ellipse_px=image_of_circle(camera.project, pose.center, axis, spec.top_diameter_mm / 2),
         edge_points=edge_points,
         residual_px=residual,
-        alternative_residual_px=alternative,
         thesis=thesis_estimate(camera, conic_to_ellipse(conic), spec),
     )
 

@@ -104,13 +104,20 @@ def _fits(marker: MarkerDetection, recipe: Recipe, side: int, pin: PinMeasuremen
     return distance
 
 
-def _could_hide(region: SearchRegion, outline: Array, recipe: Recipe, camera: CameraModel, tol: AssignmentTolerances) -> bool:
-    """Whether a dark region reaches where the wicket's own head could be: within the spot
+def _could_hide(region: SearchRegion, hiding: list[Array], recipe: Recipe, camera: CameraModel, tol: AssignmentTolerances) -> bool:
+    """Whether some dark region reaches where the wicket's own head could be: within the spot
     tolerance, plus a head's radius, of the predicted spot, and inside the search region."""
     spot = camera.project(region.center_mm)[0]
     reach = (tol.spot_mm + recipe.pin.top_diameter_mm / 2) * camera.focal_px / float(region.center_mm[2])
-    near = outline[np.linalg.norm(outline - spot, axis=1) <= reach]
-    return len(near) > 0 and region.contains_any_px(near)
+    for outline in hiding:
+        near = outline[np.linalg.norm(outline - spot, axis=1) <= reach]
+        if len(near) and region.contains_any_px(near):
+            return True
+    return False
+
+
+def _side_names(regions: list[SearchRegion]) -> str:
+    return " and ".join("+a" if r.side > 0 else "-a" for r in regions)
 
 
 def _region_in_image(region: SearchRegion, camera: CameraModel) -> bool:
@@ -154,7 +161,7 @@ def find_wickets(
                     if distance is not None:
                         found.append((distance, b_index))
             candidates[(index, region.side)] = sorted(found)
-    choices: dict[int, tuple[int, int, float]] = {}
+    choices: dict[int, tuple[int, int]] = {}
     incomplete: list[IncompleteWicket] = []
     for index, marker in enumerate(markers):
         if marker.recipe is None:
@@ -163,43 +170,37 @@ def find_wickets(
         recipe = marker.recipe
         plus, minus = candidates[(index, +1)], candidates[(index, -1)]
         missing = [region for region, found in zip(regions[index], (plus, minus)) if not found]
-        obscured = [region for region in regions[index] if any(_could_hide(region, outline, recipe, camera, tol) for outline in hiding)]
-        if obscured and not missing:
-            names = " and ".join("+a" if r.side > 0 else "-a" for r in obscured)
-            incomplete.append(IncompleteWicket(marker, f"ambiguous: a dark region in the {names} region could hide the wicket's own pin"))
-            continue
         if missing:
             where = "inside the image" if _region_in_image(missing[0], camera) else "outside the image"
             single = measured[plus[0][1]] if plus else None, measured[minus[0][1]] if minus else None
-            names = " and ".join("+a" if r.side > 0 else "-a" for r in missing)
-            incomplete.append(IncompleteWicket(marker, f"no pin found in the {names} region ({where})", single))
+            incomplete.append(IncompleteWicket(marker, f"no pin found in the {_side_names(missing)} region ({where})", single))
             continue
-        pairs = []
-        for (da, ia), (db, ib) in itertools.product(plus, minus):
-            if ia == ib:
-                continue
-            spacing = float(np.linalg.norm(measured[ia].top_center_mm - measured[ib].top_center_mm))
-            if abs(spacing - recipe.pin_spacing_mm) > tol.spacing_mm:
-                continue
-            pairs.append((da + db + abs(spacing - recipe.pin_spacing_mm), ia, ib))
-        pairs.sort()
+        obscured = [region for region in regions[index] if _could_hide(region, hiding, recipe, camera, tol)]
+        if obscured:
+            incomplete.append(IncompleteWicket(marker, f"ambiguous: a dark region in the {_side_names(obscured)} region could hide the wicket's own pin"))
+            continue
+        pairs = [
+            (ia, ib)
+            for (_, ia), (_, ib) in itertools.product(plus, minus)
+            if ia != ib and abs(float(np.linalg.norm(measured[ia].top_center_mm - measured[ib].top_center_mm)) - recipe.pin_spacing_mm) <= tol.spacing_mm
+        ]
         if not pairs:
             incomplete.append(IncompleteWicket(marker, "the pins found are not the recipe's spacing apart"))
             continue
-        if len({ia for _, ia, _ in pairs}) > 1 or len({ib for _, _, ib in pairs}) > 1:
+        if len({ia for ia, _ in pairs}) > 1 or len({ib for _, ib in pairs}) > 1:
             # Two heads in one region that both pass the 3D checks: which is the wicket's own is
             # not for the nearer one to decide (a neighbour's can stand nearer the spot).
             incomplete.append(IncompleteWicket(marker, "ambiguous: two candidates in a region fit the wicket"))
             continue
-        choices[index] = (pairs[0][1], pairs[0][2], pairs[0][0])
+        choices[index] = pairs[0]
     # A pin claimed by two wickets goes to neither: which wicket it stands on is not for the fit to say.
     claims: dict[int, list[int]] = {}
-    for index, (ia, ib, _) in choices.items():
+    for index, (ia, ib) in choices.items():
         claims.setdefault(ia, []).append(index)
         claims.setdefault(ib, []).append(index)
     rejected = {index for owners in claims.values() if len(owners) > 1 for index in owners}
     wickets = []
-    for index, (ia, ib, _) in choices.items():
+    for index, (ia, ib) in choices.items():
         marker = markers[index]
         if index in rejected:
             incomplete.append(IncompleteWicket(marker, "ambiguous: a pin in its region belongs to a neighbouring wicket as well"))

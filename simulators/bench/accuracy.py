@@ -21,6 +21,7 @@ from vision.pins import measure_pins
 from vision.stats import error_summary
 from vision.wickets import find_wickets
 from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
+from simulators.bench.tables import markdown, mm
 from simulators.scene.render import HARSH, Nuisances, Optics, Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet
@@ -146,46 +147,43 @@ def second_distance_motions(samples: int, nuisances: Nuisances, seed0: int) -> d
     }
 
 
+def _spread(summary: dict, axes: str) -> list[str]:
+    """4.5 sigma and max for each axis, or dashes where too few pins were measured."""
+    return [mm(summary[a][k]) for a in axes for k in ("4.5sigma", "max")] if summary else ["-"] * (2 * len(axes))
+
+
 def _table(report: dict) -> str:
-    lines = []
+    parts = []
     for setting, data in report.items():
-        lines.append(f"== {setting} ==")
-        thesis = ", ".join(f"{THESIS_FIRST[a]:.2f}" for a in "xyz")
-        lines.append(f"First capture distance (~650 mm, 8 mm lens): pin top, 4.5 sigma / max |error| [mm]; thesis Table 5.8 max 4.5 sigma ({thesis})")
-        lines.append(f"{'moved':<8}{'pins':>6}{'x 4.5s':>9}{'x max':>8}{'y 4.5s':>9}{'y max':>8}{'z 4.5s':>9}{'z max':>8}")
-        for variation, row in data["first_distance"].items():
-            t = row["top"]
-            if t is None:
-                lines.append(f"{variation:<8}{row['pins']:>6}  (too few pins)")
-                continue
-            lines.append(f"{variation:<8}{row['pins']:>6}" + "".join(f"{t[a]['4.5sigma']:>9.2f}{t[a]['max']:>8.2f}" for a in "xyz"))
-        lines.append("")
-        lines.append(f"Second capture distance (300 mm, 12 mm lens), pin tilted {MOTION_TILT_DEG:g} deg, camera moved +-20 mm: 4.5 sigma / max |error| [mm, deg]")
-        lines.append(f"{'moved':<8}{'pins':>6} | {'grip x':>7}{'max':>7}{'grip y':>7}{'max':>7}{'grip z':>7}{'max':>7} | {'theta':>6}{'max':>6}")
-        for variation, row in data["second_distance_motions"].items():
-            g = row["grip"]
-            if g is None:
-                lines.append(f"{variation:<8}{row['pins']:>6}  (too few pins)")
-                continue
-            lines.append(f"{variation:<8}{row['pins']:>6} | " + "".join(f"{g[a]['4.5sigma']:>7.3f}{g[a]['max']:>7.3f}" for a in "xyz") + f" | {row['theta']['4.5sigma']:>6.2f}{row['theta']['max']:>6.2f}")
-        lines.append("")
-        lines.append("Second capture distance (300 +- 20 mm, 12 mm lens, pin within +-20 mm of the centre): 4.5 sigma [mm, deg]")
-        lines.append(f"{'theta':>6}{'pins':>6} | {'top x':>7}{'top y':>7}{'top z':>7} | {'grip x':>7}{'grip y':>7}{'grip z':>7} | {'theta':>6} | thesis model grip x/y/z, theta | thesis tables grip x/y/z")
-        for theta, row in data["second_distance"].items():
-            th = row["thesis_model"]
-            if th is None:
-                lines.append(f"{theta:>6}{row['pins']:>6}  (too few pins)")
-                continue
-            ref = row["thesis_tables"]["grip_4.5sigma"]
-            ref_text = " ".join(f"{v:.2f}" for v in ref) if ref else "-"
-            lines.append(
-                f"{theta:>6}{row['pins']:>6} | " + "".join(f"{row['top'][a]['4.5sigma']:>7.3f}" for a in "xyz")
-                + " | " + "".join(f"{row['grip'][a]['4.5sigma']:>7.3f}" for a in "xyz")
-                + f" | {row['theta']['4.5sigma']:>6.2f} | " + " ".join(f"{th['grip'][a]['4.5sigma']:.2f}" for a in "xyz")
-                + f", {th['theta']['4.5sigma']:.2f} | {ref_text}"
+        parts.append(f"### {setting.capitalize()} nuisances\n")
+        parts.append(
+            "First capture distance (about 650 mm, 8 mm lens, f/11; camera moved in z +-50, x +-60, y +-40 mm, and under a shadow band). "
+            "Pin top, mm. Thesis Table 5.8, max 4.5 sigma: " + " / ".join(mm(THESIS_FIRST[a]) for a in "xyz") + ".\n"
+        )
+        header = ["moved", "pins", "wickets not complete"] + [f"{a} {k}" for a in "xyz" for k in ("4.5σ", "max")]
+        parts.append(markdown(header, [[v, str(r["pins"]), str(r["wickets_lost"])] + _spread(r["top"], "xyz") for v, r in data["first_distance"].items()]))
+        parts.append(
+            f"\nSecond capture distance, thesis test 4: pin tilted {MOTION_TILT_DEG:g} deg, camera at 300 mm moved +-20 mm. Gripping point, mm; theta, deg.\n"
+        )
+        header = ["moved", "pins", "lost"] + [f"grip {a} {k}" for a in "xyz" for k in ("4.5σ", "max")] + ["theta 4.5σ", "theta max"]
+        rows = [[v, str(r["pins"]), str(r["lost"])] + _spread(r["grip"], "xyz") + _spread({"v": r["theta"]} if r["theta"] else None, "v") for v, r in data["second_distance_motions"].items()]
+        parts.append(markdown(header, rows))
+        parts.append(
+            "\nSecond capture distance, thesis test 5: 300 +- 20 mm, the pin anywhere within +-20 mm of the image centre. 4.5 sigma; "
+            "thesis Table 5.13 (gripping point, with error correction) alongside, and the thesis' own scaling model run on the same images.\n"
+        )
+        header = ["theta", "pins", "lost", "top x", "top y", "top z", "grip x", "grip y", "grip z", "theta (deg)", "thesis Table 5.13 grip x/y/z", "thesis model on these images, grip x/y/z"]
+        rows = []
+        for theta, r in data["second_distance"].items():
+            ref = r["thesis_tables"]["grip_4.5sigma"]
+            measured = (
+                [mm(r[part][a]["4.5sigma"]) for part in ("top", "grip") for a in "xyz"] + [mm(r["theta"]["4.5sigma"])]
+                + [" / ".join(f"{r['thesis_model']['grip'][a]['4.5sigma']:.1f}" for a in "xyz")]
+                if r["top"] else ["-"] * 8
             )
-        lines.append("")
-    return "\n".join(lines)
+            rows.append([theta, str(r["pins"]), str(r["lost"])] + measured[:7] + [" / ".join(mm(v) for v in ref) if ref else "-"] + measured[7:])
+        parts.append(markdown(header, rows) + "\n")
+    return "\n".join(parts)
 
 
 def main(argv: list[str], prog: str) -> int:

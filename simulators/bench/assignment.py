@@ -29,6 +29,7 @@ from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipe
 from vision.geometry import apply_transform, invert_transform, make_transform
 from vision.wickets import find_wickets
 from simulators.bench.scenes import top_layer_wickets
+from simulators.bench.tables import markdown
 from simulators.scene.render import Optics, Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import HEADER_MARGIN_MM, Pallet, Pin, Wicket, generate_pallet, make_pin
@@ -217,12 +218,12 @@ def main(argv: list[str], prog: str) -> int:
     if args.json:
         print(json.dumps(report, indent=1))
         return 0
-    print(f"Pin assignment over {args.pallets} pallets, checked in 3D against the truth (target: 0 wrong)")
-    print(f"{'kind':<10}{'pallets':>8}{'placed':>8}{'wickets':>9}{'pins':>7}{'incompl.':>9}{'ambig.':>8}{'wrong':>7}")
+    print(f"Pin assignment over {args.pallets} pallets, checked in 3D against the truth (target: 0 wrong)\n")
+    header = ["kind", "pallets", "foreign pin placed", "wickets checked", "pins checked", "incomplete", "ambiguous", "wrong"]
+    keys = ("pallets", "foreign_pin_placed", "wickets_checked", "pins_checked", "incomplete", "ambiguous", "wrong")
+    print(markdown(header, [[kind] + [str(report[kind][k]) for k in keys] for kind in KINDS]))
     for kind in KINDS:
-        r = report[kind]
-        print(f"{kind:<10}{r['pallets']:>8}{r['foreign_pin_placed']:>8}{r['wickets_checked']:>9}{r['pins_checked']:>7}{r['incomplete']:>9}{r['ambiguous']:>8}{r['wrong']:>7}")
-        for line in r["wrong_details"]:
-            print(f"    {line}")
-    print(f"wrong in total: {report['total_wrong']}")
+        for line in report[kind]["wrong_details"]:
+            print(f"- {line}")
+    print(f"\nWrong in total: **{report['total_wrong']}**.")
     return 0

@@ -16,6 +16,7 @@ from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camer
 from vision.pins import measure_pins
 from vision.wickets import find_wickets
 from simulators.bench.scenes import top_layer_wickets
+from simulators.bench.tables import markdown
 from simulators.scene.render import Optics, Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet
@@ -66,8 +67,11 @@ def main(argv: list[str], prog: str) -> int:
     if args.json:
         print(json.dumps(report, indent=1))
     else:
-        print(f"Vision time per 1600 x 1200 Mono8 frame, one thread ({args.frames} frames x {args.repeats}; first call {warm_up_s:.2f} s, not counted):")
+        print(f"Vision time per 1600 x 1200 Mono8 frame, one thread ({args.frames} frames x {args.repeats}; first call {warm_up_s:.2f} s, not counted):\n")
+        rows = []
         for key, label, target in (("overview_find_wickets", "overview (find-wickets)", 50.0), ("closeup_measure_pin", "close-up (measure-pin)", 10.0)):
             row = report[key]
-            print(f"  {label:<26} median {row['median_ms']:7.2f} ms   p95 {row['p95_ms']:7.2f} ms   target median <= {target:g} ms")
+            verdict = "met" if row["median_ms"] <= target else "not met"
+            rows.append([label, f"{row['median_ms']:.2f} ms", f"{row['p95_ms']:.2f} ms", f"{target:g} ms, **{verdict}**"])
+        print(markdown(["frame", "median", "p95", "target (median)"], rows))
     return 0

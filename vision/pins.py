@@ -31,10 +31,10 @@ from vision.recipes import DEFAULT_PIN, PinSpec
 
 MIN_EDGE_POINTS = 24
 MIN_DARK_FRACTION = 0.9  # of a candidate head's region
-# On the twin, heads fit their outline to 0.10-0.46 px RMS (harsh nuisances included); heads merged
-# with dark artwork or partly hidden fit to 0.74 px and worse.
+# Above what heads fit their outline to on the twin, harsh nuisances included (outline_residual_px
+# of measure-pin); below what heads merged with dark print or partly hidden fit to.
 MAX_OUTLINE_RMS_PX = 0.6
-MIN_OUTLINE_SUPPORT = 0.7  # share of the fitted outline along which an edge lies within 1 px (heads: 0.76-1.0)
+MIN_OUTLINE_SUPPORT = 0.7  # share of the fitted outline along which an edge lies within 1 px
 BLOB_THRESHOLD = 0.3  # from the darkest grey (heads) toward the bag's: printed artwork stays above it
 HIDING_AREA_HEADS = 6.0  # dark regions up to this many of the largest heads can hide one
 MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are searched in

@@ -50,7 +50,7 @@ class Outcome:
     incomplete: int
     ambiguous: int
     wrong: int
-    foreign_in_region: bool  # the adversarial pin was placed (some pallets leave no room for it)
+    foreign_pin_placed: bool  # the adversarial pin was placed (some pallets leave no room for it)
     details: tuple[str, ...]
 
 
@@ -192,7 +192,7 @@ def run(pallets: int, adversarial: int, seed0: int, workers: int) -> dict:
         rows = [o for o in outcomes if o.kind == kind]
         report[kind] = {
             "pallets": len(rows),
-            "foreign_pin_placed": sum(o.foreign_in_region for o in rows),
+            "foreign_pin_placed": sum(o.foreign_pin_placed for o in rows),
             "wickets_checked": sum(o.wickets_checked for o in rows),
             "pins_checked": 2 * sum(o.wickets_checked for o in rows),
             "incomplete": sum(o.incomplete for o in rows),

@@ -111,7 +111,7 @@ def _support_and_gradient(q: Array, u0: float, u1: float, gradient: Array) -> fl
     return (beta - root) / gamma
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _support(q: Array, u0: float, u1: float) -> float:
     a = q[0] * u0 * u0 + 2.0 * q[1] * u0 * u1 + q[2] * u1 * u1
     beta = q[3] * u0 + q[4] * u1
@@ -127,7 +127,7 @@ def _rims(k: Array, c: Array, n: Array, radius: float, thickness: float) -> tupl
     return q_top, q_bottom
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _distance(q_top: Array, q_bottom: Array, px: float, py: float, u0: float, u1: float) -> float:
     """u.p - h(u): the point's signed distance from the outline, measured along u."""
     return u0 * px + u1 * py - max(_support(q_top, u0, u1), _support(q_bottom, u0, u1))

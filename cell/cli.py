@@ -24,6 +24,7 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("vision", "measure-pin"), "cell.vision_cli", "measure the pins in a close-up image"),
     Subcommand(("vision", "find-wickets"), "cell.vision_cli", "find wickets (marker and both pins) in an overview image"),
     Subcommand(("vision", "annotate"), "cell.vision_cli", "draw what the vision found into a PNG"),
+    Subcommand(("sim", "ur"), "simulators.ur.cli", "serve a simulated UR controller (RTDE, dashboard, script socket)"),
     Subcommand(("sim", "render"), "simulators.scene.cli", "render simulated pallet images with their ground truth"),
     Subcommand(("bench", "accuracy"), "simulators.bench.accuracy", "accuracy of the pin measurement against the thesis"),
     Subcommand(("bench", "vision"), "simulators.bench.speed", "time per overview frame and per close-up"),

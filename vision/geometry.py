@@ -119,3 +119,31 @@ def look_at(eye: ArrayLike, target: ArrayLike, down_hint: ArrayLike = (0.0, -1.0
     x_axis = unit(x_axis)
     y_axis = np.cross(z_axis, x_axis)
     return make_transform(np.column_stack([x_axis, y_axis, z_axis]), eye)
+
+
+def rotation_vector(rotation: ArrayLike) -> Array:
+    """The axis-angle vector (axis times angle, rad) of a rotation matrix, stable near 0 and pi."""
+    r = np.asarray(rotation, dtype=float)
+    cosine = max(-1.0, min(1.0, (float(np.trace(r)) - 1.0) / 2.0))
+    angle = math.acos(cosine)
+    if angle < 1e-9:
+        return np.zeros(3)
+    if angle > math.pi - 1e-6:  # the skew part vanishes: read the axis off the symmetric part
+        axis = np.sqrt(np.maximum((np.diag(r) + 1.0) / 2.0, 0.0))
+        k = int(np.argmax(axis))
+        axis = np.array([(r[k, j] + r[j, k]) / (4.0 * axis[k]) if j != k else axis[k] for j in range(3)])
+        return unit(axis) * angle
+    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / (2.0 * math.sin(angle))
+    return axis * angle
+
+
+def pose_transform(pose: ArrayLike, scale: float = 1.0) -> Array:
+    """4x4 transform of a UR pose [x, y, z, rx, ry, rz] (axis-angle), its translation times `scale`."""
+    p = np.asarray(pose, dtype=float)
+    return make_transform(axis_angle_matrix(p[3:], float(np.linalg.norm(p[3:]))), p[:3] * scale)
+
+
+def transform_pose(transform: ArrayLike, scale: float = 1.0) -> Array:
+    """The UR pose [x, y, z, rx, ry, rz] of a 4x4 transform, its translation times `scale`."""
+    t = np.asarray(transform, dtype=float)
+    return np.concatenate([t[:3, 3] * scale, rotation_vector(t[:3, :3])])

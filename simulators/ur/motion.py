@@ -38,21 +38,29 @@ class Trapezoid:
         ramp = self.speed / self.acceleration
         return 2 * ramp + (self.distance - self.speed * ramp) / self.speed
 
-    def fraction(self, t: float) -> float:
-        """Share of the distance covered after t seconds, 0 to 1."""
-        if self.distance == 0 or t >= self.duration:
-            return 1.0
+    def covered(self, t: float) -> float:
+        """Distance covered after t seconds."""
+        if t >= self.duration:
+            return self.distance
         if t <= 0:
             return 0.0
         ramp = self.speed / self.acceleration
         if t < ramp:
-            covered = 0.5 * self.acceleration * t * t
-        elif t <= self.duration - ramp:
-            covered = 0.5 * self.speed * ramp + self.speed * (t - ramp)
-        else:
-            left = self.duration - t
-            covered = self.distance - 0.5 * self.acceleration * left * left
-        return covered / self.distance
+            return 0.5 * self.acceleration * t * t
+        if t <= self.duration - ramp:
+            return 0.5 * self.speed * ramp + self.speed * (t - ramp)
+        left = self.duration - t
+        return self.distance - 0.5 * self.acceleration * left * left
+
+    def velocity(self, t: float) -> float:
+        """Speed along the path after t seconds."""
+        if t <= 0 or t >= self.duration:
+            return 0.0
+        return min(self.speed, self.acceleration * t, self.acceleration * (self.duration - t))
+
+    def fraction(self, t: float) -> float:
+        """Share of the distance covered after t seconds, 0 to 1."""
+        return 1.0 if self.distance == 0 else self.covered(t) / self.distance
 
 
 @dataclass(frozen=True)
@@ -71,7 +79,11 @@ class JointMove:
         return self.profile.duration
 
     def at(self, t: float) -> Array:
-        return self.start + (self.target - self.start) * self.profile.fraction(t)
+        return self.along(self.profile.fraction(t))
+
+    def along(self, s: float) -> Array:
+        """Joints at the share s (0 to 1) of the way."""
+        return self.start + (self.target - self.start) * s
 
 
 @dataclass(frozen=True)
@@ -99,8 +111,48 @@ class LinearMove:
         return self.profile.duration
 
     def at(self, t: float) -> Array:
-        s = self.profile.fraction(t)
+        return self.along(self.profile.fraction(t))
+
+    def along(self, s: float) -> Array:
+        """Tool pose at the share s (0 to 1) of the way."""
         pose = np.eye(4)
         pose[:3, 3] = self.start[:3, 3] + s * (self.target[:3, 3] - self.start[:3, 3])
         pose[:3, :3] = self.start[:3, :3] @ axis_angle_matrix(self.axis, s * self.angle)
         return pose
+
+
+@dataclass(frozen=True)
+class Braking:
+    """A move cut short: from the path speed at `since` it decelerates at `deceleration` to rest."""
+
+    move: JointMove | LinearMove
+    since: float  # seconds into the move when braking began
+    deceleration: float
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the move's start until it is at rest."""
+        speed = self.move.profile.velocity(self.since)
+        left = self.move.profile.distance - self.move.profile.covered(self.since)
+        return self.since + min(speed / self.deceleration, self._time_to_cover(speed, left))
+
+    def _time_to_cover(self, speed: float, left: float) -> float:
+        if speed <= 0:
+            return 0.0
+        if speed * speed / (2 * self.deceleration) <= left:
+            return speed / self.deceleration
+        return (speed - math.sqrt(max(speed * speed - 2 * self.deceleration * left, 0.0))) / self.deceleration
+
+    def fraction(self, t: float) -> float:
+        profile = self.move.profile
+        if profile.distance == 0:
+            return 1.0
+        if t <= self.since:
+            return profile.fraction(t)
+        speed = profile.velocity(self.since)
+        tau = min(t, self.duration) - self.since
+        covered = profile.covered(self.since) + speed * tau - 0.5 * self.deceleration * tau * tau
+        return min(covered, profile.distance) / profile.distance
+
+    def at(self, t: float) -> Array:
+        return self.move.along(self.fraction(t))

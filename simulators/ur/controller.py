@@ -1,0 +1,603 @@
+"""The simulated UR controller: arm state, motion, safety, IO and the emulated control script.
+
+One lock guards all state. A stepping thread advances the simulated clock every 2 ms of wall
+time (times `speedup`), moves the arm along its current profile, runs one pass of the emulated
+ur-rtde control script's main loop and checks the RTDE watchdog. The servers only read values and
+apply inputs through this object, so every connection sees one consistent controller.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from vision.geometry import Array, invert_transform, pose_transform, transform_pose
+from simulators.ur.kinematics import JOINT_LIMIT_RAD, MODELS, ArmModel, forward, inverse, nearest
+from simulators.ur.motion import Braking, JointMove, LinearMove
+from simulators.ur.rtde_types import REGISTER_COUNT, TYPES, register
+
+STEP_S = 0.002  # the controller's 500 Hz cycle
+PROTECTIVE_DECELERATION = 8.0  # rad/s^2 or m/s^2 of a category 2 stop
+UNLOCK_DELAY_S = 5.0  # e-Series refuses to unlock a protective stop sooner
+HOME_JOINTS = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
+
+
+class SafetyMode(IntEnum):
+    NORMAL = 1
+    REDUCED = 2
+    PROTECTIVE_STOP = 3
+    RECOVERY = 4
+    SAFEGUARD_STOP = 5
+    SYSTEM_EMERGENCY_STOP = 6
+    ROBOT_EMERGENCY_STOP = 7
+    VIOLATION = 8
+    FAULT = 9
+
+
+class RobotMode(IntEnum):
+    POWER_OFF = 3
+    POWER_ON = 4
+    IDLE = 5
+    RUNNING = 7
+
+
+class RuntimeState(IntEnum):
+    STOPPED = 1
+    PLAYING = 2
+    PAUSED = 4
+
+
+SAFETY_STATUS_BIT = {  # bit of safety_status_bits set in each mode
+    SafetyMode.NORMAL: 0, SafetyMode.REDUCED: 1, SafetyMode.PROTECTIVE_STOP: 2, SafetyMode.RECOVERY: 3,
+    SafetyMode.SAFEGUARD_STOP: 4, SafetyMode.SYSTEM_EMERGENCY_STOP: 5, SafetyMode.ROBOT_EMERGENCY_STOP: 6,
+    SafetyMode.VIOLATION: 8, SafetyMode.FAULT: 9,
+}
+EMERGENCY_STOPPED_BIT = 7
+ESTOPS = (SafetyMode.SYSTEM_EMERGENCY_STOP, SafetyMode.ROBOT_EMERGENCY_STOP)
+
+# The control script's command ids (ur-rtde's rtde_control.script) that the emulation serves.
+REALTIME_COMMANDS = frozenset({6, 9, 10, 11, 24, 25, 26, 27, 38, 58, 66, 67, 68, 69, 70, 71})
+MOVE_COMMANDS = {1: "moveJ", 2: "moveJ_IK", 3: "moveL", 4: "moveL_FK"}
+STOP_SCRIPT = 255
+_OFFSET = re.compile(r"# int register offset\s*\n\s*(\d+)|reg_offset_int\s*=\s*(\d+)")
+
+
+class ScriptError(Exception):
+    """A runtime error of the control script: on the robot it stops the program with a popup."""
+
+
+@dataclass
+class MoveRecord:
+    """One move as the log keeps it: what was asked, how long it lasted, how it ended."""
+
+    number: int
+    command: str
+    speed: float
+    acceleration: float
+    start_q: list[float]
+    target_q: list[float]
+    planned_s: float  # the trapezoidal profile's duration, simulated seconds
+    sim_s: float | None = None  # simulated seconds until at rest (None while moving)
+    wall_s: float | None = None
+    result: str = "moving"
+    started_wall: float = field(default=0.0, repr=False)
+
+
+@dataclass
+class _Motion:
+    plan: JointMove | LinearMove | Braking
+    started: float  # simulated time
+    record: MoveRecord
+    base: JointMove | LinearMove
+    asynchronous: bool
+
+
+class Controller:
+    def __init__(self, model: str = "ur10e", speedup: float = 1.0) -> None:
+        if model not in MODELS:
+            raise ValueError(f"unknown model {model!r}; expected one of {sorted(MODELS)}")
+        if speedup <= 0:
+            raise ValueError("speedup must be positive")
+        self.model: ArmModel = MODELS[model]
+        self.speedup = speedup
+        self.lock = threading.RLock()
+        self._wall_start = time.monotonic()
+        self._sim_time = 0.0
+        self.q = np.array(HOME_JOINTS)
+        self.qd = np.zeros(6)
+        self.tcp_offset = np.zeros(6)
+        self.payload_kg = 0.0
+        self.payload_cog = [0.0, 0.0, 0.0]
+        self.safety_mode = SafetyMode.NORMAL
+        self.robot_mode = RobotMode.RUNNING
+        self.runtime_state = RuntimeState.STOPPED
+        self.protective_stop_at: float | None = None
+        self.estop_pressed = False
+        self.standard_outputs = 0  # bits 0-7 standard, 8-15 configurable, 16-17 tool
+        self.digital_inputs = 0  # same layout
+        self.input_int = [0] * REGISTER_COUNT
+        self.input_double = [0.0] * REGISTER_COUNT
+        self.output_int = [0] * REGISTER_COUNT
+        self.output_double = [0.0] * REGISTER_COUNT
+        self.input_bits = [False] * 128
+        self.output_bits = [False] * 128
+        self.moves: list[MoveRecord] = []
+        self.events: list[str] = []
+        self.program = ""  # the control script running (or paused), "" when none
+        self.loaded_program = ""
+        self.refuse_scripts = 0  # fault: this many uploads are ignored
+        self.protective_stop_at_fraction: float | None = None  # fault: on the next move at this share
+        self._motion: _Motion | None = None
+        self._offset = 0
+        self._executing = False
+        self._async_word = 0
+        self._watchdog_hz = 0.0
+        self._watchdog_kicked = 0.0
+        self._tcp_pose = transform_pose(self._flange())
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="ur-controller", daemon=True)
+
+    # ------------------------------------------------------------------ life cycle
+    def start(self) -> None:
+        self._thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+
+    def _run(self) -> None:
+        next_step = time.monotonic()
+        while not self._stop.is_set():
+            with self.lock:
+                self.step()
+            next_step += STEP_S
+            delay = next_step - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            else:
+                next_step = time.monotonic()
+
+    def now(self) -> float:
+        """Simulated seconds since the controller booted."""
+        return self._sim_time
+
+    def step(self) -> None:
+        """One controller cycle: clock, motion, script, watchdog."""
+        wall = time.monotonic()
+        self._sim_time = (wall - self._wall_start) * self.speedup
+        previous = self.q.copy()
+        self._advance_motion()
+        self.qd = (self.q - previous) / (STEP_S * self.speedup)
+        self._tcp_pose = transform_pose(self._flange() @ pose_transform(self.tcp_offset))
+        if self.program and self.runtime_state == RuntimeState.PLAYING:
+            self._check_watchdog(wall)
+            if self.runtime_state == RuntimeState.PLAYING:
+                self._script_step()
+
+    def log(self, event: str) -> None:
+        self.events.append(f"{self.now():.3f} {event}")
+        del self.events[:-500]
+
+    # ------------------------------------------------------------------ kinematics
+    def _flange(self, q: Array | None = None) -> Array:
+        return forward(self.model, self.q if q is None else q)
+
+    def tcp_transform(self, q: Array | None = None, tcp: Array | None = None) -> Array:
+        return self._flange(q) @ pose_transform(self.tcp_offset if tcp is None else tcp)
+
+    def solve(self, pose: Array, near: Array | None = None) -> Array | None:
+        """Joints within the limits nearest `near` that put the TCP at this pose, or None."""
+        flange = pose_transform(pose) @ invert_transform(pose_transform(self.tcp_offset))
+        return nearest(inverse(self.model, flange), self.q if near is None else near)
+
+    def singular(self, q: Array) -> str:
+        """Why these joints are at a singularity, or ''."""
+        if abs(math.sin(q[4])) < 0.02:
+            return "wrist singularity"
+        if abs(math.sin(q[2])) < 0.02:
+            return "elbow singularity"
+        wrist = forward(self.model, q)[:3, 3] - self.model.d[5] * forward(self.model, q)[:3, 2]
+        if math.hypot(wrist[0], wrist[1]) < abs(self.model.d[3]) + 0.02:
+            return "shoulder singularity"
+        return ""
+
+    # ------------------------------------------------------------------ motion
+    @property
+    def moving(self) -> bool:
+        return self._motion is not None
+
+    def steady(self) -> bool:
+        return self._motion is None and float(np.max(np.abs(self.qd))) < 1e-6
+
+    def plan_move(self, command: str, target: Array, speed: float, acceleration: float) -> JointMove | LinearMove:
+        """The move for a command, or ScriptError when the controller would refuse it."""
+        if speed <= 0 or acceleration <= 0:
+            raise ScriptError(f"{command}: speed and acceleration must be positive")
+        if command in ("moveJ", "moveJ_IK"):
+            joints = target if command == "moveJ" else self.solve(target)
+            if joints is None:
+                raise ScriptError(f"{command}: inverse kinematics failed, the pose is out of reach")
+            if np.any(np.abs(joints) > JOINT_LIMIT_RAD):
+                raise ScriptError(f"{command}: target joints beyond the joint limits")
+            return JointMove.plan(self.q, joints, speed, acceleration)
+        end = pose_transform(target) if command == "moveL" else self.tcp_transform(np.asarray(target))
+        move = LinearMove.plan(self.tcp_transform(), end, speed, acceleration)
+        samples = max(2, int(move.profile.distance / 0.005) + 1)
+        joints = self.q
+        for s in np.linspace(0.0, 1.0, samples)[1:]:
+            solution = self.solve(transform_pose(move.along(float(s))), joints)
+            if solution is None:
+                raise ScriptError(f"{command}: the line leaves the reachable space")
+            if float(np.max(np.abs(solution - joints))) > 0.2:
+                raise ScriptError(f"{command}: the line needs a joint flip")
+            reason = self.singular(solution)
+            if reason:
+                raise ScriptError(f"{command}: {reason} on the line")
+            joints = solution
+        return move
+
+    def start_move(self, command: str, target: Array, speed: float, acceleration: float, asynchronous: bool) -> None:
+        plan = self.plan_move(command, np.asarray(target, dtype=float), speed, acceleration)
+        if self._motion is not None:
+            self._finish_motion("replaced")
+        target_q = plan.target if isinstance(plan, JointMove) else self.solve(transform_pose(plan.target))
+        record = MoveRecord(len(self.moves) + 1, command, speed, acceleration, self.q.tolist(),
+                            [float(v) for v in target_q], plan.duration, started_wall=time.monotonic())
+        self.moves.append(record)
+        self._motion = _Motion(plan, self.now(), record, plan, asynchronous)
+        if asynchronous:
+            self._async_word = self._async_status(running=True, progress=0)
+
+    def brake(self, deceleration: float, result: str) -> None:
+        """Bring the current move to rest at this deceleration (stopJ, stopL, a protective stop)."""
+        motion = self._motion
+        if motion is None or isinstance(motion.plan, Braking):
+            return
+        motion.plan = Braking(motion.base, self.now() - motion.started, deceleration)
+        motion.record.result = result
+
+    def _advance_motion(self) -> None:
+        motion = self._motion
+        if motion is None:
+            return
+        t = self.now() - motion.started
+        fraction = self.protective_stop_at_fraction
+        if fraction is not None and not isinstance(motion.plan, Braking) and motion.base.profile.fraction(t) >= fraction:
+            self.protective_stop_at_fraction = None
+            self.protective_stop("injected fault")
+        plan = motion.plan
+        at = plan.at(min(t, plan.duration))
+        if isinstance(motion.base, LinearMove):
+            solution = self.solve(transform_pose(at), self.q)
+            if solution is not None:
+                self.q = solution
+        else:
+            self.q = at
+        if t >= plan.duration:
+            self._finish_motion("reached" if motion.record.result == "moving" else motion.record.result,
+                                plan.duration)
+
+    def _finish_motion(self, result: str, sim_s: float | None = None) -> None:
+        motion = self._motion
+        if motion is None:
+            return
+        record = motion.record
+        record.result = result
+        record.sim_s = sim_s if sim_s is not None else self.now() - motion.started
+        record.wall_s = time.monotonic() - record.started_wall
+        self._motion = None
+        if motion.asynchronous:
+            self._async_word = self._async_status(running=False, progress=0)
+        if self._executing and not motion.asynchronous and result == "reached":
+            self.output_int[self._offset] = 2  # a synchronous move reports done when at rest
+
+    def _halt(self, result: str) -> None:
+        """Stop at once (power cut, program end): no braking profile."""
+        if self._motion is not None:
+            self._finish_motion(result)
+
+    # ------------------------------------------------------------------ safety
+    def protective_stop(self, cause: str) -> None:
+        if self.safety_mode != SafetyMode.NORMAL:
+            return
+        self.log(f"protective stop: {cause}")
+        self.safety_mode = SafetyMode.PROTECTIVE_STOP
+        self.protective_stop_at = self.now()
+        self.brake(PROTECTIVE_DECELERATION, "protective stop")
+        if self.runtime_state == RuntimeState.PLAYING:
+            self.runtime_state = RuntimeState.PAUSED
+
+    def emergency_stop(self) -> None:
+        self.log("emergency stop pressed")
+        self.estop_pressed = True
+        self.safety_mode = SafetyMode.ROBOT_EMERGENCY_STOP
+        self._halt("emergency stop")
+        self.robot_mode = RobotMode.POWER_OFF
+        self.stop_program("emergency stop")
+
+    def release_emergency_stop(self) -> None:
+        """A person turns the button back; the arm stays powered off until powered on."""
+        self.log("emergency stop released")
+        self.estop_pressed = False
+        if self.safety_mode in ESTOPS:
+            self.safety_mode = SafetyMode.NORMAL
+
+    def safety_fault(self, mode: SafetyMode) -> None:
+        self.log(f"safety {mode.name.lower()}")
+        self.safety_mode = mode
+        self._halt(mode.name.lower())
+        self.robot_mode = RobotMode.POWER_OFF
+        self.stop_program(mode.name.lower())
+
+    def unlock_protective_stop(self) -> str:
+        if self.safety_mode != SafetyMode.PROTECTIVE_STOP:
+            return "Protective stop releasing"  # nothing to release: the controller answers the same
+        since = self.now() - (self.protective_stop_at or 0.0)
+        if since < UNLOCK_DELAY_S:
+            return ("Cannot unlock protective stop until 5s after occurrence. "
+                    "Always inspect cause of protective stop before unlocking")
+        self.safety_mode = SafetyMode.NORMAL
+        self.log("protective stop unlocked")
+        return "Protective stop releasing"
+
+    def restart_safety(self) -> None:
+        if self.estop_pressed:
+            return
+        self.log("safety restarted")
+        self.safety_mode = SafetyMode.NORMAL
+        self._halt("safety restart")
+        self.robot_mode = RobotMode.POWER_OFF
+        self.stop_program("safety restart")
+
+    def power_on(self) -> bool:
+        if self.safety_mode != SafetyMode.NORMAL:
+            return False
+        if self.robot_mode == RobotMode.POWER_OFF:
+            self.robot_mode = RobotMode.IDLE
+        return True
+
+    def power_off(self) -> None:
+        self._halt("power off")
+        self.robot_mode = RobotMode.POWER_OFF
+        self.stop_program("power off")
+
+    def brake_release(self) -> bool:
+        if self.safety_mode != SafetyMode.NORMAL or self.robot_mode == RobotMode.POWER_OFF:
+            return False
+        self.robot_mode = RobotMode.RUNNING
+        return True
+
+    def robot_status_bits(self) -> int:
+        powered = self.robot_mode != RobotMode.POWER_OFF
+        return int(powered) | (int(self.runtime_state == RuntimeState.PLAYING) << 1)
+
+    def safety_status_bits(self) -> int:
+        bits = 1 << SAFETY_STATUS_BIT[self.safety_mode]
+        if self.safety_mode in ESTOPS:
+            bits |= 1 << EMERGENCY_STOPPED_BIT
+        return bits
+
+    # ------------------------------------------------------------------ program
+    def load_script(self, text: str) -> bool:
+        """A `def name(): ... end` program arrived on the script socket: run it (False if refused)."""
+        if self.refuse_scripts > 0:
+            self.refuse_scripts -= 1
+            self.log("script refused (injected fault)")
+            return False
+        if self.safety_mode != SafetyMode.NORMAL or self.robot_mode != RobotMode.RUNNING:
+            self.log("script ignored: the arm is not running")
+            return False
+        match = _OFFSET.search(text)
+        self._offset = int(next(g for g in match.groups() if g)) if match else 0
+        name = re.match(r"\s*def\s+(\w+)\s*\(", text)
+        self.program = name.group(1) if name else "script"
+        self._executing = False
+        self._watchdog_hz = 0.0
+        self._async_word = self._async_status(running=False, progress=0)
+        self.runtime_state = RuntimeState.PLAYING
+        self.output_int[self._offset] = 1
+        self.log(f"program {self.program} started (register offset {self._offset})")
+        return True
+
+    def stop_program(self, cause: str) -> None:
+        if self.program or self.runtime_state != RuntimeState.STOPPED:
+            self.log(f"program stopped: {cause}")
+        if self._motion is not None and not isinstance(self._motion.plan, Braking):
+            self.brake(PROTECTIVE_DECELERATION, f"program stopped: {cause}")
+        self.program = ""
+        self.runtime_state = RuntimeState.STOPPED
+        self._watchdog_hz = 0.0
+
+    def play(self) -> bool:
+        if self.safety_mode != SafetyMode.NORMAL or self.robot_mode != RobotMode.RUNNING:
+            return False
+        if self.runtime_state == RuntimeState.PAUSED:
+            self.runtime_state = RuntimeState.PLAYING
+            return True
+        if self.runtime_state == RuntimeState.STOPPED and self.loaded_program:
+            self.program = ""  # a loaded .urp runs, but it is no control script: it serves no commands
+            self.runtime_state = RuntimeState.PLAYING
+            return True
+        return self.runtime_state == RuntimeState.PLAYING
+
+    def pause(self) -> bool:
+        if self.runtime_state != RuntimeState.PLAYING:
+            return False
+        self.brake(PROTECTIVE_DECELERATION, "paused")
+        self.runtime_state = RuntimeState.PAUSED
+        return True
+
+    def _check_watchdog(self, wall: float) -> None:
+        if self._watchdog_hz > 0 and wall - self._watchdog_kicked > 1.0 / self._watchdog_hz:
+            self.stop_program("RTDE watchdog: input_int_register_%d not updated in time" % self._offset)
+
+    def _async_status(self, running: bool, progress: int) -> int:
+        counter = ((self._async_word >> 16) & 0xFF) + 1
+        operation = (self._async_word >> 24) & 0x7F
+        if running:
+            operation = (operation + 1) & 0x7F
+        return (operation << 24) | ((counter & 0xFF) << 16) | (int(running) << 15) | (progress & 0x7FFF)
+
+    def _script_step(self) -> None:
+        o = self._offset
+        if self._motion is not None and self._motion.asynchronous and (self._async_word >> 15) & 1:
+            motion = self._motion
+            share = motion.base.profile.fraction(self.now() - motion.started)
+            self._async_word = (self._async_word & ~0x7FFF) | int(round(share * 1000))
+        self.output_int[o + 2] = self._async_word
+        command = self.input_int[o]
+        if command == STOP_SCRIPT:
+            self.stop_program("stopScript")
+        elif command in REALTIME_COMMANDS:
+            self.output_int[o] = 1
+        elif command == 0:
+            self._executing = False
+            self.output_int[o] = 1
+        elif not self._executing:
+            self._executing = True
+            try:
+                if self._execute(command):
+                    self.output_int[o] = 2
+            except ScriptError as error:
+                self.log(f"runtime error: {error}")
+                self.stop_program(str(error))
+
+    def _doubles(self, first: int, count: int) -> Array:
+        o = self._offset
+        return np.array(self.input_double[o + first:o + first + count])
+
+    def _result(self, values: Array) -> None:
+        o = self._offset
+        for i, value in enumerate(values):
+            self.output_double[o + i] = float(value)
+
+    def _execute(self, command: int) -> bool:
+        """Run one command; True when it is done now, False when done comes later (a synchronous move)."""
+        o = self._offset
+        if command in MOVE_COMMANDS:
+            asynchronous = self.input_int[o + 1] == 1
+            self.start_move(MOVE_COMMANDS[command], self._doubles(0, 6), *self._doubles(6, 2), asynchronous)
+            return asynchronous
+        if command in (33, 34, 15):  # stopL, stopJ, speedStop
+            self.brake(max(float(self._doubles(0, 1)[0]), 1e-3), {33: "stopL", 34: "stopJ", 15: "speedStop"}[command])
+            return True
+        if command == 17:
+            self.payload_kg = float(self._doubles(0, 1)[0])
+            self.payload_cog = self._doubles(1, 3).tolist()
+        elif command == 29:
+            self.tcp_offset = self._doubles(0, 6)
+        elif command == 40:
+            self._result(self.tcp_offset)
+        elif command in (30, 46, 60):
+            near = self._doubles(6, 6) if command in (30, 60) else None
+            solution = self.solve(self._doubles(0, 6), near)
+            if command == 60:
+                self.output_int[o + 1] = int(solution is not None)
+            elif solution is None:
+                raise ScriptError("get_inverse_kin: no solution for the pose")
+            else:
+                self._result(solution)
+        elif command == 43:
+            self._result(transform_pose(self.tcp_transform()))
+        elif command == 44:
+            self._result(transform_pose(self.tcp_transform(self._doubles(0, 6), self._doubles(6, 6))))
+        elif command == 36:
+            self.output_int[o + 1] = int(self.solve(self._doubles(0, 6)) is not None)
+        elif command == 37:
+            self.output_int[o + 1] = int(bool(np.all(np.abs(self._doubles(0, 6)) <= JOINT_LIMIT_RAD)))
+        elif command == 47:
+            self.output_int[o + 1] = int(self.steady())
+        elif command == 31:
+            self.protective_stop("protectiveStop() from the script")
+            return False
+        elif command == 35:
+            self._watchdog_hz = float(self._doubles(0, 1)[0])
+            self._watchdog_kicked = time.monotonic()
+            self.log(f"watchdog armed at {self._watchdog_hz:g} Hz")
+        else:
+            self.log(f"command {command} not emulated: answered done without effect")
+        return True
+
+    # ------------------------------------------------------------------ RTDE values
+    def apply_inputs(self, names: list[str], values: list[object]) -> None:
+        """Input fields from any RTDE connection: registers and IO take effect at once."""
+        fields = dict(zip(names, values))
+        for name, value in fields.items():
+            found = register(name)
+            if found is None or found[0] != "input":
+                continue
+            _, kind, index = found
+            if kind == "int":
+                self.input_int[index] = int(value)  # type: ignore[call-overload]
+                if index == self._offset:
+                    self._watchdog_kicked = time.monotonic()
+            elif kind == "double":
+                self.input_double[index] = float(value)  # type: ignore[arg-type]
+            else:
+                self.input_bits[index] = bool(value)
+        for prefix, shift in (("standard", 0), ("configurable", 8), ("tool", 16)):
+            mask = int(fields.get(f"{prefix}_digital_output_mask", 0))  # type: ignore[call-overload]
+            if mask:
+                value = int(fields.get(f"{prefix}_digital_output", 0))  # type: ignore[call-overload]
+                self.standard_outputs = (self.standard_outputs & ~(mask << shift)) | ((value & mask) << shift)
+
+    def set_digital_inputs(self, bits: int, mask: int) -> None:
+        """A world (or the digital twin) drives the arm's inputs, e.g. the gripper's finger sensors."""
+        self.digital_inputs = (self.digital_inputs & ~mask) | (bits & mask)
+
+    def value(self, name: str) -> object:
+        """The current value of one RTDE output variable."""
+        getter = _GETTERS.get(name)
+        if getter is not None:
+            return getter(self)
+        found = register(name)
+        if found is not None:
+            direction, kind, index = found
+            table = {("input", "int"): self.input_int, ("input", "double"): self.input_double,
+                     ("output", "int"): self.output_int, ("output", "double"): self.output_double,
+                     ("input", "bit"): self.input_bits, ("output", "bit"): self.output_bits}[(direction, kind)]
+            return table[index]
+        kind = TYPES[name]
+        return {"VECTOR6D": [0.0] * 6, "VECTOR3D": [0.0] * 3, "VECTOR6INT32": [0] * 6, "DOUBLE": 0.0}.get(kind, 0)
+
+    def snapshot(self) -> dict[str, object]:
+        """The state a person or a test wants to see, JSON-ready."""
+        return {
+            "model": self.model.name, "speedup": self.speedup, "sim_time_s": self.now(),
+            "joints": self.q.tolist(), "tcp_pose": self._tcp_pose.tolist(), "tcp_offset": self.tcp_offset.tolist(),
+            "payload_kg": self.payload_kg, "safety_mode": self.safety_mode.name, "robot_mode": self.robot_mode.name,
+            "runtime_state": self.runtime_state.name, "program": self.program, "moving": self.moving,
+            "digital_outputs": self.standard_outputs, "digital_inputs": self.digital_inputs,
+            "watchdog_hz": self._watchdog_hz, "events": self.events[-50:],
+        }
+
+    def move_log(self) -> list[dict[str, object]]:
+        return [{k: v for k, v in asdict(r).items() if k != "started_wall"} for r in self.moves]
+
+
+_GETTERS = {
+    "timestamp": lambda c: c.now(),
+    "target_q": lambda c: c.q.tolist(), "actual_q": lambda c: c.q.tolist(),
+    "target_qd": lambda c: c.qd.tolist(), "actual_qd": lambda c: c.qd.tolist(),
+    "actual_TCP_pose": lambda c: c._tcp_pose.tolist(), "target_TCP_pose": lambda c: c._tcp_pose.tolist(),
+    "tcp_offset": lambda c: c.tcp_offset.tolist(),
+    "robot_mode": lambda c: int(c.robot_mode), "safety_mode": lambda c: int(c.safety_mode),
+    "safety_status": lambda c: int(c.safety_mode),
+    "runtime_state": lambda c: int(c.runtime_state),
+    "robot_status_bits": Controller.robot_status_bits, "safety_status_bits": Controller.safety_status_bits,
+    "joint_mode": lambda c: [253 if c.robot_mode == RobotMode.RUNNING else 236] * 6,
+    "actual_digital_input_bits": lambda c: c.digital_inputs,
+    "actual_digital_output_bits": lambda c: c.standard_outputs,
+    "speed_scaling": lambda c: 1.0, "target_speed_fraction": lambda c: 1.0,
+    "payload": lambda c: c.payload_kg, "payload_cog": lambda c: list(c.payload_cog),
+    "actual_main_voltage": lambda c: 48.0, "actual_robot_voltage": lambda c: 48.0,
+    "actual_tool_accelerometer": lambda c: [0.0, 0.0, -9.81],
+    "joint_temperatures": lambda c: [30.0] * 6,
+    "tool_output_voltage": lambda c: 24,
+}

@@ -24,6 +24,7 @@ from simulators.ur.rtde_types import REGISTER_COUNT, TYPES, register
 
 STEP_S = 0.002  # the controller's 500 Hz cycle
 PROTECTIVE_DECELERATION = 8.0  # rad/s^2 or m/s^2 of a category 2 stop
+LINE_SAMPLE = 0.005  # m (or rad) between the joint solutions a moveL is checked and followed at
 UNLOCK_DELAY_S = 5.0  # e-Series refuses to unlock a protective stop sooner
 HOME_JOINTS = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
 
@@ -89,13 +90,29 @@ class MoveRecord:
     started_wall: float = field(default=0.0, repr=False)
 
 
+@dataclass(frozen=True)
+class _Plan:
+    """A checked move with its joint path: joints at shares of the way, interpolated in between."""
+
+    move: JointMove | LinearMove
+    shares: Array
+    joints: Array  # len(shares) x 6
+
+    def joints_at(self, share: float) -> Array:
+        return np.array([np.interp(share, self.shares, self.joints[:, j]) for j in range(6)])
+
+
 @dataclass
 class _Motion:
     plan: JointMove | LinearMove | Braking
     started: float  # simulated time
     record: MoveRecord
-    base: JointMove | LinearMove
+    path: _Plan
     asynchronous: bool
+
+    def share(self, t: float) -> float:
+        """Share of the way covered t simulated seconds after the start."""
+        return self.plan.fraction(t) if isinstance(self.plan, Braking) else self.plan.profile.fraction(t)
 
 
 class Controller:
@@ -215,7 +232,7 @@ class Controller:
     def steady(self) -> bool:
         return self._motion is None and float(np.max(np.abs(self.qd))) < 1e-6
 
-    def plan_move(self, command: str, target: Array, speed: float, acceleration: float) -> JointMove | LinearMove:
+    def plan_move(self, command: str, target: Array, speed: float, acceleration: float) -> _Plan:
         """The move for a command, or ScriptError when the controller would refuse it."""
         if speed <= 0 or acceleration <= 0:
             raise ScriptError(f"{command}: speed and acceleration must be positive")
@@ -225,41 +242,42 @@ class Controller:
                 raise ScriptError(f"{command}: inverse kinematics failed, the pose is out of reach")
             if np.any(np.abs(joints) > JOINT_LIMIT_RAD):
                 raise ScriptError(f"{command}: target joints beyond the joint limits")
-            return JointMove.plan(self.q, joints, speed, acceleration)
+            move = JointMove.plan(self.q, joints, speed, acceleration)
+            return _Plan(move, np.array([0.0, 1.0]), np.array([self.q, joints]))
         end = pose_transform(target) if command == "moveL" else self.tcp_transform(np.asarray(target))
         move = LinearMove.plan(self.tcp_transform(), end, speed, acceleration)
-        samples = max(2, int(move.profile.distance / 0.005) + 1)
-        joints = self.q
-        for s in np.linspace(0.0, 1.0, samples)[1:]:
-            solution = self.solve(transform_pose(move.along(float(s))), joints)
+        shares = np.linspace(0.0, 1.0, max(2, int(move.profile.distance / LINE_SAMPLE) + 2))
+        path = [self.q]
+        for share in shares[1:]:
+            solution = self.solve(transform_pose(move.along(float(share))), path[-1])
             if solution is None:
                 raise ScriptError(f"{command}: the line leaves the reachable space")
-            if float(np.max(np.abs(solution - joints))) > 0.2:
+            if float(np.max(np.abs(solution - path[-1]))) > 0.2:
                 raise ScriptError(f"{command}: the line needs a joint flip")
             reason = self.singular(solution)
             if reason:
                 raise ScriptError(f"{command}: {reason} on the line")
-            joints = solution
-        return move
+            path.append(solution)
+        return _Plan(move, shares, np.array(path))
 
     def start_move(self, command: str, target: Array, speed: float, acceleration: float, asynchronous: bool) -> None:
         plan = self.plan_move(command, np.asarray(target, dtype=float), speed, acceleration)
         if self._motion is not None:
             self._finish_motion("replaced")
-        target_q = plan.target if isinstance(plan, JointMove) else self.solve(transform_pose(plan.target))
         record = MoveRecord(len(self.moves) + 1, command, speed, acceleration, self.q.tolist(),
-                            [float(v) for v in target_q], plan.duration, started_wall=time.monotonic())
+                            plan.joints[-1].tolist(), plan.move.duration, started_wall=time.monotonic())
         self.moves.append(record)
-        self._motion = _Motion(plan, self.now(), record, plan, asynchronous)
+        self._motion = _Motion(plan.move, self.now(), record, plan, asynchronous)
         if asynchronous:
             self._async_word = self._async_status(running=True, progress=0)
+            self.output_int[self._offset + 2] = self._async_word
 
     def brake(self, deceleration: float, result: str) -> None:
         """Bring the current move to rest at this deceleration (stopJ, stopL, a protective stop)."""
         motion = self._motion
         if motion is None or isinstance(motion.plan, Braking):
             return
-        motion.plan = Braking(motion.base, self.now() - motion.started, deceleration)
+        motion.plan = Braking(motion.path.move, self.now() - motion.started, deceleration)
         motion.record.result = result
 
     def _advance_motion(self) -> None:
@@ -267,21 +285,14 @@ class Controller:
         if motion is None:
             return
         t = self.now() - motion.started
-        fraction = self.protective_stop_at_fraction
-        if fraction is not None and not isinstance(motion.plan, Braking) and motion.base.profile.fraction(t) >= fraction:
+        trigger = self.protective_stop_at_fraction
+        if trigger is not None and not isinstance(motion.plan, Braking) and motion.share(t) >= trigger:
             self.protective_stop_at_fraction = None
             self.protective_stop("injected fault")
-        plan = motion.plan
-        at = plan.at(min(t, plan.duration))
-        if isinstance(motion.base, LinearMove):
-            solution = self.solve(transform_pose(at), self.q)
-            if solution is not None:
-                self.q = solution
-        else:
-            self.q = at
-        if t >= plan.duration:
+        self.q = motion.path.joints_at(motion.share(t))
+        if t >= motion.plan.duration:
             self._finish_motion("reached" if motion.record.result == "moving" else motion.record.result,
-                                plan.duration)
+                                motion.plan.duration)
 
     def _finish_motion(self, result: str, sim_s: float | None = None) -> None:
         motion = self._motion
@@ -448,7 +459,7 @@ class Controller:
         o = self._offset
         if self._motion is not None and self._motion.asynchronous and (self._async_word >> 15) & 1:
             motion = self._motion
-            share = motion.base.profile.fraction(self.now() - motion.started)
+            share = motion.share(self.now() - motion.started)
             self._async_word = (self._async_word & ~0x7FFF) | int(round(share * 1000))
         self.output_int[o + 2] = self._async_word
         command = self.input_int[o]

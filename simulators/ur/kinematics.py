@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision.geometry import Array
+from vision.geometry import Array, invert_transform
 
 ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
 JOINT_LIMIT_RAD = 2 * math.pi  # every e-Series joint turns +-360 deg
@@ -73,7 +73,7 @@ def inverse(model: ArmModel, T_base_flange: Array, tolerance: float = 1e-9) -> l
                 q6 = 0.0  # wrist singular: q4 and q6 turn about one axis; take q6 = 0
             else:
                 q6 = math.atan2(-(t[0, 1] * s1 - t[1, 1] * c1) / s5, (t[0, 0] * s1 - t[1, 0] * c1) / s5)
-            t14 = np.linalg.inv(_link(model, 0, q1)) @ t @ np.linalg.inv(_link(model, 5, q6)) @ np.linalg.inv(_link(model, 4, q5))
+            t14 = invert_transform(_link(model, 0, q1)) @ t @ invert_transform(_link(model, 4, q5) @ _link(model, 5, q6))
             p13 = t14 @ np.array([0.0, -d4, 0.0, 1.0])
             x, y = p13[0], p13[1]
             cos3 = (x * x + y * y - a2 * a2 - a3 * a3) / (2 * a2 * a3)
@@ -82,7 +82,7 @@ def inverse(model: ArmModel, T_base_flange: Array, tolerance: float = 1e-9) -> l
             for elbow in (1.0, -1.0):
                 q3 = elbow * math.acos(max(-1.0, min(1.0, cos3)))
                 q2 = math.atan2(y, x) - math.atan2(a3 * math.sin(q3), a2 + a3 * math.cos(q3))
-                t34 = np.linalg.inv(_link(model, 1, q2) @ _link(model, 2, q3)) @ t14
+                t34 = invert_transform(_link(model, 1, q2) @ _link(model, 2, q3)) @ t14
                 q4 = math.atan2(t34[1, 0], t34[0, 0])
                 joints = np.array([q1, q2, q3, q4, q5, q6])
                 solutions.append(np.arctan2(np.sin(joints), np.cos(joints)))

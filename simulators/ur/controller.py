@@ -26,6 +26,7 @@ STEP_S = 0.002  # the controller's 500 Hz cycle
 PROTECTIVE_DECELERATION = 8.0  # rad/s^2 or m/s^2 of a category 2 stop
 LINE_SAMPLE = 0.005  # m (or rad) between the joint solutions a moveL is checked and followed at
 UNLOCK_DELAY_S = 5.0  # e-Series refuses to unlock a protective stop sooner
+TOOL_SHIFT = 16  # tool digital IO are bits 16-17 of the digital bit words
 HOME_JOINTS = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
 
 
@@ -90,6 +91,20 @@ class MoveRecord:
     started_wall: float = field(default=0.0, repr=False)
 
 
+@dataclass
+class FingerWorld:
+    """What the gripper's fingers find when tool output 0 closes them: which hold a pin, after how long.
+
+    A stand-in for the digital twin: when enabled, tool inputs 0 and 1 follow tool output 0.
+    """
+
+    enabled: bool = False
+    pins: tuple[bool, bool] = (True, True)
+    delay_s: float = 0.15  # simulated seconds from the output change to the sensors'
+    changed_at: float = 0.0
+    closed: bool = False
+
+
 @dataclass(frozen=True)
 class _Plan:
     """A checked move with its joint path: joints at shares of the way, interpolated in between."""
@@ -136,7 +151,7 @@ class Controller:
         self.runtime_state = RuntimeState.STOPPED
         self.protective_stop_at: float | None = None
         self.estop_pressed = False
-        self.standard_outputs = 0  # bits 0-7 standard, 8-15 configurable, 16-17 tool
+        self.digital_outputs = 0  # bits 0-7 standard, 8-15 configurable, 16-17 tool
         self.digital_inputs = 0  # same layout
         self.input_int = [0] * REGISTER_COUNT
         self.input_double = [0.0] * REGISTER_COUNT
@@ -144,6 +159,7 @@ class Controller:
         self.output_double = [0.0] * REGISTER_COUNT
         self.input_bits = [False] * 128
         self.output_bits = [False] * 128
+        self.fingers = FingerWorld()
         self.moves: list[MoveRecord] = []
         self.events: list[str] = []
         self.program = ""  # the control script running (or paused), "" when none
@@ -192,10 +208,22 @@ class Controller:
         self._advance_motion()
         self.qd = (self.q - previous) / (STEP_S * self.speedup)
         self._tcp_pose = transform_pose(self._flange() @ pose_transform(self.tcp_offset))
+        self._fingers_step()
         if self.program and self.runtime_state == RuntimeState.PLAYING:
             self._check_watchdog(wall)
             if self.runtime_state == RuntimeState.PLAYING:
                 self._script_step()
+
+    def _fingers_step(self) -> None:
+        fingers = self.fingers
+        if not fingers.enabled:
+            return
+        closed = bool(self.digital_outputs >> TOOL_SHIFT & 1)
+        if closed != fingers.closed:
+            fingers.closed, fingers.changed_at = closed, self.now()
+        if self.now() - fingers.changed_at >= fingers.delay_s:
+            bits = sum(1 << (TOOL_SHIFT + i) for i, pin in enumerate(fingers.pins) if pin and closed)
+            self.set_digital_inputs(bits, 0b11 << TOOL_SHIFT)
 
     def log(self, event: str) -> None:
         self.events.append(f"{self.now():.3f} {event}")
@@ -505,10 +533,10 @@ class Controller:
             self.tcp_offset = self._doubles(0, 6)
         elif command == 40:
             self._result(self.tcp_offset)
-        elif command in (30, 46, 60):
-            near = self._doubles(6, 6) if command in (30, 60) else None
+        elif command in (30, 46, 61):
+            near = self._doubles(6, 6) if command in (30, 61) else None
             solution = self.solve(self._doubles(0, 6), near)
-            if command == 60:
+            if command == 61:
                 self.output_int[o + 1] = int(solution is not None)
             elif solution is None:
                 raise ScriptError("get_inverse_kin: no solution for the pose")
@@ -536,8 +564,8 @@ class Controller:
         return True
 
     # ------------------------------------------------------------------ RTDE values
-    def apply_inputs(self, names: list[str], values: list[object]) -> None:
-        """Input fields from any RTDE connection: registers and IO take effect at once."""
+    def apply_inputs(self, names: list[str], values: list[object], received: float) -> None:
+        """Input fields from any RTDE connection (arrived at wall time `received`): they take effect at once."""
         fields = dict(zip(names, values))
         for name, value in fields.items():
             found = register(name)
@@ -547,16 +575,16 @@ class Controller:
             if kind == "int":
                 self.input_int[index] = int(value)  # type: ignore[call-overload]
                 if index == self._offset:
-                    self._watchdog_kicked = time.monotonic()
+                    self._watchdog_kicked = received
             elif kind == "double":
                 self.input_double[index] = float(value)  # type: ignore[arg-type]
             else:
                 self.input_bits[index] = bool(value)
-        for prefix, shift in (("standard", 0), ("configurable", 8), ("tool", 16)):
+        for prefix, shift in (("standard", 0), ("configurable", 8), ("tool", TOOL_SHIFT)):
             mask = int(fields.get(f"{prefix}_digital_output_mask", 0))  # type: ignore[call-overload]
             if mask:
                 value = int(fields.get(f"{prefix}_digital_output", 0))  # type: ignore[call-overload]
-                self.standard_outputs = (self.standard_outputs & ~(mask << shift)) | ((value & mask) << shift)
+                self.digital_outputs = (self.digital_outputs & ~(mask << shift)) | ((value & mask) << shift)
 
     def set_digital_inputs(self, bits: int, mask: int) -> None:
         """A world (or the digital twin) drives the arm's inputs, e.g. the gripper's finger sensors."""
@@ -584,7 +612,7 @@ class Controller:
             "joints": self.q.tolist(), "tcp_pose": self._tcp_pose.tolist(), "tcp_offset": self.tcp_offset.tolist(),
             "payload_kg": self.payload_kg, "safety_mode": self.safety_mode.name, "robot_mode": self.robot_mode.name,
             "runtime_state": self.runtime_state.name, "program": self.program, "moving": self.moving,
-            "digital_outputs": self.standard_outputs, "digital_inputs": self.digital_inputs,
+            "digital_outputs": self.digital_outputs, "digital_inputs": self.digital_inputs,
             "watchdog_hz": self._watchdog_hz, "events": self.events[-50:],
         }
 
@@ -604,7 +632,7 @@ _GETTERS = {
     "robot_status_bits": Controller.robot_status_bits, "safety_status_bits": Controller.safety_status_bits,
     "joint_mode": lambda c: [253 if c.robot_mode == RobotMode.RUNNING else 236] * 6,
     "actual_digital_input_bits": lambda c: c.digital_inputs,
-    "actual_digital_output_bits": lambda c: c.standard_outputs,
+    "actual_digital_output_bits": lambda c: c.digital_outputs,
     "speed_scaling": lambda c: 1.0, "target_speed_fraction": lambda c: 1.0,
     "payload": lambda c: c.payload_kg, "payload_cog": lambda c: list(c.payload_cog),
     "actual_main_voltage": lambda c: 48.0, "actual_robot_voltage": lambda c: 48.0,

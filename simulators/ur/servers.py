@@ -68,10 +68,17 @@ class _Tracked(socketserver.BaseRequestHandler):
         self.request.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         with self.server.connections_lock:
             self.server.connections.add(self.request)
+        self._note("opened")
 
     def finish(self) -> None:
         with self.server.connections_lock:
             self.server.connections.discard(self.request)
+        self._note("closed")
+
+    def _note(self, what: str) -> None:
+        with self.server.controller.lock:
+            self.server.controller.log(f"{type(self).__name__.removesuffix('Handler').lower()} connection "
+                                       f"{self.client_address[1]} {what}")
 
 
 def _receive_exactly(sock: socket.socket, count: int) -> bytes:
@@ -145,14 +152,23 @@ class RtdeHandler(_Tracked):
             self.streaming.clear()
             self._send("P", b"\x01")
         elif kind == "U":
+            received = time.monotonic()
             recipe = self.inputs.get(payload[0])
             if recipe is not None:
                 names, types, layout = recipe
                 values = group(types, layout.unpack(payload[1:1 + layout.size]))
                 with controller.lock:
-                    controller.apply_inputs(names, values)
+                    controller.apply_inputs(names, values, received)
 
     def _stream(self) -> None:
+        try:
+            self._stream_packets()
+        except Exception as error:  # a streaming bug must show, not freeze the client's view silently
+            with self.server.controller.lock:
+                self.server.controller.log(f"rtde stream ended: {error!r}")
+            raise
+
+    def _stream_packets(self) -> None:
         controller = self.server.controller
         due: dict[int, float] = {}
         while not self.closed.is_set():
@@ -337,6 +353,7 @@ class Simulator:
             "state": lambda: c.snapshot(),
             "moves": lambda: {"moves": c.move_log()},
             "set_inputs": lambda: self._set_inputs(request),
+            "fingers": lambda: self._fingers(request),
             "release_emergency_stop": lambda: self._locked(c.release_emergency_stop),
             "fault": lambda: self._fault(request),
         }
@@ -359,6 +376,13 @@ class Simulator:
                 bits |= int(bool(value)) << (shift + int(index))
         self.controller.set_digital_inputs(bits, mask)
         return {"digital_inputs": self.controller.digital_inputs}
+
+    def _fingers(self, request: dict) -> dict:
+        fingers = self.controller.fingers
+        fingers.enabled = bool(request.get("enabled", True))
+        fingers.pins = tuple(bool(p) for p in request.get("pins", fingers.pins))  # type: ignore[assignment]
+        fingers.delay_s = float(request.get("delay_s", fingers.delay_s))
+        return {"fingers": {"enabled": fingers.enabled, "pins": list(fingers.pins), "delay_s": fingers.delay_s}}
 
     def _fault(self, request: dict) -> dict:
         name = request["name"]

@@ -39,3 +39,61 @@ class VisionError(CellError):
     """An image cannot be analysed (empty, wrong size, nothing found where something must be)."""
 
     alarm = 30
+
+
+class DeviceError(CellError):
+    """A device (robot, gripper, PLC, camera) failed, refused a command or cannot be reached."""
+
+    alarm = 40
+
+    def __init__(self, device: str, message: str) -> None:
+        self.device = device
+        super().__init__(f"{device}: {message}")
+
+
+class DeviceConnectionError(DeviceError):
+    """The connection to a device is lost or cannot be made."""
+
+    alarm = 41
+
+
+class DeviceTimeout(DeviceError):
+    """A device did not answer, or did not finish, within its time."""
+
+    alarm = 42
+
+
+class CommandRefused(DeviceError):
+    """A device answered no: a target out of reach or limits, a program it would not run."""
+
+    alarm = 43
+
+
+class MotionInterrupted(DeviceError):
+    """A move ended before its target: stopped on request or by the controller's program ending."""
+
+    alarm = 44
+
+
+class ProtectiveStop(DeviceError):
+    """The robot is in a protective stop; it is unlocked only when the cell is told to recover."""
+
+    alarm = 45
+
+
+class EmergencyStop(DeviceError):
+    """An emergency stop is pressed or not yet reset; a person must release it."""
+
+    alarm = 46
+
+
+class SafetyFault(DeviceError):
+    """The robot's safety system reports a violation or fault; recovery restarts the safety system."""
+
+    alarm = 47
+
+
+class GripError(DeviceError):
+    """The gripper did not close on both pins, or did not let go of them, in time."""
+
+    alarm = 50

@@ -169,6 +169,7 @@ class Controller:
         self._motion: _Motion | None = None
         self._offset = 0
         self._executing = False
+        self._command_fields: frozenset[str] = frozenset()  # the fields of the packet that set the command
         self._async_word = 0
         self._watchdog_hz = 0.0
         self._watchdog_kicked = 0.0
@@ -544,8 +545,9 @@ class Controller:
                 self._result(solution)
         elif command == 43:
             self._result(transform_pose(self.tcp_transform()))
-        elif command == 44:
-            self._result(transform_pose(self.tcp_transform(self._doubles(0, 6), self._doubles(6, 6))))
+        elif command == 44:  # ur-rtde leaves the TCP out of the recipe for a zero or absent offset
+            given = f"input_double_register_{o + 6}" in self._command_fields
+            self._result(transform_pose(self.tcp_transform(self._doubles(0, 6), self._doubles(6, 6) if given else None)))
         elif command == 36:
             self.output_int[o + 1] = int(self.solve(self._doubles(0, 6)) is not None)
         elif command == 37:
@@ -576,6 +578,7 @@ class Controller:
                 self.input_int[index] = int(value)  # type: ignore[call-overload]
                 if index == self._offset:
                     self._watchdog_kicked = received
+                    self._command_fields = frozenset(names)
             elif kind == "double":
                 self.input_double[index] = float(value)  # type: ignore[arg-type]
             else:

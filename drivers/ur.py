@@ -1,0 +1,415 @@
+"""The `Robot` of a Universal Robots e-Series arm, over ur-rtde (RTDE, script and dashboard).
+
+The ur-rtde interfaces live in a supervised child process (drivers/ur_link.py); every call crosses
+one pipe under one lock, because the control interface is not thread-safe. ur-rtde answers False
+where it fails, so every answer is checked and turned into a DeviceError kind with its alarm code.
+
+Moves are sent asynchronously and then watched: the lock is free between polls, so the watchdog
+kicker keeps kicking and `stop()` can cut in. The controller's RTDE watchdog is armed at start: if
+this process stops kicking (it died or hung), the controller stops the program and the arm.
+The recovery ladder (UR's ROS 2 driver's) runs only when the cell calls `recover()`.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from typing import Any
+
+import numpy as np
+import structlog
+
+from drivers.robot import SafetyState, SteadyPose
+from vision.errors import (CommandRefused, DeviceConnectionError, DeviceError, DeviceTimeout, EmergencyStop,
+                           MotionInterrupted, ProtectiveStop, SafetyFault)
+from vision.geometry import Array, pose_transform, transform_pose
+
+log = structlog.get_logger("drivers.ur")
+PLAYING = 2
+TOOL_INPUT_SHIFT = 16
+
+
+@dataclass(frozen=True)
+class URSettings:
+    """Timings of the UR driver; the defaults suit a UR e-Series controller on a cell network."""
+
+    watchdog_hz: float = 2.0  # the controller stops the program without a kick for 1 / watchdog_hz
+    kick_hz: float = 10.0
+    connect_attempts: int = 5
+    backoff_s: float = 0.5  # first wait between connection attempts, doubled each time
+    backoff_max_s: float = 8.0
+    connect_timeout_s: float = 30.0  # ur-rtde's own connection waits, through the link
+    call_timeout_s: float = 10.0  # one ur-rtde call, through the link
+    poll_s: float = 0.01  # while watching a move
+    stale_s: float = 1.0  # the state stream older than this is a stall
+    move_timeout_s: float = 120.0
+    program_start_s: float = 10.0
+    unlock_timeout_s: float = 15.0  # UR refuses an unlock within 5 s of the stop
+    power_timeout_s: float = 60.0
+    stop_deceleration: float = 2.0  # m/s^2 for stopL, rad/s^2 for stopJ
+    position_tolerance_mm: float = 0.1
+    joint_tolerance_rad: float = 1e-3
+
+
+class URRobot:
+    def __init__(self, host: str, settings: URSettings = URSettings()) -> None:
+        self.host = host
+        self.settings = settings
+        self.device = f"UR at {host}"
+        self._lock = threading.RLock()
+        self._process: subprocess.Popen | None = None
+        self._pipe: Connection | None = None
+        self._kicker: threading.Thread | None = None
+        self._closing = threading.Event()
+        self._stop_requested = threading.Event()
+        self._moving_linear = False
+        self._tcp = np.zeros(6)
+        self._payload: tuple[float, list[float]] | None = None
+
+    # ------------------------------------------------------------------ link
+    def connect(self) -> None:
+        """Connect (again), with backoff; start the program, arm the watchdog, restore TCP and payload."""
+        self._closing.clear()
+        delay = self.settings.backoff_s
+        for attempt in range(1, self.settings.connect_attempts + 1):
+            try:
+                self._start_link()
+                break
+            except DeviceConnectionError as error:
+                log.warning("robot_connect_failed", host=self.host, attempt=attempt, error=str(error))
+                if attempt == self.settings.connect_attempts:
+                    raise
+                time.sleep(delay)
+                delay = min(delay * 2, self.settings.backoff_max_s)
+        self._wait_program()
+        self._configure_program()
+        if self._kicker is None or not self._kicker.is_alive():
+            self._kicker = threading.Thread(target=self._kick, name="ur-watchdog", daemon=True)
+            self._kicker.start()
+        log.info("robot_connected", host=self.host)
+
+    def _start_link(self) -> None:
+        self._end_link()
+        parent, child = socket.socketpair()
+        process = subprocess.Popen([sys.executable, "-m", "drivers.ur_link", self.host, str(child.fileno())],
+                                   pass_fds=[child.fileno()], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+        child.close()
+        pipe = Connection(parent.detach())
+        try:
+            if not pipe.poll(self.settings.connect_timeout_s):
+                raise DeviceConnectionError(self.device, f"no answer in {self.settings.connect_timeout_s:g} s while connecting")
+            reply = pipe.recv()
+        except (EOFError, OSError):
+            reply = ("error", "EOFError", "the link process ended while connecting")
+        except DeviceConnectionError:
+            _stop_process(process)
+            pipe.close()
+            raise
+        if reply[0] != "ok":
+            _stop_process(process)
+            pipe.close()
+            raise DeviceConnectionError(self.device, f"cannot connect: {reply[2]}")
+        with self._lock:
+            self._process, self._pipe = process, pipe
+
+    def _end_link(self) -> None:
+        with self._lock:
+            process, pipe = self._process, self._pipe
+            self._process = self._pipe = None
+        if pipe is not None:
+            try:
+                pipe.send(("close", "", ()))
+                pipe.poll(2.0)
+            except (OSError, EOFError):
+                pass
+            pipe.close()
+        if process is not None:
+            _stop_process(process)
+
+    def close(self) -> None:
+        self._closing.set()
+        if self._kicker is not None:
+            self._kicker.join(timeout=2)
+        self._end_link()
+
+    @property
+    def connected(self) -> bool:
+        return self._pipe is not None and self._process is not None and self._process.poll() is None
+
+    def _call(self, target: str, method: str = "", *args: Any) -> Any:
+        """One ur-rtde call; a link that was lost is first reconnected (with backoff)."""
+        if not self.connected and not self._closing.is_set():
+            self.connect()
+        return self._round_trip(target, method, *args)
+
+    def _round_trip(self, target: str, method: str = "", *args: Any) -> Any:
+        """One ur-rtde call in the link process; a lost link is a DeviceConnectionError."""
+        with self._lock:
+            if not self.connected:
+                raise DeviceConnectionError(self.device, "not connected")
+            pipe = self._pipe
+            assert pipe is not None
+            try:
+                pipe.send((target, method, args))
+                if not pipe.poll(self.settings.call_timeout_s):
+                    self._lost(f"{method or target} got no answer in {self.settings.call_timeout_s:g} s")
+                reply = pipe.recv()
+            except (EOFError, OSError):
+                self._lost("the connection to the controller dropped")
+        if reply[0] != "ok":
+            raise CommandRefused(self.device, f"{method}: {reply[2]}")
+        return reply[1]
+
+    def _lost(self, why: str) -> None:
+        process = self._process
+        self._process = self._pipe = None
+        if process is not None:
+            process.kill()  # hung or already ending: it must not hold the controller's sockets
+            process.wait(timeout=3)
+        log.error("robot_connection_lost", host=self.host, reason=why)
+        raise DeviceConnectionError(self.device, why)
+
+    def _kick(self) -> None:
+        while not self._closing.wait(1.0 / self.settings.kick_hz):
+            if self.connected:
+                try:
+                    self._round_trip("control", "kickWatchdog")
+                except DeviceError:
+                    pass  # the next command reports it; a missed kick is what the watchdog is for
+
+    def _checked(self, what: str, result: object) -> None:
+        """ur-rtde's False: find out why from the controller's state and raise that."""
+        if result is not False:
+            return
+        state = self.safety()
+        self._raise_for(state, what)
+        if not state.program_running:
+            log.warning("robot_program_stopped", host=self.host, command=what)
+            self._restart_program()
+            raise CommandRefused(self.device, f"{what}: the controller refused it and stopped the program "
+                                              "(target out of reach, beyond the limits or singular)")
+        raise CommandRefused(self.device, f"{what}: refused by the controller")
+
+    def _raise_for(self, state: SafetyState, what: str) -> None:
+        if state.emergency_stop:
+            raise EmergencyStop(self.device, f"{what}: emergency stop ({state})")
+        if state.protective_stop:
+            raise ProtectiveStop(self.device, f"{what}: protective stop ({state})")
+        if state.fault:
+            raise SafetyFault(self.device, f"{what}: safety {state.safety} ({state})")
+        if state.robot_mode != 7:
+            raise CommandRefused(self.device, f"{what}: the arm is not running ({state})")
+
+    def _status(self) -> dict[str, Any]:
+        status = self._call("status")
+        if not status["q"]:
+            raise DeviceTimeout(self.device, "the controller's state stream has stopped")
+        return status
+
+    # ------------------------------------------------------------------ program
+    def _wait_program(self) -> None:
+        deadline = time.monotonic() + self.settings.program_start_s
+        while self._status()["runtime_state"] != PLAYING:
+            if time.monotonic() > deadline:
+                raise DeviceTimeout(self.device, "the control program did not start")
+            time.sleep(self.settings.poll_s)
+
+    def _configure_program(self) -> None:
+        """What a (re)started control script forgets: the watchdog, the TCP, the payload."""
+        self._checked("setWatchdog", self._call("control", "setWatchdog", self.settings.watchdog_hz))
+        self._checked("setTcp", self._call("control", "setTcp", self._tcp.tolist()))
+        if self._payload is not None:
+            self._checked("setPayload", self._call("control", "setPayload", *self._payload))
+
+    def _restart_program(self) -> None:
+        self._call("dashboard", "stop")
+        self._call("control", "reuploadScript")
+        self._wait_program()
+        self._configure_program()
+
+    # ------------------------------------------------------------------ state
+    def tcp_pose(self) -> Array:
+        return pose_transform(self._status()["pose"], 1000.0)
+
+    def joints(self) -> Array:
+        return np.array(self._status()["q"])
+
+    def safety(self) -> SafetyState:
+        status = self._status()
+        return SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == PLAYING)
+
+    def tool_inputs(self) -> tuple[bool, bool]:
+        bits = int(self._status()["inputs"])
+        return bool(bits >> TOOL_INPUT_SHIFT & 1), bool(bits >> (TOOL_INPUT_SHIFT + 1) & 1)
+
+    def wait_steady(self, timeout_s: float) -> SteadyPose:
+        """Wait until the controller says the arm is at rest; the pose is the one read right then."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            with self._lock:
+                steady = self._call("control", "isSteady")
+                status = self._status()
+            if steady:
+                return SteadyPose(pose_transform(status["pose"], 1000.0), np.array(status["q"]), status["timestamp"])
+            self._raise_for(SafetyState(status["safety_mode"], status["robot_mode"], True), "wait for rest")
+            if time.monotonic() > deadline:
+                raise DeviceTimeout(self.device, f"the arm did not come to rest in {timeout_s:g} s")
+            time.sleep(self.settings.poll_s)
+
+    # ------------------------------------------------------------------ motion
+    def move_joints(self, joints: Sequence[float], speed_rad_s: float, acceleration_rad_s2: float) -> None:
+        target = [float(q) for q in joints]
+        self._move("moveJ", target, speed_rad_s, acceleration_rad_s2, linear=False,
+                   arrived=lambda s: max(abs(a - b) for a, b in zip(s["q"], target)) <= self.settings.joint_tolerance_rad)
+
+    def move_linear(self, T_base_tool: Array, speed_mm_s: float, acceleration_mm_s2: float) -> None:
+        pose = transform_pose(T_base_tool, 0.001).tolist()
+        goal = np.asarray(T_base_tool, dtype=float)
+        self._move("moveL", pose, speed_mm_s / 1000.0, acceleration_mm_s2 / 1000.0, linear=True,
+                   arrived=lambda s: _distance_mm(pose_transform(s["pose"], 1000.0), goal) <= self.settings.position_tolerance_mm)
+
+    def _move(self, command: str, target: list[float], speed: float, acceleration: float, linear: bool,
+              arrived: Callable[[dict[str, Any]], bool]) -> None:
+        if not (math.isfinite(speed) and math.isfinite(acceleration)) or speed <= 0 or acceleration <= 0:
+            raise CommandRefused(self.device, f"{command}: speed and acceleration must be positive")
+        self._stop_requested.clear()
+        with self._lock:
+            self._moving_linear = linear
+            self._checked(command, self._call("control", command, target, speed, acceleration, True))
+        started = time.monotonic()
+        last_stamp, last_fresh = None, started
+        while True:
+            time.sleep(self.settings.poll_s)
+            status = self._round_trip("status")  # a link lost mid-move is reported, not papered over
+            now = time.monotonic()
+            if status["timestamp"] != last_stamp:
+                last_stamp, last_fresh = status["timestamp"], now
+            elif now - last_fresh > self.settings.stale_s:
+                raise DeviceTimeout(self.device, f"{command}: the state stream stalled for {now - last_fresh:.1f} s")
+            state = SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == PLAYING)
+            self._raise_for(state, command)
+            if not state.program_running:
+                raise MotionInterrupted(self.device, f"{command}: the control program stopped during the move ({state})")
+            if status["progress"] < 0:
+                break
+            if now - started > self.settings.move_timeout_s:
+                self.stop()
+                raise DeviceTimeout(self.device, f"{command}: not done after {self.settings.move_timeout_s:g} s")
+        if self._stop_requested.is_set():
+            raise MotionInterrupted(self.device, f"{command}: stopped on request")
+        if not arrived(self._status()):
+            raise MotionInterrupted(self.device, f"{command}: ended away from its target")
+
+    def stop(self) -> None:
+        """Decelerate the current move to rest (callable from any thread while a move is watched)."""
+        self._stop_requested.set()
+        with self._lock:
+            command = "stopL" if self._moving_linear else "stopJ"
+            self._call("control", command, self.settings.stop_deceleration, False)
+
+    # ------------------------------------------------------------------ set-up and kinematics
+    def set_tcp(self, T_flange_tcp: Array) -> None:
+        tcp = transform_pose(T_flange_tcp, 0.001)
+        self._checked("setTcp", self._call("control", "setTcp", tcp.tolist()))
+        self._tcp = tcp
+
+    def set_payload(self, mass_kg: float, cog_mm: Sequence[float]) -> None:
+        payload = (float(mass_kg), [float(c) / 1000.0 for c in cog_mm])
+        self._checked("setPayload", self._call("control", "setPayload", *payload))
+        self._payload = payload
+
+    def reachable(self, T_base_tool: Array) -> bool:
+        pose = transform_pose(T_base_tool, 0.001).tolist()
+        with self._lock:
+            near = self._status()["q"]
+            return bool(self._call("control", "getInverseKinematicsHasSolution", pose, near))
+
+    def inverse_kinematics(self, T_base_tool: Array, near: Sequence[float] | None = None) -> Array | None:
+        """Joints for the TCP at this pose nearest `near` (default: the current joints), or None."""
+        pose = transform_pose(T_base_tool, 0.001).tolist()
+        with self._lock:
+            seed = list(near) if near is not None else self._status()["q"]
+            if not self._call("control", "getInverseKinematicsHasSolution", pose, seed):
+                return None
+            return np.array(self._call("control", "getInverseKinematics", pose, seed))
+
+    # ------------------------------------------------------------------ IO
+    def set_digital_output(self, index: int, value: bool) -> None:
+        self._checked(f"standard digital output {index}", self._call("io", "setStandardDigitalOut", index, value))
+
+    def set_tool_output(self, index: int, value: bool) -> None:
+        self._checked(f"tool digital output {index}", self._call("io", "setToolDigitalOut", index, value))
+
+    # ------------------------------------------------------------------ recovery
+    def recover(self) -> None:
+        """The recovery ladder, run when the cell is told to (Unhold, Clear), never by itself.
+
+        Protective stop: unlock (retrying while the controller refuses), stop the program, restart it.
+        Violation or fault: restart the safety system, power on, release the brakes, restart.
+        Emergency stop: nothing to do until a person releases it.
+        """
+        if not self.connected:
+            self.connect()
+        state = self.safety()
+        log.info("robot_recovery_started", host=self.host, state=str(state))
+        if state.emergency_stop:
+            raise EmergencyStop(self.device, "the emergency stop must be released by a person first")
+        if state.protective_stop:
+            self._unlock_protective_stop()
+        if state.fault:
+            self._call("dashboard", "restartSafety")
+            self._await("the safety system to restart", lambda s: s.safety_mode == 1, self.settings.power_timeout_s)
+        if self.safety().robot_mode != 7:
+            self._call("dashboard", "powerOn")
+            self._await("power on", lambda s: s.robot_mode in (5, 7), self.settings.power_timeout_s)
+            self._call("dashboard", "brakeRelease")
+            self._await("brake release", lambda s: s.robot_mode == 7, self.settings.power_timeout_s)
+        if not self.safety().program_running:
+            self._restart_program()
+        state = self.safety()
+        if not state.ready:
+            self._raise_for(state, "recover")
+            raise CommandRefused(self.device, f"recovery did not bring the arm back ({state})")
+        log.info("robot_recovered", host=self.host)
+
+    def _unlock_protective_stop(self) -> None:
+        deadline = time.monotonic() + self.settings.unlock_timeout_s
+        while True:
+            try:
+                self._call("dashboard", "unlockProtectiveStop")
+                self._call("dashboard", "closeSafetyPopup")
+                break
+            except CommandRefused as refusal:  # UR refuses within 5 s of the stop
+                if time.monotonic() > deadline:
+                    raise ProtectiveStop(self.device, f"unlock refused until the timeout: {refusal}") from refusal
+                time.sleep(0.5)
+        self._await("the protective stop to clear", lambda s: s.safety_mode == 1, self.settings.unlock_timeout_s)
+
+    def _await(self, what: str, condition: Callable[[SafetyState], bool], timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not condition(state := self.safety()):
+            if state.emergency_stop:
+                raise EmergencyStop(self.device, f"emergency stop while waiting for {what}")
+            if time.monotonic() > deadline:
+                raise DeviceTimeout(self.device, f"waited {timeout_s:g} s for {what} ({state})")
+            time.sleep(self.settings.poll_s)
+
+
+def _stop_process(process: subprocess.Popen) -> None:
+    """The link process ends by itself on close; one that does not is killed, by its PID."""
+    try:
+        process.wait(timeout=3)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait(timeout=3)
+
+
+def _distance_mm(a: Array, b: Array) -> float:
+    return float(np.linalg.norm(a[:3, 3] - b[:3, 3]))

@@ -1,0 +1,200 @@
+"""The UR controller simulator, driven by the real ur-rtde client from this (another) process."""
+
+from __future__ import annotations
+
+import math
+import socket
+import subprocess
+import sys
+import time
+
+import dashboard_client
+import numpy as np
+import pytest
+import rtde_control
+import rtde_io
+import rtde_receive
+
+from tests.ur_sim import ROOT, next_address, ur_simulator, wait_until
+
+
+@pytest.fixture(scope="module")
+def sim():
+    with ur_simulator(speedup=10.0) as (host, control):
+        yield host, control
+
+
+@pytest.fixture(scope="module")
+def clients(sim):
+    host, _ = sim
+    receive = rtde_receive.RTDEReceiveInterface(host)
+    control = rtde_control.RTDEControlInterface(host)
+    yield receive, control
+    control.disconnect()
+    receive.disconnect()
+
+
+def trapezoid_s(distance: float, speed: float, acceleration: float) -> float:
+    """How long a trapezoidal move lasts (a triangle when it cannot reach the speed)."""
+    if distance * acceleration < speed * speed:
+        return 2 * math.sqrt(distance / acceleration)
+    return distance / speed + speed / acceleration
+
+
+def test_move_j_reaches_its_target_in_the_trapezoid_time(sim, clients) -> None:
+    _, control_socket = sim
+    receive, control = clients
+    start = np.array(receive.getActualQ())
+    target = start + [0.4, -0.2, 0.3, 0.1, 0.0, -0.5]
+    assert control.moveJ(target.tolist(), 1.05, 1.4)
+    wait_until(lambda: np.allclose(receive.getActualQ(), target, atol=1e-9), what="the stream to show the target")
+    move = control_socket.moves()[-1]
+    assert move["command"] == "moveJ" and move["result"] == "reached"
+    assert move["sim_s"] == pytest.approx(trapezoid_s(0.5, 1.05, 1.4), abs=1e-9)
+    assert 0 < move["wall_s"] < move["sim_s"]  # the speedup of 10 shortens the wall time
+
+
+def test_move_l_keeps_a_straight_line_and_reaches_the_pose(sim, clients) -> None:
+    _, control_socket = sim
+    receive, control = clients
+    start = np.array(receive.getActualTCPPose())
+    target = start + [0.12, -0.05, -0.09, 0, 0, 0]
+    path = []
+    assert control.moveL(target.tolist(), 0.25, 1.2, True)
+    while control.getAsyncOperationProgress() >= 0:
+        path.append(receive.getActualTCPPose()[:3])
+        time.sleep(0.002)
+    wait_until(lambda: np.linalg.norm(np.array(receive.getActualTCPPose()[:3]) - target[:3]) < 1e-4)
+    direction = (target[:3] - start[:3]) / np.linalg.norm(target[:3] - start[:3])
+    off_line = [np.linalg.norm(np.cross(np.array(p) - start[:3], direction)) for p in path]
+    assert len(path) > 5 and max(off_line) < 1e-4  # within 0.1 mm of the straight line all the way
+    move = control_socket.moves()[-1]
+    assert move["command"] == "moveL" and move["result"] == "reached"
+    assert move["sim_s"] == pytest.approx(trapezoid_s(float(np.linalg.norm(target[:3] - start[:3])), 0.25, 1.2), abs=1e-9)
+
+
+def test_inverse_kinematics_round_trips_forward_kinematics(clients) -> None:
+    _, control = clients
+    rng = np.random.default_rng(3)
+    checked = 0
+    while checked < 40:
+        q = rng.uniform(-math.pi, math.pi, 6)
+        pose = control.getForwardKinematics(q.tolist(), [0.0] * 6)
+        if not control.getInverseKinematicsHasSolution(pose, q.tolist()):
+            continue
+        near = (q + rng.normal(0.0, 0.05, 6)).tolist()
+        solution = control.getInverseKinematics(pose, near)
+        assert np.allclose(solution, q, atol=1e-6)  # the solution nearest joints close to q is q itself
+        assert np.allclose(control.getForwardKinematics(solution, [0.0] * 6), pose, atol=1e-7)
+        checked += 1
+
+
+def test_unreachable_targets_are_refused_and_stop_the_program(sim, clients) -> None:
+    _, control_socket = sim
+    receive, control = clients
+    far = list(receive.getActualTCPPose())
+    far[0] = 3.0
+    assert not control.getInverseKinematicsHasSolution(far, receive.getActualQ())
+    assert not control.isPoseWithinSafetyLimits(far)
+    assert control.moveL(far, 0.25, 1.2) is False
+    wait_until(lambda: receive.getRuntimeState() == 1, what="the program to stop")
+    assert any("out of reach" in e or "leaves the reachable" in e for e in control_socket.state()["events"])
+    assert control.reuploadScript()
+    wait_until(lambda: receive.getRuntimeState() == 2, what="the program to run again")
+
+
+def test_io_round_trip_and_tool_inputs_from_the_world(sim) -> None:
+    host, control_socket = sim
+    receive = rtde_receive.RTDEReceiveInterface(host)
+    io = rtde_io.RTDEIOInterface(host)
+    try:
+        assert io.setStandardDigitalOut(5, True) and io.setToolDigitalOut(1, True)
+        wait_until(lambda: receive.getActualDigitalOutputBits() & (1 << 5 | 1 << 17) == (1 << 5 | 1 << 17))
+        assert io.setStandardDigitalOut(5, False)
+        wait_until(lambda: not receive.getActualDigitalOutputBits() & 1 << 5)
+        control_socket.request("set_inputs", tool={"0": True, "1": False}, standard={"3": True})
+        wait_until(lambda: receive.getActualDigitalInputBits() == (1 << 16 | 1 << 3))
+    finally:
+        io.disconnect()
+        receive.disconnect()
+
+
+def test_watchdog_expiry_stops_the_program(sim, clients) -> None:
+    _, control_socket = sim
+    receive, control = clients
+    if receive.getRuntimeState() != 2:
+        assert control.reuploadScript()
+        wait_until(lambda: receive.getRuntimeState() == 2)
+    assert control.setWatchdog(20.0)  # expects a kick every 50 ms
+    for _ in range(10):
+        assert control.kickWatchdog()
+        time.sleep(0.02)
+    assert receive.getRuntimeState() == 2  # kicked in time: still running
+    wait_until(lambda: receive.getRuntimeState() == 1, timeout_s=2.0, what="the watchdog to stop the program")
+    assert any("watchdog" in e for e in control_socket.state()["events"])
+    assert control.reuploadScript()
+
+
+def test_dashboard_speaks_as_polyscope_and_guards_the_recovery(sim) -> None:
+    host, control_socket = sim
+    with socket.create_connection((host, 29999), timeout=5) as s:
+        lines = s.makefile("rw")
+        assert lines.readline().startswith("Connected: Universal Robots Dashboard Server")
+
+        def ask(command: str) -> str:
+            lines.write(command + "\n")
+            lines.flush()
+            return lines.readline().strip()
+
+        assert ask("PolyscopeVersion").startswith("URSoftware 5.")
+        assert ask("get serial number").isdigit()
+        assert ask("is in remote control") == "true"
+        assert ask("robotmode") == "Robotmode: RUNNING"
+        assert ask("safetystatus") == "Safetystatus: NORMAL"
+        assert ask("load /programs/x.urp") == "Loading program: /programs/x.urp"
+        assert ask("get loaded program") == "Loaded program: /programs/x.urp"
+        assert ask("frobnicate") == "could not understand: 'frobnicate'"
+        control_socket.fault("protective_stop")
+        assert ask("safetymode") == "Safetymode: PROTECTIVE_STOP"
+        assert ask("unlock protective stop").startswith("Cannot unlock protective stop until 5s")
+        time.sleep(0.6)  # 5 simulated seconds at a speedup of 10
+        assert ask("unlock protective stop") == "Protective stop releasing"
+        control_socket.fault("emergency_stop")
+        assert ask("safetystatus") == "Safetystatus: ROBOT_EMERGENCY_STOP"
+        assert ask("robotmode") == "Robotmode: POWER_OFF"
+        assert ask("power on") == "Failed to execute: power on"  # not while the button is pressed
+        control_socket.request("release_emergency_stop")
+        assert ask("power on") == "Powering on"
+        assert ask("robotmode") == "Robotmode: IDLE"
+        assert ask("brake release") == "Brake releasing"
+        assert ask("robotmode") == "Robotmode: RUNNING"
+        assert ask("quit") == "Disconnected"
+
+
+def test_dashboard_client_of_ur_rtde_reads_the_state(sim) -> None:
+    host, _ = sim
+    dashboard = dashboard_client.DashboardClient(host)
+    dashboard.connect()
+    try:
+        assert dashboard.polyscopeVersion().startswith("5.")
+        assert dashboard.isInRemoteControl()
+        assert dashboard.getRobotModel() == "UR10"
+    finally:
+        dashboard.disconnect()
+
+
+def test_several_simulators_side_by_side_and_a_clean_exit_on_sigterm() -> None:
+    with ur_simulator("--model", "ur5e") as (first, _), ur_simulator("--model", "ur16e") as (second, _):
+        models = []
+        for host in (first, second):
+            dashboard = dashboard_client.DashboardClient(host)
+            dashboard.connect()
+            models.append(dashboard.getRobotModel())
+            dashboard.disconnect()
+        assert models == ["UR5", "UR16"]
+
+
+def test_bad_arguments_are_refused_with_a_clear_message() -> None:
+    result = subprocess.run([sys.executable, "-m", "cell.cli", "sim", "ur", "--host", next_address(), "--speedup", "0"],
+                            cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "--speedup must be positive" in result.stderr

@@ -1,0 +1,236 @@
+"""The UR driver and the pin gripper against the simulator: moves, IO, faults and the recovery ladder."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import threading
+
+import numpy as np
+import pytest
+
+from drivers.gripper import GripperSettings, PinGripper
+from drivers.ur import URRobot, URSettings
+from tests.ur_sim import ur_simulator, wait_until
+from vision.errors import (CommandRefused, DeviceConnectionError, DeviceTimeout, EmergencyStop, GripError,
+                           MotionInterrupted, ProtectiveStop)
+
+FAST = URSettings(backoff_s=0.1, connect_attempts=3)
+
+
+@pytest.fixture
+def cell():
+    """A fresh simulator and a connected driver for each test: faults must not leak between tests."""
+    with ur_simulator(speedup=10.0) as (host, control):
+        robot = URRobot(host, FAST)
+        robot.connect()
+        yield robot, control
+        robot.close()
+        assert robot._process is None  # the link process was stopped
+
+
+def test_moves_reach_their_targets_and_take_the_profile_time(cell) -> None:
+    robot, sim = cell
+    start = robot.tcp_pose()
+    target = start.copy()
+    target[:3, 3] += [80.0, -40.0, -60.0]
+    robot.move_linear(target, 250.0, 1200.0)
+    assert np.linalg.norm(robot.tcp_pose()[:3, 3] - target[:3, 3]) < 0.1
+    joints = robot.joints() + [0.3, 0.0, 0.0, 0.0, 0.0, 0.2]
+    robot.move_joints(joints, 1.0, 2.0)
+    assert np.allclose(robot.joints(), joints, atol=1e-4)
+    linear, joint = sim.moves()[-2:]
+    distance = math.sqrt(80.0**2 + 40.0**2 + 60.0**2) / 1000.0
+    assert linear["result"] == joint["result"] == "reached"
+    assert linear["sim_s"] == pytest.approx(distance / 0.25 + 0.25 / 1.2, abs=1e-9)
+    assert joint["sim_s"] == pytest.approx(2 * math.sqrt(0.3 / 2.0), abs=1e-9)  # a triangle: 0.3 < 1^2 / 2
+    steady = robot.wait_steady(timeout_s=2.0)
+    state = sim.state()
+    assert np.allclose(steady.joints, state["joints"], atol=1e-9)
+    assert np.allclose(steady.T_base_tool[:3, 3], np.array(state["tcp_pose"][:3]) * 1000.0, atol=1e-6)
+
+
+def test_tcp_payload_and_kinematics_through_the_controller(cell) -> None:
+    robot, sim = cell
+    flange = robot.tcp_pose()
+    tool = np.eye(4)
+    tool[2, 3] = 150.0
+    robot.set_tcp(tool)
+    robot.set_payload(1.2, [0.0, 0.0, 60.0])
+    wait_until(lambda: abs(robot.tcp_pose()[2, 3] - (flange @ tool)[2, 3]) < 1e-6, what="the TCP offset to apply")
+    state = sim.state()
+    assert state["tcp_offset"][2] == pytest.approx(0.15) and state["payload_kg"] == pytest.approx(1.2)
+    near = robot.joints()
+    goal = robot.tcp_pose()
+    goal[:3, 3] += [50.0, 50.0, -100.0]
+    assert robot.reachable(goal)
+    solution = robot.inverse_kinematics(goal, near)
+    assert solution is not None and np.max(np.abs(solution - near)) < 0.5
+    far = goal.copy()
+    far[0, 3] = 4000.0
+    assert not robot.reachable(far) and robot.inverse_kinematics(far) is None
+
+
+def test_an_unreachable_move_is_refused_and_the_arm_stays_usable(cell) -> None:
+    robot, sim = cell
+    far = robot.tcp_pose()
+    far[0, 3] = 4000.0
+    with pytest.raises(CommandRefused, match="out of reach"):
+        robot.move_linear(far, 250.0, 1200.0)
+    assert robot.safety().ready  # the driver restarted the program the controller stopped
+    robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)
+    assert sim.moves()[-1]["result"] == "reached"
+    with pytest.raises(CommandRefused, match="positive"):
+        robot.move_joints(robot.joints(), 0.0, 1.0)
+
+
+def test_digital_io_round_trip(cell) -> None:
+    robot, sim = cell
+    robot.set_digital_output(2, True)
+    robot.set_tool_output(1, True)
+    wait_until(lambda: sim.state()["digital_outputs"] == (1 << 2 | 1 << 17), what="the outputs to show")
+    robot.set_digital_output(2, False)
+    wait_until(lambda: sim.state()["digital_outputs"] == 1 << 17)
+    sim.request("set_inputs", tool={"0": False, "1": True})
+    wait_until(lambda: robot.tool_inputs() == (False, True), what="the tool inputs to reach the driver")
+
+
+def test_gripper_verifies_both_fingers(cell) -> None:
+    robot, sim = cell
+    gripper = PinGripper(robot, GripperSettings(close_timeout_s=0.5, open_timeout_s=0.5))
+    sim.request("fingers", pins=[True, True], delay_s=0.5)  # 50 ms at a speedup of 10
+    assert 0.04 < gripper.close() < 0.5
+    assert gripper.holding() == (True, True)
+    assert gripper.open() < 0.5
+    sim.request("fingers", pins=[True, False])
+    with pytest.raises(GripError, match="one-pin grip: finger 2 has no pin"):
+        gripper.close()
+    gripper.open()
+    sim.request("fingers", pins=[False, False])
+    with pytest.raises(GripError, match="no pin in either finger"):
+        gripper.close()
+    sim.request("fingers", enabled=False)
+    sim.request("set_inputs", tool={"0": True, "1": False})
+    wait_until(lambda: gripper.holding() == (True, False))
+    with pytest.raises(GripError, match="finger 1 still reports a pin"):
+        gripper.open()
+
+
+def test_protective_stop_mid_move_is_reported_and_recovered_only_when_asked(cell) -> None:
+    robot, sim = cell
+    sim.fault("protective_stop", at_fraction=0.4)
+    with pytest.raises(ProtectiveStop):
+        robot.move_joints(robot.joints() + [0.8, 0, 0, 0, 0, 0], 1.0, 1.0)
+    wait_until(lambda: sim.moves()[-1]["sim_s"] is not None, what="the arm to brake to rest")
+    move = sim.moves()[-1]
+    assert move["result"] == "protective stop" and move["sim_s"] < move["planned_s"]
+    threading.Event().wait(0.8)  # 8 simulated seconds: past the 5 s unlock delay, and nobody asked
+    assert robot.safety().protective_stop
+    with pytest.raises(ProtectiveStop):
+        robot.move_joints(robot.joints(), 1.0, 1.0)
+    robot.recover()
+    assert robot.safety().ready
+    robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)
+    assert sim.moves()[-1]["result"] == "reached"
+
+
+def test_recovery_retries_while_the_controller_refuses_the_unlock(cell) -> None:
+    robot, sim = cell
+    sim.fault("protective_stop")
+    wait_until(lambda: robot.safety().protective_stop)
+    robot.recover()  # the first unlock comes within 5 simulated seconds and is refused
+    assert robot.safety().ready
+    assert any("protective stop unlocked" in e for e in sim.state()["events"])
+
+
+def test_emergency_stop_waits_for_a_person(cell) -> None:
+    robot, sim = cell
+    sim.fault("emergency_stop")
+    wait_until(lambda: robot.safety().emergency_stop)
+    with pytest.raises(EmergencyStop):
+        robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)
+    with pytest.raises(EmergencyStop, match="released by a person"):
+        robot.recover()
+    assert robot.safety().emergency_stop and sim.state()["robot_mode"] == "POWER_OFF"
+    sim.request("release_emergency_stop")
+    wait_until(lambda: not robot.safety().emergency_stop)
+    robot.recover()  # power on, brake release, program restart
+    assert robot.safety().ready
+
+
+def test_violation_is_recovered_by_restarting_safety(cell) -> None:
+    robot, sim = cell
+    sim.fault("violation")
+    wait_until(lambda: robot.safety().fault)
+    robot.recover()
+    assert robot.safety().ready
+    assert any("safety restarted" in e for e in sim.state()["events"])
+
+
+def test_a_dropped_connection_ends_the_move_and_the_next_call_reconnects(cell) -> None:
+    robot, sim = cell
+    first_link = robot._process.pid
+    threading.Timer(0.1, lambda: sim.fault("drop_rtde")).start()
+    with pytest.raises(DeviceConnectionError):
+        robot.move_joints(robot.joints() + [1.5, 0, 0, 0, 0, 0], 0.5, 0.5)
+    wait_until(lambda: not robot.connected, what="the link to notice")
+    assert robot.safety().program_running  # reconnected: a new link, the program uploaded again
+    assert robot._process.pid != first_link
+    robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)
+    assert sim.moves()[-1]["result"] == "reached"
+
+
+def test_the_watchdog_stops_the_program_when_the_cell_stops_kicking(cell) -> None:
+    robot, sim = cell
+    assert sim.state()["watchdog_hz"] == FAST.watchdog_hz
+    threading.Event().wait(1.2)  # longer than the watchdog period: the kicker keeps it alive
+    assert sim.state()["runtime_state"] == "PLAYING"
+    link = robot._process.pid
+    os.kill(link, signal.SIGSTOP)  # the cell hangs: no more kicks reach the controller
+    try:
+        wait_until(lambda: sim.state()["runtime_state"] == "STOPPED", timeout_s=3.0, what="the watchdog")
+    finally:
+        os.kill(link, signal.SIGCONT)
+    assert any("watchdog" in e for e in sim.state()["events"])
+    robot.recover()
+    assert robot.safety().ready
+
+
+def test_a_stalled_stream_is_a_timeout_not_a_hang() -> None:
+    with ur_simulator(speedup=10.0) as (host, sim):
+        robot = URRobot(host, URSettings(stale_s=0.3))
+        robot.connect()
+        try:
+            threading.Timer(0.05, lambda: sim.fault("stall_stream", seconds=1.0)).start()
+            with pytest.raises(DeviceTimeout, match="stalled"):
+                robot.move_joints(robot.joints() + [1.0, 0, 0, 0, 0, 0], 0.5, 0.5)
+            wait_until(lambda: robot.safety().ready, what="the stream to resume")
+        finally:
+            robot.close()
+
+
+def test_a_refused_script_is_retried_with_backoff() -> None:
+    with ur_simulator(speedup=10.0) as (host, sim):
+        sim.fault("refuse_script", count=1)
+        robot = URRobot(host, URSettings(backoff_s=0.1, connect_attempts=2))
+        try:
+            robot.connect()  # the first attempt times out waiting for the program
+            assert robot.safety().ready
+            assert any("script refused" in e for e in sim.state()["events"])
+        finally:
+            robot.close()
+
+
+def test_slow_dashboard_replies_fail_the_connection_clearly() -> None:
+    with ur_simulator(speedup=10.0) as (host, sim):
+        sim.fault("dashboard_delay", seconds=3.0)
+        robot = URRobot(host, URSettings(connect_attempts=1))
+        with pytest.raises(DeviceConnectionError, match="cannot connect"):
+            robot.connect()
+        sim.fault("dashboard_delay", seconds=0.0)
+        robot.connect()
+        try:
+            assert robot.safety().ready
+        finally:
+            robot.close()

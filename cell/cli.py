@@ -28,6 +28,7 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("sim", "render"), "simulators.scene.cli", "render simulated pallet images with their ground truth"),
     Subcommand(("bench", "accuracy"), "simulators.bench.accuracy", "accuracy of the pin measurement against the thesis"),
     Subcommand(("bench", "vision"), "simulators.bench.speed", "time per overview frame and per close-up"),
+    Subcommand(("bench", "robot"), "simulators.bench.robot", "command round trips through ur-rtde against the UR simulator"),
     Subcommand(("bench", "assignment"), "simulators.bench.assignment", "pin assignment over many random and adversarial pallets"),
 )
 

@@ -47,7 +47,7 @@ class URSettings:
     backoff_max_s: float = 8.0
     connect_timeout_s: float = 30.0  # ur-rtde's own connection waits, through the link
     call_timeout_s: float = 10.0  # one ur-rtde call, through the link
-    poll_s: float = 0.01  # while watching a move
+    poll_s: float = 0.002  # while watching a move: the controller streams its state every 2 ms
     stale_s: float = 1.0  # the state stream older than this is a stall
     move_timeout_s: float = 120.0
     program_start_s: float = 10.0

@@ -198,3 +198,72 @@ def test_bad_arguments_are_refused_with_a_clear_message() -> None:
     result = subprocess.run([sys.executable, "-m", "cell.cli", "sim", "ur", "--host", next_address(), "--speedup", "0"],
                             cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and "--speedup must be positive" in result.stderr
+
+
+def test_async_moves_report_progress_and_stop_j_brakes_them(sim, clients) -> None:
+    _, control_socket = sim
+    receive, control = clients
+    if receive.getRuntimeState() != 2:
+        assert control.reuploadScript()
+        wait_until(lambda: receive.getRuntimeState() == 2)
+    start = np.array(receive.getActualQ())
+    assert control.moveJ((start + [2.0, 0, 0, 0, 0, 0]).tolist(), 0.5, 0.5, True)
+    progress = []
+    while len(progress) < 20:
+        progress.append(control.getAsyncOperationProgress())
+        time.sleep(0.01)
+    assert all(p >= 0 for p in progress) and progress[-1] > progress[0]
+    control.stopJ(2.0, False)
+    wait_until(lambda: control.getAsyncOperationProgress() < 0, what="the move to end")
+    move = control_socket.moves()[-1]
+    assert move["result"] == "stopJ" and move["sim_s"] < move["planned_s"]
+    assert 0 < receive.getActualQ()[0] - start[0] < 2.0
+    assert control.isSteady()
+
+
+def test_move_j_ik_and_move_l_fk_reach_their_targets(clients) -> None:
+    receive, control = clients
+    q = np.array(receive.getActualQ())
+    goal_q = q + [0.2, -0.1, 0.15, 0.0, 0.1, 0.0]
+    goal_pose = control.getForwardKinematics(goal_q.tolist(), [0.0] * 6)
+    assert control.moveJ_IK(goal_pose, 1.0, 1.0)
+    assert np.allclose(receive.getActualTCPPose()[:3], goal_pose[:3], atol=1e-4)
+    assert control.moveL_FK(q.tolist(), 0.25, 1.2)
+    wait_until(lambda: np.allclose(receive.getActualQ(), q, atol=1e-6), what="moveL_FK to arrive")
+
+
+def test_a_line_through_the_wrist_singularity_is_refused(sim, clients) -> None:
+    _, control_socket = sim
+    receive, control = clients
+    if receive.getRuntimeState() != 2:
+        assert control.reuploadScript()
+        wait_until(lambda: receive.getRuntimeState() == 2)
+    straight = [0.0, -1.2, 1.2, -1.5, 0.0, 0.0]  # wrist 2 at zero: wrist 1 and 3 aligned
+    near = [0.0, -1.2, 1.2, -1.5, 0.3, 0.0]
+    assert control.moveJ(near, 1.0, 1.0)
+    through = control.getForwardKinematics([0.0, -1.2, 1.2, -1.5, -0.3, 0.0], [0.0] * 6)
+    assert control.moveL(through, 0.1, 0.5) is False  # the straight line passes wrist 2 = 0
+    assert any("singularity" in e for e in control_socket.state()["events"]), control_socket.state()["events"][-6:]
+    assert control.reuploadScript()
+    wait_until(lambda: receive.getRuntimeState() == 2)
+    assert control.moveJ(straight, 1.0, 1.0)  # in joint space the same place is fine
+
+
+def test_dashboard_pause_play_and_program_state(sim, clients) -> None:
+    host, _ = sim
+    receive, control = clients
+    if receive.getRuntimeState() != 2:
+        assert control.reuploadScript()
+        wait_until(lambda: receive.getRuntimeState() == 2)
+    dashboard = dashboard_client.DashboardClient(host)
+    dashboard.connect()
+    try:
+        assert dashboard.programState() == "PLAYING rtde_control.urp" and dashboard.running()
+        dashboard.pause()
+        assert dashboard.programState() == "PAUSED rtde_control.urp" and not dashboard.running()
+        dashboard.play()
+        assert dashboard.programState() == "PLAYING rtde_control.urp"
+        wait_until(lambda: receive.getRuntimeState() == 2)
+        assert control.isSteady()  # the resumed script serves commands again
+    finally:
+        dashboard.disconnect()

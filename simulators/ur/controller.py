@@ -242,14 +242,15 @@ class Controller:
         flange = pose_transform(pose) @ invert_transform(pose_transform(self.tcp_offset))
         return nearest(inverse(self.model, flange), self.q if near is None else near)
 
-    def singular(self, q: Array) -> str:
-        """Why these joints are at a singularity, or ''."""
-        if abs(math.sin(q[4])) < 0.02:
+    def singular(self, q: Array, margin: float = 0.02) -> str:
+        """Why these joints are within `margin` (rad, or m for the shoulder) of a singularity, or ''."""
+        if abs(math.sin(q[4])) < margin:
             return "wrist singularity"
-        if abs(math.sin(q[2])) < 0.02:
+        if abs(math.sin(q[2])) < margin:
             return "elbow singularity"
-        wrist = forward(self.model, q)[:3, 3] - self.model.d[5] * forward(self.model, q)[:3, 2]
-        if math.hypot(wrist[0], wrist[1]) < abs(self.model.d[3]) + 0.02:
+        flange = forward(self.model, q)
+        wrist = flange[:3, 3] - self.model.d[5] * flange[:3, 2]
+        if math.hypot(wrist[0], wrist[1]) < abs(self.model.d[3]) + margin:
             return "shoulder singularity"
         return ""
 
@@ -281,9 +282,10 @@ class Controller:
             solution = self.solve(transform_pose(move.along(float(share))), path[-1])
             if solution is None:
                 raise ScriptError(f"{command}: the line leaves the reachable space")
-            if float(np.max(np.abs(solution - path[-1]))) > 0.2:
-                raise ScriptError(f"{command}: the line needs a joint flip")
             reason = self.singular(solution)
+            if not reason and float(np.max(np.abs(solution - path[-1]))) > 0.2:
+                # the joints jump where the line passes close to a singularity between two samples
+                reason = self.singular(path[-1], margin=0.2) or "a joint flip"
             if reason:
                 raise ScriptError(f"{command}: {reason} on the line")
             path.append(solution)

@@ -61,8 +61,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wicket-cell: unknown command {' '.join(args[:2])!r}\n\n{_usage()}", file=sys.stderr)
         return 2
     sub, rest = found
+    from cell.logs import configure_logging
     from vision.errors import CellError
 
+    configure_logging()
     module = importlib.import_module(sub.module)
     try:
         return int(module.main(rest, prog="wicket-cell " + " ".join(sub.words)))

@@ -54,8 +54,9 @@ class URSettings:
     unlock_timeout_s: float = 15.0  # UR refuses an unlock within 5 s of the stop
     power_timeout_s: float = 60.0
     stop_deceleration: float = 2.0  # m/s^2 for stopL, rad/s^2 for stopJ
-    position_tolerance_mm: float = 0.1
-    joint_tolerance_rad: float = 1e-3
+    position_tolerance_mm: float = 0.1  # a move has arrived within these
+    joint_tolerance_rad: float = 1e-4
+    settle_s: float = 0.5  # for the streamed state to show the arrival after the controller's done
 
 
 class URRobot:
@@ -304,8 +305,11 @@ class URRobot:
                 raise DeviceTimeout(self.device, f"{command}: not done after {self.settings.move_timeout_s:g} s")
         if self._stop_requested.is_set():
             raise MotionInterrupted(self.device, f"{command}: stopped on request")
-        if not arrived(self._status()):
-            raise MotionInterrupted(self.device, f"{command}: ended away from its target")
+        settled = time.monotonic() + self.settings.settle_s
+        while not arrived(self._round_trip("status")):  # the state stream may trail the move's end by a packet
+            if time.monotonic() > settled:
+                raise MotionInterrupted(self.device, f"{command}: ended away from its target")
+            time.sleep(self.settings.poll_s)
 
     def stop(self) -> None:
         """Decelerate the current move to rest (callable from any thread while a move is watched)."""

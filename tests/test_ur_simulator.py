@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import socket
 import subprocess
@@ -267,3 +268,16 @@ def test_dashboard_pause_play_and_program_state(sim, clients) -> None:
         assert control.isSteady()  # the resumed script serves commands again
     finally:
         dashboard.disconnect()
+
+
+def test_bench_robot_reports_round_trips() -> None:
+    with ur_simulator(speedup=1.0) as (host, _):
+        result = subprocess.run([sys.executable, "-m", "cell.cli", "bench", "robot", "--host", host, "--samples", "5", "--json"],
+                                cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    rows = json.loads(result.stdout)["results"]
+    assert [(r["operation"], r["through"]) for r in rows] == [
+        ("zero-length moveL", "ur-rtde"), ("TCP pose read", "ur-rtde"),
+        ("zero-length moveL", "UR driver"), ("TCP pose read", "UR driver")]
+    assert all(r["samples"] == 5 and 0 < r["median_ms"] <= r["p95_ms"] for r in rows)
+    assert rows[0]["median_ms"] > 2.0  # the script handshake needs at least one 2 ms controller cycle

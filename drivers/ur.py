@@ -56,7 +56,7 @@ class URSettings:
     stop_deceleration: float = 2.0  # m/s^2 for stopL, rad/s^2 for stopJ
     position_tolerance_mm: float = 0.1  # a move has arrived within these
     joint_tolerance_rad: float = 1e-4
-    settle_s: float = 0.5  # for the streamed state to show the arrival after the controller's done
+    settle_s: float = 0.5  # for the streamed state to show what the controller's answer already told
 
 
 class URRobot:
@@ -190,6 +190,10 @@ class URRobot:
         if result is not False:
             return
         state = self.safety()
+        settled = time.monotonic() + self.settings.settle_s
+        while state.ready and time.monotonic() < settled:  # the cause may reach the state stream a packet later
+            time.sleep(self.settings.poll_s)
+            state = self.safety()
         self._raise_for(state, what)
         if not state.program_running:
             log.warning("robot_program_stopped", host=self.host, command=what)
@@ -216,8 +220,9 @@ class URRobot:
 
     # ------------------------------------------------------------------ program
     def _wait_program(self) -> None:
+        """Until both streams show the program running: ur-rtde's control interface refuses before."""
         deadline = time.monotonic() + self.settings.program_start_s
-        while self._status()["runtime_state"] != PLAYING:
+        while self._status()["runtime_state"] != PLAYING or not self._call("control", "isProgramRunning"):
             if time.monotonic() > deadline:
                 raise DeviceTimeout(self.device, "the control program did not start")
             time.sleep(self.settings.poll_s)

@@ -12,6 +12,7 @@ import pytest
 
 from drivers.gripper import GripperSettings, PinGripper
 from drivers.ur import URRobot, URSettings
+from simulators.ur.kinematics import MODELS, forward
 from tests.ur_sim import ur_simulator, wait_until
 from vision.errors import (CommandRefused, DeviceConnectionError, DeviceTimeout, EmergencyStop, GripError,
                            MotionInterrupted, ProtectiveStop)
@@ -41,10 +42,15 @@ def test_moves_reach_their_targets_and_take_the_profile_time(cell) -> None:
     robot.move_joints(joints, 1.0, 2.0)
     assert np.allclose(robot.joints(), joints, atol=1e-4)
     linear, joint = sim.moves()[-2:]
-    distance = math.sqrt(80.0**2 + 40.0**2 + 60.0**2) / 1000.0
     assert linear["result"] == joint["result"] == "reached"
-    assert linear["sim_s"] == pytest.approx(distance / 0.25 + 0.25 / 1.2, abs=1e-9)
-    assert joint["sim_s"] == pytest.approx(2 * math.sqrt(0.3 / 2.0), abs=1e-9)  # a triangle: 0.3 < 1^2 / 2
+    # The durations follow from where each move really started (the arm ends a move as the next is sent).
+    ur10e = MODELS["ur10e"]
+    line_m = np.linalg.norm(forward(ur10e, linear["target_q"])[:3, 3] - forward(ur10e, linear["start_q"])[:3, 3])
+    assert line_m == pytest.approx(math.sqrt(80.0**2 + 40.0**2 + 60.0**2) / 1000.0, abs=1e-4)
+    assert linear["sim_s"] == pytest.approx(line_m / 0.25 + 0.25 / 1.2, abs=1e-9)
+    turn_rad = float(np.max(np.abs(np.subtract(joint["target_q"], joint["start_q"]))))
+    assert turn_rad == pytest.approx(0.3, abs=1e-4)
+    assert joint["sim_s"] == pytest.approx(2 * math.sqrt(turn_rad / 2.0), abs=1e-9)  # a triangle: 0.3 < 1^2 / 2
     steady = robot.wait_steady(timeout_s=2.0)
     state = sim.state()
     assert np.allclose(steady.joints, state["joints"], atol=1e-9)

@@ -35,6 +35,13 @@ def clients(sim):
     receive.disconnect()
 
 
+def ensure_running(sim, receive, control) -> None:
+    """Upload the control script again if a test before stopped it; both clients' streams must show it."""
+    if sim[1].state()["runtime_state"] != "PLAYING":  # the simulator knows at once; the streams a packet later
+        assert control.reuploadScript()
+    wait_until(lambda: receive.getRuntimeState() == 2 and control.isProgramRunning(), what="the program to run")
+
+
 def trapezoid_s(distance: float, speed: float, acceleration: float) -> float:
     """How long a trapezoidal move lasts (a triangle when it cannot reach the speed)."""
     if distance * acceleration < speed * speed:
@@ -61,7 +68,7 @@ def test_move_l_keeps_a_straight_line_and_reaches_the_pose(sim, clients) -> None
     start = np.array(receive.getActualTCPPose())
     target = start + [0.12, -0.05, -0.09, 0, 0, 0]
     path = []
-    assert control.moveL(target.tolist(), 0.25, 1.2, True)
+    assert control.moveL(target.tolist(), 0.05, 1.2, True)  # 3 simulated seconds: many samples of the path
     while control.getAsyncOperationProgress() >= 0:
         path.append(receive.getActualTCPPose()[:3])
         time.sleep(0.002)
@@ -71,11 +78,12 @@ def test_move_l_keeps_a_straight_line_and_reaches_the_pose(sim, clients) -> None
     assert len(path) > 5 and max(off_line) < 1e-4  # within 0.1 mm of the straight line all the way
     move = control_socket.moves()[-1]
     assert move["command"] == "moveL" and move["result"] == "reached"
-    assert move["sim_s"] == pytest.approx(trapezoid_s(float(np.linalg.norm(target[:3] - start[:3])), 0.25, 1.2), abs=1e-9)
+    assert move["sim_s"] == pytest.approx(trapezoid_s(float(np.linalg.norm(target[:3] - start[:3])), 0.05, 1.2), abs=1e-9)
 
 
-def test_inverse_kinematics_round_trips_forward_kinematics(clients) -> None:
-    _, control = clients
+def test_inverse_kinematics_round_trips_forward_kinematics(sim, clients) -> None:
+    receive, control = clients
+    ensure_running(sim, receive, control)
     rng = np.random.default_rng(3)
     checked = 0
     while checked < 40:
@@ -100,8 +108,7 @@ def test_unreachable_targets_are_refused_and_stop_the_program(sim, clients) -> N
     assert control.moveL(far, 0.25, 1.2) is False
     wait_until(lambda: receive.getRuntimeState() == 1, what="the program to stop")
     assert any("out of reach" in e or "leaves the reachable" in e for e in control_socket.state()["events"])
-    assert control.reuploadScript()
-    wait_until(lambda: receive.getRuntimeState() == 2, what="the program to run again")
+    ensure_running(sim, receive, control)
 
 
 def test_io_round_trip_and_tool_inputs_from_the_world(sim) -> None:
@@ -123,17 +130,15 @@ def test_io_round_trip_and_tool_inputs_from_the_world(sim) -> None:
 def test_watchdog_expiry_stops_the_program(sim, clients) -> None:
     _, control_socket = sim
     receive, control = clients
-    if receive.getRuntimeState() != 2:
-        assert control.reuploadScript()
-        wait_until(lambda: receive.getRuntimeState() == 2)
-    assert control.setWatchdog(20.0)  # expects a kick every 50 ms
+    ensure_running(sim, receive, control)
+    assert control.setWatchdog(5.0)  # expects a kick every 200 ms
     for _ in range(10):
         assert control.kickWatchdog()
         time.sleep(0.02)
     assert receive.getRuntimeState() == 2  # kicked in time: still running
     wait_until(lambda: receive.getRuntimeState() == 1, timeout_s=2.0, what="the watchdog to stop the program")
     assert any("watchdog" in e for e in control_socket.state()["events"])
-    assert control.reuploadScript()
+    ensure_running(sim, receive, control)
 
 
 def test_dashboard_speaks_as_polyscope_and_guards_the_recovery(sim) -> None:
@@ -204,9 +209,7 @@ def test_bad_arguments_are_refused_with_a_clear_message() -> None:
 def test_async_moves_report_progress_and_stop_j_brakes_them(sim, clients) -> None:
     _, control_socket = sim
     receive, control = clients
-    if receive.getRuntimeState() != 2:
-        assert control.reuploadScript()
-        wait_until(lambda: receive.getRuntimeState() == 2)
+    ensure_running(sim, receive, control)
     start = np.array(receive.getActualQ())
     assert control.moveJ((start + [2.0, 0, 0, 0, 0, 0]).tolist(), 0.5, 0.5, True)
     progress = []
@@ -222,8 +225,9 @@ def test_async_moves_report_progress_and_stop_j_brakes_them(sim, clients) -> Non
     assert control.isSteady()
 
 
-def test_move_j_ik_and_move_l_fk_reach_their_targets(clients) -> None:
+def test_move_j_ik_and_move_l_fk_reach_their_targets(sim, clients) -> None:
     receive, control = clients
+    ensure_running(sim, receive, control)
     q = np.array(receive.getActualQ())
     goal_q = q + [0.2, -0.1, 0.15, 0.0, 0.1, 0.0]
     goal_pose = control.getForwardKinematics(goal_q.tolist(), [0.0] * 6)
@@ -236,26 +240,21 @@ def test_move_j_ik_and_move_l_fk_reach_their_targets(clients) -> None:
 def test_a_line_through_the_wrist_singularity_is_refused(sim, clients) -> None:
     _, control_socket = sim
     receive, control = clients
-    if receive.getRuntimeState() != 2:
-        assert control.reuploadScript()
-        wait_until(lambda: receive.getRuntimeState() == 2)
+    ensure_running(sim, receive, control)
     straight = [0.0, -1.2, 1.2, -1.5, 0.0, 0.0]  # wrist 2 at zero: wrist 1 and 3 aligned
     near = [0.0, -1.2, 1.2, -1.5, 0.3, 0.0]
     assert control.moveJ(near, 1.0, 1.0)
     through = control.getForwardKinematics([0.0, -1.2, 1.2, -1.5, -0.3, 0.0], [0.0] * 6)
     assert control.moveL(through, 0.1, 0.5) is False  # the straight line passes wrist 2 = 0
     assert any("singularity" in e for e in control_socket.state()["events"]), control_socket.state()["events"][-6:]
-    assert control.reuploadScript()
-    wait_until(lambda: receive.getRuntimeState() == 2)
+    ensure_running(sim, receive, control)
     assert control.moveJ(straight, 1.0, 1.0)  # in joint space the same place is fine
 
 
 def test_dashboard_pause_play_and_program_state(sim, clients) -> None:
     host, _ = sim
     receive, control = clients
-    if receive.getRuntimeState() != 2:
-        assert control.reuploadScript()
-        wait_until(lambda: receive.getRuntimeState() == 2)
+    ensure_running(sim, receive, control)
     dashboard = dashboard_client.DashboardClient(host)
     dashboard.connect()
     try:
@@ -264,7 +263,7 @@ def test_dashboard_pause_play_and_program_state(sim, clients) -> None:
         assert dashboard.programState() == "PAUSED rtde_control.urp" and not dashboard.running()
         dashboard.play()
         assert dashboard.programState() == "PLAYING rtde_control.urp"
-        wait_until(lambda: receive.getRuntimeState() == 2)
+        wait_until(lambda: receive.getRuntimeState() == 2 and control.isProgramRunning())
         assert control.isSteady()  # the resumed script serves commands again
     finally:
         dashboard.disconnect()

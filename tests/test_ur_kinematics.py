@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from simulators.ur.kinematics import MODELS, forward, inverse, nearest
+from simulators.ur.kinematics import MODELS, branch_of, forward, inverse, nearest, solve_branch
 
 
 @pytest.mark.parametrize("name", sorted(MODELS))
@@ -58,3 +58,15 @@ def test_poses_out_of_reach_have_no_solution() -> None:
     inside[:3, 3] = [0.02, 0.01, 0.4]  # the wrist inside the shoulder offset's cylinder
     inside[:3, :3] = np.diag([1.0, -1.0, -1.0])
     assert inverse(m, inside) == []
+
+
+def test_each_solution_belongs_to_one_branch_that_solves_it_alone() -> None:
+    m = MODELS["ur10e"]
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        pose = forward(m, rng.uniform(-math.pi, math.pi, 6))
+        solutions = inverse(m, pose)
+        branches = [branch_of(m, s) for s in solutions]
+        assert len(set(branches)) == len(solutions)  # eight solutions, eight branches
+        for branch, s in zip(branches, solutions):
+            assert np.allclose(solve_branch(m, pose, branch), s, atol=1e-9)

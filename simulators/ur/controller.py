@@ -18,7 +18,7 @@ from enum import IntEnum
 import numpy as np
 
 from vision.geometry import Array, invert_transform, pose_transform, transform_pose
-from simulators.ur.kinematics import JOINT_LIMIT_RAD, MODELS, ArmModel, forward, inverse, nearest
+from simulators.ur.kinematics import JOINT_LIMIT_RAD, MODELS, ArmModel, branch_of, forward, inverse, nearest, solve_branch
 from simulators.ur.motion import Braking, JointMove, LinearMove
 from simulators.ur.rtde_types import REGISTER_COUNT, TYPES, register
 
@@ -277,9 +277,15 @@ class Controller:
         end = pose_transform(target) if command == "moveL" else self.tcp_transform(np.asarray(target))
         move = LinearMove.plan(self.tcp_transform(), end, speed, acceleration)
         shares = np.linspace(0.0, 1.0, max(2, int(move.profile.distance / LINE_SAMPLE) + 2))
+        try:
+            branch = branch_of(self.model, self.q)
+        except ValueError:
+            raise ScriptError(f"{command}: the arm starts at a singularity") from None
+        tool_inverse = invert_transform(pose_transform(self.tcp_offset))
         path = [self.q]
         for share in shares[1:]:
-            solution = self.solve(transform_pose(move.along(float(share))), path[-1])
+            on_branch = solve_branch(self.model, move.along(float(share)) @ tool_inverse, branch)
+            solution = None if on_branch is None else nearest([on_branch], path[-1])
             if solution is None:
                 raise ScriptError(f"{command}: the line leaves the reachable space")
             reason = self.singular(solution)

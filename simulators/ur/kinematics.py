@@ -50,43 +50,64 @@ def forward(model: ArmModel, joints: Array) -> Array:
     return transform
 
 
+Branch = tuple[float, float, float]  # shoulder, wrist and elbow signs of one of the eight solutions
+BRANCHES: tuple[Branch, ...] = tuple((s, w, e) for s in (1.0, -1.0) for w in (1.0, -1.0) for e in (1.0, -1.0))
+
+
 def inverse(model: ArmModel, T_base_flange: Array, tolerance: float = 1e-9) -> list[Array]:
     """Every joint solution (each in (-pi, pi]) that puts the flange at this pose; [] if unreachable."""
+    return [q for q in (solve_branch(model, T_base_flange, b, tolerance) for b in BRANCHES) if q is not None]
+
+
+def solve_branch(model: ArmModel, T_base_flange: Array, branch: Branch, tolerance: float = 1e-9) -> Array | None:
+    """The one solution of a branch (shoulder left/right, wrist flipped or not, elbow up/down), or None.
+
+    Following a path, the branch of the previous joints is the only one worth solving: an eighth
+    of the work of `inverse`.
+    """
+    shoulder, wrist_sign, elbow = branch
     t = np.asarray(T_base_flange, dtype=float)
-    d1, d4, d5, d6 = model.d[0], model.d[3], model.d[4], model.d[5]
+    d4, d6 = model.d[3], model.d[5]
     a2, a3 = model.a[1], model.a[2]
     wrist = t[:3, 3] - d6 * t[:3, 2]  # origin of frame 5
     radius = math.hypot(wrist[0], wrist[1])
     if radius < abs(d4) - tolerance:
-        return []  # the wrist inside the cylinder the shoulder offset sweeps
-    solutions = []
-    for shoulder in (1.0, -1.0):
-        q1 = math.atan2(wrist[1], wrist[0]) + shoulder * math.acos(max(-1.0, min(1.0, d4 / max(radius, 1e-12)))) + math.pi / 2
-        s1, c1 = math.sin(q1), math.cos(q1)
-        cos5 = (t[0, 3] * s1 - t[1, 3] * c1 - d4) / d6
-        if abs(cos5) > 1.0 + tolerance:
-            continue
-        for wrist_sign in (1.0, -1.0):
-            q5 = wrist_sign * math.acos(max(-1.0, min(1.0, cos5)))
-            s5 = math.sin(q5)
-            if abs(s5) < 1e-10:
-                q6 = 0.0  # wrist singular: q4 and q6 turn about one axis; take q6 = 0
-            else:
-                q6 = math.atan2(-(t[0, 1] * s1 - t[1, 1] * c1) / s5, (t[0, 0] * s1 - t[1, 0] * c1) / s5)
-            t14 = invert_transform(_link(model, 0, q1)) @ t @ invert_transform(_link(model, 4, q5) @ _link(model, 5, q6))
-            p13 = t14 @ np.array([0.0, -d4, 0.0, 1.0])
-            x, y = p13[0], p13[1]
-            cos3 = (x * x + y * y - a2 * a2 - a3 * a3) / (2 * a2 * a3)
-            if abs(cos3) > 1.0 + tolerance:
-                continue
-            for elbow in (1.0, -1.0):
-                q3 = elbow * math.acos(max(-1.0, min(1.0, cos3)))
-                q2 = math.atan2(y, x) - math.atan2(a3 * math.sin(q3), a2 + a3 * math.cos(q3))
-                t34 = invert_transform(_link(model, 1, q2) @ _link(model, 2, q3)) @ t14
-                q4 = math.atan2(t34[1, 0], t34[0, 0])
-                joints = np.array([q1, q2, q3, q4, q5, q6])
-                solutions.append(np.arctan2(np.sin(joints), np.cos(joints)))
-    return [s for s in solutions if np.allclose(forward(model, s), t, atol=1e-6)]
+        return None  # the wrist inside the cylinder the shoulder offset sweeps
+    q1 = math.atan2(wrist[1], wrist[0]) + shoulder * math.acos(max(-1.0, min(1.0, d4 / max(radius, 1e-12)))) + math.pi / 2
+    s1, c1 = math.sin(q1), math.cos(q1)
+    cos5 = (t[0, 3] * s1 - t[1, 3] * c1 - d4) / d6
+    if abs(cos5) > 1.0 + tolerance:
+        return None
+    q5 = wrist_sign * math.acos(max(-1.0, min(1.0, cos5)))
+    s5 = math.sin(q5)
+    if abs(s5) < 1e-10:
+        q6 = 0.0  # wrist singular: q4 and q6 turn about one axis; take q6 = 0
+    else:
+        q6 = math.atan2(-(t[0, 1] * s1 - t[1, 1] * c1) / s5, (t[0, 0] * s1 - t[1, 0] * c1) / s5)
+    t14 = invert_transform(_link(model, 0, q1)) @ t @ invert_transform(_link(model, 4, q5) @ _link(model, 5, q6))
+    p13 = t14 @ np.array([0.0, -d4, 0.0, 1.0])
+    x, y = p13[0], p13[1]
+    cos3 = (x * x + y * y - a2 * a2 - a3 * a3) / (2 * a2 * a3)
+    if abs(cos3) > 1.0 + tolerance:
+        return None
+    q3 = elbow * math.acos(max(-1.0, min(1.0, cos3)))
+    q2 = math.atan2(y, x) - math.atan2(a3 * math.sin(q3), a2 + a3 * math.cos(q3))
+    t34 = invert_transform(_link(model, 1, q2) @ _link(model, 2, q3)) @ t14
+    q4 = math.atan2(t34[1, 0], t34[0, 0])
+    joints = np.array([q1, q2, q3, q4, q5, q6])
+    solution = np.arctan2(np.sin(joints), np.cos(joints))
+    return solution if np.allclose(forward(model, solution), t, atol=1e-6) else None
+
+
+def branch_of(model: ArmModel, joints: Array) -> Branch:
+    """The branch whose solution for these joints' own pose is these joints."""
+    pose = forward(model, joints)
+    wrapped = np.arctan2(np.sin(joints), np.cos(joints))
+    for branch in BRANCHES:
+        q = solve_branch(model, pose, branch)
+        if q is not None and np.allclose(np.arctan2(np.sin(q - wrapped), np.cos(q - wrapped)), 0.0, atol=1e-6):
+            return branch
+    raise ValueError("no branch reproduces these joints (a singular configuration)")
 
 
 def nearest(solutions: list[Array], current: Array) -> Array | None:

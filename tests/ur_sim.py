@@ -8,7 +8,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from simulators.ur.control import SimulatorControl
+from simulators.ur.control import URControl
 from simulators.ur.process import ur_simulator as start_simulator
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,7 +22,7 @@ def next_address() -> str:
 
 
 @contextmanager
-def ur_simulator(*args: str, speedup: float = 10.0) -> Iterator[tuple[str, SimulatorControl]]:
+def ur_simulator(*args: str, speedup: float = 10.0) -> Iterator[tuple[str, URControl]]:
     host = next_address()
     with start_simulator(host, *args, speedup=speedup) as control:
         yield host, control

@@ -7,11 +7,11 @@ import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from simulators.ur.control import SimulatorControl
+from simulators.ur.control import URControl
 
 
 @contextmanager
-def ur_simulator(host: str, *args: str, speedup: float = 1.0) -> Iterator[SimulatorControl]:
+def ur_simulator(host: str, *args: str, speedup: float = 1.0) -> Iterator[URControl]:
     """Start the simulator on `host`, wait for its `ready` line, yield its control client.
 
     It is stopped by its PID with SIGTERM (killed if it does not exit), and a non-zero exit is an error.
@@ -24,7 +24,7 @@ def ur_simulator(host: str, *args: str, speedup: float = 1.0) -> Iterator[Simula
         if "ready" not in line:
             process.wait(timeout=10)
             raise RuntimeError(f"the UR simulator did not start on {host}: {line.strip()} {process.stderr.read().strip()}")
-        control = SimulatorControl(host)
+        control = URControl(host)
         try:
             yield control
         finally:

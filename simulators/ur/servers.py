@@ -7,7 +7,6 @@ sets the arm's digital inputs and injects faults.
 
 from __future__ import annotations
 
-import json
 import re
 import socket
 import socketserver
@@ -16,6 +15,7 @@ import threading
 import time
 from collections.abc import Callable
 
+from simulators.control import answer_json_lines
 from simulators.ur.controller import Controller, RuntimeState, SafetyMode
 from simulators.ur.rtde_types import flatten, group, packer, type_of
 
@@ -298,20 +298,10 @@ class ScriptHandler(_Tracked):
 
 
 class ControlHandler(_Tracked):
-    """JSON lines: {"cmd": "state"}, {"cmd": "moves"}, {"cmd": "fault", "name": ...}, ..."""
+    """The simulator's own control socket (simulators/control.py): state, move log, inputs, faults."""
 
     def handle(self) -> None:
-        stream = self.request.makefile("rwb", buffering=0)
-        try:
-            for raw in stream:
-                try:
-                    request = json.loads(raw)
-                    reply = {"ok": True, **self.server.control(request)}
-                except (ValueError, KeyError, TypeError) as error:
-                    reply = {"ok": False, "error": str(error)}
-                stream.write(json.dumps(reply).encode() + b"\n")
-        except OSError:
-            pass
+        answer_json_lines(self.request.makefile("rwb", buffering=0), self.server.control)  # type: ignore[attr-defined]
 
 
 FAULTS = ("drop_rtde", "stall_stream", "protective_stop", "emergency_stop", "violation", "fault",

@@ -1,0 +1,48 @@
+"""The simulators' own control sockets: JSON lines, one request and one reply per line.
+
+Every simulator serves one (state, faults, what a test or the twin needs to set); `SimulatorControl`
+is the client of any of them.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+from collections.abc import Callable
+from typing import Any, BinaryIO
+
+
+def answer_json_lines(stream: BinaryIO, handle: Callable[[dict[str, Any]], dict[str, Any]]) -> None:
+    """Answer each request line with `{"ok": true, ...}`, or `{"ok": false, "error": ...}` if it is bad."""
+    try:
+        for raw in stream:
+            try:
+                reply = {"ok": True, **handle(json.loads(raw))}
+            except (ValueError, KeyError, TypeError) as error:
+                reply = {"ok": False, "error": str(error)}
+            stream.write(json.dumps(reply).encode() + b"\n")
+    except OSError:
+        pass
+
+
+class SimulatorControl:
+    def __init__(self, host: str, port: int, timeout_s: float = 5.0) -> None:
+        self._socket = socket.create_connection((host, port), timeout=timeout_s)
+        self._reader = self._socket.makefile("rb")
+
+    def request(self, cmd: str, **fields: Any) -> dict[str, Any]:
+        self._socket.sendall(json.dumps({"cmd": cmd, **fields}).encode() + b"\n")
+        reply = json.loads(self._reader.readline())
+        if not reply.pop("ok"):
+            raise RuntimeError(f"simulator refused {cmd}: {reply['error']}")
+        return reply
+
+    def state(self) -> dict[str, Any]:
+        return self.request("state")
+
+    def fault(self, name: str, **fields: Any) -> dict[str, Any]:
+        return self.request("fault", name=name, **fields)
+
+    def close(self) -> None:
+        self._reader.close()
+        self._socket.close()

@@ -1,0 +1,232 @@
+"""The emulated PLC program: the line around the cell, acting on the register image.
+
+It beats its heartbeat, writes operator commands (command and command_seq together), brings and
+takes pallets, indexes the conveyor after each placed wicket, watches the cell's heartbeat, and
+enforces the interlocks: a pallet is exchanged only while the robot is clear of the pallet zone,
+the conveyor indexes only while it is clear of the conveyor. What it cannot do yet waits, with
+an alarm of its own, as a PLC does.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from vision.plc_interface import (CELL_AREA, CELL_WORDS, COUNTER_MODULUS, PLC_AREA, PLC_WORDS, ZONE_CONVEYOR_CLEAR,
+                                  ZONE_PALLET_CLEAR, Command, Mode, address, advanced, cell_words, plc_words)
+
+IMAGE_SIZE = CELL_AREA + CELL_WORDS
+STEP_S = 0.02
+
+
+@dataclass(frozen=True)
+class LineSettings:
+    """How the simulated line behaves; seconds of wall-clock time."""
+
+    heartbeat_period_s: float = 0.5
+    cell_watchdog_s: float = 3.0  # the cell's heartbeat unchanged this long is an alarm
+    index_time_s: float = 2.0  # the conveyor is not ready again for this long after a placed wicket
+    exchange_time_s: float = 3.0  # a pallet exchange, from the old one leaving to the new one in place
+
+
+@dataclass
+class Step:
+    """One scenario step: at `at_s` after start, a command, a pallet movement, a mode or a recipe."""
+
+    at_s: float
+    action: str  # command | pallet | mode | recipe
+    value: Any
+    done: bool = False
+
+
+def parse_scenario(entries: list[dict[str, Any]], source: str) -> list[Step]:
+    """Scenario entries like {"at_s": 1, "command": "Reset"}; errors name the source and the entry."""
+    steps = []
+    for i, entry in enumerate(entries):
+        actions = [k for k in ("command", "pallet", "mode", "recipe") if k in entry]
+        if "at_s" not in entry or len(actions) != 1:
+            raise ValueError(f"{source}: step {i}: expected at_s and one of command, pallet, mode, recipe")
+        steps.append(Step(float(entry["at_s"]), actions[0], entry[actions[0]]))
+    return sorted(steps, key=lambda s: s.at_s)
+
+
+@dataclass
+class _Pending:
+    kind: str  # "arrive" | "leave" | "index"
+    since: float
+    started: float | None = None  # when the interlock let it start
+
+
+@dataclass
+class Faults:
+    silent: bool = False  # no answers at all
+    late_s: float = 0.0  # each answer this late
+    exceptions: int = 0  # this many requests answered with a device-failure exception
+    frozen_heartbeat: bool = False
+
+
+@dataclass
+class PlcProgram:
+    settings: LineSettings = field(default_factory=LineSettings)
+    scenario: list[Step] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.lock = threading.Lock()
+        self.image = [0] * IMAGE_SIZE
+        self.faults = Faults()
+        self.alarms: set[str] = set()
+        self.events: list[str] = []
+        self.delivered = 0
+        self._pending: list[_Pending] = []
+        self._started = time.monotonic()
+        self._last_beat = self._started
+        self._cell_beat = (0, self._started)
+        self._placed_seq = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="plc-program", daemon=True)
+        self._set("mode_request", Mode.PRODUCTION)
+        self._set("pallet_present", 1)
+        self._set("pallet_seq", 1)
+        self._set("conveyor_ready", 1)
+
+    # ------------------------------------------------------------------ image
+    def _get(self, name: str) -> int:
+        return self.image[address(name)]
+
+    def _set(self, name: str, value: int) -> None:
+        self.image[address(name)] = int(value) % COUNTER_MODULUS
+
+    def _bump(self, name: str) -> None:
+        self._set(name, self._get(name) + 1)
+
+    def written_by_cell(self, offset: int, values: list[int]) -> bool:
+        """Apply a client's write; False (refused) when it touches words the PLC owns."""
+        if offset < CELL_AREA or offset + len(values) > IMAGE_SIZE:
+            return False
+        with self.lock:
+            self.image[offset:offset + len(values)] = values
+        return True
+
+    def snapshot(self) -> dict[str, Any]:
+        with self.lock:
+            plc = plc_words(self.image[PLC_AREA:PLC_AREA + PLC_WORDS])
+            cell = cell_words(self.image[CELL_AREA:CELL_AREA + CELL_WORDS])
+            return {"plc": plc.__dict__, "cell": cell.__dict__, "alarms": sorted(self.alarms),
+                    "delivered": self.delivered, "pending": [p.kind for p in self._pending],
+                    "events": self.events[-50:], "faults": self.faults.__dict__}
+
+    def log(self, event: str) -> None:
+        self.events.append(f"{time.monotonic() - self._started:.3f} {event}")
+        del self.events[:-500]
+
+    def _alarm(self, name: str, active: bool) -> None:
+        if active and name not in self.alarms:
+            self.alarms.add(name)
+            self.log(f"alarm: {name}")
+        elif not active and name in self.alarms:
+            self.alarms.discard(name)
+            self.log(f"alarm cleared: {name}")
+
+    # ------------------------------------------------------------------ operator
+    def command(self, name: str) -> int:
+        """An operator command: command and command_seq written together, as one request would."""
+        code = Command[name.upper()] if isinstance(name, str) and not name.isdigit() else int(name)
+        with self.lock:
+            self._set("command", code)
+            self._bump("command_seq")
+            self.log(f"command {code} seq {self._get('command_seq')}")
+            return self._get("command_seq")
+
+    def mode(self, name: str) -> None:
+        with self.lock:
+            self._set("mode_request", Mode[name.upper()])
+
+    def recipe(self, number: int) -> None:
+        with self.lock:
+            self._set("recipe_request", int(number))
+
+    def pallet(self, action: str) -> None:
+        """`arrive` (exchange for a new pallet) or `leave` (take the pallet away)."""
+        if action not in ("arrive", "leave"):
+            raise ValueError(f"pallet action {action!r}: expected arrive or leave")
+        with self.lock:
+            self._pending.append(_Pending(action, time.monotonic()))
+
+    def preset(self, name: str, value: int) -> None:
+        """Set a PLC word directly (counters near their wrap, for tests)."""
+        if address(name) >= CELL_AREA:
+            raise KeyError(f"{name} is written by the cell, not the PLC")
+        with self.lock:
+            self._set(name, value)
+
+    # ------------------------------------------------------------------ cycle
+    def start(self) -> None:
+        self._thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+
+    def _run(self) -> None:
+        while not self._stop.wait(STEP_S):
+            with self.lock:
+                due = self.step(time.monotonic())
+            for step in due:  # the operator's actions take the lock themselves
+                getattr(self, step.action)(step.value)
+
+    def step(self, now: float) -> list[Step]:
+        """One PLC scan; the scenario steps now due."""
+        if now - self._last_beat >= self.settings.heartbeat_period_s:
+            self._last_beat = now
+            if not self.faults.frozen_heartbeat:
+                self._bump("plc_heartbeat")
+        beat = self._get("cell_heartbeat")
+        if beat != self._cell_beat[0]:
+            self._cell_beat = (beat, now)
+        self._alarm("cell heartbeat lost", now - self._cell_beat[1] > self.settings.cell_watchdog_s)
+        placed = self._get("placed_seq")
+        if advanced(placed, self._placed_seq):
+            self._placed_seq = placed
+            self._set("conveyor_ready", 0)
+            self._pending.append(_Pending("index", now))
+        self._run_pending(now)
+        due = [step for step in self.scenario if not step.done and now - self._started >= step.at_s]
+        for step in due:
+            step.done = True
+        return due
+
+    def _run_pending(self, now: float) -> None:
+        zones = self._get("zones")
+        for pending in list(self._pending):
+            conveyor = pending.kind == "index"
+            where = "the conveyor" if conveyor else "the pallet zone"
+            clear = bool(zones & (ZONE_CONVEYOR_CLEAR if conveyor else ZONE_PALLET_CLEAR))
+            waiting = f"interlock: {'conveyor index' if conveyor else 'pallet exchange'} waits for the robot to clear {where}"
+            entered = f"interlock: the robot entered {where} while it moved"
+            if pending.started is None:
+                self._alarm(waiting, not clear)
+                if not clear:
+                    continue
+                pending.started = now
+                if not conveyor:
+                    self._set("pallet_present", 0)
+            elif not clear:
+                self._alarm(entered, True)
+                continue  # the line stops until the robot is out again
+            duration = self.settings.index_time_s if conveyor else self.settings.exchange_time_s
+            if now - pending.started < duration:
+                continue
+            self._pending.remove(pending)
+            self._alarm(entered, False)
+            if conveyor:
+                self._set("conveyor_ready", 1)
+                self.delivered += 1
+                self.log("conveyor indexed")
+            elif pending.kind == "arrive":
+                self._set("pallet_present", 1)
+                self._bump("pallet_seq")
+                self.log(f"pallet {self._get('pallet_seq')} in place")
+            else:
+                self.log("pallet taken away")

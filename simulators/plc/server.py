@@ -1,0 +1,161 @@
+"""The PLC simulator's sockets: a pymodbus Modbus TCP server over the program's image, and a control socket.
+
+Clients read and write holding registers of device id 1 from the base address on; the cell's words
+(100-111) are writable, the PLC's (0-7) answer ILLEGAL_ADDRESS to a write, as a PLC's protected
+area does. Faults act on the wire: silence, late answers, dropped connections, exception
+responses; a frozen heartbeat acts in the program.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import socketserver
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from pymodbus.constants import ExcCodes
+from pymodbus.server import ModbusTcpServer
+from pymodbus.simulator import DataType, SimData, SimDevice
+
+from simulators.control import answer_json_lines
+from simulators.plc.program import IMAGE_SIZE, PlcProgram
+
+DEVICE_ID = 1
+WRITE_CODES = frozenset({6, 16, 22, 23})
+
+
+class PlcSimulator:
+    def __init__(self, host: str, port: int, control_port: int, program: PlcProgram, base: int = 0) -> None:
+        self.program = program
+        self.base = base
+        self._address = (host, port)
+        self.server: ModbusTcpServer | None = None
+        self._loop = asyncio.new_event_loop()
+        self._ready = threading.Event()
+        self._modbus = threading.Thread(target=self._serve, name="plc-modbus", daemon=True)
+        self.control = _ControlServer((host, control_port), self.handle)
+        self._control = threading.Thread(target=self.control.serve_forever, kwargs={"poll_interval": 0.1}, daemon=True)
+
+    # ------------------------------------------------------------------ Modbus
+    async def _access(self, function_code: int, start: int, address: int, count: int,
+                      registers: list[int], values: list[int] | list[bool] | None) -> ExcCodes | None:
+        """Every request passes here: faults first, then the program's image in and out."""
+        program = self.program
+        if program.faults.exceptions > 0:
+            program.faults.exceptions -= 1
+            return ExcCodes.DEVICE_FAILURE
+        offset = address - self.base
+        if function_code in WRITE_CODES and values is not None:
+            if not program.written_by_cell(offset, [int(v) for v in values]):
+                return ExcCodes.ILLEGAL_ADDRESS
+        with program.lock:
+            registers[:IMAGE_SIZE] = program.image
+        return None
+
+    def _wire(self, sending: bool, packet: bytes) -> bytes:
+        faults = self.program.faults
+        if sending and faults.late_s:
+            time.sleep(faults.late_s)  # blocks the server's loop: every client is answered late
+        if sending and faults.silent:
+            return b""
+        return packet
+
+    def drop_connections(self) -> int:
+        assert self.server is not None
+        connections = list(self.server.active_connections.values())
+        for connection in connections:
+            self._loop.call_soon_threadsafe(connection.close)
+        return len(connections)
+
+    def _serve(self) -> None:
+        asyncio.set_event_loop(self._loop)
+        self._loop.run_until_complete(self._listen())
+        self._ready.set()
+        self._loop.run_forever()
+
+    async def _listen(self) -> None:
+        """pymodbus builds its server inside a running event loop: this thread's."""
+        device = SimDevice(id=DEVICE_ID, simdata=[SimData(address=self.base, count=IMAGE_SIZE, values=0,
+                                                          datatype=DataType.REGISTERS)], action=self._access)
+        self.server = ModbusTcpServer(device, address=self._address, trace_packet=self._wire)
+        await self.server.serve_forever(background=True)
+
+    # ------------------------------------------------------------------ life cycle
+    def start(self) -> None:
+        self.program.start()
+        self._modbus.start()
+        if not self._ready.wait(10):
+            raise RuntimeError("the Modbus server did not start")
+        self._control.start()
+
+    def close(self) -> None:
+        self.control.shutdown()
+        self.control.server_close()
+        if self.server is not None:
+            asyncio.run_coroutine_threadsafe(self.server.shutdown(), self._loop).result(timeout=5)
+        self._loop.call_soon_threadsafe(self._loop.stop)
+        self._modbus.join(timeout=5)
+        self.program.close()
+
+    # ------------------------------------------------------------------ control
+    def handle(self, request: dict[str, Any]) -> dict[str, Any]:
+        p = self.program
+        cmd = request["cmd"]
+        handlers: dict[str, Callable[[], dict[str, Any]]] = {
+            "state": p.snapshot,
+            "command": lambda: {"command_seq": p.command(str(request["name"]))},
+            "pallet": lambda: _done(p.pallet, request["action"]),
+            "mode": lambda: _done(p.mode, request["name"]),
+            "recipe": lambda: _done(p.recipe, int(request["number"])),
+            "preset": lambda: _done(lambda _: p.preset(request["name"], int(request["value"])), None),
+            "fault": lambda: self._fault(request),
+        }
+        if cmd not in handlers:
+            raise KeyError(f"unknown cmd {cmd!r}; expected one of {sorted(handlers)}")
+        return handlers[cmd]()
+
+    def _fault(self, request: dict[str, Any]) -> dict[str, Any]:
+        faults = self.program.faults
+        name = request["name"]
+        if name == "silent":
+            faults.silent = bool(request.get("on", True))
+        elif name == "late":
+            faults.late_s = float(request.get("seconds", 1.0))
+        elif name == "exceptions":
+            faults.exceptions = int(request.get("count", 1))
+        elif name == "frozen_heartbeat":
+            faults.frozen_heartbeat = bool(request.get("on", True))
+        elif name == "drop":
+            return {"dropped": self.drop_connections()}
+        elif name == "clear":
+            faults.silent, faults.late_s, faults.exceptions, faults.frozen_heartbeat = False, 0.0, 0, False
+        else:
+            raise KeyError(f"unknown fault {name!r}; expected silent, late, exceptions, frozen_heartbeat, drop or clear")
+        with self.program.lock:
+            self.program.log(f"fault {name} {request}")
+        return {}
+
+
+def _done(action: Callable[[Any], None], value: Any) -> dict[str, Any]:
+    action(value)
+    return {}
+
+
+class _ControlServer(socketserver.ThreadingTCPServer):
+    allow_reuse_address = True
+    daemon_threads = True
+
+    def __init__(self, address: tuple[str, int], handle: Callable[[dict[str, Any]], dict[str, Any]]) -> None:
+        self.handle = handle
+        super().__init__(address, _ControlHandler)
+
+
+class _ControlHandler(socketserver.StreamRequestHandler):
+    server: _ControlServer
+
+    def handle(self) -> None:
+        self.request.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        answer_json_lines(self.request.makefile("rwb", buffering=0), self.server.handle)

@@ -13,7 +13,7 @@ import pytest
 from drivers.gripper import GripperSettings, PinGripper
 from drivers.ur import URRobot, URSettings
 from simulators.ur.kinematics import MODELS, forward
-from tests.ur_sim import ur_simulator, wait_until
+from tests.sims import ur_simulator, wait_until
 from vision.errors import (CommandRefused, DeviceConnectionError, DeviceTimeout, EmergencyStop, GripError,
                            MotionInterrupted, ProtectiveStop)
 

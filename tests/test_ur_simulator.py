@@ -16,7 +16,7 @@ import rtde_control
 import rtde_io
 import rtde_receive
 
-from tests.ur_sim import ROOT, next_address, ur_simulator, wait_until
+from tests.sims import ROOT, next_address, ur_simulator, wait_until
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ import numpy as np
 
 from drivers.ur import URRobot
 from simulators.bench.tables import markdown
-from simulators.ur.process import ur_simulator
+from simulators.process import ur_simulator
 
 DEFAULT_HOST = "127.0.0.9"
 

@@ -1,18 +1,22 @@
-"""Simulators for tests, each on a loopback address of its own (the UR ports are fixed: 30004, ...)."""
+"""Simulators for tests, in processes of their own, each on its own loopback address or port."""
 
 from __future__ import annotations
 
 import itertools
+import os
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from simulators.control import SimulatorControl
+from simulators.process import simulator
+from simulators.process import ur_simulator as start_simulator
 from simulators.ur.control import URControl
-from simulators.ur.process import ur_simulator as start_simulator
 
 ROOT = Path(__file__).resolve().parents[1]
 _ADDRESSES = itertools.count()
+_PORTS = itertools.count(15100 + os.getpid() % 200 * 20)
 
 
 def next_address() -> str:
@@ -26,6 +30,18 @@ def ur_simulator(*args: str, speedup: float = 10.0) -> Iterator[tuple[str, URCon
     host = next_address()
     with start_simulator(host, *args, speedup=speedup) as control:
         yield host, control
+
+
+@contextmanager
+def plc_simulator(*args: str) -> Iterator[tuple[int, SimulatorControl]]:
+    """The PLC simulator on 127.0.0.1 and ports of its own: (Modbus port, control client)."""
+    port, control_port = next(_PORTS), next(_PORTS)
+    with simulator("plc", "--host", "127.0.0.1", "--port", str(port), "--control-port", str(control_port), *args):
+        control = SimulatorControl("127.0.0.1", control_port)
+        try:
+            yield port, control
+        finally:
+            control.close()
 
 
 def wait_until(condition: Callable[[], bool], timeout_s: float = 5.0, what: str = "the condition") -> None:

@@ -20,6 +20,7 @@ import structlog
 from pymodbus.client import ModbusTcpClient
 from pymodbus.exceptions import ModbusException
 
+from vision.errors import DeviceConnectionError, PlcHeartbeatLost
 from vision.plc_interface import (CELL_AREA, CELL_WORDS, PLC_AREA, PLC_WORDS, CellWords, Command, CommandResult,
                                   PlcWords, advanced, plc_words, words)
 
@@ -64,6 +65,7 @@ class ExceptionAnswer(RequestFailed):
 class PlcLink:
     def __init__(self, settings: PlcSettings) -> None:
         self.settings = settings
+        self.device = f"PLC at {settings.host}:{settings.port}"
         self.events: queue.Queue[PlcEvent] = queue.Queue()
         self._lock = threading.Lock()
         self._cell = CellWords()
@@ -114,6 +116,13 @@ class PlcLink:
     @property
     def connected(self) -> bool:
         return self._connected
+
+    def require_healthy(self) -> None:
+        """Raise unless the link is up and the PLC's heartbeat is fresh: asked before entering a zone."""
+        if not self._connected:
+            raise DeviceConnectionError(self.device, "not connected")
+        if self.heartbeat_age_s() > self.settings.heartbeat_timeout_s:
+            raise PlcHeartbeatLost(self.device, f"heartbeat unchanged for {self.heartbeat_age_s():.1f} s")
 
     def heartbeat_age_s(self) -> float:
         return time.monotonic() - self._heartbeat_seen[1]

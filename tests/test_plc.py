@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -10,6 +11,7 @@ from pymodbus.client import ModbusTcpClient
 
 from drivers.plc import PlcEvent, PlcLink, PlcSettings
 from tests.sims import ROOT, plc_simulator, wait_until
+from vision.errors import DeviceConnectionError, PlcHeartbeatLost
 from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, CommandResult
 
 FAST_LINE = ("--heartbeat-s", "0.1", "--cell-watchdog-s", "0.6", "--index-time-s", "0.3", "--exchange-time-s", "0.3")
@@ -61,9 +63,9 @@ def test_counters_wrap_at_65536(line) -> None:
     wait_until(lambda: link.plc is not None and link.plc.command_seq == 65535)
     seq = sim.request("command", name="Start")["command_seq"]
     assert seq == 0 and expect(link, "command").detail == {"command": "START", "seq": 0}
-    link.set_status(zones=ZONE_CONVEYOR_CLEAR | ZONE_PALLET_CLEAR, placed_seq=65535)
-    wait_until(lambda: sim.state()["cell"]["placed_seq"] == 65535)
-    wait_until(lambda: sim.state()["plc"]["conveyor_ready"] == 1)
+    link.set_status(zones=ZONE_CONVEYOR_CLEAR | ZONE_PALLET_CLEAR, placed_seq=65535)  # 0 -> 65535 moved too
+    assert expect(link, "conveyor").detail == {"ready": False}
+    assert expect(link, "conveyor").detail == {"ready": True}
     delivered = sim.state()["delivered"]
     link.wicket_placed()  # 65535 -> 0: still one more wicket for the PLC
     assert expect(link, "conveyor").detail == {"ready": False}
@@ -98,10 +100,14 @@ def test_watchdogs_both_ways(line) -> None:
     link, sim = line
     wait_until(lambda: sim.state()["cell"]["cell_heartbeat"] > 5, what="the cell heartbeat")
     assert not sim.state()["alarms"]
+    link.require_healthy()
     sim.fault("frozen_heartbeat")
     assert expect(link, "heartbeat_lost").detail["age_s"] > 0.6
+    with pytest.raises(PlcHeartbeatLost):
+        link.require_healthy()
     sim.fault("clear")
     expect(link, "heartbeat_restored")
+    link.require_healthy()
     link.close()  # the cell stops: the PLC's own watchdog raises its alarm
     wait_until(lambda: "cell heartbeat lost" in sim.state()["alarms"], what="the PLC's watchdog")
 
@@ -112,6 +118,9 @@ def test_a_lost_answer_or_connection_is_an_event_and_the_link_recovers(line, fau
     link, sim = line
     sim.fault(fault, **fields)
     assert reason in expect(link, "connection_lost").detail["reason"]
+    if not link.connected:
+        with pytest.raises(DeviceConnectionError):
+            link.require_healthy()
     sim.fault("clear")
     expect(link, "connected", timeout_s=5.0)
     seq = sim.request("command", name="Stop")["command_seq"]
@@ -166,3 +175,14 @@ def test_a_bad_scenario_is_refused_with_the_file_and_the_step(tmp_path) -> None:
 def test_poll_rates_below_10_hz_are_refused() -> None:
     with pytest.raises(ValueError, match="10 Hz"):
         PlcSettings("127.0.0.1", poll_hz=5.0)
+
+
+def test_bench_plc_reports_round_trips() -> None:
+    with plc_simulator() as (port, _):
+        result = subprocess.run([sys.executable, "-m", "cell.cli", "bench", "plc", "--port", str(port), "--samples", "20", "--json"],
+                                cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    rows = json.loads(result.stdout)["results"]
+    assert [r["request"] for r in rows] == ["read 8 PLC words", "write 12 cell words", "poll cycle (read + write)"]
+    assert all(r["samples"] == 20 and 0 < r["median_ms"] <= r["p95_ms"] for r in rows)
+    assert rows[2]["median_ms"] > rows[0]["median_ms"]  # a cycle is a read and a write

@@ -93,6 +93,12 @@ class SafetyFault(DeviceError):
     alarm = 47
 
 
+class PlcHeartbeatLost(DeviceError):
+    """The PLC's heartbeat has not changed for its timeout: the line cannot be trusted to interlock."""
+
+    alarm = 48
+
+
 class GripError(DeviceError):
     """The gripper did not close on both pins, or did not let go of them, in time."""
 

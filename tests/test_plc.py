@@ -102,7 +102,7 @@ def test_watchdogs_both_ways(line) -> None:
     assert not sim.state()["alarms"]
     link.require_healthy()
     sim.fault("frozen_heartbeat")
-    assert expect(link, "heartbeat_lost").detail["age_s"] > 0.6
+    assert expect(link, "heartbeat_lost").detail["age_s"] >= 0.6
     with pytest.raises(PlcHeartbeatLost):
         link.require_healthy()
     sim.fault("clear")

@@ -1,0 +1,97 @@
+"""`wicket-cell sim camera`: a GigE Vision camera on loopback that shows a simulated pallet.
+
+Run it inside a private network namespace (unshare -n): GigE Vision discovery broadcasts on every
+interface. With no arguments it serves the pallet of seed 7 seen by the 8 mm camera from 650 mm
+over the first quadrant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import socketserver
+import threading
+from typing import Any
+
+import numpy as np
+
+from simulators.control import answer_json_lines
+from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
+
+DEFAULT_CONTROL_PORT = 3957
+
+
+class _ControlServer(socketserver.ThreadingTCPServer):
+    allow_reuse_address = True
+    daemon_threads = True
+
+
+def main(argv: list[str], prog: str) -> int:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
+    parser.add_argument("--interface", default="lo", help="network interface to serve on (default lo: 127.0.0.1)")
+    parser.add_argument("--serial", default="WICKET-SIM-001")
+    parser.add_argument("--seed", type=int, default=7, help="pallet seed")
+    parser.add_argument("--layers", type=int, default=2)
+    parser.add_argument("--camera", default=str(WIDE_CAMERA), help="camera YAML (size, intrinsics, pixel size)")
+    parser.add_argument("--distance-mm", type=float, default=650.0, help="default pose: this far above the top layer")
+    parser.add_argument("--f-number", type=float, default=11.0)
+    parser.add_argument("--focus-mm", type=float, default=250.0)
+    parser.add_argument("--lost-ratio", type=float, default=0.0, help="share of stream packets dropped")
+    parser.add_argument("--control-host", default="127.0.0.1")
+    parser.add_argument("--control-port", type=int, default=DEFAULT_CONTROL_PORT)
+    args = parser.parse_args(argv)
+    if args.layers < 1:
+        parser.error("--layers must be at least 1")
+    if not 0.0 <= args.lost_ratio < 1.0:
+        parser.error("--lost-ratio must be in [0, 1)")
+    from simulators.camera.gige import GigECameraSimulator
+    from simulators.scene.render import Optics
+    from simulators.scene.views import quadrant_views
+    from simulators.scene.world import generate_pallet
+
+    camera = load_camera(args.camera)
+    pallet = generate_pallet(list(load_recipes(SHIPPED_RECIPES).recipes), seed=args.seed, layers=args.layers)
+    simulator = GigECameraSimulator(pallet, camera, quadrant_views(pallet, args.distance_mm)[0],
+                                    Optics(f_number=args.f_number, focus_distance_mm=args.focus_mm),
+                                    interface=args.interface, serial=args.serial)
+    if args.lost_ratio:
+        simulator.set_lost_ratio(args.lost_ratio)
+
+    def handle(request: dict[str, Any]) -> dict[str, Any]:
+        cmd = request["cmd"]
+        if cmd == "state":
+            with simulator.lock:
+                return {"frames_served": simulator.frames_served, "last_settings": simulator.last_settings,
+                        "light": simulator.light, "T_pallet_camera": simulator.T_pallet_camera.tolist()}
+        if cmd == "pose":
+            simulator.set_pose(np.array(request["T_pallet_camera"], dtype=float).reshape(4, 4))
+        elif cmd == "light":
+            simulator.set_light(bool(request["on"]))
+        elif cmd == "fault" and request.get("name") == "packet_loss":
+            simulator.set_lost_ratio(float(request["ratio"]))
+        elif cmd == "frame":  # the frame the camera would send now, for pixel checks
+            image = simulator.frame(int(request["exposure_us"]), int(request["gain"]))
+            return {"shape": list(image.shape), "sum": int(image.astype(np.int64).sum()),
+                    "rows": image[:: int(request.get("step", 97))].tolist() if request.get("rows") else []}
+        else:
+            raise KeyError(f"unknown cmd {cmd!r}; expected state, pose, light, frame or fault packet_loss")
+        return {}
+
+    class Handler(socketserver.StreamRequestHandler):
+        def handle(self) -> None:
+            answer_json_lines(self.request.makefile("rwb", buffering=0), handle)
+
+    control = _ControlServer((args.control_host, args.control_port), Handler)
+    threading.Thread(target=control.serve_forever, kwargs={"poll_interval": 0.1}, daemon=True).start()
+    simulator.frame(10_000, 0)  # render the default view before the first trigger
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    print(f"camera simulator ready: GigE Vision {args.serial} on {args.interface}, "
+          f"{camera.image_size[0]}x{camera.image_size[1]}, control {args.control_host}:{args.control_port}", flush=True)
+    stop.wait()
+    control.shutdown()
+    control.server_close()
+    simulator.close()
+    print("camera simulator stopped", flush=True)
+    return 0

@@ -1,0 +1,137 @@
+"""A GigE Vision camera through Aravis (Debian's gir1.2-aravis-0.8, PyGObject).
+
+Opened by address only: discovery broadcasts on every interface, which a cell controller must not
+do on a plant network. A pool of buffers is pushed to the stream; each capture sends one software
+trigger and pops one buffer within the timeout; incomplete frames (lost packets) count as
+failures and are retried within the same timeout.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from drivers.camera import CameraSettings, Frame
+from vision.errors import CommandRefused, DeviceConnectionError, DeviceTimeout
+
+PIXEL_FORMATS = {"Mono8": (0x01080001, np.uint8), "Mono16": (0x01100007, np.uint16)}
+
+
+def _aravis():  # type: ignore[no-untyped-def]
+    import gi
+
+    gi.require_version("Aravis", "0.8")
+    from gi.repository import Aravis
+
+    return Aravis
+
+
+class GigECamera:
+    def __init__(self, address: str, buffers: int = 4, packet_size: int | None = None) -> None:
+        self.address = address
+        self.device = f"GigE camera at {address}"
+        self.buffers = buffers
+        self.packet_size = packet_size
+        self.settings = CameraSettings()
+        self._camera = None
+        self._stream = None
+        self._frames = 0
+        self._timeouts = 0
+        self._incomplete = 0
+
+    def open(self) -> None:
+        Aravis = _aravis()
+        try:
+            self._camera = Aravis.Camera.new(self.address)
+        except Exception as error:  # GLib.Error: no device answers at the address
+            raise DeviceConnectionError(self.device, f"cannot open: {error}") from error
+        if self.packet_size:
+            self._camera.gv_set_packet_size(self.packet_size)
+
+    def _require(self):  # type: ignore[no-untyped-def]
+        if self._camera is None:
+            raise DeviceConnectionError(self.device, "not open")
+        return self._camera
+
+    def configure(self, settings: CameraSettings) -> CameraSettings:
+        """Apply the settings (acquisition restarts); returns what the camera reports it took."""
+        camera = self._require()
+        Aravis = _aravis()
+        if settings.pixel_format not in PIXEL_FORMATS:
+            raise CommandRefused(self.device, f"pixel format {settings.pixel_format!r}: expected one of {sorted(PIXEL_FORMATS)}")
+        self._stop()
+        try:
+            if settings.region is not None:
+                camera.set_region(*settings.region)
+            camera.set_pixel_format(PIXEL_FORMATS[settings.pixel_format][0])
+            camera.set_exposure_time(float(settings.exposure_us))
+            camera.set_gain(float(settings.gain))
+            camera.set_frame_rate(10.0)  # before the trigger: setting the rate turns triggering off
+            if settings.trigger == "software":
+                camera.set_trigger("Software")
+            elif settings.trigger != "free":
+                raise CommandRefused(self.device, f"trigger {settings.trigger!r}: expected software or free")
+            x, y, width, height = camera.get_region()
+            taken = CameraSettings(camera.get_exposure_time(), camera.get_gain(), (x, y, width, height),
+                                   settings.pixel_format, settings.trigger)
+            self._stream = camera.create_stream(None, None)
+            payload = camera.get_payload()
+            for _ in range(self.buffers):
+                self._stream.push_buffer(Aravis.Buffer.new_allocate(payload))
+            camera.start_acquisition()
+        except Exception as error:  # GLib.Error from a register the camera refused
+            if isinstance(error, CommandRefused):
+                raise
+            raise CommandRefused(self.device, f"configure: {error}") from error
+        self.settings = taken
+        return taken
+
+    def capture(self, timeout_s: float) -> Frame:
+        """One frame: a software trigger (in software mode) and the next complete buffer."""
+        camera = self._require()
+        if self._stream is None:
+            raise DeviceConnectionError(self.device, "not configured")
+        Aravis = _aravis()
+        deadline = time.monotonic() + timeout_s
+        if self.settings.trigger == "software":
+            camera.software_trigger()
+        while True:
+            left_us = int((deadline - time.monotonic()) * 1e6)
+            buffer = self._stream.timeout_pop_buffer(max(left_us, 1)) if left_us > 0 else None
+            if buffer is None:
+                self._timeouts += 1
+                raise DeviceTimeout(self.device, f"no complete frame within {timeout_s:g} s")
+            if buffer.get_status() == Aravis.BufferStatus.SUCCESS:
+                break
+            self._incomplete += 1  # missing packets the resend did not recover
+            self._stream.push_buffer(buffer)
+            if self.settings.trigger == "software":
+                camera.software_trigger()
+        dtype = PIXEL_FORMATS[self.settings.pixel_format][1]
+        image = np.frombuffer(buffer.get_data(), dtype).reshape(buffer.get_image_height(), buffer.get_image_width()).copy()
+        frame = Frame(image, int(buffer.get_timestamp()) or time.time_ns(), self.settings.exposure_us,
+                      self.settings.gain, int(buffer.get_frame_id()))
+        self._stream.push_buffer(buffer)
+        self._frames += 1
+        return frame
+
+    def statistics(self) -> dict[str, int]:
+        """Frames, timeouts and incomplete frames of this driver; resent and missing packets of the stream."""
+        stats = {"frames": self._frames, "timeouts": self._timeouts, "incomplete": self._incomplete}
+        if self._stream is not None:
+            Aravis = _aravis()
+            completed, failures, underruns = Aravis.Stream.get_statistics(self._stream)
+            resent, missing = Aravis.GvStream.get_statistics(self._stream)
+            stats.update(completed=int(completed), failures=int(failures), underruns=int(underruns),
+                         resent_packets=int(resent), missing_packets=int(missing))
+        return stats
+
+    def _stop(self) -> None:
+        if self._camera is not None and self._stream is not None:
+            self._camera.stop_acquisition()
+            self._stream = None
+
+    def close(self) -> None:
+        self._stop()
+        self._camera = None

@@ -9,9 +9,15 @@ STAMP := $(VENV)/.installed
 
 venv: $(STAMP)
 
+# Debian packages: Aravis for GigE Vision (with what PyGObject's build needs), iproute2 for the
+# private network namespaces the GigE tests run in.
+DEBIAN_PACKAGES := gir1.2-aravis-0.8 libgirepository1.0-dev libcairo2-dev pkg-config gcc iproute2
+
 $(STAMP): pyproject.toml
 	@$(PYTHON) -m venv --help >/dev/null 2>&1 && $(PYTHON) -c "import ensurepip" 2>/dev/null || \
 		{ echo "installing python3-venv with apt-get"; apt-get update -q && apt-get install -y -q python3-venv python3-pip; }
+	@dpkg -s $(DEBIAN_PACKAGES) >/dev/null 2>&1 || \
+		{ echo "installing $(DEBIAN_PACKAGES) with apt-get"; apt-get update -q && apt-get install -y -q $(DEBIAN_PACKAGES); }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[test]'

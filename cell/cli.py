@@ -32,6 +32,7 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("bench", "vision"), "simulators.bench.speed", "time per overview frame and per close-up"),
     Subcommand(("bench", "robot"), "simulators.bench.robot", "command round trips through ur-rtde against the UR simulator"),
     Subcommand(("bench", "plc"), "simulators.bench.plc", "Modbus TCP round trips against the PLC simulator"),
+    Subcommand(("bench", "camera"), "simulators.bench.camera", "trigger-to-numpy latency over GigE Vision (in unshare -n)"),
     Subcommand(("bench", "assignment"), "simulators.bench.assignment", "pin assignment over many random and adversarial pallets"),
 )
 

@@ -39,7 +39,15 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--lost-ratio", type=float, default=0.0, help="share of stream packets dropped")
     parser.add_argument("--control-host", default="127.0.0.1")
     parser.add_argument("--control-port", type=int, default=DEFAULT_CONTROL_PORT)
+    parser.add_argument("--shared-network", action="store_true",
+                        help="serve even though this namespace has interfaces besides loopback (not advised)")
     args = parser.parse_args(argv)
+    from simulators import netns
+
+    if not args.shared_network and not netns.private():
+        parser.error(f"this network namespace has {', '.join(netns.interfaces())}: GigE Vision clients broadcast "
+                     "on every interface, so run the camera simulator and its clients in a private one, e.g. "
+                     "unshare -n sh -c 'ip link set lo up; wicket-cell sim camera & ...'")
     if args.layers < 1:
         parser.error("--layers must be at least 1")
     if not 0.0 <= args.lost_ratio < 1.0:

@@ -1,0 +1,73 @@
+"""GigE Vision checks, run by tests/test_gige.py inside a private network namespace.
+
+Starts the camera simulator (a child process, stopped by its PID), drives it with the GigE driver
+over loopback and prints one JSON object of observations for the tests to judge.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from drivers.camera import CameraSettings
+from drivers.gige import GigECamera
+from simulators.control import SimulatorControl
+from simulators.netns import private
+from simulators.process import simulator
+
+CONTROL_PORT = 3957
+
+
+def _matches(camera_image: np.ndarray, sim: SimulatorControl, exposure_us: int, gain: int,
+             region: tuple[int, int, int, int]) -> bool:
+    """The frame equals the simulator's own render of it, pixel for pixel (checked on sampled rows and the sum)."""
+    reference = sim.request("frame", exposure_us=exposure_us, gain=gain, rows=True, step=1)
+    x, y, w, h = region
+    full = np.array(reference["rows"], dtype=np.uint8)
+    return bool(np.array_equal(full[y:y + h, x:x + w], camera_image))
+
+
+def main() -> int:
+    assert private(), "run me inside unshare -n"
+    out: dict[str, object] = {}
+    with simulator("camera", "--control-port", str(CONTROL_PORT)):
+        sim = SimulatorControl("127.0.0.1", CONTROL_PORT)
+        camera = GigECamera("127.0.0.1", packet_size=8192)
+        camera.open()
+        taken = camera.configure(CameraSettings(exposure_us=10_000, gain=0, region=(0, 0, 1600, 1200)))
+        served = sim.state()["frames_served"]
+        frames = [camera.capture(5.0) for _ in range(3)]
+        out["full"] = {
+            "taken": [taken.exposure_us, taken.gain, list(taken.region)],
+            "shape": list(frames[0].image.shape),
+            "ids": [f.frame_id for f in frames],
+            "served": sim.state()["frames_served"] - served,
+            "matches": _matches(frames[-1].image, sim, 10_000, 0, (0, 0, 1600, 1200)),
+            "mean": float(frames[-1].image.mean()),
+        }
+        taken = camera.configure(CameraSettings(exposure_us=4_000, gain=3, region=(96, 48, 800, 600)))
+        frame = camera.capture(5.0)
+        out["region"] = {
+            "taken": [taken.exposure_us, taken.gain, list(taken.region)],
+            "sim_saw": sim.state()["last_settings"],
+            "shape": list(frame.image.shape),
+            "matches": _matches(frame.image, sim, 4_000, 3, (96, 48, 800, 600)),
+        }
+        camera.configure(CameraSettings(exposure_us=10_000, gain=0, region=(0, 0, 1600, 1200)))
+        sim.request("light", on=False)
+        out["dark_mean"] = float(camera.capture(5.0).image.mean())
+        sim.request("light", on=True)
+        out["clean_statistics"] = camera.statistics()
+        sim.fault("packet_loss", ratio=0.005)  # about 70 % of frames lose a packet
+        lossy = [camera.capture(10.0) for _ in range(8)]
+        out["lossy"] = {"captured": len(lossy), "statistics": camera.statistics()}
+        camera.close()
+        sim.close()
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

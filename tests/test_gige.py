@@ -1,0 +1,51 @@
+"""The GigE camera driver (Aravis) against the GigE camera simulator, inside a private network namespace."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from simulators import netns
+from tests.sims import ROOT
+
+
+@pytest.fixture(scope="module")
+def observed() -> dict:
+    why = netns.available()
+    if why:
+        pytest.skip(f"no private network namespace here ({why}): GigE Vision must not run in the machine's own")
+    result = subprocess.run(netns.command([sys.executable, "-m", "tests.gige_checks"]), cwd=ROOT,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def test_frames_are_the_rendered_scene_one_per_trigger(observed) -> None:
+    full = observed["full"]
+    assert full["shape"] == [1200, 1600] and full["matches"]
+    assert full["served"] == 3  # three triggers, three frames
+    assert full["ids"] == list(range(full["ids"][0], full["ids"][0] + 3))
+    assert 60 < full["mean"] < 230  # a lit pallet, not a blank buffer
+
+
+def test_settings_round_trip_to_the_camera(observed) -> None:
+    region = observed["region"]
+    assert region["taken"] == [4000.0, 3.0, [96, 48, 800, 600]]
+    saw = region["sim_saw"]
+    assert (saw["exposure_us"], saw["gain"], saw["x"], saw["y"], saw["width"], saw["height"]) == (4000, 3, 96, 48, 800, 600)
+    assert region["shape"] == [600, 800] and region["matches"]
+
+
+def test_the_scene_is_dark_without_the_ring_light(observed) -> None:
+    assert observed["dark_mean"] < 0.1 * observed["full"]["mean"]
+
+
+def test_loss_statistics_under_injected_packet_loss(observed) -> None:
+    clean = observed["clean_statistics"]
+    assert clean["incomplete"] == 0 and clean["missing_packets"] == 0 and clean["timeouts"] == 0
+    lossy = observed["lossy"]
+    assert lossy["captured"] == 8  # every capture still delivered a complete frame
+    assert lossy["statistics"]["incomplete"] > 0 and lossy["statistics"]["missing_packets"] > 0

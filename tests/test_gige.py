@@ -49,3 +49,15 @@ def test_loss_statistics_under_injected_packet_loss(observed) -> None:
     lossy = observed["lossy"]
     assert lossy["captured"] == 8  # every capture still delivered a complete frame
     assert lossy["statistics"]["incomplete"] > 0 and lossy["statistics"]["missing_packets"] > 0
+
+
+def test_bench_camera_reports_trigger_to_numpy_latency() -> None:
+    why = netns.available()
+    if why:
+        pytest.skip(f"no private network namespace here ({why})")
+    result = subprocess.run([sys.executable, "-m", "cell.cli", "bench", "camera", "--frames", "5", "--json"], cwd=ROOT,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    report = json.loads(result.stdout)
+    assert report["frames"] == 5 and report["packet_size"] == 8192 and report["image_px"] == [1600, 1200]
+    assert 0 < report["median_ms"] <= report["p95_ms"] and report["incomplete"] == 0

@@ -27,6 +27,7 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("sim", "ur"), "simulators.ur.cli", "serve a simulated UR controller (RTDE, dashboard, script socket)"),
     Subcommand(("sim", "plc"), "simulators.plc.cli", "serve a simulated line PLC over Modbus TCP"),
     Subcommand(("sim", "camera"), "simulators.camera.cli", "serve a simulated GigE Vision camera (run it in unshare -n)"),
+    Subcommand(("sim", "cell"), "simulators.cell.cli", "the digital twin: UR, PLC and GigE camera on one world (in unshare -n)"),
     Subcommand(("sim", "render"), "simulators.scene.cli", "render simulated pallet images with their ground truth"),
     Subcommand(("bench", "accuracy"), "simulators.bench.accuracy", "accuracy of the pin measurement against the thesis"),
     Subcommand(("bench", "vision"), "simulators.bench.speed", "time per overview frame and per close-up"),

@@ -85,6 +85,12 @@ class GigECameraSimulator:
         with self.lock:
             self.T_pallet_camera = np.asarray(T_pallet_camera, dtype=float)
 
+    def set_pallet(self, pallet: Pallet) -> None:
+        """The scene changed (a wicket taken, a new pallet): frames are rendered afresh."""
+        with self.lock:
+            self.pallet = pallet
+            self._cache.clear()
+
     def set_light(self, on: bool) -> None:
         with self.lock:
             self.light = bool(on)
@@ -97,12 +103,12 @@ class GigECameraSimulator:
         """The full sensor image for the current pose and these settings (Mono8), rendered once."""
         with self.lock:
             key = _Key(self.T_pallet_camera.tobytes(), int(exposure_us), int(gain), self.light)
-            pose = self.T_pallet_camera.copy()
+            pose, pallet = self.T_pallet_camera.copy(), self.pallet
         image = self._cache.get(key)
         if image is None:
             scale = exposure_us / REFERENCE_EXPOSURE_US * gain_factor(gain) * (1.0 if key.light else DARK)
             nuisances = Nuisances(**{**self.nuisances.__dict__, "exposure": self.nuisances.exposure * scale})
-            image = Renderer(self.camera, self.optics, nuisances).render(self.pallet, pose, seed=0).image
+            image = Renderer(self.camera, self.optics, nuisances).render(pallet, pose, seed=0).image
             if len(self._cache) > 16:
                 self._cache.clear()
             self._cache[key] = image

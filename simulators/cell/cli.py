@@ -1,0 +1,154 @@
+"""`wicket-cell sim cell`: the digital twin: one world and every device simulator on it.
+
+The UR controller (127.0.0.1: RTDE 30004, dashboard 29999, script 30003, control 30100), the PLC
+(Modbus TCP 127.0.0.1:502, control 5502) and the GigE camera (127.0.0.1:3956, control 3957) share
+one pallet world. A coupling loop at 50 Hz puts the camera where the arm's flange and the hand-eye
+transform put it, switches the ring light with its digital output, closes the gripper on the true
+pins, carries a held wicket, judges releases on the conveyor, and turns the tool touching a
+pallet wall or the conveyor into a protective stop. The twin's own control socket (127.0.0.1:5600)
+reports the truth. It runs inside a private network namespace only (the camera speaks GigE Vision).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import socketserver
+import threading
+from typing import Any
+
+import numpy as np
+
+from simulators.control import answer_json_lines
+from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
+from vision.geometry import apply_transform, invert_transform
+
+TWIN_CONTROL_PORT = 5600
+STEP_S = 0.02
+FINGER_DELAY_S = 0.1  # simulated seconds from the valve to the finger sensors
+
+
+class _ControlServer(socketserver.ThreadingTCPServer):
+    allow_reuse_address = True
+    daemon_threads = True
+
+
+def main(argv: list[str], prog: str) -> int:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=7, help="seed of the first pallet; each new pallet takes the next")
+    parser.add_argument("--layers", type=int, default=2)
+    parser.add_argument("--camera", default=str(WIDE_CAMERA))
+    parser.add_argument("--model", default="ur10e")
+    parser.add_argument("--speedup", type=float, default=1.0)
+    args = parser.parse_args(argv)
+    from simulators import netns
+
+    if not netns.private():
+        parser.error("the twin's camera speaks GigE Vision: run it in a private network namespace, "
+                     "e.g. unshare -n sh -c 'ip link set lo up; wicket-cell sim cell & ...'")
+    from simulators.camera.gige import GigECameraSimulator
+    from simulators.cell.world import CellWorld
+    from simulators.plc.program import PlcProgram
+    from simulators.plc.server import PlcSimulator
+    from simulators.scene.render import Optics
+    from simulators.scene.views import quadrant_views
+    from simulators.scene.world import generate_pallet
+    from simulators.ur.controller import TOOL_SHIFT, Controller
+    from simulators.ur.kinematics import forward
+    from simulators.ur.servers import Simulator
+
+    recipes = list(load_recipes(SHIPPED_RECIPES).recipes)
+    world = CellWorld(generate_pallet(recipes, seed=args.seed, layers=args.layers))
+    layout = world.layout
+    controller = Controller(args.model, args.speedup)
+    robot = Simulator("127.0.0.1", controller)
+    plc = PlcSimulator("127.0.0.1", 502, 5502, PlcProgram())
+    camera = GigECameraSimulator(world.visible, load_camera(args.camera), quadrant_views(world.pallet, 650.0)[0],
+                                 Optics(f_number=11.0, focus_distance_mm=250.0))
+    T_pallet_base = invert_transform(layout.T_base_pallet)
+    lock = threading.Lock()
+    state = {"closed": False, "changed": 0.0, "inputs": 0, "pallet_seq": 1, "pallets": 1, "collisions": [],
+             "touching": ""}
+
+    def step() -> None:
+        with controller.lock:
+            q = controller.q.copy()
+            outputs = controller.digital_outputs
+            now = controller.now()
+        T_pallet_flange = T_pallet_base @ _mm(forward(controller.model, q))
+        T_pallet_tcp = T_pallet_flange @ layout.T_flange_tcp
+        camera.set_pose(T_pallet_flange @ layout.T_flange_camera)
+        camera.set_light(bool(outputs >> layout.light_output & 1))
+        closed = bool(outputs >> TOOL_SHIFT & 1)
+        with lock:
+            if closed != state["closed"]:
+                state["closed"], state["changed"] = closed, now
+                if closed:
+                    grip = world.close(T_pallet_tcp)
+                    state["inputs"] = sum(1 << (TOOL_SHIFT + i) for i, held in enumerate(grip.held) if held)
+                else:
+                    world.open(T_pallet_tcp)
+                    state["inputs"] = 0
+                camera.set_pallet(world.visible)
+            if now - state["changed"] >= FINGER_DELAY_S:
+                with controller.lock:
+                    controller.set_digital_inputs(state["inputs"], 0b11 << TOOL_SHIFT)
+            touched = world.collision(np.array([T_pallet_flange[:3, 3], T_pallet_tcp[:3, 3],
+                                                apply_transform(T_pallet_flange, layout.T_flange_camera[:3, 3])]))
+            if touched and touched != state["touching"]:  # on contact; once unlocked, the arm may back out
+                with controller.lock:
+                    controller.protective_stop(f"the tool touched the {touched}")
+                state["collisions"].append(touched)
+            state["touching"] = touched
+            seq = plc.program.snapshot()["plc"]["pallet_seq"]
+            if seq != state["pallet_seq"]:  # the PLC brought a new pallet
+                state["pallet_seq"] = seq
+                world.pallet, world.removed = generate_pallet(recipes, seed=args.seed + state["pallets"], layers=args.layers), set()
+                state["pallets"] += 1
+                camera.set_pallet(world.visible)
+
+    def handle(request: dict[str, Any]) -> dict[str, Any]:
+        if request["cmd"] != "truth":
+            raise KeyError(f"unknown cmd {request['cmd']!r}; expected truth")
+        with lock:
+            return {**world.truth(), "collisions": list(state["collisions"]), "pallets": state["pallets"],
+                    "T_base_pallet": layout.T_base_pallet.tolist(), "T_flange_camera": layout.T_flange_camera.tolist(),
+                    "T_flange_tcp": layout.T_flange_tcp.tolist()}
+
+    class Handler(socketserver.StreamRequestHandler):
+        def handle(self) -> None:
+            answer_json_lines(self.request.makefile("rwb", buffering=0), handle)
+
+    control = _ControlServer(("127.0.0.1", TWIN_CONTROL_PORT), Handler)
+    stop = threading.Event()
+
+    def couple() -> None:
+        while not stop.wait(STEP_S):
+            step()
+
+    robot.start()
+    plc.start()
+    camera.frame(10_000, 0)
+    threading.Thread(target=control.serve_forever, kwargs={"poll_interval": 0.1}, daemon=True).start()
+    coupling = threading.Thread(target=couple, name="twin", daemon=True)
+    coupling.start()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    print(f"cell twin ready: {args.model} on 127.0.0.1, PLC 127.0.0.1:502, GigE camera 127.0.0.1, truth 127.0.0.1:{TWIN_CONTROL_PORT}",
+          flush=True)
+    stop.wait()
+    coupling.join(timeout=2)
+    control.shutdown()
+    control.server_close()
+    plc.close()
+    robot.close()
+    camera.close()
+    print("cell twin stopped", flush=True)
+    return 0
+
+
+def _mm(T_m: np.ndarray) -> np.ndarray:
+    """A transform in metres (the controller's) in millimetres (the world's)."""
+    T = T_m.copy()
+    T[:3, 3] *= 1000.0
+    return T

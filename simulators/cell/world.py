@@ -1,0 +1,189 @@
+"""The cell's world for the digital twin: where things stand, and what a grip, a release or a touch does.
+
+Everything is in the pallet frame (mm). The twin decides from the true pin geometry, never from
+what the cell believes: a finger holds a pin only when the pin's gripping point lies within the
+finger's capture tolerance in every tool axis and the pin's axis within the axis tolerance of the
+closing direction; a wicket travels with the tool only with both pins held; it counts as delivered
+only when both pins hang on the conveyor's holders, long side out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from vision.geometry import Array, apply_transform, invert_transform, make_transform
+from simulators.scene.world import PALLET_INNER_MM, PALLET_WALL_MM, Pallet, Wicket
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box in the pallet frame, mm."""
+
+    low: tuple[float, float, float]
+    high: tuple[float, float, float]
+
+    def contains(self, point: Array) -> bool:
+        return bool(np.all(np.asarray(point) >= self.low) and np.all(np.asarray(point) <= self.high))
+
+
+@dataclass(frozen=True)
+class CellLayout:
+    """The default cell of DESIGN.md: a UR10e on a pedestal at the middle of the pallet's long side."""
+
+    T_base_pallet: Array = field(default_factory=lambda: make_transform(np.eye(3), [-PALLET_INNER_MM[0] / 2, 300.0, -500.0]))
+    T_flange_camera: Array = field(default_factory=lambda: make_transform(np.eye(3), [0.0, 90.0, 60.0]))
+    T_flange_tcp: Array = field(default_factory=lambda: make_transform(np.eye(3), [0.0, 0.0, 180.0]))
+    capture_tolerance_mm: float = 5.0  # per tool axis (thesis)
+    axis_tolerance_deg: float = 10.0
+    holder_center: tuple[float, float, float] = (PALLET_INNER_MM[0] / 2, -900.0, 450.0)  # conveyor holders' midpoint
+    holder_tolerance_mm: float = 10.0
+    long_side_tolerance_deg: float = 20.0
+    light_output: int = 0  # standard digital output of the ring light
+    wall_thickness_mm: float = 30.0
+
+    def obstacles(self) -> dict[str, Box]:
+        x, y = PALLET_INNER_MM
+        t, h = self.wall_thickness_mm, PALLET_WALL_MM
+        cx, cy, cz = self.holder_center
+        return {
+            "pallet wall (x = 0)": Box((-t, -t, 0.0), (0.0, y + t, h)),
+            "pallet wall (x = max)": Box((x, -t, 0.0), (x + t, y + t, h)),
+            "pallet wall (y = 0)": Box((-t, -t, 0.0), (x + t, 0.0, h)),
+            "pallet wall (y = max)": Box((-t, y, 0.0), (x + t, y + t, h)),
+            "conveyor": Box((cx - 400.0, cy - 150.0, 0.0), (cx + 400.0, cy + 150.0, cz - 60.0)),
+        }
+
+
+@dataclass
+class Grip:
+    """One closing of the gripper: what each finger found, with its true error in the tool frame."""
+
+    wicket: int | None  # the wicket both fingers hold, or None
+    held: tuple[bool, bool]
+    errors_mm: tuple[list[float] | None, list[float] | None]  # tool-frame error to the nearest gripping point
+    axis_errors_deg: tuple[float | None, float | None]
+
+
+class CellWorld:
+    def __init__(self, pallet: Pallet, layout: CellLayout | None = None) -> None:
+        self.layout = layout or CellLayout()
+        self.pallet = pallet
+        self.removed: set[int] = set()
+        self.held: Wicket | None = None
+        self.T_tcp_wicket: Array | None = None
+        self.grips: list[Grip] = []
+        self.deliveries: list[dict] = []
+        self.drops: list[dict] = []
+
+    @property
+    def visible(self) -> Pallet:
+        """The pallet as it now stands: wickets taken off it are gone, uncovering the layer below."""
+        return self.pallet.without(self.removed)
+
+    @staticmethod
+    def fingers(T_pallet_tcp: Array, spacing_mm: float) -> Array:
+        s = spacing_mm / 2
+        return apply_transform(T_pallet_tcp, np.array([[s, 0.0, 0.0], [-s, 0.0, 0.0]]))
+
+    def close(self, T_pallet_tcp: Array) -> Grip:
+        """The fingers close at this TCP pose: which pins they hold, judged on the true geometry.
+
+        The fingers are set to the spacing of the wicket type they close over (as the cell sets them
+        from the recipe); finger 1 is at +x of the tool, finger 2 at -x.
+        """
+        rotation = T_pallet_tcp[:3, :3]
+        closing = -rotation[:, 2]  # the tool's z points down the pins; a pin's axis points up
+        best: tuple[float, Wicket, list[tuple[list[float], float]]] | None = None
+        for wicket in self.visible.wickets:
+            recipe = wicket.recipe
+            fingers = self.fingers(T_pallet_tcp, recipe.finger_spacing_mm or recipe.pin_spacing_mm)
+            per_finger = []
+            for finger in fingers:
+                pin = min(wicket.pins, key=lambda p: float(np.linalg.norm(p.grip_point - finger)))
+                error = rotation.T @ (pin.grip_point - finger)
+                axis_deg = math.degrees(math.acos(max(-1.0, min(1.0, float(pin.axis @ closing)))))
+                per_finger.append((error.tolist(), axis_deg))
+            worst = max(float(np.max(np.abs(e))) for e, _ in per_finger)
+            if best is None or worst < best[0]:
+                best = (worst, wicket, per_finger)
+        if best is None:
+            grip = Grip(None, (False, False), (None, None), (None, None))
+        else:
+            _, wicket, per_finger = best
+            held = tuple(float(np.max(np.abs(e))) <= self.layout.capture_tolerance_mm
+                         and a <= self.layout.axis_tolerance_deg for e, a in per_finger)
+            both = all(held)
+            if both:
+                self.held = wicket
+                self.T_tcp_wicket = invert_transform(T_pallet_tcp) @ wicket.T_pallet_marker
+                self.removed.add(wicket.index)
+            grip = Grip(wicket.index if both else None, (bool(held[0]), bool(held[1])),
+                        (per_finger[0][0], per_finger[1][0]), (per_finger[0][1], per_finger[1][1]))
+        self.grips.append(grip)
+        return grip
+
+    def open(self, T_pallet_tcp: Array) -> dict | None:
+        """The fingers open: a held wicket is delivered if it hangs on the holders, long side out, else dropped."""
+        if self.held is None or self.T_tcp_wicket is None:
+            return None
+        wicket, self.held = self.held, None
+        T_pallet_marker = T_pallet_tcp @ self.T_tcp_wicket
+        self.T_tcp_wicket = None
+        moved = T_pallet_marker @ invert_transform(wicket.T_pallet_marker)
+        pins = [apply_transform(moved, pin.top_center) for pin in wicket.pins]
+        holders = self.holders(wicket)
+        pin_errors = min(([float(np.linalg.norm(p[:2] - h[:2])) for p, h in zip(pins, order)]
+                          for order in (holders, holders[::-1])), key=max)  # either pin may hang on either holder
+        long_side = T_pallet_marker[:3, 1]  # the wicket's length runs along its marker's y
+        out_deg = math.degrees(math.acos(max(-1.0, min(1.0, float(-long_side[1] / max(np.linalg.norm(long_side[:2]), 1e-9))))))
+        record = {"wicket": wicket.index, "pin_errors_mm": pin_errors, "long_side_out_error_deg": out_deg}
+        if max(pin_errors) <= self.layout.holder_tolerance_mm and out_deg <= self.layout.long_side_tolerance_deg:
+            self.deliveries.append(record)
+        else:
+            record["on_pallet"] = self._drop(wicket, T_pallet_marker)
+            self.drops.append(record)
+        return record
+
+    def _drop(self, wicket: Wicket, T_pallet_marker: Array) -> bool:
+        """A wicket let go away from the holders: over the pallet it lands on its layer where it was let
+        go, displaced by the move; elsewhere it falls beside the cell and is gone."""
+        x, y = T_pallet_marker[0, 3], T_pallet_marker[1, 3]
+        if not (0.0 <= x <= self.pallet.inner_mm[0] and 0.0 <= y <= self.pallet.inner_mm[1]):
+            return False
+        landed = T_pallet_marker.copy()
+        landed[2, 3] = wicket.T_pallet_marker[2, 3]
+        moved = landed @ invert_transform(wicket.T_pallet_marker)
+        pins = tuple(replace(pin, top_center=apply_transform(moved, pin.top_center), axis=moved[:3, :3] @ pin.axis)
+                     for pin in wicket.pins)
+        dropped = replace(wicket, T_pallet_marker=landed, pins=pins)  # type: ignore[arg-type]
+        self.pallet = replace(self.pallet, wickets=tuple(dropped if w.index == wicket.index else w for w in self.pallet.wickets))
+        self.removed.discard(wicket.index)
+        return True
+
+    def holders(self, wicket: Wicket) -> list[Array]:
+        """Where the two pins of this wicket type must hang: the holders, the pin spacing apart along x."""
+        half = wicket.recipe.pin_spacing_mm / 2
+        centre = np.array(self.layout.holder_center)
+        return [centre + [half, 0.0, 0.0], centre - [half, 0.0, 0.0]]
+
+    def collision(self, points: Array) -> str:
+        """The obstacle one of these tool points is inside, or ''."""
+        for name, box in self.layout.obstacles().items():
+            if any(box.contains(p) for p in points):
+                return name
+        return ""
+
+    def truth(self) -> dict:
+        return {
+            "wickets": [{"index": w.index, "layer": w.layer, "recipe": w.recipe.name,
+                         "finger_spacing_mm": w.recipe.finger_spacing_mm or w.recipe.pin_spacing_mm,
+                         "T_pallet_marker": w.T_pallet_marker.tolist(),
+                         "pins": [{"top_center_mm": p.top_center.tolist(), "grip_point_mm": p.grip_point.tolist(),
+                                   "axis": p.axis.tolist()} for p in w.pins]} for w in self.visible.wickets],
+            "held": None if self.held is None else self.held.index,
+            "grips": [g.__dict__ for g in self.grips],
+            "deliveries": self.deliveries, "drops": self.drops,
+        }

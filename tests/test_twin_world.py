@@ -1,0 +1,74 @@
+"""The twin's world rules: grips judged on the true pins, deliveries on the holders, touches, uncovered layers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simulators.cell.world import CellWorld
+from simulators.scene.world import generate_pallet
+from vision.geometry import make_transform, unit
+
+
+@pytest.fixture
+def world(book) -> CellWorld:
+    return CellWorld(generate_pallet(list(book.recipes), seed=7, layers=2))
+
+
+def grip_pose(world: CellWorld, index: int, shift=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """The tool pose that puts the fingers on this wicket's true gripping points, shifted in the tool frame."""
+    wicket = next(w for w in world.pallet.wickets if w.index == index)
+    g0, g1 = (p.grip_point for p in wicket.pins)
+    x = unit(g0 - g1)
+    z = unit(np.array([0.0, 0.0, -1.0]) + x[2] * x)
+    pose = make_transform(np.column_stack([x, np.cross(z, x), z]), (g0 + g1) / 2)
+    pose[:3, 3] += pose[:3, :3] @ np.asarray(shift)
+    return pose
+
+
+def test_both_pins_within_tolerance_lift_the_wicket_and_uncover_the_layer_below(world) -> None:
+    top = world.visible.top_layer
+    grip = world.close(grip_pose(world, 2))
+    assert grip.held == (True, True) and grip.wicket == 2
+    assert 2 not in [w.index for w in world.visible.wickets]
+    assert world.held is not None and world.held.index == 2
+    remaining_top = [w for w in world.visible.wickets if w.layer == top]
+    assert len(remaining_top) == 3  # one taken from the four on top
+
+
+def test_a_shift_beyond_the_capture_tolerance_loses_the_pin(world) -> None:
+    inside = world.close(grip_pose(world, 2, shift=(0.0, 4.0, 0.0)))
+    assert inside.held == (True, True)
+    world.open(grip_pose(world, 2, shift=(0.0, 4.0, 0.0)))  # dropped back where it was taken
+    outside = world.close(grip_pose(world, 2, shift=(0.0, 6.0, 0.0)))
+    assert outside.held == (False, False) and outside.wicket is None
+
+
+def test_a_pin_tilted_beyond_the_axis_tolerance_is_not_held(world) -> None:
+    grip = world.close(grip_pose(world, 1))  # wicket 1 has a pin tilted 72 deg
+    assert not all(grip.held) and grip.wicket is None
+    assert max(a for a in grip.axis_errors_deg if a is not None) > world.layout.axis_tolerance_deg
+
+
+def test_a_release_off_the_holders_is_a_drop_back_onto_the_pallet_or_beside_it(world) -> None:
+    pose = grip_pose(world, 2)
+    before = next(w for w in world.pallet.wickets if w.index == 2).pins[0].top_center.copy()
+    world.close(pose)
+    shifted = pose.copy()
+    shifted[:3, 3] += [30.0, 0.0, 200.0]  # lifted and moved, then let go over the pallet
+    record = world.open(shifted)
+    assert record is not None and record["on_pallet"] and world.drops == [record] and world.deliveries == []
+    landed = next(w for w in world.visible.wickets if w.index == 2).pins[0].top_center
+    assert np.allclose(landed - before, [30.0, 0.0, 0.0], atol=1e-6)  # back on its layer, displaced
+    world.close(grip_pose(world, 2))
+    away = grip_pose(world, 2)
+    away[:3, 3] = [565.0, -600.0, 600.0]  # over the robot's side of the cell
+    assert world.open(away)["on_pallet"] is False
+    assert 2 not in [w.index for w in world.visible.wickets]
+
+
+def test_the_tool_inside_a_wall_or_the_conveyor_is_a_touch(world) -> None:
+    assert world.collision(np.array([[-10.0, 300.0, 100.0]])) == "pallet wall (x = 0)"
+    cx, cy, cz = world.layout.holder_center
+    assert world.collision(np.array([[cx, cy, cz - 100.0]])) == "conveyor"
+    assert world.collision(np.array([[500.0, 300.0, 400.0]])) == ""

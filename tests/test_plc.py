@@ -127,6 +127,14 @@ def test_a_lost_answer_or_connection_is_an_event_and_the_link_recovers(line, fau
     assert expect(link, "command").detail == {"command": "STOP", "seq": seq}
 
 
+def test_an_answer_with_a_wrong_transaction_id_ends_the_connection_and_the_link_recovers(line) -> None:
+    link, sim = line
+    sim.fault("wrong_transaction_id", count=1)
+    # pymodbus discards the answer that is not its request's; the request then times out
+    assert "No response" in expect(link, "connection_lost").detail["reason"]
+    expect(link, "connected")
+
+
 def test_exception_responses_are_events_and_the_connection_stays(line) -> None:
     link, sim = line
     sim.fault("exceptions", count=3)

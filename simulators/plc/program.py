@@ -65,6 +65,7 @@ class Faults:
     late_s: float = 0.0  # each answer this late
     exceptions: int = 0  # this many requests answered with a device-failure exception
     frozen_heartbeat: bool = False
+    wrong_transaction_ids: int = 0  # this many answers carry another request's transaction id
 
 
 @dataclass

@@ -61,6 +61,10 @@ class PlcSimulator:
             time.sleep(faults.late_s)  # blocks the server's loop: every client is answered late
         if sending and faults.silent:
             return b""
+        if sending and faults.wrong_transaction_ids > 0 and len(packet) >= 2:
+            faults.wrong_transaction_ids -= 1
+            wrong = (int.from_bytes(packet[:2], "big") + 7) % 65536  # the MBAP header's first word
+            return wrong.to_bytes(2, "big") + packet[2:]
         return packet
 
     def drop_connections(self) -> int:
@@ -128,12 +132,16 @@ class PlcSimulator:
             faults.exceptions = int(request.get("count", 1))
         elif name == "frozen_heartbeat":
             faults.frozen_heartbeat = bool(request.get("on", True))
+        elif name == "wrong_transaction_id":
+            faults.wrong_transaction_ids = int(request.get("count", 1))
         elif name == "drop":
             return {"dropped": self.drop_connections()}
         elif name == "clear":
             faults.silent, faults.late_s, faults.exceptions, faults.frozen_heartbeat = False, 0.0, 0, False
+            faults.wrong_transaction_ids = 0
         else:
-            raise KeyError(f"unknown fault {name!r}; expected silent, late, exceptions, frozen_heartbeat, drop or clear")
+            raise KeyError(f"unknown fault {name!r}; expected silent, late, exceptions, "
+                           "wrong_transaction_id, frozen_heartbeat, drop or clear")
         with self.program.lock:
             self.program.log(f"fault {name} {request}")
         return {}

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import socket
+import socketserver
+import threading
 from collections.abc import Callable
 from typing import Any, BinaryIO
 
@@ -23,6 +25,36 @@ def answer_json_lines(stream: BinaryIO, handle: Callable[[dict[str, Any]], dict[
             stream.write(json.dumps(reply).encode() + b"\n")
     except OSError:
         pass
+
+
+Handle = Callable[[dict[str, Any]], dict[str, Any]]
+
+
+class ControlServer(socketserver.ThreadingTCPServer):
+    """A simulator's control socket: each connection's request lines answered by `handle`."""
+
+    allow_reuse_address = True
+    daemon_threads = True
+
+    def __init__(self, address: tuple[str, int], handle: Handle) -> None:
+        self.handle = handle
+        super().__init__(address, _ControlHandler)
+        self._thread = threading.Thread(target=self.serve_forever, kwargs={"poll_interval": 0.1}, daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def close(self) -> None:
+        self.shutdown()
+        self.server_close()
+
+
+class _ControlHandler(socketserver.StreamRequestHandler):
+    server: ControlServer
+
+    def handle(self) -> None:
+        self.request.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        answer_json_lines(self.request.makefile("rwb", buffering=0), self.server.handle)
 
 
 class SimulatorControl:

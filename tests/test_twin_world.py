@@ -72,3 +72,18 @@ def test_the_tool_inside_a_wall_or_the_conveyor_is_a_touch(world) -> None:
     cx, cy, cz = world.layout.holder_center
     assert world.collision(np.array([[cx, cy, cz - 100.0]])) == "conveyor"
     assert world.collision(np.array([[500.0, 300.0, 400.0]])) == ""
+
+
+def test_a_pallet_spec_picks_layers_and_recipes(book) -> None:
+    from simulators.cell.cli import pallet_spec
+    from vision.errors import ConfigError
+
+    recipes = list(book.recipes)
+    assert pallet_spec(None, recipes, 2) == (recipes, 2)
+    assert pallet_spec("3", recipes, 2) == (recipes, 3)
+    chosen, layers = pallet_spec(f"1:{recipes[0].name}", recipes, 2)
+    assert layers == 1 and chosen == [recipes[0]]
+    with pytest.raises(ConfigError, match="unknown recipe nope"):
+        pallet_spec("2:nope", recipes, 2)
+    with pytest.raises(ConfigError, match="LAYERS at least 1"):
+        pallet_spec("0", recipes, 2)

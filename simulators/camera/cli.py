@@ -8,22 +8,15 @@ over the first quadrant.
 from __future__ import annotations
 
 import argparse
-import signal
-import socketserver
-import threading
 from typing import Any
 
 import numpy as np
 
-from simulators.control import answer_json_lines
+from simulators.control import ControlServer
+from simulators.lifecycle import serve_until_terminated
 from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
 
 DEFAULT_CONTROL_PORT = 3957
-
-
-class _ControlServer(socketserver.ThreadingTCPServer):
-    allow_reuse_address = True
-    daemon_threads = True
 
 
 def main(argv: list[str], prog: str) -> int:
@@ -85,21 +78,12 @@ def main(argv: list[str], prog: str) -> int:
             raise KeyError(f"unknown cmd {cmd!r}; expected state, pose, light, frame or fault packet_loss")
         return {}
 
-    class Handler(socketserver.StreamRequestHandler):
-        def handle(self) -> None:
-            answer_json_lines(self.request.makefile("rwb", buffering=0), handle)
-
-    control = _ControlServer((args.control_host, args.control_port), Handler)
-    threading.Thread(target=control.serve_forever, kwargs={"poll_interval": 0.1}, daemon=True).start()
+    control = ControlServer((args.control_host, args.control_port), handle)
+    control.start()
     simulator.frame(10_000, 0)  # render the default view before the first trigger
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    print(f"camera simulator ready: GigE Vision {args.serial} on {args.interface}, "
-          f"{camera.image_size[0]}x{camera.image_size[1]}, control {args.control_host}:{args.control_port}", flush=True)
-    stop.wait()
-    control.shutdown()
-    control.server_close()
+    serve_until_terminated(f"camera simulator ready: GigE Vision {args.serial} on {args.interface}, "
+          f"{camera.image_size[0]}x{camera.image_size[1]}, control {args.control_host}:{args.control_port}")
+    control.close()
     simulator.close()
     print("camera simulator stopped", flush=True)
     return 0

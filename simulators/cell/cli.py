@@ -12,14 +12,14 @@ reports the truth. It runs inside a private network namespace only (the camera s
 from __future__ import annotations
 
 import argparse
-import signal
-import socketserver
 import threading
 from typing import Any
 
 import numpy as np
 
-from simulators.control import answer_json_lines
+from simulators.control import ControlServer
+from simulators.lifecycle import serve_until_terminated
+from vision.errors import ConfigError
 from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
 from vision.geometry import apply_transform, invert_transform
 
@@ -28,15 +28,12 @@ STEP_S = 0.02
 FINGER_DELAY_S = 0.1  # simulated seconds from the valve to the finger sensors
 
 
-class _ControlServer(socketserver.ThreadingTCPServer):
-    allow_reuse_address = True
-    daemon_threads = True
-
-
 def main(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=7, help="seed of the first pallet; each new pallet takes the next")
     parser.add_argument("--layers", type=int, default=2)
+    parser.add_argument("--pallet", metavar="SPEC", help="LAYERS or LAYERS:RECIPE[,RECIPE...]: how many layers, "
+                                                         "each drawn from these recipes (default: all shipped)")
     parser.add_argument("--camera", default=str(WIDE_CAMERA))
     parser.add_argument("--model", default="ur10e")
     parser.add_argument("--speedup", type=float, default=1.0)
@@ -57,7 +54,8 @@ def main(argv: list[str], prog: str) -> int:
     from simulators.ur.kinematics import forward
     from simulators.ur.servers import Simulator
 
-    recipes = list(load_recipes(SHIPPED_RECIPES).recipes)
+    recipes, layers = pallet_spec(args.pallet, list(load_recipes(SHIPPED_RECIPES).recipes), args.layers)
+    args.layers = layers
     world = CellWorld(generate_pallet(recipes, seed=args.seed, layers=args.layers))
     layout = world.layout
     controller = Controller(args.model, args.speedup)
@@ -115,11 +113,7 @@ def main(argv: list[str], prog: str) -> int:
                     "T_base_pallet": layout.T_base_pallet.tolist(), "T_flange_camera": layout.T_flange_camera.tolist(),
                     "T_flange_tcp": layout.T_flange_tcp.tolist()}
 
-    class Handler(socketserver.StreamRequestHandler):
-        def handle(self) -> None:
-            answer_json_lines(self.request.makefile("rwb", buffering=0), handle)
-
-    control = _ControlServer(("127.0.0.1", TWIN_CONTROL_PORT), Handler)
+    control = ControlServer(("127.0.0.1", TWIN_CONTROL_PORT), handle)
     stop = threading.Event()
 
     def couple() -> None:
@@ -129,22 +123,35 @@ def main(argv: list[str], prog: str) -> int:
     robot.start()
     plc.start()
     camera.frame(10_000, 0)
-    threading.Thread(target=control.serve_forever, kwargs={"poll_interval": 0.1}, daemon=True).start()
+    control.start()
     coupling = threading.Thread(target=couple, name="twin", daemon=True)
     coupling.start()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    print(f"cell twin ready: {args.model} on 127.0.0.1, PLC 127.0.0.1:502, GigE camera 127.0.0.1, truth 127.0.0.1:{TWIN_CONTROL_PORT}",
-          flush=True)
-    stop.wait()
+    serve_until_terminated(f"cell twin ready: {args.model} on 127.0.0.1, PLC 127.0.0.1:502, GigE camera 127.0.0.1, "
+                           f"truth 127.0.0.1:{TWIN_CONTROL_PORT}")
+    stop.set()
     coupling.join(timeout=2)
-    control.shutdown()
-    control.server_close()
+    control.close()
     plc.close()
     robot.close()
     camera.close()
     print("cell twin stopped", flush=True)
     return 0
+
+
+def pallet_spec(spec: str | None, recipes: list, layers: int) -> tuple[list, int]:
+    """The recipes and layer count a --pallet SPEC asks for; a clear ConfigError for a bad one."""
+    if spec is None:
+        return recipes, layers
+    count, _, names = spec.partition(":")
+    if not count.isdigit() or int(count) < 1:
+        raise ConfigError("--pallet", "", f"{spec!r}: expected LAYERS or LAYERS:RECIPE[,RECIPE...], LAYERS at least 1")
+    if not names:
+        return recipes, int(count)
+    by_name = {r.name: r for r in recipes}
+    unknown = [n for n in names.split(",") if n not in by_name]
+    if unknown:
+        raise ConfigError("--pallet", "", f"unknown recipe {', '.join(unknown)}; expected one of {', '.join(sorted(by_name))}")
+    return [by_name[n] for n in names.split(",")], int(count)
 
 
 def _mm(T_m: np.ndarray) -> np.ndarray:

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import signal
-import threading
 from pathlib import Path
 
 import yaml
 
+from simulators.lifecycle import serve_until_terminated
 from simulators.plc.program import LineSettings, PlcProgram, parse_scenario
 from simulators.plc.server import PlcSimulator
 from vision.errors import ConfigError
@@ -52,13 +51,9 @@ def main(argv: list[str], prog: str) -> int:
     settings = LineSettings(args.heartbeat_s, args.cell_watchdog_s, args.index_time_s, args.exchange_time_s)
     program = PlcProgram(settings, load_scenario(args.scenario) if args.scenario else [])
     simulator = PlcSimulator(args.host, args.port, args.control_port, program, args.base)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
     simulator.start()
-    print(f"plc simulator ready: Modbus TCP on {args.host}:{args.port} (device 1, base {args.base}), "
-          f"control {args.control_port}", flush=True)
-    stop.wait()
+    serve_until_terminated(f"plc simulator ready: Modbus TCP on {args.host}:{args.port} (device 1, base {args.base}), "
+          f"control {args.control_port}")
     simulator.close()
     print("plc simulator stopped", flush=True)
     return 0

@@ -9,8 +9,6 @@ responses; a frozen heartbeat acts in the program.
 from __future__ import annotations
 
 import asyncio
-import socket
-import socketserver
 import threading
 import time
 from collections.abc import Callable
@@ -20,7 +18,7 @@ from pymodbus.constants import ExcCodes
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
-from simulators.control import answer_json_lines
+from simulators.control import ControlServer
 from simulators.plc.program import IMAGE_SIZE, PlcProgram
 
 DEVICE_ID = 1
@@ -36,8 +34,7 @@ class PlcSimulator:
         self._loop = asyncio.new_event_loop()
         self._ready = threading.Event()
         self._modbus = threading.Thread(target=self._serve, name="plc-modbus", daemon=True)
-        self.control = _ControlServer((host, control_port), self.handle)
-        self._control = threading.Thread(target=self.control.serve_forever, kwargs={"poll_interval": 0.1}, daemon=True)
+        self.control = ControlServer((host, control_port), self.handle)
 
     # ------------------------------------------------------------------ Modbus
     async def _access(self, function_code: int, start: int, address: int, count: int,
@@ -93,11 +90,10 @@ class PlcSimulator:
         self._modbus.start()
         if not self._ready.wait(10):
             raise RuntimeError("the Modbus server did not start")
-        self._control.start()
+        self.control.start()
 
     def close(self) -> None:
-        self.control.shutdown()
-        self.control.server_close()
+        self.control.close()
         if self.server is not None:
             asyncio.run_coroutine_threadsafe(self.server.shutdown(), self._loop).result(timeout=5)
         self._loop.call_soon_threadsafe(self._loop.stop)
@@ -150,20 +146,3 @@ class PlcSimulator:
 def _done(action: Callable[[Any], None], value: Any) -> dict[str, Any]:
     action(value)
     return {}
-
-
-class _ControlServer(socketserver.ThreadingTCPServer):
-    allow_reuse_address = True
-    daemon_threads = True
-
-    def __init__(self, address: tuple[str, int], handle: Callable[[dict[str, Any]], dict[str, Any]]) -> None:
-        self.handle = handle
-        super().__init__(address, _ControlHandler)
-
-
-class _ControlHandler(socketserver.StreamRequestHandler):
-    server: _ControlServer
-
-    def handle(self) -> None:
-        self.request.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        answer_json_lines(self.request.makefile("rwb", buffering=0), self.server.handle)

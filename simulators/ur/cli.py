@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import signal
-import threading
 
+from simulators.lifecycle import serve_until_terminated
 from simulators.ur.controller import Controller
 from simulators.ur.kinematics import MODELS
 from simulators.ur.servers import CONTROL_PORT, Simulator
@@ -23,13 +22,9 @@ def main(argv: list[str], prog: str) -> int:
     if args.speedup <= 0:
         parser.error("--speedup must be positive")
     simulator = Simulator(args.host, Controller(args.model, args.speedup), args.control_port)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
     simulator.start()
-    print(f"ur simulator ready: {args.model} on {args.host} (RTDE 30004, dashboard 29999, script 30003, "
-          f"control {args.control_port}), speedup {args.speedup:g}", flush=True)
-    stop.wait()
+    serve_until_terminated(f"ur simulator ready: {args.model} on {args.host} (RTDE 30004, dashboard 29999, script 30003, "
+          f"control {args.control_port}), speedup {args.speedup:g}")
     simulator.close()
     print("ur simulator stopped", flush=True)
     return 0

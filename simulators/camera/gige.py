@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ctypes
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import gi
@@ -59,12 +60,17 @@ class _Key:
 
 class GigECameraSimulator:
     def __init__(self, pallet: Pallet, camera: CameraModel, T_pallet_camera: Array, optics: Optics,
-                 nuisances: Nuisances | None = None, interface: str = "lo", serial: str = "WICKET-SIM-001") -> None:
+                 nuisances: Nuisances | None = None, interface: str = "lo", serial: str = "WICKET-SIM-001",
+                 scene: Callable[[], tuple[Array, bool]] | None = None) -> None:
+        """`scene`, when given, is asked at each exposure where the camera is and whether the light is on
+        (the twin answers from the arm's joints and outputs at that moment); otherwise the pose and
+        light set here are used."""
         self.pallet = pallet
         self.camera = camera
         self.optics = optics
         self.nuisances = nuisances or Nuisances()
         self.lock = threading.Lock()
+        self.scene = scene
         self.T_pallet_camera = np.asarray(T_pallet_camera, dtype=float)
         self.light = True
         self.frames_served = 0
@@ -101,6 +107,10 @@ class GigECameraSimulator:
 
     def frame(self, exposure_us: int, gain: int) -> np.ndarray:
         """The full sensor image for the current pose and these settings (Mono8), rendered once."""
+        if self.scene is not None:
+            pose_now, light_now = self.scene()
+            with self.lock:
+                self.T_pallet_camera, self.light = np.asarray(pose_now, dtype=float), bool(light_now)
         with self.lock:
             key = _Key(self.T_pallet_camera.tobytes(), int(exposure_us), int(gain), self.light)
             pose, pallet = self.T_pallet_camera.copy(), self.pallet

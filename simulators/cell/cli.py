@@ -2,8 +2,8 @@
 
 The UR controller (127.0.0.1: RTDE 30004, dashboard 29999, script 30003, control 30100), the PLC
 (Modbus TCP 127.0.0.1:502, control 5502) and the GigE camera (127.0.0.1:3956, control 3957) share
-one pallet world. A coupling loop at 50 Hz puts the camera where the arm's flange and the hand-eye
-transform put it, switches the ring light with its digital output, closes the gripper on the true
+one pallet world. The camera exposes from where the arm's flange and the hand-eye transform put it at
+that moment, lit when the ring light's output is on; a coupling loop at 50 Hz closes the gripper on the true
 pins, carries a held wicket, judges releases on the conveyor, and turns the tool touching a
 pallet wall or the conveyor into a protective stop. The twin's own control socket (127.0.0.1:5600)
 reports the truth. It runs inside a private network namespace only (the camera speaks GigE Vision).
@@ -61,9 +61,16 @@ def main(argv: list[str], prog: str) -> int:
     controller = Controller(args.model, args.speedup)
     robot = Simulator("127.0.0.1", controller)
     plc = PlcSimulator("127.0.0.1", 502, 5502, PlcProgram())
-    camera = GigECameraSimulator(world.visible, load_camera(args.camera), quadrant_views(world.pallet, 650.0)[0],
-                                 Optics(f_number=11.0, focus_distance_mm=250.0))
     T_pallet_base = invert_transform(layout.T_base_pallet)
+
+    def seen_now() -> tuple[np.ndarray, bool]:
+        """Where the camera is and whether the ring light is on, at the moment of the exposure."""
+        with controller.lock:
+            q, outputs = controller.q.copy(), controller.digital_outputs
+        return T_pallet_base @ _mm(forward(controller.model, q)) @ layout.T_flange_camera, bool(outputs >> layout.light_output & 1)
+
+    camera = GigECameraSimulator(world.visible, load_camera(args.camera), quadrant_views(world.pallet, 650.0)[0],
+                                 Optics(f_number=11.0, focus_distance_mm=250.0), scene=seen_now)
     lock = threading.Lock()
     state = {"closed": False, "changed": 0.0, "inputs": 0, "pallet_seq": 1, "pallets": 1, "collisions": [],
              "touching": ""}
@@ -75,8 +82,6 @@ def main(argv: list[str], prog: str) -> int:
             now = controller.now()
         T_pallet_flange = T_pallet_base @ _mm(forward(controller.model, q))
         T_pallet_tcp = T_pallet_flange @ layout.T_flange_tcp
-        camera.set_pose(T_pallet_flange @ layout.T_flange_camera)
-        camera.set_light(bool(outputs >> layout.light_output & 1))
         closed = bool(outputs >> TOOL_SHIFT & 1)
         with lock:
             if closed != state["closed"]:

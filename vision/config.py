@@ -126,7 +126,8 @@ class RecipeFile(_Strict):
         return self
 
 
-def _read_yaml(path: Path) -> Any:
+def read_yaml(path: Path) -> Any:
+    """A YAML file's top-level mapping; a ConfigError naming the file when it cannot be read or parsed."""
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
@@ -142,7 +143,8 @@ def _read_yaml(path: Path) -> Any:
     return data
 
 
-def _validation_error(path: Path, exc: ValidationError, error_type: type[ConfigError]) -> ConfigError:
+def validation_error(path: Path, exc: ValidationError, error_type: type[ConfigError] = ConfigError) -> ConfigError:
+    """pydantic's first complaint as a ConfigError: the file, the dotted key, what was expected."""
     first = exc.errors()[0]
     key = ".".join(str(part) for part in first["loc"])
     message = first["msg"].removeprefix("Value error, ")
@@ -157,13 +159,13 @@ def camera_from_dict(data: dict[str, Any], source: str = "<camera>") -> CameraMo
     try:
         parsed = CameraFile.model_validate(data)
     except ValidationError as exc:
-        raise _validation_error(Path(source), exc, ConfigError) from None
+        raise validation_error(Path(source), exc, ConfigError) from None
     return CameraModel(parsed.image_size, np.asarray(parsed.camera_matrix), np.asarray(parsed.dist_coeffs), parsed.pixel_size_um)
 
 
 def load_camera(path: str | Path) -> CameraModel:
     path = Path(path)
-    return camera_from_dict(_read_yaml(path), str(path))
+    return camera_from_dict(read_yaml(path), str(path))
 
 
 def camera_to_dict(camera: CameraModel) -> dict[str, Any]:
@@ -185,7 +187,7 @@ def recipe_from_dict(data: dict[str, Any], source: str = "<recipe>") -> Recipe:
     try:
         parsed = RecipeFile.model_validate(data)
     except ValidationError as exc:
-        raise _validation_error(Path(source), exc, RecipeError) from None
+        raise validation_error(Path(source), exc, RecipeError) from None
     return Recipe(
         name=parsed.name,
         number=parsed.number,
@@ -200,7 +202,7 @@ def recipe_from_dict(data: dict[str, Any], source: str = "<recipe>") -> Recipe:
 
 def load_recipe(path: str | Path) -> Recipe:
     path = Path(path)
-    return recipe_from_dict(_read_yaml(path), str(path))
+    return recipe_from_dict(read_yaml(path), str(path))
 
 
 def load_recipes(directory: str | Path) -> RecipeBook:

@@ -1,0 +1,194 @@
+"""The cell's configuration, `cell.yaml`: devices, calibration files, cell geometry, motion, policies.
+
+Validated at load: an error names the file, the dotted key and what was expected. Paths inside the
+file are relative to the file itself. `config/cell-twin.yaml` is a complete example for the
+digital twin.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from vision.camera import CameraModel
+from vision.config import load_camera, load_recipes, read_yaml, validation_error
+from vision.errors import ConfigError
+from vision.recipes import RecipeBook
+
+Matrix4 = tuple[tuple[float, float, float, float], tuple[float, float, float, float],
+                tuple[float, float, float, float], tuple[float, float, float, float]]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _rigid(value: Matrix4) -> Matrix4:
+    m = np.asarray(value, dtype=float)
+    if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0]):
+        raise ValueError("the last row of a 4 x 4 transform must be [0, 0, 0, 1]")
+    r = m[:3, :3]
+    if not np.allclose(r.T @ r, np.eye(3), atol=1e-6) or np.linalg.det(r) < 0:
+        raise ValueError("the upper-left 3 x 3 must be a rotation (orthonormal, determinant +1)")
+    return value
+
+
+class RobotDevice(_Strict):
+    host: str
+    model: Literal["ur3e", "ur5e", "ur10e", "ur16e"] = "ur10e"
+
+
+class PlcDevice(_Strict):
+    host: str
+    port: int = Field(default=502, ge=1, le=65535)
+    base: int = Field(default=0, ge=0, le=65535)
+    poll_hz: float = Field(default=10.0, ge=10.0)
+    heartbeat_timeout_s: float = Field(default=3.0, gt=0)
+
+
+class CameraDevice(_Strict):
+    kind: Literal["gige", "v4l2"] = "gige"
+    address: str  # an IP address for GigE, a device path for V4L2
+    packet_size: int | None = Field(default=None, ge=576, le=9000)
+
+
+class Devices(_Strict):
+    robot: RobotDevice
+    plc: PlcDevice
+    camera: CameraDevice
+
+
+class ReferenceMarker(_Strict):
+    """A marker fixed in the cell at a known pose: the start-up check of camera and hand-eye."""
+
+    dictionary: str = "DICT_4X4_250"
+    id: int = Field(ge=0)
+    size_mm: float = Field(gt=0)
+    T_pallet_marker: Matrix4
+    tolerance_mm: float = Field(default=2.0, gt=0)
+    tolerance_deg: float = Field(default=0.5, gt=0)
+
+    _rigid = field_validator("T_pallet_marker")(_rigid)
+
+
+class Capture(_Strict):
+    first_distance_mm: float = Field(default=650.0, gt=0)
+    second_distance_mm: float = Field(default=300.0, gt=0)
+    exposure_us: float = Field(default=10_000.0, gt=0)
+    gain: float = Field(default=0.0, ge=0)
+    timeout_s: float = Field(default=5.0, gt=0)
+    light_output: int = Field(default=0, ge=0, le=7)
+
+
+class Gripper(_Strict):
+    close_output: int = Field(default=0, ge=0, le=1)
+    capture_tolerance_mm: float = Field(default=5.0, gt=0)
+    axis_tolerance_deg: float = Field(default=10.0, gt=0)
+    close_timeout_s: float = Field(default=1.0, gt=0)
+    open_timeout_s: float = Field(default=1.0, gt=0)
+    T_flange_tcp: Matrix4  # the fingers' gripping point in the flange frame
+
+    _rigid = field_validator("T_flange_tcp")(_rigid)
+
+
+class Speeds(_Strict):
+    joint_rad_s: float = Field(default=1.0, gt=0, le=3.14)
+    joint_rad_s2: float = Field(default=1.4, gt=0, le=40.0)
+    linear_mm_s: float = Field(default=250.0, gt=0, le=3000.0)
+    linear_mm_s2: float = Field(default=1200.0, gt=0, le=15000.0)
+
+
+class Tolerances(_Strict):
+    recenter_mm: float = Field(default=1.0, gt=0)
+    steady_timeout_s: float = Field(default=5.0, gt=0)
+
+
+class Iterations(_Strict):
+    recenter_max: int = Field(default=3, ge=1, le=20)
+    grip_retries: int = Field(default=1, ge=0, le=5)
+    reshoots: int = Field(default=1, ge=0, le=5)
+
+
+class PinNotFound(str, Enum):
+    RESHOOT_THEN_SKIP = "reshoot_then_skip"
+    SKIP = "skip"
+    HOLD = "hold"
+
+
+class Policies(_Strict):
+    pin_not_found: PinNotFound = PinNotFound.RESHOOT_THEN_SKIP
+    marker_unreadable: Literal["skip", "hold"] = "skip"
+    grip_not_verified: Literal["retry_then_hold", "hold"] = "retry_then_hold"
+    conveyor_not_ready: Literal["suspend", "wait"] = "suspend"
+    unsuspend: Literal["automatic", "plc"] = "automatic"  # when the condition clears, or on the PLC's Unsuspend
+
+
+class CellFile(_Strict):
+    devices: Devices
+    camera_file: str
+    hand_eye_file: str
+    recipes: str
+    T_base_pallet: Matrix4
+    T_base_place: Matrix4  # the gripping point's pose when the pins hang on the conveyor's holders
+    reference_marker: ReferenceMarker
+    capture: Capture = Capture()
+    gripper: Gripper
+    speeds: Speeds = Speeds()
+    tolerances: Tolerances = Tolerances()
+    iterations: Iterations = Iterations()
+    policies: Policies = Policies()
+
+    _rigid = field_validator("T_base_pallet", "T_base_place")(_rigid)
+
+
+class HandEyeFile(_Strict):
+    T_tool_camera: Matrix4  # the camera in the flange frame, mm
+
+    _rigid = field_validator("T_tool_camera")(_rigid)
+
+
+class CellConfig:
+    """A loaded and checked cell.yaml, with its camera, hand-eye transform and recipes loaded too."""
+
+    def __init__(self, path: Path, file: CellFile, camera: CameraModel, T_tool_camera: np.ndarray, recipes: RecipeBook) -> None:
+        self.path = path
+        self.file = file
+        self.camera = camera
+        self.T_tool_camera = T_tool_camera
+        self.recipes = recipes
+
+    @property
+    def T_base_pallet(self) -> np.ndarray:
+        return np.asarray(self.file.T_base_pallet, dtype=float)
+
+    @property
+    def T_base_place(self) -> np.ndarray:
+        return np.asarray(self.file.T_base_place, dtype=float)
+
+
+def _beside(path: Path, key: str, relative: str) -> Path:
+    target = (path.parent / relative).resolve()
+    if not target.exists():
+        raise ConfigError(str(path), key, f"{relative!r} does not exist (looked for {target})")
+    return target
+
+
+def load_cell(path: str | Path) -> CellConfig:
+    """Read, validate and complete a cell.yaml; every error names the file, the key and what was expected."""
+    path = Path(path)
+    try:
+        file = CellFile.model_validate(read_yaml(path))
+    except ValidationError as exc:
+        raise validation_error(path, exc) from None
+    camera = load_camera(_beside(path, "camera_file", file.camera_file))
+    hand_eye_path = _beside(path, "hand_eye_file", file.hand_eye_file)
+    try:
+        hand_eye = HandEyeFile.model_validate(read_yaml(hand_eye_path))
+    except ValidationError as exc:
+        raise validation_error(hand_eye_path, exc) from None
+    recipes = load_recipes(_beside(path, "recipes", file.recipes))
+    return CellConfig(path, file, camera, np.asarray(hand_eye.T_tool_camera, dtype=float), recipes)

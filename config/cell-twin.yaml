@@ -1,0 +1,59 @@
+# The cell of the digital twin (`wicket-cell sim cell`), everything on 127.0.0.1 inside its private
+# network namespace. Paths are relative to this file; lengths in mm, angles in deg, times in s.
+devices:
+  robot: {host: 127.0.0.1, model: ur10e}
+  plc: {host: 127.0.0.1, port: 502, base: 0}
+  camera: {kind: gige, address: 127.0.0.1, packet_size: 8192}
+camera_file: camera-8mm.yaml
+hand_eye_file: hand-eye-twin.yaml
+recipes: ../recipes
+
+# The pallet frame (a corner of its floor, x along the long side, z up) in the robot's base frame.
+T_base_pallet:
+  - [1.0, 0.0, 0.0, -565.0]
+  - [0.0, 1.0, 0.0, 300.0]
+  - [0.0, 0.0, 1.0, -500.0]
+  - [0.0, 0.0, 0.0, 1.0]
+
+# The gripping point when the pins hang on the conveyor's holders: tool z down, fingers along x.
+T_base_place:
+  - [1.0, 0.0, 0.0, 0.0]
+  - [0.0, -1.0, 0.0, -600.0]
+  - [0.0, 0.0, -1.0, -75.0]
+  - [0.0, 0.0, 0.0, 1.0]
+
+reference_marker:
+  dictionary: DICT_4X4_250
+  id: 249
+  size_mm: 60.0
+  T_pallet_marker:
+    - [1.0, 0.0, 0.0, -15.0]
+    - [0.0, 1.0, 0.0, -15.0]
+    - [0.0, 0.0, 1.0, 250.0]
+    - [0.0, 0.0, 0.0, 1.0]
+  tolerance_mm: 2.0
+  tolerance_deg: 0.5
+
+capture: {first_distance_mm: 650.0, second_distance_mm: 300.0, exposure_us: 10000.0, gain: 0.0, timeout_s: 5.0, light_output: 0}
+
+gripper:
+  close_output: 0
+  capture_tolerance_mm: 5.0
+  axis_tolerance_deg: 10.0
+  close_timeout_s: 1.0
+  open_timeout_s: 1.0
+  T_flange_tcp:
+    - [1.0, 0.0, 0.0, 0.0]
+    - [0.0, 1.0, 0.0, 0.0]
+    - [0.0, 0.0, 1.0, 180.0]
+    - [0.0, 0.0, 0.0, 1.0]
+
+speeds: {joint_rad_s: 1.0, joint_rad_s2: 1.4, linear_mm_s: 250.0, linear_mm_s2: 1200.0}
+tolerances: {recenter_mm: 1.0, steady_timeout_s: 5.0}
+iterations: {recenter_max: 3, grip_retries: 1, reshoots: 1}
+policies:
+  pin_not_found: reshoot_then_skip
+  marker_unreadable: skip
+  grip_not_verified: retry_then_hold
+  conveyor_not_ready: suspend
+  unsuspend: automatic

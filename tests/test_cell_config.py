@@ -1,0 +1,69 @@
+"""cell.yaml: the shipped twin example loads, and every kind of mistake is refused naming file and key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from cell.config import load_cell
+from simulators.cell.world import CellLayout
+from vision.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+TWIN = ROOT / "config" / "cell-twin.yaml"
+
+
+def test_the_twin_example_loads_and_agrees_with_the_twin() -> None:
+    config = load_cell(TWIN)
+    layout = CellLayout()
+    assert np.allclose(config.T_base_pallet, layout.T_base_pallet)
+    assert np.allclose(config.T_tool_camera, layout.T_flange_camera)
+    assert np.allclose(np.asarray(config.file.gripper.T_flange_tcp), layout.T_flange_tcp)
+    assert config.camera.image_size == (1600, 1200) and config.recipes.recipes
+    assert config.file.devices.plc.poll_hz >= 10.0
+
+
+def broken(tmp_path: Path, change) -> Path:  # type: ignore[no-untyped-def]
+    """A copy of the twin example beside copies of its files, with one change."""
+    data = yaml.safe_load(TWIN.read_text())
+    change(data)
+    for name in ("camera-8mm.yaml", "hand-eye-twin.yaml"):
+        (tmp_path / name).write_text((ROOT / "config" / name).read_text())
+    data["recipes"] = str(ROOT / "recipes")
+    path = tmp_path / "cell.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize("change, key, expected", [
+    (lambda d: d["devices"]["plc"].update(poll_hz=5), "devices.plc.poll_hz", "greater than or equal to 10"),
+    (lambda d: d["devices"]["robot"].update(model="ur20"), "devices.robot.model", "ur10e"),
+    (lambda d: d.update(speeds={"linear_mm_s": -1}), "speeds.linear_mm_s", "greater than 0"),
+    (lambda d: d.update(T_base_pallet=[[1, 0, 0, 0], [0, 2, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), "T_base_pallet", "rotation"),
+    (lambda d: d.update(tolerance=3), "tolerance", "unknown key"),
+    (lambda d: d.pop("gripper"), "gripper", "required key is missing"),
+    (lambda d: d["policies"].update(pin_not_found="pray"), "policies.pin_not_found", "reshoot_then_skip"),
+])
+def test_a_mistake_names_the_file_the_key_and_what_was_expected(tmp_path, change, key, expected) -> None:
+    path = broken(tmp_path, change)
+    with pytest.raises(ConfigError) as error:
+        load_cell(path)
+    assert error.value.path == str(path) and error.value.key == key
+    assert expected in str(error.value)
+
+
+def test_a_missing_calibration_file_is_named(tmp_path) -> None:
+    path = broken(tmp_path, lambda d: d.update(hand_eye_file="nowhere.yaml"))
+    with pytest.raises(ConfigError, match="hand_eye_file.*'nowhere.yaml' does not exist"):
+        load_cell(path)
+
+
+def test_a_bad_hand_eye_file_is_named_with_its_key(tmp_path) -> None:
+    path = broken(tmp_path, lambda d: None)
+    (tmp_path / "hand-eye-twin.yaml").write_text("T_tool_camera: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n")
+    with pytest.raises(ConfigError) as error:
+        load_cell(path)
+    assert error.value.path.endswith("hand-eye-twin.yaml") and error.value.key.startswith("T_tool_camera")

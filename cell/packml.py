@@ -1,0 +1,202 @@
+"""The cell's PackML state machine (ISA-TR88.00.02), on `transitions`, run from one thread.
+
+Everything that happens (a PLC command, a mode request, the end of an acting state's work, a
+fault) is an event on one queue; one thread takes them in order and is the only one that touches
+the machine, so no timer or device thread races it. Work never runs in a callback: entering an
+acting state (Resetting, Starting, ...) or Execute hands that state's work to one worker thread,
+which posts `state_complete` when done or a fault when it fails. State, mode and alarm are
+mirrored to the PLC after every event, and every PLC command is answered: accepted, refused in
+this state, or (by the PLC driver) unknown.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import structlog
+from transitions import Machine, MachineError
+
+from vision.errors import CellError, DeviceConnectionError, EmergencyStop, PlcHeartbeatLost, SafetyFault
+from vision.plc_interface import CommandResult, Mode, State
+
+log = structlog.get_logger("cell.packml")
+
+S = State
+ACTING = {S.RESETTING, S.STARTING, S.COMPLETING, S.STOPPING, S.ABORTING, S.CLEARING, S.HOLDING, S.UNHOLDING,
+          S.SUSPENDING, S.UNSUSPENDING}
+# The PackML commands, each from the states it is allowed in, to the state it leads to.
+COMMANDS: dict[str, tuple[set[State], State]] = {
+    "reset": ({S.COMPLETE, S.STOPPED}, S.RESETTING),
+    "start": ({S.IDLE}, S.STARTING),
+    "stop": ({S.IDLE, S.STARTING, S.EXECUTE, S.COMPLETING, S.COMPLETE, S.RESETTING, S.HOLDING, S.HELD, S.UNHOLDING,
+              S.SUSPENDING, S.SUSPENDED, S.UNSUSPENDING}, S.STOPPING),
+    "hold": ({S.EXECUTE, S.SUSPENDED}, S.HOLDING),
+    "unhold": ({S.HELD}, S.UNHOLDING),
+    "suspend": ({S.EXECUTE}, S.SUSPENDING),
+    "unsuspend": ({S.SUSPENDED}, S.UNSUSPENDING),
+    "abort": (set(S) - {S.ABORTING, S.ABORTED, S.CLEARING, S.UNDEFINED}, S.ABORTING),
+    "clear": ({S.ABORTED}, S.CLEARING),
+}
+# Where each acting state goes when its work is done (`state_complete`).
+COMPLETES = {S.RESETTING: S.IDLE, S.STARTING: S.EXECUTE, S.COMPLETING: S.COMPLETE, S.STOPPING: S.STOPPED,
+             S.ABORTING: S.ABORTED, S.CLEARING: S.STOPPED, S.HOLDING: S.HELD, S.UNHOLDING: S.EXECUTE,
+             S.SUSPENDING: S.SUSPENDED, S.UNSUSPENDING: S.EXECUTE}
+MODE_CHANGE_STATES = {S.STOPPED, S.IDLE, S.ABORTED, S.COMPLETE}
+ABORT_ERRORS = (EmergencyStop, PlcHeartbeatLost, SafetyFault)  # safety or the line lost: Abort; else Hold
+PLC_EVENTS = {"heartbeat_lost": PlcHeartbeatLost, "connection_lost": DeviceConnectionError}
+
+
+@dataclass(frozen=True)
+class Event:
+    kind: str  # command | mode | state_complete | execute_done | fault
+    detail: dict[str, Any] = field(default_factory=dict)
+
+
+class Plc(Protocol):
+    """What the state machine needs of the PLC link: mirroring and command answers."""
+
+    def set_status(self, **changes: int) -> None: ...
+
+    def acknowledge(self, command_seq: int, result: CommandResult) -> None: ...
+
+
+Work = Callable[[threading.Event], None]  # gets the event that is set when the machine leaves its state
+
+
+class UnitController:
+    """The PackML unit: one event thread, one worker, the PLC mirrored."""
+
+    def __init__(self, plc: Plc, work: dict[State, Work] | None = None, mode: Mode = Mode.PRODUCTION) -> None:
+        self.plc = plc
+        self.work = work or {}
+        self.mode = mode
+        self.alarm = 0
+        self.events: queue.Queue[Event | None] = queue.Queue()
+        self.history: list[State] = []
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cell-work")
+        self._leaving = threading.Event()  # set when the machine leaves the state whose work runs
+        self._thread = threading.Thread(target=self._run, name="cell-packml", daemon=True)
+        self._settled = threading.Condition()
+        self.machine = Machine(model=self, states=[s.name for s in State], initial=S.STOPPED.name,
+                               auto_transitions=False, send_event=True, after_state_change="_entered")
+        for trigger, (sources, target) in COMMANDS.items():
+            self.machine.add_transition(trigger, [s.name for s in sources], target.name)
+        for source, target in COMPLETES.items():
+            self.machine.add_transition("state_complete", source.name, target.name)
+        self.machine.add_transition("execute_done", S.EXECUTE.name, S.COMPLETING.name)
+        self._mirror()
+
+    @property
+    def current(self) -> State:
+        return State[self.state]  # type: ignore[attr-defined]
+
+    # ------------------------------------------------------------------ the event thread
+    def launch(self) -> None:
+        """Start the event thread (`start` is the PackML command's trigger)."""
+        self._thread.start()
+
+    def close(self) -> None:
+        self.events.put(None)
+        self._thread.join(timeout=5)
+        self._worker.shutdown(wait=False, cancel_futures=True)
+
+    def post(self, event: Event) -> None:
+        self.events.put(event)
+
+    def command(self, name: str, seq: int) -> None:
+        self.post(Event("command", {"name": name.lower(), "seq": seq}))
+
+    def _run(self) -> None:
+        while (event := self.events.get()) is not None:
+            try:
+                self._handle(event)
+            except Exception as error:  # a bug must not kill the only thread that runs the machine
+                log.exception("packml_event_failed", kind=event.kind, error=str(error))
+            self._mirror()
+            with self._settled:
+                self._settled.notify_all()
+
+    def _handle(self, event: Event) -> None:
+        if event.kind == "command":
+            self._command(event.detail["name"], int(event.detail["seq"]))
+        elif event.kind == "mode":
+            self._mode(Mode(int(event.detail["mode"])))
+        elif event.kind in ("state_complete", "execute_done"):
+            if State[event.detail["state"]] == self.current:  # late news of a state already left is dropped
+                self.trigger(event.kind)  # type: ignore[attr-defined]
+        elif event.kind == "fault":
+            self._fault(event.detail["error"])
+
+    def _command(self, name: str, seq: int) -> None:
+        try:
+            self.trigger(name)  # type: ignore[attr-defined]
+        except (MachineError, AttributeError):
+            log.info("packml_command_refused", command=name, state=self.current.name)
+            self.plc.acknowledge(seq, CommandResult.REFUSED)
+            return
+        if name in ("reset", "clear"):
+            self.alarm = 0
+        log.info("packml_command_accepted", command=name, state=self.current.name)
+        self.plc.acknowledge(seq, CommandResult.ACCEPTED)
+
+    def _mode(self, mode: Mode) -> None:
+        if self.current in MODE_CHANGE_STATES:
+            self.mode = mode
+            log.info("packml_mode", mode=mode.name)
+        else:
+            log.info("packml_mode_refused", mode=mode.name, state=self.current.name)
+
+    def _fault(self, error: CellError) -> None:
+        self.alarm = error.alarm
+        log.error("packml_fault", alarm=error.alarm, error=str(error), state=self.current.name)
+        trigger = "abort" if isinstance(error, ABORT_ERRORS) else "hold"
+        if self.may_trigger(trigger):  # type: ignore[attr-defined]
+            self.trigger(trigger)  # type: ignore[attr-defined]
+        elif self.may_trigger("abort"):  # type: ignore[attr-defined]
+            self.trigger("abort")  # type: ignore[attr-defined]
+
+    def _entered(self, _: Any) -> None:
+        """After every transition: record it and start the new state's work, never doing it here."""
+        state = self.current
+        self._leaving.set()
+        self._leaving = threading.Event()
+        self.history.append(state)
+        log.info("packml_state", state=state.name)
+        if state in ACTING or state == S.EXECUTE:
+            self._worker.submit(self._do, state, self.work.get(state), self._leaving)
+
+    def _do(self, state: State, work: Work | None, leaving: threading.Event) -> None:
+        try:
+            if work is not None:
+                work(leaving)
+        except CellError as error:
+            self.post(Event("fault", {"error": error, "state": state.name}))
+            return
+        self.post(Event("execute_done" if state == S.EXECUTE else "state_complete", {"state": state.name}))
+
+    def _mirror(self) -> None:
+        self.plc.set_status(state=int(self.current), mode=int(self.mode), alarm=self.alarm)
+
+    def wait_for(self, state: State, timeout_s: float) -> bool:
+        """Until the machine is in `state` (for tests and the daemon's shutdown), at most timeout_s."""
+        with self._settled:
+            return self._settled.wait_for(lambda: self.current == state, timeout=timeout_s)
+
+
+def feed_from_plc(link: Any, unit: UnitController, stop: threading.Event) -> None:
+    """Turn the PLC link's events into the unit's: commands, mode requests, a lost line as a fault."""
+    while not stop.is_set():
+        event = link.next_event(0.1)
+        if event is None:
+            continue
+        if event.kind == "command":
+            unit.command(event.detail["command"], event.detail["seq"])
+        elif event.kind == "mode_request":
+            unit.post(Event("mode", {"mode": event.detail["mode"]}))
+        elif event.kind in PLC_EVENTS:
+            unit.post(Event("fault", {"error": PLC_EVENTS[event.kind](link.device, event.kind.replace("_", " "))}))

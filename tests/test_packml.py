@@ -1,0 +1,139 @@
+"""The PackML unit against the PLC simulator: commands through the handshake, refusals, faults, mirroring."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+
+from cell.packml import Event, UnitController, feed_from_plc
+from drivers.plc import PlcLink, PlcSettings
+from tests.sims import plc_simulator, wait_until
+from vision.errors import EmergencyStop, ProtectiveStop
+from vision.plc_interface import Mode, State
+
+
+class Cycles:
+    """Execute work that runs `count` cycles, or fails with `error` on its first cycle."""
+
+    def __init__(self) -> None:
+        self.count = 1
+        self.error: Exception | None = None
+        self.started = threading.Event()
+
+    def __call__(self, leaving: threading.Event) -> None:
+        self.started.set()
+        if self.error is not None:
+            error, self.error = self.error, None
+            raise error
+        for _ in range(self.count):
+            if leaving.wait(0.05):
+                return
+
+
+@pytest.fixture
+def unit():
+    with plc_simulator("--cell-watchdog-s", "1.0") as (port, sim):
+        link = PlcLink(PlcSettings("127.0.0.1", port, heartbeat_timeout_s=1.0, backoff_s=0.05))
+        link.start()
+        wait_until(lambda: link.connected, what="the PLC link")  # commands before it are history
+        cycles = Cycles()
+        controller = UnitController(link, {State.EXECUTE: cycles})
+        controller.launch()
+        stop = threading.Event()
+        feeder = threading.Thread(target=feed_from_plc, args=(link, controller, stop), daemon=True)
+        feeder.start()
+        yield controller, sim, cycles
+        stop.set()
+        feeder.join(timeout=2)
+        controller.close()
+        link.close()
+
+
+def command(sim, name: str) -> int:
+    return sim.request("command", name=name)["command_seq"]
+
+
+def answered(sim, seq: int, result: int) -> bool:
+    cell = sim.state()["cell"]
+    return cell["command_ack_seq"] == seq and cell["command_result"] == result
+
+
+def test_reset_start_runs_to_complete_and_every_state_reaches_the_plc(unit) -> None:
+    controller, sim, cycles = unit
+    seq = command(sim, "Reset")
+    wait_until(lambda: answered(sim, seq, 0))
+    assert controller.wait_for(State.IDLE, 3.0)
+    wait_until(lambda: sim.state()["cell"]["state"] == State.IDLE)
+    cycles.count = 3
+    seq = command(sim, "Start")
+    wait_until(lambda: answered(sim, seq, 0))
+    assert controller.wait_for(State.COMPLETE, 5.0)
+    assert controller.history[-5:] == [State.RESETTING, State.IDLE, State.STARTING, State.EXECUTE, State.COMPLETING,
+                                       State.COMPLETE][-5:]
+    wait_until(lambda: sim.state()["cell"]["state"] == State.COMPLETE and sim.state()["cell"]["mode"] == Mode.PRODUCTION)
+
+
+def test_a_command_not_allowed_in_the_state_is_refused_with_result_1(unit) -> None:
+    controller, sim, _ = unit
+    seq = command(sim, "Start")  # Stopped: Start needs Idle
+    wait_until(lambda: answered(sim, seq, 1))
+    assert controller.current == State.STOPPED
+    seq = command(sim, "Unhold")
+    wait_until(lambda: answered(sim, seq, 1))
+
+
+def test_a_protective_stop_in_execute_holds_with_its_alarm_until_unhold(unit) -> None:
+    controller, sim, cycles = unit
+    command(sim, "Reset")
+    assert controller.wait_for(State.IDLE, 3.0)
+    cycles.count = 200
+    cycles.error = ProtectiveStop("UR", "protective stop")
+    command(sim, "Start")
+    assert controller.wait_for(State.HELD, 3.0)
+    wait_until(lambda: sim.state()["cell"]["alarm"] == ProtectiveStop.alarm and sim.state()["cell"]["state"] == State.HELD)
+    seq = command(sim, "Unhold")
+    wait_until(lambda: answered(sim, seq, 0))
+    assert controller.wait_for(State.EXECUTE, 3.0)
+    seq = command(sim, "Stop")
+    wait_until(lambda: answered(sim, seq, 0))
+    assert controller.wait_for(State.STOPPED, 3.0)
+
+
+def test_an_emergency_stop_aborts_and_clear_brings_the_unit_to_stopped(unit) -> None:
+    controller, sim, cycles = unit
+    command(sim, "Reset")
+    assert controller.wait_for(State.IDLE, 3.0)
+    cycles.error = EmergencyStop("UR", "e-stop")
+    command(sim, "Start")
+    assert controller.wait_for(State.ABORTED, 3.0)
+    wait_until(lambda: sim.state()["cell"]["alarm"] == EmergencyStop.alarm)
+    seq = command(sim, "Reset")  # Aborted takes Clear, not Reset
+    wait_until(lambda: answered(sim, seq, 1))
+    command(sim, "Clear")
+    assert controller.wait_for(State.STOPPED, 3.0)
+    wait_until(lambda: sim.state()["cell"]["alarm"] == 0)
+
+
+def test_a_lost_plc_heartbeat_aborts(unit) -> None:
+    controller, sim, _ = unit
+    command(sim, "Reset")
+    assert controller.wait_for(State.IDLE, 3.0)
+    sim.fault("frozen_heartbeat")
+    assert controller.wait_for(State.ABORTED, 5.0)
+    assert controller.alarm == 48
+
+
+def test_modes_change_only_in_a_resting_state(unit) -> None:
+    controller, sim, cycles = unit
+    sim.request("mode", name="Maintenance")
+    wait_until(lambda: controller.mode == Mode.MAINTENANCE and sim.state()["cell"]["mode"] == Mode.MAINTENANCE)
+    command(sim, "Reset")
+    assert controller.wait_for(State.IDLE, 3.0)
+    cycles.count = 200
+    command(sim, "Start")
+    assert controller.wait_for(State.EXECUTE, 3.0)
+    controller.post(Event("mode", {"mode": int(Mode.MANUAL)}))
+    controller.post(Event("mode", {"mode": int(Mode.MANUAL)}))
+    wait_until(lambda: controller.events.empty())
+    assert controller.mode == Mode.MAINTENANCE  # not while executing

@@ -67,3 +67,19 @@ def test_a_bad_hand_eye_file_is_named_with_its_key(tmp_path) -> None:
     with pytest.raises(ConfigError) as error:
         load_cell(path)
     assert error.value.path.endswith("hand-eye-twin.yaml") and error.value.key.startswith("T_tool_camera")
+
+
+def test_config_check_reports_a_valid_file_and_one_line_for_a_bad_one(tmp_path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    ok = subprocess.run([sys.executable, "-m", "cell.cli", "config", "check", str(TWIN), "--json"], cwd=ROOT,
+                        capture_output=True, text=True, timeout=120)
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads(ok.stdout)["robot"] == "ur10e at 127.0.0.1"
+    bad = broken(tmp_path, lambda d: d["devices"]["plc"].update(port=70000))
+    result = subprocess.run([sys.executable, "-m", "cell.cli", "config", "check", str(bad)], cwd=ROOT,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines()[-1].startswith(f"wicket-cell config check: {bad}: devices.plc.port:")

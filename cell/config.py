@@ -127,12 +127,23 @@ class Policies(_Strict):
     unsuspend: Literal["automatic", "plc"] = "automatic"  # when the condition clears, or on the PLC's Unsuspend
 
 
+class PalletGeometry(_Strict):
+    inner_mm: tuple[float, float] = (1130.0, 730.0)  # inside the walls, x along the long side
+    wall_height_mm: float = Field(default=250.0, ge=0)
+    transit_clearance_mm: float = Field(default=200.0, gt=0)  # the tool moves between zones this far above the walls
+
+    @property
+    def transit_z_mm(self) -> float:
+        return self.wall_height_mm + self.transit_clearance_mm
+
+
 class CellFile(_Strict):
     devices: Devices
     camera_file: str
     hand_eye_file: str
     recipes: str
     T_base_pallet: Matrix4
+    pallet: PalletGeometry = PalletGeometry()
     T_base_place: Matrix4  # the gripping point's pose when the pins hang on the conveyor's holders
     reference_marker: ReferenceMarker
     capture: Capture = Capture()

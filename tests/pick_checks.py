@@ -1,0 +1,52 @@
+"""The pick cycle on the digital twin, run by tests/test_pick.py inside a private network namespace.
+
+The cell's own code (cell/pick.py) with the real drivers finds the wickets of a one-layer pallet,
+measures their pins, picks what a gripper pose can take and hangs it on the conveyor; the twin
+judges. Prints one JSON object: the cell's results and the twin's truth.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from cell.config import load_cell
+from cell.pick import PickCycle
+from drivers.gige import GigECamera
+from drivers.ur import URRobot
+from simulators.control import SimulatorControl
+from simulators.netns import private
+from simulators.process import simulator
+from tests.sims import ROOT
+
+LAYER_TOP_MM = 80.0  # one layer of the twin's pallet
+
+
+def main() -> int:
+    assert private(), "run me inside unshare -n"
+    with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
+        config = load_cell(ROOT / "config" / "cell-twin.yaml")
+        twin = SimulatorControl("127.0.0.1", 5600)
+        on_pallet = len(twin.request("truth")["wickets"])
+        robot = URRobot("127.0.0.1")
+        robot.connect()
+        camera = GigECamera("127.0.0.1", packet_size=8192)
+        camera.open()
+        try:
+            cycle = PickCycle(config, robot, camera)
+            cycle.configure_camera()
+            found = cycle.overview(LAYER_TOP_MM + config.file.capture.first_distance_mm)
+            overview_captures = cycle.captures
+            results = [cycle.pick(f).__dict__ for f in found]
+        finally:
+            camera.close()
+            robot.close()
+        truth = twin.request("truth")
+        twin.close()
+    print(json.dumps({"on_pallet": on_pallet, "found": len(found), "overview_captures": overview_captures,
+                      "results": results, "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")}}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

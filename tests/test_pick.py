@@ -1,0 +1,47 @@
+"""The pick cycle on the digital twin: what the cell says it delivered, the twin must have seen delivered."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from simulators import netns
+from tests.sims import ROOT
+
+
+@pytest.fixture(scope="module")
+def run() -> dict:
+    why = netns.available()
+    if why:
+        pytest.skip(f"no private network namespace here ({why}): the twin's camera speaks GigE Vision")
+    result = subprocess.run(netns.command([sys.executable, "-m", "tests.pick_checks"]), cwd=ROOT,
+                            capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def test_the_overview_finds_the_wickets_of_the_layer_in_four_shots(run) -> None:
+    assert run["overview_captures"] == 4
+    assert run["found"] >= run["on_pallet"] * 0.6  # the rest have a pin outside every shot or under print
+
+
+def test_every_wicket_the_cell_delivered_the_twin_saw_hung_on_the_holders(run) -> None:
+    delivered = [r for r in run["results"] if r["outcome"] == "delivered"]
+    assert delivered, "nothing was delivered"
+    assert len(run["truth"]["deliveries"]) == len(delivered)
+    assert run["truth"]["drops"] == [] and run["truth"]["collisions"] == []
+    assert all(max(d["pin_errors_mm"]) <= 10.0 for d in run["truth"]["deliveries"])
+
+
+def test_no_grip_took_a_wrong_or_a_single_pin(run) -> None:
+    assert run["truth"]["grips"], "no grip was tried"
+    assert all(g["held"] == [True, True] and g["wicket"] is not None for g in run["truth"]["grips"])
+
+
+def test_a_wicket_not_taken_is_skipped_with_its_reason(run) -> None:
+    for result in run["results"]:
+        assert result["outcome"] == "delivered" or result["outcome"].startswith("skipped: ") and len(result["outcome"]) > 12
+        assert 2 <= result["captures"] <= 6  # two pins, re-centered at most three times each

@@ -9,6 +9,7 @@ arm is at rest, with the pose read at that moment.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 import structlog
@@ -47,11 +48,37 @@ class PickResult:
     details: dict = field(default_factory=dict)
 
 
+class Zones(Protocol):
+    """The interlocks with the line: told before the tool enters a zone and after it has left it."""
+
+    def enter_pallet(self) -> None: ...
+
+    def leave_pallet(self) -> None: ...
+
+    def enter_conveyor(self) -> None: ...  # waits until the conveyor may take a wicket
+
+    def leave_conveyor(self) -> None: ...  # after the release: the wicket is on the conveyor
+
+
+class NoLine:
+    """No line around the cell (a bench, a test of the motion alone): every zone is free."""
+
+    def enter_pallet(self) -> None: ...
+
+    def leave_pallet(self) -> None: ...
+
+    def enter_conveyor(self) -> None: ...
+
+    def leave_conveyor(self) -> None: ...
+
+
 class PickCycle:
-    def __init__(self, config: CellConfig, robot: Robot, camera: Camera) -> None:
+    def __init__(self, config: CellConfig, robot: Robot, camera: Camera, zones: Zones | None = None) -> None:
         self.config = config
         self.robot = robot
         self.camera = camera
+        self.zones = zones or NoLine()
+        self._in_pallet = False
         f = config.file
         self.light = RingLight(robot, f.capture.light_output)
         self.gripper = PinGripper(robot, GripperSettings(close_output=f.gripper.close_output,
@@ -84,8 +111,7 @@ class PickCycle:
     def _transit(self, T_pallet_tcp: Array) -> None:
         """Cross between zones at transit height: by way of a pose halfway round the base, at the larger
         of the two radii, so that the joint moves do not sweep the tool low through what lies between."""
-        here = self.T_pallet_base @ self.robot.tcp_pose() @ invert_transform(self.T_flange_tcp) @ self.T_flange_tcp
-        start = self.config.T_base_pallet @ here
+        start = self.robot.tcp_pose() @ self.T_flange_tcp  # the robot's TCP is its flange: the gripping point
         goal = self.config.T_base_pallet @ T_pallet_tcp
         a0, a1 = (np.arctan2(t[1, 3], t[0, 3]) for t in (start, goal))
         turn = (a1 - a0 + np.pi) % (2 * np.pi) - np.pi
@@ -116,11 +142,22 @@ class PickCycle:
         width, height = self.config.camera.image_size  # the whole sensor the camera model describes
         self.camera.configure(CameraSettings(exposure_us=c.exposure_us, gain=c.gain, region=(0, 0, width, height)))
 
+    def _into_pallet(self) -> None:
+        if not self._in_pallet:
+            self.zones.enter_pallet()
+            self._in_pallet = True
+
+    def _out_of_pallet(self) -> None:
+        if self._in_pallet:
+            self.zones.leave_pallet()
+            self._in_pallet = False
+
     # ------------------------------------------------------------------ the cycle's steps
     def overview(self, height_mm: float) -> list[Found]:
         """Four shots, one over each quarter of the pallet, from `height_mm` above its floor."""
         x, y = self.config.file.pallet.inner_mm
         found: list[Found] = []
+        self._into_pallet()
         for cx, cy in ((x / 4, y / 4), (3 * x / 4, y / 4), (x / 4, 3 * y / 4), (3 * x / 4, 3 * y / 4)):
             image, T_pallet_camera = self.capture_from(look_at([cx, cy, height_mm], [cx, cy, 0.0]))
             search = find_wickets(image, self.config.camera, self.config.recipes)
@@ -130,6 +167,7 @@ class PickCycle:
                     continue
                 tops = tuple(apply_transform(T_pallet_camera, p.top_center_mm) for p in wicket.pins)
                 found.append(Found(wicket.recipe, marker, tops))  # type: ignore[arg-type]
+        self._out_of_pallet()  # the shots are taken above the transit height
         log.info("overview_done", wickets=len(found), captures=self.captures)
         return sorted(found, key=lambda f: -f.marker_mm[2])  # topmost first
 
@@ -153,6 +191,13 @@ class PickCycle:
     def pick(self, found: Found) -> PickResult:
         """Measure both pins, take them at once and hang the wicket on the conveyor."""
         start = self.captures
+        self._into_pallet()
+        try:
+            return self._pick(found, start)
+        finally:
+            self._out_of_pallet()  # every way out of _pick ends at transit height, or raised
+
+    def _pick(self, found: Found, start: int) -> PickResult:
         measured = [self.measure_pin(top, found.recipe) for top in found.pin_tops_mm]
         if any(m is None for m in measured):
             return PickResult(found.recipe.name, "skipped: a pin was not found at the second distance", self.captures - start)
@@ -178,12 +223,15 @@ class PickCycle:
             place = self.T_pallet_base @ self.config.T_base_place @ turn  # turned grips hang turned: long side out
             over_place = place.copy()
             over_place[2, 3] += APPROACH_MM
+            self._out_of_pallet()
+            self.zones.enter_conveyor()
             self._transit(self._at_transit(over_place))
             self._straight(over_place)
             self._straight(place)
             self.gripper.open()
             self._straight(over_place)
             self._straight(self._at_transit(over_place))
+            self.zones.leave_conveyor()
         except _Unreachable as error:
             return PickResult(found.recipe.name, f"skipped: {error}", self.captures - start, grip.point_mm.tolist())
         return PickResult(found.recipe.name, "delivered", self.captures - start, grip.point_mm.tolist(),

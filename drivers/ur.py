@@ -33,6 +33,7 @@ from vision.geometry import Array, pose_transform, transform_pose
 
 log = structlog.get_logger("drivers.ur")
 PLAYING = 2
+RESTART_ATTEMPTS = 3
 TOOL_INPUT_SHIFT = 16
 
 
@@ -366,7 +367,7 @@ class URRobot:
         """
         if not self.connected:
             self.connect()
-        state = self.safety()
+        state = self._fresh_safety()
         log.info("robot_recovery_started", host=self.host, state=str(state))
         if state.emergency_stop:
             raise EmergencyStop(self.device, "the emergency stop must be released by a person first")
@@ -375,18 +376,30 @@ class URRobot:
         if state.fault:
             self._call("dashboard", "restartSafety")
             self._await("the safety system to restart", lambda s: s.safety_mode == 1, self.settings.power_timeout_s)
-        if self.safety().robot_mode != 7:
+        if self._fresh_safety().robot_mode != 7:
             self._call("dashboard", "powerOn")
             self._await("power on", lambda s: s.robot_mode in (5, 7), self.settings.power_timeout_s)
             self._call("dashboard", "brakeRelease")
             self._await("brake release", lambda s: s.robot_mode == 7, self.settings.power_timeout_s)
-        if not self.safety().program_running:
-            self._restart_program()
-        state = self.safety()
-        if not state.ready:
+        for _ in range(RESTART_ATTEMPTS):  # a state read just after a stall may still be an old one: look again
+            state = self._fresh_safety()
+            if state.ready:
+                log.info("robot_recovered", host=self.host)
+                return
             self._raise_for(state, "recover")
-            raise CommandRefused(self.device, f"recovery did not bring the arm back ({state})")
-        log.info("robot_recovered", host=self.host)
+            self._restart_program()
+        raise CommandRefused(self.device, f"recovery did not bring the arm back ({state})")
+
+    def _fresh_safety(self) -> SafetyState:
+        """The state from a packet that arrived after this call: what recovery decides on must not be stale
+        (after a stall or a paused link the last packet can be seconds old)."""
+        first = self._status()["timestamp"]
+        deadline = time.monotonic() + self.settings.stale_s
+        while True:
+            status = self._status()
+            if status["timestamp"] != first or time.monotonic() > deadline:
+                return SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == PLAYING)
+            time.sleep(self.settings.poll_s)
 
     def _unlock_protective_stop(self) -> None:
         deadline = time.monotonic() + self.settings.unlock_timeout_s

@@ -1,0 +1,48 @@
+"""The cell controller on the digital twin, run by tests/test_controller.py inside a private network namespace.
+
+The PLC simulator's operator sends Reset and Start; the controller empties the one-layer pallet
+of what a gripper pose can take and ends in Complete. Prints the cell's results, the PLC's words
+and the twin's truth as one JSON object.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from cell.config import load_cell
+from cell.controller import CellController
+from simulators.control import SimulatorControl
+from simulators.netns import private
+from simulators.process import simulator
+from tests.sims import ROOT, wait_until
+from vision.plc_interface import State
+
+
+def main() -> int:
+    assert private(), "run me inside unshare -n"
+    with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
+        plc = SimulatorControl("127.0.0.1", 5502)
+        twin = SimulatorControl("127.0.0.1", 5600)
+        controller = CellController(load_cell(ROOT / "config" / "cell-twin.yaml"))
+        controller.open()
+        try:
+            states = []
+            plc.request("command", name="Reset")
+            wait_until(lambda: plc.state()["cell"]["state"] == State.IDLE, timeout_s=60.0, what="Idle")
+            states.append("IDLE")
+            plc.request("command", name="Start")
+            wait_until(lambda: plc.state()["cell"]["state"] == State.COMPLETE, timeout_s=600.0, what="Complete")
+            states.append("COMPLETE")
+            words = plc.state()
+        finally:
+            controller.close()
+        truth = twin.request("truth")
+    print(json.dumps({"states": states, "history": [s.name for s in controller.unit.history],
+                      "results": [r.__dict__ for r in controller.results], "plc": words,
+                      "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")}}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

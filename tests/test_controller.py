@@ -1,0 +1,46 @@
+"""The cell controller end to end on the digital twin: Reset and Start from the PLC, a pallet to Complete."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from simulators import netns
+from tests.sims import ROOT
+from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, PalletStatus, State
+
+
+@pytest.fixture(scope="module")
+def run() -> dict:
+    why = netns.available()
+    if why:
+        pytest.skip(f"no private network namespace here ({why}): the twin's camera speaks GigE Vision")
+    result = subprocess.run(netns.command([sys.executable, "-m", "tests.controller_checks"]), cwd=ROOT,
+                            capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
+    line = next(l for l in reversed(result.stdout.splitlines()) if l.startswith('{"states"'))
+    return json.loads(line)
+
+
+def test_reset_and_start_from_the_plc_run_the_pallet_to_complete(run) -> None:
+    assert run["history"] == ["RESETTING", "IDLE", "STARTING", "EXECUTE", "COMPLETING", "COMPLETE"]
+    cell = run["plc"]["cell"]
+    assert cell["state"] == State.COMPLETE and cell["alarm"] == 0
+    assert cell["pallet_status"] == PalletStatus.COMPLETE
+
+
+def test_the_plc_counts_each_wicket_the_twin_saw_delivered(run) -> None:
+    delivered = [r for r in run["results"] if r["outcome"] == "delivered"]
+    assert delivered and len(run["truth"]["deliveries"]) == len(delivered)
+    cell = run["plc"]["cell"]
+    assert cell["placed_seq"] == cell["wickets_placed"] == len(delivered)
+    assert run["plc"]["delivered"] == len(delivered)  # the PLC's conveyor indexed once per wicket
+    assert run["truth"]["drops"] == [] and run["truth"]["collisions"] == []
+
+
+def test_the_robot_is_out_of_both_zones_at_the_end(run) -> None:
+    assert run["plc"]["cell"]["zones"] == ZONE_PALLET_CLEAR | ZONE_CONVEYOR_CLEAR
+    assert not [a for a in run["plc"]["alarms"] if a.startswith("interlock")]

@@ -20,7 +20,8 @@ class Subcommand:
 
 
 SUBCOMMANDS: tuple[Subcommand, ...] = (
-    Subcommand(("demo",), "simulators.demo", "render a simulated pallet, find its wickets and compare with the truth"),
+    Subcommand(("demo",), "simulators.cell.demo", "the cell controller empties a simulated pallet on the digital twin"),
+    Subcommand(("demo", "vision"), "simulators.demo", "render a simulated pallet, find its wickets and compare with the truth"),
     Subcommand(("config", "check"), "cell.config_cli", "validate a cell.yaml with its camera, hand-eye and recipe files"),
     Subcommand(("vision", "measure-pin"), "cell.vision_cli", "measure the pins in a close-up image"),
     Subcommand(("vision", "find-wickets"), "cell.vision_cli", "find wickets (marker and both pins) in an overview image"),

@@ -12,11 +12,12 @@ from __future__ import annotations
 import threading
 import time
 
+import numpy as np
 import structlog
 
 from cell.config import CellConfig
 from cell.packml import UnitController, feed_from_plc
-from cell.pick import PickCycle, PickResult
+from cell.pick import SAME_WICKET_MM, PickCycle, PickResult
 from drivers.camera import Camera
 from drivers.gige import GigECamera
 from drivers.plc import PlcLink, PlcSettings
@@ -84,6 +85,7 @@ class CellController:
                                               State.HOLDING: self._halt, State.UNHOLDING: self._recover,
                                               State.CLEARING: self._recover})
         self.results: list[PickResult] = []
+        self.vision_s = 0.0
         self._stop = threading.Event()
         self._feeder = threading.Thread(target=feed_from_plc, args=(self.plc, self.unit, self._stop), daemon=True)
 
@@ -120,19 +122,25 @@ class CellController:
         self.plc.set_status(pallet_status=int(PalletStatus.WORKING))
         delivered_in_pass = True
         height = self.config.file.pallet.wall_height_mm + self.config.file.capture.first_distance_mm
+        skipped: list = []  # markers of wickets already skipped: a later pass does not measure them again
         while delivered_in_pass and not leaving.is_set():
             delivered_in_pass = False
             for found in cycle.overview(height):
                 if leaving.is_set():
                     return
+                if any(np.linalg.norm(found.marker_mm - marker) < SAME_WICKET_MM for marker in skipped):
+                    continue
                 started, captures = time.monotonic(), cycle.captures
                 result = cycle.pick(found)
                 self.results.append(result)
                 log.info("wicket_done", recipe=result.recipe, outcome=result.outcome, captures=result.captures)
-                if result.outcome == "delivered":
+                if result.outcome != "delivered":
+                    skipped.append(found.marker_mm)
+                else:
                     delivered_in_pass = True
                     self.plc.set_status(last_cycle_ds=int((time.monotonic() - started) * 10) % 65536,
                                         captures_last=cycle.captures - captures)
+        self.vision_s += cycle.vision_s
         if not leaving.is_set():
             self.plc.set_status(pallet_status=int(PalletStatus.COMPLETE))
 

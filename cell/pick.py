@@ -8,6 +8,7 @@ arm is at rest, with the pose read at that moment.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -87,6 +88,7 @@ class PickCycle:
         self.T_flange_tcp = np.asarray(f.gripper.T_flange_tcp, dtype=float)
         self.T_pallet_base = invert_transform(config.T_base_pallet)
         self.captures = 0
+        self.vision_s = 0.0  # computation time of the vision, for the cycle-time account
 
     # ------------------------------------------------------------------ motion and capture
     def _move_flange(self, T_base_flange: Array) -> None:
@@ -160,7 +162,9 @@ class PickCycle:
         self._into_pallet()
         for cx, cy in ((x / 4, y / 4), (3 * x / 4, y / 4), (x / 4, 3 * y / 4), (3 * x / 4, 3 * y / 4)):
             image, T_pallet_camera = self.capture_from(look_at([cx, cy, height_mm], [cx, cy, 0.0]))
+            started = time.perf_counter()
             search = find_wickets(image, self.config.camera, self.config.recipes)
+            self.vision_s += time.perf_counter() - started
             for wicket in search.wickets:
                 marker = apply_transform(T_pallet_camera, wicket.marker.center_mm)
                 if any(np.linalg.norm(marker - f.marker_mm) < SAME_WICKET_MM for f in found):
@@ -177,7 +181,9 @@ class PickCycle:
         target = np.asarray(estimate, dtype=float)
         for _ in range(self.config.file.iterations.recenter_max):
             image, T_pallet_camera = self.capture_from(look_at(target + [0.0, 0.0, distance], target))
+            started = time.perf_counter()
             pins = measure_pins(image, self.config.camera, recipe.pin)
+            self.vision_s += time.perf_counter() - started
             if not pins:
                 return None
             pin = pins[0]  # nearest the image centre

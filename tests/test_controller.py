@@ -44,3 +44,16 @@ def test_the_plc_counts_each_wicket_the_twin_saw_delivered(run) -> None:
 def test_the_robot_is_out_of_both_zones_at_the_end(run) -> None:
     assert run["plc"]["cell"]["zones"] == ZONE_PALLET_CLEAR | ZONE_CONVEYOR_CLEAR
     assert not [a for a in run["plc"]["alarms"] if a.startswith("interlock")]
+
+
+def test_make_demo_runs_the_twin_and_reports_what_it_judged() -> None:
+    why = netns.available()
+    if why:
+        pytest.skip(f"no private network namespace here ({why})")
+    result = subprocess.run([sys.executable, "-m", "cell.cli", "demo"], cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    out = result.stdout
+    assert "end state COMPLETE; 12 wickets on the pallet" in out
+    delivered = int(out.split("delivered (as the twin judged): ")[1].split(";")[0])
+    assert delivered >= 1 and "dropped: 0; touches: 0" in out
+    assert "cycle time per delivered wicket:" in out and "grip error against the truth" in out

@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import itertools
+import json
 import os
+import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import pytest
+
+from simulators import netns
 from simulators.control import SimulatorControl
 from simulators.process import simulator
 from simulators.process import ur_simulator as start_simulator
@@ -42,6 +48,19 @@ def plc_simulator(*args: str) -> Iterator[tuple[int, SimulatorControl]]:
             yield port, control
         finally:
             control.close()
+
+
+def run_privately(module: str, key: str, timeout_s: float = 900.0) -> dict:
+    """Run `python -m module` in a private network namespace (skip the test where none can be made) and
+    return the JSON object it printed last: the one starting with `{"key"`."""
+    why = netns.available()
+    if why:
+        pytest.skip(f"no private network namespace here ({why}): GigE Vision must not run in the machine's own")
+    result = subprocess.run(netns.command([sys.executable, "-m", module]), cwd=ROOT, capture_output=True, text=True,
+                            timeout=timeout_s)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
+    line = next(line for line in reversed(result.stdout.splitlines()) if line.startswith('{"' + key + '"'))
+    return json.loads(line)
 
 
 def wait_until(condition: Callable[[], bool], timeout_s: float = 5.0, what: str = "the condition") -> None:

@@ -2,27 +2,19 @@
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 
 import pytest
 
 from simulators import netns
-from tests.sims import ROOT
+from tests.sims import ROOT, run_privately
 from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, PalletStatus, State
 
 
 @pytest.fixture(scope="module")
 def run() -> dict:
-    why = netns.available()
-    if why:
-        pytest.skip(f"no private network namespace here ({why}): the twin's camera speaks GigE Vision")
-    result = subprocess.run(netns.command([sys.executable, "-m", "tests.controller_checks"]), cwd=ROOT,
-                            capture_output=True, text=True, timeout=900)
-    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
-    line = next(l for l in reversed(result.stdout.splitlines()) if l.startswith('{"states"'))
-    return json.loads(line)
+    return run_privately("tests.controller_checks", "states", timeout_s=900)
 
 
 def test_reset_and_start_from_the_plc_run_the_pallet_to_complete(run) -> None:

@@ -9,18 +9,12 @@ import sys
 import pytest
 
 from simulators import netns
-from tests.sims import ROOT
+from tests.sims import ROOT, run_privately
 
 
 @pytest.fixture(scope="module")
 def observed() -> dict:
-    why = netns.available()
-    if why:
-        pytest.skip(f"no private network namespace here ({why}): GigE Vision must not run in the machine's own")
-    result = subprocess.run(netns.command([sys.executable, "-m", "tests.gige_checks"]), cwd=ROOT,
-                            capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
-    return json.loads(result.stdout.strip().splitlines()[-1])
+    return run_privately("tests.gige_checks", "full", timeout_s=300)
 
 
 def test_frames_are_the_rendered_scene_one_per_trigger(observed) -> None:

@@ -2,25 +2,14 @@
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
 import pytest
 
-from simulators import netns
-from tests.sims import ROOT
+from tests.sims import run_privately
 
 
 @pytest.fixture(scope="module")
 def run() -> dict:
-    why = netns.available()
-    if why:
-        pytest.skip(f"no private network namespace here ({why}): the twin's camera speaks GigE Vision")
-    result = subprocess.run(netns.command([sys.executable, "-m", "tests.pick_checks"]), cwd=ROOT,
-                            capture_output=True, text=True, timeout=900)
-    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
-    return json.loads(result.stdout.strip().splitlines()[-1])
+    return run_privately("tests.pick_checks", "on_pallet", timeout_s=900)
 
 
 def test_the_overview_finds_the_wickets_of_the_layer_in_four_shots(run) -> None:

@@ -2,25 +2,14 @@
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
 import pytest
 
-from simulators import netns
-from tests.sims import ROOT
+from tests.sims import run_privately
 
 
 @pytest.fixture(scope="module")
 def observed() -> dict:
-    why = netns.available()
-    if why:
-        pytest.skip(f"no private network namespace here ({why}): the twin's camera speaks GigE Vision")
-    result = subprocess.run(netns.command([sys.executable, "-m", "tests.twin_checks"]), cwd=ROOT,
-                            capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
-    return json.loads(result.stdout.strip().splitlines()[-1])
+    return run_privately("tests.twin_checks", "measure", timeout_s=600)
 
 
 def test_a_pin_seen_through_ur_rtde_and_gige_is_measured_where_it_truly_is(observed) -> None:

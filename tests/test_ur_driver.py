@@ -15,7 +15,7 @@ from drivers.ur import URRobot, URSettings
 from simulators.ur.kinematics import MODELS, forward
 from tests.sims import ur_simulator, wait_until
 from vision.errors import (CommandRefused, DeviceConnectionError, DeviceTimeout, EmergencyStop, GripError,
-                           MotionInterrupted, ProtectiveStop)
+                           ProtectiveStop)
 
 FAST = URSettings(backoff_s=0.1, connect_attempts=3)
 

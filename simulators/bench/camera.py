@@ -10,10 +10,8 @@ import argparse
 import json
 import time
 
-import numpy as np
-
 from simulators import netns
-from simulators.bench.tables import markdown
+from simulators.bench.tables import latency, markdown
 
 CONTROL_PORT = 3957
 
@@ -37,9 +35,9 @@ def measure(frames: int, packet_size: int) -> dict[str, object]:
             statistics = camera.statistics()
         finally:
             camera.close()
-    ms = np.array(times) * 1000.0
+    spread = latency(times)
     return {"frames": frames, "image_px": [1600, 1200], "pixel_format": "Mono8", "packet_size": packet_size,
-            "median_ms": round(float(np.median(ms)), 2), "p95_ms": round(float(np.percentile(ms, 95)), 2),
+            "median_ms": spread["median_ms"], "p95_ms": spread["p95_ms"],
             "incomplete": statistics["incomplete"], "missing_packets": statistics["missing_packets"]}
 
 

@@ -8,28 +8,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
-from collections.abc import Callable
 from contextlib import nullcontext
 
-import numpy as np
 from pymodbus.client import ModbusTcpClient
 
-from simulators.bench.tables import markdown
+from simulators.bench.tables import markdown, timed
 from simulators.process import simulator
 from vision.plc_interface import CELL_AREA, CELL_WORDS, PLC_AREA, PLC_WORDS
 
 DEFAULT_PORT = 15502
-
-
-def _timed(action: Callable[[], None], samples: int) -> dict[str, float]:
-    times = []
-    for _ in range(samples):
-        start = time.perf_counter()
-        action()
-        times.append(time.perf_counter() - start)
-    ms = np.array(times) * 1000.0
-    return {"samples": samples, "median_ms": round(float(np.median(ms)), 3), "p95_ms": round(float(np.percentile(ms, 95)), 3)}
 
 
 def measure(host: str, port: int, samples: int) -> list[dict[str, object]]:
@@ -49,9 +36,9 @@ def measure(host: str, port: int, samples: int) -> list[dict[str, object]]:
             read()
             write()
 
-        return [{"request": "read 8 PLC words", **_timed(read, samples)},
-                {"request": "write 12 cell words", **_timed(write, samples)},
-                {"request": "poll cycle (read + write)", **_timed(cycle, samples)}]
+        return [{"request": "read 8 PLC words", **timed(read, samples)},
+                {"request": "write 12 cell words", **timed(write, samples)},
+                {"request": "poll cycle (read + write)", **timed(cycle, samples)}]
     finally:
         client.close()
 

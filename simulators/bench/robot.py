@@ -9,27 +9,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
-from collections.abc import Callable
 from contextlib import nullcontext
 
-import numpy as np
-
 from drivers.ur import URRobot
-from simulators.bench.tables import markdown
+from simulators.bench.tables import markdown, timed
 from simulators.process import ur_simulator
 
 DEFAULT_HOST = "127.0.0.9"
-
-
-def _timed(action: Callable[[], object], samples: int) -> dict[str, float]:
-    times = []
-    for _ in range(samples):
-        start = time.perf_counter()
-        action()
-        times.append(time.perf_counter() - start)
-    ms = np.array(times) * 1000.0
-    return {"samples": samples, "median_ms": round(float(np.median(ms)), 3), "p95_ms": round(float(np.percentile(ms, 95)), 3)}
 
 
 def measure(host: str, samples: int) -> list[dict[str, object]]:
@@ -46,8 +32,8 @@ def measure(host: str, samples: int) -> list[dict[str, object]]:
             if not control.moveL(pose, 0.25, 1.2):
                 raise RuntimeError("moveL refused by the simulator")
 
-        results.append({"operation": "zero-length moveL", "through": "ur-rtde", **_timed(zero_move, samples)})
-        results.append({"operation": "TCP pose read", "through": "ur-rtde", **_timed(receive.getActualTCPPose, samples)})
+        results.append({"operation": "zero-length moveL", "through": "ur-rtde", **timed(zero_move, samples)})
+        results.append({"operation": "TCP pose read", "through": "ur-rtde", **timed(receive.getActualTCPPose, samples)})
     finally:
         control.disconnect()
         receive.disconnect()
@@ -56,8 +42,8 @@ def measure(host: str, samples: int) -> list[dict[str, object]]:
     try:
         here = robot.tcp_pose()
         results.append({"operation": "zero-length moveL", "through": "UR driver",
-                        **_timed(lambda: robot.move_linear(here, 250.0, 1200.0), samples)})
-        results.append({"operation": "TCP pose read", "through": "UR driver", **_timed(robot.tcp_pose, samples)})
+                        **timed(lambda: robot.move_linear(here, 250.0, 1200.0), samples)})
+        results.append({"operation": "TCP pose read", "through": "UR driver", **timed(robot.tcp_pose, samples)})
     finally:
         robot.close()
     return results

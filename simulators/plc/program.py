@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from simulators.events import EventLog
 from vision.plc_interface import (CELL_AREA, CELL_WORDS, COUNTER_MODULUS, PLC_AREA, PLC_WORDS, ZONE_CONVEYOR_CLEAR,
                                   ZONE_PALLET_CLEAR, Command, Mode, address, advanced, cell_words, plc_words)
 
@@ -78,7 +79,7 @@ class PlcProgram:
         self.image = [0] * IMAGE_SIZE
         self.faults = Faults()
         self.alarms: set[str] = set()
-        self.events: list[str] = []
+        self.events = EventLog(lambda: time.monotonic() - self._started)
         self.delivered = 0
         self._pending: list[_Pending] = []
         self._started = time.monotonic()
@@ -116,11 +117,10 @@ class PlcProgram:
             cell = cell_words(self.image[CELL_AREA:CELL_AREA + CELL_WORDS])
             return {"plc": plc.__dict__, "cell": cell.__dict__, "alarms": sorted(self.alarms),
                     "delivered": self.delivered, "pending": [p.kind for p in self._pending],
-                    "events": self.events[-50:], "faults": self.faults.__dict__}
+                    "events": self.events.recent(), "faults": self.faults.__dict__}
 
     def log(self, event: str) -> None:
-        self.events.append(f"{time.monotonic() - self._started:.3f} {event}")
-        del self.events[:-500]
+        self.events.add(event)
 
     def _alarm(self, name: str, active: bool) -> None:
         if active and name not in self.alarms:

@@ -18,6 +18,7 @@ from enum import IntEnum
 import numpy as np
 
 from vision.geometry import Array, invert_transform, pose_transform, transform_pose
+from simulators.events import EventLog
 from simulators.ur.kinematics import JOINT_LIMIT_RAD, MODELS, ArmModel, branch_of, forward, inverse, nearest, solve_branch
 from simulators.ur.motion import Braking, JointMove, LinearMove
 from simulators.ur.rtde_types import REGISTER_COUNT, TYPES, register
@@ -127,7 +128,7 @@ class _Motion:
 
     def share(self, t: float) -> float:
         """Share of the way covered t simulated seconds after the start."""
-        return self.plan.fraction(t) if isinstance(self.plan, Braking) else self.plan.profile.fraction(t)
+        return self.plan.fraction(t)
 
 
 class Controller:
@@ -161,7 +162,7 @@ class Controller:
         self.output_bits = [False] * 128
         self.fingers = FingerWorld()
         self.moves: list[MoveRecord] = []
-        self.events: list[str] = []
+        self.events = EventLog(self.now)
         self.program = ""  # the control script running (or paused), "" when none
         self.loaded_program = ""
         self.refuse_scripts = 0  # fault: this many uploads are ignored
@@ -227,8 +228,7 @@ class Controller:
             self.set_digital_inputs(bits, 0b11 << TOOL_SHIFT)
 
     def log(self, event: str) -> None:
-        self.events.append(f"{self.now():.3f} {event}")
-        del self.events[:-500]
+        self.events.add(event)
 
     # ------------------------------------------------------------------ kinematics
     def _flange(self, q: Array | None = None) -> Array:
@@ -624,7 +624,7 @@ class Controller:
             "payload_kg": self.payload_kg, "safety_mode": self.safety_mode.name, "robot_mode": self.robot_mode.name,
             "runtime_state": self.runtime_state.name, "program": self.program, "moving": self.moving,
             "digital_outputs": self.digital_outputs, "digital_inputs": self.digital_inputs,
-            "watchdog_hz": self._watchdog_hz, "events": self.events[-50:],
+            "watchdog_hz": self._watchdog_hz, "events": self.events.recent(),
         }
 
     def move_log(self) -> list[dict[str, object]]:

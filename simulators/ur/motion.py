@@ -63,8 +63,24 @@ class Trapezoid:
         return 1.0 if self.distance == 0 else self.covered(t) / self.distance
 
 
+class _Profiled:
+    """Timing of a move along its path: what moveJ and moveL share; the subclass has `profile` and `along`."""
+
+    profile: Trapezoid
+
+    @property
+    def duration(self) -> float:
+        return self.profile.duration
+
+    def fraction(self, t: float) -> float:
+        return self.profile.fraction(t)
+
+    def at(self, t: float) -> Array:
+        return self.along(self.fraction(t))  # type: ignore[attr-defined]
+
+
 @dataclass(frozen=True)
-class JointMove:
+class JointMove(_Profiled):
     start: Array
     target: Array
     profile: Trapezoid
@@ -74,20 +90,13 @@ class JointMove:
         start, target = np.asarray(start, dtype=float), np.asarray(target, dtype=float)
         return JointMove(start, target, Trapezoid.plan(float(np.max(np.abs(target - start))), speed, acceleration))
 
-    @property
-    def duration(self) -> float:
-        return self.profile.duration
-
-    def at(self, t: float) -> Array:
-        return self.along(self.profile.fraction(t))
-
     def along(self, s: float) -> Array:
         """Joints at the share s (0 to 1) of the way."""
         return self.start + (self.target - self.start) * s
 
 
 @dataclass(frozen=True)
-class LinearMove:
+class LinearMove(_Profiled):
     start: Array  # 4 x 4 tool pose, metres
     target: Array
     axis: Array  # of the turn from the start's orientation to the target's
@@ -105,13 +114,6 @@ class LinearMove:
         translation = float(np.linalg.norm(target[:3, 3] - start[:3, 3]))
         distance = translation if translation > 1e-9 else angle
         return LinearMove(start, target, axis / np.linalg.norm(axis), angle, Trapezoid.plan(distance, speed, acceleration))
-
-    @property
-    def duration(self) -> float:
-        return self.profile.duration
-
-    def at(self, t: float) -> Array:
-        return self.along(self.profile.fraction(t))
 
     def along(self, s: float) -> Array:
         """Tool pose at the share s (0 to 1) of the way."""
@@ -153,6 +155,3 @@ class Braking:
         tau = min(t, self.duration) - self.since
         covered = profile.covered(self.since) + speed * tau - 0.5 * self.deceleration * tau * tau
         return min(covered, profile.distance) / profile.distance
-
-    def at(self, t: float) -> Array:
-        return self.move.along(self.fraction(t))

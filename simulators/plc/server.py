@@ -107,10 +107,10 @@ class PlcSimulator:
         handlers: dict[str, Callable[[], dict[str, Any]]] = {
             "state": p.snapshot,
             "command": lambda: {"command_seq": p.command(str(request["name"]))},
-            "pallet": lambda: _done(p.pallet, request["action"]),
-            "mode": lambda: _done(p.mode, request["name"]),
-            "recipe": lambda: _done(p.recipe, int(request["number"])),
-            "preset": lambda: _done(lambda _: p.preset(request["name"], int(request["value"])), None),
+            "pallet": lambda: _done(p.pallet(request["action"])),
+            "mode": lambda: _done(p.mode(request["name"])),
+            "recipe": lambda: _done(p.recipe(int(request["number"]))),
+            "preset": lambda: _done(p.preset(request["name"], int(request["value"]))),
             "fault": lambda: self._fault(request),
         }
         if cmd not in handlers:
@@ -143,6 +143,6 @@ class PlcSimulator:
         return {}
 
 
-def _done(action: Callable[[Any], None], value: Any) -> dict[str, Any]:
-    action(value)
+def _done(_: None) -> dict[str, Any]:
+    """The reply of a request that only acts."""
     return {}

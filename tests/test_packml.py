@@ -134,6 +134,6 @@ def test_modes_change_only_in_a_resting_state(unit) -> None:
     command(sim, "Start")
     assert controller.wait_for(State.EXECUTE, 3.0)
     controller.post(Event("mode", {"mode": int(Mode.MANUAL)}))
-    controller.post(Event("mode", {"mode": int(Mode.MANUAL)}))
-    wait_until(lambda: controller.events.empty())
+    seq = command(sim, "Reset")  # refused in Execute; its answer comes after the mode request was handled
+    wait_until(lambda: answered(sim, seq, 1))
     assert controller.mode == Mode.MAINTENANCE  # not while executing

@@ -17,7 +17,7 @@ import structlog
 
 from cell.config import CellConfig
 from cell.packml import UnitController, feed_from_plc
-from cell.pick import SAME_WICKET_MM, PickCycle, PickResult
+from cell.pick import SAME_WICKET_MM, PickCycle, PickResult, configure_camera
 from drivers.camera import Camera
 from drivers.gige import GigECamera
 from drivers.plc import PlcLink, PlcSettings
@@ -114,7 +114,7 @@ class CellController:
     def _reset(self, leaving: threading.Event) -> None:
         if not self.robot.safety().ready:
             self.robot.recover()
-        PickCycle(self.config, self.robot, self.camera).configure_camera()
+        configure_camera(self.camera, self.config)
         self.plc.set_status(wickets_placed=0, pallet_status=int(PalletStatus.NONE))
 
     def _execute(self, leaving: threading.Event) -> None:

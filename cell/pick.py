@@ -9,7 +9,7 @@ arm is at rest, with the pose read at that moment.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -46,7 +46,13 @@ class PickResult:
     outcome: str  # delivered | skipped: <reason> | failed: <reason>
     captures: int
     grip_mm: list[float] | None = None
-    details: dict = field(default_factory=dict)
+
+
+def configure_camera(camera: Camera, config: CellConfig) -> None:
+    """The capture settings of cell.yaml, over the whole sensor the camera model describes."""
+    c = config.file.capture
+    width, height = config.camera.image_size
+    camera.configure(CameraSettings(exposure_us=c.exposure_us, gain=c.gain, region=(0, 0, width, height)))
 
 
 class Zones(Protocol):
@@ -138,11 +144,6 @@ class PickCycle:
         frame = self.light.capture(self.camera, self.config.file.capture.timeout_s)
         self.captures += 1
         return frame.image, self.T_pallet_base @ steady.T_base_tool @ self.config.T_tool_camera
-
-    def configure_camera(self) -> None:
-        c = self.config.file.capture
-        width, height = self.config.camera.image_size  # the whole sensor the camera model describes
-        self.camera.configure(CameraSettings(exposure_us=c.exposure_us, gain=c.gain, region=(0, 0, width, height)))
 
     def _into_pallet(self) -> None:
         if not self._in_pallet:
@@ -240,8 +241,7 @@ class PickCycle:
             self.zones.leave_conveyor()
         except _Unreachable as error:
             return PickResult(found.recipe.name, f"skipped: {error}", self.captures - start, grip.point_mm.tolist())
-        return PickResult(found.recipe.name, "delivered", self.captures - start, grip.point_mm.tolist(),
-                          {"axes_apart_deg": grip.axes_apart_deg})
+        return PickResult(found.recipe.name, "delivered", self.captures - start, grip.point_mm.tolist())
 
     def _clear_grip(self, grip: CommonGrip) -> tuple[Array, Array] | None:
         """The grip pose, or the same turned half round its approach (the fingers are alike), that keeps

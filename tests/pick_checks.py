@@ -11,7 +11,7 @@ import json
 import sys
 
 from cell.config import load_cell
-from cell.pick import PickCycle
+from cell.pick import PickCycle, configure_camera
 from drivers.gige import GigECamera
 from drivers.ur import URRobot
 from simulators.control import SimulatorControl
@@ -34,7 +34,7 @@ def main() -> int:
         camera.open()
         try:
             cycle = PickCycle(config, robot, camera)
-            cycle.configure_camera()
+            configure_camera(camera, config)
             found = cycle.overview(LAYER_TOP_MM + config.file.capture.first_distance_mm)
             overview_captures = cycle.captures
             results = [cycle.pick(f).__dict__ for f in found]

@@ -105,6 +105,7 @@ class Speeds(_Strict):
 class Tolerances(_Strict):
     recenter_mm: float = Field(default=1.0, gt=0)
     steady_timeout_s: float = Field(default=5.0, gt=0)
+    line_wait_s: float = Field(default=10.0, gt=0)  # for the conveyor or the pallet, before the cell suspends
 
 
 class Iterations(_Strict):
@@ -113,14 +114,14 @@ class Iterations(_Strict):
     reshoots: int = Field(default=1, ge=0, le=5)
 
 
-class PinNotFound(str, Enum):
+class PinNotFoundPolicy(str, Enum):
     RESHOOT_THEN_SKIP = "reshoot_then_skip"
     SKIP = "skip"
     HOLD = "hold"
 
 
 class Policies(_Strict):
-    pin_not_found: PinNotFound = PinNotFound.RESHOOT_THEN_SKIP
+    pin_not_found: PinNotFoundPolicy = PinNotFoundPolicy.RESHOOT_THEN_SKIP
     marker_unreadable: Literal["skip", "hold"] = "skip"
     grip_not_verified: Literal["retry_then_hold", "hold"] = "retry_then_hold"
     conveyor_not_ready: Literal["suspend", "wait"] = "suspend"

@@ -1,10 +1,14 @@
 """The cell controller: the devices of cell.yaml, the PackML unit and the pick cycle as its work.
 
-Execute runs the cycle over the pallet: the overview shots, then each wicket topmost first, until
-a pass delivers nothing more (the pallet is empty of what a gripper pose can take): Completing,
-then Complete. Before the tool enters the pallet zone or the conveyor, the line is asked
-(pallet_present, conveyor_ready) and the zone bits are cleared; once out, they are set again,
-and a released wicket steps placed_seq on.
+Reset recovers the arm if it needs it, sets the camera up, checks the calibration on the reference
+marker (refusing Production when it is off) and starts a new pallet. Execute runs the cycle over
+it: passes of overview shots, layer by layer from the top, each wicket topmost first, until a pass
+delivers nothing and no lower layer came into view (the pallet is empty of what a gripper pose can
+take): Completing, then Complete. Maintenance picks one wicket per Start; Manual moves nothing.
+Before the tool enters the pallet zone or the conveyor, the line is asked (pallet_present,
+conveyor_ready) and the zone bits are cleared; once out, they are set again, and a released wicket
+steps placed_seq on. A line that stays not ready suspends the cell, which unsuspends by itself
+once it is ready (or on the PLC's Unsuspend, as cell.yaml says).
 """
 
 from __future__ import annotations
@@ -15,49 +19,60 @@ import time
 import numpy as np
 import structlog
 
+from cell.calibration import check_reference
 from cell.config import CellConfig
 from cell.packml import UnitController, feed_from_plc
-from cell.pick import SAME_WICKET_MM, PickCycle, PickResult, configure_camera
+from cell.pick import Keep, PickCycle, PickResult, configure_camera
 from drivers.camera import Camera
 from drivers.gige import GigECamera
 from drivers.plc import PlcLink, PlcSettings
 from drivers.ur import URRobot
 from drivers.v4l2 import V4L2Camera
-from vision.errors import DeviceTimeout
-from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, PalletStatus, State
+from vision.errors import CalibrationError, ConveyorNotReady, DeviceTimeout, LineNotReady, PalletGone
+from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, PalletStatus, State
 
 log = structlog.get_logger("cell.controller")
 LINE_WAIT_S = 0.05
+LAYER_DROP_MM = 50.0  # a pass whose topmost marker lies this much lower has a new layer in view
 
 
 class LineZones:
-    """The pick cycle's zones on the PLC's interlock words."""
+    """The pick cycle's zones on the PLC's interlock words. A line not ready within `wait_s` raises
+    (the cell suspends); with `wait_s` None the cell waits as long as it stays in its state."""
 
-    def __init__(self, plc: PlcLink, leaving: threading.Event, timeout_s: float = 600.0) -> None:
+    def __init__(self, plc: PlcLink, wait_s: float | None) -> None:
         self.plc = plc
-        self.leaving = leaving
-        self.timeout_s = timeout_s
+        self.wait_s = wait_s
+        self.leaving = threading.Event()  # the state whose work waits; set by the controller for each Execute
 
-    def _wait(self, what: str, ready) -> None:  # type: ignore[no-untyped-def]
-        deadline = time.monotonic() + self.timeout_s
+    def _wait(self, not_ready: type[LineNotReady], what: str, ready) -> None:  # type: ignore[no-untyped-def]
+        deadline = time.monotonic() + self.wait_s if self.wait_s is not None else None
         while not ready():
-            if self.leaving.is_set() or time.monotonic() > deadline:
-                raise DeviceTimeout(self.plc.device, f"waited for {what}")
+            if self.leaving.is_set():
+                raise DeviceTimeout(self.plc.device, f"left the state while waiting for {what}")
+            if deadline is not None and time.monotonic() > deadline:
+                raise not_ready(f"waited {self.wait_s:g} s for {what}")
             time.sleep(LINE_WAIT_S)
 
     def _zones(self, bit: int, clear: bool) -> None:
         zones = self.plc.cell.zones
         self.plc.set_status(zones=zones | bit if clear else zones & ~bit)
 
+    def pallet_present(self) -> bool:
+        return self.plc.plc is not None and self.plc.plc.pallet_present == 1
+
+    def conveyor_ready(self) -> bool:
+        return self.plc.plc is not None and self.plc.plc.conveyor_ready == 1
+
     def enter_pallet(self) -> None:
-        self._wait("a pallet in place", lambda: self.plc.plc is not None and self.plc.plc.pallet_present == 1)
+        self._wait(PalletGone, "a pallet in place", self.pallet_present)
         self._zones(ZONE_PALLET_CLEAR, clear=False)
 
     def leave_pallet(self) -> None:
         self._zones(ZONE_PALLET_CLEAR, clear=True)
 
     def enter_conveyor(self) -> None:
-        self._wait("the conveyor to be ready", lambda: self.plc.plc is not None and self.plc.plc.conveyor_ready == 1)
+        self._wait(ConveyorNotReady, "the conveyor to be ready", self.conveyor_ready)
         self._zones(ZONE_CONVEYOR_CLEAR, clear=False)
 
     def leave_conveyor(self) -> None:
@@ -73,19 +88,27 @@ def open_camera(config: CellConfig) -> Camera:
 
 
 class CellController:
-    def __init__(self, config: CellConfig) -> None:
+    def __init__(self, config: CellConfig, keep: Keep | None = None) -> None:
         self.config = config
+        self.keep = keep
         devices = config.file.devices
         self.plc = PlcLink(PlcSettings(devices.plc.host, devices.plc.port, base=devices.plc.base,
                                        poll_hz=devices.plc.poll_hz, heartbeat_timeout_s=devices.plc.heartbeat_timeout_s))
         self.robot = URRobot(devices.robot.host)
         self.camera = open_camera(config)
-        self.unit = UnitController(self.plc, {State.RESETTING: self._reset, State.EXECUTE: self._execute,
-                                              State.STOPPING: self._halt, State.ABORTING: self._halt,
-                                              State.HOLDING: self._halt, State.UNHOLDING: self._recover,
-                                              State.CLEARING: self._recover})
+        policies = config.file.policies
+        self.zones = LineZones(self.plc, config.file.tolerances.line_wait_s if policies.conveyor_not_ready == "suspend" else None)
+        work = {State.RESETTING: self._reset, State.EXECUTE: self._execute, State.STOPPING: self._halt,
+                State.ABORTING: self._halt, State.HOLDING: self._halt, State.UNHOLDING: self._recover,
+                State.CLEARING: self._recover}
+        if policies.unsuspend == "automatic":
+            work[State.SUSPENDED] = self._until_line_ready
+        self.unit = UnitController(self.plc, work)
+        self.cycle = PickCycle(config, self.robot, self.camera, self.zones, keep)
         self.results: list[PickResult] = []
-        self.vision_s = 0.0
+        self.reference = None  # the last calibration check
+        self._surface_mm: float | None = None  # top of the layer being worked, pallet frame
+        self._settled: list = []  # markers of wickets skipped on this pallet: not measured again
         self._stop = threading.Event()
         self._feeder = threading.Thread(target=feed_from_plc, args=(self.plc, self.unit, self._stop), daemon=True)
 
@@ -112,37 +135,63 @@ class CellController:
 
     # ------------------------------------------------------------------ the states' work
     def _reset(self, leaving: threading.Event) -> None:
+        self.plc.set_status(wickets_placed=0, pallet_status=int(PalletStatus.NONE))
+        self.cycle = PickCycle(self.config, self.robot, self.camera, self.zones, self.keep)
+        self._surface_mm, self._settled = None, []
+        if self.unit.mode == Mode.MANUAL:
+            return  # no motion in Manual
         if not self.robot.safety().ready:
             self.robot.recover()
         configure_camera(self.camera, self.config)
-        self.plc.set_status(wickets_placed=0, pallet_status=int(PalletStatus.NONE))
+        self.reference = check_reference(self.cycle)
+        if not self.reference.ok:
+            if self.unit.mode == Mode.PRODUCTION:
+                raise CalibrationError(f"{self.reference}: Production refused; calibrate in Maintenance")
+            log.warning("calibration_off", check=str(self.reference), mode=self.unit.mode.name)
 
     def _execute(self, leaving: threading.Event) -> None:
-        cycle = PickCycle(self.config, self.robot, self.camera, LineZones(self.plc, leaving))
+        if self.unit.mode == Mode.MANUAL:
+            return
+        self.zones.leaving = leaving
         self.plc.set_status(pallet_status=int(PalletStatus.WORKING))
-        delivered_in_pass = True
-        height = self.config.file.pallet.wall_height_mm + self.config.file.capture.first_distance_mm
-        skipped: list = []  # markers of wickets already skipped: a later pass does not measure them again
-        while delivered_in_pass and not leaving.is_set():
-            delivered_in_pass = False
-            for found in cycle.overview(height):
+        if self.cycle.carrying is not None:  # taken before the cell was suspended or held
+            self._record(self.cycle.deliver())
+        one = self.unit.mode == Mode.MAINTENANCE
+        while not leaving.is_set():
+            surface = self._surface_mm if self._surface_mm is not None else self.config.file.pallet.wall_height_mm
+            overview = self.cycle.overview(surface, self._settled)
+            self._settled += [np.asarray(r.marker_mm) for r in overview.skipped]
+            self.results += overview.skipped
+            self._surface_mm = overview.surface_z_mm
+            delivered = 0
+            for found in overview.found:
                 if leaving.is_set():
                     return
-                if any(np.linalg.norm(found.marker_mm - marker) < SAME_WICKET_MM for marker in skipped):
-                    continue
-                started, captures = time.monotonic(), cycle.captures
-                result = cycle.pick(found)
-                self.results.append(result)
-                log.info("wicket_done", recipe=result.recipe, outcome=result.outcome, captures=result.captures)
-                if result.outcome != "delivered":
-                    skipped.append(found.marker_mm)
-                else:
-                    delivered_in_pass = True
-                    self.plc.set_status(last_cycle_ds=int((time.monotonic() - started) * 10) % 65536,
-                                        captures_last=cycle.captures - captures)
-        self.vision_s += cycle.vision_s
+                result = self._record(self.cycle.pick(found))
+                delivered += result.outcome == "delivered"
+                if one and delivered:
+                    return
+            new_layer = overview.surface_z_mm is not None and overview.surface_z_mm < surface - LAYER_DROP_MM
+            if not delivered and not new_layer:
+                break
         if not leaving.is_set():
             self.plc.set_status(pallet_status=int(PalletStatus.COMPLETE))
+
+    def _record(self, result: PickResult) -> PickResult:
+        self.results.append(result)
+        log.info("wicket_done", recipe=result.recipe, outcome=result.outcome, captures=result.captures)
+        if result.outcome == "delivered":
+            self.plc.set_status(last_cycle_ds=int((result.ended_s - result.started_s) * 10) % 65536,
+                                captures_last=result.captures)
+        else:
+            self._settled.append(np.asarray(result.marker_mm))
+        return result
+
+    def _until_line_ready(self, leaving: threading.Event) -> None:
+        """Suspended: wait for the pallet and the conveyor; done (the cell unsuspends) once both are ready."""
+        while not (self.zones.pallet_present() and self.zones.conveyor_ready()):
+            if leaving.wait(LINE_WAIT_S):
+                return
 
     def _halt(self, leaving: threading.Event) -> None:
         try:

@@ -4,7 +4,8 @@ Everything that happens (a PLC command, a mode request, the end of an acting sta
 fault) is an event on one queue; one thread takes them in order and is the only one that touches
 the machine, so no timer or device thread races it. Work never runs in a callback: entering an
 acting state (Resetting, Starting, ...) or Execute hands that state's work to one worker thread,
-which posts `state_complete` when done or a fault when it fails. State, mode and alarm are
+which posts `state_complete` when done or a fault when it fails. Suspended may have work too: it
+waits for the line to be ready again and then unsuspends by itself. State, mode and alarm are
 mirrored to the PLC after every event, and every PLC command is answered: accepted, refused in
 this state, or (by the PLC driver) unknown.
 """
@@ -21,7 +22,7 @@ from typing import Any, Protocol
 import structlog
 from transitions import Machine, MachineError
 
-from vision.errors import CellError, DeviceConnectionError, EmergencyStop, PlcHeartbeatLost, SafetyFault
+from vision.errors import CellError, DeviceConnectionError, EmergencyStop, LineNotReady, PlcHeartbeatLost, SafetyFault
 from vision.plc_interface import CommandResult, Mode, State
 
 log = structlog.get_logger("cell.packml")
@@ -45,9 +46,12 @@ COMMANDS: dict[str, tuple[set[State], State]] = {
 # Where each acting state goes when its work is done (`state_complete`).
 COMPLETES = {S.RESETTING: S.IDLE, S.STARTING: S.EXECUTE, S.COMPLETING: S.COMPLETE, S.STOPPING: S.STOPPED,
              S.ABORTING: S.ABORTED, S.CLEARING: S.STOPPED, S.HOLDING: S.HELD, S.UNHOLDING: S.EXECUTE,
-             S.SUSPENDING: S.SUSPENDED, S.UNSUSPENDING: S.EXECUTE}
+             S.SUSPENDING: S.SUSPENDED, S.UNSUSPENDING: S.EXECUTE, S.SUSPENDED: S.UNSUSPENDING}
+WAITING = {S.SUSPENDED}  # resting states whose work, where the controller gives one, waits for their cause to clear
 MODE_CHANGE_STATES = {S.STOPPED, S.IDLE, S.ABORTED, S.COMPLETE}
-ABORT_ERRORS = (EmergencyStop, PlcHeartbeatLost, SafetyFault)  # safety or the line lost: Abort; else Hold
+ABORT_ERRORS = (EmergencyStop, PlcHeartbeatLost, SafetyFault)  # safety or the line lost: Abort
+SUSPEND_ERRORS = (LineNotReady,)  # upstream or downstream not ready: Suspend; every other fault: Hold
+CLEARS_ALARM = {"reset", "clear", "unhold", "unsuspend"}  # a person or the line has dealt with the cause
 PLC_EVENTS = {"heartbeat_lost": PlcHeartbeatLost, "connection_lost": DeviceConnectionError}
 
 
@@ -139,7 +143,7 @@ class UnitController:
             log.info("packml_command_refused", command=name, state=self.current.name)
             self.plc.acknowledge(seq, CommandResult.REFUSED)
             return
-        if name in ("reset", "clear"):
+        if name in CLEARS_ALARM:
             self.alarm = 0
         log.info("packml_command_accepted", command=name, state=self.current.name)
         self.plc.acknowledge(seq, CommandResult.ACCEPTED)
@@ -154,7 +158,7 @@ class UnitController:
     def _fault(self, error: CellError) -> None:
         self.alarm = error.alarm
         log.error("packml_fault", alarm=error.alarm, error=str(error), state=self.current.name)
-        trigger = "abort" if isinstance(error, ABORT_ERRORS) else "hold"
+        trigger = "abort" if isinstance(error, ABORT_ERRORS) else "suspend" if isinstance(error, SUSPEND_ERRORS) else "hold"
         if self.may_trigger(trigger):  # type: ignore[attr-defined]
             self.trigger(trigger)  # type: ignore[attr-defined]
         elif self.may_trigger("abort"):  # type: ignore[attr-defined]
@@ -167,7 +171,9 @@ class UnitController:
         self._leaving = threading.Event()
         self.history.append(state)
         log.info("packml_state", state=state.name)
-        if state in ACTING or state == S.EXECUTE:
+        if state == S.UNSUSPENDING:
+            self.alarm = 0  # the line is ready again
+        if state in ACTING or state == S.EXECUTE or (state in WAITING and state in self.work):
             self._worker.submit(self._do, state, self.work.get(state), self._leaving)
 
     def _do(self, state: State, work: Work | None, leaving: threading.Event) -> None:
@@ -176,6 +182,10 @@ class UnitController:
                 work(leaving)
         except CellError as error:
             self.post(Event("fault", {"error": error, "state": state.name}))
+            return
+        except Exception as error:  # a bug in the work must still leave the state, not hang in it
+            log.exception("packml_work_failed", state=state.name)
+            self.post(Event("fault", {"error": CellError(f"unexpected failure in {state.name}: {error}"), "state": state.name}))
             return
         self.post(Event("execute_done" if state == S.EXECUTE else "state_complete", {"state": state.name}))
 

@@ -3,23 +3,27 @@
 
 The devices are the real drivers (a `Robot`, a `Camera`, the `PinGripper`, the `RingLight`); poses
 are planned in the pallet frame and sent in the base frame. Every capture is taken only once the
-arm is at rest, with the pose read at that moment.
+arm is at rest, with the pose read at that moment. The policies of cell.yaml decide what a pin not
+found, a marker naming no recipe, a grip not verified and a camera timeout lead to: a re-shoot or a
+retry, a skipped wicket (its reason recorded), or an error that holds the cell.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 import structlog
 
-from cell.config import CellConfig
+from cell.config import CellConfig, PinNotFoundPolicy
 from drivers.camera import Camera, CameraSettings, RingLight
 from drivers.gripper import GripperSettings, PinGripper
 from drivers.robot import Robot
-from vision.errors import CommandRefused
+from vision.annotate import draw_pins, draw_search
+from vision.errors import CommandRefused, DeviceTimeout, GripError, MarkerUnreadable, PinNotFound
 from vision.geometry import Array, apply_transform, invert_transform, look_at, rot_z
 from vision.grip import CommonGrip, common_grip
 from vision.pins import measure_pins
@@ -29,6 +33,10 @@ from vision.wickets import find_wickets
 log = structlog.get_logger("cell.pick")
 APPROACH_MM = 120.0  # above the gripping point before and after the grip
 SAME_WICKET_MM = 40.0  # markers closer than this in the pallet frame are one wicket seen twice
+RESHOOT_BACK_OFF = 1.5  # a close-up that found no pin is shot again from this much farther: a wider view
+WORKING_CONFIGURATION_RAD = (-np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2)  # shoulder, elbow, wrist 1, wrist 2
+CAMERA_RETRIES = 1  # a capture that timed out is taken once more before the cell holds
+Keep = Callable[[str, np.ndarray], None]  # receives each capture, annotated, with a name saying what it was
 
 
 @dataclass(frozen=True)
@@ -43,9 +51,31 @@ class Found:
 @dataclass
 class PickResult:
     recipe: str
-    outcome: str  # delivered | skipped: <reason> | failed: <reason>
+    outcome: str  # delivered | skipped: <reason>
     captures: int
     grip_mm: list[float] | None = None
+    marker_mm: list[float] | None = None  # where the wicket's marker was seen, pallet frame
+    grip_attempts: int = 0
+    started_s: float = field(default_factory=time.monotonic)  # monotonic clock, for the cycle-time account
+    ended_s: float = 0.0
+    vision_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class Overview:
+    """What one pass of shots over the pallet found: the wickets to pick, and those it could not complete."""
+
+    found: list[Found]
+    skipped: list[PickResult]
+    surface_z_mm: float | None  # the topmost marker seen: the layer the next pass shoots from above
+
+
+@dataclass
+class Carried:
+    """A wicket in the gripper that has yet to be hung on the conveyor (the line may make it wait)."""
+
+    result: PickResult
+    turn: Array
 
 
 def configure_camera(camera: Camera, config: CellConfig) -> None:
@@ -80,11 +110,16 @@ class NoLine:
 
 
 class PickCycle:
-    def __init__(self, config: CellConfig, robot: Robot, camera: Camera, zones: Zones | None = None) -> None:
+    """The cycle over one pallet; it lives from Reset to Complete, so a wicket carried when the cell
+    was suspended or held is still known when Execute resumes."""
+
+    def __init__(self, config: CellConfig, robot: Robot, camera: Camera, zones: Zones | None = None,
+                 keep: Keep | None = None) -> None:
         self.config = config
         self.robot = robot
         self.camera = camera
         self.zones = zones or NoLine()
+        self.keep = keep
         self._in_pallet = False
         f = config.file
         self.light = RingLight(robot, f.capture.light_output)
@@ -93,14 +128,29 @@ class PickCycle:
                                                          open_timeout_s=f.gripper.open_timeout_s))
         self.T_flange_tcp = np.asarray(f.gripper.T_flange_tcp, dtype=float)
         self.T_pallet_base = invert_transform(config.T_base_pallet)
+        self.reference_key = (f.reference_marker.dictionary, f.reference_marker.id)
         self.captures = 0
         self.vision_s = 0.0  # computation time of the vision, for the cycle-time account
+        self.carrying: Carried | None = None
 
     # ------------------------------------------------------------------ motion and capture
     def _move_flange(self, T_base_flange: Array) -> None:
-        joints = self.robot.inverse_kinematics(T_base_flange)
-        if joints is None:
+        """A joint move, always in the cell's working configuration (elbow up, wrist down), so that no
+        move flips the arm through its other branches (a flip sweeps the links wide, through the
+        conveyor or a wall). The solution is asked for near that configuration turned toward the goal,
+        with the last wrist as it is or half a turn round (the branches differ there by half a turn);
+        the one nearest the working configuration is taken."""
+        current = self.robot.joints()
+        # A UR's arm in this configuration reaches out opposite the base joint's zero (14 deg off at the
+        # UR10e's shoulder offset: near enough). The base stays within +-180 deg, so it swings back the
+        # way it came and never winds up: the cell is laid out so that no swing crosses 180 deg.
+        base = (np.arctan2(T_base_flange[1, 3], T_base_flange[0, 3]) + 2 * np.pi) % (2 * np.pi) - np.pi
+        solutions = [q for q in (self.robot.inverse_kinematics(T_base_flange, [base, *WORKING_CONFIGURATION_RAD, current[5] + turn])
+                                 for turn in (0.0, np.pi, -np.pi)) if q is not None]
+        if not solutions:
             raise _Unreachable("the pose is out of the arm's reach")
+        joints = min(solutions, key=lambda q: (round(float(np.max(np.abs(q[1:5] - WORKING_CONFIGURATION_RAD))), 1),
+                                               abs(q[5] - current[5])))
         speeds = self.config.file.speeds
         self.robot.move_joints(joints, speeds.joint_rad_s, speeds.joint_rad_s2)
 
@@ -116,20 +166,29 @@ class PickCycle:
         except CommandRefused as refusal:
             raise _Unreachable(f"a straight move was refused: {refusal}") from refusal
 
-    def _transit(self, T_pallet_tcp: Array) -> None:
+    def _transit(self, T_base_flange: Array) -> None:
         """Cross between zones at transit height: by way of a pose halfway round the base, at the larger
-        of the two radii, so that the joint moves do not sweep the tool low through what lies between."""
-        start = self.robot.tcp_pose() @ self.T_flange_tcp  # the robot's TCP is its flange: the gripping point
-        goal = self.config.T_base_pallet @ T_pallet_tcp
-        a0, a1 = (np.arctan2(t[1, 3], t[0, 3]) for t in (start, goal))
+        of the two radii, then the goal lifted to transit height, then the goal, so that the joint moves
+        do not sweep the tool low through what lies between."""
+        start = self.robot.tcp_pose()  # the robot's TCP is its flange
+        transit_z = (self.config.T_base_pallet @ [0.0, 0.0, self.config.file.pallet.transit_z_mm, 1.0])[2]
+        a0, a1 = (np.arctan2(t[1, 3], t[0, 3]) for t in (start, T_base_flange))
         turn = (a1 - a0 + np.pi) % (2 * np.pi) - np.pi
-        radius = max(np.hypot(start[0, 3], start[1, 3]), np.hypot(goal[0, 3], goal[1, 3]))
+        radius = max(np.hypot(start[0, 3], start[1, 3]), np.hypot(T_base_flange[0, 3], T_base_flange[1, 3]))
         middle = a0 + turn / 2
-        via = goal.copy()
-        via[:3, 3] = [radius * np.cos(middle), radius * np.sin(middle), max(start[2, 3], goal[2, 3])]
+        lifted = T_base_flange.copy()
+        lifted[2, 3] += max(0.0, transit_z - (T_base_flange @ self.T_flange_tcp)[2, 3])  # the gripping point at transit height
+        via = lifted.copy()
+        via[:3, 3] = [radius * np.cos(middle), radius * np.sin(middle), max(start[2, 3], lifted[2, 3])]
         via[:3, :3] = rot_z(turn / 2) @ start[:3, :3]
-        self._move_tool(self.T_pallet_base @ via)
-        self._move_tool(T_pallet_tcp)
+        for pose in (via, lifted, T_base_flange):
+            self._move_flange(pose)
+
+    def _away(self) -> bool:
+        """Whether the flange is outside the pallet's walls (over the conveyor, or beside the cell)."""
+        x, y, _ = apply_transform(self.T_pallet_base @ self.robot.tcp_pose(), np.zeros(3))
+        inner_x, inner_y = self.config.file.pallet.inner_mm
+        return not (0.0 <= x <= inner_x and 0.0 <= y <= inner_y)
 
     def _at_transit(self, T_pallet_tcp: Array) -> Array:
         """The same tool pose lifted to the height at which it may cross the walls."""
@@ -138,12 +197,37 @@ class PickCycle:
         return lifted
 
     def capture_from(self, T_pallet_camera: Array) -> tuple[np.ndarray, Array]:
-        """Move the camera there, wait for rest, capture lit; the image and the pose it was taken from."""
-        self._move_flange(self.config.T_base_pallet @ T_pallet_camera @ invert_transform(self.config.T_tool_camera))
+        """Move the camera there, wait for rest, capture lit; the image and the pose it was taken from.
+
+        A capture that times out is taken again; a second timeout is the cell's to hold on."""
+        T_base_flange = self.config.T_base_pallet @ T_pallet_camera @ invert_transform(self.config.T_tool_camera)
+        (self._transit if self._away() else self._move_flange)(T_base_flange)
         steady = self.robot.wait_steady(self.config.file.tolerances.steady_timeout_s)
-        frame = self.light.capture(self.camera, self.config.file.capture.timeout_s)
+        for attempt in range(CAMERA_RETRIES + 1):
+            try:
+                frame = self.light.capture(self.camera, self.config.file.capture.timeout_s)
+                break
+            except DeviceTimeout as error:
+                if attempt == CAMERA_RETRIES:
+                    raise
+                log.warning("capture_retried", error=str(error))
         self.captures += 1
         return frame.image, self.T_pallet_base @ steady.T_base_tool @ self.config.T_tool_camera
+
+    def shoot(self, T_pallet_camera: Array) -> tuple[np.ndarray, Array]:
+        """A capture the cell cannot do without (an overview shot, the reference marker): a pose out
+        of reach is the cell's configuration at fault, refused, not a wicket to skip."""
+        try:
+            return self.capture_from(T_pallet_camera)
+        except _Unreachable as error:
+            raise CommandRefused("robot", f"camera pose {np.round(T_pallet_camera[:3, 3]).tolist()} mm: {error}") from error
+
+    def _timed(self, analyse: Callable[[], object]) -> object:
+        started = time.perf_counter()
+        try:
+            return analyse()
+        finally:
+            self.vision_s += time.perf_counter() - started
 
     def _into_pallet(self) -> None:
         if not self._in_pallet:
@@ -155,93 +239,192 @@ class PickCycle:
             self.zones.leave_pallet()
             self._in_pallet = False
 
-    # ------------------------------------------------------------------ the cycle's steps
-    def overview(self, height_mm: float) -> list[Found]:
-        """Four shots, one over each quarter of the pallet, from `height_mm` above its floor."""
+    # ------------------------------------------------------------------ the overview
+    def overview(self, surface_z_mm: float, settled: list[Array] | None = None, name: str = "overview") -> Overview:
+        """Four shots, one over each quarter of the pallet, from the first capture distance above
+        `surface_z_mm` (the top of the layer being worked); then, by the policies, a shot centred on each
+        marker whose wicket no shot completed, and the markers that name no recipe. Markers near one
+        in `settled` (wickets already skipped) are left alone."""
         x, y = self.config.file.pallet.inner_mm
+        height = surface_z_mm + self.config.file.capture.first_distance_mm
         found: list[Found] = []
+        incomplete: list[tuple[Array, str, Recipe | None]] = []
+        seen: list[Array] = []  # every marker of a wicket, pallet frame
         self._into_pallet()
-        for cx, cy in ((x / 4, y / 4), (3 * x / 4, y / 4), (x / 4, 3 * y / 4), (3 * x / 4, 3 * y / 4)):
-            image, T_pallet_camera = self.capture_from(look_at([cx, cy, height_mm], [cx, cy, 0.0]))
-            started = time.perf_counter()
-            search = find_wickets(image, self.config.camera, self.config.recipes)
-            self.vision_s += time.perf_counter() - started
-            for wicket in search.wickets:
-                marker = apply_transform(T_pallet_camera, wicket.marker.center_mm)
-                if any(np.linalg.norm(marker - f.marker_mm) < SAME_WICKET_MM for f in found):
-                    continue
+        for shot, (cx, cy) in enumerate(((x / 4, y / 4), (3 * x / 4, y / 4), (x / 4, 3 * y / 4), (3 * x / 4, 3 * y / 4))):
+            self._search(look_at([cx, cy, height], [cx, cy, 0.0]), f"{name}-{shot + 1}", found, incomplete, seen)
+        skipped = []
+        for index, (marker, reason, recipe) in enumerate(incomplete):
+            if _near([f.marker_mm for f in found] + (settled or []), marker):
+                continue
+            if recipe is None:
+                skipped.append(PickResult("", f"skipped: {self._unreadable(marker, reason)}", 0, marker_mm=marker.tolist()))
+                continue
+            for reshoot in range(self._reshoots()):
+                over = marker + [0.0, 0.0, self.config.file.capture.first_distance_mm]
+                self._search(look_at(over, marker), f"{name}-reshoot{index + 1}-{reshoot + 1}", found, [], [])
+                if _near([f.marker_mm for f in found], marker):
+                    break
+            else:
+                why = self._pin_not_found(marker, f"in the overview: {reason}")
+                skipped.append(PickResult(recipe.name, f"skipped: {why}", 0, marker_mm=marker.tolist()))
+        self._out_of_pallet()  # the shots are taken above the transit height
+        for result in skipped:
+            result.ended_s = result.started_s
+        log.info("overview_done", wickets=len(found), skipped=len(skipped), captures=self.captures)
+        surface = max((float(m[2]) for m in seen), default=None)
+        to_pick = [f for f in found if not _near(settled or [], f.marker_mm)]
+        return Overview(sorted(to_pick, key=lambda f: -f.marker_mm[2]), skipped, surface)  # topmost first
+
+    def _search(self, T_pallet_camera: Array, name: str, found: list[Found],
+                incomplete: list[tuple[Array, str, Recipe | None]], seen: list[Array]) -> None:
+        """One shot: its complete wickets added to `found` (each once), the others to `incomplete`."""
+        image, T_pallet_camera = self.shoot(T_pallet_camera)
+        search = self._timed(lambda: find_wickets(image, self.config.camera, self.config.recipes))
+        if self.keep:
+            self.keep(name, draw_search(image, self.config.camera, search))  # type: ignore[arg-type]
+        for wicket in search.wickets:  # type: ignore[attr-defined]
+            marker = apply_transform(T_pallet_camera, wicket.marker.center_mm)
+            if not _near([f.marker_mm for f in found], marker):
                 tops = tuple(apply_transform(T_pallet_camera, p.top_center_mm) for p in wicket.pins)
                 found.append(Found(wicket.recipe, marker, tops))  # type: ignore[arg-type]
-        self._out_of_pallet()  # the shots are taken above the transit height
-        log.info("overview_done", wickets=len(found), captures=self.captures)
-        return sorted(found, key=lambda f: -f.marker_mm[2])  # topmost first
+        for item in search.incomplete:  # type: ignore[attr-defined]
+            marker = apply_transform(T_pallet_camera, item.marker.center_mm)
+            if (item.marker.dictionary, item.marker.marker_id) != self.reference_key and not _near([m for m, _, _ in incomplete], marker):
+                incomplete.append((marker, item.reason, item.marker.recipe))
+        seen.extend(apply_transform(T_pallet_camera, m.center_mm) for m in search.markers  # type: ignore[attr-defined]
+                    if (m.dictionary, m.marker_id) != self.reference_key)
 
-    def measure_pin(self, estimate: Array, recipe: Recipe) -> tuple[Array, Array] | None:
-        """Re-center over the pin until its top is within tolerance of the image centre: its grip point and axis."""
+    def _reshoots(self) -> int:
+        policy = self.config.file.policies.pin_not_found
+        return self.config.file.iterations.reshoots if policy == PinNotFoundPolicy.RESHOOT_THEN_SKIP else 0
+
+    def _pin_not_found(self, marker: Array, why: str) -> str:
+        """The policy's answer to a pin not found: the reason the wicket is skipped, or PinNotFound to hold."""
+        if self.config.file.policies.pin_not_found == PinNotFoundPolicy.HOLD:
+            raise PinNotFound(f"wicket at {np.round(marker).tolist()} mm: a pin was not found {why}")
+        return f"a pin was not found {why}"
+
+    def _unreadable(self, marker: Array, reason: str) -> str:
+        if self.config.file.policies.marker_unreadable == "hold":
+            raise MarkerUnreadable(f"marker at {np.round(marker).tolist()} mm: {reason}")
+        return reason
+
+    # ------------------------------------------------------------------ one wicket
+    def measure_pin(self, estimate: Array, recipe: Recipe, name: str) -> tuple[Array, Array] | None:
+        """Re-center over the pin until its top is within tolerance of the image centre or the iteration
+        limit: its grip point and axis. A shot that finds no pin is taken again from farther back (a
+        wider view) as often as the policy allows; None if the pin is still not found."""
         distance = self.config.file.capture.second_distance_mm
         target = np.asarray(estimate, dtype=float)
-        for _ in range(self.config.file.iterations.recenter_max):
-            image, T_pallet_camera = self.capture_from(look_at(target + [0.0, 0.0, distance], target))
-            started = time.perf_counter()
-            pins = measure_pins(image, self.config.camera, recipe.pin)
-            self.vision_s += time.perf_counter() - started
+        reshoots_left, back_off, recenters = self._reshoots(), 1.0, 0
+        while True:  # each pass re-centers once or spends a re-shoot: bounded
+            image, T_pallet_camera = self.capture_from(look_at(target + [0.0, 0.0, distance * back_off], target))
+            pins = self._timed(lambda: measure_pins(image, self.config.camera, recipe.pin))
+            if self.keep:
+                self.keep(f"{name}-{recenters + 1}", draw_pins(image, self.config.camera, pins))  # type: ignore[arg-type]
             if not pins:
-                return None
-            pin = pins[0]  # nearest the image centre
+                if not reshoots_left:
+                    return None
+                reshoots_left, back_off = reshoots_left - 1, back_off * RESHOOT_BACK_OFF
+                continue
+            pin, back_off, recenters = pins[0], 1.0, recenters + 1  # type: ignore[index]  # nearest the image centre
             target = apply_transform(T_pallet_camera, pin.top_center_mm)
-            grip = apply_transform(T_pallet_camera, pin.grip_point_mm)
-            axis = T_pallet_camera[:3, :3] @ pin.axis
-            if np.linalg.norm(pin.top_center_mm[:2]) < self.config.file.tolerances.recenter_mm:
-                break
-        return grip, axis
+            centred = np.linalg.norm(pin.top_center_mm[:2]) < self.config.file.tolerances.recenter_mm
+            if centred or recenters == self.config.file.iterations.recenter_max:
+                return apply_transform(T_pallet_camera, pin.grip_point_mm), T_pallet_camera[:3, :3] @ pin.axis
 
-    def pick(self, found: Found) -> PickResult:
+    def pick(self, found: Found, name: str = "wicket") -> PickResult:
         """Measure both pins, take them at once and hang the wicket on the conveyor."""
+        result = PickResult(found.recipe.name, "", 0, marker_mm=found.marker_mm.tolist())
         start = self.captures
         self._into_pallet()
         try:
-            return self._pick(found, start)
+            self._take(found, result, name)
+        except _Unreachable as error:
+            result.outcome = f"skipped: {error}"
         finally:
-            self._out_of_pallet()  # every way out of _pick ends at transit height, or raised
+            self._out_of_pallet()  # every way out of _take ends at transit height, or raised
+            result.captures = self.captures - start
+        if result.outcome:
+            result.ended_s = time.monotonic()
+            return result
+        return self.deliver()
 
-    def _pick(self, found: Found, start: int) -> PickResult:
-        measured = [self.measure_pin(top, found.recipe) for top in found.pin_tops_mm]
+    def _measure(self, found: Found, name: str) -> CommonGrip | str:
+        """Both pins measured from the second distance: their common grip, or why there is none."""
+        measured = [self.measure_pin(top, found.recipe, f"{name}-pin{side}") for side, top in zip("AB", found.pin_tops_mm)]
         if any(m is None for m in measured):
-            return PickResult(found.recipe.name, "skipped: a pin was not found at the second distance", self.captures - start)
+            return self._pin_not_found(found.marker_mm, "at the second distance")
         (grip_a, axis_a), (grip_b, axis_b) = measured  # type: ignore[misc]
         grip = common_grip(grip_a, axis_a, grip_b, axis_b)
-        reason = self._cannot_take(grip, found.recipe)
-        if reason:
-            return PickResult(found.recipe.name, f"skipped: {reason}", self.captures - start, grip.point_mm.tolist())
-        cleared = self._clear_grip(grip)
-        if cleared is None:
-            return PickResult(found.recipe.name, "skipped: the tool would touch a pallet wall", self.captures - start,
-                              grip.point_mm.tolist())
-        T_pallet_tcp, turn = cleared
-        above = T_pallet_tcp.copy()
-        above[:3, 3] -= APPROACH_MM * grip.rotation[:, 2]  # back along the approach
-        try:
-            self._move_tool(self._at_transit(above))  # over the wicket, clear of the walls
-            self._straight(above)
+        return self._cannot_take(grip, found.recipe) or grip
+
+    def _take(self, found: Found, result: PickResult, name: str) -> None:
+        """Measure, grip (a grip not verified: let go, measure again, retry as the policy allows), lift out."""
+        vision_before = self.vision_s
+        retries = self.config.file.iterations.grip_retries if self.config.file.policies.grip_not_verified == "retry_then_hold" else 0
+        for attempt in range(retries + 1):
+            grip = self._measure(found, f"{name}-try{attempt + 1}" if attempt else name)
+            if isinstance(grip, str):
+                result.outcome = f"skipped: {grip}"
+                break
+            result.grip_mm = grip.point_mm.tolist()
+            cleared = self._clear_grip(grip)
+            if cleared is None:
+                result.outcome = "skipped: the tool would touch a pallet wall"
+                break
+            T_pallet_tcp, turn = cleared
+            above = T_pallet_tcp.copy()
+            above[:3, 3] -= APPROACH_MM * grip.rotation[:, 2]  # back along the approach
+            try:  # from the last close-up, which is over the wicket already
+                self._straight(above)
+            except _Unreachable:  # no straight line from there: by way of transit height
+                self._move_tool(self._at_transit(above))
+                self._straight(above)
             self._straight(T_pallet_tcp)
-            self.gripper.close()
+            result.grip_attempts = attempt + 1
+            try:
+                self.gripper.close()
+            except GripError as error:
+                log.warning("grip_not_verified", attempt=attempt + 1, error=str(error))
+                self.gripper.open()  # let go of whatever one finger may hold
+                self._straight(above)
+                self._straight(self._at_transit(above))
+                if attempt == retries:
+                    raise
+                continue
             self._straight(above)
             self._straight(self._at_transit(above))
-            place = self.T_pallet_base @ self.config.T_base_place @ turn  # turned grips hang turned: long side out
-            over_place = place.copy()
-            over_place[2, 3] += APPROACH_MM
-            self._out_of_pallet()
-            self.zones.enter_conveyor()
-            self._transit(self._at_transit(over_place))
+            self.carrying = Carried(result, turn)
+            break
+        result.vision_s = self.vision_s - vision_before
+
+    def deliver(self) -> PickResult:
+        """Hang the carried wicket on the conveyor, long side out, once the line lets the tool in."""
+        carried = self.carrying
+        assert carried is not None, "deliver() without a wicket in the gripper"
+        if not all(self.gripper.holding()):  # it was let go while the cell was held: the twin or a person saw it fall
+            self.carrying = None
+            carried.result.outcome, carried.result.ended_s = "skipped: the wicket was lost from the gripper", time.monotonic()
+            return carried.result
+        place = self.T_pallet_base @ self.config.T_base_place @ carried.turn  # turned grips hang turned: long side out
+        over_place = place.copy()
+        over_place[2, 3] += APPROACH_MM
+        self.zones.enter_conveyor()
+        try:
+            self._transit(self.config.T_base_pallet @ self._at_transit(over_place) @ invert_transform(self.T_flange_tcp))
             self._straight(over_place)
             self._straight(place)
             self.gripper.open()
+            self.carrying = None
             self._straight(over_place)
             self._straight(self._at_transit(over_place))
-            self.zones.leave_conveyor()
-        except _Unreachable as error:
-            return PickResult(found.recipe.name, f"skipped: {error}", self.captures - start, grip.point_mm.tolist())
-        return PickResult(found.recipe.name, "delivered", self.captures - start, grip.point_mm.tolist())
+        except _Unreachable as error:  # the place pose is the cell's, not the wicket's: the cell must hold
+            raise CommandRefused("robot", f"placing on the conveyor: {error}") from error
+        self.zones.leave_conveyor()
+        carried.result.outcome, carried.result.ended_s = "delivered", time.monotonic()
+        return carried.result
 
     def _clear_grip(self, grip: CommonGrip) -> tuple[Array, Array] | None:
         """The grip pose, or the same turned half round its approach (the fingers are alike), that keeps
@@ -275,6 +458,11 @@ class PickCycle:
         if max(grip.axis_misalignment_deg) > g.axis_tolerance_deg:
             return f"pin axes {max(grip.axis_misalignment_deg):.1f} deg off the approach, the fingers take {g.axis_tolerance_deg:g}"
         return ""
+
+
+def _near(markers: list[Array], marker: Array) -> bool:
+    """Whether `marker` is one of `markers` seen again (pallet frame)."""
+    return any(np.linalg.norm(marker - m) < SAME_WICKET_MM for m in markers)
 
 
 class _Unreachable(Exception):

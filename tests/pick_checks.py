@@ -33,10 +33,11 @@ def main() -> int:
         camera = GigECamera("127.0.0.1", packet_size=8192)
         camera.open()
         try:
-            cycle = PickCycle(config, robot, camera)
+            kept: list[str] = []
+            cycle = PickCycle(config, robot, camera, keep=lambda name, picture: kept.append(name))
             configure_camera(camera, config)
-            found = cycle.overview(LAYER_TOP_MM + config.file.capture.first_distance_mm)
-            overview_captures = cycle.captures
+            overview = cycle.overview(LAYER_TOP_MM)
+            found, overview_captures, overview_shots = overview.found, cycle.captures, list(kept)
             results = [cycle.pick(f).__dict__ for f in found]
         finally:
             camera.close()
@@ -44,6 +45,7 @@ def main() -> int:
         truth = twin.request("truth")
         twin.close()
     print(json.dumps({"on_pallet": on_pallet, "found": len(found), "overview_captures": overview_captures,
+                      "overview_shots": overview_shots, "overview_skipped": [r.outcome for r in overview.skipped],
                       "results": results, "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")}}))
     return 0
 

@@ -12,9 +12,13 @@ def run() -> dict:
     return run_privately("tests.pick_checks", "on_pallet", timeout_s=900)
 
 
-def test_the_overview_finds_the_wickets_of_the_layer_in_four_shots(run) -> None:
-    assert run["overview_captures"] == 4
-    assert run["found"] >= run["on_pallet"] * 0.6  # the rest have a pin outside every shot or under print
+def test_the_overview_finds_the_wickets_of_the_layer_in_four_shots_and_reshoots_the_incomplete(run) -> None:
+    shots = run["overview_shots"]
+    assert shots[:4] == ["overview-1", "overview-2", "overview-3", "overview-4"]
+    assert all(name.startswith("overview-reshoot") for name in shots[4:])  # one per marker no quarter completed
+    assert run["overview_captures"] == len(shots)
+    assert run["found"] + len(run["overview_skipped"]) >= run["on_pallet"] * 0.9
+    assert all(outcome.startswith("skipped: a pin was not found in the overview") for outcome in run["overview_skipped"])
 
 
 def test_every_wicket_the_cell_delivered_the_twin_saw_hung_on_the_holders(run) -> None:
@@ -33,4 +37,4 @@ def test_no_grip_took_a_wrong_or_a_single_pin(run) -> None:
 def test_a_wicket_not_taken_is_skipped_with_its_reason(run) -> None:
     for result in run["results"]:
         assert result["outcome"] == "delivered" or result["outcome"].startswith("skipped: ") and len(result["outcome"]) > 12
-        assert 2 <= result["captures"] <= 6  # two pins, re-centered at most three times each
+        assert 2 <= result["captures"] <= 8  # two pins, re-centered at most three times each, one re-shoot each

@@ -35,10 +35,28 @@ class RecipeError(ConfigError):
     alarm = 11
 
 
+class CalibrationError(CellError):
+    """The reference marker is not where cell.yaml puts it: the camera or the hand-eye transform is off."""
+
+    alarm = 20
+
+
 class VisionError(CellError):
     """An image cannot be analysed (empty, wrong size, nothing found where something must be)."""
 
     alarm = 30
+
+
+class PinNotFound(VisionError):
+    """A wicket's pin was not found, after the re-shoots its policy allows."""
+
+    alarm = 31
+
+
+class MarkerUnreadable(VisionError):
+    """A marker was seen that names no known recipe (damaged, or a type this cell has no recipe for)."""
+
+    alarm = 32
 
 
 class DeviceError(CellError):
@@ -103,3 +121,21 @@ class GripError(DeviceError):
     """The gripper did not close on both pins, or did not let go of them, in time."""
 
     alarm = 50
+
+
+class LineNotReady(CellError):
+    """The line is not ready for the cell (upstream or downstream): the cell suspends until it is."""
+
+    alarm = 60
+
+
+class ConveyorNotReady(LineNotReady):
+    """The conveyor did not become ready to take a wicket in time."""
+
+    alarm = 61
+
+
+class PalletGone(LineNotReady):
+    """The pallet is not in place (being exchanged, or taken away)."""
+
+    alarm = 62

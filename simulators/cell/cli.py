@@ -21,7 +21,7 @@ from simulators.control import ControlServer
 from simulators.lifecycle import serve_until_terminated
 from vision.errors import ConfigError
 from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
-from vision.geometry import apply_transform, invert_transform
+from vision.geometry import invert_transform
 
 TWIN_CONTROL_PORT = 5600
 STEP_S = 0.02
@@ -96,8 +96,7 @@ def main(argv: list[str], prog: str) -> int:
             if now - state["changed"] >= FINGER_DELAY_S:
                 with controller.lock:
                     controller.set_digital_inputs(state["inputs"], 0b11 << TOOL_SHIFT)
-            touched = world.collision(np.array([T_pallet_flange[:3, 3], T_pallet_tcp[:3, 3],
-                                                apply_transform(T_pallet_flange, layout.T_flange_camera[:3, 3])]))
+            touched = world.collision(world.tool_points(T_pallet_tcp))
             if touched and touched != state["touching"]:  # on contact; once unlocked, the arm may back out
                 with controller.lock:
                     controller.protective_stop(f"the tool touched the {touched}")

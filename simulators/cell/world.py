@@ -15,7 +15,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from vision.geometry import Array, apply_transform, invert_transform, make_transform
-from simulators.scene.world import PALLET_INNER_MM, PALLET_WALL_MM, Pallet, Wicket
+from vision.grip import common_grip
+from simulators.scene.world import PALLET_INNER_MM, PALLET_WALL_MM, Pallet, Sticker, Wicket
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,9 @@ class CellLayout:
     long_side_tolerance_deg: float = 20.0
     light_output: int = 0  # standard digital output of the ring light
     wall_thickness_mm: float = 30.0
+    approach_mm: float = 120.0  # the tool comes down its own axis this far onto the pins
+    reference: Sticker = field(default_factory=lambda: Sticker(make_transform(np.eye(3), [-15.0, -15.0, PALLET_WALL_MM]),
+                                                                "DICT_4X4_250", 249, 60.0))  # on a plate at a pallet corner
 
     def obstacles(self) -> dict[str, Box]:
         x, y = PALLET_INNER_MM
@@ -80,8 +84,9 @@ class CellWorld:
 
     @property
     def visible(self) -> Pallet:
-        """The pallet as it now stands: wickets taken off it are gone, uncovering the layer below."""
-        return self.pallet.without(self.removed)
+        """The pallet as it now stands (wickets taken off it are gone, uncovering the layer below), with the
+        cell's reference marker."""
+        return replace(self.pallet.without(self.removed), stickers=(self.layout.reference,))
 
     @staticmethod
     def fingers(T_pallet_tcp: Array, spacing_mm: float) -> Array:
@@ -163,6 +168,34 @@ class CellWorld:
         self.removed.discard(wicket.index)
         return True
 
+    def takeable(self, wicket: Wicket) -> str:
+        """Why no gripper pose takes this wicket's two pins at once ('' if one does), on the true pins.
+
+        The pose is the common grip of the true gripping points and axes; it takes the wicket when
+        each finger's error and axis misalignment are within the tolerances `close` judges, and the
+        tool, at the grip or on its straight approach, turned either way round, touches nothing.
+        """
+        a, b = wicket.pins
+        grip = common_grip(a.grip_point, a.axis, b.grip_point, b.axis)
+        spacing = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
+        if abs(grip.spacing_mm - spacing) / 2 > self.layout.capture_tolerance_mm:
+            return "pin spacing beyond the fingers' capture"
+        if max(grip.axis_misalignment_deg) > self.layout.axis_tolerance_deg:
+            return "pin axes beyond the fingers' axis tolerance"
+        for turn in (np.eye(3), np.diag([-1.0, -1.0, 1.0])):
+            T_pallet_tcp = make_transform(grip.rotation @ turn, grip.point_mm)
+            path = [T_pallet_tcp @ make_transform(np.eye(3), [0.0, 0.0, -back])
+                    for back in np.linspace(0.0, self.layout.approach_mm, 7)]
+            if not any(self.collision(self.tool_points(T)) for T in path):
+                return ""
+        return "the tool would touch a wall or the conveyor"
+
+    def tool_points(self, T_pallet_tcp: Array) -> Array:
+        """The points of the tool that must stay clear of the walls: gripping point, flange, camera."""
+        T_pallet_flange = T_pallet_tcp @ invert_transform(self.layout.T_flange_tcp)
+        return np.array([T_pallet_tcp[:3, 3], T_pallet_flange[:3, 3],
+                         apply_transform(T_pallet_flange, self.layout.T_flange_camera[:3, 3])])
+
     def holders(self, wicket: Wicket) -> list[Array]:
         """Where the two pins of this wicket type must hang: the holders, the pin spacing apart along x."""
         half = wicket.recipe.pin_spacing_mm / 2
@@ -180,7 +213,7 @@ class CellWorld:
         return {
             "wickets": [{"index": w.index, "layer": w.layer, "recipe": w.recipe.name,
                          "finger_spacing_mm": w.recipe.finger_spacing_mm or w.recipe.pin_spacing_mm,
-                         "T_pallet_marker": w.T_pallet_marker.tolist(),
+                         "T_pallet_marker": w.T_pallet_marker.tolist(), "not_takeable": self.takeable(w),
                          "pins": [{"top_center_mm": p.top_center.tolist(), "grip_point_mm": p.grip_point.tolist(),
                                    "axis": p.axis.tolist()} for p in w.pins]} for w in self.visible.wickets],
             "held": None if self.held is None else self.held.index,

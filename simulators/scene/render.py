@@ -20,7 +20,7 @@ from vision.camera import CameraModel
 from vision.conic import image_of_circle
 from vision.geometry import Array, apply_transform, circle_points, invert_transform, make_transform, orthonormal_basis
 from vision.report import ellipse_dict
-from simulators.scene.world import Pallet, Pin, Wicket
+from simulators.scene.world import Pallet, Pin, Sticker, Wicket
 
 FLOOR_ALBEDO = 0.35
 WALL_ALBEDO = 0.55
@@ -270,13 +270,27 @@ def _draw_wicket(frame: _Frame, wicket: Wicket, seed: int, nuisances: Nuisances,
     # Texture rows run along +y of the marker frame; the marker frame's y is "up" in the print, so flip.
     tex = _sample(texture, (x - x0) * TEXTURE_PX_PER_MM, (corners[2, 1] - y) * TEXTURE_PX_PER_MM)
     # The marker sticker (with its quiet zone) is printed on the bag around the marker frame's origin.
-    sticker = _marker_texture(wicket.recipe.marker.dictionary, wicket.recipe.marker.id)
-    half = wicket.recipe.marker.size_mm * (0.5 + MARKER_QUIET_ZONE)
-    on_sticker = (np.abs(x) <= half) & (np.abs(y) <= half)
-    if on_sticker.any():
-        scale = sticker.shape[1] / (2 * half)
-        tex = np.where(on_sticker, _sample(sticker, (x + half) * scale - 0.5, (half - y) * scale - 0.5), tex)
+    on_sticker, printed = _on_sticker(x, y, wicket.recipe.marker.dictionary, wicket.recipe.marker.id, wicket.recipe.marker.size_mm)
+    tex = np.where(on_sticker, printed, tex)
     frame.paint(*box, np.where(inside, t, np.inf), tex.astype(np.float32))
+
+
+def _on_sticker(x: np.ndarray, y: np.ndarray, dictionary: str, marker_id: int, size_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Which of these points (marker frame, mm) lie on the marker's sticker, and its print there."""
+    sticker = _marker_texture(dictionary, marker_id)
+    half = size_mm * (0.5 + MARKER_QUIET_ZONE)
+    scale = sticker.shape[1] / (2 * half)
+    return (np.abs(x) <= half) & (np.abs(y) <= half), _sample(sticker, (x + half) * scale - 0.5, (half - y) * scale - 0.5)
+
+
+def _draw_sticker(frame: _Frame, sticker: Sticker) -> None:
+    half = sticker.size_mm * (0.5 + MARKER_QUIET_ZONE)
+    box = frame.bbox(apply_transform(sticker.T_pallet_marker, np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0.0]])))
+    if box is None:
+        return
+    t, x, y = frame.plane(*box, sticker.T_pallet_marker)
+    inside, printed = _on_sticker(x, y, sticker.dictionary, sticker.marker_id, sticker.size_mm)
+    frame.paint(*box, np.where(inside, t, np.inf), printed.astype(np.float32))
 
 
 def _intersect_pin(o: np.ndarray, d: np.ndarray, pin: Pin) -> tuple[np.ndarray, np.ndarray]:
@@ -498,6 +512,8 @@ class Renderer:
         """One image of `pallet` from a camera at `T_pallet_camera`; `seed` draws the noise and shadow."""
         frame = _Frame(self.camera, np.asarray(T_pallet_camera, dtype=float))
         _draw_pallet(frame, pallet)
+        for sticker in pallet.stickers:
+            _draw_sticker(frame, sticker)
         camera_position = frame.origin.astype(float)
         for wicket in sorted(pallet.wickets, key=lambda w: w.layer):
             _draw_wicket(frame, wicket, pallet.seed, self.nuisances, self._textures)

@@ -68,12 +68,23 @@ class Wicket:
 
 
 @dataclass(frozen=True)
+class Sticker:
+    """A marker fixed in the cell, not on a wicket (the reference marker of the calibration check)."""
+
+    T_pallet_marker: Array = field(repr=False)
+    dictionary: str
+    marker_id: int
+    size_mm: float
+
+
+@dataclass(frozen=True)
 class Pallet:
     wickets: tuple[Wicket, ...]
     layer_height_mm: float
     seed: int
     inner_mm: tuple[float, float] = PALLET_INNER_MM
     wall_height_mm: float = PALLET_WALL_MM
+    stickers: tuple[Sticker, ...] = ()
 
     def without(self, indices: set[int]) -> Pallet:
         """The pallet after the wickets with these indices were picked."""

@@ -89,7 +89,7 @@ class MoveRecord:
     sim_s: float | None = None  # simulated seconds until at rest (None while moving)
     wall_s: float | None = None
     result: str = "moving"
-    started_wall: float = field(default=0.0, repr=False)
+    started_wall: float = field(default=0.0, repr=False)  # time.monotonic() when the move began
 
 
 @dataclass
@@ -628,7 +628,7 @@ class Controller:
         }
 
     def move_log(self) -> list[dict[str, object]]:
-        return [{k: v for k, v in asdict(r).items() if k != "started_wall"} for r in self.moves]
+        return [asdict(r) for r in self.moves]  # started_wall: CLOCK_MONOTONIC, comparable with other processes' readings
 
 
 _GETTERS = {

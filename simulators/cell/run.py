@@ -1,0 +1,127 @@
+"""One pallet on the digital twin, worked by the cell controller from Reset to its end state, with
+what the twin judged and the cycle-time account (`wicket-cell demo` and `wicket-cell bench cell`).
+
+The twin and the controller must run inside a private network namespace (the camera is GigE).
+The cycle time is the motion at real speed (the UR simulator's profiles, whatever the speed-up),
+plus the vision's computation, plus a modelled exposure and transfer per capture and the gripper's
+finger time per closing and opening; never the renderer's time.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cell.pick import Keep, PickResult
+from simulators.cell.cli import FINGER_DELAY_S
+
+TWIN_CONFIG = Path(__file__).resolve().parents[2] / "config" / "cell-twin.yaml"
+EXPOSURE_S, TRANSFER_S = 0.020, 0.016  # per capture: the real camera's exposure and a 1 Gbit/s frame transfer
+END_STATES = ("COMPLETE", "HELD", "ABORTED", "SUSPENDED", "STOPPED")
+
+
+@dataclass
+class PalletRun:
+    seed: int
+    pallet: str
+    end_state: str
+    at_start: dict  # the twin's truth before the first move
+    at_end: dict
+    results: list[PickResult]
+    moves: list[dict]
+    vision_s: float
+    captures: int  # every capture, the overview shots and the calibration check's included
+    wall_s: float
+    history: list[str] = field(default_factory=list)
+
+    @property
+    def delivered(self) -> int:
+        return len(self.at_end["deliveries"])
+
+    @property
+    def missed(self) -> list[dict]:
+        """Wickets a gripper pose could take that are still on the pallet (or fell off it)."""
+        lost = [d for d in self.at_end["drops"] if not d.get("on_pallet")]
+        return [w for w in self.at_end["wickets"] if not w["not_takeable"]] + lost
+
+    @property
+    def takeable(self) -> int:
+        return self.delivered + len(self.missed)
+
+    @property
+    def single_pin_grips(self) -> int:
+        return sum(1 for g in self.at_end["grips"] if sum(g["held"]) == 1)
+
+    @property
+    def empty_grips(self) -> int:
+        return sum(1 for g in self.at_end["grips"] if sum(g["held"]) == 0)
+
+    def _account_s(self, moves: list[dict], vision_s: float, captures: int, closings: int) -> float:
+        motion = sum(m["sim_s"] or 0.0 for m in moves)
+        return motion + vision_s + captures * (EXPOSURE_S + TRANSFER_S) + 2 * closings * FINGER_DELAY_S
+
+    @property
+    def cycle_s(self) -> float | None:
+        """All the pallet's time (skipped wickets and overview shots included) per delivered wicket."""
+        if not self.delivered:
+            return None
+        return self._account_s(self.moves, self.vision_s, self.captures, len(self.at_end["grips"])) / self.delivered
+
+    def pick_cycles_s(self) -> list[float]:
+        """Each delivered wicket's own cycle: from its first close-up to the tool back at transit height."""
+        return [self._account_s([m for m in self.moves if r.started_s <= m["started_wall"] <= r.ended_s], r.vision_s,
+                                r.captures, r.grip_attempts)
+                for r in self.results if r.outcome == "delivered"]
+
+    def grip_errors_mm(self) -> np.ndarray:
+        """The true error of every finger that held a pin, tool frame (n x 3)."""
+        errors = [e for g in self.at_end["grips"] if g["wicket"] is not None for e in g["errors_mm"]]
+        return np.array(errors).reshape(-1, 3)
+
+    def captures_per_wicket(self) -> float:
+        """All captures (overview shots included) per wicket the cell dealt with."""
+        return self.captures / max(len(self.results), 1)
+
+
+def run_pallet(seed: int, pallet: str, speedup: float, timeout_s: float, config: Path = TWIN_CONFIG,
+               keep: Keep | None = None) -> PalletRun:
+    """Start the twin with this pallet and the controller on `config`; Reset and Start through the PLC
+    simulator; wait for an end state."""
+    from cell.config import load_cell
+    from cell.controller import CellController
+    from simulators.control import SimulatorControl
+    from simulators.process import simulator
+    from simulators.ur.control import URControl
+    from vision.plc_interface import State
+
+    started = time.monotonic()
+    with simulator("cell", "--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup)):
+        plc, twin, robot = SimulatorControl("127.0.0.1", 5502), SimulatorControl("127.0.0.1", 5600), URControl("127.0.0.1")
+        at_start = twin.request("truth")
+        controller = CellController(load_cell(config), keep)
+        controller.open()
+        try:
+            plc.request("command", name="Reset")
+            wait_for(lambda: plc.state()["cell"]["state"] in (State.IDLE, State.ABORTED), 120.0, "Idle")
+            if plc.state()["cell"]["state"] == State.IDLE:
+                plc.request("command", name="Start")
+                wait_for(lambda: State(plc.state()["cell"]["state"]).name in END_STATES, timeout_s, "an end state")
+            end_state = State(plc.state()["cell"]["state"]).name
+        finally:
+            controller.close()
+        at_end, moves = twin.request("truth"), robot.moves()
+        for control in (plc, twin, robot):
+            control.close()
+    return PalletRun(seed, pallet, end_state, at_start, at_end, controller.results, moves, controller.cycle.vision_s,
+                     controller.cycle.captures, time.monotonic() - started, [s.name for s in controller.unit.history])
+
+
+def wait_for(condition, timeout_s: float, what: str) -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"the cell did not reach {what} in {timeout_s:g} s")
+        time.sleep(0.1)

@@ -37,6 +37,7 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("bench", "plc"), "simulators.bench.plc", "Modbus TCP round trips against the PLC simulator"),
     Subcommand(("bench", "camera"), "simulators.bench.camera", "trigger-to-numpy latency over GigE Vision (in unshare -n)"),
     Subcommand(("bench", "assignment"), "simulators.bench.assignment", "pin assignment over many random and adversarial pallets"),
+    Subcommand(("bench", "cell"), "simulators.bench.cell", "the cell controller over 20 seeded pallets on the twin (in unshare -n)"),
 )
 
 

@@ -24,11 +24,11 @@ from drivers.gripper import GripperSettings, PinGripper
 from drivers.robot import Robot
 from vision.annotate import draw_pins, draw_search
 from vision.errors import CommandRefused, DeviceTimeout, GripError, MarkerUnreadable, PinNotFound
-from vision.geometry import Array, apply_transform, invert_transform, look_at, rot_z
-from vision.grip import CommonGrip, common_grip
+from vision.geometry import Array, apply_transform, invert_transform, look_at, make_transform, rot_z
+from vision.grip import CommonGrip, fit_grip
 from vision.pins import measure_pins
 from vision.recipes import Recipe
-from vision.wickets import find_wickets
+from vision.wickets import IncompleteWicket, find_wickets, search_regions
 
 log = structlog.get_logger("cell.pick")
 APPROACH_MM = 120.0  # above the gripping point before and after the grip
@@ -290,10 +290,30 @@ class PickCycle:
                 found.append(Found(wicket.recipe, marker, tops))  # type: ignore[arg-type]
         for item in search.incomplete:  # type: ignore[attr-defined]
             marker = apply_transform(T_pallet_camera, item.marker.center_mm)
-            if (item.marker.dictionary, item.marker.marker_id) != self.reference_key and not _near([m for m, _, _ in incomplete], marker):
+            if (item.marker.dictionary, item.marker.marker_id) == self.reference_key or _near([f.marker_mm for f in found], marker):
+                continue
+            tops = self._beyond_the_image(item) if item.marker.recipe is not None else None
+            if tops is not None:  # the close-ups find the pins the marker's frame puts outside this shot
+                found.append(Found(item.marker.recipe, marker, tuple(apply_transform(T_pallet_camera, t) for t in tops)))  # type: ignore[arg-type]
+            elif not _near([m for m, _, _ in incomplete], marker):
                 incomplete.append((marker, item.reason, item.marker.recipe))
         seen.extend(apply_transform(T_pallet_camera, m.center_mm) for m in search.markers  # type: ignore[attr-defined]
                     if (m.dictionary, m.marker_id) != self.reference_key)
+
+    def _beyond_the_image(self, item: IncompleteWicket) -> tuple[Array, Array] | None:
+        """The pin tops (camera frame) of a wicket whose missing pins lie outside the image: the measured
+        ones and, for the others, where the marker's frame puts them; None if a pin is missing in view."""
+        camera = self.config.camera
+        tops = []
+        for region, pin in zip(search_regions(item.marker, item.marker.recipe, camera), item.pins):  # type: ignore[arg-type]
+            u, v = camera.project(region.center_mm)[0]
+            if pin is not None:
+                tops.append(pin.top_center_mm)
+            elif not (0 <= u < camera.width and 0 <= v < camera.height):
+                tops.append(region.center_mm)
+            else:
+                return None
+        return tops[0], tops[1]
 
     def _reshoots(self) -> int:
         policy = self.config.file.policies.pin_not_found
@@ -313,26 +333,41 @@ class PickCycle:
     # ------------------------------------------------------------------ one wicket
     def measure_pin(self, estimate: Array, recipe: Recipe, name: str) -> tuple[Array, Array] | None:
         """Re-center over the pin until its top is within tolerance of the image centre or the iteration
-        limit: its grip point and axis. A shot that finds no pin is taken again from farther back (a
-        wider view) as often as the policy allows; None if the pin is still not found."""
+        limit: its grip point and axis. The pin is the one nearest where the last shot put it, and it
+        must stand within its search region of the estimate (else it is a neighbour's). A shot that
+        finds no such pin is taken again from farther back (a wider view) as often as the policy
+        allows; None if the pin is still not found."""
         distance = self.config.file.capture.second_distance_mm
-        target = np.asarray(estimate, dtype=float)
+        estimate = np.asarray(estimate, dtype=float)
+        target = estimate
+        reach = float(np.hypot(*recipe.pins.search_region_mm)) / 2  # the pin stands within its search region
         reshoots_left, back_off, recenters = self._reshoots(), 1.0, 0
         while True:  # each pass re-centers once or spends a re-shoot: bounded
-            image, T_pallet_camera = self.capture_from(look_at(target + [0.0, 0.0, distance * back_off], target))
+            image, T_pallet_camera = self.capture_from(self._close_up(target, distance * back_off))
             pins = self._timed(lambda: measure_pins(image, self.config.camera, recipe.pin))
             if self.keep:
                 self.keep(f"{name}-{recenters + 1}", draw_pins(image, self.config.camera, pins))  # type: ignore[arg-type]
-            if not pins:
+            seen = [(apply_transform(T_pallet_camera, p.top_center_mm), p) for p in pins]  # type: ignore[attr-defined]
+            top, pin = min(seen, key=lambda tp: float(np.linalg.norm(tp[0] - target)), default=(None, None))
+            if top is None or np.linalg.norm(top[:2] - estimate[:2]) > reach:  # none, or a neighbour's
                 if not reshoots_left:
                     return None
                 reshoots_left, back_off = reshoots_left - 1, back_off * RESHOOT_BACK_OFF
                 continue
-            pin, back_off, recenters = pins[0], 1.0, recenters + 1  # type: ignore[index]  # nearest the image centre
-            target = apply_transform(T_pallet_camera, pin.top_center_mm)
+            back_off, recenters, target = 1.0, recenters + 1, top
             centred = np.linalg.norm(pin.top_center_mm[:2]) < self.config.file.tolerances.recenter_mm
             if centred or recenters == self.config.file.iterations.recenter_max:
-                return apply_transform(T_pallet_camera, pin.grip_point_mm), T_pallet_camera[:3, :3] @ pin.axis
+                return apply_transform(T_pallet_camera, pin.grip_point_mm), T_pallet_camera[:3, :3] @ pin.axis  # type: ignore[union-attr]
+
+    def _close_up(self, target: Array, distance_mm: float) -> Array:
+        """The camera straight over `target`, turned about its axis (in quarter turns) so that the
+        flange and the fingers stay off the walls: over a pin near a wall, the tool leans out."""
+        view = look_at(target + [0.0, 0.0, distance_mm], target)
+        for quarter in range(4):
+            turned = view @ make_transform(rot_z(quarter * np.pi / 2), np.zeros(3))
+            if self._off_walls(turned @ invert_transform(self.config.T_tool_camera) @ self.T_flange_tcp):
+                return turned
+        return view
 
     def pick(self, found: Found, name: str = "wicket") -> PickResult:
         """Measure both pins, take them at once and hang the wicket on the conveyor."""
@@ -357,8 +392,14 @@ class PickCycle:
         if any(m is None for m in measured):
             return self._pin_not_found(found.marker_mm, "at the second distance")
         (grip_a, axis_a), (grip_b, axis_b) = measured  # type: ignore[misc]
-        grip = common_grip(grip_a, axis_a, grip_b, axis_b)
-        return self._cannot_take(grip, found.recipe) or grip
+        g = self.config.file.gripper
+        spacing = found.recipe.finger_spacing_mm or found.recipe.pin_spacing_mm
+        fit = fit_grip(grip_a, axis_a, grip_b, axis_b, spacing, g.capture_tolerance_mm, g.axis_tolerance_deg)
+        if not fit.takes:
+            return (f"no gripper pose takes both pins: the best needs {fit.share * 100:.0f} % of the {fit.limit} tolerance "
+                    f"(pins {fit.grip.spacing_mm:.1f} mm apart, the fingers {spacing:.1f} mm; pin axes {fit.grip.axes_apart_deg:.1f} deg apart, "
+                    f"{max(fit.grip.axis_misalignment_deg):.1f} deg off the approach)")
+        return fit.grip
 
     def _take(self, found: Found, result: PickResult, name: str) -> None:
         """Measure, grip (a grip not verified: let go, measure again, retry as the policy allows), lift out."""
@@ -448,16 +489,6 @@ class PickCycle:
         margin = 20.0
         return all(p[2] > pallet.wall_height_mm + margin or (margin < p[0] < x - margin and margin < p[1] < y - margin)
                    for p in points)
-
-    def _cannot_take(self, grip: CommonGrip, recipe: Recipe) -> str:
-        """Why no single gripper pose takes these two pins ('' if one does)."""
-        g = self.config.file.gripper
-        spacing = recipe.finger_spacing_mm or recipe.pin_spacing_mm
-        if abs(grip.spacing_mm - spacing) / 2 > g.capture_tolerance_mm:
-            return f"pins {grip.spacing_mm:.1f} mm apart, the fingers {spacing:.1f} mm"
-        if max(grip.axis_misalignment_deg) > g.axis_tolerance_deg:
-            return f"pin axes {max(grip.axis_misalignment_deg):.1f} deg off the approach, the fingers take {g.axis_tolerance_deg:g}"
-        return ""
 
 
 def _near(markers: list[Array], marker: Array) -> bool:

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
 from drivers.robot import Robot
+from vision.errors import DeviceTimeout
+
+LIGHT_POLL_S = 0.002
 
 
 @dataclass(frozen=True)
@@ -43,14 +47,23 @@ class Camera(Protocol):
 class RingLight:
     """The ring light around the lens, on one of the arm's digital outputs: on for captures only."""
 
-    def __init__(self, robot: Robot, output: int) -> None:
+    def __init__(self, robot: Robot, output: int, on_timeout_s: float = 0.5) -> None:
         self.robot = robot
         self.output = output
+        self.on_timeout_s = on_timeout_s
 
     def capture(self, camera: Camera, timeout_s: float) -> Frame:
-        """One frame with the light on; the light is off again afterwards, whatever happened."""
+        """One frame with the light on; the light is off again afterwards, whatever happened.
+
+        The trigger waits until the controller reports the output set: asking for it is not enough,
+        the trigger can reach the camera before the controller has switched the light."""
         self.robot.set_digital_output(self.output, True)
         try:
+            deadline = time.monotonic() + self.on_timeout_s
+            while not self.robot.digital_output(self.output):
+                if time.monotonic() > deadline:
+                    raise DeviceTimeout("ring light", f"digital output {self.output} not on after {self.on_timeout_s:g} s")
+                time.sleep(LIGHT_POLL_S)
             return camera.capture(timeout_s)
         finally:
             self.robot.set_digital_output(self.output, False)

@@ -252,6 +252,10 @@ class URRobot:
         status = self._status()
         return SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == PLAYING)
 
+    def digital_output(self, index: int) -> bool:
+        """The standard digital output as the controller reports it (set, not just asked for)."""
+        return bool(int(self._status()["outputs"]) >> index & 1)
+
     def tool_inputs(self) -> tuple[bool, bool]:
         bits = int(self._status()["inputs"])
         return bool(bits >> TOOL_INPUT_SHIFT & 1), bool(bits >> (TOOL_INPUT_SHIFT + 1) & 1)

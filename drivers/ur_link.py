@@ -28,6 +28,7 @@ def _status(receive: Any, control: Any) -> dict[str, Any]:
         "q": receive.getActualQ(),
         "pose": receive.getActualTCPPose(),
         "inputs": receive.getActualDigitalInputBits(),
+        "outputs": receive.getActualDigitalOutputBits(),
     }
 
 

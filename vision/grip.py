@@ -41,3 +41,44 @@ def common_grip(grip_a: ArrayLike, axis_a: ArrayLike, grip_b: ArrayLike, axis_b:
         axes_apart_deg=math.degrees(angle_between_rad(na, nb)),
         axis_misalignment_deg=(math.degrees(angle_between_rad(na, -z)), math.degrees(angle_between_rad(nb, -z))),
     )
+
+
+@dataclass(frozen=True)
+class FittedGrip:
+    """The gripper pose that takes both pins with the most margin, and how much margin that is."""
+
+    grip: CommonGrip  # its rotation is the fitted one
+    finger_error_mm: tuple[float, float, float]  # finger A's offset to its gripping point, tool axes (B's is the opposite)
+    share: float  # the worst error as a share of its tolerance: at most 1 takes the wicket
+    limit: str  # which tolerance binds: "capture x", "capture y", "capture z" or "axis"
+
+    @property
+    def takes(self) -> bool:
+        return self.share <= 1.0
+
+
+def fit_grip(grip_a: ArrayLike, axis_a: ArrayLike, grip_b: ArrayLike, axis_b: ArrayLike, finger_spacing_mm: float,
+             capture_tolerance_mm: float, axis_tolerance_deg: float, max_tilt_deg: float = 15.0, step_deg: float = 0.1) -> FittedGrip:
+    """The common grip tilted about its own y (pins leaning along AB, or standing wider or closer than
+    the fingers) as far as it gains margin: tilting moves the fingers off the pins along z by
+    |AB|/2 sin(tilt) but brings the approach onto the axes. Fingers are at +-spacing/2 on the tool's x
+    around the midpoint, so both fingers' errors are equal and opposite; the tilt is searched on a grid."""
+    base = common_grip(grip_a, axis_a, grip_b, axis_b)
+    a, b = np.asarray(grip_a, float), np.asarray(grip_b, float)
+    na, nb = unit(axis_a), unit(axis_b)
+    x0, y0, z0 = base.rotation.T
+    best: FittedGrip | None = None
+    for tilt in np.radians(np.arange(-max_tilt_deg, max_tilt_deg + step_deg / 2, step_deg)):
+        x = math.cos(tilt) * x0 - math.sin(tilt) * z0
+        z = math.sin(tilt) * x0 + math.cos(tilt) * z0
+        rotation = np.column_stack([x, y0, z])
+        error = rotation.T @ ((a - b) / 2.0) - np.array([finger_spacing_mm / 2.0, 0.0, 0.0])
+        misaligned = (math.degrees(angle_between_rad(na, -z)), math.degrees(angle_between_rad(nb, -z)))
+        shares = [*(np.abs(error) / capture_tolerance_mm), max(misaligned) / axis_tolerance_deg]
+        worst = int(np.argmax(shares))
+        if best is None or shares[worst] < best.share - 1e-12:
+            grip = CommonGrip(base.point_mm, rotation, euler_zyx_deg(rotation), base.spacing_mm, base.axes_apart_deg, misaligned)
+            best = FittedGrip(grip, tuple(float(e) for e in error), float(shares[worst]),  # type: ignore[arg-type]
+                              ("capture x", "capture y", "capture z", "axis")[worst])
+    assert best is not None
+    return best

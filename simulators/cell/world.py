@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from vision.geometry import Array, apply_transform, invert_transform, make_transform
-from vision.grip import common_grip
+from vision.grip import fit_grip
 from simulators.scene.world import PALLET_INNER_MM, PALLET_WALL_MM, Pallet, Sticker, Wicket
 
 
@@ -171,19 +171,19 @@ class CellWorld:
     def takeable(self, wicket: Wicket) -> str:
         """Why no gripper pose takes this wicket's two pins at once ('' if one does), on the true pins.
 
-        The pose is the common grip of the true gripping points and axes; it takes the wicket when
-        each finger's error and axis misalignment are within the tolerances `close` judges, and the
-        tool, at the grip or on its straight approach, turned either way round, touches nothing.
+        The pose is the fitted grip of the true gripping points and axes (vision.grip.fit_grip); it
+        takes the wicket when each finger's error and axis misalignment are within the tolerances
+        `close` judges, and the tool, at the grip or on its straight approach, turned either way
+        round, touches nothing.
         """
         a, b = wicket.pins
-        grip = common_grip(a.grip_point, a.axis, b.grip_point, b.axis)
         spacing = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
-        if abs(grip.spacing_mm - spacing) / 2 > self.layout.capture_tolerance_mm:
-            return "pin spacing beyond the fingers' capture"
-        if max(grip.axis_misalignment_deg) > self.layout.axis_tolerance_deg:
-            return "pin axes beyond the fingers' axis tolerance"
+        fit = fit_grip(a.grip_point, a.axis, b.grip_point, b.axis, spacing, self.layout.capture_tolerance_mm,
+                       self.layout.axis_tolerance_deg)
+        if not fit.takes:
+            return f"no gripper pose within the {fit.limit} tolerance"
         for turn in (np.eye(3), np.diag([-1.0, -1.0, 1.0])):
-            T_pallet_tcp = make_transform(grip.rotation @ turn, grip.point_mm)
+            T_pallet_tcp = make_transform(fit.grip.rotation @ turn, fit.grip.point_mm)
             path = [T_pallet_tcp @ make_transform(np.eye(3), [0.0, 0.0, -back])
                     for back in np.linspace(0.0, self.layout.approach_mm, 7)]
             if not any(self.collision(self.tool_points(T)) for T in path):

@@ -78,6 +78,7 @@ class ReferenceMarker(_Strict):
 class Capture(_Strict):
     first_distance_mm: float = Field(default=650.0, gt=0)
     second_distance_mm: float = Field(default=300.0, gt=0)
+    close_up_tilt_deg: float = Field(default=25.0, ge=0, le=45)  # close-ups look this far off the vertical
     exposure_us: float = Field(default=10_000.0, gt=0)
     gain: float = Field(default=0.0, ge=0)
     timeout_s: float = Field(default=5.0, gt=0)

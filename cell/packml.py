@@ -93,6 +93,8 @@ class UnitController:
         for source, target in COMPLETES.items():
             self.machine.add_transition("state_complete", source.name, target.name)
         self.machine.add_transition("execute_done", S.EXECUTE.name, S.COMPLETING.name)
+        # Clearing or aborting that fails (an e-stop still pressed) is back in Aborted: nothing else is safe.
+        self.machine.add_transition("still_aborted", [S.CLEARING.name, S.ABORTING.name], S.ABORTED.name)
         self._mirror()
 
     @property
@@ -163,6 +165,8 @@ class UnitController:
             self.trigger(trigger)  # type: ignore[attr-defined]
         elif self.may_trigger("abort"):  # type: ignore[attr-defined]
             self.trigger("abort")  # type: ignore[attr-defined]
+        elif self.may_trigger("still_aborted"):  # type: ignore[attr-defined]
+            self.trigger("still_aborted")  # type: ignore[attr-defined]
 
     def _entered(self, _: Any) -> None:
         """After every transition: record it and start the new state's work, never doing it here."""

@@ -360,14 +360,24 @@ class PickCycle:
                 return apply_transform(T_pallet_camera, pin.grip_point_mm), T_pallet_camera[:3, :3] @ pin.axis  # type: ignore[union-attr]
 
     def _close_up(self, target: Array, distance_mm: float) -> Array:
-        """The camera straight over `target`, turned about its axis (in quarter turns) so that the
-        flange and the fingers stay off the walls: over a pin near a wall, the tool leans out."""
-        view = look_at(target + [0.0, 0.0, distance_mm], target)
-        for quarter in range(4):
-            turned = view @ make_transform(rot_z(quarter * np.pi / 2), np.zeros(3))
-            if self._off_walls(turned @ invert_transform(self.config.T_tool_camera) @ self.T_flange_tcp):
-                return turned
-        return view
+        """The camera `distance_mm` from `target`, looking at it from the close-up tilt off the vertical:
+        seen from straight above, a nearly upright pin's head is a circle whose tilt the ellipse cannot
+        tell (thesis: theta is good from 10 deg on), seen obliquely it is not. Of the four sides it can
+        look from, and the four quarter turns about its axis, the first whose eye is inside the walls
+        (looking over a wall, the wall hides a pin near it) and that keeps the flange, the camera and
+        the fingers off the walls (over a pin near a wall, the tool leans out); straight down if none."""
+        tilt = np.radians(self.config.file.capture.close_up_tilt_deg)
+        inner_x, inner_y = self.config.file.pallet.inner_mm
+        for side in range(4):
+            azimuth = side * np.pi / 2 + np.pi / 4
+            eye = target + distance_mm * np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)])
+            if not (0.0 < eye[0] < inner_x and 0.0 < eye[1] < inner_y):
+                continue
+            for quarter in range(4):
+                view = look_at(eye, target) @ make_transform(rot_z(quarter * np.pi / 2), np.zeros(3))
+                if self._off_walls(view @ invert_transform(self.config.T_tool_camera) @ self.T_flange_tcp):
+                    return view
+        return look_at(target + [0.0, 0.0, distance_mm], target)
 
     def pick(self, found: Found, name: str = "wicket") -> PickResult:
         """Measure both pins, take them at once and hang the wicket on the conveyor."""

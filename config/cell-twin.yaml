@@ -37,7 +37,7 @@ reference_marker:
   tolerance_mm: 2.0
   tolerance_deg: 0.5
 
-capture: {first_distance_mm: 650.0, second_distance_mm: 300.0, exposure_us: 10000.0, gain: 0.0, timeout_s: 5.0, light_output: 0}
+capture: {first_distance_mm: 650.0, second_distance_mm: 300.0, close_up_tilt_deg: 25.0, exposure_us: 10000.0, gain: 0.0, timeout_s: 5.0, light_output: 0}
 
 gripper:
   close_output: 0

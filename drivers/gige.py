@@ -9,12 +9,15 @@ failures and are retried within the same timeout.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
+import structlog
 
 from drivers.camera import CameraSettings, Frame
 from vision.errors import CommandRefused, DeviceConnectionError, DeviceTimeout
 
+log = structlog.get_logger("drivers.gige")
 PIXEL_FORMATS = {"Mono8": (0x01080001, np.uint8), "Mono16": (0x01100007, np.uint16)}
 
 
@@ -39,6 +42,7 @@ class GigECamera:
         self._frames = 0
         self._timeouts = 0
         self._incomplete = 0
+        self._late_triggers = 0
 
     def open(self) -> None:
         Aravis = _aravis()
@@ -94,8 +98,10 @@ class GigECamera:
             raise DeviceConnectionError(self.device, "not configured")
         Aravis = _aravis()
         deadline = time.monotonic() + timeout_s
+        while (stale := self._stream.try_pop_buffer()) is not None:  # a frame that came after an earlier timeout
+            self._stream.push_buffer(stale)
         if self.settings.trigger == "software":
-            camera.software_trigger()
+            self._trigger(camera)
         while True:
             left_us = int((deadline - time.monotonic()) * 1e6)
             buffer = self._stream.timeout_pop_buffer(max(left_us, 1)) if left_us > 0 else None
@@ -107,7 +113,7 @@ class GigECamera:
             self._incomplete += 1  # missing packets the resend did not recover
             self._stream.push_buffer(buffer)
             if self.settings.trigger == "software":
-                camera.software_trigger()
+                self._trigger(camera)
         dtype = PIXEL_FORMATS[self.settings.pixel_format][1]
         image = np.frombuffer(buffer.get_data(), dtype).reshape(buffer.get_image_height(), buffer.get_image_width()).copy()
         frame = Frame(image, int(buffer.get_timestamp()) or time.time_ns(), self.settings.exposure_us,
@@ -116,9 +122,21 @@ class GigECamera:
         self._frames += 1
         return frame
 
+    def _trigger(self, camera: Any) -> None:
+        """A software trigger. A trigger whose register write was not acknowledged in time may still
+        have reached a busy camera: the capture goes on waiting for the frame until its deadline."""
+        from gi.repository import GLib
+
+        try:
+            camera.software_trigger()
+        except GLib.Error as error:
+            self._late_triggers += 1
+            log.warning("camera_trigger_unacknowledged", device=self.device, error=str(error))
+
     def statistics(self) -> dict[str, int]:
         """Frames, timeouts and incomplete frames of this driver; resent and missing packets of the stream."""
-        stats = {"frames": self._frames, "timeouts": self._timeouts, "incomplete": self._incomplete}
+        stats = {"frames": self._frames, "timeouts": self._timeouts, "incomplete": self._incomplete,
+                 "late_triggers": self._late_triggers}
         if self._stream is not None:
             Aravis = _aravis()
             completed, failures, underruns = Aravis.Stream.get_statistics(self._stream)

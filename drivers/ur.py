@@ -350,9 +350,13 @@ class URRobot:
         pose = transform_pose(T_base_tool, 0.001).tolist()
         with self._lock:
             seed = list(near) if near is not None else self._status()["q"]
-            if not self._call("control", "getInverseKinematicsHasSolution", pose, seed):
-                return None
-            return np.array(self._call("control", "getInverseKinematics", pose, seed))
+            try:
+                if not self._call("control", "getInverseKinematicsHasSolution", pose, seed):
+                    return None
+                return np.array(self._call("control", "getInverseKinematics", pose, seed))
+            except CommandRefused:  # the control script stops in a stop: say which stop, not that IK failed
+                self._raise_for(self.safety(), "inverse kinematics")
+                raise
 
     # ------------------------------------------------------------------ IO
     def set_digital_output(self, index: int, value: bool) -> None:

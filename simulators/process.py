@@ -7,23 +7,34 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import threading
+from collections import deque
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 from simulators.ur.control import URControl
 
+TAIL_LINES = 40
+
 
 @contextmanager
 def simulator(*args: str) -> Iterator[subprocess.Popen]:
-    """Start `wicket-cell sim ARGS`, wait for its `ready` line; stop it by its PID, and check its exit."""
+    """Start `wicket-cell sim ARGS`, wait for its `ready` line; stop it by its PID, and check its exit.
+
+    Its output is drained all along (a full pipe would stall it), the last lines kept for the error."""
     process = subprocess.Popen([sys.executable, "-m", "cell.cli", "sim", *args],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    tail: deque[str] = deque(maxlen=TAIL_LINES)
+    drains = []
     try:
         assert process.stdout is not None and process.stderr is not None
         line = process.stdout.readline()
         if "ready" not in line:
             process.wait(timeout=10)
             raise RuntimeError(f"sim {' '.join(args)} did not start: {line.strip()} {process.stderr.read().strip()}")
+        drains = [threading.Thread(target=tail.extend, args=(stream,), daemon=True) for stream in (process.stdout, process.stderr)]
+        for drain in drains:
+            drain.start()
         yield process
     finally:
         process.terminate()
@@ -32,8 +43,10 @@ def simulator(*args: str) -> Iterator[subprocess.Popen]:
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait(timeout=5)
+        for drain in drains:
+            drain.join(timeout=5)
     if process.returncode != 0:
-        raise RuntimeError(f"sim {' '.join(args)} exited with {process.returncode}: {process.stderr.read().strip()}")
+        raise RuntimeError(f"sim {' '.join(args)} exited with {process.returncode}: {''.join(tail).strip()}")
 
 
 @contextmanager

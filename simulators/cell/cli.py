@@ -21,7 +21,7 @@ from simulators.control import ControlServer
 from simulators.lifecycle import serve_until_terminated
 from vision.errors import ConfigError
 from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
-from vision.geometry import invert_transform
+from vision.geometry import invert_transform, make_transform
 
 TWIN_CONTROL_PORT = 5600
 STEP_S = 0.02
@@ -49,7 +49,7 @@ def main(argv: list[str], prog: str) -> int:
     from simulators.plc.server import PlcSimulator
     from simulators.scene.render import Optics
     from simulators.scene.views import quadrant_views
-    from simulators.scene.world import generate_pallet
+    from simulators.scene.world import Sticker, generate_pallet
     from simulators.ur.controller import TOOL_SHIFT, Controller
     from simulators.ur.kinematics import forward
     from simulators.ur.servers import Simulator
@@ -73,7 +73,7 @@ def main(argv: list[str], prog: str) -> int:
                                  Optics(f_number=11.0, focus_distance_mm=250.0), scene=seen_now)
     lock = threading.Lock()
     state = {"closed": False, "changed": 0.0, "inputs": 0, "pallet_seq": 1, "pallets": 1, "collisions": [],
-             "touching": ""}
+             "touching": "", "dead_closings": 0}
 
     def step() -> None:
         with controller.lock:
@@ -89,6 +89,9 @@ def main(argv: list[str], prog: str) -> int:
                 if closed:
                     grip = world.close(T_pallet_tcp)
                     state["inputs"] = sum(1 << (TOOL_SHIFT + i) for i, held in enumerate(grip.held) if held)
+                    if state["dead_closings"]:  # the finger sensors report nothing, whatever the fingers hold
+                        state["dead_closings"] -= 1
+                        state["inputs"] = 0
                 else:
                     world.open(T_pallet_tcp)
                     state["inputs"] = 0
@@ -110,8 +113,23 @@ def main(argv: list[str], prog: str) -> int:
                 camera.set_pallet(world.visible)
 
     def handle(request: dict[str, Any]) -> dict[str, Any]:
-        if request["cmd"] != "truth":
-            raise KeyError(f"unknown cmd {request['cmd']!r}; expected truth")
+        """truth; and the faults: dead finger sensors for the next closings, camera packet loss, a marker
+        of no known type laid on the pallet."""
+        cmd = request["cmd"]
+        if cmd == "dead_fingers":
+            with lock:
+                state["dead_closings"] = int(request["closings"])
+            return {}
+        if cmd == "camera_loss":
+            camera.set_lost_ratio(float(request["ratio"]))
+            return {}
+        if cmd == "foreign_marker":
+            with lock:
+                world.foreign.append(Sticker(make_transform(np.eye(3), request["at_mm"]), "DICT_4X4_250", int(request["id"]), 30.0))
+                camera.set_pallet(world.visible)
+            return {}
+        if cmd != "truth":
+            raise KeyError(f"unknown cmd {cmd!r}; expected truth, dead_fingers, camera_loss or foreign_marker")
         with lock:
             return {**world.truth(), "collisions": list(state["collisions"]), "pallets": state["pallets"],
                     "T_base_pallet": layout.T_base_pallet.tolist(), "T_flange_camera": layout.T_flange_camera.tolist(),

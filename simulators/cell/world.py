@@ -45,6 +45,7 @@ class CellLayout:
     light_output: int = 0  # standard digital output of the ring light
     wall_thickness_mm: float = 30.0
     approach_mm: float = 120.0  # the tool comes down its own axis this far onto the pins
+    tool_clearance_mm: float = 20.0  # the fingers' and the flange's half width: nearer a wall than this, they touch it
     reference: Sticker = field(default_factory=lambda: Sticker(make_transform(np.eye(3), [-15.0, -15.0, PALLET_WALL_MM]),
                                                                 "DICT_4X4_250", 249, 60.0))  # on a plate at a pallet corner
 
@@ -76,6 +77,7 @@ class CellWorld:
         self.layout = layout or CellLayout()
         self.pallet = pallet
         self.removed: set[int] = set()
+        self.foreign: list[Sticker] = []  # markers laid on the pallet that name no wicket type (a fault to inject)
         self.held: Wicket | None = None
         self.T_tcp_wicket: Array | None = None
         self.grips: list[Grip] = []
@@ -86,7 +88,7 @@ class CellWorld:
     def visible(self) -> Pallet:
         """The pallet as it now stands (wickets taken off it are gone, uncovering the layer below), with the
         cell's reference marker."""
-        return replace(self.pallet.without(self.removed), stickers=(self.layout.reference,))
+        return replace(self.pallet.without(self.removed), stickers=(self.layout.reference, *self.foreign))
 
     @staticmethod
     def fingers(T_pallet_tcp: Array, spacing_mm: float) -> Array:
@@ -186,9 +188,16 @@ class CellWorld:
             T_pallet_tcp = make_transform(fit.grip.rotation @ turn, fit.grip.point_mm)
             path = [T_pallet_tcp @ make_transform(np.eye(3), [0.0, 0.0, -back])
                     for back in np.linspace(0.0, self.layout.approach_mm, 7)]
-            if not any(self.collision(self.tool_points(T)) for T in path):
+            if not any(self._near_wall(self.tool_points(T)) or self.collision(self.tool_points(T)) for T in path):
                 return ""
         return "the tool would touch a wall or the conveyor"
+
+    def _near_wall(self, points: Array) -> bool:
+        """Whether a tool point below the wall tops (and the clearance) is within the clearance of a wall."""
+        c, (x, y) = self.layout.tool_clearance_mm, self.pallet.inner_mm
+        low = points[:, 2] < self.pallet.wall_height_mm + c
+        inside = (points[:, 0] > c) & (points[:, 0] < x - c) & (points[:, 1] > c) & (points[:, 1] < y - c)
+        return bool(np.any(low & ~inside))
 
     def tool_points(self, T_pallet_tcp: Array) -> Array:
         """The points of the tool that must stay clear of the walls: gripping point, flange, camera."""

@@ -192,11 +192,19 @@ class _Frame:
     def bbox(self, points_pallet: Array, margin: int = 4) -> tuple[slice, slice] | None:
         """Pixel rows and columns that can see these points (None when none is in front or in view)."""
         cam = apply_transform(self.T_camera_pallet, points_pallet)
-        if np.all(cam[:, 2] <= 1.0):
+        front = cam[:, 2] > 1.0
+        if not front.any():
             return None
-        if np.any(cam[:, 2] <= 1.0):
-            return slice(0, self.camera.height), slice(0, self.camera.width)
-        px = self.camera.project(cam)
+        px = self.camera.project(cam[front])
+        if not front.all():
+            # Straddling the camera's plane: the part in front is bounded by the front points and where
+            # each segment to a point behind crosses z = 1 (projected without distortion, which folds
+            # far outside the view); a pin far off to the side no longer costs a whole-image trace.
+            f, b = cam[front], cam[~front]
+            share = (f[:, None, 2] - 1.0) / (f[:, None, 2] - b[None, :, 2])
+            cut = (f[:, None, :] + share[..., None] * (b[None, :, :] - f[:, None, :])).reshape(-1, 3)
+            pinhole = cut @ self.camera.camera_matrix.T
+            px = np.vstack([px, np.clip(pinhole[:, :2] / pinhole[:, 2:], -1e6, 1e6)])
         u0, v0 = np.floor(px.min(axis=0)).astype(int) - margin
         u1, v1 = np.ceil(px.max(axis=0)).astype(int) + margin
         u0, v0 = max(u0, 0), max(v0, 0)

@@ -133,6 +133,9 @@ class PalletGeometry(_Strict):
     inner_mm: tuple[float, float] = (1130.0, 730.0)  # inside the walls, x along the long side
     wall_height_mm: float = Field(default=250.0, ge=0)
     transit_clearance_mm: float = Field(default=200.0, gt=0)  # the tool moves between zones this far above the walls
+    # One layer of wickets: a layer whose markers stand lower than 1.5 layers above the floor is the
+    # bottom one, and no pass follows the one that worked it. None: unknown, a last pass confirms.
+    layer_height_mm: float | None = Field(default=None, gt=0)
 
     @property
     def transit_z_mm(self) -> float:

@@ -3,8 +3,8 @@
 Reset recovers the arm if it needs it, sets the camera up, checks the calibration on the reference
 marker (refusing Production when it is off) and starts a new pallet. Execute runs the cycle over
 it: passes of overview shots, layer by layer from the top, each wicket topmost first, until a pass
-delivers nothing and no lower layer came into view (the pallet is empty of what a gripper pose can
-take): Completing, then Complete. Maintenance picks one wicket per Start; Manual moves nothing.
+delivers nothing and no lower layer came into view, or the pass worked the bottom layer (the
+pallet is empty of what a gripper pose can take): Completing, then Complete. Maintenance picks one wicket per Start; Manual moves nothing.
 Before the tool enters the pallet zone or the conveyor, the line is asked (pallet_present,
 conveyor_ready) and the zone bits are cleared; once out, they are set again, and a released wicket
 steps placed_seq on. A line that stays not ready suspends the cell, which unsuspends by itself
@@ -34,6 +34,7 @@ from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, P
 log = structlog.get_logger("cell.controller")
 LINE_WAIT_S = 0.05
 LAYER_DROP_MM = 50.0  # a pass whose topmost marker lies this much lower has a new layer in view
+BOTTOM_LAYERS = 1.5  # markers lower than this many layer heights above the floor are on the bottom layer
 
 
 class LineZones:
@@ -172,10 +173,15 @@ class CellController:
                 if one and delivered:
                     return
             new_layer = overview.surface_z_mm is not None and overview.surface_z_mm < surface - LAYER_DROP_MM
-            if not delivered and not new_layer:
+            if (not delivered and not new_layer) or self._bottom_layer(overview.surface_z_mm):
                 break
         if not leaving.is_set():
             self.plc.set_status(pallet_status=int(PalletStatus.COMPLETE))
+
+    def _bottom_layer(self, surface_z_mm: float | None) -> bool:
+        """Whether the pass just done worked the bottom layer (nothing lies under it to uncover)."""
+        layer = self.config.file.pallet.layer_height_mm
+        return layer is not None and surface_z_mm is not None and surface_z_mm < BOTTOM_LAYERS * layer
 
     def _record(self, result: PickResult) -> PickResult:
         self.results.append(result)

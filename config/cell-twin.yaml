@@ -15,7 +15,7 @@ T_base_pallet:
   - [0.0, 0.0, 1.0, -500.0]
   - [0.0, 0.0, 0.0, 1.0]
 
-pallet: {inner_mm: [1130.0, 730.0], wall_height_mm: 250.0, transit_clearance_mm: 200.0}
+pallet: {inner_mm: [1130.0, 730.0], wall_height_mm: 250.0, transit_clearance_mm: 200.0, layer_height_mm: 80.0}
 
 # The gripping point when the pins hang on the conveyor's holders: tool z down, fingers along x,
 # tool y toward the robot so that the wicket's long side (opposite the tool's y) points out.

@@ -34,6 +34,8 @@ def main() -> int:
             plc.request("command", name="Start")
             wait_until(lambda: plc.state()["cell"]["state"] == State.COMPLETE, timeout_s=600.0, what="Complete")
             states.append("COMPLETE")
+            wait_until(lambda: plc.state()["delivered"] == plc.state()["cell"]["placed_seq"], timeout_s=30.0,
+                       what="the conveyor's index after the last wicket")
             words = plc.state()
         finally:
             controller.close()

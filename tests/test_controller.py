@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -38,14 +39,23 @@ def test_the_robot_is_out_of_both_zones_at_the_end(run) -> None:
     assert not [a for a in run["plc"]["alarms"] if a.startswith("interlock")]
 
 
-def test_make_demo_runs_the_twin_and_reports_what_it_judged() -> None:
+def test_make_demo_runs_the_twin_and_reports_what_it_judged(tmp_path) -> None:
     why = netns.available()
     if why:
         pytest.skip(f"no private network namespace here ({why})")
-    result = subprocess.run([sys.executable, "-m", "cell.cli", "demo"], cwd=ROOT, capture_output=True, text=True, timeout=900)
+    report = tmp_path / "report"
+    result = subprocess.run([sys.executable, "-m", "cell.cli", "demo", "--report", str(report)], cwd=ROOT,
+                            capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     out = result.stdout
     assert "end state COMPLETE; 12 wickets on the pallet" in out
     delivered = int(out.split("delivered (as the twin judged): ")[1].split(";")[0])
-    assert delivered >= 1 and "dropped: 0; touches: 0" in out
+    assert delivered >= 1 and "dropped: 0; touches: 0; takeable left on the pallet: 0" in out
     assert "cycle time per delivered wicket:" in out and "grip error against the truth" in out
+    assert (report / "summary.txt").read_text().strip() in out
+    for plot in ("grip-errors.png", "cycle-times.png", "pallet-map.png"):
+        assert (report / plot).stat().st_size > 10_000
+    captures = sorted(p.name for p in (report / "captures").glob("*.png"))
+    assert captures[:4] == [f"00{i}-overview-{i}.png" for i in range(1, 5)] and any("-pinA-" in c for c in captures)
+    results = json.loads((report / "results.json").read_text())
+    assert sum(r["outcome"] == "delivered" for r in results["results"]) == delivered == len(results["twin_at_end"]["deliveries"])

@@ -19,7 +19,7 @@ from vision.geometry import (
     rot_z,
     tilt_matrix,
 )
-from vision.grip import common_grip
+from vision.grip import common_grip, fit_grip
 from vision.pins import thesis_estimate
 from vision.recipes import DEFAULT_PIN
 
@@ -195,6 +195,28 @@ def test_common_grip_of_two_upright_pins() -> None:
     np.testing.assert_allclose(grip.rotation[:, 0], [1.0, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(grip.rotation[:, 2], [0.0, 0.0, 1.0], atol=1e-12)
     assert grip.euler_zyx_deg == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)
+
+
+def test_a_grip_tilted_along_ab_takes_pins_leaning_beyond_the_axis_tolerance() -> None:
+    lean = tilt_matrix(math.radians(12.0), 0.0) @ np.array([0.0, 0.0, 1.0])  # both pins lean 12 deg along AB
+    assert common_grip([95.0, 0.0, 0.0], lean, [-95.0, 0.0, 0.0], lean).axis_misalignment_deg == pytest.approx((12.0, 12.0))
+    fit = fit_grip([95.0, 0.0, 0.0], lean, [-95.0, 0.0, 0.0], lean, 190.0, 5.0, 10.0)
+    assert fit.takes and fit.limit == "capture z"  # tilted toward the axes, at the cost of some z error
+    assert max(fit.grip.axis_misalignment_deg) < 10.0 and abs(fit.finger_error_mm[2]) < 5.0
+    np.testing.assert_allclose(fit.grip.rotation.T @ fit.grip.rotation, np.eye(3), atol=1e-12)
+
+
+def test_a_fitted_grip_of_upright_pins_at_the_finger_spacing_is_the_common_grip() -> None:
+    up = [0.0, 0.0, 1.0]
+    fit = fit_grip([95.0, 0.0, 0.0], up, [-95.0, 0.0, 0.0], up, 190.0, 5.0, 10.0)
+    assert fit.share == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_allclose(fit.grip.rotation, common_grip([95.0, 0.0, 0.0], up, [-95.0, 0.0, 0.0], up).rotation, atol=1e-12)
+
+
+def test_pins_too_far_apart_for_any_pose_are_not_taken_and_say_why() -> None:
+    up = [0.0, 0.0, 1.0]
+    fit = fit_grip([110.0, 0.0, 0.0], up, [-110.0, 0.0, 0.0], up, 190.0, 5.0, 10.0)  # 15 mm per finger
+    assert not fit.takes and fit.share > 1.0 and fit.limit in ("capture x", "capture z")
 
 
 # --- the thesis' scaling model ------------------------------------------------------------------

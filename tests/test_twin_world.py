@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
+from simulators.bench.scenes import with_pin_tilt
 from simulators.cell.world import CellWorld
 from simulators.scene.world import generate_pallet
 from vision.geometry import make_transform, unit
@@ -87,3 +90,16 @@ def test_a_pallet_spec_picks_layers_and_recipes(book) -> None:
         pallet_spec("2:nope", recipes, 2)
     with pytest.raises(ConfigError, match="LAYERS at least 1"):
         pallet_spec("0", recipes, 2)
+
+
+def test_the_twin_says_which_wickets_a_gripper_pose_can_take(world) -> None:
+    verdicts = {w.index: world.takeable(w) for w in world.visible.wickets}
+    assert "" in verdicts.values()  # some can be taken ...
+    assert any(v.startswith("no gripper pose within") for v in verdicts.values())  # ... some cannot, with the tolerance
+    index = next(i for i, v in verdicts.items() if v == "")
+    wicket = next(w for w in world.visible.wickets if w.index == index)
+    tilted = with_pin_tilt(world.pallet, index, 0, 30.0, 1.0)
+    assert CellWorld(tilted).takeable(next(w for w in tilted.wickets if w.index == index)).endswith("axis tolerance")
+    near_wall = replace(wicket, pins=tuple(replace(p, top_center=p.top_center * [1.0, 0.0, 1.0] + [0.0, 5.0, 0.0])
+                                           for p in wicket.pins))  # both pins 5 mm from the y = 0 wall
+    assert world.takeable(near_wall) == "the tool would touch a wall or the conveyor"

@@ -24,6 +24,8 @@ class CaptureFolder:
         self.folder = folder
         self.count = 0
         folder.mkdir(parents=True, exist_ok=True)
+        for old in folder.glob("*.png"):  # an earlier run's
+            old.unlink()
 
     def __call__(self, name: str, picture: np.ndarray) -> None:
         self.count += 1

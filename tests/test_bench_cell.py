@@ -1,0 +1,35 @@
+"""`wicket-cell bench cell` on one small pallet: it runs the twin and prints the figures it measured."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from simulators import netns
+from tests.sims import ROOT
+
+
+def test_bench_cell_prints_what_the_twin_judged_per_pallet_and_in_total() -> None:
+    why = netns.available()
+    if why:
+        pytest.skip(f"no private network namespace here ({why})")
+    result = subprocess.run([sys.executable, "-m", "cell.cli", "bench", "cell", "--seeds", "24", "--pallet", "1:s6-xlarge",
+                             "--speedup", "20", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    report = json.loads(result.stdout)
+    (pallet,) = report["pallets"]
+    assert pallet["seed"] == 24 and pallet["recipes"] == ["s6-xlarge"] and pallet["end_state"] == "COMPLETE"
+    assert pallet["wickets"] == 3 and pallet["takeable"] == 2 == pallet["delivered"]
+    assert len(pallet["pick_cycles_s"]) == 2 and all(2.0 < c < 30.0 for c in pallet["pick_cycles_s"])
+    totals = report["totals"]
+    assert totals["delivered_share"] == 1.0 and totals["single_pin_grips"] == 0
+    assert totals["captures_per_wicket"] == pallet["captures"] / pallet["dealt_with"]
+
+
+def test_bench_cell_refuses_a_bad_seed_range() -> None:
+    result = subprocess.run([sys.executable, "-m", "cell.cli", "bench", "cell", "--seeds", "ten"], cwd=ROOT,
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "'ten': expected N or N-M" in result.stderr

@@ -28,7 +28,7 @@ from drivers.gige import GigECamera
 from drivers.plc import PlcLink, PlcSettings
 from drivers.ur import URRobot
 from drivers.v4l2 import V4L2Camera
-from vision.errors import CalibrationError, ConveyorNotReady, DeviceTimeout, LineNotReady, PalletGone
+from vision.errors import CalibrationError, CellError, ConveyorNotReady, DeviceTimeout, LineNotReady, PalletGone
 from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, PalletStatus, State
 
 log = structlog.get_logger("cell.controller")
@@ -168,7 +168,12 @@ class CellController:
             for found in overview.found:
                 if leaving.is_set():
                     return
-                result = self._record(self.cycle.pick(found))
+                try:
+                    result = self._record(self.cycle.pick(found))
+                except CellError as error:  # the cell holds or aborts; the wicket is tried again after
+                    self.results.append(PickResult(found.recipe.name, f"failed: {error}", 0, marker_mm=found.marker_mm.tolist(),
+                                                   ended_s=time.monotonic()))
+                    raise
                 delivered += result.outcome == "delivered"
                 if one and delivered:
                     return

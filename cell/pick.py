@@ -51,7 +51,7 @@ class Found:
 @dataclass
 class PickResult:
     recipe: str
-    outcome: str  # delivered | skipped: <reason>
+    outcome: str  # delivered | skipped: <reason> | failed: <the error that held or aborted the cell>
     captures: int
     grip_mm: list[float] | None = None
     marker_mm: list[float] | None = None  # where the wicket's marker was seen, pallet frame

@@ -33,6 +33,7 @@ def test_a_grip_not_verified_is_let_go_measured_again_and_retried(seen) -> None:
 def test_a_grip_not_verified_twice_holds_the_cell_and_unhold_carries_on(seen) -> None:
     s = scenario(seen, "grip_held")
     assert (s["held"], s["alarm"]) == ("HELD", 50)
+    assert [r["outcome"] for r in s["results"]].count("failed: gripper: no pin in either finger after 1 s") == 1
     assert s["end"] == "COMPLETE" and s["alarm_after"] == 0
     assert s["deliveries"] == 2 and s["takeable_left"] == 0
 

@@ -10,7 +10,7 @@ import yaml
 
 from cell.config import load_cell
 from simulators.cell.world import CellLayout
-from vision.errors import ConfigError
+from vision.errors import ConfigError, RecipeError
 
 ROOT = Path(__file__).resolve().parents[1]
 TWIN = ROOT / "config" / "cell-twin.yaml"
@@ -46,6 +46,8 @@ def broken(tmp_path: Path, change) -> Path:  # type: ignore[no-untyped-def]
     (lambda d: d.update(tolerance=3), "tolerance", "unknown key"),
     (lambda d: d.pop("gripper"), "gripper", "required key is missing"),
     (lambda d: d["policies"].update(pin_not_found="pray"), "policies.pin_not_found", "reshoot_then_skip"),
+    (lambda d: d["capture"].update(close_up_tilt_deg=60), "capture.close_up_tilt_deg", "less than or equal to 45"),
+    (lambda d: d["pallet"].update(layer_height_mm=0), "pallet.layer_height_mm", "greater than 0"),
 ])
 def test_a_mistake_names_the_file_the_key_and_what_was_expected(tmp_path, change, key, expected) -> None:
     path = broken(tmp_path, change)
@@ -53,6 +55,22 @@ def test_a_mistake_names_the_file_the_key_and_what_was_expected(tmp_path, change
         load_cell(path)
     assert error.value.path == str(path) and error.value.key == key
     assert expected in str(error.value)
+
+
+def test_a_malformed_recipe_refuses_the_cell_naming_the_recipe_file_and_key(tmp_path) -> None:
+    recipes = tmp_path / "recipes"
+    recipes.mkdir()
+    for recipe in (ROOT / "recipes").glob("*.yaml"):
+        (recipes / recipe.name).write_text(recipe.read_text())
+    bad = recipes / "s3-compact.yaml"
+    bad.write_text(bad.read_text().replace("a_mm: ", "a_mm: wide #"))
+    path = broken(tmp_path, lambda d: None)
+    data = yaml.safe_load(path.read_text())
+    data["recipes"] = str(recipes)
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(RecipeError) as error:
+        load_cell(path)
+    assert error.value.path == str(bad) and error.value.key == "pins.a_mm"
 
 
 def test_a_missing_calibration_file_is_named(tmp_path) -> None:

@@ -79,8 +79,10 @@ def main(argv: list[str], prog: str) -> int:
          _met(t["single_pin_grips"] == 0)],
         ["<= 4 captures per wicket", f"{t['captures_per_wicket']:.2f} (every capture over every wicket dealt with)",
          _met(t["captures_per_wicket"] <= 4)],
-        ["<= 12 s per wicket (UR10e)", f"own cycle: median {t['own_cycle_median_s']:.1f} s, p95 {t['own_cycle_p95_s']:.1f} s; "
-         f"all-in (skipped wickets, overview shots): {t['all_in_s']:.1f} s per delivered", _met(t["own_cycle_median_s"] <= 12)],
+        ["<= 12 s per wicket (UR10e): a delivered wicket's own cycle",
+         f"median {t['own_cycle_median_s']:.1f} s, p95 {t['own_cycle_p95_s']:.1f} s", _met(t["own_cycle_median_s"] <= 12)],
+        ["<= 12 s per wicket (UR10e): all the pallets' time per delivered wicket",
+         f"{t['all_in_s']:.1f} s (overview shots and the skipped wickets' close-ups included)", _met(t["all_in_s"] <= 12)],
     ]))
     return 0
 

@@ -91,6 +91,8 @@ class Gripper(_Strict):
     axis_tolerance_deg: float = Field(default=10.0, gt=0)
     close_timeout_s: float = Field(default=1.0, gt=0)
     open_timeout_s: float = Field(default=1.0, gt=0)
+    mass_kg: float = Field(default=1.5, gt=0)  # the gripper (and camera, light) on the flange: the payload without a wicket
+    cog_mm: tuple[float, float, float] = (0.0, 0.0, 90.0)  # its centre of gravity, flange frame
     T_flange_tcp: Matrix4  # the fingers' gripping point in the flange frame
 
     _rigid = field_validator("T_flange_tcp")(_rigid)

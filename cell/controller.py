@@ -143,6 +143,7 @@ class CellController:
             return  # no motion in Manual
         if not self.robot.safety().ready:
             self.robot.recover()
+        self.cycle.carry_nothing()
         configure_camera(self.camera, self.config)
         self.reference = check_reference(self.cycle)
         if not self.reference.ok:

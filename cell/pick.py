@@ -445,6 +445,7 @@ class PickCycle:
                 if attempt == retries:
                     raise
                 continue
+            self._payload(found.recipe.payload_kg)  # the arm carries the wicket from here: its dynamics must know
             self._straight(above)
             self._straight(self._at_transit(above))
             self.carrying = Carried(result, turn)
@@ -469,6 +470,7 @@ class PickCycle:
             self._straight(place)
             self.gripper.open()
             self.carrying = None
+            self._payload(0.0)
             self._straight(over_place)
             self._straight(self._at_transit(over_place))
         except _Unreachable as error:  # the place pose is the cell's, not the wicket's: the cell must hold
@@ -476,6 +478,16 @@ class PickCycle:
         self.zones.leave_conveyor()
         carried.result.outcome, carried.result.ended_s = "delivered", time.monotonic()
         return carried.result
+
+    def carry_nothing(self) -> None:
+        """The payload of the gripper alone (at Reset: the arm may have been left set for a wicket)."""
+        self._payload(0.0)
+
+    def _payload(self, wicket_kg: float) -> None:
+        """The payload the arm carries: the gripper, and a wicket held at the gripping point."""
+        g = self.config.file.gripper
+        total = g.mass_kg + wicket_kg
+        self.robot.set_payload(total, (g.mass_kg * np.asarray(g.cog_mm) + wicket_kg * self.T_flange_tcp[:3, 3]) / total)
 
     def _clear_grip(self, grip: CommonGrip) -> tuple[Array, Array] | None:
         """The grip pose, or the same turned half round its approach (the fingers are alike), that keeps

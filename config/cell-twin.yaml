@@ -45,6 +45,8 @@ gripper:
   axis_tolerance_deg: 10.0
   close_timeout_s: 1.0
   open_timeout_s: 1.0
+  mass_kg: 1.5
+  cog_mm: [0.0, 0.0, 90.0]
   T_flange_tcp:
     - [1.0, 0.0, 0.0, 0.0]
     - [0.0, 1.0, 0.0, 0.0]

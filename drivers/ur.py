@@ -307,7 +307,7 @@ class URRobot:
             state = SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == PLAYING)
             self._raise_for(state, command)
             if not state.program_running:
-                raise MotionInterrupted(self.device, f"{command}: the control program stopped during the move ({state})")
+                self._interrupted(command, f"the control program stopped during the move ({state})")
             if status["progress"] < 0:
                 break
             if now - started > self.settings.move_timeout_s:
@@ -318,7 +318,18 @@ class URRobot:
         settled = time.monotonic() + self.settings.settle_s
         while not arrived(self._round_trip("status")):  # the state stream may trail the move's end by a packet
             if time.monotonic() > settled:
-                raise MotionInterrupted(self.device, f"{command}: ended away from its target")
+                self._interrupted(command, "ended away from its target")
+            time.sleep(self.settings.poll_s)
+
+    def _interrupted(self, command: str, why: str) -> None:
+        """A move cut short: by a stop that the safety state shows a packet later (raised as that
+        stop), or else a MotionInterrupted."""
+        settled = time.monotonic() + self.settings.settle_s
+        while True:
+            state = self.safety()
+            self._raise_for(state, command)
+            if time.monotonic() > settled:
+                raise MotionInterrupted(self.device, f"{command}: {why}")
             time.sleep(self.settings.poll_s)
 
     def stop(self) -> None:

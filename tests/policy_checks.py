@@ -143,7 +143,7 @@ def emergency_stop(folder: Path) -> dict:
     with twin(config(folder)) as cell:
         cell.reset_and_start()
         cell.ur.fault("emergency_stop")
-        aborted = cell.wait(State.ABORTED, State.COMPLETE)
+        aborted = cell.wait(State.ABORTED, State.HELD, State.COMPLETE)
         alarm = cell.words()["alarm"]
         cell.command("Clear")
         while_pressed = cell.wait(State.ABORTED, State.STOPPED)
@@ -178,9 +178,11 @@ def conveyor_not_ready(folder: Path) -> dict:
         suspended = cell.wait(State.SUSPENDED, State.COMPLETE, State.HELD)
         alarm = cell.words()["alarm"]
         carrying = cell.controller.cycle.carrying is not None
+        payload_carrying = cell.ur.state()["payload_kg"]
         cell.plc.request("preset", name="conveyor_ready", value=1)
         end = cell.wait(State.COMPLETE, State.HELD)
-        return cell.report(suspended=suspended, alarm=alarm, carrying=carrying, end=end)
+        return cell.report(suspended=suspended, alarm=alarm, carrying=carrying, end=end, payload_carrying=payload_carrying,
+                           payload_end=cell.ur.state()["payload_kg"])
 
 
 def pallet_gone(folder: Path) -> dict:

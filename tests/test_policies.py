@@ -61,7 +61,8 @@ def test_a_lost_plc_heartbeat_aborts_and_clear_and_reset_recover(seen) -> None:
 def test_a_conveyor_not_ready_suspends_and_the_cell_unsuspends_by_itself(seen) -> None:
     s = scenario(seen, "conveyor_not_ready")
     assert (s["suspended"], s["alarm"]) == ("SUSPENDED", 61)
-    assert s["carrying"]  # the wicket waited in the gripper ...
+    assert s["carrying"]  # the wicket waited in the gripper, the arm told of its weight ...
+    assert s["payload_carrying"] == pytest.approx(1.5 + 3.5) and s["payload_end"] == pytest.approx(1.5)
     assert "UNSUSPENDING" in s["history"] and s["end"] == "COMPLETE"
     assert s["deliveries"] == 2 and s["drops"] == 0  # ... and was hung on the conveyor once it was ready
 

@@ -21,6 +21,7 @@ import structlog
 
 from cell.calibration import check_reference
 from cell.config import CellConfig
+from cell.journal import Journal
 from cell.packml import UnitController, feed_from_plc
 from cell.pick import Keep, PickCycle, PickResult, configure_camera
 from drivers.camera import Camera
@@ -89,9 +90,12 @@ def open_camera(config: CellConfig) -> Camera:
 
 
 class CellController:
-    def __init__(self, config: CellConfig, keep: Keep | None = None) -> None:
+    def __init__(self, config: CellConfig, keep: Keep | None = None, journal: Journal | None = None) -> None:
+        """`journal`, when given, records the pallets, the picks and every state entered, each before the cell acts."""
         self.config = config
         self.keep = keep
+        self.journal = journal
+        self._pallet_id: int | None = None
         devices = config.file.devices
         self.plc = PlcLink(PlcSettings(devices.plc.host, devices.plc.port, base=devices.plc.base,
                                        poll_hz=devices.plc.poll_hz, heartbeat_timeout_s=devices.plc.heartbeat_timeout_s))
@@ -104,7 +108,7 @@ class CellController:
                 State.CLEARING: self._recover}
         if policies.unsuspend == "automatic":
             work[State.SUSPENDED] = self._until_line_ready
-        self.unit = UnitController(self.plc, work)
+        self.unit = UnitController(self.plc, work, on_state=self._journal_state if journal else None)
         self.cycle = PickCycle(config, self.robot, self.camera, self.zones, keep)
         self.results: list[PickResult] = []
         self.reference = None  # the last calibration check
@@ -139,6 +143,8 @@ class CellController:
         self.plc.set_status(wickets_placed=0, pallet_status=int(PalletStatus.NONE))
         self.cycle = PickCycle(self.config, self.robot, self.camera, self.zones, self.keep)
         self._surface_mm, self._settled = None, []
+        if self.journal is not None:
+            self._pallet_id = self.journal.pallet_started(self.plc.plc.pallet_seq if self.plc.plc is not None else 0)
         if self.unit.mode == Mode.MANUAL:
             return  # no motion in Manual
         if not self.robot.safety().ready:
@@ -164,17 +170,23 @@ class CellController:
             overview = self.cycle.overview(surface, self._settled)
             self._settled += [np.asarray(r.marker_mm) for r in overview.skipped]
             self.results += overview.skipped
+            for skipped in overview.skipped:
+                self._journal_pick(skipped.recipe, skipped.marker_mm, skipped)
             self._surface_mm = overview.surface_z_mm
             delivered = 0
             for found in overview.found:
                 if leaving.is_set():
                     return
+                pick = self._journal_pick(found.recipe.name, found.marker_mm.tolist())
                 try:
                     result = self._record(self.cycle.pick(found))
                 except CellError as error:  # the cell holds or aborts; the wicket is tried again after
-                    self.results.append(PickResult(found.recipe.name, f"failed: {error}", 0, marker_mm=found.marker_mm.tolist(),
-                                                   ended_s=time.monotonic()))
+                    failed = PickResult(found.recipe.name, f"failed: {error}", 0, marker_mm=found.marker_mm.tolist(),
+                                        ended_s=time.monotonic())
+                    self.results.append(failed)
+                    self._journal_ended(pick, failed)
                     raise
+                self._journal_ended(pick, result)
                 delivered += result.outcome == "delivered"
                 if one and delivered:
                     return
@@ -183,6 +195,29 @@ class CellController:
                 break
         if not leaving.is_set():
             self.plc.set_status(pallet_status=int(PalletStatus.COMPLETE))
+            if self.journal is not None and self._pallet_id is not None:
+                self.journal.pallet_ended(self._pallet_id, "complete")
+
+    # ------------------------------------------------------------------ the journal
+    def _journal_state(self, state: State, mode: Mode, alarm: int) -> None:
+        assert self.journal is not None
+        self.journal.event("state", state=state.name, mode=mode.name, alarm=alarm)
+
+    def _journal_pick(self, recipe: str, marker_mm: list[float] | None, done: PickResult | None = None) -> int | None:
+        """The wicket found and its pick started (before the arm moves for it); ended at once when `done`."""
+        if self.journal is None or self._pallet_id is None:
+            return None
+        wicket = self.journal.wicket_found(self._pallet_id, recipe, marker_mm or [])
+        pick = self.journal.pick_started(self._pallet_id, wicket)
+        if done is not None:
+            self._journal_ended(pick, done)
+        return pick
+
+    def _journal_ended(self, pick: int | None, result: PickResult) -> None:
+        if self.journal is not None and pick is not None:
+            cycle_s = result.ended_s - result.started_s if result.outcome == "delivered" else None
+            self.journal.pick_ended(pick, result.outcome, cycle_s, result.captures, result.grip_mm,
+                                    result.outcome.removeprefix("failed: ") if result.outcome.startswith("failed") else None)
 
     def _bottom_layer(self, surface_z_mm: float | None) -> bool:
         """Whether the pass just done worked the bottom layer (nothing lies under it to uncover)."""

@@ -75,9 +75,12 @@ Work = Callable[[threading.Event], None]  # gets the event that is set when the 
 class UnitController:
     """The PackML unit: one event thread, one worker, the PLC mirrored."""
 
-    def __init__(self, plc: Plc, work: dict[State, Work] | None = None, mode: Mode = Mode.PRODUCTION) -> None:
+    def __init__(self, plc: Plc, work: dict[State, Work] | None = None, mode: Mode = Mode.PRODUCTION,
+                 on_state: Callable[[State, Mode, int], None] | None = None) -> None:
+        """`on_state` hears of every state entered (with the mode and alarm) before the state's work starts."""
         self.plc = plc
         self.work = work or {}
+        self.on_state = on_state
         self.mode = mode
         self.alarm = 0
         self.events: queue.Queue[Event | None] = queue.Queue()
@@ -177,6 +180,8 @@ class UnitController:
         log.info("packml_state", state=state.name)
         if state == S.UNSUSPENDING:
             self.alarm = 0  # the line is ready again
+        if self.on_state is not None:
+            self.on_state(state, self.mode, self.alarm)
         if state in ACTING or state == S.EXECUTE or (state in WAITING and state in self.work):
             self._worker.submit(self._do, state, self.work.get(state), self._leaving)
 

@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import json
 import sys
+import tempfile
+from pathlib import Path
 
 from cell.config import load_cell
 from cell.controller import CellController
+from cell.journal import Journal
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator
@@ -24,7 +27,8 @@ def main() -> int:
     with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
         plc = SimulatorControl("127.0.0.1", 5502)
         twin = SimulatorControl("127.0.0.1", 5600)
-        controller = CellController(load_cell(ROOT / "config" / "cell-twin.yaml"))
+        journal = Journal(Path(tempfile.mkdtemp()) / "journal.sqlite")
+        controller = CellController(load_cell(ROOT / "config" / "cell-twin.yaml"), journal=journal)
         controller.open()
         try:
             states = []
@@ -42,7 +46,8 @@ def main() -> int:
         truth = twin.request("truth")
     print(json.dumps({"states": states, "history": [s.name for s in controller.unit.history],
                       "results": [r.__dict__ for r in controller.results], "plc": words,
-                      "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")}}))
+                      "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")},
+                      "journal": {table: journal.rows(table) for table in ("pallets", "picks", "events")}}))
     return 0
 
 

@@ -34,6 +34,17 @@ def test_the_plc_counts_each_wicket_the_twin_saw_delivered(run) -> None:
     assert run["truth"]["drops"] == [] and run["truth"]["collisions"] == []
 
 
+def test_the_journal_holds_every_state_entered_every_pick_and_the_pallet(run) -> None:
+    journal = run["journal"]
+    assert [e["state"] for e in journal["events"] if e["kind"] == "state"] == run["history"]
+    picks = journal["picks"]
+    assert [p["outcome"] for p in picks] == [r["outcome"] for r in run["results"]]
+    assert all(p["ended_s"] >= p["started_s"] for p in picks)
+    assert all(p["cycle_s"] > 0 for p in picks if p["outcome"] == "delivered")
+    (pallet,) = journal["pallets"]
+    assert pallet["status"] == "complete" and pallet["ended_s"] is not None
+
+
 def test_the_robot_is_out_of_both_zones_at_the_end(run) -> None:
     assert run["plc"]["cell"]["zones"] == ZONE_PALLET_CLEAR | ZONE_CONVEYOR_CLEAR
     assert not [a for a in run["plc"]["alarms"] if a.startswith("interlock")]

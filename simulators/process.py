@@ -8,8 +8,9 @@ from __future__ import annotations
 import subprocess
 import sys
 import threading
+import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 from simulators.ur.control import URControl
@@ -58,3 +59,12 @@ def ur_simulator(host: str, *args: str, speedup: float = 1.0) -> Iterator[URCont
             yield control
         finally:
             control.close()
+
+
+def wait_until(condition: Callable[[], bool], timeout_s: float = 5.0, what: str = "the condition", poll_s: float = 0.01) -> None:
+    """Poll (bounded) until the condition holds: state crosses a stream before a client sees it."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out waiting for {what} ({timeout_s:g} s)")
+        time.sleep(poll_s)

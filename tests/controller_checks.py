@@ -17,8 +17,8 @@ from cell.controller import CellController
 from cell.journal import Journal
 from simulators.control import SimulatorControl
 from simulators.netns import private
-from simulators.process import simulator
-from tests.sims import ROOT, wait_until
+from simulators.process import simulator, wait_until
+from tests.sims import ROOT
 from vision.plc_interface import State
 
 

@@ -23,9 +23,9 @@ from cell.config import load_cell
 from cell.controller import CellController
 from simulators.control import SimulatorControl
 from simulators.netns import private
-from simulators.process import simulator
+from simulators.process import simulator, wait_until
 from simulators.ur.control import URControl
-from tests.sims import ROOT, wait_until
+from tests.sims import ROOT
 from vision.plc_interface import State
 
 SEED, PALLET = "24", "1:s6-xlarge"

@@ -8,7 +8,8 @@ import pytest
 
 from cell.packml import Event, UnitController, feed_from_plc
 from drivers.plc import PlcLink, PlcSettings
-from tests.sims import plc_simulator, wait_until
+from simulators.process import wait_until
+from tests.sims import plc_simulator
 from vision.errors import EmergencyStop, ProtectiveStop
 from vision.plc_interface import Mode, State
 

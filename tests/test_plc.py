@@ -10,7 +10,8 @@ import pytest
 from pymodbus.client import ModbusTcpClient
 
 from drivers.plc import PlcEvent, PlcLink, PlcSettings
-from tests.sims import ROOT, plc_simulator, wait_until
+from simulators.process import wait_until
+from tests.sims import ROOT, plc_simulator
 from vision.errors import DeviceConnectionError, PlcHeartbeatLost
 from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, CommandResult
 

@@ -13,7 +13,8 @@ import pytest
 from drivers.gripper import GripperSettings, PinGripper
 from drivers.ur import URRobot, URSettings
 from simulators.ur.kinematics import MODELS, forward
-from tests.sims import ur_simulator, wait_until
+from simulators.process import wait_until
+from tests.sims import ur_simulator
 from vision.errors import (CommandRefused, DeviceConnectionError, DeviceTimeout, EmergencyStop, GripError,
                            ProtectiveStop)
 

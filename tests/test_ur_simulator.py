@@ -16,7 +16,8 @@ import rtde_control
 import rtde_io
 import rtde_receive
 
-from tests.sims import ROOT, next_address, ur_simulator, wait_until
+from simulators.process import wait_until
+from tests.sims import ROOT, next_address, ur_simulator
 
 
 @pytest.fixture(scope="module")

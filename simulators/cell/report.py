@@ -42,9 +42,9 @@ def summary(run: PalletRun) -> str:
              f"touches: {len(run.at_end['collisions'])}; takeable left on the pallet: {len(run.missed)}",
              f"grips on one pin only: {run.single_pin_grips}; closings on no pin: {run.empty_grips}"]
     reasons = [r.outcome.removeprefix("skipped: ") for r in run.results if r.outcome.startswith("skipped")]
-    kinds = Counter(re.sub(r"-?\d+(\.\d+)?", "N", reason) for reason in reasons)  # one line per kind of reason
+    kinds = Counter(_kind(reason) for reason in reasons)  # one line per kind of reason
     for kind, count in kinds.most_common():
-        example = next(r for r in reasons if re.sub(r"-?\d+(\.\d+)?", "N", r) == kind)
+        example = next(r for r in reasons if _kind(r) == kind)
         lines.append(f"skipped {count}: {kind} (e.g. {example})")
     lines.append(f"captures: {run.captures} for {len(run.results)} wickets dealt with ({run.captures_per_wicket():.1f} each, "
                  f"overview shots and the calibration check included)")
@@ -58,6 +58,11 @@ def summary(run: PalletRun) -> str:
                      f"shots included); a delivered wicket's own cycle: median {np.median(picks):.1f} s, max {max(picks):.1f} s")
     lines.append(f"wall time: {run.wall_s:.0f} s")
     return "\n".join(lines)
+
+
+def _kind(reason: str) -> str:
+    """A skip reason with its numbers taken out: the reasons of one kind read alike."""
+    return re.sub(r"-?\d+(\.\d+)?", "N", reason)
 
 
 def write_report(run: PalletRun, folder: Path) -> None:

@@ -10,7 +10,7 @@ finger time per closing and opening; never the renderer's time.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +35,6 @@ class PalletRun:
     vision_s: float
     captures: int  # every capture, the overview shots and the calibration check's included
     wall_s: float
-    history: list[str] = field(default_factory=list)
 
     @property
     def delivered(self) -> int:
@@ -93,7 +92,7 @@ def run_pallet(seed: int, pallet: str, speedup: float, timeout_s: float, config:
     from cell.config import load_cell
     from cell.controller import CellController
     from simulators.control import SimulatorControl
-    from simulators.process import simulator
+    from simulators.process import simulator, wait_until
     from simulators.ur.control import URControl
     from vision.plc_interface import State
 
@@ -105,10 +104,10 @@ def run_pallet(seed: int, pallet: str, speedup: float, timeout_s: float, config:
         controller.open()
         try:
             plc.request("command", name="Reset")
-            wait_for(lambda: plc.state()["cell"]["state"] in (State.IDLE, State.ABORTED), 120.0, "Idle")
+            wait_until(lambda: plc.state()["cell"]["state"] in (State.IDLE, State.ABORTED), 120.0, "Idle")
             if plc.state()["cell"]["state"] == State.IDLE:
                 plc.request("command", name="Start")
-                wait_for(lambda: State(plc.state()["cell"]["state"]).name in END_STATES, timeout_s, "an end state")
+                wait_until(lambda: State(plc.state()["cell"]["state"]).name in END_STATES, timeout_s, "an end state")
             end_state = State(plc.state()["cell"]["state"]).name
         finally:
             controller.close()
@@ -116,12 +115,4 @@ def run_pallet(seed: int, pallet: str, speedup: float, timeout_s: float, config:
         for control in (plc, twin, robot):
             control.close()
     return PalletRun(seed, pallet, end_state, at_start, at_end, controller.results, moves, controller.cycle.vision_s,
-                     controller.cycle.captures, time.monotonic() - started, [s.name for s in controller.unit.history])
-
-
-def wait_for(condition, timeout_s: float, what: str) -> None:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"the cell did not reach {what} in {timeout_s:g} s")
-        time.sleep(0.1)
+                     controller.cycle.captures, time.monotonic() - started)

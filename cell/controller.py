@@ -96,6 +96,7 @@ class CellController:
         self.keep = keep
         self.journal = journal
         self._pallet_id: int | None = None
+        self._carried_pick: int | None = None  # the journal's pick of a wicket carried when the cell stopped
         devices = config.file.devices
         self.plc = PlcLink(PlcSettings(devices.plc.host, devices.plc.port, base=devices.plc.base,
                                        poll_hz=devices.plc.poll_hz, heartbeat_timeout_s=devices.plc.heartbeat_timeout_s))
@@ -162,16 +163,14 @@ class CellController:
             return
         self.zones.leaving = leaving
         self.plc.set_status(pallet_status=int(PalletStatus.WORKING))
-        if self.cycle.carrying is not None:  # taken before the cell was suspended or held
-            self._record(self.cycle.deliver())
+        if self.cycle.carrying is not None:  # taken before the cell was suspended or held: its pick ends now
+            self._journal_ended(self._carried_pick, self._record(self.cycle.deliver()))
         one = self.unit.mode == Mode.MAINTENANCE
         while not leaving.is_set():
             surface = self._surface_mm if self._surface_mm is not None else self.config.file.pallet.wall_height_mm
             overview = self.cycle.overview(surface, self._settled)
-            self._settled += [np.asarray(r.marker_mm) for r in overview.skipped]
-            self.results += overview.skipped
             for skipped in overview.skipped:
-                self._journal_pick(skipped.recipe, skipped.marker_mm, skipped)
+                self._journal_pick(skipped.recipe, skipped.marker_mm, self._record(skipped))
             self._surface_mm = overview.surface_z_mm
             delivered = 0
             for found in overview.found:
@@ -180,11 +179,14 @@ class CellController:
                 pick = self._journal_pick(found.recipe.name, found.marker_mm.tolist())
                 try:
                     result = self._record(self.cycle.pick(found))
-                except CellError as error:  # the cell holds or aborts; the wicket is tried again after
-                    failed = PickResult(found.recipe.name, f"failed: {error}", 0, marker_mm=found.marker_mm.tolist(),
-                                        ended_s=time.monotonic())
-                    self.results.append(failed)
-                    self._journal_ended(pick, failed)
+                except CellError as error:  # the cell holds, suspends or aborts
+                    if self.cycle.carrying is not None:  # taken, not yet hung: its pick ends when it is
+                        self._carried_pick = pick
+                    else:  # this try failed; the wicket is tried again afterwards
+                        failed = PickResult(found.recipe.name, f"failed: {error}", 0, marker_mm=found.marker_mm.tolist(),
+                                            ended_s=time.monotonic())
+                        self.results.append(failed)
+                        self._journal_ended(pick, failed)
                     raise
                 self._journal_ended(pick, result)
                 delivered += result.outcome == "delivered"

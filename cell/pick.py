@@ -240,7 +240,7 @@ class PickCycle:
             self._in_pallet = False
 
     # ------------------------------------------------------------------ the overview
-    def overview(self, surface_z_mm: float, settled: list[Array] | None = None, name: str = "overview") -> Overview:
+    def overview(self, surface_z_mm: float, settled: list[Array] | None = None) -> Overview:
         """Four shots, one over each quarter of the pallet, from the first capture distance above
         `surface_z_mm` (the top of the layer being worked); then, by the policies, a shot centred on each
         marker whose wicket no shot completed, and the markers that name no recipe. Markers near one
@@ -252,25 +252,22 @@ class PickCycle:
         seen: list[Array] = []  # every marker of a wicket, pallet frame
         self._into_pallet()
         for shot, (cx, cy) in enumerate(((x / 4, y / 4), (3 * x / 4, y / 4), (x / 4, 3 * y / 4), (3 * x / 4, 3 * y / 4))):
-            self._search(look_at([cx, cy, height], [cx, cy, 0.0]), f"{name}-{shot + 1}", found, incomplete, seen)
+            self._search(look_at([cx, cy, height], [cx, cy, 0.0]), f"overview-{shot + 1}", found, incomplete, seen)
         skipped = []
         for index, (marker, reason, recipe) in enumerate(incomplete):
             if _near([f.marker_mm for f in found] + (settled or []), marker):
                 continue
             if recipe is None:
-                skipped.append(PickResult("", f"skipped: {self._unreadable(marker, reason)}", 0, marker_mm=marker.tolist()))
+                skipped.append(_skipped("", self._unreadable(marker, reason), marker))
                 continue
             for reshoot in range(self._reshoots()):
                 over = marker + [0.0, 0.0, self.config.file.capture.first_distance_mm]
-                self._search(look_at(over, marker), f"{name}-reshoot{index + 1}-{reshoot + 1}", found, [], [])
+                self._search(look_at(over, marker), f"overview-reshoot{index + 1}-{reshoot + 1}", found, [], [])
                 if _near([f.marker_mm for f in found], marker):
                     break
             else:
-                why = self._pin_not_found(marker, f"in the overview: {reason}")
-                skipped.append(PickResult(recipe.name, f"skipped: {why}", 0, marker_mm=marker.tolist()))
+                skipped.append(_skipped(recipe.name, self._pin_not_found(marker, f"in the overview: {reason}"), marker))
         self._out_of_pallet()  # the shots are taken above the transit height
-        for result in skipped:
-            result.ended_s = result.started_s
         log.info("overview_done", wickets=len(found), skipped=len(skipped), captures=self.captures)
         surface = max((float(m[2]) for m in seen), default=None)
         to_pick = [f for f in found if not _near(settled or [], f.marker_mm)]
@@ -379,13 +376,13 @@ class PickCycle:
                     return view
         return look_at(target + [0.0, 0.0, distance_mm], target)
 
-    def pick(self, found: Found, name: str = "wicket") -> PickResult:
+    def pick(self, found: Found) -> PickResult:
         """Measure both pins, take them at once and hang the wicket on the conveyor."""
         result = PickResult(found.recipe.name, "", 0, marker_mm=found.marker_mm.tolist())
         start = self.captures
         self._into_pallet()
         try:
-            self._take(found, result, name)
+            self._take(found, result, "wicket")
         except _Unreachable as error:
             result.outcome = f"skipped: {error}"
         finally:
@@ -511,6 +508,11 @@ class PickCycle:
         margin = 20.0
         return all(p[2] > pallet.wall_height_mm + margin or (margin < p[0] < x - margin and margin < p[1] < y - margin)
                    for p in points)
+
+
+def _skipped(recipe: str, why: str, marker: Array) -> PickResult:
+    """A wicket skipped from the overview, without a move of its own."""
+    return PickResult(recipe, f"skipped: {why}", 0, marker_mm=marker.tolist(), ended_s=time.monotonic())
 
 
 def _near(markers: list[Array], marker: Array) -> bool:

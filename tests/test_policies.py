@@ -65,6 +65,8 @@ def test_a_conveyor_not_ready_suspends_and_the_cell_unsuspends_by_itself(seen) -
     assert s["payload_carrying"] == pytest.approx(1.5 + 3.5) and s["payload_end"] == pytest.approx(1.5)
     assert "UNSUSPENDING" in s["history"] and s["end"] == "COMPLETE"
     assert s["deliveries"] == 2 and s["drops"] == 0  # ... and was hung on the conveyor once it was ready
+    assert [r["outcome"] for r in s["results"]].count("delivered") == 2  # the waiting pick ended delivered, not failed
+    assert not any(r["outcome"].startswith("failed") for r in s["results"])
 
 
 def test_no_pallet_suspends_and_a_pallet_in_place_unsuspends(seen) -> None:

@@ -15,9 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 import structlog
 
-from cell.pick import PickCycle
+from cell.pick import PickCycle, Shot
 from vision.errors import CalibrationError
 from vision.geometry import look_at
+from vision.annotate import draw_markers
 from vision.markers import detect_markers
 
 log = structlog.get_logger("cell.calibration")
@@ -49,11 +50,13 @@ def check_reference(cycle: PickCycle) -> ReferenceCheck:
     seen = [m for m in detect_markers(image, config.camera, None, size_mm=reference.size_mm)
             if (m.dictionary, m.marker_id) == (reference.dictionary, reference.id)]
     if not seen:
+        cycle.report(Shot("reference", T_pallet_camera, "reference marker not seen", True, lambda: image))
         raise CalibrationError(f"the reference marker {reference.dictionary} id {reference.id} is not in the image "
                                f"taken over where cell.yaml puts it: the camera or the hand-eye transform is far off")
     T_seen = T_pallet_camera @ seen[0].T_camera_marker
     x_seen = T_seen[:3, 0] - (T_seen[:3, 0] @ normal) * normal  # the seen x axis in the marker's plane
     turn = math.degrees(math.atan2(float(np.cross(T_pallet_marker[:3, 0], x_seen) @ normal), float(T_pallet_marker[:3, 0] @ x_seen)))
     check = ReferenceCheck(float(np.linalg.norm(T_seen[:3, 3] - centre)), abs(turn), reference.tolerance_mm, reference.tolerance_deg)
+    cycle.report(Shot("reference", T_pallet_camera, str(check), not check.ok, lambda: draw_markers(image, seen)))
     log.info("reference_checked", error_mm=round(check.error_mm, 3), error_deg=round(check.error_deg, 3), ok=check.ok)
     return check

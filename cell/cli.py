@@ -22,6 +22,9 @@ class Subcommand:
 SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("demo",), "simulators.cell.demo", "the cell controller empties a simulated pallet on the digital twin"),
     Subcommand(("demo", "vision"), "simulators.demo", "render a simulated pallet, find its wickets and compare with the truth"),
+    Subcommand(("run",), "cell.daemon", "run the cell controller as a service (journal, HTTP status and metrics, systemd)"),
+    Subcommand(("status",), "cell.status_cli", "the running cell's state, alarm, counters and last cycle"),
+    Subcommand(("journal",), "cell.journal_cli", "query the cell's journal: pallets, picks, alarms, captures, events"),
     Subcommand(("config", "check"), "cell.config_cli", "validate a cell.yaml with its camera, hand-eye and recipe files"),
     Subcommand(("vision", "measure-pin"), "cell.vision_cli", "measure the pins in a close-up image"),
     Subcommand(("vision", "find-wickets"), "cell.vision_cli", "find wickets (marker and both pins) in an overview image"),
@@ -38,6 +41,7 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("bench", "camera"), "simulators.bench.camera", "trigger-to-numpy latency over GigE Vision (in unshare -n)"),
     Subcommand(("bench", "assignment"), "simulators.bench.assignment", "pin assignment over many random and adversarial pallets"),
     Subcommand(("bench", "cell"), "simulators.bench.cell", "the cell controller over 20 seeded pallets on the twin (in unshare -n)"),
+    Subcommand(("bench", "faults"), "simulators.bench.faults", "fault matrix, kill -9 and the long run of the daemon on the twin (in unshare -n)"),
 )
 
 

@@ -144,6 +144,25 @@ class PalletGeometry(_Strict):
         return self.wall_height_mm + self.transit_clearance_mm
 
 
+class Retention(_Strict):
+    """How much of the journal and the failed captures is kept; pruned while the cell runs."""
+
+    max_age_days: float = Field(default=90.0, gt=0)
+    journal_max_mb: float = Field(default=1024.0, gt=0)
+    images_max_mb: float = Field(default=2048.0, gt=0)
+    prune_every_s: float = Field(default=600.0, gt=0)
+    min_free_mb: float = Field(default=500.0, ge=0)  # less free space on the state folder's disk: a warning in the status
+
+
+class Daemon(_Strict):
+    """`wicket-cell run`: where it keeps its state, where it answers for its status."""
+
+    state_dir: str = "/var/lib/wicket-cell"  # journal.sqlite and failed-captures/ (relative to this file)
+    http: str = Field(default="127.0.0.1:8470", pattern=r"^[^:\s]+:\d{1,5}$")  # HOST:PORT of health, status and metrics
+    stop_timeout_s: float = Field(default=30.0, gt=0)  # SIGTERM: how long the motion in progress may take to stop
+    retention: Retention = Retention()
+
+
 class CellFile(_Strict):
     devices: Devices
     camera_file: str
@@ -159,6 +178,7 @@ class CellFile(_Strict):
     tolerances: Tolerances = Tolerances()
     iterations: Iterations = Iterations()
     policies: Policies = Policies()
+    daemon: Daemon = Daemon()
 
     _rigid = field_validator("T_base_pallet", "T_base_place")(_rigid)
 
@@ -186,6 +206,10 @@ class CellConfig:
     @property
     def T_base_place(self) -> np.ndarray:
         return np.asarray(self.file.T_base_place, dtype=float)
+
+    @property
+    def state_dir(self) -> Path:
+        return (self.path.parent / self.file.daemon.state_dir).resolve()
 
 
 def _beside(path: Path, key: str, relative: str) -> Path:

@@ -9,32 +9,42 @@ Before the tool enters the pallet zone or the conveyor, the line is asked (palle
 conveyor_ready) and the zone bits are cleared; once out, they are set again, and a released wicket
 steps placed_seq on. A line that stays not ready suspends the cell, which unsuspends by itself
 once it is ready (or on the PLC's Unsuspend, as cell.yaml says).
+
+With a journal, every capture, pick phase, state and pallet is written before the cell acts on it,
+and a restart resumes: Reset with the PLC's pallet unchanged goes on with the pallet the journal
+has open (what it settled is not picked again); a wicket found in the gripper at start-up holds
+the cell (alarm 51) and Unhold hangs it on the conveyor, when the journal knows how it was gripped.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 import structlog
 
 from cell.calibration import check_reference
 from cell.config import CellConfig
-from cell.journal import Journal
+from cell.images import ImageFolder
+from cell.journal import Journal, OpenPallet
 from cell.packml import UnitController, feed_from_plc
-from cell.pick import Keep, PickCycle, PickResult, configure_camera
+from cell.pick import Keep, PickCycle, PickResult, Shot, configure_camera
 from drivers.camera import Camera
 from drivers.gige import GigECamera
 from drivers.plc import PlcLink, PlcSettings
 from drivers.ur import URRobot
 from drivers.v4l2 import V4L2Camera
-from vision.errors import CalibrationError, CellError, ConveyorNotReady, DeviceTimeout, LineNotReady, PalletGone
+from vision.errors import (CalibrationError, CellError, ConveyorNotReady, DeviceTimeout, JournalError, LineNotReady, PalletGone,
+                           WicketInGripper)
 from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, PalletStatus, State
 
 log = structlog.get_logger("cell.controller")
 LINE_WAIT_S = 0.05
 LAYER_DROP_MM = 50.0  # a pass whose topmost marker lies this much lower has a new layer in view
+RESULTS_KEPT = 1000  # the latest results, for reports and tests; a cell running for years keeps its memory flat
 BOTTOM_LAYERS = 1.5  # markers lower than this many layer heights above the floor are on the bottom layer
 
 
@@ -82,6 +92,11 @@ class LineZones:
         self.plc.wicket_placed()
 
 
+def _unknown_in_gripper(held: tuple[bool, bool]) -> WicketInGripper:
+    return WicketInGripper("gripper", f"something the cell does not carry is in the gripper (fingers {held}): take it out with the "
+                           "gripper's manual valve, then Unhold or Reset")
+
+
 def open_camera(config: CellConfig) -> Camera:
     device = config.file.devices.camera
     if device.kind == "gige":
@@ -90,12 +105,17 @@ def open_camera(config: CellConfig) -> Camera:
 
 
 class CellController:
-    def __init__(self, config: CellConfig, keep: Keep | None = None, journal: Journal | None = None) -> None:
-        """`journal`, when given, records the pallets, the picks and every state entered, each before the cell acts."""
+    def __init__(self, config: CellConfig, keep: Keep | None = None, journal: Journal | None = None,
+                 images: ImageFolder | None = None) -> None:
+        """`journal`, when given, records the pallets, the wickets, every capture, pick and state entered,
+        each before the cell acts; `images` keeps the failed captures as annotated PNG files."""
         self.config = config
         self.keep = keep
         self.journal = journal
+        self.images = images
         self._pallet_id: int | None = None
+        self._pick_id: int | None = None  # the journal's pick under way
+        self._wicket_id: int | None = None  # and its wicket, for the captures
         self._carried_pick: int | None = None  # the journal's pick of a wicket carried when the cell stopped
         devices = config.file.devices
         self.plc = PlcLink(PlcSettings(devices.plc.host, devices.plc.port, base=devices.plc.base,
@@ -110,15 +130,20 @@ class CellController:
         if policies.unsuspend == "automatic":
             work[State.SUSPENDED] = self._until_line_ready
         self.unit = UnitController(self.plc, work, on_state=self._journal_state if journal else None)
-        self.cycle = PickCycle(config, self.robot, self.camera, self.zones, keep)
-        self.results: list[PickResult] = []
+        self.cycle = self._new_cycle()
+        self.results: deque[PickResult] = deque(maxlen=RESULTS_KEPT)
+        self.on_result: Callable[[PickResult], None] | None = None  # hears of every result recorded (the metrics)
         self.reference = None  # the last calibration check
         self._surface_mm: float | None = None  # top of the layer being worked, pallet frame
         self._settled: list = []  # markers of wickets skipped on this pallet: not measured again
         self._stop = threading.Event()
         self._feeder = threading.Thread(target=feed_from_plc, args=(self.plc, self.unit, self._stop), daemon=True)
 
+    def _new_cycle(self) -> PickCycle:
+        return PickCycle(self.config, self.robot, self.camera, self.zones, self._shot, self._phase if self.journal else None)
+
     def open(self, timeout_s: float = 30.0) -> None:
+        """Connect the devices, look into the gripper and the journal (a restart resumes), start the unit."""
         self.plc.start()
         deadline = time.monotonic() + timeout_s
         while not self.plc.connected:  # commands sent before the link is up are history
@@ -128,8 +153,36 @@ class CellController:
         self.plc.set_status(zones=ZONE_PALLET_CLEAR | ZONE_CONVEYOR_CLEAR)
         self.robot.connect()
         self.camera.open()
-        self.unit.launch()
+        configure_camera(self.camera, self.config)
+        self.unit.launch(held_by=self._look_at_start())
         self._feeder.start()
+
+    def _look_at_start(self) -> WicketInGripper | None:
+        """What the cell finds at start-up: the journal's pick under way ends by what the gripper holds
+        (a wicket released on the conveyor was delivered; one not taken is tried again); a wicket in the
+        gripper holds the cell, to be hung on Unhold if the journal knows how it was gripped."""
+        open_pallet = self.journal.open_pallet() if self.journal is not None else None
+        under_way = open_pallet.pick_under_way if open_pallet is not None else None
+        held = self.cycle.gripper.holding()
+        if any(held):
+            if under_way is not None and under_way["phase"] != "measuring":
+                self._resume(open_pallet)  # type: ignore[arg-type]
+                self._carried_pick = under_way["id"]
+                self.cycle.carry(PickResult(under_way["recipe"], "", 0, grip_mm=under_way["grip_mm"],
+                                            marker_mm=under_way["marker_mm"]), bool(under_way["turned"]))
+                return WicketInGripper("gripper", f"a wicket ({under_way['recipe']}) was in the gripper at start-up, fingers {held}: "
+                                       "Unhold hangs it on the conveyor")
+            return _unknown_in_gripper(held)
+        if under_way is not None and self.journal is not None:
+            outcome = "delivered" if under_way["phase"] == "placing" else "failed: the cell stopped during this pick"
+            self.journal.pick_ended(under_way["id"], outcome, None, 0)
+            log.warning("pick_ended_at_start", pick=under_way["id"], outcome=outcome)
+        return None
+
+    def _resume(self, open_pallet: OpenPallet) -> None:
+        self._pallet_id = open_pallet.id
+        self._settled = [np.asarray(m, dtype=float) for m in open_pallet.settled_markers_mm]
+        log.info("pallet_resumed", pallet=open_pallet.id, plc_seq=open_pallet.plc_seq, settled=len(self._settled))
 
     def close(self) -> None:
         self._stop.set()
@@ -142,15 +195,21 @@ class CellController:
     # ------------------------------------------------------------------ the states' work
     def _reset(self, leaving: threading.Event) -> None:
         self.plc.set_status(wickets_placed=0, pallet_status=int(PalletStatus.NONE))
-        self.cycle = PickCycle(self.config, self.robot, self.camera, self.zones, self.keep)
+        carried = self.cycle.carrying  # a wicket kept in the gripper through a Stop is hung first
+        if carried is None and any(held := self.cycle.gripper.holding()):
+            raise _unknown_in_gripper(held)
+        self.cycle = self._new_cycle()
+        self.cycle.carrying = carried
         self._surface_mm, self._settled = None, []
         if self.journal is not None:
-            self._pallet_id = self.journal.pallet_started(self.plc.plc.pallet_seq if self.plc.plc is not None else 0)
+            self._start_pallet(self.journal)
         if self.unit.mode == Mode.MANUAL:
             return  # no motion in Manual
         if not self.robot.safety().ready:
             self.robot.recover()
-        self.cycle.carry_nothing()
+        self.cycle.back_out()
+        if carried is None:
+            self.cycle.carry_nothing()
         configure_camera(self.camera, self.config)
         self.reference = check_reference(self.cycle)
         if not self.reference.ok:
@@ -158,13 +217,28 @@ class CellController:
                 raise CalibrationError(f"{self.reference}: Production refused; calibrate in Maintenance")
             log.warning("calibration_off", check=str(self.reference), mode=self.unit.mode.name)
 
+    def _start_pallet(self, journal: Journal) -> None:
+        """The journal's open pallet goes on if the PLC still has it in place; else a new one starts."""
+        seq = self.plc.plc.pallet_seq if self.plc.plc is not None else 0
+        open_pallet = journal.open_pallet()
+        if open_pallet is not None and open_pallet.plc_seq == seq:
+            self._resume(open_pallet)
+            return
+        if open_pallet is not None:
+            journal.pallet_ended(open_pallet.id, "abandoned")  # the PLC has a new pallet in place
+        self._pallet_id = journal.pallet_started(seq)
+
     def _execute(self, leaving: threading.Event) -> None:
         if self.unit.mode == Mode.MANUAL:
             return
         self.zones.leaving = leaving
         self.plc.set_status(pallet_status=int(PalletStatus.WORKING))
-        if self.cycle.carrying is not None:  # taken before the cell was suspended or held: its pick ends now
+        self.cycle.back_out()
+        if self.cycle.carrying is not None:  # taken before the cell was suspended, held or restarted: its pick ends now
+            self._pick_id = self._carried_pick
             self._journal_ended(self._carried_pick, self._record(self.cycle.deliver()))
+        elif any(held := self.cycle.gripper.holding()):
+            raise _unknown_in_gripper(held)
         one = self.unit.mode == Mode.MAINTENANCE
         while not leaving.is_set():
             surface = self._surface_mm if self._surface_mm is not None else self.config.file.pallet.wall_height_mm
@@ -185,8 +259,7 @@ class CellController:
                     else:  # this try failed; the wicket is tried again afterwards
                         failed = PickResult(found.recipe.name, f"failed: {error}", 0, marker_mm=found.marker_mm.tolist(),
                                             ended_s=time.monotonic())
-                        self.results.append(failed)
-                        self._journal_ended(pick, failed)
+                        self._journal_ended(pick, self._record(failed))
                     raise
                 self._journal_ended(pick, result)
                 delivered += result.outcome == "delivered"
@@ -202,15 +275,35 @@ class CellController:
 
     # ------------------------------------------------------------------ the journal
     def _journal_state(self, state: State, mode: Mode, alarm: int) -> None:
+        """On the state machine's thread: a journal that cannot be written must not stop the machine
+        (the work that needs the journal raises, and holds the cell)."""
         assert self.journal is not None
-        self.journal.event("state", state=state.name, mode=mode.name, alarm=alarm)
+        try:
+            self.journal.event("state", state=state.name, mode=mode.name, alarm=alarm)
+        except JournalError as error:
+            log.error("journal_write_failed", state=state.name, error=str(error))
+
+    def _shot(self, shot: Shot) -> None:
+        """Every capture: its failed ones kept as PNG, then its record, before the cell acts on it."""
+        image = self.images.save(shot.name, shot.annotate()) if shot.failed and self.images is not None else None
+        if self.journal is not None:
+            capture = self.config.file.capture
+            self.journal.capture(self._pallet_id, shot.name, shot.T_pallet_camera,
+                                 {"exposure_us": capture.exposure_us, "gain": capture.gain}, shot.result,
+                                 wicket_id=self._wicket_id, image=image)
+        if self.keep is not None:
+            self.keep(shot)
+
+    def _phase(self, phase: str, result: PickResult, turned: bool | None) -> None:
+        if self.journal is not None and self._pick_id is not None:
+            self.journal.pick_phase(self._pick_id, phase, result.grip_mm, turned)
 
     def _journal_pick(self, recipe: str, marker_mm: list[float] | None, done: PickResult | None = None) -> int | None:
         """The wicket found and its pick started (before the arm moves for it); ended at once when `done`."""
         if self.journal is None or self._pallet_id is None:
             return None
-        wicket = self.journal.wicket_found(self._pallet_id, recipe, marker_mm or [])
-        pick = self.journal.pick_started(self._pallet_id, wicket)
+        self._wicket_id = self.journal.wicket_found(self._pallet_id, recipe, marker_mm or [])
+        self._pick_id = pick = self.journal.pick_started(self._pallet_id, self._wicket_id)
         if done is not None:
             self._journal_ended(pick, done)
         return pick
@@ -228,11 +321,13 @@ class CellController:
 
     def _record(self, result: PickResult) -> PickResult:
         self.results.append(result)
+        if self.on_result is not None:
+            self.on_result(result)
         log.info("wicket_done", recipe=result.recipe, outcome=result.outcome, captures=result.captures)
         if result.outcome == "delivered":
             self.plc.set_status(last_cycle_ds=int((result.ended_s - result.started_s) * 10) % 65536,
                                 captures_last=result.captures)
-        else:
+        elif not result.outcome.startswith("failed"):  # skipped: not measured again on this pallet
             self._settled.append(np.asarray(result.marker_mm))
         return result
 

@@ -3,8 +3,15 @@ and alarm, each written (and on disk) before the cell acts on it.
 
 WAL mode with synchronous=FULL: a record is durable once its call returns, so a kill -9 or a power
 cut at any moment loses nothing that was written, and a half-written transaction is rolled back
-on the next open. A pick is written twice: when it starts (the intent) and when it ends, so a
-restart finds the pick that was under way and the pallet it belongs to.
+on the next open. A pick is written when it starts (the intent), at each phase that changes what a
+restart must do (`gripping`: the tool goes down to the pins, with the grip and its turn; `placing`:
+the wicket is about to be released on the conveyor), and when it ends, so a restart finds the pick
+that was under way, how far it got and the pallet it belongs to.
+
+A write that fails (the disk is full, the file cannot be written) raises JournalError: the cell
+holds rather than act on what it cannot record. Retention deletes whole ended pallets, oldest
+first, with their rows, and gives the pages back to the file system (incremental vacuum), in short
+transactions between the cell's writes.
 """
 
 from __future__ import annotations
@@ -19,6 +26,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from vision.errors import JournalError
+
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS pallets (
     id INTEGER PRIMARY KEY, plc_seq INTEGER NOT NULL, started_s REAL NOT NULL, ended_s REAL, status TEXT);
@@ -30,12 +39,18 @@ CREATE TABLE IF NOT EXISTS captures (
     name TEXT NOT NULL, pose TEXT NOT NULL, settings TEXT NOT NULL, result TEXT NOT NULL, image TEXT, taken_s REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS picks (
     id INTEGER PRIMARY KEY, pallet_id INTEGER NOT NULL REFERENCES pallets(id), wicket_id INTEGER NOT NULL REFERENCES wickets(id),
-    started_s REAL NOT NULL, ended_s REAL, outcome TEXT, cycle_s REAL, captures INTEGER, grip_mm TEXT, error TEXT);
+    started_s REAL NOT NULL, ended_s REAL, outcome TEXT, cycle_s REAL, captures INTEGER, grip_mm TEXT, error TEXT,
+    phase TEXT NOT NULL DEFAULT 'measuring', turned INTEGER);
 CREATE TABLE IF NOT EXISTS events (
     id INTEGER PRIMARY KEY, at_s REAL NOT NULL, kind TEXT NOT NULL, state TEXT, mode TEXT, alarm INTEGER, detail TEXT);
 CREATE INDEX IF NOT EXISTS picks_by_pallet ON picks(pallet_id);
 CREATE INDEX IF NOT EXISTS events_by_time ON events(at_s);
+CREATE INDEX IF NOT EXISTS captures_by_pallet ON captures(pallet_id);
+CREATE INDEX IF NOT EXISTS wickets_by_pallet ON wickets(pallet_id);
 """
+PHASES = ("measuring", "gripping", "placing")  # how far a pick got: what a restart finds it left at
+TIME_COLUMNS = {"pallets": "started_s", "wickets": "found_s", "captures": "taken_s", "picks": "started_s", "events": "at_s"}
+TABLES = tuple(TIME_COLUMNS)
 
 
 @dataclass(frozen=True)
@@ -45,22 +60,33 @@ class OpenPallet:
     id: int
     plc_seq: int
     settled_markers_mm: list[list[float]]  # wickets delivered or skipped: not to be picked again
-    pick_under_way: dict[str, Any] | None  # a pick started and not ended: the wicket may be in the gripper
+    pick_under_way: dict[str, Any] | None  # a pick started and not ended (id, wicket_id, recipe, marker_mm, phase, grip_mm, turned)
 
 
 class Journal:
     """Durable records of the cell's work; safe to call from the cell's threads (one connection, one lock)."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, readonly: bool = False) -> None:
+        """`readonly`: for a person's queries beside the running cell (WAL lets them read while it writes)."""
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self._lock = threading.Lock()
-        self._db = sqlite3.connect(str(self.path), check_same_thread=False, isolation_level=None)
-        self._db.row_factory = sqlite3.Row
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=FULL")
-        self._db.execute("PRAGMA foreign_keys=ON")
-        self._db.executescript(SCHEMA)
+        if readonly:
+            if not self.path.exists():
+                raise JournalError(f"journal {self.path}: no such file")
+            self._db = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, check_same_thread=False, isolation_level=None)
+            self._db.row_factory = sqlite3.Row
+            return
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._db = sqlite3.connect(str(self.path), check_same_thread=False, isolation_level=None)
+            self._db.row_factory = sqlite3.Row
+            self._db.execute("PRAGMA auto_vacuum=INCREMENTAL")  # takes effect in a new file: pruned pages can be given back
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=FULL")
+            self._db.execute("PRAGMA foreign_keys=ON")
+            self._db.executescript(SCHEMA)
+        except (sqlite3.Error, OSError) as error:
+            raise JournalError(f"journal {self.path}: cannot be opened: {error}") from error
 
     def close(self) -> None:
         with self._lock:
@@ -68,14 +94,19 @@ class Journal:
 
     @contextmanager
     def _write(self) -> Iterator[sqlite3.Connection]:
+        """One transaction, on disk when it returns; a failure to write is the cell's JournalError."""
         with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
             try:
-                yield self._db
-            except BaseException:
-                self._db.execute("ROLLBACK")
-                raise
-            self._db.execute("COMMIT")
+                self._db.execute("BEGIN IMMEDIATE")
+                try:
+                    yield self._db
+                except BaseException:
+                    if self._db.in_transaction:  # SQLite rolls a full disk's transaction back by itself
+                        self._db.execute("ROLLBACK")
+                    raise
+                self._db.execute("COMMIT")
+            except sqlite3.Error as error:
+                raise JournalError(f"journal {self.path}: cannot be written: {error}") from error
 
     def _insert(self, table: str, **values: Any) -> int:
         names = ", ".join(values)
@@ -105,12 +136,23 @@ class Journal:
         """Written before the arm moves for this wicket."""
         return self._insert("picks", pallet_id=pallet_id, wicket_id=wicket_id, started_s=time.time())
 
+    def pick_phase(self, pick_id: int, phase: str, grip_mm: Sequence[float] | None = None, turned: bool | None = None) -> None:
+        """Written before the pick acts on it: `gripping` before the tool goes down to the pins (with the
+        grip and whether it is turned half round), `placing` before the release on the conveyor."""
+        if phase not in PHASES:
+            raise ValueError(f"no pick phase {phase!r}; expected one of {', '.join(PHASES)}")
+        with self._write() as db:
+            db.execute("UPDATE picks SET phase = ?, grip_mm = COALESCE(?, grip_mm), turned = COALESCE(?, turned) WHERE id = ?",
+                       (phase, None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
+                        None if turned is None else int(turned), pick_id))
+
     def pick_ended(self, pick_id: int, outcome: str, cycle_s: float | None, captures: int,
                    grip_mm: Sequence[float] | None = None, error: str | None = None) -> None:
         with self._write() as db:
-            db.execute("UPDATE picks SET ended_s = ?, outcome = ?, cycle_s = ?, captures = ?, grip_mm = ?, error = ? WHERE id = ?",
-                       (time.time(), outcome, cycle_s, captures, None if grip_mm is None else json.dumps(list(grip_mm)), error,
-                        pick_id))
+            db.execute("UPDATE picks SET ended_s = ?, outcome = ?, cycle_s = ?, captures = ?, grip_mm = COALESCE(?, grip_mm), "
+                       "error = ? WHERE id = ?",
+                       (time.time(), outcome, cycle_s, captures, None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
+                        error, pick_id))
 
     def event(self, kind: str, state: str | None = None, mode: str | None = None, alarm: int | None = None,
               detail: str | None = None) -> int:
@@ -124,25 +166,84 @@ class Journal:
             row = self._db.execute("SELECT id, plc_seq FROM pallets WHERE ended_s IS NULL ORDER BY id DESC LIMIT 1").fetchone()
             if row is None:
                 return None
-            settled = [json.loads(r["marker_mm"]) for r in self._db.execute(
-                "SELECT w.marker_mm FROM picks p JOIN wickets w ON w.id = p.wicket_id WHERE p.pallet_id = ? AND p.ended_s IS NOT NULL",
-                (row["id"],))]
+            settled = [json.loads(r["marker_mm"]) for r in self._db.execute(  # a failed try is tried again
+                "SELECT w.marker_mm FROM picks p JOIN wickets w ON w.id = p.wicket_id "
+                "WHERE p.pallet_id = ? AND p.ended_s IS NOT NULL AND p.outcome NOT LIKE 'failed%'", (row["id"],))]
             under_way = self._db.execute(
-                "SELECT p.id, p.wicket_id, w.recipe, w.marker_mm FROM picks p JOIN wickets w ON w.id = p.wicket_id "
-                "WHERE p.pallet_id = ? AND p.ended_s IS NULL ORDER BY p.id DESC LIMIT 1", (row["id"],)).fetchone()
-        return OpenPallet(int(row["id"]), int(row["plc_seq"]), settled, None if under_way is None else dict(under_way))
+                "SELECT p.id, p.wicket_id, w.recipe, w.marker_mm, p.phase, p.grip_mm, p.turned FROM picks p "
+                "JOIN wickets w ON w.id = p.wicket_id WHERE p.pallet_id = ? AND p.ended_s IS NULL ORDER BY p.id DESC LIMIT 1",
+                (row["id"],)).fetchone()
+        if under_way is not None:
+            under_way = dict(under_way)
+            for key in ("marker_mm", "grip_mm"):
+                under_way[key] = None if under_way[key] is None else json.loads(under_way[key])
+        return OpenPallet(int(row["id"]), int(row["plc_seq"]), settled, under_way)
 
-    def rows(self, table: str, **equal: Any) -> list[dict[str, Any]]:
-        """Every row of a table (pallets, wickets, captures, picks, events), filtered on equal columns."""
-        if table not in ("pallets", "wickets", "captures", "picks", "events"):
+    def rows(self, table: str, since_s: float | None = None, limit: int | None = None,
+             starting: dict[str, str] | None = None, **equal: Any) -> list[dict[str, Any]]:
+        """Rows of a table (pallets, wickets, captures, picks, events) in the order written: filtered on
+        equal columns, on columns `starting` with a text, on time (the newest `limit` of them)."""
+        if table not in TABLES:
             raise KeyError(f"no table {table!r}; expected pallets, wickets, captures, picks or events")
-        if not all(column.isidentifier() for column in equal):
-            raise KeyError(f"filter columns must be plain names, got {sorted(equal)}")
-        where = " AND ".join(f"{column} = ?" for column in equal)
-        query = f"SELECT * FROM {table}" + (f" WHERE {where}" if where else "") + " ORDER BY id"
+        starting = starting or {}
+        if not all(column.isidentifier() for column in [*equal, *starting]):
+            raise KeyError(f"filter columns must be plain names, got {sorted([*equal, *starting])}")
+        clauses = [f"{column} = ?" for column in equal] + [f"{column} LIKE ? ESCAPE '\\'" for column in starting]
+        values = [*equal.values(), *(_like_prefix(text) for text in starting.values())]
+        if since_s is not None:
+            clauses.append(f"{TIME_COLUMNS[table]} >= ?")
+            values.append(since_s)
+        query = f"SELECT * FROM {table}" + (f" WHERE {' AND '.join(clauses)}" if clauses else "") + " ORDER BY id DESC"
+        if limit is not None:
+            query += f" LIMIT {int(limit)}"
         with self._lock:
-            return [dict(r) for r in self._db.execute(query, tuple(equal.values()))]
+            try:
+                return [dict(r) for r in reversed(self._db.execute(query, values).fetchall())]
+            except sqlite3.OperationalError as error:  # a column the table does not have
+                raise KeyError(f"{table}: {error}") from None
 
     def integrity(self) -> str:
         with self._lock:
             return str(self._db.execute("PRAGMA integrity_check").fetchone()[0])
+
+    def size_bytes(self) -> int:
+        """The file and its write-ahead log on disk."""
+        return sum(p.stat().st_size for p in (self.path, self.path.with_name(self.path.name + "-wal")) if p.exists())
+
+    # ------------------------------------------------------------------ retention
+    def prune(self, max_age_s: float, max_bytes: int) -> int:
+        """Delete ended pallets older than `max_age_s`, then the oldest ended ones while the journal is
+        larger than `max_bytes` (the open pallet is never touched), with the events before the oldest
+        pallet kept; one pallet per transaction, so the cell's writes wait milliseconds. How many went."""
+        deleted = 0
+        cutoff = time.time() - max_age_s
+        while True:
+            with self._lock:
+                oldest = self._db.execute("SELECT id, ended_s FROM pallets WHERE ended_s IS NOT NULL ORDER BY id LIMIT 1").fetchone()
+            if oldest is None or (oldest["ended_s"] >= cutoff and self._live_bytes() <= max_bytes):
+                break
+            with self._write() as db:
+                for table in ("captures", "picks", "wickets"):
+                    db.execute(f"DELETE FROM {table} WHERE pallet_id = ?", (oldest["id"],))
+                db.execute("DELETE FROM pallets WHERE id = ?", (oldest["id"],))
+            deleted += 1
+        with self._write() as db:
+            kept = db.execute("SELECT MIN(started_s) FROM pallets").fetchone()[0] if deleted else None
+            db.execute("DELETE FROM events WHERE at_s < ?", (max(cutoff, kept or cutoff),))
+        with self._lock:
+            try:
+                self._db.executescript("PRAGMA incremental_vacuum;")  # a script steps it to the end: every free page
+                self._db.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchall()
+            except sqlite3.Error as error:
+                raise JournalError(f"journal {self.path}: cannot be vacuumed: {error}") from error
+        return deleted
+
+    def _live_bytes(self) -> int:
+        """Pages in use: the free ones go back to the file system at the vacuum, the log at the checkpoint."""
+        with self._lock:
+            pages, free, size = (self._db.execute(f"PRAGMA {p}").fetchone()[0] for p in ("page_count", "freelist_count", "page_size"))
+        return int((pages - free) * size)
+
+
+def _like_prefix(text: str) -> str:
+    return text.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"

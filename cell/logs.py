@@ -11,8 +11,10 @@ import sys
 import structlog
 
 
-def configure_logging(level: int = logging.INFO) -> None:
-    renderer = structlog.dev.ConsoleRenderer() if sys.stderr.isatty() else structlog.processors.JSONRenderer()
+def configure_logging(level: int = logging.INFO, json: bool | None = None) -> None:
+    """`json` None: JSON unless stderr is a terminal; the daemon always logs JSON (for the journal of systemd)."""
+    as_json = not sys.stderr.isatty() if json is None else json
+    renderer = structlog.processors.JSONRenderer() if as_json else structlog.dev.ConsoleRenderer()
     structlog.configure(
         processors=[structlog.processors.add_log_level, structlog.processors.TimeStamper(fmt="iso", utc=True), renderer],
         wrapper_class=structlog.make_filtering_bound_logger(level),

@@ -105,9 +105,21 @@ class UnitController:
         return State[self.state]  # type: ignore[attr-defined]
 
     # ------------------------------------------------------------------ the event thread
-    def launch(self) -> None:
-        """Start the event thread (`start` is the PackML command's trigger)."""
+    def launch(self, held_by: CellError | None = None) -> None:
+        """Start the event thread (`start` is the PackML command's trigger). `held_by`: the unit starts
+        in Held with that alarm (the cell found something at start-up a person must look at)."""
+        if held_by is not None:
+            log.error("packml_held_at_start", alarm=held_by.alarm, error=str(held_by))
+            self.alarm = held_by.alarm
+            self.machine.set_state(S.HELD.name)
+            self._entered(None)
+            self._mirror()
         self._thread.start()
+
+    @property
+    def running(self) -> bool:
+        """Whether the event thread is alive (the daemon's watchdog asks)."""
+        return self._thread.is_alive()
 
     def close(self) -> None:
         self.events.put(None)
@@ -117,7 +129,8 @@ class UnitController:
     def post(self, event: Event) -> None:
         self.events.put(event)
 
-    def command(self, name: str, seq: int) -> None:
+    def command(self, name: str, seq: int | None) -> None:
+        """A PackML command; `seq` None: the cell's own (SIGTERM's Stop), answered to no one."""
         self.post(Event("command", {"name": name.lower(), "seq": seq}))
 
     def _run(self) -> None:
@@ -132,26 +145,32 @@ class UnitController:
 
     def _handle(self, event: Event) -> None:
         if event.kind == "command":
-            self._command(event.detail["name"], int(event.detail["seq"]))
+            self._command(event.detail["name"], event.detail["seq"])
         elif event.kind == "mode":
             self._mode(Mode(int(event.detail["mode"])))
         elif event.kind in ("state_complete", "execute_done"):
             if State[event.detail["state"]] == self.current:  # late news of a state already left is dropped
                 self.trigger(event.kind)  # type: ignore[attr-defined]
         elif event.kind == "fault":
-            self._fault(event.detail["error"])
+            error, source = event.detail["error"], event.detail.get("state")
+            if source is None or State[source] == self.current or isinstance(error, ABORT_ERRORS):
+                self._fault(error)
+            else:  # the work of a state already left (a Stop cut its move short): only safety still counts
+                log.info("packml_fault_after_leaving", state=source, error=str(error))
 
-    def _command(self, name: str, seq: int) -> None:
+    def _command(self, name: str, seq: int | None) -> None:
         try:
             self.trigger(name)  # type: ignore[attr-defined]
         except (MachineError, AttributeError):
             log.info("packml_command_refused", command=name, state=self.current.name)
-            self.plc.acknowledge(seq, CommandResult.REFUSED)
+            if seq is not None:
+                self.plc.acknowledge(seq, CommandResult.REFUSED)
             return
         if name in CLEARS_ALARM:
             self.alarm = 0
         log.info("packml_command_accepted", command=name, state=self.current.name)
-        self.plc.acknowledge(seq, CommandResult.ACCEPTED)
+        if seq is not None:
+            self.plc.acknowledge(seq, CommandResult.ACCEPTED)
 
     def _mode(self, mode: Mode) -> None:
         if self.current in MODE_CHANGE_STATES:

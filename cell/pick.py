@@ -36,7 +36,21 @@ SAME_WICKET_MM = 40.0  # markers closer than this in the pallet frame are one wi
 RESHOOT_BACK_OFF = 1.5  # a close-up that found no pin is shot again from this much farther: a wider view
 WORKING_CONFIGURATION_RAD = (-np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2)  # shoulder, elbow, wrist 1, wrist 2
 CAMERA_RETRIES = 1  # a capture that timed out is taken once more before the cell holds
-Keep = Callable[[str, np.ndarray], None]  # receives each capture, annotated, with a name saying what it was
+
+
+@dataclass(frozen=True)
+class Shot:
+    """One capture as the cycle judged it: for the journal, the folder of failed captures and reports."""
+
+    name: str  # what it was taken for: overview-2, wicket-pinA-1, reference, ...
+    T_pallet_camera: Array  # where it was taken from, read at the exposure
+    result: str  # what the vision made of it
+    failed: bool  # it did not give what it was taken for
+    annotate: Callable[[], np.ndarray]  # the image with what the vision found drawn in (drawn when asked for)
+
+
+Keep = Callable[[Shot], None]  # hears of every capture
+PhaseHook = Callable[[str, "PickResult", "bool | None"], None]  # a pick's phase (gripping, placing), its result so far, turned
 
 
 @dataclass(frozen=True)
@@ -114,12 +128,15 @@ class PickCycle:
     was suspended or held is still known when Execute resumes."""
 
     def __init__(self, config: CellConfig, robot: Robot, camera: Camera, zones: Zones | None = None,
-                 keep: Keep | None = None) -> None:
+                 keep: Keep | None = None, phase: PhaseHook | None = None) -> None:
+        """`phase` hears, before the cycle acts, that the tool goes down to the pins (`gripping`, with
+        whether the grip is turned half round) and that the wicket is about to be released (`placing`)."""
         self.config = config
         self.robot = robot
         self.camera = camera
         self.zones = zones or NoLine()
         self.keep = keep
+        self.phase = phase
         self._in_pallet = False
         f = config.file
         self.light = RingLight(robot, f.capture.light_output)
@@ -222,6 +239,10 @@ class PickCycle:
         except _Unreachable as error:
             raise CommandRefused("robot", f"camera pose {np.round(T_pallet_camera[:3, 3]).tolist()} mm: {error}") from error
 
+    def report(self, shot: Shot) -> None:
+        if self.keep is not None:
+            self.keep(shot)
+
     def _timed(self, analyse: Callable[[], object]) -> object:
         started = time.perf_counter()
         try:
@@ -262,7 +283,7 @@ class PickCycle:
                 continue
             for reshoot in range(self._reshoots()):
                 over = marker + [0.0, 0.0, self.config.file.capture.first_distance_mm]
-                self._search(look_at(over, marker), f"overview-reshoot{index + 1}-{reshoot + 1}", found, [], [])
+                self._search(look_at(over, marker), f"overview-reshoot{index + 1}-{reshoot + 1}", found, [], [], marker)
                 if _near([f.marker_mm for f in found], marker):
                     break
             else:
@@ -274,12 +295,11 @@ class PickCycle:
         return Overview(sorted(to_pick, key=lambda f: -f.marker_mm[2]), skipped, surface)  # topmost first
 
     def _search(self, T_pallet_camera: Array, name: str, found: list[Found],
-                incomplete: list[tuple[Array, str, Recipe | None]], seen: list[Array]) -> None:
-        """One shot: its complete wickets added to `found` (each once), the others to `incomplete`."""
+                incomplete: list[tuple[Array, str, Recipe | None]], seen: list[Array], wanted: Array | None = None) -> None:
+        """One shot: its complete wickets added to `found` (each once), the others to `incomplete`. The
+        shot failed if a marker named no recipe, or (a re-shoot) the `wanted` wicket is still not complete."""
         image, T_pallet_camera = self.shoot(T_pallet_camera)
         search = self._timed(lambda: find_wickets(image, self.config.camera, self.config.recipes))
-        if self.keep:
-            self.keep(name, draw_search(image, self.config.camera, search))  # type: ignore[arg-type]
         for wicket in search.wickets:  # type: ignore[attr-defined]
             marker = apply_transform(T_pallet_camera, wicket.marker.center_mm)
             if not _near([f.marker_mm for f in found], marker):
@@ -296,6 +316,10 @@ class PickCycle:
                 incomplete.append((marker, item.reason, item.marker.recipe))
         seen.extend(apply_transform(T_pallet_camera, m.center_mm) for m in search.markers  # type: ignore[attr-defined]
                     if (m.dictionary, m.marker_id) != self.reference_key)
+        failed = any(item.marker.recipe is None for item in search.incomplete) or (  # type: ignore[attr-defined]
+            wanted is not None and not _near([f.marker_mm for f in found], wanted))
+        self.report(Shot(name, T_pallet_camera, f"{len(search.wickets)} wickets, {len(search.incomplete)} incomplete",  # type: ignore[attr-defined]
+                         failed, lambda: draw_search(image, self.config.camera, search)))  # type: ignore[arg-type]
 
     def _beyond_the_image(self, item: IncompleteWicket) -> tuple[Array, Array] | None:
         """The pin tops (camera frame) of a wicket whose missing pins lie outside the image: the measured
@@ -342,11 +366,13 @@ class PickCycle:
         while True:  # each pass re-centers once or spends a re-shoot: bounded
             image, T_pallet_camera = self.capture_from(self._close_up(target, distance * back_off))
             pins = self._timed(lambda: measure_pins(image, self.config.camera, recipe.pin))
-            if self.keep:
-                self.keep(f"{name}-{recenters + 1}", draw_pins(image, self.config.camera, pins))  # type: ignore[arg-type]
             seen = [(apply_transform(T_pallet_camera, p.top_center_mm), p) for p in pins]  # type: ignore[attr-defined]
             top, pin = min(seen, key=lambda tp: float(np.linalg.norm(tp[0] - target)), default=(None, None))
-            if top is None or np.linalg.norm(top[:2] - estimate[:2]) > reach:  # none, or a neighbour's
+            missed = top is None or np.linalg.norm(top[:2] - estimate[:2]) > reach  # none, or a neighbour's
+            self.report(Shot(f"{name}-{recenters + 1}", T_pallet_camera,
+                             "no pin near the estimate" if missed else f"pin top at {np.round(top, 1).tolist()} mm",
+                             missed, lambda: draw_pins(image, self.config.camera, pins)))  # type: ignore[arg-type]
+            if missed:
                 if not reshoots_left:
                     return None
                 reshoots_left, back_off = reshoots_left - 1, back_off * RESHOOT_BACK_OFF
@@ -423,6 +449,8 @@ class PickCycle:
                 result.outcome = "skipped: the tool would touch a pallet wall"
                 break
             T_pallet_tcp, turn = cleared
+            if self.phase is not None:
+                self.phase("gripping", result, bool(turn[0, 0] < 0))
             above = T_pallet_tcp.copy()
             above[:3, 3] -= APPROACH_MM * grip.rotation[:, 2]  # back along the approach
             try:  # from the last close-up, which is over the wicket already
@@ -465,6 +493,8 @@ class PickCycle:
             self._transit(self.config.T_base_pallet @ self._at_transit(over_place) @ invert_transform(self.T_flange_tcp))
             self._straight(over_place)
             self._straight(place)
+            if self.phase is not None:
+                self.phase("placing", carried.result, None)
             self.gripper.open()
             self.carrying = None
             self._payload(0.0)
@@ -475,6 +505,24 @@ class PickCycle:
         self.zones.leave_conveyor()
         carried.result.outcome, carried.result.ended_s = "delivered", time.monotonic()
         return carried.result
+
+    def back_out(self) -> None:
+        """Lift the tool straight up to transit height if it is below it (after a restart, a stop or a
+        hold the arm may stand anywhere: down at the pins, on the holders), so the next joint move
+        sweeps nothing."""
+        T_pallet_tcp = self.T_pallet_base @ self.robot.tcp_pose() @ self.T_flange_tcp
+        if T_pallet_tcp[2, 3] < self.config.file.pallet.transit_z_mm - 1.0:
+            log.info("backing_out", z_mm=round(float(T_pallet_tcp[2, 3]), 1))
+            try:
+                self._straight(self._at_transit(T_pallet_tcp))
+            except _Unreachable as error:
+                raise CommandRefused("robot", f"backing out to transit height: {error}") from error
+
+    def carry(self, result: PickResult, turned: bool) -> None:
+        """A wicket found in the gripper at start-up whose pick the journal knows: hung on the next Execute."""
+        self.carrying = Carried(result, np.diag([-1.0, -1.0, 1.0, 1.0]) if turned else np.eye(4))
+        recipe = self.config.recipes.by_name(result.recipe)
+        self._payload(recipe.payload_kg if recipe is not None else 0.0)
 
     def carry_nothing(self) -> None:
         """The payload of the gripper alone (at Reset: the arm may have been left set for a wicket)."""

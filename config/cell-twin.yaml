@@ -62,3 +62,8 @@ policies:
   grip_not_verified: retry_then_hold
   conveyor_not_ready: suspend
   unsuspend: automatic
+daemon:
+  state_dir: ../var                 # journal.sqlite and failed-captures/ (wicket-cell run --state-dir overrides)
+  http: 127.0.0.1:8470              # /health, /status, /metrics
+  stop_timeout_s: 30.0
+  retention: {max_age_days: 90, journal_max_mb: 1024, images_max_mb: 2048, prune_every_s: 600, min_free_mb: 500}

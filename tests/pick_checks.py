@@ -34,7 +34,7 @@ def main() -> int:
         camera.open()
         try:
             kept: list[str] = []
-            cycle = PickCycle(config, robot, camera, keep=lambda name, picture: kept.append(name))
+            cycle = PickCycle(config, robot, camera, keep=lambda shot: kept.append(shot.name))
             configure_camera(camera, config)
             overview = cycle.overview(LAYER_TOP_MM)
             found, overview_captures, overview_shots = overview.found, cycle.captures, list(kept)

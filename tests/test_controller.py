@@ -67,6 +67,7 @@ def test_make_demo_runs_the_twin_and_reports_what_it_judged(tmp_path) -> None:
     for plot in ("grip-errors.png", "cycle-times.png", "pallet-map.png"):
         assert (report / plot).stat().st_size > 10_000
     captures = sorted(p.name for p in (report / "captures").glob("*.png"))
-    assert captures[:4] == [f"00{i}-overview-{i}.png" for i in range(1, 5)] and any("-pinA-" in c for c in captures)
+    assert captures[:5] == ["001-reference.png"] + [f"00{i + 1}-overview-{i}.png" for i in range(1, 5)]  # in the order taken
+    assert any("-pinA-" in c for c in captures)
     results = json.loads((report / "results.json").read_text())
     assert sum(r["outcome"] == "delivered" for r in results["results"]) == delivered == len(results["twin_at_end"]["deliveries"])

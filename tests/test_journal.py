@@ -13,11 +13,13 @@ import numpy as np
 import pytest
 
 from cell.journal import Journal
+from vision.errors import JournalError
 from tests.sims import ROOT
 
 WRITER = """
 import sys
 from cell.journal import Journal
+from vision.errors import JournalError
 journal = Journal(sys.argv[1])
 for n in range(100_000):
     print(journal.event("state", state="EXECUTE", detail=str(n)), flush=True)
@@ -72,3 +74,85 @@ def test_a_query_of_an_unknown_table_or_column_is_refused(tmp_path) -> None:
         journal.rows("wickets; drop")
     with pytest.raises(KeyError, match="plain names"):
         journal.rows("picks", **{"outcome = 1 or 1": 1})
+
+
+def test_a_restart_finds_how_far_the_pick_got_and_a_failed_try_is_not_settled(tmp_path) -> None:
+    journal = Journal(tmp_path / "journal.sqlite")
+    pallet = journal.pallet_started(plc_seq=3)
+    failed = journal.pick_started(pallet, journal.wicket_found(pallet, "s2-small", [100.0, 100.0, 80.0]))
+    journal.pick_ended(failed, "failed: protective stop", None, 2)
+    skipped = journal.pick_started(pallet, journal.wicket_found(pallet, "s2-small", [300.0, 100.0, 80.0]))
+    journal.pick_ended(skipped, "skipped: a pin was not found", None, 3)
+    carried = journal.pick_started(pallet, journal.wicket_found(pallet, "s6-xlarge", [500.0, 100.0, 80.0]))
+    journal.pick_phase(carried, "gripping", [501.0, 99.0, 60.0], turned=True)
+    journal.close()
+
+    open_pallet = Journal(tmp_path / "journal.sqlite").open_pallet()
+    assert open_pallet is not None and open_pallet.settled_markers_mm == [[300.0, 100.0, 80.0]]  # the failed try is tried again
+    under_way = open_pallet.pick_under_way
+    assert under_way is not None
+    assert (under_way["id"], under_way["recipe"], under_way["phase"], under_way["turned"]) == (carried, "s6-xlarge", "gripping", 1)
+    assert under_way["grip_mm"] == [501.0, 99.0, 60.0] and under_way["marker_mm"] == [500.0, 100.0, 80.0]
+    with pytest.raises(ValueError, match="no pick phase 'lifting'"):
+        Journal(tmp_path / "journal.sqlite").pick_phase(carried, "lifting")
+
+
+def _pallet_with_captures(journal: Journal, seq: int, captures: int, ended: bool = True) -> int:
+    pallet = journal.pallet_started(plc_seq=seq)
+    wicket = journal.wicket_found(pallet, "s2-small", [1.0, 2.0, 3.0])
+    for n in range(captures):
+        journal.capture(pallet, f"wicket-pinA-{n}", np.eye(4), {"exposure_us": 10000}, "x" * 2000, wicket_id=wicket)
+    journal.pick_ended(journal.pick_started(pallet, wicket), "delivered", 8.0, captures)
+    if ended:
+        journal.pallet_ended(pallet, "complete")
+    return pallet
+
+
+def test_retention_deletes_the_oldest_ended_pallets_to_the_cap_and_never_the_open_one(tmp_path) -> None:
+    journal = Journal(tmp_path / "journal.sqlite")
+    pallets = [_pallet_with_captures(journal, seq, 100) for seq in range(1, 6)]
+    open_one = _pallet_with_captures(journal, 6, 100, ended=False)
+    journal.event("state", state="EXECUTE")
+    assert journal.prune(max_age_s=1e9, max_bytes=10**9) == 0  # within both caps: nothing goes
+    before = journal.size_bytes()  # the log checkpointed into the file by the prune
+
+    deleted = journal.prune(max_age_s=1e9, max_bytes=before // 3)
+    kept = [p["id"] for p in journal.rows("pallets")]
+    assert deleted >= 3 and kept == pallets[deleted:] + [open_one]  # oldest first, the open pallet stays
+    assert journal.size_bytes() < before // 2  # the pages went back to the file system
+    assert {c["pallet_id"] for c in journal.rows("captures")} == set(kept)
+    assert {p["pallet_id"] for p in journal.rows("picks")} == set(kept)
+    assert journal.integrity() == "ok"
+
+    assert journal.prune(max_age_s=0.0, max_bytes=10**9) == len(kept) - 1  # every ended pallet is older than no time
+    assert [p["id"] for p in journal.rows("pallets")] == [open_one]
+    assert journal.rows("events") == []
+
+
+def test_a_full_disk_is_a_journal_error_and_the_records_before_it_stay(tmp_path) -> None:
+    journal = Journal(tmp_path / "journal.sqlite")
+    kept = journal.event("state", state="EXECUTE")
+    journal._db.execute(f"PRAGMA max_page_count = {journal._db.execute('PRAGMA page_count').fetchone()[0]}")  # SQLITE_FULL from here
+    with pytest.raises(JournalError, match="cannot be written: database or disk is full"):
+        for n in range(1000):
+            journal.capture(None, f"overview-{n}", np.eye(4), {}, "y" * 4000)
+    journal.close()
+    reopened = Journal(tmp_path / "journal.sqlite")
+    assert reopened.integrity() == "ok" and [e["id"] for e in reopened.rows("events")] == [kept]
+
+
+def test_queries_filter_on_time_prefix_and_count_and_a_reader_opens_read_only(tmp_path) -> None:
+    path = tmp_path / "journal.sqlite"
+    journal = Journal(path)
+    pallet = journal.pallet_started(plc_seq=1)
+    outcomes = ["delivered", "skipped: a pin was not found", "failed: camera timeout", "delivered"]
+    for outcome in outcomes:
+        journal.pick_ended(journal.pick_started(pallet, journal.wicket_found(pallet, "s2-small", [0.0, 0.0, 0.0])), outcome, None, 1)
+    reader = Journal(path, readonly=True)
+    assert [p["outcome"] for p in reader.rows("picks", starting={"outcome": "delivered"})] == ["delivered", "delivered"]
+    assert [p["outcome"] for p in reader.rows("picks", limit=2)] == outcomes[2:]  # the newest two, in the order written
+    assert reader.rows("picks", since_s=time.time() + 60) == []
+    with pytest.raises(JournalError, match="no such file"):
+        Journal(tmp_path / "missing.sqlite", readonly=True)
+    with pytest.raises(JournalError, match="cannot be written"):
+        reader.event("state")

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 
 from vision.camera import CameraModel
+from vision.markers import MarkerDetection
 from vision.pins import PinMeasurement
 from vision.wickets import WicketSearch
 
@@ -34,12 +35,23 @@ def draw_pins(image: np.ndarray, camera: CameraModel, pins: list[PinMeasurement]
     return picture
 
 
+def _draw_marker(picture: np.ndarray, marker: MarkerDetection) -> None:
+    cv2.polylines(picture, [marker.corners_px.astype(np.int32)], True, BLUE, 2)
+    c = marker.corners_px.mean(axis=0)
+    cv2.putText(picture, f"id {marker.marker_id}", (int(c[0]) - 20, int(c[1]) - 30), cv2.FONT_HERSHEY_SIMPLEX, 0.6, BLUE, 2)
+
+
+def draw_markers(image: np.ndarray, markers: list[MarkerDetection]) -> np.ndarray:
+    picture = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    for marker in markers:
+        _draw_marker(picture, marker)
+    return picture
+
+
 def draw_search(image: np.ndarray, camera: CameraModel, search: WicketSearch) -> np.ndarray:
     picture = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
     for index, marker in enumerate(search.markers):
-        cv2.polylines(picture, [marker.corners_px.astype(np.int32)], True, BLUE, 2)
-        c = marker.corners_px.mean(axis=0)
-        cv2.putText(picture, f"id {marker.marker_id}", (int(c[0]) - 20, int(c[1]) - 30), cv2.FONT_HERSHEY_SIMPLEX, 0.6, BLUE, 2)
+        _draw_marker(picture, marker)
         for region in search.regions.get(index, ()):
             cv2.polylines(picture, [region.polygon_px.astype(np.int32)], True, YELLOW, 1)
     for wicket in search.wickets:

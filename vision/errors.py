@@ -139,3 +139,17 @@ class PalletGone(LineNotReady):
     """The pallet is not in place (being exchanged, or taken away)."""
 
     alarm = 62
+
+
+class WicketInGripper(GripError):
+    """A wicket was in the gripper when the cell started (it stopped with one held): the cell holds
+    until a person has looked; Unhold hangs it on the conveyor when the journal knows its grip."""
+
+    alarm = 51
+
+
+class JournalError(CellError):
+    """The journal cannot be written (the disk is full, or the file is not writable): the cell holds,
+    since it must not act on what it cannot record."""
+
+    alarm = 70

@@ -11,6 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from cell.pick import Shot
 from simulators.cell.run import PalletRun
 
 IMAGE_SCALE = 0.5  # annotated captures are kept at half size
@@ -27,11 +28,11 @@ class CaptureFolder:
         for old in folder.glob("*.png"):  # an earlier run's
             old.unlink()
 
-    def __call__(self, name: str, picture: np.ndarray) -> None:
+    def __call__(self, shot: Shot) -> None:
         self.count += 1
         if self.count <= MAX_IMAGES:
-            small = cv2.resize(picture, None, fx=IMAGE_SCALE, fy=IMAGE_SCALE, interpolation=cv2.INTER_AREA)
-            cv2.imwrite(str(self.folder / f"{self.count:03d}-{name}.png"), small)
+            small = cv2.resize(shot.annotate(), None, fx=IMAGE_SCALE, fy=IMAGE_SCALE, interpolation=cv2.INTER_AREA)
+            cv2.imwrite(str(self.folder / f"{self.count:03d}-{shot.name}.png"), small)
 
 
 def summary(run: PalletRun) -> str:

@@ -114,5 +114,5 @@ def run_pallet(seed: int, pallet: str, speedup: float, timeout_s: float, config:
         at_end, moves = twin.request("truth"), robot.moves()
         for control in (plc, twin, robot):
             control.close()
-    return PalletRun(seed, pallet, end_state, at_start, at_end, controller.results, moves, controller.cycle.vision_s,
+    return PalletRun(seed, pallet, end_state, at_start, at_end, list(controller.results), moves, controller.cycle.vision_s,
                      controller.cycle.captures, time.monotonic() - started)

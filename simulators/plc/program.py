@@ -67,6 +67,7 @@ class Faults:
     exceptions: int = 0  # this many requests answered with a device-failure exception
     frozen_heartbeat: bool = False
     wrong_transaction_ids: int = 0  # this many answers carry another request's transaction id
+    conveyor_stopped: bool = False  # the conveyor is stopped downstream: not ready, and no index completes
 
 
 @dataclass
@@ -192,6 +193,8 @@ class PlcProgram:
             self._placed_seq = placed
             self._set("conveyor_ready", 0)
             self._pending.append(_Pending("index", now))
+        if self.faults.conveyor_stopped:
+            self._set("conveyor_ready", 0)
         self._run_pending(now)
         due = [step for step in self.scenario if not step.done and now - self._started >= step.at_s]
         for step in due:
@@ -217,7 +220,7 @@ class PlcProgram:
                 self._alarm(entered, True)
                 continue  # the line stops until the robot is out again
             duration = self.settings.index_time_s if conveyor else self.settings.exchange_time_s
-            if now - pending.started < duration:
+            if now - pending.started < duration or (conveyor and self.faults.conveyor_stopped):
                 continue
             self._pending.remove(pending)
             self._alarm(entered, False)

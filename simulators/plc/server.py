@@ -130,14 +130,16 @@ class PlcSimulator:
             faults.frozen_heartbeat = bool(request.get("on", True))
         elif name == "wrong_transaction_id":
             faults.wrong_transaction_ids = int(request.get("count", 1))
+        elif name == "conveyor_stopped":
+            faults.conveyor_stopped = bool(request.get("on", True))
         elif name == "drop":
             return {"dropped": self.drop_connections()}
         elif name == "clear":
             faults.silent, faults.late_s, faults.exceptions, faults.frozen_heartbeat = False, 0.0, 0, False
-            faults.wrong_transaction_ids = 0
+            faults.wrong_transaction_ids, faults.conveyor_stopped = 0, False
         else:
             raise KeyError(f"unknown fault {name!r}; expected silent, late, exceptions, "
-                           "wrong_transaction_id, frozen_heartbeat, drop or clear")
+                           "wrong_transaction_id, frozen_heartbeat, conveyor_stopped, drop or clear")
         with self.program.lock:
             self.program.log(f"fault {name} {request}")
         return {}

@@ -174,6 +174,7 @@ class Controller:
         self._async_word = 0
         self._watchdog_hz = 0.0
         self._watchdog_kicked = 0.0
+        self.kicks_lost_until = 0.0  # wall clock: the watchdog kicks are lost until then (an injected fault)
         self._tcp_pose = transform_pose(self._flange())
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="ur-controller", daemon=True)
@@ -584,7 +585,7 @@ class Controller:
             _, kind, index = found
             if kind == "int":
                 self.input_int[index] = int(value)  # type: ignore[call-overload]
-                if index == self._offset:
+                if index == self._offset and received >= self.kicks_lost_until:
                     self._watchdog_kicked = received
                     self._command_fields = frozenset(names)
             elif kind == "double":

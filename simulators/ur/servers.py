@@ -305,7 +305,7 @@ class ControlHandler(_Tracked):
 
 
 FAULTS = ("drop_rtde", "stall_stream", "protective_stop", "emergency_stop", "violation", "fault",
-          "refuse_script", "dashboard_delay")
+          "refuse_script", "dashboard_delay", "lose_kicks")
 
 
 class Simulator:
@@ -396,6 +396,9 @@ class Simulator:
             c.refuse_scripts = int(request.get("count", 1))
         elif name == "dashboard_delay":
             f.dashboard_delay_s = seconds
+        elif name == "lose_kicks":  # the RTDE watchdog's kicks do not arrive: it expires and stops the program
+            with c.lock:
+                c.kicks_lost_until = time.monotonic() + seconds
         else:
             raise KeyError(f"unknown fault {name!r}; expected one of {list(FAULTS)}")
         return {}

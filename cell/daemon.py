@@ -1,0 +1,135 @@
+"""`wicket-cell run --config cell.yaml`: the cell controller as a long-running service.
+
+It opens the journal and the folder of failed captures in the state folder, connects the devices,
+resumes what the journal has open, and then works as the PLC commands. Health, status and metrics
+are served over HTTP (cell.yaml `daemon.http`, loopback by default). Under systemd (Type=notify) it
+says READY=1 once it serves, WATCHDOG=1 while the state machine and the PLC link live, STOPPING=1
+on the way out. SIGTERM (or Ctrl-C) stops the cell safely: a PackML Stop (the motion in progress
+brakes; a wicket in the gripper stays there and holds the next start), then it exits. Retention
+prunes the journal and the images in the background. Logs are JSON lines on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import signal
+import shutil
+import threading
+import time
+from pathlib import Path
+from types import FrameType
+
+import structlog
+
+from cell.config import CellConfig, Retention, load_cell
+from cell.controller import CellController
+from cell.images import ImageFolder
+from cell.journal import Journal
+from cell.logs import configure_logging
+from cell.status import CellStatus, StatusServer
+from cell.systemd import notify, watchdog_interval_s
+from vision.errors import ConfigError, JournalError
+from vision.plc_interface import State
+
+log = structlog.get_logger("cell.daemon")
+TICK_S = 0.5
+JOURNAL_FILE, IMAGES_FOLDER = "journal.sqlite", "failed-captures"
+STOPPED_AT_REST = {State.STOPPED, State.ABORTED}  # a Stop is refused there: nothing moves to stop
+
+
+def main(argv: list[str], prog: str) -> int:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
+    parser.add_argument("--config", required=True, type=Path, help="the cell.yaml")
+    parser.add_argument("--state-dir", type=Path, help="journal and failed captures (default: cell.yaml daemon.state_dir)")
+    parser.add_argument("--http", help="HOST:PORT of /health, /status, /metrics (default: cell.yaml daemon.http); port 0 picks one")
+    args = parser.parse_args(argv)
+    configure_logging(json=True)
+    config = load_cell(args.config)
+    host, port = _address(args.http or config.file.daemon.http, args.config)
+    state_dir = args.state_dir.resolve() if args.state_dir else config.state_dir
+    return Daemon(config, state_dir, host, port).run()
+
+
+def _address(text: str, source: Path) -> tuple[str, int]:
+    match = re.fullmatch(r"([^:\s]+):(\d{1,5})", text)
+    if match is None or int(match.group(2)) > 65535:
+        raise ConfigError(str(source), "daemon.http", f"expected HOST:PORT, got {text!r}")
+    return match.group(1), int(match.group(2))
+
+
+class Daemon:
+    def __init__(self, config: CellConfig, state_dir: Path, host: str, port: int) -> None:
+        self.config = config
+        self.journal = Journal(state_dir / JOURNAL_FILE)
+        self.images = ImageFolder(state_dir / IMAGES_FOLDER)
+        self.controller = CellController(config, journal=self.journal, images=self.images)
+        retention = config.file.daemon.retention
+        self.status = CellStatus(self.controller, self.journal, self.images, retention.min_free_mb)
+        self.server = StatusServer(self.status, host, port)  # bound now: an address in use fails before anything moves
+        self.stopping = threading.Event()
+
+    def run(self) -> int:
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(signum, self._on_signal)
+        self.journal.event("daemon", detail="starting")
+        self.controller.open()
+        self.server.start()
+        pruner = threading.Thread(target=self._prune_until_stopped, name="cell-retention", daemon=True)
+        pruner.start()
+        notify("READY=1", f"STATUS=serving on {self.server.address}")
+        log.info("daemon_ready", status=f"http://{self.server.address}/status", journal=str(self.journal.path))
+        self._watch()
+        notify("STOPPING=1")
+        self._stop_safely()
+        pruner.join(timeout=5)
+        self.server.close()
+        self.journal.event("daemon", detail="stopped")
+        self.journal.close()
+        log.info("daemon_stopped")
+        return 0
+
+    def _on_signal(self, signum: int, _: FrameType | None) -> None:
+        log.info("daemon_signal", signal=signal.Signals(signum).name)
+        self.stopping.set()
+
+    def _watch(self) -> None:
+        """Until a signal: the watchdog fed while the cell is sound (a hung state machine is restarted by systemd)."""
+        interval = watchdog_interval_s()
+        fed = time.monotonic()
+        while not self.stopping.wait(TICK_S):
+            if interval is not None and time.monotonic() - fed >= interval and self.controller.unit.running:
+                ok, problems = self.status.health()
+                notify("WATCHDOG=1", f"STATUS={self.controller.unit.current.name}" + ("" if ok else f": {'; '.join(problems)}"))
+                fed = time.monotonic()
+
+    def _stop_safely(self) -> None:
+        unit = self.controller.unit
+        if unit.current not in STOPPED_AT_REST:
+            unit.command("stop", None)
+            if not unit.wait_for(State.STOPPED, self.config.file.daemon.stop_timeout_s):
+                log.error("daemon_stop_timed_out", state=unit.current.name)
+        self.controller.close()
+
+    def _prune_until_stopped(self) -> None:
+        retention = self.config.file.daemon.retention
+        while True:
+            prune(self.journal, self.images, retention)
+            if self.stopping.wait(retention.prune_every_s):
+                return
+
+
+def prune(journal: Journal, images: ImageFolder, retention: Retention) -> None:
+    """Keep the journal and the failed captures within their caps; a failure is logged, the cell goes on."""
+    age_s = retention.max_age_days * 86400.0
+    try:
+        pallets = journal.prune(age_s, int(retention.journal_max_mb * 1e6))
+        files = images.prune(age_s, int(retention.images_max_mb * 1e6))
+    except (JournalError, OSError) as error:
+        log.error("prune_failed", error=str(error))
+        return
+    if pallets or files:
+        log.info("pruned", pallets=pallets, images=files, journal_bytes=journal.size_bytes(), images_bytes=images.size_bytes())
+    free_mb = shutil.disk_usage(journal.path.parent).free / 1e6
+    if free_mb < retention.min_free_mb:
+        log.warning("disk_low", free_mb=round(free_mb, 1), min_free_mb=retention.min_free_mb, where=str(journal.path.parent))

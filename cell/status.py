@@ -1,0 +1,178 @@
+"""Health, status and metrics of the running cell over HTTP (`wicket-cell run` serves them).
+
+- `GET /health`: 200 with {"ok": true} while the state machine runs and the PLC link is up, else 503
+  with what is wrong (for a load balancer, a supervisor, a person's curl).
+- `GET /status`: state, mode, alarm, counters, the last cycle, the robot's safety, the PLC heartbeat
+  age, the journal's and failed captures' size, free disk (JSON; `wicket-cell status` prints it).
+- `GET /metrics`: the same as Prometheus metrics, with the cycle-time and captures-per-wicket
+  histograms and the picks by result.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import threading
+import time
+from collections.abc import Callable
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+
+import structlog
+from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Gauge, Histogram, generate_latest
+
+from cell.controller import CellController
+from cell.images import ImageFolder
+from cell.journal import Journal
+from cell.pick import PickResult
+from vision.plc_interface import State
+
+log = structlog.get_logger("cell.status")
+CYCLE_BUCKETS_S = (4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 30.0, 60.0)
+CAPTURE_BUCKETS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 15.0)
+
+
+def result_kind(outcome: str) -> str:
+    """delivered, skipped or failed: the label of a pick's result."""
+    return outcome.split(":", 1)[0]
+
+
+class CellStatus:
+    """What the cell reports of itself: the status document and the Prometheus registry, read live."""
+
+    def __init__(self, controller: CellController, journal: Journal | None, images: ImageFolder | None, min_free_mb: float) -> None:
+        self.controller = controller
+        self.journal = journal
+        self.images = images
+        self.min_free_mb = min_free_mb
+        self.started = time.time()
+        self.counts = {"delivered": 0, "skipped": 0, "failed": 0}
+        self.last_cycle: dict[str, Any] | None = None
+        self.registry = CollectorRegistry()
+        r = self.registry
+        self.cycle_s = Histogram("wicket_cell_cycle_seconds", "A delivered wicket's own cycle, first close-up to transit height",
+                                 buckets=CYCLE_BUCKETS_S, registry=r)
+        self.picks = Counter("wicket_cell_picks", "Picks by result", ["result"], registry=r)
+        self.captures = Histogram("wicket_cell_captures_per_wicket", "Captures per wicket dealt with", buckets=CAPTURE_BUCKETS,
+                                  registry=r)
+        for kind in self.counts:
+            self.picks.labels(kind)  # every result shown from the start, at 0
+        gauges: dict[str, tuple[str, Callable[[], float]]] = {
+            "wicket_cell_state": ("PackML state (ISA-TR88 number)", lambda: float(self.unit.current)),
+            "wicket_cell_mode": ("PackML mode (1 Production, 2 Maintenance, 3 Manual)", lambda: float(self.unit.mode)),
+            "wicket_cell_alarm": ("The alarm code shown to the PLC (0: none)", lambda: float(self.unit.alarm)),
+            "wicket_cell_plc_heartbeat_age_seconds": ("Since the PLC's heartbeat last changed", controller.plc.heartbeat_age_s),
+            "wicket_cell_robot_safety_mode": ("The UR controller's safety mode (1 normal, 3 protective stop, 7 system e-stop)",
+                                              self._safety_mode),
+            "wicket_cell_journal_bytes": ("The journal file and its log", lambda: float(journal.size_bytes()) if journal else 0.0),
+            "wicket_cell_failed_captures_bytes": ("The saved failed captures", lambda: float(images.size_bytes()) if images else 0.0),
+            "wicket_cell_disk_free_bytes": ("Free space where the journal is", self._free_bytes),
+        }
+        for name, (documentation, read) in gauges.items():
+            Gauge(name, documentation, registry=r).set_function(read)
+        controller.on_result = self.observe
+
+    @property
+    def unit(self):  # type: ignore[no-untyped-def]
+        return self.controller.unit
+
+    def observe(self, result: PickResult) -> None:
+        """Each result the controller records."""
+        kind = result_kind(result.outcome)
+        self.counts[kind] = self.counts.get(kind, 0) + 1
+        self.picks.labels(kind).inc()
+        self.captures.observe(result.captures)
+        if kind == "delivered":
+            cycle_s = result.ended_s - result.started_s
+            self.cycle_s.observe(cycle_s)
+            self.last_cycle = {"recipe": result.recipe, "cycle_s": round(cycle_s, 2), "captures": result.captures,
+                               "grip_mm": result.grip_mm, "at": time.time()}
+
+    def _safety_mode(self) -> float:
+        try:
+            return float(self.controller.robot.safety().safety_mode)
+        except Exception:  # the arm not reachable: the gauge says so rather than failing the scrape
+            return float("nan")
+
+    def _free_bytes(self) -> float:
+        where = self.journal.path.parent if self.journal is not None else self.controller.config.path.parent
+        return float(shutil.disk_usage(where).free)
+
+    def health(self) -> tuple[bool, list[str]]:
+        problems = []
+        if not self.unit.running:
+            problems.append("the state machine's thread is not running")
+        if not self.controller.plc.connected:
+            problems.append("the PLC link is down")
+        return not problems, problems
+
+    def document(self) -> dict[str, Any]:
+        ok, problems = self.health()
+        free_mb = self._free_bytes() / 1e6
+        return {
+            "ok": ok, "problems": problems,
+            "state": State(self.unit.current).name, "mode": self.unit.mode.name, "alarm": self.unit.alarm,
+            "counters": dict(self.counts), "last_cycle": self.last_cycle,
+            "robot_safety_mode": self._safety_mode(),
+            "plc_heartbeat_age_s": round(self.controller.plc.heartbeat_age_s(), 2),
+            "journal": str(self.journal.path) if self.journal else None,
+            "journal_bytes": self.journal.size_bytes() if self.journal else 0,
+            "failed_captures_bytes": self.images.size_bytes() if self.images else 0,
+            "disk_free_mb": round(free_mb, 1), "disk_low": free_mb < self.min_free_mb,
+            "uptime_s": round(time.time() - self.started, 1),
+        }
+
+    def metrics(self) -> bytes:
+        return generate_latest(self.registry)
+
+
+class StatusServer:
+    """The HTTP endpoints on their own threads: a slow client never holds the cell up."""
+
+    def __init__(self, status: CellStatus, host: str, port: int) -> None:
+        self.status = status
+        handler = _handler(status)
+        self.server = ThreadingHTTPServer((host, port), handler)
+        self.server.daemon_threads = True
+        self._thread = threading.Thread(target=self.server.serve_forever, name="cell-http", daemon=True)
+
+    @property
+    def address(self) -> str:
+        host, port = self.server.server_address[:2]
+        return f"{host}:{port}"
+
+    def start(self) -> None:
+        self._thread.start()
+        log.info("status_serving", address=self.address)
+
+    def close(self) -> None:
+        self.server.shutdown()
+        self.server.server_close()
+        self._thread.join(timeout=5)
+
+
+def _handler(status: CellStatus) -> type[BaseHTTPRequestHandler]:
+    class Handler(BaseHTTPRequestHandler):
+        def do_GET(self) -> None:  # noqa: N802 (the standard library's name)
+            path = self.path.split("?", 1)[0]
+            if path == "/health":
+                ok, problems = status.health()
+                self._send(200 if ok else 503, "application/json", json.dumps({"ok": ok, "problems": problems}).encode())
+            elif path == "/status":
+                self._send(200, "application/json", json.dumps(status.document()).encode())
+            elif path == "/metrics":
+                self._send(200, CONTENT_TYPE_LATEST, status.metrics())
+            else:
+                self._send(404, "application/json", json.dumps({"error": f"no {path}; try /health, /status or /metrics"}).encode())
+
+        def _send(self, code: int, kind: str, body: bytes) -> None:
+            self.send_response(code)
+            self.send_header("Content-Type", kind)
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, format: str, *args: Any) -> None:  # the access log would drown the cell's own
+            pass
+
+    return Handler

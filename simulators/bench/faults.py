@@ -1,0 +1,105 @@
+"""`wicket-cell bench faults`: the fault matrix, kill -9 at random moments and the long run, on the
+digital twin with `wicket-cell run` as the cell.
+
+Matrix: each fault injected during each phase of the cycle (one twin per fault, the phases one after
+the other on its pallet); a cell passes when the cell reached the fault's defined PackML state with
+its alarm and came back to Execute through the PLC's commands. Each row ends with the pallet
+finished: nothing delivered twice, nothing dropped or touched, every delivery in the journal, no
+pick left open, the journal intact. Kills: SIGKILL at random moments, each restart brought back to
+Execute from the PLC. Long run: pallets back to back, with the daemon's memory and open files after
+each. Runs in a private network namespace (it re-runs itself in one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from simulators import netns
+from simulators.bench.tables import markdown
+
+FAULT_PALLET = "2:s2-small"  # two layers: enough wickets for every phase of a row
+
+
+def main(argv: list[str], prog: str) -> int:
+    from simulators.cell.faults import FAULTS, PHASES
+
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
+    parser.add_argument("--faults", default=",".join(FAULTS), help="comma-separated (default: all)")
+    parser.add_argument("--phases", default=",".join(PHASES), help="comma-separated (default: all)")
+    parser.add_argument("--kills", type=int, default=20, help="SIGKILLs at random moments (0: none)")
+    parser.add_argument("--pallets", type=int, default=10, help="pallets of the long run (0: none)")
+    parser.add_argument("--seed", type=int, default=31)
+    parser.add_argument("--speedup", type=float, default=5.0)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    faults, phases = args.faults.split(",") if args.faults else [], args.phases.split(",") if args.phases else []
+    for name in faults:
+        if name not in FAULTS:
+            parser.error(f"--faults: no fault {name!r}; expected some of {', '.join(FAULTS)}")
+    for phase in phases:
+        if phase not in PHASES:
+            parser.error(f"--phases: no phase {phase!r}; expected some of {', '.join(PHASES)}")
+    if not netns.private():
+        why = netns.available()
+        if why:
+            parser.error(f"the twin needs a private network namespace: {why}")
+        return netns.rerun_privately(["bench", "faults", *argv])
+    from simulators.cell.faults import run_injections, run_kills, run_long
+
+    report: dict[str, Any] = {"seed": args.seed, "speedup": args.speedup, "matrix": {}, "kills": None, "long_run": None}
+    for name in faults:
+        outcome = run_injections([(name, phase) for phase in phases], args.seed, FAULT_PALLET, args.speedup)
+        report["matrix"][name] = outcome.as_dict()
+        if not args.json:
+            print(f"{name}: " + ", ".join(f"{i.phase} {i.state} {i.alarm}{'' if i.ok else ' (!)'}" for i in outcome.injections)
+                  + f"; pallet {outcome.end_state}, {'sound' if outcome.sound else 'NOT SOUND'}", flush=True)
+    if args.kills:
+        report["kills"] = run_kills(args.kills, args.seed, "1:s2-small", args.speedup, rng_seed=args.seed).as_dict()
+    if args.pallets:
+        report["long_run"] = run_long(args.pallets, args.seed, "1:s2-small", 10.0).as_dict()
+    if args.json:
+        print(json.dumps(report, indent=1))
+        return 0
+    print(describe(report, phases))
+    return 0
+
+
+def describe(report: dict[str, Any], phases: list[str]) -> str:
+    lines = []
+    if report["matrix"]:
+        rows = []
+        for name, outcome in report["matrix"].items():
+            by_phase = {i["phase"]: i for i in outcome["injections"]}
+            expected = outcome["injections"][0]["expected"] if outcome["injections"] else ["", 0]
+            rows.append([name, f"{expected[0]} {expected[1]}"]
+                        + [_cell(by_phase.get(phase)) for phase in phases]
+                        + [outcome["end_state"], "yes" if outcome["sound"] else "NO"])
+        lines += ["fault matrix: the state and alarm each injection led to (ok: the defined one, and recovered from the PLC)", "",
+                  markdown(["fault", "defined", *phases, "pallet", "sound"], rows), ""]
+    kills = report["kills"]
+    if kills:
+        phases_hit = sorted({str(k["phase"]) for k in kills["kills"]})
+        lines += [f"kill -9 at {len(kills['kills'])} random moments (phases {', '.join(phases_hit)}; "
+                  f"{sum(k['held'] for k in kills['kills'])} with a wicket in the gripper): pallet {kills['end_state']}, "
+                  f"{kills['deliveries']} delivered, {len(kills['delivered_twice'])} twice, journal {kills['journal_delivered']} "
+                  f"delivered, {kills['picks_open']} picks open, integrity {kills['integrity']}: "
+                  f"{'sound' if kills['sound'] else 'NOT SOUND'}", ""]
+    long_run = report["long_run"]
+    if long_run:
+        lines += ["long run: pallets back to back", "",
+                  markdown(["pallet", "end", "delivered", "twice", "wall s", "RSS MB", "open files", "threads"],
+                           [[str(p["pallet"]), p["end_state"], str(p["delivered"]), str(len(p["delivered_twice"])),
+                             f"{p['wall_s']:.0f}", f"{p['rss_mb']:.1f}", str(p["open_files"]), str(p["threads"])]
+                            for p in long_run["pallets"]]),
+                  f"journal intact: {long_run['integrity']}; {'sound' if long_run['sound'] else 'NOT SOUND'}"]
+    return "\n".join(lines)
+
+
+def _cell(injection: dict[str, Any] | None) -> str:
+    if injection is None:
+        return "-"
+    if injection["seen_phase"] is None:
+        return f"not reached ({injection['state']})"
+    return f"{injection['state']} {injection['alarm']}" + (" ok" if injection["ok"] else " (!)")

@@ -1,0 +1,361 @@
+"""Faults injected into the digital twin while `wicket-cell run` works a pallet: the fault matrix,
+the kill -9 run and the long run of `wicket-cell bench faults` and of the daemon's tests.
+
+A fault is injected when the cycle reaches a phase, read off the daemon's journal (the newest
+capture, the pick under way and its phase) and the twin (whether the gripper holds a wicket, a
+closing just done). The cell must reach the fault's defined PackML state with its alarm, recover
+through the PLC's commands, and in the end have picked nothing twice, lost no record and kept its
+journal intact. Everything runs inside the twin's private network namespace; the state folder
+lies on a small tmpfs of the daemon's own mount namespace, so a full disk is a real one.
+"""
+
+from __future__ import annotations
+
+import random
+import shutil
+import subprocess
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cell.journal import Journal
+from simulators.cell.service import CellService
+from simulators.control import SimulatorControl
+from simulators.process import simulator, wait_until
+from simulators.ur.control import URControl
+
+PHASES = ("shots", "recentering", "approach", "grip", "transfer", "place")
+RESTING = ("HELD", "ABORTED", "SUSPENDED", "STOPPED", "COMPLETE", "IDLE")
+STATE_MB = 24  # the daemon's tmpfs: room for the journal and some failed captures
+
+
+@dataclass(frozen=True)
+class Fault:
+    name: str
+    inject: Callable[["TwinCell"], None]
+    clear: Callable[["TwinCell"], None]
+    expected: tuple[str, int]  # the defined end state and alarm; EXECUTE, 0: the cell rides it out
+    active_s: float = 3.0  # how long the cause lasts before it is cleared
+
+
+def _nothing(cell: "TwinCell") -> None:
+    return None
+
+
+def _ur(name: str, **detail: Any) -> Callable[["TwinCell"], None]:
+    def act(cell: TwinCell) -> None:
+        cell.ur.request("fault", name=name, **detail)
+    return act
+
+
+def _plc(name: str, **detail: Any) -> Callable[["TwinCell"], None]:
+    def act(cell: TwinCell) -> None:
+        cell.plc.request("fault", name=name, **detail)
+    return act
+
+
+def _camera_loss(ratio: float) -> Callable[["TwinCell"], None]:
+    def act(cell: TwinCell) -> None:
+        cell.twin.request("camera_loss", ratio=ratio)
+    return act
+
+
+def _release_emergency_stop(cell: TwinCell) -> None:
+    cell.ur.request("release_emergency_stop")
+
+
+FAULTS = {f.name: f for f in (
+    Fault("rtde_dropped", _ur("drop_rtde", seconds=2.0), _nothing, ("HELD", 41)),
+    Fault("stream_stalled", _ur("stall_stream", seconds=2.0), _nothing, ("HELD", 42)),
+    Fault("protective_stop", _ur("protective_stop"), _nothing, ("HELD", 45)),
+    Fault("emergency_stop", _ur("emergency_stop"), _release_emergency_stop, ("ABORTED", 46)),
+    Fault("watchdog_expired", _ur("lose_kicks", seconds=2.0), _nothing, ("HELD", 44)),
+    Fault("plc_silent", _plc("silent"), _plc("clear"), ("ABORTED", 48), active_s=5.0),
+    Fault("plc_late", _plc("late", seconds=0.5), _plc("clear"), ("EXECUTE", 0)),
+    Fault("plc_exceptions", _plc("exceptions", count=5), _nothing, ("EXECUTE", 0)),
+    Fault("plc_garbage", _plc("wrong_transaction_id", count=3), _nothing, ("EXECUTE", 0)),
+    Fault("plc_heartbeat_frozen", _plc("frozen_heartbeat"), _plc("clear"), ("ABORTED", 48), active_s=5.0),
+    Fault("camera_packet_loss", _camera_loss(0.02), _camera_loss(0.0), ("EXECUTE", 0), active_s=6.0),
+    Fault("camera_timeout", _camera_loss(1.0), _camera_loss(0.0), ("HELD", 42), active_s=15.0),
+    Fault("disk_full", lambda cell: cell.fill_disk(), lambda cell: cell.free_disk(), ("HELD", 70)),
+)}
+
+
+@dataclass
+class Injection:
+    fault: str
+    phase: str  # aimed at
+    seen_phase: str | None  # the phase the journal and the twin showed at the injection
+    state: str  # the first resting state after it (EXECUTE: none)
+    alarm: int
+    expected: tuple[str, int]
+    recovered: bool
+    seconds_to_state: float | None
+
+    @property
+    def ok(self) -> bool:
+        return (self.state, self.alarm) == self.expected and self.recovered
+
+
+@dataclass
+class Outcome:
+    """How a run ended, as the twin and the journal tell it."""
+
+    end_state: str
+    deliveries: int
+    delivered_twice: list[int]
+    drops: int
+    touches: int
+    journal_delivered: int
+    picks_open: int
+    integrity: str
+    injections: list[Injection] = field(default_factory=list)
+    kills: list[dict[str, Any]] = field(default_factory=list)
+    pallets: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def sound(self) -> bool:
+        """Nothing picked twice, nothing dropped or touched, no record lost, the journal intact."""
+        return (not self.delivered_twice and self.drops == 0 and self.touches == 0 and self.integrity == "ok"
+                and self.picks_open == 0 and self.journal_delivered == self.deliveries)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "sound": self.sound, "injections": [{**asdict(i), "ok": i.ok} for i in self.injections]}
+
+
+class TwinCell:
+    """The twin and the daemon, with the controls a line engineer's test bench would have."""
+
+    def __init__(self, seed: int, pallet: str, speedup: float, tmpfs: bool = False) -> None:
+        """`tmpfs`: the state folder on a small file system of the daemon's own, which a full disk can
+        be made of (it goes with the daemon: not for runs that kill it)."""
+        self.args = ("--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup))
+        self.work = Path(tempfile.mkdtemp(prefix="wicket-faults-"))
+        self.state_dir = self.work / "state"
+        self.state_dir.mkdir()
+        self.tmpfs = tmpfs
+        mount = f'mount -t tmpfs -o size={STATE_MB}m tmpfs "{self.state_dir}" && exec "$@"'
+        self.service = CellService(self.state_dir, self.work / "daemon.log",
+                                   wrap=["unshare", "-m", "sh", "-c", mount, "sh"] if tmpfs else [])
+
+    def __enter__(self) -> "TwinCell":
+        self._twin = simulator("cell", *self.args)
+        self._twin.__enter__()
+        self.plc, self.twin, self.ur = SimulatorControl("127.0.0.1", 5502), SimulatorControl("127.0.0.1", 5600), URControl("127.0.0.1")
+        self.service.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.service.close()
+        for control in (self.plc, self.twin, self.ur):
+            control.close()
+        self._twin.__exit__(*exc)
+        shutil.rmtree(self.work, ignore_errors=True)
+
+    # ------------------------------------------------------------------ what the cell is doing
+    def state(self) -> tuple[str, int]:
+        status = self.service.status() or {}
+        return status.get("state", "DOWN"), int(status.get("alarm", 0))
+
+    def truth(self) -> dict[str, Any]:
+        return self.twin.request("truth")
+
+    def journal(self) -> Journal:
+        """The daemon's journal as a reader beside it (on a tmpfs, through the daemon's mount namespace)."""
+        path = self.state_dir / "journal.sqlite"
+        if self.tmpfs:
+            assert self.service.process is not None
+            path = Path(f"/proc/{self.service.process.pid}/root{path}")
+        return Journal(path, readonly=True)
+
+    def phase(self, journal: Journal) -> str | None:
+        picks, captures = journal.rows("picks", limit=1), journal.rows("captures", limit=1)
+        pick = picks[-1] if picks and picks[-1]["ended_s"] is None else None
+        if pick is not None and pick["phase"] == "placing":
+            return "place"
+        if pick is not None and pick["phase"] == "gripping":
+            return "transfer" if self.truth()["held"] is not None else "approach"
+        name = captures[-1]["name"] if captures else ""
+        if pick is not None and name.startswith("wicket"):
+            return "recentering"
+        return "shots" if name.startswith(("overview", "reference")) else None
+
+    def wait_phase(self, phase: str, timeout_s: float) -> str | None:
+        """Until the cycle is in `phase` (grip: the moment the fingers closed); the phase seen, or None."""
+        deadline = time.monotonic() + timeout_s
+        journal = None
+        try:
+            while time.monotonic() < deadline:
+                if self.state()[0] == "COMPLETE":
+                    return None
+                journal = journal or self.journal()
+                seen = self.phase(journal)
+                if phase == "grip" and seen == "approach":
+                    closings = len(self.truth()["grips"])
+                    while time.monotonic() < deadline and len(self.truth()["grips"]) == closings:
+                        time.sleep(0.01)
+                    return "grip"
+                if seen == phase:
+                    return seen
+                time.sleep(0.02)
+        finally:
+            if journal is not None:
+                journal.close()
+        return None
+
+    # ------------------------------------------------------------------ driving it from the PLC
+    def command(self, name: str) -> None:
+        self.plc.request("command", name=name)
+
+    def to_work(self, timeout_s: float = 120.0) -> str:
+        """The PLC's commands from whatever state the cell rests in back to Execute (or Complete)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            state, _ = self.state()
+            if state in ("EXECUTE", "COMPLETE"):
+                return state
+            step = {"HELD": "Unhold", "ABORTED": "Clear", "STOPPED": "Reset", "IDLE": "Start"}.get(state)
+            if step is not None:
+                self.command(step)
+                try:
+                    wait_until(lambda: self.state()[0] != state, 8.0, f"leaving {state}", poll_s=0.1)
+                except TimeoutError:  # refused for now (a protective stop unlocks after 5 s): again
+                    pass
+            else:
+                time.sleep(0.1)
+        return self.state()[0]
+
+    def wait_rest(self, window_s: float) -> tuple[str, int, float | None]:
+        """The first resting state within `window_s`, its alarm and when; EXECUTE if the cell rode it out."""
+        started = time.monotonic()
+        while time.monotonic() - started < window_s:
+            state, alarm = self.state()
+            if state in RESTING:
+                return state, alarm, time.monotonic() - started
+            time.sleep(0.05)
+        state, alarm = self.state()
+        return state, alarm, None
+
+    # ------------------------------------------------------------------ a full disk
+    def fill_disk(self) -> None:
+        """Fill the daemon's tmpfs: every write after this fails with ENOSPC."""
+        assert self.service.process is not None
+        subprocess.run(["nsenter", "-t", str(self.service.process.pid), "-m", "sh", "-c",
+                        f'cat /dev/zero > "{self.state_dir}/filler" 2>/dev/null; true'], check=True, timeout=30)
+
+    def free_disk(self) -> None:
+        assert self.service.process is not None
+        subprocess.run(["nsenter", "-t", str(self.service.process.pid), "-m", "rm", "-f", f"{self.state_dir}/filler"],
+                       check=True, timeout=30)
+
+    # ------------------------------------------------------------------ the end
+    def outcome(self, end_state: str) -> Outcome:
+        truth = self.truth()
+        delivered = [d["wicket"] for d in truth["deliveries"]]
+        journal = self.journal()
+        try:
+            picks = journal.rows("picks")
+            integrity = journal.integrity()
+        finally:
+            journal.close()
+        return Outcome(end_state, len(delivered), sorted({w for w in delivered if delivered.count(w) > 1}), len(truth["drops"]),
+                       len(truth["collisions"]), sum(p["outcome"] == "delivered" for p in picks),
+                       sum(p["ended_s"] is None for p in picks), integrity)
+
+
+def inject(cell: TwinCell, fault: Fault, phase: str, phase_timeout_s: float = 90.0) -> Injection:
+    """One fault at one phase: inject, see where the cell ends up, clear the cause, recover from the PLC."""
+    state = cell.to_work()
+    if state != "EXECUTE":
+        return Injection(fault.name, phase, None, state, 0, fault.expected, False, None)
+    seen = cell.wait_phase(phase, phase_timeout_s)
+    if seen is None:
+        return Injection(fault.name, phase, None, "not reached", 0, fault.expected, False, None)
+    fault.inject(cell)
+    state, alarm, after_s = cell.wait_rest(fault.active_s + 10.0)
+    fault.clear(cell)
+    recovered = cell.to_work() in ("EXECUTE", "COMPLETE")
+    return Injection(fault.name, phase, seen, state, alarm, fault.expected, recovered, after_s)
+
+
+def run_injections(plan: list[tuple[str, str]], seed: int, pallet: str, speedup: float, finish_s: float = 600.0) -> Outcome:
+    """The (fault, phase) pairs one after the other on one pallet, then the pallet to its end."""
+    with TwinCell(seed, pallet, speedup, tmpfs=any(name == "disk_full" for name, _ in plan)) as cell:
+        injections = [inject(cell, FAULTS[name], phase) for name, phase in plan]
+        end = _finish(cell, finish_s)
+        outcome = cell.outcome(end)
+    outcome.injections = injections
+    return outcome
+
+
+def run_kills(kills: int, seed: int, pallet: str, speedup: float, rng_seed: int, finish_s: float = 600.0) -> Outcome:
+    """SIGKILL the daemon at `kills` random moments of its work, start it again each time (the PLC
+    brings it back to Execute), then let it finish the pallet."""
+    rng = random.Random(rng_seed)
+    records = []
+    with TwinCell(seed, pallet, speedup) as cell:
+        for _ in range(kills):
+            if cell.to_work() == "COMPLETE":
+                break
+            time.sleep(rng.uniform(0.2, 6.0))
+            journal = cell.journal()
+            try:
+                phase, state = cell.phase(journal), cell.state()[0]
+            finally:
+                journal.close()
+            cell.service.kill()
+            records.append({"phase": phase, "state": state, "held": cell.truth()["held"] is not None})
+            cell.service.start()
+            records[-1]["restarted_in"] = cell.state()
+        end = _finish(cell, finish_s)
+        outcome = cell.outcome(end)
+    outcome.kills = records
+    return outcome
+
+
+def run_long(pallets: int, seed: int, pallet: str, speedup: float, pallet_timeout_s: float = 900.0) -> Outcome:
+    """`pallets` pallets back to back (Complete, a new pallet from the PLC, Reset, Start), with the
+    daemon's memory and open files after each."""
+    records = []
+    with TwinCell(seed, pallet, speedup) as cell:
+        end = "DOWN"
+        for n in range(pallets):
+            if n:
+                cell.plc.request("pallet", action="arrive")
+                wait_until(lambda: cell.truth().get("pallets") == n + 1, 60.0, "the next pallet", poll_s=0.2)
+            before = len(cell.truth()["deliveries"])
+            started = time.monotonic()
+            end = _finish(cell, pallet_timeout_s)
+            delivered = [d["wicket"] for d in cell.truth()["deliveries"][before:]]
+            records.append({"pallet": n + 1, "end_state": end, "wall_s": round(time.monotonic() - started, 1),
+                            "delivered": len(delivered), "delivered_twice": sorted({w for w in delivered if delivered.count(w) > 1}),
+                            **_footprint(cell)})
+            if end != "COMPLETE":
+                break
+        outcome = cell.outcome(end)
+    # wicket numbers start again on every pallet: what was picked twice is judged per pallet
+    outcome.delivered_twice = sorted({w for r in records for w in r["delivered_twice"]})
+    outcome.pallets = records
+    return outcome
+
+
+def _finish(cell: TwinCell, timeout_s: float) -> str:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        state = cell.to_work(min(120.0, max(deadline - time.monotonic(), 1.0)))
+        if state == "COMPLETE":
+            return state
+        time.sleep(0.5)
+    return cell.state()[0]
+
+
+def _footprint(cell: TwinCell) -> dict[str, Any]:
+    """The daemon's resident memory and open file descriptors, from /proc."""
+    assert cell.service.process is not None
+    pid = cell.service.process.pid
+    rss_kb = next(int(line.split()[1]) for line in Path(f"/proc/{pid}/status").read_text().splitlines() if line.startswith("VmRSS:"))
+    return {"rss_mb": round(rss_kb / 1024, 1), "open_files": len(list(Path(f"/proc/{pid}/fd").iterdir())),
+            "threads": len(list(Path(f"/proc/{pid}/task").iterdir()))}

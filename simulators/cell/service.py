@@ -1,0 +1,79 @@
+"""`wicket-cell run` as a process beside the twin, for the daemon's tests and `bench faults`: started,
+asked for its status over HTTP, stopped with SIGTERM or killed with SIGKILL, always by its PID.
+
+Runs inside the twin's private network namespace; the daemon's HTTP status is on 127.0.0.1:8470
+there, as config/cell-twin.yaml says.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import urllib.error
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+from simulators.cell.run import TWIN_CONFIG
+from simulators.process import wait_until
+
+STATUS_URL = "http://127.0.0.1:8470"
+
+
+class CellService:
+    def __init__(self, state_dir: Path, log: Path, config: Path = TWIN_CONFIG, env: dict[str, str] | None = None,
+                 wrap: list[str] | None = None) -> None:
+        """`wrap`: a command the daemon's command line is run under (it must exec it, keeping the PID)."""
+        self.state_dir = state_dir
+        self.log = log
+        self.config = config
+        self.env = env or {}
+        self.wrap = wrap or []
+        self.process: subprocess.Popen | None = None
+
+    def start(self, timeout_s: float = 60.0) -> None:
+        """Start the daemon and wait until it answers for its status."""
+        with self.log.open("a") as log:
+            self.process = subprocess.Popen([*self.wrap, sys.executable, "-m", "cell.cli", "run", "--config", str(self.config),
+                                             "--state-dir", str(self.state_dir)],
+                                            stdout=log, stderr=log, env={**os.environ, **self.env})
+        wait_until(lambda: self.status() is not None or self.process.poll() is not None, timeout_s, "the daemon's status")  # type: ignore[union-attr]
+        if self.process.poll() is not None:
+            raise RuntimeError(f"the daemon exited with {self.process.returncode}: {self.log.read_text()[-2000:]}")
+
+    def get(self, path: str) -> tuple[int, bytes] | None:
+        try:
+            with urllib.request.urlopen(STATUS_URL + path, timeout=2.0) as answer:
+                return answer.status, answer.read()
+        except urllib.error.HTTPError as error:
+            return error.code, error.read()
+        except OSError:
+            return None
+
+    def status(self) -> dict[str, Any] | None:
+        answer = self.get("/status")
+        return None if answer is None else json.loads(answer[1])
+
+    def wait_state(self, states: tuple[str, ...], timeout_s: float) -> dict[str, Any]:
+        wait_until(lambda: (self.status() or {}).get("state") in states, timeout_s, " or ".join(states), poll_s=0.1)
+        return self.status()  # type: ignore[return-value]
+
+    def terminate(self, timeout_s: float = 60.0) -> int:
+        """SIGTERM and wait: the daemon stops the cell safely and exits."""
+        assert self.process is not None
+        self.process.send_signal(signal.SIGTERM)
+        return self.process.wait(timeout=timeout_s)
+
+    def kill(self) -> None:
+        """SIGKILL: nothing of the daemon's own runs after it."""
+        assert self.process is not None
+        os.kill(self.process.pid, signal.SIGKILL)
+        self.process.wait(timeout=30)
+
+    def close(self) -> None:
+        """Whatever happened, no daemon is left running."""
+        if self.process is not None and self.process.poll() is None:
+            self.kill()

@@ -1,0 +1,100 @@
+"""`wicket-cell run` on the digital twin, run by tests/test_daemon.py inside a private network namespace.
+
+The daemon runs under a stand-in for systemd's notification socket (READY, WATCHDOG, STOPPING are
+read off it), serves its status, is stopped with SIGTERM while a wicket is in the gripper, and is
+started again: it must hold with alarm 51, hang that wicket on Unhold and finish the pallet. Prints
+what it saw as one JSON object.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+from pathlib import Path
+
+from simulators.cell.service import STATUS_URL, CellService
+from simulators.control import SimulatorControl
+from simulators.netns import private
+from simulators.process import simulator, wait_until
+from tests.sims import ROOT
+
+
+def main() -> int:
+    assert private(), "run me inside unshare -n"
+    work = Path(tempfile.mkdtemp())
+    notifications = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    notifications.bind(str(work / "notify"))
+    notifications.settimeout(0.1)
+    heard: list[str] = []
+    listening = threading.Event()
+
+    def hear() -> None:  # as systemd does: read each notification as it comes
+        while not listening.is_set():
+            try:
+                heard.extend(notifications.recv(4096).decode().splitlines())
+            except TimeoutError:
+                continue
+
+    listener = threading.Thread(target=hear, daemon=True)
+    listener.start()
+
+    with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
+        plc, twin = SimulatorControl("127.0.0.1", 5502), SimulatorControl("127.0.0.1", 5600)
+        service = CellService(work / "state", work / "daemon.log",
+                              env={"NOTIFY_SOCKET": str(work / "notify"), "WATCHDOG_USEC": "1000000"})
+        try:
+            service.start()
+            health = service.get("/health")
+            first_status = service.status()
+            plc.request("command", name="Reset")
+            service.wait_state(("IDLE",), 120)
+            plc.request("command", name="Start")
+            wait_until(lambda: len(twin.request("truth")["deliveries"]) >= 1, 300, "the first delivery", poll_s=0.1)
+            plc.request("fault", name="conveyor_stopped")  # the next wicket waits in the gripper
+            suspended = service.wait_state(("SUSPENDED",), 120)  # a wicket in the gripper, the conveyor not ready
+            held_at_term = twin.request("truth")["held"]
+            metrics = service.get("/metrics")
+            terminated = service.terminate()
+            after_term = twin.request("truth")
+
+            service.start()
+            restarted = service.wait_state(("HELD", "STOPPED"), 60)
+            plc.request("fault", name="conveyor_stopped", on=False)
+            plc.request("command", name="Unhold")
+            wait_until(lambda: len(twin.request("truth")["deliveries"]) > len(after_term["deliveries"]), 120,
+                       "the held wicket hung", poll_s=0.1)
+            service.wait_state(("COMPLETE", "HELD", "ABORTED", "SUSPENDED"), 600)
+            status_text = subprocess.run([sys.executable, "-m", "cell.cli", "status", "--url", STATUS_URL],
+                                         cwd=ROOT, capture_output=True, text=True)
+            final_status = service.status()
+            final_rc = service.terminate()
+        finally:
+            service.close()
+        truth = twin.request("truth")
+        for control in (plc, twin):
+            control.close()
+    listening.set()
+    listener.join(timeout=2)
+    journal = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "picks", "--journal", str(work / "state" / "journal.sqlite"),
+                              "--csv", "--limit", "0"], cwd=ROOT, capture_output=True, text=True)
+    alarms = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "alarms", "--journal", str(work / "state" / "journal.sqlite")],
+                            cwd=ROOT, capture_output=True, text=True)
+    print(json.dumps({
+        "health": [health[0], json.loads(health[1])] if health else None, "first_status": first_status,
+        "metrics": metrics[1].decode() if metrics else "", "suspended": suspended, "held_at_term": held_at_term, "terminated": terminated, "after_term": after_term,
+        "notifications": heard, "restarted": restarted, "final_status": final_status, "final_rc": final_rc,
+        "status_text": [status_text.returncode, status_text.stdout, status_text.stderr],
+        "journal_csv": [journal.returncode, journal.stdout, journal.stderr],
+        "alarms": [alarms.returncode, alarms.stdout, alarms.stderr],
+        "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "held")},
+        "log": (work / "daemon.log").read_text()[-200_000:],
+    }))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,64 @@
+"""`wicket-cell journal` and `wicket-cell status` as a person uses them: filters, CSV, clear errors."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import pytest
+
+from cell.cli import main
+from cell.journal import Journal
+
+
+@pytest.fixture()
+def journal(tmp_path):
+    journal = Journal(tmp_path / "journal.sqlite")
+    for seq in (1, 2):
+        pallet = journal.pallet_started(plc_seq=seq)
+        for outcome in ("delivered", "skipped: a pin was not found", "failed: camera timeout"):
+            wicket = journal.wicket_found(pallet, "s2-small", [1.0, 2.0, 3.0])
+            journal.pick_ended(journal.pick_started(pallet, wicket), outcome, 8.5 if outcome == "delivered" else None, 3)
+        journal.pallet_ended(pallet, "complete")
+    for alarm in (0, 45, 45, 0, 61):
+        journal.event("state", state="HELD" if alarm == 45 else "EXECUTE", mode="PRODUCTION", alarm=alarm)
+    journal.close()
+    return tmp_path / "journal.sqlite"
+
+
+def test_picks_filtered_by_pallet_and_result_as_csv(journal, capsys) -> None:
+    assert main(["journal", "picks", "--journal", str(journal), "--pallet", "2", "--result", "skipped", "--csv"]) == 0
+    rows = list(csv.DictReader(io.StringIO(capsys.readouterr().out)))
+    assert [(r["pallet_id"], r["outcome"]) for r in rows] == [("2", "skipped: a pin was not found")]
+    assert rows[0]["started"].endswith("+00:00")  # times in ISO 8601
+
+
+def test_alarms_list_each_alarm_once_when_raised(journal, capsys) -> None:
+    assert main(["journal", "alarms", "--journal", str(journal)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split() == ["id", "at", "state", "mode", "alarm"]
+    assert [line.split()[-1] for line in lines[1:]] == ["45", "61"]
+
+
+def test_the_table_and_the_limit(journal, capsys) -> None:
+    assert main(["journal", "pallets", "--journal", str(journal), "--limit", "1"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2 and lines[1].split()[:2] == ["2", "2"]  # the newest pallet only
+
+
+def test_bad_input_is_named(journal, tmp_path, capsys) -> None:
+    assert main(["journal", "picks", "--journal", str(tmp_path / "none.sqlite")]) == 2
+    assert "none.sqlite: no such file" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["journal", "picks", "--journal", str(journal), "--since", "yesterday"])
+    assert "--since: expected an ISO date or time" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["journal", "pallets", "--journal", str(journal), "--result", "delivered"])
+    assert "--result filters picks only" in capsys.readouterr().err
+    assert main(["journal", "picks", "--journal", str(journal), "--since", "1h", "--result", "delivered"]) == 0
+    assert capsys.readouterr().out.count("delivered") == 2
+
+
+def test_status_of_a_cell_that_does_not_answer(capsys) -> None:
+    assert main(["status", "--url", "http://127.0.0.1:9", "--timeout-s", "1"]) == 2
+    assert "the cell does not answer at http://127.0.0.1:9/status" in capsys.readouterr().err

@@ -4,8 +4,8 @@ and alarm, each written (and on disk) before the cell acts on it.
 WAL mode with synchronous=FULL: a record is durable once its call returns, so a kill -9 or a power
 cut at any moment loses nothing that was written, and a half-written transaction is rolled back
 on the next open. A pick is written when it starts (the intent), at each phase that changes what a
-restart must do (`gripping`: the tool goes down to the pins, with the grip and its turn; `placing`:
-the wicket is about to be released on the conveyor), and when it ends, so a restart finds the pick
+restart must do (`gripping`: the tool goes down to the pins, with the grip and its turn; `carrying`:
+the grip is verified, the wicket leaves the pallet; `placing`: it is about to be released on the conveyor), and when it ends, so a restart finds the pick
 that was under way, how far it got and the pallet it belongs to.
 
 A write that fails (the disk is full, the file cannot be written) raises JournalError: the cell
@@ -48,7 +48,7 @@ CREATE INDEX IF NOT EXISTS events_by_time ON events(at_s);
 CREATE INDEX IF NOT EXISTS captures_by_pallet ON captures(pallet_id);
 CREATE INDEX IF NOT EXISTS wickets_by_pallet ON wickets(pallet_id);
 """
-PHASES = ("measuring", "gripping", "placing")  # how far a pick got: what a restart finds it left at
+PHASES = ("measuring", "gripping", "carrying", "placing")  # how far a pick got: what a restart finds it left at
 TIME_COLUMNS = {"pallets": "started_s", "wickets": "found_s", "captures": "taken_s", "picks": "started_s", "events": "at_s"}
 TABLES = tuple(TIME_COLUMNS)
 
@@ -138,7 +138,8 @@ class Journal:
 
     def pick_phase(self, pick_id: int, phase: str, grip_mm: Sequence[float] | None = None, turned: bool | None = None) -> None:
         """Written before the pick acts on it: `gripping` before the tool goes down to the pins (with the
-        grip and whether it is turned half round), `placing` before the release on the conveyor."""
+        grip and whether it is turned half round), `carrying` once the grip is verified, `placing`
+        before the release on the conveyor."""
         if phase not in PHASES:
             raise ValueError(f"no pick phase {phase!r}; expected one of {', '.join(PHASES)}")
         with self._write() as db:

@@ -50,7 +50,7 @@ class Shot:
 
 
 Keep = Callable[[Shot], None]  # hears of every capture
-PhaseHook = Callable[[str, "PickResult", "bool | None"], None]  # a pick's phase (gripping, placing), its result so far, turned
+PhaseHook = Callable[[str, "PickResult", "bool | None"], None]  # a pick's phase (gripping, carrying, placing), its result, turned
 
 
 @dataclass(frozen=True)
@@ -130,7 +130,8 @@ class PickCycle:
     def __init__(self, config: CellConfig, robot: Robot, camera: Camera, zones: Zones | None = None,
                  keep: Keep | None = None, phase: PhaseHook | None = None) -> None:
         """`phase` hears, before the cycle acts, that the tool goes down to the pins (`gripping`, with
-        whether the grip is turned half round) and that the wicket is about to be released (`placing`)."""
+        whether the grip is turned half round), that the grip is verified (`carrying`) and that the
+        wicket is about to be released (`placing`)."""
         self.config = config
         self.robot = robot
         self.camera = camera
@@ -470,10 +471,12 @@ class PickCycle:
                 if attempt == retries:
                     raise
                 continue
+            self.carrying = Carried(result, turn)  # from here whatever fails leaves a wicket to hang, not to pick again
+            if self.phase is not None:
+                self.phase("carrying", result, None)
             self._payload(found.recipe.payload_kg)  # the arm carries the wicket from here: its dynamics must know
             self._straight(above)
             self._straight(self._at_transit(above))
-            self.carrying = Carried(result, turn)
             break
         result.vision_s = self.vision_s - vision_before
 

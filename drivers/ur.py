@@ -190,6 +190,8 @@ class URRobot:
         """ur-rtde's False: find out why from the controller's state and raise that."""
         if result is not False:
             return
+        if not self._fresh_status()[1]:  # no answer can have come back: not a refusal
+            raise DeviceTimeout(self.device, f"{what}: no answer, the controller's state stream has stalled")
         state = self.safety()
         settled = time.monotonic() + self.settings.settle_s
         while state.ready and time.monotonic() < settled:  # the cause may reach the state stream a packet later
@@ -412,12 +414,18 @@ class URRobot:
     def _fresh_safety(self) -> SafetyState:
         """The state from a packet that arrived after this call: what recovery decides on must not be stale
         (after a stall or a paused link the last packet can be seconds old)."""
+        status, _ = self._fresh_status()
+        return SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == PLAYING)
+
+    def _fresh_status(self) -> tuple[dict[str, Any], bool]:
+        """The status from a packet that arrived after this call, or after stale_s the last one; and
+        whether a new packet came (False: the state stream has stalled)."""
         first = self._status()["timestamp"]
         deadline = time.monotonic() + self.settings.stale_s
         while True:
             status = self._status()
             if status["timestamp"] != first or time.monotonic() > deadline:
-                return SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == PLAYING)
+                return status, status["timestamp"] != first
             time.sleep(self.settings.poll_s)
 
     def _unlock_protective_stop(self) -> None:

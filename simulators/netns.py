@@ -1,15 +1,21 @@
 """Private network namespaces for everything that speaks GigE Vision.
 
 GigE Vision discovery broadcasts on every interface, so the camera simulator and its clients run
-in a namespace holding only loopback (`unshare -n`), never in the machine's own.
+in a namespace holding only loopback (`unshare -n`), never in the machine's own. The namespace has
+a private mount namespace too (`-m`), so a test may mount a small file system (a full disk) that
+nothing outside sees.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+
+PRIVATE_MOUNTS = "WICKET_CELL_PRIVATE_MOUNTS"  # set by `command` inside the namespaces it makes
 
 
 def interfaces() -> list[str]:
@@ -23,8 +29,13 @@ def private() -> bool:
 
 
 def command(argv: list[str]) -> list[str]:
-    """`argv` run in a fresh namespace with only loopback, brought up."""
-    return ["unshare", "-n", "sh", "-c", 'ip link set lo up && exec "$@"', "sh", *argv]
+    """`argv` run in a fresh network namespace with only loopback, brought up, and its own mounts."""
+    return ["unshare", "-n", "-m", "sh", "-c", f'ip link set lo up && {PRIVATE_MOUNTS}=1 exec "$@"', "sh", *argv]
+
+
+def private_mounts() -> bool:
+    """Whether this process runs in the mount namespace `command` made (a mount here is seen by no process outside)."""
+    return os.environ.get(PRIVATE_MOUNTS) == "1" and private()
 
 
 def available() -> str:
@@ -32,7 +43,7 @@ def available() -> str:
     if shutil.which("unshare") is None or shutil.which("ip") is None:
         return "unshare or ip (util-linux, iproute2) is not installed"
     probe = subprocess.run(command(["true"]), capture_output=True, text=True, timeout=30)
-    return "" if probe.returncode == 0 else f"unshare -n failed: {probe.stderr.strip()}"
+    return "" if probe.returncode == 0 else f"unshare -n -m failed: {probe.stderr.strip()}"
 
 
 def rerun_privately(argv: list[str]) -> int:

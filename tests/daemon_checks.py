@@ -2,8 +2,8 @@
 
 The daemon runs under a stand-in for systemd's notification socket (READY, WATCHDOG, STOPPING are
 read off it), serves its status, is stopped with SIGTERM while a wicket is in the gripper, and is
-started again: it must hold with alarm 51, hang that wicket on Unhold and finish the pallet. Prints
-what it saw as one JSON object.
+started again: it must hold with alarm 51, hang that wicket on Unhold and finish the pallet; then
+the line brings the next pallet, and Reset and Start work it. Prints what it saw as one JSON object.
 """
 
 from __future__ import annotations
@@ -68,6 +68,13 @@ def main() -> int:
             wait_until(lambda: len(twin.request("truth")["deliveries"]) > len(after_term["deliveries"]), 120,
                        "the held wicket hung", poll_s=0.1)
             service.wait_state(("COMPLETE", "HELD", "ABORTED", "SUSPENDED"), 600)
+            first_pallet = twin.request("truth")
+            plc.request("pallet", action="arrive")  # the next pallet, as the line brings it
+            wait_until(lambda: twin.request("truth")["pallets"] == 2, 60, "the next pallet", poll_s=0.2)
+            plc.request("command", name="Reset")
+            service.wait_state(("IDLE",), 120)
+            plc.request("command", name="Start")
+            service.wait_state(("COMPLETE", "HELD", "ABORTED", "SUSPENDED"), 600)
             status_text = subprocess.run([sys.executable, "-m", "cell.cli", "status", "--url", STATUS_URL],
                                          cwd=ROOT, capture_output=True, text=True)
             final_status = service.status()
@@ -81,6 +88,9 @@ def main() -> int:
     listener.join(timeout=2)
     journal = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "picks", "--journal", str(work / "state" / "journal.sqlite"),
                               "--csv", "--limit", "0"], cwd=ROOT, capture_output=True, text=True)
+    pallets = subprocess.run([sys.executable, "-c", "import json, sys; from cell.journal import Journal; "
+                              "print(json.dumps(Journal(sys.argv[1], readonly=True).rows('pallets')))",
+                              str(work / "state" / "journal.sqlite")], cwd=ROOT, capture_output=True, text=True)
     alarms = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "alarms", "--journal", str(work / "state" / "journal.sqlite")],
                             cwd=ROOT, capture_output=True, text=True)
     print(json.dumps({
@@ -90,7 +100,9 @@ def main() -> int:
         "status_text": [status_text.returncode, status_text.stdout, status_text.stderr],
         "journal_csv": [journal.returncode, journal.stdout, journal.stderr],
         "alarms": [alarms.returncode, alarms.stdout, alarms.stderr],
-        "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "held")},
+        "first_pallet": {k: first_pallet[k] for k in ("deliveries", "drops", "held")},
+        "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "held", "pallets")},
+        "pallets": json.loads(pallets.stdout) if pallets.returncode == 0 else pallets.stderr,
         "log": (work / "daemon.log").read_text()[-200_000:],
     }))
     return 0

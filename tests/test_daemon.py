@@ -55,10 +55,18 @@ def test_sigterm_stops_the_cell_with_the_wicket_kept_in_the_gripper(run) -> None
 
 def test_the_restart_holds_with_alarm_51_and_unhold_hangs_the_wicket_then_finishes_the_pallet(run) -> None:
     assert (run["restarted"]["state"], run["restarted"]["alarm"]) == ("HELD", 51)
-    delivered = [d["wicket"] for d in run["truth"]["deliveries"]]
+    delivered = [d["wicket"] for d in run["first_pallet"]["deliveries"]]
     assert run["held_at_term"] in delivered
     assert len(delivered) == len(set(delivered))  # nothing picked twice
-    assert run["truth"]["drops"] == [] and run["truth"]["held"] is None
+    assert run["first_pallet"]["drops"] == [] and run["first_pallet"]["held"] is None
+
+
+def test_the_next_pallet_is_a_new_one_in_the_journal_worked_to_complete(run) -> None:
+    first, second = run["pallets"]
+    assert (first["plc_seq"], first["status"]) == (1, "complete") and (second["plc_seq"], second["status"]) == (2, "complete")
+    assert run["truth"]["pallets"] == 2 and run["final_status"]["state"] == "COMPLETE"
+    on_second = [d["wicket"] for d in run["truth"]["deliveries"][len(run["first_pallet"]["deliveries"]):]]
+    assert on_second and len(on_second) == len(set(on_second))
 
 
 def test_the_journal_has_every_pick_ended_and_the_alarms_raised(run) -> None:

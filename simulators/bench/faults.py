@@ -4,7 +4,7 @@ digital twin with `wicket-cell run` as the cell.
 Matrix: each fault injected during each phase of the cycle (one twin per fault, the phases one after
 the other on its pallet); a cell passes when the cell reached the fault's defined PackML state with
 its alarm and came back to Execute through the PLC's commands. Each row ends with the pallet
-finished: nothing delivered twice, nothing dropped or touched, every delivery in the journal, no
+finished: nothing delivered twice, nothing lost off the pallet or touched, every delivery in the journal, no
 pick left open, the journal intact. Kills: SIGKILL at random moments, each restart brought back to
 Execute from the PLC. Long run: pallets back to back, with the daemon's memory and open files after
 each. Runs in a private network namespace (it re-runs itself in one).
@@ -19,7 +19,7 @@ from typing import Any
 from simulators import netns
 from simulators.bench.tables import markdown
 
-FAULT_PALLET = "2:s2-small"  # two layers: enough wickets for every phase of a row
+FAULT_PALLET = "1:s2-small"  # twelve wickets, four or so takeable: a failed pick is tried again, so enough for a row
 
 
 def main(argv: list[str], prog: str) -> int:
@@ -30,8 +30,8 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--phases", default=",".join(PHASES), help="comma-separated (default: all)")
     parser.add_argument("--kills", type=int, default=20, help="SIGKILLs at random moments (0: none)")
     parser.add_argument("--pallets", type=int, default=10, help="pallets of the long run (0: none)")
-    parser.add_argument("--seed", type=int, default=31)
-    parser.add_argument("--speedup", type=float, default=5.0)
+    parser.add_argument("--seed", type=int, default=11)
+    parser.add_argument("--speedup", type=float, default=2.0, help="of the matrix (a grip lasts a tenth of a second at 10)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     faults, phases = args.faults.split(",") if args.faults else [], args.phases.split(",") if args.phases else []
@@ -46,19 +46,19 @@ def main(argv: list[str], prog: str) -> int:
         if why:
             parser.error(f"the twin needs a private network namespace: {why}")
         return netns.rerun_privately(["bench", "faults", *argv])
-    from simulators.cell.faults import run_injections, run_kills, run_long
+    from simulators.cell.faults import run_faults, run_long
 
     report: dict[str, Any] = {"seed": args.seed, "speedup": args.speedup, "matrix": {}, "kills": None, "long_run": None}
     for name in faults:
-        outcome = run_injections([(name, phase) for phase in phases], args.seed, FAULT_PALLET, args.speedup)
+        outcome = run_faults([(name, phase) for phase in phases], 0, args.seed, FAULT_PALLET, args.speedup)
         report["matrix"][name] = outcome.as_dict()
         if not args.json:
             print(f"{name}: " + ", ".join(f"{i.phase} {i.state} {i.alarm}{'' if i.ok else ' (!)'}" for i in outcome.injections)
                   + f"; pallet {outcome.end_state}, {'sound' if outcome.sound else 'NOT SOUND'}", flush=True)
     if args.kills:
-        report["kills"] = run_kills(args.kills, args.seed, "1:s2-small", args.speedup, rng_seed=args.seed).as_dict()
+        report["kills"] = run_faults([], args.kills, args.seed, FAULT_PALLET, 10.0, rng_seed=args.seed).as_dict()
     if args.pallets:
-        report["long_run"] = run_long(args.pallets, args.seed, "1:s2-small", 10.0).as_dict()
+        report["long_run"] = run_long(args.pallets, args.seed, FAULT_PALLET, 10.0).as_dict()
     if args.json:
         print(json.dumps(report, indent=1))
         return 0

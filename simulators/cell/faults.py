@@ -5,8 +5,8 @@ A fault is injected when the cycle reaches a phase, read off the daemon's journa
 capture, the pick under way and its phase) and the twin (whether the gripper holds a wicket, a
 closing just done). The cell must reach the fault's defined PackML state with its alarm, recover
 through the PLC's commands, and in the end have picked nothing twice, lost no record and kept its
-journal intact. Everything runs inside the twin's private network namespace; the state folder
-lies on a small tmpfs of the daemon's own mount namespace, so a full disk is a real one.
+journal intact. Everything runs inside the twin's private network namespace; for a full disk the
+state folder lies on a small tmpfs mounted in that namespace's own mounts, so the full disk is real.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from cell.journal import Journal
+from simulators import netns
 from simulators.cell.service import CellService
 from simulators.control import SimulatorControl
 from simulators.process import simulator, wait_until
@@ -107,7 +108,7 @@ class Outcome:
     end_state: str
     deliveries: int
     delivered_twice: list[int]
-    drops: int
+    lost: int  # wickets let go off the pallet (one let go over the pallet after a failed grip lies there still)
     touches: int
     journal_delivered: int
     picks_open: int
@@ -118,8 +119,8 @@ class Outcome:
 
     @property
     def sound(self) -> bool:
-        """Nothing picked twice, nothing dropped or touched, no record lost, the journal intact."""
-        return (not self.delivered_twice and self.drops == 0 and self.touches == 0 and self.integrity == "ok"
+        """Nothing picked twice, nothing lost or touched, no record lost, the journal intact."""
+        return (not self.delivered_twice and self.lost == 0 and self.touches == 0 and self.integrity == "ok"
                 and self.picks_open == 0 and self.journal_delivered == self.deliveries)
 
     def as_dict(self) -> dict[str, Any]:
@@ -137,9 +138,11 @@ class TwinCell:
         self.state_dir = self.work / "state"
         self.state_dir.mkdir()
         self.tmpfs = tmpfs
-        mount = f'mount -t tmpfs -o size={STATE_MB}m tmpfs "{self.state_dir}" && exec "$@"'
-        self.service = CellService(self.state_dir, self.work / "daemon.log",
-                                   wrap=["unshare", "-m", "sh", "-c", mount, "sh"] if tmpfs else [])
+        if tmpfs:
+            if not netns.private_mounts():
+                raise RuntimeError("a full disk is made of a tmpfs: run inside simulators.netns.command's namespaces")
+            subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={STATE_MB}m", "tmpfs", str(self.state_dir)], check=True)
+        self.service = CellService(self.state_dir, self.work / "daemon.log")
 
     def __enter__(self) -> "TwinCell":
         self._twin = simulator("cell", *self.args)
@@ -153,6 +156,8 @@ class TwinCell:
         for control in (self.plc, self.twin, self.ur):
             control.close()
         self._twin.__exit__(*exc)
+        if self.tmpfs:
+            subprocess.run(["umount", str(self.state_dir)], check=False)
         shutil.rmtree(self.work, ignore_errors=True)
 
     # ------------------------------------------------------------------ what the cell is doing
@@ -164,20 +169,16 @@ class TwinCell:
         return self.twin.request("truth")
 
     def journal(self) -> Journal:
-        """The daemon's journal as a reader beside it (on a tmpfs, through the daemon's mount namespace)."""
-        path = self.state_dir / "journal.sqlite"
-        if self.tmpfs:
-            assert self.service.process is not None
-            path = Path(f"/proc/{self.service.process.pid}/root{path}")
-        return Journal(path, readonly=True)
+        """The daemon's journal, read beside it."""
+        return Journal(self.state_dir / "journal.sqlite", readonly=True)
 
     def phase(self, journal: Journal) -> str | None:
         picks, captures = journal.rows("picks", limit=1), journal.rows("captures", limit=1)
         pick = picks[-1] if picks and picks[-1]["ended_s"] is None else None
         if pick is not None and pick["phase"] == "placing":
             return "place"
-        if pick is not None and pick["phase"] == "gripping":
-            return "transfer" if self.truth()["held"] is not None else "approach"
+        if pick is not None and pick["phase"] in ("gripping", "carrying"):
+            return "transfer" if pick["phase"] == "carrying" else "approach"
         name = captures[-1]["name"] if captures else ""
         if pick is not None and name.startswith("wicket"):
             return "recentering"
@@ -241,15 +242,18 @@ class TwinCell:
 
     # ------------------------------------------------------------------ a full disk
     def fill_disk(self) -> None:
-        """Fill the daemon's tmpfs: every write after this fails with ENOSPC."""
-        assert self.service.process is not None
-        subprocess.run(["nsenter", "-t", str(self.service.process.pid), "-m", "sh", "-c",
-                        f'cat /dev/zero > "{self.state_dir}/filler" 2>/dev/null; true'], check=True, timeout=30)
+        """Fill the state folder's tmpfs: every write after this fails with ENOSPC."""
+        assert self.tmpfs, "a full disk needs the state folder on its tmpfs"
+        with (self.state_dir / "filler").open("wb") as filler:
+            try:
+                while True:
+                    filler.write(bytes(1 << 20))
+                    filler.flush()
+            except OSError:  # ENOSPC: full
+                pass
 
     def free_disk(self) -> None:
-        assert self.service.process is not None
-        subprocess.run(["nsenter", "-t", str(self.service.process.pid), "-m", "rm", "-f", f"{self.state_dir}/filler"],
-                       check=True, timeout=30)
+        (self.state_dir / "filler").unlink(missing_ok=True)
 
     # ------------------------------------------------------------------ the end
     def outcome(self, end_state: str) -> Outcome:
@@ -261,12 +265,13 @@ class TwinCell:
             integrity = journal.integrity()
         finally:
             journal.close()
-        return Outcome(end_state, len(delivered), sorted({w for w in delivered if delivered.count(w) > 1}), len(truth["drops"]),
+        return Outcome(end_state, len(delivered), sorted({w for w in delivered if delivered.count(w) > 1}),
+                       sum(not d.get("on_pallet") for d in truth["drops"]),
                        len(truth["collisions"]), sum(p["outcome"] == "delivered" for p in picks),
                        sum(p["ended_s"] is None for p in picks), integrity)
 
 
-def inject(cell: TwinCell, fault: Fault, phase: str, phase_timeout_s: float = 90.0) -> Injection:
+def inject(cell: TwinCell, fault: Fault, phase: str, phase_timeout_s: float = 240.0) -> Injection:
     """One fault at one phase: inject, see where the cell ends up, clear the cause, recover from the PLC."""
     state = cell.to_work()
     if state != "EXECUTE":
@@ -275,28 +280,21 @@ def inject(cell: TwinCell, fault: Fault, phase: str, phase_timeout_s: float = 90
     if seen is None:
         return Injection(fault.name, phase, None, "not reached", 0, fault.expected, False, None)
     fault.inject(cell)
-    state, alarm, after_s = cell.wait_rest(fault.active_s + 10.0)
+    state, alarm, after_s = cell.wait_rest(fault.active_s + 5.0)
     fault.clear(cell)
     recovered = cell.to_work() in ("EXECUTE", "COMPLETE")
     return Injection(fault.name, phase, seen, state, alarm, fault.expected, recovered, after_s)
 
 
-def run_injections(plan: list[tuple[str, str]], seed: int, pallet: str, speedup: float, finish_s: float = 600.0) -> Outcome:
-    """The (fault, phase) pairs one after the other on one pallet, then the pallet to its end."""
-    with TwinCell(seed, pallet, speedup, tmpfs=any(name == "disk_full" for name, _ in plan)) as cell:
-        injections = [inject(cell, FAULTS[name], phase) for name, phase in plan]
-        end = _finish(cell, finish_s)
-        outcome = cell.outcome(end)
-    outcome.injections = injections
-    return outcome
-
-
-def run_kills(kills: int, seed: int, pallet: str, speedup: float, rng_seed: int, finish_s: float = 600.0) -> Outcome:
-    """SIGKILL the daemon at `kills` random moments of its work, start it again each time (the PLC
-    brings it back to Execute), then let it finish the pallet."""
+def run_faults(plan: list[tuple[str, str]], kills: int, seed: int, pallet: str, speedup: float, rng_seed: int = 0,
+               finish_s: float = 900.0) -> Outcome:
+    """On one pallet: the (fault, phase) pairs one after the other, then SIGKILL of the daemon at
+    `kills` random moments of its work (started again each time and brought back to Execute from
+    the PLC), then the pallet to its end."""
     rng = random.Random(rng_seed)
     records = []
-    with TwinCell(seed, pallet, speedup) as cell:
+    with TwinCell(seed, pallet, speedup, tmpfs=any(name == "disk_full" for name, _ in plan)) as cell:
+        injections = [inject(cell, FAULTS[name], phase) for name, phase in plan]
         for _ in range(kills):
             if cell.to_work() == "COMPLETE":
                 break
@@ -309,10 +307,10 @@ def run_kills(kills: int, seed: int, pallet: str, speedup: float, rng_seed: int,
             cell.service.kill()
             records.append({"phase": phase, "state": state, "held": cell.truth()["held"] is not None})
             cell.service.start()
-            records[-1]["restarted_in"] = cell.state()
+            records[-1]["restarted_in"] = list(cell.state())
         end = _finish(cell, finish_s)
         outcome = cell.outcome(end)
-    outcome.kills = records
+    outcome.injections, outcome.kills = injections, records
     return outcome
 
 

@@ -24,20 +24,17 @@ STATUS_URL = "http://127.0.0.1:8470"
 
 
 class CellService:
-    def __init__(self, state_dir: Path, log: Path, config: Path = TWIN_CONFIG, env: dict[str, str] | None = None,
-                 wrap: list[str] | None = None) -> None:
-        """`wrap`: a command the daemon's command line is run under (it must exec it, keeping the PID)."""
+    def __init__(self, state_dir: Path, log: Path, config: Path = TWIN_CONFIG, env: dict[str, str] | None = None) -> None:
         self.state_dir = state_dir
         self.log = log
         self.config = config
         self.env = env or {}
-        self.wrap = wrap or []
         self.process: subprocess.Popen | None = None
 
     def start(self, timeout_s: float = 60.0) -> None:
         """Start the daemon and wait until it answers for its status."""
         with self.log.open("a") as log:
-            self.process = subprocess.Popen([*self.wrap, sys.executable, "-m", "cell.cli", "run", "--config", str(self.config),
+            self.process = subprocess.Popen([sys.executable, "-m", "cell.cli", "run", "--config", str(self.config),
                                              "--state-dir", str(self.state_dir)],
                                             stdout=log, stderr=log, env={**os.environ, **self.env})
         wait_until(lambda: self.status() is not None or self.process.poll() is not None, timeout_s, "the daemon's status")  # type: ignore[union-attr]

@@ -1,0 +1,37 @@
+"""The daemon under faults on the digital twin: each injected fault ends in its defined state with its
+alarm and is recovered from the PLC; kill -9 at random moments loses nothing and picks nothing twice."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.sims import run_privately
+
+
+@pytest.fixture(scope="module")
+def outcome() -> dict:
+    return run_privately("tests.fault_checks", "outcome", timeout_s=900)["outcome"]
+
+
+def test_each_fault_reaches_its_defined_state_and_alarm_and_recovers(outcome) -> None:
+    seen = {(i["fault"], i["phase"]): (i["seen_phase"], i["state"], i["alarm"], i["recovered"]) for i in outcome["injections"]}
+    assert seen[("disk_full", "approach")] == ("approach", "HELD", 70, True)  # the journal could not be written
+    assert seen[("plc_silent", "shots")] == ("shots", "ABORTED", 49, True)  # the line's interlocks cannot be trusted
+    assert seen[("watchdog_expired", "transfer")] == ("transfer", "HELD", 44, True)  # the program stopped mid-move
+
+
+def test_the_kills_restart_where_the_cell_was(outcome) -> None:
+    kills = outcome["kills"]
+    assert len(kills) == 4
+    for kill in kills:
+        restarted, alarm = kill["restarted_in"]
+        assert restarted in ("STOPPED", "HELD"), kill  # every restart waits for the PLC
+        assert (restarted == "HELD") == kill["held"] and (alarm == 51) == kill["held"], kill  # a wicket held: alarm 51
+
+
+def test_after_everything_the_pallet_is_done_and_the_record_whole(outcome) -> None:
+    assert outcome["end_state"] == "COMPLETE"
+    assert outcome["delivered_twice"] == [] and outcome["lost"] == 0 and outcome["touches"] == 0
+    assert outcome["deliveries"] >= 1 and outcome["journal_delivered"] == outcome["deliveries"]  # no record lost
+    assert outcome["picks_open"] == 0 and outcome["integrity"] == "ok"
+    assert outcome["sound"]

@@ -3,7 +3,7 @@
 It opens the journal and the folder of failed captures in the state folder, connects the devices,
 resumes what the journal has open, and then works as the PLC commands. Health, status and metrics
 are served over HTTP (cell.yaml `daemon.http`, loopback by default). Under systemd (Type=notify) it
-says READY=1 once it serves, WATCHDOG=1 while the state machine and the PLC link live, STOPPING=1
+says READY=1 once it serves, WATCHDOG=1 while its state machine runs, STOPPING=1
 on the way out. SIGTERM (or Ctrl-C) stops the cell safely: a PackML Stop (the motion in progress
 brakes; a wicket in the gripper stays there and holds the next start), then it exits. Retention
 prunes the journal and the images in the background. Logs are JSON lines on stderr.

@@ -73,6 +73,7 @@ class URRobot:
         self._stop_requested = threading.Event()
         self._moving_linear = False
         self._tcp = np.zeros(6)
+        self._stamp: tuple[object, float] = (None, 0.0)  # the state stream's last timestamp, and when it was new
         self._payload: tuple[float, list[float]] | None = None
 
     # ------------------------------------------------------------------ link
@@ -165,7 +166,11 @@ class URRobot:
                 reply = pipe.recv()
             except (EOFError, OSError):
                 self._lost("the connection to the controller dropped")
+            if reply[0] == "lost":
+                self._lost(f"{method or target}: {reply[2]} (the connection to the controller dropped)")
         if reply[0] != "ok":
+            if target != "status" and not self._fresh_status()[1]:  # no answer could come back: not a refusal
+                raise DeviceTimeout(self.device, f"{method}: {reply[2]} (the controller's state stream has stalled)")
             raise CommandRefused(self.device, f"{method}: {reply[2]}")
         return reply[1]
 
@@ -216,9 +221,16 @@ class URRobot:
             raise CommandRefused(self.device, f"{what}: the arm is not running ({state})")
 
     def _status(self) -> dict[str, Any]:
+        """The latest state; one that has not changed for stale_s between reads is a stalled stream
+        (what it says, the tool inputs included, may be old)."""
         status = self._call("status")
         if not status["q"]:
             raise DeviceTimeout(self.device, "the controller's state stream has stopped")
+        now = time.monotonic()
+        if status["timestamp"] != self._stamp[0]:
+            self._stamp = (status["timestamp"], now)
+        elif now - self._stamp[1] > self.settings.stale_s:
+            raise DeviceTimeout(self.device, f"the controller's state stream stalled for {now - self._stamp[1]:.1f} s")
         return status
 
     # ------------------------------------------------------------------ program
@@ -404,7 +416,9 @@ class URRobot:
             self._await("brake release", lambda s: s.robot_mode == 7, self.settings.power_timeout_s)
         for _ in range(RESTART_ATTEMPTS):  # a state read just after a stall may still be an old one: look again
             state = self._fresh_safety()
-            if state.ready:
+            # ur-rtde's control interface must see its script too: after a dropped link the controller
+            # may play a program whose commands no longer reach it
+            if state.ready and self._call("control", "isProgramRunning"):
                 log.info("robot_recovered", host=self.host)
                 return
             self._raise_for(state, "recover")

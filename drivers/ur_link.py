@@ -70,7 +70,8 @@ def serve(connection: Connection, host: str) -> None:
             value = _status(receive, control) if target == "status" else getattr(targets[target], method)(*args)
             reply: tuple = ("ok", value)
         except Exception as error:  # every ur-rtde failure goes back to the parent, which classifies it
-            reply = ("error", type(error).__name__, str(error))
+            connected = receive.isConnected() and control.isConnected()
+            reply = ("error" if connected else "lost", type(error).__name__, str(error))  # lost: the call failed with the link
         connection.send(reply)
 
 

@@ -40,3 +40,21 @@ def test_a_capture_that_cannot_be_written_is_a_journal_error(tmp_path) -> None:
     (tmp_path / "failed").write_text("a file where the folder should be")
     with pytest.raises(JournalError, match="cannot be written"):
         ImageFolder(tmp_path / "failed").save("overview-1", _picture(0))
+
+
+def test_the_daemons_retention_keeps_the_journal_and_the_images_within_their_caps(tmp_path) -> None:
+    from cell.config import Retention
+    from cell.daemon import prune
+    from cell.journal import Journal
+
+    journal, folder = Journal(tmp_path / "journal.sqlite"), ImageFolder(tmp_path / "failed")
+    for seq in range(1, 30):
+        pallet = journal.pallet_started(plc_seq=seq)
+        for n in range(40):
+            journal.capture(pallet, f"overview-{n}", np.eye(4), {}, "z" * 2000)
+        journal.pallet_ended(pallet, "complete")
+    for n in range(8):
+        folder.save(f"shot-{n}", _picture(n))
+    prune(journal, folder, Retention(journal_max_mb=0.3, images_max_mb=0.1))
+    assert journal.size_bytes() <= 0.3e6 + 8192 and folder.size_bytes() <= 0.1e6
+    assert journal.rows("pallets")[-1]["plc_seq"] == 29 and folder.files()  # the newest are kept

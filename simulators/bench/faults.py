@@ -31,7 +31,7 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--kills", type=int, default=20, help="SIGKILLs at random moments (0: none)")
     parser.add_argument("--pallets", type=int, default=10, help="pallets of the long run (0: none)")
     parser.add_argument("--seed", type=int, default=11)
-    parser.add_argument("--speedup", type=float, default=2.0, help="of the matrix (a grip lasts a tenth of a second at 10)")
+    parser.add_argument("--speedup", type=float, default=3.0, help="of the matrix (a grip lasts a tenth of a second at 10)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     faults, phases = args.faults.split(",") if args.faults else [], args.phases.split(",") if args.phases else []
@@ -54,7 +54,8 @@ def main(argv: list[str], prog: str) -> int:
         report["matrix"][name] = outcome.as_dict()
         if not args.json:
             print(f"{name}: " + ", ".join(f"{i.phase} {i.state} {i.alarm}{'' if i.ok else ' (!)'}" for i in outcome.injections)
-                  + f"; pallet {outcome.end_state}, {'sound' if outcome.sound else 'NOT SOUND'}", flush=True)
+                  + f"; pallet {outcome.end_state}, {'sound' if outcome.sound else 'NOT SOUND: ' + '; '.join(outcome.problems)}",
+                  flush=True)
     if args.kills:
         report["kills"] = run_faults([], args.kills, args.seed, FAULT_PALLET, 10.0, rng_seed=args.seed).as_dict()
     if args.pallets:
@@ -75,7 +76,7 @@ def describe(report: dict[str, Any], phases: list[str]) -> str:
             expected = outcome["injections"][0]["expected"] if outcome["injections"] else ["", 0]
             rows.append([name, f"{expected[0]} {expected[1]}"]
                         + [_cell(by_phase.get(phase)) for phase in phases]
-                        + [outcome["end_state"], "yes" if outcome["sound"] else "NO"])
+                        + [outcome["end_state"], "yes" if outcome["sound"] else "no: " + "; ".join(outcome["problems"])])
         lines += ["fault matrix: the state and alarm each injection led to (ok: the defined one, and recovered from the PLC)", "",
                   markdown(["fault", "defined", *phases, "pallet", "sound"], rows), ""]
     kills = report["kills"]
@@ -85,7 +86,7 @@ def describe(report: dict[str, Any], phases: list[str]) -> str:
                   f"{sum(k['held'] for k in kills['kills'])} with a wicket in the gripper): pallet {kills['end_state']}, "
                   f"{kills['deliveries']} delivered, {len(kills['delivered_twice'])} twice, journal {kills['journal_delivered']} "
                   f"delivered, {kills['picks_open']} picks open, integrity {kills['integrity']}: "
-                  f"{'sound' if kills['sound'] else 'NOT SOUND'}", ""]
+                  f"{'sound' if kills['sound'] else 'NOT SOUND: ' + '; '.join(kills['problems'])}", ""]
     long_run = report["long_run"]
     if long_run:
         lines += ["long run: pallets back to back", "",
@@ -93,7 +94,7 @@ def describe(report: dict[str, Any], phases: list[str]) -> str:
                            [[str(p["pallet"]), p["end_state"], str(p["delivered"]), str(len(p["delivered_twice"])),
                              f"{p['wall_s']:.0f}", f"{p['rss_mb']:.1f}", str(p["open_files"]), str(p["threads"])]
                             for p in long_run["pallets"]]),
-                  f"journal intact: {long_run['integrity']}; {'sound' if long_run['sound'] else 'NOT SOUND'}"]
+                  f"journal intact: {long_run['integrity']}; {'sound' if long_run['sound'] else 'NOT SOUND: ' + '; '.join(long_run['problems'])}"]
     return "\n".join(lines)
 
 

@@ -30,6 +30,7 @@ from simulators.ur.control import URControl
 
 PHASES = ("shots", "recentering", "approach", "grip", "transfer", "place")
 RESTING = ("HELD", "ABORTED", "SUSPENDED", "STOPPED", "COMPLETE", "IDLE")
+STAYS_S = 3.0  # recovered: back in Execute and still there this long after
 STATE_MB = 24  # the daemon's tmpfs: room for the journal and some failed captures
 
 
@@ -118,13 +119,22 @@ class Outcome:
     pallets: list[dict[str, Any]] = field(default_factory=list)
 
     @property
+    def problems(self) -> list[str]:
+        """What makes the run unsound: something picked twice, lost or touched, a record lost, the journal broken."""
+        found = [f"delivered twice: {self.delivered_twice}"] if self.delivered_twice else []
+        found += [f"{self.lost} lost off the pallet"] if self.lost else []
+        found += [f"{self.touches} touches"] if self.touches else []
+        found += [f"{self.picks_open} picks left open"] if self.picks_open else []
+        if self.journal_delivered != self.deliveries:
+            found.append(f"the journal has {self.journal_delivered} delivered, the twin saw {self.deliveries}")
+        return found + ([f"integrity: {self.integrity}"] if self.integrity != "ok" else [])
+
+    @property
     def sound(self) -> bool:
-        """Nothing picked twice, nothing lost or touched, no record lost, the journal intact."""
-        return (not self.delivered_twice and self.lost == 0 and self.touches == 0 and self.integrity == "ok"
-                and self.picks_open == 0 and self.journal_delivered == self.deliveries)
+        return not self.problems
 
     def as_dict(self) -> dict[str, Any]:
-        return {**asdict(self), "sound": self.sound, "injections": [{**asdict(i), "ok": i.ok} for i in self.injections]}
+        return {**asdict(self), "sound": self.sound, "problems": self.problems, "injections": [{**asdict(i), "ok": i.ok} for i in self.injections]}
 
 
 class TwinCell:
@@ -190,8 +200,12 @@ class TwinCell:
         journal = None
         try:
             while time.monotonic() < deadline:
-                if self.state()[0] == "COMPLETE":
+                state = self.state()[0]
+                if state == "COMPLETE":
                     return None
+                if state in RESTING:  # an earlier fault's aftermath: back to work first
+                    self.to_work(max(deadline - time.monotonic(), 1.0))
+                    continue
                 journal = journal or self.journal()
                 seen = self.phase(journal)
                 if phase == "grip" and seen == "approach":
@@ -282,7 +296,7 @@ def inject(cell: TwinCell, fault: Fault, phase: str, phase_timeout_s: float = 24
     fault.inject(cell)
     state, alarm, after_s = cell.wait_rest(fault.active_s + 5.0)
     fault.clear(cell)
-    recovered = cell.to_work() in ("EXECUTE", "COMPLETE")
+    recovered = cell.to_work() in ("EXECUTE", "COMPLETE") and cell.wait_rest(STAYS_S)[0] in ("EXECUTE", "COMPLETE")
     return Injection(fault.name, phase, seen, state, alarm, fault.expected, recovered, after_s)
 
 

@@ -90,6 +90,7 @@ class Carried:
 
     result: PickResult
     turn: Array
+    released: bool = False  # let go on the conveyor's holders (a stop may come before the cell saw the fingers open)
 
 
 def configure_camera(camera: Camera, config: CellConfig) -> None:
@@ -484,9 +485,15 @@ class PickCycle:
         """Hang the carried wicket on the conveyor, long side out, once the line lets the tool in."""
         carried = self.carrying
         assert carried is not None, "deliver() without a wicket in the gripper"
-        if not all(self.gripper.holding()):  # it was let go while the cell was held: the twin or a person saw it fall
+        if not all(self.gripper.holding()):
             self.carrying = None
-            carried.result.outcome, carried.result.ended_s = "skipped: the wicket was lost from the gripper", time.monotonic()
+            if carried.released:  # let go on the holders just before the cell stopped: it hangs there
+                self._payload(0.0)
+                self.zones.leave_conveyor()
+                carried.result.outcome = "delivered"
+            else:  # it fell while the cell was held, or a person took it out
+                carried.result.outcome = "skipped: the wicket was lost from the gripper"
+            carried.result.ended_s = time.monotonic()
             return carried.result
         place = self.T_pallet_base @ self.config.T_base_place @ carried.turn  # turned grips hang turned: long side out
         over_place = place.copy()
@@ -498,13 +505,14 @@ class PickCycle:
             self._straight(place)
             if self.phase is not None:
                 self.phase("placing", carried.result, None)
+            carried.released = True
             self.gripper.open()
-            self.carrying = None
             self._payload(0.0)
             self._straight(over_place)
             self._straight(self._at_transit(over_place))
         except _Unreachable as error:  # the place pose is the cell's, not the wicket's: the cell must hold
             raise CommandRefused("robot", f"placing on the conveyor: {error}") from error
+        self.carrying = None  # only now: a stop on the way out leaves a released wicket to be counted delivered
         self.zones.leave_conveyor()
         carried.result.outcome, carried.result.ended_s = "delivered", time.monotonic()
         return carried.result

@@ -159,6 +159,7 @@ class URRobot:
                 raise DeviceConnectionError(self.device, "not connected")
             pipe = self._pipe
             assert pipe is not None
+            started = time.monotonic()
             try:
                 pipe.send((target, method, args))
                 if not pipe.poll(self.settings.call_timeout_s):
@@ -169,8 +170,9 @@ class URRobot:
             if reply[0] == "lost":
                 self._lost(f"{method or target}: {reply[2]} (the connection to the controller dropped)")
         if reply[0] != "ok":
-            if target != "status" and not self._fresh_status()[1]:  # no answer could come back: not a refusal
-                raise DeviceTimeout(self.device, f"{method}: {reply[2]} (the controller's state stream has stalled)")
+            # a refusal comes back at once; a failure after a wait, or while the stream stalls, was no answer in time
+            if target != "status" and (time.monotonic() - started > self.settings.stale_s or not self._fresh_status()[1]):
+                raise DeviceTimeout(self.device, f"{method}: {reply[2]} (no answer in time: the controller's state stream stalled)")
             raise CommandRefused(self.device, f"{method}: {reply[2]}")
         return reply[1]
 

@@ -71,10 +71,11 @@ class LineZones:
         self.plc.set_status(zones=zones | bit if clear else zones & ~bit)
 
     def pallet_present(self) -> bool:
-        return self.plc.plc is not None and self.plc.plc.pallet_present == 1
+        """As the PLC says now: words from before a lost connection let the tool into no zone."""
+        return self.plc.connected and self.plc.plc is not None and self.plc.plc.pallet_present == 1
 
     def conveyor_ready(self) -> bool:
-        return self.plc.plc is not None and self.plc.plc.conveyor_ready == 1
+        return self.plc.connected and self.plc.plc is not None and self.plc.plc.conveyor_ready == 1
 
     def enter_pallet(self) -> None:
         self._wait(PalletGone, "a pallet in place", self.pallet_present)

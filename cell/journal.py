@@ -69,7 +69,8 @@ class Journal:
     def __init__(self, path: str | Path, readonly: bool = False) -> None:
         """`readonly`: for a person's queries beside the running cell (WAL lets them read while it writes)."""
         self.path = Path(path)
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
+        self._unwritten: list[tuple[str, tuple[Any, ...]]] = []
         if readonly:
             if not self.path.exists():
                 raise JournalError(f"journal {self.path}: no such file")
@@ -108,19 +109,39 @@ class Journal:
             except sqlite3.Error as error:
                 raise JournalError(f"journal {self.path}: cannot be written: {error}") from error
 
-    def _insert(self, table: str, **values: Any) -> int:
+    def _record(self, sql: str, values: Sequence[Any], keep: bool) -> int:
+        """One statement in a transaction of its own, after those kept from failed writes (oldest first);
+        the row id. `keep`: a record no caller waits for the id of (an end, a phase, an event, a capture)
+        is kept in memory when it cannot be written, and written first by the next write that can."""
+        with self._lock:  # reentrant: _write takes it again
+            try:
+                with self._write() as db:
+                    for kept_sql, kept_values in self._unwritten:
+                        db.execute(kept_sql, kept_values)
+                    row = int(db.execute(sql, tuple(values)).lastrowid or 0)
+            except JournalError:
+                if keep:
+                    self._unwritten.append((sql, tuple(values)))
+                raise
+            self._unwritten.clear()
+            return row
+
+    def _insert(self, table: str, keep: bool = False, **values: Any) -> int:
         names = ", ".join(values)
         marks = ", ".join("?" for _ in values)
-        with self._write() as db:
-            return int(db.execute(f"INSERT INTO {table} ({names}) VALUES ({marks})", tuple(values.values())).lastrowid)
+        return self._record(f"INSERT INTO {table} ({names}) VALUES ({marks})", tuple(values.values()), keep)
+
+    @property
+    def unwritten(self) -> int:
+        """Records kept in memory because the disk would not take them (written with the next write that works)."""
+        return len(self._unwritten)
 
     # ------------------------------------------------------------------ records
     def pallet_started(self, plc_seq: int) -> int:
         return self._insert("pallets", plc_seq=plc_seq, started_s=time.time())
 
     def pallet_ended(self, pallet_id: int, status: str) -> None:
-        with self._write() as db:
-            db.execute("UPDATE pallets SET ended_s = ?, status = ? WHERE id = ?", (time.time(), status, pallet_id))
+        self._record("UPDATE pallets SET ended_s = ?, status = ? WHERE id = ?", (time.time(), status, pallet_id), keep=True)
 
     def wicket_found(self, pallet_id: int, recipe: str, marker_mm: Sequence[float]) -> int:
         return self._insert("wickets", pallet_id=pallet_id, recipe=recipe, marker_mm=json.dumps([float(v) for v in marker_mm]),
@@ -128,7 +149,7 @@ class Journal:
 
     def capture(self, pallet_id: int | None, name: str, T_pallet_camera: Any, settings: dict[str, Any], result: str,
                 wicket_id: int | None = None, image: str | None = None) -> int:
-        return self._insert("captures", pallet_id=pallet_id, wicket_id=wicket_id, name=name,
+        return self._insert("captures", keep=True, pallet_id=pallet_id, wicket_id=wicket_id, name=name,
                             pose=json.dumps([[float(v) for v in row] for row in T_pallet_camera]),
                             settings=json.dumps(settings), result=result, image=image, taken_s=time.time())
 
@@ -142,23 +163,21 @@ class Journal:
         before the release on the conveyor."""
         if phase not in PHASES:
             raise ValueError(f"no pick phase {phase!r}; expected one of {', '.join(PHASES)}")
-        with self._write() as db:
-            db.execute("UPDATE picks SET phase = ?, grip_mm = COALESCE(?, grip_mm), turned = COALESCE(?, turned) WHERE id = ?",
-                       (phase, None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
-                        None if turned is None else int(turned), pick_id))
+        self._record("UPDATE picks SET phase = ?, grip_mm = COALESCE(?, grip_mm), turned = COALESCE(?, turned) WHERE id = ?",
+                     (phase, None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
+                      None if turned is None else int(turned), pick_id), keep=True)
 
     def pick_ended(self, pick_id: int, outcome: str, cycle_s: float | None, captures: int,
                    grip_mm: Sequence[float] | None = None, error: str | None = None) -> None:
-        with self._write() as db:
-            db.execute("UPDATE picks SET ended_s = ?, outcome = ?, cycle_s = ?, captures = ?, grip_mm = COALESCE(?, grip_mm), "
-                       "error = ? WHERE id = ?",
-                       (time.time(), outcome, cycle_s, captures, None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
-                        error, pick_id))
+        self._record("UPDATE picks SET ended_s = ?, outcome = ?, cycle_s = ?, captures = ?, grip_mm = COALESCE(?, grip_mm), "
+                     "error = ? WHERE id = ?",
+                     (time.time(), outcome, cycle_s, captures, None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
+                      error, pick_id), keep=True)
 
     def event(self, kind: str, state: str | None = None, mode: str | None = None, alarm: int | None = None,
               detail: str | None = None) -> int:
         """A state change, a mode change, an alarm or a command, as it happens."""
-        return self._insert("events", at_s=time.time(), kind=kind, state=state, mode=mode, alarm=alarm, detail=detail)
+        return self._insert("events", keep=True, at_s=time.time(), kind=kind, state=state, mode=mode, alarm=alarm, detail=detail)
 
     # ------------------------------------------------------------------ reading
     def open_pallet(self) -> OpenPallet | None:

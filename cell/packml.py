@@ -22,7 +22,7 @@ from typing import Any, Protocol
 import structlog
 from transitions import Machine, MachineError
 
-from vision.errors import CellError, EmergencyStop, LineNotReady, PlcConnectionLost, PlcHeartbeatLost, SafetyFault
+from vision.errors import CellError, EmergencyStop, LineNotReady, PlcHeartbeatLost, SafetyFault
 from vision.plc_interface import CommandResult, Mode, State
 
 log = structlog.get_logger("cell.packml")
@@ -49,10 +49,12 @@ COMPLETES = {S.RESETTING: S.IDLE, S.STARTING: S.EXECUTE, S.COMPLETING: S.COMPLET
              S.SUSPENDING: S.SUSPENDED, S.UNSUSPENDING: S.EXECUTE, S.SUSPENDED: S.UNSUSPENDING}
 WAITING = {S.SUSPENDED}  # resting states whose work, where the controller gives one, waits for their cause to clear
 MODE_CHANGE_STATES = {S.STOPPED, S.IDLE, S.ABORTED, S.COMPLETE}
-ABORT_ERRORS = (EmergencyStop, PlcHeartbeatLost, PlcConnectionLost, SafetyFault)  # safety or the line lost: Abort
+ABORT_ERRORS = (EmergencyStop, PlcHeartbeatLost, SafetyFault)  # safety or the line lost: Abort
 SUSPEND_ERRORS = (LineNotReady,)  # upstream or downstream not ready: Suspend; every other fault: Hold
 CLEARS_ALARM = {"reset", "clear", "unhold", "unsuspend"}  # a person or the line has dealt with the cause
-PLC_EVENTS = {"heartbeat_lost": PlcHeartbeatLost, "connection_lost": PlcConnectionLost}
+# A lost connection is not a fault by itself: the link reconnects at once, and a PLC that stays
+# unreachable is a PLC whose heartbeat is not seen, which aborts the cell after heartbeat_timeout_s.
+PLC_EVENTS = {"heartbeat_lost": PlcHeartbeatLost}
 
 
 @dataclass(frozen=True)

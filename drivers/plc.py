@@ -147,6 +147,7 @@ class PlcLink:
                 if self._connect():
                     delay = self.settings.backoff_s
                 else:
+                    self._check_heartbeat()  # a PLC that stays unreachable is one whose heartbeat is not seen
                     self._stop.wait(delay)
                     delay = min(delay * 2, self.settings.backoff_max_s)
                     continue

@@ -16,7 +16,7 @@ def outcome() -> dict:
 def test_each_fault_reaches_its_defined_state_and_alarm_and_recovers(outcome) -> None:
     seen = {(i["fault"], i["phase"]): (i["seen_phase"], i["state"], i["alarm"], i["recovered"]) for i in outcome["injections"]}
     assert seen[("disk_full", "approach")] == ("approach", "HELD", 70, True)  # the journal could not be written
-    assert seen[("plc_silent", "shots")] == ("shots", "ABORTED", 49, True)  # the line's interlocks cannot be trusted
+    assert seen[("plc_silent", "shots")] == ("shots", "ABORTED", 48, True)  # no heartbeat seen: the interlocks cannot be trusted
     assert seen[("watchdog_expired", "transfer")] == ("transfer", "HELD", 44, True)  # the program stopped mid-move
 
 

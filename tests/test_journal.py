@@ -156,3 +156,24 @@ def test_queries_filter_on_time_prefix_and_count_and_a_reader_opens_read_only(tm
         Journal(tmp_path / "missing.sqlite", readonly=True)
     with pytest.raises(JournalError, match="cannot be written"):
         reader.event("state")
+
+
+def test_records_the_full_disk_refused_are_written_once_it_takes_them_again(tmp_path) -> None:
+    journal = Journal(tmp_path / "journal.sqlite")
+    pallet = journal.pallet_started(plc_seq=1)
+    pick = journal.pick_started(pallet, journal.wicket_found(pallet, "s2-small", [0.0, 0.0, 0.0]))
+    pages = journal._db.execute("PRAGMA page_count").fetchone()[0]
+    journal._db.execute(f"PRAGMA max_page_count = {pages}")
+    with pytest.raises(JournalError):
+        for n in range(1000):  # fill the last page
+            journal.event("state", detail="y" * 4000)
+    refused = journal.unwritten
+    with pytest.raises(JournalError):
+        journal.pick_ended(pick, "delivered", 8.1, 2)  # the wicket is on the conveyor: this must not be lost
+    assert journal.unwritten == refused + 1
+    journal._db.execute(f"PRAGMA max_page_count = {pages + 1000}")  # space again
+    journal.event("state", state="EXECUTE")
+    assert journal.unwritten == 0
+    (ended,) = journal.rows("picks")
+    assert (ended["outcome"], ended["cycle_s"]) == ("delivered", 8.1)
+    assert [e["state"] for e in journal.rows("events")][-1] == "EXECUTE"

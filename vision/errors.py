@@ -117,12 +117,6 @@ class PlcHeartbeatLost(DeviceError):
     alarm = 48
 
 
-class PlcConnectionLost(DeviceConnectionError):
-    """The PLC does not answer (its link is down): the line's interlocks cannot be trusted, the cell aborts."""
-
-    alarm = 49
-
-
 class GripError(DeviceError):
     """The gripper did not close on both pins, or did not let go of them, in time."""
 

@@ -19,7 +19,7 @@ from typing import Any
 from simulators import netns
 from simulators.bench.tables import markdown
 
-FAULT_PALLET = "1:s2-small"  # twelve wickets, four or so takeable: a failed pick is tried again, so enough for a row
+FAULT_PALLET = "2:s2-small"  # two layers: enough wickets left for every phase of a row (a failed pick is tried again)
 
 
 def main(argv: list[str], prog: str) -> int:

@@ -76,7 +76,7 @@ FAULTS = {f.name: f for f in (
     Fault("emergency_stop", _ur("emergency_stop"), _release_emergency_stop, ("ABORTED", 46)),
     Fault("watchdog_expired", _ur("lose_kicks", seconds=2.0), _nothing, ("HELD", 44)),
     Fault("plc_silent", _plc("silent"), _plc("clear"), ("ABORTED", 48), active_s=5.0),
-    Fault("plc_late", _plc("late", seconds=0.5), _plc("clear"), ("EXECUTE", 0)),
+    Fault("plc_late", _plc("late", seconds=0.2), _plc("clear"), ("EXECUTE", 0)),  # within the link's 0.5 s request timeout
     Fault("plc_exceptions", _plc("exceptions", count=5), _nothing, ("EXECUTE", 0)),
     Fault("plc_garbage", _plc("wrong_transaction_id", count=3), _nothing, ("EXECUTE", 0)),
     Fault("plc_heartbeat_frozen", _plc("frozen_heartbeat"), _plc("clear"), ("ABORTED", 48), active_s=5.0),

@@ -335,9 +335,13 @@ def run_long(pallets: int, seed: int, pallet: str, speedup: float, pallet_timeou
     with TwinCell(seed, pallet, speedup) as cell:
         end = "DOWN"
         for n in range(pallets):
-            if n:
+            if n:  # the line brings the next pallet; Reset and Start from the PLC work it
                 cell.plc.request("pallet", action="arrive")
                 wait_until(lambda: cell.truth().get("pallets") == n + 1, 60.0, "the next pallet", poll_s=0.2)
+                cell.command("Reset")
+                wait_until(lambda: cell.state()[0] == "IDLE", 120.0, "Idle", poll_s=0.1)
+                cell.command("Start")
+                wait_until(lambda: cell.state()[0] != "IDLE", 30.0, "the start", poll_s=0.1)
             before = len(cell.truth()["deliveries"])
             started = time.monotonic()
             end = _finish(cell, pallet_timeout_s)

@@ -37,7 +37,7 @@ from drivers.gige import GigECamera
 from drivers.plc import PlcLink, PlcSettings
 from drivers.ur import URRobot
 from drivers.v4l2 import V4L2Camera
-from vision.errors import (CalibrationError, CellError, ConveyorNotReady, DeviceTimeout, JournalError, LineNotReady, PalletGone,
+from vision.errors import (CalibrationError, ConveyorNotReady, DeviceTimeout, JournalError, LineNotReady, PalletGone,
                            WicketInGripper)
 from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, PalletStatus, State
 
@@ -254,7 +254,7 @@ class CellController:
                 pick = self._journal_pick(found.recipe.name, found.marker_mm.tolist())
                 try:
                     result = self._record(self.cycle.pick(found))
-                except CellError as error:  # the cell holds, suspends or aborts
+                except Exception as error:  # the cell holds, suspends or aborts (an unexpected failure holds it too)
                     if self.cycle.carrying is not None:  # taken, not yet hung: its pick ends when it is
                         self._carried_pick = pick
                     else:  # this try failed; the wicket is tried again afterwards

@@ -293,8 +293,10 @@ def inject(cell: TwinCell, fault: Fault, phase: str, phase_timeout_s: float = 24
     seen = cell.wait_phase(phase, phase_timeout_s)
     if seen is None:
         return Injection(fault.name, phase, None, "not reached", 0, fault.expected, False, None)
+    injected = time.monotonic()
     fault.inject(cell)
     state, alarm, after_s = cell.wait_rest(fault.active_s + 5.0)
+    time.sleep(max(0.0, fault.active_s - (time.monotonic() - injected)))  # as a person would: back to work once the cause is gone
     fault.clear(cell)
     recovered = cell.to_work() in ("EXECUTE", "COMPLETE") and cell.wait_rest(STAYS_S)[0] in ("EXECUTE", "COMPLETE")
     return Injection(fault.name, phase, seen, state, alarm, fault.expected, recovered, after_s)

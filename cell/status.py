@@ -24,6 +24,7 @@ from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, G
 from cell.controller import CellController
 from cell.images import ImageFolder
 from cell.journal import Journal
+from cell.packml import UnitController
 from cell.pick import PickResult
 from vision.plc_interface import State
 
@@ -73,7 +74,7 @@ class CellStatus:
         controller.on_result = self.observe
 
     @property
-    def unit(self):  # type: ignore[no-untyped-def]
+    def unit(self) -> UnitController:
         return self.controller.unit
 
     def observe(self, result: PickResult) -> None:

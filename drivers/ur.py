@@ -171,8 +171,10 @@ class URRobot:
                 self._lost(f"{method or target}: {reply[2]} (the connection to the controller dropped)")
         if reply[0] != "ok":
             # a refusal comes back at once; a failure after a wait, or while the stream stalls, was no answer in time
-            if target != "status" and (time.monotonic() - started > self.settings.stale_s or not self._fresh_status()[1]):
-                raise DeviceTimeout(self.device, f"{method}: {reply[2]} (no answer in time: the controller's state stream stalled)")
+            if target != "status":
+                if time.monotonic() - started > self.settings.stale_s:
+                    raise DeviceTimeout(self.device, f"{method}: {reply[2]} (no answer in time)")
+                self._fresh_status()  # a stalled stream raises DeviceTimeout
             raise CommandRefused(self.device, f"{method}: {reply[2]}")
         return reply[1]
 
@@ -197,8 +199,7 @@ class URRobot:
         """ur-rtde's False: find out why from the controller's state and raise that."""
         if result is not False:
             return
-        if not self._fresh_status()[1]:  # no answer can have come back: not a refusal
-            raise DeviceTimeout(self.device, f"{what}: no answer, the controller's state stream has stalled")
+        self._fresh_status()  # a stalled stream raises DeviceTimeout: no answer could have come back, not a refusal
         state = self.safety()
         settled = time.monotonic() + self.settings.settle_s
         while state.ready and time.monotonic() < settled:  # the cause may reach the state stream a packet later
@@ -430,19 +431,16 @@ class URRobot:
     def _fresh_safety(self) -> SafetyState:
         """The state from a packet that arrived after this call: what recovery decides on must not be stale
         (after a stall or a paused link the last packet can be seconds old)."""
-        status, _ = self._fresh_status()
+        status = self._fresh_status()
         return SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == PLAYING)
 
-    def _fresh_status(self) -> tuple[dict[str, Any], bool]:
-        """The status from a packet that arrived after this call, or after stale_s the last one; and
-        whether a new packet came (False: the state stream has stalled)."""
+    def _fresh_status(self) -> dict[str, Any]:
+        """The status from a packet that arrived after this call; a stream that brings none within
+        stale_s raises DeviceTimeout (in `_status`)."""
         first = self._status()["timestamp"]
-        deadline = time.monotonic() + self.settings.stale_s
-        while True:
-            status = self._status()
-            if status["timestamp"] != first or time.monotonic() > deadline:
-                return status, status["timestamp"] != first
+        while (status := self._status())["timestamp"] == first:
             time.sleep(self.settings.poll_s)
+        return status
 
     def _unlock_protective_stop(self) -> None:
         deadline = time.monotonic() + self.settings.unlock_timeout_s

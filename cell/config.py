@@ -144,6 +144,9 @@ class PalletGeometry(_Strict):
         return self.wall_height_mm + self.transit_clearance_mm
 
 
+HOST_PORT = r"([^:\s]+):(\d{1,5})"  # an address to listen on: daemon.http, `wicket-cell run --http`
+
+
 class Retention(_Strict):
     """How much of the journal and the failed captures is kept; pruned while the cell runs."""
 
@@ -158,7 +161,7 @@ class Daemon(_Strict):
     """`wicket-cell run`: where it keeps its state, where it answers for its status."""
 
     state_dir: str = "/var/lib/wicket-cell"  # journal.sqlite and failed-captures/ (relative to this file)
-    http: str = Field(default="127.0.0.1:8470", pattern=r"^[^:\s]+:\d{1,5}$")  # HOST:PORT of health, status and metrics
+    http: str = Field(default="127.0.0.1:8470", pattern=f"^{HOST_PORT}$")  # HOST:PORT of health, status and metrics
     stop_timeout_s: float = Field(default=30.0, gt=0)  # SIGTERM: how long the motion in progress may take to stop
     retention: Retention = Retention()
 

@@ -22,7 +22,7 @@ from types import FrameType
 
 import structlog
 
-from cell.config import CellConfig, Retention, load_cell
+from cell.config import HOST_PORT, CellConfig, Retention, load_cell
 from cell.controller import CellController
 from cell.images import ImageFolder
 from cell.journal import Journal
@@ -52,7 +52,7 @@ def main(argv: list[str], prog: str) -> int:
 
 
 def _address(text: str, source: Path) -> tuple[str, int]:
-    match = re.fullmatch(r"([^:\s]+):(\d{1,5})", text)
+    match = re.fullmatch(HOST_PORT, text)
     if match is None or int(match.group(2)) > 65535:
         raise ConfigError(str(source), "daemon.http", f"expected HOST:PORT, got {text!r}")
     return match.group(1), int(match.group(2))

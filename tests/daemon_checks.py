@@ -8,6 +8,8 @@ the line brings the next pallet, and Reset and Start work it. Prints what it saw
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import socket
 import subprocess
@@ -88,9 +90,8 @@ def main() -> int:
     listener.join(timeout=2)
     journal = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "picks", "--journal", str(work / "state" / "journal.sqlite"),
                               "--csv", "--limit", "0"], cwd=ROOT, capture_output=True, text=True)
-    pallets = subprocess.run([sys.executable, "-c", "import json, sys; from cell.journal import Journal; "
-                              "print(json.dumps(Journal(sys.argv[1], readonly=True).rows('pallets')))",
-                              str(work / "state" / "journal.sqlite")], cwd=ROOT, capture_output=True, text=True)
+    pallets = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "pallets", "--journal", str(work / "state" / "journal.sqlite"),
+                              "--csv"], cwd=ROOT, capture_output=True, text=True)
     alarms = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "alarms", "--journal", str(work / "state" / "journal.sqlite")],
                             cwd=ROOT, capture_output=True, text=True)
     print(json.dumps({
@@ -102,7 +103,7 @@ def main() -> int:
         "alarms": [alarms.returncode, alarms.stdout, alarms.stderr],
         "first_pallet": {k: first_pallet[k] for k in ("deliveries", "drops", "held")},
         "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "held", "pallets")},
-        "pallets": json.loads(pallets.stdout) if pallets.returncode == 0 else pallets.stderr,
+        "pallets": list(csv.DictReader(io.StringIO(pallets.stdout))) if pallets.returncode == 0 else pallets.stderr,
         "log": (work / "daemon.log").read_text()[-200_000:],
     }))
     return 0

@@ -63,7 +63,7 @@ def test_the_restart_holds_with_alarm_51_and_unhold_hangs_the_wicket_then_finish
 
 def test_the_next_pallet_is_a_new_one_in_the_journal_worked_to_complete(run) -> None:
     first, second = run["pallets"]
-    assert (first["plc_seq"], first["status"]) == (1, "complete") and (second["plc_seq"], second["status"]) == (2, "complete")
+    assert (first["plc_seq"], first["status"]) == ("1", "complete") and (second["plc_seq"], second["status"]) == ("2", "complete")
     assert run["truth"]["pallets"] == 2 and run["final_status"]["state"] == "COMPLETE"
     on_second = [d["wicket"] for d in run["truth"]["deliveries"][len(run["first_pallet"]["deliveries"]):]]
     assert on_second and len(on_second) == len(set(on_second))

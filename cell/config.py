@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from vision.camera import CameraModel
 from vision.config import load_camera, load_recipes, read_yaml, validation_error
@@ -89,6 +89,10 @@ class Gripper(_Strict):
     close_output: int = Field(default=0, ge=0, le=1)
     capture_tolerance_mm: float = Field(default=5.0, gt=0)
     axis_tolerance_deg: float = Field(default=10.0, gt=0)
+    # Kept off each tolerance when the cell plans a grip: what the measurement and the arm may be off
+    # by (the close-up's gripping point and theta 4.5 sigma are within 0.5 mm and 0.8 deg from 10 deg of tilt on).
+    capture_margin_mm: float = Field(default=0.5, ge=0)
+    axis_margin_deg: float = Field(default=0.5, ge=0)
     close_timeout_s: float = Field(default=1.0, gt=0)
     open_timeout_s: float = Field(default=1.0, gt=0)
     mass_kg: float = Field(default=1.5, gt=0)  # the gripper (and camera, light) on the flange: the payload without a wicket
@@ -96,6 +100,17 @@ class Gripper(_Strict):
     T_flange_tcp: Matrix4  # the fingers' gripping point in the flange frame
 
     _rigid = field_validator("T_flange_tcp")(_rigid)
+
+    @model_validator(mode="after")
+    def _margins_within_tolerances(self) -> "Gripper":
+        if self.capture_margin_mm >= self.capture_tolerance_mm or self.axis_margin_deg >= self.axis_tolerance_deg:
+            raise ValueError("capture_margin_mm and axis_margin_deg must be smaller than their tolerances")
+        return self
+
+    @property
+    def planned_tolerances(self) -> tuple[float, float]:
+        """The capture (mm) and axis (deg) tolerances a planned grip must keep within: less the margins."""
+        return self.capture_tolerance_mm - self.capture_margin_mm, self.axis_tolerance_deg - self.axis_margin_deg
 
 
 class Speeds(_Strict):

@@ -35,6 +35,7 @@ APPROACH_MM = 120.0  # above the gripping point before and after the grip
 SAME_WICKET_MM = 40.0  # markers closer than this in the pallet frame are one wicket seen twice
 RESHOOT_BACK_OFF = 1.5  # a close-up that found no pin is shot again from this much farther: a wider view
 WORKING_CONFIGURATION_RAD = (-np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2)  # shoulder, elbow, wrist 1, wrist 2
+PATH_CHECKS = 10  # points along a joint move inside the walls whose tool pose is checked off the walls
 CAMERA_RETRIES = 1  # a capture that timed out is taken once more before the cell holds
 
 
@@ -154,7 +155,11 @@ class PickCycle:
 
     # ------------------------------------------------------------------ motion and capture
     def _move_flange(self, T_base_flange: Array) -> None:
-        """A joint move, always in the cell's working configuration (elbow up, wrist down), so that no
+        speeds = self.config.file.speeds
+        self.robot.move_joints(self._joints_for(T_base_flange), speeds.joint_rad_s, speeds.joint_rad_s2)
+
+    def _joints_for(self, T_base_flange: Array) -> Array:
+        """The joints of a joint move, always in the cell's working configuration (elbow up, wrist down), so that no
         move flips the arm through its other branches (a flip sweeps the links wide, through the
         conveyor or a wall). The solution is asked for near that configuration turned toward the goal,
         with the last wrist as it is or half a turn round (the branches differ there by half a turn);
@@ -168,10 +173,26 @@ class PickCycle:
                                  for turn in (0.0, np.pi, -np.pi)) if q is not None]
         if not solutions:
             raise _Unreachable("the pose is out of the arm's reach")
-        joints = min(solutions, key=lambda q: (round(float(np.max(np.abs(q[1:5] - WORKING_CONFIGURATION_RAD))), 1),
-                                               abs(q[5] - current[5])))
-        speeds = self.config.file.speeds
-        self.robot.move_joints(joints, speeds.joint_rad_s, speeds.joint_rad_s2)
+        return min(solutions, key=lambda q: (round(float(np.max(np.abs(q[1:5] - WORKING_CONFIGURATION_RAD))), 1),
+                                             abs(q[5] - current[5])))
+
+    def _within_pallet(self, T_base_flange: Array) -> None:
+        """A joint move between two poses inside the walls. A joint move is a straight line in joint
+        space; down between the walls a wrist turning through it can swing the tool into a wall, so the
+        line is checked (the controller's kinematics at points along it) and, when it is not clear,
+        the tool goes up to transit height, across there, and straight down."""
+        start, joints = self.robot.joints(), self._joints_for(T_base_flange)
+        clear = all(self._off_walls(self.T_pallet_base @ self.robot.forward_kinematics(start + share * (joints - start)) @ self.T_flange_tcp)
+                    for share in np.linspace(0.0, 1.0, PATH_CHECKS + 2)[1:-1])
+        if clear:
+            speeds = self.config.file.speeds
+            self.robot.move_joints(joints, speeds.joint_rad_s, speeds.joint_rad_s2)
+            return
+        log.info("by_way_of_transit_height")
+        goal = self.T_pallet_base @ T_base_flange @ self.T_flange_tcp
+        self._straight(self._at_transit(self.T_pallet_base @ self.robot.tcp_pose() @ self.T_flange_tcp))
+        self._move_tool(self._at_transit(goal))
+        self._straight(goal)
 
     def _move_tool(self, T_pallet_tcp: Array) -> None:
         self._move_flange(self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp))
@@ -220,7 +241,7 @@ class PickCycle:
 
         A capture that times out is taken again; a second timeout is the cell's to hold on."""
         T_base_flange = self.config.T_base_pallet @ T_pallet_camera @ invert_transform(self.config.T_tool_camera)
-        (self._transit if self._away() else self._move_flange)(T_base_flange)
+        (self._transit if self._away() else self._within_pallet)(T_base_flange)
         steady = self.robot.wait_steady(self.config.file.tolerances.steady_timeout_s)
         for attempt in range(CAMERA_RETRIES + 1):
             try:
@@ -429,9 +450,9 @@ class PickCycle:
         (grip_a, axis_a), (grip_b, axis_b) = measured  # type: ignore[misc]
         g = self.config.file.gripper
         spacing = found.recipe.finger_spacing_mm or found.recipe.pin_spacing_mm
-        fit = fit_grip(grip_a, axis_a, grip_b, axis_b, spacing, g.capture_tolerance_mm, g.axis_tolerance_deg)
+        fit = fit_grip(grip_a, axis_a, grip_b, axis_b, spacing, *g.planned_tolerances)
         if not fit.takes:
-            return (f"no gripper pose takes both pins: the best needs {fit.share * 100:.0f} % of the {fit.limit} tolerance "
+            return (f"no gripper pose takes both pins: the best needs {fit.share * 100:.0f} % of the {fit.limit} tolerance less its margin "
                     f"(pins {fit.grip.spacing_mm:.1f} mm apart, the fingers {spacing:.1f} mm; pin axes {fit.grip.axes_apart_deg:.1f} deg apart, "
                     f"{max(fit.grip.axis_misalignment_deg):.1f} deg off the approach)")
         return fit.grip

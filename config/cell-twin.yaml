@@ -43,6 +43,8 @@ gripper:
   close_output: 0
   capture_tolerance_mm: 5.0
   axis_tolerance_deg: 10.0
+  capture_margin_mm: 0.5  # kept off the tolerances when a grip is planned: what the measurement may be off by
+  axis_margin_deg: 0.5
   close_timeout_s: 1.0
   open_timeout_s: 1.0
   mass_kg: 1.5

@@ -386,6 +386,15 @@ class URRobot:
                 self._raise_for(self.safety(), "inverse kinematics")
                 raise
 
+    def forward_kinematics(self, joints: Sequence[float]) -> Array:
+        """The TCP's pose (base frame) at these joints, by the controller's own (calibrated) kinematics."""
+        with self._lock:
+            try:
+                return pose_transform(self._call("control", "getForwardKinematics", [float(q) for q in joints]), 1000.0)
+            except CommandRefused:
+                self._raise_for(self.safety(), "forward kinematics")
+                raise
+
     # ------------------------------------------------------------------ IO
     def set_digital_output(self, index: int, value: bool) -> None:
         self._checked(f"standard digital output {index}", self._call("io", "setStandardDigitalOut", index, value))

@@ -2,7 +2,8 @@
 
 The cell's own code (cell/pick.py) with the real drivers finds the wickets of a one-layer pallet,
 measures their pins, picks what a gripper pose can take and hangs it on the conveyor; the twin
-judges. Prints one JSON object: the cell's results and the twin's truth.
+judges. Then two close-ups low between the walls whose joint move would swing the tool into a
+wall. Prints one JSON object: the cell's results and the twin's truth.
 """
 
 from __future__ import annotations
@@ -17,9 +18,36 @@ from drivers.ur import URRobot
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator
+from simulators.ur.control import URControl
 from tests.sims import ROOT
+from vision.errors import ProtectiveStop
 
 LAYER_TOP_MM = 80.0  # one layer of the twin's pallet
+# Two close-ups over the bottom layer near the y = max wall, the wrist turned 2 rad between them: seen
+# on the twin (2 layers of s1-mini, seed 12), where the straight joint move touched the wall.
+SWING_FROM_Q = [-1.481, -0.464, 1.299, -2.116, -1.24, 1.563]
+SWING_TO_Q = [-1.956, -0.547, 1.602, -3.032, -1.736, -0.469]
+
+
+def wall_swing(cycle: PickCycle, robot: URRobot, twin: SimulatorControl) -> dict:
+    """The cycle's moves between the two close-ups, then the same joint move made directly."""
+    config = cycle.config
+    camera_at = [cycle.T_pallet_base @ robot.forward_kinematics(q) @ config.T_tool_camera for q in (SWING_FROM_Q, SWING_TO_Q)]
+    ur = URControl("127.0.0.1")
+    cycle.capture_from(camera_at[0])
+    before = len(ur.moves())
+    cycle.capture_from(camera_at[1])
+    commands = [m["command"] for m in ur.moves()[before:]]
+    touches = list(twin.request("truth")["collisions"])
+    cycle.capture_from(camera_at[0])
+    try:
+        robot.move_joints(SWING_TO_Q, config.file.speeds.joint_rad_s, config.file.speeds.joint_rad_s2)
+        direct = "reached"
+    except ProtectiveStop as stop:
+        direct = str(stop)
+    ur.close()
+    return {"commands": commands, "touches": touches, "direct": direct,
+            "direct_touches": twin.request("truth")["collisions"][len(touches):]}
 
 
 def main() -> int:
@@ -39,14 +67,16 @@ def main() -> int:
             overview = cycle.overview(LAYER_TOP_MM)
             found, overview_captures, overview_shots = overview.found, cycle.captures, list(kept)
             results = [cycle.pick(f).__dict__ for f in found]
+            truth = twin.request("truth")
+            swing = wall_swing(cycle, robot, twin)
         finally:
             camera.close()
             robot.close()
-        truth = twin.request("truth")
         twin.close()
     print(json.dumps({"on_pallet": on_pallet, "found": len(found), "overview_captures": overview_captures,
                       "overview_shots": overview_shots, "overview_skipped": [r.outcome for r in overview.skipped],
-                      "results": results, "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")}}))
+                      "results": results, "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")},
+                      "wall_swing": swing}))
     return 0
 
 

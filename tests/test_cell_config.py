@@ -48,6 +48,7 @@ def broken(tmp_path: Path, change) -> Path:  # type: ignore[no-untyped-def]
     (lambda d: d["policies"].update(pin_not_found="pray"), "policies.pin_not_found", "reshoot_then_skip"),
     (lambda d: d["capture"].update(close_up_tilt_deg=60), "capture.close_up_tilt_deg", "less than or equal to 45"),
     (lambda d: d["pallet"].update(layer_height_mm=0), "pallet.layer_height_mm", "greater than 0"),
+    (lambda d: d["gripper"].update(axis_margin_deg=10), "gripper", "smaller than their tolerances"),
 ])
 def test_a_mistake_names_the_file_the_key_and_what_was_expected(tmp_path, change, key, expected) -> None:
     path = broken(tmp_path, change)

@@ -103,3 +103,13 @@ def test_the_twin_says_which_wickets_a_gripper_pose_can_take(world) -> None:
     near_wall = replace(wicket, pins=tuple(replace(p, top_center=p.top_center * [1.0, 0.0, 1.0] + [0.0, 5.0, 0.0])
                                            for p in wicket.pins))  # both pins 5 mm from the y = 0 wall
     assert world.takeable(near_wall) == "the tool would touch a wall or the conveyor"
+
+
+def test_a_wicket_under_another_is_not_takeable_until_that_one_is_gone(world) -> None:
+    lower = [w for w in world.visible.wickets if w.layer == 0]
+    verdicts = [world.takeable(w) for w in lower]
+    assert all(v.startswith("under wicket ") for v in verdicts)
+    covering = {int(v.split()[-1]) for v in verdicts}
+    assert all(next(w for w in world.pallet.wickets if w.index == i).layer == 1 for i in covering)
+    world.removed |= {w.index for w in world.pallet.wickets if w.layer == 1}
+    assert not any(world.takeable(w).startswith("under") for w in lower)

@@ -74,6 +74,8 @@ def test_tcp_payload_and_kinematics_through_the_controller(cell) -> None:
     assert robot.reachable(goal)
     solution = robot.inverse_kinematics(goal, near)
     assert solution is not None and np.max(np.abs(solution - near)) < 0.5
+    assert np.allclose(robot.forward_kinematics(solution), goal, atol=1e-3)  # the active TCP's pose at those joints
+    assert not np.allclose(robot.forward_kinematics(near), goal, atol=1.0)
     far = goal.copy()
     far[0, 3] = 4000.0
     assert not robot.reachable(far) and robot.inverse_kinematics(far) is None

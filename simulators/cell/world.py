@@ -176,8 +176,11 @@ class CellWorld:
         The pose is the fitted grip of the true gripping points and axes (vision.grip.fit_grip); it
         takes the wicket when each finger's error and axis misalignment are within the tolerances
         `close` judges, and the tool, at the grip or on its straight approach, turned either way
-        round, touches nothing.
+        round, touches nothing; and no wicket of a higher layer lies on it.
         """
+        above = self.visible.lying_on(wicket)
+        if above:
+            return f"under wicket {above[0].index}"
         a, b = wicket.pins
         spacing = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
         fit = fit_grip(a.grip_point, a.axis, b.grip_point, b.axis, spacing, self.layout.capture_tolerance_mm,

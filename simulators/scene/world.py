@@ -94,6 +94,21 @@ class Pallet:
     def top_layer(self) -> int:
         return max((w.layer for w in self.wickets), default=-1)
 
+    def lying_on(self, wicket: Wicket) -> list[Wicket]:
+        """The wickets of higher layers whose footprint overlaps this one's: it cannot be taken before them."""
+        return [w for w in self.wickets if w.layer > wicket.layer and _overlap(w.footprint[:, :2], wicket.footprint[:, :2])]
+
+
+def _overlap(a: Array, b: Array) -> bool:
+    """Whether two convex polygons (corners in order, N x 2) overlap: no edge normal of either separates them."""
+    for polygon in (a, b):
+        for edge in np.roll(polygon, -1, axis=0) - polygon:
+            normal = np.array([-edge[1], edge[0]])
+            pa, pb = a @ normal, b @ normal
+            if pa.max() <= pb.min() or pb.max() <= pa.min():
+                return False
+    return True
+
 
 @dataclass(frozen=True)
 class Disturbance:

@@ -49,6 +49,7 @@ def main(argv: list[str], prog: str) -> int:
         rows.append({"seed": seed, "end_state": run.end_state, "wickets": len(run.at_start["wickets"]),
                      "recipes": sorted({w["recipe"] for w in run.at_start["wickets"]}),
                      "takeable": run.takeable, "delivered": run.delivered, "missed": len(run.missed),
+                     "missed_within_margin": run.missed_within_margin,
                      "dropped": len(run.at_end["drops"]), "touches": len(run.at_end["collisions"]),
                      "single_pin_grips": run.single_pin_grips, "empty_grips": run.empty_grips,
                      "dealt_with": len(run.results), "captures": run.captures,
@@ -63,10 +64,10 @@ def main(argv: list[str], prog: str) -> int:
         print(json.dumps({"pallet": args.pallet, "speedup": args.speedup, "pallets": rows, "totals": totals}, indent=1))
         return 0
     print()
-    print(markdown(["seed", "recipe", "end", "wickets", "takeable", "delivered", "missed", "dropped", "one-pin grips",
+    print(markdown(["seed", "recipe", "end", "wickets", "takeable", "delivered", "missed (within the margin)", "dropped", "one-pin grips",
                     "captures / wicket", "own cycle median s", "all-in s / delivered"],
                    [[str(r["seed"]), ",".join(r["recipes"]), r["end_state"], str(r["wickets"]), str(r["takeable"]),
-                     str(r["delivered"]), str(r["missed"]), str(r["dropped"]), str(r["single_pin_grips"]),
+                     str(r["delivered"]), f"{r['missed']} ({r['missed_within_margin']})", str(r["dropped"]), str(r["single_pin_grips"]),
                      f"{r['captures'] / max(r['dealt_with'], 1):.2f}",
                      f"{np.median(r['pick_cycles_s']):.1f}" if r["pick_cycles_s"] else "-",
                      f"{r['cycle_s_all_in']:.1f}" if r["cycle_s_all_in"] else "-"] for r in rows]))
@@ -75,6 +76,9 @@ def main(argv: list[str], prog: str) -> int:
     print(markdown(["target", "measured", ""], [
         ["100 % of the takeable wickets delivered", f"{t['delivered']} of {t['takeable']} ({t['delivered_share'] * 100:.1f} %)",
          _met(t["delivered"] == t["takeable"])],
+        ["100 % of those takeable beyond the cell's grip margin delivered",
+         f"{t['delivered']} of {t['takeable'] - t['missed_within_margin']} ({t['missed_within_margin']} missed within the margin)",
+         _met(t["delivered"] == t["takeable"] - t["missed_within_margin"])],
         ["0 wrong-pin grips", f"{t['single_pin_grips']} one-pin grips ({t['empty_grips']} closings on no pin)",
          _met(t["single_pin_grips"] == 0)],
         ["<= 4 captures per wicket", f"{t['captures_per_wicket']:.2f} (every capture over every wicket dealt with)",
@@ -92,6 +96,7 @@ def _totals(rows: list[dict]) -> dict:
     delivered, takeable = sum(r["delivered"] for r in rows), sum(r["takeable"] for r in rows)
     all_in = [r["cycle_s_all_in"] * r["delivered"] for r in rows if r["cycle_s_all_in"]]
     return {"pallets": len(rows), "delivered": delivered, "takeable": takeable,
+            "missed_within_margin": sum(r["missed_within_margin"] for r in rows),
             "delivered_share": delivered / takeable if takeable else 1.0,
             "single_pin_grips": sum(r["single_pin_grips"] for r in rows), "empty_grips": sum(r["empty_grips"] for r in rows),
             "dropped": sum(r["dropped"] for r in rows), "touches": sum(r["touches"] for r in rows),

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from cell.pick import Keep, PickResult
+from vision.grip import fit_grip
 from simulators.cell.cli import FINGER_DELAY_S
 
 TWIN_CONFIG = Path(__file__).resolve().parents[2] / "config" / "cell-twin.yaml"
@@ -35,6 +36,7 @@ class PalletRun:
     vision_s: float
     captures: int  # every capture, the overview shots and the calibration check's included
     wall_s: float
+    planned_tolerances: tuple[float, float]  # the cell's capture (mm) and axis (deg) tolerances less its margins
 
     @property
     def delivered(self) -> int:
@@ -49,6 +51,14 @@ class PalletRun:
     @property
     def takeable(self) -> int:
         return self.delivered + len(self.missed)
+
+    @property
+    def missed_within_margin(self) -> int:
+        """Missed wickets that the true pins put within the margin the cell keeps off the tolerances:
+        takeable, but not surely enough for the cell to plan a grip."""
+        return sum(1 for w in self.missed if "pins" in w and not fit_grip(
+            *(w["pins"][0]["grip_point_mm"], w["pins"][0]["axis"], w["pins"][1]["grip_point_mm"], w["pins"][1]["axis"]),
+            w["finger_spacing_mm"], *self.planned_tolerances).takes)
 
     @property
     def single_pin_grips(self) -> int:
@@ -97,10 +107,11 @@ def run_pallet(seed: int, pallet: str, speedup: float, timeout_s: float, config:
     from vision.plc_interface import State
 
     started = time.monotonic()
+    cell_config = load_cell(config)
     with simulator("cell", "--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup)):
         plc, twin, robot = SimulatorControl("127.0.0.1", 5502), SimulatorControl("127.0.0.1", 5600), URControl("127.0.0.1")
         at_start = twin.request("truth")
-        controller = CellController(load_cell(config), keep)
+        controller = CellController(cell_config, keep)
         controller.open()
         try:
             plc.request("command", name="Reset")
@@ -115,4 +126,4 @@ def run_pallet(seed: int, pallet: str, speedup: float, timeout_s: float, config:
         for control in (plc, twin, robot):
             control.close()
     return PalletRun(seed, pallet, end_state, at_start, at_end, list(controller.results), moves, controller.cycle.vision_s,
-                     controller.cycle.captures, time.monotonic() - started)
+                     controller.cycle.captures, time.monotonic() - started, cell_config.file.gripper.planned_tolerances)

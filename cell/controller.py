@@ -175,7 +175,11 @@ class CellController:
                                        "Unhold hangs it on the conveyor")
             return _unknown_in_gripper(held)
         if under_way is not None and self.journal is not None:
-            outcome = "delivered" if under_way["phase"] == "placing" else "failed: the cell stopped during this pick"
+            released = under_way["phase"] == "placing"
+            outcome = "delivered" if released else "failed: the cell stopped during this pick"
+            if released and under_way["placed_seq"] == self.plc.cell.placed_seq:  # the PLC was not told yet
+                self.plc.wicket_placed()
+                log.warning("placed_at_start", pick=under_way["id"])
             self.journal.pick_ended(under_way["id"], outcome, None, 0)
             log.warning("pick_ended_at_start", pick=under_way["id"], outcome=outcome)
         return None
@@ -297,7 +301,8 @@ class CellController:
 
     def _phase(self, phase: str, result: PickResult, turned: bool | None) -> None:
         if self.journal is not None and self._pick_id is not None:
-            self.journal.pick_phase(self._pick_id, phase, result.grip_mm, turned)
+            self.journal.pick_phase(self._pick_id, phase, result.grip_mm, turned,
+                                    self.plc.cell.placed_seq if phase == "placing" else None)
 
     def _journal_pick(self, recipe: str, marker_mm: list[float] | None, done: PickResult | None = None) -> int | None:
         """The wicket found and its pick started (before the arm moves for it); ended at once when `done`."""

@@ -81,12 +81,14 @@ class Daemon:
         log.info("daemon_ready", status=f"http://{self.server.address}/status", journal=str(self.journal.path))
         self._watch()
         notify("STOPPING=1")
-        self._stop_safely()
-        pruner.join(timeout=5)
-        self.server.close()
-        self.journal.event("daemon", detail="stopped")
-        self.journal.close()
-        log.info("daemon_stopped")
+        try:
+            self._stop_safely()
+        finally:  # the journal and the status server are closed even when a device failed to let go
+            pruner.join(timeout=5)
+            self.server.close()
+            self.journal.event("daemon", detail="stopped")
+            self.journal.close()
+            log.info("daemon_stopped")
         return 0
 
     def _on_signal(self, signum: int, _: FrameType | None) -> None:

@@ -40,7 +40,7 @@ CREATE TABLE IF NOT EXISTS captures (
 CREATE TABLE IF NOT EXISTS picks (
     id INTEGER PRIMARY KEY, pallet_id INTEGER NOT NULL REFERENCES pallets(id), wicket_id INTEGER NOT NULL REFERENCES wickets(id),
     started_s REAL NOT NULL, ended_s REAL, outcome TEXT, cycle_s REAL, captures INTEGER, grip_mm TEXT, error TEXT,
-    phase TEXT NOT NULL DEFAULT 'measuring', turned INTEGER);
+    phase TEXT NOT NULL DEFAULT 'measuring', turned INTEGER, placed_seq INTEGER);
 CREATE TABLE IF NOT EXISTS events (
     id INTEGER PRIMARY KEY, at_s REAL NOT NULL, kind TEXT NOT NULL, state TEXT, mode TEXT, alarm INTEGER, detail TEXT);
 CREATE INDEX IF NOT EXISTS picks_by_pallet ON picks(pallet_id);
@@ -48,6 +48,7 @@ CREATE INDEX IF NOT EXISTS events_by_time ON events(at_s);
 CREATE INDEX IF NOT EXISTS captures_by_pallet ON captures(pallet_id);
 CREATE INDEX IF NOT EXISTS wickets_by_pallet ON wickets(pallet_id);
 """
+ADDED_COLUMNS = (("picks", "placed_seq", "INTEGER"),)  # (table, column, type) added to the schema since its first version
 PHASES = ("measuring", "gripping", "carrying", "placing")  # how far a pick got: what a restart finds it left at
 TIME_COLUMNS = {"pallets": "started_s", "wickets": "found_s", "captures": "taken_s", "picks": "started_s", "events": "at_s"}
 TABLES = tuple(TIME_COLUMNS)
@@ -60,7 +61,7 @@ class OpenPallet:
     id: int
     plc_seq: int
     settled_markers_mm: list[list[float]]  # wickets delivered or skipped: not to be picked again
-    pick_under_way: dict[str, Any] | None  # a pick started and not ended (id, wicket_id, recipe, marker_mm, phase, grip_mm, turned)
+    pick_under_way: dict[str, Any] | None  # a pick started and not ended (id, wicket_id, recipe, marker_mm, phase, grip_mm, turned, placed_seq)
 
 
 class Journal:
@@ -86,6 +87,9 @@ class Journal:
             self._db.execute("PRAGMA synchronous=FULL")
             self._db.execute("PRAGMA foreign_keys=ON")
             self._db.executescript(SCHEMA)
+            for table, column, kind in ADDED_COLUMNS:  # a journal from before they were added
+                if column not in {row["name"] for row in self._db.execute(f"PRAGMA table_info({table})")}:
+                    self._db.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
         except (sqlite3.Error, OSError) as error:
             raise JournalError(f"journal {self.path}: cannot be opened: {error}") from error
 
@@ -157,15 +161,18 @@ class Journal:
         """Written before the arm moves for this wicket."""
         return self._insert("picks", pallet_id=pallet_id, wicket_id=wicket_id, started_s=time.time())
 
-    def pick_phase(self, pick_id: int, phase: str, grip_mm: Sequence[float] | None = None, turned: bool | None = None) -> None:
+    def pick_phase(self, pick_id: int, phase: str, grip_mm: Sequence[float] | None = None, turned: bool | None = None,
+                   placed_seq: int | None = None) -> None:
         """Written before the pick acts on it: `gripping` before the tool goes down to the pins (with the
         grip and whether it is turned half round), `carrying` once the grip is verified, `placing`
-        before the release on the conveyor."""
+        before the release on the conveyor (with the placed_seq the PLC had: a restart tells from it
+        whether the PLC was told of the placement)."""
         if phase not in PHASES:
             raise ValueError(f"no pick phase {phase!r}; expected one of {', '.join(PHASES)}")
-        self._record("UPDATE picks SET phase = ?, grip_mm = COALESCE(?, grip_mm), turned = COALESCE(?, turned) WHERE id = ?",
+        self._record("UPDATE picks SET phase = ?, grip_mm = COALESCE(?, grip_mm), turned = COALESCE(?, turned), "
+                     "placed_seq = COALESCE(?, placed_seq) WHERE id = ?",
                      (phase, None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
-                      None if turned is None else int(turned), pick_id), keep=True)
+                      None if turned is None else int(turned), placed_seq, pick_id), keep=True)
 
     def pick_ended(self, pick_id: int, outcome: str, cycle_s: float | None, captures: int,
                    grip_mm: Sequence[float] | None = None, error: str | None = None) -> None:
@@ -190,7 +197,7 @@ class Journal:
                 "SELECT w.marker_mm FROM picks p JOIN wickets w ON w.id = p.wicket_id "
                 "WHERE p.pallet_id = ? AND p.ended_s IS NOT NULL AND p.outcome NOT LIKE 'failed%'", (row["id"],))]
             under_way = self._db.execute(
-                "SELECT p.id, p.wicket_id, w.recipe, w.marker_mm, p.phase, p.grip_mm, p.turned FROM picks p "
+                "SELECT p.id, p.wicket_id, w.recipe, w.marker_mm, p.phase, p.grip_mm, p.turned, p.placed_seq FROM picks p "
                 "JOIN wickets w ON w.id = p.wicket_id WHERE p.pallet_id = ? AND p.ended_s IS NULL ORDER BY p.id DESC LIMIT 1",
                 (row["id"],)).fetchone()
         if under_way is not None:

@@ -15,7 +15,6 @@ from __future__ import annotations
 import queue
 import threading
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -87,7 +86,8 @@ class UnitController:
         self.alarm = 0
         self.events: queue.Queue[Event | None] = queue.Queue()
         self.history: list[State] = []
-        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cell-work")
+        self._works: queue.Queue[tuple[State, Work | None, threading.Event] | None] = queue.Queue()
+        self._worker = threading.Thread(target=self._work_in_turn, name="cell-work", daemon=True)
         self._leaving = threading.Event()  # set when the machine leaves the state whose work runs
         self._thread = threading.Thread(target=self._run, name="cell-packml", daemon=True)
         self._settled = threading.Condition()
@@ -116,6 +116,7 @@ class UnitController:
             self.machine.set_state(S.HELD.name)
             self._entered(None)
             self._mirror()
+        self._worker.start()
         self._thread.start()
 
     @property
@@ -126,7 +127,19 @@ class UnitController:
     def close(self) -> None:
         self.events.put(None)
         self._thread.join(timeout=5)
-        self._worker.shutdown(wait=False, cancel_futures=True)
+        while True:  # work not begun is dropped; the work under way ends with its device call
+            try:
+                self._works.get_nowait()
+            except queue.Empty:
+                break
+        self._works.put(None)
+
+    def _work_in_turn(self) -> None:
+        """The states' work, one at a time in the order the states were entered. On a daemon thread: a
+        work stuck in a call to a device that is gone must not keep the process from exiting once
+        the cell is closed."""
+        while (job := self._works.get()) is not None:
+            self._do(*job)
 
     def post(self, event: Event) -> None:
         self.events.put(event)
@@ -204,7 +217,7 @@ class UnitController:
         if self.on_state is not None:
             self.on_state(state, self.mode, self.alarm)
         if state in ACTING or state == S.EXECUTE or (state in WAITING and state in self.work):
-            self._worker.submit(self._do, state, self.work.get(state), self._leaving)
+            self._works.put((state, self.work.get(state), self._leaving))
 
     def _do(self, state: State, work: Work | None, leaving: threading.Event) -> None:
         try:

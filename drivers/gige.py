@@ -151,5 +151,12 @@ class GigECamera:
             self._stream = None
 
     def close(self) -> None:
-        self._stop()
+        """Stop acquisition and let go of the camera; a camera that no longer answers is let go all the same."""
+        from gi.repository import GLib
+
+        try:
+            self._stop()
+        except GLib.Error as error:
+            log.warning("camera_stop_unanswered", device=self.device, error=str(error))
+        self._stream = None
         self._camera = None

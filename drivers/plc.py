@@ -22,7 +22,7 @@ from pymodbus.exceptions import ModbusException
 
 from vision.errors import DeviceConnectionError, PlcHeartbeatLost
 from vision.plc_interface import (CELL_AREA, CELL_WORDS, PLC_AREA, PLC_WORDS, CellWords, Command, CommandResult,
-                                  PlcWords, advanced, plc_words, words)
+                                  PlcWords, advanced, cell_words, plc_words, words)
 
 log = structlog.get_logger("drivers.plc")
 
@@ -172,20 +172,33 @@ class PlcLink:
             return False
         try:
             first = self._read()
+            counters = self._counters_at_plc() if self._plc is None else {}
         except RequestFailed as failure:
             self._client.close()
             log.warning("plc_connect_failed", reason=str(failure))
             return False
+        if self._plc is None:
+            # Commands given before the cell was there are history, not orders: start from the PLC's seq.
+            self.set_status(command_ack_seq=first.command_seq, **counters)
         self._connected = True
         previous, self._plc = self._plc, first
-        if previous is None:
-            # Commands given before the cell was there are history, not orders: start from the PLC's seq.
-            self.set_status(command_ack_seq=first.command_seq)
         self._heartbeat_seen = (first.plc_heartbeat, time.monotonic())
         self._emit("connected", host=self.settings.host, port=self.settings.port)
         if previous is not None:
             self._changes(previous, first)
         return True
+
+    def _counters_at_plc(self) -> dict[str, int]:
+        """placed_seq and wickets_placed as the PLC holds them from the cell's last write: a cell started
+        again goes on from there, so that its restart is not taken for a placement."""
+        try:
+            response = self._request("read cell words", lambda: self._client.read_holding_registers(
+                self.settings.base + CELL_AREA, count=CELL_WORDS, device_id=self.settings.device_id))
+        except ExceptionAnswer as answer:  # a PLC that will not show them: count from zero
+            log.warning("plc_cell_words_unread", reason=str(answer))
+            return {}
+        back = cell_words(response.registers)
+        return {"placed_seq": back.placed_seq, "wickets_placed": back.wickets_placed}
 
     def _lose(self, reason: str) -> None:
         self._connected = False

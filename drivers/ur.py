@@ -252,6 +252,15 @@ class URRobot:
         if self._payload is not None:
             self._checked("setPayload", self._call("control", "setPayload", *self._payload))
 
+    def _program_running(self, what: str) -> None:
+        """Before a command for the control script: the program stopped under the cell (its RTDE watchdog
+        expired, or a stop from outside) is said so, not taken for a refusal of this command."""
+        status = self._status()
+        self._raise_for(SafetyState(status["safety_mode"], status["robot_mode"], True), what)
+        if status["runtime_state"] != PLAYING:
+            raise MotionInterrupted(self.device, f"{what}: the controller's program had stopped (its RTDE watchdog "
+                                                 "expired, or it was stopped from outside)")
+
     def _restart_program(self) -> None:
         self._call("dashboard", "stop")
         self._call("control", "reuploadScript")
@@ -310,6 +319,7 @@ class URRobot:
         self._stop_requested.clear()
         with self._lock:
             self._moving_linear = linear
+            self._program_running(command)
             self._checked(command, self._call("control", command, target, speed, acceleration, True))
         started = time.monotonic()
         last_stamp, last_fresh = None, started
@@ -350,8 +360,11 @@ class URRobot:
             time.sleep(self.settings.poll_s)
 
     def stop(self) -> None:
-        """Decelerate the current move to rest (callable from any thread while a move is watched)."""
+        """Decelerate the current move to rest (callable from any thread while a move is watched). With
+        the link down it does not reconnect first: the controller's watchdog has stopped the program."""
         self._stop_requested.set()
+        if not self.connected:
+            raise DeviceConnectionError(self.device, "stop: not connected (the controller's RTDE watchdog stops the arm)")
         with self._lock:
             command = "stopL" if self._moving_linear else "stopJ"
             self._call("control", command, self.settings.stop_deceleration, False)
@@ -383,7 +396,7 @@ class URRobot:
                     return None
                 return np.array(self._call("control", "getInverseKinematics", pose, seed))
             except CommandRefused:  # the control script stops in a stop: say which stop, not that IK failed
-                self._raise_for(self.safety(), "inverse kinematics")
+                self._program_running("inverse kinematics")
                 raise
 
     def forward_kinematics(self, joints: Sequence[float]) -> Array:
@@ -392,7 +405,7 @@ class URRobot:
             try:
                 return pose_transform(self._call("control", "getForwardKinematics", [float(q) for q in joints]), 1000.0)
             except CommandRefused:
-                self._raise_for(self.safety(), "forward kinematics")
+                self._program_running("forward kinematics")
                 raise
 
     # ------------------------------------------------------------------ IO

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from multiprocessing.connection import Connection
 from typing import Any
 
 HEALTH_PERIOD_S = 0.05
+LOSS_GRACE_S = 0.3  # after a failed call: time for ur-rtde to notice that the connection dropped with it
 
 
 def _status(receive: Any, control: Any) -> dict[str, Any]:
@@ -70,9 +72,19 @@ def serve(connection: Connection, host: str) -> None:
             value = _status(receive, control) if target == "status" else getattr(targets[target], method)(*args)
             reply: tuple = ("ok", value)
         except Exception as error:  # every ur-rtde failure goes back to the parent, which classifies it
-            connected = receive.isConnected() and control.isConnected()
-            reply = ("error" if connected else "lost", type(error).__name__, str(error))  # lost: the call failed with the link
+            reply = ("error" if _still_connected(receive, control) else "lost", type(error).__name__, str(error))
         connection.send(reply)
+
+
+def _still_connected(receive: Any, control: Any) -> bool:
+    """Whether the link is still up after a call failed: ur-rtde's threads see a dropped connection a
+    few cycles after the call that failed with it, so the answer waits LOSS_GRACE_S for them."""
+    deadline = time.monotonic() + LOSS_GRACE_S
+    while receive.isConnected() and control.isConnected():
+        if time.monotonic() > deadline:
+            return True
+        time.sleep(0.01)
+    return False
 
 
 if __name__ == "__main__":

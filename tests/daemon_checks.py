@@ -3,7 +3,8 @@
 The daemon runs under a stand-in for systemd's notification socket (READY, WATCHDOG, STOPPING are
 read off it), serves its status, is stopped with SIGTERM while a wicket is in the gripper, and is
 started again: it must hold with alarm 51, hang that wicket on Unhold and finish the pallet; then
-the line brings the next pallet, and Reset and Start work it. Prints what it saw as one JSON object.
+the line brings the next pallet, and Reset and Start work it. Last, a start after a release the PLC
+was not told of. Prints what it saw as one JSON object.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import tempfile
 import threading
 from pathlib import Path
 
+from cell.journal import Journal
 from simulators.cell.service import STATUS_URL, CellService
 from simulators.control import SimulatorControl
 from simulators.netns import private
@@ -25,9 +27,31 @@ from simulators.process import simulator, wait_until
 from tests.sims import ROOT
 
 
+def released_unannounced(service: CellService, plc: SimulatorControl, journal_file: Path, pallet_seq: int) -> dict:
+    """As a kill -9 right after a release on the conveyor leaves it: the journal's pick at `placing`
+    with the placed_seq the PLC still holds, the gripper empty. The daemon started again must tell
+    the PLC of that wicket once, and end the pick delivered."""
+    before = plc.state()["cell"]["placed_seq"]
+    journal = Journal(journal_file)
+    pallet = journal.pallet_started(pallet_seq)
+    pick = journal.pick_started(pallet, journal.wicket_found(pallet, "s2-small", [500.0, 300.0, 90.0]))
+    journal.pick_phase(pick, "placing", [500.0, 300.0, 60.0], turned=False, placed_seq=before)
+    journal.close()
+    service.start()
+    wait_until(lambda: plc.state()["cell"]["placed_seq"] != before, 60, "the placed pulse", poll_s=0.1)
+    service.wait_state(("STOPPED", "IDLE", "HELD", "ABORTED"), 30)
+    after = plc.state()["cell"]["placed_seq"]
+    service.terminate()
+    reader = Journal(journal_file, readonly=True)
+    (ended,) = reader.rows("picks", id=pick)
+    reader.close()
+    return {"placed_seq_before": before, "placed_seq_after": after, "outcome": ended["outcome"]}
+
+
 def main() -> int:
     assert private(), "run me inside unshare -n"
     work = Path(tempfile.mkdtemp())
+    journal_file = work / "state" / "journal.sqlite"
     notifications = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     notifications.bind(str(work / "notify"))
     notifications.settimeout(0.1)
@@ -81,19 +105,21 @@ def main() -> int:
                                          cwd=ROOT, capture_output=True, text=True)
             final_status = service.status()
             final_rc = service.terminate()
+            plc_counted = plc.state()["delivered"]
+            truth = twin.request("truth")
+            journal = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "picks", "--journal", str(journal_file),
+                                      "--csv", "--limit", "0"], cwd=ROOT, capture_output=True, text=True)
+            pallets = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "pallets", "--journal", str(journal_file),
+                                      "--csv"], cwd=ROOT, capture_output=True, text=True)
+            alarms = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "alarms", "--journal", str(journal_file)],
+                                    cwd=ROOT, capture_output=True, text=True)
+            placed = released_unannounced(service, plc, journal_file, truth["pallets"])
         finally:
             service.close()
-        truth = twin.request("truth")
         for control in (plc, twin):
             control.close()
     listening.set()
     listener.join(timeout=2)
-    journal = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "picks", "--journal", str(work / "state" / "journal.sqlite"),
-                              "--csv", "--limit", "0"], cwd=ROOT, capture_output=True, text=True)
-    pallets = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "pallets", "--journal", str(work / "state" / "journal.sqlite"),
-                              "--csv"], cwd=ROOT, capture_output=True, text=True)
-    alarms = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "alarms", "--journal", str(work / "state" / "journal.sqlite")],
-                            cwd=ROOT, capture_output=True, text=True)
     print(json.dumps({
         "health": [health[0], json.loads(health[1])] if health else None, "first_status": first_status,
         "metrics": metrics[1].decode() if metrics else "", "suspended": suspended, "held_at_term": held_at_term, "terminated": terminated, "after_term": after_term,
@@ -102,7 +128,8 @@ def main() -> int:
         "journal_csv": [journal.returncode, journal.stdout, journal.stderr],
         "alarms": [alarms.returncode, alarms.stdout, alarms.stderr],
         "first_pallet": {k: first_pallet[k] for k in ("deliveries", "drops", "held")},
-        "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "held", "pallets")},
+        "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "held", "pallets")}, "plc_counted": plc_counted,
+        "released_unannounced": placed,
         "pallets": list(csv.DictReader(io.StringIO(pallets.stdout))) if pallets.returncode == 0 else pallets.stderr,
         "log": (work / "daemon.log").read_text()[-200_000:],
     }))

@@ -22,7 +22,7 @@ def test_it_tells_systemd_it_is_ready_feeds_the_watchdog_and_says_it_is_stopping
     heard = run["notifications"]
     assert "READY=1" in heard and "STOPPING=1" in heard
     assert heard.index("READY=1") < heard.index("WATCHDOG=1") < heard.index("STOPPING=1")
-    assert heard.count("STOPPING=1") == 2  # the SIGTERM with the wicket held, and the last one
+    assert heard.count("STOPPING=1") == 3  # the SIGTERM with the wicket held, after the last pallet, after the last start
     assert run["terminated"] == 0 and run["final_rc"] == 0
 
 
@@ -78,6 +78,12 @@ def test_the_journal_has_every_pick_ended_and_the_alarms_raised(run) -> None:
     code, text, errors = run["alarms"]
     assert code == 0, errors
     assert re.search(r"SUSPENDING\s+PRODUCTION\s+61", text) and re.search(r"HELD\s+PRODUCTION\s+51", text)
+
+
+def test_restarts_are_no_placements_for_the_plc_and_a_release_it_missed_is_told_at_start(run) -> None:
+    assert run["plc_counted"] == len(run["truth"]["deliveries"])  # the conveyor indexed once per wicket, restarts none
+    placed = run["released_unannounced"]
+    assert placed["placed_seq_after"] == (placed["placed_seq_before"] + 1) % 65536 and placed["outcome"] == "delivered"
 
 
 def test_status_prints_the_same_for_a_person(run) -> None:

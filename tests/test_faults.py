@@ -1,5 +1,6 @@
 """The daemon under faults on the digital twin: each injected fault ends in its defined state with its
-alarm and is recovered from the PLC; kill -9 at random moments loses nothing and picks nothing twice."""
+alarm and is recovered from the PLC; kill -9 at random moments loses nothing and picks nothing twice;
+a SIGTERM with the devices gone still ends the daemon."""
 
 from __future__ import annotations
 
@@ -9,8 +10,13 @@ from tests.sims import run_privately
 
 
 @pytest.fixture(scope="module")
-def outcome() -> dict:
-    return run_privately("tests.fault_checks", "outcome", timeout_s=900)["outcome"]
+def checks() -> dict:
+    return run_privately("tests.fault_checks", "outcome", timeout_s=900)
+
+
+@pytest.fixture(scope="module")
+def outcome(checks) -> dict:
+    return checks["outcome"]
 
 
 def test_each_fault_reaches_its_defined_state_and_alarm_and_recovers(outcome) -> None:
@@ -35,3 +41,9 @@ def test_after_everything_the_pallet_is_done_and_the_record_whole(outcome) -> No
     assert outcome["deliveries"] >= 1 and outcome["journal_delivered"] == outcome["deliveries"]  # no record lost
     assert outcome["picks_open"] == 0 and outcome["integrity"] == "ok"
     assert outcome["sound"]
+
+
+def test_sigterm_with_the_devices_gone_exits_before_systemd_would_kill_it(checks) -> None:
+    gone = checks["devices_gone"]
+    assert (gone["working"], gone["phase"]) == ("EXECUTE", "recentering")
+    assert gone["exit_code"] == 0, gone  # None: still running after TimeoutStopSec

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sqlite3
 import subprocess
 import sys
 import time
@@ -12,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from cell.journal import Journal
+from cell.journal import SCHEMA, Journal
 from vision.errors import JournalError
 from tests.sims import ROOT
 
@@ -95,6 +96,22 @@ def test_a_restart_finds_how_far_the_pick_got_and_a_failed_try_is_not_settled(tm
     assert under_way["grip_mm"] == [501.0, 99.0, 60.0] and under_way["marker_mm"] == [500.0, 100.0, 80.0]
     with pytest.raises(ValueError, match="no pick phase 'lifting'"):
         Journal(tmp_path / "journal.sqlite").pick_phase(carried, "lifting")
+    again = Journal(tmp_path / "journal.sqlite")
+    again.pick_phase(carried, "placing", placed_seq=41)  # the PLC's placed_seq before the release
+    under_way = again.open_pallet().pick_under_way  # type: ignore[union-attr]
+    assert (under_way["phase"], under_way["placed_seq"], under_way["grip_mm"]) == ("placing", 41, [501.0, 99.0, 60.0])
+
+
+def test_a_journal_from_before_a_column_was_added_gets_it(tmp_path) -> None:
+    path = tmp_path / "journal.sqlite"
+    old = sqlite3.connect(path)
+    old.executescript(SCHEMA.replace(", placed_seq INTEGER", ""))
+    old.close()
+    journal = Journal(path)
+    pallet = journal.pallet_started(plc_seq=1)
+    pick = journal.pick_started(pallet, journal.wicket_found(pallet, "s2-small", [1.0, 2.0, 3.0]))
+    journal.pick_phase(pick, "placing", placed_seq=5)
+    assert journal.rows("picks")[0]["placed_seq"] == 5
 
 
 def _pallet_with_captures(journal: Journal, seq: int, captures: int, ended: bool = True) -> int:

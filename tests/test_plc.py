@@ -86,6 +86,24 @@ def test_the_conveyor_indexes_only_while_the_robot_is_clear(line) -> None:
     assert sim.state()["delivered"] == 1 and not sim.state()["alarms"]
 
 
+def test_a_cell_started_again_counts_on_from_what_the_plc_holds_and_is_no_placement(line) -> None:
+    link, sim = line
+    link.set_status(zones=ZONE_CONVEYOR_CLEAR | ZONE_PALLET_CLEAR)
+    for _ in range(2):
+        link.wicket_placed()
+        wait_until(lambda: sim.state()["plc"]["conveyor_ready"] == 1 and sim.state()["delivered"] == link.cell.placed_seq)
+    link.close()
+    again = PlcLink(PlcSettings("127.0.0.1", link.settings.port, heartbeat_timeout_s=0.6, backoff_s=0.05))
+    again.start()
+    try:
+        expect(again, "connected")
+        assert (again.cell.placed_seq, again.cell.wickets_placed) == (2, 2)
+        wait_until(lambda: again.cycles >= 5)  # its words written several times over
+        assert sim.state()["delivered"] == 2 and sim.state()["plc"]["conveyor_ready"] == 1  # no index for the restart
+    finally:
+        again.close()
+
+
 def test_a_pallet_is_exchanged_only_while_the_pallet_zone_is_clear(line) -> None:
     link, sim = line
     link.set_status(zones=ZONE_CONVEYOR_CLEAR)

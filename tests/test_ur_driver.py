@@ -16,7 +16,7 @@ from simulators.ur.kinematics import MODELS, forward
 from simulators.process import wait_until
 from tests.sims import ur_simulator
 from vision.errors import (CommandRefused, DeviceConnectionError, DeviceTimeout, EmergencyStop, GripError,
-                           ProtectiveStop)
+                           MotionInterrupted, ProtectiveStop)
 
 FAST = URSettings(backoff_s=0.1, connect_attempts=3)
 
@@ -202,8 +202,22 @@ def test_the_watchdog_stops_the_program_when_the_cell_stops_kicking(cell) -> Non
     finally:
         os.kill(link, signal.SIGCONT)
     assert any("watchdog" in e for e in sim.state()["events"])
+    with pytest.raises(MotionInterrupted, match="program had stopped"):  # not taken for a refusal of the move
+        robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)
+    with pytest.raises(MotionInterrupted, match="program had stopped"):
+        robot.inverse_kinematics(robot.tcp_pose())
     robot.recover()
     assert robot.safety().ready
+
+
+def test_a_stop_with_the_link_gone_does_not_reconnect_first(cell) -> None:
+    robot, _ = cell
+    os.kill(robot._process.pid, signal.SIGKILL)
+    wait_until(lambda: not robot.connected, what="the link to end")
+    with pytest.raises(DeviceConnectionError, match="stop: not connected"):
+        robot.stop()
+    assert not robot.connected  # no new link was started for it
+    assert robot.safety().program_running  # the next call reconnects
 
 
 def test_a_stalled_stream_is_a_timeout_not_a_hang() -> None:

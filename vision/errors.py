@@ -88,7 +88,8 @@ class CommandRefused(DeviceError):
 
 
 class MotionInterrupted(DeviceError):
-    """A move ended before its target: stopped on request or by the controller's program ending."""
+    """A move ended before its target, stopped on request or by the controller's program ending; or the
+    program had already stopped under the cell (its RTDE watchdog) when a command came."""
 
     alarm = 44
 

@@ -20,6 +20,7 @@ from simulators import netns
 from simulators.bench.tables import markdown
 
 FAULT_PALLET = "2:s2-small"  # two layers: enough wickets left for every phase of a row (a failed pick is tried again)
+FAULT_SEED = 52  # its top layer has 8 wickets the gripper takes beyond the cell's margin (the next ones follow on)
 
 
 def main(argv: list[str], prog: str) -> int:
@@ -30,7 +31,7 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--phases", default=",".join(PHASES), help="comma-separated (default: all)")
     parser.add_argument("--kills", type=int, default=20, help="SIGKILLs at random moments (0: none)")
     parser.add_argument("--pallets", type=int, default=10, help="pallets of the long run (0: none)")
-    parser.add_argument("--seed", type=int, default=11)
+    parser.add_argument("--seed", type=int, default=FAULT_SEED)
     parser.add_argument("--speedup", type=float, default=3.0, help="of the matrix (a grip lasts a tenth of a second at 10)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)

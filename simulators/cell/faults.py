@@ -156,7 +156,7 @@ class TwinCell:
 
     def __enter__(self) -> "TwinCell":
         self._twin = simulator("cell", *self.args)
-        self._twin.__enter__()
+        self.twin_process = self._twin.__enter__()
         self.plc, self.twin, self.ur = SimulatorControl("127.0.0.1", 5502), SimulatorControl("127.0.0.1", 5600), URControl("127.0.0.1")
         self.service.start()
         return self

@@ -58,13 +58,17 @@ class PinGripper:
         return self._within_budget("open", elapsed, self.settings.open_budget_s)
 
     def _wait(self, done: Callable[[tuple[bool, bool]], bool], timeout_s: float) -> tuple[tuple[bool, bool], float]:
-        """Poll the finger sensors until `done` or the timeout: what they last showed, and when."""
+        """Poll the finger sensors until `done` or the timeout: what they last showed, and when. The
+        verdict at the timeout is on a reading taken after it: inputs a stalled stream kept old are
+        the stream's fault (DeviceTimeout), not the fingers'."""
         started = time.monotonic()
         while True:
             held = self.holding()
             elapsed = time.monotonic() - started
-            if done(held) or elapsed > timeout_s:
+            if done(held):
                 return held, elapsed
+            if elapsed > timeout_s:
+                return self.robot.tool_inputs(fresh=True), elapsed
             time.sleep(self.settings.poll_s)
 
     @staticmethod

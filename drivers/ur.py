@@ -282,8 +282,10 @@ class URRobot:
         """The standard digital output as the controller reports it (set, not just asked for)."""
         return bool(int(self._status()["outputs"]) >> index & 1)
 
-    def tool_inputs(self) -> tuple[bool, bool]:
-        bits = int(self._status()["inputs"])
+    def tool_inputs(self, fresh: bool = False) -> tuple[bool, bool]:
+        """The two tool inputs; `fresh`: from a packet that arrived after this call (a stalled stream
+        raises DeviceTimeout instead of showing old inputs)."""
+        bits = int((self._fresh_status() if fresh else self._status())["inputs"])
         return bool(bits >> TOOL_INPUT_SHIFT & 1), bool(bits >> (TOOL_INPUT_SHIFT + 1) & 1)
 
     def wait_steady(self, timeout_s: float) -> SteadyPose:
@@ -394,16 +396,26 @@ class URRobot:
             try:
                 if not self._call("control", "getInverseKinematicsHasSolution", pose, seed):
                     return None
-                return np.array(self._call("control", "getInverseKinematics", pose, seed))
+                return self._six("getInverseKinematics", self._call("control", "getInverseKinematics", pose, seed))
             except CommandRefused:  # the control script stops in a stop: say which stop, not that IK failed
                 self._program_running("inverse kinematics")
                 raise
+
+    def _six(self, what: str, values: Any) -> Array:
+        """Six finite numbers, as joints and poses are; anything else (ur-rtde answers an empty list for
+        a command whose answer never came) is a failure of the call, not an answer."""
+        array = np.asarray(values if values is not None else [], dtype=float)
+        if array.shape != (6,) or not np.all(np.isfinite(array)):
+            self._fresh_status()  # a stalled stream raises DeviceTimeout
+            raise CommandRefused(self.device, f"{what}: the controller answered {values!r}, not six numbers")
+        return array
 
     def forward_kinematics(self, joints: Sequence[float]) -> Array:
         """The TCP's pose (base frame) at these joints, by the controller's own (calibrated) kinematics."""
         with self._lock:
             try:
-                return pose_transform(self._call("control", "getForwardKinematics", [float(q) for q in joints]), 1000.0)
+                return pose_transform(self._six("getForwardKinematics", self._call("control", "getForwardKinematics",
+                                                                                    [float(q) for q in joints])), 1000.0)
             except CommandRefused:
                 self._program_running("forward kinematics")
                 raise

@@ -4,9 +4,12 @@ a SIGTERM with the devices gone still ends the daemon."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import pytest
 
-from tests.sims import run_privately
+from tests.sims import ROOT, run_privately
 
 
 @pytest.fixture(scope="module")
@@ -47,3 +50,10 @@ def test_sigterm_with_the_devices_gone_exits_before_systemd_would_kill_it(checks
     gone = checks["devices_gone"]
     assert (gone["working"], gone["phase"]) == ("EXECUTE", "recentering")
     assert gone["exit_code"] == 0, gone  # None: still running after TimeoutStopSec
+
+
+def test_bench_faults_refuses_a_fault_or_phase_it_does_not_know() -> None:
+    for option, value, said in (("--faults", "flood", "no fault 'flood'"), ("--phases", "lunch", "no phase 'lunch'")):
+        result = subprocess.run([sys.executable, "-m", "cell.cli", "bench", "faults", option, value], cwd=ROOT,
+                                capture_output=True, text=True, timeout=60)
+        assert result.returncode == 2 and said in result.stderr

@@ -229,6 +229,21 @@ def test_a_stalled_stream_is_a_timeout_not_a_hang() -> None:
             with pytest.raises(DeviceTimeout, match="stalled"):
                 robot.move_joints(robot.joints() + [1.0, 0, 0, 0, 0, 0], 0.5, 0.5)
             wait_until(lambda: robot.safety().ready, what="the stream to resume")
+
+            def flowing() -> bool:
+                try:
+                    robot.tool_inputs(fresh=True)
+                    return True
+                except DeviceTimeout:
+                    return False
+
+            wait_until(flowing, what="the stall to end")
+            gripper = PinGripper(robot, GripperSettings(open_timeout_s=0.1))
+            sim.request("fingers", pins=[True, True], delay_s=0.5)
+            gripper.close()
+            sim.fault("stall_stream", seconds=1.0)  # the fingers open, but the stream shows them closed
+            with pytest.raises(DeviceTimeout, match="stalled"):  # the stream's fault, not a finger stuck on a pin
+                gripper.open()
         finally:
             robot.close()
 

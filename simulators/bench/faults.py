@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 from typing import Any
 
 from simulators import netns
@@ -33,6 +34,7 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--pallets", type=int, default=10, help="pallets of the long run (0: none)")
     parser.add_argument("--seed", type=int, default=FAULT_SEED)
     parser.add_argument("--speedup", type=float, default=3.0, help="of the matrix (a grip lasts a tenth of a second at 10)")
+    parser.add_argument("--logs", type=Path, help="a folder for the daemon's log of each row, the kills and the long run")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     faults, phases = args.faults.split(",") if args.faults else [], args.phases.split(",") if args.phases else []
@@ -51,21 +53,27 @@ def main(argv: list[str], prog: str) -> int:
 
     report: dict[str, Any] = {"seed": args.seed, "speedup": args.speedup, "matrix": {}, "kills": None, "long_run": None}
     for name in faults:
-        outcome = run_faults([(name, phase) for phase in phases], 0, args.seed, FAULT_PALLET, args.speedup)
+        outcome = run_faults([(name, phase) for phase in phases], 0, args.seed, FAULT_PALLET, args.speedup,
+                             keep_log=_log(args.logs, name))
         report["matrix"][name] = outcome.as_dict()
         if not args.json:
             print(f"{name}: " + ", ".join(f"{i.phase} {i.state} {i.alarm}{'' if i.ok else ' (!)'}" for i in outcome.injections)
                   + f"; pallet {outcome.end_state}, {'sound' if outcome.sound else 'NOT SOUND: ' + '; '.join(outcome.problems)}",
                   flush=True)
     if args.kills:
-        report["kills"] = run_faults([], args.kills, args.seed, FAULT_PALLET, 10.0, rng_seed=args.seed).as_dict()
+        report["kills"] = run_faults([], args.kills, args.seed, FAULT_PALLET, 10.0, rng_seed=args.seed,
+                                     keep_log=_log(args.logs, "kills")).as_dict()
     if args.pallets:
-        report["long_run"] = run_long(args.pallets, args.seed, FAULT_PALLET, 10.0).as_dict()
+        report["long_run"] = run_long(args.pallets, args.seed, FAULT_PALLET, 10.0, keep_log=_log(args.logs, "long-run")).as_dict()
     if args.json:
         print(json.dumps(report, indent=1))
         return 0
     print(describe(report, phases))
     return 0
+
+
+def _log(folder: Path | None, name: str) -> Path | None:
+    return None if folder is None else folder.resolve() / f"{name}.log"
 
 
 def describe(report: dict[str, Any], phases: list[str]) -> str:

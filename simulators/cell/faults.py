@@ -140,9 +140,10 @@ class Outcome:
 class TwinCell:
     """The twin and the daemon, with the controls a line engineer's test bench would have."""
 
-    def __init__(self, seed: int, pallet: str, speedup: float, tmpfs: bool = False) -> None:
+    def __init__(self, seed: int, pallet: str, speedup: float, tmpfs: bool = False, keep_log: Path | None = None) -> None:
         """`tmpfs`: the state folder on a small file system of the daemon's own, which a full disk can
-        be made of (it goes with the daemon: not for runs that kill it)."""
+        be made of (it goes with the daemon: not for runs that kill it). `keep_log`: where the daemon's
+        log is copied at the end (the rest of the work folder goes)."""
         self.args = ("--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup))
         self.work = Path(tempfile.mkdtemp(prefix="wicket-faults-"))
         self.state_dir = self.work / "state"
@@ -153,6 +154,7 @@ class TwinCell:
                 raise RuntimeError("a full disk is made of a tmpfs: run inside simulators.netns.command's namespaces")
             subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={STATE_MB}m", "tmpfs", str(self.state_dir)], check=True)
         self.service = CellService(self.state_dir, self.work / "daemon.log")
+        self.keep_log = keep_log
 
     def __enter__(self) -> "TwinCell":
         self._twin = simulator("cell", *self.args)
@@ -166,6 +168,9 @@ class TwinCell:
         for control in (self.plc, self.twin, self.ur):
             control.close()
         self._twin.__exit__(*exc)
+        if self.keep_log is not None and (self.work / "daemon.log").exists():
+            self.keep_log.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(self.work / "daemon.log", self.keep_log)
         if self.tmpfs:
             subprocess.run(["umount", str(self.state_dir)], check=False)
         shutil.rmtree(self.work, ignore_errors=True)
@@ -303,13 +308,13 @@ def inject(cell: TwinCell, fault: Fault, phase: str, phase_timeout_s: float = 24
 
 
 def run_faults(plan: list[tuple[str, str]], kills: int, seed: int, pallet: str, speedup: float, rng_seed: int = 0,
-               finish_s: float = 900.0) -> Outcome:
+               finish_s: float = 900.0, keep_log: Path | None = None) -> Outcome:
     """On one pallet: the (fault, phase) pairs one after the other, then SIGKILL of the daemon at
     `kills` random moments of its work (started again each time and brought back to Execute from
     the PLC), then the pallet to its end."""
     rng = random.Random(rng_seed)
     records = []
-    with TwinCell(seed, pallet, speedup, tmpfs=any(name == "disk_full" for name, _ in plan)) as cell:
+    with TwinCell(seed, pallet, speedup, tmpfs=any(name == "disk_full" for name, _ in plan), keep_log=keep_log) as cell:
         injections = [inject(cell, FAULTS[name], phase) for name, phase in plan]
         for _ in range(kills):
             if cell.to_work() == "COMPLETE":
@@ -330,11 +335,12 @@ def run_faults(plan: list[tuple[str, str]], kills: int, seed: int, pallet: str, 
     return outcome
 
 
-def run_long(pallets: int, seed: int, pallet: str, speedup: float, pallet_timeout_s: float = 900.0) -> Outcome:
+def run_long(pallets: int, seed: int, pallet: str, speedup: float, pallet_timeout_s: float = 900.0,
+             keep_log: Path | None = None) -> Outcome:
     """`pallets` pallets back to back (Complete, a new pallet from the PLC, Reset, Start), with the
     daemon's memory and open files after each."""
     records = []
-    with TwinCell(seed, pallet, speedup) as cell:
+    with TwinCell(seed, pallet, speedup, keep_log=keep_log) as cell:
         end = "DOWN"
         for n in range(pallets):
             if n:  # the line brings the next pallet; Reset and Start from the PLC work it

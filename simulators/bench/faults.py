@@ -82,8 +82,8 @@ def describe(report: dict[str, Any], phases: list[str]) -> str:
         rows = []
         for name, outcome in report["matrix"].items():
             by_phase = {i["phase"]: i for i in outcome["injections"]}
-            expected = outcome["injections"][0]["expected"] if outcome["injections"] else ["", 0]
-            rows.append([name, f"{expected[0]} {expected[1]}"]
+            expected = outcome["injections"][0]["expected"] if outcome["injections"] else []
+            rows.append([name, " or ".join(f"{state} {alarm}" for state, alarm in expected)]
                         + [_cell(by_phase.get(phase)) for phase in phases]
                         + [outcome["end_state"], "yes" if outcome["sound"] else "no: " + "; ".join(outcome["problems"])])
         lines += ["fault matrix: the state and alarm each injection led to (ok: the defined one, and recovered from the PLC)", "",

@@ -39,7 +39,7 @@ class Fault:
     name: str
     inject: Callable[["TwinCell"], None]
     clear: Callable[["TwinCell"], None]
-    expected: tuple[str, int]  # the defined end state and alarm; EXECUTE, 0: the cell rides it out
+    expected: tuple[tuple[str, int], ...]  # the defined end states and alarms; EXECUTE, 0: the cell rides it out
     active_s: float = 3.0  # how long the cause lasts before it is cleared
 
 
@@ -70,19 +70,20 @@ def _release_emergency_stop(cell: TwinCell) -> None:
 
 
 FAULTS = {f.name: f for f in (
-    Fault("rtde_dropped", _ur("drop_rtde", seconds=2.0), _nothing, ("HELD", 41)),
-    Fault("stream_stalled", _ur("stall_stream", seconds=2.0), _nothing, ("HELD", 42)),
-    Fault("protective_stop", _ur("protective_stop"), _nothing, ("HELD", 45)),
-    Fault("emergency_stop", _ur("emergency_stop"), _release_emergency_stop, ("ABORTED", 46)),
-    Fault("watchdog_expired", _ur("lose_kicks", seconds=2.0), _nothing, ("HELD", 44)),
-    Fault("plc_silent", _plc("silent"), _plc("clear"), ("ABORTED", 48), active_s=5.0),
-    Fault("plc_late", _plc("late", seconds=0.2), _plc("clear"), ("EXECUTE", 0)),  # within the link's 0.5 s request timeout
-    Fault("plc_exceptions", _plc("exceptions", count=5), _nothing, ("EXECUTE", 0)),
-    Fault("plc_garbage", _plc("wrong_transaction_id", count=3), _nothing, ("EXECUTE", 0)),
-    Fault("plc_heartbeat_frozen", _plc("frozen_heartbeat"), _plc("clear"), ("ABORTED", 48), active_s=5.0),
-    Fault("camera_packet_loss", _camera_loss(0.02), _camera_loss(0.0), ("EXECUTE", 0), active_s=6.0),
-    Fault("camera_timeout", _camera_loss(1.0), _camera_loss(0.0), ("HELD", 42), active_s=15.0),
-    Fault("disk_full", lambda cell: cell.fill_disk(), lambda cell: cell.free_disk(), ("HELD", 70)),
+    # a drop that cuts a command short holds; one between commands is reconnected (the arm was at rest)
+    Fault("rtde_dropped", _ur("drop_rtde", seconds=2.0), _nothing, (("HELD", 41), ("EXECUTE", 0))),
+    Fault("stream_stalled", _ur("stall_stream", seconds=2.0), _nothing, (("HELD", 42),)),
+    Fault("protective_stop", _ur("protective_stop"), _nothing, (("HELD", 45),)),
+    Fault("emergency_stop", _ur("emergency_stop"), _release_emergency_stop, (("ABORTED", 46),)),
+    Fault("watchdog_expired", _ur("lose_kicks", seconds=2.0), _nothing, (("HELD", 44),)),
+    Fault("plc_silent", _plc("silent"), _plc("clear"), (("ABORTED", 48),), active_s=5.0),
+    Fault("plc_late", _plc("late", seconds=0.2), _plc("clear"), (("EXECUTE", 0),)),  # within the link's 0.5 s request timeout
+    Fault("plc_exceptions", _plc("exceptions", count=5), _nothing, (("EXECUTE", 0),)),
+    Fault("plc_garbage", _plc("wrong_transaction_id", count=3), _nothing, (("EXECUTE", 0),)),
+    Fault("plc_heartbeat_frozen", _plc("frozen_heartbeat"), _plc("clear"), (("ABORTED", 48),), active_s=5.0),
+    Fault("camera_packet_loss", _camera_loss(0.02), _camera_loss(0.0), (("EXECUTE", 0),), active_s=6.0),
+    Fault("camera_timeout", _camera_loss(1.0), _camera_loss(0.0), (("HELD", 42),), active_s=15.0),
+    Fault("disk_full", lambda cell: cell.fill_disk(), lambda cell: cell.free_disk(), (("HELD", 70),)),
 )}
 
 
@@ -93,13 +94,13 @@ class Injection:
     seen_phase: str | None  # the phase the journal and the twin showed at the injection
     state: str  # the first resting state after it (EXECUTE: none)
     alarm: int
-    expected: tuple[str, int]
+    expected: tuple[tuple[str, int], ...]
     recovered: bool
     seconds_to_state: float | None
 
     @property
     def ok(self) -> bool:
-        return (self.state, self.alarm) == self.expected and self.recovered
+        return (self.state, self.alarm) in self.expected and self.recovered
 
 
 @dataclass

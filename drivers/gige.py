@@ -18,6 +18,8 @@ from drivers.camera import CameraSettings, Frame
 from vision.errors import CommandRefused, DeviceConnectionError, DeviceTimeout
 
 log = structlog.get_logger("drivers.gige")
+CONTROL_WAIT_S = 10.0  # GigE Vision's heartbeat timeout is 3 s by default: a dead controller's hold ends by then
+CONTROL_RETRY_S = 0.5
 PIXEL_FORMATS = {"Mono8": (0x01080001, np.uint8), "Mono16": (0x01100007, np.uint16)}
 
 
@@ -28,6 +30,15 @@ def _aravis():  # type: ignore[no-untyped-def]
     from gi.repository import Aravis
 
     return Aravis
+
+
+def _take_control(device) -> bool:  # type: ignore[no-untyped-def]
+    from gi.repository import GLib
+
+    try:
+        return bool(device.take_control())
+    except GLib.Error:  # refused: another controller holds it
+        return False
 
 
 class GigECamera:
@@ -44,12 +55,23 @@ class GigECamera:
         self._incomplete = 0
         self._late_triggers = 0
 
-    def open(self) -> None:
+    def open(self, control_wait_s: float = CONTROL_WAIT_S) -> None:
+        """Open the camera and take control of it. A controller that died (a cell killed and started
+        again) keeps the camera's control channel until the camera's heartbeat timeout: that is
+        waited for, up to `control_wait_s`."""
         Aravis = _aravis()
         try:
             self._camera = Aravis.Camera.new(self.address)
         except Exception as error:  # GLib.Error: no device answers at the address
             raise DeviceConnectionError(self.device, f"cannot open: {error}") from error
+        device = self._camera.get_device()
+        deadline = time.monotonic() + control_wait_s
+        while not device.is_controller() and not _take_control(device):
+            if time.monotonic() > deadline:
+                self._camera = None
+                raise DeviceConnectionError(self.device, f"another controller has held the camera for {control_wait_s:g} s")
+            log.warning("camera_control_held_elsewhere", device=self.device)
+            time.sleep(CONTROL_RETRY_S)
         if self.packet_size:
             self._camera.gv_set_packet_size(self.packet_size)
 

@@ -16,6 +16,7 @@ from drivers.gige import GigECamera
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator
+from vision.errors import DeviceConnectionError
 
 CONTROL_PORT = 3957
 
@@ -64,6 +65,19 @@ def main() -> int:
         lossy = [camera.capture(10.0) for _ in range(8)]
         out["lossy"] = {"captured": len(lossy), "statistics": camera.statistics()}
         camera.close()
+        holder = GigECamera("127.0.0.1")
+        holder.open()
+        second = GigECamera("127.0.0.1", packet_size=8192)
+        try:
+            second.open(control_wait_s=1.0)
+            out["while_held"] = "opened"
+        except DeviceConnectionError as refused:
+            out["while_held"] = str(refused)
+        holder.close()  # as a controller that went away: its hold ends
+        second.open(control_wait_s=10.0)
+        second.configure(CameraSettings(exposure_us=10_000, gain=0, region=(0, 0, 1600, 1200)))
+        out["after_release"] = list(second.capture(5.0).image.shape)
+        second.close()
         sim.close()
     print(json.dumps(out))
     return 0

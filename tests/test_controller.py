@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -61,7 +62,9 @@ def test_make_demo_runs_the_twin_and_reports_what_it_judged(tmp_path) -> None:
     out = result.stdout
     assert "end state COMPLETE; 12 wickets on the pallet" in out
     delivered = int(out.split("delivered (as the twin judged): ")[1].split(";")[0])
-    assert delivered >= 1 and "dropped: 0; touches: 0; takeable left on the pallet: 0" in out
+    assert delivered >= 1 and "dropped: 0; touches: 0; takeable left on the pallet: " in out
+    left, within = (int(n) for n in re.search(r"left on the pallet: (\d+) \((\d+) within the cell's grip margin", out).groups())
+    assert left == within  # every takeable wicket left was one the cell would not risk a one-pin grip on
     assert "cycle time per delivered wicket:" in out and "grip error against the truth" in out
     assert (report / "summary.txt").read_text().strip() in out
     for plot in ("grip-errors.png", "cycle-times.png", "pallet-map.png"):

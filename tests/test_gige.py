@@ -45,6 +45,11 @@ def test_loss_statistics_under_injected_packet_loss(observed) -> None:
     assert lossy["statistics"]["incomplete"] > 0 and lossy["statistics"]["missing_packets"] > 0
 
 
+def test_a_camera_another_controller_holds_is_waited_for_then_refused(observed) -> None:
+    assert "another controller has held the camera for 1 s" in observed["while_held"]
+    assert observed["after_release"] == [1200, 1600]  # once the hold ended, the camera was taken
+
+
 def test_bench_camera_reports_trigger_to_numpy_latency() -> None:
     why = netns.available()
     if why:

@@ -40,7 +40,8 @@ def summary(run: PalletRun) -> str:
     lines = [f"end state {run.end_state}; {len(run.at_start['wickets'])} wickets on the pallet, "
              f"{sum(1 for w in run.at_start['wickets'] if not w['not_takeable'])} of them takeable at the start (as the twin judged)",
              f"delivered (as the twin judged): {run.delivered}; dropped: {len(run.at_end['drops'])}; "
-             f"touches: {len(run.at_end['collisions'])}; takeable left on the pallet: {len(run.missed)}",
+             f"touches: {len(run.at_end['collisions'])}; takeable left on the pallet: {len(run.missed)} "
+             f"({run.missed_within_margin} within the cell's grip margin: skipped on purpose)",
              f"grips on one pin only: {run.single_pin_grips}; closings on no pin: {run.empty_grips}"]
     reasons = [r.outcome.removeprefix("skipped: ") for r in run.results if r.outcome.startswith("skipped")]
     kinds = Counter(_kind(reason) for reason in reasons)  # one line per kind of reason

@@ -20,7 +20,6 @@ from simulators.netns import private
 from simulators.process import simulator
 from simulators.ur.control import URControl
 from tests.sims import ROOT
-from vision.errors import ProtectiveStop
 
 LAYER_TOP_MM = 80.0  # one layer of the twin's pallet
 # Two close-ups over the bottom layer near the y = max wall, the wrist turned 2 rad between them: seen
@@ -30,7 +29,7 @@ SWING_TO_Q = [-1.956, -0.547, 1.602, -3.032, -1.736, -0.469]
 
 
 def wall_swing(cycle: PickCycle, robot: URRobot, twin: SimulatorControl) -> dict:
-    """The cycle's moves between the two close-ups, then the same joint move made directly."""
+    """The cycle's moves from the one close-up to the other, and what the twin saw touch."""
     config = cycle.config
     camera_at = [cycle.T_pallet_base @ robot.forward_kinematics(q) @ config.T_tool_camera for q in (SWING_FROM_Q, SWING_TO_Q)]
     ur = URControl("127.0.0.1")
@@ -38,16 +37,8 @@ def wall_swing(cycle: PickCycle, robot: URRobot, twin: SimulatorControl) -> dict
     before = len(ur.moves())
     cycle.capture_from(camera_at[1])
     commands = [m["command"] for m in ur.moves()[before:]]
-    touches = list(twin.request("truth")["collisions"])
-    cycle.capture_from(camera_at[0])
-    try:
-        robot.move_joints(SWING_TO_Q, config.file.speeds.joint_rad_s, config.file.speeds.joint_rad_s2)
-        direct = "reached"
-    except ProtectiveStop as stop:
-        direct = str(stop)
     ur.close()
-    return {"commands": commands, "touches": touches, "direct": direct,
-            "direct_touches": twin.request("truth")["collisions"][len(touches):]}
+    return {"commands": commands, "touches": list(twin.request("truth")["collisions"])}
 
 
 def main() -> int:

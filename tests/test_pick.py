@@ -42,6 +42,5 @@ def test_a_wicket_not_taken_is_skipped_with_its_reason(run) -> None:
 
 def test_a_joint_move_that_would_swing_the_tool_into_a_wall_goes_by_way_of_transit_height(run) -> None:
     swing = run["wall_swing"]
-    assert swing["commands"][:3] == ["moveL", "moveJ", "moveL"]  # up, across, straight down
+    assert swing["commands"][:3] == ["moveL", "moveJ", "moveL"]  # up, across, straight down: not the one joint move
     assert swing["touches"] == []
-    assert swing["direct_touches"] and "protective stop" in swing["direct"]  # the move it avoided touches

@@ -90,6 +90,9 @@ class CellStatus:
                                "grip_mm": result.grip_mm, "at": time.time()}
 
     def _safety_mode(self) -> float:
+        """NaN while the link is down: a status request must not wait for (or start) a reconnection."""
+        if not self.controller.robot.connected:
+            return float("nan")
         try:
             return float(self.controller.robot.safety().safety_mode)
         except Exception:  # the arm not reachable: the gauge says so rather than failing the scrape
@@ -171,7 +174,10 @@ def _handler(status: CellStatus) -> type[BaseHTTPRequestHandler]:
             self.send_header("Content-Type", kind)
             self.send_header("Content-Length", str(len(body)))
             self.end_headers()
-            self.wfile.write(body)
+            try:
+                self.wfile.write(body)
+            except (BrokenPipeError, ConnectionResetError):  # the client gave up waiting: nothing to tell it
+                pass
 
         def log_message(self, format: str, *args: Any) -> None:  # the access log would drown the cell's own
             pass

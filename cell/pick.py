@@ -155,8 +155,11 @@ class PickCycle:
 
     # ------------------------------------------------------------------ motion and capture
     def _move_flange(self, T_base_flange: Array) -> None:
+        self._move_joints(self._joints_for(T_base_flange))
+
+    def _move_joints(self, joints: Array) -> None:
         speeds = self.config.file.speeds
-        self.robot.move_joints(self._joints_for(T_base_flange), speeds.joint_rad_s, speeds.joint_rad_s2)
+        self.robot.move_joints(joints, speeds.joint_rad_s, speeds.joint_rad_s2)
 
     def _joints_for(self, T_base_flange: Array) -> Array:
         """The joints of a joint move, always in the cell's working configuration (elbow up, wrist down), so that no
@@ -185,8 +188,7 @@ class PickCycle:
         clear = all(self._off_walls(self.T_pallet_base @ self.robot.forward_kinematics(start + share * (joints - start)) @ self.T_flange_tcp)
                     for share in np.linspace(0.0, 1.0, PATH_CHECKS + 2)[1:-1])
         if clear:
-            speeds = self.config.file.speeds
-            self.robot.move_joints(joints, speeds.joint_rad_s, speeds.joint_rad_s2)
+            self._move_joints(joints)
             return
         log.info("by_way_of_transit_height")
         goal = self.T_pallet_base @ T_base_flange @ self.T_flange_tcp

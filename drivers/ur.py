@@ -255,9 +255,9 @@ class URRobot:
     def _program_running(self, what: str) -> None:
         """Before a command for the control script: the program stopped under the cell (its RTDE watchdog
         expired, or a stop from outside) is said so, not taken for a refusal of this command."""
-        status = self._status()
-        self._raise_for(SafetyState(status["safety_mode"], status["robot_mode"], True), what)
-        if status["runtime_state"] != PLAYING:
+        state = self.safety()
+        self._raise_for(state, what)
+        if not state.program_running:
             raise MotionInterrupted(self.device, f"{what}: the controller's program had stopped (its RTDE watchdog "
                                                  "expired, or it was stopped from outside)")
 

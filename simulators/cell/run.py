@@ -56,9 +56,12 @@ class PalletRun:
     def missed_within_margin(self) -> int:
         """Missed wickets that the true pins put within the margin the cell keeps off the tolerances:
         takeable, but not surely enough for the cell to plan a grip."""
-        return sum(1 for w in self.missed if "pins" in w and not fit_grip(
-            *(w["pins"][0]["grip_point_mm"], w["pins"][0]["axis"], w["pins"][1]["grip_point_mm"], w["pins"][1]["axis"]),
-            w["finger_spacing_mm"], *self.planned_tolerances).takes)
+        def planned_takes(wicket: dict) -> bool:
+            a, b = wicket["pins"]
+            return fit_grip(a["grip_point_mm"], a["axis"], b["grip_point_mm"], b["axis"], wicket["finger_spacing_mm"],
+                            *self.planned_tolerances).takes
+
+        return sum(1 for w in self.missed if "pins" in w and not planned_takes(w))  # a wicket lost off the pallet has no pins
 
     @property
     def single_pin_grips(self) -> int:

@@ -170,6 +170,7 @@ class Retention(_Strict):
     images_max_mb: float = Field(default=2048.0, gt=0)
     prune_every_s: float = Field(default=600.0, gt=0)
     min_free_mb: float = Field(default=500.0, ge=0)  # less free space on the state folder's disk: a warning in the status
+    journal_reserve_mb: float = Field(default=4.0, ge=0)  # room kept for the records of work done when the disk fills (0: none)
 
 
 class Daemon(_Strict):

@@ -37,7 +37,7 @@ from drivers.gige import GigECamera
 from drivers.plc import PlcLink, PlcSettings
 from drivers.ur import URRobot
 from drivers.v4l2 import V4L2Camera
-from vision.errors import (CalibrationError, ConveyorNotReady, DeviceTimeout, JournalError, LineNotReady, PalletGone,
+from vision.errors import (CalibrationError, ConveyorNotReady, DeviceTimeout, DiskFull, JournalError, LineNotReady, PalletGone,
                            WicketInGripper)
 from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, PalletStatus, State
 
@@ -285,17 +285,32 @@ class CellController:
         assert self.journal is not None
         try:
             self.journal.event("state", state=state.name, mode=mode.name, alarm=alarm)
+        except DiskFull as error:
+            (log.warning if error.written else log.error)("journal_disk_full", state=state.name, written=error.written)
         except JournalError as error:
             log.error("journal_write_failed", state=state.name, error=str(error))
 
     def _shot(self, shot: Shot) -> None:
-        """Every capture: its failed ones kept as PNG, then its record, before the cell acts on it."""
-        image = self.images.save(shot.name, shot.annotate()) if shot.failed and self.images is not None else None
+        """Every capture: its failed ones kept as PNG, then its record, before the cell acts on it. A PNG
+        the disk will not take (or that the journal's reserve must not be spent on) leaves the record
+        without it, and the cell holds."""
+        unsaved: JournalError | None = None
+        image = None
+        if shot.failed and self.images is not None:
+            if self.journal is not None and self.journal.on_reserve:
+                unsaved = JournalError(f"failed capture {shot.name}: not saved: the disk is full")
+            else:
+                try:
+                    image = self.images.save(shot.name, shot.annotate())
+                except JournalError as error:
+                    unsaved = error
         if self.journal is not None:
             capture = self.config.file.capture
             self.journal.capture(self._pallet_id, shot.name, shot.T_pallet_camera,
                                  {"exposure_us": capture.exposure_us, "gain": capture.gain}, shot.result,
                                  wicket_id=self._wicket_id, image=image)
+        if unsaved is not None:
+            raise unsaved
         if self.keep is not None:
             self.keep(shot)
 

@@ -61,10 +61,10 @@ def _address(text: str, source: Path) -> tuple[str, int]:
 class Daemon:
     def __init__(self, config: CellConfig, state_dir: Path, host: str, port: int) -> None:
         self.config = config
-        self.journal = Journal(state_dir / JOURNAL_FILE)
+        retention = config.file.daemon.retention
+        self.journal = Journal(state_dir / JOURNAL_FILE, reserve_bytes=int(retention.journal_reserve_mb * 1e6))
         self.images = ImageFolder(state_dir / IMAGES_FOLDER)
         self.controller = CellController(config, journal=self.journal, images=self.images)
-        retention = config.file.daemon.retention
         self.status = CellStatus(self.controller, self.journal, self.images, retention.min_free_mb)
         self.server = StatusServer(self.status, host, port)  # bound now: an address in use fails before anything moves
         self.stopping = threading.Event()

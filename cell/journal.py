@@ -9,7 +9,11 @@ the grip is verified, the wicket leaves the pallet; `placing`: it is about to be
 that was under way, how far it got and the pallet it belongs to.
 
 A write that fails (the disk is full, the file cannot be written) raises JournalError: the cell
-holds rather than act on what it cannot record. Retention deletes whole ended pallets, oldest
+holds rather than act on what it cannot record. Against a full disk the journal keeps a reserve, a
+file of zeros beside it: when the disk fills, the reserve is deleted and its room takes the records
+of work already done (a pick's end, a capture, the hold and its alarm), so a crash while the disk is
+full loses none of them; new work (a pallet, a wicket, a pick) is refused until space is freed and
+the reserve is made again. Retention deletes whole ended pallets, oldest
 first, with their rows, and gives the pages back to the file system (incremental vacuum), in short
 transactions between the cell's writes.
 """
@@ -17,6 +21,7 @@ transactions between the cell's writes.
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 import threading
 import time
@@ -26,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from vision.errors import JournalError
+from vision.errors import DiskFull, JournalError
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS pallets (
@@ -52,6 +57,7 @@ ADDED_COLUMNS = (("picks", "placed_seq", "INTEGER"),)  # (table, column, type) a
 PHASES = ("measuring", "gripping", "carrying", "placing")  # how far a pick got: what a restart finds it left at
 TIME_COLUMNS = {"pallets": "started_s", "wickets": "found_s", "captures": "taken_s", "picks": "started_s", "events": "at_s"}
 TABLES = tuple(TIME_COLUMNS)
+RESERVE_SUFFIX = "-reserve"  # the reserve lies beside the journal: journal.sqlite-reserve
 
 
 @dataclass(frozen=True)
@@ -67,11 +73,15 @@ class OpenPallet:
 class Journal:
     """Durable records of the cell's work; safe to call from the cell's threads (one connection, one lock)."""
 
-    def __init__(self, path: str | Path, readonly: bool = False) -> None:
-        """`readonly`: for a person's queries beside the running cell (WAL lets them read while it writes)."""
+    def __init__(self, path: str | Path, readonly: bool = False, reserve_bytes: int = 0) -> None:
+        """`readonly`: for a person's queries beside the running cell (WAL lets them read while it writes).
+        `reserve_bytes`: the room kept for a full disk (0: none)."""
         self.path = Path(path)
         self._lock = threading.RLock()
         self._unwritten: list[tuple[str, tuple[Any, ...]]] = []
+        self.reserve_bytes = reserve_bytes
+        self._reserve = self.path.with_name(self.path.name + RESERVE_SUFFIX)
+        self._on_reserve = False  # the reserve was given up to a full disk and is not made again yet
         if readonly:
             if not self.path.exists():
                 raise JournalError(f"journal {self.path}: no such file")
@@ -92,6 +102,7 @@ class Journal:
                     self._db.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
         except (sqlite3.Error, OSError) as error:
             raise JournalError(f"journal {self.path}: cannot be opened: {error}") from error
+        self._on_reserve = not self._make_reserve()
 
     def close(self) -> None:
         with self._lock:
@@ -115,20 +126,73 @@ class Journal:
 
     def _record(self, sql: str, values: Sequence[Any], keep: bool) -> int:
         """One statement in a transaction of its own, after those kept from failed writes (oldest first);
-        the row id. `keep`: a record no caller waits for the id of (an end, a phase, an event, a capture)
-        is kept in memory when it cannot be written, and written first by the next write that can."""
+        the row id. `keep`: a record of work done, which no caller waits for the id of (an end, a phase,
+        an event, a capture): on a full disk it is written on the reserve, or else kept in memory and
+        written first by the next write that can. A record of new work is refused while on the reserve."""
         with self._lock:  # reentrant: _write takes it again
+            if self._on_reserve:
+                self._on_reserve = not self._make_reserve()
+            if self._on_reserve and not keep:
+                raise DiskFull(f"journal {self.path}: the disk is full: no new work is recorded until space is freed "
+                               f"(the journal's reserve holds the records of work done)", written=False)
             try:
-                with self._write() as db:
-                    for kept_sql, kept_values in self._unwritten:
-                        db.execute(kept_sql, kept_values)
-                    row = int(db.execute(sql, tuple(values)).lastrowid or 0)
-            except JournalError:
-                if keep:
+                row = self._write_kept_and(sql, values)
+            except JournalError as error:
+                if not (keep and _disk_full(error) and self._give_up_reserve()):
+                    if keep:
+                        self._unwritten.append((sql, tuple(values)))
+                    raise
+                try:
+                    row = self._write_kept_and(sql, values)
+                except JournalError:
                     self._unwritten.append((sql, tuple(values)))
-                raise
+                    raise
             self._unwritten.clear()
+            if self._on_reserve:
+                raise DiskFull(f"journal {self.path}: the disk is full: this record is written on the journal's reserve; "
+                               f"free space for the cell to go on", written=True)
             return row
+
+    def _write_kept_and(self, sql: str, values: Sequence[Any]) -> int:
+        with self._write() as db:
+            for kept_sql, kept_values in self._unwritten:
+                db.execute(kept_sql, kept_values)
+            return int(db.execute(sql, tuple(values)).lastrowid or 0)
+
+    # ------------------------------------------------------------------ the reserve against a full disk
+    def _make_reserve(self) -> bool:
+        """The reserve in place, made when it is missing and the disk has room for it twice over; whether it is."""
+        if self.reserve_bytes <= 0:
+            return True
+        try:
+            if self._reserve.is_file() and self._reserve.stat().st_size >= self.reserve_bytes:
+                return True
+            room = os.statvfs(self._reserve.parent)
+            if room.f_bavail * room.f_frsize < 2 * self.reserve_bytes:
+                return False
+            with open(self._reserve, "wb") as reserve:
+                chunk = bytes(1 << 16)
+                for _ in range(0, self.reserve_bytes, len(chunk)):
+                    reserve.write(chunk)  # written, not sparse: its blocks are the room it keeps
+                reserve.flush()
+                os.fsync(reserve.fileno())
+            return True
+        except OSError:
+            self._reserve.unlink(missing_ok=True)
+            return False
+
+    def _give_up_reserve(self) -> bool:
+        """Delete the reserve for a full disk's records; False when there is none left to give."""
+        if self.reserve_bytes <= 0 or not self._reserve.is_file():
+            return False
+        self._reserve.unlink()
+        self._on_reserve = True
+        return True
+
+    @property
+    def on_reserve(self) -> bool:
+        """The disk filled and the journal writes on its reserve: new work is refused until space is freed."""
+        return self._on_reserve
 
     def _insert(self, table: str, keep: bool = False, **values: Any) -> int:
         names = ", ".join(values)
@@ -270,6 +334,11 @@ class Journal:
         with self._lock:
             pages, free, size = (self._db.execute(f"PRAGMA {p}").fetchone()[0] for p in ("page_count", "freelist_count", "page_size"))
         return int((pages - free) * size)
+
+
+def _disk_full(error: JournalError) -> bool:
+    cause = error.__cause__
+    return isinstance(cause, sqlite3.Error) and getattr(cause, "sqlite_errorcode", None) == sqlite3.SQLITE_FULL
 
 
 def _like_prefix(text: str) -> str:

@@ -123,6 +123,8 @@ class CellStatus:
             "journal_bytes": self.journal.size_bytes() if self.journal else 0,
             "failed_captures_bytes": self.images.size_bytes() if self.images else 0,
             "disk_free_mb": round(free_mb, 1), "disk_low": free_mb < self.min_free_mb,
+            "journal_on_reserve": self.journal.on_reserve if self.journal else False,
+            "journal_unwritten": self.journal.unwritten if self.journal else 0,
             "uptime_s": round(time.time() - self.started, 1),
         }
 

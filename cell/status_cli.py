@@ -49,7 +49,9 @@ def describe(status: dict[str, Any]) -> str:
         f"robot       safety mode {status['robot_safety_mode']:g}",
         f"PLC         heartbeat {status['plc_heartbeat_age_s']:.1f} s ago",
         f"journal     {status['journal']} ({status['journal_bytes'] / 1e6:.1f} MB), failed captures {status['failed_captures_bytes'] / 1e6:.1f} MB",
-        f"disk        {status['disk_free_mb']:.0f} MB free" + (" (LOW)" if status["disk_low"] else ""),
+        f"disk        {status['disk_free_mb']:.0f} MB free" + (" (LOW)" if status["disk_low"] else "")
+        + (" (FULL: the journal writes on its reserve, no new work)" if status["journal_on_reserve"] else "")
+        + (f", {status['journal_unwritten']} records only in memory" if status["journal_unwritten"] else ""),
         f"uptime      {status['uptime_s']:.0f} s",
     ]
     return "\n".join(lines)

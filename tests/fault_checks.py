@@ -6,6 +6,7 @@ one JSON object."""
 from __future__ import annotations
 
 import json
+import math
 import re
 import subprocess
 import sys
@@ -27,12 +28,19 @@ def sigterm_with_the_devices_gone() -> dict:
         phase = cell.wait_phase("recentering", 120.0)
         cell.twin_process.terminate()
         cell.twin_process.wait(timeout=10)
+        safety_modes = []  # the status while the arm is gone: it answers, and says the safety mode is not known
+        for _ in range(20):
+            status = cell.service.status()
+            safety_modes.append(None if status is None else status["robot_safety_mode"])
+            if status is not None and math.isnan(status["robot_safety_mode"]):
+                break
+            time.sleep(0.5)
         started = time.monotonic()
         try:
             code = cell.service.terminate(timeout_s=limit_s)
         except subprocess.TimeoutExpired:
             code = None
-        return {"working": working, "phase": phase, "exit_code": code, "limit_s": limit_s,
+        return {"working": working, "phase": phase, "safety_modes": safety_modes, "exit_code": code, "limit_s": limit_s,
                 "stopped_s": round(time.monotonic() - started, 1)}
 
 

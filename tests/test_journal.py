@@ -15,7 +15,7 @@ import pytest
 
 from cell.journal import SCHEMA, Journal
 from vision.errors import JournalError
-from tests.sims import ROOT
+from tests.sims import ROOT, run_privately
 
 WRITER = """
 import sys
@@ -194,3 +194,19 @@ def test_records_the_full_disk_refused_are_written_once_it_takes_them_again(tmp_
     (ended,) = journal.rows("picks")
     assert (ended["outcome"], ended["cycle_s"]) == ("delivered", 8.1)
     assert [e["state"] for e in journal.rows("events")][-1] == "EXECUTE"
+
+
+def test_on_a_full_disk_the_reserve_keeps_the_work_done_through_a_kill_and_new_work_waits_for_space() -> None:
+    seen = run_privately("tests.journal_checks", "reserve", timeout_s=120)["reserve"]
+    before, after, freed = seen["before_kill"], seen["after_kill"], seen["freed"]
+    assert before["reserve_made"] >= 256 * 1024
+    assert before["new_work_on_the_full_disk"]["raised"] == "JournalError"  # refused, and the reserve kept for work done
+    assert before["pick_end"] == {"raised": "DiskFull", "written": True}  # the cell holds, the record is on disk
+    assert before["hold"] == {"raised": "DiskFull", "written": True}
+    assert before["new_work_on_the_reserve"] == {"raised": "DiskFull", "written": False}
+    assert (before["reserve_left"], before["unwritten"]) == (False, 0)
+    assert after["exit"] == -9 and after["integrity"] == "ok"
+    assert after["picks"] == [["delivered", 8.2, 7]]  # killed on a full disk, and nothing of it lost
+    assert after["events"][-1] == ["HELD", 70]
+    assert after["on_reserve_at_open"]  # still full: no room to make the reserve again
+    assert freed["new_pick"] > 0 and not freed["on_reserve"] and freed["reserve_bytes"] >= 256 * 1024

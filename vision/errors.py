@@ -154,3 +154,12 @@ class JournalError(CellError):
     since it must not act on what it cannot record."""
 
     alarm = 70
+
+
+class DiskFull(JournalError):
+    """The disk is full and the journal runs on its reserve: `written` says whether this record made it
+    to disk (records of work done do; new work is refused until space is freed)."""
+
+    def __init__(self, message: str, written: bool) -> None:
+        self.written = written
+        super().__init__(message)

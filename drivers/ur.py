@@ -74,6 +74,8 @@ class URRobot:
         self._moving_linear = False
         self._tcp = np.zeros(6)
         self._stamp: tuple[object, float] = (None, 0.0)  # the state stream's last timestamp, and when it was new
+        self._stalling = False  # the stream was seen stalled and has not brought a new packet since
+        self._stall_stopped_program = False  # the last stall ended with the program stopped, and it has not run since
         self._payload: tuple[float, list[float]] | None = None
 
     # ------------------------------------------------------------------ link
@@ -188,12 +190,23 @@ class URRobot:
         raise DeviceConnectionError(self.device, why)
 
     def _kick(self) -> None:
+        """Kick the controller's watchdog, and watch the state stream between the cell's calls, so that a
+        stall is seen even while the arm is at rest."""
         while not self._closing.wait(1.0 / self.settings.kick_hz):
-            if self.connected:
+            if not self.connected:
+                continue
+            with self._lock:
+                started = time.monotonic()
                 try:
                     self._round_trip("control", "kickWatchdog")
                 except DeviceError:
                     pass  # the next command reports it; a missed kick is what the watchdog is for
+                if time.monotonic() - started > self.settings.stale_s:
+                    self._stalling = True  # the controller kept the kick waiting: its streams stalled with it
+            try:
+                self._note_stream(self._round_trip("status"), "watch")
+            except DeviceError:
+                pass
 
     def _checked(self, what: str, result: object) -> None:
         """ur-rtde's False: find out why from the controller's state and raise that."""
@@ -206,6 +219,7 @@ class URRobot:
             time.sleep(self.settings.poll_s)
             state = self.safety()
         self._raise_for(state, what)
+        self._raise_if_stopped_by_a_stall(state, what)
         if not state.program_running:
             log.warning("robot_program_stopped", host=self.host, command=what)
             self._restart_program()
@@ -229,12 +243,35 @@ class URRobot:
         status = self._call("status")
         if not status["q"]:
             raise DeviceTimeout(self.device, "the controller's state stream has stopped")
+        self._note_stream(status, "state")
+        return status
+
+    def _note_stream(self, status: dict[str, Any], what: str) -> None:
+        """Track the stream's timestamp: one unchanged for stale_s is a stall (DeviceTimeout), and the first
+        new packet after a stall tells whether the program outlived it."""
+        with self._lock:  # the watchdog kicker notes the stream too
+            self._note_stream_locked(status, what)
+
+    def _note_stream_locked(self, status: dict[str, Any], what: str) -> None:
         now = time.monotonic()
         if status["timestamp"] != self._stamp[0]:
             self._stamp = (status["timestamp"], now)
+            running = status["runtime_state"] == PLAYING
+            if self._stalling:
+                self._stalling = False
+                self._stall_stopped_program = not running
+                log.warning("robot_stream_resumed", host=self.host, program_running=running)
+            elif running:
+                self._stall_stopped_program = False
         elif now - self._stamp[1] > self.settings.stale_s:
-            raise DeviceTimeout(self.device, f"the controller's state stream stalled for {now - self._stamp[1]:.1f} s")
-        return status
+            self._stalling = True
+            raise DeviceTimeout(self.device, f"{what}: the controller's state stream stalled for {now - self._stamp[1]:.1f} s")
+
+    def _raise_if_stopped_by_a_stall(self, state: SafetyState, what: str) -> None:
+        """A program found stopped that stopped during a stall of the stream (its watchdog's kicks and the
+        cell's commands went unanswered with it) is the stall's timeout, not a refusal or an interruption."""
+        if not state.program_running and self._stall_stopped_program:
+            raise DeviceTimeout(self.device, f"{what}: the controller's program stopped while its state stream stalled")
 
     # ------------------------------------------------------------------ program
     def _wait_program(self) -> None:
@@ -257,6 +294,7 @@ class URRobot:
         expired, or a stop from outside) is said so, not taken for a refusal of this command."""
         state = self.safety()
         self._raise_for(state, what)
+        self._raise_if_stopped_by_a_stall(state, what)
         if not state.program_running:
             raise MotionInterrupted(self.device, f"{what}: the controller's program had stopped (its RTDE watchdog "
                                                  "expired, or it was stopped from outside)")
@@ -324,17 +362,14 @@ class URRobot:
             self._program_running(command)
             self._checked(command, self._call("control", command, target, speed, acceleration, True))
         started = time.monotonic()
-        last_stamp, last_fresh = None, started
         while True:
             time.sleep(self.settings.poll_s)
             status = self._round_trip("status")  # a link lost mid-move is reported, not papered over
             now = time.monotonic()
-            if status["timestamp"] != last_stamp:
-                last_stamp, last_fresh = status["timestamp"], now
-            elif now - last_fresh > self.settings.stale_s:
-                raise DeviceTimeout(self.device, f"{command}: the state stream stalled for {now - last_fresh:.1f} s")
+            self._note_stream(status, command)
             state = SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == PLAYING)
             self._raise_for(state, command)
+            self._raise_if_stopped_by_a_stall(state, command)
             if not state.program_running:
                 self._interrupted(command, f"the control program stopped during the move ({state})")
             if status["progress"] < 0:

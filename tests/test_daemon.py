@@ -32,6 +32,7 @@ def test_health_and_status_answer_over_http(run) -> None:
     assert (first["state"], first["mode"], first["alarm"]) == ("STOPPED", "PRODUCTION", 0)
     assert first["counters"] == {"delivered": 0, "skipped": 0, "failed": 0} and first["last_cycle"] is None
     assert first["robot_safety_mode"] == 1.0 and first["plc_heartbeat_age_s"] < 3.0
+    assert (first["journal_on_reserve"], first["journal_unwritten"]) == (False, 0)
     final = run["final_status"]
     assert final["state"] == "COMPLETE" and final["counters"]["delivered"] >= 1
     assert final["last_cycle"]["recipe"] == "s2-small" and final["journal_bytes"] > first["journal_bytes"]

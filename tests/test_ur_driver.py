@@ -6,10 +6,12 @@ import math
 import os
 import signal
 import threading
+import time
 
 import numpy as np
 import pytest
 
+from drivers import ur_link
 from drivers.gripper import GripperSettings, PinGripper
 from drivers.ur import URRobot, URSettings
 from simulators.ur.kinematics import MODELS, forward
@@ -220,6 +222,14 @@ def test_a_stop_with_the_link_gone_does_not_reconnect_first(cell) -> None:
     assert robot.safety().program_running  # the next call reconnects
 
 
+def _stream_flowing(robot: URRobot) -> bool:
+    try:
+        robot.tool_inputs(fresh=True)
+        return True
+    except DeviceTimeout:
+        return False
+
+
 def test_a_stalled_stream_is_a_timeout_not_a_hang() -> None:
     with ur_simulator(speedup=10.0) as (host, sim):
         robot = URRobot(host, URSettings(stale_s=0.3))
@@ -228,16 +238,7 @@ def test_a_stalled_stream_is_a_timeout_not_a_hang() -> None:
             threading.Timer(0.05, lambda: sim.fault("stall_stream", seconds=1.0)).start()
             with pytest.raises(DeviceTimeout, match="stalled"):
                 robot.move_joints(robot.joints() + [1.0, 0, 0, 0, 0, 0], 0.5, 0.5)
-            wait_until(lambda: robot.safety().ready, what="the stream to resume")
-
-            def flowing() -> bool:
-                try:
-                    robot.tool_inputs(fresh=True)
-                    return True
-                except DeviceTimeout:
-                    return False
-
-            wait_until(flowing, what="the stall to end")
+            wait_until(lambda: _stream_flowing(robot), what="the stall to end")
             gripper = PinGripper(robot, GripperSettings(open_timeout_s=0.1))
             sim.request("fingers", pins=[True, True], delay_s=0.5)
             gripper.close()
@@ -246,6 +247,34 @@ def test_a_stalled_stream_is_a_timeout_not_a_hang() -> None:
                 gripper.open()
         finally:
             robot.close()
+
+
+def test_a_program_that_stopped_during_a_stall_at_rest_is_the_stalls_timeout(cell) -> None:
+    robot, sim = cell
+    sim.fault("stall_stream", seconds=1.5)  # longer than the watchdog's 0.5 s: the kicks go unanswered with it
+    wait_until(lambda: sim.state()["runtime_state"] == "STOPPED", timeout_s=3.0, what="the watchdog")
+    wait_until(lambda: _stream_flowing(robot), timeout_s=5.0, what="the stall to end")
+    with pytest.raises(DeviceTimeout, match="program stopped while its state stream stalled"):
+        robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)  # not a refusal, not an interruption
+    robot.recover()
+    robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)
+    assert sim.moves()[-1]["result"] == "reached"
+
+
+def test_a_failed_call_gives_ur_rtde_time_to_see_the_connection_drop() -> None:
+    class Receive:  # ur-rtde's receive thread sees the drop some cycles after the call that failed with it
+        def __init__(self, seen_after_s: float) -> None:
+            self.lost_at = time.monotonic() + seen_after_s
+
+        def isConnected(self) -> bool:
+            return time.monotonic() < self.lost_at
+
+    class Control:
+        def isConnected(self) -> bool:
+            return True
+
+    assert not ur_link._still_connected(Receive(0.05), Control())  # lost: a DeviceConnectionError (41), not a refusal
+    assert ur_link._still_connected(Receive(60.0), Control())  # still up: the controller refused the call
 
 
 def test_a_refused_script_is_retried_with_backoff() -> None:

@@ -74,8 +74,8 @@ class URRobot:
         self._moving_linear = False
         self._tcp = np.zeros(6)
         self._stamp: tuple[object, float] = (None, 0.0)  # the state stream's last timestamp, and when it was new
-        self._stalling = False  # the stream was seen stalled and has not brought a new packet since
-        self._stall_stopped_program = False  # the last stall ended with the program stopped, and it has not run since
+        self._stall_gap_s = 0.0
+        self._stall_stopped_program = False  # the last gap in the stream ended with the program stopped, and it has not run since
         self._payload: tuple[float, list[float]] | None = None
 
     # ------------------------------------------------------------------ link
@@ -195,18 +195,11 @@ class URRobot:
         while not self._closing.wait(1.0 / self.settings.kick_hz):
             if not self.connected:
                 continue
-            with self._lock:
-                started = time.monotonic()
-                try:
-                    self._round_trip("control", "kickWatchdog")
-                except DeviceError:
-                    pass  # the next command reports it; a missed kick is what the watchdog is for
-                if time.monotonic() - started > self.settings.stale_s:
-                    self._stalling = True  # the controller kept the kick waiting: its streams stalled with it
             try:
+                self._round_trip("control", "kickWatchdog")
                 self._note_stream(self._round_trip("status"), "watch")
             except DeviceError:
-                pass
+                pass  # the next command reports it; a missed kick is what the watchdog is for
 
     def _checked(self, what: str, result: object) -> None:
         """ur-rtde's False: find out why from the controller's state and raise that."""
@@ -247,31 +240,32 @@ class URRobot:
         return status
 
     def _note_stream(self, status: dict[str, Any], what: str) -> None:
-        """Track the stream's timestamp: one unchanged for stale_s is a stall (DeviceTimeout), and the first
-        new packet after a stall tells whether the program outlived it."""
+        """Track the stream's timestamp, read at least at the kicker's rate: one unchanged for stale_s is a
+        stall (DeviceTimeout). The first new packet after a gap that long (the reads came back unchanged,
+        or not at all: ur-rtde's kick waits on its stalled stream) tells whether the program outlived it."""
         with self._lock:  # the watchdog kicker notes the stream too
-            self._note_stream_locked(status, what)
-
-    def _note_stream_locked(self, status: dict[str, Any], what: str) -> None:
-        now = time.monotonic()
-        if status["timestamp"] != self._stamp[0]:
-            self._stamp = (status["timestamp"], now)
+            now = time.monotonic()
+            gap = now - self._stamp[1]
+            if status["timestamp"] == self._stamp[0]:
+                if gap > self.settings.stale_s:
+                    raise DeviceTimeout(self.device, f"{what}: the controller's state stream stalled for {gap:.1f} s")
+                return
             running = status["runtime_state"] == PLAYING
-            if self._stalling:
-                self._stalling = False
+            if gap > self.settings.stale_s:
+                self._stall_gap_s = gap
                 self._stall_stopped_program = not running
-                log.warning("robot_stream_resumed", host=self.host, program_running=running)
+                if not running:
+                    log.warning("robot_program_stopped_in_a_gap", host=self.host, gap_s=round(gap, 2))
             elif running:
                 self._stall_stopped_program = False
-        elif now - self._stamp[1] > self.settings.stale_s:
-            self._stalling = True
-            raise DeviceTimeout(self.device, f"{what}: the controller's state stream stalled for {now - self._stamp[1]:.1f} s")
+            self._stamp = (status["timestamp"], now)
 
     def _raise_if_stopped_by_a_stall(self, state: SafetyState, what: str) -> None:
         """A program found stopped that stopped during a stall of the stream (its watchdog's kicks and the
         cell's commands went unanswered with it) is the stall's timeout, not a refusal or an interruption."""
         if not state.program_running and self._stall_stopped_program:
-            raise DeviceTimeout(self.device, f"{what}: the controller's program stopped while its state stream stalled")
+            raise DeviceTimeout(self.device, f"{what}: the controller's program stopped while no new state reached the "
+                                             f"cell for {self._stall_gap_s:.1f} s (its stream or the link stalled)")
 
     # ------------------------------------------------------------------ program
     def _wait_program(self) -> None:

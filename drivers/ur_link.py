@@ -3,14 +3,16 @@
 Why a process: ur-rtde 1.6's background threads crash or abort their process when the controller's
 connection drops (its own reconnect runs from the receive thread), and its constructors hold the
 GIL for as long as they wait. Here a lost connection ends only this child; the driver sees the pipe
-close and starts a fresh one. The child exits as soon as the receive stream reports it is no longer
-connected, rather than trusting ur-rtde's half-reconnected state.
+close and starts a fresh one. The child exits as soon as ur-rtde reports the connection lost, even in
+the middle of a call (ur-rtde retries inside it for seconds), rather than trusting its
+half-reconnected state.
 """
 
 from __future__ import annotations
 
 import os
 import sys
+import threading
 import time
 from multiprocessing.connection import Connection
 from typing import Any
@@ -52,9 +54,9 @@ def serve(connection: Connection, host: str) -> None:
         os._exit(0)
     connection.send(("ok", None))
     targets = {"receive": receive, "control": control, "io": io, "dashboard": dashboard}
+    closing = threading.Event()
+    threading.Thread(target=_end_when_disconnected, args=(receive, control, closing), daemon=True).start()
     while True:
-        if not receive.isConnected():
-            os._exit(3)  # the pipe closing tells the parent; destructors would abort on the dead sockets
         if not connection.poll(HEALTH_PERIOD_S):
             continue
         try:
@@ -63,6 +65,7 @@ def serve(connection: Connection, host: str) -> None:
             os._exit(0)  # the parent is gone: stop kicking the watchdog, so the arm stops
         target, method, args = request
         if target == "close":
+            closing.set()
             for interface in (control, io, receive):
                 interface.disconnect()
             dashboard.disconnect()
@@ -74,6 +77,17 @@ def serve(connection: Connection, host: str) -> None:
         except Exception as error:  # every ur-rtde failure goes back to the parent, which classifies it
             reply = ("error" if _still_connected(receive, control) else "lost", type(error).__name__, str(error))
         connection.send(reply)
+
+
+def _end_when_disconnected(receive: Any, control: Any, closing: threading.Event) -> None:
+    """On a thread of its own: end the process as soon as ur-rtde reports the connection lost, even while
+    a call is under way (ur-rtde retries inside it, for seconds). The pipe closing tells the parent;
+    destructors would abort on the dead sockets."""
+    while receive.isConnected() and control.isConnected():
+        if closing.wait(HEALTH_PERIOD_S):
+            return
+    if not closing.is_set():
+        os._exit(3)
 
 
 def _still_connected(receive: Any, control: Any) -> bool:

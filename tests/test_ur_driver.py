@@ -192,6 +192,27 @@ def test_a_dropped_connection_ends_the_move_and_the_next_call_reconnects(cell) -
     assert sim.moves()[-1]["result"] == "reached"
 
 
+def test_a_connection_dropped_during_a_call_ends_the_call_with_the_link(cell) -> None:
+    robot, sim = cell
+    joints = robot.joints()
+    threading.Timer(0.05, lambda: sim.fault("drop_rtde", seconds=2.0)).start()
+    with pytest.raises(DeviceConnectionError) as dropped:
+        for _ in range(2000):  # bounded: the drop comes within the first calls
+            robot.forward_kinematics(joints)
+    assert "getForwardKinematics" not in str(dropped.value)  # not ur-rtde's own failure after its retries inside the call
+    wait_until(lambda: _reconnects(robot), timeout_s=10.0, what="the controller to take connections again")
+    robot.recover()
+    assert robot.forward_kinematics(joints).shape == (4, 4)
+
+
+def _reconnects(robot: URRobot) -> bool:
+    try:
+        robot.safety()
+        return True
+    except DeviceConnectionError:
+        return False
+
+
 def test_the_watchdog_stops_the_program_when_the_cell_stops_kicking(cell) -> None:
     robot, sim = cell
     assert sim.state()["watchdog_hz"] == FAST.watchdog_hz
@@ -199,11 +220,12 @@ def test_the_watchdog_stops_the_program_when_the_cell_stops_kicking(cell) -> Non
     assert sim.state()["runtime_state"] == "PLAYING"
     link = robot._process.pid
     os.kill(link, signal.SIGSTOP)  # the cell hangs: no more kicks reach the controller
-    try:
+    try:  # resumed as soon as the watchdog fired: a hang longer than stale_s would be a stall of the link
         wait_until(lambda: sim.state()["runtime_state"] == "STOPPED", timeout_s=3.0, what="the watchdog")
     finally:
         os.kill(link, signal.SIGCONT)
     assert any("watchdog" in e for e in sim.state()["events"])
+    wait_until(lambda: not robot.safety().program_running, what="the resumed link to catch up with the stream")
     with pytest.raises(MotionInterrupted, match="program had stopped"):  # not taken for a refusal of the move
         robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)
     with pytest.raises(MotionInterrupted, match="program had stopped"):
@@ -251,10 +273,11 @@ def test_a_stalled_stream_is_a_timeout_not_a_hang() -> None:
 
 def test_a_program_that_stopped_during_a_stall_at_rest_is_the_stalls_timeout(cell) -> None:
     robot, sim = cell
-    sim.fault("stall_stream", seconds=1.5)  # longer than the watchdog's 0.5 s: the kicks go unanswered with it
+    sim.fault("stall_stream", seconds=1.5)  # longer than the watchdog's 0.5 s, and the kicks are lost with it
+    sim.fault("lose_kicks", seconds=1.5)
     wait_until(lambda: sim.state()["runtime_state"] == "STOPPED", timeout_s=3.0, what="the watchdog")
     wait_until(lambda: _stream_flowing(robot), timeout_s=5.0, what="the stall to end")
-    with pytest.raises(DeviceTimeout, match="program stopped while its state stream stalled"):
+    with pytest.raises(DeviceTimeout, match="program stopped while no new state reached the cell"):
         robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)  # not a refusal, not an interruption
     robot.recover()
     robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)

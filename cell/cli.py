@@ -29,6 +29,7 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("vision", "measure-pin"), "cell.vision_cli", "measure the pins in a close-up image"),
     Subcommand(("vision", "find-wickets"), "cell.vision_cli", "find wickets (marker and both pins) in an overview image"),
     Subcommand(("vision", "annotate"), "cell.vision_cli", "draw what the vision found into a PNG"),
+    Subcommand(("optics",), "cell.optics_cli", "lens and light planning: depth of field, field of view, f-number, illuminance"),
     Subcommand(("sim", "ur"), "simulators.ur.cli", "serve a simulated UR controller (RTDE, dashboard, script socket)"),
     Subcommand(("sim", "plc"), "simulators.plc.cli", "serve a simulated line PLC over Modbus TCP"),
     Subcommand(("sim", "camera"), "simulators.camera.cli", "serve a simulated GigE Vision camera (run it in unshare -n)"),

@@ -41,6 +41,11 @@ class CalibrationError(CellError):
     alarm = 20
 
 
+class OpticsError(CellError):
+    """An optics plan asked of values no lens has (a focal length of zero, an object inside the focal
+    length, ...): the message names the option. Never reaches the PLC: it is a planning tool's."""
+
+
 class VisionError(CellError):
     """An image cannot be analysed (empty, wrong size, nothing found where something must be)."""
 

@@ -29,6 +29,7 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("vision", "measure-pin"), "cell.vision_cli", "measure the pins in a close-up image"),
     Subcommand(("vision", "find-wickets"), "cell.vision_cli", "find wickets (marker and both pins) in an overview image"),
     Subcommand(("vision", "annotate"), "cell.vision_cli", "draw what the vision found into a PNG"),
+    Subcommand(("calibrate", "image-distance"), "cell.calibrate_cli", "the image distance from images along the camera's axis (thesis 4.4)"),
     Subcommand(("optics",), "cell.optics_cli", "lens and light planning: depth of field, field of view, f-number, illuminance"),
     Subcommand(("sim", "ur"), "simulators.ur.cli", "serve a simulated UR controller (RTDE, dashboard, script socket)"),
     Subcommand(("sim", "plc"), "simulators.plc.cli", "serve a simulated line PLC over Modbus TCP"),
@@ -42,6 +43,7 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("bench", "camera"), "simulators.bench.camera", "trigger-to-numpy latency over GigE Vision (in unshare -n)"),
     Subcommand(("bench", "assignment"), "simulators.bench.assignment", "pin assignment over many random and adversarial pallets"),
     Subcommand(("bench", "cell"), "simulators.bench.cell", "the cell controller over 20 seeded pallets on the twin (in unshare -n)"),
+    Subcommand(("bench", "image-distance"), "simulators.bench.image_distance", "image distance from motion against the truth and calibrateCamera"),
     Subcommand(("bench", "faults"), "simulators.bench.faults", "fault matrix, kill -9 and the long run of the daemon on the twin (in unshare -n)"),
 )
 

@@ -92,3 +92,19 @@ def _series(values: ArrayLike, name: str) -> Array:
     if not np.all(np.isfinite(v)):
         raise ValueError(f"{name} must be finite, got NaN or infinity at index {int(np.argmin(np.isfinite(v)))}")
     return v
+
+
+T_975_SMALL = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)  # dof 1..10
+Z_975 = 1.959964
+
+
+def t_quantile_975(dof: int) -> float:
+    """Student's t at 97.5 % (a two-sided 95 % interval): tabulated to dof 10, beyond by the Cornish-Fisher
+    expansion in 1/dof (better than 1e-4 there)."""
+    if dof < 1:
+        raise ValueError(f"a t quantile needs at least 1 degree of freedom, got {dof}")
+    if dof <= len(T_975_SMALL):
+        return T_975_SMALL[dof - 1]
+    z, n = Z_975, float(dof)
+    return (z + (z**3 + z) / (4 * n) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * n**2)
+            + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * n**3))

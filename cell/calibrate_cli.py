@@ -1,0 +1,94 @@
+"""`wicket-cell calibrate ...`: the calibrations a cell integrator runs once per camera setting.
+
+    calibrate image-distance   the image distance i from images of a chessboard along the camera's axis
+                               (thesis 4.4), with its 95 % interval
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import re
+from dataclasses import asdict
+from pathlib import Path
+
+import cv2
+
+from vision.errors import CalibrationError
+from vision.image_distance import central_square_px, image_distance
+
+
+def _pattern(text: str) -> tuple[int, int]:
+    match = re.fullmatch(r"(\d+)x(\d+)", text)
+    if match is None or min(int(match.group(1)), int(match.group(2))) < 2:
+        raise argparse.ArgumentTypeError(f"expected COLSxROWS inner corners (each at least 2), got {text!r}")
+    return int(match.group(1)), int(match.group(2))
+
+
+def _shot(text: str) -> tuple[Path, float]:
+    path, _, z = text.rpartition("=")
+    try:
+        return Path(path), float(z)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected IMAGE=Z_MM, got {text!r}") from None
+
+
+def shots_from_list(listing: Path) -> list[tuple[Path, float]]:
+    """A CSV with the columns image and z_mm; image paths relative to the CSV."""
+    if not listing.is_file():
+        raise CalibrationError(f"{listing}: no such file")
+    with listing.open(newline="") as file:
+        reader = csv.DictReader(file)
+        if reader.fieldnames is None or not {"image", "z_mm"} <= set(reader.fieldnames):
+            raise CalibrationError(f"{listing}: expected the columns image and z_mm, got {reader.fieldnames}")
+        shots = []
+        for line, row in enumerate(reader, start=2):
+            try:
+                shots.append((listing.parent / row["image"], float(row["z_mm"])))
+            except (TypeError, ValueError):
+                raise CalibrationError(f"{listing}: line {line}: z_mm must be a number, got {row['z_mm']!r}") from None
+    return shots
+
+
+def _image_distance(args: argparse.Namespace) -> int:
+    shots = list(args.shots) + (shots_from_list(args.list) if args.list else [])
+    if not shots:
+        raise CalibrationError("no images: give IMAGE=Z_MM arguments or --list FILE.csv")
+    sizes = []
+    for path, _ in shots:
+        image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            raise CalibrationError(f"{path}: not an image OpenCV can read")
+        sizes.append(central_square_px(image, args.pattern, str(path)))
+    found = image_distance([z for _, z in shots], sizes, args.square_mm, args.dz_mm, args.pairs)
+    if args.json:
+        print(json.dumps({**asdict(found), "half_width_px": found.half_width_px,
+                          "squares_px": {str(p): s for (p, _), s in zip(shots, sizes)}}, indent=1))
+        return 0
+    print(f"image distance i = {found.i_px:.1f} px, 95 % interval {found.low_px:.1f} - {found.high_px:.1f} px "
+          f"(+-{found.half_width_px:.1f}), from {found.pairs} pairs of images {found.dz_mm:g} mm apart")
+    print(f"single estimates: sd {found.sd_px:.1f} px; the board {min(found.board_mm):.1f} - {max(found.board_mm):.1f} mm "
+          "from the lens centre at the pairs' far images (eq. 4.18)")
+    return 0
+
+
+def _image_distance_command(argv: list[str], prog: str) -> int:
+    parser = argparse.ArgumentParser(prog=prog, description="The image distance i from images of a chessboard taken while the "
+                                     "camera moved along its axis (thesis 4.4; docs/calibration.md).")
+    parser.add_argument("shots", nargs="*", type=_shot, metavar="IMAGE=Z_MM",
+                        help="an image and the camera's position along its axis (larger: farther from the board)")
+    parser.add_argument("--list", type=Path, help="a CSV with the columns image and z_mm (paths relative to it)")
+    parser.add_argument("--pattern", type=_pattern, required=True, help="the board's inner corners, COLSxROWS (e.g. 9x6)")
+    parser.add_argument("--square-mm", type=float, required=True, help="the side of a square")
+    parser.add_argument("--dz-mm", type=float, default=100.0, help="the distance between the two images of a pair (default 100)")
+    parser.add_argument("--pairs", type=int, default=None, help="how many pairs (default: every pair dz apart)")
+    parser.add_argument("--json", action="store_true")
+    return _image_distance(parser.parse_args(argv))
+
+
+COMMANDS = {"image-distance": _image_distance_command}
+
+
+def main(argv: list[str], prog: str) -> int:
+    return COMMANDS[prog.split()[-1]](argv, prog)

@@ -1,0 +1,130 @@
+"""`wicket-cell bench image-distance`: image distance from motion (thesis 4.4) on simulated chessboard images.
+
+The thesis' experiment on the twin's camera: 30 images of a chessboard, the camera moving straight up
+from the second capture distance in 10 mm steps. Its Tables 5.1-5.2 again (N pairs dz apart, the
+mean and 95 % interval of eq. 4.19), against the camera's true image distance and against OpenCV's
+calibrateCamera on views of a larger board; then how often the 95 % interval holds the truth when
+the sensor noise is drawn again (one seed per draw).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import cv2
+import numpy as np
+
+from simulators.bench.tables import markdown
+from simulators.scene.boards import Chessboard, board_radiance, expose
+from simulators.scene.render import Optics
+from vision.camera import CameraModel
+from vision.config import WIDE_CAMERA, load_camera
+from vision.geometry import Array, make_transform
+from vision.image_distance import SUBPIX, central_square_px, image_distance
+
+MOTION_BOARD = Chessboard((10, 7), 10.0)  # the thesis' 10 mm squares
+VIEWS_BOARD = Chessboard((14, 10), 15.0)  # for calibrateCamera: one that fills the image
+OPTICS = Optics(f_number=11.0, focus_distance_mm=400.0)
+DZ_ROWS = (10, 50, 100, 150, 200)  # Table 5.1: 10 pairs
+N_ROWS = (5, 10, 15, 20)  # Table 5.2: dz 100 mm
+COVERED = ((10, 100), (10, 200), (20, 100))  # (pairs, dz) whose interval is checked over the seeds
+
+
+def motion_radiances(camera: CameraModel, start_mm: float, step_mm: float, images: int) -> tuple[list[float], list[np.ndarray]]:
+    """The board straight below the camera at each height (a little off the axis, as laid by hand)."""
+    cols, rows = MOTION_BOARD.pattern
+    s = MOTION_BOARD.square_mm
+    heights = [start_mm + step_mm * k for k in range(images)]
+    radiances = [board_radiance(camera, MOTION_BOARD, make_transform(np.eye(3), [-(cols - 1) / 2 * s + 3.0, -(rows - 1) / 2 * s - 2.0, z]),
+                                OPTICS) for z in heights]
+    return heights, radiances
+
+
+def views(camera: CameraModel) -> list[Array]:
+    """Poses of the larger board for calibrateCamera: tilted up to 30 degrees, at 350-500 mm, spread over the image."""
+    cols, rows = VIEWS_BOARD.pattern
+    s = VIEWS_BOARD.square_mm
+    poses = []
+    for k, (ax, ay, dx, dy, z) in enumerate([(0, 0, 0, 0, 400), (25, 0, 0, 0, 420), (-25, 0, 0, 0, 420), (0, 25, 0, 0, 420),
+                                             (0, -25, 0, 0, 420), (18, 18, 30, 20, 450), (-18, 18, -30, 20, 450),
+                                             (18, -18, 30, -20, 450), (-18, -18, -30, -20, 450), (0, 0, 60, 40, 500),
+                                             (0, 0, -60, -40, 500), (30, 0, 0, 30, 480), (0, 30, 40, 0, 480), (10, -10, 0, 0, 350)]):
+        rotation, _ = cv2.Rodrigues(np.radians([ax, ay, 5.0 * (k % 3 - 1)]))
+        centre = np.array([(cols - 1) / 2 * s, (rows - 1) / 2 * s, 0.0])
+        poses.append(make_transform(rotation, np.array([dx, dy, z]) - rotation @ centre))
+    return poses
+
+
+def opencv_focal_px(camera: CameraModel, seed: int) -> dict:
+    """calibrateCamera on the larger board's views: its fx, fy and reprojection error."""
+    object_points, image_points = [], []
+    for k, pose in enumerate(views(camera)):
+        image = expose(board_radiance(camera, VIEWS_BOARD, pose, OPTICS), seed=seed * 100 + k)
+        found, corners = cv2.findChessboardCorners(image, VIEWS_BOARD.pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH)
+        if found:
+            image_points.append(cv2.cornerSubPix(image, corners, (5, 5), (-1, -1), SUBPIX))
+            object_points.append(VIEWS_BOARD.corners_mm().astype(np.float32))
+    rms, matrix, _, _, _ = cv2.calibrateCamera(object_points, image_points, camera.image_size, None, None)
+    return {"fx_px": float(matrix[0, 0]), "fy_px": float(matrix[1, 1]), "rms_px": float(rms), "views": len(image_points)}
+
+
+def squares(radiances: list[np.ndarray], seed: int) -> list[float]:
+    return [central_square_px(expose(r, seed=seed * 1000 + k), MOTION_BOARD.pattern, f"image {k}") for k, r in enumerate(radiances)]
+
+
+def run(seeds: int, images: int = 30, start_mm: float = 300.0, step_mm: float = 10.0) -> dict:
+    camera = load_camera(WIDE_CAMERA)
+    truth = camera.camera_matrix[0, 0]
+    heights, radiances = motion_radiances(camera, start_mm, step_mm, images)
+    first = squares(radiances, 0)
+    opencv = opencv_focal_px(camera, 0)
+
+    def row(pairs: int, dz: float) -> dict:
+        found = image_distance(heights, first, MOTION_BOARD.square_mm, dz, pairs)
+        return {"pairs": pairs, "dz_mm": dz, "i_px": found.i_px, "low_px": found.low_px, "high_px": found.high_px,
+                "half_width_px": found.half_width_px, "off_truth_pct": 100 * (found.i_px / truth - 1),
+                "off_opencv_pct": 100 * (found.i_px / opencv["fx_px"] - 1)}
+
+    held = {f"{n}x{dz}": 0 for n, dz in COVERED}
+    for seed in range(seeds):
+        measured = first if seed == 0 else squares(radiances, seed)
+        for n, dz in COVERED:
+            found = image_distance(heights, measured, MOTION_BOARD.square_mm, dz, n)
+            held[f"{n}x{dz}"] += found.low_px <= truth <= found.high_px
+    return {"truth_px": truth, "opencv": opencv, "images": images, "start_mm": start_mm, "step_mm": step_mm,
+            "by_dz": [row(10, dz) for dz in DZ_ROWS], "by_pairs": [row(n, 100) for n in N_ROWS],
+            "coverage": {key: count / seeds for key, count in held.items()}, "seeds": seeds}
+
+
+def _table(rows: list[dict]) -> str:
+    return markdown(["pairs", "dz mm", "i px", "95 % interval px", "+-", "vs truth", "vs calibrateCamera"],
+                    [[str(r["pairs"]), f"{r['dz_mm']:g}", f"{r['i_px']:.1f}", f"{r['low_px']:.1f} - {r['high_px']:.1f}",
+                      f"{r['half_width_px']:.1f}", f"{r['off_truth_pct']:+.2f} %", f"{r['off_opencv_pct']:+.2f} %"] for r in rows])
+
+
+def main(argv: list[str], prog: str) -> int:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=100, help="sensor-noise draws for the interval's coverage (default 100)")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    if args.seeds < 1:
+        parser.error("--seeds must be at least 1")
+    report = run(args.seeds)
+    if args.json:
+        print(json.dumps(report, indent=1))
+        return 0
+    cv = report["opencv"]
+    print(f"Image distance from motion: {report['images']} images from {report['start_mm']:g} mm up in {report['step_mm']:g} mm steps, "
+          f"the twin's 8 mm camera (true i = {report['truth_px']:g} px)")
+    print(f"calibrateCamera on {cv['views']} views of a {VIEWS_BOARD.squares[0]}x{VIEWS_BOARD.squares[1]} board: "
+          f"fx {cv['fx_px']:.1f} px, fy {cv['fy_px']:.1f} px, reprojection {cv['rms_px']:.3f} px\n")
+    print("10 pairs, dz changing (Table 5.1):\n")
+    print(_table(report["by_dz"]))
+    print("\ndz 100 mm, pairs changing (Table 5.2):\n")
+    print(_table(report["by_pairs"]))
+    print(f"\nThe 95 % interval holds the true i, over {report['seeds']} draws of the sensor noise:")
+    for key, share in report["coverage"].items():
+        pairs, dz = key.split("x")
+        print(f"- {pairs} pairs {dz} mm apart: {100 * share:.0f} %")
+    return 0

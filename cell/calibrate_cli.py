@@ -2,6 +2,8 @@
 
     calibrate image-distance   the image distance i from images of a chessboard along the camera's axis
                                (thesis 4.4), with its 95 % interval
+    calibrate camera           the camera matrix and distortion from views of a chessboard or ChArUco
+                               board, with each view's fit and a coverage picture
 """
 
 from __future__ import annotations
@@ -14,15 +16,18 @@ from dataclasses import asdict
 from pathlib import Path
 
 import cv2
+import numpy as np
 
+from vision.camera_calibration import Board, View, calibrate, coverage_picture
+from vision.config import save_camera
 from vision.errors import CalibrationError
 from vision.image_distance import central_square_px, image_distance
 
 
-def _pattern(text: str) -> tuple[int, int]:
+def _cols_by_rows(text: str) -> tuple[int, int]:
     match = re.fullmatch(r"(\d+)x(\d+)", text)
     if match is None or min(int(match.group(1)), int(match.group(2))) < 2:
-        raise argparse.ArgumentTypeError(f"expected COLSxROWS inner corners (each at least 2), got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected COLSxROWS (each at least 2), got {text!r}")
     return int(match.group(1)), int(match.group(2))
 
 
@@ -55,12 +60,7 @@ def _image_distance(args: argparse.Namespace) -> int:
     shots = list(args.shots) + (shots_from_list(args.list) if args.list else [])
     if not shots:
         raise CalibrationError("no images: give IMAGE=Z_MM arguments or --list FILE.csv")
-    sizes = []
-    for path, _ in shots:
-        image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-        if image is None:
-            raise CalibrationError(f"{path}: not an image OpenCV can read")
-        sizes.append(central_square_px(image, args.pattern, str(path)))
+    sizes = [central_square_px(_read_grey(path), args.pattern, str(path)) for path, _ in shots]
     found = image_distance([z for _, z in shots], sizes, args.square_mm, args.dz_mm, args.pairs)
     if args.json:
         print(json.dumps({**asdict(found), "half_width_px": found.half_width_px,
@@ -79,7 +79,7 @@ def _image_distance_command(argv: list[str], prog: str) -> int:
     parser.add_argument("shots", nargs="*", type=_shot, metavar="IMAGE=Z_MM",
                         help="an image and the camera's position along its axis (larger: farther from the board)")
     parser.add_argument("--list", type=Path, help="a CSV with the columns image and z_mm (paths relative to it)")
-    parser.add_argument("--pattern", type=_pattern, required=True, help="the board's inner corners, COLSxROWS (e.g. 9x6)")
+    parser.add_argument("--pattern", type=_cols_by_rows, required=True, help="the board's inner corners, COLSxROWS (e.g. 9x6)")
     parser.add_argument("--square-mm", type=float, required=True, help="the side of a square")
     parser.add_argument("--dz-mm", type=float, default=100.0, help="the distance between the two images of a pair (default 100)")
     parser.add_argument("--pairs", type=int, default=None, help="how many pairs (default: every pair dz apart)")
@@ -87,7 +87,66 @@ def _image_distance_command(argv: list[str], prog: str) -> int:
     return _image_distance(parser.parse_args(argv))
 
 
-COMMANDS = {"image-distance": _image_distance_command}
+def _read_grey(path: Path) -> np.ndarray:
+    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if image is None:
+        raise CalibrationError(f"{path}: not an image OpenCV can read")
+    return image
+
+
+def _camera(args: argparse.Namespace) -> int:
+    board = Board(args.board, args.squares, args.square_mm, args.marker_mm or 0.0, args.dictionary)
+    views, not_found, size = [], [], None
+    for path in args.images:
+        image = _read_grey(path)
+        if size is None:
+            size = (image.shape[1], image.shape[0])
+        elif (image.shape[1], image.shape[0]) != size:
+            raise CalibrationError(f"{path}: {image.shape[1]}x{image.shape[0]} px, the first image was {size[0]}x{size[1]}")
+        try:
+            views.append(View(str(path), *board.detect(image, str(path))))
+        except CalibrationError as error:
+            not_found.append(str(error))
+    if size is None:
+        raise CalibrationError("no images given")
+    result = calibrate(views, size, args.pixel_um)
+    save_camera(result.camera, args.output)
+    if args.coverage:
+        cv2.imwrite(str(args.coverage), coverage_picture(views, result.views, size))
+    if args.json:
+        print(json.dumps({"camera": str(args.output), "rms_px": result.rms_px, "coverage": result.coverage,
+                          "fx_px": float(result.camera.camera_matrix[0, 0]), "fy_px": float(result.camera.camera_matrix[1, 1]),
+                          "views": [asdict(v) for v in result.views], "not_found": not_found}, indent=1))
+        return 0
+    matrix = result.camera.camera_matrix
+    print(f"camera written to {args.output}: fx {matrix[0, 0]:.1f} px, fy {matrix[1, 1]:.1f} px, "
+          f"centre ({matrix[0, 2]:.1f}, {matrix[1, 2]:.1f}) px")
+    print(f"reprojection error {result.rms_px:.3f} px over {sum(v.used for v in result.views)} views; "
+          f"the corners covered {100 * result.coverage:.0f} % of the image" + (f" (picture: {args.coverage})" if args.coverage else ""))
+    for view in result.views:
+        print(f"  {view.name}: {view.rms_px:.3f} px, {view.corners} corners" + ("" if view.used else f" SET ASIDE: {view.why}"))
+    for line in not_found:
+        print(f"  {line} (not used)")
+    return 0
+
+
+def _camera_command(argv: list[str], prog: str) -> int:
+    parser = argparse.ArgumentParser(prog=prog, description="The camera matrix and lens distortion from views of a calibration "
+                                     "board (docs/calibration.md).")
+    parser.add_argument("images", nargs="+", type=Path)
+    parser.add_argument("-o", "--output", type=Path, required=True, help="the camera YAML to write (cell.yaml's camera_file)")
+    parser.add_argument("--board", choices=("chessboard", "charuco"), default="chessboard")
+    parser.add_argument("--squares", type=_cols_by_rows, required=True, help="squares across and down, COLSxROWS (e.g. 10x7)")
+    parser.add_argument("--square-mm", type=float, required=True)
+    parser.add_argument("--marker-mm", type=float, default=None, help="ChArUco: the markers' side")
+    parser.add_argument("--dictionary", default="DICT_5X5_100", help="ChArUco: the markers' ArUco dictionary (default DICT_5X5_100)")
+    parser.add_argument("--pixel-um", type=float, default=None, help="the sensor's pixel size, kept in the YAML for the optics")
+    parser.add_argument("--coverage", type=Path, default=None, help="write a PNG of where the corners were seen")
+    parser.add_argument("--json", action="store_true")
+    return _camera(parser.parse_args(argv))
+
+
+COMMANDS = {"image-distance": _image_distance_command, "camera": _camera_command}
 
 
 def main(argv: list[str], prog: str) -> int:

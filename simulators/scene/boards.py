@@ -1,4 +1,4 @@
-"""Calibration boards seen by the wrist camera: a printed chessboard at any pose, with exact corners.
+"""Calibration boards seen by the wrist camera: a printed chessboard or ChArUco board at any pose.
 
 Rays are cast through every raw (distorted) pixel as for the pallet, so perspective and lens
 distortion are exact. The checker is box-filtered over each pixel's footprint on the board, in
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from simulators.scene.render import Nuisances, Optics, _psf_blur, _sensor, camera_rays
@@ -41,6 +42,64 @@ class Chessboard:
         return np.stack([xs.ravel(), ys.ravel(), np.zeros(cols * rows)], axis=1)
 
 
+@dataclass(frozen=True)
+class Charuco:
+    """A ChArUco board as OpenCV defines it: `squares` (columns, rows) of `square_mm` with markers of
+    `marker_mm` from `dictionary` in the white squares; the board frame's origin is its outer corner
+    at the first square, x along the columns, y along the rows, z into the board."""
+
+    squares: tuple[int, int] = (8, 6)
+    square_mm: float = 20.0
+    marker_mm: float = 15.0
+    dictionary: str = "DICT_5X5_100"
+
+    def opencv(self) -> cv2.aruco.CharucoBoard:
+        return cv2.aruco.CharucoBoard(self.squares, self.square_mm, self.marker_mm,
+                                      cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary)))
+
+
+TEXTURE_PX_PER_MM = 8.0  # the printed ChArUco board's texture: finer than any pixel's footprint on it
+
+
+def charuco_radiance(camera: CameraModel, board: Charuco, T_camera_board: Array, optics: Optics | None = None) -> np.ndarray:
+    """The light reaching each pixel from a ChArUco board, rendered at twice the resolution and binned
+    (its markers have no closed-form box filter), then blurred as `board_radiance`."""
+    optics = optics or Optics()
+    fine = CameraModel((camera.width * 2, camera.height * 2),
+                       np.diag([2.0, 2.0, 1.0]) @ camera.camera_matrix + np.array([[0, 0, 0.5], [0, 0, 0.5], [0, 0, 0]]),
+                       camera.dist_coeffs, camera.pixel_size_um)
+    width_mm, height_mm = board.squares[0] * board.square_mm, board.squares[1] * board.square_mm
+    size = (int(round(width_mm * TEXTURE_PX_PER_MM)), int(round(height_mm * TEXTURE_PX_PER_MM)))
+    dark, light = BOARD_ALBEDO
+    texture = board.opencv().generateImage(size, marginSize=0).astype(np.float32) / 255.0 * (light - dark) + dark
+    x, y, hit = _board_coordinates(fine, T_camera_board)
+    on_board = hit & (x >= 0) & (x < width_mm) & (y >= 0) & (y < height_mm)
+    sampled = cv2.remap(texture, (x * TEXTURE_PX_PER_MM - 0.5).astype(np.float32), (y * TEXTURE_PX_PER_MM - 0.5).astype(np.float32),
+                        cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    radiance = np.where(on_board, sampled, BACKGROUND_ALBEDO).astype(np.float32)
+    radiance = cv2.resize(radiance, camera.image_size, interpolation=cv2.INTER_AREA)
+    return _lens(camera, radiance, T_camera_board, optics)
+
+
+def _board_coordinates(camera: CameraModel, T_camera_board: Array) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where each raw pixel's ray meets the board plane, in board mm, and whether it does (in front)."""
+    rays = camera_rays(camera).astype(float)
+    T_board_camera = invert_transform(np.asarray(T_camera_board, dtype=float))
+    origin = T_board_camera[:3, 3]
+    directions = rays @ T_board_camera[:3, :3].T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -origin[2] / directions[..., 2]
+    hit = np.isfinite(t) & (t > 0)
+    return origin[0] + t * directions[..., 0], origin[1] + t * directions[..., 1], hit
+
+
+def _lens(camera: CameraModel, radiance: np.ndarray, T_camera_board: Array, optics: Optics) -> np.ndarray:
+    """Defocus at the board's distance along the axis, and diffraction."""
+    depth = float(np.abs(np.asarray(T_camera_board, dtype=float)[2, 3]))
+    blur = float(optics.blur_circle_px(camera, np.array([depth]))[0])
+    return _psf_blur(radiance, blur, optics.airy_diameter_px(camera))
+
+
 def _square_wave_box(x: np.ndarray, width: np.ndarray, period_half: float) -> np.ndarray:
     """The mean over [x - width/2, x + width/2] of a square wave of +-1 that is +1 on [0, period_half)."""
     def integral(t: np.ndarray) -> np.ndarray:
@@ -64,15 +123,7 @@ def expose(radiance: np.ndarray, nuisances: Nuisances | None = None, seed: int =
 def board_radiance(camera: CameraModel, board: Chessboard, T_camera_board: Array, optics: Optics | None = None) -> np.ndarray:
     """The light reaching each pixel, lens blur and diffraction included, before the sensor."""
     optics = optics or Optics()
-    rays = camera_rays(camera).astype(float)  # camera frame, one per raw pixel
-    T_board_camera = invert_transform(np.asarray(T_camera_board, dtype=float))
-    origin = T_board_camera[:3, 3]
-    directions = rays @ T_board_camera[:3, :3].T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = -origin[2] / directions[..., 2]
-    hit = np.isfinite(t) & (t > 0)
-    x = origin[0] + t * directions[..., 0]
-    y = origin[1] + t * directions[..., 1]
+    x, y, hit = _board_coordinates(camera, T_camera_board)
     footprint_x = np.abs(np.gradient(x, axis=1)) + np.abs(np.gradient(x, axis=0))
     footprint_y = np.abs(np.gradient(y, axis=1)) + np.abs(np.gradient(y, axis=0))
     s = board.square_mm
@@ -85,9 +136,7 @@ def board_radiance(camera: CameraModel, board: Chessboard, T_camera_board: Array
     on_board = (x > -s - margin) & (x < (cols - 1) * s + margin) & (y > -s - margin) & (y < (rows - 1) * s + margin)
     radiance = np.where(inside_squares, albedo, np.where(on_board, light, BACKGROUND_ALBEDO))
     radiance = np.where(hit, radiance, BACKGROUND_ALBEDO).astype(np.float32)
-    depth = float(np.abs(np.asarray(T_camera_board, dtype=float)[2, 3]))
-    blur = float(optics.blur_circle_px(camera, np.array([depth]))[0])
-    return _psf_blur(radiance, blur, optics.airy_diameter_px(camera))
+    return _lens(camera, radiance, T_camera_board, optics)
 
 
 def board_corners_px(camera: CameraModel, board: Chessboard, T_camera_board: Array) -> Array:

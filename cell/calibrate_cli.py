@@ -4,6 +4,8 @@
                                (thesis 4.4), with its 95 % interval
     calibrate camera           the camera matrix and distortion from views of a chessboard or ChArUco
                                board, with each view's fit and a coverage picture
+    calibrate hand-eye         where the camera sits on the flange, from views of a fixed board and the
+                               flange poses the robot reported, by every calibrateHandEye method
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import argparse
 import csv
 import json
 import re
+from collections.abc import Iterator
 from dataclasses import asdict
 from pathlib import Path
 
@@ -19,8 +22,10 @@ import cv2
 import numpy as np
 
 from vision.camera_calibration import Board, View, calibrate, coverage_picture
-from vision.config import save_camera
+from vision.config import load_camera, save_camera
 from vision.errors import CalibrationError
+from vision.geometry import make_transform, pose_transform
+from vision.hand_eye import solve
 from vision.image_distance import central_square_px, image_distance
 
 
@@ -39,21 +44,26 @@ def _shot(text: str) -> tuple[Path, float]:
         raise argparse.ArgumentTypeError(f"expected IMAGE=Z_MM, got {text!r}") from None
 
 
-def shots_from_list(listing: Path) -> list[tuple[Path, float]]:
-    """A CSV with the columns image and z_mm; image paths relative to the CSV."""
+def _listing(listing: Path, numbers: tuple[str, ...]) -> Iterator[tuple[Path, list[float]]]:
+    """The rows of a CSV with the columns image and `numbers`: the image's path (relative to the CSV) and the numbers."""
     if not listing.is_file():
         raise CalibrationError(f"{listing}: no such file")
     with listing.open(newline="") as file:
         reader = csv.DictReader(file)
-        if reader.fieldnames is None or not {"image", "z_mm"} <= set(reader.fieldnames):
-            raise CalibrationError(f"{listing}: expected the columns image and z_mm, got {reader.fieldnames}")
-        shots = []
+        if reader.fieldnames is None or not {"image", *numbers} <= set(reader.fieldnames):
+            raise CalibrationError(f"{listing}: expected the columns image and {', '.join(numbers)}, got {reader.fieldnames}")
         for line, row in enumerate(reader, start=2):
             try:
-                shots.append((listing.parent / row["image"], float(row["z_mm"])))
+                values = [float(row[name]) for name in numbers]
             except (TypeError, ValueError):
-                raise CalibrationError(f"{listing}: line {line}: z_mm must be a number, got {row['z_mm']!r}") from None
-    return shots
+                raise CalibrationError(f"{listing}: line {line}: {', '.join(numbers)} must be numbers, got "
+                                       f"{[row[name] for name in numbers]}") from None
+            yield listing.parent / row["image"], values
+
+
+def shots_from_list(listing: Path) -> list[tuple[Path, float]]:
+    """A CSV with the columns image and z_mm."""
+    return [(path, z) for path, (z,) in _listing(listing, ("z_mm",))]
 
 
 def _image_distance(args: argparse.Namespace) -> int:
@@ -135,18 +145,70 @@ def _camera_command(argv: list[str], prog: str) -> int:
                                      "board (docs/calibration.md).")
     parser.add_argument("images", nargs="+", type=Path)
     parser.add_argument("-o", "--output", type=Path, required=True, help="the camera YAML to write (cell.yaml's camera_file)")
-    parser.add_argument("--board", choices=("chessboard", "charuco"), default="chessboard")
-    parser.add_argument("--squares", type=_cols_by_rows, required=True, help="squares across and down, COLSxROWS (e.g. 10x7)")
-    parser.add_argument("--square-mm", type=float, required=True)
-    parser.add_argument("--marker-mm", type=float, default=None, help="ChArUco: the markers' side")
-    parser.add_argument("--dictionary", default="DICT_5X5_100", help="ChArUco: the markers' ArUco dictionary (default DICT_5X5_100)")
+    _board_options(parser)
     parser.add_argument("--pixel-um", type=float, default=None, help="the sensor's pixel size, kept in the YAML for the optics")
     parser.add_argument("--coverage", type=Path, default=None, help="write a PNG of where the corners were seen")
     parser.add_argument("--json", action="store_true")
     return _camera(parser.parse_args(argv))
 
 
-COMMANDS = {"image-distance": _image_distance_command, "camera": _camera_command}
+POSE_COLUMNS = ("x_mm", "y_mm", "z_mm", "rx", "ry", "rz")  # the flange pose as the UR reports it (rotation vector in rad)
+
+
+def _hand_eye(args: argparse.Namespace) -> int:
+    camera = load_camera(args.camera)
+    board = Board(args.board, args.squares, args.square_mm, args.marker_mm or 0.0, args.dictionary)
+    flanges, boards, names = [], [], []
+    for path, pose in _listing(args.poses, POSE_COLUMNS):
+        objects, pixels = board.detect(_read_grey(path), str(path))
+        ok, rvec, tvec = cv2.solvePnP(objects, pixels, camera.camera_matrix, camera.dist_coeffs)
+        if not ok:
+            raise CalibrationError(f"{path}: the board's pose could not be solved")
+        flanges.append(pose_transform(pose))
+        boards.append(make_transform(cv2.Rodrigues(rvec)[0], tvec.ravel()))
+        names.append(str(path))
+    result = solve(flanges, boards)
+    T = result.best.T_flange_camera
+    args.output.write_text("# The camera in the flange frame (mm), by wicket-cell calibrate hand-eye "
+                           f"({result.best.method}; the board kept still to {result.best.residual_mm:.2f} mm, "
+                           f"{result.best.residual_deg:.3f} deg)\nT_tool_camera:\n"
+                           + "".join(f"  - [{', '.join(f'{v:.6f}' for v in row)}]\n" for row in T), encoding="utf-8")
+    if args.json:
+        print(json.dumps({"hand_eye": str(args.output), "best": result.best.method, "views": names,
+                          "fits": [{"method": f.method, "T_flange_camera": f.T_flange_camera.tolist(), "residual_mm": f.residual_mm,
+                                    "residual_deg": f.residual_deg} for f in result.fits], "failed": result.failed}, indent=1))
+        return 0
+    print(f"hand-eye written to {args.output} ({result.best.method}), from {len(names)} views:")
+    print(f"  camera in the flange frame: ({T[0, 3]:.2f}, {T[1, 3]:.2f}, {T[2, 3]:.2f}) mm")
+    for fit in result.fits:
+        x, y, z = fit.T_flange_camera[:3, 3]
+        print(f"  {fit.method:<10} ({x:8.2f}, {y:8.2f}, {z:8.2f}) mm  the board still to {fit.residual_mm:.3f} mm, {fit.residual_deg:.4f} deg")
+    for method, why in result.failed.items():
+        print(f"  {method:<10} failed: {why}")
+    return 0
+
+
+def _board_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--board", choices=("chessboard", "charuco"), default="chessboard")
+    parser.add_argument("--squares", type=_cols_by_rows, required=True, help="squares across and down, COLSxROWS (e.g. 10x7)")
+    parser.add_argument("--square-mm", type=float, required=True)
+    parser.add_argument("--marker-mm", type=float, default=None, help="ChArUco: the markers' side")
+    parser.add_argument("--dictionary", default="DICT_5X5_100", help="ChArUco: the markers' ArUco dictionary (default DICT_5X5_100)")
+
+
+def _hand_eye_command(argv: list[str], prog: str) -> int:
+    parser = argparse.ArgumentParser(prog=prog, description="Where the camera sits on the flange, from views of a fixed board "
+                                     "and the flange poses the robot reported (docs/calibration.md).")
+    parser.add_argument("--poses", type=Path, required=True,
+                        help=f"a CSV with the columns image, {', '.join(POSE_COLUMNS)} (the flange pose, UR's rotation vector)")
+    parser.add_argument("--camera", type=Path, required=True, help="the calibrated camera YAML")
+    parser.add_argument("-o", "--output", type=Path, required=True, help="the hand-eye YAML to write (cell.yaml's hand_eye_file)")
+    _board_options(parser)
+    parser.add_argument("--json", action="store_true")
+    return _hand_eye(parser.parse_args(argv))
+
+
+COMMANDS = {"image-distance": _image_distance_command, "camera": _camera_command, "hand-eye": _hand_eye_command}
 
 
 def main(argv: list[str], prog: str) -> int:

@@ -4,7 +4,7 @@ The thesis' experiment on the twin's camera: 30 images of a chessboard, the came
 from the second capture distance in 10 mm steps. Its Tables 5.1-5.2 again (N pairs dz apart, the
 mean and 95 % interval of eq. 4.19), against the camera's true image distance and against OpenCV's
 calibrateCamera on views of a larger board; then how often the 95 % interval holds the truth when
-the sensor noise is drawn again (one seed per draw).
+the experiment is run again, the board laid down anew and new sensor noise (one seed per run).
 """
 
 from __future__ import annotations
@@ -31,14 +31,32 @@ N_ROWS = (5, 10, 15, 20)  # Table 5.2: dz 100 mm
 COVERED = ((10, 100), (10, 200), (20, 100))  # (pairs, dz) whose interval is checked over the seeds
 
 
-def motion_radiances(camera: CameraModel, start_mm: float, step_mm: float, images: int) -> tuple[list[float], list[np.ndarray]]:
-    """The board straight below the camera at each height (a little off the axis, as laid by hand)."""
+def motion_radiances(camera: CameraModel, start_mm: float, step_mm: float, images: int, offset_mm: tuple[float, float] = (3.0, -2.0),
+                     turn_deg: float = 0.0) -> tuple[list[float], list[np.ndarray]]:
+    """The board straight below the camera at each height, off the axis by `offset_mm` and turned about it
+    by `turn_deg` (as laid by hand)."""
     cols, rows = MOTION_BOARD.pattern
     s = MOTION_BOARD.square_mm
+    rotation, _ = cv2.Rodrigues(np.array([0.0, 0.0, np.radians(turn_deg)]))
+    centre = np.array([(cols - 1) / 2 * s, (rows - 1) / 2 * s, 0.0])
     heights = [start_mm + step_mm * k for k in range(images)]
-    radiances = [board_radiance(camera, MOTION_BOARD, make_transform(np.eye(3), [-(cols - 1) / 2 * s + 3.0, -(rows - 1) / 2 * s - 2.0, z]),
-                                OPTICS) for z in heights]
+    radiances = [board_radiance(camera, MOTION_BOARD, make_transform(rotation, np.array([*offset_mm, z]) - rotation @ centre), OPTICS)
+                 for z in heights]
     return heights, radiances
+
+
+def laid_anew(seed: int) -> tuple[CameraModel, list[float], list[float]]:
+    """One more run of the experiment: the board laid down again (off the axis by up to 5 mm, turned by up
+    to 5 deg, the first height within 5 mm of 300) and new sensor noise, on the camera's middle 800 x 600
+    pixels (the board's squares sit there; a quarter of the pixels to render)."""
+    full = load_camera(WIDE_CAMERA)
+    matrix = full.camera_matrix.copy()
+    matrix[0, 2] -= (full.width - 800) / 2
+    matrix[1, 2] -= (full.height - 600) / 2
+    camera = CameraModel((800, 600), matrix, full.dist_coeffs, full.pixel_size_um)
+    rng = np.random.default_rng([seed, 17])
+    heights, radiances = motion_radiances(camera, 300.0 + rng.uniform(-5, 5), 10.0, 30, tuple(rng.uniform(-5, 5, 2)), rng.uniform(-5, 5))
+    return camera, heights, squares(radiances, seed)
 
 
 def views(camera: CameraModel) -> list[Array]:
@@ -88,10 +106,10 @@ def run(seeds: int, images: int = 30, start_mm: float = 300.0, step_mm: float = 
 
     held = {f"{n}x{dz}": 0 for n, dz in COVERED}
     for seed in range(seeds):
-        measured = first if seed == 0 else squares(radiances, seed)
+        camera_crop, laid_heights, measured = laid_anew(seed)
         for n, dz in COVERED:
-            found = image_distance(heights, measured, MOTION_BOARD.square_mm, dz, n)
-            held[f"{n}x{dz}"] += found.low_px <= truth <= found.high_px
+            found = image_distance(laid_heights, measured, MOTION_BOARD.square_mm, dz, n)
+            held[f"{n}x{dz}"] += found.low_px <= camera_crop.camera_matrix[0, 0] <= found.high_px
     return {"truth_px": truth, "opencv": opencv, "images": images, "start_mm": start_mm, "step_mm": step_mm,
             "by_dz": [row(10, dz) for dz in DZ_ROWS], "by_pairs": [row(n, 100) for n in N_ROWS],
             "coverage": {key: count / seeds for key, count in held.items()}, "seeds": seeds}
@@ -105,7 +123,7 @@ def _table(rows: list[dict]) -> str:
 
 def main(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=100, help="sensor-noise draws for the interval's coverage (default 100)")
+    parser.add_argument("--seeds", type=int, default=100, help="runs of the experiment for the interval's coverage (default 100)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     if args.seeds < 1:
@@ -123,7 +141,7 @@ def main(argv: list[str], prog: str) -> int:
     print(_table(report["by_dz"]))
     print("\ndz 100 mm, pairs changing (Table 5.2):\n")
     print(_table(report["by_pairs"]))
-    print(f"\nThe 95 % interval holds the true i, over {report['seeds']} draws of the sensor noise:")
+    print(f"\nThe 95 % interval holds the true i, over {report['seeds']} runs (the board laid anew, new noise):")
     for key, share in report["coverage"].items():
         pairs, dz = key.split("x")
         print(f"- {pairs} pairs {dz} mm apart: {100 * share:.0f} %")

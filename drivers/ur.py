@@ -74,8 +74,7 @@ class URRobot:
         self._moving_linear = False
         self._tcp = np.zeros(6)
         self._stamp: tuple[object, float] = (None, 0.0)  # the state stream's last timestamp, and when it was new
-        self._stall_gap_s = 0.0
-        self._stall_stopped_program = False  # the last gap in the stream ended with the program stopped, and it has not run since
+        self._stall_gap_s: float | None = None  # a gap in the stream that ended with the program stopped, while it has not run since
         self._payload: tuple[float, list[float]] | None = None
 
     # ------------------------------------------------------------------ link
@@ -251,19 +250,17 @@ class URRobot:
                     raise DeviceTimeout(self.device, f"{what}: the controller's state stream stalled for {gap:.1f} s")
                 return
             running = status["runtime_state"] == PLAYING
-            if gap > self.settings.stale_s:
+            if running:
+                self._stall_gap_s = None
+            elif gap > self.settings.stale_s:
                 self._stall_gap_s = gap
-                self._stall_stopped_program = not running
-                if not running:
-                    log.warning("robot_program_stopped_in_a_gap", host=self.host, gap_s=round(gap, 2))
-            elif running:
-                self._stall_stopped_program = False
+                log.warning("robot_program_stopped_in_a_gap", host=self.host, gap_s=round(gap, 2))
             self._stamp = (status["timestamp"], now)
 
     def _raise_if_stopped_by_a_stall(self, state: SafetyState, what: str) -> None:
         """A program found stopped that stopped during a stall of the stream (its watchdog's kicks and the
         cell's commands went unanswered with it) is the stall's timeout, not a refusal or an interruption."""
-        if not state.program_running and self._stall_stopped_program:
+        if not state.program_running and self._stall_gap_s is not None:
             raise DeviceTimeout(self.device, f"{what}: the controller's program stopped while no new state reached the "
                                              f"cell for {self._stall_gap_s:.1f} s (its stream or the link stalled)")
 

@@ -16,13 +16,21 @@ import numpy as np
 
 from vision.camera import CameraModel
 from vision.errors import CalibrationError
-from vision.image_distance import SUBPIX
 
 MIN_VIEWS = 5  # fewer cannot pin down the four intrinsics and five distortion terms with any margin
 MIN_CORNERS = 6  # a ChArUco view with fewer is partial beyond use
 REJECT_FACTOR = 3.0
 REJECT_FLOOR_PX = 0.5  # a view under this fits well whatever the others do
 COVERAGE_GRID = (8, 6)  # cells across and down the image whose share with corners in them is the coverage
+SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)
+
+
+def chessboard_corners(image: np.ndarray, pattern: tuple[int, int], name: str) -> np.ndarray:
+    """A chessboard's inner corners, refined to subpixel, row by row (N x 2); CalibrationError if not found."""
+    found, corners = cv2.findChessboardCorners(image, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    if not found:
+        raise CalibrationError(f"{name}: no chessboard of {pattern[0]}x{pattern[1]} inner corners found")
+    return cv2.cornerSubPix(image, corners, (5, 5), (-1, -1), SUBPIX).reshape(-1, 2).astype(np.float32)
 
 
 @dataclass(frozen=True)
@@ -48,13 +56,9 @@ class Board:
         """The corners found: (object points N x 3 in mm, image points N x 2); CalibrationError if none."""
         if self.kind == "chessboard":
             pattern = (self.squares[0] - 1, self.squares[1] - 1)
-            found, corners = cv2.findChessboardCorners(image, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
-            if not found:
-                raise CalibrationError(f"{name}: no chessboard of {pattern[0]}x{pattern[1]} inner corners found")
-            corners = cv2.cornerSubPix(image, corners, (5, 5), (-1, -1), SUBPIX)
+            pixels = chessboard_corners(image, pattern, name)
             xs, ys = np.meshgrid(np.arange(pattern[0]) * self.square_mm, np.arange(pattern[1]) * self.square_mm)
-            objects = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
-            return objects.astype(np.float32), corners.reshape(-1, 2).astype(np.float32)
+            return np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1).astype(np.float32), pixels
         board = cv2.aruco.CharucoBoard(self.squares, self.square_mm, self.marker_mm,
                                        cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary)))
         corners, ids, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(image)

@@ -17,15 +17,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
+from vision.camera_calibration import chessboard_corners
 from vision.errors import CalibrationError
 from vision.stats import t_quantile_975
 
 MIN_PAIRS = 3  # fewer gives no usable interval (Student's t at 1 degree of freedom is 12.7)
 Z_MATCH_MM = 0.5  # two images are dz apart when their z differ by dz within this
-SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)
 
 
 @dataclass(frozen=True)
@@ -49,12 +48,9 @@ def central_square_px(image: np.ndarray, pattern: tuple[int, int], name: str = "
     """The side, in px, of the chessboard's squares at the image centre: the mean of the twelve edges of
     the four squares around the inner corner nearest it (four squares rather than the thesis' one:
     half the noise, and the lens distorts them no more)."""
-    found, corners = cv2.findChessboardCorners(image, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
-    if not found:
-        raise CalibrationError(f"{name}: no chessboard of {pattern[0]}x{pattern[1]} inner corners found")
     if min(pattern) < 3:
         raise CalibrationError(f"{name}: a board of {pattern[0]}x{pattern[1]} inner corners has no four squares around one corner")
-    grid = cv2.cornerSubPix(image, corners, (5, 5), (-1, -1), SUBPIX).reshape(pattern[1], pattern[0], 2)
+    grid = chessboard_corners(image, pattern, name).reshape(pattern[1], pattern[0], 2)
     height, width = image.shape[:2]
     inner = grid[1:-1, 1:-1]
     distance = np.linalg.norm(inner - np.array([(width - 1) / 2, (height - 1) / 2]), axis=2)

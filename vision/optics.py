@@ -19,6 +19,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from vision.errors import OpticsError
 
 AIRY_FACTOR = 2.44  # the Airy disk's diameter to its first dark ring, in wavelengths times the f-number
@@ -66,7 +68,12 @@ def defocus_blur_mm(focal_mm: float, focus_mm: float, f_number: float, object_mm
     """The blur disk's diameter on the sensor of a point at `object_mm` with the lens focused at `focus_mm`."""
     _positive(focal_mm=focal_mm, focus_mm=focus_mm, f_number=f_number, object_mm=object_mm)
     _beyond_focus(focal_mm, focus_mm=focus_mm, object_mm=object_mm)
-    return focal_mm * focal_mm * abs(object_mm - focus_mm) / (f_number * object_mm * (focus_mm - focal_mm))
+    return float(blur_diameter_mm(focal_mm, focus_mm, f_number, np.asarray(object_mm)))
+
+
+def blur_diameter_mm(focal_mm: float, focus_mm: float, f_number: float, object_mm: np.ndarray) -> np.ndarray:
+    """`defocus_blur_mm` for many points at once and unchecked (a renderer's depth map)."""
+    return focal_mm * focal_mm * np.abs(object_mm - focus_mm) / (f_number * object_mm * (focus_mm - focal_mm))
 
 
 def airy_diameter_mm(f_number: float, wavelength_nm: float = GREEN_NM) -> float:

@@ -21,7 +21,9 @@ from simulators.scene.render import Optics
 from vision.camera import CameraModel
 from vision.config import WIDE_CAMERA, load_camera
 from vision.geometry import Array, make_transform
-from vision.image_distance import SUBPIX, central_square_px, image_distance
+from vision.camera_calibration import Board
+from vision.errors import CalibrationError
+from vision.image_distance import central_square_px, image_distance
 
 MOTION_BOARD = Chessboard((10, 7), 10.0)  # the thesis' 10 mm squares
 VIEWS_BOARD = Chessboard((14, 10), 15.0)  # for calibrateCamera: one that fills the image
@@ -76,13 +78,15 @@ def views(camera: CameraModel) -> list[Array]:
 
 def opencv_focal_px(camera: CameraModel, seed: int) -> dict:
     """calibrateCamera on the larger board's views: its fx, fy and reprojection error."""
+    board = Board("chessboard", VIEWS_BOARD.squares, VIEWS_BOARD.square_mm)
     object_points, image_points = [], []
     for k, pose in enumerate(views(camera)):
-        image = expose(board_radiance(camera, VIEWS_BOARD, pose, OPTICS), seed=seed * 100 + k)
-        found, corners = cv2.findChessboardCorners(image, VIEWS_BOARD.pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH)
-        if found:
-            image_points.append(cv2.cornerSubPix(image, corners, (5, 5), (-1, -1), SUBPIX))
-            object_points.append(VIEWS_BOARD.corners_mm().astype(np.float32))
+        try:
+            objects, pixels = board.detect(expose(board_radiance(camera, VIEWS_BOARD, pose, OPTICS), seed=seed * 100 + k), f"view {k}")
+        except CalibrationError:
+            continue
+        object_points.append(objects)
+        image_points.append(pixels)
     rms, matrix, _, _, _ = cv2.calibrateCamera(object_points, image_points, camera.image_size, None, None)
     return {"fx_px": float(matrix[0, 0]), "fy_px": float(matrix[1, 1]), "rms_px": float(rms), "views": len(image_points)}
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from simulators.scene.render import Nuisances, Optics, _psf_blur, _sensor, camera_rays
 from vision.camera import CameraModel
-from vision.geometry import Array, apply_transform, invert_transform
+from vision.geometry import Array, invert_transform
 
 BOARD_ALBEDO = (0.06, 0.88)  # black and white squares of a matte print
 BACKGROUND_ALBEDO = 0.3
@@ -34,12 +34,6 @@ class Chessboard:
     def pattern(self) -> tuple[int, int]:
         """Inner corners per row and per column: what cv2.findChessboardCorners is given."""
         return self.squares[0] - 1, self.squares[1] - 1
-
-    def corners_mm(self) -> Array:
-        """Inner corners in the board frame, in cv2.findChessboardCorners' order (row by row)."""
-        cols, rows = self.pattern
-        xs, ys = np.meshgrid(np.arange(cols) * self.square_mm, np.arange(rows) * self.square_mm)
-        return np.stack([xs.ravel(), ys.ravel(), np.zeros(cols * rows)], axis=1)
 
 
 @dataclass(frozen=True)
@@ -137,8 +131,3 @@ def board_radiance(camera: CameraModel, board: Chessboard, T_camera_board: Array
     radiance = np.where(inside_squares, albedo, np.where(on_board, light, BACKGROUND_ALBEDO))
     radiance = np.where(hit, radiance, BACKGROUND_ALBEDO).astype(np.float32)
     return _lens(camera, radiance, T_camera_board, optics)
-
-
-def board_corners_px(camera: CameraModel, board: Chessboard, T_camera_board: Array) -> Array:
-    """Where the inner corners truly lie in the raw image (N x 2)."""
-    return camera.project(apply_transform(np.asarray(T_camera_board, dtype=float), board.corners_mm()))

@@ -19,6 +19,7 @@ import numpy as np
 from vision.camera import CameraModel
 from vision.conic import image_of_circle
 from vision.geometry import Array, apply_transform, circle_points, invert_transform, make_transform, orthonormal_basis
+from vision.optics import AIRY_FACTOR, airy_diameter_mm, blur_diameter_mm
 from vision.report import ellipse_dict
 from simulators.scene.world import Pallet, Pin, Sticker, Wicket
 
@@ -46,13 +47,11 @@ class Optics:
 
     def blur_circle_px(self, camera: CameraModel, depth_mm: Array) -> Array:
         """Thin-lens circle of confusion (diameter, px) of points at `depth_mm` from the lens."""
-        f = self.focal_length_mm(camera)
-        s = self.focus_distance_mm
-        c_mm = f * f * np.abs(depth_mm - s) / (self.f_number * (s - f) * np.maximum(depth_mm, 1e-6))
+        c_mm = blur_diameter_mm(self.focal_length_mm(camera), self.focus_distance_mm, self.f_number, np.maximum(depth_mm, 1e-6))
         return c_mm * 1000.0 / _pixel_size_um(camera)
 
     def airy_diameter_px(self, camera: CameraModel) -> float:
-        return 2.44 * self.wavelength_nm / 1000.0 * self.f_number / _pixel_size_um(camera)
+        return airy_diameter_mm(self.f_number, self.wavelength_nm) * 1000.0 / _pixel_size_um(camera)
 
 
 def _pixel_size_um(camera: CameraModel) -> float:
@@ -406,7 +405,7 @@ def _psf_blur(image: np.ndarray, blur_circle_px: float, airy_px: float) -> np.nd
         # Area-weighted disk so that small circles of confusion blur by the right amount.
         kernel = np.clip(radius + 0.5 - np.hypot(xx, yy), 0.0, 1.0).astype(np.float32)
         out = cv2.filter2D(out, -1, kernel / kernel.sum(), borderType=cv2.BORDER_REPLICATE)
-    sigma = math.hypot(0.42 / 2.44 * airy_px, 0.0 if blur_circle_px >= 1.0 else blur_circle_px / 4)
+    sigma = math.hypot(0.42 / AIRY_FACTOR * airy_px, 0.0 if blur_circle_px >= 1.0 else blur_circle_px / 4)
     if sigma > 0.2:
         out = cv2.GaussianBlur(out, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
     return out

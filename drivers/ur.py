@@ -74,6 +74,7 @@ class URRobot:
         self._moving_linear = False
         self._tcp = np.zeros(6)
         self._stamp: tuple[object, float] = (None, 0.0)  # the state stream's last timestamp, and when it was new
+        self._last_gap: tuple[float, float] = (0.0, -math.inf)  # the last gap in the stream over stale_s, and when it ended
         self._stall_gap_s: float | None = None  # a gap in the stream that ended with the program stopped, while it has not run since
         self._payload: tuple[float, list[float]] | None = None
 
@@ -240,8 +241,10 @@ class URRobot:
 
     def _note_stream(self, status: dict[str, Any], what: str) -> None:
         """Track the stream's timestamp, read at least at the kicker's rate: one unchanged for stale_s is a
-        stall (DeviceTimeout). The first new packet after a gap that long (the reads came back unchanged,
-        or not at all: ur-rtde's kick waits on its stalled stream) tells whether the program outlived it."""
+        stall (DeviceTimeout). A gap that long (the reads came back unchanged, or not at all: ur-rtde's
+        kick waits on its stalled stream) and a program first seen stopped within stale_s of its end
+        is a program that did not outlive the stall. Within, not at: the first packets after a gap can
+        be ones ur-rtde received as the stall began, still showing the program running."""
         with self._lock:  # the watchdog kicker notes the stream too
             now = time.monotonic()
             gap = now - self._stamp[1]
@@ -249,12 +252,13 @@ class URRobot:
                 if gap > self.settings.stale_s:
                     raise DeviceTimeout(self.device, f"{what}: the controller's state stream stalled for {gap:.1f} s")
                 return
-            running = status["runtime_state"] == PLAYING
-            if running:
+            if gap > self.settings.stale_s and self._stamp[0] is not None:  # the first packet ends no gap
+                self._last_gap = (gap, now)
+            if status["runtime_state"] == PLAYING:
                 self._stall_gap_s = None
-            elif gap > self.settings.stale_s:
-                self._stall_gap_s = gap
-                log.warning("robot_program_stopped_in_a_gap", host=self.host, gap_s=round(gap, 2))
+            elif self._stall_gap_s is None and now - self._last_gap[1] <= self.settings.stale_s:
+                self._stall_gap_s = self._last_gap[0]
+                log.warning("robot_program_stopped_in_a_gap", host=self.host, gap_s=round(self._stall_gap_s, 2))
             self._stamp = (status["timestamp"], now)
 
     def _raise_if_stopped_by_a_stall(self, state: SafetyState, what: str) -> None:

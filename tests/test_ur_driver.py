@@ -273,9 +273,8 @@ def test_a_stalled_stream_is_a_timeout_not_a_hang() -> None:
 
 def test_a_program_that_stopped_during_a_stall_at_rest_is_the_stalls_timeout(cell) -> None:
     robot, sim = cell
-    sim.fault("stall_stream", seconds=1.5)  # longer than the watchdog's 0.5 s, and the kicks are lost with it
-    sim.fault("lose_kicks", seconds=1.5)
-    wait_until(lambda: sim.state()["runtime_state"] == "STOPPED", timeout_s=3.0, what="the watchdog")
+    sim.fault("stall_stream", seconds=2.5, inputs_too=True)  # far longer than the watchdog's 0.5 s; kicks lost with it
+    wait_until(lambda: sim.state()["runtime_state"] == "STOPPED", timeout_s=2.0, what="the watchdog, during the stall")
     wait_until(lambda: _stream_flowing(robot), timeout_s=5.0, what="the stall to end")
     with pytest.raises(DeviceTimeout, match="program stopped while no new state reached the cell"):
         robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)  # not a refusal, not an interruption

@@ -383,6 +383,9 @@ class Simulator:
             return {"dropped": self.rtde.drop_connections()}
         if name == "stall_stream":
             f.stall_until = time.monotonic() + seconds
+            if request.get("inputs_too"):  # the link stalls both ways: the watchdog's kicks are lost with the stream
+                with c.lock:
+                    c.kicks_lost_until = f.stall_until
         elif name == "protective_stop":
             if "at_fraction" in request:
                 c.protective_stop_at_fraction = float(request["at_fraction"])

@@ -6,6 +6,11 @@
                                board, with each view's fit and a coverage picture
     calibrate hand-eye         where the camera sits on the flange, from views of a fixed board and the
                                flange poses the robot reported, by every calibrateHandEye method
+    calibrate check            the cell's reference marker seen through the camera and hand-eye
+                               calibrations, as the controller checks it at Reset
+
+Image distance and hand-eye work from files, or drive the robot of a cell.yaml (`--config`) and
+save what they captured in the same form (`--save DIR`), so that a run can be solved again.
 """
 
 from __future__ import annotations
@@ -21,12 +26,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from cell.calibration import check_reference
+from cell.config import CellConfig, load_cell
+from cell.robot_calibration import Capture, along_axis, around_board, cell_devices, start_pose
 from vision.camera_calibration import Board, View, calibrate, coverage_picture
 from vision.config import load_camera, save_camera
 from vision.errors import CalibrationError
-from vision.geometry import make_transform, pose_transform
-from vision.hand_eye import solve
-from vision.image_distance import central_square_px, image_distance
+from vision.geometry import Array, pose_transform, transform_pose
+from vision.hand_eye import HandEye, board_pose, solve
+from vision.image_distance import central_square_px, image_distance, z_check
 
 
 def _cols_by_rows(text: str) -> tuple[int, int]:
@@ -66,26 +74,66 @@ def shots_from_list(listing: Path) -> list[tuple[Path, float]]:
     return [(path, z) for path, (z,) in _listing(listing, ("z_mm",))]
 
 
+def _point(text: str) -> np.ndarray:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 3:
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z in mm, got {text!r}")
+    return np.array(values)
+
+
+def _save(folder: Path, captures: list[Capture], columns: tuple[str, ...], rows: list[list[float]], listing: str) -> Path:
+    """The captures as PNG files with a CSV of `columns` beside them: what the file form of the command reads."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / listing
+    with path.open("w", newline="") as file:
+        writer = csv.writer(file)
+        writer.writerow(["image", *columns])
+        for capture, row in zip(captures, rows):
+            if not cv2.imwrite(str(folder / f"{capture.name}.png"), capture.image):
+                raise CalibrationError(f"{folder / capture.name}.png: could not be written")
+            writer.writerow([f"{capture.name}.png", *(f"{v:.6f}" for v in row)])
+    return path
+
+
 def _image_distance(args: argparse.Namespace) -> int:
-    shots = list(args.shots) + (shots_from_list(args.list) if args.list else [])
-    if not shots:
-        raise CalibrationError("no images: give IMAGE=Z_MM arguments or --list FILE.csv")
-    sizes = [central_square_px(_read_grey(path), args.pattern, str(path)) for path, _ in shots]
-    found = image_distance([z for _, z in shots], sizes, args.square_mm, args.dz_mm, args.pairs)
+    if args.config is not None:
+        if args.shots or args.list:
+            raise CalibrationError("give images (IMAGE=Z_MM, --list) or --config to drive the robot, not both")
+        config = load_cell(args.config)
+        with cell_devices(config) as cycle:
+            start = start_pose(cycle, args.look_at, args.from_mm or config.file.capture.second_distance_mm)
+            shots = along_axis(cycle, start, args.step_mm, args.images)
+        names, images, z = [c.name for c, _ in shots], [c.image for c, _ in shots], [t for _, t in shots]
+        if args.save:
+            print(f"captures saved: {_save(args.save, [c for c, _ in shots], ('z_mm',), [[t] for t in z], 'shots.csv')}")
+    else:
+        listed = list(args.shots) + (shots_from_list(args.list) if args.list else [])
+        if not listed:
+            raise CalibrationError("no images: give IMAGE=Z_MM arguments, --list FILE.csv, or --config cell.yaml to drive the robot")
+        names, images, z = [str(p) for p, _ in listed], [_read_grey(p) for p, _ in listed], [v for _, v in listed]
+    sizes = [central_square_px(image, args.pattern, name) for name, image in zip(names, images)]
+    found = image_distance(z, sizes, args.square_mm, args.dz_mm, args.pairs)
+    check = z_check(found.i_px, args.square_mm, z, sizes)
     if args.json:
-        print(json.dumps({**asdict(found), "half_width_px": found.half_width_px,
-                          "squares_px": {str(p): s for (p, _), s in zip(shots, sizes)}}, indent=1))
+        print(json.dumps({**asdict(found), "half_width_px": found.half_width_px, "squares_px": dict(zip(names, sizes)),
+                          "z_check": {**asdict(check), "worst_mm": check.worst_mm, "rms_mm": check.rms_mm}}, indent=1))
         return 0
     print(f"image distance i = {found.i_px:.1f} px, 95 % interval {found.low_px:.1f} - {found.high_px:.1f} px "
           f"(+-{found.half_width_px:.1f}), from {found.pairs} pairs of images {found.dz_mm:g} mm apart")
     print(f"single estimates: sd {found.sd_px:.1f} px; the board {min(found.board_mm):.1f} - {max(found.board_mm):.1f} mm "
           "from the lens centre at the pairs' far images (eq. 4.18)")
+    print(f"z by scaling (eq. 4.2) against the robot's travel, over {len(z)} images: the board {check.z1_mm:.1f} mm from "
+          f"the lens centre at the nearest; measured minus robot {check.rms_mm:.2f} mm RMS, {check.worst_mm:.2f} mm at worst")
     return 0
 
 
 def _image_distance_command(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description="The image distance i from images of a chessboard taken while the "
-                                     "camera moved along its axis (thesis 4.4; docs/calibration.md).")
+                                     "camera moved along its axis (thesis 4.4; docs/calibration.md): from files, or by "
+                                     "driving the robot of a cell.yaml.")
     parser.add_argument("shots", nargs="*", type=_shot, metavar="IMAGE=Z_MM",
                         help="an image and the camera's position along its axis (larger: farther from the board)")
     parser.add_argument("--list", type=Path, help="a CSV with the columns image and z_mm (paths relative to it)")
@@ -93,6 +141,15 @@ def _image_distance_command(argv: list[str], prog: str) -> int:
     parser.add_argument("--square-mm", type=float, required=True, help="the side of a square")
     parser.add_argument("--dz-mm", type=float, default=100.0, help="the distance between the two images of a pair (default 100)")
     parser.add_argument("--pairs", type=int, default=None, help="how many pairs (default: every pair dz apart)")
+    robot = parser.add_argument_group("driving the robot")
+    robot.add_argument("--config", type=Path, help="the cell.yaml whose robot and camera to use")
+    robot.add_argument("--look-at", type=_point, metavar="X,Y,Z", help="the board's middle in the pallet frame, mm: start "
+                       "straight above it (default: start where the arm stands, the camera over the board)")
+    robot.add_argument("--from-mm", type=float, default=None, help="with --look-at: the first image's distance (default: "
+                       "cell.yaml's second capture distance)")
+    robot.add_argument("--step-mm", type=float, default=10.0, help="between images along the axis (default 10)")
+    robot.add_argument("--images", type=int, default=30, help="how many (default 30: 290 mm of travel at 10 mm)")
+    robot.add_argument("--save", type=Path, help="keep the images and shots.csv (the --list form) in this folder")
     parser.add_argument("--json", action="store_true")
     return _image_distance(parser.parse_args(argv))
 
@@ -156,28 +213,35 @@ POSE_COLUMNS = ("x_mm", "y_mm", "z_mm", "rx", "ry", "rz")  # the flange pose as 
 
 
 def _hand_eye(args: argparse.Namespace) -> int:
-    camera = load_camera(args.camera)
+    if (args.config is None) == (args.poses is None):
+        raise CalibrationError("give --poses FILE.csv (images and flange poses on file) or --config cell.yaml (drive the robot)")
     board = Board(args.board, args.squares, args.square_mm, args.marker_mm or 0.0, args.dictionary)
-    flanges, boards, names = [], [], []
-    for path, pose in _listing(args.poses, POSE_COLUMNS):
-        objects, pixels = board.detect(_read_grey(path), str(path))
-        ok, rvec, tvec = cv2.solvePnP(objects, pixels, camera.camera_matrix, camera.dist_coeffs)
-        if not ok:
-            raise CalibrationError(f"{path}: the board's pose could not be solved")
-        flanges.append(pose_transform(pose))
-        boards.append(make_transform(cv2.Rodrigues(rvec)[0], tvec.ravel()))
-        names.append(str(path))
+    if args.config is not None:
+        config = load_cell(args.config)
+        camera = load_camera(args.camera) if args.camera else config.camera
+        with cell_devices(config) as cycle:
+            start = start_pose(cycle, args.look_at, args.distance_mm)
+            captures, boards, unused = around_board(cycle, board, start, args.distance_mm, args.tilt_deg, args.views)
+        flanges, names = [c.T_base_flange for c in captures], [c.name for c in captures]
+        if args.save:
+            print(f"captures saved: {_save(args.save, captures, POSE_COLUMNS, [transform_pose(f).tolist() for f in flanges], 'poses.csv')}")
+    else:
+        if args.camera is None:
+            raise CalibrationError("--poses needs --camera: the calibrated camera YAML")
+        camera = load_camera(args.camera)
+        flanges, boards, names, unused = [], [], [], []
+        for path, pose in _listing(args.poses, POSE_COLUMNS):
+            boards.append(board_pose(board, camera, _read_grey(path), str(path)))
+            flanges.append(pose_transform(pose))
+            names.append(str(path))
     result = solve(flanges, boards)
-    T = result.best.T_flange_camera
-    args.output.write_text("# The camera in the flange frame (mm), by wicket-cell calibrate hand-eye "
-                           f"({result.best.method}; the board kept still to {result.best.residual_mm:.2f} mm, "
-                           f"{result.best.residual_deg:.3f} deg)\nT_tool_camera:\n"
-                           + "".join(f"  - [{', '.join(f'{v:.6f}' for v in row)}]\n" for row in T), encoding="utf-8")
+    _write_hand_eye(args.output, result)
     if args.json:
-        print(json.dumps({"hand_eye": str(args.output), "best": result.best.method, "views": names,
+        print(json.dumps({"hand_eye": str(args.output), "best": result.best.method, "views": names, "unused": unused,
                           "fits": [{"method": f.method, "T_flange_camera": f.T_flange_camera.tolist(), "residual_mm": f.residual_mm,
                                     "residual_deg": f.residual_deg} for f in result.fits], "failed": result.failed}, indent=1))
         return 0
+    T = result.best.T_flange_camera
     print(f"hand-eye written to {args.output} ({result.best.method}), from {len(names)} views:")
     print(f"  camera in the flange frame: ({T[0, 3]:.2f}, {T[1, 3]:.2f}, {T[2, 3]:.2f}) mm")
     for fit in result.fits:
@@ -185,7 +249,18 @@ def _hand_eye(args: argparse.Namespace) -> int:
         print(f"  {fit.method:<10} ({x:8.2f}, {y:8.2f}, {z:8.2f}) mm  the board still to {fit.residual_mm:.3f} mm, {fit.residual_deg:.4f} deg")
     for method, why in result.failed.items():
         print(f"  {method:<10} failed: {why}")
+    for line in unused:
+        print(f"  {line} (not used)")
     return 0
+
+
+def _write_hand_eye(path: Path, result: HandEye) -> None:
+    """The hand-eye YAML cell.yaml's hand_eye_file names, with how it was found in its comment."""
+    T: Array = result.best.T_flange_camera
+    path.write_text("# The camera in the flange frame (mm), by wicket-cell calibrate hand-eye "
+                    f"({result.best.method}; the board kept still to {result.best.residual_mm:.2f} mm, "
+                    f"{result.best.residual_deg:.3f} deg)\nT_tool_camera:\n"
+                    + "".join(f"  - [{', '.join(f'{v:.6f}' for v in row)}]\n" for row in T), encoding="utf-8")
 
 
 def _board_options(parser: argparse.ArgumentParser) -> None:
@@ -198,17 +273,49 @@ def _board_options(parser: argparse.ArgumentParser) -> None:
 
 def _hand_eye_command(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description="Where the camera sits on the flange, from views of a fixed board "
-                                     "and the flange poses the robot reported (docs/calibration.md).")
-    parser.add_argument("--poses", type=Path, required=True,
+                                     "and the flange poses the robot reported (docs/calibration.md): from files, or by "
+                                     "driving the robot of a cell.yaml around the board.")
+    parser.add_argument("--poses", type=Path,
                         help=f"a CSV with the columns image, {', '.join(POSE_COLUMNS)} (the flange pose, UR's rotation vector)")
-    parser.add_argument("--camera", type=Path, required=True, help="the calibrated camera YAML")
+    parser.add_argument("--camera", type=Path, help="the calibrated camera YAML (with --config: cell.yaml's camera_file by default)")
     parser.add_argument("-o", "--output", type=Path, required=True, help="the hand-eye YAML to write (cell.yaml's hand_eye_file)")
     _board_options(parser)
+    robot = parser.add_argument_group("driving the robot")
+    robot.add_argument("--config", type=Path, help="the cell.yaml whose robot and camera to use; its hand-eye file plans the "
+                       "poses and need only be roughly right")
+    robot.add_argument("--look-at", type=_point, metavar="X,Y,Z", help="the board's middle in the pallet frame, mm: start "
+                       "straight above it (default: start where the arm stands, the camera over the board)")
+    robot.add_argument("--distance-mm", type=float, default=300.0, help="from the camera to the board's middle (default 300)")
+    robot.add_argument("--tilt-deg", type=float, default=25.0, help="the views tilt up to this off the board's normal (default 25)")
+    robot.add_argument("--views", type=int, default=12, help="how many poses around the board (default 12)")
+    robot.add_argument("--save", type=Path, help="keep the images and poses.csv (the --poses form) in this folder")
     parser.add_argument("--json", action="store_true")
     return _hand_eye(parser.parse_args(argv))
 
 
-COMMANDS = {"image-distance": _image_distance_command, "camera": _camera_command, "hand-eye": _hand_eye_command}
+def _check(args: argparse.Namespace) -> int:
+    config: CellConfig = load_cell(args.config)
+    with cell_devices(config) as cycle:
+        check = check_reference(cycle)
+    if args.json:
+        print(json.dumps({**asdict(check), "ok": check.ok}))
+    else:
+        print(("calibration ok: " if check.ok else "CALIBRATION OFF: ") + str(check))
+    return 0 if check.ok else 1
+
+
+def _check_command(argv: list[str], prog: str) -> int:
+    parser = argparse.ArgumentParser(prog=prog, description="Look at the cell's reference marker from cell.yaml's second "
+                                     "capture distance and say how far from where cell.yaml puts it the camera and "
+                                     "hand-eye calibrations see it: the check the controller runs at Reset. Exit 1 "
+                                     "when it is beyond the marker's tolerances.")
+    parser.add_argument("--config", type=Path, required=True, help="the cell.yaml (its robot, camera and reference marker)")
+    parser.add_argument("--json", action="store_true")
+    return _check(parser.parse_args(argv))
+
+
+COMMANDS = {"image-distance": _image_distance_command, "camera": _camera_command, "hand-eye": _hand_eye_command,
+            "check": _check_command}
 
 
 def main(argv: list[str], prog: str) -> int:

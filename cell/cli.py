@@ -32,6 +32,7 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("calibrate", "image-distance"), "cell.calibrate_cli", "the image distance from images along the camera's axis (thesis 4.4)"),
     Subcommand(("calibrate", "camera"), "cell.calibrate_cli", "camera matrix and distortion from views of a chessboard or ChArUco board"),
     Subcommand(("calibrate", "hand-eye"), "cell.calibrate_cli", "where the camera sits on the flange, from board views and robot poses"),
+    Subcommand(("calibrate", "check"), "cell.calibrate_cli", "the reference marker seen through the calibrations, as checked at Reset"),
     Subcommand(("optics",), "cell.optics_cli", "lens and light planning: depth of field, field of view, f-number, illuminance"),
     Subcommand(("sim", "ur"), "simulators.ur.cli", "serve a simulated UR controller (RTDE, dashboard, script socket)"),
     Subcommand(("sim", "plc"), "simulators.plc.cli", "serve a simulated line PLC over Modbus TCP"),

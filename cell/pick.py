@@ -239,10 +239,20 @@ class PickCycle:
         return lifted
 
     def capture_from(self, T_pallet_camera: Array) -> tuple[np.ndarray, Array]:
-        """Move the camera there, wait for rest, capture lit; the image and the pose it was taken from.
+        """Move the camera there, wait for rest, capture lit; the image and the pose it was taken from."""
+        image, T_base_flange = self.capture_at(self._flange_for(T_pallet_camera))
+        return image, self._camera_at(T_base_flange)
+
+    def _flange_for(self, T_pallet_camera: Array) -> Array:
+        return self.config.T_base_pallet @ T_pallet_camera @ invert_transform(self.config.T_tool_camera)
+
+    def _camera_at(self, T_base_flange: Array) -> Array:
+        return self.T_pallet_base @ T_base_flange @ self.config.T_tool_camera
+
+    def capture_at(self, T_base_flange: Array) -> tuple[np.ndarray, Array]:
+        """Move the flange there, wait for rest, capture lit; the image and the flange pose read at rest.
 
         A capture that times out is taken again; a second timeout is the cell's to hold on."""
-        T_base_flange = self.config.T_base_pallet @ T_pallet_camera @ invert_transform(self.config.T_tool_camera)
         (self._transit if self._away() else self._within_pallet)(T_base_flange)
         steady = self.robot.wait_steady(self.config.file.tolerances.steady_timeout_s)
         for attempt in range(CAMERA_RETRIES + 1):
@@ -254,15 +264,20 @@ class PickCycle:
                     raise
                 log.warning("capture_retried", error=str(error))
         self.captures += 1
-        return frame.image, self.T_pallet_base @ steady.T_base_tool @ self.config.T_tool_camera
+        return frame.image, steady.T_base_tool
 
     def shoot(self, T_pallet_camera: Array) -> tuple[np.ndarray, Array]:
         """A capture the cell cannot do without (an overview shot, the reference marker): a pose out
         of reach is the cell's configuration at fault, refused, not a wicket to skip."""
+        image, T_base_flange = self.shoot_at(self._flange_for(T_pallet_camera))
+        return image, self._camera_at(T_base_flange)
+
+    def shoot_at(self, T_base_flange: Array) -> tuple[np.ndarray, Array]:
+        """`shoot` by the flange pose (base frame): the calibrations, which do not trust the hand-eye transform."""
         try:
-            return self.capture_from(T_pallet_camera)
+            return self.capture_at(T_base_flange)
         except _Unreachable as error:
-            raise CommandRefused("robot", f"camera pose {np.round(T_pallet_camera[:3, 3]).tolist()} mm: {error}") from error
+            raise CommandRefused("robot", f"flange pose {np.round(T_base_flange[:3, 3]).tolist()} mm (base frame): {error}") from error
 
     def report(self, shot: Shot) -> None:
         if self.keep is not None:

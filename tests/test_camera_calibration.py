@@ -11,7 +11,8 @@ import cv2
 import numpy as np
 import pytest
 
-from simulators.scene.boards import Charuco, Chessboard, board_radiance, charuco_radiance, expose
+from simulators.scene.boards import Charuco, board_radiance, charuco_radiance, expose
+from simulators.scene.world import Chessboard
 from simulators.scene.render import Optics
 from tests.sims import ROOT
 from vision.camera import CameraModel

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 import yaml
 
-from simulators.scene.boards import Chessboard, board_radiance, expose
+from simulators.scene.boards import board_radiance, expose
+from simulators.scene.world import Chessboard
 from simulators.scene.render import Optics
 from tests.sims import ROOT
 from tests.test_camera_calibration import CAMERA
@@ -98,3 +99,7 @@ def test_the_command_reads_images_and_robot_poses_and_writes_the_yaml_the_cell_r
     (tmp_path / "poses.csv").write_text("image,x_mm\npose-0.png,1\n")
     refused = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert refused.returncode == 2 and "expected the columns image and x_mm, y_mm, z_mm, rx, ry, rz" in refused.stderr
+    neither = subprocess.run(command[:5] + command[9:], cwd=ROOT, capture_output=True, text=True, timeout=60)  # no --poses, no --camera
+    assert neither.returncode == 2 and "give --poses FILE.csv" in neither.stderr
+    no_camera = subprocess.run(command[:7] + command[9:], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert no_camera.returncode == 2 and "--poses needs --camera" in no_camera.stderr

@@ -12,13 +12,14 @@ import cv2
 import numpy as np
 import pytest
 
-from simulators.scene.boards import Chessboard, render_board
+from simulators.scene.boards import render_board
+from simulators.scene.world import Chessboard
 from simulators.scene.render import Optics
 from tests.sims import ROOT
 from vision.camera import CameraModel
 from vision.errors import CalibrationError
 from vision.geometry import make_transform
-from vision.image_distance import central_square_px, image_distance, pair_estimate
+from vision.image_distance import central_square_px, image_distance, pair_estimate, z_check
 
 # the twin's 8 mm camera (4.4 um pixels, i = 1894 px), its sensor cropped to the board's middle: a quarter of the pixels to render
 CAMERA = CameraModel((800, 600), [[1894.0, 0.0, 400.0], [0.0, 1894.0, 300.0], [0.0, 0.0, 1.0]], [-0.09, 0.11, 0.0, 0.0, 0.0], 4.4)
@@ -72,6 +73,17 @@ def test_too_few_pairs_a_board_not_found_and_motion_the_wrong_way_are_refused(sq
         image_distance([-z for z in HEIGHTS], squares, BOARD.square_mm, 100.0)  # z given as heights below the board
 
 
+def test_the_z_check_agrees_with_an_exact_pinhole_and_finds_a_wrong_image_distance() -> None:
+    i, square, first = 1894.0, 10.0, 300.0
+    travel = [0.0, 50.0, 100.0, 150.0, 200.0]
+    sizes = [i * square / (first + t) for t in travel]
+    exact = z_check(i, square, travel, sizes)
+    assert exact.z1_mm == pytest.approx(first) and exact.worst_mm < 1e-9
+    wrong = z_check(i * 1.01, square, travel, sizes)  # 1 % too long: the measured distances grow 1 % too fast
+    assert wrong.worst_mm == pytest.approx(0.01 * 100.0, rel=0.05)  # +-1 mm about the fitted z1 at the two ends
+    assert wrong.residuals_mm[0] < 0 < wrong.residuals_mm[-1]
+
+
 def _calibrate(*argv: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "cell.cli", "calibrate", "image-distance", *argv], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
@@ -92,3 +104,8 @@ def test_the_command_reads_image_files_and_their_z(images, tmp_path) -> None:
     assert refused.returncode == 2 and "expected the columns image and z_mm" in refused.stderr
     missing = _calibrate(f"{tmp_path / 'nothing.png'}=300", "--pattern", "9x6", "--square-mm", "10")
     assert missing.returncode == 2 and "not an image OpenCV can read" in missing.stderr
+    both = _calibrate(f"{tmp_path / 'board-300.png'}=300", "--config", str(ROOT / "config" / "cell-twin.yaml"),
+                      "--pattern", "9x6", "--square-mm", "10")
+    assert both.returncode == 2 and "not both" in both.stderr
+    none = _calibrate("--pattern", "9x6", "--square-mm", "10")
+    assert none.returncode == 2 and "or --config cell.yaml to drive the robot" in none.stderr

@@ -9,8 +9,11 @@ import pytest
 
 from simulators.bench.scenes import with_pin_tilt
 from simulators.cell.world import CellWorld
-from simulators.scene.world import generate_pallet
-from vision.geometry import make_transform, unit
+from simulators.scene.render import Optics, Renderer
+from simulators.scene.world import Chessboard, generate_pallet
+from vision.camera_calibration import chessboard_corners
+from vision.config import WIDE_CAMERA, load_camera
+from vision.geometry import apply_transform, invert_transform, look_at, make_transform, unit
 
 
 @pytest.fixture
@@ -113,3 +116,20 @@ def test_a_wicket_under_another_is_not_takeable_until_that_one_is_gone(world) ->
     assert all(next(w for w in world.pallet.wickets if w.index == i).layer == 1 for i in covering)
     world.removed |= {w.index for w in world.pallet.wickets if w.layer == 1}
     assert not any(world.takeable(w).startswith("under") for w in lower)
+
+
+def test_a_board_laid_in_the_cell_is_seen_where_it_lies(world) -> None:
+    """The twin's camera shows a laid chessboard: its corners found where the board's frame projects them."""
+    board = Chessboard((10, 7), 20.0)
+    T_pallet_board = world.lay_board(board, [560.0, 370.0, 420.0], turn_deg=4.0)
+    assert world.visible.boards[0].T_pallet_board is T_pallet_board
+    camera = load_camera(WIDE_CAMERA)
+    T_pallet_camera = look_at([580.0, 350.0, 720.0], [560.0, 370.0, 420.0])
+    image = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=250.0)).render(world.visible, T_pallet_camera).image
+    cols, rows = board.pattern
+    xs, ys = np.meshgrid(np.arange(cols) * 20.0, np.arange(rows) * 20.0)
+    grid = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
+    truth = camera.project(apply_transform(invert_transform(T_pallet_camera) @ T_pallet_board, grid))
+    found = chessboard_corners(image, board.pattern, "the twin's view")
+    assert np.sqrt(np.mean(np.sum((found - truth) ** 2, axis=1))) < 0.2  # px
+    assert np.allclose(apply_transform(T_pallet_board, grid).mean(axis=0), [560.0, 370.0, 420.0])  # laid by its middle

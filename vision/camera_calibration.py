@@ -52,6 +52,12 @@ class Board:
         if self.kind == "charuco" and not 0 < self.marker_mm < self.square_mm:
             raise CalibrationError(f"a ChArUco marker must be smaller than its square, got {self.marker_mm:g} in {self.square_mm:g} mm")
 
+    @property
+    def centre_mm(self) -> np.ndarray:
+        """The middle of the pattern in the board's own coordinates (those of `detect`'s object points)."""
+        inner = (np.array(self.squares) - 2) / 2 if self.kind == "chessboard" else np.array(self.squares) / 2
+        return np.array([*(inner * self.square_mm), 0.0])
+
     def detect(self, image: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
         """The corners found: (object points N x 3 in mm, image points N x 2); CalibrationError if none."""
         if self.kind == "chessboard":

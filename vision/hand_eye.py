@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from vision.camera import CameraModel
+from vision.camera_calibration import Board
 from vision.errors import CalibrationError
 from vision.geometry import Array, invert_transform, make_transform
 
@@ -46,6 +48,15 @@ class HandEye:
 
 def _angle_deg(rotation: Array) -> float:
     return math.degrees(math.acos(float(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))))
+
+
+def board_pose(board: Board, camera: CameraModel, image: np.ndarray, name: str) -> Array:
+    """The board's frame in the camera frame (mm), by solvePnP on its corners; CalibrationError if not found."""
+    objects, pixels = board.detect(image, name)
+    ok, rvec, tvec = cv2.solvePnP(objects, pixels, camera.camera_matrix, camera.dist_coeffs)
+    if not ok:
+        raise CalibrationError(f"{name}: the board's pose could not be solved")
+    return make_transform(cv2.Rodrigues(rvec)[0], tvec.ravel())
 
 
 def check_poses(T_base_flange: list[Array]) -> None:

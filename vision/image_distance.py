@@ -93,3 +93,31 @@ def image_distance(z_mm: list[float], square_px: list[float], square_mm: float, 
     mean, sd = float(estimates.mean()), float(estimates.std(ddof=1))
     half = t_quantile_975(len(estimates) - 1) * sd / math.sqrt(len(estimates))
     return ImageDistance(mean, mean - half, mean + half, len(estimates), dz_mm, sd, tuple(z for _, z in found))
+
+
+@dataclass(frozen=True)
+class ZCheck:
+    """Thesis eq. 4.2 against the robot (fig. 5.5): each image's distance from the board by scaling,
+    z = i R / p, against the first image's and the robot's travel since."""
+
+    z1_mm: float  # the lens centre to the board at the nearest image, by eq. 4.2 (fitted over all images)
+    residuals_mm: tuple[float, ...]  # per image: measured z minus (z1 + the robot's travel)
+
+    @property
+    def worst_mm(self) -> float:
+        return max(abs(r) for r in self.residuals_mm)
+
+    @property
+    def rms_mm(self) -> float:
+        return math.sqrt(sum(r * r for r in self.residuals_mm) / len(self.residuals_mm))
+
+
+def z_check(i_px: float, square_mm: float, z_mm: list[float], square_px: list[float]) -> ZCheck:
+    """Whether the distances measured by scaling (eq. 4.2, with this image distance) move as the robot
+    moved the camera: a wrong i or a camera not moving along its axis shows as a residual growing
+    with the travel."""
+    order = sorted(range(len(z_mm)), key=lambda k: z_mm[k])
+    measured = np.array([i_px * square_mm / square_px[k] for k in order])
+    travel = np.array([z_mm[k] - z_mm[order[0]] for k in order])
+    z1 = float(np.mean(measured - travel))  # the least-squares z1: no one image's noise as the anchor
+    return ZCheck(z1, tuple(float(r) for r in measured - (z1 + travel)))

@@ -16,7 +16,8 @@ import cv2
 import numpy as np
 
 from simulators.bench.tables import markdown
-from simulators.scene.boards import Chessboard, board_radiance, expose
+from simulators.scene.boards import board_radiance, expose
+from simulators.scene.world import Chessboard
 from simulators.scene.render import Optics
 from vision.camera import CameraModel
 from vision.config import WIDE_CAMERA, load_camera

@@ -49,7 +49,7 @@ def main(argv: list[str], prog: str) -> int:
     from simulators.plc.server import PlcSimulator
     from simulators.scene.render import Optics
     from simulators.scene.views import quadrant_views
-    from simulators.scene.world import Sticker, generate_pallet
+    from simulators.scene.world import Chessboard, Sticker, generate_pallet
     from simulators.ur.controller import TOOL_SHIFT, Controller
     from simulators.ur.kinematics import forward
     from simulators.ur.servers import Simulator
@@ -113,8 +113,8 @@ def main(argv: list[str], prog: str) -> int:
                 camera.set_pallet(world.visible)
 
     def handle(request: dict[str, Any]) -> dict[str, Any]:
-        """truth; and the faults: dead finger sensors for the next closings, camera packet loss, a marker
-        of no known type laid on the pallet."""
+        """truth; a calibration chessboard laid in the cell; and the faults: dead finger sensors for the next
+        closings, camera packet loss, a marker of no known type laid on the pallet."""
         cmd = request["cmd"]
         if cmd == "dead_fingers":
             with lock:
@@ -128,8 +128,14 @@ def main(argv: list[str], prog: str) -> int:
                 world.foreign.append(Sticker(make_transform(np.eye(3), request["at_mm"]), "DICT_4X4_250", int(request["id"]), 30.0))
                 camera.set_pallet(world.visible)
             return {}
+        if cmd == "lay_board":
+            board = Chessboard(tuple(request["squares"]), float(request["square_mm"]))  # type: ignore[arg-type]
+            with lock:
+                T_pallet_board = world.lay_board(board, request["centre_mm"], float(request.get("turn_deg", 0.0)))
+                camera.set_pallet(world.visible)
+            return {"T_pallet_board": T_pallet_board.tolist()}
         if cmd != "truth":
-            raise KeyError(f"unknown cmd {cmd!r}; expected truth, dead_fingers, camera_loss or foreign_marker")
+            raise KeyError(f"unknown cmd {cmd!r}; expected truth, lay_board, dead_fingers, camera_loss or foreign_marker")
         with lock:
             return {**world.truth(), "collisions": list(state["collisions"]), "pallets": state["pallets"],
                     "T_base_pallet": layout.T_base_pallet.tolist(), "T_flange_camera": layout.T_flange_camera.tolist(),

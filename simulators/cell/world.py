@@ -16,7 +16,7 @@ import numpy as np
 
 from vision.geometry import Array, apply_transform, invert_transform, make_transform
 from vision.grip import fit_grip
-from simulators.scene.world import PALLET_INNER_MM, PALLET_WALL_MM, Pallet, Sticker, Wicket
+from simulators.scene.world import PALLET_INNER_MM, PALLET_WALL_MM, Chessboard, LaidBoard, Pallet, Sticker, Wicket
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,7 @@ class CellWorld:
         self.pallet = pallet
         self.removed: set[int] = set()
         self.foreign: list[Sticker] = []  # markers laid on the pallet that name no wicket type (a fault to inject)
+        self.boards: list[LaidBoard] = []  # calibration boards laid in the cell
         self.held: Wicket | None = None
         self.T_tcp_wicket: Array | None = None
         self.grips: list[Grip] = []
@@ -87,8 +88,18 @@ class CellWorld:
     @property
     def visible(self) -> Pallet:
         """The pallet as it now stands (wickets taken off it are gone, uncovering the layer below), with the
-        cell's reference marker."""
-        return replace(self.pallet.without(self.removed), stickers=(self.layout.reference, *self.foreign))
+        cell's reference marker and the calibration boards laid."""
+        return replace(self.pallet.without(self.removed), stickers=(self.layout.reference, *self.foreign), boards=tuple(self.boards))
+
+    def lay_board(self, board: Chessboard, centre_mm: Array, turn_deg: float = 0.0) -> Array:
+        """Lay a chessboard printed side up, its pattern's centre at `centre_mm` (on a stand: nothing else
+        is in its way), turned about the vertical; its frame in the pallet frame."""
+        turn = math.radians(turn_deg)
+        rotation = np.array([[math.cos(turn), -math.sin(turn), 0.0], [math.sin(turn), math.cos(turn), 0.0], [0.0, 0.0, 1.0]]) @ np.diag([1.0, -1.0, -1.0])
+        middle = np.array([(board.pattern[0] - 1) / 2, (board.pattern[1] - 1) / 2, 0.0]) * board.square_mm
+        T_pallet_board = make_transform(rotation, np.asarray(centre_mm, dtype=float) - rotation @ middle)
+        self.boards.append(LaidBoard(board, T_pallet_board))
+        return T_pallet_board
 
     @staticmethod
     def fingers(T_pallet_tcp: Array, spacing_mm: float) -> Array:
@@ -231,4 +242,6 @@ class CellWorld:
             "held": None if self.held is None else self.held.index,
             "grips": [g.__dict__ for g in self.grips],
             "deliveries": self.deliveries, "drops": self.drops,
+            "boards": [{"squares": list(b.board.squares), "square_mm": b.board.square_mm, "T_pallet_board": b.T_pallet_board.tolist()}
+                       for b in self.boards],
         }

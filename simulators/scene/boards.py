@@ -13,27 +13,12 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from simulators.scene.render import Nuisances, Optics, _psf_blur, _sensor, camera_rays
+from simulators.scene.render import BOARD_ALBEDO, Nuisances, Optics, _psf_blur, _sensor, camera_rays, chessboard_albedo
+from simulators.scene.world import Chessboard
 from vision.camera import CameraModel
 from vision.geometry import Array, invert_transform
 
-BOARD_ALBEDO = (0.06, 0.88)  # black and white squares of a matte print
 BACKGROUND_ALBEDO = 0.3
-
-
-@dataclass(frozen=True)
-class Chessboard:
-    """`squares` (columns, rows) of `square_mm`, with a white margin; the board frame's origin is the
-    first inner corner, x along the columns, y along the rows, z into the board (away from the camera)."""
-
-    squares: tuple[int, int] = (10, 7)
-    square_mm: float = 10.0
-    margin_mm: float = 10.0
-
-    @property
-    def pattern(self) -> tuple[int, int]:
-        """Inner corners per row and per column: what cv2.findChessboardCorners is given."""
-        return self.squares[0] - 1, self.squares[1] - 1
 
 
 @dataclass(frozen=True)
@@ -94,15 +79,6 @@ def _lens(camera: CameraModel, radiance: np.ndarray, T_camera_board: Array, opti
     return _psf_blur(radiance, blur, optics.airy_diameter_px(camera))
 
 
-def _square_wave_box(x: np.ndarray, width: np.ndarray, period_half: float) -> np.ndarray:
-    """The mean over [x - width/2, x + width/2] of a square wave of +-1 that is +1 on [0, period_half)."""
-    def integral(t: np.ndarray) -> np.ndarray:
-        return period_half - np.abs(np.mod(t, 2 * period_half) - period_half)
-
-    width = np.maximum(width, 1e-6)
-    return (integral(x + width / 2) - integral(x - width / 2)) / width
-
-
 def render_board(camera: CameraModel, board: Chessboard, T_camera_board: Array, optics: Optics | None = None,
                  nuisances: Nuisances | None = None, seed: int = 0) -> np.ndarray:
     """A Mono8 image of the board at `T_camera_board` (board frame in the camera frame, mm)."""
@@ -116,18 +92,7 @@ def expose(radiance: np.ndarray, nuisances: Nuisances | None = None, seed: int =
 
 def board_radiance(camera: CameraModel, board: Chessboard, T_camera_board: Array, optics: Optics | None = None) -> np.ndarray:
     """The light reaching each pixel, lens blur and diffraction included, before the sensor."""
-    optics = optics or Optics()
     x, y, hit = _board_coordinates(camera, T_camera_board)
-    footprint_x = np.abs(np.gradient(x, axis=1)) + np.abs(np.gradient(x, axis=0))
-    footprint_y = np.abs(np.gradient(y, axis=1)) + np.abs(np.gradient(y, axis=0))
-    s = board.square_mm
-    checker = _square_wave_box(x + s, footprint_x, s) * _square_wave_box(y + s, footprint_y, s)  # +1 on the first square
-    dark, light = BOARD_ALBEDO
-    albedo = (light + dark) / 2 - (light - dark) / 2 * checker  # the first square (at the origin's -x, -y) is black
-    cols, rows = board.squares
-    inside_squares = (x > -s) & (x < (cols - 1) * s) & (y > -s) & (y < (rows - 1) * s)
-    margin = board.margin_mm
-    on_board = (x > -s - margin) & (x < (cols - 1) * s + margin) & (y > -s - margin) & (y < (rows - 1) * s + margin)
-    radiance = np.where(inside_squares, albedo, np.where(on_board, light, BACKGROUND_ALBEDO))
-    radiance = np.where(hit, radiance, BACKGROUND_ALBEDO).astype(np.float32)
-    return _lens(camera, radiance, T_camera_board, optics)
+    on_board, albedo = chessboard_albedo(board, x, y)
+    radiance = np.where(hit & on_board, albedo, BACKGROUND_ALBEDO).astype(np.float32)
+    return _lens(camera, radiance, T_camera_board, optics or Optics())

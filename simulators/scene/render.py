@@ -21,7 +21,7 @@ from vision.conic import image_of_circle
 from vision.geometry import Array, apply_transform, circle_points, invert_transform, make_transform, orthonormal_basis
 from vision.optics import AIRY_FACTOR, airy_diameter_mm, blur_diameter_mm
 from vision.report import ellipse_dict
-from simulators.scene.world import Pallet, Pin, Sticker, Wicket
+from simulators.scene.world import Chessboard, LaidBoard, Pallet, Pin, Sticker, Wicket
 
 FLOOR_ALBEDO = 0.35
 WALL_ALBEDO = 0.55
@@ -31,6 +31,7 @@ SHAFT_ALBEDO = 0.92
 TEXTURE_PX_PER_MM = 2.0
 MARKER_PX_PER_MM = 12.0
 MARKER_QUIET_ZONE = 0.25  # white border around the marker, as a fraction of its side
+BOARD_ALBEDO = (0.06, 0.88)  # black and white squares of a matte print
 
 
 @dataclass(frozen=True)
@@ -300,6 +301,47 @@ def _draw_sticker(frame: _Frame, sticker: Sticker) -> None:
     frame.paint(*box, np.where(inside, t, np.inf), printed.astype(np.float32))
 
 
+def _square_wave_box(x: np.ndarray, width: np.ndarray, period_half: float) -> np.ndarray:
+    """The mean over [x - width/2, x + width/2] of a square wave of +-1 that is +1 on [0, period_half)."""
+    def integral(t: np.ndarray) -> np.ndarray:
+        return period_half - np.abs(np.mod(t, 2 * period_half) - period_half)
+
+    width = np.maximum(width, 1e-6)
+    return (integral(x + width / 2) - integral(x - width / 2)) / width
+
+
+def chessboard_albedo(board: Chessboard, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Which pixels of a grid seeing the board plane at (x, y) (board mm) see the board, and its print
+    there: the checker box-filtered over each pixel's footprint in closed form (the checker is a product
+    of two square waves, and so is its box filter), with the white margin round it."""
+    footprint_x = np.abs(np.gradient(x, axis=1)) + np.abs(np.gradient(x, axis=0))
+    footprint_y = np.abs(np.gradient(y, axis=1)) + np.abs(np.gradient(y, axis=0))
+    s = board.square_mm
+    checker = _square_wave_box(x + s, footprint_x, s) * _square_wave_box(y + s, footprint_y, s)  # +1 on the first square
+    dark, light = BOARD_ALBEDO
+    albedo = (light + dark) / 2 - (light - dark) / 2 * checker  # the first square (at the origin's -x, -y) is black
+    cols, rows = board.squares
+    inside_squares = (x > -s) & (x < (cols - 1) * s) & (y > -s) & (y < (rows - 1) * s)
+    margin = board.margin_mm
+    on_board = (x > -s - margin) & (x < (cols - 1) * s + margin) & (y > -s - margin) & (y < (rows - 1) * s + margin)
+    return on_board, np.where(inside_squares, albedo, light)
+
+
+def _draw_board(frame: _Frame, laid: LaidBoard) -> None:
+    board = laid.board
+    s, margin = board.square_mm, board.margin_mm
+    low, high = -s - margin, np.array(board.squares) * s - s + margin
+    corners = np.array([[low, low, 0.0], [high[0], low, 0.0], [high[0], high[1], 0.0], [low, high[1], 0.0]])
+    box = frame.bbox(apply_transform(laid.T_pallet_board, corners))
+    if box is None:
+        return
+    t, x, y = frame.plane(*box, laid.T_pallet_board)
+    if min(t.shape) < 2:
+        return
+    on_board, albedo = chessboard_albedo(board, x, y)
+    frame.paint(*box, np.where(on_board, t, np.inf), albedo.astype(np.float32))
+
+
 def _intersect_pin(o: np.ndarray, d: np.ndarray, pin: Pin) -> tuple[np.ndarray, np.ndarray]:
     """Distance along the rays to a pin (inf for a miss) and the radiance there (ring light at the camera).
 
@@ -521,6 +563,8 @@ class Renderer:
         _draw_pallet(frame, pallet)
         for sticker in pallet.stickers:
             _draw_sticker(frame, sticker)
+        for board in pallet.boards:
+            _draw_board(frame, board)
         camera_position = frame.origin.astype(float)
         for wicket in sorted(pallet.wickets, key=lambda w: w.layer):
             _draw_wicket(frame, wicket, pallet.seed, self.nuisances, self._textures)

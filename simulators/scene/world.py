@@ -78,6 +78,30 @@ class Sticker:
 
 
 @dataclass(frozen=True)
+class Chessboard:
+    """A printed calibration chessboard: `squares` (columns, rows) of `square_mm`, with a white margin; the
+    board frame's origin is the first inner corner, x along the columns, y along the rows, z into the
+    board (away from the camera)."""
+
+    squares: tuple[int, int] = (10, 7)
+    square_mm: float = 10.0
+    margin_mm: float = 10.0
+
+    @property
+    def pattern(self) -> tuple[int, int]:
+        """Inner corners per row and per column: what cv2.findChessboardCorners is given."""
+        return self.squares[0] - 1, self.squares[1] - 1
+
+
+@dataclass(frozen=True)
+class LaidBoard:
+    """A calibration chessboard laid in the cell, for the calibrations the robot drives."""
+
+    board: Chessboard
+    T_pallet_board: Array = field(repr=False)
+
+
+@dataclass(frozen=True)
 class Pallet:
     wickets: tuple[Wicket, ...]
     layer_height_mm: float
@@ -85,6 +109,7 @@ class Pallet:
     inner_mm: tuple[float, float] = PALLET_INNER_MM
     wall_height_mm: float = PALLET_WALL_MM
     stickers: tuple[Sticker, ...] = ()
+    boards: tuple[LaidBoard, ...] = ()
 
     def without(self, indices: set[int]) -> Pallet:
         """The pallet after the wickets with these indices were picked."""

@@ -1,0 +1,88 @@
+"""The calibrations the robot drives, on the digital twin; run by tests/test_robot_calibration.py inside a
+private network namespace.
+
+A chessboard is laid on a stand over the pallet. The cell.yaml used first has a hand-eye transform
+off by 4 mm and 1.5 deg (as a drawing's figure would be): `calibrate check` must say so; `calibrate
+hand-eye` drives the arm round the board and must find the twin's true transform; solving its saved
+captures again from files must give the same; `calibrate check` on the result must pass; and
+`calibrate image-distance` drives the camera along its axis. Prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from simulators.control import SimulatorControl
+from simulators.netns import private
+from simulators.process import simulator
+from tests.sims import ROOT
+from vision.geometry import axis_angle_matrix, make_transform
+
+BOARD = {"squares": [10, 7], "square_mm": 20.0, "centre_mm": [560.0, 370.0, 420.0], "turn_deg": 4.0}
+LOOK_AT = "560,370,420"
+BOARD_OPTIONS = ["--squares", "10x7", "--square-mm", "20"]
+OFF = make_transform(axis_angle_matrix([1.0, 1.0, 0.0], np.radians(1.5)), [4.0, -3.0, 0.0])  # the drawing's error
+
+
+def cell_yaml(folder: Path, T_tool_camera: np.ndarray) -> Path:
+    """The twin's cell.yaml with this hand-eye transform, its other files where they are."""
+    hand_eye = folder / "hand-eye.yaml"
+    hand_eye.write_text("T_tool_camera:\n" + "".join(f"  - [{', '.join(repr(float(v)) for v in row)}]\n" for row in T_tool_camera))
+    config = folder / "cell.yaml"
+    text = (ROOT / "config" / "cell-twin.yaml").read_text()
+    text = text.replace("camera_file: camera-8mm.yaml", f"camera_file: {ROOT / 'config' / 'camera-8mm.yaml'}")
+    text = text.replace("hand_eye_file: hand-eye-twin.yaml", f"hand_eye_file: {hand_eye}")
+    text = text.replace("recipes: ../recipes", f"recipes: {ROOT / 'recipes'}")
+    config.write_text(text)
+    return config
+
+
+def calibrate(*args: str) -> tuple[int, dict | None, str]:
+    """`wicket-cell calibrate ARGS --json`: its exit code, the JSON it printed, and its error output."""
+    result = subprocess.run([sys.executable, "-m", "cell.cli", "calibrate", *args, "--json"], cwd=ROOT, capture_output=True,
+                            text=True, timeout=600)
+    lines = result.stdout.splitlines()
+    start = next((k for k, line in enumerate(lines) if line.startswith("{")), None)  # the object may span lines
+    return result.returncode, json.loads("\n".join(lines[start:])) if start is not None else None, result.stderr[-3000:]
+
+
+def main() -> int:
+    assert private(), "run me inside unshare -n"
+    out: dict = {}
+    work = Path(tempfile.mkdtemp())
+    with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
+        twin = SimulatorControl("127.0.0.1", 5600)
+        try:
+            out["board"] = twin.request("lay_board", **BOARD)["T_pallet_board"]
+            truth = np.array(twin.request("truth")["T_flange_camera"])
+        finally:
+            twin.close()
+        out["truth"] = truth.tolist()
+        (work / "off").mkdir()
+        off = cell_yaml(work / "off", truth @ OFF)
+        out["check_off"] = calibrate("check", "--config", str(off))
+        out["check_true"] = calibrate("check", "--config", str(ROOT / "config" / "cell-twin.yaml"))
+        found = work / "found.yaml"
+        out["hand_eye"] = calibrate("hand-eye", "--config", str(off), "--look-at", LOOK_AT, *BOARD_OPTIONS, "-o", str(found),
+                                    "--save", str(work / "views"))
+        out["found"] = found.read_text() if found.exists() else ""
+        out["hand_eye_files"] = calibrate("hand-eye", "--poses", str(work / "views" / "poses.csv"), "--camera",
+                                          str(ROOT / "config" / "camera-8mm.yaml"), *BOARD_OPTIONS, "-o", str(work / "again.yaml"))
+        (work / "fixed").mkdir()
+        fixed = cell_yaml(work / "fixed", np.array(out["hand_eye"][1]["fits"][0]["T_flange_camera"]) if out["hand_eye"][1] else truth)
+        out["check_fixed"] = calibrate("check", "--config", str(fixed))
+        out["image_distance"] = calibrate("image-distance", "--config", str(ROOT / "config" / "cell-twin.yaml"), "--look-at", LOOK_AT,
+                                          "--pattern", "9x6", "--square-mm", "20", "--dz-mm", "100", "--step-mm", "20",
+                                          "--images", "12")
+    print(json.dumps({"calibration": out}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,67 @@
+"""The calibrations the robot drives, on the digital twin (tests/calibration_checks.py, in a private network namespace)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from tests.sims import run_privately
+from vision.config import WIDE_CAMERA, load_camera
+
+
+@pytest.fixture(scope="module")
+def observed() -> dict:
+    return run_privately("tests.calibration_checks", "calibration", timeout_s=600)["calibration"]
+
+
+def _off(found: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    """Translation (mm) and rotation (deg) between two transforms."""
+    relative = found[:3, :3].T @ truth[:3, :3]
+    angle = math.degrees(math.acos(max(-1.0, min(1.0, (np.trace(relative) - 1) / 2))))
+    return float(np.linalg.norm(found[:3, 3] - truth[:3, 3])), angle
+
+
+def test_the_check_finds_a_hand_eye_transform_that_is_off_and_passes_the_true_one(observed) -> None:
+    code, off, _ = observed["check_off"]
+    assert code == 1 and not off["ok"] and off["error_mm"] > off["tolerance_mm"]  # 5 mm and 1.5 deg off at the flange
+    code, true, _ = observed["check_true"]
+    assert code == 0 and true["ok"] and true["error_mm"] < 0.5
+
+
+def test_hand_eye_driven_round_the_board_recovers_the_twins_transform(observed) -> None:
+    code, result, errors = observed["hand_eye"]
+    assert code == 0, errors
+    truth = np.array(observed["truth"])
+    best = np.array(result["fits"][0]["T_flange_camera"])
+    assert result["fits"][0]["method"] == result["best"]
+    mm, deg = _off(best, truth)
+    assert mm < 0.5 and deg < 0.1, (mm, deg)  # started from a transform 5 mm and 1.5 deg off
+    assert len(result["views"]) >= 10 and result["unused"] == []
+    written = np.array(yaml.safe_load(observed["found"])["T_tool_camera"])
+    assert np.allclose(written, best, atol=1e-5)  # the YAML the cell reads
+
+
+def test_the_saved_captures_solve_again_from_files_to_the_same_transform(observed) -> None:
+    code, again, errors = observed["hand_eye_files"]
+    assert code == 0, errors
+    driven = np.array(observed["hand_eye"][1]["fits"][0]["T_flange_camera"])
+    assert np.allclose(np.array(again["fits"][0]["T_flange_camera"]), driven, atol=1e-3)
+
+
+def test_the_check_passes_on_the_calibrated_transform(observed) -> None:
+    code, fixed, _ = observed["check_fixed"]
+    assert code == 0 and fixed["ok"] and fixed["error_mm"] < 0.5
+
+
+def test_image_distance_driven_along_the_axis_matches_the_camera(observed) -> None:
+    code, found, errors = observed["image_distance"]
+    assert code == 0, errors
+    truth = float(load_camera(WIDE_CAMERA).camera_matrix[0, 0])  # the twin's camera: its image distance in px is fx
+    assert abs(found["i_px"] - truth) / truth < 0.003
+    check = found["z_check"]
+    assert check["worst_mm"] < 1.0  # eq. 4.2's distances move as the robot moved the camera
+    assert abs(check["z1_mm"] - 300.0) < 2.0  # started 300 mm over the board (cell.yaml's second capture distance)
+    assert len(found["squares_px"]) == 12 and found["pairs"] == 7  # 12 images 20 mm apart: 7 pairs 100 mm apart

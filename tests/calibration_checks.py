@@ -1,7 +1,8 @@
 """The calibrations the robot drives, on the digital twin; run by tests/test_robot_calibration.py inside a
 private network namespace.
 
-A chessboard is laid on a stand over the pallet. The cell.yaml used first has a hand-eye transform
+A chessboard is laid on a stand over the pallet (and one more aside, out of the views, through the
+twin's control socket). The cell.yaml used first has a hand-eye transform
 off by 4 mm and 1.5 deg (as a drawing's figure would be): `calibrate check` must say so; `calibrate
 hand-eye` drives the arm round the board and must find the twin's true transform; solving its saved
 captures again from files must give the same; `calibrate check` on the result must pass; and
@@ -24,8 +25,8 @@ from simulators.process import simulator
 from tests.sims import ROOT
 from vision.geometry import axis_angle_matrix, make_transform
 
-BOARD = {"squares": [10, 7], "square_mm": 20.0, "centre_mm": [560.0, 370.0, 420.0], "turn_deg": 4.0}
 LOOK_AT = "560,370,420"
+ASIDE = {"squares": [8, 6], "square_mm": 15.0, "centre_mm": [950.0, 620.0, 300.0], "turn_deg": 10.0}  # out of the views
 BOARD_OPTIONS = ["--squares", "10x7", "--square-mm", "20"]
 OFF = make_transform(axis_angle_matrix([1.0, 1.0, 0.0], np.radians(1.5)), [4.0, -3.0, 0.0])  # the drawing's error
 
@@ -56,14 +57,15 @@ def main() -> int:
     assert private(), "run me inside unshare -n"
     out: dict = {}
     work = Path(tempfile.mkdtemp())
-    with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
+    with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11", "--board", f"10x7:20@{LOOK_AT}"):
         twin = SimulatorControl("127.0.0.1", 5600)
         try:
-            out["board"] = twin.request("lay_board", **BOARD)["T_pallet_board"]
-            truth = np.array(twin.request("truth")["T_flange_camera"])
+            out["aside"] = twin.request("lay_board", **ASIDE)["T_pallet_board"]
+            told = twin.request("truth")
         finally:
             twin.close()
-        out["truth"] = truth.tolist()
+        truth = np.array(told["T_flange_camera"])
+        out["truth"], out["boards"] = truth.tolist(), told["boards"]
         (work / "off").mkdir()
         off = cell_yaml(work / "off", truth @ OFF)
         out["check_off"] = calibrate("check", "--config", str(off))

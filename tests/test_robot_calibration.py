@@ -24,6 +24,14 @@ def _off(found: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     return float(np.linalg.norm(found[:3, 3] - truth[:3, 3])), angle
 
 
+def test_the_twin_lays_the_boards_asked_for(observed) -> None:
+    laid, aside = observed["boards"]
+    assert (laid["squares"], laid["square_mm"]) == ([10, 7], 20.0)  # by sim cell --board
+    assert (aside["squares"], aside["square_mm"]) == ([8, 6], 15.0) and aside["T_pallet_board"] == observed["aside"]
+    middle = np.array(laid["T_pallet_board"]) @ [4 * 20.0, 2.5 * 20.0, 0.0, 1.0]  # 9 x 6 inner corners: the middle one
+    assert np.allclose(middle[:3], [560.0, 370.0, 420.0])
+
+
 def test_the_check_finds_a_hand_eye_transform_that_is_off_and_passes_the_true_one(observed) -> None:
     code, off, _ = observed["check_off"]
     assert code == 1 and not off["ok"] and off["error_mm"] > off["tolerance_mm"]  # 5 mm and 1.5 deg off at the flange

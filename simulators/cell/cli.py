@@ -12,6 +12,7 @@ reports the truth. It runs inside a private network namespace only (the camera s
 from __future__ import annotations
 
 import argparse
+import re
 import threading
 from typing import Any
 
@@ -37,6 +38,9 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--camera", default=str(WIDE_CAMERA))
     parser.add_argument("--model", default="ur10e")
     parser.add_argument("--speedup", type=float, default=1.0)
+    parser.add_argument("--board", type=board_spec, metavar="COLSxROWS:SQUARE_MM@X,Y,Z",
+                        help="lay a calibration chessboard, printed side up, its middle at X,Y,Z (pallet frame, mm), "
+                             "e.g. 10x7:20@560,370,420 (also the control socket's lay_board)")
     args = parser.parse_args(argv)
     from simulators import netns
 
@@ -57,6 +61,8 @@ def main(argv: list[str], prog: str) -> int:
     recipes, layers = pallet_spec(args.pallet, list(load_recipes(SHIPPED_RECIPES).recipes), args.layers)
     args.layers = layers
     world = CellWorld(generate_pallet(recipes, seed=args.seed, layers=args.layers))
+    if args.board is not None:
+        world.lay_board(Chessboard(*args.board[:2]), args.board[2])
     layout = world.layout
     controller = Controller(args.model, args.speedup)
     robot = Simulator("127.0.0.1", controller)
@@ -164,6 +170,14 @@ def main(argv: list[str], prog: str) -> int:
     camera.close()
     print("cell twin stopped", flush=True)
     return 0
+
+
+def board_spec(spec: str) -> tuple[tuple[int, int], float, list[float]]:
+    """COLSxROWS:SQUARE_MM@X,Y,Z: the squares across and down, their side, and where the board's middle lies."""
+    match = re.fullmatch(r"(\d+)x(\d+):([0-9.]+)@(-?[0-9.]+),(-?[0-9.]+),(-?[0-9.]+)", spec)
+    if match is None or min(int(match.group(1)), int(match.group(2))) < 3:
+        raise argparse.ArgumentTypeError(f"expected COLSxROWS:SQUARE_MM@X,Y,Z (at least 3x3 squares), e.g. 10x7:20@560,370,420; got {spec!r}")
+    return (int(match.group(1)), int(match.group(2))), float(match.group(3)), [float(match.group(k)) for k in (4, 5, 6)]
 
 
 def pallet_spec(spec: str | None, recipes: list, layers: int) -> tuple[list, int]:

@@ -102,6 +102,9 @@ def _image_distance(args: argparse.Namespace) -> int:
     if args.config is not None:
         if args.shots or args.list:
             raise CalibrationError("give images (IMAGE=Z_MM, --list) or --config to drive the robot, not both")
+        if args.images < 2 or not args.step_mm > 0 or (args.from_mm is not None and not args.from_mm > 0):
+            raise CalibrationError(f"--images must be at least 2 and --step-mm and --from-mm positive, got {args.images}, "
+                                   f"{args.step_mm:g} and {args.from_mm}")
         config = load_cell(args.config)
         with cell_devices(config) as cycle:
             start = start_pose(cycle, args.look_at, args.from_mm or config.file.capture.second_distance_mm)
@@ -217,6 +220,9 @@ def _hand_eye(args: argparse.Namespace) -> int:
         raise CalibrationError("give --poses FILE.csv (images and flange poses on file) or --config cell.yaml (drive the robot)")
     board = Board(args.board, args.squares, args.square_mm, args.marker_mm or 0.0, args.dictionary)
     if args.config is not None:
+        if not (args.distance_mm > 0 and 0 < args.tilt_deg < 60):
+            raise CalibrationError(f"--distance-mm must be positive and --tilt-deg between 0 and 60, got {args.distance_mm:g} "
+                                   f"and {args.tilt_deg:g}")
         config = load_cell(args.config)
         camera = load_camera(args.camera) if args.camera else config.camera
         with cell_devices(config) as cycle:

@@ -103,3 +103,6 @@ def test_the_command_reads_images_and_robot_poses_and_writes_the_yaml_the_cell_r
     assert neither.returncode == 2 and "give --poses FILE.csv" in neither.stderr
     no_camera = subprocess.run(command[:7] + command[9:], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert no_camera.returncode == 2 and "--poses needs --camera" in no_camera.stderr
+    flat = subprocess.run(command[:5] + ["--config", str(ROOT / "config" / "cell-twin.yaml"), "--tilt-deg", "0"] + command[9:],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert flat.returncode == 2 and "--tilt-deg between 0 and 60" in flat.stderr  # no turn: refused before the robot moves

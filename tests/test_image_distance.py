@@ -109,3 +109,5 @@ def test_the_command_reads_image_files_and_their_z(images, tmp_path) -> None:
     assert both.returncode == 2 and "not both" in both.stderr
     none = _calibrate("--pattern", "9x6", "--square-mm", "10")
     assert none.returncode == 2 and "or --config cell.yaml to drive the robot" in none.stderr
+    short = _calibrate("--config", str(ROOT / "config" / "cell-twin.yaml"), "--images", "1", "--pattern", "9x6", "--square-mm", "10")
+    assert short.returncode == 2 and "--images must be at least 2" in short.stderr  # refused before any device is opened

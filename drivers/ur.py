@@ -35,6 +35,8 @@ log = structlog.get_logger("drivers.ur")
 PLAYING = 2
 RESTART_ATTEMPTS = 3
 TOOL_INPUT_SHIFT = 16
+NO_GAP = (0.0, -math.inf, math.inf)  # no gap in the state stream to blame a stop on
+RATE_BASELINE_S = 0.5  # the stream's clock rate is measured over at least this
 
 
 @dataclass(frozen=True)
@@ -74,7 +76,9 @@ class URRobot:
         self._moving_linear = False
         self._tcp = np.zeros(6)
         self._stamp: tuple[object, float] = (None, 0.0)  # the state stream's last timestamp, and when it was new
-        self._last_gap: tuple[float, float] = (0.0, -math.inf)  # the last gap in the stream over stale_s, and when it ended
+        self._last_gap = NO_GAP  # the last gap in the stream over stale_s: how long, when it ended, and the timestamp
+        # past which a packet was sent after it
+        self._first_stamp: tuple[float, float] | None = None  # the first packet's timestamp and when: the stream's clock rate
         self._stall_gap_s: float | None = None  # a gap in the stream that ended with the program stopped, while it has not run since
         self._payload: tuple[float, list[float]] | None = None
 
@@ -244,7 +248,9 @@ class URRobot:
         stall (DeviceTimeout). A gap that long (the reads came back unchanged, or not at all: ur-rtde's
         kick waits on its stalled stream) and a program first seen stopped within stale_s of its end
         is a program that did not outlive the stall. Within, not at: the first packets after a gap can
-        be ones ur-rtde received as the stall began, still showing the program running."""
+        be ones ur-rtde received as the stall began, still showing the program running. A packet sent
+        after the stall (its timestamp past the one before the gap by more than half the gap, on the
+        controller's clock) that shows the program running closes the gap: a later stop is not the stall's."""
         with self._lock:  # the watchdog kicker notes the stream too
             now = time.monotonic()
             gap = now - self._stamp[1]
@@ -252,14 +258,27 @@ class URRobot:
                 if gap > self.settings.stale_s:
                     raise DeviceTimeout(self.device, f"{what}: the controller's state stream stalled for {gap:.1f} s")
                 return
+            stamp = float(status["timestamp"])
+            if self._first_stamp is None:
+                self._first_stamp = (stamp, now)
             if gap > self.settings.stale_s and self._stamp[0] is not None:  # the first packet ends no gap
-                self._last_gap = (gap, now)
+                before, seen = float(self._stamp[0]), self._stamp[1]  # type: ignore[arg-type]
+                self._last_gap = (gap, now, before + self._stream_rate(before, seen) * gap / 2)
             if status["runtime_state"] == PLAYING:
                 self._stall_gap_s = None
+                if stamp > self._last_gap[2]:
+                    self._last_gap = NO_GAP
             elif self._stall_gap_s is None and now - self._last_gap[1] <= self.settings.stale_s:
                 self._stall_gap_s = self._last_gap[0]
                 log.warning("robot_program_stopped_in_a_gap", host=self.host, gap_s=round(self._stall_gap_s, 2))
             self._stamp = (status["timestamp"], now)
+
+    def _stream_rate(self, stamp: float, now: float) -> float:
+        """The controller's clock against ours, from the first packet to this one (seen at `now`): 1 on a UR,
+        faster on a simulator run sped up; 1 until there is a baseline to tell."""
+        assert self._first_stamp is not None
+        first, since = self._first_stamp
+        return (stamp - first) / (now - since) if now - since > RATE_BASELINE_S else 1.0
 
     def _raise_if_stopped_by_a_stall(self, state: SafetyState, what: str) -> None:
         """A program found stopped that stopped during a stall of the stream (its watchdog's kicks and the

@@ -283,6 +283,25 @@ def test_a_program_that_stopped_during_a_stall_at_rest_is_the_stalls_timeout(cel
     assert sim.moves()[-1]["result"] == "reached"
 
 
+def test_a_refusal_just_after_a_stall_the_program_outlived_is_a_refusal() -> None:
+    with ur_simulator(speedup=10.0) as (host, sim):
+        robot = URRobot(host, URSettings(stale_s=0.6, watchdog_hz=0.25))  # a gap over 0.6 s that the 4 s watchdog outlives
+        robot.connect()
+        try:
+            sim.fault("stall_stream", seconds=1.5)
+            threading.Event().wait(1.5)  # the stall's length on the simulator's clock: packets already sent come first
+            wait_until(lambda: _stream_flowing(robot), timeout_s=5.0, what="the stall to end")
+            threading.Event().wait(0.2)  # the kicker reads the stream twice: the program ran after the stall
+            assert sim.state()["runtime_state"] == "PLAYING"
+            far = robot.tcp_pose()
+            far[0, 3] = 4000.0
+            with pytest.raises(CommandRefused, match="out of reach"):  # not the stall's timeout
+                robot.move_linear(far, 250.0, 1200.0)
+            assert robot.safety().ready  # and the driver restarted the program the controller stopped
+        finally:
+            robot.close()
+
+
 def test_a_failed_call_gives_ur_rtde_time_to_see_the_connection_drop() -> None:
     class Receive:  # ur-rtde's receive thread sees the drop some cycles after the call that failed with it
         def __init__(self, seen_after_s: float) -> None:

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from cell.calibration import check_reference
-from cell.config import CellConfig, load_cell
+from cell.config import CellConfig, load_cell, load_hand_eye
 from cell.robot_calibration import Capture, along_axis, around_board, cell_devices, start_pose
 from vision.camera_calibration import Board, View, calibrate, coverage_picture
 from vision.config import load_camera, save_camera
@@ -105,7 +105,10 @@ def _image_distance(args: argparse.Namespace) -> int:
         if args.images < 2 or not args.step_mm > 0 or (args.from_mm is not None and not args.from_mm > 0):
             raise CalibrationError(f"--images must be at least 2 and --step-mm and --from-mm positive, got {args.images}, "
                                    f"{args.step_mm:g} and {args.from_mm}")
+        if args.from_mm is not None and args.look_at is None:
+            raise CalibrationError("--from-mm goes with --look-at: without it the run starts where the arm stands")
         config = load_cell(args.config)
+        fx = float((load_camera(args.camera) if args.camera else config.camera).camera_matrix[0, 0])
         with cell_devices(config) as cycle:
             start = start_pose(cycle, args.look_at, args.from_mm or config.file.capture.second_distance_mm)
             shots = along_axis(cycle, start, args.step_mm, args.images)
@@ -117,18 +120,24 @@ def _image_distance(args: argparse.Namespace) -> int:
         if not listed:
             raise CalibrationError("no images: give IMAGE=Z_MM arguments, --list FILE.csv, or --config cell.yaml to drive the robot")
         names, images, z = [str(p) for p, _ in listed], [_read_grey(p) for p, _ in listed], [v for _, v in listed]
+        fx = float(load_camera(args.camera).camera_matrix[0, 0]) if args.camera else None
     sizes = [central_square_px(image, args.pattern, name) for name, image in zip(names, images)]
     found = image_distance(z, sizes, args.square_mm, args.dz_mm, args.pairs)
-    check = z_check(found.i_px, args.square_mm, z, sizes)
+    check = z_check(fx, args.square_mm, z, sizes) if fx is not None else None
     if args.json:
         print(json.dumps({**asdict(found), "half_width_px": found.half_width_px, "squares_px": dict(zip(names, sizes)),
-                          "z_check": {**asdict(check), "worst_mm": check.worst_mm, "rms_mm": check.rms_mm}}, indent=1))
+                          "z_check": None if check is None else {**asdict(check), "fx_px": fx, "worst_mm": check.worst_mm,
+                                                                 "rms_mm": check.rms_mm}}, indent=1))
         return 0
     print(f"image distance i = {found.i_px:.1f} px, 95 % interval {found.low_px:.1f} - {found.high_px:.1f} px "
           f"(+-{found.half_width_px:.1f}), from {found.pairs} pairs of images {found.dz_mm:g} mm apart")
     print(f"single estimates: sd {found.sd_px:.1f} px; the board {min(found.board_mm):.1f} - {max(found.board_mm):.1f} mm "
           "from the lens centre at the pairs' far images (eq. 4.18)")
-    print(f"z by scaling (eq. 4.2) against the robot's travel, over {len(z)} images: the board {check.z1_mm:.1f} mm from "
+    if check is None:
+        print("z check: give --camera CAM.yaml, whose fx it uses as the image distance")
+        return 0
+    print(f"i from motion is {100 * (found.i_px / fx - 1):+.2f} % off the camera file's fx ({fx:.1f} px)")
+    print(f"z by scaling with fx (eq. 4.2) against the robot's travel, over {len(z)} images: the board {check.z1_mm:.1f} mm from "
           f"the lens centre at the nearest; measured minus robot {check.rms_mm:.2f} mm RMS, {check.worst_mm:.2f} mm at worst")
     return 0
 
@@ -144,10 +153,13 @@ def _image_distance_command(argv: list[str], prog: str) -> int:
     parser.add_argument("--square-mm", type=float, required=True, help="the side of a square")
     parser.add_argument("--dz-mm", type=float, default=100.0, help="the distance between the two images of a pair (default 100)")
     parser.add_argument("--pairs", type=int, default=None, help="how many pairs (default: every pair dz apart)")
+    parser.add_argument("--camera", type=Path, help="the calibrated camera YAML, whose fx the z check uses (with --config: "
+                        "cell.yaml's camera_file by default)")
     robot = parser.add_argument_group("driving the robot")
     robot.add_argument("--config", type=Path, help="the cell.yaml whose robot and camera to use")
     robot.add_argument("--look-at", type=_point, metavar="X,Y,Z", help="the board's middle in the pallet frame, mm: start "
-                       "straight above it (default: start where the arm stands, the camera over the board)")
+                       "straight above it (default: start where the arm stands, the camera over the board; lifted to "
+                       "transit height first if below it)")
     robot.add_argument("--from-mm", type=float, default=None, help="with --look-at: the first image's distance (default: "
                        "cell.yaml's second capture distance)")
     robot.add_argument("--step-mm", type=float, default=10.0, help="between images along the axis (default 10)")
@@ -227,7 +239,7 @@ def _hand_eye(args: argparse.Namespace) -> int:
         camera = load_camera(args.camera) if args.camera else config.camera
         with cell_devices(config) as cycle:
             start = start_pose(cycle, args.look_at, args.distance_mm)
-            captures, boards, unused = around_board(cycle, board, start, args.distance_mm, args.tilt_deg, args.views)
+            captures, boards, unused = around_board(cycle, camera, board, start, args.distance_mm, args.tilt_deg, args.views)
         flanges, names = [c.T_base_flange for c in captures], [c.name for c in captures]
         if args.save:
             print(f"captures saved: {_save(args.save, captures, POSE_COLUMNS, [transform_pose(f).tolist() for f in flanges], 'poses.csv')}")
@@ -290,7 +302,8 @@ def _hand_eye_command(argv: list[str], prog: str) -> int:
     robot.add_argument("--config", type=Path, help="the cell.yaml whose robot and camera to use; its hand-eye file plans the "
                        "poses and need only be roughly right")
     robot.add_argument("--look-at", type=_point, metavar="X,Y,Z", help="the board's middle in the pallet frame, mm: start "
-                       "straight above it (default: start where the arm stands, the camera over the board)")
+                       "straight above it (default: start where the arm stands, the camera over the board; lifted to "
+                       "transit height first if below it)")
     robot.add_argument("--distance-mm", type=float, default=300.0, help="from the camera to the board's middle (default 300)")
     robot.add_argument("--tilt-deg", type=float, default=25.0, help="the views tilt up to this off the board's normal (default 25)")
     robot.add_argument("--views", type=int, default=12, help="how many poses around the board (default 12)")
@@ -301,6 +314,9 @@ def _hand_eye_command(argv: list[str], prog: str) -> int:
 
 def _check(args: argparse.Namespace) -> int:
     config: CellConfig = load_cell(args.config)
+    if args.camera or args.hand_eye:  # a calibration tried before cell.yaml is pointed at it
+        config = CellConfig(config.path, config.file, load_camera(args.camera) if args.camera else config.camera,
+                            load_hand_eye(args.hand_eye) if args.hand_eye else config.T_tool_camera, config.recipes)
     with cell_devices(config) as cycle:
         check = check_reference(cycle)
     if args.json:
@@ -316,6 +332,8 @@ def _check_command(argv: list[str], prog: str) -> int:
                                      "hand-eye calibrations see it: the check the controller runs at Reset. Exit 1 "
                                      "when it is beyond the marker's tolerances.")
     parser.add_argument("--config", type=Path, required=True, help="the cell.yaml (its robot, camera and reference marker)")
+    parser.add_argument("--camera", type=Path, help="check this camera YAML instead of cell.yaml's camera_file")
+    parser.add_argument("--hand-eye", type=Path, help="check this hand-eye YAML instead of cell.yaml's hand_eye_file")
     parser.add_argument("--json", action="store_true")
     return _check(parser.parse_args(argv))
 

@@ -246,10 +246,15 @@ def load_cell(path: str | Path) -> CellConfig:
     except ValidationError as exc:
         raise validation_error(path, exc) from None
     camera = load_camera(_beside(path, "camera_file", file.camera_file))
-    hand_eye_path = _beside(path, "hand_eye_file", file.hand_eye_file)
-    try:
-        hand_eye = HandEyeFile.model_validate(read_yaml(hand_eye_path))
-    except ValidationError as exc:
-        raise validation_error(hand_eye_path, exc) from None
+    T_tool_camera = load_hand_eye(_beside(path, "hand_eye_file", file.hand_eye_file))
     recipes = load_recipes(_beside(path, "recipes", file.recipes))
-    return CellConfig(path, file, camera, np.asarray(hand_eye.T_tool_camera, dtype=float), recipes)
+    return CellConfig(path, file, camera, T_tool_camera, recipes)
+
+
+def load_hand_eye(path: Path) -> np.ndarray:
+    """A hand-eye YAML (what `wicket-cell calibrate hand-eye` writes): T_tool_camera, checked rigid."""
+    try:
+        hand_eye = HandEyeFile.model_validate(read_yaml(path))
+    except ValidationError as exc:
+        raise validation_error(path, exc) from None
+    return np.asarray(hand_eye.T_tool_camera, dtype=float)

@@ -240,14 +240,12 @@ class PickCycle:
 
     def capture_from(self, T_pallet_camera: Array) -> tuple[np.ndarray, Array]:
         """Move the camera there, wait for rest, capture lit; the image and the pose it was taken from."""
-        image, T_base_flange = self.capture_at(self._flange_for(T_pallet_camera))
-        return image, self._camera_at(T_base_flange)
+        image, T_base_flange = self.capture_at(self.flange_for(T_pallet_camera))
+        return image, self.T_pallet_base @ T_base_flange @ self.config.T_tool_camera
 
-    def _flange_for(self, T_pallet_camera: Array) -> Array:
+    def flange_for(self, T_pallet_camera: Array) -> Array:
+        """The flange pose (base frame) that puts the camera there, by cell.yaml's hand-eye transform."""
         return self.config.T_base_pallet @ T_pallet_camera @ invert_transform(self.config.T_tool_camera)
-
-    def _camera_at(self, T_base_flange: Array) -> Array:
-        return self.T_pallet_base @ T_base_flange @ self.config.T_tool_camera
 
     def capture_at(self, T_base_flange: Array) -> tuple[np.ndarray, Array]:
         """Move the flange there, wait for rest, capture lit; the image and the flange pose read at rest.
@@ -269,8 +267,10 @@ class PickCycle:
     def shoot(self, T_pallet_camera: Array) -> tuple[np.ndarray, Array]:
         """A capture the cell cannot do without (an overview shot, the reference marker): a pose out
         of reach is the cell's configuration at fault, refused, not a wicket to skip."""
-        image, T_base_flange = self.shoot_at(self._flange_for(T_pallet_camera))
-        return image, self._camera_at(T_base_flange)
+        try:
+            return self.capture_from(T_pallet_camera)
+        except _Unreachable as error:
+            raise CommandRefused("robot", f"camera pose {np.round(T_pallet_camera[:3, 3]).tolist()} mm: {error}") from error
 
     def shoot_at(self, T_base_flange: Array) -> tuple[np.ndarray, Array]:
         """`shoot` by the flange pose (base frame): the calibrations, which do not trust the hand-eye transform."""

@@ -20,9 +20,10 @@ from cell.config import CellConfig
 from cell.controller import open_camera
 from cell.pick import PickCycle, configure_camera
 from drivers.ur import URRobot
+from vision.camera import CameraModel
 from vision.camera_calibration import Board
 from vision.errors import CalibrationError, CommandRefused
-from vision.geometry import Array, invert_transform, look_at, make_transform
+from vision.geometry import Array, look_at, make_transform
 from vision.hand_eye import board_pose, poses_around
 
 log = structlog.get_logger("cell.robot_calibration")
@@ -41,8 +42,8 @@ def cell_devices(config: CellConfig) -> Iterator[PickCycle]:
     backed out to transit height; the PLC is not asked (the cell's daemon must not be running)."""
     robot = URRobot(config.file.devices.robot.host)
     camera = open_camera(config)
-    robot.connect()
     try:
+        robot.connect()
         camera.open()
         configure_camera(camera, config)
         cycle = PickCycle(config, robot, camera)
@@ -58,12 +59,11 @@ def cell_devices(config: CellConfig) -> Iterator[PickCycle]:
 
 def start_pose(cycle: PickCycle, look_at_mm: Array | None, distance_mm: float) -> Array:
     """The flange pose to start from: straight above `look_at_mm` (pallet frame) at `distance_mm`, looking
-    down, or where the arm stands now."""
+    down, or where the arm stands now (lifted to transit height if it stood below)."""
     if look_at_mm is None:
         return cycle.robot.tcp_pose()
     point = np.asarray(look_at_mm, dtype=float)
-    T_pallet_camera = look_at(point + [0.0, 0.0, distance_mm], point)
-    return cycle.config.T_base_pallet @ T_pallet_camera @ invert_transform(cycle.config.T_tool_camera)
+    return cycle.flange_for(look_at(point + [0.0, 0.0, distance_mm], point))
 
 
 def along_axis(cycle: PickCycle, start: Array, step_mm: float, count: int) -> list[tuple[Capture, float]]:
@@ -85,12 +85,12 @@ def along_axis(cycle: PickCycle, start: Array, step_mm: float, count: int) -> li
     return shots
 
 
-def around_board(cycle: PickCycle, board: Board, start: Array, distance_mm: float, tilt_deg: float,
+def around_board(cycle: PickCycle, camera: CameraModel, board: Board, start: Array, distance_mm: float, tilt_deg: float,
                  count: int) -> tuple[list[Capture], list[Array], list[str]]:
     """Find the board from `start`, then look at its middle from `count` poses around it (vision.hand_eye.
     poses_around, planned with cell.yaml's hand-eye transform); the captures in which the board was
-    found, its pose in each, and why the others were not used."""
-    camera, T_tool_camera = cycle.config.camera, cycle.config.T_tool_camera
+    found, its pose in each (solved with `camera`), and why the others were not used."""
+    T_tool_camera = cycle.config.T_tool_camera
     image, read = cycle.shoot_at(start)
     try:
         seen = board_pose(board, camera, image, "the first view")

@@ -5,7 +5,7 @@ A chessboard is laid on a stand over the pallet (and one more aside, out of the 
 twin's control socket). The cell.yaml used first has a hand-eye transform
 off by 4 mm and 1.5 deg (as a drawing's figure would be): `calibrate check` must say so; `calibrate
 hand-eye` drives the arm round the board and must find the twin's true transform; solving its saved
-captures again from files must give the same; `calibrate check` on the result must pass; and
+captures again from files must give the same; `calibrate check` with the hand-eye file written must pass; and
 `calibrate image-distance` drives the camera along its axis. Prints one JSON object.
 """
 
@@ -56,8 +56,8 @@ def calibrate(*args: str) -> tuple[int, dict | None, str]:
 def main() -> int:
     assert private(), "run me inside unshare -n"
     out: dict = {}
-    work = Path(tempfile.mkdtemp())
-    with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11", "--board", f"10x7:20@{LOOK_AT}"):
+    with tempfile.TemporaryDirectory() as folder, simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11", "--board", f"10x7:20@{LOOK_AT}"):
+        work = Path(folder)
         twin = SimulatorControl("127.0.0.1", 5600)
         try:
             out["aside"] = twin.request("lay_board", **ASIDE)["T_pallet_board"]
@@ -76,9 +76,7 @@ def main() -> int:
         out["found"] = found.read_text() if found.exists() else ""
         out["hand_eye_files"] = calibrate("hand-eye", "--poses", str(work / "views" / "poses.csv"), "--camera",
                                           str(ROOT / "config" / "camera-8mm.yaml"), *BOARD_OPTIONS, "-o", str(work / "again.yaml"))
-        (work / "fixed").mkdir()
-        fixed = cell_yaml(work / "fixed", np.array(out["hand_eye"][1]["fits"][0]["T_flange_camera"]) if out["hand_eye"][1] else truth)
-        out["check_fixed"] = calibrate("check", "--config", str(fixed))
+        out["check_fixed"] = calibrate("check", "--config", str(off), "--hand-eye", str(found))  # the file the cell reads
         out["image_distance"] = calibrate("image-distance", "--config", str(ROOT / "config" / "cell-twin.yaml"), "--look-at", LOOK_AT,
                                           "--pattern", "9x6", "--square-mm", "20", "--dz-mm", "100", "--step-mm", "20",
                                           "--images", "12")

@@ -54,9 +54,12 @@ def _close_to_truth(camera: CameraModel) -> None:
 
 
 def test_the_chessboard_views_give_back_the_true_camera(chessboard_images) -> None:
-    result = calibrate(_views(chessboard_images, Board("chessboard", CHESSBOARD.squares, CHESSBOARD.square_mm)), CAMERA.image_size, 8.8)
+    board = Board("chessboard", CHESSBOARD.squares, CHESSBOARD.square_mm)
+    views = _views(chessboard_images, board)
+    result = calibrate(views, CAMERA.image_size, 8.8)
     _close_to_truth(result.camera)
     assert result.rms_px < 0.2 and all(v.used for v in result.views) and result.coverage > 0.5
+    assert np.allclose(views[0].objects.mean(axis=0), board.centre_mm)  # the middle the hand-eye routine looks at
 
 
 def test_a_view_that_does_not_fit_is_set_aside(chessboard_images) -> None:
@@ -72,8 +75,13 @@ def test_a_view_that_does_not_fit_is_set_aside(chessboard_images) -> None:
 def test_charuco_views_give_back_the_true_camera() -> None:
     centre = np.array([CHARUCO.squares[0] / 2, CHARUCO.squares[1] / 2, 0.0]) * CHARUCO.square_mm
     images = [expose(charuco_radiance(CAMERA, CHARUCO, _pose(centre, *tilt, k), OPTICS), seed=k) for k, tilt in enumerate(TILTS)]
-    result = calibrate(_views(images, Board("charuco", CHARUCO.squares, CHARUCO.square_mm, CHARUCO.marker_mm)), CAMERA.image_size)
+    board = Board("charuco", CHARUCO.squares, CHARUCO.square_mm, CHARUCO.marker_mm)
+    views = _views(images, board)
+    result = calibrate(views, CAMERA.image_size)
     _close_to_truth(result.camera)
+    whole = max(views, key=lambda v: len(v.objects))
+    assert len(whole.objects) == (CHARUCO.squares[0] - 1) * (CHARUCO.squares[1] - 1)  # every corner seen in it
+    assert np.allclose(whole.objects.mean(axis=0), board.centre_mm)
 
 
 def test_too_few_views_a_board_not_found_and_a_bad_board_are_refused(chessboard_images) -> None:

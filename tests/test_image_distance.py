@@ -17,6 +17,7 @@ from simulators.scene.world import Chessboard
 from simulators.scene.render import Optics
 from tests.sims import ROOT
 from vision.camera import CameraModel
+from vision.config import save_camera
 from vision.errors import CalibrationError
 from vision.geometry import make_transform
 from vision.image_distance import central_square_px, image_distance, pair_estimate, z_check
@@ -99,6 +100,14 @@ def test_the_command_reads_image_files_and_their_z(images, tmp_path) -> None:
     assert done.returncode == 0, done.stderr
     found = json.loads(done.stdout)
     assert found["pairs"] == 10 and found["i_px"] == pytest.approx(CAMERA.camera_matrix[0, 0], rel=0.003)
+    assert found["z_check"] is None  # no camera file: no image distance found otherwise
+    save_camera(CAMERA, tmp_path / "camera.yaml")
+    checked = json.loads(_calibrate("--list", str(tmp_path / "shots.csv"), "--pattern", "9x6", "--square-mm", "10", "--camera",
+                                    str(tmp_path / "camera.yaml"), "--json").stdout)["z_check"]
+    assert checked["worst_mm"] < 1.0 and checked["z1_mm"] == pytest.approx(HEIGHTS[0], abs=1.0)
+    wrong = json.loads(_calibrate("--list", str(tmp_path / "shots.csv"), "--pattern", "9x6", "--square-mm", "10.2", "--camera",
+                                  str(tmp_path / "camera.yaml"), "--json").stdout)["z_check"]
+    assert wrong["worst_mm"] > 1.5  # a board 2 % larger than said: the scaled distances outrun the robot's travel
     (tmp_path / "bad.csv").write_text("file,z\nboard-300.png,300\n")
     refused = _calibrate("--list", str(tmp_path / "bad.csv"), "--pattern", "9x6", "--square-mm", "10")
     assert refused.returncode == 2 and "expected the columns image and z_mm" in refused.stderr

@@ -70,6 +70,7 @@ def test_image_distance_driven_along_the_axis_matches_the_camera(observed) -> No
     truth = float(load_camera(WIDE_CAMERA).camera_matrix[0, 0])  # the twin's camera: its image distance in px is fx
     assert abs(found["i_px"] - truth) / truth < 0.003
     check = found["z_check"]
-    assert check["worst_mm"] < 1.0  # eq. 4.2's distances move as the robot moved the camera
+    assert check["fx_px"] == truth  # cell.yaml's camera file: an image distance found otherwise
+    assert check["worst_mm"] < 1.0  # eq. 4.2's distances with it move as the robot moved the camera
     assert abs(check["z1_mm"] - 300.0) < 2.0  # started 300 mm over the board (cell.yaml's second capture distance)
     assert len(found["squares_px"]) == 12 and found["pairs"] == 7  # 12 images 20 mm apart: 7 pairs 100 mm apart

@@ -98,10 +98,10 @@ def image_distance(z_mm: list[float], square_px: list[float], square_mm: float, 
 @dataclass(frozen=True)
 class ZCheck:
     """Thesis eq. 4.2 against the robot (fig. 5.5): each image's distance from the board by scaling,
-    z = i R / p, against the first image's and the robot's travel since."""
+    z = i R / p, against the nearest image's and the robot's travel since."""
 
     z1_mm: float  # the lens centre to the board at the nearest image, by eq. 4.2 (fitted over all images)
-    residuals_mm: tuple[float, ...]  # per image: measured z minus (z1 + the robot's travel)
+    residuals_mm: tuple[float, ...]  # per image, in the order given: measured z minus (z1 + the robot's travel)
 
     @property
     def worst_mm(self) -> float:
@@ -113,11 +113,11 @@ class ZCheck:
 
 
 def z_check(i_px: float, square_mm: float, z_mm: list[float], square_px: list[float]) -> ZCheck:
-    """Whether the distances measured by scaling (eq. 4.2, with this image distance) move as the robot
-    moved the camera: a wrong i or a camera not moving along its axis shows as a residual growing
-    with the travel."""
-    order = sorted(range(len(z_mm)), key=lambda k: z_mm[k])
-    measured = np.array([i_px * square_mm / square_px[k] for k in order])
-    travel = np.array([z_mm[k] - z_mm[order[0]] for k in order])
+    """Whether the distances measured by scaling (eq. 4.2) with an image distance found otherwise (the
+    camera file's fx) move as the robot moved the camera. Not with the i from the same images: that
+    one absorbs a wrong square size or a move off the axis. A wrong fx or square size, or a camera
+    not moving along its axis, shows as a residual growing with the travel."""
+    measured = i_px * square_mm / np.asarray(square_px, dtype=float)
+    travel = np.asarray(z_mm, dtype=float) - min(z_mm)
     z1 = float(np.mean(measured - travel))  # the least-squares z1: no one image's noise as the anchor
     return ZCheck(z1, tuple(float(r) for r in measured - (z1 + travel)))

@@ -20,6 +20,7 @@ import numpy as np
 
 from simulators.control import ControlServer
 from simulators.lifecycle import serve_until_terminated
+from simulators.scene.world import Chessboard
 from vision.errors import ConfigError
 from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
 from vision.geometry import invert_transform, make_transform
@@ -53,7 +54,7 @@ def main(argv: list[str], prog: str) -> int:
     from simulators.plc.server import PlcSimulator
     from simulators.scene.render import Optics
     from simulators.scene.views import quadrant_views
-    from simulators.scene.world import Chessboard, Sticker, generate_pallet
+    from simulators.scene.world import Sticker, generate_pallet
     from simulators.ur.controller import TOOL_SHIFT, Controller
     from simulators.ur.kinematics import forward
     from simulators.ur.servers import Simulator
@@ -62,7 +63,7 @@ def main(argv: list[str], prog: str) -> int:
     args.layers = layers
     world = CellWorld(generate_pallet(recipes, seed=args.seed, layers=args.layers))
     if args.board is not None:
-        world.lay_board(Chessboard(*args.board[:2]), args.board[2])
+        world.lay_board(*args.board)
     layout = world.layout
     controller = Controller(args.model, args.speedup)
     robot = Simulator("127.0.0.1", controller)
@@ -172,12 +173,16 @@ def main(argv: list[str], prog: str) -> int:
     return 0
 
 
-def board_spec(spec: str) -> tuple[tuple[int, int], float, list[float]]:
+def board_spec(spec: str) -> tuple[Chessboard, list[float]]:
     """COLSxROWS:SQUARE_MM@X,Y,Z: the squares across and down, their side, and where the board's middle lies."""
     match = re.fullmatch(r"(\d+)x(\d+):([0-9.]+)@(-?[0-9.]+),(-?[0-9.]+),(-?[0-9.]+)", spec)
-    if match is None or min(int(match.group(1)), int(match.group(2))) < 3:
-        raise argparse.ArgumentTypeError(f"expected COLSxROWS:SQUARE_MM@X,Y,Z (at least 3x3 squares), e.g. 10x7:20@560,370,420; got {spec!r}")
-    return (int(match.group(1)), int(match.group(2))), float(match.group(3)), [float(match.group(k)) for k in (4, 5, 6)]
+    try:
+        if match is None:
+            raise ValueError("not of that form")
+        board = Chessboard((int(match.group(1)), int(match.group(2))), float(match.group(3)))
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"expected COLSxROWS:SQUARE_MM@X,Y,Z, e.g. 10x7:20@560,370,420; got {spec!r}: {error}") from None
+    return board, [float(match.group(k)) for k in (4, 5, 6)]
 
 
 def pallet_spec(spec: str | None, recipes: list, layers: int) -> tuple[list, int]:

@@ -87,6 +87,11 @@ class Chessboard:
     square_mm: float = 10.0
     margin_mm: float = 10.0
 
+    def __post_init__(self) -> None:
+        if len(self.squares) != 2 or min(self.squares) < 3 or not self.square_mm > 0 or self.margin_mm < 0:
+            raise ValueError(f"a chessboard needs at least 3x3 squares of a positive size and a margin of 0 or more, got "
+                             f"{self.squares} squares of {self.square_mm:g} mm, margin {self.margin_mm:g} mm")
+
     @property
     def pattern(self) -> tuple[int, int]:
         """Inner corners per row and per column: what cv2.findChessboardCorners is given."""

@@ -482,6 +482,11 @@ class Controller:
         self.runtime_state = RuntimeState.PAUSED
         return True
 
+    def lose_kicks_until(self, wall: float) -> None:
+        """The RTDE watchdog's kicks arriving before this wall-clock time are lost (an injected fault)."""
+        with self.lock:
+            self.kicks_lost_until = wall
+
     def _check_watchdog(self, wall: float) -> None:
         if self._watchdog_hz > 0 and wall - self._watchdog_kicked > 1.0 / self._watchdog_hz:
             self.stop_program("RTDE watchdog: input_int_register_%d not updated in time" % self._offset)

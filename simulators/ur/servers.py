@@ -384,8 +384,7 @@ class Simulator:
         if name == "stall_stream":
             f.stall_until = time.monotonic() + seconds
             if request.get("inputs_too"):  # the link stalls both ways: the watchdog's kicks are lost with the stream
-                with c.lock:
-                    c.kicks_lost_until = f.stall_until
+                c.lose_kicks_until(f.stall_until)
         elif name == "protective_stop":
             if "at_fraction" in request:
                 c.protective_stop_at_fraction = float(request["at_fraction"])
@@ -400,8 +399,7 @@ class Simulator:
         elif name == "dashboard_delay":
             f.dashboard_delay_s = seconds
         elif name == "lose_kicks":  # the RTDE watchdog's kicks do not arrive: it expires and stops the program
-            with c.lock:
-                c.kicks_lost_until = time.monotonic() + seconds
+            c.lose_kicks_until(time.monotonic() + seconds)
         else:
             raise KeyError(f"unknown fault {name!r}; expected one of {list(FAULTS)}")
         return {}

@@ -18,30 +18,27 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import re
 from collections.abc import Iterator
 from dataclasses import asdict
 from pathlib import Path
 
 import cv2
-import numpy as np
 
 from cell.calibration import check_reference
-from cell.config import CellConfig, load_cell, load_hand_eye
+from cell.arguments import int_pair, point_mm, read_image
+from cell.config import CellConfig, load_cell, load_hand_eye, save_hand_eye
 from cell.robot_calibration import Capture, along_axis, around_board, cell_devices, start_pose
+from vision.camera import CameraModel
 from vision.camera_calibration import Board, View, calibrate, coverage_picture
 from vision.config import load_camera, save_camera
 from vision.errors import CalibrationError
-from vision.geometry import Array, pose_transform, transform_pose
-from vision.hand_eye import HandEye, board_pose, solve
+from vision.geometry import pose_transform, transform_pose
+from vision.hand_eye import board_pose, solve
 from vision.image_distance import central_square_px, image_distance, z_check
 
 
 def _cols_by_rows(text: str) -> tuple[int, int]:
-    match = re.fullmatch(r"(\d+)x(\d+)", text)
-    if match is None or min(int(match.group(1)), int(match.group(2))) < 2:
-        raise argparse.ArgumentTypeError(f"expected COLSxROWS (each at least 2), got {text!r}")
-    return int(match.group(1)), int(match.group(2))
+    return int_pair(text, "COLSxROWS")
 
 
 def _shot(text: str) -> tuple[Path, float]:
@@ -69,21 +66,6 @@ def _listing(listing: Path, numbers: tuple[str, ...]) -> Iterator[tuple[Path, li
             yield listing.parent / row["image"], values
 
 
-def shots_from_list(listing: Path) -> list[tuple[Path, float]]:
-    """A CSV with the columns image and z_mm."""
-    return [(path, z) for path, (z,) in _listing(listing, ("z_mm",))]
-
-
-def _point(text: str) -> np.ndarray:
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        values = []
-    if len(values) != 3:
-        raise argparse.ArgumentTypeError(f"expected X,Y,Z in mm, got {text!r}")
-    return np.array(values)
-
-
 def _save(folder: Path, captures: list[Capture], columns: tuple[str, ...], rows: list[list[float]], listing: str) -> Path:
     """The captures as PNG files with a CSV of `columns` beside them: what the file form of the command reads."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -108,7 +90,6 @@ def _image_distance(args: argparse.Namespace) -> int:
         if args.from_mm is not None and args.look_at is None:
             raise CalibrationError("--from-mm goes with --look-at: without it the run starts where the arm stands")
         config = load_cell(args.config)
-        fx = float((load_camera(args.camera) if args.camera else config.camera).camera_matrix[0, 0])
         with cell_devices(config) as cycle:
             start = start_pose(cycle, args.look_at, args.from_mm or config.file.capture.second_distance_mm)
             shots = along_axis(cycle, start, args.step_mm, args.images)
@@ -116,11 +97,13 @@ def _image_distance(args: argparse.Namespace) -> int:
         if args.save:
             print(f"captures saved: {_save(args.save, [c for c, _ in shots], ('z_mm',), [[t] for t in z], 'shots.csv')}")
     else:
-        listed = list(args.shots) + (shots_from_list(args.list) if args.list else [])
+        listed = list(args.shots) + ([(path, z) for path, (z,) in _listing(args.list, ('z_mm',))] if args.list else [])
         if not listed:
             raise CalibrationError("no images: give IMAGE=Z_MM arguments, --list FILE.csv, or --config cell.yaml to drive the robot")
-        names, images, z = [str(p) for p, _ in listed], [_read_grey(p) for p, _ in listed], [v for _, v in listed]
-        fx = float(load_camera(args.camera).camera_matrix[0, 0]) if args.camera else None
+        names, images, z = [str(p) for p, _ in listed], [read_image(p, cv2.IMREAD_GRAYSCALE) for p, _ in listed], [v for _, v in listed]
+        config = None
+    camera = _camera_model(args, config)
+    fx = float(camera.camera_matrix[0, 0]) if camera is not None else None
     sizes = [central_square_px(image, args.pattern, name) for name, image in zip(names, images)]
     found = image_distance(z, sizes, args.square_mm, args.dz_mm, args.pairs)
     check = z_check(fx, args.square_mm, z, sizes) if fx is not None else None
@@ -157,7 +140,7 @@ def _image_distance_command(argv: list[str], prog: str) -> int:
                         "cell.yaml's camera_file by default)")
     robot = parser.add_argument_group("driving the robot")
     robot.add_argument("--config", type=Path, help="the cell.yaml whose robot and camera to use")
-    robot.add_argument("--look-at", type=_point, metavar="X,Y,Z", help="the board's middle in the pallet frame, mm: start "
+    robot.add_argument("--look-at", type=point_mm, metavar="X,Y,Z", help="the board's middle in the pallet frame, mm: start "
                        "straight above it (default: start where the arm stands, the camera over the board; lifted to "
                        "transit height first if below it)")
     robot.add_argument("--from-mm", type=float, default=None, help="with --look-at: the first image's distance (default: "
@@ -169,18 +152,11 @@ def _image_distance_command(argv: list[str], prog: str) -> int:
     return _image_distance(parser.parse_args(argv))
 
 
-def _read_grey(path: Path) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if image is None:
-        raise CalibrationError(f"{path}: not an image OpenCV can read")
-    return image
-
-
 def _camera(args: argparse.Namespace) -> int:
-    board = Board(args.board, args.squares, args.square_mm, args.marker_mm or 0.0, args.dictionary)
+    board = _board(args)
     views, not_found, size = [], [], None
     for path in args.images:
-        image = _read_grey(path)
+        image = read_image(path, cv2.IMREAD_GRAYSCALE)
         if size is None:
             size = (image.shape[1], image.shape[0])
         elif (image.shape[1], image.shape[0]) != size:
@@ -194,7 +170,7 @@ def _camera(args: argparse.Namespace) -> int:
     result = calibrate(views, size, args.pixel_um)
     save_camera(result.camera, args.output)
     if args.coverage:
-        cv2.imwrite(str(args.coverage), coverage_picture(views, result.views, size))
+        cv2.imwrite(str(args.coverage), coverage_picture(views, result))
     if args.json:
         print(json.dumps({"camera": str(args.output), "rms_px": result.rms_px, "coverage": result.coverage,
                           "fx_px": float(result.camera.camera_matrix[0, 0]), "fy_px": float(result.camera.camera_matrix[1, 1]),
@@ -230,13 +206,13 @@ POSE_COLUMNS = ("x_mm", "y_mm", "z_mm", "rx", "ry", "rz")  # the flange pose as 
 def _hand_eye(args: argparse.Namespace) -> int:
     if (args.config is None) == (args.poses is None):
         raise CalibrationError("give --poses FILE.csv (images and flange poses on file) or --config cell.yaml (drive the robot)")
-    board = Board(args.board, args.squares, args.square_mm, args.marker_mm or 0.0, args.dictionary)
+    board = _board(args)
     if args.config is not None:
         if not (args.distance_mm > 0 and 0 < args.tilt_deg < 60):
             raise CalibrationError(f"--distance-mm must be positive and --tilt-deg between 0 and 60, got {args.distance_mm:g} "
                                    f"and {args.tilt_deg:g}")
         config = load_cell(args.config)
-        camera = load_camera(args.camera) if args.camera else config.camera
+        camera = _camera_model(args, config)
         with cell_devices(config) as cycle:
             start = start_pose(cycle, args.look_at, args.distance_mm)
             captures, boards, unused = around_board(cycle, camera, board, start, args.distance_mm, args.tilt_deg, args.views)
@@ -244,16 +220,18 @@ def _hand_eye(args: argparse.Namespace) -> int:
         if args.save:
             print(f"captures saved: {_save(args.save, captures, POSE_COLUMNS, [transform_pose(f).tolist() for f in flanges], 'poses.csv')}")
     else:
-        if args.camera is None:
+        camera = _camera_model(args, None)
+        if camera is None:
             raise CalibrationError("--poses needs --camera: the calibrated camera YAML")
-        camera = load_camera(args.camera)
         flanges, boards, names, unused = [], [], [], []
         for path, pose in _listing(args.poses, POSE_COLUMNS):
-            boards.append(board_pose(board, camera, _read_grey(path), str(path)))
+            boards.append(board_pose(board, camera, read_image(path, cv2.IMREAD_GRAYSCALE), str(path)))
             flanges.append(pose_transform(pose))
             names.append(str(path))
     result = solve(flanges, boards)
-    _write_hand_eye(args.output, result)
+    best = result.best
+    save_hand_eye(best.T_flange_camera, args.output, f"by wicket-cell calibrate hand-eye ({best.method}; the board kept still to "
+                                                     f"{best.residual_mm:.2f} mm, {best.residual_deg:.3f} deg)")
     if args.json:
         print(json.dumps({"hand_eye": str(args.output), "best": result.best.method, "views": names, "unused": unused,
                           "fits": [{"method": f.method, "T_flange_camera": f.T_flange_camera.tolist(), "residual_mm": f.residual_mm,
@@ -272,13 +250,15 @@ def _hand_eye(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_hand_eye(path: Path, result: HandEye) -> None:
-    """The hand-eye YAML cell.yaml's hand_eye_file names, with how it was found in its comment."""
-    T: Array = result.best.T_flange_camera
-    path.write_text("# The camera in the flange frame (mm), by wicket-cell calibrate hand-eye "
-                    f"({result.best.method}; the board kept still to {result.best.residual_mm:.2f} mm, "
-                    f"{result.best.residual_deg:.3f} deg)\nT_tool_camera:\n"
-                    + "".join(f"  - [{', '.join(f'{v:.6f}' for v in row)}]\n" for row in T), encoding="utf-8")
+def _board(args: argparse.Namespace) -> Board:
+    return Board(args.board, args.squares, args.square_mm, args.marker_mm or 0.0, args.dictionary)
+
+
+def _camera_model(args: argparse.Namespace, config: CellConfig | None) -> CameraModel | None:
+    """--camera, else cell.yaml's camera when driving the robot, else none."""
+    if args.camera:
+        return load_camera(args.camera)
+    return config.camera if config is not None else None
 
 
 def _board_options(parser: argparse.ArgumentParser) -> None:
@@ -301,7 +281,7 @@ def _hand_eye_command(argv: list[str], prog: str) -> int:
     robot = parser.add_argument_group("driving the robot")
     robot.add_argument("--config", type=Path, help="the cell.yaml whose robot and camera to use; its hand-eye file plans the "
                        "poses and need only be roughly right")
-    robot.add_argument("--look-at", type=_point, metavar="X,Y,Z", help="the board's middle in the pallet frame, mm: start "
+    robot.add_argument("--look-at", type=point_mm, metavar="X,Y,Z", help="the board's middle in the pallet frame, mm: start "
                        "straight above it (default: start where the arm stands, the camera over the board; lifted to "
                        "transit height first if below it)")
     robot.add_argument("--distance-mm", type=float, default=300.0, help="from the camera to the board's middle (default 300)")
@@ -315,7 +295,7 @@ def _hand_eye_command(argv: list[str], prog: str) -> int:
 def _check(args: argparse.Namespace) -> int:
     config: CellConfig = load_cell(args.config)
     if args.camera or args.hand_eye:  # a calibration tried before cell.yaml is pointed at it
-        config = CellConfig(config.path, config.file, load_camera(args.camera) if args.camera else config.camera,
+        config = CellConfig(config.path, config.file, _camera_model(args, config),  # type: ignore[arg-type]
                             load_hand_eye(args.hand_eye) if args.hand_eye else config.T_tool_camera, config.recipes)
     with cell_devices(config) as cycle:
         check = check_reference(cycle)

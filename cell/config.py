@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
+import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from vision.camera import CameraModel
@@ -249,6 +250,12 @@ def load_cell(path: str | Path) -> CellConfig:
     T_tool_camera = load_hand_eye(_beside(path, "hand_eye_file", file.hand_eye_file))
     recipes = load_recipes(_beside(path, "recipes", file.recipes))
     return CellConfig(path, file, camera, T_tool_camera, recipes)
+
+
+def save_hand_eye(T_tool_camera: np.ndarray, path: Path, how: str) -> None:
+    """The hand-eye YAML `load_hand_eye` reads, with how it was found in its first line."""
+    body = yaml.safe_dump({"T_tool_camera": np.asarray(T_tool_camera, dtype=float).tolist()}, default_flow_style=None, sort_keys=False)
+    path.write_text(f"# The camera in the flange frame (mm), {how}\n{body}", encoding="utf-8")
 
 
 def load_hand_eye(path: Path) -> np.ndarray:

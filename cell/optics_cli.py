@@ -15,6 +15,7 @@ import re
 from dataclasses import asdict
 from typing import Any
 
+from cell.arguments import int_pair, numbers
 from vision.errors import OpticsError
 from vision.optics import (F_NUMBERS, GREEN_NM, TABLE_3_3_CALIBRATION, Distance, depth_of_field, field_of_view, illuminance_lux,
                            plan_aperture, working_distance_mm)
@@ -22,21 +23,8 @@ from vision.optics import (F_NUMBERS, GREEN_NM, TABLE_3_3_CALIBRATION, Distance,
 THESIS_SHARP = ("160:1", "700:5")  # the thesis' plan: focused at 200 mm, 1 px 40 mm nearer, 5 px 500 mm farther
 
 
-def _numbers(text: str) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-    if not values:
-        raise argparse.ArgumentTypeError("expected at least one number")
-    return values
-
-
 def _image_px(text: str) -> tuple[int, int]:
-    match = re.fullmatch(r"(\d+)x(\d+)", text)
-    if match is None:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels, got {text!r}")
-    return int(match.group(1)), int(match.group(2))
+    return int_pair(text, "WIDTHxHEIGHT in pixels")
 
 
 def _sharp(text: str) -> Distance:
@@ -121,7 +109,7 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     dof = views.add_parser("dof", parents=[common], help="depth-of-field borders")
     dof.add_argument("--focal-mm", type=float, required=True)
     dof.add_argument("--distance-mm", type=float, required=True, help="where the lens is focused")
-    dof.add_argument("--f-number", type=_numbers, default=[32.0], help="one or more, comma-separated (default 32)")
+    dof.add_argument("--f-number", type=numbers, default=[32.0], help="one or more, comma-separated (default 32)")
     dof.add_argument("--coc-px", type=float, default=1.0, help="circle of confusion, a diameter in pixels (default 1)")
     dof.add_argument("--far-coc-px", type=float, default=None, help="for the far border, if not --coc-px (the thesis: 5)")
     dof.add_argument("--pixel-um", type=float, default=4.4)
@@ -136,13 +124,13 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     plan.add_argument("--focus-mm", type=float, required=True, help="where the lens is focused")
     plan.add_argument("--sharp", type=_sharp, action="append", metavar="DISTANCE_MM:BLUR_PX",
                       help=f"a distance and the blur it allows; repeat (default: the thesis' {' and '.join(THESIS_SHARP)})")
-    plan.add_argument("--f-number", type=_numbers, default=list(F_NUMBERS), help="the f-numbers to try (default: the full stops)")
+    plan.add_argument("--f-number", type=numbers, default=list(F_NUMBERS), help="the f-numbers to try (default: the full stops)")
     plan.add_argument("--pixel-um", type=float, default=4.4)
     plan.add_argument("--wavelength-nm", type=float, default=GREEN_NM)
     light = views.add_parser("light", parents=[common], help="illuminance for a shutter time and ISO")
-    light.add_argument("--f-number", type=_numbers, default=[32.0, 64.0])
+    light.add_argument("--f-number", type=numbers, default=[32.0, 64.0])
     light.add_argument("--shutter-ms", type=float, default=20.0)
-    light.add_argument("--iso", type=_numbers, default=[3200, 6400, 10000, 20000, 40000])
+    light.add_argument("--iso", type=numbers, default=[3200, 6400, 10000, 20000, 40000])
     light.add_argument("--calibration", type=float, default=TABLE_3_3_CALIBRATION,
                        help=f"the incident-light constant C (default {TABLE_3_3_CALIBRATION:g}, what Table 3.3 implies)")
     return parser

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 import cv2
 import numpy as np
 
+from cell.arguments import read_image
 from vision.camera import CameraModel
 from vision.config import SHIPPED_RECIPES, load_camera, load_recipe, load_recipes
 from vision.errors import VisionError
@@ -18,13 +18,9 @@ from vision.recipes import DEFAULT_PIN
 from vision.report import pin_dict, search_dict
 from vision.wickets import WicketSearch, find_wickets
 
-def read_image(path: str, camera: CameraModel) -> np.ndarray:
-    if not Path(path).is_file():
-        raise VisionError(f"{path}: no such image file")
-    image = cv2.imread(path, cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise VisionError(f"{path}: not an image OpenCV can read")
-    return check_image(image, camera, path)
+
+def read_camera_image(path: str, camera: CameraModel) -> np.ndarray:
+    return check_image(read_image(path), camera, path)
 
 
 def _print_pins(pins: list[PinMeasurement]) -> None:
@@ -66,7 +62,7 @@ def measure_pin(argv: list[str], prog: str) -> int:
     args = parser.parse_args(argv)
     camera = load_camera(args.camera)
     spec = load_recipe(args.recipe).pin if args.recipe else DEFAULT_PIN
-    pins = measure_pins(read_image(args.image, camera), camera, spec)
+    pins = measure_pins(read_camera_image(args.image, camera), camera, spec)
     if args.json:
         print(json.dumps({"pins": [pin_dict(p) for p in pins]}))
     else:
@@ -81,7 +77,7 @@ def find(argv: list[str], prog: str) -> int:
     args = parser.parse_args(argv)
     camera = load_camera(args.camera)
     book = load_recipes(args.recipes)
-    search = find_wickets(read_image(args.image, camera), camera, book)
+    search = find_wickets(read_camera_image(args.image, camera), camera, book)
     if args.json:
         print(json.dumps(search_dict(search)))
     else:
@@ -98,7 +94,7 @@ def annotate(argv: list[str], prog: str) -> int:
     args = parser.parse_args(argv)
     camera = load_camera(args.camera)
     book = load_recipes(args.recipes) if args.recipes else None
-    image = read_image(args.image, camera)
+    image = read_camera_image(args.image, camera)
     if book is not None:
         picture = draw_search(image, camera, find_wickets(image, camera, book))
     else:

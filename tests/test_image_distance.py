@@ -70,6 +70,8 @@ def test_too_few_pairs_a_board_not_found_and_motion_the_wrong_way_are_refused(sq
         image_distance(HEIGHTS, squares, BOARD.square_mm, 280.0)
     with pytest.raises(CalibrationError, match="blank.png: no chessboard of 9x6 inner corners found"):
         central_square_px(np.full((600, 800), 128, np.uint8), BOARD.pattern, "blank.png")
+    with pytest.raises(CalibrationError, match="-1 pairs asked for; at least 3"):
+        image_distance(HEIGHTS, squares, BOARD.square_mm, 100.0, pairs=-1)
     with pytest.raises(CalibrationError, match="did not grow"):
         image_distance([-z for z in HEIGHTS], squares, BOARD.square_mm, 100.0)  # z given as heights below the board
 
@@ -112,7 +114,7 @@ def test_the_command_reads_image_files_and_their_z(images, tmp_path) -> None:
     refused = _calibrate("--list", str(tmp_path / "bad.csv"), "--pattern", "9x6", "--square-mm", "10")
     assert refused.returncode == 2 and "expected the columns image and z_mm" in refused.stderr
     missing = _calibrate(f"{tmp_path / 'nothing.png'}=300", "--pattern", "9x6", "--square-mm", "10")
-    assert missing.returncode == 2 and "not an image OpenCV can read" in missing.stderr
+    assert missing.returncode == 2 and "nothing.png: no such image file" in missing.stderr
     both = _calibrate(f"{tmp_path / 'board-300.png'}=300", "--config", str(ROOT / "config" / "cell-twin.yaml"),
                       "--pattern", "9x6", "--square-mm", "10")
     assert both.returncode == 2 and "not both" in both.stderr

@@ -68,11 +68,11 @@ def test_field_of_view_and_working_distance_agree() -> None:
 
 
 @pytest.mark.parametrize(("call", "said"), [
-    (lambda: depth_of_field(0, 200, 32, PIXEL_MM), "--focal-mm must be a positive number"),
-    (lambda: depth_of_field(8, 6, 32, PIXEL_MM), "--distance-mm (6 mm) must be beyond the focal length"),
-    (lambda: depth_of_field(8, 200, -1, PIXEL_MM), "--f-number must be a positive number"),
+    (lambda: depth_of_field(0, 200, 32, PIXEL_MM), "the focal length must be a positive number"),
+    (lambda: depth_of_field(8, 6, 32, PIXEL_MM), "the focus distance (6 mm) must be beyond the focal length"),
+    (lambda: depth_of_field(8, 200, -1, PIXEL_MM), "the f-number must be a positive number"),
     (lambda: plan_aperture(8, 200, [], 4.4), "at least one distance"),
-    (lambda: illuminance_lux(32, 0, 3200), "--shutter-ms must be a positive number"),
+    (lambda: illuminance_lux(32, 0, 3200), "the shutter time must be a positive number"),
 ])
 def test_values_no_lens_has_are_refused_by_name(call, said) -> None:
     with pytest.raises(OpticsError, match=said.replace("(", r"\(").replace(")", r"\)")):

@@ -10,6 +10,7 @@ import yaml
 
 from tests.sims import run_privately
 from vision.config import WIDE_CAMERA, load_camera
+from vision.geometry import rotation_angle_rad
 
 
 @pytest.fixture(scope="module")
@@ -19,9 +20,7 @@ def observed() -> dict:
 
 def _off(found: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     """Translation (mm) and rotation (deg) between two transforms."""
-    relative = found[:3, :3].T @ truth[:3, :3]
-    angle = math.degrees(math.acos(max(-1.0, min(1.0, (np.trace(relative) - 1) / 2))))
-    return float(np.linalg.norm(found[:3, 3] - truth[:3, 3])), angle
+    return float(np.linalg.norm(found[:3, 3] - truth[:3, 3])), math.degrees(rotation_angle_rad(found[:3, :3].T @ truth[:3, :3]))
 
 
 def test_the_twin_lays_the_boards_asked_for(observed) -> None:

@@ -94,17 +94,22 @@ class CameraCalibration:
     camera: CameraModel
     rms_px: float  # over the views used
     views: tuple[ViewFit, ...]
-    coverage: float  # share of the image's cells with a corner of a used view in them
-    coverage_cells: np.ndarray  # corners per cell (rows x columns of COVERAGE_GRID)
+    coverage_cells: np.ndarray  # corners of the used views per cell (rows x columns of COVERAGE_GRID)
+
+    @property
+    def coverage(self) -> float:
+        """The share of the image's cells with a corner of a used view in them."""
+        return float(np.count_nonzero(self.coverage_cells)) / self.coverage_cells.size
+
+
+def _rms_px(view: View, rvec: np.ndarray, tvec: np.ndarray, matrix: np.ndarray, dist: np.ndarray) -> float:
+    projected, _ = cv2.projectPoints(view.objects, rvec, tvec, matrix, dist)
+    return float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - view.pixels) ** 2, axis=1))))
 
 
 def _fit(views: list[View], image_size: tuple[int, int]) -> tuple[float, np.ndarray, np.ndarray, list[float]]:
     rms, matrix, dist, rvecs, tvecs = cv2.calibrateCamera([v.objects for v in views], [v.pixels for v in views], image_size, None, None)
-    per_view = []
-    for view, rvec, tvec in zip(views, rvecs, tvecs):
-        projected, _ = cv2.projectPoints(view.objects, rvec, tvec, matrix, dist)
-        per_view.append(float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - view.pixels) ** 2, axis=1)))))
-    return float(rms), matrix, dist.ravel(), per_view
+    return float(rms), matrix, dist.ravel(), [_rms_px(v, r, t, matrix, dist) for v, r, t in zip(views, rvecs, tvecs)]
 
 
 def calibrate(views: list[View], image_size: tuple[int, int], pixel_size_um: float | None = None) -> CameraCalibration:
@@ -125,9 +130,8 @@ def calibrate(views: list[View], image_size: tuple[int, int], pixel_size_um: flo
         projected = _reprojection_rms(view, matrix, dist)
         fits.append(ViewFit(view.name, projected, len(view.pixels), False, why))
     order = {v.name: k for k, v in enumerate(views)}
-    cells = coverage_cells(used, image_size)
     return CameraCalibration(CameraModel(image_size, matrix, dist, pixel_size_um), rms, tuple(sorted(fits, key=lambda f: order[f.name])),
-                             float(np.count_nonzero(cells)) / cells.size, cells)
+                             coverage_cells(used, image_size))
 
 
 def _reprojection_rms(view: View, matrix: np.ndarray, dist: np.ndarray) -> float:
@@ -135,8 +139,7 @@ def _reprojection_rms(view: View, matrix: np.ndarray, dist: np.ndarray) -> float
     ok, rvec, tvec = cv2.solvePnP(view.objects, view.pixels, matrix, dist)
     if not ok:
         return float("inf")
-    projected, _ = cv2.projectPoints(view.objects, rvec, tvec, matrix, dist)
-    return float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - view.pixels) ** 2, axis=1))))
+    return _rms_px(view, rvec, tvec, matrix, dist)
 
 
 def coverage_cells(views: list[View], image_size: tuple[int, int]) -> np.ndarray:
@@ -149,13 +152,13 @@ def coverage_cells(views: list[View], image_size: tuple[int, int]) -> np.ndarray
     return cells
 
 
-def coverage_picture(views: list[View], fits: tuple[ViewFit, ...], image_size: tuple[int, int]) -> np.ndarray:
+def coverage_picture(views: list[View], result: CameraCalibration) -> np.ndarray:
     """A BGR picture of where the corners were seen: the cells with corners shaded, each used view's corners
     in green, those set aside in red."""
-    width, height = image_size
+    width, height = result.camera.image_size
     picture = np.full((height, width, 3), 40, np.uint8)
-    used = {f.name for f in fits if f.used}
-    cells = coverage_cells([v for v in views if v.name in used], image_size)
+    used = {f.name for f in result.views if f.used}
+    cells = result.coverage_cells
     columns, rows = COVERAGE_GRID
     for r in range(rows):
         for c in range(columns):
@@ -166,7 +169,6 @@ def coverage_picture(views: list[View], fits: tuple[ViewFit, ...], image_size: t
         colour = (60, 200, 60) if view.name in used else (40, 40, 220)
         for x, y in view.pixels:
             cv2.circle(picture, (int(round(x)), int(round(y))), 3, colour, thickness=-1)
-    share = float(np.count_nonzero(cells)) / cells.size
-    cv2.putText(picture, f"coverage {100 * share:.0f} % of {columns}x{rows} cells; green used, red set aside", (20, 40),
+    cv2.putText(picture, f"coverage {100 * result.coverage:.0f} % of {columns}x{rows} cells; green used, red set aside", (20, 40),
                 cv2.FONT_HERSHEY_SIMPLEX, 1.0, (230, 230, 230), 2)
     return picture

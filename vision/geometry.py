@@ -121,11 +121,15 @@ def look_at(eye: ArrayLike, target: ArrayLike, down_hint: ArrayLike = (0.0, -1.0
     return make_transform(np.column_stack([x_axis, y_axis, z_axis]), eye)
 
 
+def rotation_angle_rad(rotation: ArrayLike) -> float:
+    """How far a rotation matrix turns, about whatever axis (rad, 0 to pi)."""
+    return math.acos(max(-1.0, min(1.0, (float(np.trace(np.asarray(rotation, dtype=float))) - 1.0) / 2.0)))
+
+
 def rotation_vector(rotation: ArrayLike) -> Array:
     """The axis-angle vector (axis times angle, rad) of a rotation matrix, stable near 0 and pi."""
     r = np.asarray(rotation, dtype=float)
-    cosine = max(-1.0, min(1.0, (float(np.trace(r)) - 1.0) / 2.0))
-    angle = math.acos(cosine)
+    angle = rotation_angle_rad(r)
     if angle < 1e-9:
         return np.zeros(3)
     if angle > math.pi - 1e-6:  # the skew part vanishes: read the axis off the symmetric part

@@ -22,7 +22,7 @@ import numpy as np
 from vision.camera import CameraModel
 from vision.camera_calibration import Board
 from vision.errors import CalibrationError
-from vision.geometry import Array, invert_transform, make_transform
+from vision.geometry import Array, invert_transform, look_at, make_transform, rot_z, rotation_angle_rad, rotation_vector, unit
 
 METHODS = {"tsai": cv2.CALIB_HAND_EYE_TSAI, "park": cv2.CALIB_HAND_EYE_PARK, "horaud": cv2.CALIB_HAND_EYE_HORAUD,
            "andreff": cv2.CALIB_HAND_EYE_ANDREFF, "daniilidis": cv2.CALIB_HAND_EYE_DANIILIDIS}
@@ -41,13 +41,12 @@ class HandEyeFit:
 
 @dataclass(frozen=True)
 class HandEye:
-    best: HandEyeFit
     fits: tuple[HandEyeFit, ...]  # every method that found one, best first
     failed: dict[str, str]  # the methods that did not, and why
 
-
-def _angle_deg(rotation: Array) -> float:
-    return math.degrees(math.acos(float(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))))
+    @property
+    def best(self) -> HandEyeFit:
+        return self.fits[0]
 
 
 def board_pose(board: Board, camera: CameraModel, image: np.ndarray, name: str) -> Array:
@@ -66,10 +65,9 @@ def check_poses(T_base_flange: list[Array]) -> None:
     axes = []
     for a in T_base_flange:
         for b in T_base_flange:
-            relative = a[:3, :3].T @ b[:3, :3]
-            if _angle_deg(relative) >= MIN_TURN_DEG:
-                vector, _ = cv2.Rodrigues(relative)
-                axes.append(vector.ravel() / np.linalg.norm(vector))
+            vector = rotation_vector(a[:3, :3].T @ b[:3, :3])
+            if math.degrees(float(np.linalg.norm(vector))) >= MIN_TURN_DEG:
+                axes.append(unit(vector))
     if not axes:
         raise CalibrationError(f"the poses turn the camera by less than {MIN_TURN_DEG:g} deg from each other: "
                                "the rotation between views is what determines the transform")
@@ -86,7 +84,7 @@ def board_spread(T_base_flange: list[Array], T_camera_board: list[Array], T_flan
     distances = np.linalg.norm(positions - positions.mean(axis=0), axis=1)
     u, _, vt = np.linalg.svd(sum(b[:3, :3] for b in boards))
     mean_rotation = u @ vt
-    angles = [_angle_deg(mean_rotation.T @ b[:3, :3]) for b in boards]
+    angles = [math.degrees(rotation_angle_rad(mean_rotation.T @ b[:3, :3])) for b in boards]
     return float(np.sqrt(np.mean(distances**2))), float(np.sqrt(np.mean(np.square(angles))))
 
 
@@ -112,7 +110,7 @@ def solve(T_base_flange: list[Array], T_camera_board: list[Array]) -> HandEye:
     if not fits:
         raise CalibrationError(f"no calibrateHandEye method found a transform from these poses: {failed}")
     fits.sort(key=lambda f: (f.residual_mm, f.residual_deg))
-    return HandEye(fits[0], tuple(fits), failed)
+    return HandEye(tuple(fits), failed)
 
 
 def poses_around(T_base_board: Array, T_flange_camera: Array, distance_mm: float, tilt_deg: float = 25.0, count: int = 12) -> list[Array]:
@@ -126,11 +124,7 @@ def poses_around(T_base_board: Array, T_flange_camera: Array, distance_mm: float
         azimuth = 2 * math.pi * k / count
         tilt = math.radians(tilt_deg) * (1.0 if k % 2 == 0 else 0.6)
         view = np.array([math.sin(tilt) * math.cos(azimuth), math.sin(tilt) * math.sin(azimuth), -math.cos(tilt)])  # board to camera, board frame
-        z_axis = -view  # the camera looks along +z at the board
-        x_axis = np.cross([0.0, 1.0, 0.0], z_axis)
-        x_axis /= np.linalg.norm(x_axis)
-        roll, _ = cv2.Rodrigues(z_axis * math.radians(20.0 * math.sin(3 * azimuth)))
-        rotation = roll @ np.column_stack([x_axis, np.cross(z_axis, x_axis), z_axis])
-        T_board_camera = make_transform(rotation, view * distance_mm)
+        T_board_camera = look_at(view * distance_mm, np.zeros(3), down_hint=(0.0, 1.0, 0.0))
+        T_board_camera[:3, :3] = T_board_camera[:3, :3] @ rot_z(math.radians(20.0 * math.sin(3 * azimuth)))  # rolled about the view
         poses.append(T_base_board @ T_board_camera @ T_camera_flange)
     return poses

@@ -78,6 +78,8 @@ def image_distance(z_mm: list[float], square_px: list[float], square_mm: float, 
         raise CalibrationError(f"{len(z_mm)} positions for {len(square_px)} images")
     if not (math.isfinite(square_mm) and square_mm > 0 and math.isfinite(dz_mm) and dz_mm > 0):
         raise CalibrationError(f"the square size and dz must be positive, got {square_mm:g} mm and {dz_mm:g} mm")
+    if pairs is not None and pairs < MIN_PAIRS:
+        raise CalibrationError(f"{pairs} pairs asked for; at least {MIN_PAIRS} are needed")
     order = sorted(range(len(z_mm)), key=lambda k: z_mm[k])
     found = []
     for near in order:

@@ -29,16 +29,24 @@ TABLE_3_3_CALIBRATION = 250.0  # the incident-light constant C that the thesis' 
 F_NUMBERS = (1.4, 2.0, 2.8, 4.0, 5.6, 8.0, 11.0, 16.0, 22.0, 32.0, 45.0, 64.0)  # the full stops a lens is marked in
 
 
+QUANTITIES = {"focal_mm": "the focal length", "focus_mm": "the focus distance", "f_number": "the f-number",
+              "coc_mm": "the circle of confusion", "object_mm": "the object distance", "wavelength_nm": "the wavelength",
+              "distance_mm": "the working distance", "pixel_um": "the pixel size", "width_px": "the image width",
+              "height_px": "the image height", "field_mm": "the field", "sensor_mm": "the sensor size",
+              "allowed_px": "the allowed blur", "shutter_ms": "the shutter time", "iso": "the ISO", "calibration": "the light meter constant"}
+
+
 def _positive(**values: float) -> None:
+    """Named as the quantity (focal_mm: "the focal length"): vision does not know a command's options."""
     for name, value in values.items():
         if not (math.isfinite(value) and value > 0):
-            raise OpticsError(f"--{name.replace('_', '-')} must be a positive number, got {value:g}")
+            raise OpticsError(f"{QUANTITIES.get(name, name)} must be a positive number, got {value:g}")
 
 
 def _beyond_focus(focal_mm: float, **distances: float) -> None:
     for name, value in distances.items():
         if value <= focal_mm:
-            raise OpticsError(f"--{name.replace('_', '-')} ({value:g} mm) must be beyond the focal length ({focal_mm:g} mm): "
+            raise OpticsError(f"{QUANTITIES.get(name, name)} ({value:g} mm) must be beyond the focal length ({focal_mm:g} mm): "
                               "nothing nearer is imaged")
 
 
@@ -55,8 +63,8 @@ class DepthOfField:
 
 def depth_of_field(focal_mm: float, focus_mm: float, f_number: float, coc_mm: float) -> DepthOfField:
     """The nearest and farthest object distances whose blur stays within `coc_mm` (a diameter)."""
-    _positive(focal_mm=focal_mm, distance_mm=focus_mm, f_number=f_number, coc_mm=coc_mm)
-    _beyond_focus(focal_mm, distance_mm=focus_mm)
+    _positive(focal_mm=focal_mm, focus_mm=focus_mm, f_number=f_number, coc_mm=coc_mm)
+    _beyond_focus(focal_mm, focus_mm=focus_mm)
     spread = f_number * coc_mm * (focus_mm - focal_mm)
     square = focal_mm * focal_mm
     near = focus_mm * square / (square + spread)

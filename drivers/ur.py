@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import structlog
@@ -35,8 +35,18 @@ log = structlog.get_logger("drivers.ur")
 PLAYING = 2
 RESTART_ATTEMPTS = 3
 TOOL_INPUT_SHIFT = 16
-NO_GAP = (0.0, -math.inf, math.inf)  # no gap in the state stream to blame a stop on
 RATE_BASELINE_S = 0.5  # the stream's clock rate is measured over at least this
+
+
+class Gap(NamedTuple):
+    """A gap in the state stream over stale_s: a program seen stopped soon after it is the stall's."""
+
+    seconds: float
+    ended_at: float  # monotonic
+    sent_after: float  # a packet stamped past this was sent after the stall
+
+
+NO_GAP = Gap(0.0, -math.inf, math.inf)  # no gap to blame a stop on
 
 
 @dataclass(frozen=True)
@@ -76,8 +86,7 @@ class URRobot:
         self._moving_linear = False
         self._tcp = np.zeros(6)
         self._stamp: tuple[object, float] = (None, 0.0)  # the state stream's last timestamp, and when it was new
-        self._last_gap = NO_GAP  # the last gap in the stream over stale_s: how long, when it ended, and the timestamp
-        # past which a packet was sent after it
+        self._last_gap = NO_GAP  # the last gap in the stream over stale_s
         self._first_stamp: tuple[float, float] | None = None  # the first packet's timestamp and when: the stream's clock rate
         self._stall_gap_s: float | None = None  # a gap in the stream that ended with the program stopped, while it has not run since
         self._payload: tuple[float, list[float]] | None = None
@@ -106,6 +115,7 @@ class URRobot:
 
     def _start_link(self) -> None:
         self._end_link()
+        self._first_stamp = None  # a controller restarted meanwhile starts its clock again
         parent, child = socket.socketpair()
         process = subprocess.Popen([sys.executable, "-m", "drivers.ur_link", self.host, str(child.fileno())],
                                    pass_fds=[child.fileno()], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
@@ -263,13 +273,13 @@ class URRobot:
                 self._first_stamp = (stamp, now)
             if gap > self.settings.stale_s and self._stamp[0] is not None:  # the first packet ends no gap
                 before, seen = float(self._stamp[0]), self._stamp[1]  # type: ignore[arg-type]
-                self._last_gap = (gap, now, before + self._stream_rate(before, seen) * gap / 2)
+                self._last_gap = Gap(gap, now, before + self._stream_rate(before, seen) * gap / 2)
             if status["runtime_state"] == PLAYING:
                 self._stall_gap_s = None
-                if stamp > self._last_gap[2]:
+                if stamp > self._last_gap.sent_after:
                     self._last_gap = NO_GAP
-            elif self._stall_gap_s is None and now - self._last_gap[1] <= self.settings.stale_s:
-                self._stall_gap_s = self._last_gap[0]
+            elif self._stall_gap_s is None and now - self._last_gap.ended_at <= self.settings.stale_s:
+                self._stall_gap_s = self._last_gap.seconds
                 log.warning("robot_program_stopped_in_a_gap", host=self.host, gap_s=round(self._stall_gap_s, 2))
             self._stamp = (status["timestamp"], now)
 

@@ -3,7 +3,7 @@ private network namespace.
 
 A chessboard is laid on a stand over the pallet (and one more aside, out of the views, through the
 twin's control socket). The cell.yaml used first has a hand-eye transform
-off by 4 mm and 1.5 deg (as a drawing's figure would be): `calibrate check` must say so; `calibrate
+off by 5 mm and 1.5 deg (as a drawing's figure would be): `calibrate check` must say so; `calibrate
 hand-eye` drives the arm round the board and must find the twin's true transform; solving its saved
 captures again from files must give the same; `calibrate check` with the hand-eye file written must pass; and
 `calibrate image-distance` drives the camera along its axis. Prints one JSON object.
@@ -22,26 +22,13 @@ import numpy as np
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator
-from tests.sims import ROOT
+from tests.sims import ROOT, twin_config
 from vision.geometry import axis_angle_matrix, make_transform
 
 LOOK_AT = "560,370,420"
 ASIDE = {"squares": [8, 6], "square_mm": 15.0, "centre_mm": [950.0, 620.0, 300.0], "turn_deg": 10.0}  # out of the views
 BOARD_OPTIONS = ["--squares", "10x7", "--square-mm", "20"]
 OFF = make_transform(axis_angle_matrix([1.0, 1.0, 0.0], np.radians(1.5)), [4.0, -3.0, 0.0])  # the drawing's error
-
-
-def cell_yaml(folder: Path, T_tool_camera: np.ndarray) -> Path:
-    """The twin's cell.yaml with this hand-eye transform, its other files where they are."""
-    hand_eye = folder / "hand-eye.yaml"
-    hand_eye.write_text("T_tool_camera:\n" + "".join(f"  - [{', '.join(repr(float(v)) for v in row)}]\n" for row in T_tool_camera))
-    config = folder / "cell.yaml"
-    text = (ROOT / "config" / "cell-twin.yaml").read_text()
-    text = text.replace("camera_file: camera-8mm.yaml", f"camera_file: {ROOT / 'config' / 'camera-8mm.yaml'}")
-    text = text.replace("hand_eye_file: hand-eye-twin.yaml", f"hand_eye_file: {hand_eye}")
-    text = text.replace("recipes: ../recipes", f"recipes: {ROOT / 'recipes'}")
-    config.write_text(text)
-    return config
 
 
 def calibrate(*args: str) -> tuple[int, dict | None, str]:
@@ -66,8 +53,7 @@ def main() -> int:
             twin.close()
         truth = np.array(told["T_flange_camera"])
         out["truth"], out["boards"] = truth.tolist(), told["boards"]
-        (work / "off").mkdir()
-        off = cell_yaml(work / "off", truth @ OFF)
+        off = twin_config(work, "off.yaml", truth @ OFF)
         out["check_off"] = calibrate("check", "--config", str(off))
         out["check_true"] = calibrate("check", "--config", str(ROOT / "config" / "cell-twin.yaml"))
         found = work / "found.yaml"

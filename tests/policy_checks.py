@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from cell.config import load_cell
 from cell.controller import CellController
@@ -25,7 +24,7 @@ from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator, wait_until
 from simulators.ur.control import URControl
-from tests.sims import ROOT
+from tests.sims import ROOT, twin_config
 from vision.plc_interface import State
 
 SEED, PALLET = "24", "1:s6-xlarge"
@@ -73,22 +72,12 @@ class Cell:
 
 
 def config(folder: Path, name: str = "cell.yaml", hand_eye_shift_mm: float = 0.0, **changes: Any) -> Path:
-    """The twin's cell.yaml with these changes (dotted keys), written to `folder`."""
-    data = yaml.safe_load(TWIN.read_text())
-    for key in ("camera_file", "hand_eye_file", "recipes"):
-        data[key] = str((TWIN.parent / data[key]).resolve())
+    """The twin's cell.yaml with these changes (dotted keys), its hand-eye shifted along the flange's x."""
+    T_tool_camera = None
     if hand_eye_shift_mm:
-        hand_eye = yaml.safe_load(Path(data["hand_eye_file"]).read_text())
-        hand_eye["T_tool_camera"][0][3] += hand_eye_shift_mm
-        shifted = folder / "hand-eye-shifted.yaml"
-        shifted.write_text(yaml.safe_dump(hand_eye))
-        data["hand_eye_file"] = str(shifted)
-    for dotted, value in changes.items():
-        section, key = dotted.split("__")
-        data[section][key] = value
-    path = folder / name
-    path.write_text(yaml.safe_dump(data))
-    return path
+        T_tool_camera = load_cell(TWIN).T_tool_camera.copy()
+        T_tool_camera[0, 3] += hand_eye_shift_mm
+    return twin_config(folder, name, T_tool_camera, **changes)
 
 
 @contextmanager

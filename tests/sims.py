@@ -11,7 +11,9 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import numpy as np
 import pytest
+import yaml
 
 from simulators import netns
 from simulators.control import SimulatorControl
@@ -62,3 +64,22 @@ def run_privately(module: str, key: str, timeout_s: float = 900.0) -> dict:
     return json.loads(line)
 
 
+
+
+def twin_config(folder: Path, name: str = "cell.yaml", T_tool_camera: np.ndarray | None = None, **changes: object) -> Path:
+    """The twin's cell.yaml with these changes (dotted keys, section__key) and, if given, another hand-eye
+    transform, written to `folder` with its files' paths made absolute."""
+    twin = ROOT / "config" / "cell-twin.yaml"
+    data = yaml.safe_load(twin.read_text())
+    for key in ("camera_file", "hand_eye_file", "recipes"):
+        data[key] = str((twin.parent / data[key]).resolve())
+    if T_tool_camera is not None:
+        hand_eye = folder / f"hand-eye-{Path(name).stem}.yaml"
+        hand_eye.write_text(yaml.safe_dump({"T_tool_camera": np.asarray(T_tool_camera, dtype=float).tolist()}))
+        data["hand_eye_file"] = str(hand_eye)
+    for dotted, value in changes.items():
+        section, key = dotted.split("__")
+        data[section][key] = value
+    path = folder / name
+    path.write_text(yaml.safe_dump(data))
+    return path

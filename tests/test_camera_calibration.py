@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from simulators.scene.boards import Charuco, board_radiance, charuco_radiance, expose
+from simulators.scene.boards import board_radiance, charuco_radiance, expose
 from simulators.scene.world import Chessboard
 from simulators.scene.render import Optics
 from tests.sims import ROOT
@@ -25,7 +25,7 @@ from vision.geometry import make_transform
 CAMERA = CameraModel((800, 600), [[947.0, 0.0, 402.0], [0.0, 947.0, 297.0], [0.0, 0.0, 1.0]], [-0.09, 0.11, 0.0, 0.0, 0.0], 8.8)
 OPTICS = Optics(f_number=8.0, focus_distance_mm=450.0)
 CHESSBOARD = Chessboard((14, 10), 15.0)
-CHARUCO = Charuco((11, 8), 25.0, 18.0)
+CHARUCO = Board("charuco", (11, 8), 25.0, 18.0)
 TILTS = [(0, 0, 0, 0), (25, 0, 0, 0), (-25, 0, 0, 0), (0, 25, 0, 0), (0, -25, 0, 0), (18, 18, 60, 40), (-18, 18, -60, 40),
          (18, -18, 60, -40), (-18, -18, -60, -40), (0, 0, 90, 60), (0, 0, -90, -60), (30, 0, 0, 50)]
 
@@ -37,8 +37,7 @@ def _pose(centre_mm: np.ndarray, ax: float, ay: float, dx: float, dy: float, k: 
 
 @pytest.fixture(scope="module")
 def chessboard_images() -> list[np.ndarray]:
-    cols, rows = CHESSBOARD.pattern
-    centre = np.array([(cols - 1) / 2, (rows - 1) / 2, 0.0]) * CHESSBOARD.square_mm
+    centre = CHESSBOARD.centre_mm
     return [expose(board_radiance(CAMERA, CHESSBOARD, _pose(centre, *tilt, k), OPTICS), seed=k) for k, tilt in enumerate(TILTS)]
 
 
@@ -73,9 +72,9 @@ def test_a_view_that_does_not_fit_is_set_aside(chessboard_images) -> None:
 
 
 def test_charuco_views_give_back_the_true_camera() -> None:
-    centre = np.array([CHARUCO.squares[0] / 2, CHARUCO.squares[1] / 2, 0.0]) * CHARUCO.square_mm
+    centre = CHARUCO.centre_mm
     images = [expose(charuco_radiance(CAMERA, CHARUCO, _pose(centre, *tilt, k), OPTICS), seed=k) for k, tilt in enumerate(TILTS)]
-    board = Board("charuco", CHARUCO.squares, CHARUCO.square_mm, CHARUCO.marker_mm)
+    board = CHARUCO
     views = _views(images, board)
     result = calibrate(views, CAMERA.image_size)
     _close_to_truth(result.camera)

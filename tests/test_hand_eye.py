@@ -22,32 +22,24 @@ from tests.test_camera_calibration import CAMERA
 from vision.camera_calibration import Board
 from vision.config import save_camera
 from vision.errors import CalibrationError
-from vision.geometry import invert_transform, make_transform, transform_pose
-from vision.hand_eye import METHODS, board_spread, check_poses, poses_around, solve
+from vision.geometry import invert_transform, make_transform, rotation_angle_rad, transform_pose
+from vision.hand_eye import METHODS, board_pose, board_spread, check_poses, poses_around, solve
 
 T_FLANGE_CAMERA = make_transform(np.eye(3), [0.0, 90.0, 60.0])  # the twin's camera on its flange
 BOARD = Chessboard((14, 10), 15.0)
 T_BASE_BOARD = make_transform(np.diag([1.0, -1.0, -1.0]), [500.0, -60.0, 20.0])  # on the floor, its z down into it
 
 
-def _angle_deg(rotation: np.ndarray) -> float:
-    return math.degrees(math.acos(float(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))))
-
-
 @pytest.fixture(scope="module")
 def views() -> tuple[list[np.ndarray], list[np.ndarray]]:
-    cols, rows = BOARD.pattern
-    centre = T_BASE_BOARD @ make_transform(np.eye(3), [(cols - 1) / 2 * BOARD.square_mm, (rows - 1) / 2 * BOARD.square_mm, 0.0])
+    centre = T_BASE_BOARD @ make_transform(np.eye(3), BOARD.centre_mm)
     flanges = poses_around(centre, T_FLANGE_CAMERA, 450.0, tilt_deg=25.0, count=12)
     board = Board("chessboard", BOARD.squares, BOARD.square_mm)
     seen = []
     for k, flange in enumerate(flanges):
         truth = invert_transform(flange @ T_FLANGE_CAMERA) @ T_BASE_BOARD
         image = expose(board_radiance(CAMERA, BOARD, truth, Optics(f_number=8.0, focus_distance_mm=450.0)), seed=k)
-        objects, pixels = board.detect(image, f"pose {k}")
-        ok, rvec, tvec = cv2.solvePnP(objects, pixels, CAMERA.camera_matrix, CAMERA.dist_coeffs)
-        assert ok
-        seen.append(make_transform(cv2.Rodrigues(rvec)[0], tvec.ravel()))
+        seen.append(board_pose(board, CAMERA, image, f"pose {k}"))
     return flanges, seen
 
 
@@ -56,7 +48,7 @@ def test_it_recovers_the_true_hand_eye_transform_and_compares_every_method(views
     result = solve(flanges, boards)
     best = result.best.T_flange_camera
     assert np.linalg.norm(best[:3, 3] - T_FLANGE_CAMERA[:3, 3]) < 0.5
-    assert _angle_deg(best[:3, :3].T @ T_FLANGE_CAMERA[:3, :3]) < 0.1
+    assert math.degrees(rotation_angle_rad(best[:3, :3].T @ T_FLANGE_CAMERA[:3, :3])) < 0.1
     assert {f.method for f in result.fits} | set(result.failed) == set(METHODS) and result.fits[0] is result.best
     assert len(result.fits) >= 3
     assert result.best.residual_mm < 0.5 and all(f.residual_mm >= result.best.residual_mm for f in result.fits)
@@ -80,8 +72,7 @@ def test_pose_sets_that_cannot_determine_it_are_refused() -> None:
 
 
 def test_the_command_reads_images_and_robot_poses_and_writes_the_yaml_the_cell_reads(tmp_path) -> None:
-    cols, rows = BOARD.pattern
-    centre = T_BASE_BOARD @ make_transform(np.eye(3), [(cols - 1) / 2 * BOARD.square_mm, (rows - 1) / 2 * BOARD.square_mm, 0.0])
+    centre = T_BASE_BOARD @ make_transform(np.eye(3), BOARD.centre_mm)
     lines = ["image,x_mm,y_mm,z_mm,rx,ry,rz"]
     for k, flange in enumerate(poses_around(centre, T_FLANGE_CAMERA, 450.0, count=8)):
         truth = invert_transform(flange @ T_FLANGE_CAMERA) @ T_BASE_BOARD

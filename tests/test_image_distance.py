@@ -29,8 +29,7 @@ HEIGHTS = [300.0 + 10.0 * k for k in range(30)]  # the thesis' experiment: 30 im
 
 
 def _pose(z_mm: float) -> np.ndarray:
-    cols, rows = BOARD.pattern
-    return make_transform(np.eye(3), [-(cols - 1) / 2 * BOARD.square_mm + 3.0, -(rows - 1) / 2 * BOARD.square_mm - 2.0, z_mm])
+    return make_transform(np.eye(3), [3.0, -2.0, z_mm] - BOARD.centre_mm)
 
 
 @pytest.fixture(scope="module")

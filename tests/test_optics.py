@@ -24,9 +24,9 @@ TABLE_3_2 = ((289.80, 280.27, 262.97, 234.08, 191.91), (364.08, 462.97, 1013.51,
 def test_depth_of_field_reproduces_tables_3_1_and_3_2(focal_mm, focus_mm, table) -> None:
     near, far = table
     for n, near_mm, far_mm in zip(F_NUMBERS, near, far):
-        assert depth_of_field(focal_mm, focus_mm, n, PIXEL_MM).near_mm == pytest.approx(near_mm, abs=0.1)  # 1 px
+        assert depth_of_field(focal_mm, focus_mm, n, PIXEL_MM).near_mm == pytest.approx(near_mm, abs=0.01)  # 1 px
         got = depth_of_field(focal_mm, focus_mm, n, 5 * PIXEL_MM).far_mm  # 5 px
-        assert got == far_mm if math.isinf(far_mm) else got == pytest.approx(far_mm, abs=0.1)
+        assert got == far_mm if math.isinf(far_mm) else got == pytest.approx(far_mm, abs=0.01)
 
 
 def test_the_blur_at_a_border_is_the_circle_of_confusion() -> None:

@@ -58,6 +58,12 @@ class Board:
         inner = (np.array(self.squares) - 2) / 2 if self.kind == "chessboard" else np.array(self.squares) / 2
         return np.array([*(inner * self.square_mm), 0.0])
 
+    def charuco(self) -> cv2.aruco.CharucoBoard:
+        """OpenCV's ChArUco board of these squares and markers: its origin the outer corner at the first
+        square, x along the columns, y along the rows, z into the board."""
+        return cv2.aruco.CharucoBoard(self.squares, self.square_mm, self.marker_mm,
+                                      cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary)))
+
     def detect(self, image: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
         """The corners found: (object points N x 3 in mm, image points N x 2); CalibrationError if none."""
         if self.kind == "chessboard":
@@ -65,8 +71,7 @@ class Board:
             pixels = chessboard_corners(image, pattern, name)
             xs, ys = np.meshgrid(np.arange(pattern[0]) * self.square_mm, np.arange(pattern[1]) * self.square_mm)
             return np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1).astype(np.float32), pixels
-        board = cv2.aruco.CharucoBoard(self.squares, self.square_mm, self.marker_mm,
-                                       cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary)))
+        board = self.charuco()
         corners, ids, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(image)
         if ids is None or len(ids) < MIN_CORNERS:
             raise CalibrationError(f"{name}: no ChArUco board found ({0 if ids is None else len(ids)} corners, at least {MIN_CORNERS} needed)")

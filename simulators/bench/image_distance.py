@@ -38,10 +38,8 @@ def motion_radiances(camera: CameraModel, start_mm: float, step_mm: float, image
                      turn_deg: float = 0.0) -> tuple[list[float], list[np.ndarray]]:
     """The board straight below the camera at each height, off the axis by `offset_mm` and turned about it
     by `turn_deg` (as laid by hand)."""
-    cols, rows = MOTION_BOARD.pattern
-    s = MOTION_BOARD.square_mm
     rotation, _ = cv2.Rodrigues(np.array([0.0, 0.0, np.radians(turn_deg)]))
-    centre = np.array([(cols - 1) / 2 * s, (rows - 1) / 2 * s, 0.0])
+    centre = MOTION_BOARD.centre_mm
     heights = [start_mm + step_mm * k for k in range(images)]
     radiances = [board_radiance(camera, MOTION_BOARD, make_transform(rotation, np.array([*offset_mm, z]) - rotation @ centre), OPTICS)
                  for z in heights]
@@ -64,16 +62,13 @@ def laid_anew(seed: int) -> tuple[CameraModel, list[float], list[float]]:
 
 def views(camera: CameraModel) -> list[Array]:
     """Poses of the larger board for calibrateCamera: tilted up to 30 degrees, at 350-500 mm, spread over the image."""
-    cols, rows = VIEWS_BOARD.pattern
-    s = VIEWS_BOARD.square_mm
     poses = []
     for k, (ax, ay, dx, dy, z) in enumerate([(0, 0, 0, 0, 400), (25, 0, 0, 0, 420), (-25, 0, 0, 0, 420), (0, 25, 0, 0, 420),
                                              (0, -25, 0, 0, 420), (18, 18, 30, 20, 450), (-18, 18, -30, 20, 450),
                                              (18, -18, 30, -20, 450), (-18, -18, -30, -20, 450), (0, 0, 60, 40, 500),
                                              (0, 0, -60, -40, 500), (30, 0, 0, 30, 480), (0, 30, 40, 0, 480), (10, -10, 0, 0, 350)]):
         rotation, _ = cv2.Rodrigues(np.radians([ax, ay, 5.0 * (k % 3 - 1)]))
-        centre = np.array([(cols - 1) / 2 * s, (rows - 1) / 2 * s, 0.0])
-        poses.append(make_transform(rotation, np.array([dx, dy, z]) - rotation @ centre))
+        poses.append(make_transform(rotation, np.array([dx, dy, z]) - rotation @ VIEWS_BOARD.centre_mm))
     return poses
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from vision.geometry import Array, apply_transform, invert_transform, make_transform
+from vision.geometry import Array, apply_transform, invert_transform, make_transform, rot_z
 from vision.grip import fit_grip
 from simulators.scene.world import PALLET_INNER_MM, PALLET_WALL_MM, Chessboard, LaidBoard, Pallet, Sticker, Wicket
 
@@ -94,10 +94,8 @@ class CellWorld:
     def lay_board(self, board: Chessboard, centre_mm: Array, turn_deg: float = 0.0) -> Array:
         """Lay a chessboard printed side up, its pattern's centre at `centre_mm` (on a stand: nothing else
         is in its way), turned about the vertical; its frame in the pallet frame."""
-        turn = math.radians(turn_deg)
-        rotation = np.array([[math.cos(turn), -math.sin(turn), 0.0], [math.sin(turn), math.cos(turn), 0.0], [0.0, 0.0, 1.0]]) @ np.diag([1.0, -1.0, -1.0])
-        middle = np.array([(board.pattern[0] - 1) / 2, (board.pattern[1] - 1) / 2, 0.0]) * board.square_mm
-        T_pallet_board = make_transform(rotation, np.asarray(centre_mm, dtype=float) - rotation @ middle)
+        rotation = rot_z(math.radians(turn_deg)) @ np.diag([1.0, -1.0, -1.0])
+        T_pallet_board = make_transform(rotation, np.asarray(centre_mm, dtype=float) - rotation @ board.centre_mm)
         self.boards.append(LaidBoard(board, T_pallet_board))
         return T_pallet_board
 

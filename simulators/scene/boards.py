@@ -8,52 +8,35 @@ lens blur, the diffraction and the sensor noise of the pallet renderer are appli
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import cv2
 import numpy as np
 
 from simulators.scene.render import BOARD_ALBEDO, Nuisances, Optics, _psf_blur, _sensor, camera_rays, chessboard_albedo
 from simulators.scene.world import Chessboard
 from vision.camera import CameraModel
+from vision.camera_calibration import Board
 from vision.geometry import Array, invert_transform
 
 BACKGROUND_ALBEDO = 0.3
 
 
-@dataclass(frozen=True)
-class Charuco:
-    """A ChArUco board as OpenCV defines it: `squares` (columns, rows) of `square_mm` with markers of
-    `marker_mm` from `dictionary` in the white squares; the board frame's origin is its outer corner
-    at the first square, x along the columns, y along the rows, z into the board."""
-
-    squares: tuple[int, int] = (8, 6)
-    square_mm: float = 20.0
-    marker_mm: float = 15.0
-    dictionary: str = "DICT_5X5_100"
-
-    def opencv(self) -> cv2.aruco.CharucoBoard:
-        return cv2.aruco.CharucoBoard(self.squares, self.square_mm, self.marker_mm,
-                                      cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary)))
+CHARUCO_PX_PER_MM = 8.0  # the printed ChArUco board's texture: finer than any pixel's footprint on it
 
 
-TEXTURE_PX_PER_MM = 8.0  # the printed ChArUco board's texture: finer than any pixel's footprint on it
-
-
-def charuco_radiance(camera: CameraModel, board: Charuco, T_camera_board: Array, optics: Optics | None = None) -> np.ndarray:
-    """The light reaching each pixel from a ChArUco board, rendered at twice the resolution and binned
+def charuco_radiance(camera: CameraModel, board: Board, T_camera_board: Array, optics: Optics | None = None) -> np.ndarray:
+    """The light reaching each pixel from a ChArUco board (`board.kind` charuco), rendered at twice the resolution and binned
     (its markers have no closed-form box filter), then blurred as `board_radiance`."""
     optics = optics or Optics()
     fine = CameraModel((camera.width * 2, camera.height * 2),
                        np.diag([2.0, 2.0, 1.0]) @ camera.camera_matrix + np.array([[0, 0, 0.5], [0, 0, 0.5], [0, 0, 0]]),
                        camera.dist_coeffs, camera.pixel_size_um)
     width_mm, height_mm = board.squares[0] * board.square_mm, board.squares[1] * board.square_mm
-    size = (int(round(width_mm * TEXTURE_PX_PER_MM)), int(round(height_mm * TEXTURE_PX_PER_MM)))
+    size = (int(round(width_mm * CHARUCO_PX_PER_MM)), int(round(height_mm * CHARUCO_PX_PER_MM)))
     dark, light = BOARD_ALBEDO
-    texture = board.opencv().generateImage(size, marginSize=0).astype(np.float32) / 255.0 * (light - dark) + dark
+    texture = board.charuco().generateImage(size, marginSize=0).astype(np.float32) / 255.0 * (light - dark) + dark
     x, y, hit = _board_coordinates(fine, T_camera_board)
     on_board = hit & (x >= 0) & (x < width_mm) & (y >= 0) & (y < height_mm)
-    sampled = cv2.remap(texture, (x * TEXTURE_PX_PER_MM - 0.5).astype(np.float32), (y * TEXTURE_PX_PER_MM - 0.5).astype(np.float32),
+    sampled = cv2.remap(texture, (x * CHARUCO_PX_PER_MM - 0.5).astype(np.float32), (y * CHARUCO_PX_PER_MM - 0.5).astype(np.float32),
                         cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     radiance = np.where(on_board, sampled, BACKGROUND_ALBEDO).astype(np.float32)
     radiance = cv2.resize(radiance, camera.image_size, interpolation=cv2.INTER_AREA)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from vision.camera_calibration import Board
 from vision.geometry import Array, apply_transform, make_transform, rot_z, tilt_matrix, unit
 from vision.recipes import Recipe
 
@@ -96,6 +97,11 @@ class Chessboard:
     def pattern(self) -> tuple[int, int]:
         """Inner corners per row and per column: what cv2.findChessboardCorners is given."""
         return self.squares[0] - 1, self.squares[1] - 1
+
+    @property
+    def centre_mm(self) -> Array:
+        """The middle of the pattern in the board frame, as the calibrations find it."""
+        return Board("chessboard", self.squares, self.square_mm).centre_mm
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,8 @@
 Opened by address only: discovery broadcasts on every interface, which a cell controller must not
 do on a plant network. A pool of buffers is pushed to the stream; each capture sends one software
 trigger and pops one buffer within the timeout; incomplete frames (lost packets) count as
-failures and are retried within the same timeout.
+failures and are retried within the same timeout. A camera that stopped taking this controller's
+orders (its heartbeat came too late) is taken back, its stream started again, within the same timeout.
 """
 
 from __future__ import annotations
@@ -41,6 +42,14 @@ def _take_control(device) -> bool:  # type: ignore[no-untyped-def]
         return False
 
 
+CONTROL_CHECK_S = 0.5  # how often a capture waiting for its frame checks that the camera still takes this controller's orders
+# What a capture that timed out tells of its stream: no frame at all, or frames that never came whole.
+TIMEOUT_ACCOUNT = {"incomplete": "incomplete frames", "late_triggers": "unacknowledged triggers",
+                   "control_regained": "times control was taken back", "resent_packets": "packets resent",
+                   "missing_packets": "packets missing"}
+STREAM_COUNTS = ("completed", "failures", "underruns", "resent_packets", "missing_packets")
+
+
 class GigECamera:
     def __init__(self, address: str, buffers: int = 4, packet_size: int | None = None) -> None:
         self.address = address
@@ -54,6 +63,8 @@ class GigECamera:
         self._timeouts = 0
         self._incomplete = 0
         self._late_triggers = 0
+        self._control_regained = 0
+        self._earlier_streams = dict.fromkeys(STREAM_COUNTS, 0)  # the counts of the streams a reconfiguration ended
 
     def open(self, control_wait_s: float = CONTROL_WAIT_S) -> None:
         """Open the camera and take control of it. A controller that died (a cell killed and started
@@ -114,28 +125,33 @@ class GigECamera:
         return taken
 
     def capture(self, timeout_s: float) -> Frame:
-        """One frame: a software trigger (in software mode) and the next complete buffer."""
+        """One frame: a software trigger (in software mode) and the next complete buffer. While it waits,
+        it checks that the camera still takes this controller's orders, and takes control back if not."""
         camera = self._require()
         if self._stream is None:
             raise DeviceConnectionError(self.device, "not configured")
         Aravis = _aravis()
         deadline = time.monotonic() + timeout_s
+        before = self.statistics()
+        self._keep_control()
         while (stale := self._stream.try_pop_buffer()) is not None:  # a frame that came after an earlier timeout
             self._stream.push_buffer(stale)
-        if self.settings.trigger == "software":
-            self._trigger(camera)
+        self._trigger(camera)
         while True:
-            left_us = int((deadline - time.monotonic()) * 1e6)
-            buffer = self._stream.timeout_pop_buffer(max(left_us, 1)) if left_us > 0 else None
-            if buffer is None:
+            left_s = deadline - time.monotonic()
+            if left_s <= 0:
                 self._timeouts += 1
-                raise DeviceTimeout(self.device, f"no complete frame within {timeout_s:g} s")
+                raise DeviceTimeout(self.device, f"no complete frame within {timeout_s:g} s ({self._since(before)})")
+            buffer = self._stream.timeout_pop_buffer(max(int(min(left_s, CONTROL_CHECK_S) * 1e6), 1))
+            if buffer is None:
+                if self._keep_control():  # the stream started again: the trigger was lost with it
+                    self._trigger(camera)
+                continue
             if buffer.get_status() == Aravis.BufferStatus.SUCCESS:
                 break
             self._incomplete += 1  # missing packets the resend did not recover
             self._stream.push_buffer(buffer)
-            if self.settings.trigger == "software":
-                self._trigger(camera)
+            self._trigger(camera)
         dtype = PIXEL_FORMATS[self.settings.pixel_format][1]
         image = np.frombuffer(buffer.get_data(), dtype).reshape(buffer.get_image_height(), buffer.get_image_width()).copy()
         frame = Frame(image, int(buffer.get_timestamp()) or time.time_ns(), self.settings.exposure_us,
@@ -144,11 +160,33 @@ class GigECamera:
         self._frames += 1
         return frame
 
+    def _since(self, before: dict[str, int]) -> str:
+        """What the stream did during a capture that timed out: whether frames came at all, and whole."""
+        after = self.statistics()
+        return "in that time " + ", ".join(f"{after[key] - before[key]} {label}" for key, label in TIMEOUT_ACCOUNT.items())
+
+    def _keep_control(self) -> bool:
+        """True when control had to be taken back. A camera that has not heard this controller's heartbeat
+        within its heartbeat timeout (the cell PC, the network or the camera stalled for seconds) drops it
+        and stops streaming until a controller starts the stream again: the same settings, at once."""
+        device = self._require().get_device()
+        if device.is_controller():
+            return False
+        if not _take_control(device):
+            raise DeviceConnectionError(self.device, "the camera dropped this controller (its heartbeat came late) "
+                                                     "and another controller holds it now")
+        self._control_regained += 1
+        log.warning("camera_control_regained", device=self.device)
+        self.configure(self.settings)
+        return True
+
     def _trigger(self, camera: Any) -> None:
-        """A software trigger. A trigger whose register write was not acknowledged in time may still
-        have reached a busy camera: the capture goes on waiting for the frame until its deadline."""
+        """A software trigger (in software mode). A trigger whose register write was not acknowledged in
+        time may still have reached a busy camera: the capture goes on waiting for the frame until its deadline."""
         from gi.repository import GLib
 
+        if self.settings.trigger != "software":
+            return
         try:
             camera.software_trigger()
         except GLib.Error as error:
@@ -156,21 +194,27 @@ class GigECamera:
             log.warning("camera_trigger_unacknowledged", device=self.device, error=str(error))
 
     def statistics(self) -> dict[str, int]:
-        """Frames, timeouts and incomplete frames of this driver; resent and missing packets of the stream."""
-        stats = {"frames": self._frames, "timeouts": self._timeouts, "incomplete": self._incomplete,
-                 "late_triggers": self._late_triggers}
-        if self._stream is not None:
-            Aravis = _aravis()
-            completed, failures, underruns = Aravis.Stream.get_statistics(self._stream)
-            resent, missing = Aravis.GvStream.get_statistics(self._stream)
-            stats.update(completed=int(completed), failures=int(failures), underruns=int(underruns),
-                         resent_packets=int(resent), missing_packets=int(missing))
-        return stats
+        """Frames, timeouts, incomplete frames, late triggers and control taken back by this driver; the
+        stream's counts (resent and missing packets among them) over every stream it has opened."""
+        return {"frames": self._frames, "timeouts": self._timeouts, "incomplete": self._incomplete,
+                "late_triggers": self._late_triggers, "control_regained": self._control_regained,
+                **{key: self._earlier_streams[key] + now for key, now in self._stream_counts().items()}}
+
+    def _stream_counts(self) -> dict[str, int]:
+        if self._stream is None:
+            return dict.fromkeys(STREAM_COUNTS, 0)
+        Aravis = _aravis()
+        counts = (*Aravis.Stream.get_statistics(self._stream), *Aravis.GvStream.get_statistics(self._stream))
+        return dict(zip(STREAM_COUNTS, (int(c) for c in counts), strict=True))
 
     def _stop(self) -> None:
         if self._camera is not None and self._stream is not None:
-            self._camera.stop_acquisition()
-            self._stream = None
+            ended = self._stream_counts()
+            try:
+                self._camera.stop_acquisition()
+            finally:  # a camera that refused the stop has ended this stream all the same
+                self._stream = None
+                self._earlier_streams = {key: self._earlier_streams[key] + ended[key] for key in STREAM_COUNTS}
 
     def close(self) -> None:
         """Stop acquisition and let go of the camera; a camera that no longer answers is let go all the same."""

@@ -12,11 +12,13 @@ from __future__ import annotations
 import csv
 import io
 import json
+import shutil
 import socket
 import subprocess
 import sys
 import tempfile
 import threading
+import traceback
 from pathlib import Path
 
 from cell.journal import Journal
@@ -25,6 +27,8 @@ from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator, wait_until
 from tests.sims import ROOT
+
+LOG_SHOWN = 6000  # characters of the daemon's log shown with a failure
 
 
 def released_unannounced(service: CellService, plc: SimulatorControl, journal_file: Path, pallet_seq: int) -> dict:
@@ -49,8 +53,21 @@ def released_unannounced(service: CellService, plc: SimulatorControl, journal_fi
 
 
 def main() -> int:
+    """Run the checks; where one fails, say how and show the daemon's log as it ended."""
     assert private(), "run me inside unshare -n"
     work = Path(tempfile.mkdtemp())
+    try:
+        return check(work)
+    except Exception:
+        traceback.print_exc()
+        log = work / "daemon.log"
+        print("the daemon's log, as it ended:\n" + (log.read_text()[-LOG_SHOWN:] if log.exists() else "(none)"), file=sys.stderr)
+        return 1
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def check(work: Path) -> int:
     journal_file = work / "state" / "journal.sqlite"
     notifications = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     notifications.bind(str(work / "notify"))

@@ -16,7 +16,7 @@ from drivers.gige import GigECamera
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator
-from vision.errors import DeviceConnectionError
+from vision.errors import DeviceConnectionError, DeviceTimeout
 
 CONTROL_PORT = 3957
 
@@ -64,6 +64,22 @@ def main() -> int:
         sim.fault("packet_loss", ratio=0.005)  # about 70 % of frames lose a packet
         lossy = [camera.capture(10.0) for _ in range(8)]
         out["lossy"] = {"captured": len(lossy), "statistics": camera.statistics()}
+        out["timeouts"] = {}
+        for ratio in (1.0, 0.3):  # every packet lost; so many lost that the resends cannot make a frame whole
+            sim.fault("packet_loss", ratio=ratio)
+            try:
+                camera.capture(1.0)
+                out["timeouts"][str(ratio)] = "captured"
+            except DeviceTimeout as timeout:
+                out["timeouts"][str(ratio)] = str(timeout)
+        sim.fault("packet_loss", ratio=0.0)
+        sim.fault("stall", seconds=4.0)  # past the camera's 3 s heartbeat timeout: it drops this controller
+        stalled = camera.capture(10.0)  # the frame the stall delayed
+        regained_before = camera.statistics()["control_regained"]
+        after_stall = camera.capture(10.0)
+        out["stall"] = {"shapes": [list(stalled.image.shape), list(after_stall.image.shape)],
+                        "regained_before": regained_before, "statistics": camera.statistics(),
+                        "matches": _matches(after_stall.image, sim, 10_000, 0, (0, 0, 1600, 1200))}
         camera.close()
         holder = GigECamera("127.0.0.1")
         holder.open()

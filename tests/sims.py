@@ -59,7 +59,7 @@ def run_privately(module: str, key: str, timeout_s: float = 900.0) -> dict:
         pytest.skip(f"no private network namespace here ({why}): GigE Vision must not run in the machine's own")
     result = subprocess.run(netns.command([sys.executable, "-m", module]), cwd=ROOT, capture_output=True, text=True,
                             timeout=timeout_s)
-    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-10000:]
     line = next(line for line in reversed(result.stdout.splitlines()) if line.startswith('{"' + key + '"'))
     return json.loads(line)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -43,6 +44,20 @@ def test_loss_statistics_under_injected_packet_loss(observed) -> None:
     lossy = observed["lossy"]
     assert lossy["captured"] == 8  # every capture still delivered a complete frame
     assert lossy["statistics"]["incomplete"] > 0 and lossy["statistics"]["missing_packets"] > 0
+
+
+def test_a_capture_that_times_out_says_whether_frames_came_and_how_incomplete(observed) -> None:
+    nothing, broken = observed["timeouts"]["1.0"], observed["timeouts"]["0.3"]
+    assert "no complete frame within 1 s (in that time 0 incomplete frames, 0 unacknowledged triggers" in nothing
+    assert nothing.endswith(", 0 packets missing)")
+    incomplete, missing = re.search(r"(\d+) incomplete frames, .* (\d+) packets missing", broken).groups()
+    assert int(incomplete) > 0 and int(missing) > 0
+
+
+def test_a_camera_that_dropped_the_driver_after_a_stall_is_taken_back_and_triggered_again(observed) -> None:
+    stall = observed["stall"]
+    assert stall["shapes"] == [[1200, 1600], [1200, 1600]] and stall["matches"]
+    assert stall["regained_before"] == 0 and stall["statistics"]["control_regained"] == 1
 
 
 def test_a_camera_another_controller_holds_is_waited_for_then_refused(observed) -> None:

@@ -70,12 +70,14 @@ def main(argv: list[str], prog: str) -> int:
             simulator.set_light(bool(request["on"]))
         elif cmd == "fault" and request.get("name") == "packet_loss":
             simulator.set_lost_ratio(float(request["ratio"]))
+        elif cmd == "fault" and request.get("name") == "stall":
+            simulator.stall_next_frame(float(request["seconds"]))
         elif cmd == "frame":  # the frame the camera would send now, for pixel checks
             image = simulator.frame(int(request["exposure_us"]), int(request["gain"]))
             return {"shape": list(image.shape), "sum": int(image.astype(np.int64).sum()),
                     "rows": image[:: int(request.get("step", 97))].tolist() if request.get("rows") else []}
         else:
-            raise KeyError(f"unknown cmd {cmd!r}; expected state, pose, light, frame or fault packet_loss")
+            raise KeyError(f"unknown cmd {cmd!r}; expected state, pose, light, frame, fault packet_loss or fault stall")
         return {}
 
     control = ControlServer((args.control_host, args.control_port), handle)

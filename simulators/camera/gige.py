@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ctypes
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -76,6 +77,7 @@ class GigECameraSimulator:
         self.frames_served = 0
         self.last_settings: dict[str, int] = {}
         self._cache: dict[_Key, np.ndarray] = {}
+        self._stall_s = 0.0
         self._gv = Aravis.GvFakeCamera.new(interface, serial)
         fake = self._gv.get_fake_camera()
         fake.set_trigger_frequency(TRIGGER_POLL_HZ)
@@ -105,6 +107,13 @@ class GigECameraSimulator:
         """Share of stream packets dropped before they leave (GVSP packet loss)."""
         self._gv.set_property("gvsp-lost-ratio", float(ratio))
 
+    def stall_next_frame(self, seconds: float) -> None:
+        """The camera's thread stops for this long before its next frame: it answers no control packet
+        meanwhile, as a camera that hangs (or a render that takes that long) does. Past the heartbeat
+        timeout (3 s by default) it drops its controller and stops streaming."""
+        with self.lock:
+            self._stall_s = float(seconds)
+
     def frame(self, exposure_us: int, gain: int) -> np.ndarray:
         """The full sensor image for the current pose and these settings (Mono8), rendered once."""
         if self.scene is not None:
@@ -127,6 +136,9 @@ class GigECameraSimulator:
     def _on_frame(self, buffer: int, _data: int, exposure_us: int, gain: int, pixel_format: int) -> None:
         """Aravis's fill pattern: write this frame into the stream buffer."""
         try:
+            with self.lock:
+                stall_s, self._stall_s = self._stall_s, 0.0
+            time.sleep(stall_s)
             width, height = _lib.arv_buffer_get_image_width(buffer), _lib.arv_buffer_get_image_height(buffer)
             x, y = _lib.arv_buffer_get_image_x(buffer), _lib.arv_buffer_get_image_y(buffer)
             target = _lib.arv_buffer_get_data(buffer, None)  # sized for the region: 0.8.26 reports no size here

@@ -55,8 +55,20 @@ class CellService:
         return None if answer is None else json.loads(answer[1])
 
     def wait_state(self, states: tuple[str, ...], timeout_s: float) -> dict[str, Any]:
-        wait_until(lambda: (self.status() or {}).get("state") in states, timeout_s, " or ".join(states), poll_s=0.1)
-        return self.status()  # type: ignore[return-value]
+        """The status once its state is one of these; a timeout says where the daemon was instead."""
+        seen: dict[str, Any] = {}
+
+        def reached() -> bool:
+            nonlocal seen
+            seen = self.status() or {}
+            return seen.get("state") in states
+
+        try:
+            wait_until(reached, timeout_s, " or ".join(states), poll_s=0.1)
+        except TimeoutError as error:
+            where = f"state {seen['state']}, alarm {seen['alarm']}" if seen else "no status"
+            raise TimeoutError(f"{error}; the daemon's last status: {where}") from None
+        return seen
 
     def terminate(self, timeout_s: float = 60.0) -> int:
         """SIGTERM and wait: the daemon stops the cell safely and exits."""

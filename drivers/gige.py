@@ -48,6 +48,7 @@ TIMEOUT_ACCOUNT = {"incomplete": "incomplete frames", "late_triggers": "unacknow
                    "control_regained": "times control was taken back", "resent_packets": "packets resent",
                    "missing_packets": "packets missing"}
 STREAM_COUNTS = ("completed", "failures", "underruns", "resent_packets", "missing_packets")
+STREAM_CHANNEL = (0x0D00, 0x0D04, 0x0D18)  # GigE Vision bootstrap registers: stream channel 0's host port, packet size, destination
 
 
 class GigECamera:
@@ -59,12 +60,12 @@ class GigECamera:
         self.settings = CameraSettings()
         self._camera = None
         self._stream = None
+        self._channel: dict[int, int] = {}  # the stream channel's registers as the stream set them
         self._frames = 0
         self._timeouts = 0
         self._incomplete = 0
         self._late_triggers = 0
         self._control_regained = 0
-        self._earlier_streams = dict.fromkeys(STREAM_COUNTS, 0)  # the counts of the streams a reconfiguration ended
 
     def open(self, control_wait_s: float = CONTROL_WAIT_S) -> None:
         """Open the camera and take control of it. A controller that died (a cell killed and started
@@ -94,11 +95,11 @@ class GigECamera:
     def configure(self, settings: CameraSettings) -> CameraSettings:
         """Apply the settings (acquisition restarts); returns what the camera reports it took."""
         camera = self._require()
-        Aravis = _aravis()
         if settings.pixel_format not in PIXEL_FORMATS:
             raise CommandRefused(self.device, f"pixel format {settings.pixel_format!r}: expected one of {sorted(PIXEL_FORMATS)}")
-        self._stop()
         try:
+            if self._stream is not None:
+                camera.stop_acquisition()
             if settings.region is not None:
                 camera.set_region(*settings.region)
             camera.set_pixel_format(PIXEL_FORMATS[settings.pixel_format][0])
@@ -112,10 +113,8 @@ class GigECamera:
             x, y, width, height = camera.get_region()
             taken = CameraSettings(camera.get_exposure_time(), camera.get_gain(), (x, y, width, height),
                                    settings.pixel_format, settings.trigger)
-            self._stream = camera.create_stream(None, None)
-            payload = camera.get_payload()
-            for _ in range(self.buffers):
-                self._stream.push_buffer(Aravis.Buffer.new_allocate(payload))
+            if self._stream is None:
+                self._open_stream(camera)
             camera.start_acquisition()
         except Exception as error:  # GLib.Error from a register the camera refused
             if isinstance(error, CommandRefused):
@@ -168,7 +167,10 @@ class GigECamera:
     def _keep_control(self) -> bool:
         """True when control had to be taken back. A camera that has not heard this controller's heartbeat
         within its heartbeat timeout (the cell PC, the network or the camera stalled for seconds) drops it
-        and stops streaming until a controller starts the stream again: the same settings, at once."""
+        and stops streaming until a controller starts the stream again: the same stream, its channel
+        written again (a camera may reset it with its controller), the same settings, at once."""
+        from gi.repository import GLib
+
         device = self._require().get_device()
         if device.is_controller():
             return False
@@ -177,6 +179,11 @@ class GigECamera:
                                                      "and another controller holds it now")
         self._control_regained += 1
         log.warning("camera_control_regained", device=self.device)
+        try:
+            for address, value in self._channel.items():
+                device.write_register(address, value)
+        except GLib.Error as error:
+            raise DeviceConnectionError(self.device, f"taking control back: {error}") from error
         self.configure(self.settings)
         return True
 
@@ -195,26 +202,35 @@ class GigECamera:
 
     def statistics(self) -> dict[str, int]:
         """Frames, timeouts, incomplete frames, late triggers and control taken back by this driver; the
-        stream's counts (resent and missing packets among them) over every stream it has opened."""
+        stream's own counts (resent and missing packets among them), 0 before the first configure."""
+        counts = (0,) * len(STREAM_COUNTS)
+        if self._stream is not None:
+            Aravis = _aravis()
+            counts = (*Aravis.Stream.get_statistics(self._stream), *Aravis.GvStream.get_statistics(self._stream))
         return {"frames": self._frames, "timeouts": self._timeouts, "incomplete": self._incomplete,
                 "late_triggers": self._late_triggers, "control_regained": self._control_regained,
-                **{key: self._earlier_streams[key] + now for key, now in self._stream_counts().items()}}
+                **{key: int(count) for key, count in zip(STREAM_COUNTS, counts, strict=True)}}
 
-    def _stream_counts(self) -> dict[str, int]:
-        if self._stream is None:
-            return dict.fromkeys(STREAM_COUNTS, 0)
+    def _open_stream(self, camera: Any) -> None:
+        """The stream, on a port of its own, with buffers that hold the whole sensor in the widest pixel
+        format: it is kept for every later setting. A new stream would mean a new port, and a camera
+        can miss a stop and a start in quick succession (Aravis's fake camera reads the destination
+        only once it has seen itself stopped) and go on sending to the old one."""
         Aravis = _aravis()
-        counts = (*Aravis.Stream.get_statistics(self._stream), *Aravis.GvStream.get_statistics(self._stream))
-        return dict(zip(STREAM_COUNTS, (int(c) for c in counts), strict=True))
+        width, height = camera.get_sensor_size()
+        size = max(camera.get_payload(), width * height * max(np.dtype(t).itemsize for _, t in PIXEL_FORMATS.values()))
+        self._stream = camera.create_stream(None, None)
+        for _ in range(self.buffers):
+            self._stream.push_buffer(Aravis.Buffer.new_allocate(size))
+        device = camera.get_device()
+        self._channel = {address: device.read_register(address) for address in STREAM_CHANNEL}
 
     def _stop(self) -> None:
-        if self._camera is not None and self._stream is not None:
-            ended = self._stream_counts()
-            try:
+        try:
+            if self._camera is not None and self._stream is not None:
                 self._camera.stop_acquisition()
-            finally:  # a camera that refused the stop has ended this stream all the same
-                self._stream = None
-                self._earlier_streams = {key: self._earlier_streams[key] + ended[key] for key in STREAM_COUNTS}
+        finally:  # a camera that refused the stop has ended this stream all the same
+            self._stream = None
 
     def close(self) -> None:
         """Stop acquisition and let go of the camera; a camera that no longer answers is let go all the same."""

@@ -39,6 +39,7 @@ def main() -> int:
         camera.open()
         taken = camera.configure(CameraSettings(exposure_us=10_000, gain=0, region=(0, 0, 1600, 1200)))
         served = sim.state()["frames_served"]
+        ports = [sim.state()["stream_port"]]  # where the camera sends its frames, after each (re)configuration
         frames = [camera.capture(5.0) for _ in range(3)]
         out["full"] = {
             "taken": [taken.exposure_us, taken.gain, list(taken.region)],
@@ -50,6 +51,7 @@ def main() -> int:
         }
         taken = camera.configure(CameraSettings(exposure_us=4_000, gain=3, region=(96, 48, 800, 600)))
         frame = camera.capture(5.0)
+        ports.append(sim.state()["stream_port"])
         out["region"] = {
             "taken": [taken.exposure_us, taken.gain, list(taken.region)],
             "sim_saw": sim.state()["last_settings"],
@@ -77,6 +79,8 @@ def main() -> int:
         stalled = camera.capture(10.0)  # the frame the stall delayed
         regained_before = camera.statistics()["control_regained"]
         after_stall = camera.capture(10.0)
+        ports.append(sim.state()["stream_port"])
+        out["stream_ports"] = ports
         out["stall"] = {"shapes": [list(stalled.image.shape), list(after_stall.image.shape)],
                         "regained_before": regained_before, "statistics": camera.statistics(),
                         "matches": _matches(after_stall.image, sim, 10_000, 0, (0, 0, 1600, 1200))}

@@ -60,6 +60,12 @@ def test_a_camera_that_dropped_the_driver_after_a_stall_is_taken_back_and_trigge
     assert stall["regained_before"] == 0 and stall["statistics"]["control_regained"] == 1
 
 
+def test_one_stream_port_through_new_settings_and_control_taken_back(observed) -> None:
+    """A new stream would be a new port, and a camera that missed the stop and start goes on sending to the old one."""
+    first, after_region, after_regain = observed["stream_ports"]
+    assert first > 0 and first == after_region == after_regain
+
+
 def test_a_camera_another_controller_holds_is_waited_for_then_refused(observed) -> None:
     assert "another controller has held the camera for 1 s" in observed["while_held"]
     assert observed["after_release"] == [1200, 1600]  # once the hold ended, the camera was taken

@@ -62,8 +62,9 @@ def main(argv: list[str], prog: str) -> int:
         cmd = request["cmd"]
         if cmd == "state":
             with simulator.lock:
-                return {"frames_served": simulator.frames_served, "last_settings": simulator.last_settings,
-                        "light": simulator.light, "T_pallet_camera": simulator.T_pallet_camera.tolist()}
+                state = {"frames_served": simulator.frames_served, "last_settings": simulator.last_settings,
+                         "light": simulator.light, "T_pallet_camera": simulator.T_pallet_camera.tolist()}
+            return {**state, "stream_port": simulator.stream_port()}
         if cmd == "pose":
             simulator.set_pose(np.array(request["T_pallet_camera"], dtype=float).reshape(4, 4))
         elif cmd == "light":

@@ -33,6 +33,7 @@ from vision.geometry import Array  # noqa: E402
 REFERENCE_EXPOSURE_US = 10_000  # the renderer's exposure 1.0
 MONO8, MONO16 = 0x01080001, 0x01100007  # GenICam pixel format codes
 DARK = 0.04  # share of the ring light's illumination that ambient light gives when the light is off
+STREAM_CHANNEL_PORT = 0x0D00  # GigE Vision bootstrap register: stream channel 0's host port
 TRIGGER_POLL_HZ = 500.0  # how often the fake camera looks for a software trigger (default 25 Hz)
 
 _FILL = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint32, ctypes.c_uint32, ctypes.c_uint32)
@@ -102,6 +103,11 @@ class GigECameraSimulator:
     def set_light(self, on: bool) -> None:
         with self.lock:
             self.light = bool(on)
+
+    def stream_port(self) -> int:
+        """The host port stream channel 0 sends to, as the client last wrote it (GigE Vision register 0x0D00)."""
+        _, value = self._fake.read_register(STREAM_CHANNEL_PORT)
+        return int(value) & 0xFFFF
 
     def set_lost_ratio(self, ratio: float) -> None:
         """Share of stream packets dropped before they leave (GVSP packet loss)."""

@@ -1,10 +1,11 @@
 """A GigE Vision camera through Aravis (Debian's gir1.2-aravis-0.8, PyGObject).
 
 Opened by address only: discovery broadcasts on every interface, which a cell controller must not
-do on a plant network. A pool of buffers is pushed to the stream; each capture sends one software
-trigger and pops one buffer within the timeout; incomplete frames (lost packets) count as
-failures and are retried within the same timeout. A camera that stopped taking this controller's
-orders (its heartbeat came too late) is taken back, its stream started again, within the same timeout.
+do on a plant network. One stream serves the camera while it is open, a pool of buffers pushed to
+it; each capture sends one software trigger and pops one buffer within the timeout; incomplete
+frames (lost packets) count as failures and are retried within the same timeout. A camera that
+stopped taking this controller's orders (its heartbeat came too late) is taken back and its
+acquisition started again, within the same timeout.
 """
 
 from __future__ import annotations

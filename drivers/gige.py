@@ -23,6 +23,15 @@ log = structlog.get_logger("drivers.gige")
 CONTROL_WAIT_S = 10.0  # GigE Vision's heartbeat timeout is 3 s by default: a dead controller's hold ends by then
 CONTROL_RETRY_S = 0.5
 PIXEL_FORMATS = {"Mono8": (0x01080001, np.uint8), "Mono16": (0x01100007, np.uint16)}
+WIDEST_PIXEL_BYTES = max(np.dtype(dtype).itemsize for _, dtype in PIXEL_FORMATS.values())
+CONTROL_CHECK_S = 0.5  # how often a capture waiting for its frame checks that the camera still takes this controller's orders
+# What a capture that timed out tells of its stream: no frame at all, or frames that never came whole.
+TIMEOUT_ACCOUNT = {"incomplete": "incomplete frames", "late_triggers": "unacknowledged triggers",
+                   "control_regained": "times control was taken back", "resent_packets": "packets resent",
+                   "missing_packets": "packets missing"}
+STREAM_COUNTS = ("completed", "failures", "underruns", "resent_packets", "missing_packets")
+# GigE Vision bootstrap registers of stream channel 0: the host port, the packet size, the destination address.
+SCP_HOST_PORT, SCP_PACKET_SIZE, SCDA = 0x0D00, 0x0D04, 0x0D18
 
 
 def _aravis():  # type: ignore[no-untyped-def]
@@ -41,15 +50,6 @@ def _take_control(device) -> bool:  # type: ignore[no-untyped-def]
         return bool(device.take_control())
     except GLib.Error:  # refused: another controller holds it
         return False
-
-
-CONTROL_CHECK_S = 0.5  # how often a capture waiting for its frame checks that the camera still takes this controller's orders
-# What a capture that timed out tells of its stream: no frame at all, or frames that never came whole.
-TIMEOUT_ACCOUNT = {"incomplete": "incomplete frames", "late_triggers": "unacknowledged triggers",
-                   "control_regained": "times control was taken back", "resent_packets": "packets resent",
-                   "missing_packets": "packets missing"}
-STREAM_COUNTS = ("completed", "failures", "underruns", "resent_packets", "missing_packets")
-STREAM_CHANNEL = (0x0D00, 0x0D04, 0x0D18)  # GigE Vision bootstrap registers: stream channel 0's host port, packet size, destination
 
 
 class GigECamera:
@@ -219,26 +219,20 @@ class GigECamera:
         only once it has seen itself stopped) and go on sending to the old one."""
         Aravis = _aravis()
         width, height = camera.get_sensor_size()
-        size = max(camera.get_payload(), width * height * max(np.dtype(t).itemsize for _, t in PIXEL_FORMATS.values()))
+        size = max(camera.get_payload(), width * height * WIDEST_PIXEL_BYTES)
         self._stream = camera.create_stream(None, None)
         for _ in range(self.buffers):
             self._stream.push_buffer(Aravis.Buffer.new_allocate(size))
         device = camera.get_device()
-        self._channel = {address: device.read_register(address) for address in STREAM_CHANNEL}
-
-    def _stop(self) -> None:
-        try:
-            if self._camera is not None and self._stream is not None:
-                self._camera.stop_acquisition()
-        finally:  # a camera that refused the stop has ended this stream all the same
-            self._stream = None
+        self._channel = {address: device.read_register(address) for address in (SCP_HOST_PORT, SCP_PACKET_SIZE, SCDA)}
 
     def close(self) -> None:
         """Stop acquisition and let go of the camera; a camera that no longer answers is let go all the same."""
         from gi.repository import GLib
 
         try:
-            self._stop()
+            if self._camera is not None and self._stream is not None:
+                self._camera.stop_acquisition()
         except GLib.Error as error:
             log.warning("camera_stop_unanswered", device=self.device, error=str(error))
         self._stream = None

@@ -67,7 +67,7 @@ def main() -> int:
         lossy = [camera.capture(10.0) for _ in range(8)]
         out["lossy"] = {"captured": len(lossy), "statistics": camera.statistics()}
         out["timeouts"] = {}
-        for ratio in (1.0, 0.3):  # every packet lost; so many lost that the resends cannot make a frame whole
+        for ratio in (1.0, 0.3):  # every packet lost; so many lost that no frame comes whole (the fake camera resends none)
             sim.fault("packet_loss", ratio=ratio)
             try:
                 camera.capture(1.0)

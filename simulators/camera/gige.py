@@ -25,6 +25,7 @@ import numpy as np
 gi.require_version("Aravis", "0.8")
 from gi.repository import Aravis  # noqa: E402
 
+from drivers.gige import SCP_HOST_PORT  # noqa: E402
 from simulators.scene.render import Nuisances, Optics, Renderer  # noqa: E402
 from simulators.scene.world import Pallet  # noqa: E402
 from vision.camera import CameraModel  # noqa: E402
@@ -33,7 +34,6 @@ from vision.geometry import Array  # noqa: E402
 REFERENCE_EXPOSURE_US = 10_000  # the renderer's exposure 1.0
 MONO8, MONO16 = 0x01080001, 0x01100007  # GenICam pixel format codes
 DARK = 0.04  # share of the ring light's illumination that ambient light gives when the light is off
-STREAM_CHANNEL_PORT = 0x0D00  # GigE Vision bootstrap register: stream channel 0's host port
 TRIGGER_POLL_HZ = 500.0  # how often the fake camera looks for a software trigger (default 25 Hz)
 
 _FILL = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint32, ctypes.c_uint32, ctypes.c_uint32)
@@ -106,7 +106,7 @@ class GigECameraSimulator:
 
     def stream_port(self) -> int:
         """The host port stream channel 0 sends to, as the client last wrote it (GigE Vision register 0x0D00)."""
-        _, value = self._fake.read_register(STREAM_CHANNEL_PORT)
+        _, value = self._fake.read_register(SCP_HOST_PORT)
         return int(value) & 0xFFFF
 
     def set_lost_ratio(self, ratio: float) -> None:

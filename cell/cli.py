@@ -47,6 +47,7 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("bench", "assignment"), "simulators.bench.assignment", "pin assignment over many random and adversarial pallets"),
     Subcommand(("bench", "cell"), "simulators.bench.cell", "the cell controller over 20 seeded pallets on the twin (in unshare -n)"),
     Subcommand(("bench", "image-distance"), "simulators.bench.image_distance", "image distance from motion against the truth and calibrateCamera"),
+    Subcommand(("bench", "realtime"), "simulators.bench.realtime", "worst gaps of the twin's and the cell's real-time duties, under load (in unshare -n)"),
     Subcommand(("bench", "faults"), "simulators.bench.faults", "fault matrix, kill -9 and the long run of the daemon on the twin (in unshare -n)"),
 )
 

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 
 import numpy as np
 
 from drivers.camera import CameraSettings
-from drivers.gige import GigECamera
+from drivers.gige import SCP_HOST_PORT, GigECamera, _aravis
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator
@@ -28,6 +29,23 @@ def _matches(camera_image: np.ndarray, sim: SimulatorControl, exposure_us: int, 
     x, y, w, h = region
     full = np.array(reference["rows"], dtype=np.uint8)
     return bool(np.array_equal(full[y:y + h, x:x + w], camera_image))
+
+
+def control_during_render(camera: GigECamera, sim: SimulatorControl) -> dict[str, object]:
+    """Register reads of a second client (a monitor) answered while a capture waits for a new render."""
+    T = np.array(sim.state()["T_pallet_camera"])
+    T[0, 3] += 40.0  # a pose not rendered yet
+    sim.request("pose", T_pallet_camera=T.tolist())
+    monitor = _aravis().Camera.new("127.0.0.1").get_device()
+    captured: list[tuple[int, ...]] = []
+    capture = threading.Thread(target=lambda: captured.append(camera.capture(10.0).image.shape))
+    reads = 0
+    capture.start()
+    while capture.is_alive():
+        monitor.read_register(SCP_HOST_PORT)
+        reads += 1
+    capture.join()
+    return {"reads_while_rendering": reads, "captured": [list(shape) for shape in captured]}
 
 
 def main() -> int:
@@ -49,6 +67,7 @@ def main() -> int:
             "matches": _matches(frames[-1].image, sim, 10_000, 0, (0, 0, 1600, 1200)),
             "mean": float(frames[-1].image.mean()),
         }
+        out["during_render"] = control_during_render(camera, sim)
         taken = camera.configure(CameraSettings(exposure_us=4_000, gain=3, region=(96, 48, 800, 600)))
         frame = camera.capture(5.0)
         ports.append(sim.state()["stream_port"])

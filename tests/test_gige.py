@@ -26,6 +26,14 @@ def test_frames_are_the_rendered_scene_one_per_trigger(observed) -> None:
     assert 60 < full["mean"] < 230  # a lit pallet, not a blank buffer
 
 
+def test_the_control_channel_is_answered_while_a_frame_renders(observed) -> None:
+    """The render runs beside the camera's thread, never on it: a capture of a new pose (a render of the better
+    part of a second) leaves register reads answered all along, where a render on that thread holds them."""
+    during = observed["during_render"]
+    assert during["captured"] == [[1200, 1600]]
+    assert during["reads_while_rendering"] >= 1000  # thousands beside the render; tens with the render on its thread
+
+
 def test_settings_round_trip_to_the_camera(observed) -> None:
     region = observed["region"]
     assert region["taken"] == [4000.0, 3.0, [96, 48, 800, 600]]

@@ -119,6 +119,8 @@ def test_watchdogs_both_ways(line) -> None:
     link, sim = line
     wait_until(lambda: sim.state()["cell"]["cell_heartbeat"] > 5, what="the cell heartbeat")
     assert not sim.state()["alarms"]
+    seen = sim.state()["cell_heartbeat"]  # the PLC counts the beats it saw and the longest wait between two
+    assert seen["beats"] > 2 and seen["gap_max_s"] > 0
     link.require_healthy()
     sim.fault("frozen_heartbeat")
     assert expect(link, "heartbeat_lost").detail["age_s"] >= 0.6
@@ -129,6 +131,12 @@ def test_watchdogs_both_ways(line) -> None:
     link.require_healthy()
     link.close()  # the cell stops: the PLC's own watchdog raises its alarm
     wait_until(lambda: "cell heartbeat lost" in sim.state()["alarms"], what="the PLC's watchdog")
+    link = PlcLink(link.settings)  # a cell back after that silence: the wait shows
+    link.start()
+    beats = sim.state()["cell_heartbeat"]["beats"]
+    wait_until(lambda: sim.state()["cell_heartbeat"]["beats"] > beats, what="the cell heartbeat again")
+    assert sim.state()["cell_heartbeat"]["gap_max_s"] > 0.6  # the PLC's cell watchdog (0.6 s here) expired in it
+    link.close()
 
 
 @pytest.mark.parametrize("fault, fields, reason", [("silent", {}, "No response"), ("late", {"seconds": 1.0}, "No response"),

@@ -283,6 +283,23 @@ def test_a_program_that_stopped_during_a_stall_at_rest_is_the_stalls_timeout(cel
     assert sim.moves()[-1]["result"] == "reached"
 
 
+def test_the_simulator_reports_how_well_it_kept_real_time_leaving_out_an_injected_stall(cell) -> None:
+    robot, sim = cell
+    sim.timing(restart=True)
+    robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)
+    wait_until(lambda: sim.timing()["kicks"] >= 3, timeout_s=30.0, what="three watchdog kicks")
+    timing = sim.timing()
+    assert timing["cycles"] > 0 and timing["cycle_s"] == 0.002 and timing["cycle_gap_max_s"] > 0
+    assert timing["packets"] > 0 and timing["packet_gap_max_s"] > 0 and timing["packet_period_s"] == 0.002  # 500 Hz
+    assert timing["watchdog_period_s"] == 0.5 and timing["kick_gap_max_s"] > 0  # FAST arms it at 2 Hz
+    sim.timing(restart=True)
+    sim.fault("stall_stream", seconds=1.5)
+    threading.Event().wait(1.5)
+    wait_until(lambda: _stream_flowing(robot), timeout_s=5.0, what="the stall to end")
+    wait_until(lambda: sim.timing()["packets"] > 0, timeout_s=5.0, what="packets after the stall")
+    assert sim.timing()["packet_gap_max_s"] < 1.5  # the stall's own gap is not the simulator's lateness
+
+
 def test_a_refusal_just_after_a_stall_the_program_outlived_is_a_refusal() -> None:
     with ur_simulator(speedup=10.0) as (host, sim):
         robot = URRobot(host, URSettings(stale_s=0.6, watchdog_hz=0.25))  # a gap over 0.6 s that the 4 s watchdog outlives

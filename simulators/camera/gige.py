@@ -1,11 +1,18 @@
 """A GigE Vision camera on loopback whose frames the scene simulator renders.
 
-Aravis's fake GV camera speaks real GVCP/GVSP; this module chooses its pixels. Aravis 0.8.26
-mis-annotates `set_fill_pattern` (a Python callback passed through PyGObject is freed at once), so
-the callback is installed with ctypes on libaravis directly and kept referenced for the camera's
-life. It runs on the camera's own thread for every frame (each software trigger), gets the
-exposure, gain and pixel format the client set, and copies the frame for the current pose into
-the buffer. Frames are rendered once per pose and setting and then served from a cache.
+Aravis's fake GV camera speaks real GVCP/GVSP; this module chooses its pixels. Its one thread
+answers the control channel and sends the frames, so nothing slow may run on it: a render there
+would leave the heartbeat unanswered, and past the heartbeat timeout the camera drops its
+controller. So the twin's camera describes its software trigger (its GenICam file: the fake
+camera's own, the TriggerSoftware command moved to a register of the twin's) as a latch that the
+twin's shutter thread watches. On a trigger the shutter takes the pose and the light of that
+moment (the exposure), has the frame rendered in the render process, and only then triggers the
+fake camera, whose fill callback copies the finished frame into the stream buffer. The frame
+comes a render time after the trigger; the control channel never waits for it.
+
+Aravis 0.8.26 mis-annotates `set_fill_pattern` (a Python callback passed through PyGObject is freed
+at once), so the callback is installed with ctypes on libaravis directly and kept referenced for
+the camera's life. Frames are rendered once per pose and setting and then served from a cache.
 
 Run it only inside a private network namespace: a GigE Vision client's discovery broadcasts on
 every interface.
@@ -14,6 +21,8 @@ every interface.
 from __future__ import annotations
 
 import ctypes
+import os
+import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -26,7 +35,8 @@ gi.require_version("Aravis", "0.8")
 from gi.repository import Aravis  # noqa: E402
 
 from drivers.gige import SCP_HOST_PORT  # noqa: E402
-from simulators.scene.render import Nuisances, Optics, Renderer  # noqa: E402
+from simulators.camera.render_process import RenderProcess  # noqa: E402
+from simulators.scene.render import Nuisances, Optics  # noqa: E402
 from simulators.scene.world import Pallet  # noqa: E402
 from vision.camera import CameraModel  # noqa: E402
 from vision.geometry import Array  # noqa: E402
@@ -35,6 +45,12 @@ REFERENCE_EXPOSURE_US = 10_000  # the renderer's exposure 1.0
 MONO8, MONO16 = 0x01080001, 0x01100007  # GenICam pixel format codes
 DARK = 0.04  # share of the ring light's illumination that ambient light gives when the light is off
 TRIGGER_POLL_HZ = 500.0  # how often the fake camera looks for a software trigger (default 25 Hz)
+SHUTTER_POLL_S = 0.002  # how often the shutter looks at the trigger latch
+FRAMES_CACHED = 16
+# The fake camera's registers (its GenICam file): the trigger's mode, source and command, exposure, gain.
+TRIGGER_MODE, TRIGGER_SOURCE, FAKE_TRIGGER_SOFTWARE = 0x300, 0x304, 0x30C
+EXPOSURE_TIME_US, GAIN_RAW, ACQUISITION, ACQUISITION_FRAME_PERIOD_US = 0x120, 0x110, 0x124, 0x138
+TRIGGER_LATCH = 0x310  # the twin's: where TriggerSoftware writes, unused by the fake camera
 
 _FILL = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint32, ctypes.c_uint32, ctypes.c_uint32)
 _lib = ctypes.CDLL("libaravis-0.8.so.0")
@@ -52,6 +68,16 @@ def gain_factor(gain: float) -> float:
     return float(10.0 ** (gain / 20.0))
 
 
+def latched_genicam(serial: str) -> bytes:
+    """The fake camera's GenICam description with TriggerSoftware writing the twin's latch register."""
+    xml, _ = Aravis.FakeCamera.new(serial).get_genicam_xml()
+    command = f"<Address>{FAKE_TRIGGER_SOFTWARE:#x}</Address>"
+    if xml.count(command) != 1:
+        raise RuntimeError(f"Aravis's fake camera GenICam file has {xml.count(command)} registers at "
+                           f"{FAKE_TRIGGER_SOFTWARE:#x}, expected the one TriggerSoftware writes")
+    return xml.replace(command, f"<Address>{TRIGGER_LATCH:#x}</Address>").encode()
+
+
 @dataclass(frozen=True)
 class _Key:
     pose: bytes
@@ -67,47 +93,62 @@ class GigECameraSimulator:
         """`scene`, when given, is asked at each exposure where the camera is and whether the light is on
         (the twin answers from the arm's joints and outputs at that moment); otherwise the pose and
         light set here are used."""
-        self.pallet = pallet
         self.camera = camera
-        self.optics = optics
-        self.nuisances = nuisances or Nuisances()
         self.lock = threading.Lock()
         self.scene = scene
         self.T_pallet_camera = np.asarray(T_pallet_camera, dtype=float)
         self.light = True
         self.frames_served = 0
+        self.triggers = 0
         self.last_settings: dict[str, int] = {}
         self._cache: dict[_Key, np.ndarray] = {}
+        self._exposed: np.ndarray | None = None  # the frame of the last exposure, for the fill callback
         self._stall_s = 0.0
-        self._gv = Aravis.GvFakeCamera.new(interface, serial)
+        self._renderer = RenderProcess(camera, optics, nuisances or Nuisances(), pallet)
+        with tempfile.NamedTemporaryFile("wb", suffix=".xml", delete=False) as genicam:
+            genicam.write(latched_genicam(serial))
+        try:
+            self._gv = Aravis.GvFakeCamera.new_full(interface, serial, genicam.name)  # it reads the file here
+        finally:
+            os.unlink(genicam.name)
         fake = self._gv.get_fake_camera()
         fake.set_trigger_frequency(TRIGGER_POLL_HZ)
         self._fill = _FILL(self._on_frame)  # referenced for the camera's life: Aravis calls it from C
         _lib.arv_fake_camera_set_fill_pattern(hash(fake), self._fill, None)
         self._fake = fake
+        self._closing = threading.Event()
+        self._shutter = threading.Thread(target=self._watch_trigger, name="camera-shutter", daemon=True)
+        self._shutter.start()
 
     @property
     def running(self) -> bool:
         return bool(self._gv.is_running())
+
+    @property
+    def renderer_pid(self) -> int | None:
+        return self._renderer.pid
 
     def set_pose(self, T_pallet_camera: Array) -> None:
         with self.lock:
             self.T_pallet_camera = np.asarray(T_pallet_camera, dtype=float)
 
     def set_pallet(self, pallet: Pallet) -> None:
-        """The scene changed (a wicket taken, a new pallet): frames are rendered afresh."""
+        """The scene changed (a wicket taken, a new pallet): frames are rendered afresh. Never waits."""
         with self.lock:
-            self.pallet = pallet
+            self._renderer.set_pallet(pallet)
             self._cache.clear()
 
     def set_light(self, on: bool) -> None:
         with self.lock:
             self.light = bool(on)
 
+    def _register(self, address: int) -> int:
+        _, value = self._fake.read_register(address)
+        return int(value)
+
     def stream_port(self) -> int:
         """The host port stream channel 0 sends to, as the client last wrote it (GigE Vision register 0x0D00)."""
-        _, value = self._fake.read_register(SCP_HOST_PORT)
-        return int(value) & 0xFFFF
+        return self._register(SCP_HOST_PORT) & 0xFFFF
 
     def set_lost_ratio(self, ratio: float) -> None:
         """Share of stream packets dropped before they leave (GVSP packet loss)."""
@@ -115,43 +156,67 @@ class GigECameraSimulator:
 
     def stall_next_frame(self, seconds: float) -> None:
         """The camera's thread stops for this long before its next frame: it answers no control packet
-        meanwhile, as a camera that hangs (or a render that takes that long) does. Past the heartbeat
-        timeout (3 s by default) it drops its controller and stops streaming."""
+        meanwhile, as a camera that hangs does. Past the heartbeat timeout (3 s by default) it drops
+        its controller and stops streaming."""
         with self.lock:
             self._stall_s = float(seconds)
 
     def frame(self, exposure_us: int, gain: int) -> np.ndarray:
-        """The full sensor image for the current pose and these settings (Mono8), rendered once."""
+        """The full sensor image for the pose and light of this moment and these settings (Mono8), rendered
+        once per pose and setting; waits for the render process."""
         if self.scene is not None:
             pose_now, light_now = self.scene()
             with self.lock:
                 self.T_pallet_camera, self.light = np.asarray(pose_now, dtype=float), bool(light_now)
         with self.lock:
             key = _Key(self.T_pallet_camera.tobytes(), int(exposure_us), int(gain), self.light)
-            pose, pallet = self.T_pallet_camera.copy(), self.pallet
-        image = self._cache.get(key)
+            pose, image = self.T_pallet_camera.copy(), self._cache.get(key)
         if image is None:
             scale = exposure_us / REFERENCE_EXPOSURE_US * gain_factor(gain) * (1.0 if key.light else DARK)
-            nuisances = Nuisances(**{**self.nuisances.__dict__, "exposure": self.nuisances.exposure * scale})
-            image = Renderer(self.camera, self.optics, nuisances).render(pallet, pose, seed=0).image
-            if len(self._cache) > 16:
-                self._cache.clear()
-            self._cache[key] = image
+            image = self._renderer.render(pose, scale)
+            with self.lock:
+                if len(self._cache) >= FRAMES_CACHED:
+                    self._cache.clear()
+                self._cache[key] = image
         return image
 
+    def _watch_trigger(self) -> None:
+        """The shutter: a software trigger latched by the client becomes an exposure now, and the fake
+        camera's own trigger once its frame is rendered. Free-running and acquiring, the frame follows the pose."""
+        while not self._closing.wait(SHUTTER_POLL_S):
+            try:
+                software = self._register(TRIGGER_MODE) == 1 and self._register(TRIGGER_SOURCE) == 1
+                if software and self._register(TRIGGER_LATCH) == 1:
+                    self._fake.write_register(TRIGGER_LATCH, 0)
+                    self._expose()
+                    self._fake.write_register(FAKE_TRIGGER_SOFTWARE, 1)
+                    with self.lock:
+                        self.triggers += 1
+                elif (self._register(TRIGGER_MODE) == 0 and self._register(ACQUISITION_FRAME_PERIOD_US) > 0
+                      and self._register(ACQUISITION) == 1):
+                    self._expose()
+            except Exception as error:  # the shutter must outlive a failed render
+                print(f"camera simulator: exposure failed: {error!r}", flush=True)
+
+    def _expose(self) -> None:
+        image = self.frame(self._register(EXPOSURE_TIME_US), self._register(GAIN_RAW))
+        with self.lock:
+            self._exposed = image
+
     def _on_frame(self, buffer: int, _data: int, exposure_us: int, gain: int, pixel_format: int) -> None:
-        """Aravis's fill pattern: write this frame into the stream buffer."""
+        """Aravis's fill pattern: copy the last exposure's frame into the stream buffer."""
         try:
             with self.lock:
                 stall_s, self._stall_s = self._stall_s, 0.0
+                full = self._exposed
             time.sleep(stall_s)
             width, height = _lib.arv_buffer_get_image_width(buffer), _lib.arv_buffer_get_image_height(buffer)
             x, y = _lib.arv_buffer_get_image_x(buffer), _lib.arv_buffer_get_image_y(buffer)
             target = _lib.arv_buffer_get_data(buffer, None)  # sized for the region: 0.8.26 reports no size here
             region = np.zeros((height, width), np.uint8)
-            full = self.frame(exposure_us, gain)
-            crop = full[y:y + height, x:x + width]
-            region[:crop.shape[0], :crop.shape[1]] = crop
+            if full is not None:
+                crop = full[y:y + height, x:x + width]
+                region[:crop.shape[0], :crop.shape[1]] = crop
             data = (region.astype(np.uint16) << 8) if pixel_format == MONO16 else region
             ctypes.memmove(target, np.ascontiguousarray(data).ctypes.data, data.nbytes)
             with self.lock:
@@ -162,4 +227,7 @@ class GigECameraSimulator:
             print(f"camera simulator: frame failed: {error!r}", flush=True)
 
     def close(self) -> None:
+        self._closing.set()
+        self._shutter.join(timeout=5)
         self._gv = None  # type: ignore[assignment]
+        self._renderer.close()

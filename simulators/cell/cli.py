@@ -2,8 +2,12 @@
 
 The UR controller (127.0.0.1: RTDE 30004, dashboard 29999, script 30003, control 30100), the PLC
 (Modbus TCP 127.0.0.1:502, control 5502) and the GigE camera (127.0.0.1:3956, control 3957) share
-one pallet world. The camera exposes from where the arm's flange and the hand-eye transform put it at
-that moment, lit when the ring light's output is on; a coupling loop at 50 Hz closes the gripper on the true
+one pallet world. The UR simulator runs in a process of its own (`sim ur`, started and stopped by
+this one), so that nothing of the world's keeps its 2 ms cycle and RTDE stream waiting; the world
+reads the arm's joints and outputs over its control socket, as a physical world would see them.
+The camera's renderer runs in a process of its own too (simulators/camera/render_process.py).
+The camera exposes from where the arm's flange and the hand-eye transform put it at that moment,
+lit when the ring light's output is on; a coupling loop at 50 Hz closes the gripper on the true
 pins, carries a held wicket, judges releases on the conveyor, and turns the tool touching a
 pallet wall or the conveyor into a protective stop. The twin's own control socket (127.0.0.1:5600)
 reports the truth. It runs inside a private network namespace only (the camera speaks GigE Vision).
@@ -14,7 +18,7 @@ from __future__ import annotations
 import argparse
 import re
 import threading
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,6 +28,11 @@ from simulators.scene.world import Chessboard
 from vision.errors import ConfigError
 from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
 from vision.geometry import invert_transform, make_transform
+
+if TYPE_CHECKING:
+    from simulators.cell.world import CellWorld
+    from simulators.ur.control import URControl
+    from simulators.ur.kinematics import ArmModel
 
 TWIN_CONTROL_PORT = 5600
 STEP_S = 0.02
@@ -48,16 +57,11 @@ def main(argv: list[str], prog: str) -> int:
     if not netns.private():
         parser.error("the twin's camera speaks GigE Vision: run it in a private network namespace, "
                      "e.g. unshare -n sh -c 'ip link set lo up; wicket-cell sim cell & ...'")
-    from simulators.camera.gige import GigECameraSimulator
     from simulators.cell.world import CellWorld
-    from simulators.plc.program import PlcProgram
-    from simulators.plc.server import PlcSimulator
-    from simulators.scene.render import Optics
-    from simulators.scene.views import quadrant_views
-    from simulators.scene.world import Sticker, generate_pallet
-    from simulators.ur.controller import TOOL_SHIFT, Controller
-    from simulators.ur.kinematics import forward
-    from simulators.ur.servers import Simulator
+    from simulators.process import simulator
+    from simulators.scene.world import generate_pallet
+    from simulators.ur.control import URControl
+    from simulators.ur.kinematics import MODELS
 
     recipes, layers = pallet_spec(args.pallet, list(load_recipes(SHIPPED_RECIPES).recipes), args.layers)
     args.layers = layers
@@ -65,29 +69,46 @@ def main(argv: list[str], prog: str) -> int:
     if args.board is not None:
         world.lay_board(*args.board)
     layout = world.layout
-    controller = Controller(args.model, args.speedup)
-    robot = Simulator("127.0.0.1", controller)
-    plc = PlcSimulator("127.0.0.1", 502, 5502, PlcProgram())
+    arm_model = MODELS[args.model]
     T_pallet_base = invert_transform(layout.T_base_pallet)
+    with simulator("ur", "--host", "127.0.0.1", "--model", args.model, "--speedup", str(args.speedup)):
+        return _serve(args, world, recipes, arm_model, T_pallet_base, URControl("127.0.0.1"), URControl("127.0.0.1"))
+
+
+def _serve(args: argparse.Namespace, world: CellWorld, recipes: list, arm_model: ArmModel, T_pallet_base: np.ndarray,
+           arm: URControl, camera_arm: URControl) -> int:
+    """The world, the PLC and the camera beside the UR simulator's process: `arm` is the coupling's link to
+    it, `camera_arm` the camera's (each thread its own connection)."""
+    from simulators.camera.gige import GigECameraSimulator
+    from simulators.plc.program import PlcProgram
+    from simulators.plc.server import PlcSimulator
+    from simulators.scene.render import Optics
+    from simulators.scene.views import quadrant_views
+    from simulators.scene.world import Sticker, generate_pallet
+    from simulators.ur.controller import TOOL_SHIFT
+    from simulators.ur.kinematics import forward
+
+    layout = world.layout
+    plc = PlcSimulator("127.0.0.1", 502, 5502, PlcProgram())
+    camera_lock = threading.Lock()
 
     def seen_now() -> tuple[np.ndarray, bool]:
         """Where the camera is and whether the ring light is on, at the moment of the exposure."""
-        with controller.lock:
-            q, outputs = controller.q.copy(), controller.digital_outputs
-        return T_pallet_base @ _mm(forward(controller.model, q)) @ layout.T_flange_camera, bool(outputs >> layout.light_output & 1)
+        with camera_lock:
+            io = camera_arm.request("io")
+        T_pallet_flange = T_pallet_base @ _mm(forward(arm_model, np.array(io["joints"])))
+        return T_pallet_flange @ layout.T_flange_camera, bool(io["digital_outputs"] >> layout.light_output & 1)
 
     camera = GigECameraSimulator(world.visible, load_camera(args.camera), quadrant_views(world.pallet, 650.0)[0],
                                  Optics(f_number=11.0, focus_distance_mm=250.0), scene=seen_now)
     lock = threading.Lock()
-    state = {"closed": False, "changed": 0.0, "inputs": 0, "pallet_seq": 1, "pallets": 1, "collisions": [],
-             "touching": "", "dead_closings": 0}
+    state = {"closed": False, "changed": 0.0, "inputs": (False, False), "sent": None, "pallet_seq": 1, "pallets": 1,
+             "collisions": [], "touching": "", "dead_closings": 0}
 
     def step() -> None:
-        with controller.lock:
-            q = controller.q.copy()
-            outputs = controller.digital_outputs
-            now = controller.now()
-        T_pallet_flange = T_pallet_base @ _mm(forward(controller.model, q))
+        io = arm.request("io")
+        now, outputs = io["sim_time_s"], io["digital_outputs"]
+        T_pallet_flange = T_pallet_base @ _mm(forward(arm_model, np.array(io["joints"])))
         T_pallet_tcp = T_pallet_flange @ layout.T_flange_tcp
         closed = bool(outputs >> TOOL_SHIFT & 1)
         with lock:
@@ -95,21 +116,20 @@ def main(argv: list[str], prog: str) -> int:
                 state["closed"], state["changed"] = closed, now
                 if closed:
                     grip = world.close(T_pallet_tcp)
-                    state["inputs"] = sum(1 << (TOOL_SHIFT + i) for i, held in enumerate(grip.held) if held)
+                    state["inputs"] = grip.held
                     if state["dead_closings"]:  # the finger sensors report nothing, whatever the fingers hold
                         state["dead_closings"] -= 1
-                        state["inputs"] = 0
+                        state["inputs"] = (False, False)
                 else:
                     world.open(T_pallet_tcp)
-                    state["inputs"] = 0
+                    state["inputs"] = (False, False)
                 camera.set_pallet(world.visible)
-            if now - state["changed"] >= FINGER_DELAY_S:
-                with controller.lock:
-                    controller.set_digital_inputs(state["inputs"], 0b11 << TOOL_SHIFT)
+            if now - state["changed"] >= FINGER_DELAY_S and state["sent"] != state["inputs"]:
+                arm.request("set_inputs", tool={str(i): held for i, held in enumerate(state["inputs"])})
+                state["sent"] = state["inputs"]
             touched = world.collision(world.tool_points(T_pallet_tcp))
             if touched and touched != state["touching"]:  # on contact; once unlocked, the arm may back out
-                with controller.lock:
-                    controller.protective_stop(f"the tool touched the {touched}")
+                arm.fault("protective_stop", reason=f"the tool touched the {touched}")
                 state["collisions"].append(touched)
             state["touching"] = touched
             seq = plc.program.snapshot()["plc"]["pallet_seq"]
@@ -155,7 +175,6 @@ def main(argv: list[str], prog: str) -> int:
         while not stop.wait(STEP_S):
             step()
 
-    robot.start()
     plc.start()
     camera.frame(10_000, 0)
     control.start()
@@ -167,8 +186,9 @@ def main(argv: list[str], prog: str) -> int:
     coupling.join(timeout=2)
     control.close()
     plc.close()
-    robot.close()
     camera.close()
+    arm.close()
+    camera_arm.close()
     print("cell twin stopped", flush=True)
     return 0
 

@@ -37,6 +37,7 @@ class PalletRun:
     captures: int  # every capture, the overview shots and the calibration check's included
     wall_s: float
     planned_tolerances: tuple[float, float]  # the cell's capture (mm) and axis (deg) tolerances less its margins
+    realtime: dict  # how well the devices and the cell kept their real-time duties (realtime_figures): from Start on, the PLC's since the cell connected
 
     @property
     def delivered(self) -> int:
@@ -119,14 +120,31 @@ def run_pallet(seed: int, pallet: str, speedup: float, timeout_s: float, config:
         try:
             plc.request("command", name="Reset")
             wait_until(lambda: plc.state()["cell"]["state"] in (State.IDLE, State.ABORTED), 120.0, "Idle")
+            robot.timing(restart=True)
             if plc.state()["cell"]["state"] == State.IDLE:
                 plc.request("command", name="Start")
                 wait_until(lambda: State(plc.state()["cell"]["state"]).name in END_STATES, timeout_s, "an end state")
             end_state = State(plc.state()["cell"]["state"]).name
+            realtime = realtime_figures(robot.timing(), plc.state()["cell_heartbeat"], controller.camera.statistics())
         finally:
             controller.close()
         at_end, moves = twin.request("truth"), robot.moves()
         for control in (plc, twin, robot):
             control.close()
     return PalletRun(seed, pallet, end_state, at_start, at_end, list(controller.results), moves, controller.cycle.vision_s,
-                     controller.cycle.captures, time.monotonic() - started, cell_config.file.gripper.planned_tolerances)
+                     controller.cycle.captures, time.monotonic() - started, cell_config.file.gripper.planned_tolerances,
+                     realtime)
+
+
+def realtime_figures(ur_timing: dict, cell_heartbeat: dict, camera: dict) -> dict:
+    """The worst gaps of the twin's UR controller (its 2 ms cycle, its RTDE stream), of the cell's kicks
+    of the RTDE watchdog and of its heartbeat at the PLC; and how often the cell had to take the
+    camera back or saw a trigger unacknowledged."""
+    return {"ur_cycles": ur_timing["cycles"], "ur_cycle_s": ur_timing["cycle_s"], "ur_cycle_gap_max_s": ur_timing["cycle_gap_max_s"],
+            "rtde_packets": ur_timing["packets"], "rtde_period_s": ur_timing["packet_period_s"],
+            "rtde_packet_gap_max_s": ur_timing["packet_gap_max_s"],
+            "watchdog_feeds": ur_timing["kicks"], "watchdog_period_s": ur_timing["watchdog_period_s"],
+            "watchdog_feed_gap_max_s": ur_timing["kick_gap_max_s"],
+            "cell_heartbeats": cell_heartbeat["beats"], "cell_heartbeat_gap_max_s": cell_heartbeat["gap_max_s"],
+            "camera_control_regained": camera["control_regained"], "camera_late_triggers": camera["late_triggers"],
+            "camera_timeouts": camera["timeouts"]}

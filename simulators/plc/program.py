@@ -86,6 +86,8 @@ class PlcProgram:
         self._started = time.monotonic()
         self._last_beat = self._started
         self._cell_beat = (0, self._started)
+        self.cell_beats = 0  # changes of the cell's heartbeat seen, and the longest wait between two of them
+        self.cell_beat_gap_max_s = 0.0
         self._placed_seq = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="plc-program", daemon=True)
@@ -118,7 +120,8 @@ class PlcProgram:
             cell = cell_words(self.image[CELL_AREA:CELL_AREA + CELL_WORDS])
             return {"plc": plc.__dict__, "cell": cell.__dict__, "alarms": sorted(self.alarms),
                     "delivered": self.delivered, "pending": [p.kind for p in self._pending],
-                    "events": self.events.recent(), "faults": self.faults.__dict__}
+                    "events": self.events.recent(), "faults": self.faults.__dict__,
+                    "cell_heartbeat": {"beats": self.cell_beats, "gap_max_s": self.cell_beat_gap_max_s}}
 
     def log(self, event: str) -> None:
         self.events.add(event)
@@ -186,6 +189,9 @@ class PlcProgram:
                 self._bump("plc_heartbeat")
         beat = self._get("cell_heartbeat")
         if beat != self._cell_beat[0]:
+            if self.cell_beats:
+                self.cell_beat_gap_max_s = max(self.cell_beat_gap_max_s, now - self._cell_beat[1])
+            self.cell_beats += 1
             self._cell_beat = (beat, now)
         self._alarm("cell heartbeat lost", now - self._cell_beat[1] > self.settings.cell_watchdog_s)
         placed = self._get("placed_seq")

@@ -14,3 +14,7 @@ class URControl(SimulatorControl):
 
     def moves(self) -> list[dict[str, Any]]:
         return self.request("moves")["moves"]
+
+    def timing(self, restart: bool = False) -> dict[str, Any]:
+        """The worst controller cycle gap and RTDE packet gap so far; `restart` starts a new measurement."""
+        return self.request("timing", restart=restart)

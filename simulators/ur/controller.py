@@ -131,6 +131,39 @@ class _Motion:
         return self.plan.fraction(t)
 
 
+@dataclass
+class Timing:
+    """How well the simulator kept real time since it started (or was last asked to start again): the
+    worst gap between two controller cycles (due every STEP_S), between two packets of one RTDE output
+    recipe (due at its frequency) and between two packets that fed the armed RTDE watchdog (the
+    client's to keep), wall clock. Gaps that an injected stall or loss makes are not counted."""
+
+    cycles: int = 0
+    cycle_gap_max_s: float = 0.0
+    packets: int = 0
+    packet_gap_max_s: float = 0.0
+    packet_period_s: float = 0.0  # the due period of the recipe that had the worst gap
+    kicks: int = 0  # input packets that fed the armed RTDE watchdog (the client's kicks and commands)
+    kick_gap_max_s: float = 0.0
+    watchdog_period_s: float = 0.0
+
+    def cycle(self, gap_s: float) -> None:
+        self.cycles += 1
+        self.cycle_gap_max_s = max(self.cycle_gap_max_s, gap_s)
+
+    def packet(self, gap_s: float, period_s: float) -> None:
+        self.packets += 1
+        if gap_s > self.packet_gap_max_s:
+            self.packet_gap_max_s, self.packet_period_s = gap_s, period_s
+
+    def kick(self, gap_s: float, period_s: float) -> None:
+        self.kicks += 1
+        self.kick_gap_max_s, self.watchdog_period_s = max(self.kick_gap_max_s, gap_s), period_s
+
+    def report(self) -> dict[str, float]:
+        return {**asdict(self), "cycle_s": STEP_S}
+
+
 class Controller:
     def __init__(self, model: str = "ur10e", speedup: float = 1.0) -> None:
         if model not in MODELS:
@@ -176,6 +209,7 @@ class Controller:
         self._watchdog_kicked = 0.0
         self.kicks_lost_until = 0.0  # wall clock: the watchdog kicks are lost until then (an injected fault)
         self._tcp_pose = transform_pose(self._flange())
+        self.timing = Timing()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="ur-controller", daemon=True)
 
@@ -188,9 +222,12 @@ class Controller:
         self._thread.join(timeout=2)
 
     def _run(self) -> None:
-        next_step = time.monotonic()
+        next_step = previous = time.monotonic()
         while not self._stop.is_set():
             with self.lock:
+                started = time.monotonic()
+                self.timing.cycle(started - previous)
+                previous = started
                 self.step()
             next_step += STEP_S
             delay = next_step - time.monotonic()
@@ -591,6 +628,8 @@ class Controller:
             if kind == "int":
                 self.input_int[index] = int(value)  # type: ignore[call-overload]
                 if index == self._offset and received >= self.kicks_lost_until:
+                    if self._watchdog_hz > 0 and self.kicks_lost_until < self._watchdog_kicked:  # no injected loss between
+                        self.timing.kick(received - self._watchdog_kicked, 1.0 / self._watchdog_hz)
                     self._watchdog_kicked = received
                     self._command_fields = frozenset(names)
             elif kind == "double":

@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 
 from simulators.control import answer_json_lines
-from simulators.ur.controller import Controller, RuntimeState, SafetyMode
+from simulators.ur.controller import Controller, RuntimeState, SafetyMode, Timing
 from simulators.ur.rtde_types import flatten, group, packer, type_of
 
 RTDE_PORT, DASHBOARD_PORT, SCRIPT_PORT, CONTROL_PORT = 30004, 29999, 30003, 30100
@@ -171,12 +171,16 @@ class RtdeHandler(_Tracked):
     def _stream_packets(self) -> None:
         controller = self.server.controller
         due: dict[int, float] = {}
+        sent: dict[int, float] = {}  # when each recipe's last packet went, while streaming without a stall
         while not self.closed.is_set():
-            self.streaming.wait()
+            if not self.streaming.is_set():
+                sent.clear()
+                self.streaming.wait()
             if self.closed.is_set():
                 return
             now = time.monotonic()
             if self.server.faults.stalled():
+                sent.clear()
                 time.sleep(0.002)
                 continue
             packets = []
@@ -184,6 +188,9 @@ class RtdeHandler(_Tracked):
                 for recipe, names, types, layout, period in self.outputs:
                     if now >= due.get(recipe, 0.0):
                         due[recipe] = max(due.get(recipe, now) + period, now)
+                        if recipe in sent:
+                            controller.timing.packet(now - sent[recipe], period)
+                        sent[recipe] = now
                         values = [controller.value(n) for n in names]
                         packets.append(bytes([recipe]) + layout.pack(*flatten(types, values)))
             try:
@@ -341,6 +348,8 @@ class Simulator:
         command = request["cmd"]
         handlers: dict[str, Callable[[], dict]] = {
             "state": lambda: c.snapshot(),
+            "io": lambda: {"joints": c.q.tolist(), "digital_outputs": c.digital_outputs, "sim_time_s": c.now()},
+            "timing": lambda: self._timing(request),
             "moves": lambda: {"moves": c.move_log()},
             "set_inputs": lambda: self._set_inputs(request),
             "fingers": lambda: self._fingers(request),
@@ -351,6 +360,13 @@ class Simulator:
             raise KeyError(f"unknown cmd {command!r}; expected one of {sorted(handlers)}")
         with c.lock:
             return handlers[command]()
+
+    def _timing(self, request: dict) -> dict:
+        """How well real time was kept; with `"restart": true`, a new measurement starts after this answer."""
+        report = self.controller.timing.report()
+        if request.get("restart"):
+            self.controller.timing = Timing()
+        return report
 
     @staticmethod
     def _locked(action: Callable[[], None]) -> dict:
@@ -389,7 +405,7 @@ class Simulator:
             if "at_fraction" in request:
                 c.protective_stop_at_fraction = float(request["at_fraction"])
             else:
-                c.protective_stop("injected fault")
+                c.protective_stop(str(request.get("reason", "injected fault")))
         elif name == "emergency_stop":
             c.emergency_stop()
         elif name in ("violation", "fault"):

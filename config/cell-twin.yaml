@@ -37,7 +37,9 @@ reference_marker:
   tolerance_mm: 2.0
   tolerance_deg: 0.5
 
-capture: {first_distance_mm: 650.0, second_distance_mm: 300.0, close_up_tilt_deg: 25.0, exposure_us: 10000.0, gain: 0.0, timeout_s: 5.0, light_output: 0}
+# timeout_s: the twin's camera sends a frame once it is rendered, about a second after the trigger here and
+# seconds on a slow or busy machine (a real camera's comes within some 40 ms); 10 s leaves that room.
+capture: {first_distance_mm: 650.0, second_distance_mm: 300.0, close_up_tilt_deg: 25.0, exposure_us: 10000.0, gain: 0.0, timeout_s: 10.0, light_output: 0}
 
 gripper:
   close_output: 0

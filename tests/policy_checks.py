@@ -190,7 +190,7 @@ def pallet_gone(folder: Path) -> dict:
 
 def camera_timeout(folder: Path) -> dict:
     """Every frame loses its packets: the capture is retried, then Held; frames whole again, Unhold goes on."""
-    with twin(config(folder, capture__timeout_s=1.0)) as cell:
+    with twin(config(folder)) as cell:  # the twin's own capture timeout: its frames take a render to come
         cell.reset_and_start()
         cell.twin.request("camera_loss", ratio=1.0)
         held = cell.wait(State.HELD, State.COMPLETE)

@@ -24,7 +24,7 @@ def left_wicket(lean_deg: float) -> dict:
 
 def test_a_missed_wicket_is_within_the_margin_when_only_the_full_tolerances_take_it() -> None:
     at_end = {"wickets": [left_wicket(9.8), left_wicket(5.0)], "drops": [], "deliveries": []}
-    run = PalletRun(1, "1", "COMPLETE", at_end, at_end, [], [], 0.0, 0, 0.0, planned_tolerances=(4.5, 9.5))
+    run = PalletRun(1, "1", "COMPLETE", at_end, at_end, [], [], 0.0, 0, 0.0, planned_tolerances=(4.5, 9.5), realtime={})
     assert len(run.missed) == 2 and run.missed_within_margin == 1
 
 

@@ -208,6 +208,7 @@ class Controller:
         self._watchdog_hz = 0.0
         self._watchdog_kicked = 0.0
         self.kicks_lost_until = 0.0  # wall clock: the watchdog kicks are lost until then (an injected fault)
+        self._late_since_kick_s = 0.0  # how late this simulator's own cycles came since the last kick
         self._tcp_pose = transform_pose(self._flange())
         self.timing = Timing()
         self._stop = threading.Event()
@@ -227,6 +228,7 @@ class Controller:
             with self.lock:
                 started = time.monotonic()
                 self.timing.cycle(started - previous)
+                self._late_since_kick_s += max(started - previous - STEP_S, 0.0)
                 previous = started
                 self.step()
             next_step += STEP_S
@@ -525,7 +527,11 @@ class Controller:
             self.kicks_lost_until = wall
 
     def _check_watchdog(self, wall: float) -> None:
-        if self._watchdog_hz > 0 and wall - self._watchdog_kicked > 1.0 / self._watchdog_hz:
+        """Expired when no kick came within its period, counted on the time this simulator kept: while its own
+        cycles came late (its process starved on a busy machine), a kick may have waited unread in its socket,
+        which a real controller, never late, would have read in time."""
+        waited_s = wall - self._watchdog_kicked - self._late_since_kick_s
+        if self._watchdog_hz > 0 and waited_s > 1.0 / self._watchdog_hz:
             self.stop_program("RTDE watchdog: input_int_register_%d not updated in time" % self._offset)
 
     def _async_status(self, running: bool, progress: int) -> int:
@@ -611,6 +617,7 @@ class Controller:
         elif command == 35:
             self._watchdog_hz = float(self._doubles(0, 1)[0])
             self._watchdog_kicked = time.monotonic()
+            self._late_since_kick_s = 0.0
             self.log(f"watchdog armed at {self._watchdog_hz:g} Hz")
         else:
             self.log(f"command {command} not emulated: answered done without effect")
@@ -631,6 +638,7 @@ class Controller:
                     if self._watchdog_hz > 0 and self.kicks_lost_until < self._watchdog_kicked:  # no injected loss between
                         self.timing.kick(received - self._watchdog_kicked, 1.0 / self._watchdog_hz)
                     self._watchdog_kicked = received
+                    self._late_since_kick_s = 0.0
                     self._command_fields = frozenset(names)
             elif kind == "double":
                 self.input_double[index] = float(value)  # type: ignore[arg-type]

@@ -289,7 +289,7 @@ def test_the_simulator_reports_how_well_it_kept_real_time_leaving_out_an_injecte
     robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)
     wait_until(lambda: sim.timing()["kicks"] >= 3, timeout_s=30.0, what="three watchdog kicks")
     timing = sim.timing()
-    assert timing["cycles"] > 0 and timing["cycle_s"] == 0.002 and timing["cycle_gap_max_s"] > 0
+    assert timing["cycles"] > 0 and timing["cycle_s"] == 0.002 and timing["cycle_gap_max_s"] > timing["cycle_work_max_s"] > 0
     assert timing["packets"] > 0 and timing["packet_gap_max_s"] > 0 and timing["packet_period_s"] == 0.002  # 500 Hz
     assert timing["watchdog_period_s"] == 0.5 and timing["kick_gap_max_s"] > 0  # FAST arms it at 2 Hz
     sim.timing(restart=True)

@@ -70,7 +70,8 @@ def main(argv: list[str], prog: str) -> int:
           f"{args.busy_cores} busy loop(s) on {os.cpu_count()} cores, motion {args.speedup:g}x")
     print()
     print(markdown(["duty", "due every", "worst gap", "over"], [
-        ["UR simulator: controller cycle", _ms(r["ur_cycle_s"]), _ms(r["ur_cycle_gap_max_s"]), f"{r['ur_cycles']} cycles"],
+        ["UR simulator: controller cycle", _ms(r["ur_cycle_s"]), _ms(r["ur_cycle_gap_max_s"]),
+         f"{r['ur_cycles']} cycles; the longest cycle's own work {_ms(r['ur_cycle_work_max_s'])}"],
         ["UR simulator: RTDE output packets", _ms(r["rtde_period_s"]), _ms(r["rtde_packet_gap_max_s"]), f"{r['rtde_packets']} packets"],
         ["cell: packets feeding the RTDE watchdog", f"< {_ms(r['watchdog_period_s'])} (the watchdog)",
          _ms(r["watchdog_feed_gap_max_s"]), f"{r['watchdog_feeds']} packets"],

@@ -1,4 +1,4 @@
-"""The twin camera's renderer in a process of its own, at a lower scheduling priority.
+"""The twin camera's renderer in a process of its own, scheduled after the device simulators.
 
 A render takes the better part of a second of CPU (seconds on a slow or busy machine). Run in the
 process of the device simulators, it would hold the interpreter from the UR controller's 2 ms
@@ -24,14 +24,14 @@ from simulators.scene.world import Pallet
 from vision.camera import CameraModel
 from vision.geometry import Array
 
-NICENESS = 10  # below the device simulators: the frame may wait, their cycles may not
+NICENESS_BELOW = 5  # below the process of the device simulators that starts it: the frame may wait, their cycles may not
 RENDERERS_KEPT = 4  # one per exposure scale seen lately (each keeps its bag textures)
 CLOSE_WAIT_S = 5.0
 
 
 def _serve(connection: Connection, camera: CameraModel, optics: Optics, nuisances: Nuisances) -> None:
     """The worker: render each request on the pallet of the version it names."""
-    os.nice(NICENESS)
+    os.nice(NICENESS_BELOW)
     pallet: Pallet | None = None
     version = -1
     renderers: dict[float, Renderer] = {}

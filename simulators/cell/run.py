@@ -141,6 +141,7 @@ def realtime_figures(ur_timing: dict, cell_heartbeat: dict, camera: dict) -> dic
     of the RTDE watchdog and of its heartbeat at the PLC; and how often the cell had to take the
     camera back or saw a trigger unacknowledged."""
     return {"ur_cycles": ur_timing["cycles"], "ur_cycle_s": ur_timing["cycle_s"], "ur_cycle_gap_max_s": ur_timing["cycle_gap_max_s"],
+            "ur_cycle_work_max_s": ur_timing["cycle_work_max_s"],
             "rtde_packets": ur_timing["packets"], "rtde_period_s": ur_timing["packet_period_s"],
             "rtde_packet_gap_max_s": ur_timing["packet_gap_max_s"],
             "watchdog_feeds": ur_timing["kicks"], "watchdog_period_s": ur_timing["watchdog_period_s"],

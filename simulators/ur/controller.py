@@ -140,6 +140,7 @@ class Timing:
 
     cycles: int = 0
     cycle_gap_max_s: float = 0.0
+    cycle_work_max_s: float = 0.0  # the longest a cycle's own work took (a moveL's line is solved in its first)
     packets: int = 0
     packet_gap_max_s: float = 0.0
     packet_period_s: float = 0.0  # the due period of the recipe that had the worst gap
@@ -147,9 +148,10 @@ class Timing:
     kick_gap_max_s: float = 0.0
     watchdog_period_s: float = 0.0
 
-    def cycle(self, gap_s: float) -> None:
+    def cycle(self, gap_s: float, work_s: float) -> None:
         self.cycles += 1
         self.cycle_gap_max_s = max(self.cycle_gap_max_s, gap_s)
+        self.cycle_work_max_s = max(self.cycle_work_max_s, work_s)
 
     def packet(self, gap_s: float, period_s: float) -> None:
         self.packets += 1
@@ -227,10 +229,10 @@ class Controller:
         while not self._stop.is_set():
             with self.lock:
                 started = time.monotonic()
-                self.timing.cycle(started - previous)
                 self._late_since_kick_s += max(started - previous - STEP_S, 0.0)
-                previous = started
                 self.step()
+                self.timing.cycle(started - previous, time.monotonic() - started)
+                previous = started
             next_step += STEP_S
             delay = next_step - time.monotonic()
             if delay > 0:

@@ -16,6 +16,7 @@ import numpy as np
 from vision.geometry import Array, invert_transform
 
 ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
+_COS_ALPHA, _SIN_ALPHA = tuple(math.cos(a) for a in ALPHA), tuple(math.sin(a) for a in ALPHA)
 JOINT_LIMIT_RAD = 2 * math.pi  # every e-Series joint turns +-360 deg
 
 
@@ -38,7 +39,7 @@ MODELS = {
 
 def _link(model: ArmModel, i: int, q: float) -> Array:
     c, s = math.cos(q), math.sin(q)
-    ca, sa = math.cos(ALPHA[i]), math.sin(ALPHA[i])
+    ca, sa = _COS_ALPHA[i], _SIN_ALPHA[i]
     return np.array([[c, -s * ca, s * sa, model.a[i] * c], [s, c * ca, -c * sa, model.a[i] * s], [0.0, sa, ca, model.d[i]], [0.0, 0.0, 0.0, 1.0]])
 
 
@@ -96,7 +97,8 @@ def solve_branch(model: ArmModel, T_base_flange: Array, branch: Branch, toleranc
     q4 = math.atan2(t34[1, 0], t34[0, 0])
     joints = np.array([q1, q2, q3, q4, q5, q6])
     solution = np.arctan2(np.sin(joints), np.cos(joints))
-    return solution if np.allclose(forward(model, solution), t, atol=1e-6) else None
+    # np.allclose(forward, t, atol=1e-6) written out: a moveL solves this for every 5 mm of its line
+    return solution if bool(np.all(np.abs(forward(model, solution) - t) <= 1e-6 + 1e-5 * np.abs(t))) else None
 
 
 def branch_of(model: ArmModel, joints: Array) -> Branch:

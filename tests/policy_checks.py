@@ -268,6 +268,17 @@ SCENARIOS: dict[str, Callable[[Path], dict]] = {
 }
 
 
+DEVICE_SCENARIOS = ("grip_retried", "grip_held", "protective_stop", "emergency_stop", "camera_timeout", "calibration_off")
+LINE_SCENARIOS = tuple(name for name in SCENARIOS if name not in DEVICE_SCENARIOS)
+
+
+def scenario(seen: dict, name: str) -> dict:
+    """What one scenario observed; a scenario that failed to run fails its test with its error."""
+    observed = seen[name]
+    assert "error" not in observed, observed.get("error")
+    return observed
+
+
 def main(names: list[str]) -> int:
     assert private(), "run me inside unshare -n"
     observed = {}

@@ -27,9 +27,10 @@ _PORTS = itertools.count(15100 + os.getpid() % 200 * 20)
 
 
 def next_address() -> str:
-    """A loopback address that no other simulator of this test run serves on."""
+    """A loopback address that no other simulator of this test run serves on, nor one of another test
+    process running beside it (its second byte is this process's)."""
     n = next(_ADDRESSES)
-    return f"127.0.{1 + n // 250}.{n % 250 + 2}"
+    return f"127.{1 + os.getpid() % 250}.{1 + n // 250}.{n % 250 + 2}"
 
 
 @contextmanager
@@ -51,13 +52,13 @@ def plc_simulator(*args: str) -> Iterator[tuple[int, SimulatorControl]]:
             control.close()
 
 
-def run_privately(module: str, key: str, timeout_s: float = 900.0) -> dict:
-    """Run `python -m module` in a private network namespace (skip the test where none can be made) and
+def run_privately(module: str, key: str, *args: str, timeout_s: float = 900.0) -> dict:
+    """Run `python -m module ARGS` in a private network namespace (skip the test where none can be made) and
     return the JSON object it printed last: the one starting with `{"key"`."""
     why = netns.available()
     if why:
         pytest.skip(f"no private network namespace here ({why}): GigE Vision must not run in the machine's own")
-    result = subprocess.run(netns.command([sys.executable, "-m", module]), cwd=ROOT, capture_output=True, text=True,
+    result = subprocess.run(netns.command([sys.executable, "-m", module, *args]), cwd=ROOT, capture_output=True, text=True,
                             timeout=timeout_s)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-10000:]
     line = next(line for line in reversed(result.stdout.splitlines()) if line.startswith('{"' + key + '"'))

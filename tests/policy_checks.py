@@ -58,9 +58,15 @@ class Cell:
 
     def reset_and_start(self) -> None:
         assert self.command("Reset") == 0
-        self.wait(State.IDLE)
+        self.reset_done()
         assert self.command("Start") == 0
         self.wait(State.EXECUTE, State.SUSPENDED, State.HELD, State.COMPLETE)
+
+    def reset_done(self) -> None:
+        """Idle after a Reset; a Reset that aborted says so at once, with its alarm, rather than at the timeout."""
+        reached = self.wait(State.IDLE, State.ABORTED)
+        assert reached == "IDLE", (f"Reset ended {reached} with alarm {self.words()['alarm']}; "
+                                   f"the UR simulator's last events: {self.ur.state()['events'][-6:]}")
 
     def report(self, **extra: Any) -> dict[str, Any]:
         truth = self.twin.request("truth")
@@ -178,7 +184,7 @@ def pallet_gone(folder: Path) -> dict:
     """No pallet in place at Start: Suspended with its alarm; a pallet in place again, the cell goes on."""
     with twin(config(folder, tolerances__line_wait_s=1.0)) as cell:
         assert cell.command("Reset") == 0
-        cell.wait(State.IDLE)
+        cell.reset_done()
         cell.plc.request("preset", name="pallet_present", value=0)
         assert cell.command("Start") == 0
         suspended = cell.wait(State.SUSPENDED, State.COMPLETE, State.HELD)
@@ -224,7 +230,7 @@ def commands_refused(folder: Path) -> dict:
                    "Clear in Stopped": cell.command("Clear")}
         state_after = State(cell.words()["state"]).name
         answers["Reset in Stopped"] = cell.command("Reset")
-        cell.wait(State.IDLE)
+        cell.reset_done()
         answers["Reset in Idle"] = cell.command("Reset")
         answers["Unsuspend in Idle"] = cell.command("Unsuspend")
         return cell.report(answers=answers, state_after=state_after)

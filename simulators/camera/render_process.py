@@ -24,7 +24,7 @@ from simulators.scene.world import Pallet
 from vision.camera import CameraModel
 from vision.geometry import Array
 
-NICENESS_BELOW = 5  # below the process of the device simulators that starts it: the frame may wait, their cycles may not
+NICENESS_BELOW = 5  # after the world's process that starts it (the PLC, the camera's shutter): the frame may wait, they may not
 RENDERERS_KEPT = 4  # one per exposure scale seen lately (each keeps its bag textures)
 CLOSE_WAIT_S = 5.0
 

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from simulators.control import ControlServer
-from simulators.lifecycle import DEVICES_NICENESS, ask_priority, serve_until_terminated
+from simulators.lifecycle import serve_until_terminated
 from simulators.scene.world import Chessboard
 from vision.errors import ConfigError
 from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
@@ -71,7 +71,6 @@ def main(argv: list[str], prog: str) -> int:
     layout = world.layout
     arm_model = MODELS[args.model]
     T_pallet_base = invert_transform(layout.T_base_pallet)
-    ask_priority(DEVICES_NICENESS)  # before the UR simulator and the renderer start: they set theirs from it
     with simulator("ur", "--host", "127.0.0.1", "--model", args.model, "--speedup", str(args.speedup)):
         return _serve(args, world, recipes, arm_model, T_pallet_base, URControl("127.0.0.1"), URControl("127.0.0.1"))
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from simulators.lifecycle import UR_NICENESS, ask_priority, serve_until_terminated
+from simulators.lifecycle import serve_until_terminated
 from simulators.ur.controller import Controller
 from simulators.ur.kinematics import MODELS
 from simulators.ur.servers import CONTROL_PORT, Simulator
@@ -21,11 +21,10 @@ def main(argv: list[str], prog: str) -> int:
     args = parser.parse_args(argv)
     if args.speedup <= 0:
         parser.error("--speedup must be positive")
-    niceness = ask_priority(UR_NICENESS)
     simulator = Simulator(args.host, Controller(args.model, args.speedup), args.control_port)
     simulator.start()
     serve_until_terminated(f"ur simulator ready: {args.model} on {args.host} (RTDE 30004, dashboard 29999, script 30003, "
-          f"control {args.control_port}), speedup {args.speedup:g}, niceness {niceness}")
+          f"control {args.control_port}), speedup {args.speedup:g}")
     simulator.close()
     print("ur simulator stopped", flush=True)
     return 0

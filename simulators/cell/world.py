@@ -32,7 +32,7 @@ class Box:
 
 @dataclass(frozen=True)
 class CellLayout:
-    """The default cell of DESIGN.md: a UR10e on a pedestal at the middle of the pallet's long side."""
+    """The twin's default cell (docs/simulator.md, CellLayout): a UR10e on a pedestal at the middle of the pallet's long side."""
 
     T_base_pallet: Array = field(default_factory=lambda: make_transform(np.eye(3), [-PALLET_INNER_MM[0] / 2, 300.0, -500.0]))
     T_flange_camera: Array = field(default_factory=lambda: make_transform(np.eye(3), [0.0, 90.0, 60.0]))

@@ -1,4 +1,4 @@
-"""The dependency rules of DESIGN.md, checked on the source: arrows point one way."""
+"""The dependency rules of the house (README: cell -> drivers, vision; simulators -> vision; never the reverse), checked on the source: arrows point one way."""
 
 from __future__ import annotations
 

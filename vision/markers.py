@@ -19,7 +19,7 @@ class MarkerDetection:
     dictionary: str
     marker_id: int
     corners_px: Array  # 4 x 2 raw pixels, OpenCV order TL, TR, BR, BL
-    T_camera_marker: Array  # marker frame of DESIGN.md, mm
+    T_camera_marker: Array  # marker frame of docs/recipes.md, mm
     reprojection_px: float
     recipe: Recipe | None
 

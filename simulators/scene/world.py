@@ -1,7 +1,7 @@
 """World model of a pallet of wickets, with exact ground truth.
 
 Pallet frame: origin at the inner corner of the pallet floor, x along the 1130 mm side, y along the
-730 mm side, z up. Each wicket's marker frame (DESIGN.md) lies in the wicket's top surface: x along
+730 mm side, z up. Each wicket's marker frame (docs/recipes.md) lies in the wicket's top surface: x along
 the pin line, y toward the bags, z out of the printed face (up); its pins stand near (+a, -b) and
 (-a, -b), displaced by wrinkles and tilted.
 """

@@ -1,4 +1,4 @@
-"""The dependency rules of the house (README: cell -> drivers, vision; simulators -> vision; never the reverse), checked on the source: arrows point one way."""
+"""The dependency rules, checked on the source: cell -> drivers, vision and simulators -> vision, never the reverse."""
 
 from __future__ import annotations
 

@@ -30,6 +30,7 @@ from simulators.ur.control import URControl
 
 PHASES = ("shots", "recentering", "approach", "grip", "transfer", "place")
 RESTING = ("HELD", "ABORTED", "SUSPENDED", "STOPPED", "COMPLETE", "IDLE")
+ACTING_WAIT_S = 120.0  # how long a cell still acting on a fault (ABORTING, HOLDING, ...) is waited for past the window
 STAYS_S = 3.0  # recovered: back in Execute and still there this long after
 STATE_MB = 24  # the daemon's tmpfs: room for the journal and some failed captures
 
@@ -250,9 +251,12 @@ class TwinCell:
         return self.state()[0]
 
     def wait_rest(self, window_s: float) -> tuple[str, int, float | None]:
-        """The first resting state within `window_s`, its alarm and when; EXECUTE if the cell rode it out."""
+        """The first resting state within `window_s`, its alarm and when; EXECUTE if the cell rode it out.
+        A cell still acting on the fault when the window ends (ABORTING, HOLDING: slower on a busy machine) is
+        waited for, up to ACTING_WAIT_S more: an acting state ends by itself."""
         started = time.monotonic()
-        while time.monotonic() - started < window_s:
+        while time.monotonic() - started < window_s or (self.state()[0].endswith("ING")
+                                                         and time.monotonic() - started < window_s + ACTING_WAIT_S):
             state, alarm = self.state()
             if state in RESTING:
                 return state, alarm, time.monotonic() - started

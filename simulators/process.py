@@ -61,10 +61,18 @@ def ur_simulator(host: str, *args: str, speedup: float = 1.0) -> Iterator[URCont
             control.close()
 
 
+POLL_MAX_S = 0.1  # a long wait polls no faster: each poll is a request the simulators answer on the same cores
+
+
 def wait_until(condition: Callable[[], bool], timeout_s: float = 5.0, what: str = "the condition", poll_s: float = 0.01) -> None:
-    """Poll (bounded) until the condition holds: state crosses a stream before a client sees it."""
+    """Poll (bounded) until the condition holds: state crosses a stream before a client sees it.
+
+    The pause starts at `poll_s` and doubles up to POLL_MAX_S: a short wait ends soon after its
+    event, and a wait of minutes for a pallet does not take CPU from the twin it waits on."""
     deadline = time.monotonic() + timeout_s
+    pause_s = poll_s
     while not condition():
         if time.monotonic() > deadline:
             raise TimeoutError(f"timed out waiting for {what} ({timeout_s:g} s)")
-        time.sleep(poll_s)
+        time.sleep(pause_s)
+        pause_s = min(pause_s * 2, max(poll_s, POLL_MAX_S))

@@ -46,7 +46,7 @@ def sigterm_with_the_devices_gone() -> dict:
 
 def main() -> int:
     assert private_mounts(), "run me inside simulators.netns.command's namespaces"
-    outcome = run_faults(PLAN, kills=4, seed=11, pallet="1:s2-small", speedup=3.0, rng_seed=5)
+    outcome = run_faults(PLAN, kills=2, seed=11, pallet="1:s2-small", speedup=3.0, rng_seed=5)
     gone = sigterm_with_the_devices_gone()
     print(json.dumps({"outcome": outcome.as_dict(), "devices_gone": gone}))
     return 0

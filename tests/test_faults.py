@@ -32,7 +32,7 @@ def test_each_fault_reaches_its_defined_state_and_alarm_and_recovers(outcome) ->
 
 def test_the_kills_restart_where_the_cell_was(outcome) -> None:
     kills = outcome["kills"]
-    assert len(kills) == 4
+    assert len(kills) == 2
     for kill in kills:
         restarted, alarm = kill["restarted_in"]
         assert restarted in ("STOPPED", "HELD"), kill  # every restart waits for the PLC

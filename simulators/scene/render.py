@@ -228,8 +228,8 @@ class _Frame:
     def paint(self, rows: slice, cols: slice, t: np.ndarray, value: np.ndarray) -> None:
         window_depth = self.depth[rows, cols]
         closer = t < window_depth
-        window_depth[closer] = t[closer]
-        self.radiance[rows, cols][closer] = value[closer]
+        np.copyto(window_depth, t, where=closer)
+        np.copyto(self.radiance[rows, cols], value, where=closer)
 
 
 def _draw_pallet(frame: _Frame, pallet: Pallet) -> None:
@@ -404,11 +404,21 @@ def _pin_outline(pin: Pin, samples: int = 72) -> Array:
     return np.vstack([rim, low, shaft_end])
 
 
+def _nearest_possible_mm(frame: _Frame, pin: Pin) -> float:
+    """A lower bound of the distance from the camera to any point of the pin: its bounding sphere's near side."""
+    length_mm = pin.head_thickness_mm + pin.shaft_length_mm
+    center = pin.top_center - length_mm / 2 * pin.axis
+    radius_mm = math.hypot(length_mm / 2, max(pin.top_diameter_mm, pin.shaft_diameter_mm) / 2)
+    return float(np.linalg.norm(center - frame.origin)) - radius_mm
+
+
 def _draw_pin(frame: _Frame, pin: Pin) -> None:
     box = frame.bbox(_pin_outline(pin), margin=3)
     if box is None:
         return
     rows, cols = box
+    if frame.depth[rows, cols].max() < _nearest_possible_mm(frame, pin):  # hidden behind what is drawn (a layer below)
+        return
     h, w = rows.stop - rows.start, cols.stop - cols.start
     span = max(h, w)
     ss = 4 if span > 120 else 3
@@ -460,17 +470,21 @@ def _apply_optics(frame: _Frame, optics: Optics) -> np.ndarray:
     circle = optics.blur_circle_px(frame.camera, z)
     levels = np.round(np.log1p(circle / 0.5) / np.log1p(0.3)).astype(np.int32)
     out = np.empty_like(frame.radiance)
-    for level in np.unique(levels):
+    for level in np.flatnonzero(np.bincount(levels.ravel())):  # the levels present, in order (none is negative)
         mask = levels == level
         value = float(np.median(circle[mask]))
-        rows, cols = np.nonzero(mask)
+        rows, cols = _extent(mask.any(axis=1)), _extent(mask.any(axis=0))
         pad = int(value) + 8
-        r0, r1 = max(rows.min() - pad, 0), min(rows.max() + pad + 1, out.shape[0])
-        c0, c1 = max(cols.min() - pad, 0), min(cols.max() + pad + 1, out.shape[1])
+        r0, r1 = max(rows[0] - pad, 0), min(rows[1] + pad + 1, out.shape[0])
+        c0, c1 = max(cols[0] - pad, 0), min(cols[1] + pad + 1, out.shape[1])
         blurred = _psf_blur(frame.radiance[r0:r1, c0:c1], value, optics.airy_diameter_px(frame.camera))
-        window = mask[r0:r1, c0:c1]
-        out[r0:r1, c0:c1][window] = blurred[window]
+        np.copyto(out[r0:r1, c0:c1], blurred, where=mask[r0:r1, c0:c1])
     return out
+
+
+def _extent(present: np.ndarray) -> tuple[int, int]:
+    """The first and last index where `present` holds (it holds somewhere)."""
+    return int(np.argmax(present)), len(present) - 1 - int(np.argmax(present[::-1]))
 
 
 def _shadow(frame: _Frame, strength: float, seed: int) -> np.ndarray:
@@ -486,11 +500,18 @@ def _shadow(frame: _Frame, strength: float, seed: int) -> np.ndarray:
     return (1.0 - strength * inside).astype(np.float32)
 
 
-def _sensor(radiance: np.ndarray, nuisances: Nuisances, rng: np.random.Generator) -> np.ndarray:
-    h, w = radiance.shape
+@lru_cache(maxsize=4)
+def _vignetting(h: int, w: int, strength: float) -> np.ndarray:
+    """The relative illumination of each pixel (the same for every frame of a camera)."""
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     r2 = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
-    signal = radiance * (1.0 - nuisances.vignetting * r2) * 235.0 * nuisances.exposure
+    falloff = 1.0 - strength * r2
+    falloff.flags.writeable = False
+    return falloff
+
+
+def _sensor(radiance: np.ndarray, nuisances: Nuisances, rng: np.random.Generator) -> np.ndarray:
+    signal = radiance * _vignetting(*radiance.shape, nuisances.vignetting) * 235.0 * nuisances.exposure
     signal = np.maximum(signal, 0.0)
     sd = np.sqrt(nuisances.noise_sd**2 + nuisances.shot_noise * signal)
     noisy = signal + rng.standard_normal(signal.shape, dtype=np.float32) * sd

@@ -12,6 +12,19 @@ from vision.recipes import RecipeBook
 from simulators.scene.render import Optics, Renderer
 
 ROOT = Path(__file__).resolve().parents[1]
+TWIN_GROUP = "twin"
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """For `pytest -n 2 --dist loadgroup` (make test): the modules marked ON_THE_TWIN go to one worker, one
+    after the other and first, since together they take longest; every other module goes whole to a
+    worker (its simulators and module fixtures set up once). Two twins at a time would share two
+    cores between two UR controllers, two renderers and two cells."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__ if item.module else item.nodeid))
+    items.sort(key=lambda item: item.get_closest_marker("xdist_group").args[0] != TWIN_GROUP)  # stable: files keep their order
 
 
 @pytest.fixture(scope="session")

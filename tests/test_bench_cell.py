@@ -12,7 +12,9 @@ import pytest
 
 from simulators import netns
 from simulators.cell.run import PalletRun
-from tests.sims import ROOT
+from tests.sims import ON_THE_TWIN, ROOT
+
+pytestmark = ON_THE_TWIN
 
 
 def left_wicket(lean_deg: float) -> dict:

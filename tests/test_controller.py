@@ -10,8 +10,10 @@ import sys
 import pytest
 
 from simulators import netns
-from tests.sims import ROOT, run_privately
+from tests.sims import ON_THE_TWIN, ROOT, run_privately
 from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, PalletStatus, State
+
+pytestmark = ON_THE_TWIN
 
 
 @pytest.fixture(scope="module")

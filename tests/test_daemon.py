@@ -10,7 +10,9 @@ import re
 
 import pytest
 
-from tests.sims import run_privately
+from tests.sims import ON_THE_TWIN, run_privately
+
+pytestmark = ON_THE_TWIN
 
 
 @pytest.fixture(scope="module")

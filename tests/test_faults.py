@@ -10,7 +10,9 @@ import sys
 
 import pytest
 
-from tests.sims import ROOT, run_privately
+from tests.sims import ON_THE_TWIN, ROOT, run_privately
+
+pytestmark = ON_THE_TWIN
 
 
 @pytest.fixture(scope="module")

@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 import yaml
 
-from tests.sims import run_privately
+from tests.sims import ON_THE_TWIN, run_privately
 from vision.config import WIDE_CAMERA, load_camera
 from vision.geometry import rotation_angle_rad
+
+pytestmark = ON_THE_TWIN
 
 
 @pytest.fixture(scope="module")

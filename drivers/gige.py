@@ -32,6 +32,7 @@ TIMEOUT_ACCOUNT = {"incomplete": "incomplete frames", "late_triggers": "unacknow
 STREAM_COUNTS = ("completed", "failures", "underruns", "resent_packets", "missing_packets")
 # GigE Vision bootstrap registers of stream channel 0: the host port, the packet size, the destination address.
 SCP_HOST_PORT, SCP_PACKET_SIZE, SCDA = 0x0D00, 0x0D04, 0x0D18
+CCP, CCP_PRIVILEGES = 0x0A00, 0b11  # the control channel privilege register: exclusive or control access held
 
 
 def _aravis():  # type: ignore[no-untyped-def]
@@ -41,6 +42,19 @@ def _aravis():  # type: ignore[no-untyped-def]
     from gi.repository import Aravis
 
     return Aravis
+
+
+def _holds_control(device) -> bool:  # type: ignore[no-untyped-def]
+    """Whether the camera still takes this controller's orders, asked of the camera itself: Aravis's own
+    flag follows only at its next heartbeat, a second or more after the camera dropped the controller."""
+    from gi.repository import GLib
+
+    if not device.is_controller():
+        return False
+    try:
+        return bool(device.read_register(CCP) & CCP_PRIVILEGES)
+    except GLib.Error:  # no answer now (a busy camera): the capture's deadline and the next check decide
+        return True
 
 
 def _take_control(device) -> bool:  # type: ignore[no-untyped-def]
@@ -173,7 +187,7 @@ class GigECamera:
         from gi.repository import GLib
 
         device = self._require().get_device()
-        if device.is_controller():
+        if _holds_control(device):
             return False
         if not _take_control(device):
             raise DeviceConnectionError(self.device, "the camera dropped this controller (its heartbeat came late) "

@@ -95,13 +95,12 @@ def main() -> int:
                 out["timeouts"][str(ratio)] = str(timeout)
         sim.fault("packet_loss", ratio=0.0)
         sim.fault("stall", seconds=4.0)  # past the camera's 3 s heartbeat timeout: it drops this controller
-        stalled = camera.capture(10.0)  # the frame the stall delayed
-        regained_before = camera.statistics()["control_regained"]
+        stalled = camera.capture(10.0)  # the frame the stall delayed (or one a trigger left pending before it)
         after_stall = camera.capture(10.0)
         ports.append(sim.state()["stream_port"])
         out["stream_ports"] = ports
         out["stall"] = {"shapes": [list(stalled.image.shape), list(after_stall.image.shape)],
-                        "regained_before": regained_before, "statistics": camera.statistics(),
+                        "statistics": camera.statistics(),
                         "matches": _matches(after_stall.image, sim, 10_000, 0, (0, 0, 1600, 1200))}
         camera.close()
         holder = GigECamera("127.0.0.1")

@@ -21,8 +21,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cell.config import load_cell
 from cell.journal import Journal
+from cell.pick import CAMERA_RETRIES
 from simulators import netns
+from simulators.cell.run import TWIN_CONFIG
 from simulators.cell.service import CellService
 from simulators.control import SimulatorControl
 from simulators.process import simulator, wait_until
@@ -66,6 +69,12 @@ def _camera_loss(ratio: float) -> Callable[["TwinCell"], None]:
     return act
 
 
+def _camera_dark_s() -> float:
+    """How long the camera stays dark for a timeout the cell must hold on: past the capture and its
+    retry at cell-twin.yaml's capture timeout, with room to spare (a shorter outage is ridden out)."""
+    return (CAMERA_RETRIES + 1) * load_cell(TWIN_CONFIG).file.capture.timeout_s + 5.0
+
+
 def _release_emergency_stop(cell: TwinCell) -> None:
     cell.ur.request("release_emergency_stop")
 
@@ -83,7 +92,7 @@ FAULTS = {f.name: f for f in (
     Fault("plc_garbage", _plc("wrong_transaction_id", count=3), _nothing, (("EXECUTE", 0),)),
     Fault("plc_heartbeat_frozen", _plc("frozen_heartbeat"), _plc("clear"), (("ABORTED", 48),), active_s=5.0),
     Fault("camera_packet_loss", _camera_loss(0.02), _camera_loss(0.0), (("EXECUTE", 0),), active_s=6.0),
-    Fault("camera_timeout", _camera_loss(1.0), _camera_loss(0.0), (("HELD", 42),), active_s=15.0),
+    Fault("camera_timeout", _camera_loss(1.0), _camera_loss(0.0), (("HELD", 42),), active_s=_camera_dark_s()),
     Fault("disk_full", lambda cell: cell.fill_disk(), lambda cell: cell.free_disk(), (("HELD", 70),)),
 )}
 

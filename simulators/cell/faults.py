@@ -70,8 +70,9 @@ def _camera_loss(ratio: float) -> Callable[["TwinCell"], None]:
 
 
 def _camera_dark_s() -> float:
-    """How long the camera stays dark for a timeout the cell must hold on: past the capture and its
-    retry at cell-twin.yaml's capture timeout, with room to spare (a shorter outage is ridden out)."""
+    """How long the camera stays dark: past the capture and its retry at cell-twin.yaml's capture
+    timeout, so that the hold on the second timeout comes within the window a row waits for a state
+    (the outage and 5 s). At 15 s with a 10 s timeout, the hold came at 20 s and read as ridden out."""
     return (CAMERA_RETRIES + 1) * load_cell(TWIN_CONFIG).file.capture.timeout_s + 5.0
 
 

@@ -10,9 +10,9 @@ from vision.camera import CameraModel
 from vision.config import load_camera, load_recipes
 from vision.recipes import RecipeBook
 from simulators.scene.render import Optics, Renderer
+from tests.sims import TWIN_GROUP
 
 ROOT = Path(__file__).resolve().parents[1]
-TWIN_GROUP = "twin"
 
 
 @pytest.hookimpl(tryfirst=True)

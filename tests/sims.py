@@ -22,7 +22,8 @@ from simulators.process import ur_simulator as start_simulator
 from simulators.ur.control import URControl
 
 ROOT = Path(__file__).resolve().parents[1]
-ON_THE_TWIN = pytest.mark.xdist_group("twin")  # a module that runs the whole twin and a cell: one such module at a time (tests/conftest.py)
+TWIN_GROUP = "twin"
+ON_THE_TWIN = pytest.mark.xdist_group(TWIN_GROUP)  # a module that runs the whole twin and a cell: one such module at a time (tests/conftest.py)
 _ADDRESSES = itertools.count()
 _PORTS = itertools.count(15100 + os.getpid() % 200 * 20)
 

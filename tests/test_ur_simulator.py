@@ -262,6 +262,8 @@ def test_dashboard_pause_play_and_program_state(sim, clients) -> None:
         assert dashboard.programState() == "PLAYING rtde_control.urp" and dashboard.running()
         dashboard.pause()
         assert dashboard.programState() == "PAUSED rtde_control.urp" and not dashboard.running()
+        # Both streams must show the pause before the play: a packet from the pause read late would stop the command below.
+        wait_until(lambda: receive.getRuntimeState() == 4 and not control.isProgramRunning(), what="the streams to show the pause")
         dashboard.play()
         assert dashboard.programState() == "PLAYING rtde_control.urp"
         wait_until(lambda: receive.getRuntimeState() == 2 and control.isProgramRunning())

@@ -26,7 +26,11 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/wicket-cell demo
 
+# The layers, the lint and the types first: they take seconds, the suite minutes.
 test: $(STAMP)
+	$(BIN)/lint-imports
+	$(BIN)/ruff check
+	$(BIN)/mypy
 	$(BIN)/python -m pytest
 
 clean:

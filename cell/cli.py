@@ -81,13 +81,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     sub, rest = found
     from cell.logs import configure_logging
-    from vision.errors import CellError
+    from cell.alarms import EXPECTED_ERRORS
 
     configure_logging()
     module = importlib.import_module(sub.module)
     try:
         return int(module.main(rest, prog="wicket-cell " + " ".join(sub.words)))
-    except CellError as exc:
+    except EXPECTED_ERRORS as exc:
         print(f"wicket-cell {' '.join(sub.words)}: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

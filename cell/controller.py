@@ -37,9 +37,10 @@ from drivers.gige import GigECamera
 from drivers.plc import PlcLink, PlcSettings
 from drivers.ur import URRobot
 from drivers.v4l2 import V4L2Camera
-from vision.errors import (CalibrationError, ConveyorNotReady, DeviceTimeout, DiskFull, JournalError, LineNotReady, PalletGone,
-                           WicketInGripper)
-from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, PalletStatus, State
+from cell.alarms import ConveyorNotReady, DiskFull, JournalError, LineNotReady, PalletGone, WicketInGripper
+from drivers.errors import DeviceTimeout
+from vision.errors import CalibrationError
+from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, PalletStatus, State
 
 log = structlog.get_logger("cell.controller")
 LINE_WAIT_S = 0.05

@@ -29,8 +29,9 @@ from cell.journal import Journal
 from cell.logs import configure_logging
 from cell.status import CellStatus, StatusServer
 from cell.systemd import notify, watchdog_interval_s
-from vision.errors import ConfigError, JournalError
-from vision.plc_interface import State
+from cell.alarms import JournalError
+from vision.errors import ConfigError
+from drivers.plc_interface import State
 
 log = structlog.get_logger("cell.daemon")
 TICK_S = 0.5

@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vision.errors import JournalError
+from cell.alarms import JournalError
 
 
 class ImageFolder:

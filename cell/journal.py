@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from vision.errors import DiskFull, JournalError
+from cell.alarms import DiskFull, JournalError
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS pallets (

@@ -21,8 +21,9 @@ from typing import Any, Protocol
 import structlog
 from transitions import Machine, MachineError
 
-from vision.errors import CellError, EmergencyStop, LineNotReady, PlcHeartbeatLost, SafetyFault
-from vision.plc_interface import CommandResult, Mode, State
+from cell.alarms import EXPECTED_ERRORS, NO_ALARM, CellError, LineNotReady, alarm_code
+from drivers.errors import EmergencyStop, PlcHeartbeatLost, SafetyFault
+from drivers.plc_interface import CommandResult, Mode, State
 
 log = structlog.get_logger("cell.packml")
 
@@ -83,7 +84,7 @@ class UnitController:
         self.work = work or {}
         self.on_state = on_state
         self.mode = mode
-        self.alarm = 0
+        self.alarm = NO_ALARM
         self.events: queue.Queue[Event | None] = queue.Queue()
         self.history: list[State] = []
         self._works: queue.Queue[tuple[State, Work | None, threading.Event] | None] = queue.Queue()
@@ -107,12 +108,12 @@ class UnitController:
         return State[self.state]  # type: ignore[attr-defined]
 
     # ------------------------------------------------------------------ the event thread
-    def launch(self, held_by: CellError | None = None) -> None:
+    def launch(self, held_by: Exception | None = None) -> None:
         """Start the event thread (`start` is the PackML command's trigger). `held_by`: the unit starts
         in Held with that alarm (the cell found something at start-up a person must look at)."""
         if held_by is not None:
-            log.error("packml_held_at_start", alarm=held_by.alarm, error=str(held_by))
-            self.alarm = held_by.alarm
+            self.alarm = alarm_code(held_by)
+            log.error("packml_held_at_start", alarm=self.alarm, error=str(held_by))
             self.machine.set_state(S.HELD.name)
             self._entered(None)
             self._mirror()
@@ -182,7 +183,7 @@ class UnitController:
                 self.plc.acknowledge(seq, CommandResult.REFUSED)
             return
         if name in CLEARS_ALARM:
-            self.alarm = 0
+            self.alarm = NO_ALARM
         log.info("packml_command_accepted", command=name, state=self.current.name)
         if seq is not None:
             self.plc.acknowledge(seq, CommandResult.ACCEPTED)
@@ -194,9 +195,9 @@ class UnitController:
         else:
             log.info("packml_mode_refused", mode=mode.name, state=self.current.name)
 
-    def _fault(self, error: CellError) -> None:
-        self.alarm = error.alarm
-        log.error("packml_fault", alarm=error.alarm, error=str(error), state=self.current.name)
+    def _fault(self, error: Exception) -> None:
+        self.alarm = alarm_code(error)
+        log.error("packml_fault", alarm=self.alarm, error=str(error), state=self.current.name)
         trigger = "abort" if isinstance(error, ABORT_ERRORS) else "suspend" if isinstance(error, SUSPEND_ERRORS) else "hold"
         if self.may_trigger(trigger):  # type: ignore[attr-defined]
             self.trigger(trigger)  # type: ignore[attr-defined]
@@ -213,7 +214,7 @@ class UnitController:
         self.history.append(state)
         log.info("packml_state", state=state.name)
         if state == S.UNSUSPENDING:
-            self.alarm = 0  # the line is ready again
+            self.alarm = NO_ALARM  # the line is ready again
         if self.on_state is not None:
             self.on_state(state, self.mode, self.alarm)
         if state in ACTING or state == S.EXECUTE or (state in WAITING and state in self.work):
@@ -223,7 +224,7 @@ class UnitController:
         try:
             if work is not None:
                 work(leaving)
-        except CellError as error:
+        except EXPECTED_ERRORS as error:
             self.post(Event("fault", {"error": error, "state": state.name}))
             return
         except Exception as error:  # a bug in the work must still leave the state, not hang in it

@@ -23,7 +23,8 @@ from drivers.camera import Camera, CameraSettings, RingLight
 from drivers.gripper import GripperSettings, PinGripper
 from drivers.robot import Robot
 from vision.annotate import draw_pins, draw_search
-from vision.errors import CommandRefused, DeviceTimeout, GripError, MarkerUnreadable, PinNotFound
+from drivers.errors import CommandRefused, DeviceTimeout, GripError
+from vision.errors import MarkerUnreadable, PinNotFound
 from vision.geometry import Array, apply_transform, invert_transform, look_at, make_transform, rot_z
 from vision.grip import CommonGrip, fit_grip
 from vision.pins import measure_pins

@@ -22,7 +22,8 @@ from cell.pick import PickCycle, configure_camera
 from drivers.ur import URRobot
 from vision.camera import CameraModel
 from vision.camera_calibration import Board
-from vision.errors import CalibrationError, CommandRefused
+from drivers.errors import CommandRefused
+from vision.errors import CalibrationError
 from vision.geometry import Array, look_at, make_transform
 from vision.hand_eye import board_pose, poses_around
 

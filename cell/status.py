@@ -26,7 +26,7 @@ from cell.images import ImageFolder
 from cell.journal import Journal
 from cell.packml import UnitController
 from cell.pick import PickResult
-from vision.plc_interface import State
+from drivers.plc_interface import State
 
 log = structlog.get_logger("cell.status")
 CYCLE_BUCKETS_S = (4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 30.0, 60.0)

@@ -9,7 +9,7 @@ from typing import Protocol
 import numpy as np
 
 from drivers.robot import Robot
-from vision.errors import DeviceTimeout
+from drivers.errors import DeviceTimeout
 
 LIGHT_POLL_S = 0.002
 

@@ -17,7 +17,7 @@ import numpy as np
 import structlog
 
 from drivers.camera import CameraSettings, Frame
-from vision.errors import CommandRefused, DeviceConnectionError, DeviceTimeout
+from drivers.errors import CommandRefused, DeviceConnectionError, DeviceTimeout
 
 log = structlog.get_logger("drivers.gige")
 CONTROL_WAIT_S = 10.0  # GigE Vision's heartbeat timeout is 3 s by default: a dead controller's hold ends by then

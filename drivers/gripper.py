@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import structlog
 
 from drivers.robot import Robot
-from vision.errors import GripError
+from drivers.errors import GripError
 
 log = structlog.get_logger("drivers.gripper")
 

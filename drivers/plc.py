@@ -20,8 +20,8 @@ import structlog
 from pymodbus.client import ModbusTcpClient
 from pymodbus.exceptions import ModbusException
 
-from vision.errors import DeviceConnectionError, PlcHeartbeatLost
-from vision.plc_interface import (CELL_AREA, CELL_WORDS, PLC_AREA, PLC_WORDS, CellWords, Command, CommandResult,
+from drivers.errors import DeviceConnectionError, PlcHeartbeatLost
+from drivers.plc_interface import (CELL_AREA, CELL_WORDS, PLC_AREA, PLC_WORDS, CellWords, Command, CommandResult,
                                   PlcWords, advanced, cell_words, plc_words, words)
 
 log = structlog.get_logger("drivers.plc")

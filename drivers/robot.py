@@ -1,7 +1,7 @@
 """What the cell needs from a robot arm, whatever its make: the `Robot` Protocol and its values.
 
 Poses are `T_base_tool` (4 x 4, mm); joints in radians. Every method raises a DeviceError kind
-(vision.errors) when the arm cannot do what was asked, never returns a silent failure.
+(drivers/errors.py) when the arm cannot do what was asked, never returns a silent failure.
 """
 
 from __future__ import annotations
@@ -10,12 +10,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
+from drivers.ur_interface import EMERGENCY_STOPS, SAFE_TO_RUN, SAFETY_FAULTS, RobotMode, SafetyMode, robot_mode_name, safety_name
 from vision.geometry import Array
 
-SAFETY_MODES = {1: "NORMAL", 2: "REDUCED", 3: "PROTECTIVE_STOP", 4: "RECOVERY", 5: "SAFEGUARD_STOP",
-                6: "SYSTEM_EMERGENCY_STOP", 7: "ROBOT_EMERGENCY_STOP", 8: "VIOLATION", 9: "FAULT"}
-ROBOT_MODES = {-1: "NO_CONTROLLER", 0: "DISCONNECTED", 1: "CONFIRM_SAFETY", 2: "BOOTING", 3: "POWER_OFF",
-               4: "POWER_ON", 5: "IDLE", 6: "BACKDRIVE", 7: "RUNNING", 8: "UPDATING_FIRMWARE"}
 
 
 @dataclass(frozen=True)
@@ -28,28 +25,28 @@ class SafetyState:
 
     @property
     def safety(self) -> str:
-        return SAFETY_MODES.get(self.safety_mode, f"UNKNOWN_{self.safety_mode}")
+        return safety_name(self.safety_mode)
 
     @property
     def robot(self) -> str:
-        return ROBOT_MODES.get(self.robot_mode, f"UNKNOWN_{self.robot_mode}")
+        return robot_mode_name(self.robot_mode)
 
     @property
     def protective_stop(self) -> bool:
-        return self.safety_mode == 3
+        return self.safety_mode == SafetyMode.PROTECTIVE_STOP
 
     @property
     def emergency_stop(self) -> bool:
-        return self.safety_mode in (6, 7)
+        return self.safety_mode in EMERGENCY_STOPS
 
     @property
     def fault(self) -> bool:
-        return self.safety_mode in (8, 9)
+        return self.safety_mode in SAFETY_FAULTS
 
     @property
     def ready(self) -> bool:
         """Safe, powered, brakes released and the control program running: it can take commands."""
-        return self.safety_mode in (1, 2) and self.robot_mode == 7 and self.program_running
+        return self.safety_mode in SAFE_TO_RUN and self.robot_mode == RobotMode.RUNNING and self.program_running
 
     def __str__(self) -> str:
         program = "running" if self.program_running else "stopped"

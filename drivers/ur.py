@@ -27,14 +27,12 @@ import numpy as np
 import structlog
 
 from drivers.robot import SafetyState, SteadyPose
-from vision.errors import (CommandRefused, DeviceConnectionError, DeviceError, DeviceTimeout, EmergencyStop,
-                           MotionInterrupted, ProtectiveStop, SafetyFault)
+from drivers.ur_interface import TOOL_SHIFT, RobotMode, RuntimeState, SafetyMode
+from drivers.errors import CommandRefused, DeviceConnectionError, DeviceError, DeviceTimeout, EmergencyStop, MotionInterrupted, ProtectiveStop, SafetyFault
 from vision.geometry import Array, pose_transform, transform_pose
 
 log = structlog.get_logger("drivers.ur")
-PLAYING = 2
 RESTART_ATTEMPTS = 3
-TOOL_INPUT_SHIFT = 16
 RATE_BASELINE_S = 0.5  # the stream's clock rate is measured over at least this
 
 
@@ -241,7 +239,7 @@ class URRobot:
             raise ProtectiveStop(self.device, f"{what}: protective stop ({state})")
         if state.fault:
             raise SafetyFault(self.device, f"{what}: safety {state.safety} ({state})")
-        if state.robot_mode != 7:
+        if state.robot_mode != RobotMode.RUNNING:
             raise CommandRefused(self.device, f"{what}: the arm is not running ({state})")
 
     def _status(self) -> dict[str, Any]:
@@ -274,7 +272,7 @@ class URRobot:
             if gap > self.settings.stale_s and self._stamp[0] is not None:  # the first packet ends no gap
                 before, seen = float(self._stamp[0]), self._stamp[1]  # type: ignore[arg-type]
                 self._last_gap = Gap(gap, now, before + self._stream_rate(before, seen) * gap / 2)
-            if status["runtime_state"] == PLAYING:
+            if status["runtime_state"] == RuntimeState.PLAYING:
                 self._stall_gap_s = None
                 if stamp > self._last_gap.sent_after:
                     self._last_gap = NO_GAP
@@ -301,7 +299,7 @@ class URRobot:
     def _wait_program(self) -> None:
         """Until both streams show the program running: ur-rtde's control interface refuses before."""
         deadline = time.monotonic() + self.settings.program_start_s
-        while self._status()["runtime_state"] != PLAYING or not self._call("control", "isProgramRunning"):
+        while self._status()["runtime_state"] != RuntimeState.PLAYING or not self._call("control", "isProgramRunning"):
             if time.monotonic() > deadline:
                 raise DeviceTimeout(self.device, "the control program did not start")
             time.sleep(self.settings.poll_s)
@@ -338,7 +336,7 @@ class URRobot:
 
     def safety(self) -> SafetyState:
         status = self._status()
-        return SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == PLAYING)
+        return SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == RuntimeState.PLAYING)
 
     def digital_output(self, index: int) -> bool:
         """The standard digital output as the controller reports it (set, not just asked for)."""
@@ -348,7 +346,7 @@ class URRobot:
         """The two tool inputs; `fresh`: from a packet that arrived after this call (a stalled stream
         raises DeviceTimeout instead of showing old inputs)."""
         bits = int((self._fresh_status() if fresh else self._status())["inputs"])
-        return bool(bits >> TOOL_INPUT_SHIFT & 1), bool(bits >> (TOOL_INPUT_SHIFT + 1) & 1)
+        return bool(bits >> TOOL_SHIFT & 1), bool(bits >> (TOOL_SHIFT + 1) & 1)
 
     def wait_steady(self, timeout_s: float) -> SteadyPose:
         """Wait until the controller says the arm is at rest; the pose is the one read right then."""
@@ -391,7 +389,7 @@ class URRobot:
             status = self._round_trip("status")  # a link lost mid-move is reported, not papered over
             now = time.monotonic()
             self._note_stream(status, command)
-            state = SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == PLAYING)
+            state = SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == RuntimeState.PLAYING)
             self._raise_for(state, command)
             self._raise_if_stopped_by_a_stall(state, command)
             if not state.program_running:
@@ -504,12 +502,12 @@ class URRobot:
             self._unlock_protective_stop()
         if state.fault:
             self._call("dashboard", "restartSafety")
-            self._await("the safety system to restart", lambda s: s.safety_mode == 1, self.settings.power_timeout_s)
-        if self._fresh_safety().robot_mode != 7:
+            self._await("the safety system to restart", lambda s: s.safety_mode == SafetyMode.NORMAL, self.settings.power_timeout_s)
+        if self._fresh_safety().robot_mode != RobotMode.RUNNING:
             self._call("dashboard", "powerOn")
-            self._await("power on", lambda s: s.robot_mode in (5, 7), self.settings.power_timeout_s)
+            self._await("power on", lambda s: s.robot_mode in (RobotMode.IDLE, RobotMode.RUNNING), self.settings.power_timeout_s)
             self._call("dashboard", "brakeRelease")
-            self._await("brake release", lambda s: s.robot_mode == 7, self.settings.power_timeout_s)
+            self._await("brake release", lambda s: s.robot_mode == RobotMode.RUNNING, self.settings.power_timeout_s)
         for _ in range(RESTART_ATTEMPTS):  # a state read just after a stall may still be an old one: look again
             state = self._fresh_safety()
             # ur-rtde's control interface must see its script too: after a dropped link the controller
@@ -525,7 +523,7 @@ class URRobot:
         """The state from a packet that arrived after this call: what recovery decides on must not be stale
         (after a stall or a paused link the last packet can be seconds old)."""
         status = self._fresh_status()
-        return SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == PLAYING)
+        return SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == RuntimeState.PLAYING)
 
     def _fresh_status(self) -> dict[str, Any]:
         """The status from a packet that arrived after this call; a stream that brings none within
@@ -546,7 +544,7 @@ class URRobot:
                 if time.monotonic() > deadline:
                     raise ProtectiveStop(self.device, f"unlock refused until the timeout: {refusal}") from refusal
                 time.sleep(0.5)
-        self._await("the protective stop to clear", lambda s: s.safety_mode == 1, self.settings.unlock_timeout_s)
+        self._await("the protective stop to clear", lambda s: s.safety_mode == SafetyMode.NORMAL, self.settings.unlock_timeout_s)
 
     def _await(self, what: str, condition: Callable[[SafetyState], bool], timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s

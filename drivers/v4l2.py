@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from drivers.camera import CameraSettings, Frame
-from vision.errors import CommandRefused, DeviceConnectionError, DeviceTimeout
+from drivers.errors import CommandRefused, DeviceConnectionError, DeviceTimeout
 
 MANUAL_EXPOSURE = 1  # V4L2_EXPOSURE_MANUAL through OpenCV's CAP_PROP_AUTO_EXPOSURE
 

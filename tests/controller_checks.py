@@ -19,7 +19,7 @@ from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator, wait_until
 from tests.sims import ROOT
-from vision.plc_interface import State
+from drivers.plc_interface import State
 
 
 def main() -> int:

@@ -17,7 +17,7 @@ from drivers.gige import SCP_HOST_PORT, GigECamera, _aravis
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator
-from vision.errors import DeviceConnectionError, DeviceTimeout
+from drivers.errors import DeviceConnectionError, DeviceTimeout
 
 CONTROL_PORT = 3957
 

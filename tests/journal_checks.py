@@ -18,7 +18,7 @@ from pathlib import Path
 
 from cell.journal import RESERVE_SUFFIX, Journal
 from simulators.netns import private_mounts
-from vision.errors import DiskFull, JournalError
+from cell.alarms import DiskFull, JournalError
 
 DISK_KB = 1024
 RESERVE_BYTES = 256 * 1024

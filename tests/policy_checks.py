@@ -25,7 +25,7 @@ from simulators.netns import private
 from simulators.process import simulator, wait_until
 from simulators.ur.control import URControl
 from tests.sims import ROOT, twin_config
-from vision.plc_interface import State
+from drivers.plc_interface import State
 
 SEED, PALLET = "24", "1:s6-xlarge"
 TWIN = ROOT / "config" / "cell-twin.yaml"

@@ -11,7 +11,7 @@ import pytest
 
 from simulators import netns
 from tests.sims import ON_THE_TWIN, ROOT, run_privately
-from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, PalletStatus, State
+from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, PalletStatus, State
 
 pytestmark = ON_THE_TWIN
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from cell.images import ImageFolder
-from vision.errors import JournalError
+from cell.alarms import JournalError
 
 
 def _picture(seed: int) -> np.ndarray:

@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 
 from cell.journal import SCHEMA, Journal
-from vision.errors import JournalError
+from cell.alarms import JournalError
 from tests.sims import ROOT, run_privately
 
 WRITER = """
 import sys
 from cell.journal import Journal
-from vision.errors import JournalError
+from cell.alarms import JournalError
 journal = Journal(sys.argv[1])
 for n in range(100_000):
     print(journal.event("state", state="EXECUTE", detail=str(n)), flush=True)

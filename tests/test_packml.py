@@ -6,12 +6,13 @@ import threading
 
 import pytest
 
+from cell.alarms import alarm_code
 from cell.packml import Event, UnitController, feed_from_plc
 from drivers.plc import PlcLink, PlcSettings
 from simulators.process import wait_until
 from tests.sims import plc_simulator
-from vision.errors import EmergencyStop, ProtectiveStop
-from vision.plc_interface import Mode, State
+from drivers.errors import EmergencyStop, ProtectiveStop
+from drivers.plc_interface import Mode, State
 
 
 class Cycles:
@@ -92,7 +93,7 @@ def test_a_protective_stop_in_execute_holds_with_its_alarm_until_unhold(unit) ->
     cycles.error = ProtectiveStop("UR", "protective stop")
     command(sim, "Start")
     assert controller.wait_for(State.HELD, 3.0)
-    wait_until(lambda: sim.state()["cell"]["alarm"] == ProtectiveStop.alarm and sim.state()["cell"]["state"] == State.HELD)
+    wait_until(lambda: sim.state()["cell"]["alarm"] == alarm_code(ProtectiveStop) and sim.state()["cell"]["state"] == State.HELD)
     seq = command(sim, "Unhold")
     wait_until(lambda: answered(sim, seq, 0))
     assert controller.wait_for(State.EXECUTE, 3.0)
@@ -108,7 +109,7 @@ def test_an_emergency_stop_aborts_and_clear_brings_the_unit_to_stopped(unit) -> 
     cycles.error = EmergencyStop("UR", "e-stop")
     command(sim, "Start")
     assert controller.wait_for(State.ABORTED, 3.0)
-    wait_until(lambda: sim.state()["cell"]["alarm"] == EmergencyStop.alarm)
+    wait_until(lambda: sim.state()["cell"]["alarm"] == alarm_code(EmergencyStop))
     seq = command(sim, "Reset")  # Aborted takes Clear, not Reset
     wait_until(lambda: answered(sim, seq, 1))
     command(sim, "Clear")

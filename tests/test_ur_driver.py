@@ -17,8 +17,7 @@ from drivers.ur import URRobot, URSettings
 from simulators.ur.kinematics import MODELS, forward
 from simulators.process import wait_until
 from tests.sims import ur_simulator
-from vision.errors import (CommandRefused, DeviceConnectionError, DeviceTimeout, EmergencyStop, GripError,
-                           MotionInterrupted, ProtectiveStop)
+from drivers.errors import CommandRefused, DeviceConnectionError, DeviceTimeout, EmergencyStop, GripError, MotionInterrupted, ProtectiveStop
 
 FAST = URSettings(backoff_s=0.1, connect_attempts=3)
 

@@ -233,7 +233,7 @@ def test_move_j_ik_and_move_l_fk_reach_their_targets(sim, clients) -> None:
     goal_q = q + [0.2, -0.1, 0.15, 0.0, 0.1, 0.0]
     goal_pose = control.getForwardKinematics(goal_q.tolist(), [0.0] * 6)
     assert control.moveJ_IK(goal_pose, 1.0, 1.0)
-    assert np.allclose(receive.getActualTCPPose()[:3], goal_pose[:3], atol=1e-4)
+    wait_until(lambda: np.allclose(receive.getActualTCPPose()[:3], goal_pose[:3], atol=1e-4), what="moveJ_IK to arrive")
     assert control.moveL_FK(q.tolist(), 0.25, 1.2)
     wait_until(lambda: np.allclose(receive.getActualQ(), q, atol=1e-6), what="moveL_FK to arrive")
 

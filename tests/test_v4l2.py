@@ -8,7 +8,7 @@ import pytest
 
 from drivers.camera import CameraSettings
 from drivers.v4l2 import V4L2Camera
-from vision.errors import DeviceConnectionError
+from drivers.errors import DeviceConnectionError
 
 DEVICES = sorted(glob.glob("/dev/video*"))
 

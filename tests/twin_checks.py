@@ -25,7 +25,7 @@ from simulators.scene.views import view_over
 from vision.config import WIDE_CAMERA, load_camera
 from vision.geometry import apply_transform, invert_transform, make_transform, unit
 from vision.pins import measure_pins
-from vision.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR
+from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR
 
 
 HOLDERS_MID = (565.0, -900.0, 450.0)  # the twin's conveyor holders (simulators/cell/world.py CellLayout)

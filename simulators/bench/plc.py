@@ -14,7 +14,7 @@ from pymodbus.client import ModbusTcpClient
 
 from simulators.bench.tables import markdown, timed
 from simulators.process import simulator
-from vision.plc_interface import CELL_AREA, CELL_WORDS, PLC_AREA, PLC_WORDS
+from drivers.plc_interface import CELL_AREA, CELL_WORDS, PLC_AREA, PLC_WORDS
 
 DEFAULT_PORT = 15502
 

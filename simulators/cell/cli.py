@@ -85,7 +85,7 @@ def _serve(args: argparse.Namespace, world: CellWorld, recipes: list, arm_model:
     from simulators.scene.render import Optics
     from simulators.scene.views import quadrant_views
     from simulators.scene.world import Sticker, generate_pallet
-    from simulators.ur.controller import TOOL_SHIFT
+    from drivers.ur_interface import TOOL_SHIFT
     from simulators.ur.kinematics import forward
 
     layout = world.layout

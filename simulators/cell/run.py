@@ -108,7 +108,7 @@ def run_pallet(seed: int, pallet: str, speedup: float, timeout_s: float, config:
     from simulators.control import SimulatorControl
     from simulators.process import simulator, wait_until
     from simulators.ur.control import URControl
-    from vision.plc_interface import State
+    from drivers.plc_interface import State
 
     started = time.monotonic()
     cell_config = load_cell(config)

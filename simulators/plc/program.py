@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from simulators.events import EventLog
-from vision.plc_interface import (CELL_AREA, CELL_WORDS, COUNTER_MODULUS, PLC_AREA, PLC_WORDS, ZONE_CONVEYOR_CLEAR,
+from drivers.plc_interface import (CELL_AREA, CELL_WORDS, COUNTER_MODULUS, PLC_AREA, PLC_WORDS, ZONE_CONVEYOR_CLEAR,
                                   ZONE_PALLET_CLEAR, Command, Mode, address, advanced, cell_words, plc_words)
 
 IMAGE_SIZE = CELL_AREA + CELL_WORDS

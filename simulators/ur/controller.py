@@ -13,10 +13,11 @@ import re
 import threading
 import time
 from dataclasses import asdict, dataclass, field
-from enum import IntEnum
 
 import numpy as np
 
+from drivers.ur_interface import (EMERGENCY_STOPPED_BIT, EMERGENCY_STOPS, MOVE_COMMANDS, REALTIME_COMMANDS,
+                                   SAFETY_STATUS_BIT, TOOL_SHIFT, RobotMode, RuntimeState, SafetyMode, ScriptCommand)
 from vision.geometry import Array, invert_transform, pose_transform, transform_pose
 from simulators.events import EventLog
 from simulators.ur.kinematics import JOINT_LIMIT_RAD, MODELS, ArmModel, branch_of, forward, inverse, nearest, solve_branch
@@ -27,47 +28,9 @@ STEP_S = 0.002  # the controller's 500 Hz cycle
 PROTECTIVE_DECELERATION = 8.0  # rad/s^2 or m/s^2 of a category 2 stop
 LINE_SAMPLE = 0.005  # m (or rad) between the joint solutions a moveL is checked and followed at
 UNLOCK_DELAY_S = 5.0  # e-Series refuses to unlock a protective stop sooner
-TOOL_SHIFT = 16  # tool digital IO are bits 16-17 of the digital bit words
 HOME_JOINTS = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
 
 
-class SafetyMode(IntEnum):
-    NORMAL = 1
-    REDUCED = 2
-    PROTECTIVE_STOP = 3
-    RECOVERY = 4
-    SAFEGUARD_STOP = 5
-    SYSTEM_EMERGENCY_STOP = 6
-    ROBOT_EMERGENCY_STOP = 7
-    VIOLATION = 8
-    FAULT = 9
-
-
-class RobotMode(IntEnum):
-    POWER_OFF = 3
-    POWER_ON = 4
-    IDLE = 5
-    RUNNING = 7
-
-
-class RuntimeState(IntEnum):
-    STOPPED = 1
-    PLAYING = 2
-    PAUSED = 4
-
-
-SAFETY_STATUS_BIT = {  # bit of safety_status_bits set in each mode
-    SafetyMode.NORMAL: 0, SafetyMode.REDUCED: 1, SafetyMode.PROTECTIVE_STOP: 2, SafetyMode.RECOVERY: 3,
-    SafetyMode.SAFEGUARD_STOP: 4, SafetyMode.SYSTEM_EMERGENCY_STOP: 5, SafetyMode.ROBOT_EMERGENCY_STOP: 6,
-    SafetyMode.VIOLATION: 8, SafetyMode.FAULT: 9,
-}
-EMERGENCY_STOPPED_BIT = 7
-ESTOPS = (SafetyMode.SYSTEM_EMERGENCY_STOP, SafetyMode.ROBOT_EMERGENCY_STOP)
-
-# The control script's command ids (ur-rtde's rtde_control.script) that the emulation serves.
-REALTIME_COMMANDS = frozenset({6, 9, 10, 11, 24, 25, 26, 27, 38, 58, 66, 67, 68, 69, 70, 71})
-MOVE_COMMANDS = {1: "moveJ", 2: "moveJ_IK", 3: "moveL", 4: "moveL_FK"}
-STOP_SCRIPT = 255
 _OFFSET = re.compile(r"# int register offset\s*\n\s*(\d+)|reg_offset_int\s*=\s*(\d+)")
 
 
@@ -415,7 +378,7 @@ class Controller:
         """A person turns the button back; the arm stays powered off until powered on."""
         self.log("emergency stop released")
         self.estop_pressed = False
-        if self.safety_mode in ESTOPS:
+        if self.safety_mode in EMERGENCY_STOPS:
             self.safety_mode = SafetyMode.NORMAL
 
     def safety_fault(self, mode: SafetyMode) -> None:
@@ -469,7 +432,7 @@ class Controller:
 
     def safety_status_bits(self) -> int:
         bits = 1 << SAFETY_STATUS_BIT[self.safety_mode]
-        if self.safety_mode in ESTOPS:
+        if self.safety_mode in EMERGENCY_STOPS:
             bits |= 1 << EMERGENCY_STOPPED_BIT
         return bits
 
@@ -551,11 +514,11 @@ class Controller:
             self._async_word = (self._async_word & ~0x7FFF) | int(round(share * 1000))
         self.output_int[o + 2] = self._async_word
         command = self.input_int[o]
-        if command == STOP_SCRIPT:
+        if command == ScriptCommand.STOP_SCRIPT:
             self.stop_program("stopScript")
         elif command in REALTIME_COMMANDS:
             self.output_int[o] = 1
-        elif command == 0:
+        elif command == ScriptCommand.NO_CMD:
             self._executing = False
             self.output_int[o] = 1
         elif not self._executing:
@@ -583,40 +546,41 @@ class Controller:
             asynchronous = self.input_int[o + 1] == 1
             self.start_move(MOVE_COMMANDS[command], self._doubles(0, 6), *self._doubles(6, 2), asynchronous)
             return asynchronous
-        if command in (33, 34, 15):  # stopL, stopJ, speedStop
-            self.brake(max(float(self._doubles(0, 1)[0]), 1e-3), {33: "stopL", 34: "stopJ", 15: "speedStop"}[command])
+        if command in (ScriptCommand.STOPL, ScriptCommand.STOPJ, ScriptCommand.SPEED_STOP):
+            self.brake(max(float(self._doubles(0, 1)[0]), 1e-3), {ScriptCommand.STOPL: "stopL", ScriptCommand.STOPJ: "stopJ", ScriptCommand.SPEED_STOP: "speedStop"}[command])
             return True
-        if command == 17:
+        if command == ScriptCommand.SET_PAYLOAD:
             self.payload_kg = float(self._doubles(0, 1)[0])
             self.payload_cog = self._doubles(1, 3).tolist()
-        elif command == 29:
+        elif command == ScriptCommand.SET_TCP:
             self.tcp_offset = self._doubles(0, 6)
-        elif command == 40:
+        elif command == ScriptCommand.GET_TCP_OFFSET:
             self._result(self.tcp_offset)
-        elif command in (30, 46, 61):
-            near = self._doubles(6, 6) if command in (30, 61) else None
+        elif command in (ScriptCommand.GET_INVERSE_KINEMATICS_ARGS, ScriptCommand.GET_INVERSE_KINEMATICS_DEFAULT,
+                         ScriptCommand.GET_INVERSE_KINEMATICS_HAS_SOLUTION_ARGS):
+            near = self._doubles(6, 6) if command != ScriptCommand.GET_INVERSE_KINEMATICS_DEFAULT else None
             solution = self.solve(self._doubles(0, 6), near)
-            if command == 61:
+            if command == ScriptCommand.GET_INVERSE_KINEMATICS_HAS_SOLUTION_ARGS:
                 self.output_int[o + 1] = int(solution is not None)
             elif solution is None:
                 raise ScriptError("get_inverse_kin: no solution for the pose")
             else:
                 self._result(solution)
-        elif command == 43:
+        elif command == ScriptCommand.GET_FORWARD_KINEMATICS_DEFAULT:
             self._result(transform_pose(self.tcp_transform()))
-        elif command == 44:  # ur-rtde leaves the TCP out of the recipe for a zero or absent offset
+        elif command == ScriptCommand.GET_FORWARD_KINEMATICS_ARGS:  # ur-rtde leaves the TCP out of the recipe for a zero or absent offset
             given = f"input_double_register_{o + 6}" in self._command_fields
             self._result(transform_pose(self.tcp_transform(self._doubles(0, 6), self._doubles(6, 6) if given else None)))
-        elif command == 36:
+        elif command == ScriptCommand.IS_POSE_WITHIN_SAFETY_LIMITS:
             self.output_int[o + 1] = int(self.solve(self._doubles(0, 6)) is not None)
-        elif command == 37:
+        elif command == ScriptCommand.IS_JOINTS_WITHIN_SAFETY_LIMITS:
             self.output_int[o + 1] = int(bool(np.all(np.abs(self._doubles(0, 6)) <= JOINT_LIMIT_RAD)))
-        elif command == 47:
+        elif command == ScriptCommand.IS_STEADY:
             self.output_int[o + 1] = int(self.steady())
-        elif command == 31:
+        elif command == ScriptCommand.PROTECTIVE_STOP:
             self.protective_stop("protectiveStop() from the script")
             return False
-        elif command == 35:
+        elif command == ScriptCommand.SET_WATCHDOG:
             self._watchdog_hz = float(self._doubles(0, 1)[0])
             self._watchdog_kicked = time.monotonic()
             self._late_since_kick_s = 0.0

@@ -16,7 +16,8 @@ import time
 from collections.abc import Callable
 
 from simulators.control import answer_json_lines
-from simulators.ur.controller import Controller, RuntimeState, SafetyMode, Timing
+from drivers.ur_interface import RuntimeState, SafetyMode
+from simulators.ur.controller import Controller, Timing
 from simulators.ur.rtde_types import flatten, group, packer, type_of
 
 RTDE_PORT, DASHBOARD_PORT, SCRIPT_PORT, CONTROL_PORT = 30004, 29999, 30003, 30100

@@ -93,6 +93,6 @@ def test_unknown_command_lists_the_commands() -> None:
 
 
 def test_vision_commands_load_no_simulator() -> None:
-    code = "import sys, cell.cli, cell.vision_cli; assert not [m for m in sys.modules if m.startswith('simulators')], 'simulator loaded'"
+    code = "import sys, cell.cli, cell.cli.vision; assert not [m for m in sys.modules if m.startswith('simulators')], 'simulator loaded'"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert result.returncode == 0, result.stderr

@@ -10,7 +10,7 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-DISPATCHER = ROOT / "cell" / "cli.py"
+DISPATCHER = ROOT / "cell" / "cli" / "__init__.py"
 
 
 def test_dispatcher_imports_subcommands_lazily() -> None:

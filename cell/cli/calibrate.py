@@ -25,7 +25,7 @@ from pathlib import Path
 import cv2
 
 from cell.calibration import check_reference
-from cell.arguments import int_pair, point_mm, read_image
+from cell.cli.arguments import int_pair, point_mm, read_image
 from cell.config import CellConfig, load_cell, load_hand_eye, save_hand_eye
 from cell.robot_calibration import Capture, along_axis, around_board, cell_devices, start_pose
 from vision.camera import CameraModel

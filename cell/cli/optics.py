@@ -15,7 +15,7 @@ import re
 from dataclasses import asdict
 from typing import Any
 
-from cell.arguments import int_pair, numbers
+from cell.cli.arguments import int_pair, numbers
 from vision.errors import OpticsError
 from vision.optics import (F_NUMBERS, GREEN_NM, TABLE_3_3_CALIBRATION, Distance, depth_of_field, field_of_view, illuminance_lux,
                            plan_aperture, working_distance_mm)

@@ -8,7 +8,7 @@ import json
 import cv2
 import numpy as np
 
-from cell.arguments import read_image
+from cell.cli.arguments import read_image
 from vision.camera import CameraModel
 from vision.config import SHIPPED_RECIPES, load_camera, load_recipe, load_recipes
 from vision.errors import VisionError

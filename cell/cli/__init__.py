@@ -1,4 +1,4 @@
-"""The `wicket-cell` command-line dispatcher.
+"""The `wicket-cell` command-line dispatcher; the cell's own commands are the modules beside it.
 
 Each subcommand lives in its own module, imported only when that subcommand runs, so that the
 controller's commands never load a simulator and `--help` stays fast. A subcommand module offers
@@ -23,17 +23,17 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("demo",), "simulators.cell.demo", "the cell controller empties a simulated pallet on the digital twin"),
     Subcommand(("demo", "vision"), "simulators.demo", "render a simulated pallet, find its wickets and compare with the truth"),
     Subcommand(("run",), "cell.daemon", "run the cell controller as a service (journal, HTTP status and metrics, systemd)"),
-    Subcommand(("status",), "cell.status_cli", "the running cell's state, alarm, counters and last cycle"),
-    Subcommand(("journal",), "cell.journal_cli", "query the cell's journal: pallets, picks, alarms, captures, events"),
-    Subcommand(("config", "check"), "cell.config_cli", "validate a cell.yaml with its camera, hand-eye and recipe files"),
-    Subcommand(("vision", "measure-pin"), "cell.vision_cli", "measure the pins in a close-up image"),
-    Subcommand(("vision", "find-wickets"), "cell.vision_cli", "find wickets (marker and both pins) in an overview image"),
-    Subcommand(("vision", "annotate"), "cell.vision_cli", "draw what the vision found into a PNG"),
-    Subcommand(("calibrate", "image-distance"), "cell.calibrate_cli", "the image distance from images along the camera's axis (thesis 4.4)"),
-    Subcommand(("calibrate", "camera"), "cell.calibrate_cli", "camera matrix and distortion from views of a chessboard or ChArUco board"),
-    Subcommand(("calibrate", "hand-eye"), "cell.calibrate_cli", "where the camera sits on the flange, from board views and robot poses"),
-    Subcommand(("calibrate", "check"), "cell.calibrate_cli", "the reference marker seen through the calibrations, as checked at Reset"),
-    Subcommand(("optics",), "cell.optics_cli", "lens and light planning: depth of field, field of view, f-number, illuminance"),
+    Subcommand(("status",), "cell.cli.status", "the running cell's state, alarm, counters and last cycle"),
+    Subcommand(("journal",), "cell.cli.journal", "query the cell's journal: pallets, picks, alarms, captures, events"),
+    Subcommand(("config", "check"), "cell.cli.config", "validate a cell.yaml with its camera, hand-eye and recipe files"),
+    Subcommand(("vision", "measure-pin"), "cell.cli.vision", "measure the pins in a close-up image"),
+    Subcommand(("vision", "find-wickets"), "cell.cli.vision", "find wickets (marker and both pins) in an overview image"),
+    Subcommand(("vision", "annotate"), "cell.cli.vision", "draw what the vision found into a PNG"),
+    Subcommand(("calibrate", "image-distance"), "cell.cli.calibrate", "the image distance from images along the camera's axis (thesis 4.4)"),
+    Subcommand(("calibrate", "camera"), "cell.cli.calibrate", "camera matrix and distortion from views of a chessboard or ChArUco board"),
+    Subcommand(("calibrate", "hand-eye"), "cell.cli.calibrate", "where the camera sits on the flange, from board views and robot poses"),
+    Subcommand(("calibrate", "check"), "cell.cli.calibrate", "the reference marker seen through the calibrations, as checked at Reset"),
+    Subcommand(("optics",), "cell.cli.optics", "lens and light planning: depth of field, field of view, f-number, illuminance"),
     Subcommand(("sim", "ur"), "simulators.ur.cli", "serve a simulated UR controller (RTDE, dashboard, script socket)"),
     Subcommand(("sim", "plc"), "simulators.plc.cli", "serve a simulated line PLC over Modbus TCP"),
     Subcommand(("sim", "camera"), "simulators.camera.cli", "serve a simulated GigE Vision camera (run it in unshare -n)"),
@@ -93,6 +93,3 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 130
 
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -7,9 +7,27 @@ here, beside the errors of the cell's own: vision's (vision/errors.py) and the d
 
 from __future__ import annotations
 
-from drivers.errors import (CommandRefused, DeviceConnectionError, DeviceError, DeviceTimeout, EmergencyStop, GripError,
-                            MotionInterrupted, PlcHeartbeatLost, ProtectiveStop, SafetyFault)
-from vision.errors import CalibrationError, ConfigError, MarkerUnreadable, OpticsError, PinNotFound, RecipeError, VisionError
+from drivers.errors import (
+    CommandRefused,
+    DeviceConnectionError,
+    DeviceError,
+    DeviceTimeout,
+    EmergencyStop,
+    GripError,
+    MotionInterrupted,
+    PlcHeartbeatLost,
+    ProtectiveStop,
+    SafetyFault,
+)
+from vision.errors import (
+    CalibrationError,
+    ConfigError,
+    MarkerUnreadable,
+    OpticsError,
+    PinNotFound,
+    RecipeError,
+    VisionError,
+)
 
 NO_ALARM = 0
 
@@ -52,13 +70,26 @@ class DiskFull(JournalError):
 
 ALARM_CODES: dict[type[Exception], int] = {
     CellError: 1,
-    ConfigError: 10, RecipeError: 11,
+    ConfigError: 10,
+    RecipeError: 11,
     CalibrationError: 20,
-    VisionError: 30, PinNotFound: 31, MarkerUnreadable: 32,
-    DeviceError: 40, DeviceConnectionError: 41, DeviceTimeout: 42, CommandRefused: 43, MotionInterrupted: 44,
-    ProtectiveStop: 45, EmergencyStop: 46, SafetyFault: 47, PlcHeartbeatLost: 48,
-    GripError: 50, WicketInGripper: 51,
-    LineNotReady: 60, ConveyorNotReady: 61, PalletGone: 62,
+    VisionError: 30,
+    PinNotFound: 31,
+    MarkerUnreadable: 32,
+    DeviceError: 40,
+    DeviceConnectionError: 41,
+    DeviceTimeout: 42,
+    CommandRefused: 43,
+    MotionInterrupted: 44,
+    ProtectiveStop: 45,
+    EmergencyStop: 46,
+    SafetyFault: 47,
+    PlcHeartbeatLost: 48,
+    GripError: 50,
+    WicketInGripper: 51,
+    LineNotReady: 60,
+    ConveyorNotReady: 61,
+    PalletGone: 62,
     JournalError: 70,
 }
 

@@ -7,7 +7,7 @@ digital twin.
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Literal
 
@@ -20,8 +20,12 @@ from vision.config import load_camera, load_recipes, read_yaml, validation_error
 from vision.errors import ConfigError
 from vision.recipes import RecipeBook
 
-Matrix4 = tuple[tuple[float, float, float, float], tuple[float, float, float, float],
-                tuple[float, float, float, float], tuple[float, float, float, float]]
+Matrix4 = tuple[
+    tuple[float, float, float, float],
+    tuple[float, float, float, float],
+    tuple[float, float, float, float],
+    tuple[float, float, float, float],
+]
 
 
 class _Strict(BaseModel):
@@ -96,14 +100,16 @@ class Gripper(_Strict):
     axis_margin_deg: float = Field(default=0.5, ge=0)
     close_timeout_s: float = Field(default=1.0, gt=0)
     open_timeout_s: float = Field(default=1.0, gt=0)
-    mass_kg: float = Field(default=1.5, gt=0)  # the gripper (and camera, light) on the flange: the payload without a wicket
+    mass_kg: float = Field(
+        default=1.5, gt=0
+    )  # the gripper (and camera, light) on the flange: the payload without a wicket
     cog_mm: tuple[float, float, float] = (0.0, 0.0, 90.0)  # its centre of gravity, flange frame
     T_flange_tcp: Matrix4  # the fingers' gripping point in the flange frame
 
     _rigid = field_validator("T_flange_tcp")(_rigid)
 
     @model_validator(mode="after")
-    def _margins_within_tolerances(self) -> "Gripper":
+    def _margins_within_tolerances(self) -> Gripper:
         if self.capture_margin_mm >= self.capture_tolerance_mm or self.axis_margin_deg >= self.axis_tolerance_deg:
             raise ValueError("capture_margin_mm and axis_margin_deg must be smaller than their tolerances")
         return self
@@ -133,18 +139,38 @@ class Iterations(_Strict):
     reshoots: int = Field(default=1, ge=0, le=5)
 
 
-class PinNotFoundPolicy(str, Enum):
+class PinNotFoundPolicy(StrEnum):
     RESHOOT_THEN_SKIP = "reshoot_then_skip"
     SKIP = "skip"
     HOLD = "hold"
 
 
+class MarkerUnreadablePolicy(StrEnum):
+    SKIP = "skip"
+    HOLD = "hold"
+
+
+class GripNotVerifiedPolicy(StrEnum):
+    RETRY_THEN_HOLD = "retry_then_hold"
+    HOLD = "hold"
+
+
+class ConveyorNotReadyPolicy(StrEnum):
+    SUSPEND = "suspend"  # after line_wait_s
+    WAIT = "wait"  # as long as it takes
+
+
+class UnsuspendPolicy(StrEnum):
+    AUTOMATIC = "automatic"  # when the condition clears
+    PLC = "plc"  # on the PLC's Unsuspend
+
+
 class Policies(_Strict):
     pin_not_found: PinNotFoundPolicy = PinNotFoundPolicy.RESHOOT_THEN_SKIP
-    marker_unreadable: Literal["skip", "hold"] = "skip"
-    grip_not_verified: Literal["retry_then_hold", "hold"] = "retry_then_hold"
-    conveyor_not_ready: Literal["suspend", "wait"] = "suspend"
-    unsuspend: Literal["automatic", "plc"] = "automatic"  # when the condition clears, or on the PLC's Unsuspend
+    marker_unreadable: MarkerUnreadablePolicy = MarkerUnreadablePolicy.SKIP
+    grip_not_verified: GripNotVerifiedPolicy = GripNotVerifiedPolicy.RETRY_THEN_HOLD
+    conveyor_not_ready: ConveyorNotReadyPolicy = ConveyorNotReadyPolicy.SUSPEND
+    unsuspend: UnsuspendPolicy = UnsuspendPolicy.AUTOMATIC
 
 
 class PalletGeometry(_Strict):
@@ -170,8 +196,12 @@ class Retention(_Strict):
     journal_max_mb: float = Field(default=1024.0, gt=0)
     images_max_mb: float = Field(default=2048.0, gt=0)
     prune_every_s: float = Field(default=600.0, gt=0)
-    min_free_mb: float = Field(default=500.0, ge=0)  # less free space on the state folder's disk: a warning in the status
-    journal_reserve_mb: float = Field(default=4.0, ge=0)  # room kept for the records of work done when the disk fills (0: none)
+    min_free_mb: float = Field(
+        default=500.0, ge=0
+    )  # less free space on the state folder's disk: a warning in the status
+    journal_reserve_mb: float = Field(
+        default=4.0, ge=0
+    )  # room kept for the records of work done when the disk fills (0: none)
 
 
 class Daemon(_Strict):
@@ -212,7 +242,9 @@ class HandEyeFile(_Strict):
 class CellConfig:
     """A loaded and checked cell.yaml, with its camera, hand-eye transform and recipes loaded too."""
 
-    def __init__(self, path: Path, file: CellFile, camera: CameraModel, T_tool_camera: np.ndarray, recipes: RecipeBook) -> None:
+    def __init__(
+        self, path: Path, file: CellFile, camera: CameraModel, T_tool_camera: np.ndarray, recipes: RecipeBook
+    ) -> None:
         self.path = path
         self.file = file
         self.camera = camera
@@ -254,7 +286,9 @@ def load_cell(path: str | Path) -> CellConfig:
 
 def save_hand_eye(T_tool_camera: np.ndarray, path: Path, how: str) -> None:
     """The hand-eye YAML `load_hand_eye` reads, with how it was found in its first line."""
-    body = yaml.safe_dump({"T_tool_camera": np.asarray(T_tool_camera, dtype=float).tolist()}, default_flow_style=None, sort_keys=False)
+    body = yaml.safe_dump(
+        {"T_tool_camera": np.asarray(T_tool_camera, dtype=float).tolist()}, default_flow_style=None, sort_keys=False
+    )
     path.write_text(f"# The camera in the flange frame (mm), {how}\n{body}", encoding="utf-8")
 
 

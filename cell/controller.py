@@ -4,7 +4,8 @@ Reset recovers the arm if it needs it, sets the camera up, checks the calibratio
 marker (refusing Production when it is off) and starts a new pallet. Execute runs the cycle over
 it: passes of overview shots, layer by layer from the top, each wicket topmost first, until a pass
 delivers nothing and no lower layer came into view, or the pass worked the bottom layer (the
-pallet is empty of what a gripper pose can take): Completing, then Complete. Maintenance picks one wicket per Start; Manual moves nothing.
+pallet is empty of what a gripper pose can take): Completing, then Complete. Maintenance picks one
+wicket per Start; Manual moves nothing.
 Before the tool enters the pallet zone or the conveyor, the line is asked (pallet_present,
 conveyor_ready) and the zone bits are cleared; once out, they are set again, and a released wicket
 steps placed_seq on. A line that stays not ready suspends the cell, which unsuspends by itself
@@ -26,21 +27,21 @@ from collections.abc import Callable
 import numpy as np
 import structlog
 
-from cell.calibration import check_reference
-from cell.config import CellConfig
+from cell.alarms import ConveyorNotReady, DiskFull, JournalError, LineNotReady, PalletGone, WicketInGripper
+from cell.calibration import ReferenceCheck, check_reference
+from cell.config import CellConfig, ConveyorNotReadyPolicy, UnsuspendPolicy
 from cell.images import ImageFolder
 from cell.journal import Journal, OpenPallet
-from cell.packml import UnitController, feed_from_plc
+from cell.packml import UnitController, Work, feed_from_plc
 from cell.pick import Keep, PickCycle, PickResult, Shot, configure_camera
 from drivers.camera import Camera
+from drivers.errors import DeviceTimeout
 from drivers.gige import GigECamera
 from drivers.plc import PlcLink, PlcSettings
+from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, PalletStatus, State
 from drivers.ur import URRobot
 from drivers.v4l2 import V4L2Camera
-from cell.alarms import ConveyorNotReady, DiskFull, JournalError, LineNotReady, PalletGone, WicketInGripper
-from drivers.errors import DeviceTimeout
 from vision.errors import CalibrationError
-from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, PalletStatus, State
 
 log = structlog.get_logger("cell.controller")
 LINE_WAIT_S = 0.05
@@ -58,7 +59,7 @@ class LineZones:
         self.wait_s = wait_s
         self.leaving = threading.Event()  # the state whose work waits; set by the controller for each Execute
 
-    def _wait(self, not_ready: type[LineNotReady], what: str, ready) -> None:  # type: ignore[no-untyped-def]
+    def _wait(self, not_ready: type[LineNotReady], what: str, ready: Callable[[], bool]) -> None:
         deadline = time.monotonic() + self.wait_s if self.wait_s is not None else None
         while not ready():
             if self.leaving.is_set():
@@ -95,8 +96,11 @@ class LineZones:
 
 
 def _unknown_in_gripper(held: tuple[bool, bool]) -> WicketInGripper:
-    return WicketInGripper("gripper", f"something the cell does not carry is in the gripper (fingers {held}): take it out with the "
-                           "gripper's manual valve, then Unhold or Reset")
+    return WicketInGripper(
+        "gripper",
+        f"something the cell does not carry is in the gripper (fingers {held}): take it out with the "
+        "gripper's manual valve, then Unhold or Reset",
+    )
 
 
 def open_camera(config: CellConfig) -> Camera:
@@ -107,8 +111,13 @@ def open_camera(config: CellConfig) -> Camera:
 
 
 class CellController:
-    def __init__(self, config: CellConfig, keep: Keep | None = None, journal: Journal | None = None,
-                 images: ImageFolder | None = None) -> None:
+    def __init__(
+        self,
+        config: CellConfig,
+        keep: Keep | None = None,
+        journal: Journal | None = None,
+        images: ImageFolder | None = None,
+    ) -> None:
         """`journal`, when given, records the pallets, the wickets, every capture, pick and state entered,
         each before the cell acts; `images` keeps the failed captures as annotated PNG files."""
         self.config = config
@@ -120,29 +129,49 @@ class CellController:
         self._wicket_id: int | None = None  # and its wicket, for the captures
         self._carried_pick: int | None = None  # the journal's pick of a wicket carried when the cell stopped
         devices = config.file.devices
-        self.plc = PlcLink(PlcSettings(devices.plc.host, devices.plc.port, base=devices.plc.base,
-                                       poll_hz=devices.plc.poll_hz, heartbeat_timeout_s=devices.plc.heartbeat_timeout_s))
+        self.plc = PlcLink(
+            PlcSettings(
+                devices.plc.host,
+                devices.plc.port,
+                base=devices.plc.base,
+                poll_hz=devices.plc.poll_hz,
+                heartbeat_timeout_s=devices.plc.heartbeat_timeout_s,
+            )
+        )
         self.robot = URRobot(devices.robot.host)
         self.camera = open_camera(config)
         policies = config.file.policies
-        self.zones = LineZones(self.plc, config.file.tolerances.line_wait_s if policies.conveyor_not_ready == "suspend" else None)
-        work = {State.RESETTING: self._reset, State.EXECUTE: self._execute, State.STOPPING: self._halt,
-                State.ABORTING: self._halt, State.HOLDING: self._halt, State.UNHOLDING: self._recover,
-                State.CLEARING: self._recover}
-        if policies.unsuspend == "automatic":
+        self.zones = LineZones(
+            self.plc,
+            config.file.tolerances.line_wait_s
+            if policies.conveyor_not_ready == ConveyorNotReadyPolicy.SUSPEND
+            else None,
+        )
+        work: dict[State, Work] = {
+            State.RESETTING: self._reset,
+            State.EXECUTE: self._execute,
+            State.STOPPING: self._halt,
+            State.ABORTING: self._halt,
+            State.HOLDING: self._halt,
+            State.UNHOLDING: self._recover,
+            State.CLEARING: self._recover,
+        }
+        if policies.unsuspend == UnsuspendPolicy.AUTOMATIC:
             work[State.SUSPENDED] = self._until_line_ready
         self.unit = UnitController(self.plc, work, on_state=self._journal_state if journal else None)
         self.cycle = self._new_cycle()
         self.results: deque[PickResult] = deque(maxlen=RESULTS_KEPT)
         self.on_result: Callable[[PickResult], None] | None = None  # hears of every result recorded (the metrics)
-        self.reference = None  # the last calibration check
+        self.reference: ReferenceCheck | None = None  # the last calibration check
         self._surface_mm: float | None = None  # top of the layer being worked, pallet frame
         self._settled: list = []  # markers of wickets skipped on this pallet: not measured again
         self._stop = threading.Event()
         self._feeder = threading.Thread(target=feed_from_plc, args=(self.plc, self.unit, self._stop), daemon=True)
 
     def _new_cycle(self) -> PickCycle:
-        return PickCycle(self.config, self.robot, self.camera, self.zones, self._shot, self._phase if self.journal else None)
+        return PickCycle(
+            self.config, self.robot, self.camera, self.zones, self._shot, self._phase if self.journal else None
+        )
 
     def open(self, timeout_s: float = 30.0) -> None:
         """Connect the devices, look into the gripper and the journal (a restart resumes), start the unit."""
@@ -167,13 +196,20 @@ class CellController:
         under_way = open_pallet.pick_under_way if open_pallet is not None else None
         held = self.cycle.gripper.holding()
         if any(held):
-            if under_way is not None and under_way["phase"] != "measuring":
-                self._resume(open_pallet)  # type: ignore[arg-type]
+            if open_pallet is not None and under_way is not None and under_way["phase"] != "measuring":
+                self._resume(open_pallet)
                 self._carried_pick = under_way["id"]
-                self.cycle.carry(PickResult(under_way["recipe"], "", 0, grip_mm=under_way["grip_mm"],
-                                            marker_mm=under_way["marker_mm"]), bool(under_way["turned"]))
-                return WicketInGripper("gripper", f"a wicket ({under_way['recipe']}) was in the gripper at start-up, fingers {held}: "
-                                       "Unhold hangs it on the conveyor")
+                self.cycle.carry(
+                    PickResult(
+                        under_way["recipe"], "", 0, grip_mm=under_way["grip_mm"], marker_mm=under_way["marker_mm"]
+                    ),
+                    bool(under_way["turned"]),
+                )
+                return WicketInGripper(
+                    "gripper",
+                    f"a wicket ({under_way['recipe']}) was in the gripper at start-up, fingers {held}: "
+                    "Unhold hangs it on the conveyor",
+                )
             return _unknown_in_gripper(held)
         if under_way is not None and self.journal is not None:
             released = under_way["phase"] == "placing"
@@ -217,8 +253,8 @@ class CellController:
         if carried is None:
             self.cycle.carry_nothing()
         configure_camera(self.camera, self.config)
-        self.reference = check_reference(self.cycle)
-        if not self.reference.ok:
+        self.reference = reference = check_reference(self.cycle)
+        if not reference.ok:
             if self.unit.mode == Mode.PRODUCTION:
                 raise CalibrationError(f"{self.reference}: Production refused; calibrate in Maintenance")
             log.warning("calibration_off", check=str(self.reference), mode=self.unit.mode.name)
@@ -263,8 +299,13 @@ class CellController:
                     if self.cycle.carrying is not None:  # taken, not yet hung: its pick ends when it is
                         self._carried_pick = pick
                     else:  # this try failed; the wicket is tried again afterwards
-                        failed = PickResult(found.recipe.name, f"failed: {error}", 0, marker_mm=found.marker_mm.tolist(),
-                                            ended_s=time.monotonic())
+                        failed = PickResult(
+                            found.recipe.name,
+                            f"failed: {error}",
+                            0,
+                            marker_mm=found.marker_mm.tolist(),
+                            ended_s=time.monotonic(),
+                        )
                         self._journal_ended(pick, self._record(failed))
                     raise
                 self._journal_ended(pick, result)
@@ -307,9 +348,15 @@ class CellController:
                     unsaved = error
         if self.journal is not None:
             capture = self.config.file.capture
-            self.journal.capture(self._pallet_id, shot.name, shot.T_pallet_camera,
-                                 {"exposure_us": capture.exposure_us, "gain": capture.gain}, shot.result,
-                                 wicket_id=self._wicket_id, image=image)
+            self.journal.capture(
+                self._pallet_id,
+                shot.name,
+                shot.T_pallet_camera,
+                {"exposure_us": capture.exposure_us, "gain": capture.gain},
+                shot.result,
+                wicket_id=self._wicket_id,
+                image=image,
+            )
         if unsaved is not None:
             raise unsaved
         if self.keep is not None:
@@ -317,8 +364,9 @@ class CellController:
 
     def _phase(self, phase: str, result: PickResult, turned: bool | None) -> None:
         if self.journal is not None and self._pick_id is not None:
-            self.journal.pick_phase(self._pick_id, phase, result.grip_mm, turned,
-                                    self.plc.cell.placed_seq if phase == "placing" else None)
+            self.journal.pick_phase(
+                self._pick_id, phase, result.grip_mm, turned, self.plc.cell.placed_seq if phase == "placing" else None
+            )
 
     def _journal_pick(self, recipe: str, marker_mm: list[float] | None, done: PickResult | None = None) -> int | None:
         """The wicket found and its pick started (before the arm moves for it); ended at once when `done`."""
@@ -333,8 +381,14 @@ class CellController:
     def _journal_ended(self, pick: int | None, result: PickResult) -> None:
         if self.journal is not None and pick is not None:
             cycle_s = result.ended_s - result.started_s if result.outcome == "delivered" else None
-            self.journal.pick_ended(pick, result.outcome, cycle_s, result.captures, result.grip_mm,
-                                    result.outcome.removeprefix("failed: ") if result.outcome.startswith("failed") else None)
+            self.journal.pick_ended(
+                pick,
+                result.outcome,
+                cycle_s,
+                result.captures,
+                result.grip_mm,
+                result.outcome.removeprefix("failed: ") if result.outcome.startswith("failed") else None,
+            )
 
     def _bottom_layer(self, surface_z_mm: float | None) -> bool:
         """Whether the pass just done worked the bottom layer (nothing lies under it to uncover)."""
@@ -347,8 +401,9 @@ class CellController:
             self.on_result(result)
         log.info("wicket_done", recipe=result.recipe, outcome=result.outcome, captures=result.captures)
         if result.outcome == "delivered":
-            self.plc.set_status(last_cycle_ds=int((result.ended_s - result.started_s) * 10) % 65536,
-                                captures_last=result.captures)
+            self.plc.set_status(
+                last_cycle_ds=int((result.ended_s - result.started_s) * 10) % 65536, captures_last=result.captures
+            )
         elif not result.outcome.startswith("failed"):  # skipped: not measured again on this pallet
             self._settled.append(np.asarray(result.marker_mm))
         return result

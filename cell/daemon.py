@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import argparse
 import re
-import signal
 import shutil
+import signal
 import threading
 import time
 from pathlib import Path
@@ -22,6 +22,7 @@ from types import FrameType
 
 import structlog
 
+from cell.alarms import JournalError
 from cell.config import HOST_PORT, CellConfig, Retention, load_cell
 from cell.controller import CellController
 from cell.images import ImageFolder
@@ -29,9 +30,8 @@ from cell.journal import Journal
 from cell.logs import configure_logging
 from cell.status import CellStatus, StatusServer
 from cell.systemd import notify, watchdog_interval_s
-from cell.alarms import JournalError
-from vision.errors import ConfigError
 from drivers.plc_interface import State
+from vision.errors import ConfigError
 
 log = structlog.get_logger("cell.daemon")
 TICK_S = 0.5
@@ -42,8 +42,12 @@ STOPPED_AT_REST = {State.STOPPED, State.ABORTED}  # a Stop is refused there: not
 def main(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--config", required=True, type=Path, help="the cell.yaml")
-    parser.add_argument("--state-dir", type=Path, help="journal and failed captures (default: cell.yaml daemon.state_dir)")
-    parser.add_argument("--http", help="HOST:PORT of /health, /status, /metrics (default: cell.yaml daemon.http); port 0 picks one")
+    parser.add_argument(
+        "--state-dir", type=Path, help="journal and failed captures (default: cell.yaml daemon.state_dir)"
+    )
+    parser.add_argument(
+        "--http", help="HOST:PORT of /health, /status, /metrics (default: cell.yaml daemon.http); port 0 picks one"
+    )
     args = parser.parse_args(argv)
     configure_logging(json=True)
     config = load_cell(args.config)
@@ -103,7 +107,10 @@ class Daemon:
         while not self.stopping.wait(TICK_S):
             if interval is not None and time.monotonic() - fed >= interval and self.controller.unit.running:
                 ok, problems = self.status.health()
-                notify("WATCHDOG=1", f"STATUS={self.controller.unit.current.name}" + ("" if ok else f": {'; '.join(problems)}"))
+                notify(
+                    "WATCHDOG=1",
+                    f"STATUS={self.controller.unit.current.name}" + ("" if ok else f": {'; '.join(problems)}"),
+                )
                 fed = time.monotonic()
 
     def _stop_safely(self) -> None:
@@ -132,7 +139,15 @@ def prune(journal: Journal, images: ImageFolder, retention: Retention) -> None:
         log.error("prune_failed", error=str(error))
         return
     if pallets or files:
-        log.info("pruned", pallets=pallets, images=files, journal_bytes=journal.size_bytes(), images_bytes=images.size_bytes())
+        log.info(
+            "pruned",
+            pallets=pallets,
+            images=files,
+            journal_bytes=journal.size_bytes(),
+            images_bytes=images.size_bytes(),
+        )
     free_mb = shutil.disk_usage(journal.path.parent).free / 1e6
     if free_mb < retention.min_free_mb:
-        log.warning("disk_low", free_mb=round(free_mb, 1), min_free_mb=retention.min_free_mb, where=str(journal.path.parent))
+        log.warning(
+            "disk_low", free_mb=round(free_mb, 1), min_free_mb=retention.min_free_mb, where=str(journal.path.parent)
+        )

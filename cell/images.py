@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import re
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import cv2
@@ -25,8 +25,10 @@ class ImageFolder:
 
     def save(self, name: str, picture: np.ndarray) -> str:
         """Write the picture; its path relative to the folder."""
-        now = datetime.now(timezone.utc)
-        relative = Path(now.strftime("%Y-%m-%d")) / f"{now.strftime('%H%M%S-%f')}-{re.sub(r'[^A-Za-z0-9_.-]', '_', name)}.png"
+        now = datetime.now(UTC)
+        relative = (
+            Path(now.strftime("%Y-%m-%d")) / f"{now.strftime('%H%M%S-%f')}-{re.sub(r'[^A-Za-z0-9_.-]', '_', name)}.png"
+        )
         path = self.folder / relative
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -53,7 +55,7 @@ class ImageFolder:
         files = self.files()
         sizes = [p.stat().st_size for p in files]
         total, cutoff, deleted = sum(sizes), time.time() - max_age_s, 0
-        for path, size in zip(files, sizes):
+        for path, size in zip(files, sizes, strict=True):
             if total <= max_bytes and path.stat().st_mtime >= cutoff:
                 break
             path.unlink(missing_ok=True)

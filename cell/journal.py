@@ -5,8 +5,9 @@ WAL mode with synchronous=FULL: a record is durable once its call returns, so a 
 cut at any moment loses nothing that was written, and a half-written transaction is rolled back
 on the next open. A pick is written when it starts (the intent), at each phase that changes what a
 restart must do (`gripping`: the tool goes down to the pins, with the grip and its turn; `carrying`:
-the grip is verified, the wicket leaves the pallet; `placing`: it is about to be released on the conveyor), and when it ends, so a restart finds the pick
-that was under way, how far it got and the pallet it belongs to.
+the grip is verified, the wicket leaves the pallet; `placing`: it is about to be released on the
+conveyor), and when it ends, so a restart finds the pick that was under way, how far it got and the
+pallet it belongs to.
 
 A write that fails (the disk is full, the file cannot be written) raises JournalError: the cell
 holds rather than act on what it cannot record. Against a full disk the journal keeps a reserve, a
@@ -41,9 +42,11 @@ CREATE TABLE IF NOT EXISTS wickets (
     marker_mm TEXT NOT NULL, found_s REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS captures (
     id INTEGER PRIMARY KEY, pallet_id INTEGER REFERENCES pallets(id), wicket_id INTEGER REFERENCES wickets(id),
-    name TEXT NOT NULL, pose TEXT NOT NULL, settings TEXT NOT NULL, result TEXT NOT NULL, image TEXT, taken_s REAL NOT NULL);
+    name TEXT NOT NULL, pose TEXT NOT NULL, settings TEXT NOT NULL, result TEXT NOT NULL, image TEXT,
+    taken_s REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS picks (
-    id INTEGER PRIMARY KEY, pallet_id INTEGER NOT NULL REFERENCES pallets(id), wicket_id INTEGER NOT NULL REFERENCES wickets(id),
+    id INTEGER PRIMARY KEY, pallet_id INTEGER NOT NULL REFERENCES pallets(id),
+    wicket_id INTEGER NOT NULL REFERENCES wickets(id),
     started_s REAL NOT NULL, ended_s REAL, outcome TEXT, cycle_s REAL, captures INTEGER, grip_mm TEXT, error TEXT,
     phase TEXT NOT NULL DEFAULT 'measuring', turned INTEGER, placed_seq INTEGER);
 CREATE TABLE IF NOT EXISTS events (
@@ -53,9 +56,17 @@ CREATE INDEX IF NOT EXISTS events_by_time ON events(at_s);
 CREATE INDEX IF NOT EXISTS captures_by_pallet ON captures(pallet_id);
 CREATE INDEX IF NOT EXISTS wickets_by_pallet ON wickets(pallet_id);
 """
-ADDED_COLUMNS = (("picks", "placed_seq", "INTEGER"),)  # (table, column, type) added to the schema since its first version
+ADDED_COLUMNS = (
+    ("picks", "placed_seq", "INTEGER"),
+)  # (table, column, type) added to the schema since its first version
 PHASES = ("measuring", "gripping", "carrying", "placing")  # how far a pick got: what a restart finds it left at
-TIME_COLUMNS = {"pallets": "started_s", "wickets": "found_s", "captures": "taken_s", "picks": "started_s", "events": "at_s"}
+TIME_COLUMNS = {
+    "pallets": "started_s",
+    "wickets": "found_s",
+    "captures": "taken_s",
+    "picks": "started_s",
+    "events": "at_s",
+}
 TABLES = tuple(TIME_COLUMNS)
 RESERVE_SUFFIX = "-reserve"  # the reserve lies beside the journal: journal.sqlite-reserve
 
@@ -67,7 +78,9 @@ class OpenPallet:
     id: int
     plc_seq: int
     settled_markers_mm: list[list[float]]  # wickets delivered or skipped: not to be picked again
-    pick_under_way: dict[str, Any] | None  # a pick started and not ended (id, wicket_id, recipe, marker_mm, phase, grip_mm, turned, placed_seq)
+    pick_under_way: (
+        dict[str, Any] | None
+    )  # a pick started and not ended (id, wicket_id, recipe, marker_mm, phase, grip_mm, turned, placed_seq)
 
 
 class Journal:
@@ -85,14 +98,18 @@ class Journal:
         if readonly:
             if not self.path.exists():
                 raise JournalError(f"journal {self.path}: no such file")
-            self._db = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, check_same_thread=False, isolation_level=None)
+            self._db = sqlite3.connect(
+                f"file:{self.path}?mode=ro", uri=True, check_same_thread=False, isolation_level=None
+            )
             self._db.row_factory = sqlite3.Row
             return
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._db = sqlite3.connect(str(self.path), check_same_thread=False, isolation_level=None)
             self._db.row_factory = sqlite3.Row
-            self._db.execute("PRAGMA auto_vacuum=INCREMENTAL")  # takes effect in a new file: pruned pages can be given back
+            self._db.execute(
+                "PRAGMA auto_vacuum=INCREMENTAL"
+            )  # takes effect in a new file: pruned pages can be given back
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=FULL")
             self._db.execute("PRAGMA foreign_keys=ON")
@@ -133,8 +150,11 @@ class Journal:
             if self._on_reserve:
                 self._on_reserve = not self._make_reserve()
             if self._on_reserve and not keep:
-                raise DiskFull(f"journal {self.path}: the disk is full: no new work is recorded until space is freed "
-                               f"(the journal's reserve holds the records of work done)", written=False)
+                raise DiskFull(
+                    f"journal {self.path}: the disk is full: no new work is recorded until space is freed "
+                    f"(the journal's reserve holds the records of work done)",
+                    written=False,
+                )
             try:
                 row = self._write_kept_and(sql, values)
             except JournalError as error:
@@ -149,8 +169,11 @@ class Journal:
                     raise
             self._unwritten.clear()
             if self._on_reserve:
-                raise DiskFull(f"journal {self.path}: the disk is full: this record is written on the journal's reserve; "
-                               f"free space for the cell to go on", written=True)
+                raise DiskFull(
+                    f"journal {self.path}: the disk is full: this record is written on the journal's reserve; "
+                    f"free space for the cell to go on",
+                    written=True,
+                )
             return row
 
     def _write_kept_and(self, sql: str, values: Sequence[Any]) -> int:
@@ -209,69 +232,148 @@ class Journal:
         return self._insert("pallets", plc_seq=plc_seq, started_s=time.time())
 
     def pallet_ended(self, pallet_id: int, status: str) -> None:
-        self._record("UPDATE pallets SET ended_s = ?, status = ? WHERE id = ?", (time.time(), status, pallet_id), keep=True)
+        self._record(
+            "UPDATE pallets SET ended_s = ?, status = ? WHERE id = ?", (time.time(), status, pallet_id), keep=True
+        )
 
     def wicket_found(self, pallet_id: int, recipe: str, marker_mm: Sequence[float]) -> int:
-        return self._insert("wickets", pallet_id=pallet_id, recipe=recipe, marker_mm=json.dumps([float(v) for v in marker_mm]),
-                            found_s=time.time())
+        return self._insert(
+            "wickets",
+            pallet_id=pallet_id,
+            recipe=recipe,
+            marker_mm=json.dumps([float(v) for v in marker_mm]),
+            found_s=time.time(),
+        )
 
-    def capture(self, pallet_id: int | None, name: str, T_pallet_camera: Any, settings: dict[str, Any], result: str,
-                wicket_id: int | None = None, image: str | None = None) -> int:
-        return self._insert("captures", keep=True, pallet_id=pallet_id, wicket_id=wicket_id, name=name,
-                            pose=json.dumps([[float(v) for v in row] for row in T_pallet_camera]),
-                            settings=json.dumps(settings), result=result, image=image, taken_s=time.time())
+    def capture(
+        self,
+        pallet_id: int | None,
+        name: str,
+        T_pallet_camera: Any,
+        settings: dict[str, Any],
+        result: str,
+        wicket_id: int | None = None,
+        image: str | None = None,
+    ) -> int:
+        return self._insert(
+            "captures",
+            keep=True,
+            pallet_id=pallet_id,
+            wicket_id=wicket_id,
+            name=name,
+            pose=json.dumps([[float(v) for v in row] for row in T_pallet_camera]),
+            settings=json.dumps(settings),
+            result=result,
+            image=image,
+            taken_s=time.time(),
+        )
 
     def pick_started(self, pallet_id: int, wicket_id: int) -> int:
         """Written before the arm moves for this wicket."""
         return self._insert("picks", pallet_id=pallet_id, wicket_id=wicket_id, started_s=time.time())
 
-    def pick_phase(self, pick_id: int, phase: str, grip_mm: Sequence[float] | None = None, turned: bool | None = None,
-                   placed_seq: int | None = None) -> None:
+    def pick_phase(
+        self,
+        pick_id: int,
+        phase: str,
+        grip_mm: Sequence[float] | None = None,
+        turned: bool | None = None,
+        placed_seq: int | None = None,
+    ) -> None:
         """Written before the pick acts on it: `gripping` before the tool goes down to the pins (with the
         grip and whether it is turned half round), `carrying` once the grip is verified, `placing`
         before the release on the conveyor (with the placed_seq the PLC had: a restart tells from it
         whether the PLC was told of the placement)."""
         if phase not in PHASES:
             raise ValueError(f"no pick phase {phase!r}; expected one of {', '.join(PHASES)}")
-        self._record("UPDATE picks SET phase = ?, grip_mm = COALESCE(?, grip_mm), turned = COALESCE(?, turned), "
-                     "placed_seq = COALESCE(?, placed_seq) WHERE id = ?",
-                     (phase, None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
-                      None if turned is None else int(turned), placed_seq, pick_id), keep=True)
+        self._record(
+            "UPDATE picks SET phase = ?, grip_mm = COALESCE(?, grip_mm), turned = COALESCE(?, turned), "
+            "placed_seq = COALESCE(?, placed_seq) WHERE id = ?",
+            (
+                phase,
+                None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
+                None if turned is None else int(turned),
+                placed_seq,
+                pick_id,
+            ),
+            keep=True,
+        )
 
-    def pick_ended(self, pick_id: int, outcome: str, cycle_s: float | None, captures: int,
-                   grip_mm: Sequence[float] | None = None, error: str | None = None) -> None:
-        self._record("UPDATE picks SET ended_s = ?, outcome = ?, cycle_s = ?, captures = ?, grip_mm = COALESCE(?, grip_mm), "
-                     "error = ? WHERE id = ?",
-                     (time.time(), outcome, cycle_s, captures, None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
-                      error, pick_id), keep=True)
+    def pick_ended(
+        self,
+        pick_id: int,
+        outcome: str,
+        cycle_s: float | None,
+        captures: int,
+        grip_mm: Sequence[float] | None = None,
+        error: str | None = None,
+    ) -> None:
+        self._record(
+            "UPDATE picks SET ended_s = ?, outcome = ?, cycle_s = ?, captures = ?, grip_mm = COALESCE(?, grip_mm), "
+            "error = ? WHERE id = ?",
+            (
+                time.time(),
+                outcome,
+                cycle_s,
+                captures,
+                None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
+                error,
+                pick_id,
+            ),
+            keep=True,
+        )
 
-    def event(self, kind: str, state: str | None = None, mode: str | None = None, alarm: int | None = None,
-              detail: str | None = None) -> int:
+    def event(
+        self,
+        kind: str,
+        state: str | None = None,
+        mode: str | None = None,
+        alarm: int | None = None,
+        detail: str | None = None,
+    ) -> int:
         """A state change, a mode change, an alarm or a command, as it happens."""
-        return self._insert("events", keep=True, at_s=time.time(), kind=kind, state=state, mode=mode, alarm=alarm, detail=detail)
+        return self._insert(
+            "events", keep=True, at_s=time.time(), kind=kind, state=state, mode=mode, alarm=alarm, detail=detail
+        )
 
     # ------------------------------------------------------------------ reading
     def open_pallet(self) -> OpenPallet | None:
         """The newest pallet not ended, with what a restart needs to resume it; None if every pallet ended."""
         with self._lock:
-            row = self._db.execute("SELECT id, plc_seq FROM pallets WHERE ended_s IS NULL ORDER BY id DESC LIMIT 1").fetchone()
+            row = self._db.execute(
+                "SELECT id, plc_seq FROM pallets WHERE ended_s IS NULL ORDER BY id DESC LIMIT 1"
+            ).fetchone()
             if row is None:
                 return None
-            settled = [json.loads(r["marker_mm"]) for r in self._db.execute(  # a failed try is tried again
-                "SELECT w.marker_mm FROM picks p JOIN wickets w ON w.id = p.wicket_id "
-                "WHERE p.pallet_id = ? AND p.ended_s IS NOT NULL AND p.outcome NOT LIKE 'failed%'", (row["id"],))]
+            settled = [
+                json.loads(r["marker_mm"])
+                for r in self._db.execute(  # a failed try is tried again
+                    "SELECT w.marker_mm FROM picks p JOIN wickets w ON w.id = p.wicket_id "
+                    "WHERE p.pallet_id = ? AND p.ended_s IS NOT NULL AND p.outcome NOT LIKE 'failed%'",
+                    (row["id"],),
+                )
+            ]
             under_way = self._db.execute(
-                "SELECT p.id, p.wicket_id, w.recipe, w.marker_mm, p.phase, p.grip_mm, p.turned, p.placed_seq FROM picks p "
-                "JOIN wickets w ON w.id = p.wicket_id WHERE p.pallet_id = ? AND p.ended_s IS NULL ORDER BY p.id DESC LIMIT 1",
-                (row["id"],)).fetchone()
+                "SELECT p.id, p.wicket_id, w.recipe, w.marker_mm, p.phase, p.grip_mm, p.turned, p.placed_seq FROM "
+                "picks p "
+                "JOIN wickets w ON w.id = p.wicket_id WHERE p.pallet_id = ? AND p.ended_s IS NULL ORDER BY p.id DESC "
+                "LIMIT 1",
+                (row["id"],),
+            ).fetchone()
         if under_way is not None:
             under_way = dict(under_way)
             for key in ("marker_mm", "grip_mm"):
                 under_way[key] = None if under_way[key] is None else json.loads(under_way[key])
         return OpenPallet(int(row["id"]), int(row["plc_seq"]), settled, under_way)
 
-    def rows(self, table: str, since_s: float | None = None, limit: int | None = None,
-             starting: dict[str, str] | None = None, **equal: Any) -> list[dict[str, Any]]:
+    def rows(
+        self,
+        table: str,
+        since_s: float | None = None,
+        limit: int | None = None,
+        starting: dict[str, str] | None = None,
+        **equal: Any,
+    ) -> list[dict[str, Any]]:
         """Rows of a table (pallets, wickets, captures, picks, events) in the order written: filtered on
         equal columns, on columns `starting` with a text, on time (the newest `limit` of them)."""
         if table not in TABLES:
@@ -310,7 +412,9 @@ class Journal:
         cutoff = time.time() - max_age_s
         while True:
             with self._lock:
-                oldest = self._db.execute("SELECT id, ended_s FROM pallets WHERE ended_s IS NOT NULL ORDER BY id LIMIT 1").fetchone()
+                oldest = self._db.execute(
+                    "SELECT id, ended_s FROM pallets WHERE ended_s IS NOT NULL ORDER BY id LIMIT 1"
+                ).fetchone()
             if oldest is None or (oldest["ended_s"] >= cutoff and self._live_bytes() <= max_bytes):
                 break
             with self._write() as db:
@@ -332,7 +436,9 @@ class Journal:
     def _live_bytes(self) -> int:
         """Pages in use: the free ones go back to the file system at the vacuum, the log at the checkpoint."""
         with self._lock:
-            pages, free, size = (self._db.execute(f"PRAGMA {p}").fetchone()[0] for p in ("page_count", "freelist_count", "page_size"))
+            pages, free, size = (
+                self._db.execute(f"PRAGMA {p}").fetchone()[0] for p in ("page_count", "freelist_count", "page_size")
+            )
         return int((pages - free) * size)
 
 

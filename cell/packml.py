@@ -28,14 +28,39 @@ from drivers.plc_interface import CommandResult, Mode, State
 log = structlog.get_logger("cell.packml")
 
 S = State
-ACTING = {S.RESETTING, S.STARTING, S.COMPLETING, S.STOPPING, S.ABORTING, S.CLEARING, S.HOLDING, S.UNHOLDING,
-          S.SUSPENDING, S.UNSUSPENDING}
+ACTING = {
+    S.RESETTING,
+    S.STARTING,
+    S.COMPLETING,
+    S.STOPPING,
+    S.ABORTING,
+    S.CLEARING,
+    S.HOLDING,
+    S.UNHOLDING,
+    S.SUSPENDING,
+    S.UNSUSPENDING,
+}
 # The PackML commands, each from the states it is allowed in, to the state it leads to.
 COMMANDS: dict[str, tuple[set[State], State]] = {
     "reset": ({S.COMPLETE, S.STOPPED}, S.RESETTING),
     "start": ({S.IDLE}, S.STARTING),
-    "stop": ({S.IDLE, S.STARTING, S.EXECUTE, S.COMPLETING, S.COMPLETE, S.RESETTING, S.HOLDING, S.HELD, S.UNHOLDING,
-              S.SUSPENDING, S.SUSPENDED, S.UNSUSPENDING}, S.STOPPING),
+    "stop": (
+        {
+            S.IDLE,
+            S.STARTING,
+            S.EXECUTE,
+            S.COMPLETING,
+            S.COMPLETE,
+            S.RESETTING,
+            S.HOLDING,
+            S.HELD,
+            S.UNHOLDING,
+            S.SUSPENDING,
+            S.SUSPENDED,
+            S.UNSUSPENDING,
+        },
+        S.STOPPING,
+    ),
     "hold": ({S.EXECUTE, S.SUSPENDED}, S.HOLDING),
     "unhold": ({S.HELD}, S.UNHOLDING),
     "suspend": ({S.EXECUTE}, S.SUSPENDING),
@@ -44,9 +69,19 @@ COMMANDS: dict[str, tuple[set[State], State]] = {
     "clear": ({S.ABORTED}, S.CLEARING),
 }
 # Where each acting state goes when its work is done (`state_complete`).
-COMPLETES = {S.RESETTING: S.IDLE, S.STARTING: S.EXECUTE, S.COMPLETING: S.COMPLETE, S.STOPPING: S.STOPPED,
-             S.ABORTING: S.ABORTED, S.CLEARING: S.STOPPED, S.HOLDING: S.HELD, S.UNHOLDING: S.EXECUTE,
-             S.SUSPENDING: S.SUSPENDED, S.UNSUSPENDING: S.EXECUTE, S.SUSPENDED: S.UNSUSPENDING}
+COMPLETES = {
+    S.RESETTING: S.IDLE,
+    S.STARTING: S.EXECUTE,
+    S.COMPLETING: S.COMPLETE,
+    S.STOPPING: S.STOPPED,
+    S.ABORTING: S.ABORTED,
+    S.CLEARING: S.STOPPED,
+    S.HOLDING: S.HELD,
+    S.UNHOLDING: S.EXECUTE,
+    S.SUSPENDING: S.SUSPENDED,
+    S.UNSUSPENDING: S.EXECUTE,
+    S.SUSPENDED: S.UNSUSPENDING,
+}
 WAITING = {S.SUSPENDED}  # resting states whose work, where the controller gives one, waits for their cause to clear
 MODE_CHANGE_STATES = {S.STOPPED, S.IDLE, S.ABORTED, S.COMPLETE}
 ABORT_ERRORS = (EmergencyStop, PlcHeartbeatLost, SafetyFault)  # safety or the line lost: Abort
@@ -77,8 +112,18 @@ Work = Callable[[threading.Event], None]  # gets the event that is set when the 
 class UnitController:
     """The PackML unit: one event thread, one worker, the PLC mirrored."""
 
-    def __init__(self, plc: Plc, work: dict[State, Work] | None = None, mode: Mode = Mode.PRODUCTION,
-                 on_state: Callable[[State, Mode, int], None] | None = None) -> None:
+    # Set on the instance by transitions' Machine (model=self):
+    state: str
+    trigger: Callable[..., bool]
+    may_trigger: Callable[[str], bool]
+
+    def __init__(
+        self,
+        plc: Plc,
+        work: dict[State, Work] | None = None,
+        mode: Mode = Mode.PRODUCTION,
+        on_state: Callable[[State, Mode, int], None] | None = None,
+    ) -> None:
         """`on_state` hears of every state entered (with the mode and alarm) before the state's work starts."""
         self.plc = plc
         self.work = work or {}
@@ -92,8 +137,14 @@ class UnitController:
         self._leaving = threading.Event()  # set when the machine leaves the state whose work runs
         self._thread = threading.Thread(target=self._run, name="cell-packml", daemon=True)
         self._settled = threading.Condition()
-        self.machine = Machine(model=self, states=[s.name for s in State], initial=S.STOPPED.name,
-                               auto_transitions=False, send_event=True, after_state_change="_entered")
+        self.machine = Machine(
+            model=self,
+            states=[s.name for s in State],
+            initial=S.STOPPED.name,
+            auto_transitions=False,
+            send_event=True,
+            after_state_change="_entered",
+        )
         for trigger, (sources, target) in COMMANDS.items():
             self.machine.add_transition(trigger, [s.name for s in sources], target.name)
         for source, target in COMPLETES.items():
@@ -105,7 +156,7 @@ class UnitController:
 
     @property
     def current(self) -> State:
-        return State[self.state]  # type: ignore[attr-defined]
+        return State[self.state]
 
     # ------------------------------------------------------------------ the event thread
     def launch(self, held_by: Exception | None = None) -> None:
@@ -166,7 +217,7 @@ class UnitController:
             self._mode(Mode(int(event.detail["mode"])))
         elif event.kind in ("state_complete", "execute_done"):
             if State[event.detail["state"]] == self.current:  # late news of a state already left is dropped
-                self.trigger(event.kind)  # type: ignore[attr-defined]
+                self.trigger(event.kind)
         elif event.kind == "fault":
             error, source = event.detail["error"], event.detail.get("state")
             if source is None or State[source] == self.current or isinstance(error, ABORT_ERRORS):
@@ -176,7 +227,7 @@ class UnitController:
 
     def _command(self, name: str, seq: int | None) -> None:
         try:
-            self.trigger(name)  # type: ignore[attr-defined]
+            self.trigger(name)
         except (MachineError, AttributeError):
             log.info("packml_command_refused", command=name, state=self.current.name)
             if seq is not None:
@@ -198,13 +249,15 @@ class UnitController:
     def _fault(self, error: Exception) -> None:
         self.alarm = alarm_code(error)
         log.error("packml_fault", alarm=self.alarm, error=str(error), state=self.current.name)
-        trigger = "abort" if isinstance(error, ABORT_ERRORS) else "suspend" if isinstance(error, SUSPEND_ERRORS) else "hold"
-        if self.may_trigger(trigger):  # type: ignore[attr-defined]
-            self.trigger(trigger)  # type: ignore[attr-defined]
-        elif self.may_trigger("abort"):  # type: ignore[attr-defined]
-            self.trigger("abort")  # type: ignore[attr-defined]
-        elif self.may_trigger("still_aborted"):  # type: ignore[attr-defined]
-            self.trigger("still_aborted")  # type: ignore[attr-defined]
+        trigger = (
+            "abort" if isinstance(error, ABORT_ERRORS) else "suspend" if isinstance(error, SUSPEND_ERRORS) else "hold"
+        )
+        if self.may_trigger(trigger):
+            self.trigger(trigger)
+        elif self.may_trigger("abort"):
+            self.trigger("abort")
+        elif self.may_trigger("still_aborted"):
+            self.trigger("still_aborted")
 
     def _entered(self, _: Any) -> None:
         """After every transition: record it and start the new state's work, never doing it here."""
@@ -229,7 +282,11 @@ class UnitController:
             return
         except Exception as error:  # a bug in the work must still leave the state, not hang in it
             log.exception("packml_work_failed", state=state.name)
-            self.post(Event("fault", {"error": CellError(f"unexpected failure in {state.name}: {error}"), "state": state.name}))
+            self.post(
+                Event(
+                    "fault", {"error": CellError(f"unexpected failure in {state.name}: {error}"), "state": state.name}
+                )
+            )
             return
         self.post(Event("execute_done" if state == S.EXECUTE else "state_complete", {"state": state.name}))
 

@@ -13,17 +13,18 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
+from functools import partial
+from typing import Protocol, TypeVar
 
 import numpy as np
 import structlog
 
-from cell.config import CellConfig, PinNotFoundPolicy
+from cell.config import CellConfig, GripNotVerifiedPolicy, MarkerUnreadablePolicy, PinNotFoundPolicy
 from drivers.camera import Camera, CameraSettings, RingLight
+from drivers.errors import CommandRefused, DeviceTimeout, GripError
 from drivers.gripper import GripperSettings, PinGripper
 from drivers.robot import Robot
 from vision.annotate import draw_pins, draw_search
-from drivers.errors import CommandRefused, DeviceTimeout, GripError
 from vision.errors import MarkerUnreadable, PinNotFound
 from vision.geometry import Array, apply_transform, invert_transform, look_at, make_transform, rot_z
 from vision.grip import CommonGrip, fit_grip
@@ -32,6 +33,7 @@ from vision.recipes import Recipe
 from vision.wickets import IncompleteWicket, find_wickets, search_regions
 
 log = structlog.get_logger("cell.pick")
+T = TypeVar("T")
 APPROACH_MM = 120.0  # above the gripping point before and after the grip
 SAME_WICKET_MM = 40.0  # markers closer than this in the pallet frame are one wicket seen twice
 RESHOOT_BACK_OFF = 1.5  # a close-up that found no pin is shot again from this much farther: a wider view
@@ -52,7 +54,9 @@ class Shot:
 
 
 Keep = Callable[[Shot], None]  # hears of every capture
-PhaseHook = Callable[[str, "PickResult", "bool | None"], None]  # a pick's phase (gripping, carrying, placing), its result, turned
+PhaseHook = Callable[
+    [str, "PickResult", "bool | None"], None
+]  # a pick's phase (gripping, carrying, placing), its result, turned
 
 
 @dataclass(frozen=True)
@@ -130,8 +134,15 @@ class PickCycle:
     """The cycle over one pallet; it lives from Reset to Complete, so a wicket carried when the cell
     was suspended or held is still known when Execute resumes."""
 
-    def __init__(self, config: CellConfig, robot: Robot, camera: Camera, zones: Zones | None = None,
-                 keep: Keep | None = None, phase: PhaseHook | None = None) -> None:
+    def __init__(
+        self,
+        config: CellConfig,
+        robot: Robot,
+        camera: Camera,
+        zones: Zones | None = None,
+        keep: Keep | None = None,
+        phase: PhaseHook | None = None,
+    ) -> None:
         """`phase` hears, before the cycle acts, that the tool goes down to the pins (`gripping`, with
         whether the grip is turned half round), that the grip is verified (`carrying`) and that the
         wicket is about to be released (`placing`)."""
@@ -144,9 +155,14 @@ class PickCycle:
         self._in_pallet = False
         f = config.file
         self.light = RingLight(robot, f.capture.light_output)
-        self.gripper = PinGripper(robot, GripperSettings(close_output=f.gripper.close_output,
-                                                         close_timeout_s=f.gripper.close_timeout_s,
-                                                         open_timeout_s=f.gripper.open_timeout_s))
+        self.gripper = PinGripper(
+            robot,
+            GripperSettings(
+                close_output=f.gripper.close_output,
+                close_timeout_s=f.gripper.close_timeout_s,
+                open_timeout_s=f.gripper.open_timeout_s,
+            ),
+        )
         self.T_flange_tcp = np.asarray(f.gripper.T_flange_tcp, dtype=float)
         self.T_pallet_base = invert_transform(config.T_base_pallet)
         self.reference_key = (f.reference_marker.dictionary, f.reference_marker.id)
@@ -173,12 +189,20 @@ class PickCycle:
         # UR10e's shoulder offset: near enough). The base stays within +-180 deg, so it swings back the
         # way it came and never winds up: the cell is laid out so that no swing crosses 180 deg.
         base = (np.arctan2(T_base_flange[1, 3], T_base_flange[0, 3]) + 2 * np.pi) % (2 * np.pi) - np.pi
-        solutions = [q for q in (self.robot.inverse_kinematics(T_base_flange, [base, *WORKING_CONFIGURATION_RAD, current[5] + turn])
-                                 for turn in (0.0, np.pi, -np.pi)) if q is not None]
+        solutions = [
+            q
+            for q in (
+                self.robot.inverse_kinematics(T_base_flange, [base, *WORKING_CONFIGURATION_RAD, current[5] + turn])
+                for turn in (0.0, np.pi, -np.pi)
+            )
+            if q is not None
+        ]
         if not solutions:
             raise _Unreachable("the pose is out of the arm's reach")
-        return min(solutions, key=lambda q: (round(float(np.max(np.abs(q[1:5] - WORKING_CONFIGURATION_RAD))), 1),
-                                             abs(q[5] - current[5])))
+        return min(
+            solutions,
+            key=lambda q: (round(float(np.max(np.abs(q[1:5] - WORKING_CONFIGURATION_RAD))), 1), abs(q[5] - current[5])),
+        )
 
     def _within_pallet(self, T_base_flange: Array) -> None:
         """A joint move between two poses inside the walls. A joint move is a straight line in joint
@@ -186,8 +210,12 @@ class PickCycle:
         line is checked (the controller's kinematics at points along it) and, when it is not clear,
         the tool goes up to transit height, across there, and straight down."""
         start, joints = self.robot.joints(), self._joints_for(T_base_flange)
-        clear = all(self._off_walls(self.T_pallet_base @ self.robot.forward_kinematics(start + share * (joints - start)) @ self.T_flange_tcp)
-                    for share in np.linspace(0.0, 1.0, PATH_CHECKS + 2)[1:-1])
+        clear = all(
+            self._off_walls(
+                self.T_pallet_base @ self.robot.forward_kinematics(start + share * (joints - start)) @ self.T_flange_tcp
+            )
+            for share in np.linspace(0.0, 1.0, PATH_CHECKS + 2)[1:-1]
+        )
         if clear:
             self._move_joints(joints)
             return
@@ -204,8 +232,11 @@ class PickCycle:
         """A straight line of the tool (into and out of the pallet, onto and off the holders)."""
         speeds = self.config.file.speeds
         try:
-            self.robot.move_linear(self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp),
-                                   speeds.linear_mm_s, speeds.linear_mm_s2)
+            self.robot.move_linear(
+                self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp),
+                speeds.linear_mm_s,
+                speeds.linear_mm_s2,
+            )
         except CommandRefused as refusal:
             raise _Unreachable(f"a straight move was refused: {refusal}") from refusal
 
@@ -220,7 +251,9 @@ class PickCycle:
         radius = max(np.hypot(start[0, 3], start[1, 3]), np.hypot(T_base_flange[0, 3], T_base_flange[1, 3]))
         middle = a0 + turn / 2
         lifted = T_base_flange.copy()
-        lifted[2, 3] += max(0.0, transit_z - (T_base_flange @ self.T_flange_tcp)[2, 3])  # the gripping point at transit height
+        lifted[2, 3] += max(
+            0.0, transit_z - (T_base_flange @ self.T_flange_tcp)[2, 3]
+        )  # the gripping point at transit height
         via = lifted.copy()
         via[:3, 3] = [radius * np.cos(middle), radius * np.sin(middle), max(start[2, 3], lifted[2, 3])]
         via[:3, :3] = rot_z(turn / 2) @ start[:3, :3]
@@ -271,20 +304,24 @@ class PickCycle:
         try:
             return self.capture_from(T_pallet_camera)
         except _Unreachable as error:
-            raise CommandRefused("robot", f"camera pose {np.round(T_pallet_camera[:3, 3]).tolist()} mm: {error}") from error
+            raise CommandRefused(
+                "robot", f"camera pose {np.round(T_pallet_camera[:3, 3]).tolist()} mm: {error}"
+            ) from error
 
     def shoot_at(self, T_base_flange: Array) -> tuple[np.ndarray, Array]:
         """`shoot` by the flange pose (base frame): the calibrations, which do not trust the hand-eye transform."""
         try:
             return self.capture_at(T_base_flange)
         except _Unreachable as error:
-            raise CommandRefused("robot", f"flange pose {np.round(T_base_flange[:3, 3]).tolist()} mm (base frame): {error}") from error
+            raise CommandRefused(
+                "robot", f"flange pose {np.round(T_base_flange[:3, 3]).tolist()} mm (base frame): {error}"
+            ) from error
 
     def report(self, shot: Shot) -> None:
         if self.keep is not None:
             self.keep(shot)
 
-    def _timed(self, analyse: Callable[[], object]) -> object:
+    def _timed(self, analyse: Callable[[], T]) -> T:
         started = time.perf_counter()
         try:
             return analyse()
@@ -313,7 +350,9 @@ class PickCycle:
         incomplete: list[tuple[Array, str, Recipe | None]] = []
         seen: list[Array] = []  # every marker of a wicket, pallet frame
         self._into_pallet()
-        for shot, (cx, cy) in enumerate(((x / 4, y / 4), (3 * x / 4, y / 4), (x / 4, 3 * y / 4), (3 * x / 4, 3 * y / 4))):
+        for shot, (cx, cy) in enumerate(
+            ((x / 4, y / 4), (3 * x / 4, y / 4), (x / 4, 3 * y / 4), (3 * x / 4, 3 * y / 4))
+        ):
             self._search(look_at([cx, cy, height], [cx, cy, 0.0]), f"overview-{shot + 1}", found, incomplete, seen)
         skipped = []
         for index, (marker, reason, recipe) in enumerate(incomplete):
@@ -335,39 +374,61 @@ class PickCycle:
         to_pick = [f for f in found if not _near(settled or [], f.marker_mm)]
         return Overview(sorted(to_pick, key=lambda f: -f.marker_mm[2]), skipped, surface)  # topmost first
 
-    def _search(self, T_pallet_camera: Array, name: str, found: list[Found],
-                incomplete: list[tuple[Array, str, Recipe | None]], seen: list[Array], wanted: Array | None = None) -> None:
+    def _search(
+        self,
+        T_pallet_camera: Array,
+        name: str,
+        found: list[Found],
+        incomplete: list[tuple[Array, str, Recipe | None]],
+        seen: list[Array],
+        wanted: Array | None = None,
+    ) -> None:
         """One shot: its complete wickets added to `found` (each once), the others to `incomplete`. The
         shot failed if a marker named no recipe, or (a re-shoot) the `wanted` wicket is still not complete."""
         image, T_pallet_camera = self.shoot(T_pallet_camera)
         search = self._timed(lambda: find_wickets(image, self.config.camera, self.config.recipes))
-        for wicket in search.wickets:  # type: ignore[attr-defined]
+        for wicket in search.wickets:
             marker = apply_transform(T_pallet_camera, wicket.marker.center_mm)
             if not _near([f.marker_mm for f in found], marker):
-                tops = tuple(apply_transform(T_pallet_camera, p.top_center_mm) for p in wicket.pins)
-                found.append(Found(wicket.recipe, marker, tops))  # type: ignore[arg-type]
-        for item in search.incomplete:  # type: ignore[attr-defined]
+                plus, minus = (apply_transform(T_pallet_camera, p.top_center_mm) for p in wicket.pins)
+                found.append(Found(wicket.recipe, marker, (plus, minus)))
+        for item in search.incomplete:
             marker = apply_transform(T_pallet_camera, item.marker.center_mm)
-            if (item.marker.dictionary, item.marker.marker_id) == self.reference_key or _near([f.marker_mm for f in found], marker):
+            if (item.marker.dictionary, item.marker.marker_id) == self.reference_key or _near(
+                [f.marker_mm for f in found], marker
+            ):
                 continue
-            tops = self._beyond_the_image(item) if item.marker.recipe is not None else None
-            if tops is not None:  # the close-ups find the pins the marker's frame puts outside this shot
-                found.append(Found(item.marker.recipe, marker, tuple(apply_transform(T_pallet_camera, t) for t in tops)))  # type: ignore[arg-type]
+            recipe = item.marker.recipe
+            beyond = self._beyond_the_image(item, recipe) if recipe is not None else None
+            if recipe is not None and beyond is not None:  # the close-ups find the pins outside this shot
+                plus, minus = (apply_transform(T_pallet_camera, t) for t in beyond)
+                found.append(Found(recipe, marker, (plus, minus)))
             elif not _near([m for m, _, _ in incomplete], marker):
                 incomplete.append((marker, item.reason, item.marker.recipe))
-        seen.extend(apply_transform(T_pallet_camera, m.center_mm) for m in search.markers  # type: ignore[attr-defined]
-                    if (m.dictionary, m.marker_id) != self.reference_key)
-        failed = any(item.marker.recipe is None for item in search.incomplete) or (  # type: ignore[attr-defined]
-            wanted is not None and not _near([f.marker_mm for f in found], wanted))
-        self.report(Shot(name, T_pallet_camera, f"{len(search.wickets)} wickets, {len(search.incomplete)} incomplete",  # type: ignore[attr-defined]
-                         failed, lambda: draw_search(image, self.config.camera, search)))  # type: ignore[arg-type]
+        seen.extend(
+            apply_transform(T_pallet_camera, m.center_mm)
+            for m in search.markers
+            if (m.dictionary, m.marker_id) != self.reference_key
+        )
+        failed = any(item.marker.recipe is None for item in search.incomplete) or (
+            wanted is not None and not _near([f.marker_mm for f in found], wanted)
+        )
+        self.report(
+            Shot(
+                name,
+                T_pallet_camera,
+                f"{len(search.wickets)} wickets, {len(search.incomplete)} incomplete",
+                failed,
+                lambda: draw_search(image, self.config.camera, search),
+            )
+        )
 
-    def _beyond_the_image(self, item: IncompleteWicket) -> tuple[Array, Array] | None:
+    def _beyond_the_image(self, item: IncompleteWicket, recipe: Recipe) -> tuple[Array, Array] | None:
         """The pin tops (camera frame) of a wicket whose missing pins lie outside the image: the measured
         ones and, for the others, where the marker's frame puts them; None if a pin is missing in view."""
         camera = self.config.camera
         tops = []
-        for region, pin in zip(search_regions(item.marker, item.marker.recipe, camera), item.pins):  # type: ignore[arg-type]
+        for region, pin in zip(search_regions(item.marker, recipe, camera), item.pins, strict=True):
             u, v = camera.project(region.center_mm)[0]
             if pin is not None:
                 tops.append(pin.top_center_mm)
@@ -388,7 +449,7 @@ class PickCycle:
         return f"a pin was not found {why}"
 
     def _unreadable(self, marker: Array, reason: str) -> str:
-        if self.config.file.policies.marker_unreadable == "hold":
+        if self.config.file.policies.marker_unreadable == MarkerUnreadablePolicy.HOLD:
             raise MarkerUnreadable(f"marker at {np.round(marker).tolist()} mm: {reason}")
         return reason
 
@@ -406,14 +467,22 @@ class PickCycle:
         reshoots_left, back_off, recenters = self._reshoots(), 1.0, 0
         while True:  # each pass re-centers once or spends a re-shoot: bounded
             image, T_pallet_camera = self.capture_from(self._close_up(target, distance * back_off))
-            pins = self._timed(lambda: measure_pins(image, self.config.camera, recipe.pin))
-            seen = [(apply_transform(T_pallet_camera, p.top_center_mm), p) for p in pins]  # type: ignore[attr-defined]
+            pins = self._timed(partial(measure_pins, image, self.config.camera, recipe.pin))
+            seen = [(apply_transform(T_pallet_camera, p.top_center_mm), p) for p in pins]
             top, pin = min(seen, key=lambda tp: float(np.linalg.norm(tp[0] - target)), default=(None, None))
-            missed = top is None or np.linalg.norm(top[:2] - estimate[:2]) > reach  # none, or a neighbour's
-            self.report(Shot(f"{name}-{recenters + 1}", T_pallet_camera,
-                             "no pin near the estimate" if missed else f"pin top at {np.round(top, 1).tolist()} mm",
-                             missed, lambda: draw_pins(image, self.config.camera, pins)))  # type: ignore[arg-type]
-            if missed:
+            missed = top is None or bool(np.linalg.norm(top[:2] - estimate[:2]) > reach)  # none, or a neighbour's
+            self.report(
+                Shot(
+                    f"{name}-{recenters + 1}",
+                    T_pallet_camera,
+                    "no pin near the estimate"
+                    if missed or top is None
+                    else f"pin top at {np.round(top, 1).tolist()} mm",
+                    missed,
+                    partial(draw_pins, image, self.config.camera, pins),
+                )
+            )
+            if missed or top is None or pin is None:
                 if not reshoots_left:
                     return None
                 reshoots_left, back_off = reshoots_left - 1, back_off * RESHOOT_BACK_OFF
@@ -421,7 +490,7 @@ class PickCycle:
             back_off, recenters, target = 1.0, recenters + 1, top
             centred = np.linalg.norm(pin.top_center_mm[:2]) < self.config.file.tolerances.recenter_mm
             if centred or recenters == self.config.file.iterations.recenter_max:
-                return apply_transform(T_pallet_camera, pin.grip_point_mm), T_pallet_camera[:3, :3] @ pin.axis  # type: ignore[union-attr]
+                return apply_transform(T_pallet_camera, pin.grip_point_mm), T_pallet_camera[:3, :3] @ pin.axis
 
     def _close_up(self, target: Array, distance_mm: float) -> Array:
         """The camera `distance_mm` from `target`, looking at it from the close-up tilt off the vertical:
@@ -434,7 +503,9 @@ class PickCycle:
         inner_x, inner_y = self.config.file.pallet.inner_mm
         for side in range(4):
             azimuth = side * np.pi / 2 + np.pi / 4
-            eye = target + distance_mm * np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)])
+            eye = target + distance_mm * np.array(
+                [np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)]
+            )
             if not (0.0 < eye[0] < inner_x and 0.0 < eye[1] < inner_y):
                 continue
             for quarter in range(4):
@@ -462,23 +533,35 @@ class PickCycle:
 
     def _measure(self, found: Found, name: str) -> CommonGrip | str:
         """Both pins measured from the second distance: their common grip, or why there is none."""
-        measured = [self.measure_pin(top, found.recipe, f"{name}-pin{side}") for side, top in zip("AB", found.pin_tops_mm)]
-        if any(m is None for m in measured):
+        measured = [
+            self.measure_pin(top, found.recipe, f"{name}-pin{side}")
+            for side, top in zip("AB", found.pin_tops_mm, strict=True)
+        ]
+        both = [m for m in measured if m is not None]
+        if len(both) < 2:
             return self._pin_not_found(found.marker_mm, "at the second distance")
-        (grip_a, axis_a), (grip_b, axis_b) = measured  # type: ignore[misc]
+        (grip_a, axis_a), (grip_b, axis_b) = both
         g = self.config.file.gripper
         spacing = found.recipe.finger_spacing_mm or found.recipe.pin_spacing_mm
         fit = fit_grip(grip_a, axis_a, grip_b, axis_b, spacing, *g.planned_tolerances)
         if not fit.takes:
-            return (f"no gripper pose takes both pins: the best needs {fit.share * 100:.0f} % of the {fit.limit} tolerance less its margin "
-                    f"(pins {fit.grip.spacing_mm:.1f} mm apart, the fingers {spacing:.1f} mm; pin axes {fit.grip.axes_apart_deg:.1f} deg apart, "
-                    f"{max(fit.grip.axis_misalignment_deg):.1f} deg off the approach)")
+            return (
+                f"no gripper pose takes both pins: the best needs {fit.share * 100:.0f} % of the {fit.limit} "
+                "tolerance less its margin "
+                f"(pins {fit.grip.spacing_mm:.1f} mm apart, the fingers {spacing:.1f} mm; pin axes "
+                f"{fit.grip.axes_apart_deg:.1f} deg apart, "
+                f"{max(fit.grip.axis_misalignment_deg):.1f} deg off the approach)"
+            )
         return fit.grip
 
     def _take(self, found: Found, result: PickResult, name: str) -> None:
         """Measure, grip (a grip not verified: let go, measure again, retry as the policy allows), lift out."""
         vision_before = self.vision_s
-        retries = self.config.file.iterations.grip_retries if self.config.file.policies.grip_not_verified == "retry_then_hold" else 0
+        retries = (
+            self.config.file.iterations.grip_retries
+            if self.config.file.policies.grip_not_verified == GripNotVerifiedPolicy.RETRY_THEN_HOLD
+            else 0
+        )
         for attempt in range(retries + 1):
             grip = self._measure(found, f"{name}-try{attempt + 1}" if attempt else name)
             if isinstance(grip, str):
@@ -539,7 +622,9 @@ class PickCycle:
         over_place[2, 3] += APPROACH_MM
         self.zones.enter_conveyor()
         try:
-            self._transit(self.config.T_base_pallet @ self._at_transit(over_place) @ invert_transform(self.T_flange_tcp))
+            self._transit(
+                self.config.T_base_pallet @ self._at_transit(over_place) @ invert_transform(self.T_flange_tcp)
+            )
             self._straight(over_place)
             self._straight(place)
             if self.phase is not None:
@@ -604,8 +689,10 @@ class PickCycle:
         points = [T_pallet_tcp[:3, 3], flange[:3, 3], apply_transform(flange, self.config.T_tool_camera[:3, 3])]
         x, y = pallet.inner_mm
         margin = 20.0
-        return all(p[2] > pallet.wall_height_mm + margin or (margin < p[0] < x - margin and margin < p[1] < y - margin)
-                   for p in points)
+        return all(
+            p[2] > pallet.wall_height_mm + margin or (margin < p[0] < x - margin and margin < p[1] < y - margin)
+            for p in points
+        )
 
 
 def _skipped(recipe: str, why: str, marker: Array) -> PickResult:

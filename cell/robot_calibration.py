@@ -19,10 +19,10 @@ import structlog
 from cell.config import CellConfig
 from cell.controller import open_camera
 from cell.pick import PickCycle, configure_camera
+from drivers.errors import CommandRefused
 from drivers.ur import URRobot
 from vision.camera import CameraModel
 from vision.camera_calibration import Board
-from drivers.errors import CommandRefused
 from vision.errors import CalibrationError
 from vision.geometry import Array, look_at, make_transform
 from vision.hand_eye import board_pose, poses_around
@@ -49,7 +49,9 @@ def cell_devices(config: CellConfig) -> Iterator[PickCycle]:
         configure_camera(camera, config)
         cycle = PickCycle(config, robot, camera)
         if any(held := cycle.gripper.holding()):
-            raise CommandRefused("gripper", f"the finger sensors show something held {held}: take it out before calibrating")
+            raise CommandRefused(
+                "gripper", f"the finger sensors show something held {held}: take it out before calibrating"
+            )
         cycle.back_out()
         cycle.carry_nothing()
         yield cycle
@@ -86,8 +88,9 @@ def along_axis(cycle: PickCycle, start: Array, step_mm: float, count: int) -> li
     return shots
 
 
-def around_board(cycle: PickCycle, camera: CameraModel, board: Board, start: Array, distance_mm: float, tilt_deg: float,
-                 count: int) -> tuple[list[Capture], list[Array], list[str]]:
+def around_board(
+    cycle: PickCycle, camera: CameraModel, board: Board, start: Array, distance_mm: float, tilt_deg: float, count: int
+) -> tuple[list[Capture], list[Array], list[str]]:
     """Find the board from `start`, then look at its middle from `count` poses around it (vision.hand_eye.
     poses_around, planned with cell.yaml's hand-eye transform); the captures in which the board was
     found, its pose in each (solved with `camera`), and why the others were not used."""
@@ -96,7 +99,9 @@ def around_board(cycle: PickCycle, camera: CameraModel, board: Board, start: Arr
     try:
         seen = board_pose(board, camera, image, "the first view")
     except CalibrationError as error:
-        raise CalibrationError(f"{error}: the board must be in view from the start pose (--look-at, or jog the arm over it)") from None
+        raise CalibrationError(
+            f"{error}: the board must be in view from the start pose (--look-at, or jog the arm over it)"
+        ) from None
     T_base_middle = read @ T_tool_camera @ seen @ make_transform(np.eye(3), board.centre_mm)
     captures, boards, unused = [], [], []
     for k, pose in enumerate(poses_around(T_base_middle, T_tool_camera, distance_mm, tilt_deg, count)):

@@ -41,7 +41,9 @@ def result_kind(outcome: str) -> str:
 class CellStatus:
     """What the cell reports of itself: the status document and the Prometheus registry, read live."""
 
-    def __init__(self, controller: CellController, journal: Journal | None, images: ImageFolder | None, min_free_mb: float) -> None:
+    def __init__(
+        self, controller: CellController, journal: Journal | None, images: ImageFolder | None, min_free_mb: float
+    ) -> None:
         self.controller = controller
         self.journal = journal
         self.images = images
@@ -51,22 +53,38 @@ class CellStatus:
         self.last_cycle: dict[str, Any] | None = None
         self.registry = CollectorRegistry()
         r = self.registry
-        self.cycle_s = Histogram("wicket_cell_cycle_seconds", "A delivered wicket's own cycle, first close-up to transit height",
-                                 buckets=CYCLE_BUCKETS_S, registry=r)
+        self.cycle_s = Histogram(
+            "wicket_cell_cycle_seconds",
+            "A delivered wicket's own cycle, first close-up to transit height",
+            buckets=CYCLE_BUCKETS_S,
+            registry=r,
+        )
         self.picks = Counter("wicket_cell_picks", "Picks by result", ["result"], registry=r)
-        self.captures = Histogram("wicket_cell_captures_per_wicket", "Captures per wicket dealt with", buckets=CAPTURE_BUCKETS,
-                                  registry=r)
+        self.captures = Histogram(
+            "wicket_cell_captures_per_wicket", "Captures per wicket dealt with", buckets=CAPTURE_BUCKETS, registry=r
+        )
         for kind in self.counts:
             self.picks.labels(kind)  # every result shown from the start, at 0
         gauges: dict[str, tuple[str, Callable[[], float]]] = {
             "wicket_cell_state": ("PackML state (ISA-TR88 number)", lambda: float(self.unit.current)),
             "wicket_cell_mode": ("PackML mode (1 Production, 2 Maintenance, 3 Manual)", lambda: float(self.unit.mode)),
             "wicket_cell_alarm": ("The alarm code shown to the PLC (0: none)", lambda: float(self.unit.alarm)),
-            "wicket_cell_plc_heartbeat_age_seconds": ("Since the PLC's heartbeat last changed", controller.plc.heartbeat_age_s),
-            "wicket_cell_robot_safety_mode": ("The UR controller's safety mode (1 normal, 3 protective stop, 7 system e-stop)",
-                                              self._safety_mode),
-            "wicket_cell_journal_bytes": ("The journal file and its log", lambda: float(journal.size_bytes()) if journal else 0.0),
-            "wicket_cell_failed_captures_bytes": ("The saved failed captures", lambda: float(images.size_bytes()) if images else 0.0),
+            "wicket_cell_plc_heartbeat_age_seconds": (
+                "Since the PLC's heartbeat last changed",
+                controller.plc.heartbeat_age_s,
+            ),
+            "wicket_cell_robot_safety_mode": (
+                "The UR controller's safety mode (1 normal, 3 protective stop, 7 system e-stop)",
+                self._safety_mode,
+            ),
+            "wicket_cell_journal_bytes": (
+                "The journal file and its log",
+                lambda: float(journal.size_bytes()) if journal else 0.0,
+            ),
+            "wicket_cell_failed_captures_bytes": (
+                "The saved failed captures",
+                lambda: float(images.size_bytes()) if images else 0.0,
+            ),
             "wicket_cell_disk_free_bytes": ("Free space where the journal is", self._free_bytes),
         }
         for name, (documentation, read) in gauges.items():
@@ -86,8 +104,13 @@ class CellStatus:
         if kind == "delivered":
             cycle_s = result.ended_s - result.started_s
             self.cycle_s.observe(cycle_s)
-            self.last_cycle = {"recipe": result.recipe, "cycle_s": round(cycle_s, 2), "captures": result.captures,
-                               "grip_mm": result.grip_mm, "at": time.time()}
+            self.last_cycle = {
+                "recipe": result.recipe,
+                "cycle_s": round(cycle_s, 2),
+                "captures": result.captures,
+                "grip_mm": result.grip_mm,
+                "at": time.time(),
+            }
 
     def _safety_mode(self) -> float:
         """NaN while the link is down: a status request must not wait for (or start) a reconnection."""
@@ -114,15 +137,20 @@ class CellStatus:
         ok, problems = self.health()
         free_mb = self._free_bytes() / 1e6
         return {
-            "ok": ok, "problems": problems,
-            "state": State(self.unit.current).name, "mode": self.unit.mode.name, "alarm": self.unit.alarm,
-            "counters": dict(self.counts), "last_cycle": self.last_cycle,
+            "ok": ok,
+            "problems": problems,
+            "state": State(self.unit.current).name,
+            "mode": self.unit.mode.name,
+            "alarm": self.unit.alarm,
+            "counters": dict(self.counts),
+            "last_cycle": self.last_cycle,
             "robot_safety_mode": self._safety_mode(),
             "plc_heartbeat_age_s": round(self.controller.plc.heartbeat_age_s(), 2),
             "journal": str(self.journal.path) if self.journal else None,
             "journal_bytes": self.journal.size_bytes() if self.journal else 0,
             "failed_captures_bytes": self.images.size_bytes() if self.images else 0,
-            "disk_free_mb": round(free_mb, 1), "disk_low": free_mb < self.min_free_mb,
+            "disk_free_mb": round(free_mb, 1),
+            "disk_low": free_mb < self.min_free_mb,
             "journal_on_reserve": self.journal.on_reserve if self.journal else False,
             "journal_unwritten": self.journal.unwritten if self.journal else 0,
             "uptime_s": round(time.time() - self.started, 1),
@@ -145,7 +173,7 @@ class StatusServer:
     @property
     def address(self) -> str:
         host, port = self.server.server_address[:2]
-        return f"{host}:{port}"
+        return f"{host!s}:{port}"
 
     def start(self) -> None:
         self._thread.start()
@@ -163,13 +191,19 @@ def _handler(status: CellStatus) -> type[BaseHTTPRequestHandler]:
             path = self.path.split("?", 1)[0]
             if path == "/health":
                 ok, problems = status.health()
-                self._send(200 if ok else 503, "application/json", json.dumps({"ok": ok, "problems": problems}).encode())
+                self._send(
+                    200 if ok else 503, "application/json", json.dumps({"ok": ok, "problems": problems}).encode()
+                )
             elif path == "/status":
                 self._send(200, "application/json", json.dumps(status.document()).encode())
             elif path == "/metrics":
                 self._send(200, CONTENT_TYPE_LATEST, status.metrics())
             else:
-                self._send(404, "application/json", json.dumps({"error": f"no {path}; try /health, /status or /metrics"}).encode())
+                self._send(
+                    404,
+                    "application/json",
+                    json.dumps({"error": f"no {path}; try /health, /status or /metrics"}).encode(),
+                )
 
         def _send(self, code: int, kind: str, body: bytes) -> None:
             self.send_response(code)

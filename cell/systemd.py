@@ -17,7 +17,9 @@ def notify(*assignments: str) -> bool:
     with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as sock:
         try:
             sock.connect(address)
-            sock.send("\n".join(assignments).encode(), socket.MSG_DONTWAIT)  # a supervisor not reading must not stall the cell
+            sock.send(
+                "\n".join(assignments).encode(), socket.MSG_DONTWAIT
+            )  # a supervisor not reading must not stall the cell
         except OSError:
             return False
     return True

@@ -8,8 +8,8 @@ from typing import Protocol
 
 import numpy as np
 
-from drivers.robot import Robot
 from drivers.errors import DeviceTimeout
+from drivers.robot import Robot
 
 LIGHT_POLL_S = 0.002
 
@@ -62,7 +62,9 @@ class RingLight:
             deadline = time.monotonic() + self.on_timeout_s
             while not self.robot.digital_output(self.output):
                 if time.monotonic() > deadline:
-                    raise DeviceTimeout("ring light", f"digital output {self.output} not on after {self.on_timeout_s:g} s")
+                    raise DeviceTimeout(
+                        "ring light", f"digital output {self.output} not on after {self.on_timeout_s:g} s"
+                    )
                 time.sleep(LIGHT_POLL_S)
             return camera.capture(timeout_s)
         finally:

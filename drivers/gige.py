@@ -24,18 +24,24 @@ CONTROL_WAIT_S = 10.0  # GigE Vision's heartbeat timeout is 3 s by default: a de
 CONTROL_RETRY_S = 0.5
 PIXEL_FORMATS = {"Mono8": (0x01080001, np.uint8), "Mono16": (0x01100007, np.uint16)}
 WIDEST_PIXEL_BYTES = max(np.dtype(dtype).itemsize for _, dtype in PIXEL_FORMATS.values())
-CONTROL_CHECK_S = 0.5  # how often a capture waiting for its frame checks that the camera still takes this controller's orders
+CONTROL_CHECK_S = (
+    0.5  # how often a capture waiting for its frame checks that the camera still takes this controller's orders
+)
 # What a capture that timed out tells of its stream: no frame at all, or frames that never came whole.
-TIMEOUT_ACCOUNT = {"incomplete": "incomplete frames", "late_triggers": "unacknowledged triggers",
-                   "control_regained": "times control was taken back", "resent_packets": "packets resent",
-                   "missing_packets": "packets missing"}
+TIMEOUT_ACCOUNT = {
+    "incomplete": "incomplete frames",
+    "late_triggers": "unacknowledged triggers",
+    "control_regained": "times control was taken back",
+    "resent_packets": "packets resent",
+    "missing_packets": "packets missing",
+}
 STREAM_COUNTS = ("completed", "failures", "underruns", "resent_packets", "missing_packets")
 # GigE Vision bootstrap registers of stream channel 0: the host port, the packet size, the destination address.
 SCP_HOST_PORT, SCP_PACKET_SIZE, SCDA = 0x0D00, 0x0D04, 0x0D18
 CCP, CCP_PRIVILEGES = 0x0A00, 0b11  # the control channel privilege register: exclusive or control access held
 
 
-def _aravis():  # type: ignore[no-untyped-def]
+def _aravis() -> Any:
     import gi
 
     gi.require_version("Aravis", "0.8")
@@ -44,7 +50,7 @@ def _aravis():  # type: ignore[no-untyped-def]
     return Aravis
 
 
-def _holds_control(device) -> bool:  # type: ignore[no-untyped-def]
+def _holds_control(device: Any) -> bool:
     """Whether the camera still takes this controller's orders, asked of the camera itself: Aravis's own
     flag follows only at its next heartbeat, a second or more after the camera dropped the controller."""
     from gi.repository import GLib
@@ -57,7 +63,7 @@ def _holds_control(device) -> bool:  # type: ignore[no-untyped-def]
         return True
 
 
-def _take_control(device) -> bool:  # type: ignore[no-untyped-def]
+def _take_control(device: Any) -> bool:
     from gi.repository import GLib
 
     try:
@@ -73,8 +79,8 @@ class GigECamera:
         self.buffers = buffers
         self.packet_size = packet_size
         self.settings = CameraSettings()
-        self._camera = None
-        self._stream = None
+        self._camera: Any = None  # Aravis objects (PyGObject): untyped
+        self._stream: Any = None
         self._channel: dict[int, int] = {}  # the stream channel's registers as the stream set them
         self._frames = 0
         self._timeouts = 0
@@ -96,13 +102,15 @@ class GigECamera:
         while not device.is_controller() and not _take_control(device):
             if time.monotonic() > deadline:
                 self._camera = None
-                raise DeviceConnectionError(self.device, f"another controller has held the camera for {control_wait_s:g} s")
+                raise DeviceConnectionError(
+                    self.device, f"another controller has held the camera for {control_wait_s:g} s"
+                )
             log.warning("camera_control_held_elsewhere", device=self.device)
             time.sleep(CONTROL_RETRY_S)
         if self.packet_size:
             self._camera.gv_set_packet_size(self.packet_size)
 
-    def _require(self):  # type: ignore[no-untyped-def]
+    def _require(self) -> Any:
         if self._camera is None:
             raise DeviceConnectionError(self.device, "not open")
         return self._camera
@@ -111,7 +119,9 @@ class GigECamera:
         """Apply the settings (acquisition restarts); returns what the camera reports it took."""
         camera = self._require()
         if settings.pixel_format not in PIXEL_FORMATS:
-            raise CommandRefused(self.device, f"pixel format {settings.pixel_format!r}: expected one of {sorted(PIXEL_FORMATS)}")
+            raise CommandRefused(
+                self.device, f"pixel format {settings.pixel_format!r}: expected one of {sorted(PIXEL_FORMATS)}"
+            )
         try:
             if self._stream is not None:
                 camera.stop_acquisition()
@@ -126,8 +136,13 @@ class GigECamera:
             elif settings.trigger != "free":
                 raise CommandRefused(self.device, f"trigger {settings.trigger!r}: expected software or free")
             x, y, width, height = camera.get_region()
-            taken = CameraSettings(camera.get_exposure_time(), camera.get_gain(), (x, y, width, height),
-                                   settings.pixel_format, settings.trigger)
+            taken = CameraSettings(
+                camera.get_exposure_time(),
+                camera.get_gain(),
+                (x, y, width, height),
+                settings.pixel_format,
+                settings.trigger,
+            )
             if self._stream is None:
                 self._open_stream(camera)
             camera.start_acquisition()
@@ -167,9 +182,16 @@ class GigECamera:
             self._stream.push_buffer(buffer)
             self._trigger(camera)
         dtype = PIXEL_FORMATS[self.settings.pixel_format][1]
-        image = np.frombuffer(buffer.get_data(), dtype).reshape(buffer.get_image_height(), buffer.get_image_width()).copy()
-        frame = Frame(image, int(buffer.get_timestamp()) or time.time_ns(), self.settings.exposure_us,
-                      self.settings.gain, int(buffer.get_frame_id()))
+        image = (
+            np.frombuffer(buffer.get_data(), dtype).reshape(buffer.get_image_height(), buffer.get_image_width()).copy()
+        )
+        frame = Frame(
+            image,
+            int(buffer.get_timestamp()) or time.time_ns(),
+            self.settings.exposure_us,
+            self.settings.gain,
+            int(buffer.get_frame_id()),
+        )
         self._stream.push_buffer(buffer)
         self._frames += 1
         return frame
@@ -177,7 +199,9 @@ class GigECamera:
     def _since(self, before: dict[str, int]) -> str:
         """What the stream did during a capture that timed out: whether frames came at all, and whole."""
         after = self.statistics()
-        return "in that time " + ", ".join(f"{after[key] - before[key]} {label}" for key, label in TIMEOUT_ACCOUNT.items())
+        return "in that time " + ", ".join(
+            f"{after[key] - before[key]} {label}" for key, label in TIMEOUT_ACCOUNT.items()
+        )
 
     def _keep_control(self) -> bool:
         """True when control had to be taken back. A camera that has not heard this controller's heartbeat
@@ -190,8 +214,10 @@ class GigECamera:
         if _holds_control(device):
             return False
         if not _take_control(device):
-            raise DeviceConnectionError(self.device, "the camera dropped this controller (its heartbeat came late) "
-                                                     "and another controller holds it now")
+            raise DeviceConnectionError(
+                self.device,
+                "the camera dropped this controller (its heartbeat came late) and another controller holds it now",
+            )
         self._control_regained += 1
         log.warning("camera_control_regained", device=self.device)
         try:
@@ -222,9 +248,14 @@ class GigECamera:
         if self._stream is not None:
             Aravis = _aravis()
             counts = (*Aravis.Stream.get_statistics(self._stream), *Aravis.GvStream.get_statistics(self._stream))
-        return {"frames": self._frames, "timeouts": self._timeouts, "incomplete": self._incomplete,
-                "late_triggers": self._late_triggers, "control_regained": self._control_regained,
-                **{key: int(count) for key, count in zip(STREAM_COUNTS, counts, strict=True)}}
+        return {
+            "frames": self._frames,
+            "timeouts": self._timeouts,
+            "incomplete": self._incomplete,
+            "late_triggers": self._late_triggers,
+            "control_regained": self._control_regained,
+            **{key: int(count) for key, count in zip(STREAM_COUNTS, counts, strict=True)},
+        }
 
     def _open_stream(self, camera: Any) -> None:
         """The stream, on a port of its own, with buffers that hold the whole sensor in the widest pixel

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import structlog
 
-from drivers.robot import Robot
 from drivers.errors import GripError
+from drivers.robot import Robot
 
 log = structlog.get_logger("drivers.gripper")
 
@@ -54,7 +54,9 @@ class PinGripper:
         held, elapsed = self._wait(lambda fingers: not any(fingers), self.settings.open_timeout_s)
         if any(held):
             stuck = ", ".join(str(i + 1) for i, pin in enumerate(held) if pin)
-            raise GripError("gripper", f"finger {stuck} still reports a pin {self.settings.open_timeout_s:g} s after opening")
+            raise GripError(
+                "gripper", f"finger {stuck} still reports a pin {self.settings.open_timeout_s:g} s after opening"
+            )
         return self._within_budget("open", elapsed, self.settings.open_budget_s)
 
     def _wait(self, done: Callable[[tuple[bool, bool]], bool], timeout_s: float) -> tuple[tuple[bool, bool], float]:

@@ -21,8 +21,20 @@ from pymodbus.client import ModbusTcpClient
 from pymodbus.exceptions import ModbusException
 
 from drivers.errors import DeviceConnectionError, PlcHeartbeatLost
-from drivers.plc_interface import (CELL_AREA, CELL_WORDS, PLC_AREA, PLC_WORDS, CellWords, Command, CommandResult,
-                                  PlcWords, advanced, cell_words, plc_words, words)
+from drivers.plc_interface import (
+    CELL_AREA,
+    CELL_WORDS,
+    PLC_AREA,
+    PLC_WORDS,
+    CellWords,
+    Command,
+    CommandResult,
+    PlcWords,
+    advanced,
+    cell_words,
+    plc_words,
+    words,
+)
 
 log = structlog.get_logger("drivers.plc")
 
@@ -75,8 +87,14 @@ class PlcLink:
         self._heartbeat_stale = False
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="plc-link", daemon=True)
-        self._client = ModbusTcpClient(settings.host, port=settings.port, timeout=settings.timeout_s, retries=0,
-                                       reconnect_delay=0, reconnect_delay_max=0)
+        self._client = ModbusTcpClient(
+            settings.host,
+            port=settings.port,
+            timeout=settings.timeout_s,
+            retries=0,
+            reconnect_delay=0,
+            reconnect_delay_max=0,
+        )
         self.cycles = 0
         self.failures = 0
 
@@ -101,8 +119,9 @@ class PlcLink:
     def wicket_placed(self) -> None:
         """A wicket is released on the conveyor: placed_seq steps on (the PLC indexes the conveyor)."""
         with self._lock:
-            self._cell = replace(self._cell, placed_seq=(self._cell.placed_seq + 1) % 65536,
-                                 wickets_placed=self._cell.wickets_placed + 1)
+            self._cell = replace(
+                self._cell, placed_seq=(self._cell.placed_seq + 1) % 65536, wickets_placed=self._cell.wickets_placed + 1
+            )
 
     @property
     def plc(self) -> PlcWords | None:
@@ -192,8 +211,12 @@ class PlcLink:
         """placed_seq and wickets_placed as the PLC holds them from the cell's last write: a cell started
         again goes on from there, so that its restart is not taken for a placement."""
         try:
-            response = self._request("read cell words", lambda: self._client.read_holding_registers(
-                self.settings.base + CELL_AREA, count=CELL_WORDS, device_id=self.settings.device_id))
+            response = self._request(
+                "read cell words",
+                lambda: self._client.read_holding_registers(
+                    self.settings.base + CELL_AREA, count=CELL_WORDS, device_id=self.settings.device_id
+                ),
+            )
         except ExceptionAnswer as answer:  # a PLC that will not show them: count from zero
             log.warning("plc_cell_words_unread", reason=str(answer))
             return {}
@@ -215,8 +238,12 @@ class PlcLink:
         return response
 
     def _read(self) -> PlcWords:
-        response = self._request("read PLC words", lambda: self._client.read_holding_registers(
-            self.settings.base + PLC_AREA, count=PLC_WORDS, device_id=self.settings.device_id))
+        response = self._request(
+            "read PLC words",
+            lambda: self._client.read_holding_registers(
+                self.settings.base + PLC_AREA, count=PLC_WORDS, device_id=self.settings.device_id
+            ),
+        )
         if len(response.registers) != PLC_WORDS:
             raise RequestFailed(f"read PLC words: {len(response.registers)} registers, expected {PLC_WORDS}")
         return plc_words(response.registers)
@@ -229,8 +256,12 @@ class PlcLink:
         with self._lock:
             self._cell = replace(self._cell, cell_heartbeat=(self._cell.cell_heartbeat + 1) % 65536)
             outgoing = words(self._cell)
-        self._request("write cell words", lambda: self._client.write_registers(
-            self.settings.base + CELL_AREA, outgoing, device_id=self.settings.device_id))
+        self._request(
+            "write cell words",
+            lambda: self._client.write_registers(
+                self.settings.base + CELL_AREA, outgoing, device_id=self.settings.device_id
+            ),
+        )
         assert len(outgoing) == CELL_WORDS
         self.cycles += 1
 

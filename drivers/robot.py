@@ -10,9 +10,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
-from drivers.ur_interface import EMERGENCY_STOPS, SAFE_TO_RUN, SAFETY_FAULTS, RobotMode, SafetyMode, robot_mode_name, safety_name
+from drivers.ur_interface import (
+    EMERGENCY_STOPS,
+    SAFE_TO_RUN,
+    SAFETY_FAULTS,
+    RobotMode,
+    SafetyMode,
+    robot_mode_name,
+    safety_name,
+)
 from vision.geometry import Array
-
 
 
 @dataclass(frozen=True)
@@ -74,7 +81,7 @@ class Robot(Protocol):
 
     def joints(self) -> Array: ...
 
-    def move_joints(self, joints: Sequence[float], speed_rad_s: float, acceleration_rad_s2: float) -> None: ...
+    def move_joints(self, joints: Sequence[float] | Array, speed_rad_s: float, acceleration_rad_s2: float) -> None: ...
 
     def move_linear(self, T_base_tool: Array, speed_mm_s: float, acceleration_mm_s2: float) -> None: ...
 
@@ -82,7 +89,7 @@ class Robot(Protocol):
 
     def set_tcp(self, T_flange_tcp: Array) -> None: ...
 
-    def set_payload(self, mass_kg: float, cog_mm: Sequence[float]) -> None: ...
+    def set_payload(self, mass_kg: float, cog_mm: Sequence[float] | Array) -> None: ...
 
     def inverse_kinematics(self, T_base_tool: Array, near: Sequence[float] | None = None) -> Array | None: ...
 

@@ -26,9 +26,18 @@ from typing import Any, NamedTuple
 import numpy as np
 import structlog
 
+from drivers.errors import (
+    CommandRefused,
+    DeviceConnectionError,
+    DeviceError,
+    DeviceTimeout,
+    EmergencyStop,
+    MotionInterrupted,
+    ProtectiveStop,
+    SafetyFault,
+)
 from drivers.robot import SafetyState, SteadyPose
 from drivers.ur_interface import TOOL_SHIFT, RobotMode, RuntimeState, SafetyMode
-from drivers.errors import CommandRefused, DeviceConnectionError, DeviceError, DeviceTimeout, EmergencyStop, MotionInterrupted, ProtectiveStop, SafetyFault
 from vision.geometry import Array, pose_transform, transform_pose
 
 log = structlog.get_logger("drivers.ur")
@@ -83,10 +92,14 @@ class URRobot:
         self._stop_requested = threading.Event()
         self._moving_linear = False
         self._tcp = np.zeros(6)
-        self._stamp: tuple[object, float] = (None, 0.0)  # the state stream's last timestamp, and when it was new
+        self._stamp: tuple[float | None, float] = (None, 0.0)  # the state stream's last timestamp, and when it was new
         self._last_gap = NO_GAP  # the last gap in the stream over stale_s
-        self._first_stamp: tuple[float, float] | None = None  # the first packet's timestamp and when: the stream's clock rate
-        self._stall_gap_s: float | None = None  # a gap in the stream that ended with the program stopped, while it has not run since
+        self._first_stamp: tuple[float, float] | None = (
+            None  # the first packet's timestamp and when: the stream's clock rate
+        )
+        self._stall_gap_s: float | None = (
+            None  # a gap in the stream that ended with the program stopped, while it has not run since
+        )
         self._payload: tuple[float, list[float]] | None = None
 
     # ------------------------------------------------------------------ link
@@ -115,13 +128,19 @@ class URRobot:
         self._end_link()
         self._first_stamp = None  # a controller restarted meanwhile starts its clock again
         parent, child = socket.socketpair()
-        process = subprocess.Popen([sys.executable, "-m", "drivers.ur_link", self.host, str(child.fileno())],
-                                   pass_fds=[child.fileno()], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+        process = subprocess.Popen(
+            [sys.executable, "-m", "drivers.ur_link", self.host, str(child.fileno())],
+            pass_fds=[child.fileno()],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+        )
         child.close()
         pipe = Connection(parent.detach())
         try:
             if not pipe.poll(self.settings.connect_timeout_s):
-                raise DeviceConnectionError(self.device, f"no answer in {self.settings.connect_timeout_s:g} s while connecting")
+                raise DeviceConnectionError(
+                    self.device, f"no answer in {self.settings.connect_timeout_s:g} s while connecting"
+                )
             reply = pipe.recv()
         except (EOFError, OSError):
             reply = ("error", "EOFError", "the link process ended while connecting")
@@ -228,8 +247,11 @@ class URRobot:
         if not state.program_running:
             log.warning("robot_program_stopped", host=self.host, command=what)
             self._restart_program()
-            raise CommandRefused(self.device, f"{what}: the controller refused it and stopped the program "
-                                              "(target out of reach, beyond the limits or singular)")
+            raise CommandRefused(
+                self.device,
+                f"{what}: the controller refused it and stopped the program "
+                "(target out of reach, beyond the limits or singular)",
+            )
         raise CommandRefused(self.device, f"{what}: refused by the controller")
 
     def _raise_for(self, state: SafetyState, what: str) -> None:
@@ -269,8 +291,8 @@ class URRobot:
             stamp = float(status["timestamp"])
             if self._first_stamp is None:
                 self._first_stamp = (stamp, now)
-            if gap > self.settings.stale_s and self._stamp[0] is not None:  # the first packet ends no gap
-                before, seen = float(self._stamp[0]), self._stamp[1]  # type: ignore[arg-type]
+            before, seen = self._stamp
+            if gap > self.settings.stale_s and before is not None:  # the first packet ends no gap
                 self._last_gap = Gap(gap, now, before + self._stream_rate(before, seen) * gap / 2)
             if status["runtime_state"] == RuntimeState.PLAYING:
                 self._stall_gap_s = None
@@ -292,8 +314,11 @@ class URRobot:
         """A program found stopped that stopped during a stall of the stream (its watchdog's kicks and the
         cell's commands went unanswered with it) is the stall's timeout, not a refusal or an interruption."""
         if not state.program_running and self._stall_gap_s is not None:
-            raise DeviceTimeout(self.device, f"{what}: the controller's program stopped while no new state reached the "
-                                             f"cell for {self._stall_gap_s:.1f} s (its stream or the link stalled)")
+            raise DeviceTimeout(
+                self.device,
+                f"{what}: the controller's program stopped while no new state reached the "
+                f"cell for {self._stall_gap_s:.1f} s (its stream or the link stalled)",
+            )
 
     # ------------------------------------------------------------------ program
     def _wait_program(self) -> None:
@@ -318,8 +343,11 @@ class URRobot:
         self._raise_for(state, what)
         self._raise_if_stopped_by_a_stall(state, what)
         if not state.program_running:
-            raise MotionInterrupted(self.device, f"{what}: the controller's program had stopped (its RTDE watchdog "
-                                                 "expired, or it was stopped from outside)")
+            raise MotionInterrupted(
+                self.device,
+                f"{what}: the controller's program had stopped (its RTDE watchdog "
+                "expired, or it was stopped from outside)",
+            )
 
     def _restart_program(self) -> None:
         self._call("dashboard", "stop")
@@ -363,19 +391,42 @@ class URRobot:
             time.sleep(self.settings.poll_s)
 
     # ------------------------------------------------------------------ motion
-    def move_joints(self, joints: Sequence[float], speed_rad_s: float, acceleration_rad_s2: float) -> None:
+    def move_joints(self, joints: Sequence[float] | Array, speed_rad_s: float, acceleration_rad_s2: float) -> None:
         target = [float(q) for q in joints]
-        self._move("moveJ", target, speed_rad_s, acceleration_rad_s2, linear=False,
-                   arrived=lambda s: max(abs(a - b) for a, b in zip(s["q"], target)) <= self.settings.joint_tolerance_rad)
+        self._move(
+            "moveJ",
+            target,
+            speed_rad_s,
+            acceleration_rad_s2,
+            linear=False,
+            arrived=lambda s: (
+                max(abs(a - b) for a, b in zip(s["q"], target, strict=True)) <= self.settings.joint_tolerance_rad
+            ),
+        )
 
     def move_linear(self, T_base_tool: Array, speed_mm_s: float, acceleration_mm_s2: float) -> None:
         pose = transform_pose(T_base_tool, 0.001).tolist()
         goal = np.asarray(T_base_tool, dtype=float)
-        self._move("moveL", pose, speed_mm_s / 1000.0, acceleration_mm_s2 / 1000.0, linear=True,
-                   arrived=lambda s: _distance_mm(pose_transform(s["pose"], 1000.0), goal) <= self.settings.position_tolerance_mm)
+        self._move(
+            "moveL",
+            pose,
+            speed_mm_s / 1000.0,
+            acceleration_mm_s2 / 1000.0,
+            linear=True,
+            arrived=lambda s: (
+                _distance_mm(pose_transform(s["pose"], 1000.0), goal) <= self.settings.position_tolerance_mm
+            ),
+        )
 
-    def _move(self, command: str, target: list[float], speed: float, acceleration: float, linear: bool,
-              arrived: Callable[[dict[str, Any]], bool]) -> None:
+    def _move(
+        self,
+        command: str,
+        target: list[float],
+        speed: float,
+        acceleration: float,
+        linear: bool,
+        arrived: Callable[[dict[str, Any]], bool],
+    ) -> None:
         if not (math.isfinite(speed) and math.isfinite(acceleration)) or speed <= 0 or acceleration <= 0:
             raise CommandRefused(self.device, f"{command}: speed and acceleration must be positive")
         self._stop_requested.clear()
@@ -389,7 +440,9 @@ class URRobot:
             status = self._round_trip("status")  # a link lost mid-move is reported, not papered over
             now = time.monotonic()
             self._note_stream(status, command)
-            state = SafetyState(status["safety_mode"], status["robot_mode"], status["runtime_state"] == RuntimeState.PLAYING)
+            state = SafetyState(
+                status["safety_mode"], status["robot_mode"], status["runtime_state"] == RuntimeState.PLAYING
+            )
             self._raise_for(state, command)
             self._raise_if_stopped_by_a_stall(state, command)
             if not state.program_running:
@@ -423,7 +476,9 @@ class URRobot:
         the link down it does not reconnect first: the controller's watchdog has stopped the program."""
         self._stop_requested.set()
         if not self.connected:
-            raise DeviceConnectionError(self.device, "stop: not connected (the controller's RTDE watchdog stops the arm)")
+            raise DeviceConnectionError(
+                self.device, "stop: not connected (the controller's RTDE watchdog stops the arm)"
+            )
         with self._lock:
             command = "stopL" if self._moving_linear else "stopJ"
             self._call("control", command, self.settings.stop_deceleration, False)
@@ -434,7 +489,7 @@ class URRobot:
         self._checked("setTcp", self._call("control", "setTcp", tcp.tolist()))
         self._tcp = tcp
 
-    def set_payload(self, mass_kg: float, cog_mm: Sequence[float]) -> None:
+    def set_payload(self, mass_kg: float, cog_mm: Sequence[float] | Array) -> None:
         payload = (float(mass_kg), [float(c) / 1000.0 for c in cog_mm])
         self._checked("setPayload", self._call("control", "setPayload", *payload))
         self._payload = payload
@@ -471,8 +526,13 @@ class URRobot:
         """The TCP's pose (base frame) at these joints, by the controller's own (calibrated) kinematics."""
         with self._lock:
             try:
-                return pose_transform(self._six("getForwardKinematics", self._call("control", "getForwardKinematics",
-                                                                                    [float(q) for q in joints])), 1000.0)
+                return pose_transform(
+                    self._six(
+                        "getForwardKinematics",
+                        self._call("control", "getForwardKinematics", [float(q) for q in joints]),
+                    ),
+                    1000.0,
+                )
             except CommandRefused:
                 self._program_running("forward kinematics")
                 raise
@@ -502,10 +562,16 @@ class URRobot:
             self._unlock_protective_stop()
         if state.fault:
             self._call("dashboard", "restartSafety")
-            self._await("the safety system to restart", lambda s: s.safety_mode == SafetyMode.NORMAL, self.settings.power_timeout_s)
+            self._await(
+                "the safety system to restart",
+                lambda s: s.safety_mode == SafetyMode.NORMAL,
+                self.settings.power_timeout_s,
+            )
         if self._fresh_safety().robot_mode != RobotMode.RUNNING:
             self._call("dashboard", "powerOn")
-            self._await("power on", lambda s: s.robot_mode in (RobotMode.IDLE, RobotMode.RUNNING), self.settings.power_timeout_s)
+            self._await(
+                "power on", lambda s: s.robot_mode in (RobotMode.IDLE, RobotMode.RUNNING), self.settings.power_timeout_s
+            )
             self._call("dashboard", "brakeRelease")
             self._await("brake release", lambda s: s.robot_mode == RobotMode.RUNNING, self.settings.power_timeout_s)
         for _ in range(RESTART_ATTEMPTS):  # a state read just after a stall may still be an old one: look again
@@ -544,7 +610,9 @@ class URRobot:
                 if time.monotonic() > deadline:
                     raise ProtectiveStop(self.device, f"unlock refused until the timeout: {refusal}") from refusal
                 time.sleep(0.5)
-        self._await("the protective stop to clear", lambda s: s.safety_mode == SafetyMode.NORMAL, self.settings.unlock_timeout_s)
+        self._await(
+            "the protective stop to clear", lambda s: s.safety_mode == SafetyMode.NORMAL, self.settings.unlock_timeout_s
+        )
 
     def _await(self, what: str, condition: Callable[[SafetyState], bool], timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s

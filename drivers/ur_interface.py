@@ -51,9 +51,15 @@ SAFETY_FAULTS = frozenset({SafetyMode.VIOLATION, SafetyMode.FAULT})
 SAFE_TO_RUN = frozenset({SafetyMode.NORMAL, SafetyMode.REDUCED})
 
 SAFETY_STATUS_BIT = {  # the bit of safety_status_bits set in each mode
-    SafetyMode.NORMAL: 0, SafetyMode.REDUCED: 1, SafetyMode.PROTECTIVE_STOP: 2, SafetyMode.RECOVERY: 3,
-    SafetyMode.SAFEGUARD_STOP: 4, SafetyMode.SYSTEM_EMERGENCY_STOP: 5, SafetyMode.ROBOT_EMERGENCY_STOP: 6,
-    SafetyMode.VIOLATION: 8, SafetyMode.FAULT: 9,
+    SafetyMode.NORMAL: 0,
+    SafetyMode.REDUCED: 1,
+    SafetyMode.PROTECTIVE_STOP: 2,
+    SafetyMode.RECOVERY: 3,
+    SafetyMode.SAFEGUARD_STOP: 4,
+    SafetyMode.SYSTEM_EMERGENCY_STOP: 5,
+    SafetyMode.ROBOT_EMERGENCY_STOP: 6,
+    SafetyMode.VIOLATION: 8,
+    SafetyMode.FAULT: 9,
 }
 EMERGENCY_STOPPED_BIT = 7  # safety_status_bits: set in either emergency stop
 ROBOT_STATUS_POWER_ON_BIT = 0  # robot_status_bits
@@ -111,9 +117,29 @@ class ScriptCommand(IntEnum):
 
 # The script answers these at once, ready for the next, without a "done": ur-rtde streams them.
 # 67 to 69 and 71 are real-time commands of the same script this project never sends.
-REALTIME_COMMANDS: frozenset[int] = frozenset({
-    ScriptCommand.FORCE_MODE, ScriptCommand.SPEEDJ, ScriptCommand.SPEEDL, ScriptCommand.SERVOJ, ScriptCommand.SERVOL, ScriptCommand.TOOL_CONTACT, ScriptCommand.GET_STEPTIME,
-    ScriptCommand.GET_ACTUAL_JOINT_POSITIONS_HISTORY, ScriptCommand.GET_JOINT_TORQUES, ScriptCommand.GET_ACTUAL_TOOL_FLANGE_POSE, ScriptCommand.DIRECT_TORQUE,
-    67, 68, 69, ScriptCommand.GET_JACOBIAN, 71,
-})
-MOVE_COMMANDS = {ScriptCommand.MOVEJ: "moveJ", ScriptCommand.MOVEJ_IK: "moveJ_IK", ScriptCommand.MOVEL: "moveL", ScriptCommand.MOVEL_FK: "moveL_FK"}
+REALTIME_COMMANDS: frozenset[int] = frozenset(
+    {
+        ScriptCommand.FORCE_MODE,
+        ScriptCommand.SPEEDJ,
+        ScriptCommand.SPEEDL,
+        ScriptCommand.SERVOJ,
+        ScriptCommand.SERVOL,
+        ScriptCommand.TOOL_CONTACT,
+        ScriptCommand.GET_STEPTIME,
+        ScriptCommand.GET_ACTUAL_JOINT_POSITIONS_HISTORY,
+        ScriptCommand.GET_JOINT_TORQUES,
+        ScriptCommand.GET_ACTUAL_TOOL_FLANGE_POSE,
+        ScriptCommand.DIRECT_TORQUE,
+        67,
+        68,
+        69,
+        ScriptCommand.GET_JACOBIAN,
+        71,
+    }
+)
+MOVE_COMMANDS: dict[int, str] = {
+    ScriptCommand.MOVEJ: "moveJ",
+    ScriptCommand.MOVEJ_IK: "moveJ_IK",
+    ScriptCommand.MOVEL: "moveL",
+    ScriptCommand.MOVEL_FK: "moveL_FK",
+}

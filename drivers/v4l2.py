@@ -53,8 +53,13 @@ class V4L2Camera:
         capture.set(cv2.CAP_PROP_EXPOSURE, settings.exposure_us / 100.0)  # V4L2 exposure_absolute is in 100 us
         capture.set(cv2.CAP_PROP_GAIN, settings.gain)
         width, height = int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT))
-        self.settings = CameraSettings(capture.get(cv2.CAP_PROP_EXPOSURE) * 100.0, capture.get(cv2.CAP_PROP_GAIN),
-                                       (0, 0, width, height), settings.pixel_format, "free")
+        self.settings = CameraSettings(
+            capture.get(cv2.CAP_PROP_EXPOSURE) * 100.0,
+            capture.get(cv2.CAP_PROP_GAIN),
+            (0, 0, width, height),
+            settings.pixel_format,
+            "free",
+        )
         return self.settings
 
     def capture(self, timeout_s: float) -> Frame:

@@ -14,7 +14,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-
 PRIVATE_MOUNTS = "WICKET_CELL_PRIVATE_MOUNTS"  # set by `command` inside the namespaces it makes
 
 

@@ -23,8 +23,9 @@ def simulator(*args: str) -> Iterator[subprocess.Popen]:
     """Start `wicket-cell sim ARGS`, wait for its `ready` line; stop it by its PID, and check its exit.
 
     Its output is drained all along (a full pipe would stall it), the last lines kept for the error."""
-    process = subprocess.Popen([sys.executable, "-m", "cell.cli", "sim", *args],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "cell.cli", "sim", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     tail: deque[str] = deque(maxlen=TAIL_LINES)
     drains = []
     try:
@@ -33,7 +34,10 @@ def simulator(*args: str) -> Iterator[subprocess.Popen]:
         if "ready" not in line:
             process.wait(timeout=10)
             raise RuntimeError(f"sim {' '.join(args)} did not start: {line.strip()} {process.stderr.read().strip()}")
-        drains = [threading.Thread(target=tail.extend, args=(stream,), daemon=True) for stream in (process.stdout, process.stderr)]
+        drains = [
+            threading.Thread(target=tail.extend, args=(stream,), daemon=True)
+            for stream in (process.stdout, process.stderr)
+        ]
         for drain in drains:
             drain.start()
         yield process
@@ -64,7 +68,9 @@ def ur_simulator(host: str, *args: str, speedup: float = 1.0) -> Iterator[URCont
 POLL_MAX_S = 0.1  # a long wait polls no faster: each poll is a request the simulators answer on the same cores
 
 
-def wait_until(condition: Callable[[], bool], timeout_s: float = 5.0, what: str = "the condition", poll_s: float = 0.01) -> None:
+def wait_until(
+    condition: Callable[[], bool], timeout_s: float = 5.0, what: str = "the condition", poll_s: float = 0.01
+) -> None:
     """Poll (bounded) until the condition holds: state crosses a stream before a client sees it.
 
     The pause starts at `poll_s` and doubles up to POLL_MAX_S: a short wait ends soon after its

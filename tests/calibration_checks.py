@@ -33,8 +33,13 @@ OFF = make_transform(axis_angle_matrix([1.0, 1.0, 0.0], np.radians(1.5)), [4.0, 
 
 def calibrate(*args: str) -> tuple[int, dict | None, str]:
     """`wicket-cell calibrate ARGS --json`: its exit code, the JSON it printed, and its error output."""
-    result = subprocess.run([sys.executable, "-m", "cell.cli", "calibrate", *args, "--json"], cwd=ROOT, capture_output=True,
-                            text=True, timeout=600)
+    result = subprocess.run(
+        [sys.executable, "-m", "cell.cli", "calibrate", *args, "--json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     lines = result.stdout.splitlines()
     start = next((k for k, line in enumerate(lines) if line.startswith("{")), None)  # the object may span lines
     return result.returncode, json.loads("\n".join(lines[start:])) if start is not None else None, result.stderr[-3000:]
@@ -43,7 +48,10 @@ def calibrate(*args: str) -> tuple[int, dict | None, str]:
 def main() -> int:
     assert private(), "run me inside unshare -n"
     out: dict = {}
-    with tempfile.TemporaryDirectory() as folder, simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11", "--board", f"10x7:20@{LOOK_AT}"):
+    with (
+        tempfile.TemporaryDirectory() as folder,
+        simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11", "--board", f"10x7:20@{LOOK_AT}"),
+    ):
         work = Path(folder)
         twin = SimulatorControl("127.0.0.1", 5600)
         try:
@@ -57,15 +65,49 @@ def main() -> int:
         out["check_off"] = calibrate("check", "--config", str(off))
         out["check_true"] = calibrate("check", "--config", str(ROOT / "config" / "cell-twin.yaml"))
         found = work / "found.yaml"
-        out["hand_eye"] = calibrate("hand-eye", "--config", str(off), "--look-at", LOOK_AT, *BOARD_OPTIONS, "-o", str(found),
-                                    "--save", str(work / "views"))
+        out["hand_eye"] = calibrate(
+            "hand-eye",
+            "--config",
+            str(off),
+            "--look-at",
+            LOOK_AT,
+            *BOARD_OPTIONS,
+            "-o",
+            str(found),
+            "--save",
+            str(work / "views"),
+        )
         out["found"] = found.read_text() if found.exists() else ""
-        out["hand_eye_files"] = calibrate("hand-eye", "--poses", str(work / "views" / "poses.csv"), "--camera",
-                                          str(ROOT / "config" / "camera-8mm.yaml"), *BOARD_OPTIONS, "-o", str(work / "again.yaml"))
-        out["check_fixed"] = calibrate("check", "--config", str(off), "--hand-eye", str(found))  # the file the cell reads
-        out["image_distance"] = calibrate("image-distance", "--config", str(ROOT / "config" / "cell-twin.yaml"), "--look-at", LOOK_AT,
-                                          "--pattern", "9x6", "--square-mm", "20", "--dz-mm", "100", "--step-mm", "20",
-                                          "--images", "12")
+        out["hand_eye_files"] = calibrate(
+            "hand-eye",
+            "--poses",
+            str(work / "views" / "poses.csv"),
+            "--camera",
+            str(ROOT / "config" / "camera-8mm.yaml"),
+            *BOARD_OPTIONS,
+            "-o",
+            str(work / "again.yaml"),
+        )
+        out["check_fixed"] = calibrate(
+            "check", "--config", str(off), "--hand-eye", str(found)
+        )  # the file the cell reads
+        out["image_distance"] = calibrate(
+            "image-distance",
+            "--config",
+            str(ROOT / "config" / "cell-twin.yaml"),
+            "--look-at",
+            LOOK_AT,
+            "--pattern",
+            "9x6",
+            "--square-mm",
+            "20",
+            "--dz-mm",
+            "100",
+            "--step-mm",
+            "20",
+            "--images",
+            "12",
+        )
     print(json.dumps({"calibration": out}))
     return 0
 

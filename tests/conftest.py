@@ -6,11 +6,11 @@ from pathlib import Path
 
 import pytest
 
+from simulators.scene.render import Optics, Renderer
+from tests.sims import TWIN_GROUP
 from vision.camera import CameraModel
 from vision.config import load_camera, load_recipes
 from vision.recipes import RecipeBook
-from simulators.scene.render import Optics, Renderer
-from tests.sims import TWIN_GROUP
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,8 +23,11 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     cores between two UR controllers, two renderers and two cells."""
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
-            item.add_marker(pytest.mark.xdist_group(item.module.__name__ if item.module else item.nodeid))
-    items.sort(key=lambda item: item.get_closest_marker("xdist_group").args[0] != TWIN_GROUP)  # stable: files keep their order
+            module = getattr(item, "module", None)  # a test function's; other items have none
+            item.add_marker(pytest.mark.xdist_group(module.__name__ if module else item.nodeid))
+    items.sort(
+        key=lambda item: item.get_closest_marker("xdist_group").args[0] != TWIN_GROUP
+    )  # stable: files keep their order
 
 
 @pytest.fixture(scope="session")

@@ -15,11 +15,11 @@ from pathlib import Path
 from cell.config import load_cell
 from cell.controller import CellController
 from cell.journal import Journal
+from drivers.plc_interface import State
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator, wait_until
 from tests.sims import ROOT
-from drivers.plc_interface import State
 
 
 def main() -> int:
@@ -38,16 +38,27 @@ def main() -> int:
             plc.request("command", name="Start")
             wait_until(lambda: plc.state()["cell"]["state"] == State.COMPLETE, timeout_s=600.0, what="Complete")
             states.append("COMPLETE")
-            wait_until(lambda: plc.state()["delivered"] == plc.state()["cell"]["placed_seq"], timeout_s=30.0,
-                       what="the conveyor's index after the last wicket")
+            wait_until(
+                lambda: plc.state()["delivered"] == plc.state()["cell"]["placed_seq"],
+                timeout_s=30.0,
+                what="the conveyor's index after the last wicket",
+            )
             words = plc.state()
         finally:
             controller.close()
         truth = twin.request("truth")
-    print(json.dumps({"states": states, "history": [s.name for s in controller.unit.history],
-                      "results": [r.__dict__ for r in controller.results], "plc": words,
-                      "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")},
-                      "journal": {table: journal.rows(table) for table in ("pallets", "picks", "events")}}))
+    print(
+        json.dumps(
+            {
+                "states": states,
+                "history": [s.name for s in controller.unit.history],
+                "results": [r.__dict__ for r in controller.results],
+                "plc": words,
+                "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")},
+                "journal": {table: journal.rows(table) for table in ("pallets", "picks", "events")},
+            }
+        )
+    )
     return 0
 
 

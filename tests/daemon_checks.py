@@ -61,7 +61,10 @@ def main() -> int:
     except Exception:
         traceback.print_exc()
         log = work / "daemon.log"
-        print("the daemon's log, as it ended:\n" + (log.read_text()[-LOG_SHOWN:] if log.exists() else "(none)"), file=sys.stderr)
+        print(
+            "the daemon's log, as it ended:\n" + (log.read_text()[-LOG_SHOWN:] if log.exists() else "(none)"),
+            file=sys.stderr,
+        )
         return 1
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -87,8 +90,9 @@ def check(work: Path) -> int:
 
     with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
         plc, twin = SimulatorControl("127.0.0.1", 5502), SimulatorControl("127.0.0.1", 5600)
-        service = CellService(work / "state", work / "daemon.log",
-                              env={"NOTIFY_SOCKET": str(work / "notify"), "WATCHDOG_USEC": "1000000"})
+        service = CellService(
+            work / "state", work / "daemon.log", env={"NOTIFY_SOCKET": str(work / "notify"), "WATCHDOG_USEC": "1000000"}
+        )
         try:
             service.start()
             health = service.get("/health")
@@ -108,8 +112,12 @@ def check(work: Path) -> int:
             restarted = service.wait_state(("HELD", "STOPPED"), 60)
             plc.request("fault", name="conveyor_stopped", on=False)
             plc.request("command", name="Unhold")
-            wait_until(lambda: len(twin.request("truth")["deliveries"]) > len(after_term["deliveries"]), 120,
-                       "the held wicket hung", poll_s=0.1)
+            wait_until(
+                lambda: len(twin.request("truth")["deliveries"]) > len(after_term["deliveries"]),
+                120,
+                "the held wicket hung",
+                poll_s=0.1,
+            )
             service.wait_state(("COMPLETE", "HELD", "ABORTED", "SUSPENDED"), 600)
             first_pallet = twin.request("truth")
             plc.request("pallet", action="arrive")  # the next pallet, as the line brings it
@@ -118,18 +126,45 @@ def check(work: Path) -> int:
             service.wait_state(("IDLE",), 120)
             plc.request("command", name="Start")
             service.wait_state(("COMPLETE", "HELD", "ABORTED", "SUSPENDED"), 600)
-            status_text = subprocess.run([sys.executable, "-m", "cell.cli", "status", "--url", STATUS_URL],
-                                         cwd=ROOT, capture_output=True, text=True)
+            status_text = subprocess.run(
+                [sys.executable, "-m", "cell.cli", "status", "--url", STATUS_URL],
+                cwd=ROOT,
+                capture_output=True,
+                text=True,
+            )
             final_status = service.status()
             final_rc = service.terminate()
             plc_counted = plc.state()["delivered"]
             truth = twin.request("truth")
-            journal = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "picks", "--journal", str(journal_file),
-                                      "--csv", "--limit", "0"], cwd=ROOT, capture_output=True, text=True)
-            pallets = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "pallets", "--journal", str(journal_file),
-                                      "--csv"], cwd=ROOT, capture_output=True, text=True)
-            alarms = subprocess.run([sys.executable, "-m", "cell.cli", "journal", "alarms", "--journal", str(journal_file)],
-                                    cwd=ROOT, capture_output=True, text=True)
+            journal = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "cell.cli",
+                    "journal",
+                    "picks",
+                    "--journal",
+                    str(journal_file),
+                    "--csv",
+                    "--limit",
+                    "0",
+                ],
+                cwd=ROOT,
+                capture_output=True,
+                text=True,
+            )
+            pallets = subprocess.run(
+                [sys.executable, "-m", "cell.cli", "journal", "pallets", "--journal", str(journal_file), "--csv"],
+                cwd=ROOT,
+                capture_output=True,
+                text=True,
+            )
+            alarms = subprocess.run(
+                [sys.executable, "-m", "cell.cli", "journal", "alarms", "--journal", str(journal_file)],
+                cwd=ROOT,
+                capture_output=True,
+                text=True,
+            )
             placed = released_unannounced(service, plc, journal_file, truth["pallets"])
         finally:
             service.close()
@@ -137,19 +172,34 @@ def check(work: Path) -> int:
             control.close()
     listening.set()
     listener.join(timeout=2)
-    print(json.dumps({
-        "health": [health[0], json.loads(health[1])] if health else None, "first_status": first_status,
-        "metrics": metrics[1].decode() if metrics else "", "suspended": suspended, "held_at_term": held_at_term, "terminated": terminated, "after_term": after_term,
-        "notifications": heard, "restarted": restarted, "final_status": final_status, "final_rc": final_rc,
-        "status_text": [status_text.returncode, status_text.stdout, status_text.stderr],
-        "journal_csv": [journal.returncode, journal.stdout, journal.stderr],
-        "alarms": [alarms.returncode, alarms.stdout, alarms.stderr],
-        "first_pallet": {k: first_pallet[k] for k in ("deliveries", "drops", "held")},
-        "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "held", "pallets")}, "plc_counted": plc_counted,
-        "released_unannounced": placed,
-        "pallets": list(csv.DictReader(io.StringIO(pallets.stdout))) if pallets.returncode == 0 else pallets.stderr,
-        "log": (work / "daemon.log").read_text()[-200_000:],
-    }))
+    print(
+        json.dumps(
+            {
+                "health": [health[0], json.loads(health[1])] if health else None,
+                "first_status": first_status,
+                "metrics": metrics[1].decode() if metrics else "",
+                "suspended": suspended,
+                "held_at_term": held_at_term,
+                "terminated": terminated,
+                "after_term": after_term,
+                "notifications": heard,
+                "restarted": restarted,
+                "final_status": final_status,
+                "final_rc": final_rc,
+                "status_text": [status_text.returncode, status_text.stdout, status_text.stderr],
+                "journal_csv": [journal.returncode, journal.stdout, journal.stderr],
+                "alarms": [alarms.returncode, alarms.stdout, alarms.stderr],
+                "first_pallet": {k: first_pallet[k] for k in ("deliveries", "drops", "held")},
+                "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "held", "pallets")},
+                "plc_counted": plc_counted,
+                "released_unannounced": placed,
+                "pallets": list(csv.DictReader(io.StringIO(pallets.stdout)))
+                if pallets.returncode == 0
+                else pallets.stderr,
+                "log": (work / "daemon.log").read_text()[-200_000:],
+            }
+        )
+    )
     return 0
 
 

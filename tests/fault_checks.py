@@ -22,7 +22,9 @@ PLAN = [("disk_full", "approach"), ("plc_silent", "shots"), ("watchdog_expired",
 def sigterm_with_the_devices_gone() -> dict:
     """The twin (robot, PLC, camera) stopped while the cell re-centers over a pin, then SIGTERM: the
     daemon must exit, and within the unit file's TimeoutStopSec (else systemd kills it)."""
-    limit_s = float(re.search(r"^TimeoutStopSec=(\d+)", (ROOT / "deploy" / "wicket-cell.service").read_text(), re.M).group(1))  # type: ignore[union-attr]
+    limit_s = float(
+        re.search(r"^TimeoutStopSec=(\d+)", (ROOT / "deploy" / "wicket-cell.service").read_text(), re.M).group(1)
+    )
     with TwinCell(11, "1:s2-small", 3.0) as cell:
         working = cell.to_work()
         phase = cell.wait_phase("recentering", 120.0)
@@ -40,8 +42,14 @@ def sigterm_with_the_devices_gone() -> dict:
             code = cell.service.terminate(timeout_s=limit_s)
         except subprocess.TimeoutExpired:
             code = None
-        return {"working": working, "phase": phase, "safety_modes": safety_modes, "exit_code": code, "limit_s": limit_s,
-                "stopped_s": round(time.monotonic() - started, 1)}
+        return {
+            "working": working,
+            "phase": phase,
+            "safety_modes": safety_modes,
+            "exit_code": code,
+            "limit_s": limit_s,
+            "stopped_s": round(time.monotonic() - started, 1),
+        }
 
 
 def main() -> int:

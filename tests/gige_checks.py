@@ -13,22 +13,23 @@ import threading
 import numpy as np
 
 from drivers.camera import CameraSettings
+from drivers.errors import DeviceConnectionError, DeviceTimeout
 from drivers.gige import SCP_HOST_PORT, GigECamera, _aravis
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator
-from drivers.errors import DeviceConnectionError, DeviceTimeout
 
 CONTROL_PORT = 3957
 
 
-def _matches(camera_image: np.ndarray, sim: SimulatorControl, exposure_us: int, gain: int,
-             region: tuple[int, int, int, int]) -> bool:
+def _matches(
+    camera_image: np.ndarray, sim: SimulatorControl, exposure_us: int, gain: int, region: tuple[int, int, int, int]
+) -> bool:
     """The frame equals the simulator's own render of it, pixel for pixel (checked on sampled rows and the sum)."""
     reference = sim.request("frame", exposure_us=exposure_us, gain=gain, rows=True, step=1)
     x, y, w, h = region
     full = np.array(reference["rows"], dtype=np.uint8)
-    return bool(np.array_equal(full[y:y + h, x:x + w], camera_image))
+    return bool(np.array_equal(full[y : y + h, x : x + w], camera_image))
 
 
 def control_during_render(camera: GigECamera, sim: SimulatorControl) -> dict[str, object]:
@@ -85,23 +86,29 @@ def main() -> int:
         sim.fault("packet_loss", ratio=0.005)  # about 70 % of frames lose a packet
         lossy = [camera.capture(10.0) for _ in range(8)]
         out["lossy"] = {"captured": len(lossy), "statistics": camera.statistics()}
-        out["timeouts"] = {}
-        for ratio in (1.0, 0.3):  # every packet lost; so many lost that no frame comes whole (the fake camera resends none)
+        timeouts: dict[str, str] = {}
+        out["timeouts"] = timeouts
+        for ratio in (
+            1.0,
+            0.3,
+        ):  # every packet lost; so many lost that no frame comes whole (the fake camera resends none)
             sim.fault("packet_loss", ratio=ratio)
             try:
                 camera.capture(1.0)
-                out["timeouts"][str(ratio)] = "captured"
+                timeouts[str(ratio)] = "captured"
             except DeviceTimeout as timeout:
-                out["timeouts"][str(ratio)] = str(timeout)
+                timeouts[str(ratio)] = str(timeout)
         sim.fault("packet_loss", ratio=0.0)
         sim.fault("stall", seconds=4.0)  # past the camera's 3 s heartbeat timeout: it drops this controller
         stalled = camera.capture(10.0)  # the frame the stall delayed (or one a trigger left pending before it)
         after_stall = camera.capture(10.0)
         ports.append(sim.state()["stream_port"])
         out["stream_ports"] = ports
-        out["stall"] = {"shapes": [list(stalled.image.shape), list(after_stall.image.shape)],
-                        "statistics": camera.statistics(),
-                        "matches": _matches(after_stall.image, sim, 10_000, 0, (0, 0, 1600, 1200))}
+        out["stall"] = {
+            "shapes": [list(stalled.image.shape), list(after_stall.image.shape)],
+            "statistics": camera.statistics(),
+            "matches": _matches(after_stall.image, sim, 10_000, 0, (0, 0, 1600, 1200)),
+        }
         camera.close()
         holder = GigECamera("127.0.0.1")
         holder.open()

@@ -16,9 +16,9 @@ import sys
 import tempfile
 from pathlib import Path
 
+from cell.alarms import DiskFull, JournalError
 from cell.journal import RESERVE_SUFFIX, Journal
 from simulators.netns import private_mounts
-from cell.alarms import DiskFull, JournalError
 
 DISK_KB = 1024
 RESERVE_BYTES = 256 * 1024
@@ -52,7 +52,7 @@ def child(folder: Path) -> None:
     pallet = journal.pallet_started(plc_seq=3)
     pick = journal.pick_started(pallet, journal.wicket_found(pallet, "s2-small", [1.0, 2.0, 3.0]))
     journal.pick_phase(pick, "placing", placed_seq=7)
-    seen = {"reserve_made": (folder / ("journal.sqlite" + RESERVE_SUFFIX)).stat().st_size}
+    seen: dict[str, object] = {"reserve_made": (folder / ("journal.sqlite" + RESERVE_SUFFIX)).stat().st_size}
     _fill(folder)
     seen["new_work_on_the_full_disk"] = _error(lambda: journal.pick_started(pallet, 1))
     seen["pick_end"] = _error(lambda: journal.pick_ended(pick, "delivered", 8.2, 3))
@@ -69,8 +69,12 @@ def main() -> int:
     folder = Path(tempfile.mkdtemp(prefix="journal-full-"))
     subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={DISK_KB}k", "tmpfs", str(folder)], check=True)
     try:
-        killed = subprocess.run([sys.executable, "-m", "tests.journal_checks", "child", str(folder)],
-                                capture_output=True, text=True, timeout=60)
+        killed = subprocess.run(
+            [sys.executable, "-m", "tests.journal_checks", "child", str(folder)],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert killed.stdout.strip(), f"the writer printed nothing: {killed.stderr[-3000:]}"
         before_kill = json.loads(killed.stdout.strip().splitlines()[-1])
         journal = Journal(folder / "journal.sqlite", reserve_bytes=RESERVE_BYTES)  # the disk still full

@@ -31,7 +31,9 @@ SWING_TO_Q = [-1.956, -0.547, 1.602, -3.032, -1.736, -0.469]
 def wall_swing(cycle: PickCycle, robot: URRobot, twin: SimulatorControl) -> dict:
     """The cycle's moves from the one close-up to the other, and what the twin saw touch."""
     config = cycle.config
-    camera_at = [cycle.T_pallet_base @ robot.forward_kinematics(q) @ config.T_tool_camera for q in (SWING_FROM_Q, SWING_TO_Q)]
+    camera_at = [
+        cycle.T_pallet_base @ robot.forward_kinematics(q) @ config.T_tool_camera for q in (SWING_FROM_Q, SWING_TO_Q)
+    ]
     ur = URControl("127.0.0.1")
     cycle.capture_from(camera_at[0])
     before = len(ur.moves())
@@ -64,10 +66,20 @@ def main() -> int:
             camera.close()
             robot.close()
         twin.close()
-    print(json.dumps({"on_pallet": on_pallet, "found": len(found), "overview_captures": overview_captures,
-                      "overview_shots": overview_shots, "overview_skipped": [r.outcome for r in overview.skipped],
-                      "results": results, "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")},
-                      "wall_swing": swing}))
+    print(
+        json.dumps(
+            {
+                "on_pallet": on_pallet,
+                "found": len(found),
+                "overview_captures": overview_captures,
+                "overview_shots": overview_shots,
+                "overview_skipped": [r.outcome for r in overview.skipped],
+                "results": results,
+                "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")},
+                "wall_swing": swing,
+            }
+        )
+    )
     return 0
 
 

@@ -20,12 +20,12 @@ import numpy as np
 
 from cell.config import load_cell
 from cell.controller import CellController
+from drivers.plc_interface import State
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator, wait_until
 from simulators.ur.control import URControl
 from tests.sims import ROOT, twin_config
-from drivers.plc_interface import State
 
 SEED, PALLET = "24", "1:s6-xlarge"
 TWIN = ROOT / "config" / "cell-twin.yaml"
@@ -36,7 +36,11 @@ class Cell:
 
     def __init__(self, controller: CellController) -> None:
         self.controller = controller
-        self.plc, self.twin, self.ur = SimulatorControl("127.0.0.1", 5502), SimulatorControl("127.0.0.1", 5600), URControl("127.0.0.1")
+        self.plc, self.twin, self.ur = (
+            SimulatorControl("127.0.0.1", 5502),
+            SimulatorControl("127.0.0.1", 5600),
+            URControl("127.0.0.1"),
+        )
         self.seen: list[tuple[str, int]] = []  # (state, alarm) as the PLC saw them, each change once
 
     def words(self) -> dict[str, Any]:
@@ -53,7 +57,9 @@ class Cell:
         return int(self.words()["command_result"])
 
     def wait(self, *states: State, timeout_s: float = 240.0) -> str:
-        wait_until(lambda: self.words()["state"] in states, timeout_s=timeout_s, what=" or ".join(s.name for s in states))
+        wait_until(
+            lambda: self.words()["state"] in states, timeout_s=timeout_s, what=" or ".join(s.name for s in states)
+        )
         return State(self.words()["state"]).name
 
     def reset_and_start(self) -> None:
@@ -65,16 +71,24 @@ class Cell:
     def reset_done(self) -> None:
         """Idle after a Reset; a Reset that aborted says so at once, with its alarm, rather than at the timeout."""
         reached = self.wait(State.IDLE, State.ABORTED)
-        assert reached == "IDLE", (f"Reset ended {reached} with alarm {self.words()['alarm']}; "
-                                   f"the UR simulator's last events: {self.ur.state()['events'][-6:]}")
+        assert reached == "IDLE", (
+            f"Reset ended {reached} with alarm {self.words()['alarm']}; "
+            f"the UR simulator's last events: {self.ur.state()['events'][-6:]}"
+        )
 
     def report(self, **extra: Any) -> dict[str, Any]:
         truth = self.twin.request("truth")
-        return {"seen": self.seen, "history": [s.name for s in self.controller.unit.history],
-                "results": [r.__dict__ for r in self.controller.results],
-                "deliveries": len(truth["deliveries"]), "drops": len(truth["drops"]), "collisions": truth["collisions"],
-                "takeable_left": sum(1 for w in truth["wickets"] if not w["not_takeable"]),
-                "grips": [g["held"] for g in truth["grips"]], **extra}
+        return {
+            "seen": self.seen,
+            "history": [s.name for s in self.controller.unit.history],
+            "results": [r.__dict__ for r in self.controller.results],
+            "deliveries": len(truth["deliveries"]),
+            "drops": len(truth["drops"]),
+            "collisions": truth["collisions"],
+            "takeable_left": sum(1 for w in truth["wickets"] if not w["not_takeable"]),
+            "grips": [g["held"] for g in truth["grips"]],
+            **extra,
+        }
 
 
 def config(folder: Path, name: str = "cell.yaml", hand_eye_shift_mm: float = 0.0, **changes: Any) -> Path:
@@ -176,8 +190,14 @@ def conveyor_not_ready(folder: Path) -> dict:
         payload_carrying = cell.ur.state()["payload_kg"]
         cell.plc.request("preset", name="conveyor_ready", value=1)
         end = cell.wait(State.COMPLETE, State.HELD)
-        return cell.report(suspended=suspended, alarm=alarm, carrying=carrying, end=end, payload_carrying=payload_carrying,
-                           payload_end=cell.ur.state()["payload_kg"])
+        return cell.report(
+            suspended=suspended,
+            alarm=alarm,
+            carrying=carrying,
+            end=end,
+            payload_carrying=payload_carrying,
+            payload_end=cell.ur.state()["payload_kg"],
+        )
 
 
 def pallet_gone(folder: Path) -> dict:
@@ -226,8 +246,11 @@ def calibration_off(folder: Path) -> dict:
 def commands_refused(folder: Path) -> dict:
     """Commands the state does not allow are answered 1 (refused) and change nothing."""
     with twin(config(folder)) as cell:
-        answers = {"Unhold in Stopped": cell.command("Unhold"), "Start in Stopped": cell.command("Start"),
-                   "Clear in Stopped": cell.command("Clear")}
+        answers = {
+            "Unhold in Stopped": cell.command("Unhold"),
+            "Start in Stopped": cell.command("Start"),
+            "Clear in Stopped": cell.command("Clear"),
+        }
         state_after = State(cell.words()["state"]).name
         answers["Reset in Stopped"] = cell.command("Reset")
         cell.reset_done()
@@ -261,20 +284,36 @@ def modes(folder: Path) -> dict:
         cell.reset_and_start()
         maintenance = cell.wait(State.COMPLETE)
         delivered_one_start = len(cell.twin.request("truth")["deliveries"])
-        return cell.report(manual=manual, manual_moves=manual_moves, maintenance=maintenance,
-                           delivered_one_start=delivered_one_start)
+        return cell.report(
+            manual=manual, manual_moves=manual_moves, maintenance=maintenance, delivered_one_start=delivered_one_start
+        )
 
 
 SCENARIOS: dict[str, Callable[[Path], dict]] = {
-    "grip_retried": grip_retried, "grip_held": grip_held, "protective_stop": protective_stop,
-    "emergency_stop": emergency_stop, "heartbeat_lost": heartbeat_lost, "conveyor_not_ready": conveyor_not_ready,
-    "pallet_gone": pallet_gone, "camera_timeout": camera_timeout, "calibration_off": calibration_off,
-    "commands_refused": commands_refused, "marker_skipped": lambda f: marker_unreadable(f, "skip"),
-    "marker_held": lambda f: marker_unreadable(f, "hold"), "modes": modes,
+    "grip_retried": grip_retried,
+    "grip_held": grip_held,
+    "protective_stop": protective_stop,
+    "emergency_stop": emergency_stop,
+    "heartbeat_lost": heartbeat_lost,
+    "conveyor_not_ready": conveyor_not_ready,
+    "pallet_gone": pallet_gone,
+    "camera_timeout": camera_timeout,
+    "calibration_off": calibration_off,
+    "commands_refused": commands_refused,
+    "marker_skipped": lambda f: marker_unreadable(f, "skip"),
+    "marker_held": lambda f: marker_unreadable(f, "hold"),
+    "modes": modes,
 }
 
 
-DEVICE_SCENARIOS = ("grip_retried", "grip_held", "protective_stop", "emergency_stop", "camera_timeout", "calibration_off")
+DEVICE_SCENARIOS = (
+    "grip_retried",
+    "grip_held",
+    "protective_stop",
+    "emergency_stop",
+    "camera_timeout",
+    "calibration_off",
+)
 LINE_SCENARIOS = tuple(name for name in SCENARIOS if name not in DEVICE_SCENARIOS)
 
 

@@ -23,7 +23,9 @@ from simulators.ur.control import URControl
 
 ROOT = Path(__file__).resolve().parents[1]
 TWIN_GROUP = "twin"
-ON_THE_TWIN = pytest.mark.xdist_group(TWIN_GROUP)  # a module that runs the whole twin and a cell: one such module at a time (tests/conftest.py)
+ON_THE_TWIN = pytest.mark.xdist_group(
+    TWIN_GROUP
+)  # a module that runs the whole twin and a cell: one such module at a time (tests/conftest.py)
 _ADDRESSES = itertools.count()
 _PORTS = itertools.count(15100 + os.getpid() % 200 * 20)
 
@@ -60,16 +62,21 @@ def run_privately(module: str, key: str, *args: str, timeout_s: float = 900.0) -
     why = netns.available()
     if why:
         pytest.skip(f"no private network namespace here ({why}): GigE Vision must not run in the machine's own")
-    result = subprocess.run(netns.command([sys.executable, "-m", module, *args]), cwd=ROOT, capture_output=True, text=True,
-                            timeout=timeout_s)
+    result = subprocess.run(
+        netns.command([sys.executable, "-m", module, *args]),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-10000:]
     line = next(line for line in reversed(result.stdout.splitlines()) if line.startswith('{"' + key + '"'))
     return json.loads(line)
 
 
-
-
-def twin_config(folder: Path, name: str = "cell.yaml", T_tool_camera: np.ndarray | None = None, **changes: object) -> Path:
+def twin_config(
+    folder: Path, name: str = "cell.yaml", T_tool_camera: np.ndarray | None = None, **changes: object
+) -> Path:
     """The twin's cell.yaml with these changes (dotted keys, section__key) and, if given, another hand-eye
     transform, written to `folder` with its files' paths made absolute."""
     twin = ROOT / "config" / "cell-twin.yaml"

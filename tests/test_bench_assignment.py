@@ -16,11 +16,21 @@ def test_neighbour_pin_is_placed_inside_the_region_and_clear_of_the_own_pins(boo
     target = top_layer_wickets(pallet)[2]
     moved, placed = assignment._neighbour_pallet(pallet, target, np.random.default_rng(3))
     assert placed
-    changed = [w for w, before in zip(moved.wickets, pallet.wickets) if not np.allclose(w.T_pallet_marker, before.T_pallet_marker)]
+    changed = [
+        w
+        for w, before in zip(moved.wickets, pallet.wickets, strict=True)
+        if not np.allclose(w.T_pallet_marker, before.T_pallet_marker)
+    ]
     assert len(changed) == 1 and changed[0].index != target.index
     region_w, region_h = target.recipe.pins.search_region_mm
-    local = [np.linalg.solve(target.T_pallet_marker[:3, :3], p.top_center - target.T_pallet_marker[:3, 3]) for p in changed[0].pins]
-    inside = [abs(abs(x) - target.recipe.pins.a_mm) < region_w / 2 and abs(y + target.recipe.pins.b_mm) < region_h / 2 for x, y, _ in local]
+    local = [
+        np.linalg.solve(target.T_pallet_marker[:3, :3], p.top_center - target.T_pallet_marker[:3, 3])
+        for p in changed[0].pins
+    ]
+    inside = [
+        abs(abs(x) - target.recipe.pins.a_mm) < region_w / 2 and abs(y + target.recipe.pins.b_mm) < region_h / 2
+        for x, y, _ in local
+    ]
     assert any(inside)
     clearance = min(np.linalg.norm((a.top_center - b.top_center)[:2]) for a in changed[0].pins for b in target.pins)
     assert clearance >= target.recipe.pin.top_diameter_mm + assignment.HEAD_CLEARANCE_MM

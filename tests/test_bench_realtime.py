@@ -34,6 +34,11 @@ def test_busy_loops_are_stopped_when_the_run_fails() -> None:
 
 
 def test_bench_realtime_refuses_a_negative_count_of_busy_cores() -> None:
-    result = subprocess.run([sys.executable, "-m", "cell.cli", "bench", "realtime", "--busy-cores", "-1"], cwd=ROOT,
-                            capture_output=True, text=True, timeout=60)
+    result = subprocess.run(
+        [sys.executable, "-m", "cell.cli", "bench", "realtime", "--busy-cores", "-1"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 2 and "--busy-cores must be 0 or more" in result.stderr

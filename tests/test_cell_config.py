@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +27,7 @@ def test_the_twin_example_loads_and_agrees_with_the_twin() -> None:
     assert config.file.devices.plc.poll_hz >= 10.0
 
 
-def broken(tmp_path: Path, change) -> Path:  # type: ignore[no-untyped-def]
+def broken(tmp_path: Path, change: Callable[[dict], object]) -> Path:
     """A copy of the twin example beside copies of its files, with one change."""
     data = yaml.safe_load(TWIN.read_text())
     change(data)
@@ -38,18 +39,25 @@ def broken(tmp_path: Path, change) -> Path:  # type: ignore[no-untyped-def]
     return path
 
 
-@pytest.mark.parametrize("change, key, expected", [
-    (lambda d: d["devices"]["plc"].update(poll_hz=5), "devices.plc.poll_hz", "greater than or equal to 10"),
-    (lambda d: d["devices"]["robot"].update(model="ur20"), "devices.robot.model", "ur10e"),
-    (lambda d: d.update(speeds={"linear_mm_s": -1}), "speeds.linear_mm_s", "greater than 0"),
-    (lambda d: d.update(T_base_pallet=[[1, 0, 0, 0], [0, 2, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), "T_base_pallet", "rotation"),
-    (lambda d: d.update(tolerance=3), "tolerance", "unknown key"),
-    (lambda d: d.pop("gripper"), "gripper", "required key is missing"),
-    (lambda d: d["policies"].update(pin_not_found="pray"), "policies.pin_not_found", "reshoot_then_skip"),
-    (lambda d: d["capture"].update(close_up_tilt_deg=60), "capture.close_up_tilt_deg", "less than or equal to 45"),
-    (lambda d: d["pallet"].update(layer_height_mm=0), "pallet.layer_height_mm", "greater than 0"),
-    (lambda d: d["gripper"].update(axis_margin_deg=10), "gripper", "smaller than their tolerances"),
-])
+@pytest.mark.parametrize(
+    "change, key, expected",
+    [
+        (lambda d: d["devices"]["plc"].update(poll_hz=5), "devices.plc.poll_hz", "greater than or equal to 10"),
+        (lambda d: d["devices"]["robot"].update(model="ur20"), "devices.robot.model", "ur10e"),
+        (lambda d: d.update(speeds={"linear_mm_s": -1}), "speeds.linear_mm_s", "greater than 0"),
+        (
+            lambda d: d.update(T_base_pallet=[[1, 0, 0, 0], [0, 2, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]),
+            "T_base_pallet",
+            "rotation",
+        ),
+        (lambda d: d.update(tolerance=3), "tolerance", "unknown key"),
+        (lambda d: d.pop("gripper"), "gripper", "required key is missing"),
+        (lambda d: d["policies"].update(pin_not_found="pray"), "policies.pin_not_found", "reshoot_then_skip"),
+        (lambda d: d["capture"].update(close_up_tilt_deg=60), "capture.close_up_tilt_deg", "less than or equal to 45"),
+        (lambda d: d["pallet"].update(layer_height_mm=0), "pallet.layer_height_mm", "greater than 0"),
+        (lambda d: d["gripper"].update(axis_margin_deg=10), "gripper", "smaller than their tolerances"),
+    ],
+)
 def test_a_mistake_names_the_file_the_key_and_what_was_expected(tmp_path, change, key, expected) -> None:
     path = broken(tmp_path, change)
     with pytest.raises(ConfigError) as error:
@@ -93,12 +101,22 @@ def test_config_check_reports_a_valid_file_and_one_line_for_a_bad_one(tmp_path) 
     import subprocess
     import sys
 
-    ok = subprocess.run([sys.executable, "-m", "cell.cli", "config", "check", str(TWIN), "--json"], cwd=ROOT,
-                        capture_output=True, text=True, timeout=120)
+    ok = subprocess.run(
+        [sys.executable, "-m", "cell.cli", "config", "check", str(TWIN), "--json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert ok.returncode == 0, ok.stderr
     assert json.loads(ok.stdout)["robot"] == "ur10e at 127.0.0.1"
     bad = broken(tmp_path, lambda d: d["devices"]["plc"].update(port=70000))
-    result = subprocess.run([sys.executable, "-m", "cell.cli", "config", "check", str(bad)], cwd=ROOT,
-                            capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-m", "cell.cli", "config", "check", str(bad)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2
     assert result.stderr.strip().splitlines()[-1].startswith(f"wicket-cell config check: {bad}: devices.plc.port:")

@@ -13,7 +13,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cell.cli", *args], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "cell.cli", *args], capture_output=True, text=True, cwd=ROOT, timeout=300
+    )
 
 
 @pytest.fixture(scope="module")
@@ -38,15 +40,20 @@ def test_render_is_reproducible(rendered: Path, tmp_path: Path) -> None:
 
 
 def test_measure_pin_json_matches_truth(rendered: Path) -> None:
-    result = run("vision", "measure-pin", str(rendered / "closeup-00.png"), "--camera", str(rendered / "camera.yaml"), "--json")
+    result = run(
+        "vision", "measure-pin", str(rendered / "closeup-00.png"), "--camera", str(rendered / "camera.yaml"), "--json"
+    )
     assert result.returncode == 0, result.stderr
     pins = json.loads(result.stdout)["pins"]
     first = pins[0]
     assert set(first) >= {"top_center_mm", "axis", "theta_deg", "grip_point_mm", "ellipse_px"}
     assert set(first["ellipse_px"]) == {"center", "axes", "angle_deg"}
     truth = json.loads((rendered / "closeup-00.json").read_text())
-    centred = min((p for w in truth["wickets"] for p in w["pins"]), key=lambda p: abs(p["pixel"][0] - 800) + abs(p["pixel"][1] - 600))
-    assert all(abs(a - b) < 0.5 for a, b in zip(first["top_center_mm"], centred["top_center_mm"]))
+    centred = min(
+        (p for w in truth["wickets"] for p in w["pins"]),
+        key=lambda p: abs(p["pixel"][0] - 800) + abs(p["pixel"][1] - 600),
+    )
+    assert all(abs(a - b) < 0.5 for a, b in zip(first["top_center_mm"], centred["top_center_mm"], strict=True))
     assert abs(sum(a * a for a in first["axis"]) - 1.0) < 1e-5
 
 
@@ -60,7 +67,12 @@ def test_find_wickets_and_annotate(tmp_path: Path) -> None:
     for wicket in data["wickets"]:
         assert len(wicket["pins"]) == 2 and {"recipe", "marker_id", "marker_center_mm", "marker_yaw_deg"} <= set(wicket)
     out = tmp_path / "annotated.png"
-    assert run("vision", "annotate", image, "--camera", camera, "--recipes", str(ROOT / "recipes"), "-o", str(out)).returncode == 0
+    assert (
+        run(
+            "vision", "annotate", image, "--camera", camera, "--recipes", str(ROOT / "recipes"), "-o", str(out)
+        ).returncode
+        == 0
+    )
     assert out.stat().st_size > 10_000
 
 
@@ -70,7 +82,10 @@ def test_find_wickets_and_annotate(tmp_path: Path) -> None:
         (["vision", "measure-pin", "/nonexistent.png", "--camera", "config/camera-12mm.yaml"], "no such image file"),
         (["vision", "measure-pin", "README.md", "--camera", "config/camera-12mm.yaml"], "not an image OpenCV can read"),
         (["vision", "measure-pin", "x.png", "--camera", "/nonexistent.yaml"], "cannot read the file"),
-        (["vision", "find-wickets", "x.png", "--camera", "config/camera-12mm.yaml", "--recipes", "/nonexistent"], "expected a folder"),
+        (
+            ["vision", "find-wickets", "x.png", "--camera", "config/camera-12mm.yaml", "--recipes", "/nonexistent"],
+            "expected a folder",
+        ),
     ],
 )
 def test_bad_input_gives_one_line_and_no_traceback(args: list[str], words: str) -> None:
@@ -93,6 +108,9 @@ def test_unknown_command_lists_the_commands() -> None:
 
 
 def test_vision_commands_load_no_simulator() -> None:
-    code = "import sys, cell.cli, cell.cli.vision; assert not [m for m in sys.modules if m.startswith('simulators')], 'simulator loaded'"
+    code = (
+        "import sys, cell.cli, cell.cli.vision; "
+        "assert not [m for m in sys.modules if m.startswith('simulators')], 'simulator loaded'"
+    )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert result.returncode == 0, result.stderr

@@ -39,10 +39,22 @@ def test_camera_round_trip(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("change", "key", "words"),
     [
-        ({"camera_matrix": [[2833.0, 0.0, 800.0], [0.0, 2833.0, 600.0], [0.0, 1.0, 1.0]]}, "camera_matrix", "[[fx, 0, cx]"),
+        (
+            {"camera_matrix": [[2833.0, 0.0, 800.0], [0.0, 2833.0, 600.0], [0.0, 1.0, 1.0]]},
+            "camera_matrix",
+            "[[fx, 0, cx]",
+        ),
         ({"camera_matrix": [[-5.0, 0.0, 800.0], [0.0, 2833.0, 600.0], [0.0, 0.0, 1.0]]}, "camera_matrix", "positive"),
-        ({"camera_matrix": [[2833.0, 0.0, 5000.0], [0.0, 2833.0, 600.0], [0.0, 0.0, 1.0]]}, "camera_matrix", "inside the image"),
-        ({"camera_matrix": [[2833.0, 5.0, 800.0], [0.0, 2833.0, 600.0], [0.0, 0.0, 1.0]]}, "camera_matrix", "skew must be 0"),
+        (
+            {"camera_matrix": [[2833.0, 0.0, 5000.0], [0.0, 2833.0, 600.0], [0.0, 0.0, 1.0]]},
+            "camera_matrix",
+            "inside the image",
+        ),
+        (
+            {"camera_matrix": [[2833.0, 5.0, 800.0], [0.0, 2833.0, 600.0], [0.0, 0.0, 1.0]]},
+            "camera_matrix",
+            "skew must be 0",
+        ),
         ({"dist_coeffs": [0.1, 0.2, 0.3]}, "dist_coeffs", "4, 5, 8, 12 or 14"),
         ({"image_size": [0, 1200]}, "image_size", "positive"),
         ({"focal": 3}, "focal", "unknown key"),
@@ -108,7 +120,11 @@ def test_recipe_defaults(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("change", "key", "words"),
     [
-        ({"marker": {"dictionary": "DICT_9X9_1", "id": 4, "size_mm": 30.0}}, "marker.dictionary", "not an OpenCV predefined dictionary"),
+        (
+            {"marker": {"dictionary": "DICT_9X9_1", "id": 4, "size_mm": 30.0}},
+            "marker.dictionary",
+            "not an OpenCV predefined dictionary",
+        ),
         ({"marker": {"dictionary": "DICT_4X4_50", "id": 50, "size_mm": 30.0}}, "marker", "ids 0..49"),
         ({"marker": {"dictionary": "DICT_4X4_50", "id": 4, "size_mm": -1}}, "marker.size_mm", "greater than 0"),
         ({"pins": {"a_mm": 200.0}}, "pins.a_mm", "less than wicket.width_mm"),

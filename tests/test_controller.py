@@ -9,9 +9,9 @@ import sys
 
 import pytest
 
+from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, PalletStatus, State
 from simulators import netns
 from tests.sims import ON_THE_TWIN, ROOT, run_privately
-from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, PalletStatus, State
 
 pytestmark = ON_THE_TWIN
 
@@ -58,21 +58,34 @@ def test_make_demo_runs_the_twin_and_reports_what_it_judged(tmp_path) -> None:
     if why:
         pytest.skip(f"no private network namespace here ({why})")
     report = tmp_path / "report"
-    result = subprocess.run([sys.executable, "-m", "cell.cli", "demo", "--report", str(report)], cwd=ROOT,
-                            capture_output=True, text=True, timeout=900)
+    result = subprocess.run(
+        [sys.executable, "-m", "cell.cli", "demo", "--report", str(report)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     out = result.stdout
     assert "end state COMPLETE; 12 wickets on the pallet" in out
     delivered = int(out.split("delivered (as the twin judged): ")[1].split(";")[0])
     assert delivered >= 1 and "dropped: 0; touches: 0; takeable left on the pallet: " in out
-    left, within = (int(n) for n in re.search(r"left on the pallet: (\d+) \((\d+) within the cell's grip margin", out).groups())
+    left, within = (
+        int(n) for n in re.search(r"left on the pallet: (\d+) \((\d+) within the cell's grip margin", out).groups()
+    )
     assert left == within  # every takeable wicket left was one the cell would not risk a one-pin grip on
     assert "cycle time per delivered wicket:" in out and "grip error against the truth" in out
     assert (report / "summary.txt").read_text().strip() in out
     for plot in ("grip-errors.png", "cycle-times.png", "pallet-map.png"):
         assert (report / plot).stat().st_size > 10_000
     captures = sorted(p.name for p in (report / "captures").glob("*.png"))
-    assert captures[:5] == ["001-reference.png"] + [f"00{i + 1}-overview-{i}.png" for i in range(1, 5)]  # in the order taken
+    assert captures[:5] == ["001-reference.png"] + [
+        f"00{i + 1}-overview-{i}.png" for i in range(1, 5)
+    ]  # in the order taken
     assert any("-pinA-" in c for c in captures)
     results = json.loads((report / "results.json").read_text())
-    assert sum(r["outcome"] == "delivered" for r in results["results"]) == delivered == len(results["twin_at_end"]["deliveries"])
+    assert (
+        sum(r["outcome"] == "delivered" for r in results["results"])
+        == delivered
+        == len(results["twin_at_end"]["deliveries"])
+    )

@@ -24,7 +24,9 @@ def test_it_tells_systemd_it_is_ready_feeds_the_watchdog_and_says_it_is_stopping
     heard = run["notifications"]
     assert "READY=1" in heard and "STOPPING=1" in heard
     assert heard.index("READY=1") < heard.index("WATCHDOG=1") < heard.index("STOPPING=1")
-    assert heard.count("STOPPING=1") == 3  # the SIGTERM with the wicket held, after the last pallet, after the last start
+    assert (
+        heard.count("STOPPING=1") == 3
+    )  # the SIGTERM with the wicket held, after the last pallet, after the last start
     assert run["terminated"] == 0 and run["final_rc"] == 0
 
 
@@ -46,7 +48,14 @@ def test_the_metrics_count_what_the_cell_did_when_they_were_read(run) -> None:
     assert re.search(rf'^wicket_cell_picks_total{{result="delivered"}} {delivered}\.0$', metrics, re.M)
     assert re.search(rf"^wicket_cell_cycle_seconds_count {delivered}\.0$", metrics, re.M)
     assert re.search(r"^wicket_cell_captures_per_wicket_bucket{le=\"\+Inf\"} \d", metrics, re.M)
-    for gauge in ("plc_heartbeat_age_seconds", "robot_safety_mode", "journal_bytes", "state", "alarm", "disk_free_bytes"):
+    for gauge in (
+        "plc_heartbeat_age_seconds",
+        "robot_safety_mode",
+        "journal_bytes",
+        "state",
+        "alarm",
+        "disk_free_bytes",
+    ):
         assert re.search(rf"^wicket_cell_{gauge} [0-9.e+]+$", metrics, re.M), gauge
 
 
@@ -66,9 +75,12 @@ def test_the_restart_holds_with_alarm_51_and_unhold_hangs_the_wicket_then_finish
 
 def test_the_next_pallet_is_a_new_one_in_the_journal_worked_to_complete(run) -> None:
     first, second = run["pallets"]
-    assert (first["plc_seq"], first["status"]) == ("1", "complete") and (second["plc_seq"], second["status"]) == ("2", "complete")
+    assert (first["plc_seq"], first["status"]) == ("1", "complete") and (second["plc_seq"], second["status"]) == (
+        "2",
+        "complete",
+    )
     assert run["truth"]["pallets"] == 2 and run["final_status"]["state"] == "COMPLETE"
-    on_second = [d["wicket"] for d in run["truth"]["deliveries"][len(run["first_pallet"]["deliveries"]):]]
+    on_second = [d["wicket"] for d in run["truth"]["deliveries"][len(run["first_pallet"]["deliveries"]) :]]
     assert on_second and len(on_second) == len(set(on_second))
 
 

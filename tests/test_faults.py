@@ -26,9 +26,17 @@ def outcome(checks) -> dict:
 
 
 def test_each_fault_reaches_its_defined_state_and_alarm_and_recovers(outcome) -> None:
-    seen = {(i["fault"], i["phase"]): (i["seen_phase"], i["state"], i["alarm"], i["recovered"]) for i in outcome["injections"]}
+    seen = {
+        (i["fault"], i["phase"]): (i["seen_phase"], i["state"], i["alarm"], i["recovered"])
+        for i in outcome["injections"]
+    }
     assert seen[("disk_full", "approach")] == ("approach", "HELD", 70, True)  # the journal could not be written
-    assert seen[("plc_silent", "shots")] == ("shots", "ABORTED", 48, True)  # no heartbeat seen: the interlocks cannot be trusted
+    assert seen[("plc_silent", "shots")] == (
+        "shots",
+        "ABORTED",
+        48,
+        True,
+    )  # no heartbeat seen: the interlocks cannot be trusted
     assert seen[("watchdog_expired", "transfer")] == ("transfer", "HELD", 44, True)  # the program stopped mid-move
 
 
@@ -58,6 +66,11 @@ def test_sigterm_with_the_devices_gone_exits_before_systemd_would_kill_it(checks
 
 def test_bench_faults_refuses_a_fault_or_phase_it_does_not_know() -> None:
     for option, value, said in (("--faults", "flood", "no fault 'flood'"), ("--phases", "lunch", "no phase 'lunch'")):
-        result = subprocess.run([sys.executable, "-m", "cell.cli", "bench", "faults", option, value], cwd=ROOT,
-                                capture_output=True, text=True, timeout=60)
+        result = subprocess.run(
+            [sys.executable, "-m", "cell.cli", "bench", "faults", option, value],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert result.returncode == 2 and said in result.stderr

@@ -38,7 +38,14 @@ def test_settings_round_trip_to_the_camera(observed) -> None:
     region = observed["region"]
     assert region["taken"] == [4000.0, 3.0, [96, 48, 800, 600]]
     saw = region["sim_saw"]
-    assert (saw["exposure_us"], saw["gain"], saw["x"], saw["y"], saw["width"], saw["height"]) == (4000, 3, 96, 48, 800, 600)
+    assert (saw["exposure_us"], saw["gain"], saw["x"], saw["y"], saw["width"], saw["height"]) == (
+        4000,
+        3,
+        96,
+        48,
+        800,
+        600,
+    )
     assert region["shape"] == [600, 800] and region["matches"]
 
 
@@ -83,8 +90,13 @@ def test_bench_camera_reports_trigger_to_numpy_latency() -> None:
     why = netns.available()
     if why:
         pytest.skip(f"no private network namespace here ({why})")
-    result = subprocess.run([sys.executable, "-m", "cell.cli", "bench", "camera", "--frames", "5", "--json"], cwd=ROOT,
-                            capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [sys.executable, "-m", "cell.cli", "bench", "camera", "--frames", "5", "--json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     report = json.loads(result.stdout)
     assert report["frames"] == 5 and report["packet_size"] == 8192 and report["image_px"] == [1600, 1200]

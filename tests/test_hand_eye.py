@@ -15,8 +15,8 @@ import pytest
 import yaml
 
 from simulators.scene.boards import board_radiance, expose
-from simulators.scene.world import Chessboard
 from simulators.scene.render import Optics
+from simulators.scene.world import Chessboard
 from tests.sims import ROOT
 from tests.test_camera_calibration import CAMERA
 from vision.camera_calibration import Board
@@ -64,7 +64,10 @@ def test_a_wrong_transform_shows_in_the_residual(views) -> None:
 def test_pose_sets_that_cannot_determine_it_are_refused() -> None:
     with pytest.raises(CalibrationError, match="2 poses; at least 3"):
         check_poses([np.eye(4), np.eye(4)])
-    one_axis = [make_transform(cv2.Rodrigues(np.array([0.0, 0.0, math.radians(a)]))[0], [500.0, 0.0, 400.0]) for a in (0, 20, 40, 60)]
+    one_axis = [
+        make_transform(cv2.Rodrigues(np.array([0.0, 0.0, math.radians(a)]))[0], [500.0, 0.0, 400.0])
+        for a in (0, 20, 40, 60)
+    ]
     with pytest.raises(CalibrationError, match="about one axis only"):
         check_poses(one_axis)
     with pytest.raises(CalibrationError, match="less than 5 deg"):
@@ -80,8 +83,24 @@ def test_the_command_reads_images_and_robot_poses_and_writes_the_yaml_the_cell_r
         lines.append(f"pose-{k}.png," + ",".join(f"{v:.9f}" for v in transform_pose(flange)))
     (tmp_path / "poses.csv").write_text("\n".join(lines) + "\n")
     save_camera(CAMERA, tmp_path / "camera.yaml")
-    command = [sys.executable, "-m", "cell.cli", "calibrate", "hand-eye", "--poses", str(tmp_path / "poses.csv"), "--camera",
-               str(tmp_path / "camera.yaml"), "-o", str(tmp_path / "hand-eye.yaml"), "--squares", "14x10", "--square-mm", "15", "--json"]
+    command = [
+        sys.executable,
+        "-m",
+        "cell.cli",
+        "calibrate",
+        "hand-eye",
+        "--poses",
+        str(tmp_path / "poses.csv"),
+        "--camera",
+        str(tmp_path / "camera.yaml"),
+        "-o",
+        str(tmp_path / "hand-eye.yaml"),
+        "--squares",
+        "14x10",
+        "--square-mm",
+        "15",
+        "--json",
+    ]
     done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["best"] in METHODS
@@ -90,10 +109,19 @@ def test_the_command_reads_images_and_robot_poses_and_writes_the_yaml_the_cell_r
     (tmp_path / "poses.csv").write_text("image,x_mm\npose-0.png,1\n")
     refused = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert refused.returncode == 2 and "expected the columns image and x_mm, y_mm, z_mm, rx, ry, rz" in refused.stderr
-    neither = subprocess.run(command[:5] + command[9:], cwd=ROOT, capture_output=True, text=True, timeout=60)  # no --poses, no --camera
+    neither = subprocess.run(
+        command[:5] + command[9:], cwd=ROOT, capture_output=True, text=True, timeout=60
+    )  # no --poses, no --camera
     assert neither.returncode == 2 and "give --poses FILE.csv" in neither.stderr
     no_camera = subprocess.run(command[:7] + command[9:], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert no_camera.returncode == 2 and "--poses needs --camera" in no_camera.stderr
-    flat = subprocess.run(command[:5] + ["--config", str(ROOT / "config" / "cell-twin.yaml"), "--tilt-deg", "0"] + command[9:],
-                          cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert flat.returncode == 2 and "--tilt-deg between 0 and 60" in flat.stderr  # no turn: refused before the robot moves
+    flat = subprocess.run(
+        command[:5] + ["--config", str(ROOT / "config" / "cell-twin.yaml"), "--tilt-deg", "0"] + command[9:],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert (
+        flat.returncode == 2 and "--tilt-deg between 0 and 60" in flat.stderr
+    )  # no turn: refused before the robot moves

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from simulators.scene.boards import render_board
-from simulators.scene.world import Chessboard
 from simulators.scene.render import Optics
+from simulators.scene.world import Chessboard
 from tests.sims import ROOT
 from vision.camera import CameraModel
 from vision.config import save_camera
@@ -22,8 +22,14 @@ from vision.errors import CalibrationError
 from vision.geometry import make_transform
 from vision.image_distance import central_square_px, image_distance, pair_estimate, z_check
 
-# the twin's 8 mm camera (4.4 um pixels, i = 1894 px), its sensor cropped to the board's middle: a quarter of the pixels to render
-CAMERA = CameraModel((800, 600), [[1894.0, 0.0, 400.0], [0.0, 1894.0, 300.0], [0.0, 0.0, 1.0]], [-0.09, 0.11, 0.0, 0.0, 0.0], 4.4)
+# the twin's 8 mm camera (4.4 um pixels, i = 1894 px), its sensor cropped to the board's middle:
+# a quarter of the pixels to render
+CAMERA = CameraModel(
+    (800, 600),
+    np.array([[1894.0, 0.0, 400.0], [0.0, 1894.0, 300.0], [0.0, 0.0, 1.0]]),
+    np.array([-0.09, 0.11, 0.0, 0.0, 0.0]),
+    4.4,
+)
 BOARD = Chessboard((10, 7), 10.0)
 HEIGHTS = [300.0 + 10.0 * k for k in range(30)]  # the thesis' experiment: 30 images, 10 mm steps up
 
@@ -54,11 +60,15 @@ def test_on_simulated_images_it_finds_the_true_image_distance_within_its_interva
     for dz in (100.0, 200.0):
         found = image_distance(HEIGHTS, squares, BOARD.square_mm, dz, pairs=10)
         assert found.i_px == pytest.approx(truth, rel=0.003) and found.low_px <= truth <= found.high_px
-        assert found.board_mm[0] == pytest.approx(HEIGHTS[0] + dz, abs=3.0)  # eq. 4.18: the lens to the board at the far image
+        assert found.board_mm[0] == pytest.approx(
+            HEIGHTS[0] + dz, abs=3.0
+        )  # eq. 4.18: the lens to the board at the far image
 
 
 def test_the_interval_narrows_with_dz_and_with_the_number_of_pairs(squares) -> None:
-    by_dz = [image_distance(HEIGHTS, squares, BOARD.square_mm, dz, pairs=10).half_width_px for dz in (10.0, 50.0, 200.0)]
+    by_dz = [
+        image_distance(HEIGHTS, squares, BOARD.square_mm, dz, pairs=10).half_width_px for dz in (10.0, 50.0, 200.0)
+    ]
     assert by_dz[0] > by_dz[1] > by_dz[2]
     by_pairs = [image_distance(HEIGHTS, squares, BOARD.square_mm, 100.0, pairs=n).half_width_px for n in (5, 20)]
     assert by_pairs[0] > by_pairs[1]
@@ -87,37 +97,77 @@ def test_the_z_check_agrees_with_an_exact_pinhole_and_finds_a_wrong_image_distan
 
 
 def _calibrate(*argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cell.cli", "calibrate", "image-distance", *argv], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "cell.cli", "calibrate", "image-distance", *argv],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_the_command_reads_image_files_and_their_z(images, tmp_path) -> None:
     rows = ["image,z_mm"]
-    for z, image in zip(HEIGHTS[:20], images):
+    for z, image in zip(HEIGHTS[:20], images[:20], strict=True):
         cv2.imwrite(str(tmp_path / f"board-{z:.0f}.png"), image)
         rows.append(f"board-{z:.0f}.png,{z}")
     (tmp_path / "shots.csv").write_text("\n".join(rows) + "\n")
-    done = _calibrate("--list", str(tmp_path / "shots.csv"), "--pattern", "9x6", "--square-mm", "10", "--dz-mm", "100", "--json")
+    done = _calibrate(
+        "--list", str(tmp_path / "shots.csv"), "--pattern", "9x6", "--square-mm", "10", "--dz-mm", "100", "--json"
+    )
     assert done.returncode == 0, done.stderr
     found = json.loads(done.stdout)
     assert found["pairs"] == 10 and found["i_px"] == pytest.approx(CAMERA.camera_matrix[0, 0], rel=0.003)
     assert found["z_check"] is None  # no camera file: no image distance found otherwise
     save_camera(CAMERA, tmp_path / "camera.yaml")
-    checked = json.loads(_calibrate("--list", str(tmp_path / "shots.csv"), "--pattern", "9x6", "--square-mm", "10", "--camera",
-                                    str(tmp_path / "camera.yaml"), "--json").stdout)["z_check"]
+    checked = json.loads(
+        _calibrate(
+            "--list",
+            str(tmp_path / "shots.csv"),
+            "--pattern",
+            "9x6",
+            "--square-mm",
+            "10",
+            "--camera",
+            str(tmp_path / "camera.yaml"),
+            "--json",
+        ).stdout
+    )["z_check"]
     assert checked["worst_mm"] < 1.0 and checked["z1_mm"] == pytest.approx(HEIGHTS[0], abs=1.0)
-    wrong = json.loads(_calibrate("--list", str(tmp_path / "shots.csv"), "--pattern", "9x6", "--square-mm", "10.2", "--camera",
-                                  str(tmp_path / "camera.yaml"), "--json").stdout)["z_check"]
+    wrong = json.loads(
+        _calibrate(
+            "--list",
+            str(tmp_path / "shots.csv"),
+            "--pattern",
+            "9x6",
+            "--square-mm",
+            "10.2",
+            "--camera",
+            str(tmp_path / "camera.yaml"),
+            "--json",
+        ).stdout
+    )["z_check"]
     assert wrong["worst_mm"] > 1.5  # a board 2 % larger than said: the scaled distances outrun the robot's travel
     (tmp_path / "bad.csv").write_text("file,z\nboard-300.png,300\n")
     refused = _calibrate("--list", str(tmp_path / "bad.csv"), "--pattern", "9x6", "--square-mm", "10")
     assert refused.returncode == 2 and "expected the columns image and z_mm" in refused.stderr
     missing = _calibrate(f"{tmp_path / 'nothing.png'}=300", "--pattern", "9x6", "--square-mm", "10")
     assert missing.returncode == 2 and "nothing.png: no such image file" in missing.stderr
-    both = _calibrate(f"{tmp_path / 'board-300.png'}=300", "--config", str(ROOT / "config" / "cell-twin.yaml"),
-                      "--pattern", "9x6", "--square-mm", "10")
+    both = _calibrate(
+        f"{tmp_path / 'board-300.png'}=300",
+        "--config",
+        str(ROOT / "config" / "cell-twin.yaml"),
+        "--pattern",
+        "9x6",
+        "--square-mm",
+        "10",
+    )
     assert both.returncode == 2 and "not both" in both.stderr
     none = _calibrate("--pattern", "9x6", "--square-mm", "10")
     assert none.returncode == 2 and "or --config cell.yaml to drive the robot" in none.stderr
-    short = _calibrate("--config", str(ROOT / "config" / "cell-twin.yaml"), "--images", "1", "--pattern", "9x6", "--square-mm", "10")
-    assert short.returncode == 2 and "--images must be at least 2" in short.stderr  # refused before any device is opened
+    short = _calibrate(
+        "--config", str(ROOT / "config" / "cell-twin.yaml"), "--images", "1", "--pattern", "9x6", "--square-mm", "10"
+    )
+    assert (
+        short.returncode == 2 and "--images must be at least 2" in short.stderr
+    )  # refused before any device is opened

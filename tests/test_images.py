@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from cell.images import ImageFolder
 from cell.alarms import JournalError
+from cell.images import ImageFolder
 
 
 def _picture(seed: int) -> np.ndarray:

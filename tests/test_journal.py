@@ -9,12 +9,13 @@ import sqlite3
 import subprocess
 import sys
 import time
+from typing import Any
 
 import numpy as np
 import pytest
 
-from cell.journal import SCHEMA, Journal
 from cell.alarms import JournalError
+from cell.journal import SCHEMA, Journal
 from tests.sims import ROOT, run_privately
 
 WRITER = """
@@ -73,8 +74,9 @@ def test_a_query_of_an_unknown_table_or_column_is_refused(tmp_path) -> None:
     journal = Journal(tmp_path / "journal.sqlite")
     with pytest.raises(KeyError, match="no table 'wickets; drop'"):
         journal.rows("wickets; drop")
+    injected: dict[str, Any] = {"outcome = 1 or 1": 1}
     with pytest.raises(KeyError, match="plain names"):
-        journal.rows("picks", **{"outcome = 1 or 1": 1})
+        journal.rows("picks", **injected)
 
 
 def test_a_restart_finds_how_far_the_pick_got_and_a_failed_try_is_not_settled(tmp_path) -> None:
@@ -89,16 +91,23 @@ def test_a_restart_finds_how_far_the_pick_got_and_a_failed_try_is_not_settled(tm
     journal.close()
 
     open_pallet = Journal(tmp_path / "journal.sqlite").open_pallet()
-    assert open_pallet is not None and open_pallet.settled_markers_mm == [[300.0, 100.0, 80.0]]  # the failed try is tried again
+    assert open_pallet is not None and open_pallet.settled_markers_mm == [
+        [300.0, 100.0, 80.0]
+    ]  # the failed try is tried again
     under_way = open_pallet.pick_under_way
     assert under_way is not None
-    assert (under_way["id"], under_way["recipe"], under_way["phase"], under_way["turned"]) == (carried, "s6-xlarge", "gripping", 1)
+    assert (under_way["id"], under_way["recipe"], under_way["phase"], under_way["turned"]) == (
+        carried,
+        "s6-xlarge",
+        "gripping",
+        1,
+    )
     assert under_way["grip_mm"] == [501.0, 99.0, 60.0] and under_way["marker_mm"] == [500.0, 100.0, 80.0]
     with pytest.raises(ValueError, match="no pick phase 'lifting'"):
         Journal(tmp_path / "journal.sqlite").pick_phase(carried, "lifting")
     again = Journal(tmp_path / "journal.sqlite")
     again.pick_phase(carried, "placing", placed_seq=41)  # the PLC's placed_seq before the release
-    under_way = again.open_pallet().pick_under_way  # type: ignore[union-attr]
+    under_way = again.open_pallet().pick_under_way
     assert (under_way["phase"], under_way["placed_seq"], under_way["grip_mm"]) == ("placing", 41, [501.0, 99.0, 60.0])
 
 
@@ -149,7 +158,9 @@ def test_retention_deletes_the_oldest_ended_pallets_to_the_cap_and_never_the_ope
 def test_a_full_disk_is_a_journal_error_and_the_records_before_it_stay(tmp_path) -> None:
     journal = Journal(tmp_path / "journal.sqlite")
     kept = journal.event("state", state="EXECUTE")
-    journal._db.execute(f"PRAGMA max_page_count = {journal._db.execute('PRAGMA page_count').fetchone()[0]}")  # SQLITE_FULL from here
+    journal._db.execute(
+        f"PRAGMA max_page_count = {journal._db.execute('PRAGMA page_count').fetchone()[0]}"
+    )  # SQLITE_FULL from here
     with pytest.raises(JournalError, match="cannot be written: database or disk is full"):
         for n in range(1000):
             journal.capture(None, f"overview-{n}", np.eye(4), {}, "y" * 4000)
@@ -164,7 +175,9 @@ def test_queries_filter_on_time_prefix_and_count_and_a_reader_opens_read_only(tm
     pallet = journal.pallet_started(plc_seq=1)
     outcomes = ["delivered", "skipped: a pin was not found", "failed: camera timeout", "delivered"]
     for outcome in outcomes:
-        journal.pick_ended(journal.pick_started(pallet, journal.wicket_found(pallet, "s2-small", [0.0, 0.0, 0.0])), outcome, None, 1)
+        journal.pick_ended(
+            journal.pick_started(pallet, journal.wicket_found(pallet, "s2-small", [0.0, 0.0, 0.0])), outcome, None, 1
+        )
     reader = Journal(path, readonly=True)
     assert [p["outcome"] for p in reader.rows("picks", starting={"outcome": "delivered"})] == ["delivered", "delivered"]
     assert [p["outcome"] for p in reader.rows("picks", limit=2)] == outcomes[2:]  # the newest two, in the order written
@@ -182,7 +195,7 @@ def test_records_the_full_disk_refused_are_written_once_it_takes_them_again(tmp_
     pages = journal._db.execute("PRAGMA page_count").fetchone()[0]
     journal._db.execute(f"PRAGMA max_page_count = {pages}")
     with pytest.raises(JournalError):
-        for n in range(1000):  # fill the last page
+        for _ in range(1000):  # fill the last page
             journal.event("state", detail="y" * 4000)
     refused = journal.unwritten
     with pytest.raises(JournalError):
@@ -200,7 +213,9 @@ def test_on_a_full_disk_the_reserve_keeps_the_work_done_through_a_kill_and_new_w
     seen = run_privately("tests.journal_checks", "reserve", timeout_s=120)["reserve"]
     before, after, freed = seen["before_kill"], seen["after_kill"], seen["freed"]
     assert before["reserve_made"] >= 256 * 1024
-    assert before["new_work_on_the_full_disk"]["raised"] == "JournalError"  # refused, and the reserve kept for work done
+    assert (
+        before["new_work_on_the_full_disk"]["raised"] == "JournalError"
+    )  # refused, and the reserve kept for work done
     assert before["pick_end"] == {"raised": "DiskFull", "written": True}  # the cell holds, the record is on disk
     assert before["hold"] == {"raised": "DiskFull", "written": True}
     assert before["new_work_on_the_reserve"] == {"raised": "DiskFull", "written": False}

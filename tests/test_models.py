@@ -141,7 +141,9 @@ def test_circle_poses_recovers_pose(seed: int) -> None:
     center, normal, rim = random_circle(np.random.default_rng(seed))
     poses = circle_poses(fit_conic(rim[:, :2] / rim[:, 2:]), PIN_RADIUS_MM)
     assert 1 <= len(poses) <= 2
-    errors = [(float(np.linalg.norm(p.center - center)), math.degrees(angle_between_rad(p.normal, normal))) for p in poses]
+    errors = [
+        (float(np.linalg.norm(p.center - center)), math.degrees(angle_between_rad(p.normal, normal))) for p in poses
+    ]
     assert any(c < 1e-4 and n < 1e-4 for c, n in errors), errors
     for pose in poses:
         assert pose.normal @ pose.center < 0
@@ -157,7 +159,9 @@ def test_invert_transform_undoes_transform() -> None:
     np.testing.assert_allclose(transform @ invert_transform(transform), np.eye(4), atol=1e-12)
 
 
-@pytest.mark.parametrize(("tilt_deg", "azimuth_deg"), [(0.0, 0.0), (30.0, 0.0), (45.0, 90.0), (80.0, 225.0), (12.5, -60.0)])
+@pytest.mark.parametrize(
+    ("tilt_deg", "azimuth_deg"), [(0.0, 0.0), (30.0, 0.0), (45.0, 90.0), (80.0, 225.0), (12.5, -60.0)]
+)
 def test_tilt_matrix_tips_z_toward_azimuth(tilt_deg: float, azimuth_deg: float) -> None:
     t, az = math.radians(tilt_deg), math.radians(azimuth_deg)
     rotation = tilt_matrix(t, az)
@@ -199,7 +203,9 @@ def test_common_grip_of_two_upright_pins() -> None:
 
 def test_a_grip_tilted_along_ab_takes_pins_leaning_beyond_the_axis_tolerance() -> None:
     lean = tilt_matrix(math.radians(12.0), 0.0) @ np.array([0.0, 0.0, 1.0])  # both pins lean 12 deg along AB
-    assert common_grip([95.0, 0.0, 0.0], lean, [-95.0, 0.0, 0.0], lean).axis_misalignment_deg == pytest.approx((12.0, 12.0))
+    assert common_grip([95.0, 0.0, 0.0], lean, [-95.0, 0.0, 0.0], lean).axis_misalignment_deg == pytest.approx(
+        (12.0, 12.0)
+    )
     fit = fit_grip([95.0, 0.0, 0.0], lean, [-95.0, 0.0, 0.0], lean, 190.0, 5.0, 10.0)
     assert fit.takes and fit.limit == "capture z"  # tilted toward the axes, at the cost of some z error
     assert max(fit.grip.axis_misalignment_deg) < 10.0 and abs(fit.finger_error_mm[2]) < 5.0
@@ -210,7 +216,9 @@ def test_a_fitted_grip_of_upright_pins_at_the_finger_spacing_is_the_common_grip(
     up = [0.0, 0.0, 1.0]
     fit = fit_grip([95.0, 0.0, 0.0], up, [-95.0, 0.0, 0.0], up, 190.0, 5.0, 10.0)
     assert fit.share == pytest.approx(0.0, abs=1e-9)
-    np.testing.assert_allclose(fit.grip.rotation, common_grip([95.0, 0.0, 0.0], up, [-95.0, 0.0, 0.0], up).rotation, atol=1e-12)
+    np.testing.assert_allclose(
+        fit.grip.rotation, common_grip([95.0, 0.0, 0.0], up, [-95.0, 0.0, 0.0], up).rotation, atol=1e-12
+    )
 
 
 def test_pins_too_far_apart_for_any_pose_are_not_taken_and_say_why() -> None:

@@ -21,7 +21,12 @@ def pose(tilt_deg: float, azimuth_rad: float, center=(12.0, -9.0, 300.0)) -> tup
 
 
 def projected_rims(center: np.ndarray, normal: np.ndarray, count: int = 20000) -> np.ndarray:
-    rims = np.vstack([circle_points(center, normal, SHAPE.radius_mm, count), circle_points(center - SHAPE.thickness_mm * normal, normal, SHAPE.radius_mm, count)])
+    rims = np.vstack(
+        [
+            circle_points(center, normal, SHAPE.radius_mm, count),
+            circle_points(center - SHAPE.thickness_mm * normal, normal, SHAPE.radius_mm, count),
+        ]
+    )
     return (rims[:, :2] / rims[:, 2:3]) * K[0, 0] + K[:2, 2]
 
 

@@ -8,11 +8,11 @@ import pytest
 
 from cell.alarms import alarm_code
 from cell.packml import Event, UnitController, feed_from_plc
+from drivers.errors import EmergencyStop, ProtectiveStop
 from drivers.plc import PlcLink, PlcSettings
+from drivers.plc_interface import Mode, State
 from simulators.process import wait_until
 from tests.sims import plc_simulator
-from drivers.errors import EmergencyStop, ProtectiveStop
-from drivers.plc_interface import Mode, State
 
 
 class Cycles:
@@ -71,9 +71,13 @@ def test_reset_start_runs_to_complete_and_every_state_reaches_the_plc(unit) -> N
     seq = command(sim, "Start")
     wait_until(lambda: answered(sim, seq, 0))
     assert controller.wait_for(State.COMPLETE, 5.0)
-    assert controller.history[-5:] == [State.RESETTING, State.IDLE, State.STARTING, State.EXECUTE, State.COMPLETING,
-                                       State.COMPLETE][-5:]
-    wait_until(lambda: sim.state()["cell"]["state"] == State.COMPLETE and sim.state()["cell"]["mode"] == Mode.PRODUCTION)
+    assert (
+        controller.history[-5:]
+        == [State.RESETTING, State.IDLE, State.STARTING, State.EXECUTE, State.COMPLETING, State.COMPLETE][-5:]
+    )
+    wait_until(
+        lambda: sim.state()["cell"]["state"] == State.COMPLETE and sim.state()["cell"]["mode"] == Mode.PRODUCTION
+    )
 
 
 def test_a_command_not_allowed_in_the_state_is_refused_with_result_1(unit) -> None:
@@ -93,7 +97,11 @@ def test_a_protective_stop_in_execute_holds_with_its_alarm_until_unhold(unit) ->
     cycles.error = ProtectiveStop("UR", "protective stop")
     command(sim, "Start")
     assert controller.wait_for(State.HELD, 3.0)
-    wait_until(lambda: sim.state()["cell"]["alarm"] == alarm_code(ProtectiveStop) and sim.state()["cell"]["state"] == State.HELD)
+    wait_until(
+        lambda: (
+            sim.state()["cell"]["alarm"] == alarm_code(ProtectiveStop) and sim.state()["cell"]["state"] == State.HELD
+        )
+    )
     seq = command(sim, "Unhold")
     wait_until(lambda: answered(sim, seq, 0))
     assert controller.wait_for(State.EXECUTE, 3.0)

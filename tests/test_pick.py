@@ -20,7 +20,9 @@ def test_the_overview_finds_the_wickets_of_the_layer_in_four_shots_and_reshoots_
     assert all(name.startswith("overview-reshoot") for name in shots[4:])  # one per marker no quarter completed
     assert run["overview_captures"] == len(shots)
     assert run["found"] + len(run["overview_skipped"]) >= run["on_pallet"] * 0.9
-    assert all(outcome.startswith("skipped: a pin was not found in the overview") for outcome in run["overview_skipped"])
+    assert all(
+        outcome.startswith("skipped: a pin was not found in the overview") for outcome in run["overview_skipped"]
+    )
 
 
 def test_every_wicket_the_cell_delivered_the_twin_saw_hung_on_the_holders(run) -> None:
@@ -38,7 +40,11 @@ def test_no_grip_took_a_wrong_or_a_single_pin(run) -> None:
 
 def test_a_wicket_not_taken_is_skipped_with_its_reason(run) -> None:
     for result in run["results"]:
-        assert result["outcome"] == "delivered" or result["outcome"].startswith("skipped: ") and len(result["outcome"]) > 12
+        assert (
+            result["outcome"] == "delivered"
+            or result["outcome"].startswith("skipped: ")
+            and len(result["outcome"]) > 12
+        )
         assert 2 <= result["captures"] <= 8  # two pins, re-centered at most three times each, one re-shoot each
 
 

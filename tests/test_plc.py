@@ -9,11 +9,11 @@ import sys
 import pytest
 from pymodbus.client import ModbusTcpClient
 
+from drivers.errors import DeviceConnectionError, PlcHeartbeatLost
 from drivers.plc import PlcEvent, PlcLink, PlcSettings
+from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, CommandResult
 from simulators.process import wait_until
 from tests.sims import ROOT, plc_simulator
-from drivers.errors import DeviceConnectionError, PlcHeartbeatLost
-from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, CommandResult
 
 FAST_LINE = ("--heartbeat-s", "0.1", "--cell-watchdog-s", "0.6", "--index-time-s", "0.3", "--exchange-time-s", "0.3")
 
@@ -91,7 +91,9 @@ def test_a_cell_started_again_counts_on_from_what_the_plc_holds_and_is_no_placem
     link.set_status(zones=ZONE_CONVEYOR_CLEAR | ZONE_PALLET_CLEAR)
     for _ in range(2):
         link.wicket_placed()
-        wait_until(lambda: sim.state()["plc"]["conveyor_ready"] == 1 and sim.state()["delivered"] == link.cell.placed_seq)
+        wait_until(
+            lambda: sim.state()["plc"]["conveyor_ready"] == 1 and sim.state()["delivered"] == link.cell.placed_seq
+        )
     link.close()
     again = PlcLink(PlcSettings("127.0.0.1", link.settings.port, heartbeat_timeout_s=0.6, backoff_s=0.05))
     again.start()
@@ -139,8 +141,10 @@ def test_watchdogs_both_ways(line) -> None:
     link.close()
 
 
-@pytest.mark.parametrize("fault, fields, reason", [("silent", {}, "No response"), ("late", {"seconds": 1.0}, "No response"),
-                                                   ("drop", {}, "")])
+@pytest.mark.parametrize(
+    "fault, fields, reason",
+    [("silent", {}, "No response"), ("late", {"seconds": 1.0}, "No response"), ("drop", {}, "")],
+)
 def test_a_lost_answer_or_connection_is_an_event_and_the_link_recovers(line, fault, fields, reason) -> None:
     link, sim = line
     sim.fault(fault, **fields)
@@ -201,8 +205,13 @@ def test_a_scenario_file_drives_the_line(tmp_path) -> None:
 def test_a_bad_scenario_is_refused_with_the_file_and_the_step(tmp_path) -> None:
     scenario = tmp_path / "bad.yaml"
     scenario.write_text("- {at_s: 1, command: Reset}\n- {command: Start}\n")
-    result = subprocess.run([sys.executable, "-m", "cell.cli", "sim", "plc", "--port", "15099", "--scenario", str(scenario)],
-                            cwd=ROOT, capture_output=True, text=True, timeout=60)
+    result = subprocess.run(
+        [sys.executable, "-m", "cell.cli", "sim", "plc", "--port", "15099", "--scenario", str(scenario)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 2
     assert "bad.yaml" in result.stderr and "step 1" in result.stderr
 
@@ -214,8 +223,13 @@ def test_poll_rates_below_10_hz_are_refused() -> None:
 
 def test_bench_plc_reports_round_trips() -> None:
     with plc_simulator() as (port, _):
-        result = subprocess.run([sys.executable, "-m", "cell.cli", "bench", "plc", "--port", str(port), "--samples", "20", "--json"],
-                                cwd=ROOT, capture_output=True, text=True, timeout=120)
+        result = subprocess.run(
+            [sys.executable, "-m", "cell.cli", "bench", "plc", "--port", str(port), "--samples", "20", "--json"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     assert result.returncode == 0, result.stderr
     rows = json.loads(result.stdout)["results"]
     assert [r["request"] for r in rows] == ["read 8 PLC words", "write 12 cell words", "poll cycle (read + write)"]

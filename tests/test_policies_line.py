@@ -42,8 +42,14 @@ def test_no_pallet_suspends_and_a_pallet_in_place_unsuspends(seen) -> None:
 
 def test_commands_the_state_does_not_allow_are_refused_with_result_1(seen) -> None:
     s = scenario(seen, "commands_refused")
-    assert s["answers"] == {"Unhold in Stopped": 1, "Start in Stopped": 1, "Clear in Stopped": 1, "Reset in Stopped": 0,
-                            "Reset in Idle": 1, "Unsuspend in Idle": 1}
+    assert s["answers"] == {
+        "Unhold in Stopped": 1,
+        "Start in Stopped": 1,
+        "Clear in Stopped": 1,
+        "Reset in Stopped": 0,
+        "Reset in Idle": 1,
+        "Unsuspend in Idle": 1,
+    }
     assert s["state_after"] == "STOPPED"
 
 

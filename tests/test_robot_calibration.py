@@ -1,4 +1,5 @@
-"""The calibrations the robot drives, on the digital twin (tests/calibration_checks.py, in a private network namespace)."""
+"""The calibrations the robot drives, on the digital twin (tests/calibration_checks.py, in a private
+network namespace)."""
 
 from __future__ import annotations
 
@@ -22,7 +23,9 @@ def observed() -> dict:
 
 def _off(found: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     """Translation (mm) and rotation (deg) between two transforms."""
-    return float(np.linalg.norm(found[:3, 3] - truth[:3, 3])), math.degrees(rotation_angle_rad(found[:3, :3].T @ truth[:3, :3]))
+    return float(np.linalg.norm(found[:3, 3] - truth[:3, 3])), math.degrees(
+        rotation_angle_rad(found[:3, :3].T @ truth[:3, :3])
+    )
 
 
 def test_the_twin_lays_the_boards_asked_for(observed) -> None:

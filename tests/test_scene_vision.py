@@ -8,13 +8,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
+from simulators.scene.views import view_over
+from simulators.scene.world import generate_pallet, make_pin
 from vision.errors import VisionError
 from vision.images import check_image
 from vision.pins import expected_diameter_px, find_blobs, measure_blob, measure_pins
 from vision.wickets import find_wickets
-from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
-from simulators.scene.views import view_over
-from simulators.scene.world import generate_pallet, make_pin
 
 
 def test_render_is_deterministic(close_renderer, book) -> None:
@@ -31,11 +31,21 @@ def test_render_is_deterministic(close_renderer, book) -> None:
 
 
 @pytest.mark.parametrize(
-    ("tilt_deg", "offset"), [(12.0, (-14.0, 9.0)), (30.0, (0.0, 0.0)), (45.0, (15.0, -12.0)), (60.0, (-18.0, 10.0)), (75.0, (8.0, 16.0)), (80.0, (-10.0, -8.0))]
+    ("tilt_deg", "offset"),
+    [
+        (12.0, (-14.0, 9.0)),
+        (30.0, (0.0, 0.0)),
+        (45.0, (15.0, -12.0)),
+        (60.0, (-18.0, 10.0)),
+        (75.0, (8.0, 16.0)),
+        (80.0, (-10.0, -8.0)),
+    ],
 )
 def test_close_up_measurement_matches_truth(close_renderer, close_camera, book, tilt_deg, offset) -> None:
     recipe = book.by_name("s4-medium")
-    pallet = with_pin_tilt(generate_pallet([recipe], seed=11, layers=1), 0, +1, tilt_deg, azimuth_rad=1.0 + tilt_deg / 20)
+    pallet = with_pin_tilt(
+        generate_pallet([recipe], seed=11, layers=1), 0, +1, tilt_deg, azimuth_rad=1.0 + tilt_deg / 20
+    )
     pin = pallet.wickets[0].pins[0]
     result = close_renderer.render(pallet, view_over(pin.top_center, 290.0, (*offset, 0.0)), seed=1)
     truth = result.truth["wickets"][0]["pins"][0]
@@ -50,7 +60,9 @@ def test_close_up_measurement_matches_truth(close_renderer, close_camera, book, 
 
 
 @pytest.mark.parametrize(("tilt_deg", "offset"), [(0.0, (15.0, -12.0)), (3.0, (-18.0, 10.0)), (6.0, (5.0, 17.0))])
-def test_close_up_at_low_tilt_keeps_the_grip_within_its_floor(close_renderer, close_camera, book, tilt_deg, offset) -> None:
+def test_close_up_at_low_tilt_keeps_the_grip_within_its_floor(
+    close_renderer, close_camera, book, tilt_deg, offset
+) -> None:
     """Nearly along the viewing ray the two circle-pose solutions explain the outline alike: the
     gripping point still stays within 1.5 mm, the tilt within a few degrees."""
     recipe = book.by_name("s4-medium")
@@ -58,7 +70,10 @@ def test_close_up_at_low_tilt_keeps_the_grip_within_its_floor(close_renderer, cl
     pin = pallet.wickets[0].pins[1]
     result = close_renderer.render(pallet, view_over(pin.top_center, 305.0, (*offset, 0.0)), seed=2)
     truth = result.truth["wickets"][0]["pins"][1]
-    best = min(measure_pins(result.image, close_camera, recipe.pin), key=lambda m: float(np.linalg.norm(m.top_center_mm - truth["top_center_mm"])))
+    best = min(
+        measure_pins(result.image, close_camera, recipe.pin),
+        key=lambda m: float(np.linalg.norm(m.top_center_mm - truth["top_center_mm"])),
+    )
     assert np.linalg.norm(best.top_center_mm - truth["top_center_mm"]) < 0.4
     assert np.linalg.norm(best.grip_point_mm - truth["grip_point_mm"]) < 1.5
     assert abs(best.theta_deg - truth["theta_deg"]) < 4.0
@@ -86,7 +101,7 @@ def test_overview_finds_wickets_and_assigns_their_own_pins(wide_renderer, wide_c
         truth = min(truths, key=lambda t: np.linalg.norm(np.array(t["marker_center_mm"]) - found.marker.center_mm))
         assert np.linalg.norm(found.marker.center_mm - truth["marker_center_mm"]) < 6.0
         assert truth["recipe"] == found.recipe.name == "s1-mini"
-        for pin, pin_truth in zip(found.pins, truth["pins"]):
+        for pin, pin_truth in zip(found.pins, truth["pins"], strict=True):
             error = pin.top_center_mm - np.array(pin_truth["top_center_mm"])
             assert np.all(np.abs(error[:2]) < 3.0) and abs(error[2]) < 10.0
 
@@ -113,7 +128,11 @@ def test_foreign_pin_below_in_region_is_never_assigned(wide_renderer, wide_camer
     foreign = make_pin(recipe, own.top_center + np.array([4.0, 3.0, -80.0]), np.array([0.0, 0.0, 1.0]))
     result = wide_renderer.render(pallet, view_over(wicket.marker_center, 650.0), seed=3, extra_pins=(foreign,))
     search = find_wickets(result.image, wide_camera, book)
-    mine = [w for w in search.wickets if np.linalg.norm(w.marker.center_mm - result.truth["wickets"][0]["marker_center_mm"]) < 10]
+    mine = [
+        w
+        for w in search.wickets
+        if np.linalg.norm(w.marker.center_mm - result.truth["wickets"][0]["marker_center_mm"]) < 10
+    ]
     assert mine == []
     assert any("no pin found in the +a region" in item.reason for item in search.incomplete)
 
@@ -123,7 +142,10 @@ def test_two_equal_candidates_are_reported_ambiguous(wide_renderer, wide_camera,
     recipe = book.by_name("s4-medium")
     pallet = generate_pallet([recipe], seed=5, layers=1)
     wicket = pallet.wickets[0]
-    nominal = wicket.T_pallet_marker[:3, :3] @ np.array([recipe.pins.a_mm, -recipe.pins.b_mm, recipe.pins.height_mm]) + wicket.T_pallet_marker[:3, 3]
+    nominal = (
+        wicket.T_pallet_marker[:3, :3] @ np.array([recipe.pins.a_mm, -recipe.pins.b_mm, recipe.pins.height_mm])
+        + wicket.T_pallet_marker[:3, 3]
+    )
     x_dir = wicket.T_pallet_marker[:3, 0]
     pallet = _moved_pin(pallet, wicket.index, +1, nominal + 12.0 * x_dir)
     twin = make_pin(recipe, nominal - 12.0 * x_dir, wicket.T_pallet_marker[:3, 2])
@@ -164,7 +186,7 @@ def test_tilt_sampling_is_realistic(book) -> None:
     assert np.mean(tilts < 30) > 0.8 and tilts.max() <= 80.0 and tilts.max() > 30.0
     offsets = []
     for w in pallet.wickets:
-        for side, pin in zip((1, -1), w.pins):
+        for side, pin in zip((1, -1), w.pins, strict=True):
             local = np.linalg.solve(w.T_pallet_marker[:3, :3], pin.top_center - w.T_pallet_marker[:3, 3])
             offsets.append(math.hypot(local[0] - side * w.recipe.pins.a_mm, local[1] + w.recipe.pins.b_mm))
     assert max(offsets) <= 15.0 + 1e-9 and max(offsets) > 8.0
@@ -176,12 +198,17 @@ def test_a_head_merged_with_dark_print_is_refused_not_mismeasured(close_renderer
     pallet = with_pin_tilt(generate_pallet([recipe], seed=11, layers=1), 0, +1, 40.0, azimuth_rad=0.5)
     pin = pallet.wickets[0].pins[0]
     image = close_renderer.render(pallet, view_over(pin.top_center, 300.0), seed=1).image
-    blob = min(find_blobs(image, expected_diameter_px(close_camera, recipe.pin, (120.0, 1200.0))), key=lambda b: np.hypot(b.ellipse.center[0] - 800, b.ellipse.center[1] - 600))
+    blob = min(
+        find_blobs(image, expected_diameter_px(close_camera, recipe.pin, (120.0, 1200.0))),
+        key=lambda b: np.hypot(b.ellipse.center[0] - 800, b.ellipse.center[1] - 600),
+    )
     assert measure_blob(image, close_camera, blob, recipe.pin) is not None
     printed = image.copy()
     u, v = (int(c) for c in blob.ellipse.center)
     half = int(blob.ellipse.axes[0] / 2)
-    printed[v - half - 20 : v + half + 20, u + half // 3 : u + half + 60] = int(np.percentile(image[v - 5 : v + 5, u - 5 : u + 5], 50)) + 10
+    printed[v - half - 20 : v + half + 20, u + half // 3 : u + half + 60] = (
+        int(np.percentile(image[v - 5 : v + 5, u - 5 : u + 5], 50)) + 10
+    )
     assert measure_blob(printed, close_camera, blob, recipe.pin) is None
 
 

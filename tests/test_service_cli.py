@@ -18,7 +18,9 @@ def journal(tmp_path):
         pallet = journal.pallet_started(plc_seq=seq)
         for outcome in ("delivered", "skipped: a pin was not found", "failed: camera timeout"):
             wicket = journal.wicket_found(pallet, "s2-small", [1.0, 2.0, 3.0])
-            journal.pick_ended(journal.pick_started(pallet, wicket), outcome, 8.5 if outcome == "delivered" else None, 3)
+            journal.pick_ended(
+                journal.pick_started(pallet, wicket), outcome, 8.5 if outcome == "delivered" else None, 3
+            )
         journal.pallet_ended(pallet, "complete")
     for alarm in (0, 45, 45, 0, 61):
         journal.event("state", state="HELD" if alarm == 45 else "EXECUTE", mode="PRODUCTION", alarm=alarm)

@@ -103,8 +103,9 @@ def test_the_twin_says_which_wickets_a_gripper_pose_can_take(world) -> None:
     wicket = next(w for w in world.visible.wickets if w.index == index)
     tilted = with_pin_tilt(world.pallet, index, 0, 30.0, 1.0)
     assert CellWorld(tilted).takeable(next(w for w in tilted.wickets if w.index == index)).endswith("axis tolerance")
-    near_wall = replace(wicket, pins=tuple(replace(p, top_center=p.top_center * [1.0, 0.0, 1.0] + [0.0, 5.0, 0.0])
-                                           for p in wicket.pins))  # both pins 5 mm from the y = 0 wall
+    near_wall = replace(
+        wicket, pins=tuple(replace(p, top_center=p.top_center * [1.0, 0.0, 1.0] + [0.0, 5.0, 0.0]) for p in wicket.pins)
+    )  # both pins 5 mm from the y = 0 wall
     assert world.takeable(near_wall) == "the tool would touch a wall or the conveyor"
 
 
@@ -125,7 +126,9 @@ def test_a_board_laid_in_the_cell_is_seen_where_it_lies(world) -> None:
     assert world.visible.boards[0].T_pallet_board is T_pallet_board
     camera = load_camera(WIDE_CAMERA)
     T_pallet_camera = look_at([580.0, 350.0, 720.0], [560.0, 370.0, 420.0])
-    image = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=250.0)).render(world.visible, T_pallet_camera).image
+    image = (
+        Renderer(camera, Optics(f_number=11.0, focus_distance_mm=250.0)).render(world.visible, T_pallet_camera).image
+    )
     cols, rows = board.pattern
     xs, ys = np.meshgrid(np.arange(cols) * 20.0, np.arange(rows) * 20.0)
     grid = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)

@@ -12,12 +12,20 @@ import numpy as np
 import pytest
 
 from drivers import ur_link
+from drivers.errors import (
+    CommandRefused,
+    DeviceConnectionError,
+    DeviceTimeout,
+    EmergencyStop,
+    GripError,
+    MotionInterrupted,
+    ProtectiveStop,
+)
 from drivers.gripper import GripperSettings, PinGripper
 from drivers.ur import URRobot, URSettings
-from simulators.ur.kinematics import MODELS, forward
 from simulators.process import wait_until
+from simulators.ur.kinematics import MODELS, forward
 from tests.sims import ur_simulator
-from drivers.errors import CommandRefused, DeviceConnectionError, DeviceTimeout, EmergencyStop, GripError, MotionInterrupted, ProtectiveStop
 
 FAST = URSettings(backoff_s=0.1, connect_attempts=3)
 
@@ -198,7 +206,9 @@ def test_a_connection_dropped_during_a_call_ends_the_call_with_the_link(cell) ->
     with pytest.raises(DeviceConnectionError) as dropped:
         for _ in range(2000):  # bounded: the drop comes within the first calls
             robot.forward_kinematics(joints)
-    assert "getForwardKinematics" not in str(dropped.value)  # not ur-rtde's own failure after its retries inside the call
+    assert "getForwardKinematics" not in str(
+        dropped.value
+    )  # not ur-rtde's own failure after its retries inside the call
     wait_until(lambda: _reconnects(robot), timeout_s=10.0, what="the controller to take connections again")
     robot.recover()
     assert robot.forward_kinematics(joints).shape == (4, 4)
@@ -288,7 +298,11 @@ def test_the_simulator_reports_how_well_it_kept_real_time_leaving_out_an_injecte
     robot.move_joints(robot.joints() + [0.1, 0, 0, 0, 0, 0], 1.0, 1.0)
     wait_until(lambda: sim.timing()["kicks"] >= 3, timeout_s=30.0, what="three watchdog kicks")
     timing = sim.timing()
-    assert timing["cycles"] > 0 and timing["cycle_s"] == 0.002 and timing["cycle_gap_max_s"] > timing["cycle_work_max_s"] > 0
+    assert (
+        timing["cycles"] > 0
+        and timing["cycle_s"] == 0.002
+        and timing["cycle_gap_max_s"] > timing["cycle_work_max_s"] > 0
+    )
     assert timing["packets"] > 0 and timing["packet_gap_max_s"] > 0 and timing["packet_period_s"] == 0.002  # 500 Hz
     assert timing["watchdog_period_s"] == 0.5 and timing["kick_gap_max_s"] > 0  # FAST arms it at 2 Hz
     sim.timing(restart=True)
@@ -301,7 +315,9 @@ def test_the_simulator_reports_how_well_it_kept_real_time_leaving_out_an_injecte
 
 def test_a_refusal_just_after_a_stall_the_program_outlived_is_a_refusal() -> None:
     with ur_simulator(speedup=10.0) as (host, sim):
-        robot = URRobot(host, URSettings(stale_s=0.6, watchdog_hz=0.25))  # a gap over 0.6 s that the 4 s watchdog outlives
+        robot = URRobot(
+            host, URSettings(stale_s=0.6, watchdog_hz=0.25)
+        )  # a gap over 0.6 s that the 4 s watchdog outlives
         robot.connect()
         try:
             sim.fault("stall_stream", seconds=1.5)

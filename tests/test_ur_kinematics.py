@@ -18,7 +18,7 @@ def test_zero_and_upright_poses_follow_from_the_dh_table(name: str) -> None:
     # All joints at zero: the arm stretched out along -x.
     assert np.allclose(forward(m, np.zeros(6))[:3, 3], [a2 + a3, -(d4 + d6), d1 - d5], atol=1e-12)
     # Shoulder and wrist 1 at -90 deg: the arm upright, the flange facing -y.
-    upright = forward(m, [0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0])
+    upright = forward(m, np.array([0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0]))
     assert np.allclose(upright[:3, 3], [0.0, -(d4 + d6), d1 - a2 - a3 + d5], atol=1e-12)
     assert np.allclose(upright[:3, 2], [0.0, -1.0, 0.0], atol=1e-12)
 
@@ -68,5 +68,5 @@ def test_each_solution_belongs_to_one_branch_that_solves_it_alone() -> None:
         solutions = inverse(m, pose)
         branches = [branch_of(m, s) for s in solutions]
         assert len(set(branches)) == len(solutions)  # eight solutions, eight branches
-        for branch, s in zip(branches, solutions):
+        for branch, s in zip(branches, solutions, strict=True):
             assert np.allclose(solve_branch(m, pose, branch), s, atol=1e-9)

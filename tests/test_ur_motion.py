@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from vision.geometry import axis_angle_matrix
 from simulators.ur.motion import JointMove, LinearMove, Trapezoid
+from vision.geometry import axis_angle_matrix
 
 
 def test_trapezoid_and_triangle_durations() -> None:

@@ -73,13 +73,15 @@ def test_move_l_keeps_a_straight_line_and_reaches_the_pose(sim, clients) -> None
     while control.getAsyncOperationProgress() >= 0:
         path.append(receive.getActualTCPPose()[:3])
         time.sleep(0.002)
-    wait_until(lambda: np.linalg.norm(np.array(receive.getActualTCPPose()[:3]) - target[:3]) < 1e-4)
+    wait_until(lambda: bool(np.linalg.norm(np.array(receive.getActualTCPPose()[:3]) - target[:3]) < 1e-4))
     direction = (target[:3] - start[:3]) / np.linalg.norm(target[:3] - start[:3])
     off_line = [np.linalg.norm(np.cross(np.array(p) - start[:3], direction)) for p in path]
     assert len(path) > 5 and max(off_line) < 1e-4  # within 0.1 mm of the straight line all the way
     move = control_socket.moves()[-1]
     assert move["command"] == "moveL" and move["result"] == "reached"
-    assert move["sim_s"] == pytest.approx(trapezoid_s(float(np.linalg.norm(target[:3] - start[:3])), 0.05, 1.2), abs=1e-9)
+    assert move["sim_s"] == pytest.approx(
+        trapezoid_s(float(np.linalg.norm(target[:3] - start[:3])), 0.05, 1.2), abs=1e-9
+    )
 
 
 def test_inverse_kinematics_round_trips_forward_kinematics(sim, clients) -> None:
@@ -202,8 +204,13 @@ def test_several_simulators_side_by_side_and_a_clean_exit_on_sigterm() -> None:
 
 
 def test_bad_arguments_are_refused_with_a_clear_message() -> None:
-    result = subprocess.run([sys.executable, "-m", "cell.cli", "sim", "ur", "--host", next_address(), "--speedup", "0"],
-                            cwd=ROOT, capture_output=True, text=True, timeout=60)
+    result = subprocess.run(
+        [sys.executable, "-m", "cell.cli", "sim", "ur", "--host", next_address(), "--speedup", "0"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 2 and "--speedup must be positive" in result.stderr
 
 
@@ -213,7 +220,7 @@ def test_async_moves_report_progress_and_stop_j_brakes_them(sim, clients) -> Non
     ensure_running(sim, receive, control)
     start = np.array(receive.getActualQ())
     assert control.moveJ((start + [2.0, 0, 0, 0, 0, 0]).tolist(), 0.5, 0.5, True)
-    progress = []
+    progress: list[float] = []
     while len(progress) < 20:
         progress.append(control.getAsyncOperationProgress())
         time.sleep(0.01)
@@ -262,8 +269,12 @@ def test_dashboard_pause_play_and_program_state(sim, clients) -> None:
         assert dashboard.programState() == "PLAYING rtde_control.urp" and dashboard.running()
         dashboard.pause()
         assert dashboard.programState() == "PAUSED rtde_control.urp" and not dashboard.running()
-        # Both streams must show the pause before the play: a packet from the pause read late would stop the command below.
-        wait_until(lambda: receive.getRuntimeState() == 4 and not control.isProgramRunning(), what="the streams to show the pause")
+        # Both streams must show the pause before the play: a packet from the pause read late would stop
+        # the command below.
+        wait_until(
+            lambda: receive.getRuntimeState() == 4 and not control.isProgramRunning(),
+            what="the streams to show the pause",
+        )
         dashboard.play()
         assert dashboard.programState() == "PLAYING rtde_control.urp"
         wait_until(lambda: receive.getRuntimeState() == 2 and control.isProgramRunning())
@@ -274,12 +285,20 @@ def test_dashboard_pause_play_and_program_state(sim, clients) -> None:
 
 def test_bench_robot_reports_round_trips() -> None:
     with ur_simulator(speedup=1.0) as (host, _):
-        result = subprocess.run([sys.executable, "-m", "cell.cli", "bench", "robot", "--host", host, "--samples", "5", "--json"],
-                                cwd=ROOT, capture_output=True, text=True, timeout=120)
+        result = subprocess.run(
+            [sys.executable, "-m", "cell.cli", "bench", "robot", "--host", host, "--samples", "5", "--json"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     assert result.returncode == 0, result.stderr
     rows = json.loads(result.stdout)["results"]
     assert [(r["operation"], r["through"]) for r in rows] == [
-        ("zero-length moveL", "ur-rtde"), ("TCP pose read", "ur-rtde"),
-        ("zero-length moveL", "UR driver"), ("TCP pose read", "UR driver")]
+        ("zero-length moveL", "ur-rtde"),
+        ("TCP pose read", "ur-rtde"),
+        ("zero-length moveL", "UR driver"),
+        ("TCP pose read", "UR driver"),
+    ]
     assert all(r["samples"] == 5 and 0 < r["median_ms"] <= r["p95_ms"] for r in rows)
     assert rows[0]["median_ms"] > 2.0  # the script handshake needs at least one 2 ms controller cycle

@@ -7,8 +7,8 @@ import glob
 import pytest
 
 from drivers.camera import CameraSettings
-from drivers.v4l2 import V4L2Camera
 from drivers.errors import DeviceConnectionError
+from drivers.v4l2 import V4L2Camera
 
 DEVICES = sorted(glob.glob("/dev/video*"))
 

@@ -17,6 +17,7 @@ from pymodbus.client import ModbusTcpClient
 from drivers.camera import CameraSettings, RingLight
 from drivers.gige import GigECamera
 from drivers.gripper import PinGripper
+from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR
 from drivers.ur import URRobot
 from simulators.control import SimulatorControl
 from simulators.netns import private
@@ -25,8 +26,6 @@ from simulators.scene.views import view_over
 from vision.config import WIDE_CAMERA, load_camera
 from vision.geometry import apply_transform, invert_transform, make_transform, unit
 from vision.pins import measure_pins
-from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR
-
 
 HOLDERS_MID = (565.0, -900.0, 450.0)  # the twin's conveyor holders (simulators/cell/world.py CellLayout)
 
@@ -60,7 +59,9 @@ def main() -> int:
         camera.open()
         camera.configure(CameraSettings(exposure_us=10_000, gain=0, region=(0, 0, 1600, 1200)))
         model = load_camera(WIDE_CAMERA)
-        top = min((w for w in truth["wickets"] if w["layer"] == max(v["layer"] for v in truth["wickets"])), key=graspable)
+        top = min(
+            (w for w in truth["wickets"] if w["layer"] == max(v["layer"] for v in truth["wickets"])), key=graspable
+        )
         pin = np.array(top["pins"][0]["top_center_mm"])
         T_pallet_camera = view_over(pin, 300.0)
         move_to(robot, T_base_pallet @ T_pallet_camera @ invert_transform(T_flange_camera))
@@ -72,8 +73,9 @@ def main() -> int:
         centred = min(measured, key=lambda p: abs(p.pixel[0] - 800) + abs(p.pixel[1] - 600)) if measured else None
         out["measure"] = {
             "pins": len(measured),
-            "error_mm": None if centred is None else
-            (apply_transform(T_pallet_camera_seen, centred.top_center_mm) - pin).tolist(),
+            "error_mm": None
+            if centred is None
+            else (apply_transform(T_pallet_camera_seen, centred.top_center_mm) - pin).tolist(),
             "light_off_after": not bool(robot._call("receive", "getActualDigitalOutputBits") & 1),
         }
         # Grip the wicket on its true gripping points, fingers along its pin line.

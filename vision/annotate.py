@@ -24,8 +24,16 @@ def _draw_pin(picture: np.ndarray, camera: CameraModel, pin: PinMeasurement, lab
     grip = camera.project(pin.grip_point_mm)[0]
     cv2.line(picture, _pt(top), _pt(grip), YELLOW, 2, cv2.LINE_AA, shift=2)
     cv2.drawMarker(picture, (int(grip[0]), int(grip[1])), MAGENTA, cv2.MARKER_CROSS, 14, 2)
-    cv2.putText(picture, f"{label} {pin.theta_deg:.1f}deg z{pin.top_center_mm[2]:.0f}", (int(top[0]) + 8, int(top[1]) - 8),
-                cv2.FONT_HERSHEY_SIMPLEX, 0.5, GREEN, 1, cv2.LINE_AA)
+    cv2.putText(
+        picture,
+        f"{label} {pin.theta_deg:.1f}deg z{pin.top_center_mm[2]:.0f}",
+        (int(top[0]) + 8, int(top[1]) - 8),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.5,
+        GREEN,
+        1,
+        cv2.LINE_AA,
+    )
 
 
 def draw_pins(image: np.ndarray, camera: CameraModel, pins: list[PinMeasurement]) -> np.ndarray:
@@ -38,7 +46,9 @@ def draw_pins(image: np.ndarray, camera: CameraModel, pins: list[PinMeasurement]
 def _draw_marker(picture: np.ndarray, marker: MarkerDetection) -> None:
     cv2.polylines(picture, [marker.corners_px.astype(np.int32)], True, BLUE, 2)
     c = marker.corners_px.mean(axis=0)
-    cv2.putText(picture, f"id {marker.marker_id}", (int(c[0]) - 20, int(c[1]) - 30), cv2.FONT_HERSHEY_SIMPLEX, 0.6, BLUE, 2)
+    cv2.putText(
+        picture, f"id {marker.marker_id}", (int(c[0]) - 20, int(c[1]) - 30), cv2.FONT_HERSHEY_SIMPLEX, 0.6, BLUE, 2
+    )
 
 
 def draw_markers(image: np.ndarray, markers: list[MarkerDetection]) -> np.ndarray:
@@ -55,7 +65,7 @@ def draw_search(image: np.ndarray, camera: CameraModel, search: WicketSearch) ->
         for region in search.regions.get(index, ()):
             cv2.polylines(picture, [region.polygon_px.astype(np.int32)], True, YELLOW, 1)
     for wicket in search.wickets:
-        for label, pin in zip(("+a", "-a"), wicket.pins):
+        for label, pin in zip(("+a", "-a"), wicket.pins, strict=True):
             _draw_pin(picture, camera, pin, label)
         a, b = (camera.project(p.grip_point_mm)[0] for p in wicket.pins)
         cv2.line(picture, _pt(a), _pt(b), MAGENTA, 1, cv2.LINE_AA, shift=2)
@@ -63,5 +73,14 @@ def draw_search(image: np.ndarray, camera: CameraModel, search: WicketSearch) ->
         cv2.drawMarker(picture, (int(o[0]), int(o[1])), MAGENTA, cv2.MARKER_TILTED_CROSS, 18, 2)
     for item in search.incomplete:
         c = item.marker.corners_px.mean(axis=0)
-        cv2.putText(picture, item.reason[:60], (int(c[0]) - 60, int(c[1]) + 40), cv2.FONT_HERSHEY_SIMPLEX, 0.45, RED, 1, cv2.LINE_AA)
+        cv2.putText(
+            picture,
+            item.reason[:60],
+            (int(c[0]) - 60, int(c[1]) + 40),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.45,
+            RED,
+            1,
+            cv2.LINE_AA,
+        )
     return picture

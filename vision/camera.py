@@ -61,7 +61,7 @@ class CameraModel:
         """Raw pixel coordinates (N x 2) of points (N x 3) in the camera frame."""
         points = np.asarray(points_cam, dtype=float).reshape(-1, 3)
         pixels, _ = cv2.projectPoints(points, np.zeros(3), np.zeros(3), self.camera_matrix, self.dist_coeffs)
-        return pixels.reshape(-1, 2)
+        return np.asarray(pixels, dtype=float).reshape(-1, 2)
 
     def normalized(self, pixels: ArrayLike) -> Array:
         """Undistorted normalised coordinates (x/z, y/z) of raw pixels (N x 2)."""
@@ -70,7 +70,7 @@ class CameraModel:
             k = self.camera_matrix
             return (px.reshape(-1, 2) - k[:2, 2]) / np.array([k[0, 0], k[1, 1]])
         out = cv2.undistortPoints(px, self.camera_matrix, self.dist_coeffs, None, None, None, _UNDISTORT_CRITERIA)
-        return out.reshape(-1, 2)
+        return np.asarray(out, dtype=float).reshape(-1, 2)
 
     def undistort_pixels(self, pixels: ArrayLike) -> Array:
         """Pixels of an ideal (distortion-free) camera with the same camera matrix."""
@@ -109,7 +109,9 @@ class CameraModel:
         return self.rays(grid).reshape(len(vs), len(us), 3)
 
 
-def intersect_rays_plane(origin: ArrayLike, directions: ArrayLike, plane_point: ArrayLike, plane_normal: ArrayLike) -> Array:
+def intersect_rays_plane(
+    origin: ArrayLike, directions: ArrayLike, plane_point: ArrayLike, plane_normal: ArrayLike
+) -> Array:
     """Intersections of rays origin + t * d (d: N x 3) with a plane; NaN where parallel."""
     o = np.asarray(origin, dtype=float)
     d = np.asarray(directions, dtype=float).reshape(-1, 3)

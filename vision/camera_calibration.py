@@ -27,7 +27,9 @@ SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)
 
 def chessboard_corners(image: np.ndarray, pattern: tuple[int, int], name: str) -> np.ndarray:
     """A chessboard's inner corners, refined to subpixel, row by row (N x 2); CalibrationError if not found."""
-    found, corners = cv2.findChessboardCorners(image, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    found, corners = cv2.findChessboardCorners(
+        image, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    )
     if not found:
         raise CalibrationError(f"{name}: no chessboard of {pattern[0]}x{pattern[1]} inner corners found")
     return cv2.cornerSubPix(image, corners, (5, 5), (-1, -1), SUBPIX).reshape(-1, 2).astype(np.float32)
@@ -48,9 +50,13 @@ class Board:
         if self.kind not in ("chessboard", "charuco"):
             raise CalibrationError(f"board kind {self.kind!r}: expected chessboard or charuco")
         if min(self.squares) < 3 or self.square_mm <= 0:
-            raise CalibrationError(f"a board needs at least 3x3 squares of a positive size, got {self.squares} of {self.square_mm:g} mm")
+            raise CalibrationError(
+                f"a board needs at least 3x3 squares of a positive size, got {self.squares} of {self.square_mm:g} mm"
+            )
         if self.kind == "charuco" and not 0 < self.marker_mm < self.square_mm:
-            raise CalibrationError(f"a ChArUco marker must be smaller than its square, got {self.marker_mm:g} in {self.square_mm:g} mm")
+            raise CalibrationError(
+                f"a ChArUco marker must be smaller than its square, got {self.marker_mm:g} in {self.square_mm:g} mm"
+            )
 
     @property
     def centre_mm(self) -> np.ndarray:
@@ -61,8 +67,12 @@ class Board:
     def charuco(self) -> cv2.aruco.CharucoBoard:
         """OpenCV's ChArUco board of these squares and markers: its origin the outer corner at the first
         square, x along the columns, y along the rows, z into the board."""
-        return cv2.aruco.CharucoBoard(self.squares, self.square_mm, self.marker_mm,
-                                      cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary)))
+        return cv2.aruco.CharucoBoard(
+            self.squares,
+            self.square_mm,
+            self.marker_mm,
+            cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary)),
+        )
 
     def detect(self, image: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
         """The corners found: (object points N x 3 in mm, image points N x 2); CalibrationError if none."""
@@ -74,8 +84,13 @@ class Board:
         board = self.charuco()
         corners, ids, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(image)
         if ids is None or len(ids) < MIN_CORNERS:
-            raise CalibrationError(f"{name}: no ChArUco board found ({0 if ids is None else len(ids)} corners, at least {MIN_CORNERS} needed)")
-        return board.getChessboardCorners()[ids.ravel()].astype(np.float32), corners.reshape(-1, 2).astype(np.float32)
+            raise CalibrationError(
+                f"{name}: no ChArUco board found ({0 if ids is None else len(ids)} corners, at least {MIN_CORNERS} "
+                "needed)"
+            )
+        return np.asarray(board.getChessboardCorners())[ids.ravel()].astype(np.float32), corners.reshape(-1, 2).astype(
+            np.float32
+        )
 
 
 @dataclass(frozen=True)
@@ -113,15 +128,24 @@ def _rms_px(view: View, rvec: np.ndarray, tvec: np.ndarray, matrix: np.ndarray, 
 
 
 def _fit(views: list[View], image_size: tuple[int, int]) -> tuple[float, np.ndarray, np.ndarray, list[float]]:
-    rms, matrix, dist, rvecs, tvecs = cv2.calibrateCamera([v.objects for v in views], [v.pixels for v in views], image_size, None, None)
-    return float(rms), matrix, dist.ravel(), [_rms_px(v, r, t, matrix, dist) for v, r, t in zip(views, rvecs, tvecs)]
+    rms, matrix, dist, rvecs, tvecs = cv2.calibrateCamera(
+        [v.objects for v in views], [v.pixels for v in views], image_size, None, None
+    )
+    return (
+        float(rms),
+        matrix,
+        dist.ravel(),
+        [_rms_px(v, r, t, matrix, dist) for v, r, t in zip(views, rvecs, tvecs, strict=True)],
+    )
 
 
 def calibrate(views: list[View], image_size: tuple[int, int], pixel_size_um: float | None = None) -> CameraCalibration:
     """Solve the camera on `views`, setting aside the views that stand out, while MIN_VIEWS remain."""
     if len(views) < MIN_VIEWS:
-        raise CalibrationError(f"{len(views)} views with the board found; at least {MIN_VIEWS} are needed "
-                               "(tilted ones, over the whole image)")
+        raise CalibrationError(
+            f"{len(views)} views with the board found; at least {MIN_VIEWS} are needed "
+            "(tilted ones, over the whole image)"
+        )
     used, set_aside = list(views), []
     while True:
         rms, matrix, dist, per_view = _fit(used, image_size)
@@ -129,14 +153,20 @@ def calibrate(views: list[View], image_size: tuple[int, int], pixel_size_um: flo
         worst = int(np.argmax(per_view))
         if per_view[worst] <= max(REJECT_FACTOR * median, REJECT_FLOOR_PX) or len(used) <= MIN_VIEWS:
             break
-        set_aside.append((used.pop(worst), f"{per_view[worst]:.2f} px, over {REJECT_FACTOR:g} x the median {median:.2f} px"))
-    fits = [ViewFit(v.name, r, len(v.pixels), True) for v, r in zip(used, per_view)]
+        set_aside.append(
+            (used.pop(worst), f"{per_view[worst]:.2f} px, over {REJECT_FACTOR:g} x the median {median:.2f} px")
+        )
+    fits = [ViewFit(v.name, r, len(v.pixels), True) for v, r in zip(used, per_view, strict=True)]
     for view, why in set_aside:
         projected = _reprojection_rms(view, matrix, dist)
         fits.append(ViewFit(view.name, projected, len(view.pixels), False, why))
     order = {v.name: k for k, v in enumerate(views)}
-    return CameraCalibration(CameraModel(image_size, matrix, dist, pixel_size_um), rms, tuple(sorted(fits, key=lambda f: order[f.name])),
-                             coverage_cells(used, image_size))
+    return CameraCalibration(
+        CameraModel(image_size, matrix, dist, pixel_size_um),
+        rms,
+        tuple(sorted(fits, key=lambda f: order[f.name])),
+        coverage_cells(used, image_size),
+    )
 
 
 def _reprojection_rms(view: View, matrix: np.ndarray, dist: np.ndarray) -> float:
@@ -168,12 +198,24 @@ def coverage_picture(views: list[View], result: CameraCalibration) -> np.ndarray
     for r in range(rows):
         for c in range(columns):
             if cells[r, c]:
-                cv2.rectangle(picture, (c * width // columns, r * height // rows), ((c + 1) * width // columns - 1, (r + 1) * height // rows - 1),
-                              (70, 70, 70), thickness=-1)
+                cv2.rectangle(
+                    picture,
+                    (c * width // columns, r * height // rows),
+                    ((c + 1) * width // columns - 1, (r + 1) * height // rows - 1),
+                    (70, 70, 70),
+                    thickness=-1,
+                )
     for view in views:
         colour = (60, 200, 60) if view.name in used else (40, 40, 220)
         for x, y in view.pixels:
             cv2.circle(picture, (int(round(x)), int(round(y))), 3, colour, thickness=-1)
-    cv2.putText(picture, f"coverage {100 * result.coverage:.0f} % of {columns}x{rows} cells; green used, red set aside", (20, 40),
-                cv2.FONT_HERSHEY_SIMPLEX, 1.0, (230, 230, 230), 2)
+    cv2.putText(
+        picture,
+        f"coverage {100 * result.coverage:.0f} % of {columns}x{rows} cells; green used, red set aside",
+        (20, 40),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        1.0,
+        (230, 230, 230),
+        2,
+    )
     return picture

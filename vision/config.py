@@ -160,7 +160,9 @@ def camera_from_dict(data: dict[str, Any], source: str = "<camera>") -> CameraMo
         parsed = CameraFile.model_validate(data)
     except ValidationError as exc:
         raise validation_error(Path(source), exc, ConfigError) from None
-    return CameraModel(parsed.image_size, np.asarray(parsed.camera_matrix), np.asarray(parsed.dist_coeffs), parsed.pixel_size_um)
+    return CameraModel(
+        parsed.image_size, np.asarray(parsed.camera_matrix), np.asarray(parsed.dist_coeffs), parsed.pixel_size_um
+    )
 
 
 def load_camera(path: str | Path) -> CameraModel:
@@ -180,7 +182,9 @@ def camera_to_dict(camera: CameraModel) -> dict[str, Any]:
 
 
 def save_camera(camera: CameraModel, path: str | Path) -> None:
-    Path(path).write_text(yaml.safe_dump(camera_to_dict(camera), default_flow_style=None, sort_keys=False), encoding="utf-8")
+    Path(path).write_text(
+        yaml.safe_dump(camera_to_dict(camera), default_flow_style=None, sort_keys=False), encoding="utf-8"
+    )
 
 
 def recipe_from_dict(data: dict[str, Any], source: str = "<recipe>") -> Recipe:
@@ -193,7 +197,12 @@ def recipe_from_dict(data: dict[str, Any], source: str = "<recipe>") -> Recipe:
         number=parsed.number,
         marker=MarkerSpec(parsed.marker.dictionary, parsed.marker.id, parsed.marker.size_mm),
         pins=PinLayout(parsed.pins.a_mm, parsed.pins.b_mm, parsed.pins.search_region_mm, parsed.pins.height_mm),
-        pin=PinSpec(parsed.pin.top_diameter_mm, parsed.pin.grip_offset_mm, parsed.pin.head_thickness_mm, parsed.pin.shaft_diameter_mm),
+        pin=PinSpec(
+            parsed.pin.top_diameter_mm,
+            parsed.pin.grip_offset_mm,
+            parsed.pin.head_thickness_mm,
+            parsed.pin.shaft_diameter_mm,
+        ),
         wicket=WicketSize(parsed.wicket.width_mm, parsed.wicket.length_mm),
         payload_kg=parsed.payload_kg,
         finger_spacing_mm=parsed.finger_spacing_mm,

@@ -68,7 +68,11 @@ def fit_conic(points: ArrayLike) -> Array:
 def fit_ellipse(points: ArrayLike) -> Ellipse:
     """OpenCV's ellipse fit, as an Ellipse: axes ordered major first, angle of the major axis in [0, 180)."""
     (cu, cv), (d1, d2), angle = cv2.fitEllipse(np.asarray(points, dtype=np.float32).reshape(-1, 2))
-    return Ellipse((float(cu), float(cv)), (float(max(d1, d2)), float(min(d1, d2))), float((angle + (90.0 if d2 > d1 else 0.0)) % 180.0))
+    return Ellipse(
+        (float(cu), float(cv)),
+        (float(max(d1, d2)), float(min(d1, d2))),
+        float((angle + (90.0 if d2 > d1 else 0.0)) % 180.0),
+    )
 
 
 def image_of_circle(project: Callable[[Array], Array], center: ArrayLike, normal: ArrayLike, radius: float) -> Ellipse:
@@ -122,7 +126,7 @@ def circle_poses(conic_normalized: ArrayLike, radius: float) -> list[CirclePose]
     along3 = math.sqrt(max(l2 - l3, 0.0) / (l1 - l3))
     lam = np.diag([l1, l2, l3])
     poses = []
-    for sign in ((1.0, -1.0) if along1 > 1e-9 else (1.0,)):
+    for sign in (1.0, -1.0) if along1 > 1e-9 else (1.0,):
         m = np.array([sign * along1, 0.0, along3])
         u = np.array([0.0, 1.0, 0.0])
         w = np.cross(m, u)

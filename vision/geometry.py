@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -68,7 +69,7 @@ def unit(vector: ArrayLike) -> Array:
     return v / np.linalg.norm(v)
 
 
-def cross3(a: ArrayLike, b: ArrayLike) -> Array:
+def cross3(a: Array | Sequence[float], b: Array | Sequence[float]) -> Array:
     """Cross product of two 3-vectors; np.cross costs ten times more on single vectors."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]], dtype=float)
 

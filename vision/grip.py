@@ -48,7 +48,8 @@ class FittedGrip:
     """The gripper pose that takes both pins with the most margin, and how much margin that is."""
 
     grip: CommonGrip  # its rotation is the fitted one
-    finger_error_mm: tuple[float, float, float]  # finger A's offset to its gripping point, tool axes (B's is the opposite)
+    # finger A's offset to its gripping point, tool axes (B's is the opposite)
+    finger_error_mm: tuple[float, float, float]
     share: float  # the worst error as a share of its tolerance: at most 1 takes the wicket
     limit: str  # which tolerance binds: "capture x", "capture y", "capture z" or "axis"
 
@@ -57,8 +58,17 @@ class FittedGrip:
         return self.share <= 1.0
 
 
-def fit_grip(grip_a: ArrayLike, axis_a: ArrayLike, grip_b: ArrayLike, axis_b: ArrayLike, finger_spacing_mm: float,
-             capture_tolerance_mm: float, axis_tolerance_deg: float, max_tilt_deg: float = 15.0, step_deg: float = 0.1) -> FittedGrip:
+def fit_grip(
+    grip_a: ArrayLike,
+    axis_a: ArrayLike,
+    grip_b: ArrayLike,
+    axis_b: ArrayLike,
+    finger_spacing_mm: float,
+    capture_tolerance_mm: float,
+    axis_tolerance_deg: float,
+    max_tilt_deg: float = 15.0,
+    step_deg: float = 0.1,
+) -> FittedGrip:
     """The common grip tilted about its own y (pins leaning along AB, or standing wider or closer than
     the fingers) as far as it gains margin: tilting moves the fingers off the pins along z by
     |AB|/2 sin(tilt) but brings the approach onto the axes. Fingers are at +-spacing/2 on the tool's x
@@ -77,8 +87,14 @@ def fit_grip(grip_a: ArrayLike, axis_a: ArrayLike, grip_b: ArrayLike, axis_b: Ar
         shares = [*(np.abs(error) / capture_tolerance_mm), max(misaligned) / axis_tolerance_deg]
         worst = int(np.argmax(shares))
         if best is None or shares[worst] < best.share - 1e-12:
-            grip = CommonGrip(base.point_mm, rotation, euler_zyx_deg(rotation), base.spacing_mm, base.axes_apart_deg, misaligned)
-            best = FittedGrip(grip, tuple(float(e) for e in error), float(shares[worst]),  # type: ignore[arg-type]
-                              ("capture x", "capture y", "capture z", "axis")[worst])
+            grip = CommonGrip(
+                base.point_mm, rotation, euler_zyx_deg(rotation), base.spacing_mm, base.axes_apart_deg, misaligned
+            )
+            best = FittedGrip(
+                grip,
+                (float(error[0]), float(error[1]), float(error[2])),
+                float(shares[worst]),
+                ("capture x", "capture y", "capture z", "axis")[worst],
+            )
     assert best is not None
     return best

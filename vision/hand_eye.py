@@ -22,10 +22,24 @@ import numpy as np
 from vision.camera import CameraModel
 from vision.camera_calibration import Board
 from vision.errors import CalibrationError
-from vision.geometry import Array, invert_transform, look_at, make_transform, rot_z, rotation_angle_rad, rotation_vector, unit
+from vision.geometry import (
+    Array,
+    invert_transform,
+    look_at,
+    make_transform,
+    rot_z,
+    rotation_angle_rad,
+    rotation_vector,
+    unit,
+)
 
-METHODS = {"tsai": cv2.CALIB_HAND_EYE_TSAI, "park": cv2.CALIB_HAND_EYE_PARK, "horaud": cv2.CALIB_HAND_EYE_HORAUD,
-           "andreff": cv2.CALIB_HAND_EYE_ANDREFF, "daniilidis": cv2.CALIB_HAND_EYE_DANIILIDIS}
+METHODS = {
+    "tsai": cv2.CALIB_HAND_EYE_TSAI,
+    "park": cv2.CALIB_HAND_EYE_PARK,
+    "horaud": cv2.CALIB_HAND_EYE_HORAUD,
+    "andreff": cv2.CALIB_HAND_EYE_ANDREFF,
+    "daniilidis": cv2.CALIB_HAND_EYE_DANIILIDIS,
+}
 MIN_POSES = 3
 MIN_TURN_DEG = 5.0  # relative rotations smaller than this say nothing of their axis
 MIN_AXIS_SPREAD_DEG = 10.0  # the relative rotations' axes must differ by at least this much
@@ -61,7 +75,9 @@ def board_pose(board: Board, camera: CameraModel, image: np.ndarray, name: str) 
 def check_poses(T_base_flange: list[Array]) -> None:
     """Refuse a pose set that cannot determine the transform (too few, or turning about one axis only)."""
     if len(T_base_flange) < MIN_POSES:
-        raise CalibrationError(f"{len(T_base_flange)} poses; at least {MIN_POSES} are needed (10 or more, rich in rotation, are better)")
+        raise CalibrationError(
+            f"{len(T_base_flange)} poses; at least {MIN_POSES} are needed (10 or more, rich in rotation, are better)"
+        )
     axes = []
     for a in T_base_flange:
         for b in T_base_flange:
@@ -69,17 +85,23 @@ def check_poses(T_base_flange: list[Array]) -> None:
             if math.degrees(float(np.linalg.norm(vector))) >= MIN_TURN_DEG:
                 axes.append(unit(vector))
     if not axes:
-        raise CalibrationError(f"the poses turn the camera by less than {MIN_TURN_DEG:g} deg from each other: "
-                               "the rotation between views is what determines the transform")
+        raise CalibrationError(
+            f"the poses turn the camera by less than {MIN_TURN_DEG:g} deg from each other: "
+            "the rotation between views is what determines the transform"
+        )
     spread = max(math.degrees(math.acos(min(1.0, abs(float(axes[0] @ axis))))) for axis in axes)
     if spread < MIN_AXIS_SPREAD_DEG:
-        raise CalibrationError(f"the poses turn the camera about one axis only (their axes within {spread:.1f} deg of each other): "
-                               "the offset along that axis cannot be determined; add turns about another axis")
+        raise CalibrationError(
+            f"the poses turn the camera about one axis only (their axes within {spread:.1f} deg of each other): "
+            "the offset along that axis cannot be determined; add turns about another axis"
+        )
 
 
-def board_spread(T_base_flange: list[Array], T_camera_board: list[Array], T_flange_camera: Array) -> tuple[float, float]:
+def board_spread(
+    T_base_flange: list[Array], T_camera_board: list[Array], T_flange_camera: Array
+) -> tuple[float, float]:
     """RMS of the board's position (mm) and orientation (deg) in the base frame about their mean, over the views."""
-    boards = [flange @ T_flange_camera @ board for flange, board in zip(T_base_flange, T_camera_board)]
+    boards = [flange @ T_flange_camera @ board for flange, board in zip(T_base_flange, T_camera_board, strict=True)]
     positions = np.array([b[:3, 3] for b in boards])
     distances = np.linalg.norm(positions - positions.mean(axis=0), axis=1)
     u, _, vt = np.linalg.svd(sum(b[:3, :3] for b in boards))
@@ -93,8 +115,12 @@ def solve(T_base_flange: list[Array], T_camera_board: list[Array]) -> HandEye:
     if len(T_base_flange) != len(T_camera_board):
         raise CalibrationError(f"{len(T_base_flange)} robot poses for {len(T_camera_board)} board poses")
     check_poses(T_base_flange)
-    args = ([t[:3, :3] for t in T_base_flange], [t[:3, 3] for t in T_base_flange],
-            [t[:3, :3] for t in T_camera_board], [t[:3, 3] for t in T_camera_board])
+    args = (
+        [t[:3, :3] for t in T_base_flange],
+        [t[:3, 3] for t in T_base_flange],
+        [t[:3, :3] for t in T_camera_board],
+        [t[:3, 3] for t in T_camera_board],
+    )
     fits, failed = [], {}
     for name, method in METHODS.items():
         try:
@@ -113,7 +139,9 @@ def solve(T_base_flange: list[Array], T_camera_board: list[Array]) -> HandEye:
     return HandEye(tuple(fits), failed)
 
 
-def poses_around(T_base_board: Array, T_flange_camera: Array, distance_mm: float, tilt_deg: float = 25.0, count: int = 12) -> list[Array]:
+def poses_around(
+    T_base_board: Array, T_flange_camera: Array, distance_mm: float, tilt_deg: float = 25.0, count: int = 12
+) -> list[Array]:
     """Flange poses that look at the board's origin from `distance_mm`, tilted up to `tilt_deg` all round
     and rolled about the view: rich in rotation, small in translation."""
     if count < MIN_POSES:
@@ -123,8 +151,12 @@ def poses_around(T_base_board: Array, T_flange_camera: Array, distance_mm: float
     for k in range(count):
         azimuth = 2 * math.pi * k / count
         tilt = math.radians(tilt_deg) * (1.0 if k % 2 == 0 else 0.6)
-        view = np.array([math.sin(tilt) * math.cos(azimuth), math.sin(tilt) * math.sin(azimuth), -math.cos(tilt)])  # board to camera, board frame
+        view = np.array(
+            [math.sin(tilt) * math.cos(azimuth), math.sin(tilt) * math.sin(azimuth), -math.cos(tilt)]
+        )  # board to camera, board frame
         T_board_camera = look_at(view * distance_mm, np.zeros(3), down_hint=(0.0, 1.0, 0.0))
-        T_board_camera[:3, :3] = T_board_camera[:3, :3] @ rot_z(math.radians(20.0 * math.sin(3 * azimuth)))  # rolled about the view
+        T_board_camera[:3, :3] = T_board_camera[:3, :3] @ rot_z(
+            math.radians(20.0 * math.sin(3 * azimuth))
+        )  # rolled about the view
         poses.append(T_base_board @ T_board_camera @ T_camera_flange)
     return poses

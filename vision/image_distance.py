@@ -49,14 +49,18 @@ def central_square_px(image: np.ndarray, pattern: tuple[int, int], name: str = "
     the four squares around the inner corner nearest it (four squares rather than the thesis' one:
     half the noise, and the lens distorts them no more)."""
     if min(pattern) < 3:
-        raise CalibrationError(f"{name}: a board of {pattern[0]}x{pattern[1]} inner corners has no four squares around one corner")
+        raise CalibrationError(
+            f"{name}: a board of {pattern[0]}x{pattern[1]} inner corners has no four squares around one corner"
+        )
     grid = chessboard_corners(image, pattern, name).reshape(pattern[1], pattern[0], 2)
     height, width = image.shape[:2]
     inner = grid[1:-1, 1:-1]
     distance = np.linalg.norm(inner - np.array([(width - 1) / 2, (height - 1) / 2]), axis=2)
     r, c = (int(v) + 1 for v in np.unravel_index(int(np.argmin(distance)), distance.shape))
-    block = grid[r - 1:r + 2, c - 1:c + 2]
-    edges = np.concatenate([np.linalg.norm(np.diff(block, axis=0), axis=2).ravel(), np.linalg.norm(np.diff(block, axis=1), axis=2).ravel()])
+    block = grid[r - 1 : r + 2, c - 1 : c + 2]
+    edges = np.concatenate(
+        [np.linalg.norm(np.diff(block, axis=0), axis=2).ravel(), np.linalg.norm(np.diff(block, axis=1), axis=2).ravel()]
+    )
     return float(edges.mean())
 
 
@@ -64,13 +68,16 @@ def pair_estimate(far_px: float, near_px: float, dz_mm: float, square_mm: float)
     """Eq. 4.19 and 4.18(2) for one pair: (i in px, the lens-to-board distance at the far image in mm)."""
     grown = near_px - far_px
     if grown <= 0:
-        raise CalibrationError(f"the square did not grow as the camera came {dz_mm:g} mm nearer ({far_px:.2f} -> {near_px:.2f} px): "
-                               "are the images' z the camera's distance from the board, larger when farther?")
+        raise CalibrationError(
+            f"the square did not grow as the camera came {dz_mm:g} mm nearer ({far_px:.2f} -> {near_px:.2f} px): "
+            "are the images' z the camera's distance from the board, larger when farther?"
+        )
     return far_px * dz_mm * near_px / (square_mm * grown), dz_mm * near_px / grown
 
 
-def image_distance(z_mm: list[float], square_px: list[float], square_mm: float, dz_mm: float,
-                   pairs: int | None = None) -> ImageDistance:
+def image_distance(
+    z_mm: list[float], square_px: list[float], square_mm: float, dz_mm: float, pairs: int | None = None
+) -> ImageDistance:
     """The image distance from images at camera positions `z_mm` along the axis (larger: farther from the
     board) whose central square measured `square_px`; pairs dz_mm apart, the nearest-starting first,
     `pairs` of them (default: every pair there is)."""
@@ -89,8 +96,10 @@ def image_distance(z_mm: list[float], square_px: list[float], square_mm: float, 
     if pairs is not None:
         found = found[:pairs]
     if len(found) < max(MIN_PAIRS, pairs or 0):
-        raise CalibrationError(f"{len(found)} pairs of images {dz_mm:g} mm apart among {len(z_mm)} images; "
-                               f"at least {max(MIN_PAIRS, pairs or 0)} are needed")
+        raise CalibrationError(
+            f"{len(found)} pairs of images {dz_mm:g} mm apart among {len(z_mm)} images; "
+            f"at least {max(MIN_PAIRS, pairs or 0)} are needed"
+        )
     estimates = np.array([i for i, _ in found])
     mean, sd = float(estimates.mean()), float(estimates.std(ddof=1))
     half = t_quantile_975(len(estimates) - 1) * sd / math.sqrt(len(estimates))

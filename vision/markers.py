@@ -54,7 +54,7 @@ def _find(image: np.ndarray, small: np.ndarray, dictionary: str) -> list[tuple[A
     if ids is None:
         return []
     found = []
-    for quad, marker_id in zip(corners, ids.ravel()):
+    for quad, marker_id in zip(corners, ids.ravel(), strict=True):
         full = ((quad.reshape(4, 1, 2) + 0.5) * DETECTION_SCALE - 0.5).astype(np.float32)
         side = float(np.min(np.linalg.norm(full[:, 0] - np.roll(full[:, 0], 1, axis=0), axis=1)))
         window = int(max(2, min(6, side / 12)))
@@ -72,10 +72,14 @@ def marker_pose(corners_px: Array, size_mm: float, camera: CameraModel) -> tuple
     """T_camera_marker by IPPE for squares; of its two solutions the one facing the camera and fitting best."""
     obj = marker_object_points(size_mm)
     count, rvecs, tvecs, errors = cv2.solvePnPGeneric(
-        obj, corners_px.reshape(4, 1, 2).astype(np.float64), camera.camera_matrix, camera.dist_coeffs, flags=cv2.SOLVEPNP_IPPE_SQUARE
+        obj,
+        corners_px.reshape(4, 1, 2).astype(np.float64),
+        camera.camera_matrix,
+        camera.dist_coeffs,
+        flags=cv2.SOLVEPNP_IPPE_SQUARE,
     )
     best: tuple[float, Array] | None = None
-    for rvec, tvec, error in zip(rvecs, tvecs, np.ravel(errors)):
+    for rvec, tvec, error in zip(rvecs, tvecs, np.ravel(errors), strict=True):
         rotation, _ = cv2.Rodrigues(rvec)
         transform = make_transform(rotation, tvec.ravel())
         facing = rotation[:, 2] @ tvec.ravel() < 0  # the printed face (+z) looks back at the camera
@@ -86,10 +90,14 @@ def marker_pose(corners_px: Array, size_mm: float, camera: CameraModel) -> tuple
     return best[1], float(min(np.ravel(errors)))
 
 
-def detect_markers(image: np.ndarray, camera: CameraModel, recipes: RecipeBook | None, size_mm: float = 30.0) -> list[MarkerDetection]:
+def detect_markers(
+    image: np.ndarray, camera: CameraModel, recipes: RecipeBook | None, size_mm: float = 30.0
+) -> list[MarkerDetection]:
     """All markers of the recipes' dictionaries (or DICT_4X4_250 without recipes), with their poses."""
     dictionaries = recipes.dictionaries if recipes is not None and recipes.recipes else ("DICT_4X4_250",)
-    small = cv2.resize(image, (image.shape[1] // DETECTION_SCALE, image.shape[0] // DETECTION_SCALE), interpolation=cv2.INTER_AREA)
+    small = cv2.resize(
+        image, (image.shape[1] // DETECTION_SCALE, image.shape[0] // DETECTION_SCALE), interpolation=cv2.INTER_AREA
+    )
     found: list[MarkerDetection] = []
     for dictionary in dictionaries:
         for quad, marker_id in _find(image, small, dictionary):

@@ -29,11 +29,24 @@ TABLE_3_3_CALIBRATION = 250.0  # the incident-light constant C that the thesis' 
 F_NUMBERS = (1.4, 2.0, 2.8, 4.0, 5.6, 8.0, 11.0, 16.0, 22.0, 32.0, 45.0, 64.0)  # the full stops a lens is marked in
 
 
-QUANTITIES = {"focal_mm": "the focal length", "focus_mm": "the focus distance", "f_number": "the f-number",
-              "coc_mm": "the circle of confusion", "object_mm": "the object distance", "wavelength_nm": "the wavelength",
-              "distance_mm": "the working distance", "pixel_um": "the pixel size", "width_px": "the image width",
-              "height_px": "the image height", "field_mm": "the field", "sensor_mm": "the sensor size",
-              "allowed_px": "the allowed blur", "shutter_ms": "the shutter time", "iso": "the ISO", "calibration": "the light meter constant"}
+QUANTITIES = {
+    "focal_mm": "the focal length",
+    "focus_mm": "the focus distance",
+    "f_number": "the f-number",
+    "coc_mm": "the circle of confusion",
+    "object_mm": "the object distance",
+    "wavelength_nm": "the wavelength",
+    "distance_mm": "the working distance",
+    "pixel_um": "the pixel size",
+    "width_px": "the image width",
+    "height_px": "the image height",
+    "field_mm": "the field",
+    "sensor_mm": "the sensor size",
+    "allowed_px": "the allowed blur",
+    "shutter_ms": "the shutter time",
+    "iso": "the ISO",
+    "calibration": "the light meter constant",
+}
 
 
 def _positive(**values: float) -> None:
@@ -46,8 +59,10 @@ def _positive(**values: float) -> None:
 def _beyond_focus(focal_mm: float, **distances: float) -> None:
     for name, value in distances.items():
         if value <= focal_mm:
-            raise OpticsError(f"{QUANTITIES.get(name, name)} ({value:g} mm) must be beyond the focal length ({focal_mm:g} mm): "
-                              "nothing nearer is imaged")
+            raise OpticsError(
+                f"{QUANTITIES.get(name, name)} ({value:g} mm) must be beyond the focal length ({focal_mm:g} mm): "
+                "nothing nearer is imaged"
+            )
 
 
 @dataclass(frozen=True)
@@ -89,9 +104,13 @@ def airy_diameter_mm(f_number: float, wavelength_nm: float = GREEN_NM) -> float:
     return AIRY_FACTOR * wavelength_nm * 1e-6 * f_number
 
 
-def total_blur_mm(focal_mm: float, focus_mm: float, f_number: float, object_mm: float, wavelength_nm: float = GREEN_NM) -> float:
+def total_blur_mm(
+    focal_mm: float, focus_mm: float, f_number: float, object_mm: float, wavelength_nm: float = GREEN_NM
+) -> float:
     """Defocus and diffraction together (in quadrature)."""
-    return math.hypot(defocus_blur_mm(focal_mm, focus_mm, f_number, object_mm), airy_diameter_mm(f_number, wavelength_nm))
+    return math.hypot(
+        defocus_blur_mm(focal_mm, focus_mm, f_number, object_mm), airy_diameter_mm(f_number, wavelength_nm)
+    )
 
 
 @dataclass(frozen=True)
@@ -105,7 +124,9 @@ class FieldOfView:
 
 def field_of_view(focal_mm: float, distance_mm: float, image_px: tuple[int, int], pixel_um: float) -> FieldOfView:
     """What the sensor sees at `distance_mm` (thin lens: magnification f / (d - f))."""
-    _positive(focal_mm=focal_mm, distance_mm=distance_mm, pixel_um=pixel_um, width_px=image_px[0], height_px=image_px[1])
+    _positive(
+        focal_mm=focal_mm, distance_mm=distance_mm, pixel_um=pixel_um, width_px=image_px[0], height_px=image_px[1]
+    )
     _beyond_focus(focal_mm, distance_mm=distance_mm)
     scale = (distance_mm - focal_mm) / focal_mm * pixel_um * 1e-3  # mm on the object per pixel
     return FieldOfView(focal_mm, distance_mm, image_px[0] * scale, image_px[1] * scale, scale)
@@ -138,20 +159,31 @@ class AperturePlan:
     checks: tuple[ApertureCheck, ...]
     best: ApertureCheck  # the f-number whose worst blur, relative to what each distance allows, is least
     sharp_range: tuple[float, float] | None  # the smallest and largest listed f-number that keep every distance sharp
-    diffraction_limited: bool  # no f-number does, and diffraction alone already exceeds what a distance allows at the best
+    diffraction_limited: (
+        bool  # no f-number does, and diffraction alone already exceeds what a distance allows at the best
+    )
 
     def verdict(self) -> str:
         if self.sharp_range is not None:
             low, high = self.sharp_range
             return f"sharp at both distances from f/{low:g} to f/{high:g}"
         worst = ", ".join(f"{b:.1f} px" for b in self.best.blur_px)
-        limited = (f"diffraction-limited: at f/{self.best.f_number:g} the Airy disk alone is {self.best.airy_px:.1f} px"
-                   if self.diffraction_limited else "no f-number is sharp enough")
+        limited = (
+            f"diffraction-limited: at f/{self.best.f_number:g} the Airy disk alone is {self.best.airy_px:.1f} px"
+            if self.diffraction_limited
+            else "no f-number is sharp enough"
+        )
         return f"no f-number keeps every distance sharp; the best, f/{self.best.f_number:g}, blurs {worst} ({limited})"
 
 
-def plan_aperture(focal_mm: float, focus_mm: float, distances: list[Distance], pixel_um: float,
-                  f_numbers: tuple[float, ...] = F_NUMBERS, wavelength_nm: float = GREEN_NM) -> AperturePlan:
+def plan_aperture(
+    focal_mm: float,
+    focus_mm: float,
+    distances: list[Distance],
+    pixel_um: float,
+    f_numbers: tuple[float, ...] = F_NUMBERS,
+    wavelength_nm: float = GREEN_NM,
+) -> AperturePlan:
     """Each f-number's blur at each distance with the lens focused at `focus_mm`, and which keep all sharp."""
     if not distances:
         raise OpticsError("at least one distance to keep sharp is needed")
@@ -162,15 +194,23 @@ def plan_aperture(focal_mm: float, focus_mm: float, distances: list[Distance], p
     checks = []
     for n in f_numbers:
         blur = tuple(total_blur_mm(focal_mm, focus_mm, n, d.object_mm, wavelength_nm) / pixel_mm for d in distances)
-        checks.append(ApertureCheck(n, blur, airy_diameter_mm(n, wavelength_nm) / pixel_mm,
-                                    all(b <= d.allowed_px for b, d in zip(blur, distances))))
-    best = min(checks, key=lambda c: max(b / d.allowed_px for b, d in zip(c.blur_px, distances)))
+        checks.append(
+            ApertureCheck(
+                n,
+                blur,
+                airy_diameter_mm(n, wavelength_nm) / pixel_mm,
+                all(b <= d.allowed_px for b, d in zip(blur, distances, strict=True)),
+            )
+        )
+    best = min(checks, key=lambda c: max(b / d.allowed_px for b, d in zip(c.blur_px, distances, strict=True)))
     sharp = [c.f_number for c in checks if c.sharp]
     limited = not sharp and best.airy_px > min(d.allowed_px for d in distances)
     return AperturePlan(tuple(checks), best, (min(sharp), max(sharp)) if sharp else None, limited)
 
 
-def illuminance_lux(f_number: float, shutter_ms: float, iso: float, calibration: float = TABLE_3_3_CALIBRATION) -> float:
+def illuminance_lux(
+    f_number: float, shutter_ms: float, iso: float, calibration: float = TABLE_3_3_CALIBRATION
+) -> float:
     """Eq. 2.17: the incident light a correct exposure needs, E = C N^2 / (t S), t in seconds."""
     _positive(f_number=f_number, shutter_ms=shutter_ms, iso=iso, calibration=calibration)
     return calibration * f_number * f_number / (shutter_ms / 1000.0 * iso)

@@ -43,7 +43,9 @@ class OutlineFit:
     rms_px: Array  # S: RMS distance of the inliers to the outline
 
     def row(self, i: int) -> OutlineFit:
-        return OutlineFit(self.centers[i : i + 1], self.normals[i : i + 1], self.costs[i : i + 1], self.rms_px[i : i + 1])
+        return OutlineFit(
+            self.centers[i : i + 1], self.normals[i : i + 1], self.costs[i : i + 1], self.rms_px[i : i + 1]
+        )
 
 
 @njit(cache=True)
@@ -52,8 +54,8 @@ def _entries_of(k: Array, m: Array, out: Array) -> None:
     km = np.zeros((3, 3))
     for i in range(3):
         for j in range(3):
-            for l in range(3):
-                km[i, j] += k[i, l] * m[l, j]
+            for n in range(3):
+                km[i, j] += k[i, n] * m[n, j]
     for index, (i, j) in enumerate(((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))):
         out[index] = km[i, 0] * k[j, 0] + km[i, 1] * k[j, 1] + km[i, 2] * k[j, 2]
 
@@ -77,7 +79,9 @@ def _basis(n: Array) -> tuple[Array, Array]:
 
 
 @njit(cache=True)
-def _rim_jacobian(k: Array, c: Array, n: Array, e1: Array, e2: Array, radius: float, thickness_shift: float, out: Array) -> None:
+def _rim_jacobian(
+    k: Array, c: Array, n: Array, e1: Array, e2: Array, radius: float, thickness_shift: float, out: Array
+) -> None:
     """d(entries)/d(centre x, y, z, tilt along e1, tilt along e2) into out (6 x 5).
 
     `thickness_shift` is t for the lower rim, whose centre c - t n moves with the tilt, else 0.
@@ -91,7 +95,9 @@ def _rim_jacobian(k: Array, c: Array, n: Array, e1: Array, e2: Array, radius: fl
                     m[i, j] = -((1.0 if i == p else 0.0) * c[j] + c[i] * (1.0 if j == p else 0.0))
                 else:
                     e = e1 if p == 3 else e2
-                    m[i, j] = -radius * radius * (e[i] * n[j] + n[i] * e[j]) + thickness_shift * (e[i] * c[j] + c[i] * e[j])
+                    m[i, j] = -radius * radius * (e[i] * n[j] + n[i] * e[j]) + thickness_shift * (
+                        e[i] * c[j] + c[i] * e[j]
+                    )
         _entries_of(k, m, column)
         out[:, p] = column
 
@@ -168,7 +174,9 @@ def _evaluate(k, radius, thickness, c, n, points, directions, with_jacobian, jtj
             g, d = (g_bottom, d_bottom) if lower else (g_top, d_top)
             _support_and_gradient(q_bottom if lower else q_top, u0, u1, g)
             for p in range(5):
-                row[p] = -(g[0] * d[0, p] + g[1] * d[1, p] + g[2] * d[2, p] + g[3] * d[3, p] + g[4] * d[4, p] + g[5] * d[5, p])
+                row[p] = -(
+                    g[0] * d[0, p] + g[1] * d[1, p] + g[2] * d[2, p] + g[3] * d[3, p] + g[4] * d[4, p] + g[5] * d[5, p]
+                )
             for a in range(5):
                 weighted = weight * row[a]
                 gradient[a] += weighted * r
@@ -196,20 +204,20 @@ def _solve(a: Array, b: Array) -> Array:
     for i in range(size):
         for j in range(i + 1):
             total = a[i, j]
-            for l in range(j):
-                total -= low[i, l] * low[j, l]
+            for n in range(j):
+                total -= low[i, n] * low[j, n]
             low[i, j] = math.sqrt(max(total, 1e-300)) if i == j else total / low[j, j]
     y = np.empty(size)
     for i in range(size):
         total = b[i]
-        for l in range(i):
-            total -= low[i, l] * y[l]
+        for n in range(i):
+            total -= low[i, n] * y[n]
         y[i] = total / low[i, i]
     x = np.empty(size)
     for i in range(size - 1, -1, -1):
         total = y[i]
-        for l in range(i + 1, size):
-            total -= low[l, i] * x[l]
+        for n in range(i + 1, size):
+            total -= low[n, i] * x[n]
         x[i] = total / low[i, i]
     return x
 
@@ -229,7 +237,9 @@ def _fit_all(k, radius, thickness, centers, normals, points, directions, iterati
                 system[a, a] += damping * (jtj[a, a] + 1e-12)
             step = -_solve(system, gradient)
             c2, n2 = _moved(c, n, step)
-            cost2, squares2, count2 = _evaluate(k, radius, thickness, c2, n2, points, directions, False, unused_jtj, unused_gradient)
+            cost2, squares2, count2 = _evaluate(
+                k, radius, thickness, c2, n2, points, directions, False, unused_jtj, unused_gradient
+            )
             if cost2 < cost:
                 converged = cost - cost2 < CONVERGED * cost
                 c, n = c2, n2
@@ -264,12 +274,25 @@ def _exact_directions(k, radius, thickness, c, n, points, directions) -> None:
         directions[i, 0], directions[i, 1] = math.cos(angle), math.sin(angle)
 
 
-def fit(k: Array, shape: HeadShape, centers: Array, normals: Array, points: Array, directions: Array, iterations: int = 20) -> OutlineFit:
+def fit(
+    k: Array, shape: HeadShape, centers: Array, normals: Array, points: Array, directions: Array, iterations: int = 20
+) -> OutlineFit:
     """Levenberg-Marquardt from every start, Huber-weighted; `directions` are the edges' outward normals."""
     centers = np.array(centers, dtype=float).reshape(-1, 3)
     normals = np.array(normals, dtype=float).reshape(-1, 3)
     costs, rms = np.empty(len(centers)), np.empty(len(centers))
-    _fit_all(np.asarray(k, float), shape.radius_mm, shape.thickness_mm, centers, normals, np.ascontiguousarray(points, dtype=float), np.ascontiguousarray(directions, dtype=float), iterations, costs, rms)
+    _fit_all(
+        np.asarray(k, float),
+        shape.radius_mm,
+        shape.thickness_mm,
+        centers,
+        normals,
+        np.ascontiguousarray(points, dtype=float),
+        np.ascontiguousarray(directions, dtype=float),
+        iterations,
+        costs,
+        rms,
+    )
     return OutlineFit(centers, normals, costs, rms)
 
 
@@ -284,7 +307,16 @@ def residuals(k: Array, shape: HeadShape, center: Array, normal: Array, points: 
     """Signed distances (px) of the edges from the outline of one pose, along their directions."""
     points = np.ascontiguousarray(points, dtype=float).reshape(-1, 2)
     out = np.empty(len(points))
-    _residuals(np.asarray(k, float), shape.radius_mm, shape.thickness_mm, np.asarray(center, float), np.asarray(normal, float), points, np.ascontiguousarray(directions, dtype=float).reshape(-1, 2), out)
+    _residuals(
+        np.asarray(k, float),
+        shape.radius_mm,
+        shape.thickness_mm,
+        np.asarray(center, float),
+        np.asarray(normal, float),
+        points,
+        np.ascontiguousarray(directions, dtype=float).reshape(-1, 2),
+        out,
+    )
     return out
 
 
@@ -307,7 +339,9 @@ def _outline_samples(k, radius, thickness, c, n, spacing, directions):
         u0, u1 = math.cos(angle), math.sin(angle)
         u[i, 0], u[i, 1] = u0, u1
         h_top, h_bottom = _support(q_top, u0, u1), _support(q_bottom, u0, u1)
-        support[i, 0], support[i, 1] = _pole(q_bottom, u0, u1, h_bottom) if h_bottom > h_top else _pole(q_top, u0, u1, h_top)
+        support[i, 0], support[i, 1] = (
+            _pole(q_bottom, u0, u1, h_bottom) if h_bottom > h_top else _pole(q_top, u0, u1, h_top)
+        )
     points = np.empty((4 * directions + 4096, 2))
     normals = np.empty_like(points)
     count, travelled, last = 0, 0.0, -1.0
@@ -333,27 +367,49 @@ def _outline_samples(k, radius, thickness, c, n, spacing, directions):
     return points[:count].copy(), normals[:count].copy()
 
 
-def outline_samples(k: Array, shape: HeadShape, center: Array, normal: Array, spacing_px: float = 1.5) -> tuple[Array, Array]:
+def outline_samples(
+    k: Array, shape: HeadShape, center: Array, normal: Array, spacing_px: float = 1.5
+) -> tuple[Array, Array]:
     """Points about `spacing_px` apart along the predicted outline (undistorted pixels), with outward normals.
 
     The support point of a rim for direction u is the pole C* (u, -h) of its tangent; the straight
     tangents between the rims, where the support jumps from one rim to the other, are filled in.
     """
-    return _outline_samples(np.asarray(k, float), shape.radius_mm, shape.thickness_mm, np.asarray(center, float), np.asarray(normal, float), spacing_px, 720)
+    return _outline_samples(
+        np.asarray(k, float),
+        shape.radius_mm,
+        shape.thickness_mm,
+        np.asarray(center, float),
+        np.asarray(normal, float),
+        spacing_px,
+        720,
+    )
 
 
-def exact_directions(k: Array, shape: HeadShape, center: Array, normal: Array, points: Array, directions: Array) -> Array:
+def exact_directions(
+    k: Array, shape: HeadShape, center: Array, normal: Array, points: Array, directions: Array
+) -> Array:
     """Per edge point, the direction u that maximises u.p - h(u): its signed distance to the convex outline.
 
     With the conic's normals instead, points on the straight tangents between the two rims, where
     the conic's normal is off, would read as lying inside the outline.
     """
     out = np.array(directions, dtype=float)
-    _exact_directions(np.asarray(k, float), shape.radius_mm, shape.thickness_mm, np.asarray(center, float), np.asarray(normal, float), np.asarray(points, float), out)
+    _exact_directions(
+        np.asarray(k, float),
+        shape.radius_mm,
+        shape.thickness_mm,
+        np.asarray(center, float),
+        np.asarray(normal, float),
+        np.asarray(points, float),
+        out,
+    )
     return out
 
 
-def starting_normals(center: Array, hull_major_dir_px: tuple[float, float], axis_ratio: float, shape: HeadShape) -> list[Array]:
+def starting_normals(
+    center: Array, hull_major_dir_px: tuple[float, float], axis_ratio: float, shape: HeadShape
+) -> list[Array]:
     """Normals to start from, besides the conic's own two solutions.
 
     Where the thickness dominates (tilt from the viewing ray below 2 atan(t / D), about 11.5 deg for
@@ -367,7 +423,13 @@ def starting_normals(center: Array, hull_major_dir_px: tuple[float, float], axis
     along = np.array([hull_major_dir_px[0], hull_major_dir_px[1], 0.0])
     along -= float(along @ ray) * ray
     along /= math.sqrt(float(along @ along))
-    across = np.array([ray[1] * along[2] - ray[2] * along[1], ray[2] * along[0] - ray[0] * along[2], ray[0] * along[1] - ray[1] * along[0]])
+    across = np.array(
+        [
+            ray[1] * along[2] - ray[2] * along[1],
+            ray[2] * along[0] - ray[0] * along[2],
+            ray[0] * along[1] - ray[1] * along[0],
+        ]
+    )
     slope = shape.thickness_mm / (2 * shape.radius_mm)
     crossover = 2 * math.atan(slope)
     # cos a + slope sin a = rho  <=>  sqrt(1 + slope^2) cos(a - atan(slope)) = rho
@@ -377,5 +439,8 @@ def starting_normals(center: Array, hull_major_dir_px: tuple[float, float], axis
     normals = [math.cos(tilt) * toward_camera + math.sin(tilt) * sign * along for tilt in tilts for sign in (1.0, -1.0)]
     for j in range(CROSSOVER_AZIMUTHS):
         azimuth = 2 * math.pi * (j + 0.5) / CROSSOVER_AZIMUTHS
-        normals.append(math.cos(crossover) * toward_camera + math.sin(crossover) * (math.cos(azimuth) * along + math.sin(azimuth) * across))
+        normals.append(
+            math.cos(crossover) * toward_camera
+            + math.sin(crossover) * (math.cos(azimuth) * along + math.sin(azimuth) * across)
+        )
     return normals

@@ -22,7 +22,16 @@ import cv2
 import numpy as np
 
 from vision.camera import CameraModel
-from vision.conic import CirclePose, Ellipse, circle_poses, conic_distance, conic_to_ellipse, fit_conic, fit_ellipse, image_of_circle
+from vision.conic import (
+    CirclePose,
+    Ellipse,
+    circle_poses,
+    conic_distance,
+    conic_to_ellipse,
+    fit_conic,
+    fit_ellipse,
+    image_of_circle,
+)
 from vision.geometry import Array, angle_between_rad, unit
 from vision.outline import HeadShape, OutlineFit, exact_directions, outline_samples, starting_normals
 from vision.outline import fit as fit_outline
@@ -102,13 +111,16 @@ def find_candidates(image: np.ndarray, diameter_px: tuple[float, float]) -> tupl
     while diameter_px[0] / (scale * 2) >= MIN_BLOB_PX and scale < 8:
         scale *= 2
     # Bilinear, not area averaging: four times faster, and the opening below removes the extra noise.
-    small = cv2.resize(image, (image.shape[1] // scale, image.shape[0] // scale), interpolation=cv2.INTER_LINEAR) if scale > 1 else image
+    small = (
+        cv2.resize(image, (image.shape[1] // scale, image.shape[0] // scale), interpolation=cv2.INTER_LINEAR)
+        if scale > 1
+        else image
+    )
     clipped, dark, bag = contrast_converted(small)
     if bag - dark < 25:
         return [], []
     threshold = dark + BLOB_THRESHOLD * (bag - dark)
-    binary = (clipped < threshold).astype(np.uint8)
-    binary = cv2.morphologyEx(binary, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    binary = cv2.morphologyEx((clipped < threshold).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     blobs, others = [], []
     lo, hi = diameter_px
@@ -129,7 +141,9 @@ def find_candidates(image: np.ndarray, diameter_px: tuple[float, float]) -> tupl
     return blobs, others
 
 
-def _is_head_blob(binary: np.ndarray, contour: np.ndarray, ellipse: Ellipse, area: float, diameter_px: tuple[float, float], scale: int) -> bool:
+def _is_head_blob(
+    binary: np.ndarray, contour: np.ndarray, ellipse: Ellipse, area: float, diameter_px: tuple[float, float], scale: int
+) -> bool:
     hull_area = cv2.contourArea(cv2.convexHull(contour)) * scale * scale
     if hull_area <= 0 or area / hull_area < 0.85:
         return False
@@ -227,7 +241,9 @@ def thesis_estimate(camera: CameraModel, ellipse_undistorted: Ellipse, spec: Pin
     u, v = ellipse_undistorted.center
     top = np.array([(u - k[0, 2]) * z / k[0, 0], (v - k[1, 2]) * z / k[1, 1], z])
     cos_theta = min(1.0, minor / major)
-    grip = top + np.array([0.0, 0.0, spec.grip_offset_mm * cos_theta])  # z_g = z_t - h, with the camera's z pointing down
+    grip = top + np.array(
+        [0.0, 0.0, spec.grip_offset_mm * cos_theta]
+    )  # z_g = z_t - h, with the camera's z pointing down
     return ThesisEstimate(top, math.degrees(math.acos(cos_theta)), grip)
 
 
@@ -258,26 +274,44 @@ def _search(k: Array, shape: HeadShape, conic: Array, points: Array) -> list[Out
         return []
     hull = conic_to_ellipse(conic)
     major_dir = (math.cos(math.radians(hull.angle_deg)), math.sin(math.radians(hull.angle_deg)))
-    starts = [p.normal for p in solutions] + starting_normals(solutions[0].center, major_dir, hull.axes[0] / hull.axes[1], shape)
+    starts = [p.normal for p in solutions] + starting_normals(
+        solutions[0].center, major_dir, hull.axes[0] / hull.axes[1], shape
+    )
     directions = _conic_normals(conic, points)
     # The search among the starts needs only every other edge; the refinement uses them all.
-    search = fit_outline(k, shape, np.array([solutions[0].center] * len(starts)), np.array(starts), points[::2], directions[::2], iterations=SEARCH_ITERATIONS)
+    search = fit_outline(
+        k,
+        shape,
+        np.array([solutions[0].center] * len(starts)),
+        np.array(starts),
+        points[::2],
+        directions[::2],
+        iterations=SEARCH_ITERATIONS,
+    )
     facing = np.einsum("ij,ij->i", search.normals, search.centers) < 0  # the upper face must face the camera
     order = [i for i in np.argsort(search.costs) if facing[i]]
     if not order:
         return []
-    rivals = [i for i in order[1:] if angle_between_rad(search.normals[i], search.normals[order[0]]) > math.radians(1.0)]
-    return [_refine(k, shape, search.centers[order[0]], search.normals[order[0]], points, directions)] + [search.row(i) for i in rivals[:1]]
+    rivals = [
+        i for i in order[1:] if angle_between_rad(search.normals[i], search.normals[order[0]]) > math.radians(1.0)
+    ]
+    return [_refine(k, shape, search.centers[order[0]], search.normals[order[0]], points, directions)] + [
+        search.row(i) for i in rivals[:1]
+    ]
 
 
-def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSpec = DEFAULT_PIN) -> PinMeasurement | None:
+def measure_blob(
+    image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSpec = DEFAULT_PIN
+) -> PinMeasurement | None:
     """Measure one pin from a candidate blob; None when its outline is not a pin head's."""
     r = int(blob.ellipse.axes[0])
     u, v = (int(c) for c in blob.ellipse.center)
     # The bright end of the bag's own grey levels around the head: reflections above it are clipped
     # (thesis sec. 3.3.5). Clipping lower, at the bag's median, would flatten the top of the edge
     # profile on a textured bag and pull the edges inward.
-    bag_level = float(np.percentile(image[max(v - 2 * r, 0) : v + 2 * r : 4, max(u - 2 * r, 0) : u + 2 * r : 4], BAG_PERCENTILE))
+    bag_level = float(
+        np.percentile(image[max(v - 2 * r, 0) : v + 2 * r : 4, max(u - 2 * r, 0) : u + 2 * r : 4], BAG_PERCENTILE)
+    )
     raw = _subpixel_edges(image, blob.ellipse, bag_level)
     if len(raw) < MIN_EDGE_POINTS:
         return None
@@ -301,9 +335,14 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
     if len(raw) < MIN_EDGE_POINTS:
         return None
     points = camera.undistort_pixels(raw)
-    finals = sorted((_refine(k, shape, f.centers[0], f.normals[0], points, base_normals[found]) for f in finals), key=lambda f: float(f.costs[0]))
+    finals = sorted(
+        (_refine(k, shape, f.centers[0], f.normals[0], points, base_normals[found]) for f in finals),
+        key=lambda f: float(f.costs[0]),
+    )
     best = finals[0]
-    on_outline = np.abs(outline_residuals(k, shape, best.centers[0], best.normals[0], points, base_normals[found])) <= 1.0
+    on_outline = (
+        np.abs(outline_residuals(k, shape, best.centers[0], best.normals[0], points, base_normals[found])) <= 1.0
+    )
     if float(best.rms_px[0]) > MAX_OUTLINE_RMS_PX or np.count_nonzero(on_outline) < MIN_OUTLINE_SUPPORT * len(base):
         return None  # not a head's outline: a head merged with dark artwork, partly hidden, a dark print
     pose = CirclePose(best.centers[0], best.normals[0])
@@ -315,7 +354,9 @@ def measure_blob(image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSp
     return _measurement(camera, pose, spec, conic, len(points), float(best.rms_px[0]))
 
 
-def _measurement(camera: CameraModel, pose: CirclePose, spec: PinSpec, conic: Array, edge_points: int, residual: float) -> PinMeasurement:
+def _measurement(
+    camera: CameraModel, pose: CirclePose, spec: PinSpec, conic: Array, edge_points: int, residual: float
+) -> PinMeasurement:
     axis = pose.normal
     theta = math.degrees(math.acos(max(-1.0, min(1.0, -float(axis[2])))))
     return PinMeasurement(
@@ -330,7 +371,9 @@ def _measurement(camera: CameraModel, pose: CirclePose, spec: PinSpec, conic: Ar
     )
 
 
-def expected_diameter_px(camera: CameraModel, spec: PinSpec, depth_range_mm: tuple[float, float]) -> tuple[float, float]:
+def expected_diameter_px(
+    camera: CameraModel, spec: PinSpec, depth_range_mm: tuple[float, float]
+) -> tuple[float, float]:
     near, far = depth_range_mm
     d = spec.top_diameter_mm * camera.focal_px
     return d / far * 0.9, d / near * 1.1
@@ -344,10 +387,17 @@ def _touches_border(blob: Blob, camera: CameraModel) -> bool:
 
 
 def measure_pins(
-    image: np.ndarray, camera: CameraModel, spec: PinSpec = DEFAULT_PIN, depth_range_mm: tuple[float, float] = (120.0, 1200.0)
+    image: np.ndarray,
+    camera: CameraModel,
+    spec: PinSpec = DEFAULT_PIN,
+    depth_range_mm: tuple[float, float] = (120.0, 1200.0),
 ) -> list[PinMeasurement]:
     """Every pin in an image, sorted by distance from the image centre."""
-    blobs = [b for b in find_blobs(image, expected_diameter_px(camera, spec, depth_range_mm)) if not _touches_border(b, camera)]
+    blobs = [
+        b
+        for b in find_blobs(image, expected_diameter_px(camera, spec, depth_range_mm))
+        if not _touches_border(b, camera)
+    ]
     pins = [m for m in (measure_blob(image, camera, b, spec) for b in blobs) if m is not None]
     centre = np.array([camera.width / 2, camera.height / 2])
     return sorted(pins, key=lambda m: float(np.linalg.norm(np.asarray(m.pixel) - centre)))

@@ -65,4 +65,7 @@ def incomplete_dict(item: IncompleteWicket) -> dict[str, Any]:
 
 
 def search_dict(search: WicketSearch) -> dict[str, Any]:
-    return {"wickets": [wicket_dict(w) for w in search.wickets], "incomplete": [incomplete_dict(i) for i in search.incomplete]}
+    return {
+        "wickets": [wicket_dict(w) for w in search.wickets],
+        "incomplete": [incomplete_dict(i) for i in search.incomplete],
+    }

@@ -79,8 +79,14 @@ def search_regions(marker: MarkerDetection, recipe: Recipe, camera: CameraModel)
     regions = []
     for side in SIDES:
         cx, cy, cz = side * recipe.pins.a_mm, -recipe.pins.b_mm, recipe.pins.height_mm
-        local = np.array([[cx - width / 2, cy + height / 2, cz], [cx + width / 2, cy + height / 2, cz],
-                          [cx + width / 2, cy - height / 2, cz], [cx - width / 2, cy - height / 2, cz]])
+        local = np.array(
+            [
+                [cx - width / 2, cy + height / 2, cz],
+                [cx + width / 2, cy + height / 2, cz],
+                [cx + width / 2, cy - height / 2, cz],
+                [cx - width / 2, cy - height / 2, cz],
+            ]
+        )
         corners = apply_transform(marker.T_camera_marker, local)
         center = apply_transform(marker.T_camera_marker, np.array([cx, cy, cz]))
         regions.append(SearchRegion(side, center, corners, camera.project(corners)))
@@ -91,7 +97,9 @@ def _in_marker_frame(marker: MarkerDetection, point: Array) -> Array:
     return apply_transform(invert_transform(marker.T_camera_marker), point)
 
 
-def _fits(marker: MarkerDetection, recipe: Recipe, side: int, pin: PinMeasurement, tol: AssignmentTolerances) -> float | None:
+def _fits(
+    marker: MarkerDetection, recipe: Recipe, side: int, pin: PinMeasurement, tol: AssignmentTolerances
+) -> float | None:
     """In-plane distance of a pin from its predicted spot, or None when it cannot be this wicket's pin."""
     local = _in_marker_frame(marker, pin.top_center_mm)
     if abs(local[2] - recipe.pins.height_mm) > tol.height_mm:
@@ -104,7 +112,9 @@ def _fits(marker: MarkerDetection, recipe: Recipe, side: int, pin: PinMeasuremen
     return distance
 
 
-def _could_hide(region: SearchRegion, hiding: list[Array], recipe: Recipe, camera: CameraModel, tol: AssignmentTolerances) -> bool:
+def _could_hide(
+    region: SearchRegion, hiding: list[Array], recipe: Recipe, camera: CameraModel, tol: AssignmentTolerances
+) -> bool:
     """Whether some dark region reaches where the wicket's own head could be: within the spot
     tolerance, plus a head's radius, of the predicted spot, and inside the search region."""
     spot = camera.project(region.center_mm)[0]
@@ -131,19 +141,21 @@ def find_wickets(
     tol = tolerances or AssignmentTolerances()
     image = check_image(image, camera)
     markers = tuple(detect_markers(image, camera, recipes))
-    regions: dict[int, tuple[SearchRegion, SearchRegion]] = {}
-    for index, marker in enumerate(markers):
-        if marker.recipe is not None:
-            regions[index] = search_regions(marker, marker.recipe, camera)
+    known = {index: marker.recipe for index, marker in enumerate(markers) if marker.recipe is not None}
+    regions = {index: search_regions(markers[index], recipe, camera) for index, recipe in known.items()}
     if not markers:
         return WicketSearch((), (), markers, regions)
     depths = [m.center_mm[2] for m in markers]
-    spec = next(m.recipe.pin for m in markers if m.recipe is not None) if regions else None
-    blobs, hiding = find_candidates(image, expected_diameter_px(camera, spec, (min(depths) * 0.7, max(depths) * 1.3))) if spec else ([], [])
+    spec = next(iter(known.values())).pin if known else None
+    blobs, hiding = (
+        find_candidates(image, expected_diameter_px(camera, spec, (min(depths) * 0.7, max(depths) * 1.3)))
+        if spec
+        else ([], [])
+    )
     # Measure only blobs inside some region, each once.
     measured: dict[int, PinMeasurement] = {}
     for b_index, blob in enumerate(blobs):
-        if any(r.contains_px(blob.ellipse.center) for pair in regions.values() for r in pair):
+        if spec is not None and any(r.contains_px(blob.ellipse.center) for pair in regions.values() for r in pair):
             pin = measure_blob(image, camera, blob, spec)
             if pin is not None:
                 measured[b_index] = pin
@@ -157,7 +169,7 @@ def find_wickets(
             found = []
             for b_index, pin in measured.items():
                 if region.contains_px(pin.pixel):
-                    distance = _fits(marker, marker.recipe, region.side, pin, tol)
+                    distance = _fits(marker, known[index], region.side, pin, tol)
                     if distance is not None:
                         found.append((distance, b_index))
             candidates[(index, region.side)] = sorted(found)
@@ -165,24 +177,37 @@ def find_wickets(
     incomplete: list[IncompleteWicket] = []
     for index, marker in enumerate(markers):
         if marker.recipe is None:
-            incomplete.append(IncompleteWicket(marker, f"marker {marker.dictionary} id {marker.marker_id} names no known recipe"))
+            incomplete.append(
+                IncompleteWicket(marker, f"marker {marker.dictionary} id {marker.marker_id} names no known recipe")
+            )
             continue
         recipe = marker.recipe
         plus, minus = candidates[(index, +1)], candidates[(index, -1)]
-        missing = [region for region, found in zip(regions[index], (plus, minus)) if not found]
+        missing = [region for region, found in zip(regions[index], (plus, minus), strict=True) if not found]
         if missing:
             where = "inside the image" if _region_in_image(missing[0], camera) else "outside the image"
             single = measured[plus[0][1]] if plus else None, measured[minus[0][1]] if minus else None
-            incomplete.append(IncompleteWicket(marker, f"no pin found in the {_side_names(missing)} region ({where})", single))
+            incomplete.append(
+                IncompleteWicket(marker, f"no pin found in the {_side_names(missing)} region ({where})", single)
+            )
             continue
         obscured = [region for region in regions[index] if _could_hide(region, hiding, recipe, camera, tol)]
         if obscured:
-            incomplete.append(IncompleteWicket(marker, f"ambiguous: a dark region in the {_side_names(obscured)} region could hide the wicket's own pin"))
+            incomplete.append(
+                IncompleteWicket(
+                    marker,
+                    f"ambiguous: a dark region in the {_side_names(obscured)} region could hide the wicket's own pin",
+                )
+            )
             continue
         pairs = [
             (ia, ib)
             for (_, ia), (_, ib) in itertools.product(plus, minus)
-            if ia != ib and abs(float(np.linalg.norm(measured[ia].top_center_mm - measured[ib].top_center_mm)) - recipe.pin_spacing_mm) <= tol.spacing_mm
+            if ia != ib
+            and abs(
+                float(np.linalg.norm(measured[ia].top_center_mm - measured[ib].top_center_mm)) - recipe.pin_spacing_mm
+            )
+            <= tol.spacing_mm
         ]
         if not pairs:
             incomplete.append(IncompleteWicket(marker, "the pins found are not the recipe's spacing apart"))
@@ -203,9 +228,11 @@ def find_wickets(
     for index, (ia, ib) in choices.items():
         marker = markers[index]
         if index in rejected:
-            incomplete.append(IncompleteWicket(marker, "ambiguous: a pin in its region belongs to a neighbouring wicket as well"))
+            incomplete.append(
+                IncompleteWicket(marker, "ambiguous: a pin in its region belongs to a neighbouring wicket as well")
+            )
             continue
         pa, pb = measured[ia], measured[ib]
         grip = common_grip(pa.grip_point_mm, pa.axis, pb.grip_point_mm, pb.axis)
-        wickets.append(Wicket(marker.recipe, marker, (pa, pb), grip))
+        wickets.append(Wicket(known[index], marker, (pa, pb), grip))
     return WicketSearch(tuple(wickets), tuple(incomplete), markers, regions)

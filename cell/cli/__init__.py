@@ -21,34 +21,90 @@ class Subcommand:
 
 SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("demo",), "simulators.cell.demo", "the cell controller empties a simulated pallet on the digital twin"),
-    Subcommand(("demo", "vision"), "simulators.demo", "render a simulated pallet, find its wickets and compare with the truth"),
-    Subcommand(("run",), "cell.daemon", "run the cell controller as a service (journal, HTTP status and metrics, systemd)"),
+    Subcommand(
+        ("demo", "vision"), "simulators.demo", "render a simulated pallet, find its wickets and compare with the truth"
+    ),
+    Subcommand(
+        ("run",), "cell.daemon", "run the cell controller as a service (journal, HTTP status and metrics, systemd)"
+    ),
     Subcommand(("status",), "cell.cli.status", "the running cell's state, alarm, counters and last cycle"),
     Subcommand(("journal",), "cell.cli.journal", "query the cell's journal: pallets, picks, alarms, captures, events"),
-    Subcommand(("config", "check"), "cell.cli.config", "validate a cell.yaml with its camera, hand-eye and recipe files"),
+    Subcommand(
+        ("config", "check"), "cell.cli.config", "validate a cell.yaml with its camera, hand-eye and recipe files"
+    ),
     Subcommand(("vision", "measure-pin"), "cell.cli.vision", "measure the pins in a close-up image"),
-    Subcommand(("vision", "find-wickets"), "cell.cli.vision", "find wickets (marker and both pins) in an overview image"),
+    Subcommand(
+        ("vision", "find-wickets"), "cell.cli.vision", "find wickets (marker and both pins) in an overview image"
+    ),
     Subcommand(("vision", "annotate"), "cell.cli.vision", "draw what the vision found into a PNG"),
-    Subcommand(("calibrate", "image-distance"), "cell.cli.calibrate", "the image distance from images along the camera's axis (thesis 4.4)"),
-    Subcommand(("calibrate", "camera"), "cell.cli.calibrate", "camera matrix and distortion from views of a chessboard or ChArUco board"),
-    Subcommand(("calibrate", "hand-eye"), "cell.cli.calibrate", "where the camera sits on the flange, from board views and robot poses"),
-    Subcommand(("calibrate", "check"), "cell.cli.calibrate", "the reference marker seen through the calibrations, as checked at Reset"),
-    Subcommand(("optics",), "cell.cli.optics", "lens and light planning: depth of field, field of view, f-number, illuminance"),
+    Subcommand(
+        ("calibrate", "image-distance"),
+        "cell.cli.calibrate",
+        "the image distance from images along the camera's axis (thesis 4.4)",
+    ),
+    Subcommand(
+        ("calibrate", "camera"),
+        "cell.cli.calibrate",
+        "camera matrix and distortion from views of a chessboard or ChArUco board",
+    ),
+    Subcommand(
+        ("calibrate", "hand-eye"),
+        "cell.cli.calibrate",
+        "where the camera sits on the flange, from board views and robot poses",
+    ),
+    Subcommand(
+        ("calibrate", "check"),
+        "cell.cli.calibrate",
+        "the reference marker seen through the calibrations, as checked at Reset",
+    ),
+    Subcommand(
+        ("optics",), "cell.cli.optics", "lens and light planning: depth of field, field of view, f-number, illuminance"
+    ),
     Subcommand(("sim", "ur"), "simulators.ur.cli", "serve a simulated UR controller (RTDE, dashboard, script socket)"),
     Subcommand(("sim", "plc"), "simulators.plc.cli", "serve a simulated line PLC over Modbus TCP"),
-    Subcommand(("sim", "camera"), "simulators.camera.cli", "serve a simulated GigE Vision camera (run it in unshare -n)"),
-    Subcommand(("sim", "cell"), "simulators.cell.cli", "the digital twin: UR, PLC and GigE camera on one world (in unshare -n)"),
+    Subcommand(
+        ("sim", "camera"), "simulators.camera.cli", "serve a simulated GigE Vision camera (run it in unshare -n)"
+    ),
+    Subcommand(
+        ("sim", "cell"), "simulators.cell.cli", "the digital twin: UR, PLC and GigE camera on one world (in unshare -n)"
+    ),
     Subcommand(("sim", "render"), "simulators.scene.cli", "render simulated pallet images with their ground truth"),
-    Subcommand(("bench", "accuracy"), "simulators.bench.accuracy", "accuracy of the pin measurement against the thesis"),
+    Subcommand(
+        ("bench", "accuracy"), "simulators.bench.accuracy", "accuracy of the pin measurement against the thesis"
+    ),
     Subcommand(("bench", "vision"), "simulators.bench.speed", "time per overview frame and per close-up"),
-    Subcommand(("bench", "robot"), "simulators.bench.robot", "command round trips through ur-rtde against the UR simulator"),
+    Subcommand(
+        ("bench", "robot"), "simulators.bench.robot", "command round trips through ur-rtde against the UR simulator"
+    ),
     Subcommand(("bench", "plc"), "simulators.bench.plc", "Modbus TCP round trips against the PLC simulator"),
-    Subcommand(("bench", "camera"), "simulators.bench.camera", "trigger-to-numpy latency over GigE Vision (in unshare -n)"),
-    Subcommand(("bench", "assignment"), "simulators.bench.assignment", "pin assignment over many random and adversarial pallets"),
-    Subcommand(("bench", "cell"), "simulators.bench.cell", "the cell controller over 20 seeded pallets on the twin (in unshare -n)"),
-    Subcommand(("bench", "image-distance"), "simulators.bench.image_distance", "image distance from motion against the truth and calibrateCamera"),
-    Subcommand(("bench", "realtime"), "simulators.bench.realtime", "worst gaps of the twin's and the cell's real-time duties, under load (in unshare -n)"),
-    Subcommand(("bench", "faults"), "simulators.bench.faults", "fault matrix, kill -9 and the long run of the daemon on the twin (in unshare -n)"),
+    Subcommand(
+        ("bench", "camera"), "simulators.bench.camera", "trigger-to-numpy latency over GigE Vision (in unshare -n)"
+    ),
+    Subcommand(
+        ("bench", "assignment"),
+        "simulators.bench.assignment",
+        "pin assignment over many random and adversarial pallets",
+    ),
+    Subcommand(
+        ("bench", "cell"),
+        "simulators.bench.cell",
+        "the cell controller over 20 seeded pallets on the twin (in unshare -n)",
+    ),
+    Subcommand(
+        ("bench", "image-distance"),
+        "simulators.bench.image_distance",
+        "image distance from motion against the truth and calibrateCamera",
+    ),
+    Subcommand(
+        ("bench", "realtime"),
+        "simulators.bench.realtime",
+        "worst gaps of the twin's and the cell's real-time duties, under load (in unshare -n)",
+    ),
+    Subcommand(
+        ("bench", "faults"),
+        "simulators.bench.faults",
+        "fault matrix, kill -9 and the long run of the daemon on the twin (in unshare -n)",
+    ),
 )
 
 
@@ -67,7 +123,7 @@ def find_subcommand(argv: list[str]) -> tuple[Subcommand, list[str]] | None:
         n = len(sub.words)
         if tuple(argv[:n]) == sub.words and (best is None or n > len(best.words)):
             best = sub
-    return None if best is None else (best, argv[len(best.words):])
+    return None if best is None else (best, argv[len(best.words) :])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -80,8 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wicket-cell: unknown command {' '.join(args[:2])!r}\n\n{_usage()}", file=sys.stderr)
         return 2
     sub, rest = found
-    from cell.logs import configure_logging
     from cell.alarms import EXPECTED_ERRORS
+    from cell.logs import configure_logging
 
     configure_logging()
     module = importlib.import_module(sub.module)
@@ -92,4 +148,3 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
-

@@ -11,7 +11,7 @@ import csv
 import re
 import sys
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -62,8 +62,9 @@ def main(argv: list[str], prog: str) -> int:
     return 0
 
 
-def _query(journal: Journal, view: str, pallet: int | None, result: str | None, since_s: float | None,
-           limit: int | None) -> list[dict[str, Any]]:
+def _query(
+    journal: Journal, view: str, pallet: int | None, result: str | None, since_s: float | None, limit: int | None
+) -> list[dict[str, Any]]:
     equal: dict[str, Any] = {}
     if pallet is not None:
         equal["id" if view == "pallets" else "pallet_id"] = pallet
@@ -98,7 +99,9 @@ def _readable(row: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in row.items():
         if key in TIMES:
-            out[key.removesuffix("_s")] = None if value is None else datetime.fromtimestamp(value, timezone.utc).isoformat(timespec="seconds")
+            out[key.removesuffix("_s")] = (
+                None if value is None else datetime.fromtimestamp(value, UTC).isoformat(timespec="seconds")
+            )
         else:
             out[key] = round(value, 2) if isinstance(value, float) else value
     return out
@@ -107,6 +110,6 @@ def _readable(row: dict[str, Any]) -> dict[str, Any]:
 def _table(rows: list[dict[str, Any]], columns: tuple[str, ...]) -> str:
     cells = [[("" if row.get(c) is None else str(row.get(c)))[:60] for c in columns] for row in rows]
     widths = [max(len(c), *(len(line[i]) for line in cells)) for i, c in enumerate(columns)]
-    lines = ["  ".join(c.ljust(w) for c, w in zip(columns, widths))]
-    lines += ["  ".join(v.ljust(w) for v, w in zip(line, widths)) for line in cells]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(columns, widths, strict=True))]
+    lines += ["  ".join(v.ljust(w) for v, w in zip(line, widths, strict=True)) for line in cells]
     return "\n".join(lines)

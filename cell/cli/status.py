@@ -43,13 +43,21 @@ def describe(status: dict[str, Any]) -> str:
     lines = [
         f"state       {status['state']} ({status['mode']}), alarm {status['alarm'] or 'none'}",
         f"health      {'ok' if status['ok'] else 'NOT OK: ' + '; '.join(status['problems'])}",
-        f"picks       delivered {counters.get('delivered', 0)}, skipped {counters.get('skipped', 0)}, failed {counters.get('failed', 0)}",
-        "last cycle  " + (f"{last['cycle_s']:.1f} s, {last['recipe']}, {last['captures']} captures, {time.time() - last['at']:.0f} s ago"
-                          if last else "none yet"),
+        f"picks       delivered {counters.get('delivered', 0)}, skipped {counters.get('skipped', 0)}, failed "
+        f"{counters.get('failed', 0)}",
+        "last cycle  "
+        + (
+            f"{last['cycle_s']:.1f} s, {last['recipe']}, {last['captures']} captures, {time.time() - last['at']:.0f} "
+            "s ago"
+            if last
+            else "none yet"
+        ),
         f"robot       safety mode {status['robot_safety_mode']:g}",
         f"PLC         heartbeat {status['plc_heartbeat_age_s']:.1f} s ago",
-        f"journal     {status['journal']} ({status['journal_bytes'] / 1e6:.1f} MB), failed captures {status['failed_captures_bytes'] / 1e6:.1f} MB",
-        f"disk        {status['disk_free_mb']:.0f} MB free" + (" (LOW)" if status["disk_low"] else "")
+        f"journal     {status['journal']} ({status['journal_bytes'] / 1e6:.1f} MB), failed captures "
+        f"{status['failed_captures_bytes'] / 1e6:.1f} MB",
+        f"disk        {status['disk_free_mb']:.0f} MB free"
+        + (" (LOW)" if status["disk_low"] else "")
         + (" (FULL: the journal writes on its reserve, no new work)" if status["journal_on_reserve"] else "")
         + (f", {status['journal_unwritten']} records only in memory" if status["journal_unwritten"] else ""),
         f"uptime      {status['uptime_s']:.0f} s",

@@ -29,7 +29,10 @@ def _print_pins(pins: list[PinMeasurement]) -> None:
     for i, pin in enumerate(pins):
         x, y, z = pin.top_center_mm
         gx, gy, gz = pin.grip_point_mm
-        print(f"pin {i}: top ({x:.2f}, {y:.2f}, {z:.2f}) mm  theta {pin.theta_deg:.2f} deg  grip ({gx:.2f}, {gy:.2f}, {gz:.2f}) mm")
+        print(
+            f"pin {i}: top ({x:.2f}, {y:.2f}, {z:.2f}) mm  theta {pin.theta_deg:.2f} deg  grip ({gx:.2f}, {gy:.2f}, "
+            f"{gz:.2f}) mm"
+        )
 
 
 def _print_search(search: WicketSearch) -> None:
@@ -37,8 +40,11 @@ def _print_search(search: WicketSearch) -> None:
         print("no marker found")
     for w in search.wickets:
         x, y, z = w.marker.center_mm
-        print(f"{w.recipe.name} (marker {w.marker.marker_id}) at ({x:.1f}, {y:.1f}, {z:.1f}) mm, yaw {w.marker.yaw_deg:.1f} deg")
-        for label, pin in zip(("+a", "-a"), w.pins):
+        print(
+            f"{w.recipe.name} (marker {w.marker.marker_id}) at ({x:.1f}, {y:.1f}, {z:.1f}) mm, yaw "
+            f"{w.marker.yaw_deg:.1f} deg"
+        )
+        for label, pin in zip(("+a", "-a"), w.pins, strict=True):
             px, py, pz = pin.top_center_mm
             print(f"  pin {label}: top ({px:.2f}, {py:.2f}, {pz:.2f}) mm  theta {pin.theta_deg:.1f} deg")
         ox, oy, oz = w.grip.point_mm
@@ -57,7 +63,9 @@ def _parser(prog: str, description: str) -> argparse.ArgumentParser:
 
 def measure_pin(argv: list[str], prog: str) -> int:
     parser = _parser(prog, "Measure every pin in a close-up image (camera frame, mm).")
-    parser.add_argument("--recipe", help="recipe YAML for the pin geometry (default: 19.8 mm top, 25 mm grip offset, 2 mm head)")
+    parser.add_argument(
+        "--recipe", help="recipe YAML for the pin geometry (default: 19.8 mm top, 25 mm grip offset, 2 mm head)"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     camera = load_camera(args.camera)
@@ -72,7 +80,9 @@ def measure_pin(argv: list[str], prog: str) -> int:
 
 def find(argv: list[str], prog: str) -> int:
     parser = _parser(prog, "Find wickets (marker and both pins) in an overview image.")
-    parser.add_argument("--recipes", default=str(SHIPPED_RECIPES), help="folder of recipe YAML files (default: the shipped ones)")
+    parser.add_argument(
+        "--recipes", default=str(SHIPPED_RECIPES), help="folder of recipe YAML files (default: the shipped ones)"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     camera = load_camera(args.camera)

@@ -16,15 +16,15 @@ from dataclasses import replace
 
 import numpy as np
 
-from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
-from vision.pins import measure_pins
-from vision.stats import error_summary
-from vision.wickets import find_wickets
 from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
 from simulators.bench.tables import markdown, mm
 from simulators.scene.render import HARSH, Nuisances, Optics, Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet
+from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
+from vision.pins import measure_pins
+from vision.stats import error_summary
+from vision.wickets import find_wickets
 
 FIRST_DISTANCE_MM = 650.0
 SECOND_DISTANCE_MM = 300.0
@@ -35,8 +35,18 @@ SEED_BASE = 900_000  # no test uses seeds this high
 # Thesis Tables 5.8 (first distance, max 4.5 sigma), 5.10 (top centre, with error correction) and
 # 5.13 (gripping point, with error correction), mm.
 THESIS_FIRST = {"x": 18.524, "y": 18.752, "z": 40.650}
-THESIS_TOP = {0: (1.086, 1.677, 1.707), 28: (0.945, 1.661, 1.608), 45: (1.162, 1.728, 1.160), 67: (0.958, 1.7203, 0.933)}
-THESIS_GRIP = {0: (1.086, 1.677, 1.814), 28: (1.285, 3.401, 3.438), 45: (1.382, 1.485, 4.451), 67: (2.065, 1.589, 5.949)}
+THESIS_TOP = {
+    0: (1.086, 1.677, 1.707),
+    28: (0.945, 1.661, 1.608),
+    45: (1.162, 1.728, 1.160),
+    67: (0.958, 1.7203, 0.933),
+}
+THESIS_GRIP = {
+    0: (1.086, 1.677, 1.814),
+    28: (1.285, 3.401, 3.438),
+    45: (1.382, 1.485, 4.451),
+    67: (2.065, 1.589, 5.949),
+}
 THESIS_THETA_MAX = {0: 4.222, 28: 4.450, 45: 4.609, 67: 5.010}
 
 
@@ -45,7 +55,12 @@ def _summary(errors: list[np.ndarray]) -> dict:
     out = {}
     for i, axis in enumerate("xyz"[: data.shape[1]] if data.ndim == 2 else "v"):
         s = error_summary(data[:, i] if data.ndim == 2 else data)
-        out[axis] = {"mean": round(s.mean, 4), "sd": round(s.sd, 4), "4.5sigma": round(s.four_five_sigma, 4), "max": round(s.max_abs, 4)}
+        out[axis] = {
+            "mean": round(s.mean, 4),
+            "sd": round(s.sd, 4),
+            "4.5sigma": round(s.four_five_sigma, 4),
+            "max": round(s.max_abs, 4),
+        }
     return out
 
 
@@ -73,13 +88,19 @@ def first_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
             if not match:
                 lost += 1
                 continue
-            for pin, pin_truth in zip(match[0].pins, truth["pins"]):
+            for pin, pin_truth in zip(match[0].pins, truth["pins"], strict=True):
                 errors.append(pin.top_center_mm - np.array(pin_truth["top_center_mm"]))
-        results[variation] = {"pins": len(errors), "wickets_lost": lost, "top": _summary(errors) if len(errors) > 1 else None}
+        results[variation] = {
+            "pins": len(errors),
+            "wickets_lost": lost,
+            "top": _summary(errors) if len(errors) > 1 else None,
+        }
     return results
 
 
-def _close_up_errors(camera, recipe, renderer: Renderer, nuisances: Nuisances, theta: float, variation: str, samples: int, seed0: int) -> dict:
+def _close_up_errors(
+    camera, recipe, renderer: Renderer, nuisances: Nuisances, theta: float, variation: str, samples: int, seed0: int
+) -> dict:
     """Errors of the pins measured in close-ups of one tilt, the camera moved as `variation` says."""
     rng = np.random.default_rng(seed0)
     top, grip, tilt, thesis_top, thesis_grip, thesis_tilt = [], [], [], [], [], []
@@ -93,10 +114,16 @@ def _close_up_errors(camera, recipe, renderer: Renderer, nuisances: Nuisances, t
         dx = rng.uniform(-20, 20) if "x" in variation else 0.0
         dy = rng.uniform(-20, 20) if "y" in variation else 0.0
         dz = rng.uniform(-20, 20) if "z" in variation else 0.0
-        renderer.nuisances = replace(nuisances, shadow=float(rng.uniform(0.2, 0.6)) if variation == "shadow" else nuisances.shadow)
+        renderer.nuisances = replace(
+            nuisances, shadow=float(rng.uniform(0.2, 0.6)) if variation == "shadow" else nuisances.shadow
+        )
         result = renderer.render(pallet, view_over(pin.top_center, SECOND_DISTANCE_MM + dz, (dx, dy, 0.0)), seed=k)
         truth = next(t for t in result.truth["wickets"] if t["index"] == wicket.index)["pins"][0 if side > 0 else 1]
-        near = [p for p in measure_pins(result.image, camera, recipe.pin) if np.linalg.norm(p.top_center_mm - truth["top_center_mm"]) < 10]
+        near = [
+            p
+            for p in measure_pins(result.image, camera, recipe.pin)
+            if np.linalg.norm(p.top_center_mm - truth["top_center_mm"]) < 10
+        ]
         if not near:
             lost += 1
             continue
@@ -115,7 +142,11 @@ def _close_up_errors(camera, recipe, renderer: Renderer, nuisances: Nuisances, t
         "top": _summary(top),
         "grip": _summary(grip),
         "theta": _summary(tilt)["x"],
-        "thesis_model": {"top": _summary(thesis_top), "grip": _summary(thesis_grip), "theta": _summary(thesis_tilt)["x"]},
+        "thesis_model": {
+            "top": _summary(thesis_top),
+            "grip": _summary(thesis_grip),
+            "theta": _summary(thesis_tilt)["x"],
+        },
     }
 
 
@@ -142,12 +173,14 @@ def second_distance_motions(samples: int, nuisances: Nuisances, seed0: int) -> d
     recipe = load_recipes(SHIPPED_RECIPES).by_name("s4-medium")
     renderer = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=SECOND_DISTANCE_MM), nuisances)
     return {
-        variation: _close_up_errors(camera, recipe, renderer, nuisances, MOTION_TILT_DEG, variation, samples, seed0 + 7919 * index)
+        variation: _close_up_errors(
+            camera, recipe, renderer, nuisances, MOTION_TILT_DEG, variation, samples, seed0 + 7919 * index
+        )
         for index, variation in enumerate(MOTIONS)
     }
 
 
-def _spread(summary: dict, axes: str) -> list[str]:
+def _spread(summary: dict | None, axes: str) -> list[str]:
     """4.5 sigma and max for each axis, or dashes where too few pins were measured."""
     return [mm(summary[a][k]) for a in axes for k in ("4.5sigma", "max")] if summary else ["-"] * (2 * len(axes))
 
@@ -157,31 +190,72 @@ def _table(report: dict) -> str:
     for setting, data in report.items():
         parts.append(f"### {setting.capitalize()} nuisances\n")
         parts.append(
-            "First capture distance (about 650 mm, 8 mm lens, f/11; camera moved in z +-50, x +-60, y +-40 mm, and under a shadow band). "
+            "First capture distance (about 650 mm, 8 mm lens, f/11; camera moved in z +-50, x +-60, y +-40 mm, and "
+            "under a shadow band). "
             "Pin top, mm. Thesis Table 5.8, max 4.5 sigma: " + " / ".join(mm(THESIS_FIRST[a]) for a in "xyz") + ".\n"
         )
         header = ["moved", "pins", "wickets not complete"] + [f"{a} {k}" for a in "xyz" for k in ("4.5σ", "max")]
-        parts.append(markdown(header, [[v, str(r["pins"]), str(r["wickets_lost"])] + _spread(r["top"], "xyz") for v, r in data["first_distance"].items()]))
         parts.append(
-            f"\nSecond capture distance, thesis test 4: pin tilted {MOTION_TILT_DEG:g} deg, camera at 300 mm moved +-20 mm. Gripping point, mm; theta, deg.\n"
+            markdown(
+                header,
+                [
+                    [v, str(r["pins"]), str(r["wickets_lost"])] + _spread(r["top"], "xyz")
+                    for v, r in data["first_distance"].items()
+                ],
+            )
         )
-        header = ["moved", "pins", "lost"] + [f"grip {a} {k}" for a in "xyz" for k in ("4.5σ", "max")] + ["theta 4.5σ", "theta max"]
-        rows = [[v, str(r["pins"]), str(r["lost"])] + _spread(r["grip"], "xyz") + _spread({"v": r["theta"]} if r["theta"] else None, "v") for v, r in data["second_distance_motions"].items()]
+        parts.append(
+            f"\nSecond capture distance, thesis test 4: pin tilted {MOTION_TILT_DEG:g} deg, camera at 300 mm moved "
+            "+-20 mm. Gripping point, mm; theta, deg.\n"
+        )
+        header = (
+            ["moved", "pins", "lost"]
+            + [f"grip {a} {k}" for a in "xyz" for k in ("4.5σ", "max")]
+            + ["theta 4.5σ", "theta max"]
+        )
+        rows = [
+            [v, str(r["pins"]), str(r["lost"])]
+            + _spread(r["grip"], "xyz")
+            + _spread({"v": r["theta"]} if r["theta"] else None, "v")
+            for v, r in data["second_distance_motions"].items()
+        ]
         parts.append(markdown(header, rows))
         parts.append(
-            "\nSecond capture distance, thesis test 5: 300 +- 20 mm, the pin anywhere within +-20 mm of the image centre. 4.5 sigma; "
-            "thesis Table 5.13 (gripping point, with error correction) alongside, and the thesis' own scaling model run on the same images.\n"
+            "\nSecond capture distance, thesis test 5: 300 +- 20 mm, the pin anywhere within +-20 mm of the image "
+            "centre. 4.5 sigma; "
+            "thesis Table 5.13 (gripping point, with error correction) alongside, and the thesis' own scaling model "
+            "run on the same images.\n"
         )
-        header = ["theta", "pins", "lost", "top x", "top y", "top z", "grip x", "grip y", "grip z", "theta (deg)", "thesis Table 5.13 grip x/y/z", "thesis model on these images, grip x/y/z"]
+        header = [
+            "theta",
+            "pins",
+            "lost",
+            "top x",
+            "top y",
+            "top z",
+            "grip x",
+            "grip y",
+            "grip z",
+            "theta (deg)",
+            "thesis Table 5.13 grip x/y/z",
+            "thesis model on these images, grip x/y/z",
+        ]
         rows = []
         for theta, r in data["second_distance"].items():
             ref = r["thesis_tables"]["grip_4.5sigma"]
             measured = (
-                [mm(r[part][a]["4.5sigma"]) for part in ("top", "grip") for a in "xyz"] + [mm(r["theta"]["4.5sigma"])]
+                [mm(r[part][a]["4.5sigma"]) for part in ("top", "grip") for a in "xyz"]
+                + [mm(r["theta"]["4.5sigma"])]
                 + [" / ".join(f"{r['thesis_model']['grip'][a]['4.5sigma']:.1f}" for a in "xyz")]
-                if r["top"] else ["-"] * 8
+                if r["top"]
+                else ["-"] * 8
             )
-            rows.append([theta, str(r["pins"]), str(r["lost"])] + measured[:7] + [" / ".join(mm(v) for v in ref) if ref else "-"] + measured[7:])
+            rows.append(
+                [theta, str(r["pins"]), str(r["lost"])]
+                + measured[:7]
+                + [" / ".join(mm(v) for v in ref) if ref else "-"]
+                + measured[7:]
+            )
         parts.append(markdown(header, rows) + "\n")
     return "\n".join(parts)
 

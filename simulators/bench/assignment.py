@@ -25,14 +25,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
-from vision.geometry import apply_transform, invert_transform, make_transform
-from vision.wickets import find_wickets
 from simulators.bench.scenes import top_layer_wickets
 from simulators.bench.tables import markdown
 from simulators.scene.render import Optics, Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import HEADER_MARGIN_MM, Pallet, Pin, Wicket, generate_pallet, make_pin
+from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
+from vision.geometry import apply_transform, invert_transform, make_transform
+from vision.wickets import find_wickets
 
 SEED_BASE = 700_000  # no test uses seeds this high
 KINDS = ("random", "neighbour", "gap")
@@ -56,15 +56,17 @@ class Outcome:
 
 def _translated(wicket: Wicket, delta: np.ndarray) -> Wicket:
     shift = make_transform(np.eye(3), delta)
-    pins = tuple(replace(p, top_center=p.top_center + delta) for p in wicket.pins)
-    return replace(wicket, T_pallet_marker=shift @ wicket.T_pallet_marker, pins=pins)
+    plus, minus = (replace(p, top_center=p.top_center + delta) for p in wicket.pins)
+    return replace(wicket, T_pallet_marker=shift @ wicket.T_pallet_marker, pins=(plus, minus))
 
 
 def _spot(target: Wicket, side_index: int) -> np.ndarray:
     """The predicted spot of the target's pin on one side, pallet frame (eq. 4.10 in 3D)."""
     recipe = target.recipe
     sign = 1.0 if side_index == 0 else -1.0
-    return apply_transform(target.T_pallet_marker, np.array([sign * recipe.pins.a_mm, -recipe.pins.b_mm, recipe.pins.height_mm]))
+    return apply_transform(
+        target.T_pallet_marker, np.array([sign * recipe.pins.a_mm, -recipe.pins.b_mm, recipe.pins.height_mm])
+    )
 
 
 def _foreign_point(target: Wicket, side_index: int, rng: np.random.Generator) -> np.ndarray | None:
@@ -80,7 +82,13 @@ def _foreign_point(target: Wicket, side_index: int, rng: np.random.Generator) ->
     for _ in range(50):
         distance = rng.uniform(own + 8.0, half)
         angle = rng.uniform(0, 2 * math.pi)
-        local = np.array([sign * recipe.pins.a_mm + distance * math.cos(angle), -recipe.pins.b_mm + distance * math.sin(angle), recipe.pins.height_mm])
+        local = np.array(
+            [
+                sign * recipe.pins.a_mm + distance * math.cos(angle),
+                -recipe.pins.b_mm + distance * math.sin(angle),
+                recipe.pins.height_mm,
+            ]
+        )
         point = apply_transform(target.T_pallet_marker, local)
         if float(np.linalg.norm((point - own_pin)[:2])) >= recipe.pin.top_diameter_mm + HEAD_CLEARANCE_MM:
             return point
@@ -92,7 +100,9 @@ def _neighbour_pallet(pallet: Pallet, target: Wicket, rng: np.random.Generator) 
     others = [w for w in top_layer_wickets(pallet) if w.index != target.index]
     if not others:
         return pallet, False
-    neighbour = min(others, key=lambda w: float(np.linalg.norm(w.T_pallet_marker[:3, 3] - target.T_pallet_marker[:3, 3])))
+    neighbour = min(
+        others, key=lambda w: float(np.linalg.norm(w.T_pallet_marker[:3, 3] - target.T_pallet_marker[:3, 3]))
+    )
     clearance = target.recipe.pin.top_diameter_mm + HEAD_CLEARANCE_MM
     for _ in range(20):
         side = int(rng.integers(2))
@@ -101,20 +111,32 @@ def _neighbour_pallet(pallet: Pallet, target: Wicket, rng: np.random.Generator) 
             continue
         pin = neighbour.pins[int(rng.integers(2))]
         moved = _translated(neighbour, np.array([point[0] - pin.top_center[0], point[1] - pin.top_center[1], 0.0]))
-        if all(float(np.linalg.norm((a.top_center - b.top_center)[:2])) >= clearance for a in moved.pins for b in target.pins):
+        if all(
+            float(np.linalg.norm((a.top_center - b.top_center)[:2])) >= clearance
+            for a in moved.pins
+            for b in target.pins
+        ):
             wickets = tuple(moved if w.index == neighbour.index else w for w in pallet.wickets)
             return replace(pallet, wickets=wickets), True
     return pallet, False
 
 
-def _gap_pallet(pallet: Pallet, target: Wicket, T_pallet_camera: np.ndarray, rng: np.random.Generator) -> tuple[Pallet, tuple[Pin, ...], bool]:
+def _gap_pallet(
+    pallet: Pallet, target: Wicket, T_pallet_camera: np.ndarray, rng: np.random.Generator
+) -> tuple[Pallet, tuple[Pin, ...], bool]:
     """The top wicket beside the target's pins removed, and a lower layer's pin in the gap, seen in a region."""
     header_out = target.T_pallet_marker[:3, :3] @ np.array([0.0, -1.0, 0.0])  # from the pins toward the header edge
     pin_line = apply_transform(target.T_pallet_marker, np.array([0.0, -target.recipe.pins.b_mm, 0.0]))
 
     def beside(w: Wicket) -> bool:
         offset = w.T_pallet_marker[:3, 3] - pin_line
-        return w.index != target.index and w.layer == target.layer and float(offset @ header_out) > 0 and abs(float(offset @ target.T_pallet_marker[:3, 0])) < target.recipe.wicket.width_mm
+        return (
+            w.index != target.index
+            and w.layer == target.layer
+            and float(offset @ header_out) > 0
+            and abs(float(offset @ target.T_pallet_marker[:3, 0])) < target.recipe.wicket.width_mm
+        )
+
     wickets = tuple(w for w in pallet.wickets if not beside(w))
     lower = [w for w in wickets if w.layer == target.layer - 1]
     if not lower:
@@ -131,7 +153,13 @@ def _gap_pallet(pallet: Pallet, target: Wicket, T_pallet_camera: np.ndarray, rng
         # In the strip of a region that reaches past the header edge, at the pins' height ...
         sign = 1.0 if rng.random() < 0.5 else -1.0
         beyond = HEADER_MARGIN_MM + rng.uniform(0.5, height / 2 - HEADER_MARGIN_MM - 0.5)
-        local = np.array([sign * target.recipe.pins.a_mm + rng.uniform(-0.45, 0.45) * width, -target.recipe.pins.b_mm - beyond, target.recipe.pins.height_mm])
+        local = np.array(
+            [
+                sign * target.recipe.pins.a_mm + rng.uniform(-0.45, 0.45) * width,
+                -target.recipe.pins.b_mm - beyond,
+                target.recipe.pins.height_mm,
+            ]
+        )
         point = apply_transform(target.T_pallet_marker, local)
         # ... then along the camera ray down to the lower layer's pins: the same pixel, 80 mm deeper.
         ray = point - camera_position
@@ -169,17 +197,32 @@ def _check(index: int, kind: str, seed0: int) -> Outcome:
     search = find_wickets(result.image, camera, book)
     wrong, details = 0, []
     for found in search.wickets:
-        truth = min(result.truth["wickets"], key=lambda t: float(np.linalg.norm(np.array(t["marker_center_mm"]) - found.marker.center_mm)))
+        truth = min(
+            result.truth["wickets"],
+            key=lambda t: float(np.linalg.norm(np.array(t["marker_center_mm"]) - found.marker.center_mm)),
+        )
         for slot, pin in enumerate(found.pins):
             own = np.array(truth["pins"][slot]["top_center_mm"])
             offset = pin.top_center_mm - own
             error = float(np.linalg.norm(offset))
-            nearest_other = min((float(np.linalg.norm(pin.top_center_mm - p)) for p in all_pins if not np.allclose(p, own)), default=math.inf)
-            if float(np.linalg.norm(offset[:2])) > OWN_PIN_ACROSS_MM or abs(float(offset[2])) > OWN_PIN_DEPTH_MM or nearest_other < error:
+            nearest_other = min(
+                (float(np.linalg.norm(pin.top_center_mm - p)) for p in all_pins if not np.allclose(p, own)),
+                default=math.inf,
+            )
+            if (
+                float(np.linalg.norm(offset[:2])) > OWN_PIN_ACROSS_MM
+                or abs(float(offset[2])) > OWN_PIN_DEPTH_MM
+                or nearest_other < error
+            ):
                 wrong += 1
-                details.append(f"seed {seed} wicket {truth['index']} slot {slot}: {error:.1f} mm from its own pin, {nearest_other:.1f} mm from another")
+                details.append(
+                    f"seed {seed} wicket {truth['index']} slot {slot}: {error:.1f} mm from its own pin, "
+                    f"{nearest_other:.1f} mm from another"
+                )
     ambiguous = sum(item.reason.startswith("ambiguous") for item in search.incomplete)
-    return Outcome(kind, len(search.wickets), len(search.incomplete) - ambiguous, ambiguous, wrong, placed, tuple(details))
+    return Outcome(
+        kind, len(search.wickets), len(search.incomplete) - ambiguous, ambiguous, wrong, placed, tuple(details)
+    )
 
 
 def run(pallets: int, adversarial: int, seed0: int, workers: int) -> dict:
@@ -207,7 +250,12 @@ def run(pallets: int, adversarial: int, seed0: int, workers: int) -> dict:
 def main(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--pallets", type=int, default=1000)
-    parser.add_argument("--adversarial", type=int, default=250, help="of the pallets, built so that a foreign pin lies in a search region (default 250)")
+    parser.add_argument(
+        "--adversarial",
+        type=int,
+        default=250,
+        help="of the pallets, built so that a foreign pin lies in a search region (default 250)",
+    )
     parser.add_argument("--seed", type=int, default=SEED_BASE)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--json", action="store_true")
@@ -219,7 +267,16 @@ def main(argv: list[str], prog: str) -> int:
         print(json.dumps(report, indent=1))
         return 0
     print(f"Pin assignment over {args.pallets} pallets, checked in 3D against the truth (target: 0 wrong)\n")
-    header = ["kind", "pallets", "foreign pin placed", "wickets checked", "pins checked", "incomplete", "ambiguous", "wrong"]
+    header = [
+        "kind",
+        "pallets",
+        "foreign pin placed",
+        "wickets checked",
+        "pins checked",
+        "incomplete",
+        "ambiguous",
+        "wrong",
+    ]
     keys = ("pallets", "foreign_pin_placed", "wickets_checked", "pins_checked", "incomplete", "ambiguous", "wrong")
     print(markdown(header, [[kind] + [str(report[kind][k]) for k in keys] for kind in KINDS]))
     for kind in KINDS:

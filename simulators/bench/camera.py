@@ -36,9 +36,16 @@ def measure(frames: int, packet_size: int) -> dict[str, object]:
         finally:
             camera.close()
     spread = latency(times)
-    return {"frames": frames, "image_px": [1600, 1200], "pixel_format": "Mono8", "packet_size": packet_size,
-            "median_ms": spread["median_ms"], "p95_ms": spread["p95_ms"],
-            "incomplete": statistics["incomplete"], "missing_packets": statistics["missing_packets"]}
+    return {
+        "frames": frames,
+        "image_px": [1600, 1200],
+        "pixel_format": "Mono8",
+        "packet_size": packet_size,
+        "median_ms": spread["median_ms"],
+        "p95_ms": spread["p95_ms"],
+        "incomplete": statistics["incomplete"],
+        "missing_packets": statistics["missing_packets"],
+    }
 
 
 def main(argv: list[str], prog: str) -> int:
@@ -58,7 +65,19 @@ def main(argv: list[str], prog: str) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        print(markdown(["frames", "image", "packet size", "median ms", "p95 ms", "incomplete frames"],
-                       [[str(result["frames"]), "1600 x 1200 Mono8", f"{result['packet_size']} B",
-                         f"{result['median_ms']:.2f}", f"{result['p95_ms']:.2f}", str(result["incomplete"])]]))
+        print(
+            markdown(
+                ["frames", "image", "packet size", "median ms", "p95 ms", "incomplete frames"],
+                [
+                    [
+                        str(result["frames"]),
+                        "1600 x 1200 Mono8",
+                        f"{result['packet_size']} B",
+                        f"{result['median_ms']:.2f}",
+                        f"{result['p95_ms']:.2f}",
+                        str(result["incomplete"]),
+                    ]
+                ],
+            )
+        )
     return 0

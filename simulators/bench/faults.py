@@ -33,8 +33,12 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--kills", type=int, default=20, help="SIGKILLs at random moments (0: none)")
     parser.add_argument("--pallets", type=int, default=10, help="pallets of the long run (0: none)")
     parser.add_argument("--seed", type=int, default=FAULT_SEED)
-    parser.add_argument("--speedup", type=float, default=3.0, help="of the matrix (a grip lasts a tenth of a second at 10)")
-    parser.add_argument("--logs", type=Path, help="a folder for the daemon's log of each row, the kills and the long run")
+    parser.add_argument(
+        "--speedup", type=float, default=3.0, help="of the matrix (a grip lasts a tenth of a second at 10)"
+    )
+    parser.add_argument(
+        "--logs", type=Path, help="a folder for the daemon's log of each row, the kills and the long run"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     faults, phases = args.faults.split(",") if args.faults else [], args.phases.split(",") if args.phases else []
@@ -53,18 +57,31 @@ def main(argv: list[str], prog: str) -> int:
 
     report: dict[str, Any] = {"seed": args.seed, "speedup": args.speedup, "matrix": {}, "kills": None, "long_run": None}
     for name in faults:
-        outcome = run_faults([(name, phase) for phase in phases], 0, args.seed, FAULT_PALLET, args.speedup,
-                             keep_log=_log(args.logs, name))
+        outcome = run_faults(
+            [(name, phase) for phase in phases],
+            0,
+            args.seed,
+            FAULT_PALLET,
+            args.speedup,
+            keep_log=_log(args.logs, name),
+        )
         report["matrix"][name] = outcome.as_dict()
         if not args.json:
-            print(f"{name}: " + ", ".join(f"{i.phase} {i.state} {i.alarm}{'' if i.ok else ' (!)'}" for i in outcome.injections)
-                  + f"; pallet {outcome.end_state}, {'sound' if outcome.sound else 'NOT SOUND: ' + '; '.join(outcome.problems)}",
-                  flush=True)
+            print(
+                f"{name}: "
+                + ", ".join(f"{i.phase} {i.state} {i.alarm}{'' if i.ok else ' (!)'}" for i in outcome.injections)
+                + f"; pallet {outcome.end_state}, "
+                f"{'sound' if outcome.sound else 'NOT SOUND: ' + '; '.join(outcome.problems)}",
+                flush=True,
+            )
     if args.kills:
-        report["kills"] = run_faults([], args.kills, args.seed, FAULT_PALLET, 10.0, rng_seed=args.seed,
-                                     keep_log=_log(args.logs, "kills")).as_dict()
+        report["kills"] = run_faults(
+            [], args.kills, args.seed, FAULT_PALLET, 10.0, rng_seed=args.seed, keep_log=_log(args.logs, "kills")
+        ).as_dict()
     if args.pallets:
-        report["long_run"] = run_long(args.pallets, args.seed, FAULT_PALLET, 10.0, keep_log=_log(args.logs, "long-run")).as_dict()
+        report["long_run"] = run_long(
+            args.pallets, args.seed, FAULT_PALLET, 10.0, keep_log=_log(args.logs, "long-run")
+        ).as_dict()
     if args.json:
         print(json.dumps(report, indent=1))
         return 0
@@ -83,27 +100,53 @@ def describe(report: dict[str, Any], phases: list[str]) -> str:
         for name, outcome in report["matrix"].items():
             by_phase = {i["phase"]: i for i in outcome["injections"]}
             expected = outcome["injections"][0]["expected"] if outcome["injections"] else []
-            rows.append([name, " or ".join(f"{state} {alarm}" for state, alarm in expected)]
-                        + [_cell(by_phase.get(phase)) for phase in phases]
-                        + [outcome["end_state"], "yes" if outcome["sound"] else "no: " + "; ".join(outcome["problems"])])
-        lines += ["fault matrix: the state and alarm each injection led to (ok: the defined one, and recovered from the PLC)", "",
-                  markdown(["fault", "defined", *phases, "pallet", "sound"], rows), ""]
+            rows.append(
+                [name, " or ".join(f"{state} {alarm}" for state, alarm in expected)]
+                + [_cell(by_phase.get(phase)) for phase in phases]
+                + [outcome["end_state"], "yes" if outcome["sound"] else "no: " + "; ".join(outcome["problems"])]
+            )
+        lines += [
+            "fault matrix: the state and alarm each injection led to (ok: the defined one, and recovered from the PLC)",
+            "",
+            markdown(["fault", "defined", *phases, "pallet", "sound"], rows),
+            "",
+        ]
     kills = report["kills"]
     if kills:
         phases_hit = sorted({str(k["phase"]) for k in kills["kills"]})
-        lines += [f"kill -9 at {len(kills['kills'])} random moments (phases {', '.join(phases_hit)}; "
-                  f"{sum(k['held'] for k in kills['kills'])} with a wicket in the gripper): pallet {kills['end_state']}, "
-                  f"{kills['deliveries']} delivered, {len(kills['delivered_twice'])} twice, journal {kills['journal_delivered']} "
-                  f"delivered, {kills['picks_open']} picks open, integrity {kills['integrity']}: "
-                  f"{'sound' if kills['sound'] else 'NOT SOUND: ' + '; '.join(kills['problems'])}", ""]
+        lines += [
+            f"kill -9 at {len(kills['kills'])} random moments (phases {', '.join(phases_hit)}; "
+            f"{sum(k['held'] for k in kills['kills'])} with a wicket in the gripper): pallet {kills['end_state']}, "
+            f"{kills['deliveries']} delivered, {len(kills['delivered_twice'])} twice, journal "
+            f"{kills['journal_delivered']} "
+            f"delivered, {kills['picks_open']} picks open, integrity {kills['integrity']}: "
+            f"{'sound' if kills['sound'] else 'NOT SOUND: ' + '; '.join(kills['problems'])}",
+            "",
+        ]
     long_run = report["long_run"]
     if long_run:
-        lines += ["long run: pallets back to back", "",
-                  markdown(["pallet", "end", "delivered", "twice", "wall s", "RSS MB", "open files", "threads"],
-                           [[str(p["pallet"]), p["end_state"], str(p["delivered"]), str(len(p["delivered_twice"])),
-                             f"{p['wall_s']:.0f}", f"{p['rss_mb']:.1f}", str(p["open_files"]), str(p["threads"])]
-                            for p in long_run["pallets"]]),
-                  f"journal intact: {long_run['integrity']}; {'sound' if long_run['sound'] else 'NOT SOUND: ' + '; '.join(long_run['problems'])}"]
+        lines += [
+            "long run: pallets back to back",
+            "",
+            markdown(
+                ["pallet", "end", "delivered", "twice", "wall s", "RSS MB", "open files", "threads"],
+                [
+                    [
+                        str(p["pallet"]),
+                        p["end_state"],
+                        str(p["delivered"]),
+                        str(len(p["delivered_twice"])),
+                        f"{p['wall_s']:.0f}",
+                        f"{p['rss_mb']:.1f}",
+                        str(p["open_files"]),
+                        str(p["threads"]),
+                    ]
+                    for p in long_run["pallets"]
+                ],
+            ),
+            f"journal intact: {long_run['integrity']}; "
+            f"{'sound' if long_run['sound'] else 'NOT SOUND: ' + '; '.join(long_run['problems'])}",
+        ]
     return "\n".join(lines)
 
 

@@ -12,9 +12,9 @@ from contextlib import nullcontext
 
 from pymodbus.client import ModbusTcpClient
 
+from drivers.plc_interface import CELL_AREA, CELL_WORDS, PLC_AREA, PLC_WORDS
 from simulators.bench.tables import markdown, timed
 from simulators.process import simulator
-from drivers.plc_interface import CELL_AREA, CELL_WORDS, PLC_AREA, PLC_WORDS
 
 DEFAULT_PORT = 15502
 
@@ -24,6 +24,7 @@ def measure(host: str, port: int, samples: int) -> list[dict[str, object]]:
     if not client.connect():
         raise RuntimeError(f"cannot connect to a PLC at {host}:{port}")
     try:
+
         def read() -> None:
             if client.read_holding_registers(PLC_AREA, count=PLC_WORDS, device_id=1).isError():
                 raise RuntimeError("the PLC answered the read with an exception")
@@ -36,9 +37,11 @@ def measure(host: str, port: int, samples: int) -> list[dict[str, object]]:
             read()
             write()
 
-        return [{"request": "read 8 PLC words", **timed(read, samples)},
-                {"request": "write 12 cell words", **timed(write, samples)},
-                {"request": "poll cycle (read + write)", **timed(cycle, samples)}]
+        return [
+            {"request": "read 8 PLC words", **timed(read, samples)},
+            {"request": "write 12 cell words", **timed(write, samples)},
+            {"request": "poll cycle (read + write)", **timed(cycle, samples)},
+        ]
     finally:
         client.close()
 
@@ -59,6 +62,13 @@ def main(argv: list[str], prog: str) -> int:
     if args.json:
         print(json.dumps({"host": args.host, "port": port, "results": results}, indent=2))
     else:
-        print(markdown(["request", "samples", "median ms", "p95 ms"],
-                       [[str(r["request"]), str(r["samples"]), f"{r['median_ms']:.3f}", f"{r['p95_ms']:.3f}"] for r in results]))
+        print(
+            markdown(
+                ["request", "samples", "median ms", "p95 ms"],
+                [
+                    [str(r["request"]), str(r["samples"]), f"{r['median_ms']:.3f}", f"{r['p95_ms']:.3f}"]
+                    for r in results
+                ],
+            )
+        )
     return 0

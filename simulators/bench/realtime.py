@@ -59,28 +59,62 @@ def main(argv: list[str], prog: str) -> int:
 
     with busy_loops(args.busy_cores):
         run = run_pallet(args.seed, args.pallet, args.speedup, args.timeout_s)
-    figures = {"seed": args.seed, "pallet": args.pallet, "speedup": args.speedup, "busy_cores": args.busy_cores,
-               "cpus": os.cpu_count(), "end_state": run.end_state, "delivered": run.delivered, "captures": run.captures,
-               **run.realtime}
+    figures = {
+        "seed": args.seed,
+        "pallet": args.pallet,
+        "speedup": args.speedup,
+        "busy_cores": args.busy_cores,
+        "cpus": os.cpu_count(),
+        "end_state": run.end_state,
+        "delivered": run.delivered,
+        "captures": run.captures,
+        **run.realtime,
+    }
     if args.json:
         print(json.dumps(figures, indent=1))
         return 0
     r = run.realtime
-    print(f"pallet {args.pallet}, seed {args.seed}: {run.end_state}, {run.delivered} delivered, {run.captures} captures, "
-          f"{args.busy_cores} busy loop(s) on {os.cpu_count()} cores, motion {args.speedup:g}x")
+    print(
+        f"pallet {args.pallet}, seed {args.seed}: {run.end_state}, {run.delivered} delivered, {run.captures} captures, "
+        f"{args.busy_cores} busy loop(s) on {os.cpu_count()} cores, motion {args.speedup:g}x"
+    )
     print()
-    print(markdown(["duty", "due every", "worst gap", "over"], [
-        ["UR simulator: controller cycle", _ms(r["ur_cycle_s"]), _ms(r["ur_cycle_gap_max_s"]),
-         f"{r['ur_cycles']} cycles; the longest cycle's own work {_ms(r['ur_cycle_work_max_s'])}"],
-        ["UR simulator: RTDE output packets", _ms(r["rtde_period_s"]), _ms(r["rtde_packet_gap_max_s"]), f"{r['rtde_packets']} packets"],
-        ["cell: packets feeding the RTDE watchdog", f"< {_ms(r['watchdog_period_s'])} (the watchdog)",
-         _ms(r["watchdog_feed_gap_max_s"]), f"{r['watchdog_feeds']} packets"],
-        ["cell: heartbeat seen by the PLC", f"{_ms(1.0 / PlcSettings('').poll_hz)} (the cell's poll)",
-         _ms(r["cell_heartbeat_gap_max_s"]), f"{r['cell_heartbeats']} beats"],
-    ]))
+    print(
+        markdown(
+            ["duty", "due every", "worst gap", "over"],
+            [
+                [
+                    "UR simulator: controller cycle",
+                    _ms(r["ur_cycle_s"]),
+                    _ms(r["ur_cycle_gap_max_s"]),
+                    f"{r['ur_cycles']} cycles; the longest cycle's own work {_ms(r['ur_cycle_work_max_s'])}",
+                ],
+                [
+                    "UR simulator: RTDE output packets",
+                    _ms(r["rtde_period_s"]),
+                    _ms(r["rtde_packet_gap_max_s"]),
+                    f"{r['rtde_packets']} packets",
+                ],
+                [
+                    "cell: packets feeding the RTDE watchdog",
+                    f"< {_ms(r['watchdog_period_s'])} (the watchdog)",
+                    _ms(r["watchdog_feed_gap_max_s"]),
+                    f"{r['watchdog_feeds']} packets",
+                ],
+                [
+                    "cell: heartbeat seen by the PLC",
+                    f"{_ms(1.0 / PlcSettings('').poll_hz)} (the cell's poll)",
+                    _ms(r["cell_heartbeat_gap_max_s"]),
+                    f"{r['cell_heartbeats']} beats",
+                ],
+            ],
+        )
+    )
     print()
-    print(f"camera: control taken back {r['camera_control_regained']} times, {r['camera_late_triggers']} triggers "
-          f"unacknowledged, {r['camera_timeouts']} capture timeouts")
+    print(
+        f"camera: control taken back {r['camera_control_regained']} times, {r['camera_late_triggers']} triggers "
+        f"unacknowledged, {r['camera_timeouts']} capture timeouts"
+    )
     return 0 if run.end_state == "COMPLETE" else 1
 
 

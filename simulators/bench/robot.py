@@ -41,8 +41,13 @@ def measure(host: str, samples: int) -> list[dict[str, object]]:
     robot.connect()
     try:
         here = robot.tcp_pose()
-        results.append({"operation": "zero-length moveL", "through": "UR driver",
-                        **timed(lambda: robot.move_linear(here, 250.0, 1200.0), samples)})
+        results.append(
+            {
+                "operation": "zero-length moveL",
+                "through": "UR driver",
+                **timed(lambda: robot.move_linear(here, 250.0, 1200.0), samples),
+            }
+        )
         results.append({"operation": "TCP pose read", "through": "UR driver", **timed(robot.tcp_pose, samples)})
     finally:
         robot.close()
@@ -51,8 +56,9 @@ def measure(host: str, samples: int) -> list[dict[str, object]]:
 
 def main(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
-    parser.add_argument("--host", help="a running simulator or controller (default: start a simulator on "
-                                       f"{DEFAULT_HOST})")
+    parser.add_argument(
+        "--host", help=f"a running simulator or controller (default: start a simulator on {DEFAULT_HOST})"
+    )
     parser.add_argument("--samples", type=int, default=200)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
@@ -64,7 +70,9 @@ def main(argv: list[str], prog: str) -> int:
     if args.json:
         print(json.dumps({"host": host, "results": results}, indent=2))
     else:
-        rows = [[str(r["operation"]), str(r["through"]), str(r["samples"]), f"{r['median_ms']:.3f}", f"{r['p95_ms']:.3f}"]
-                for r in results]
+        rows = [
+            [str(r["operation"]), str(r["through"]), str(r["samples"]), f"{r['median_ms']:.3f}", f"{r['p95_ms']:.3f}"]
+            for r in results
+        ]
         print(markdown(["operation", "through", "samples", "median ms", "p95 ms"], rows))
     return 0

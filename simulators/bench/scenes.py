@@ -7,8 +7,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from vision.geometry import apply_transform, invert_transform, tilt_matrix
 from simulators.scene.world import Pallet, Wicket, clear_of_bag, make_pin
+from vision.geometry import apply_transform, invert_transform, tilt_matrix
 
 
 def with_pin_tilt(pallet: Pallet, wicket_index: int, side: int, tilt_deg: float, azimuth_rad: float) -> Pallet:
@@ -22,7 +22,9 @@ def with_pin_tilt(pallet: Pallet, wicket_index: int, side: int, tilt_deg: float,
             axis = tilt_matrix(math.radians(tilt_deg), azimuth_rad) @ np.array([0.0, 0.0, 1.0])
             to_local = invert_transform(wicket.T_pallet_marker)
             local_top = clear_of_bag(wicket.recipe, apply_transform(to_local, old.top_center), to_local[:3, :3] @ axis)
-            pins[0 if side > 0 else 1] = make_pin(wicket.recipe, apply_transform(wicket.T_pallet_marker, local_top), axis)
+            pins[0 if side > 0 else 1] = make_pin(
+                wicket.recipe, apply_transform(wicket.T_pallet_marker, local_top), axis
+            )
             wicket = replace(wicket, pins=(pins[0], pins[1]))
         wickets.append(wicket)
     return replace(pallet, wickets=tuple(wickets))

@@ -8,18 +8,19 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from typing import Any
 
 import cv2
 import numpy as np
 
-from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
-from vision.pins import measure_pins
-from vision.wickets import find_wickets
 from simulators.bench.scenes import top_layer_wickets
 from simulators.bench.tables import markdown
 from simulators.scene.render import Optics, Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet
+from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
+from vision.pins import measure_pins
+from vision.wickets import find_wickets
 
 
 def _timings(function, frames: list[np.ndarray], repeats: int) -> dict:
@@ -30,7 +31,11 @@ def _timings(function, frames: list[np.ndarray], repeats: int) -> dict:
             function(frame)
             times.append(time.perf_counter() - start)
     ms = np.array(times) * 1000
-    return {"frames": len(times), "median_ms": round(float(np.median(ms)), 2), "p95_ms": round(float(np.percentile(ms, 95)), 2)}
+    return {
+        "frames": len(times),
+        "median_ms": round(float(np.median(ms)), 2),
+        "p95_ms": round(float(np.percentile(ms, 95)), 2),
+    }
 
 
 def main(argv: list[str], prog: str) -> int:
@@ -56,7 +61,7 @@ def main(argv: list[str], prog: str) -> int:
     start = time.perf_counter()
     measure_pins(closeups[0], close)
     warm_up_s = time.perf_counter() - start
-    report = {
+    report: dict[str, Any] = {
         "image_px": list(wide.image_size),
         "warm_up_s": round(warm_up_s, 2),
         "threads": 1,
@@ -67,11 +72,19 @@ def main(argv: list[str], prog: str) -> int:
     if args.json:
         print(json.dumps(report, indent=1))
     else:
-        print(f"Vision time per 1600 x 1200 Mono8 frame, one thread ({args.frames} frames x {args.repeats}; first call {warm_up_s:.2f} s, not counted):\n")
+        print(
+            f"Vision time per 1600 x 1200 Mono8 frame, one thread ({args.frames} frames x {args.repeats}; first call "
+            f"{warm_up_s:.2f} s, not counted):\n"
+        )
         rows = []
-        for key, label, target in (("overview_find_wickets", "overview (find-wickets)", 50.0), ("closeup_measure_pin", "close-up (measure-pin)", 10.0)):
+        for key, label, target in (
+            ("overview_find_wickets", "overview (find-wickets)", 50.0),
+            ("closeup_measure_pin", "close-up (measure-pin)", 10.0),
+        ):
             row = report[key]
             verdict = "met" if row["median_ms"] <= target else "not met"
-            rows.append([label, f"{row['median_ms']:.2f} ms", f"{row['p95_ms']:.2f} ms", f"{target:g} ms, **{verdict}**"])
+            rows.append(
+                [label, f"{row['median_ms']:.2f} ms", f"{row['p95_ms']:.2f} ms", f"{target:g} ms, **{verdict}**"]
+            )
         print(markdown(["frame", "median", "p95", "target (median)"], rows))
     return 0

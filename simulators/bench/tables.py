@@ -21,8 +21,11 @@ def mm(value: float) -> str:
 def latency(seconds: list[float]) -> dict[str, float]:
     """Samples, median and 95th percentile of a list of durations, in ms."""
     ms = np.array(seconds) * 1000.0
-    return {"samples": len(seconds), "median_ms": round(float(np.median(ms)), 3),
-            "p95_ms": round(float(np.percentile(ms, 95)), 3)}
+    return {
+        "samples": len(seconds),
+        "median_ms": round(float(np.median(ms)), 3),
+        "p95_ms": round(float(np.percentile(ms, 95)), 3),
+    }
 
 
 def timed(action: Callable[[], object], samples: int) -> dict[str, float]:

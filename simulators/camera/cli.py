@@ -32,15 +32,20 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--lost-ratio", type=float, default=0.0, help="share of stream packets dropped")
     parser.add_argument("--control-host", default="127.0.0.1")
     parser.add_argument("--control-port", type=int, default=DEFAULT_CONTROL_PORT)
-    parser.add_argument("--shared-network", action="store_true",
-                        help="serve even though this namespace has interfaces besides loopback (not advised)")
+    parser.add_argument(
+        "--shared-network",
+        action="store_true",
+        help="serve even though this namespace has interfaces besides loopback (not advised)",
+    )
     args = parser.parse_args(argv)
     from simulators import netns
 
     if not args.shared_network and not netns.private():
-        parser.error(f"this network namespace has {', '.join(netns.interfaces())}: GigE Vision clients broadcast "
-                     "on every interface, so run the camera simulator and its clients in a private one, e.g. "
-                     "unshare -n sh -c 'ip link set lo up; wicket-cell sim camera & ...'")
+        parser.error(
+            f"this network namespace has {', '.join(netns.interfaces())}: GigE Vision clients broadcast "
+            "on every interface, so run the camera simulator and its clients in a private one, e.g. "
+            "unshare -n sh -c 'ip link set lo up; wicket-cell sim camera & ...'"
+        )
     if args.layers < 1:
         parser.error("--layers must be at least 1")
     if not 0.0 <= args.lost_ratio < 1.0:
@@ -52,9 +57,14 @@ def main(argv: list[str], prog: str) -> int:
 
     camera = load_camera(args.camera)
     pallet = generate_pallet(list(load_recipes(SHIPPED_RECIPES).recipes), seed=args.seed, layers=args.layers)
-    simulator = GigECameraSimulator(pallet, camera, quadrant_views(pallet, args.distance_mm)[0],
-                                    Optics(f_number=args.f_number, focus_distance_mm=args.focus_mm),
-                                    interface=args.interface, serial=args.serial)
+    simulator = GigECameraSimulator(
+        pallet,
+        camera,
+        quadrant_views(pallet, args.distance_mm)[0],
+        Optics(f_number=args.f_number, focus_distance_mm=args.focus_mm),
+        interface=args.interface,
+        serial=args.serial,
+    )
     if args.lost_ratio:
         simulator.set_lost_ratio(args.lost_ratio)
 
@@ -62,8 +72,12 @@ def main(argv: list[str], prog: str) -> int:
         cmd = request["cmd"]
         if cmd == "state":
             with simulator.lock:
-                state = {"frames_served": simulator.frames_served, "last_settings": simulator.last_settings,
-                         "light": simulator.light, "T_pallet_camera": simulator.T_pallet_camera.tolist()}
+                state = {
+                    "frames_served": simulator.frames_served,
+                    "last_settings": simulator.last_settings,
+                    "light": simulator.light,
+                    "T_pallet_camera": simulator.T_pallet_camera.tolist(),
+                }
             return {**state, "stream_port": simulator.stream_port()}
         if cmd == "pose":
             simulator.set_pose(np.array(request["T_pallet_camera"], dtype=float).reshape(4, 4))
@@ -75,8 +89,11 @@ def main(argv: list[str], prog: str) -> int:
             simulator.stall_next_frame(float(request["seconds"]))
         elif cmd == "frame":  # the frame the camera would send now, for pixel checks
             image = simulator.frame(int(request["exposure_us"]), int(request["gain"]))
-            return {"shape": list(image.shape), "sum": int(image.astype(np.int64).sum()),
-                    "rows": image[:: int(request.get("step", 97))].tolist() if request.get("rows") else []}
+            return {
+                "shape": list(image.shape),
+                "sum": int(image.astype(np.int64).sum()),
+                "rows": image[:: int(request.get("step", 97))].tolist() if request.get("rows") else [],
+            }
         else:
             raise KeyError(f"unknown cmd {cmd!r}; expected state, pose, light, frame, fault packet_loss or fault stall")
         return {}
@@ -84,8 +101,10 @@ def main(argv: list[str], prog: str) -> int:
     control = ControlServer((args.control_host, args.control_port), handle)
     control.start()
     simulator.frame(10_000, 0)  # render the default view before the first trigger
-    serve_until_terminated(f"camera simulator ready: GigE Vision {args.serial} on {args.interface}, "
-          f"{camera.image_size[0]}x{camera.image_size[1]}, control {args.control_host}:{args.control_port}")
+    serve_until_terminated(
+        f"camera simulator ready: GigE Vision {args.serial} on {args.interface}, "
+        f"{camera.image_size[0]}x{camera.image_size[1]}, control {args.control_host}:{args.control_port}"
+    )
     control.close()
     simulator.close()
     print("camera simulator stopped", flush=True)

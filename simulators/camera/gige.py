@@ -73,8 +73,10 @@ def latched_genicam(serial: str) -> bytes:
     xml, _ = Aravis.FakeCamera.new(serial).get_genicam_xml()
     command = f"<Address>{FAKE_TRIGGER_SOFTWARE:#x}</Address>"
     if xml.count(command) != 1:
-        raise RuntimeError(f"Aravis's fake camera GenICam file has {xml.count(command)} registers at "
-                           f"{FAKE_TRIGGER_SOFTWARE:#x}, expected the one TriggerSoftware writes")
+        raise RuntimeError(
+            f"Aravis's fake camera GenICam file has {xml.count(command)} registers at "
+            f"{FAKE_TRIGGER_SOFTWARE:#x}, expected the one TriggerSoftware writes"
+        )
     return xml.replace(command, f"<Address>{TRIGGER_LATCH:#x}</Address>").encode()
 
 
@@ -87,9 +89,17 @@ class _Key:
 
 
 class GigECameraSimulator:
-    def __init__(self, pallet: Pallet, camera: CameraModel, T_pallet_camera: Array, optics: Optics,
-                 nuisances: Nuisances | None = None, interface: str = "lo", serial: str = "WICKET-SIM-001",
-                 scene: Callable[[], tuple[Array, bool]] | None = None) -> None:
+    def __init__(
+        self,
+        pallet: Pallet,
+        camera: CameraModel,
+        T_pallet_camera: Array,
+        optics: Optics,
+        nuisances: Nuisances | None = None,
+        interface: str = "lo",
+        serial: str = "WICKET-SIM-001",
+        scene: Callable[[], tuple[Array, bool]] | None = None,
+    ) -> None:
         """`scene`, when given, is asked at each exposure where the camera is and whether the light is on
         (the twin answers from the arm's joints and outputs at that moment); otherwise the pose and
         light set here are used."""
@@ -192,8 +202,11 @@ class GigECameraSimulator:
                     self._fake.write_register(FAKE_TRIGGER_SOFTWARE, 1)
                     with self.lock:
                         self.triggers += 1
-                elif (self._register(TRIGGER_MODE) == 0 and self._register(ACQUISITION_FRAME_PERIOD_US) > 0
-                      and self._register(ACQUISITION) == 1):
+                elif (
+                    self._register(TRIGGER_MODE) == 0
+                    and self._register(ACQUISITION_FRAME_PERIOD_US) > 0
+                    and self._register(ACQUISITION) == 1
+                ):
                     self._expose()
             except Exception as error:  # the shutter must outlive a failed render
                 print(f"camera simulator: exposure failed: {error!r}", flush=True)
@@ -215,19 +228,26 @@ class GigECameraSimulator:
             target = _lib.arv_buffer_get_data(buffer, None)  # sized for the region: 0.8.26 reports no size here
             region = np.zeros((height, width), np.uint8)
             if full is not None:
-                crop = full[y:y + height, x:x + width]
-                region[:crop.shape[0], :crop.shape[1]] = crop
+                crop = full[y : y + height, x : x + width]
+                region[: crop.shape[0], : crop.shape[1]] = crop
             data = (region.astype(np.uint16) << 8) if pixel_format == MONO16 else region
             ctypes.memmove(target, np.ascontiguousarray(data).ctypes.data, data.nbytes)
             with self.lock:
                 self.frames_served += 1
-                self.last_settings = {"exposure_us": int(exposure_us), "gain": int(gain), "pixel_format": int(pixel_format),
-                                      "width": width, "height": height, "x": x, "y": y}
+                self.last_settings = {
+                    "exposure_us": int(exposure_us),
+                    "gain": int(gain),
+                    "pixel_format": int(pixel_format),
+                    "width": width,
+                    "height": height,
+                    "x": x,
+                    "y": y,
+                }
         except Exception as error:  # an exception must not cross into Aravis's C thread
             print(f"camera simulator: frame failed: {error!r}", flush=True)
 
     def close(self) -> None:
         self._closing.set()
         self._shutter.join(timeout=5)
-        self._gv = None  # type: ignore[assignment]
+        self._gv = None
         self._renderer.close()

@@ -24,7 +24,9 @@ from simulators.scene.world import Pallet
 from vision.camera import CameraModel
 from vision.geometry import Array
 
-NICENESS_BELOW = 5  # after the world's process that starts it (the PLC, the camera's shutter): the frame may wait, they may not
+NICENESS_BELOW = (
+    5  # after the world's process that starts it (the PLC, the camera's shutter): the frame may wait, they may not
+)
 RENDERERS_KEPT = 4  # one per exposure scale seen lately (each keeps its bag textures)
 CLOSE_WAIT_S = 5.0
 
@@ -62,8 +64,9 @@ class RenderProcess:
     def __init__(self, camera: CameraModel, optics: Optics, nuisances: Nuisances, pallet: Pallet) -> None:
         context = multiprocessing.get_context("spawn")  # no fork of a process with running threads
         self._connection, child = context.Pipe()
-        self._process = context.Process(target=_serve, args=(child, camera, optics, nuisances), name="twin-renderer",
-                                        daemon=True)
+        self._process = context.Process(
+            target=_serve, args=(child, camera, optics, nuisances), name="twin-renderer", daemon=True
+        )
         self._process.start()
         child.close()
         self._lock = threading.Lock()  # one request in flight

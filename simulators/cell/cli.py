@@ -25,8 +25,8 @@ import numpy as np
 from simulators.control import ControlServer
 from simulators.lifecycle import serve_until_terminated
 from simulators.scene.world import Chessboard
-from vision.errors import ConfigError
 from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
+from vision.errors import ConfigError
 from vision.geometry import invert_transform, make_transform
 
 if TYPE_CHECKING:
@@ -43,20 +43,30 @@ def main(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=7, help="seed of the first pallet; each new pallet takes the next")
     parser.add_argument("--layers", type=int, default=2)
-    parser.add_argument("--pallet", metavar="SPEC", help="LAYERS or LAYERS:RECIPE[,RECIPE...]: how many layers, "
-                                                         "each drawn from these recipes (default: all shipped)")
+    parser.add_argument(
+        "--pallet",
+        metavar="SPEC",
+        help="LAYERS or LAYERS:RECIPE[,RECIPE...]: how many layers, "
+        "each drawn from these recipes (default: all shipped)",
+    )
     parser.add_argument("--camera", default=str(WIDE_CAMERA))
     parser.add_argument("--model", default="ur10e")
     parser.add_argument("--speedup", type=float, default=1.0)
-    parser.add_argument("--board", type=board_spec, metavar="COLSxROWS:SQUARE_MM@X,Y,Z",
-                        help="lay a calibration chessboard, printed side up, its middle at X,Y,Z (pallet frame, mm), "
-                             "e.g. 10x7:20@560,370,420 (also the control socket's lay_board)")
+    parser.add_argument(
+        "--board",
+        type=board_spec,
+        metavar="COLSxROWS:SQUARE_MM@X,Y,Z",
+        help="lay a calibration chessboard, printed side up, its middle at X,Y,Z (pallet frame, mm), "
+        "e.g. 10x7:20@560,370,420 (also the control socket's lay_board)",
+    )
     args = parser.parse_args(argv)
     from simulators import netns
 
     if not netns.private():
-        parser.error("the twin's camera speaks GigE Vision: run it in a private network namespace, "
-                     "e.g. unshare -n sh -c 'ip link set lo up; wicket-cell sim cell & ...'")
+        parser.error(
+            "the twin's camera speaks GigE Vision: run it in a private network namespace, "
+            "e.g. unshare -n sh -c 'ip link set lo up; wicket-cell sim cell & ...'"
+        )
     from simulators.cell.world import CellWorld
     from simulators.process import simulator
     from simulators.scene.world import generate_pallet
@@ -75,17 +85,24 @@ def main(argv: list[str], prog: str) -> int:
         return _serve(args, world, recipes, arm_model, T_pallet_base, URControl("127.0.0.1"), URControl("127.0.0.1"))
 
 
-def _serve(args: argparse.Namespace, world: CellWorld, recipes: list, arm_model: ArmModel, T_pallet_base: np.ndarray,
-           arm: URControl, camera_arm: URControl) -> int:
+def _serve(
+    args: argparse.Namespace,
+    world: CellWorld,
+    recipes: list,
+    arm_model: ArmModel,
+    T_pallet_base: np.ndarray,
+    arm: URControl,
+    camera_arm: URControl,
+) -> int:
     """The world, the PLC and the camera beside the UR simulator's process: `arm` is the coupling's link to
     it, `camera_arm` the camera's (each thread its own connection)."""
+    from drivers.ur_interface import TOOL_SHIFT
     from simulators.camera.gige import GigECameraSimulator
     from simulators.plc.program import PlcProgram
     from simulators.plc.server import PlcSimulator
     from simulators.scene.render import Optics
     from simulators.scene.views import quadrant_views
     from simulators.scene.world import Sticker, generate_pallet
-    from drivers.ur_interface import TOOL_SHIFT
     from simulators.ur.kinematics import forward
 
     layout = world.layout
@@ -99,11 +116,25 @@ def _serve(args: argparse.Namespace, world: CellWorld, recipes: list, arm_model:
         T_pallet_flange = T_pallet_base @ _mm(forward(arm_model, np.array(io["joints"])))
         return T_pallet_flange @ layout.T_flange_camera, bool(io["digital_outputs"] >> layout.light_output & 1)
 
-    camera = GigECameraSimulator(world.visible, load_camera(args.camera), quadrant_views(world.pallet, 650.0)[0],
-                                 Optics(f_number=11.0, focus_distance_mm=250.0), scene=seen_now)
+    camera = GigECameraSimulator(
+        world.visible,
+        load_camera(args.camera),
+        quadrant_views(world.pallet, 650.0)[0],
+        Optics(f_number=11.0, focus_distance_mm=250.0),
+        scene=seen_now,
+    )
     lock = threading.Lock()
-    state = {"closed": False, "changed": 0.0, "inputs": (False, False), "sent": None, "pallet_seq": 1, "pallets": 1,
-             "collisions": [], "touching": "", "dead_closings": 0}
+    state: dict[str, Any] = {
+        "closed": False,
+        "changed": 0.0,
+        "inputs": (False, False),
+        "sent": None,
+        "pallet_seq": 1,
+        "pallets": 1,
+        "collisions": [],
+        "touching": "",
+        "dead_closings": 0,
+    }
 
     def step() -> None:
         io = arm.request("io")
@@ -135,7 +166,10 @@ def _serve(args: argparse.Namespace, world: CellWorld, recipes: list, arm_model:
             seq = plc.program.snapshot()["plc"]["pallet_seq"]
             if seq != state["pallet_seq"]:  # the PLC brought a new pallet
                 state["pallet_seq"] = seq
-                world.pallet, world.removed = generate_pallet(recipes, seed=args.seed + state["pallets"], layers=args.layers), set()
+                world.pallet, world.removed = (
+                    generate_pallet(recipes, seed=args.seed + state["pallets"], layers=args.layers),
+                    set(),
+                )
                 state["pallets"] += 1
                 camera.set_pallet(world.visible)
 
@@ -152,21 +186,31 @@ def _serve(args: argparse.Namespace, world: CellWorld, recipes: list, arm_model:
             return {}
         if cmd == "foreign_marker":
             with lock:
-                world.foreign.append(Sticker(make_transform(np.eye(3), request["at_mm"]), "DICT_4X4_250", int(request["id"]), 30.0))
+                world.foreign.append(
+                    Sticker(make_transform(np.eye(3), request["at_mm"]), "DICT_4X4_250", int(request["id"]), 30.0)
+                )
                 camera.set_pallet(world.visible)
             return {}
         if cmd == "lay_board":
-            board = Chessboard(tuple(request["squares"]), float(request["square_mm"]))  # type: ignore[arg-type]
+            cols, rows = request["squares"]
+            board = Chessboard((int(cols), int(rows)), float(request["square_mm"]))
             with lock:
                 T_pallet_board = world.lay_board(board, request["centre_mm"], float(request.get("turn_deg", 0.0)))
                 camera.set_pallet(world.visible)
             return {"T_pallet_board": T_pallet_board.tolist()}
         if cmd != "truth":
-            raise KeyError(f"unknown cmd {cmd!r}; expected truth, lay_board, dead_fingers, camera_loss or foreign_marker")
+            raise KeyError(
+                f"unknown cmd {cmd!r}; expected truth, lay_board, dead_fingers, camera_loss or foreign_marker"
+            )
         with lock:
-            return {**world.truth(), "collisions": list(state["collisions"]), "pallets": state["pallets"],
-                    "T_base_pallet": layout.T_base_pallet.tolist(), "T_flange_camera": layout.T_flange_camera.tolist(),
-                    "T_flange_tcp": layout.T_flange_tcp.tolist()}
+            return {
+                **world.truth(),
+                "collisions": list(state["collisions"]),
+                "pallets": state["pallets"],
+                "T_base_pallet": layout.T_base_pallet.tolist(),
+                "T_flange_camera": layout.T_flange_camera.tolist(),
+                "T_flange_tcp": layout.T_flange_tcp.tolist(),
+            }
 
     control = ControlServer(("127.0.0.1", TWIN_CONTROL_PORT), handle)
     stop = threading.Event()
@@ -180,8 +224,10 @@ def _serve(args: argparse.Namespace, world: CellWorld, recipes: list, arm_model:
     control.start()
     coupling = threading.Thread(target=couple, name="twin", daemon=True)
     coupling.start()
-    serve_until_terminated(f"cell twin ready: {args.model} on 127.0.0.1, PLC 127.0.0.1:502, GigE camera 127.0.0.1, "
-                           f"truth 127.0.0.1:{TWIN_CONTROL_PORT}")
+    serve_until_terminated(
+        f"cell twin ready: {args.model} on 127.0.0.1, PLC 127.0.0.1:502, GigE camera 127.0.0.1, "
+        f"truth 127.0.0.1:{TWIN_CONTROL_PORT}"
+    )
     stop.set()
     coupling.join(timeout=2)
     control.close()
@@ -201,7 +247,9 @@ def board_spec(spec: str) -> tuple[Chessboard, list[float]]:
             raise ValueError("not of that form")
         board = Chessboard((int(match.group(1)), int(match.group(2))), float(match.group(3)))
     except ValueError as error:
-        raise argparse.ArgumentTypeError(f"expected COLSxROWS:SQUARE_MM@X,Y,Z, e.g. 10x7:20@560,370,420; got {spec!r}: {error}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected COLSxROWS:SQUARE_MM@X,Y,Z, e.g. 10x7:20@560,370,420; got {spec!r}: {error}"
+        ) from None
     return board, [float(match.group(k)) for k in (4, 5, 6)]
 
 
@@ -217,7 +265,9 @@ def pallet_spec(spec: str | None, recipes: list, layers: int) -> tuple[list, int
     by_name = {r.name: r for r in recipes}
     unknown = [n for n in names.split(",") if n not in by_name]
     if unknown:
-        raise ConfigError("--pallet", "", f"unknown recipe {', '.join(unknown)}; expected one of {', '.join(sorted(by_name))}")
+        raise ConfigError(
+            "--pallet", "", f"unknown recipe {', '.join(unknown)}; expected one of {', '.join(sorted(by_name))}"
+        )
     return [by_name[n] for n in names.split(",")], int(count)
 
 

@@ -18,9 +18,13 @@ def main(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=11)
     parser.add_argument("--pallet", default="1:s2-small", help="LAYERS or LAYERS:RECIPE[,RECIPE...] (as sim cell)")
-    parser.add_argument("--speedup", type=float, default=10.0, help="simulated motion runs this much faster than real time")
+    parser.add_argument(
+        "--speedup", type=float, default=10.0, help="simulated motion runs this much faster than real time"
+    )
     parser.add_argument("--timeout-s", type=float, default=1800.0)
-    parser.add_argument("--report", type=Path, default=Path("demo-report"), help="folder for the report (default: %(default)s)")
+    parser.add_argument(
+        "--report", type=Path, default=Path("demo-report"), help="folder for the report (default: %(default)s)"
+    )
     args = parser.parse_args(argv)
     if not netns.private():
         why = netns.available()
@@ -34,5 +38,8 @@ def main(argv: list[str], prog: str) -> int:
     run = run_pallet(args.seed, args.pallet, args.speedup, args.timeout_s, keep=CaptureFolder(args.report / "captures"))
     print("\n" + summary(run))
     write_report(run, args.report)
-    print(f"report: {args.report.resolve()}/ (summary.txt, results.json, captures/, grip-errors.png, cycle-times.png, pallet-map.png)")
+    print(
+        f"report: {args.report.resolve()}/ (summary.txt, results.json, captures/, grip-errors.png, cycle-times.png, "
+        "pallet-map.png)"
+    )
     return 0 if run.end_state == "COMPLETE" else 1

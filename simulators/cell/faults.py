@@ -41,31 +41,34 @@ STATE_MB = 24  # the daemon's tmpfs: room for the journal and some failed captur
 @dataclass(frozen=True)
 class Fault:
     name: str
-    inject: Callable[["TwinCell"], None]
-    clear: Callable[["TwinCell"], None]
+    inject: Callable[[TwinCell], None]
+    clear: Callable[[TwinCell], None]
     expected: tuple[tuple[str, int], ...]  # the defined end states and alarms; EXECUTE, 0: the cell rides it out
     active_s: float = 3.0  # how long the cause lasts before it is cleared
 
 
-def _nothing(cell: "TwinCell") -> None:
+def _nothing(cell: TwinCell) -> None:
     return None
 
 
-def _ur(name: str, **detail: Any) -> Callable[["TwinCell"], None]:
+def _ur(name: str, **detail: Any) -> Callable[[TwinCell], None]:
     def act(cell: TwinCell) -> None:
         cell.ur.request("fault", name=name, **detail)
+
     return act
 
 
-def _plc(name: str, **detail: Any) -> Callable[["TwinCell"], None]:
+def _plc(name: str, **detail: Any) -> Callable[[TwinCell], None]:
     def act(cell: TwinCell) -> None:
         cell.plc.request("fault", name=name, **detail)
+
     return act
 
 
-def _camera_loss(ratio: float) -> Callable[["TwinCell"], None]:
+def _camera_loss(ratio: float) -> Callable[[TwinCell], None]:
     def act(cell: TwinCell) -> None:
         cell.twin.request("camera_loss", ratio=ratio)
+
     return act
 
 
@@ -80,22 +83,27 @@ def _release_emergency_stop(cell: TwinCell) -> None:
     cell.ur.request("release_emergency_stop")
 
 
-FAULTS = {f.name: f for f in (
-    # a drop that cuts a command short holds; one between commands is reconnected (the arm was at rest)
-    Fault("rtde_dropped", _ur("drop_rtde", seconds=2.0), _nothing, (("HELD", 41), ("EXECUTE", 0))),
-    Fault("stream_stalled", _ur("stall_stream", seconds=2.0), _nothing, (("HELD", 42),)),
-    Fault("protective_stop", _ur("protective_stop"), _nothing, (("HELD", 45),)),
-    Fault("emergency_stop", _ur("emergency_stop"), _release_emergency_stop, (("ABORTED", 46),)),
-    Fault("watchdog_expired", _ur("lose_kicks", seconds=2.0), _nothing, (("HELD", 44),)),
-    Fault("plc_silent", _plc("silent"), _plc("clear"), (("ABORTED", 48),), active_s=5.0),
-    Fault("plc_late", _plc("late", seconds=0.2), _plc("clear"), (("EXECUTE", 0),)),  # within the link's 0.5 s request timeout
-    Fault("plc_exceptions", _plc("exceptions", count=5), _nothing, (("EXECUTE", 0),)),
-    Fault("plc_garbage", _plc("wrong_transaction_id", count=3), _nothing, (("EXECUTE", 0),)),
-    Fault("plc_heartbeat_frozen", _plc("frozen_heartbeat"), _plc("clear"), (("ABORTED", 48),), active_s=5.0),
-    Fault("camera_packet_loss", _camera_loss(0.02), _camera_loss(0.0), (("EXECUTE", 0),), active_s=6.0),
-    Fault("camera_timeout", _camera_loss(1.0), _camera_loss(0.0), (("HELD", 42),), active_s=_camera_dark_s()),
-    Fault("disk_full", lambda cell: cell.fill_disk(), lambda cell: cell.free_disk(), (("HELD", 70),)),
-)}
+FAULTS = {
+    f.name: f
+    for f in (
+        # a drop that cuts a command short holds; one between commands is reconnected (the arm was at rest)
+        Fault("rtde_dropped", _ur("drop_rtde", seconds=2.0), _nothing, (("HELD", 41), ("EXECUTE", 0))),
+        Fault("stream_stalled", _ur("stall_stream", seconds=2.0), _nothing, (("HELD", 42),)),
+        Fault("protective_stop", _ur("protective_stop"), _nothing, (("HELD", 45),)),
+        Fault("emergency_stop", _ur("emergency_stop"), _release_emergency_stop, (("ABORTED", 46),)),
+        Fault("watchdog_expired", _ur("lose_kicks", seconds=2.0), _nothing, (("HELD", 44),)),
+        Fault("plc_silent", _plc("silent"), _plc("clear"), (("ABORTED", 48),), active_s=5.0),
+        Fault(
+            "plc_late", _plc("late", seconds=0.2), _plc("clear"), (("EXECUTE", 0),)
+        ),  # within the link's 0.5 s request timeout
+        Fault("plc_exceptions", _plc("exceptions", count=5), _nothing, (("EXECUTE", 0),)),
+        Fault("plc_garbage", _plc("wrong_transaction_id", count=3), _nothing, (("EXECUTE", 0),)),
+        Fault("plc_heartbeat_frozen", _plc("frozen_heartbeat"), _plc("clear"), (("ABORTED", 48),), active_s=5.0),
+        Fault("camera_packet_loss", _camera_loss(0.02), _camera_loss(0.0), (("EXECUTE", 0),), active_s=6.0),
+        Fault("camera_timeout", _camera_loss(1.0), _camera_loss(0.0), (("HELD", 42),), active_s=_camera_dark_s()),
+        Fault("disk_full", lambda cell: cell.fill_disk(), lambda cell: cell.free_disk(), (("HELD", 70),)),
+    )
+}
 
 
 @dataclass
@@ -146,13 +154,20 @@ class Outcome:
         return not self.problems
 
     def as_dict(self) -> dict[str, Any]:
-        return {**asdict(self), "sound": self.sound, "problems": self.problems, "injections": [{**asdict(i), "ok": i.ok} for i in self.injections]}
+        return {
+            **asdict(self),
+            "sound": self.sound,
+            "problems": self.problems,
+            "injections": [{**asdict(i), "ok": i.ok} for i in self.injections],
+        }
 
 
 class TwinCell:
     """The twin and the daemon, with the controls a line engineer's test bench would have."""
 
-    def __init__(self, seed: int, pallet: str, speedup: float, tmpfs: bool = False, keep_log: Path | None = None) -> None:
+    def __init__(
+        self, seed: int, pallet: str, speedup: float, tmpfs: bool = False, keep_log: Path | None = None
+    ) -> None:
         """`tmpfs`: the state folder on a small file system of the daemon's own, which a full disk can
         be made of (it goes with the daemon: not for runs that kill it). `keep_log`: where the daemon's
         log is copied at the end (the rest of the work folder goes)."""
@@ -164,14 +179,20 @@ class TwinCell:
         if tmpfs:
             if not netns.private_mounts():
                 raise RuntimeError("a full disk is made of a tmpfs: run inside simulators.netns.command's namespaces")
-            subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={STATE_MB}m", "tmpfs", str(self.state_dir)], check=True)
+            subprocess.run(
+                ["mount", "-t", "tmpfs", "-o", f"size={STATE_MB}m", "tmpfs", str(self.state_dir)], check=True
+            )
         self.service = CellService(self.state_dir, self.work / "daemon.log")
         self.keep_log = keep_log
 
-    def __enter__(self) -> "TwinCell":
+    def __enter__(self) -> TwinCell:
         self._twin = simulator("cell", *self.args)
         self.twin_process = self._twin.__enter__()
-        self.plc, self.twin, self.ur = SimulatorControl("127.0.0.1", 5502), SimulatorControl("127.0.0.1", 5600), URControl("127.0.0.1")
+        self.plc, self.twin, self.ur = (
+            SimulatorControl("127.0.0.1", 5502),
+            SimulatorControl("127.0.0.1", 5600),
+            URControl("127.0.0.1"),
+        )
         self.service.start()
         return self
 
@@ -179,7 +200,7 @@ class TwinCell:
         self.service.close()
         for control in (self.plc, self.twin, self.ur):
             control.close()
-        self._twin.__exit__(*exc)
+        self._twin.__exit__(None, None, None)
         if self.keep_log is not None and (self.work / "daemon.log").exists():
             self.keep_log.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(self.work / "daemon.log", self.keep_log)
@@ -253,7 +274,8 @@ class TwinCell:
             if step is not None:
                 self.command(step)
                 try:
-                    wait_until(lambda: self.state()[0] != state, 8.0, f"leaving {state}", poll_s=0.1)
+                    # waited on within this pass of the loop
+                    wait_until(lambda: self.state()[0] != state, 8.0, f"leaving {state}", poll_s=0.1)  # noqa: B023
                 except TimeoutError:  # refused for now (a protective stop unlocks after 5 s): again
                     pass
             else:
@@ -265,8 +287,9 @@ class TwinCell:
         A cell still acting on the fault when the window ends (ABORTING, HOLDING: slower on a busy machine) is
         waited for, up to ACTING_WAIT_S more: an acting state ends by itself."""
         started = time.monotonic()
-        while time.monotonic() - started < window_s or (self.state()[0].endswith("ING")
-                                                         and time.monotonic() - started < window_s + ACTING_WAIT_S):
+        while time.monotonic() - started < window_s or (
+            self.state()[0].endswith("ING") and time.monotonic() - started < window_s + ACTING_WAIT_S
+        ):
             state, alarm = self.state()
             if state in RESTING:
                 return state, alarm, time.monotonic() - started
@@ -299,10 +322,16 @@ class TwinCell:
             integrity = journal.integrity()
         finally:
             journal.close()
-        return Outcome(end_state, len(delivered), sorted({w for w in delivered if delivered.count(w) > 1}),
-                       sum(not d.get("on_pallet") for d in truth["drops"]),
-                       len(truth["collisions"]), sum(p["outcome"] == "delivered" for p in picks),
-                       sum(p["ended_s"] is None for p in picks), integrity)
+        return Outcome(
+            end_state,
+            len(delivered),
+            sorted({w for w in delivered if delivered.count(w) > 1}),
+            sum(not d.get("on_pallet") for d in truth["drops"]),
+            len(truth["collisions"]),
+            sum(p["outcome"] == "delivered" for p in picks),
+            sum(p["ended_s"] is None for p in picks),
+            integrity,
+        )
 
 
 def inject(cell: TwinCell, fault: Fault, phase: str, phase_timeout_s: float = 240.0) -> Injection:
@@ -316,19 +345,29 @@ def inject(cell: TwinCell, fault: Fault, phase: str, phase_timeout_s: float = 24
     injected = time.monotonic()
     fault.inject(cell)
     state, alarm, after_s = cell.wait_rest(fault.active_s + 5.0)
-    time.sleep(max(0.0, fault.active_s - (time.monotonic() - injected)))  # as a person would: back to work once the cause is gone
+    time.sleep(
+        max(0.0, fault.active_s - (time.monotonic() - injected))
+    )  # as a person would: back to work once the cause is gone
     fault.clear(cell)
     recovered = cell.to_work() in ("EXECUTE", "COMPLETE") and cell.wait_rest(STAYS_S)[0] in ("EXECUTE", "COMPLETE")
     return Injection(fault.name, phase, seen, state, alarm, fault.expected, recovered, after_s)
 
 
-def run_faults(plan: list[tuple[str, str]], kills: int, seed: int, pallet: str, speedup: float, rng_seed: int = 0,
-               finish_s: float = 900.0, keep_log: Path | None = None) -> Outcome:
+def run_faults(
+    plan: list[tuple[str, str]],
+    kills: int,
+    seed: int,
+    pallet: str,
+    speedup: float,
+    rng_seed: int = 0,
+    finish_s: float = 900.0,
+    keep_log: Path | None = None,
+) -> Outcome:
     """On one pallet: the (fault, phase) pairs one after the other, then SIGKILL of the daemon at
     `kills` random moments of its work (started again each time and brought back to Execute from
     the PLC), then the pallet to its end."""
     rng = random.Random(rng_seed)
-    records = []
+    records: list[dict[str, Any]] = []
     with TwinCell(seed, pallet, speedup, tmpfs=any(name == "disk_full" for name, _ in plan), keep_log=keep_log) as cell:
         injections = [inject(cell, FAULTS[name], phase) for name, phase in plan]
         for _ in range(kills):
@@ -350,17 +389,19 @@ def run_faults(plan: list[tuple[str, str]], kills: int, seed: int, pallet: str, 
     return outcome
 
 
-def run_long(pallets: int, seed: int, pallet: str, speedup: float, pallet_timeout_s: float = 900.0,
-             keep_log: Path | None = None) -> Outcome:
+def run_long(
+    pallets: int, seed: int, pallet: str, speedup: float, pallet_timeout_s: float = 900.0, keep_log: Path | None = None
+) -> Outcome:
     """`pallets` pallets back to back (Complete, a new pallet from the PLC, Reset, Start), with the
     daemon's memory and open files after each."""
-    records = []
+    records: list[dict[str, Any]] = []
     with TwinCell(seed, pallet, speedup, keep_log=keep_log) as cell:
         end = "DOWN"
         for n in range(pallets):
             if n:  # the line brings the next pallet; Reset and Start from the PLC work it
                 cell.plc.request("pallet", action="arrive")
-                wait_until(lambda: cell.truth().get("pallets") == n + 1, 60.0, "the next pallet", poll_s=0.2)
+                brought = n + 1  # waited on within this pass of the loop
+                wait_until(lambda: cell.truth().get("pallets") == brought, 60.0, "the next pallet", poll_s=0.2)  # noqa: B023
                 cell.command("Reset")
                 wait_until(lambda: cell.state()[0] == "IDLE", 120.0, "Idle", poll_s=0.1)
                 cell.command("Start")
@@ -369,9 +410,16 @@ def run_long(pallets: int, seed: int, pallet: str, speedup: float, pallet_timeou
             started = time.monotonic()
             end = _finish(cell, pallet_timeout_s)
             delivered = [d["wicket"] for d in cell.truth()["deliveries"][before:]]
-            records.append({"pallet": n + 1, "end_state": end, "wall_s": round(time.monotonic() - started, 1),
-                            "delivered": len(delivered), "delivered_twice": sorted({w for w in delivered if delivered.count(w) > 1}),
-                            **_footprint(cell)})
+            records.append(
+                {
+                    "pallet": n + 1,
+                    "end_state": end,
+                    "wall_s": round(time.monotonic() - started, 1),
+                    "delivered": len(delivered),
+                    "delivered_twice": sorted({w for w in delivered if delivered.count(w) > 1}),
+                    **_footprint(cell),
+                }
+            )
             if end != "COMPLETE":
                 break
         outcome = cell.outcome(end)
@@ -395,6 +443,13 @@ def _footprint(cell: TwinCell) -> dict[str, Any]:
     """The daemon's resident memory and open file descriptors, from /proc."""
     assert cell.service.process is not None
     pid = cell.service.process.pid
-    rss_kb = next(int(line.split()[1]) for line in Path(f"/proc/{pid}/status").read_text().splitlines() if line.startswith("VmRSS:"))
-    return {"rss_mb": round(rss_kb / 1024, 1), "open_files": len(list(Path(f"/proc/{pid}/fd").iterdir())),
-            "threads": len(list(Path(f"/proc/{pid}/task").iterdir()))}
+    rss_kb = next(
+        int(line.split()[1])
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines()
+        if line.startswith("VmRSS:")
+    )
+    return {
+        "rss_mb": round(rss_kb / 1024, 1),
+        "open_files": len(list(Path(f"/proc/{pid}/fd").iterdir())),
+        "threads": len(list(Path(f"/proc/{pid}/task").iterdir())),
+    }

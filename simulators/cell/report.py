@@ -37,27 +37,36 @@ class CaptureFolder:
 
 def summary(run: PalletRun) -> str:
     """What the twin judged, the skip reasons, the captures, the true grip error and the cycle time."""
-    lines = [f"end state {run.end_state}; {len(run.at_start['wickets'])} wickets on the pallet, "
-             f"{sum(1 for w in run.at_start['wickets'] if not w['not_takeable'])} of them takeable at the start (as the twin judged)",
-             f"delivered (as the twin judged): {run.delivered}; dropped: {len(run.at_end['drops'])}; "
-             f"touches: {len(run.at_end['collisions'])}; takeable left on the pallet: {len(run.missed)} "
-             f"({run.missed_within_margin} within the cell's grip margin: skipped on purpose)",
-             f"grips on one pin only: {run.single_pin_grips}; closings on no pin: {run.empty_grips}"]
+    lines = [
+        f"end state {run.end_state}; {len(run.at_start['wickets'])} wickets on the pallet, "
+        f"{sum(1 for w in run.at_start['wickets'] if not w['not_takeable'])} of them takeable at the start (as the "
+        "twin judged)",
+        f"delivered (as the twin judged): {run.delivered}; dropped: {len(run.at_end['drops'])}; "
+        f"touches: {len(run.at_end['collisions'])}; takeable left on the pallet: {len(run.missed)} "
+        f"({run.missed_within_margin} within the cell's grip margin: skipped on purpose)",
+        f"grips on one pin only: {run.single_pin_grips}; closings on no pin: {run.empty_grips}",
+    ]
     reasons = [r.outcome.removeprefix("skipped: ") for r in run.results if r.outcome.startswith("skipped")]
     kinds = Counter(_kind(reason) for reason in reasons)  # one line per kind of reason
     for kind, count in kinds.most_common():
         example = next(r for r in reasons if _kind(r) == kind)
         lines.append(f"skipped {count}: {kind} (e.g. {example})")
-    lines.append(f"captures: {run.captures} for {len(run.results)} wickets dealt with ({run.captures_per_wicket():.1f} each, "
-                 f"overview shots and the calibration check included)")
+    lines.append(
+        f"captures: {run.captures} for {len(run.results)} wickets dealt with ({run.captures_per_wicket():.1f} each, "
+        f"overview shots and the calibration check included)"
+    )
     errors = run.grip_errors_mm()
     if len(errors):
-        lines.append("grip error against the truth, per finger, tool frame (mm): "
-                     + ", ".join(f"{axis} max {np.max(np.abs(errors[:, k])):.2f}" for k, axis in enumerate("xyz")))
+        lines.append(
+            "grip error against the truth, per finger, tool frame (mm): "
+            + ", ".join(f"{axis} max {np.max(np.abs(errors[:, k])):.2f}" for k, axis in enumerate("xyz"))
+        )
     if run.cycle_s is not None:
         picks = run.pick_cycles_s()
-        lines.append(f"cycle time per delivered wicket: {run.cycle_s:.1f} s with everything (skipped wickets and overview "
-                     f"shots included); a delivered wicket's own cycle: median {np.median(picks):.1f} s, max {max(picks):.1f} s")
+        lines.append(
+            f"cycle time per delivered wicket: {run.cycle_s:.1f} s with everything (skipped wickets and overview "
+            f"shots included); a delivered wicket's own cycle: median {np.median(picks):.1f} s, max {max(picks):.1f} s"
+        )
     lines.append(f"wall time: {run.wall_s:.0f} s")
     return "\n".join(lines)
 
@@ -75,12 +84,22 @@ def write_report(run: PalletRun, folder: Path) -> None:
 
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "summary.txt").write_text(summary(run) + "\n")
-    (folder / "results.json").write_text(json.dumps({"seed": run.seed, "pallet": run.pallet, "end_state": run.end_state,
-                                                     "results": [r.__dict__ for r in run.results],
-                                                     "twin_at_end": run.at_end, "moves": run.moves}, indent=1))
+    (folder / "results.json").write_text(
+        json.dumps(
+            {
+                "seed": run.seed,
+                "pallet": run.pallet,
+                "end_state": run.end_state,
+                "results": [r.__dict__ for r in run.results],
+                "twin_at_end": run.at_end,
+                "moves": run.moves,
+            },
+            indent=1,
+        )
+    )
     errors = run.grip_errors_mm()
     figure, axes = plt.subplots(1, 3, figsize=(12, 3.5))
-    for k, (axis, name) in enumerate(zip(axes, "xyz")):
+    for k, (axis, name) in enumerate(zip(axes, "xyz", strict=True)):
         axis.hist(errors[:, k] if len(errors) else [], bins=20, color="tab:blue")
         axis.set(title=f"grip error along tool {name}", xlabel="mm (truth - finger)", ylabel="fingers")
     figure.tight_layout()
@@ -100,19 +119,36 @@ def write_report(run: PalletRun, folder: Path) -> None:
     figure, axis = plt.subplots(figsize=(9, 6))
     x, y = 1130.0, 730.0
     axis.plot([0, x, x, 0, 0], [0, 0, y, y, 0], color="black")
-    styles = {"delivered": "tab:green", "dropped": "tab:orange", "not takeable, left": "tab:gray", "takeable, missed": "tab:red"}
+    styles = {
+        "delivered": "tab:green",
+        "dropped": "tab:orange",
+        "not takeable, left": "tab:gray",
+        "takeable, missed": "tab:red",
+    }
     for wicket in run.at_start["wickets"]:
         index = wicket["index"]
-        outcome = ("delivered" if index in delivered else "dropped" if index in dropped
-                   else "takeable, missed" if index in left and not left[index]["not_takeable"] else "not takeable, left")
+        outcome = (
+            "delivered"
+            if index in delivered
+            else "dropped"
+            if index in dropped
+            else "takeable, missed"
+            if index in left and not left[index]["not_takeable"]
+            else "not takeable, left"
+        )
         marker = np.array(wicket["T_pallet_marker"])
         pins = np.array([p["top_center_mm"] for p in wicket["pins"]])
         axis.plot(pins[:, 0], pins[:, 1], "o-", color=styles[outcome], label=outcome)
-        axis.annotate(str(index), marker[:2, 3], ha="center", fontsize=8)
+        axis.annotate(str(index), (marker[0, 3], marker[1, 3]), ha="center", fontsize=8)
     handles, labels = axis.get_legend_handles_labels()
-    unique = dict(zip(labels, handles))
+    unique = dict(zip(labels, handles, strict=True))
     axis.legend(unique.values(), unique.keys(), loc="upper right", fontsize=8)
-    axis.set(title=f"pallet map, seed {run.seed}: each wicket's pins and outcome", xlabel="x mm", ylabel="y mm", aspect="equal")
+    axis.set(
+        title=f"pallet map, seed {run.seed}: each wicket's pins and outcome",
+        xlabel="x mm",
+        ylabel="y mm",
+        aspect="equal",
+    )
     figure.tight_layout()
     figure.savefig(folder / "pallet-map.png", dpi=100)
     plt.close(figure)

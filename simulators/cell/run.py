@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from cell.pick import Keep, PickResult
-from vision.grip import fit_grip
 from simulators.cell.cli import FINGER_DELAY_S
+from vision.grip import fit_grip
 
 TWIN_CONFIG = Path(__file__).resolve().parents[2] / "config" / "cell-twin.yaml"
 EXPOSURE_S, TRANSFER_S = 0.020, 0.016  # per capture: the real camera's exposure and a 1 Gbit/s frame transfer
@@ -37,7 +37,9 @@ class PalletRun:
     captures: int  # every capture, the overview shots and the calibration check's included
     wall_s: float
     planned_tolerances: tuple[float, float]  # the cell's capture (mm) and axis (deg) tolerances less its margins
-    realtime: dict  # how well the devices and the cell kept their real-time duties (realtime_figures): from Start on, the PLC's since the cell connected
+    # how well the devices and the cell kept their real-time duties (realtime_figures): from Start on,
+    # the PLC's since the cell connected
+    realtime: dict
 
     @property
     def delivered(self) -> int:
@@ -57,12 +59,21 @@ class PalletRun:
     def missed_within_margin(self) -> int:
         """Missed wickets that the true pins put within the margin the cell keeps off the tolerances:
         takeable, but not surely enough for the cell to plan a grip."""
+
         def planned_takes(wicket: dict) -> bool:
             a, b = wicket["pins"]
-            return fit_grip(a["grip_point_mm"], a["axis"], b["grip_point_mm"], b["axis"], wicket["finger_spacing_mm"],
-                            *self.planned_tolerances).takes
+            return fit_grip(
+                a["grip_point_mm"],
+                a["axis"],
+                b["grip_point_mm"],
+                b["axis"],
+                wicket["finger_spacing_mm"],
+                *self.planned_tolerances,
+            ).takes
 
-        return sum(1 for w in self.missed if "pins" in w and not planned_takes(w))  # a wicket lost off the pallet has no pins
+        return sum(
+            1 for w in self.missed if "pins" in w and not planned_takes(w)
+        )  # a wicket lost off the pallet has no pins
 
     @property
     def single_pin_grips(self) -> int:
@@ -85,9 +96,16 @@ class PalletRun:
 
     def pick_cycles_s(self) -> list[float]:
         """Each delivered wicket's own cycle: from its first close-up to the tool back at transit height."""
-        return [self._account_s([m for m in self.moves if r.started_s <= m["started_wall"] <= r.ended_s], r.vision_s,
-                                r.captures, r.grip_attempts)
-                for r in self.results if r.outcome == "delivered"]
+        return [
+            self._account_s(
+                [m for m in self.moves if r.started_s <= m["started_wall"] <= r.ended_s],
+                r.vision_s,
+                r.captures,
+                r.grip_attempts,
+            )
+            for r in self.results
+            if r.outcome == "delivered"
+        ]
 
     def grip_errors_mm(self) -> np.ndarray:
         """The true error of every finger that held a pin, tool frame (n x 3)."""
@@ -99,21 +117,26 @@ class PalletRun:
         return self.captures / max(len(self.results), 1)
 
 
-def run_pallet(seed: int, pallet: str, speedup: float, timeout_s: float, config: Path = TWIN_CONFIG,
-               keep: Keep | None = None) -> PalletRun:
+def run_pallet(
+    seed: int, pallet: str, speedup: float, timeout_s: float, config: Path = TWIN_CONFIG, keep: Keep | None = None
+) -> PalletRun:
     """Start the twin with this pallet and the controller on `config`; Reset and Start through the PLC
     simulator; wait for an end state."""
     from cell.config import load_cell
     from cell.controller import CellController
+    from drivers.plc_interface import State
     from simulators.control import SimulatorControl
     from simulators.process import simulator, wait_until
     from simulators.ur.control import URControl
-    from drivers.plc_interface import State
 
     started = time.monotonic()
     cell_config = load_cell(config)
     with simulator("cell", "--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup)):
-        plc, twin, robot = SimulatorControl("127.0.0.1", 5502), SimulatorControl("127.0.0.1", 5600), URControl("127.0.0.1")
+        plc, twin, robot = (
+            SimulatorControl("127.0.0.1", 5502),
+            SimulatorControl("127.0.0.1", 5600),
+            URControl("127.0.0.1"),
+        )
         at_start = twin.request("truth")
         controller = CellController(cell_config, keep)
         controller.open()
@@ -131,21 +154,40 @@ def run_pallet(seed: int, pallet: str, speedup: float, timeout_s: float, config:
         at_end, moves = twin.request("truth"), robot.moves()
         for control in (plc, twin, robot):
             control.close()
-    return PalletRun(seed, pallet, end_state, at_start, at_end, list(controller.results), moves, controller.cycle.vision_s,
-                     controller.cycle.captures, time.monotonic() - started, cell_config.file.gripper.planned_tolerances,
-                     realtime)
+    return PalletRun(
+        seed,
+        pallet,
+        end_state,
+        at_start,
+        at_end,
+        list(controller.results),
+        moves,
+        controller.cycle.vision_s,
+        controller.cycle.captures,
+        time.monotonic() - started,
+        cell_config.file.gripper.planned_tolerances,
+        realtime,
+    )
 
 
 def realtime_figures(ur_timing: dict, cell_heartbeat: dict, camera: dict) -> dict:
     """The worst gaps of the twin's UR controller (its 2 ms cycle, its RTDE stream), of the cell's kicks
     of the RTDE watchdog and of its heartbeat at the PLC; and how often the cell had to take the
     camera back or saw a trigger unacknowledged."""
-    return {"ur_cycles": ur_timing["cycles"], "ur_cycle_s": ur_timing["cycle_s"], "ur_cycle_gap_max_s": ur_timing["cycle_gap_max_s"],
-            "ur_cycle_work_max_s": ur_timing["cycle_work_max_s"],
-            "rtde_packets": ur_timing["packets"], "rtde_period_s": ur_timing["packet_period_s"],
-            "rtde_packet_gap_max_s": ur_timing["packet_gap_max_s"],
-            "watchdog_feeds": ur_timing["kicks"], "watchdog_period_s": ur_timing["watchdog_period_s"],
-            "watchdog_feed_gap_max_s": ur_timing["kick_gap_max_s"],
-            "cell_heartbeats": cell_heartbeat["beats"], "cell_heartbeat_gap_max_s": cell_heartbeat["gap_max_s"],
-            "camera_control_regained": camera["control_regained"], "camera_late_triggers": camera["late_triggers"],
-            "camera_timeouts": camera["timeouts"]}
+    return {
+        "ur_cycles": ur_timing["cycles"],
+        "ur_cycle_s": ur_timing["cycle_s"],
+        "ur_cycle_gap_max_s": ur_timing["cycle_gap_max_s"],
+        "ur_cycle_work_max_s": ur_timing["cycle_work_max_s"],
+        "rtde_packets": ur_timing["packets"],
+        "rtde_period_s": ur_timing["packet_period_s"],
+        "rtde_packet_gap_max_s": ur_timing["packet_gap_max_s"],
+        "watchdog_feeds": ur_timing["kicks"],
+        "watchdog_period_s": ur_timing["watchdog_period_s"],
+        "watchdog_feed_gap_max_s": ur_timing["kick_gap_max_s"],
+        "cell_heartbeats": cell_heartbeat["beats"],
+        "cell_heartbeat_gap_max_s": cell_heartbeat["gap_max_s"],
+        "camera_control_regained": camera["control_regained"],
+        "camera_late_triggers": camera["late_triggers"],
+        "camera_timeouts": camera["timeouts"],
+    }

@@ -24,7 +24,9 @@ STATUS_URL = "http://127.0.0.1:8470"
 
 
 class CellService:
-    def __init__(self, state_dir: Path, log: Path, config: Path = TWIN_CONFIG, env: dict[str, str] | None = None) -> None:
+    def __init__(
+        self, state_dir: Path, log: Path, config: Path = TWIN_CONFIG, env: dict[str, str] | None = None
+    ) -> None:
         self.state_dir = state_dir
         self.log = log
         self.config = config
@@ -34,11 +36,24 @@ class CellService:
     def start(self, timeout_s: float = 60.0) -> None:
         """Start the daemon and wait until it answers for its status."""
         with self.log.open("a") as log:
-            self.process = subprocess.Popen([sys.executable, "-m", "cell.cli", "run", "--config", str(self.config),
-                                             "--state-dir", str(self.state_dir)],
-                                            stdout=log, stderr=log, env={**os.environ, **self.env})
-        wait_until(lambda: self.status() is not None or self.process.poll() is not None, timeout_s, "the daemon's status")  # type: ignore[union-attr]
-        if self.process.poll() is not None:
+            self.process = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "cell.cli",
+                    "run",
+                    "--config",
+                    str(self.config),
+                    "--state-dir",
+                    str(self.state_dir),
+                ],
+                stdout=log,
+                stderr=log,
+                env={**os.environ, **self.env},
+            )
+        process = self.process
+        wait_until(lambda: self.status() is not None or process.poll() is not None, timeout_s, "the daemon's status")
+        if process.poll() is not None:
             raise RuntimeError(f"the daemon exited with {self.process.returncode}: {self.log.read_text()[-2000:]}")
 
     def get(self, path: str) -> tuple[int, bytes] | None:

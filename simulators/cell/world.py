@@ -14,9 +14,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from simulators.scene.world import PALLET_INNER_MM, PALLET_WALL_MM, Chessboard, LaidBoard, Pallet, Sticker, Wicket
 from vision.geometry import Array, apply_transform, invert_transform, make_transform, rot_z
 from vision.grip import fit_grip
-from simulators.scene.world import PALLET_INNER_MM, PALLET_WALL_MM, Chessboard, LaidBoard, Pallet, Sticker, Wicket
 
 
 @dataclass(frozen=True)
@@ -32,9 +32,12 @@ class Box:
 
 @dataclass(frozen=True)
 class CellLayout:
-    """The twin's default cell (docs/simulator.md, CellLayout): a UR10e on a pedestal at the middle of the pallet's long side."""
+    """The twin's default cell (docs/simulator.md, CellLayout): a UR10e on a pedestal at the middle of the
+    pallet's long side."""
 
-    T_base_pallet: Array = field(default_factory=lambda: make_transform(np.eye(3), [-PALLET_INNER_MM[0] / 2, 300.0, -500.0]))
+    T_base_pallet: Array = field(
+        default_factory=lambda: make_transform(np.eye(3), [-PALLET_INNER_MM[0] / 2, 300.0, -500.0])
+    )
     T_flange_camera: Array = field(default_factory=lambda: make_transform(np.eye(3), [0.0, 90.0, 60.0]))
     T_flange_tcp: Array = field(default_factory=lambda: make_transform(np.eye(3), [0.0, 0.0, 180.0]))
     capture_tolerance_mm: float = 5.0  # per tool axis (thesis)
@@ -46,8 +49,11 @@ class CellLayout:
     wall_thickness_mm: float = 30.0
     approach_mm: float = 120.0  # the tool comes down its own axis this far onto the pins
     tool_clearance_mm: float = 20.0  # the fingers' and the flange's half width: nearer a wall than this, they touch it
-    reference: Sticker = field(default_factory=lambda: Sticker(make_transform(np.eye(3), [-15.0, -15.0, PALLET_WALL_MM]),
-                                                                "DICT_4X4_250", 249, 60.0))  # on a plate at a pallet corner
+    reference: Sticker = field(
+        default_factory=lambda: Sticker(
+            make_transform(np.eye(3), [-15.0, -15.0, PALLET_WALL_MM]), "DICT_4X4_250", 249, 60.0
+        )
+    )  # on a plate at a pallet corner
 
     def obstacles(self) -> dict[str, Box]:
         x, y = PALLET_INNER_MM
@@ -89,7 +95,11 @@ class CellWorld:
     def visible(self) -> Pallet:
         """The pallet as it now stands (wickets taken off it are gone, uncovering the layer below), with the
         cell's reference marker and the calibration boards laid."""
-        return replace(self.pallet.without(self.removed), stickers=(self.layout.reference, *self.foreign), boards=tuple(self.boards))
+        return replace(
+            self.pallet.without(self.removed),
+            stickers=(self.layout.reference, *self.foreign),
+            boards=tuple(self.boards),
+        )
 
     def lay_board(self, board: Chessboard, centre_mm: Array, turn_deg: float = 0.0) -> Array:
         """Lay a chessboard printed side up, its pattern's centre at `centre_mm` (on a stand: nothing else
@@ -129,15 +139,21 @@ class CellWorld:
             grip = Grip(None, (False, False), (None, None), (None, None))
         else:
             _, wicket, per_finger = best
-            held = tuple(float(np.max(np.abs(e))) <= self.layout.capture_tolerance_mm
-                         and a <= self.layout.axis_tolerance_deg for e, a in per_finger)
+            held = tuple(
+                float(np.max(np.abs(e))) <= self.layout.capture_tolerance_mm and a <= self.layout.axis_tolerance_deg
+                for e, a in per_finger
+            )
             both = all(held)
             if both:
                 self.held = wicket
                 self.T_tcp_wicket = invert_transform(T_pallet_tcp) @ wicket.T_pallet_marker
                 self.removed.add(wicket.index)
-            grip = Grip(wicket.index if both else None, (bool(held[0]), bool(held[1])),
-                        (per_finger[0][0], per_finger[1][0]), (per_finger[0][1], per_finger[1][1]))
+            grip = Grip(
+                wicket.index if both else None,
+                (bool(held[0]), bool(held[1])),
+                (per_finger[0][0], per_finger[1][0]),
+                (per_finger[0][1], per_finger[1][1]),
+            )
         self.grips.append(grip)
         return grip
 
@@ -151,10 +167,17 @@ class CellWorld:
         moved = T_pallet_marker @ invert_transform(wicket.T_pallet_marker)
         pins = [apply_transform(moved, pin.top_center) for pin in wicket.pins]
         holders = self.holders(wicket)
-        pin_errors = min(([float(np.linalg.norm(p[:2] - h[:2])) for p, h in zip(pins, order)]
-                          for order in (holders, holders[::-1])), key=max)  # either pin may hang on either holder
+        pin_errors = min(
+            (
+                [float(np.linalg.norm(p[:2] - h[:2])) for p, h in zip(pins, order, strict=True)]
+                for order in (holders, holders[::-1])
+            ),
+            key=max,
+        )  # either pin may hang on either holder
         long_side = T_pallet_marker[:3, 1]  # the wicket's length runs along its marker's y
-        out_deg = math.degrees(math.acos(max(-1.0, min(1.0, float(-long_side[1] / max(np.linalg.norm(long_side[:2]), 1e-9))))))
+        out_deg = math.degrees(
+            math.acos(max(-1.0, min(1.0, float(-long_side[1] / max(np.linalg.norm(long_side[:2]), 1e-9)))))
+        )
         record = {"wicket": wicket.index, "pin_errors_mm": pin_errors, "long_side_out_error_deg": out_deg}
         if max(pin_errors) <= self.layout.holder_tolerance_mm and out_deg <= self.layout.long_side_tolerance_deg:
             self.deliveries.append(record)
@@ -172,10 +195,14 @@ class CellWorld:
         landed = T_pallet_marker.copy()
         landed[2, 3] = wicket.T_pallet_marker[2, 3]
         moved = landed @ invert_transform(wicket.T_pallet_marker)
-        pins = tuple(replace(pin, top_center=apply_transform(moved, pin.top_center), axis=moved[:3, :3] @ pin.axis)
-                     for pin in wicket.pins)
-        dropped = replace(wicket, T_pallet_marker=landed, pins=pins)  # type: ignore[arg-type]
-        self.pallet = replace(self.pallet, wickets=tuple(dropped if w.index == wicket.index else w for w in self.pallet.wickets))
+        plus, minus = (
+            replace(pin, top_center=apply_transform(moved, pin.top_center), axis=moved[:3, :3] @ pin.axis)
+            for pin in wicket.pins
+        )
+        dropped = replace(wicket, T_pallet_marker=landed, pins=(plus, minus))
+        self.pallet = replace(
+            self.pallet, wickets=tuple(dropped if w.index == wicket.index else w for w in self.pallet.wickets)
+        )
         self.removed.discard(wicket.index)
         return True
 
@@ -192,14 +219,23 @@ class CellWorld:
             return f"under wicket {above[0].index}"
         a, b = wicket.pins
         spacing = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
-        fit = fit_grip(a.grip_point, a.axis, b.grip_point, b.axis, spacing, self.layout.capture_tolerance_mm,
-                       self.layout.axis_tolerance_deg)
+        fit = fit_grip(
+            a.grip_point,
+            a.axis,
+            b.grip_point,
+            b.axis,
+            spacing,
+            self.layout.capture_tolerance_mm,
+            self.layout.axis_tolerance_deg,
+        )
         if not fit.takes:
             return f"no gripper pose within the {fit.limit} tolerance"
         for turn in (np.eye(3), np.diag([-1.0, -1.0, 1.0])):
             T_pallet_tcp = make_transform(fit.grip.rotation @ turn, fit.grip.point_mm)
-            path = [T_pallet_tcp @ make_transform(np.eye(3), [0.0, 0.0, -back])
-                    for back in np.linspace(0.0, self.layout.approach_mm, 7)]
+            path = [
+                T_pallet_tcp @ make_transform(np.eye(3), [0.0, 0.0, -back])
+                for back in np.linspace(0.0, self.layout.approach_mm, 7)
+            ]
             if not any(self._near_wall(self.tool_points(T)) or self.collision(self.tool_points(T)) for T in path):
                 return ""
         return "the tool would touch a wall or the conveyor"
@@ -214,8 +250,13 @@ class CellWorld:
     def tool_points(self, T_pallet_tcp: Array) -> Array:
         """The points of the tool that must stay clear of the walls: gripping point, flange, camera."""
         T_pallet_flange = T_pallet_tcp @ invert_transform(self.layout.T_flange_tcp)
-        return np.array([T_pallet_tcp[:3, 3], T_pallet_flange[:3, 3],
-                         apply_transform(T_pallet_flange, self.layout.T_flange_camera[:3, 3])])
+        return np.array(
+            [
+                T_pallet_tcp[:3, 3],
+                T_pallet_flange[:3, 3],
+                apply_transform(T_pallet_flange, self.layout.T_flange_camera[:3, 3]),
+            ]
+        )
 
     def holders(self, wicket: Wicket) -> list[Array]:
         """Where the two pins of this wicket type must hang: the holders, the pin spacing apart along x."""
@@ -232,14 +273,35 @@ class CellWorld:
 
     def truth(self) -> dict:
         return {
-            "wickets": [{"index": w.index, "layer": w.layer, "recipe": w.recipe.name,
-                         "finger_spacing_mm": w.recipe.finger_spacing_mm or w.recipe.pin_spacing_mm,
-                         "T_pallet_marker": w.T_pallet_marker.tolist(), "not_takeable": self.takeable(w),
-                         "pins": [{"top_center_mm": p.top_center.tolist(), "grip_point_mm": p.grip_point.tolist(),
-                                   "axis": p.axis.tolist()} for p in w.pins]} for w in self.visible.wickets],
+            "wickets": [
+                {
+                    "index": w.index,
+                    "layer": w.layer,
+                    "recipe": w.recipe.name,
+                    "finger_spacing_mm": w.recipe.finger_spacing_mm or w.recipe.pin_spacing_mm,
+                    "T_pallet_marker": w.T_pallet_marker.tolist(),
+                    "not_takeable": self.takeable(w),
+                    "pins": [
+                        {
+                            "top_center_mm": p.top_center.tolist(),
+                            "grip_point_mm": p.grip_point.tolist(),
+                            "axis": p.axis.tolist(),
+                        }
+                        for p in w.pins
+                    ],
+                }
+                for w in self.visible.wickets
+            ],
             "held": None if self.held is None else self.held.index,
             "grips": [g.__dict__ for g in self.grips],
-            "deliveries": self.deliveries, "drops": self.drops,
-            "boards": [{"squares": list(b.board.squares), "square_mm": b.board.square_mm, "T_pallet_board": b.T_pallet_board.tolist()}
-                       for b in self.boards],
+            "deliveries": self.deliveries,
+            "drops": self.drops,
+            "boards": [
+                {
+                    "squares": list(b.board.squares),
+                    "square_mm": b.board.square_mm,
+                    "T_pallet_board": b.T_pallet_board.tolist(),
+                }
+                for b in self.boards
+            ],
         }

@@ -30,15 +30,21 @@ def load_scenario(path: str) -> list:
 
 
 def main(argv: list[str], prog: str) -> int:
-    parser = argparse.ArgumentParser(prog=prog, description=(
-        "Serve the cell's PLC register image over Modbus TCP (device id 1) and run the line around it: "
-        "heartbeat, operator commands, pallets, conveyor, interlocks. A JSON-lines control socket sends "
-        "commands and injects faults."))
+    parser = argparse.ArgumentParser(
+        prog=prog,
+        description=(
+            "Serve the cell's PLC register image over Modbus TCP (device id 1) and run the line around it: "
+            "heartbeat, operator commands, pallets, conveyor, interlocks. A JSON-lines control socket sends "
+            "commands and injects faults."
+        ),
+    )
     parser.add_argument("--host", default="127.0.0.1")
     parser.add_argument("--port", type=int, default=DEFAULT_PORT)
     parser.add_argument("--control-port", type=int, default=DEFAULT_CONTROL_PORT)
     parser.add_argument("--base", type=int, default=0, help="address of the first holding register (default 0)")
-    parser.add_argument("--scenario", help="YAML list of steps: {at_s: 1.0, command: Reset}, {at_s: 5, pallet: arrive}, ...")
+    parser.add_argument(
+        "--scenario", help="YAML list of steps: {at_s: 1.0, command: Reset}, {at_s: 5, pallet: arrive}, ..."
+    )
     defaults = LineSettings()
     parser.add_argument("--heartbeat-s", type=float, default=defaults.heartbeat_period_s)
     parser.add_argument("--cell-watchdog-s", type=float, default=defaults.cell_watchdog_s)
@@ -52,8 +58,10 @@ def main(argv: list[str], prog: str) -> int:
     program = PlcProgram(settings, load_scenario(args.scenario) if args.scenario else [])
     simulator = PlcSimulator(args.host, args.port, args.control_port, program, args.base)
     simulator.start()
-    serve_until_terminated(f"plc simulator ready: Modbus TCP on {args.host}:{args.port} (device 1, base {args.base}), "
-          f"control {args.control_port}")
+    serve_until_terminated(
+        f"plc simulator ready: Modbus TCP on {args.host}:{args.port} (device 1, base {args.base}), "
+        f"control {args.control_port}"
+    )
     simulator.close()
     print("plc simulator stopped", flush=True)
     return 0

@@ -14,9 +14,22 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from drivers.plc_interface import (
+    CELL_AREA,
+    CELL_WORDS,
+    COUNTER_MODULUS,
+    PLC_AREA,
+    PLC_WORDS,
+    ZONE_CONVEYOR_CLEAR,
+    ZONE_PALLET_CLEAR,
+    Command,
+    Mode,
+    address,
+    advanced,
+    cell_words,
+    plc_words,
+)
 from simulators.events import EventLog
-from drivers.plc_interface import (CELL_AREA, CELL_WORDS, COUNTER_MODULUS, PLC_AREA, PLC_WORDS, ZONE_CONVEYOR_CLEAR,
-                                  ZONE_PALLET_CLEAR, Command, Mode, address, advanced, cell_words, plc_words)
 
 IMAGE_SIZE = CELL_AREA + CELL_WORDS
 STEP_S = 0.02
@@ -111,17 +124,23 @@ class PlcProgram:
         if offset < CELL_AREA or offset + len(values) > IMAGE_SIZE:
             return False
         with self.lock:
-            self.image[offset:offset + len(values)] = values
+            self.image[offset : offset + len(values)] = values
         return True
 
     def snapshot(self) -> dict[str, Any]:
         with self.lock:
-            plc = plc_words(self.image[PLC_AREA:PLC_AREA + PLC_WORDS])
-            cell = cell_words(self.image[CELL_AREA:CELL_AREA + CELL_WORDS])
-            return {"plc": plc.__dict__, "cell": cell.__dict__, "alarms": sorted(self.alarms),
-                    "delivered": self.delivered, "pending": [p.kind for p in self._pending],
-                    "events": self.events.recent(), "faults": self.faults.__dict__,
-                    "cell_heartbeat": {"beats": self.cell_beats, "gap_max_s": self.cell_beat_gap_max_s}}
+            plc = plc_words(self.image[PLC_AREA : PLC_AREA + PLC_WORDS])
+            cell = cell_words(self.image[CELL_AREA : CELL_AREA + CELL_WORDS])
+            return {
+                "plc": plc.__dict__,
+                "cell": cell.__dict__,
+                "alarms": sorted(self.alarms),
+                "delivered": self.delivered,
+                "pending": [p.kind for p in self._pending],
+                "events": self.events.recent(),
+                "faults": self.faults.__dict__,
+                "cell_heartbeat": {"beats": self.cell_beats, "gap_max_s": self.cell_beat_gap_max_s},
+            }
 
     def log(self, event: str) -> None:
         self.events.add(event)
@@ -213,7 +232,9 @@ class PlcProgram:
             conveyor = pending.kind == "index"
             where = "the conveyor" if conveyor else "the pallet zone"
             clear = bool(zones & (ZONE_CONVEYOR_CLEAR if conveyor else ZONE_PALLET_CLEAR))
-            waiting = f"interlock: {'conveyor index' if conveyor else 'pallet exchange'} waits for the robot to clear {where}"
+            waiting = (
+                f"interlock: {'conveyor index' if conveyor else 'pallet exchange'} waits for the robot to clear {where}"
+            )
             entered = f"interlock: the robot entered {where} while it moved"
             if pending.started is None:
                 self._alarm(waiting, not clear)

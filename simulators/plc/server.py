@@ -37,8 +37,15 @@ class PlcSimulator:
         self.control = ControlServer((host, control_port), self.handle)
 
     # ------------------------------------------------------------------ Modbus
-    async def _access(self, function_code: int, start: int, address: int, count: int,
-                      registers: list[int], values: list[int] | list[bool] | None) -> ExcCodes | None:
+    async def _access(
+        self,
+        function_code: int,
+        start: int,
+        address: int,
+        count: int,
+        registers: list[int],
+        values: list[int] | list[bool] | None,
+    ) -> ExcCodes | None:
         """Every request passes here: faults first, then the program's image in and out."""
         program = self.program
         if program.faults.exceptions > 0:
@@ -79,8 +86,11 @@ class PlcSimulator:
 
     async def _listen(self) -> None:
         """pymodbus builds its server inside a running event loop: this thread's."""
-        device = SimDevice(id=DEVICE_ID, simdata=[SimData(address=self.base, count=IMAGE_SIZE, values=0,
-                                                          datatype=DataType.REGISTERS)], action=self._access)
+        device = SimDevice(
+            id=DEVICE_ID,
+            simdata=[SimData(address=self.base, count=IMAGE_SIZE, values=0, datatype=DataType.REGISTERS)],
+            action=self._access,
+        )
         self.server = ModbusTcpServer(device, address=self._address, trace_packet=self._wire)
         await self.server.serve_forever(background=True)
 
@@ -107,10 +117,10 @@ class PlcSimulator:
         handlers: dict[str, Callable[[], dict[str, Any]]] = {
             "state": p.snapshot,
             "command": lambda: {"command_seq": p.command(str(request["name"]))},
-            "pallet": lambda: _done(p.pallet(request["action"])),
-            "mode": lambda: _done(p.mode(request["name"])),
-            "recipe": lambda: _done(p.recipe(int(request["number"]))),
-            "preset": lambda: _done(p.preset(request["name"], int(request["value"]))),
+            "pallet": lambda: _done(lambda: p.pallet(request["action"])),
+            "mode": lambda: _done(lambda: p.mode(request["name"])),
+            "recipe": lambda: _done(lambda: p.recipe(int(request["number"]))),
+            "preset": lambda: _done(lambda: p.preset(request["name"], int(request["value"]))),
             "fault": lambda: self._fault(request),
         }
         if cmd not in handlers:
@@ -138,13 +148,16 @@ class PlcSimulator:
             faults.silent, faults.late_s, faults.exceptions, faults.frozen_heartbeat = False, 0.0, 0, False
             faults.wrong_transaction_ids, faults.conveyor_stopped = 0, False
         else:
-            raise KeyError(f"unknown fault {name!r}; expected silent, late, exceptions, "
-                           "wrong_transaction_id, frozen_heartbeat, conveyor_stopped, drop or clear")
+            raise KeyError(
+                f"unknown fault {name!r}; expected silent, late, exceptions, "
+                "wrong_transaction_id, frozen_heartbeat, conveyor_stopped, drop or clear"
+            )
         with self.program.lock:
             self.program.log(f"fault {name} {request}")
         return {}
 
 
-def _done(_: None) -> dict[str, Any]:
+def _done(act: Callable[[], None]) -> dict[str, Any]:
     """The reply of a request that only acts."""
+    act()
     return {}

@@ -23,23 +23,33 @@ BACKGROUND_ALBEDO = 0.3
 CHARUCO_PX_PER_MM = 8.0  # the printed ChArUco board's texture: finer than any pixel's footprint on it
 
 
-def charuco_radiance(camera: CameraModel, board: Board, T_camera_board: Array, optics: Optics | None = None) -> np.ndarray:
-    """The light reaching each pixel from a ChArUco board (`board.kind` charuco), rendered at twice the resolution and binned
-    (its markers have no closed-form box filter), then blurred as `board_radiance`."""
+def charuco_radiance(
+    camera: CameraModel, board: Board, T_camera_board: Array, optics: Optics | None = None
+) -> np.ndarray:
+    """The light reaching each pixel from a ChArUco board (`board.kind` charuco), rendered at twice the
+    resolution and binned (its markers have no closed-form box filter), then blurred as `board_radiance`."""
     optics = optics or Optics()
-    fine = CameraModel((camera.width * 2, camera.height * 2),
-                       np.diag([2.0, 2.0, 1.0]) @ camera.camera_matrix + np.array([[0, 0, 0.5], [0, 0, 0.5], [0, 0, 0]]),
-                       camera.dist_coeffs, camera.pixel_size_um)
+    fine = CameraModel(
+        (camera.width * 2, camera.height * 2),
+        np.diag([2.0, 2.0, 1.0]) @ camera.camera_matrix + np.array([[0, 0, 0.5], [0, 0, 0.5], [0, 0, 0]]),
+        camera.dist_coeffs,
+        camera.pixel_size_um,
+    )
     width_mm, height_mm = board.squares[0] * board.square_mm, board.squares[1] * board.square_mm
     size = (int(round(width_mm * CHARUCO_PX_PER_MM)), int(round(height_mm * CHARUCO_PX_PER_MM)))
     dark, light = BOARD_ALBEDO
     texture = board.charuco().generateImage(size, marginSize=0).astype(np.float32) / 255.0 * (light - dark) + dark
     x, y, hit = _board_coordinates(fine, T_camera_board)
     on_board = hit & (x >= 0) & (x < width_mm) & (y >= 0) & (y < height_mm)
-    sampled = cv2.remap(texture, (x * CHARUCO_PX_PER_MM - 0.5).astype(np.float32), (y * CHARUCO_PX_PER_MM - 0.5).astype(np.float32),
-                        cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    sampled = cv2.remap(
+        texture,
+        (x * CHARUCO_PX_PER_MM - 0.5).astype(np.float32),
+        (y * CHARUCO_PX_PER_MM - 0.5).astype(np.float32),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
     radiance = np.where(on_board, sampled, BACKGROUND_ALBEDO).astype(np.float32)
-    radiance = cv2.resize(radiance, camera.image_size, interpolation=cv2.INTER_AREA)
+    radiance = np.asarray(cv2.resize(radiance, camera.image_size, interpolation=cv2.INTER_AREA), dtype=np.float32)
     return _lens(camera, radiance, T_camera_board, optics)
 
 
@@ -62,8 +72,14 @@ def _lens(camera: CameraModel, radiance: np.ndarray, T_camera_board: Array, opti
     return _psf_blur(radiance, blur, optics.airy_diameter_px(camera))
 
 
-def render_board(camera: CameraModel, board: Chessboard, T_camera_board: Array, optics: Optics | None = None,
-                 nuisances: Nuisances | None = None, seed: int = 0) -> np.ndarray:
+def render_board(
+    camera: CameraModel,
+    board: Chessboard,
+    T_camera_board: Array,
+    optics: Optics | None = None,
+    nuisances: Nuisances | None = None,
+    seed: int = 0,
+) -> np.ndarray:
     """A Mono8 image of the board at `T_camera_board` (board frame in the camera frame, mm)."""
     return expose(board_radiance(camera, board, T_camera_board, optics), nuisances, seed)
 
@@ -73,7 +89,9 @@ def expose(radiance: np.ndarray, nuisances: Nuisances | None = None, seed: int =
     return _sensor(radiance, nuisances or Nuisances(vignetting=0.1), np.random.default_rng([seed, 211]))
 
 
-def board_radiance(camera: CameraModel, board: Chessboard, T_camera_board: Array, optics: Optics | None = None) -> np.ndarray:
+def board_radiance(
+    camera: CameraModel, board: Chessboard, T_camera_board: Array, optics: Optics | None = None
+) -> np.ndarray:
     """The light reaching each pixel, lens blur and diffraction included, before the sensor."""
     x, y, hit = _board_coordinates(camera, T_camera_board)
     on_board, albedo = chessboard_albedo(board, x, y)

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import cv2
 
-from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes, save_camera
-from vision.errors import ConfigError
 from simulators.scene.render import Nuisances, Optics, Renderer
 from simulators.scene.views import quadrant_views, view_over
 from simulators.scene.world import generate_pallet
+from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes, save_camera
+from vision.errors import ConfigError
 
 
 def main(argv: list[str], prog: str) -> int:
@@ -20,13 +20,19 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--seed", type=int, required=True, help="pallet seed: the same seed gives the same images")
     parser.add_argument("--layers", type=int, default=3)
     parser.add_argument("--recipes", default=str(SHIPPED_RECIPES))
-    parser.add_argument("--shots", choices=["quadrants", "closeups"], default="quadrants",
-                        help="quadrants: four overview shots; closeups: one shot over each top-layer pin")
+    parser.add_argument(
+        "--shots",
+        choices=["quadrants", "closeups"],
+        default="quadrants",
+        help="quadrants: four overview shots; closeups: one shot over each top-layer pin",
+    )
     parser.add_argument("--camera", help="camera YAML (default: 8 mm lens for quadrants, 12 mm for close-ups)")
     parser.add_argument("--distance-mm", type=float, help="capture distance above the top layer (default 650 / 300)")
     parser.add_argument("--f-number", type=float, default=11.0)
     parser.add_argument("--focus-mm", type=float, help="focus distance (default: the close-up distance)")
-    parser.add_argument("--nuisance-scale", type=float, default=1.0, help="turn noise, reflections, artwork up (2 = harsh)")
+    parser.add_argument(
+        "--nuisance-scale", type=float, default=1.0, help="turn noise, reflections, artwork up (2 = harsh)"
+    )
     parser.add_argument("--shadow", type=float, default=0.0, help="depth of a shadow band, 0..1")
     parser.add_argument("-o", "--output", required=True)
     args = parser.parse_args(argv)

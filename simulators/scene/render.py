@@ -16,12 +16,12 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from simulators.scene.world import Chessboard, LaidBoard, Pallet, Pin, Sticker, Wicket
 from vision.camera import CameraModel
 from vision.conic import image_of_circle
 from vision.geometry import Array, apply_transform, circle_points, invert_transform, make_transform, orthonormal_basis
 from vision.optics import AIRY_FACTOR, airy_diameter_mm, blur_diameter_mm
 from vision.report import ellipse_dict
-from simulators.scene.world import Chessboard, LaidBoard, Pallet, Pin, Sticker, Wicket
 
 FLOOR_ALBEDO = 0.35
 WALL_ALBEDO = 0.55
@@ -48,7 +48,9 @@ class Optics:
 
     def blur_circle_px(self, camera: CameraModel, depth_mm: Array) -> Array:
         """Thin-lens circle of confusion (diameter, px) of points at `depth_mm` from the lens."""
-        c_mm = blur_diameter_mm(self.focal_length_mm(camera), self.focus_distance_mm, self.f_number, np.maximum(depth_mm, 1e-6))
+        c_mm = blur_diameter_mm(
+            self.focal_length_mm(camera), self.focus_distance_mm, self.f_number, np.maximum(depth_mm, 1e-6)
+        )
         return c_mm * 1000.0 / _pixel_size_um(camera)
 
     def airy_diameter_px(self, camera: CameraModel) -> float:
@@ -62,8 +64,7 @@ def _pixel_size_um(camera: CameraModel) -> float:
 
 
 def _image_distance_mm(camera: CameraModel) -> float:
-    _pixel_size_um(camera)
-    return float(camera.image_distance_mm)
+    return _pixel_size_um(camera) * camera.focal_px / 1000.0
 
 
 @dataclass(frozen=True)
@@ -146,12 +147,22 @@ def _bag_texture(wicket: Wicket, seed: int, nuisances: Nuisances) -> np.ndarray:
             level = int(rng.integers(50, 255))
             x, y = int(rng.integers(0, w)), int(rng.integers(h // 3, h))
             if rng.random() < 0.5:
-                cv2.rectangle(ink, (x, y), (x + int(rng.integers(20, w // 2 + 21)), y + int(rng.integers(10, 80))), level, -1)
+                cv2.rectangle(
+                    ink, (x, y), (x + int(rng.integers(20, w // 2 + 21)), y + int(rng.integers(10, 80))), level, -1
+                )
             else:
                 cv2.circle(ink, (x, y), int(rng.integers(10, 60)), level, -1)
         for _ in range(int(rng.integers(1, 4))):
             org = (int(rng.integers(0, max(1, w - 200))), int(rng.integers(h // 2, h)))
-            cv2.putText(ink, "SOFT BABY", org, cv2.FONT_HERSHEY_SIMPLEX, float(rng.uniform(0.8, 2.5)), int(rng.integers(150, 255)), 3)
+            cv2.putText(
+                ink,
+                "SOFT BABY",
+                org,
+                cv2.FONT_HERSHEY_SIMPLEX,
+                float(rng.uniform(0.8, 2.5)),
+                int(rng.integers(150, 255)),
+                3,
+            )
         base -= nuisances.artwork * 0.6 * ink.astype(np.float32) / 255.0
     # Glossy reflections: thin bright curved streaks along the wrinkles.
     streaks = np.zeros_like(base)
@@ -166,7 +177,7 @@ def _bag_texture(wicket: Wicket, seed: int, nuisances: Nuisances) -> np.ndarray:
         ys = y0 + t * length * math.sin(angle) + bend * length * t * t * math.cos(angle)
         pts = np.column_stack([xs, ys]).astype(np.int32)
         cv2.polylines(streaks, [pts], False, float(rng.uniform(0.3, 0.8)), int(rng.integers(2, 7)))
-    streaks = cv2.GaussianBlur(streaks, (0, 0), 1.5)
+    streaks = np.asarray(cv2.GaussianBlur(streaks, (0, 0), 1.5), dtype=np.float32)
     base += min(1.0, nuisances.reflections) * streaks * 1.2
     return np.clip(base, 0.02, 1.6)
 
@@ -258,7 +269,9 @@ def _draw_pallet(frame: _Frame, pallet: Pallet) -> None:
 
 
 def _sample(texture: np.ndarray, x_px: np.ndarray, y_px: np.ndarray) -> np.ndarray:
-    return cv2.remap(texture, x_px.astype(np.float32), y_px.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return cv2.remap(
+        texture, x_px.astype(np.float32), y_px.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
 
 
 def _draw_wicket(frame: _Frame, wicket: Wicket, seed: int, nuisances: Nuisances, cache: dict) -> None:
@@ -278,22 +291,33 @@ def _draw_wicket(frame: _Frame, wicket: Wicket, seed: int, nuisances: Nuisances,
     # Texture rows run along +y of the marker frame; the marker frame's y is "up" in the print, so flip.
     tex = _sample(texture, (x - x0) * TEXTURE_PX_PER_MM, (corners[2, 1] - y) * TEXTURE_PX_PER_MM)
     # The marker sticker (with its quiet zone) is printed on the bag around the marker frame's origin.
-    on_sticker, printed = _on_sticker(x, y, wicket.recipe.marker.dictionary, wicket.recipe.marker.id, wicket.recipe.marker.size_mm)
+    on_sticker, printed = _on_sticker(
+        x, y, wicket.recipe.marker.dictionary, wicket.recipe.marker.id, wicket.recipe.marker.size_mm
+    )
     tex = np.where(on_sticker, printed, tex)
     frame.paint(*box, np.where(inside, t, np.inf), tex.astype(np.float32))
 
 
-def _on_sticker(x: np.ndarray, y: np.ndarray, dictionary: str, marker_id: int, size_mm: float) -> tuple[np.ndarray, np.ndarray]:
+def _on_sticker(
+    x: np.ndarray, y: np.ndarray, dictionary: str, marker_id: int, size_mm: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Which of these points (marker frame, mm) lie on the marker's sticker, and its print there."""
     sticker = _marker_texture(dictionary, marker_id)
     half = size_mm * (0.5 + MARKER_QUIET_ZONE)
     scale = sticker.shape[1] / (2 * half)
-    return (np.abs(x) <= half) & (np.abs(y) <= half), _sample(sticker, (x + half) * scale - 0.5, (half - y) * scale - 0.5)
+    return (np.abs(x) <= half) & (np.abs(y) <= half), _sample(
+        sticker, (x + half) * scale - 0.5, (half - y) * scale - 0.5
+    )
 
 
 def _draw_sticker(frame: _Frame, sticker: Sticker) -> None:
     half = sticker.size_mm * (0.5 + MARKER_QUIET_ZONE)
-    box = frame.bbox(apply_transform(sticker.T_pallet_marker, np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0.0]])))
+    box = frame.bbox(
+        apply_transform(
+            sticker.T_pallet_marker,
+            np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0.0]]),
+        )
+    )
     if box is None:
         return
     t, x, y = frame.plane(*box, sticker.T_pallet_marker)
@@ -303,6 +327,7 @@ def _draw_sticker(frame: _Frame, sticker: Sticker) -> None:
 
 def _square_wave_box(x: np.ndarray, width: np.ndarray, period_half: float) -> np.ndarray:
     """The mean over [x - width/2, x + width/2] of a square wave of +-1 that is +1 on [0, period_half)."""
+
     def integral(t: np.ndarray) -> np.ndarray:
         return period_half - np.abs(np.mod(t, 2 * period_half) - period_half)
 
@@ -317,7 +342,9 @@ def chessboard_albedo(board: Chessboard, x: np.ndarray, y: np.ndarray) -> tuple[
     footprint_x = np.abs(np.gradient(x, axis=1)) + np.abs(np.gradient(x, axis=0))
     footprint_y = np.abs(np.gradient(y, axis=1)) + np.abs(np.gradient(y, axis=0))
     s = board.square_mm
-    checker = _square_wave_box(x + s, footprint_x, s) * _square_wave_box(y + s, footprint_y, s)  # +1 on the first square
+    checker = _square_wave_box(x + s, footprint_x, s) * _square_wave_box(
+        y + s, footprint_y, s
+    )  # +1 on the first square
     dark, light = BOARD_ALBEDO
     albedo = (light + dark) / 2 - (light - dark) / 2 * checker  # the first square (at the origin's -x, -y) is black
     cols, rows = board.squares
@@ -400,7 +427,12 @@ def _pin_outline(pin: Pin, samples: int = 72) -> Array:
     """Points on the head rims and the shaft end, pallet frame: what bounds the pin's image."""
     rim = circle_points(pin.top_center, pin.axis, pin.top_diameter_mm / 2, samples)
     low = rim - pin.head_thickness_mm * pin.axis
-    shaft_end = circle_points(pin.top_center - (pin.head_thickness_mm + pin.shaft_length_mm) * pin.axis, pin.axis, pin.shaft_diameter_mm / 2, 8)
+    shaft_end = circle_points(
+        pin.top_center - (pin.head_thickness_mm + pin.shaft_length_mm) * pin.axis,
+        pin.axis,
+        pin.shaft_diameter_mm / 2,
+        8,
+    )
     return np.vstack([rim, low, shaft_end])
 
 
@@ -427,7 +459,9 @@ def _draw_pin(frame: _Frame, pin: Pin) -> None:
     us = (cols.start + np.arange(w)[:, None] + offsets[None, :]).ravel()
     vs = (rows.start + np.arange(h)[:, None] + offsets[None, :]).ravel()
     map_u, map_v = np.meshgrid(us.astype(np.float32), vs.astype(np.float32))
-    rays = cv2.remap(frame.rays, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    rays = np.asarray(
+        cv2.remap(frame.rays, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), dtype=np.float32
+    )
     rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
     T_local = invert_transform(_pin_frame(pin)).astype(np.float32)
     d = rays @ T_local[:3, :3].T
@@ -545,7 +579,9 @@ def scene_truth(pallet: Pallet, camera: CameraModel, T_pallet_camera: Array) -> 
                     "grip_point_mm": grip.tolist(),
                     "pixel": [float(u), float(v)],
                     "in_image": bool(0 <= u < camera.width and 0 <= v < camera.height and top[2] > 0),
-                    "ellipse_px": ellipse_dict(image_of_circle(camera.project, top, axis, pin.top_diameter_mm / 2)) if top[2] > 0 else None,
+                    "ellipse_px": ellipse_dict(image_of_circle(camera.project, top, axis, pin.top_diameter_mm / 2))
+                    if top[2] > 0
+                    else None,
                     "tilt_in_pallet_deg": pin.tilt_deg,
                 }
             )
@@ -578,7 +614,9 @@ class Renderer:
         self.nuisances = nuisances or Nuisances()
         self._textures: dict = {}
 
-    def render(self, pallet: Pallet, T_pallet_camera: Array, seed: int = 0, extra_pins: tuple[Pin, ...] = ()) -> RenderResult:
+    def render(
+        self, pallet: Pallet, T_pallet_camera: Array, seed: int = 0, extra_pins: tuple[Pin, ...] = ()
+    ) -> RenderResult:
         """One image of `pallet` from a camera at `T_pallet_camera`; `seed` draws the noise and shadow."""
         frame = _Frame(self.camera, np.asarray(T_pallet_camera, dtype=float))
         _draw_pallet(frame, pallet)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vision.geometry import Array, look_at
 from simulators.scene.world import Pallet
+from vision.geometry import Array, look_at
 
 
 def surface_height(pallet: Pallet) -> float:

@@ -90,8 +90,10 @@ class Chessboard:
 
     def __post_init__(self) -> None:
         if len(self.squares) != 2 or min(self.squares) < 3 or not self.square_mm > 0 or self.margin_mm < 0:
-            raise ValueError(f"a chessboard needs at least 3x3 squares of a positive size and a margin of 0 or more, got "
-                             f"{self.squares} squares of {self.square_mm:g} mm, margin {self.margin_mm:g} mm")
+            raise ValueError(
+                f"a chessboard needs at least 3x3 squares of a positive size and a margin of 0 or more, got "
+                f"{self.squares} squares of {self.square_mm:g} mm, margin {self.margin_mm:g} mm"
+            )
 
     @property
     def pattern(self) -> tuple[int, int]:
@@ -132,7 +134,9 @@ class Pallet:
 
     def lying_on(self, wicket: Wicket) -> list[Wicket]:
         """The wickets of higher layers whose footprint overlaps this one's: it cannot be taken before them."""
-        return [w for w in self.wickets if w.layer > wicket.layer and _overlap(w.footprint[:, :2], wicket.footprint[:, :2])]
+        return [
+            w for w in self.wickets if w.layer > wicket.layer and _overlap(w.footprint[:, :2], wicket.footprint[:, :2])
+        ]
 
 
 def _overlap(a: Array, b: Array) -> bool:
@@ -205,7 +209,11 @@ def place_wicket(
         while np.hypot(*offset) > d.pin_offset_max_mm:
             offset = rng.uniform(-1.0, 1.0, 2) * d.pin_offset_max_mm
         local_top = np.array(
-            [side * recipe.pins.a_mm + offset[0], -recipe.pins.b_mm + offset[1], recipe.pins.height_mm + rng.normal(0.0, d.pin_height_sd_mm)]
+            [
+                side * recipe.pins.a_mm + offset[0],
+                -recipe.pins.b_mm + offset[1],
+                recipe.pins.height_mm + rng.normal(0.0, d.pin_height_sd_mm),
+            ]
         )
         tilt = math.radians(sample_tilt_deg(rng, d))
         local_axis = tilt_matrix(tilt, rng.uniform(0.0, 2.0 * math.pi)) @ np.array([0.0, 0.0, 1.0])
@@ -228,7 +236,11 @@ def _grid(recipe: Recipe, inner: tuple[float, float], gap: float) -> tuple[float
 
 
 def generate_pallet(
-    recipes: list[Recipe], seed: int, layers: int = 3, layer_height_mm: float = 80.0, disturbance: Disturbance | None = None
+    recipes: list[Recipe],
+    seed: int,
+    layers: int = 3,
+    layer_height_mm: float = 80.0,
+    disturbance: Disturbance | None = None,
 ) -> Pallet:
     """A pallet of `layers` layers, each of one recipe drawn from `recipes`, as transport leaves it."""
     d = disturbance or Disturbance()
@@ -244,14 +256,22 @@ def generate_pallet(
         for ix in range(nx):
             for iy in range(ny):
                 flip = math.pi if rng.random() < 0.5 else 0.0
-                yaw = yaw0 + flip + math.radians(float(np.clip(rng.normal(0, d.yaw_sd_deg), -d.yaw_max_deg, d.yaw_max_deg)))
+                yaw = (
+                    yaw0
+                    + flip
+                    + math.radians(float(np.clip(rng.normal(0, d.yaw_sd_deg), -d.yaw_max_deg, d.yaw_max_deg)))
+                )
                 shift = np.clip(rng.normal(0.0, d.shift_sd_mm, 2), -d.shift_max_mm, d.shift_max_mm)
                 center = np.array([x_start + ix * (along_x + d.gap_mm), y_start + iy * (along_y + d.gap_mm)]) + shift
                 z = (layer + 1) * layer_height_mm + rng.normal(0.0, d.height_sd_mm)
-                surface_tilt = tilt_matrix(math.radians(rng.uniform(0, d.surface_tilt_max_deg)), rng.uniform(0, 2 * math.pi))
+                surface_tilt = tilt_matrix(
+                    math.radians(rng.uniform(0, d.surface_tilt_max_deg)), rng.uniform(0, 2 * math.pi)
+                )
                 rotation = surface_tilt @ rot_z(yaw)
                 # The footprint's centre sits at the grid cell centre; the marker is off-centre toward the pins.
-                footprint_center_local = np.array([0.0, -recipe.pins.b_mm - HEADER_MARGIN_MM + recipe.wicket.length_mm / 2, 0.0])
+                footprint_center_local = np.array(
+                    [0.0, -recipe.pins.b_mm - HEADER_MARGIN_MM + recipe.wicket.length_mm / 2, 0.0]
+                )
                 origin = np.array([center[0], center[1], z]) - rotation @ footprint_center_local
                 wickets.append(place_wicket(len(wickets), layer, recipe, make_transform(rotation, origin), rng, d))
     return Pallet(tuple(wickets), layer_height_mm, seed)

@@ -13,16 +13,36 @@ import re
 import threading
 import time
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
-from drivers.ur_interface import (EMERGENCY_STOPPED_BIT, EMERGENCY_STOPS, MOVE_COMMANDS, REALTIME_COMMANDS,
-                                   SAFETY_STATUS_BIT, TOOL_SHIFT, RobotMode, RuntimeState, SafetyMode, ScriptCommand)
-from vision.geometry import Array, invert_transform, pose_transform, transform_pose
+from drivers.ur_interface import (
+    EMERGENCY_STOPPED_BIT,
+    EMERGENCY_STOPS,
+    MOVE_COMMANDS,
+    REALTIME_COMMANDS,
+    SAFETY_STATUS_BIT,
+    TOOL_SHIFT,
+    RobotMode,
+    RuntimeState,
+    SafetyMode,
+    ScriptCommand,
+)
 from simulators.events import EventLog
-from simulators.ur.kinematics import JOINT_LIMIT_RAD, MODELS, ArmModel, branch_of, forward, inverse, nearest, solve_branch
+from simulators.ur.kinematics import (
+    JOINT_LIMIT_RAD,
+    MODELS,
+    ArmModel,
+    branch_of,
+    forward,
+    inverse,
+    nearest,
+    solve_branch,
+)
 from simulators.ur.motion import Braking, JointMove, LinearMove
 from simulators.ur.rtde_types import REGISTER_COUNT, TYPES, register
+from vision.geometry import Array, invert_transform, pose_transform, transform_pose
 
 STEP_S = 0.002  # the controller's 500 Hz cycle
 PROTECTIVE_DECELERATION = 8.0  # rad/s^2 or m/s^2 of a category 2 stop
@@ -31,6 +51,11 @@ UNLOCK_DELAY_S = 5.0  # e-Series refuses to unlock a protective stop sooner
 HOME_JOINTS = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
 
 
+STOP_NAMES: dict[int, str] = {
+    ScriptCommand.STOPL: "stopL",
+    ScriptCommand.STOPJ: "stopJ",
+    ScriptCommand.SPEED_STOP: "speedStop",
+}
 _OFFSET = re.compile(r"# int register offset\s*\n\s*(\d+)|reg_offset_int\s*=\s*(\d+)")
 
 
@@ -280,8 +305,8 @@ class Controller:
             move = JointMove.plan(self.q, joints, speed, acceleration)
             return _Plan(move, np.array([0.0, 1.0]), np.array([self.q, joints]))
         end = pose_transform(target) if command == "moveL" else self.tcp_transform(np.asarray(target))
-        move = LinearMove.plan(self.tcp_transform(), end, speed, acceleration)
-        shares = np.linspace(0.0, 1.0, max(2, int(move.profile.distance / LINE_SAMPLE) + 2))
+        line = LinearMove.plan(self.tcp_transform(), end, speed, acceleration)
+        shares = np.linspace(0.0, 1.0, max(2, int(line.profile.distance / LINE_SAMPLE) + 2))
         try:
             branch = branch_of(self.model, self.q)
         except ValueError:
@@ -289,7 +314,7 @@ class Controller:
         tool_inverse = invert_transform(pose_transform(self.tcp_offset))
         path = [self.q]
         for share in shares[1:]:
-            on_branch = solve_branch(self.model, move.along(float(share)) @ tool_inverse, branch)
+            on_branch = solve_branch(self.model, line.along(float(share)) @ tool_inverse, branch)
             solution = None if on_branch is None else nearest([on_branch], path[-1])
             if solution is None:
                 raise ScriptError(f"{command}: the line leaves the reachable space")
@@ -300,14 +325,22 @@ class Controller:
             if reason:
                 raise ScriptError(f"{command}: {reason} on the line")
             path.append(solution)
-        return _Plan(move, shares, np.array(path))
+        return _Plan(line, shares, np.array(path))
 
     def start_move(self, command: str, target: Array, speed: float, acceleration: float, asynchronous: bool) -> None:
         plan = self.plan_move(command, np.asarray(target, dtype=float), speed, acceleration)
         if self._motion is not None:
             self._finish_motion("replaced")
-        record = MoveRecord(len(self.moves) + 1, command, speed, acceleration, self.q.tolist(),
-                            plan.joints[-1].tolist(), plan.move.duration, started_wall=time.monotonic())
+        record = MoveRecord(
+            len(self.moves) + 1,
+            command,
+            speed,
+            acceleration,
+            self.q.tolist(),
+            plan.joints[-1].tolist(),
+            plan.move.duration,
+            started_wall=time.monotonic(),
+        )
         self.moves.append(record)
         self._motion = _Motion(plan.move, self.now(), record, plan, asynchronous)
         if asynchronous:
@@ -333,8 +366,9 @@ class Controller:
             self.protective_stop("injected fault")
         self.q = motion.path.joints_at(motion.share(t))
         if t >= motion.plan.duration:
-            self._finish_motion("reached" if motion.record.result == "moving" else motion.record.result,
-                                motion.plan.duration)
+            self._finish_motion(
+                "reached" if motion.record.result == "moving" else motion.record.result, motion.plan.duration
+            )
 
     def _finish_motion(self, result: str, sim_s: float | None = None) -> None:
         motion = self._motion
@@ -393,8 +427,10 @@ class Controller:
             return "Protective stop releasing"  # nothing to release: the controller answers the same
         since = self.now() - (self.protective_stop_at or 0.0)
         if since < UNLOCK_DELAY_S:
-            return ("Cannot unlock protective stop until 5s after occurrence. "
-                    "Always inspect cause of protective stop before unlocking")
+            return (
+                "Cannot unlock protective stop until 5s after occurrence. "
+                "Always inspect cause of protective stop before unlocking"
+            )
         self.safety_mode = SafetyMode.NORMAL
         self.log("protective stop unlocked")
         return "Protective stop releasing"
@@ -497,7 +533,7 @@ class Controller:
         which a real controller, never late, would have read in time."""
         waited_s = wall - self._watchdog_kicked - self._late_since_kick_s
         if self._watchdog_hz > 0 and waited_s > 1.0 / self._watchdog_hz:
-            self.stop_program("RTDE watchdog: input_int_register_%d not updated in time" % self._offset)
+            self.stop_program(f"RTDE watchdog: input_int_register_{self._offset} not updated in time")
 
     def _async_status(self, running: bool, progress: int) -> int:
         counter = ((self._async_word >> 16) & 0xFF) + 1
@@ -532,7 +568,7 @@ class Controller:
 
     def _doubles(self, first: int, count: int) -> Array:
         o = self._offset
-        return np.array(self.input_double[o + first:o + first + count])
+        return np.array(self.input_double[o + first : o + first + count])
 
     def _result(self, values: Array) -> None:
         o = self._offset
@@ -544,10 +580,16 @@ class Controller:
         o = self._offset
         if command in MOVE_COMMANDS:
             asynchronous = self.input_int[o + 1] == 1
-            self.start_move(MOVE_COMMANDS[command], self._doubles(0, 6), *self._doubles(6, 2), asynchronous)
+            speed, acceleration = self._doubles(6, 2)
+            self.start_move(
+                MOVE_COMMANDS[command], self._doubles(0, 6), float(speed), float(acceleration), asynchronous
+            )
             return asynchronous
         if command in (ScriptCommand.STOPL, ScriptCommand.STOPJ, ScriptCommand.SPEED_STOP):
-            self.brake(max(float(self._doubles(0, 1)[0]), 1e-3), {ScriptCommand.STOPL: "stopL", ScriptCommand.STOPJ: "stopJ", ScriptCommand.SPEED_STOP: "speedStop"}[command])
+            self.brake(
+                max(float(self._doubles(0, 1)[0]), 1e-3),
+                STOP_NAMES[command],
+            )
             return True
         if command == ScriptCommand.SET_PAYLOAD:
             self.payload_kg = float(self._doubles(0, 1)[0])
@@ -556,8 +598,11 @@ class Controller:
             self.tcp_offset = self._doubles(0, 6)
         elif command == ScriptCommand.GET_TCP_OFFSET:
             self._result(self.tcp_offset)
-        elif command in (ScriptCommand.GET_INVERSE_KINEMATICS_ARGS, ScriptCommand.GET_INVERSE_KINEMATICS_DEFAULT,
-                         ScriptCommand.GET_INVERSE_KINEMATICS_HAS_SOLUTION_ARGS):
+        elif command in (
+            ScriptCommand.GET_INVERSE_KINEMATICS_ARGS,
+            ScriptCommand.GET_INVERSE_KINEMATICS_DEFAULT,
+            ScriptCommand.GET_INVERSE_KINEMATICS_HAS_SOLUTION_ARGS,
+        ):
             near = self._doubles(6, 6) if command != ScriptCommand.GET_INVERSE_KINEMATICS_DEFAULT else None
             solution = self.solve(self._doubles(0, 6), near)
             if command == ScriptCommand.GET_INVERSE_KINEMATICS_HAS_SOLUTION_ARGS:
@@ -568,9 +613,13 @@ class Controller:
                 self._result(solution)
         elif command == ScriptCommand.GET_FORWARD_KINEMATICS_DEFAULT:
             self._result(transform_pose(self.tcp_transform()))
-        elif command == ScriptCommand.GET_FORWARD_KINEMATICS_ARGS:  # ur-rtde leaves the TCP out of the recipe for a zero or absent offset
+        elif (
+            command == ScriptCommand.GET_FORWARD_KINEMATICS_ARGS
+        ):  # ur-rtde leaves the TCP out of the recipe for a zero or absent offset
             given = f"input_double_register_{o + 6}" in self._command_fields
-            self._result(transform_pose(self.tcp_transform(self._doubles(0, 6), self._doubles(6, 6) if given else None)))
+            self._result(
+                transform_pose(self.tcp_transform(self._doubles(0, 6), self._doubles(6, 6) if given else None))
+            )
         elif command == ScriptCommand.IS_POSE_WITHIN_SAFETY_LIMITS:
             self.output_int[o + 1] = int(self.solve(self._doubles(0, 6)) is not None)
         elif command == ScriptCommand.IS_JOINTS_WITHIN_SAFETY_LIMITS:
@@ -592,28 +641,30 @@ class Controller:
     # ------------------------------------------------------------------ RTDE values
     def apply_inputs(self, names: list[str], values: list[object], received: float) -> None:
         """Input fields from any RTDE connection (arrived at wall time `received`): they take effect at once."""
-        fields = dict(zip(names, values))
+        fields = dict(zip(names, values, strict=True))
         for name, value in fields.items():
             found = register(name)
             if found is None or found[0] != "input":
                 continue
             _, kind, index = found
             if kind == "int":
-                self.input_int[index] = int(value)  # type: ignore[call-overload]
+                self.input_int[index] = int(value)  # type: ignore[call-overload]  # an int32 field
                 if index == self._offset and received >= self.kicks_lost_until:
-                    if self._watchdog_hz > 0 and self.kicks_lost_until < self._watchdog_kicked:  # no injected loss between
+                    if (
+                        self._watchdog_hz > 0 and self.kicks_lost_until < self._watchdog_kicked
+                    ):  # no injected loss between
                         self.timing.kick(received - self._watchdog_kicked, 1.0 / self._watchdog_hz)
                     self._watchdog_kicked = received
                     self._late_since_kick_s = 0.0
                     self._command_fields = frozenset(names)
             elif kind == "double":
-                self.input_double[index] = float(value)  # type: ignore[arg-type]
+                self.input_double[index] = float(value)  # type: ignore[arg-type]  # a double field
             else:
                 self.input_bits[index] = bool(value)
         for prefix, shift in (("standard", 0), ("configurable", 8), ("tool", TOOL_SHIFT)):
-            mask = int(fields.get(f"{prefix}_digital_output_mask", 0))  # type: ignore[call-overload]
+            mask = int(fields.get(f"{prefix}_digital_output_mask", 0))  # type: ignore[call-overload]  # uint8
             if mask:
-                value = int(fields.get(f"{prefix}_digital_output", 0))  # type: ignore[call-overload]
+                value = int(fields.get(f"{prefix}_digital_output", 0))  # type: ignore[call-overload]  # uint8
                 self.digital_outputs = (self.digital_outputs & ~(mask << shift)) | ((value & mask) << shift)
 
     def set_digital_inputs(self, bits: int, mask: int) -> None:
@@ -628,44 +679,69 @@ class Controller:
         found = register(name)
         if found is not None:
             direction, kind, index = found
-            table = {("input", "int"): self.input_int, ("input", "double"): self.input_double,
-                     ("output", "int"): self.output_int, ("output", "double"): self.output_double,
-                     ("input", "bit"): self.input_bits, ("output", "bit"): self.output_bits}[(direction, kind)]
-            return table[index]
+            tables: dict[tuple[str, str], list[Any]] = {
+                ("input", "int"): self.input_int,
+                ("input", "double"): self.input_double,
+                ("output", "int"): self.output_int,
+                ("output", "double"): self.output_double,
+                ("input", "bit"): self.input_bits,
+                ("output", "bit"): self.output_bits,
+            }
+            return tables[(direction, kind)][index]
         kind = TYPES[name]
         return {"VECTOR6D": [0.0] * 6, "VECTOR3D": [0.0] * 3, "VECTOR6INT32": [0] * 6, "DOUBLE": 0.0}.get(kind, 0)
 
     def snapshot(self) -> dict[str, object]:
         """The state a person or a test wants to see, JSON-ready."""
         return {
-            "model": self.model.name, "speedup": self.speedup, "sim_time_s": self.now(),
-            "joints": self.q.tolist(), "tcp_pose": self._tcp_pose.tolist(), "tcp_offset": self.tcp_offset.tolist(),
-            "payload_kg": self.payload_kg, "safety_mode": self.safety_mode.name, "robot_mode": self.robot_mode.name,
-            "runtime_state": self.runtime_state.name, "program": self.program, "moving": self.moving,
-            "digital_outputs": self.digital_outputs, "digital_inputs": self.digital_inputs,
-            "watchdog_hz": self._watchdog_hz, "events": self.events.recent(),
+            "model": self.model.name,
+            "speedup": self.speedup,
+            "sim_time_s": self.now(),
+            "joints": self.q.tolist(),
+            "tcp_pose": self._tcp_pose.tolist(),
+            "tcp_offset": self.tcp_offset.tolist(),
+            "payload_kg": self.payload_kg,
+            "safety_mode": self.safety_mode.name,
+            "robot_mode": self.robot_mode.name,
+            "runtime_state": self.runtime_state.name,
+            "program": self.program,
+            "moving": self.moving,
+            "digital_outputs": self.digital_outputs,
+            "digital_inputs": self.digital_inputs,
+            "watchdog_hz": self._watchdog_hz,
+            "events": self.events.recent(),
         }
 
     def move_log(self) -> list[dict[str, object]]:
-        return [asdict(r) for r in self.moves]  # started_wall: CLOCK_MONOTONIC, comparable with other processes' readings
+        return [
+            asdict(r) for r in self.moves
+        ]  # started_wall: CLOCK_MONOTONIC, comparable with other processes' readings
 
 
 _GETTERS = {
     "timestamp": lambda c: c.now(),
-    "target_q": lambda c: c.q.tolist(), "actual_q": lambda c: c.q.tolist(),
-    "target_qd": lambda c: c.qd.tolist(), "actual_qd": lambda c: c.qd.tolist(),
-    "actual_TCP_pose": lambda c: c._tcp_pose.tolist(), "target_TCP_pose": lambda c: c._tcp_pose.tolist(),
+    "target_q": lambda c: c.q.tolist(),
+    "actual_q": lambda c: c.q.tolist(),
+    "target_qd": lambda c: c.qd.tolist(),
+    "actual_qd": lambda c: c.qd.tolist(),
+    "actual_TCP_pose": lambda c: c._tcp_pose.tolist(),
+    "target_TCP_pose": lambda c: c._tcp_pose.tolist(),
     "tcp_offset": lambda c: c.tcp_offset.tolist(),
-    "robot_mode": lambda c: int(c.robot_mode), "safety_mode": lambda c: int(c.safety_mode),
+    "robot_mode": lambda c: int(c.robot_mode),
+    "safety_mode": lambda c: int(c.safety_mode),
     "safety_status": lambda c: int(c.safety_mode),
     "runtime_state": lambda c: int(c.runtime_state),
-    "robot_status_bits": Controller.robot_status_bits, "safety_status_bits": Controller.safety_status_bits,
+    "robot_status_bits": Controller.robot_status_bits,
+    "safety_status_bits": Controller.safety_status_bits,
     "joint_mode": lambda c: [253 if c.robot_mode == RobotMode.RUNNING else 236] * 6,
     "actual_digital_input_bits": lambda c: c.digital_inputs,
     "actual_digital_output_bits": lambda c: c.digital_outputs,
-    "speed_scaling": lambda c: 1.0, "target_speed_fraction": lambda c: 1.0,
-    "payload": lambda c: c.payload_kg, "payload_cog": lambda c: list(c.payload_cog),
-    "actual_main_voltage": lambda c: 48.0, "actual_robot_voltage": lambda c: 48.0,
+    "speed_scaling": lambda c: 1.0,
+    "target_speed_fraction": lambda c: 1.0,
+    "payload": lambda c: c.payload_kg,
+    "payload_cog": lambda c: list(c.payload_cog),
+    "actual_main_voltage": lambda c: 48.0,
+    "actual_robot_voltage": lambda c: 48.0,
     "actual_tool_accelerometer": lambda c: [0.0, 0.0, -9.81],
     "joint_temperatures": lambda c: [30.0] * 6,
     "tool_output_voltage": lambda c: 24,

@@ -30,17 +30,30 @@ class ArmModel:
 
 # UR's "DH parameters for calculations of kinematics and dynamics" (universal-robots.com).
 MODELS = {
-    "ur3e": ArmModel("ur3e", (0.15185, 0.0, 0.0, 0.13105, 0.08535, 0.0921), (0.0, -0.24355, -0.2132, 0.0, 0.0, 0.0), 0.500),
+    "ur3e": ArmModel(
+        "ur3e", (0.15185, 0.0, 0.0, 0.13105, 0.08535, 0.0921), (0.0, -0.24355, -0.2132, 0.0, 0.0, 0.0), 0.500
+    ),
     "ur5e": ArmModel("ur5e", (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996), (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0), 0.850),
-    "ur10e": ArmModel("ur10e", (0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655), (0.0, -0.6127, -0.57155, 0.0, 0.0, 0.0), 1.300),
-    "ur16e": ArmModel("ur16e", (0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655), (0.0, -0.4784, -0.36, 0.0, 0.0, 0.0), 0.900),
+    "ur10e": ArmModel(
+        "ur10e", (0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655), (0.0, -0.6127, -0.57155, 0.0, 0.0, 0.0), 1.300
+    ),
+    "ur16e": ArmModel(
+        "ur16e", (0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655), (0.0, -0.4784, -0.36, 0.0, 0.0, 0.0), 0.900
+    ),
 }
 
 
 def _link(model: ArmModel, i: int, q: float) -> Array:
     c, s = math.cos(q), math.sin(q)
     ca, sa = _COS_ALPHA[i], _SIN_ALPHA[i]
-    return np.array([[c, -s * ca, s * sa, model.a[i] * c], [s, c * ca, -c * sa, model.a[i] * s], [0.0, sa, ca, model.d[i]], [0.0, 0.0, 0.0, 1.0]])
+    return np.array(
+        [
+            [c, -s * ca, s * sa, model.a[i] * c],
+            [s, c * ca, -c * sa, model.a[i] * s],
+            [0.0, sa, ca, model.d[i]],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
 
 
 def forward(model: ArmModel, joints: Array) -> Array:
@@ -74,7 +87,11 @@ def solve_branch(model: ArmModel, T_base_flange: Array, branch: Branch, toleranc
     radius = math.hypot(wrist[0], wrist[1])
     if radius < abs(d4) - tolerance:
         return None  # the wrist inside the cylinder the shoulder offset sweeps
-    q1 = math.atan2(wrist[1], wrist[0]) + shoulder * math.acos(max(-1.0, min(1.0, d4 / max(radius, 1e-12)))) + math.pi / 2
+    q1 = (
+        math.atan2(wrist[1], wrist[0])
+        + shoulder * math.acos(max(-1.0, min(1.0, d4 / max(radius, 1e-12))))
+        + math.pi / 2
+    )
     s1, c1 = math.sin(q1), math.cos(q1)
     cos5 = (t[0, 3] * s1 - t[1, 3] * c1 - d4) / d6
     if abs(cos5) > 1.0 + tolerance:

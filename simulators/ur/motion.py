@@ -113,7 +113,9 @@ class LinearMove(_Profiled):
             axis = np.array([0.0, 0.0, 1.0])
         translation = float(np.linalg.norm(target[:3, 3] - start[:3, 3]))
         distance = translation if translation > 1e-9 else angle
-        return LinearMove(start, target, axis / np.linalg.norm(axis), angle, Trapezoid.plan(distance, speed, acceleration))
+        return LinearMove(
+            start, target, axis / np.linalg.norm(axis), angle, Trapezoid.plan(distance, speed, acceleration)
+        )
 
     def along(self, s: float) -> Array:
         """Tool pose at the share s (0 to 1) of the way."""

@@ -11,8 +11,16 @@ import re
 import struct
 
 FORMATS = {
-    "BOOL": "?", "UINT8": "B", "UINT32": "I", "UINT64": "Q", "INT32": "i", "DOUBLE": "d",
-    "VECTOR3D": "3d", "VECTOR6D": "6d", "VECTOR6INT32": "6i", "VECTOR6UINT32": "6I",
+    "BOOL": "?",
+    "UINT8": "B",
+    "UINT32": "I",
+    "UINT64": "Q",
+    "INT32": "i",
+    "DOUBLE": "d",
+    "VECTOR3D": "3d",
+    "VECTOR6D": "6d",
+    "VECTOR6INT32": "6i",
+    "VECTOR6UINT32": "6I",
 }
 
 _VECTOR6D = """target_q target_qd target_qdd target_current target_moment actual_q actual_qd actual_current
@@ -29,7 +37,8 @@ tool_analog_input1 tool_output_current tool_temperature tcp_force_scalar joint_p
 collision_detection_ratio payload speed_slider_fraction standard_analog_output_0 standard_analog_output_1"""
 _UINT64 = """actual_digital_input_bits actual_configurable_digital_input_bits actual_digital_output_bits
 actual_configurable_digital_output_bits control_step"""
-_UINT32 = """runtime_state robot_status_bits safety_status_bits analog_io_types euromap67_input_bits euromap67_output_bits
+_UINT32 = """runtime_state robot_status_bits safety_status_bits analog_io_types euromap67_input_bits
+euromap67_output_bits
 tool_mode tool_analog_input_types script_control_line output_bit_registers0_to_31 output_bit_registers32_to_63
 speed_slider_mask input_bit_registers0_to_31 input_bit_registers32_to_63"""
 _INT32 = "robot_mode safety_mode safety_status encoder0_raw encoder1_raw tool_output_voltage time_scale_source"
@@ -38,8 +47,15 @@ standard_digital_output configurable_digital_output_mask configurable_digital_ou
 standard_analog_output_type tool_digital_output_mask tool_digital_output"""
 
 TYPES: dict[str, str] = {}
-for _type, _names in (("VECTOR6D", _VECTOR6D), ("VECTOR3D", _VECTOR3D), ("DOUBLE", _DOUBLE), ("UINT64", _UINT64),
-                      ("UINT32", _UINT32), ("INT32", _INT32), ("UINT8", _UINT8)):
+for _type, _names in (
+    ("VECTOR6D", _VECTOR6D),
+    ("VECTOR3D", _VECTOR3D),
+    ("DOUBLE", _DOUBLE),
+    ("UINT64", _UINT64),
+    ("UINT32", _UINT32),
+    ("INT32", _INT32),
+    ("UINT8", _UINT8),
+):
     TYPES.update(dict.fromkeys(_names.split(), _type))
 TYPES["joint_mode"] = "VECTOR6INT32"
 
@@ -74,9 +90,9 @@ def packer(types: list[str]) -> struct.Struct:
 def flatten(types: list[str], values: list[object]) -> list[object]:
     """Values as struct.pack wants them: vectors spread into their elements."""
     flat: list[object] = []
-    for kind, value in zip(types, values):
+    for kind, value in zip(types, values, strict=True):
         if kind.startswith("VECTOR"):
-            flat.extend(value)  # type: ignore[arg-type]
+            flat.extend(value)  # type: ignore[arg-type]  # a VECTOR field's value is a sequence
         else:
             flat.append(value)
     return flat
@@ -88,6 +104,6 @@ def group(types: list[str], flat: tuple[object, ...]) -> list[object]:
     i = 0
     for kind in types:
         width = {"VECTOR3D": 3, "VECTOR6D": 6, "VECTOR6INT32": 6, "VECTOR6UINT32": 6}.get(kind, 1)
-        values.append(list(flat[i:i + width]) if width > 1 else flat[i])
+        values.append(list(flat[i : i + width]) if width > 1 else flat[i])
         i += width
     return values

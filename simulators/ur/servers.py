@@ -14,9 +14,10 @@ import struct
 import threading
 import time
 from collections.abc import Callable
+from typing import Any
 
-from simulators.control import answer_json_lines
 from drivers.ur_interface import RuntimeState, SafetyMode
+from simulators.control import answer_json_lines
 from simulators.ur.controller import Controller, Timing
 from simulators.ur.rtde_types import flatten, group, packer, type_of
 
@@ -37,6 +38,7 @@ class _Server(socketserver.ThreadingTCPServer):
         self.faults = faults
         self.connections: set[socket.socket] = set()
         self.connections_lock = threading.Lock()
+        self.control: Any = None  # the control socket's server only: what it answers (Control)
         super().__init__(address, handler)
 
     def drop_connections(self) -> int:
@@ -78,8 +80,9 @@ class _Tracked(socketserver.BaseRequestHandler):
 
     def _note(self, what: str) -> None:
         with self.server.controller.lock:
-            self.server.controller.log(f"{type(self).__name__.removesuffix('Handler').lower()} connection "
-                                       f"{self.client_address[1]} {what}")
+            self.server.controller.log(
+                f"{type(self).__name__.removesuffix('Handler').lower()} connection {self.client_address[1]} {what}"
+            )
 
 
 def _receive_exactly(sock: socket.socket, count: int) -> bytes:
@@ -154,10 +157,10 @@ class RtdeHandler(_Tracked):
             self._send("P", b"\x01")
         elif kind == "U":
             received = time.monotonic()
-            recipe = self.inputs.get(payload[0])
-            if recipe is not None:
-                names, types, layout = recipe
-                values = group(types, layout.unpack(payload[1:1 + layout.size]))
+            inputs = self.inputs.get(payload[0])
+            if inputs is not None:
+                names, types, layout = inputs
+                values = group(types, layout.unpack(payload[1 : 1 + layout.size]))
                 with controller.lock:
                     controller.apply_inputs(names, values, received)
 
@@ -298,7 +301,7 @@ class ScriptHandler(_Tracked):
                 while match:
                     with self.server.controller.lock:
                         self.server.controller.load_script(match.group(0))
-                    text = text[match.end():]
+                    text = text[match.end() :]
                     match = _PROGRAM.search(text)
                 text = text[-200_000:]
         except OSError:
@@ -309,11 +312,20 @@ class ControlHandler(_Tracked):
     """The simulator's own control socket (simulators/control.py): state, move log, inputs, faults."""
 
     def handle(self) -> None:
-        answer_json_lines(self.request.makefile("rwb", buffering=0), self.server.control)  # type: ignore[attr-defined]
+        answer_json_lines(self.request.makefile("rwb", buffering=0), self.server.control)
 
 
-FAULTS = ("drop_rtde", "stall_stream", "protective_stop", "emergency_stop", "violation", "fault",
-          "refuse_script", "dashboard_delay", "lose_kicks")
+FAULTS = (
+    "drop_rtde",
+    "stall_stream",
+    "protective_stop",
+    "emergency_stop",
+    "violation",
+    "fault",
+    "refuse_script",
+    "dashboard_delay",
+    "lose_kicks",
+)
 
 
 class Simulator:
@@ -323,14 +335,19 @@ class Simulator:
         self.controller = controller
         self.faults = Faults()
         self.servers: list[_Server] = []
-        for port, handler in ((RTDE_PORT, RtdeHandler), (DASHBOARD_PORT, DashboardHandler),
-                              (SCRIPT_PORT, ScriptHandler), (control_port, ControlHandler)):
+        for port, handler in (
+            (RTDE_PORT, RtdeHandler),
+            (DASHBOARD_PORT, DashboardHandler),
+            (SCRIPT_PORT, ScriptHandler),
+            (control_port, ControlHandler),
+        ):
             server = _Server((host, port), handler, controller, self.faults)
-            server.control = self.control  # type: ignore[attr-defined]
+            server.control = self.control
             self.servers.append(server)
         self.rtde = self.servers[0]
-        self._threads = [threading.Thread(target=s.serve_forever, kwargs={"poll_interval": 0.1}, daemon=True)
-                         for s in self.servers]
+        self._threads = [
+            threading.Thread(target=s.serve_forever, kwargs={"poll_interval": 0.1}, daemon=True) for s in self.servers
+        ]
 
     def start(self) -> None:
         self.controller.start()

@@ -38,7 +38,7 @@ from drivers.camera import Camera
 from drivers.errors import DeviceTimeout
 from drivers.gige import GigECamera
 from drivers.plc import PlcLink, PlcSettings
-from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, PalletStatus, State
+from drivers.plc_interface import COUNTER_MODULUS, ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, PalletStatus, State
 from drivers.ur import URRobot
 from drivers.v4l2 import V4L2Camera
 from vision.errors import CalibrationError
@@ -402,7 +402,8 @@ class CellController:
         log.info("wicket_done", recipe=result.recipe, outcome=result.outcome, captures=result.captures)
         if result.outcome == "delivered":
             self.plc.set_status(
-                last_cycle_ds=int((result.ended_s - result.started_s) * 10) % 65536, captures_last=result.captures
+                last_cycle_ds=int((result.ended_s - result.started_s) * 10) % COUNTER_MODULUS,
+                captures_last=result.captures,
             )
         elif not result.outcome.startswith("failed"):  # skipped: not measured again on this pallet
             self._settled.append(np.asarray(result.marker_mm))

@@ -20,10 +20,10 @@ import structlog
 from pymodbus.client import ModbusTcpClient
 from pymodbus.exceptions import ModbusException
 
-from drivers.errors import DeviceConnectionError, PlcHeartbeatLost
 from drivers.plc_interface import (
     CELL_AREA,
     CELL_WORDS,
+    COUNTER_MODULUS,
     PLC_AREA,
     PLC_WORDS,
     CellWords,
@@ -120,7 +120,9 @@ class PlcLink:
         """A wicket is released on the conveyor: placed_seq steps on (the PLC indexes the conveyor)."""
         with self._lock:
             self._cell = replace(
-                self._cell, placed_seq=(self._cell.placed_seq + 1) % 65536, wickets_placed=self._cell.wickets_placed + 1
+                self._cell,
+                placed_seq=(self._cell.placed_seq + 1) % COUNTER_MODULUS,
+                wickets_placed=self._cell.wickets_placed + 1,
             )
 
     @property
@@ -135,13 +137,6 @@ class PlcLink:
     @property
     def connected(self) -> bool:
         return self._connected
-
-    def require_healthy(self) -> None:
-        """Raise unless the link is up and the PLC's heartbeat is fresh: asked before entering a zone."""
-        if not self._connected:
-            raise DeviceConnectionError(self.device, "not connected")
-        if self.heartbeat_age_s() > self.settings.heartbeat_timeout_s:
-            raise PlcHeartbeatLost(self.device, f"heartbeat unchanged for {self.heartbeat_age_s():.1f} s")
 
     def heartbeat_age_s(self) -> float:
         return time.monotonic() - self._heartbeat_seen[1]
@@ -254,7 +249,7 @@ class PlcLink:
         if previous is not None:
             self._changes(previous, current)
         with self._lock:
-            self._cell = replace(self._cell, cell_heartbeat=(self._cell.cell_heartbeat + 1) % 65536)
+            self._cell = replace(self._cell, cell_heartbeat=(self._cell.cell_heartbeat + 1) % COUNTER_MODULUS)
             outgoing = words(self._cell)
         self._request(
             "write cell words",

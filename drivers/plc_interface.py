@@ -66,7 +66,7 @@ class PalletStatus(IntEnum):
 
 ZONE_PALLET_CLEAR = 1  # bit 0 of `zones`: the robot is clear of the pallet zone
 ZONE_CONVEYOR_CLEAR = 2  # bit 1: the robot is clear of the conveyor
-COUNTER_MODULUS = 65536
+COUNTER_MODULUS = 65536  # the 16-bit words wrap: counters and the cycle time in deciseconds
 PLC_AREA = 0  # offset of the PLC's words
 CELL_AREA = 100  # offset of the cell's words
 

@@ -91,7 +91,6 @@ class URRobot:
         self._closing = threading.Event()
         self._stop_requested = threading.Event()
         self._moving_linear = False
-        self._tcp = np.zeros(6)
         self._stamp: tuple[float | None, float] = (None, 0.0)  # the state stream's last timestamp, and when it was new
         self._last_gap = NO_GAP  # the last gap in the stream over stale_s
         self._first_stamp: tuple[float, float] | None = (
@@ -330,9 +329,10 @@ class URRobot:
             time.sleep(self.settings.poll_s)
 
     def _configure_program(self) -> None:
-        """What a (re)started control script forgets: the watchdog, the TCP, the payload."""
+        """What a (re)started control script forgets: the watchdog, the TCP (the flange: the cell plans
+        flange poses with its own tool transform), the payload."""
         self._checked("setWatchdog", self._call("control", "setWatchdog", self.settings.watchdog_hz))
-        self._checked("setTcp", self._call("control", "setTcp", self._tcp.tolist()))
+        self._checked("setTcp", self._call("control", "setTcp", [0.0] * 6))
         if self._payload is not None:
             self._checked("setPayload", self._call("control", "setPayload", *self._payload))
 
@@ -484,21 +484,10 @@ class URRobot:
             self._call("control", command, self.settings.stop_deceleration, False)
 
     # ------------------------------------------------------------------ set-up and kinematics
-    def set_tcp(self, T_flange_tcp: Array) -> None:
-        tcp = transform_pose(T_flange_tcp, 0.001)
-        self._checked("setTcp", self._call("control", "setTcp", tcp.tolist()))
-        self._tcp = tcp
-
     def set_payload(self, mass_kg: float, cog_mm: Sequence[float] | Array) -> None:
         payload = (float(mass_kg), [float(c) / 1000.0 for c in cog_mm])
         self._checked("setPayload", self._call("control", "setPayload", *payload))
         self._payload = payload
-
-    def reachable(self, T_base_tool: Array) -> bool:
-        pose = transform_pose(T_base_tool, 0.001).tolist()
-        with self._lock:
-            near = self._status()["q"]
-            return bool(self._call("control", "getInverseKinematicsHasSolution", pose, near))
 
     def inverse_kinematics(self, T_base_tool: Array, near: Sequence[float] | None = None) -> Array | None:
         """Joints for the TCP at this pose nearest `near` (default: the current joints), or None."""

@@ -69,25 +69,19 @@ def test_moves_reach_their_targets_and_take_the_profile_time(cell) -> None:
 
 def test_tcp_payload_and_kinematics_through_the_controller(cell) -> None:
     robot, sim = cell
-    flange = robot.tcp_pose()
-    tool = np.eye(4)
-    tool[2, 3] = 150.0
-    robot.set_tcp(tool)
     robot.set_payload(1.2, [0.0, 0.0, 60.0])
-    wait_until(lambda: abs(robot.tcp_pose()[2, 3] - (flange @ tool)[2, 3]) < 1e-6, what="the TCP offset to apply")
-    state = sim.state()
-    assert state["tcp_offset"][2] == pytest.approx(0.15) and state["payload_kg"] == pytest.approx(1.2)
+    wait_until(lambda: sim.state()["payload_kg"] == pytest.approx(1.2), what="the payload to apply")
+    assert sim.state()["tcp_offset"] == [0.0] * 6  # the cell plans flange poses: the controller's TCP is the flange
     near = robot.joints()
     goal = robot.tcp_pose()
     goal[:3, 3] += [50.0, 50.0, -100.0]
-    assert robot.reachable(goal)
     solution = robot.inverse_kinematics(goal, near)
     assert solution is not None and np.max(np.abs(solution - near)) < 0.5
-    assert np.allclose(robot.forward_kinematics(solution), goal, atol=1e-3)  # the active TCP's pose at those joints
+    assert np.allclose(robot.forward_kinematics(solution), goal, atol=1e-3)  # the flange's pose at those joints
     assert not np.allclose(robot.forward_kinematics(near), goal, atol=1.0)
     far = goal.copy()
     far[0, 3] = 4000.0
-    assert not robot.reachable(far) and robot.inverse_kinematics(far) is None
+    assert robot.inverse_kinematics(far) is None
 
 
 def test_an_unreachable_move_is_refused_and_the_arm_stays_usable(cell) -> None:

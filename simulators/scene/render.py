@@ -29,7 +29,6 @@ OUTSIDE_ALBEDO = 0.18
 HEAD_ALBEDO = 0.07
 SHAFT_ALBEDO = 0.92
 TEXTURE_PX_PER_MM = 2.0
-MARKER_PX_PER_MM = 12.0
 MARKER_QUIET_ZONE = 0.25  # white border around the marker, as a fraction of its side
 BOARD_ALBEDO = (0.06, 0.88)  # black and white squares of a matte print
 

@@ -138,7 +138,7 @@ class CellController:
                 heartbeat_timeout_s=devices.plc.heartbeat_timeout_s,
             )
         )
-        self.robot = URRobot(devices.robot.host)
+        self.robot = URRobot(devices.robot.host, model=devices.robot.model)
         self.camera = open_camera(config)
         policies = config.file.policies
         self.zones = LineZones(

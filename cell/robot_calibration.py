@@ -41,7 +41,7 @@ class Capture:
 def cell_devices(config: CellConfig) -> Iterator[PickCycle]:
     """The robot and the camera of cell.yaml, connected, the camera set up as for production and the arm
     backed out to transit height; the PLC is not asked (the cell's daemon must not be running)."""
-    robot = URRobot(config.file.devices.robot.host)
+    robot = URRobot(config.file.devices.robot.host, model=config.file.devices.robot.model)
     camera = open_camera(config)
     try:
         robot.connect()

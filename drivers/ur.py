@@ -80,9 +80,11 @@ class URSettings:
 
 
 class URRobot:
-    def __init__(self, host: str, settings: URSettings = URSettings()) -> None:
+    def __init__(self, host: str, settings: URSettings = URSettings(), model: str | None = None) -> None:
+        """`model` (ur3e, ur5e, ur10e, ur16e): the arm the cell is planned for; connecting to another fails."""
         self.host = host
         self.settings = settings
+        self.model = model
         self.device = f"UR at {host}"
         self._lock = threading.RLock()
         self._process: subprocess.Popen | None = None
@@ -116,12 +118,24 @@ class URRobot:
                     raise
                 time.sleep(delay)
                 delay = min(delay * 2, self.settings.backoff_max_s)
+        self._check_model()
         self._wait_program()
         self._configure_program()
         if self._kicker is None or not self._kicker.is_alive():
             self._kicker = threading.Thread(target=self._kick, name="ur-watchdog", daemon=True)
             self._kicker.start()
         log.info("robot_connected", host=self.host)
+
+    def _check_model(self) -> None:
+        """The cell's reach, walls and speeds are planned for one arm: another one must not run them."""
+        if self.model is None:
+            return
+        reported = str(self._call("dashboard", "getRobotModel")).strip()
+        if reported.upper() != self.model.removesuffix("e").upper():
+            self.close()
+            raise DeviceError(
+                self.device, f"the controller reports a {reported} arm, the cell is configured for a {self.model}"
+            )
 
     def _start_link(self) -> None:
         self._end_link()

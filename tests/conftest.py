@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from simulators.scene.render import Optics, Renderer
+from simulators.scene.lenses import CLOSE_OPTICS, WIDE_OPTICS
+from simulators.scene.render import Renderer
 from tests.sims import TWIN_GROUP
 from vision.camera import CameraModel
 from vision.config import load_camera, load_recipes
@@ -47,9 +48,9 @@ def wide_camera() -> CameraModel:
 
 @pytest.fixture(scope="session")
 def close_renderer(close_camera: CameraModel) -> Renderer:
-    return Renderer(close_camera, Optics(f_number=11.0, focus_distance_mm=300.0))
+    return Renderer(close_camera, CLOSE_OPTICS)
 
 
 @pytest.fixture(scope="session")
 def wide_renderer(wide_camera: CameraModel) -> Renderer:
-    return Renderer(wide_camera, Optics(f_number=11.0, focus_distance_mm=250.0))
+    return Renderer(wide_camera, WIDE_OPTICS)

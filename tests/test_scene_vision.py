@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
+from simulators.scene.lenses import FIRST_DISTANCE_MM
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet, make_pin
 from vision.errors import VisionError
@@ -93,7 +94,7 @@ def test_a_marker_in_a_close_up_is_not_a_pin(close_renderer, close_camera, book)
 def test_overview_finds_wickets_and_assigns_their_own_pins(wide_renderer, wide_camera, book) -> None:
     pallet = generate_pallet([book.by_name("s1-mini")], seed=21, layers=2)
     wicket = top_layer_wickets(pallet)[6]
-    result = wide_renderer.render(pallet, view_over(wicket.marker_center, 650.0), seed=2)
+    result = wide_renderer.render(pallet, view_over(wicket.marker_center, FIRST_DISTANCE_MM), seed=2)
     search = find_wickets(result.image, wide_camera, book)
     assert len(search.wickets) >= 2
     truths = result.truth["wickets"]
@@ -126,7 +127,9 @@ def test_foreign_pin_below_in_region_is_never_assigned(wide_renderer, wide_camer
     own = wicket.pins[0]
     pallet = _moved_pin(pallet, wicket.index, +1, own.top_center + np.array([0.0, 0.0, -500.0]))
     foreign = make_pin(recipe, own.top_center + np.array([4.0, 3.0, -80.0]), np.array([0.0, 0.0, 1.0]))
-    result = wide_renderer.render(pallet, view_over(wicket.marker_center, 650.0), seed=3, extra_pins=(foreign,))
+    result = wide_renderer.render(
+        pallet, view_over(wicket.marker_center, FIRST_DISTANCE_MM), seed=3, extra_pins=(foreign,)
+    )
     search = find_wickets(result.image, wide_camera, book)
     mine = [
         w
@@ -149,7 +152,9 @@ def test_two_equal_candidates_are_reported_ambiguous(wide_renderer, wide_camera,
     x_dir = wicket.T_pallet_marker[:3, 0]
     pallet = _moved_pin(pallet, wicket.index, +1, nominal + 12.0 * x_dir)
     twin = make_pin(recipe, nominal - 12.0 * x_dir, wicket.T_pallet_marker[:3, 2])
-    result = wide_renderer.render(pallet, view_over(wicket.marker_center, 650.0), seed=4, extra_pins=(twin,))
+    result = wide_renderer.render(
+        pallet, view_over(wicket.marker_center, FIRST_DISTANCE_MM), seed=4, extra_pins=(twin,)
+    )
     search = find_wickets(result.image, wide_camera, book)
     centre = np.array(result.truth["wickets"][0]["marker_center_mm"])
     assert not [w for w in search.wickets if np.linalg.norm(w.marker.center_mm - centre) < 10]
@@ -218,7 +223,7 @@ def test_a_dark_region_that_could_hide_the_own_pin_makes_the_wicket_ambiguous(wi
     recipe = book.by_name("s4-medium")
     pallet = generate_pallet([recipe], seed=5, layers=1)
     wicket = pallet.wickets[0]
-    result = wide_renderer.render(pallet, view_over(wicket.marker_center, 650.0), seed=3)
+    result = wide_renderer.render(pallet, view_over(wicket.marker_center, FIRST_DISTANCE_MM), seed=3)
     centre = np.array(result.truth["wickets"][0]["marker_center_mm"])
     before = find_wickets(result.image, wide_camera, book)
     mine = [w for w in before.wickets if np.linalg.norm(w.marker.center_mm - centre) < 10]

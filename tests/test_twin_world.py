@@ -9,7 +9,8 @@ import pytest
 
 from simulators.bench.scenes import with_pin_tilt
 from simulators.cell.world import CellWorld
-from simulators.scene.render import Optics, Renderer
+from simulators.scene.lenses import WIDE_OPTICS
+from simulators.scene.render import Renderer
 from simulators.scene.world import Chessboard, generate_pallet
 from vision.camera_calibration import chessboard_corners
 from vision.config import WIDE_CAMERA, load_camera
@@ -126,9 +127,7 @@ def test_a_board_laid_in_the_cell_is_seen_where_it_lies(world) -> None:
     assert world.visible.boards[0].T_pallet_board is T_pallet_board
     camera = load_camera(WIDE_CAMERA)
     T_pallet_camera = look_at([580.0, 350.0, 720.0], [560.0, 370.0, 420.0])
-    image = (
-        Renderer(camera, Optics(f_number=11.0, focus_distance_mm=250.0)).render(world.visible, T_pallet_camera).image
-    )
+    image = Renderer(camera, WIDE_OPTICS).render(world.visible, T_pallet_camera).image
     cols, rows = board.pattern
     xs, ys = np.meshgrid(np.arange(cols) * 20.0, np.arange(rows) * 20.0)
     grid = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)

@@ -15,6 +15,7 @@ from drivers import ur_link
 from drivers.errors import (
     CommandRefused,
     DeviceConnectionError,
+    DeviceError,
     DeviceTimeout,
     EmergencyStop,
     GripError,
@@ -363,6 +364,20 @@ def test_slow_dashboard_replies_fail_the_connection_clearly() -> None:
         with pytest.raises(DeviceConnectionError, match="cannot connect"):
             robot.connect()
         sim.fault("dashboard_delay", seconds=0.0)
+        robot.connect()
+        try:
+            assert robot.safety().ready
+        finally:
+            robot.close()
+
+
+def test_an_arm_of_another_model_than_configured_is_refused() -> None:
+    with ur_simulator(speedup=10.0) as (host, sim):  # the simulator's arm is a UR10e
+        planned_for_a_ur5e = URRobot(host, URSettings(connect_attempts=1), model="ur5e")
+        with pytest.raises(DeviceError, match="reports a UR10 arm, the cell is configured for a ur5e"):
+            planned_for_a_ur5e.connect()
+        assert not planned_for_a_ur5e.connected
+        robot = URRobot(host, URSettings(connect_attempts=1), model="ur10e")
         robot.connect()
         try:
             assert robot.safety().ready

@@ -5,6 +5,7 @@ Every file is validated on load; an error names the file, the key and what was e
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -18,10 +19,19 @@ from vision.errors import ConfigError, RecipeError
 from vision.recipes import MarkerSpec, PinLayout, PinSpec, Recipe, RecipeBook, WicketSize
 
 _DIST_LENGTHS = (4, 5, 8, 12, 14)
-SHIPPED_RECIPES = Path(__file__).resolve().parents[1] / "recipes"
-SHIPPED_CAMERAS = Path(__file__).resolve().parents[1] / "config"
-WIDE_CAMERA = SHIPPED_CAMERAS / "camera-8mm.yaml"  # quadrant shots from the first capture distance
-CLOSE_CAMERA = SHIPPED_CAMERAS / "camera-12mm.yaml"  # close-ups from the second capture distance
+
+
+def shipped(folder: str) -> Path:
+    """A folder of the files shipped with the project: beside the packages in a source tree (or an
+    editable install), else where a wheel installs them (pyproject.toml's data-files)."""
+    source = Path(__file__).resolve().parents[1] / folder
+    return source if source.is_dir() else Path(sys.prefix) / "share" / "wicket-cell" / folder
+
+
+SHIPPED_RECIPES = shipped("recipes")
+SHIPPED_CONFIG = shipped("config")
+WIDE_CAMERA = SHIPPED_CONFIG / "camera-8mm.yaml"  # quadrant shots from the first capture distance
+CLOSE_CAMERA = SHIPPED_CONFIG / "camera-12mm.yaml"  # close-ups from the second capture distance
 
 
 class _Strict(BaseModel):

@@ -22,9 +22,6 @@ class Subcommand:
 SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("demo",), "simulators.cell.demo", "the cell controller empties a simulated pallet on the digital twin"),
     Subcommand(
-        ("demo", "vision"), "simulators.demo", "render a simulated pallet, find its wickets and compare with the truth"
-    ),
-    Subcommand(
         ("run",), "cell.daemon", "run the cell controller as a service (journal, HTTP status and metrics, systemd)"
     ),
     Subcommand(("status",), "cell.cli.status", "the running cell's state, alarm, counters and last cycle"),

@@ -18,7 +18,8 @@ import numpy as np
 
 from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
 from simulators.bench.tables import markdown, mm
-from simulators.scene.render import HARSH, Nuisances, Optics, Renderer
+from simulators.scene.lenses import CLOSE_OPTICS, FIRST_DISTANCE_MM, SECOND_DISTANCE_MM, WIDE_OPTICS
+from simulators.scene.render import HARSH, Nuisances, Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet
 from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
@@ -26,8 +27,6 @@ from vision.pins import measure_pins
 from vision.stats import error_summary
 from vision.wickets import find_wickets
 
-FIRST_DISTANCE_MM = 650.0
-SECOND_DISTANCE_MM = 300.0
 THETAS_DEG = (0.0, 10.0, 28.0, 45.0, 67.0, 80.0)
 MOTIONS = ("z", "x", "xy", "xyz", "shadow")
 MOTION_TILT_DEG = 28.0
@@ -67,7 +66,7 @@ def _summary(errors: list[np.ndarray]) -> dict:
 def first_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
     camera = load_camera(WIDE_CAMERA)
     book = load_recipes(SHIPPED_RECIPES)
-    renderer = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=250.0), nuisances)
+    renderer = Renderer(camera, WIDE_OPTICS, nuisances)
     rng = np.random.default_rng(seed0)
     results: dict[str, dict] = {}
     for v_index, variation in enumerate(MOTIONS):
@@ -154,7 +153,7 @@ def second_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
     """Per tilt, the pin anywhere within +-20 mm of the image centre and +-20 mm in distance."""
     camera = load_camera(CLOSE_CAMERA)
     recipe = load_recipes(SHIPPED_RECIPES).by_name("s4-medium")
-    renderer = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=SECOND_DISTANCE_MM), nuisances)
+    renderer = Renderer(camera, CLOSE_OPTICS, nuisances)
     results = {}
     for theta in THETAS_DEG:
         row = _close_up_errors(camera, recipe, renderer, nuisances, theta, "xyz", samples, seed0 + int(theta) * 1000)
@@ -171,7 +170,7 @@ def second_distance_motions(samples: int, nuisances: Nuisances, seed0: int) -> d
     """The thesis' test 4: one tilt (28 deg), the camera moved in z, x, xy, xyz (+-20 mm) and under shadow."""
     camera = load_camera(CLOSE_CAMERA)
     recipe = load_recipes(SHIPPED_RECIPES).by_name("s4-medium")
-    renderer = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=SECOND_DISTANCE_MM), nuisances)
+    renderer = Renderer(camera, CLOSE_OPTICS, nuisances)
     return {
         variation: _close_up_errors(
             camera, recipe, renderer, nuisances, MOTION_TILT_DEG, variation, samples, seed0 + 7919 * index

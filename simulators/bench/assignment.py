@@ -27,7 +27,8 @@ import numpy as np
 
 from simulators.bench.scenes import top_layer_wickets
 from simulators.bench.tables import markdown
-from simulators.scene.render import Optics, Renderer
+from simulators.scene.lenses import WIDE_OPTICS
+from simulators.scene.render import Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import HEADER_MARGIN_MM, Pallet, Pin, Wicket, generate_pallet, make_pin
 from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
@@ -176,7 +177,7 @@ def _check(index: int, kind: str, seed0: int) -> Outcome:
     """Render one pallet of this kind and check every complete wicket the vision reports."""
     book = load_recipes(SHIPPED_RECIPES)
     camera = load_camera(WIDE_CAMERA)
-    renderer = Renderer(camera, Optics(f_number=11.0, focus_distance_mm=250.0))
+    renderer = Renderer(camera, WIDE_OPTICS)
     seed = seed0 + index
     rng = np.random.default_rng([seed, 17])
     recipes = list(book.recipes)

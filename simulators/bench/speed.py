@@ -15,7 +15,8 @@ import numpy as np
 
 from simulators.bench.scenes import top_layer_wickets
 from simulators.bench.tables import markdown
-from simulators.scene.render import Optics, Renderer
+from simulators.scene.lenses import CLOSE_OPTICS, FIRST_DISTANCE_MM, WIDE_OPTICS
+from simulators.scene.render import Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet
 from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
@@ -49,13 +50,15 @@ def main(argv: list[str], prog: str) -> int:
     book = load_recipes(SHIPPED_RECIPES)
     wide = load_camera(WIDE_CAMERA)
     close = load_camera(CLOSE_CAMERA)
-    overview_renderer = Renderer(wide, Optics(f_number=11.0, focus_distance_mm=250.0))
-    closeup_renderer = Renderer(close, Optics(f_number=11.0, focus_distance_mm=300.0))
+    overview_renderer = Renderer(wide, WIDE_OPTICS)
+    closeup_renderer = Renderer(close, CLOSE_OPTICS)
     overviews, closeups = [], []
     for k in range(args.frames):
         pallet = generate_pallet(list(book.recipes), seed=args.seed + k, layers=2)
         wicket = top_layer_wickets(pallet)[0]
-        overviews.append(overview_renderer.render(pallet, view_over(wicket.marker_center, 650.0), seed=k).image)
+        overviews.append(
+            overview_renderer.render(pallet, view_over(wicket.marker_center, FIRST_DISTANCE_MM), seed=k).image
+        )
         closeups.append(closeup_renderer.render(pallet, view_over(wicket.pins[0].top_center, 300.0), seed=k).image)
     # The first call loads the compiled outline fit (or compiles it once after an install): not per frame.
     start = time.perf_counter()

@@ -14,6 +14,7 @@ import numpy as np
 
 from simulators.control import ControlServer
 from simulators.lifecycle import serve_until_terminated
+from simulators.scene.lenses import FIRST_DISTANCE_MM
 from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
 
 DEFAULT_CONTROL_PORT = 3957
@@ -26,7 +27,9 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--seed", type=int, default=7, help="pallet seed")
     parser.add_argument("--layers", type=int, default=2)
     parser.add_argument("--camera", default=str(WIDE_CAMERA), help="camera YAML (size, intrinsics, pixel size)")
-    parser.add_argument("--distance-mm", type=float, default=650.0, help="default pose: this far above the top layer")
+    parser.add_argument(
+        "--distance-mm", type=float, default=FIRST_DISTANCE_MM, help="default pose: this far above the top layer"
+    )
     parser.add_argument("--f-number", type=float, default=11.0)
     parser.add_argument("--focus-mm", type=float, default=250.0)
     parser.add_argument("--lost-ratio", type=float, default=0.0, help="share of stream packets dropped")

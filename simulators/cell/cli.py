@@ -24,6 +24,7 @@ import numpy as np
 
 from simulators.control import ControlServer
 from simulators.lifecycle import serve_until_terminated
+from simulators.scene.lenses import FIRST_DISTANCE_MM, WIDE_OPTICS
 from simulators.scene.world import Chessboard
 from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
 from vision.errors import ConfigError
@@ -100,7 +101,6 @@ def _serve(
     from simulators.camera.gige import GigECameraSimulator
     from simulators.plc.program import PlcProgram
     from simulators.plc.server import PlcSimulator
-    from simulators.scene.render import Optics
     from simulators.scene.views import quadrant_views
     from simulators.scene.world import Sticker, generate_pallet
     from simulators.ur.kinematics import forward
@@ -119,8 +119,8 @@ def _serve(
     camera = GigECameraSimulator(
         world.visible,
         load_camera(args.camera),
-        quadrant_views(world.pallet, 650.0)[0],
-        Optics(f_number=11.0, focus_distance_mm=250.0),
+        quadrant_views(world.pallet, FIRST_DISTANCE_MM)[0],
+        WIDE_OPTICS,
         scene=seen_now,
     )
     lock = threading.Lock()

@@ -17,9 +17,10 @@ import numpy as np
 
 from cell.pick import Keep, PickResult
 from simulators.cell.cli import FINGER_DELAY_S
+from vision.config import SHIPPED_CONFIG
 from vision.grip import fit_grip
 
-TWIN_CONFIG = Path(__file__).resolve().parents[2] / "config" / "cell-twin.yaml"
+TWIN_CONFIG = SHIPPED_CONFIG / "cell-twin.yaml"
 EXPOSURE_S, TRANSFER_S = 0.020, 0.016  # per capture: the real camera's exposure and a 1 Gbit/s frame transfer
 END_STATES = ("COMPLETE", "HELD", "ABORTED", "SUSPENDED", "STOPPED")
 

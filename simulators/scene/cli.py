@@ -8,6 +8,7 @@ from pathlib import Path
 
 import cv2
 
+from simulators.scene.lenses import FIRST_DISTANCE_MM, SECOND_DISTANCE_MM
 from simulators.scene.render import Nuisances, Optics, Renderer
 from simulators.scene.views import quadrant_views, view_over
 from simulators.scene.world import generate_pallet
@@ -40,7 +41,7 @@ def main(argv: list[str], prog: str) -> int:
         raise ConfigError("--layers", "", "expected at least 1 layer")
     closeups = args.shots == "closeups"
     camera = load_camera(args.camera or (CLOSE_CAMERA if closeups else WIDE_CAMERA))
-    distance = args.distance_mm or (300.0 if closeups else 650.0)
+    distance = args.distance_mm or (SECOND_DISTANCE_MM if closeups else FIRST_DISTANCE_MM)
     focus = args.focus_mm or (300.0 if closeups else 250.0)
     nuisances = Nuisances(shadow=args.shadow).scaled(args.nuisance_scale)
     renderer = Renderer(camera, Optics(f_number=args.f_number, focus_distance_mm=focus), nuisances)

@@ -1,0 +1,50 @@
+"""An installed wheel, not only the source tree, finds the recipes and camera files it ships."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+from tests.sims import ROOT
+
+
+def test_an_installed_wheel_finds_the_shipped_recipes_and_cameras(tmp_path: Path) -> None:
+    source, wheels = tmp_path / "source", tmp_path / "wheels"  # a copy: the build writes into its tree
+    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(".*", "build", "*.egg-info", "__pycache__", "tests"))
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheels), str(source)],
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
+    python = venv / "bin" / "python"
+    site = subprocess.run(
+        [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+    # The dependencies from this environment; the project itself only from the wheel.
+    Path(site, "dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n", encoding="utf-8")
+    (wheel,) = wheels.glob("wicket_cell-*.whl")
+    subprocess.run(
+        [sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps", str(wheel)],
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
+    probe = (
+        "import vision; from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes; "
+        "print(vision.__file__); print(SHIPPED_RECIPES); "
+        "print(len(load_recipes(SHIPPED_RECIPES).recipes), load_camera(WIDE_CAMERA).image_size)"
+    )
+    result = subprocess.run([str(python), "-c", probe], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert result.returncode == 0, result.stderr
+    package, recipes, loaded = result.stdout.splitlines()
+    assert Path(package).is_relative_to(venv) and Path(recipes) == venv / "share" / "wicket-cell" / "recipes"
+    assert loaded == f"{len(list((ROOT / 'recipes').glob('*.yaml')))} (1600, 1200)"

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import structlog
 
-from cell.pick import PickCycle, Shot
+from cell.pick import PickCycle, Shot, ShotKind
 from vision.annotate import draw_markers
 from vision.errors import CalibrationError
 from vision.geometry import look_at
@@ -55,7 +55,7 @@ def check_reference(cycle: PickCycle) -> ReferenceCheck:
         if (m.dictionary, m.marker_id) == (reference.dictionary, reference.id)
     ]
     if not seen:
-        cycle.report(Shot("reference", T_pallet_camera, "reference marker not seen", True, lambda: image))
+        cycle.report(Shot(ShotKind.REFERENCE, T_pallet_camera, "reference marker not seen", True, lambda: image))
         raise CalibrationError(
             f"the reference marker {reference.dictionary} id {reference.id} is not in the image "
             f"taken over where cell.yaml puts it: the camera or the hand-eye transform is far off"
@@ -68,6 +68,6 @@ def check_reference(cycle: PickCycle) -> ReferenceCheck:
     check = ReferenceCheck(
         float(np.linalg.norm(T_seen[:3, 3] - centre)), abs(turn), reference.tolerance_mm, reference.tolerance_deg
     )
-    cycle.report(Shot("reference", T_pallet_camera, str(check), not check.ok, lambda: draw_markers(image, seen)))
+    cycle.report(Shot(ShotKind.REFERENCE, T_pallet_camera, str(check), not check.ok, lambda: draw_markers(image, seen)))
     log.info("reference_checked", error_mm=round(check.error_mm, 3), error_deg=round(check.error_deg, 3), ok=check.ok)
     return check

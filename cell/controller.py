@@ -31,9 +31,9 @@ from cell.alarms import ConveyorNotReady, DiskFull, JournalError, LineNotReady, 
 from cell.calibration import ReferenceCheck, check_reference
 from cell.config import CellConfig, ConveyorNotReadyPolicy, UnsuspendPolicy
 from cell.images import ImageFolder
-from cell.journal import Journal, OpenPallet
+from cell.journal import Journal, OpenPallet, PickPhase
 from cell.packml import UnitController, Work, feed_from_plc
-from cell.pick import Keep, PickCycle, PickResult, Shot, configure_camera
+from cell.pick import DELIVERED, Keep, OutcomeKind, PickCycle, PickResult, Shot, configure_camera, failed
 from drivers.camera import Camera
 from drivers.errors import DeviceTimeout
 from drivers.gige import GigECamera
@@ -196,12 +196,12 @@ class CellController:
         under_way = open_pallet.pick_under_way if open_pallet is not None else None
         held = self.cycle.gripper.holding()
         if any(held):
-            if open_pallet is not None and under_way is not None and under_way["phase"] != "measuring":
+            if open_pallet is not None and under_way is not None and under_way["phase"] != PickPhase.MEASURING:
                 self._resume(open_pallet)
                 self._carried_pick = under_way["id"]
                 self.cycle.carry(
                     PickResult(
-                        under_way["recipe"], "", 0, grip_mm=under_way["grip_mm"], marker_mm=under_way["marker_mm"]
+                        under_way["recipe"], None, 0, grip_mm=under_way["grip_mm"], marker_mm=under_way["marker_mm"]
                     ),
                     bool(under_way["turned"]),
                 )
@@ -212,13 +212,13 @@ class CellController:
                 )
             return _unknown_in_gripper(held)
         if under_way is not None and self.journal is not None:
-            released = under_way["phase"] == "placing"
-            outcome = "delivered" if released else "failed: the cell stopped during this pick"
+            released = under_way["phase"] == PickPhase.PLACING
+            outcome = DELIVERED if released else failed("the cell stopped during this pick")
             if released and under_way["placed_seq"] == self.plc.cell.placed_seq:  # the PLC was not told yet
                 self.plc.wicket_placed()
                 log.warning("placed_at_start", pick=under_way["id"])
-            self.journal.pick_ended(under_way["id"], outcome, None, 0)
-            log.warning("pick_ended_at_start", pick=under_way["id"], outcome=outcome)
+            self.journal.pick_ended(under_way["id"], str(outcome), None, 0)
+            log.warning("pick_ended_at_start", pick=under_way["id"], outcome=str(outcome))
         return None
 
     def _resume(self, open_pallet: OpenPallet) -> None:
@@ -299,17 +299,17 @@ class CellController:
                     if self.cycle.carrying is not None:  # taken, not yet hung: its pick ends when it is
                         self._carried_pick = pick
                     else:  # this try failed; the wicket is tried again afterwards
-                        failed = PickResult(
+                        stopped = PickResult(
                             found.recipe.name,
-                            f"failed: {error}",
+                            failed(error),
                             0,
                             marker_mm=found.marker_mm.tolist(),
                             ended_s=time.monotonic(),
                         )
-                        self._journal_ended(pick, self._record(failed))
+                        self._journal_ended(pick, self._record(stopped))
                     raise
                 self._journal_ended(pick, result)
-                delivered += result.outcome == "delivered"
+                delivered += result.outcome == DELIVERED
                 if one and delivered:
                     return
             new_layer = overview.surface_z_mm is not None and overview.surface_z_mm < surface - LAYER_DROP_MM
@@ -362,10 +362,14 @@ class CellController:
         if self.keep is not None:
             self.keep(shot)
 
-    def _phase(self, phase: str, result: PickResult, turned: bool | None) -> None:
+    def _phase(self, phase: PickPhase, result: PickResult, turned: bool | None) -> None:
         if self.journal is not None and self._pick_id is not None:
             self.journal.pick_phase(
-                self._pick_id, phase, result.grip_mm, turned, self.plc.cell.placed_seq if phase == "placing" else None
+                self._pick_id,
+                phase,
+                result.grip_mm,
+                turned,
+                self.plc.cell.placed_seq if phase == PickPhase.PLACING else None,
             )
 
     def _journal_pick(self, recipe: str, marker_mm: list[float] | None, done: PickResult | None = None) -> int | None:
@@ -380,14 +384,14 @@ class CellController:
 
     def _journal_ended(self, pick: int | None, result: PickResult) -> None:
         if self.journal is not None and pick is not None:
-            cycle_s = result.ended_s - result.started_s if result.outcome == "delivered" else None
+            outcome = result.outcome or failed("the pick ended without an outcome")
             self.journal.pick_ended(
                 pick,
-                result.outcome,
-                cycle_s,
+                str(outcome),
+                result.ended_s - result.started_s if outcome == DELIVERED else None,
                 result.captures,
                 result.grip_mm,
-                result.outcome.removeprefix("failed: ") if result.outcome.startswith("failed") else None,
+                outcome.reason if outcome.kind == OutcomeKind.FAILED else None,
             )
 
     def _bottom_layer(self, surface_z_mm: float | None) -> bool:
@@ -399,13 +403,13 @@ class CellController:
         self.results.append(result)
         if self.on_result is not None:
             self.on_result(result)
-        log.info("wicket_done", recipe=result.recipe, outcome=result.outcome, captures=result.captures)
-        if result.outcome == "delivered":
+        log.info("wicket_done", recipe=result.recipe, outcome=str(result.outcome), captures=result.captures)
+        if result.outcome == DELIVERED:
             self.plc.set_status(
                 last_cycle_ds=int((result.ended_s - result.started_s) * 10) % COUNTER_MODULUS,
                 captures_last=result.captures,
             )
-        elif not result.outcome.startswith("failed"):  # skipped: not measured again on this pallet
+        elif result.outcome is not None and result.outcome.kind == OutcomeKind.SKIPPED:  # not measured again here
             self._settled.append(np.asarray(result.marker_mm))
         return result
 

@@ -29,6 +29,7 @@ import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -59,7 +60,17 @@ CREATE INDEX IF NOT EXISTS wickets_by_pallet ON wickets(pallet_id);
 ADDED_COLUMNS = (
     ("picks", "placed_seq", "INTEGER"),
 )  # (table, column, type) added to the schema since its first version
-PHASES = ("measuring", "gripping", "carrying", "placing")  # how far a pick got: what a restart finds it left at
+
+
+class PickPhase(StrEnum):
+    """How far a pick got: what a restart finds it left at."""
+
+    MEASURING = "measuring"  # from its start: nothing taken yet
+    GRIPPING = "gripping"  # the tool goes down to the pins, with the grip and its turn
+    CARRYING = "carrying"  # the grip is verified, the wicket leaves the pallet
+    PLACING = "placing"  # about to be released on the conveyor
+
+
 TIME_COLUMNS = {
     "pallets": "started_s",
     "wickets": "found_s",
@@ -284,8 +295,8 @@ class Journal:
         grip and whether it is turned half round), `carrying` once the grip is verified, `placing`
         before the release on the conveyor (with the placed_seq the PLC had: a restart tells from it
         whether the PLC was told of the placement)."""
-        if phase not in PHASES:
-            raise ValueError(f"no pick phase {phase!r}; expected one of {', '.join(PHASES)}")
+        if phase not in PickPhase._value2member_map_:
+            raise ValueError(f"no pick phase {phase!r}; expected one of {', '.join(PickPhase)}")
         self._record(
             "UPDATE picks SET phase = ?, grip_mm = COALESCE(?, grip_mm), turned = COALESCE(?, turned), "
             "placed_seq = COALESCE(?, placed_seq) WHERE id = ?",

@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import StrEnum
 from functools import partial
 from typing import Protocol, TypeVar
 
@@ -20,6 +21,7 @@ import numpy as np
 import structlog
 
 from cell.config import CellConfig, GripNotVerifiedPolicy, MarkerUnreadablePolicy, PinNotFoundPolicy
+from cell.journal import PickPhase
 from drivers.camera import Camera, CameraSettings, RingLight
 from drivers.errors import CommandRefused, DeviceTimeout, GripError
 from drivers.gripper import GripperSettings, PinGripper
@@ -54,9 +56,20 @@ class Shot:
 
 
 Keep = Callable[[Shot], None]  # hears of every capture
-PhaseHook = Callable[
-    [str, "PickResult", "bool | None"], None
-]  # a pick's phase (gripping, carrying, placing), its result, turned
+PhaseHook = Callable[[PickPhase, "PickResult", "bool | None"], None]  # a pick's phase, its result, turned
+
+
+class ShotKind(StrEnum):
+    """What a capture is taken for: the first word of its name (the journal keeps the name)."""
+
+    OVERVIEW = "overview"  # the shots over the pallet, and their re-shoots
+    WICKET = "wicket"  # the close-ups of one wicket's pins
+    REFERENCE = "reference"  # the calibration check's marker
+
+    @classmethod
+    def of(cls, name: str) -> ShotKind | None:
+        word = name.split("-", 1)[0]
+        return cls(word) if word in cls._value2member_map_ else None
 
 
 @dataclass(frozen=True)
@@ -68,10 +81,38 @@ class Found:
     pin_tops_mm: tuple[Array, Array]  # at +a, at -a
 
 
+class OutcomeKind(StrEnum):
+    DELIVERED = "delivered"  # hung on the conveyor
+    SKIPPED = "skipped"  # left on the pallet, for a reason a person can read
+    FAILED = "failed"  # the error that held or aborted the cell during this pick: tried again
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How a pick ended; written as "delivered", "skipped: <reason>" or "failed: <error>" (the journal's)."""
+
+    kind: OutcomeKind
+    reason: str = ""
+
+    def __str__(self) -> str:
+        return f"{self.kind}: {self.reason}" if self.reason else str(self.kind)
+
+
+DELIVERED = Outcome(OutcomeKind.DELIVERED)
+
+
+def skipped(reason: object) -> Outcome:
+    return Outcome(OutcomeKind.SKIPPED, str(reason))
+
+
+def failed(reason: object) -> Outcome:
+    return Outcome(OutcomeKind.FAILED, str(reason))
+
+
 @dataclass
 class PickResult:
     recipe: str
-    outcome: str  # delivered | skipped: <reason> | failed: <the error that held or aborted the cell>
+    outcome: Outcome | None  # None while the pick is under way
     captures: int
     grip_mm: list[float] | None = None
     marker_mm: list[float] | None = None  # where the wicket's marker was seen, pallet frame
@@ -353,7 +394,9 @@ class PickCycle:
         for shot, (cx, cy) in enumerate(
             ((x / 4, y / 4), (3 * x / 4, y / 4), (x / 4, 3 * y / 4), (3 * x / 4, 3 * y / 4))
         ):
-            self._search(look_at([cx, cy, height], [cx, cy, 0.0]), f"overview-{shot + 1}", found, incomplete, seen)
+            self._search(
+                look_at([cx, cy, height], [cx, cy, 0.0]), f"{ShotKind.OVERVIEW}-{shot + 1}", found, incomplete, seen
+            )
         skipped = []
         for index, (marker, reason, recipe) in enumerate(incomplete):
             if _near([f.marker_mm for f in found] + (settled or []), marker):
@@ -363,7 +406,14 @@ class PickCycle:
                 continue
             for reshoot in range(self._reshoots()):
                 over = marker + [0.0, 0.0, self.config.file.capture.first_distance_mm]
-                self._search(look_at(over, marker), f"overview-reshoot{index + 1}-{reshoot + 1}", found, [], [], marker)
+                self._search(
+                    look_at(over, marker),
+                    f"{ShotKind.OVERVIEW}-reshoot{index + 1}-{reshoot + 1}",
+                    found,
+                    [],
+                    [],
+                    marker,
+                )
                 if _near([f.marker_mm for f in found], marker):
                     break
             else:
@@ -516,17 +566,17 @@ class PickCycle:
 
     def pick(self, found: Found) -> PickResult:
         """Measure both pins, take them at once and hang the wicket on the conveyor."""
-        result = PickResult(found.recipe.name, "", 0, marker_mm=found.marker_mm.tolist())
+        result = PickResult(found.recipe.name, None, 0, marker_mm=found.marker_mm.tolist())
         start = self.captures
         self._into_pallet()
         try:
-            self._take(found, result, "wicket")
+            self._take(found, result, ShotKind.WICKET)
         except _Unreachable as error:
-            result.outcome = f"skipped: {error}"
+            result.outcome = skipped(error)
         finally:
             self._out_of_pallet()  # every way out of _take ends at transit height, or raised
             result.captures = self.captures - start
-        if result.outcome:
+        if result.outcome is not None:
             result.ended_s = time.monotonic()
             return result
         return self.deliver()
@@ -565,16 +615,16 @@ class PickCycle:
         for attempt in range(retries + 1):
             grip = self._measure(found, f"{name}-try{attempt + 1}" if attempt else name)
             if isinstance(grip, str):
-                result.outcome = f"skipped: {grip}"
+                result.outcome = skipped(grip)
                 break
             result.grip_mm = grip.point_mm.tolist()
             cleared = self._clear_grip(grip)
             if cleared is None:
-                result.outcome = "skipped: the tool would touch a pallet wall"
+                result.outcome = skipped("the tool would touch a pallet wall")
                 break
             T_pallet_tcp, turn = cleared
             if self.phase is not None:
-                self.phase("gripping", result, bool(turn[0, 0] < 0))
+                self.phase(PickPhase.GRIPPING, result, bool(turn[0, 0] < 0))
             above = T_pallet_tcp.copy()
             above[:3, 3] -= APPROACH_MM * grip.rotation[:, 2]  # back along the approach
             try:  # from the last close-up, which is over the wicket already
@@ -596,7 +646,7 @@ class PickCycle:
                 continue
             self.carrying = Carried(result, turn)  # from here whatever fails leaves a wicket to hang, not to pick again
             if self.phase is not None:
-                self.phase("carrying", result, None)
+                self.phase(PickPhase.CARRYING, result, None)
             self._payload(found.recipe.payload_kg)  # the arm carries the wicket from here: its dynamics must know
             self._straight(above)
             self._straight(self._at_transit(above))
@@ -612,9 +662,9 @@ class PickCycle:
             if carried.released:  # let go on the holders just before the cell stopped: it hangs there
                 self._payload(0.0)
                 self.zones.leave_conveyor()
-                carried.result.outcome = "delivered"
+                carried.result.outcome = DELIVERED
             else:  # it fell while the cell was held, or a person took it out
-                carried.result.outcome = "skipped: the wicket was lost from the gripper"
+                carried.result.outcome = skipped("the wicket was lost from the gripper")
             carried.result.ended_s = time.monotonic()
             return carried.result
         place = self.T_pallet_base @ self.config.T_base_place @ carried.turn  # turned grips hang turned: long side out
@@ -628,7 +678,7 @@ class PickCycle:
             self._straight(over_place)
             self._straight(place)
             if self.phase is not None:
-                self.phase("placing", carried.result, None)
+                self.phase(PickPhase.PLACING, carried.result, None)
             carried.released = True
             self.gripper.open()
             self._payload(0.0)
@@ -638,7 +688,7 @@ class PickCycle:
             raise CommandRefused("robot", f"placing on the conveyor: {error}") from error
         self.carrying = None  # only now: a stop on the way out leaves a released wicket to be counted delivered
         self.zones.leave_conveyor()
-        carried.result.outcome, carried.result.ended_s = "delivered", time.monotonic()
+        carried.result.outcome, carried.result.ended_s = DELIVERED, time.monotonic()
         return carried.result
 
     def back_out(self) -> None:
@@ -697,7 +747,7 @@ class PickCycle:
 
 def _skipped(recipe: str, why: str, marker: Array) -> PickResult:
     """A wicket skipped from the overview, without a move of its own."""
-    return PickResult(recipe, f"skipped: {why}", 0, marker_mm=marker.tolist(), ended_s=time.monotonic())
+    return PickResult(recipe, skipped(why), 0, marker_mm=marker.tolist(), ended_s=time.monotonic())
 
 
 def _near(markers: list[Array], marker: Array) -> bool:

@@ -33,11 +33,6 @@ CYCLE_BUCKETS_S = (4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 30.0, 60.0)
 CAPTURE_BUCKETS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 15.0)
 
 
-def result_kind(outcome: str) -> str:
-    """delivered, skipped or failed: the label of a pick's result."""
-    return outcome.split(":", 1)[0]
-
-
 class CellStatus:
     """What the cell reports of itself: the status document and the Prometheus registry, read live."""
 
@@ -97,7 +92,7 @@ class CellStatus:
 
     def observe(self, result: PickResult) -> None:
         """Each result the controller records."""
-        kind = result_kind(result.outcome)
+        kind = str(result.outcome.kind) if result.outcome is not None else "under way"
         self.counts[kind] = self.counts.get(kind, 0) + 1
         self.picks.labels(kind).inc()
         self.captures.observe(result.captures)

@@ -73,7 +73,7 @@ def main() -> int:
                 "found": len(found),
                 "overview_captures": overview_captures,
                 "overview_shots": overview_shots,
-                "overview_skipped": [r.outcome for r in overview.skipped],
+                "overview_skipped": [str(r.outcome) for r in overview.skipped],
                 "results": results,
                 "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")},
                 "wall_swing": swing,

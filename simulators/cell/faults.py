@@ -18,12 +18,13 @@ import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
 from cell.config import load_cell
-from cell.journal import Journal
-from cell.pick import CAMERA_RETRIES
+from cell.journal import Journal, PickPhase
+from cell.pick import CAMERA_RETRIES, ShotKind
 from simulators import netns
 from simulators.cell.run import TWIN_CONFIG
 from simulators.cell.service import CellService
@@ -31,7 +32,19 @@ from simulators.control import SimulatorControl
 from simulators.process import simulator, wait_until
 from simulators.ur.control import URControl
 
-PHASES = ("shots", "recentering", "approach", "grip", "transfer", "place")
+
+class FaultPhase(StrEnum):
+    """Where in the cycle a fault is injected, as the journal and the twin show it."""
+
+    SHOTS = "shots"  # the overview or reference shots
+    RECENTERING = "recentering"  # the close-ups of a wicket's pins
+    APPROACH = "approach"  # the tool going down to the pins
+    GRIP = "grip"  # the moment the fingers closed
+    TRANSFER = "transfer"  # the wicket carried to the conveyor
+    PLACE = "place"  # about to be released on it
+
+
+PHASES = tuple(FaultPhase)
 RESTING = ("HELD", "ABORTED", "SUSPENDED", "STOPPED", "COMPLETE", "IDLE")
 ACTING_WAIT_S = 120.0  # how long a cell still acting on a fault (ABORTING, HOLDING, ...) is waited for past the window
 STAYS_S = 3.0  # recovered: back in Execute and still there this long after
@@ -223,14 +236,16 @@ class TwinCell:
     def phase(self, journal: Journal) -> str | None:
         picks, captures = journal.rows("picks", limit=1), journal.rows("captures", limit=1)
         pick = picks[-1] if picks and picks[-1]["ended_s"] is None else None
-        if pick is not None and pick["phase"] == "placing":
-            return "place"
-        if pick is not None and pick["phase"] in ("gripping", "carrying"):
-            return "transfer" if pick["phase"] == "carrying" else "approach"
-        name = captures[-1]["name"] if captures else ""
-        if pick is not None and name.startswith("wicket"):
-            return "recentering"
-        return "shots" if name.startswith(("overview", "reference")) else None
+        if pick is not None and pick["phase"] == PickPhase.PLACING:
+            return FaultPhase.PLACE
+        if pick is not None and pick["phase"] == PickPhase.CARRYING:
+            return FaultPhase.TRANSFER
+        if pick is not None and pick["phase"] == PickPhase.GRIPPING:
+            return FaultPhase.APPROACH
+        shot = ShotKind.of(captures[-1]["name"]) if captures else None
+        if pick is not None and shot == ShotKind.WICKET:
+            return FaultPhase.RECENTERING
+        return FaultPhase.SHOTS if shot in (ShotKind.OVERVIEW, ShotKind.REFERENCE) else None
 
     def wait_phase(self, phase: str, timeout_s: float) -> str | None:
         """Until the cycle is in `phase` (grip: the moment the fingers closed); the phase seen, or None."""
@@ -246,11 +261,11 @@ class TwinCell:
                     continue
                 journal = journal or self.journal()
                 seen = self.phase(journal)
-                if phase == "grip" and seen == "approach":
+                if phase == FaultPhase.GRIP and seen == FaultPhase.APPROACH:
                     closings = len(self.truth()["grips"])
                     while time.monotonic() < deadline and len(self.truth()["grips"]) == closings:
                         time.sleep(0.01)
-                    return "grip"
+                    return FaultPhase.GRIP
                 if seen == phase:
                     return seen
                 time.sleep(0.02)

@@ -11,7 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from cell.pick import Shot
+from cell.pick import OutcomeKind, Shot
 from simulators.cell.run import PalletRun
 
 IMAGE_SCALE = 0.5  # annotated captures are kept at half size
@@ -46,7 +46,7 @@ def summary(run: PalletRun) -> str:
         f"({run.missed_within_margin} within the cell's grip margin: skipped on purpose)",
         f"grips on one pin only: {run.single_pin_grips}; closings on no pin: {run.empty_grips}",
     ]
-    reasons = [r.outcome.removeprefix("skipped: ") for r in run.results if r.outcome.startswith("skipped")]
+    reasons = [r.outcome.reason for r in run.results if r.outcome is not None and r.outcome.kind == OutcomeKind.SKIPPED]
     kinds = Counter(_kind(reason) for reason in reasons)  # one line per kind of reason
     for kind, count in kinds.most_common():
         example = next(r for r in reasons if _kind(r) == kind)
@@ -90,7 +90,7 @@ def write_report(run: PalletRun, folder: Path) -> None:
                 "seed": run.seed,
                 "pallet": run.pallet,
                 "end_state": run.end_state,
-                "results": [r.__dict__ for r in run.results],
+                "results": [{**r.__dict__, "outcome": str(r.outcome)} for r in run.results],
                 "twin_at_end": run.at_end,
                 "moves": run.moves,
             },

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cell.pick import Keep, PickResult
+from cell.pick import DELIVERED, Keep, PickResult
 from simulators.cell.cli import FINGER_DELAY_S
 from vision.config import SHIPPED_CONFIG
 from vision.grip import fit_grip
@@ -105,7 +105,7 @@ class PalletRun:
                 r.grip_attempts,
             )
             for r in self.results
-            if r.outcome == "delivered"
+            if r.outcome == DELIVERED
         ]
 
     def grip_errors_mm(self) -> np.ndarray:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from simulators.cell.twin import HOST, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator
@@ -53,7 +54,7 @@ def main() -> int:
         simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11", "--board", f"10x7:20@{LOOK_AT}"),
     ):
         work = Path(folder)
-        twin = SimulatorControl("127.0.0.1", 5600)
+        twin = SimulatorControl(HOST, TWIN_CONTROL_PORT)
         try:
             out["aside"] = twin.request("lay_board", **ASIDE)["T_pallet_board"]
             told = twin.request("truth")

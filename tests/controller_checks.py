@@ -16,6 +16,7 @@ from cell.config import load_cell
 from cell.controller import CellController
 from cell.journal import Journal
 from drivers.plc_interface import State
+from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator, wait_until
@@ -25,8 +26,8 @@ from tests.sims import ROOT
 def main() -> int:
     assert private(), "run me inside unshare -n"
     with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
-        plc = SimulatorControl("127.0.0.1", 5502)
-        twin = SimulatorControl("127.0.0.1", 5600)
+        plc = SimulatorControl(HOST, PLC_CONTROL_PORT)
+        twin = SimulatorControl(HOST, TWIN_CONTROL_PORT)
         journal = Journal(Path(tempfile.mkdtemp()) / "journal.sqlite")
         controller = CellController(load_cell(ROOT / "config" / "cell-twin.yaml"), journal=journal)
         controller.open()

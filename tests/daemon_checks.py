@@ -23,6 +23,7 @@ from pathlib import Path
 
 from cell.journal import Journal
 from simulators.cell.service import STATUS_URL, CellService
+from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator, wait_until
@@ -89,7 +90,7 @@ def check(work: Path) -> int:
     listener.start()
 
     with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
-        plc, twin = SimulatorControl("127.0.0.1", 5502), SimulatorControl("127.0.0.1", 5600)
+        plc, twin = SimulatorControl(HOST, PLC_CONTROL_PORT), SimulatorControl(HOST, TWIN_CONTROL_PORT)
         service = CellService(
             work / "state", work / "daemon.log", env={"NOTIFY_SOCKET": str(work / "notify"), "WATCHDOG_USEC": "1000000"}
         )

@@ -15,6 +15,7 @@ from cell.config import load_cell
 from cell.pick import PickCycle, configure_camera
 from drivers.gige import GigECamera
 from drivers.ur import URRobot
+from simulators.cell.twin import HOST, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator
@@ -47,7 +48,7 @@ def main() -> int:
     assert private(), "run me inside unshare -n"
     with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
         config = load_cell(ROOT / "config" / "cell-twin.yaml")
-        twin = SimulatorControl("127.0.0.1", 5600)
+        twin = SimulatorControl(HOST, TWIN_CONTROL_PORT)
         on_pallet = len(twin.request("truth")["wickets"])
         robot = URRobot("127.0.0.1")
         robot.connect()

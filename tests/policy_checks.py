@@ -21,6 +21,7 @@ import numpy as np
 from cell.config import load_cell
 from cell.controller import CellController
 from drivers.plc_interface import State
+from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator, wait_until
@@ -37,8 +38,8 @@ class Cell:
     def __init__(self, controller: CellController) -> None:
         self.controller = controller
         self.plc, self.twin, self.ur = (
-            SimulatorControl("127.0.0.1", 5502),
-            SimulatorControl("127.0.0.1", 5600),
+            SimulatorControl(HOST, PLC_CONTROL_PORT),
+            SimulatorControl(HOST, TWIN_CONTROL_PORT),
             URControl("127.0.0.1"),
         )
         self.seen: list[tuple[str, int]] = []  # (state, alarm) as the PLC saw them, each change once

@@ -19,6 +19,7 @@ from drivers.gige import GigECamera
 from drivers.gripper import PinGripper
 from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR
 from drivers.ur import URRobot
+from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator
@@ -48,7 +49,7 @@ def main() -> int:
     assert private(), "run me inside unshare -n"
     out: dict[str, object] = {}
     with simulator("cell", "--speedup", "5"):
-        twin = SimulatorControl("127.0.0.1", 5600)
+        twin = SimulatorControl(HOST, TWIN_CONTROL_PORT)
         truth = twin.request("truth")
         T_base_pallet = np.array(truth["T_base_pallet"])
         T_flange_camera = np.array(truth["T_flange_camera"])
@@ -123,7 +124,7 @@ def main() -> int:
         plc = ModbusTcpClient("127.0.0.1", port=502, timeout=2, retries=0)
         plc.connect()
         plc.write_registers(111, [ZONE_PALLET_CLEAR | ZONE_CONVEYOR_CLEAR], device_id=1)
-        SimulatorControl("127.0.0.1", 5502).request("pallet", action="arrive")
+        SimulatorControl(HOST, PLC_CONTROL_PORT).request("pallet", action="arrive")
         deadline = time.monotonic() + 15.0
         while twin.request("truth")["pallets"] < 2 and time.monotonic() < deadline:
             time.sleep(0.1)

@@ -28,6 +28,7 @@ from cell.pick import CAMERA_RETRIES, ShotKind
 from simulators import netns
 from simulators.cell.run import TWIN_CONFIG
 from simulators.cell.service import CellService
+from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
 from simulators.process import simulator, wait_until
 from simulators.ur.control import URControl
@@ -202,8 +203,8 @@ class TwinCell:
         self._twin = simulator("cell", *self.args)
         self.twin_process = self._twin.__enter__()
         self.plc, self.twin, self.ur = (
-            SimulatorControl("127.0.0.1", 5502),
-            SimulatorControl("127.0.0.1", 5600),
+            SimulatorControl(HOST, PLC_CONTROL_PORT),
+            SimulatorControl(HOST, TWIN_CONTROL_PORT),
             URControl("127.0.0.1"),
         )
         self.service.start()

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from cell.pick import DELIVERED, Keep, PickResult
-from simulators.cell.cli import FINGER_DELAY_S
+from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
+from simulators.ur.fingers import FINGER_DELAY_S
 from vision.config import SHIPPED_CONFIG
 from vision.grip import fit_grip
 
@@ -134,8 +135,8 @@ def run_pallet(
     cell_config = load_cell(config)
     with simulator("cell", "--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup)):
         plc, twin, robot = (
-            SimulatorControl("127.0.0.1", 5502),
-            SimulatorControl("127.0.0.1", 5600),
+            SimulatorControl(HOST, PLC_CONTROL_PORT),
+            SimulatorControl(HOST, TWIN_CONTROL_PORT),
             URControl("127.0.0.1"),
         )
         at_start = twin.request("truth")

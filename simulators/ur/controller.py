@@ -30,6 +30,7 @@ from drivers.ur_interface import (
     ScriptCommand,
 )
 from simulators.events import EventLog
+from simulators.ur.fingers import Fingers
 from simulators.ur.kinematics import (
     JOINT_LIMIT_RAD,
     MODELS,
@@ -82,16 +83,12 @@ class MoveRecord:
 
 @dataclass
 class FingerWorld:
-    """What the gripper's fingers find when tool output 0 closes them: which hold a pin, after how long.
-
-    A stand-in for the digital twin: when enabled, tool inputs 0 and 1 follow tool output 0.
-    """
+    """A stand-in for the digital twin's world: when enabled, the fingers closed by tool output 0 find
+    these pins (tool inputs 0 and 1), once they have travelled."""
 
     enabled: bool = False
     pins: tuple[bool, bool] = (True, True)
-    delay_s: float = 0.15  # simulated seconds from the output change to the sensors'
-    changed_at: float = 0.0
-    closed: bool = False
+    fingers: Fingers = field(default_factory=Fingers)
 
 
 @dataclass(frozen=True)
@@ -251,9 +248,8 @@ class Controller:
         if not fingers.enabled:
             return
         closed = bool(self.digital_outputs >> TOOL_SHIFT & 1)
-        if closed != fingers.closed:
-            fingers.closed, fingers.changed_at = closed, self.now()
-        if self.now() - fingers.changed_at >= fingers.delay_s:
+        fingers.fingers.valve(closed, self.now())
+        if fingers.fingers.arrived(self.now()):
             bits = sum(1 << (TOOL_SHIFT + i) for i, pin in enumerate(fingers.pins) if pin and closed)
             self.set_digital_inputs(bits, 0b11 << TOOL_SHIFT)
 

@@ -405,8 +405,8 @@ class Simulator:
         fingers = self.controller.fingers
         fingers.enabled = bool(request.get("enabled", True))
         fingers.pins = tuple(bool(p) for p in request.get("pins", fingers.pins))  # type: ignore[assignment]
-        fingers.delay_s = float(request.get("delay_s", fingers.delay_s))
-        return {"fingers": {"enabled": fingers.enabled, "pins": list(fingers.pins), "delay_s": fingers.delay_s}}
+        fingers.fingers.delay_s = float(request.get("delay_s", fingers.fingers.delay_s))
+        return {"fingers": {"enabled": fingers.enabled, "pins": list(fingers.pins), "delay_s": fingers.fingers.delay_s}}
 
     def _fault(self, request: dict) -> dict:
         name = request["name"]

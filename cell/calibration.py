@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import structlog
 
-from cell.pick import PickCycle, Shot, ShotKind
+from cell.captures import CaptureStation, Shot, ShotKind
 from vision.annotate import draw_markers
 from vision.errors import CalibrationError
 from vision.geometry import look_at
@@ -42,20 +42,20 @@ class ReferenceCheck:
         )
 
 
-def check_reference(cycle: PickCycle) -> ReferenceCheck:
+def check_reference(station: CaptureStation) -> ReferenceCheck:
     """Look at the reference marker from the second capture distance, straight down its normal."""
-    config = cycle.config
+    config = station.config
     reference = config.file.reference_marker
     T_pallet_marker = np.asarray(reference.T_pallet_marker, dtype=float)
     centre, normal = T_pallet_marker[:3, 3], T_pallet_marker[:3, 2]
-    image, T_pallet_camera = cycle.shoot(look_at(centre + config.file.capture.second_distance_mm * normal, centre))
+    image, T_pallet_camera = station.shoot(look_at(centre + config.file.capture.second_distance_mm * normal, centre))
     seen = [
         m
         for m in detect_markers(image, config.camera, None, size_mm=reference.size_mm)
         if (m.dictionary, m.marker_id) == (reference.dictionary, reference.id)
     ]
     if not seen:
-        cycle.report(Shot(ShotKind.REFERENCE, T_pallet_camera, "reference marker not seen", True, lambda: image))
+        station.report(Shot(ShotKind.REFERENCE, T_pallet_camera, "reference marker not seen", True, lambda: image))
         raise CalibrationError(
             f"the reference marker {reference.dictionary} id {reference.id} is not in the image "
             f"taken over where cell.yaml puts it: the camera or the hand-eye transform is far off"
@@ -68,6 +68,8 @@ def check_reference(cycle: PickCycle) -> ReferenceCheck:
     check = ReferenceCheck(
         float(np.linalg.norm(T_seen[:3, 3] - centre)), abs(turn), reference.tolerance_mm, reference.tolerance_deg
     )
-    cycle.report(Shot(ShotKind.REFERENCE, T_pallet_camera, str(check), not check.ok, lambda: draw_markers(image, seen)))
+    station.report(
+        Shot(ShotKind.REFERENCE, T_pallet_camera, str(check), not check.ok, lambda: draw_markers(image, seen))
+    )
     log.info("reference_checked", error_mm=round(check.error_mm, 3), error_deg=round(check.error_deg, 3), ok=check.ok)
     return check

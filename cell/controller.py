@@ -29,11 +29,13 @@ import structlog
 
 from cell.alarms import ConveyorNotReady, DiskFull, JournalError, LineNotReady, PalletGone, WicketInGripper
 from cell.calibration import ReferenceCheck, check_reference
+from cell.captures import Keep, Shot, configure_camera
 from cell.config import CellConfig, ConveyorNotReadyPolicy, UnsuspendPolicy
 from cell.images import ImageFolder
 from cell.journal import Journal, OpenPallet, PickPhase
 from cell.packml import UnitController, Work, feed_from_plc
-from cell.pick import DELIVERED, Keep, OutcomeKind, PickCycle, PickResult, Shot, configure_camera, failed
+from cell.pick import PickCycle
+from cell.results import DELIVERED, OutcomeKind, PickResult, failed
 from drivers.camera import Camera
 from drivers.errors import DeviceTimeout
 from drivers.gige import GigECamera
@@ -253,7 +255,7 @@ class CellController:
         if carried is None:
             self.cycle.carry_nothing()
         configure_camera(self.camera, self.config)
-        self.reference = reference = check_reference(self.cycle)
+        self.reference = reference = check_reference(self.cycle.station)
         if not reference.ok:
             if self.unit.mode == Mode.PRODUCTION:
                 raise CalibrationError(f"{self.reference}: Production refused; calibrate in Maintenance")

@@ -25,7 +25,7 @@ from cell.controller import CellController
 from cell.images import ImageFolder
 from cell.journal import Journal
 from cell.packml import UnitController
-from cell.pick import PickResult
+from cell.results import PickResult
 from drivers.plc_interface import State
 
 log = structlog.get_logger("cell.status")

@@ -11,8 +11,9 @@ from __future__ import annotations
 import json
 import sys
 
+from cell.captures import configure_camera
 from cell.config import load_cell
-from cell.pick import PickCycle, configure_camera
+from cell.pick import PickCycle
 from drivers.gige import GigECamera
 from drivers.ur import URRobot
 from simulators.cell.twin import HOST, TWIN_CONTROL_PORT
@@ -33,12 +34,13 @@ def wall_swing(cycle: PickCycle, robot: URRobot, twin: SimulatorControl) -> dict
     """The cycle's moves from the one close-up to the other, and what the twin saw touch."""
     config = cycle.config
     camera_at = [
-        cycle.T_pallet_base @ robot.forward_kinematics(q) @ config.T_tool_camera for q in (SWING_FROM_Q, SWING_TO_Q)
+        cycle.motion.T_pallet_base @ robot.forward_kinematics(q) @ config.T_tool_camera
+        for q in (SWING_FROM_Q, SWING_TO_Q)
     ]
     ur = URControl("127.0.0.1")
-    cycle.capture_from(camera_at[0])
+    cycle.station.capture_from(camera_at[0])
     before = len(ur.moves())
-    cycle.capture_from(camera_at[1])
+    cycle.station.capture_from(camera_at[1])
     commands = [m["command"] for m in ur.moves()[before:]]
     ur.close()
     return {"commands": commands, "touches": list(twin.request("truth")["collisions"])}
@@ -59,7 +61,7 @@ def main() -> int:
             cycle = PickCycle(config, robot, camera, keep=lambda shot: kept.append(shot.name))
             configure_camera(camera, config)
             overview = cycle.overview(LAYER_TOP_MM)
-            found, overview_captures, overview_shots = overview.found, cycle.captures, list(kept)
+            found, overview_captures, overview_shots = overview.found, cycle.station.captures, list(kept)
             results = [cycle.pick(f).__dict__ for f in found]
             truth = twin.request("truth")
             swing = wall_swing(cycle, robot, twin)

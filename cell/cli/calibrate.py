@@ -99,9 +99,9 @@ def _image_distance(args: argparse.Namespace) -> int:
         if args.from_mm is not None and args.look_at is None:
             raise CalibrationError("--from-mm goes with --look-at: without it the run starts where the arm stands")
         config = load_cell(args.config)
-        with cell_devices(config) as cycle:
-            start = start_pose(cycle, args.look_at, args.from_mm or config.file.capture.second_distance_mm)
-            shots = along_axis(cycle, start, args.step_mm, args.images)
+        with cell_devices(config) as station:
+            start = start_pose(station, args.look_at, args.from_mm or config.file.capture.second_distance_mm)
+            shots = along_axis(station, start, args.step_mm, args.images)
         names, images, z = [c.name for c, _ in shots], [c.image for c, _ in shots], [t for _, t in shots]
         if args.save:
             print(
@@ -312,10 +312,10 @@ def _hand_eye(args: argparse.Namespace) -> int:
             )
         config = load_cell(args.config)
         camera = _camera_model(args, config) or config.camera
-        with cell_devices(config) as cycle:
-            start = start_pose(cycle, args.look_at, args.distance_mm)
+        with cell_devices(config) as station:
+            start = start_pose(station, args.look_at, args.distance_mm)
             captures, boards, unused = around_board(
-                cycle, camera, board, start, args.distance_mm, args.tilt_deg, args.views
+                station, camera, board, start, args.distance_mm, args.tilt_deg, args.views
             )
         flanges, names = [c.T_base_flange for c in captures], [c.name for c in captures]
         if args.save:
@@ -457,8 +457,8 @@ def _check(args: argparse.Namespace) -> int:
             load_hand_eye(args.hand_eye) if args.hand_eye else config.T_tool_camera,
             config.recipes,
         )
-    with cell_devices(config) as cycle:
-        check = check_reference(cycle)
+    with cell_devices(config) as station:
+        check = check_reference(station)
     if args.json:
         print(json.dumps({**asdict(check), "ok": check.ok}))
     else:

@@ -22,9 +22,9 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
+from cell.captures import CAMERA_RETRIES, ShotKind
 from cell.config import load_cell
 from cell.journal import Journal, PickPhase
-from cell.pick import CAMERA_RETRIES, ShotKind
 from simulators import netns
 from simulators.cell.run import TWIN_CONFIG
 from simulators.cell.service import CellService

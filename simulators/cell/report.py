@@ -11,7 +11,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from cell.pick import OutcomeKind, Shot
+from cell.captures import Shot
+from cell.results import OutcomeKind
 from simulators.cell.run import PalletRun
 
 IMAGE_SCALE = 0.5  # annotated captures are kept at half size

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cell.pick import DELIVERED, Keep, PickResult
+from cell.captures import Keep
+from cell.results import DELIVERED, PickResult
 from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from simulators.ur.fingers import FINGER_DELAY_S
 from vision.config import SHIPPED_CONFIG
@@ -164,8 +165,8 @@ def run_pallet(
         at_end,
         list(controller.results),
         moves,
-        controller.cycle.vision_s,
-        controller.cycle.captures,
+        controller.cycle.station.vision_s,
+        controller.cycle.station.captures,
         time.monotonic() - started,
         cell_config.file.gripper.planned_tolerances,
         realtime,

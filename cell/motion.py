@@ -1,0 +1,167 @@
+"""Moving the tool in the cell without touching it: joint solutions in one working configuration,
+joint moves inside the walls checked off them, straight lines, transits between zones at transit
+height. Poses are planned in the pallet frame and sent in the base frame; the robot's TCP is its
+flange, the tool (the gripping point) is cell.yaml's `gripper.T_flange_tcp` from it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import structlog
+
+from cell.config import CellConfig
+from drivers.errors import CommandRefused
+from drivers.robot import Robot
+from vision.geometry import Array, apply_transform, invert_transform, rot_z
+
+log = structlog.get_logger("cell.motion")
+WORKING_CONFIGURATION_RAD = (-np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2)  # shoulder, elbow, wrist 1, wrist 2
+PATH_CHECKS = 10  # points along a joint move inside the walls whose tool pose is checked off the walls
+WALL_MARGIN_MM = 20.0  # the flange, the camera and the gripping point keep this far from a wall
+
+
+class Unreachable(Exception):
+    """A planned pose the arm cannot reach: the wicket is skipped, not forced."""
+
+
+class Motion:
+    def __init__(self, config: CellConfig, robot: Robot) -> None:
+        self.config = config
+        self.robot = robot
+        self.T_flange_tcp = np.asarray(config.file.gripper.T_flange_tcp, dtype=float)
+        self.T_pallet_base = invert_transform(config.T_base_pallet)
+
+    def tool_pose(self) -> Array:
+        """Where the tool is now, pallet frame."""
+        return self.T_pallet_base @ self.robot.tcp_pose() @ self.T_flange_tcp
+
+    def at_transit(self, T_pallet_tcp: Array) -> Array:
+        """The same tool pose lifted to the height at which it may cross the walls."""
+        lifted = T_pallet_tcp.copy()
+        lifted[2, 3] = max(lifted[2, 3], self.config.file.pallet.transit_z_mm)
+        return lifted
+
+    def go_to(self, T_base_flange: Array) -> None:
+        """The flange there: across at transit height from outside the walls, checked inside them."""
+        (self.transit if self._away() else self.within_pallet)(T_base_flange)
+
+    def move_flange(self, T_base_flange: Array) -> None:
+        self.move_joints(self.joints_for(T_base_flange))
+
+    def move_joints(self, joints: Array) -> None:
+        speeds = self.config.file.speeds
+        self.robot.move_joints(joints, speeds.joint_rad_s, speeds.joint_rad_s2)
+
+    def move_tool(self, T_pallet_tcp: Array) -> None:
+        self.move_flange(self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp))
+
+    def joints_for(self, T_base_flange: Array) -> Array:
+        """The joints of a joint move, always in the cell's working configuration (elbow up, wrist down), so
+        that no move flips the arm through its other branches (a flip sweeps the links wide, through the
+        conveyor or a wall). The solution is asked for near that configuration turned toward the goal,
+        with the last wrist as it is or half a turn round (the branches differ there by half a turn);
+        the one nearest the working configuration is taken."""
+        current = self.robot.joints()
+        # A UR's arm in this configuration reaches out opposite the base joint's zero (14 deg off at the
+        # UR10e's shoulder offset: near enough). The base stays within +-180 deg, so it swings back the
+        # way it came and never winds up: the cell is laid out so that no swing crosses 180 deg.
+        base = (np.arctan2(T_base_flange[1, 3], T_base_flange[0, 3]) + 2 * np.pi) % (2 * np.pi) - np.pi
+        solutions = [
+            q
+            for q in (
+                self.robot.inverse_kinematics(T_base_flange, [base, *WORKING_CONFIGURATION_RAD, current[5] + turn])
+                for turn in (0.0, np.pi, -np.pi)
+            )
+            if q is not None
+        ]
+        if not solutions:
+            raise Unreachable("the pose is out of the arm's reach")
+        return min(
+            solutions,
+            key=lambda q: (round(float(np.max(np.abs(q[1:5] - WORKING_CONFIGURATION_RAD))), 1), abs(q[5] - current[5])),
+        )
+
+    def within_pallet(self, T_base_flange: Array) -> None:
+        """A joint move between two poses inside the walls. A joint move is a straight line in joint
+        space; down between the walls a wrist turning through it can swing the tool into a wall, so the
+        line is checked (the controller's kinematics at points along it) and, when it is not clear,
+        the tool goes up to transit height, across there, and straight down."""
+        start, joints = self.robot.joints(), self.joints_for(T_base_flange)
+        clear = all(
+            self.off_walls(
+                self.T_pallet_base @ self.robot.forward_kinematics(start + share * (joints - start)) @ self.T_flange_tcp
+            )
+            for share in np.linspace(0.0, 1.0, PATH_CHECKS + 2)[1:-1]
+        )
+        if clear:
+            self.move_joints(joints)
+            return
+        log.info("by_way_of_transit_height")
+        goal = self.T_pallet_base @ T_base_flange @ self.T_flange_tcp
+        self.straight(self.at_transit(self.tool_pose()))
+        self.move_tool(self.at_transit(goal))
+        self.straight(goal)
+
+    def straight(self, T_pallet_tcp: Array) -> None:
+        """A straight line of the tool (into and out of the pallet, onto and off the holders)."""
+        speeds = self.config.file.speeds
+        try:
+            self.robot.move_linear(
+                self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp),
+                speeds.linear_mm_s,
+                speeds.linear_mm_s2,
+            )
+        except CommandRefused as refusal:
+            raise Unreachable(f"a straight move was refused: {refusal}") from refusal
+
+    def transit(self, T_base_flange: Array) -> None:
+        """Cross between zones at transit height: by way of a pose halfway round the base, at the larger
+        of the two radii, then the goal lifted to transit height, then the goal, so that the joint moves
+        do not sweep the tool low through what lies between."""
+        start = self.robot.tcp_pose()  # the robot's TCP is its flange
+        transit_z = (self.config.T_base_pallet @ [0.0, 0.0, self.config.file.pallet.transit_z_mm, 1.0])[2]
+        a0, a1 = (np.arctan2(t[1, 3], t[0, 3]) for t in (start, T_base_flange))
+        turn = (a1 - a0 + np.pi) % (2 * np.pi) - np.pi
+        radius = max(np.hypot(start[0, 3], start[1, 3]), np.hypot(T_base_flange[0, 3], T_base_flange[1, 3]))
+        middle = a0 + turn / 2
+        lifted = T_base_flange.copy()
+        # the gripping point at transit height
+        lifted[2, 3] += max(0.0, transit_z - (T_base_flange @ self.T_flange_tcp)[2, 3])
+        via = lifted.copy()
+        via[:3, 3] = [radius * np.cos(middle), radius * np.sin(middle), max(start[2, 3], lifted[2, 3])]
+        via[:3, :3] = rot_z(turn / 2) @ start[:3, :3]
+        for pose in (via, lifted, T_base_flange):
+            self.move_flange(pose)
+
+    def back_out(self) -> None:
+        """Lift the tool straight up to transit height if it is below it (after a restart, a stop or a
+        hold the arm may stand anywhere: down at the pins, on the holders), so the next joint move
+        sweeps nothing."""
+        T_pallet_tcp = self.tool_pose()
+        if T_pallet_tcp[2, 3] < self.config.file.pallet.transit_z_mm - 1.0:
+            log.info("backing_out", z_mm=round(float(T_pallet_tcp[2, 3]), 1))
+            try:
+                self.straight(self.at_transit(T_pallet_tcp))
+            except Unreachable as error:
+                raise CommandRefused("robot", f"backing out to transit height: {error}") from error
+
+    def payload(self, wicket_kg: float) -> None:
+        """The payload the arm carries: the gripper, and a wicket held at the gripping point."""
+        g = self.config.file.gripper
+        total = g.mass_kg + wicket_kg
+        self.robot.set_payload(total, (g.mass_kg * np.asarray(g.cog_mm) + wicket_kg * self.T_flange_tcp[:3, 3]) / total)
+
+    def off_walls(self, T_pallet_tcp: Array) -> bool:
+        """The tool's flange, camera and gripping point inside the walls or above them."""
+        pallet = self.config.file.pallet
+        flange = T_pallet_tcp @ invert_transform(self.T_flange_tcp)
+        points = [T_pallet_tcp[:3, 3], flange[:3, 3], apply_transform(flange, self.config.T_tool_camera[:3, 3])]
+        x, y = pallet.inner_mm
+        m = WALL_MARGIN_MM
+        return all(p[2] > pallet.wall_height_mm + m or (m < p[0] < x - m and m < p[1] < y - m) for p in points)
+
+    def _away(self) -> bool:
+        """Whether the flange is outside the pallet's walls (over the conveyor, or beside the cell)."""
+        x, y, _ = apply_transform(self.T_pallet_base @ self.robot.tcp_pose(), np.zeros(3))
+        inner_x, inner_y = self.config.file.pallet.inner_mm
+        return not (0.0 <= x <= inner_x and 0.0 <= y <= inner_y)

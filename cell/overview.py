@@ -1,0 +1,184 @@
+"""The overview: shots over the pallet from the first capture distance find the wickets of the layer
+and estimate their pins, merged in the pallet frame (a wicket seen in two shots is one); a wicket no
+shot completed gets a shot of its own, as the policies allow. The policies of cell.yaml decide what a
+pin not found and a marker naming no recipe lead to: a re-shoot, a skipped wicket (its reason
+recorded), or an error that holds the cell.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import structlog
+
+from cell.captures import CaptureStation, Shot, ShotKind
+from cell.config import CellConfig, MarkerUnreadablePolicy, PinNotFoundPolicy
+from cell.results import PickResult, skipped
+from cell.zones import PalletZone
+from vision.annotate import draw_search
+from vision.errors import MarkerUnreadable, PinNotFound
+from vision.geometry import Array, apply_transform, look_at
+from vision.recipes import Recipe
+from vision.wickets import IncompleteWicket, find_wickets, search_regions
+
+log = structlog.get_logger("cell.overview")
+SAME_WICKET_MM = 40.0  # markers closer than this in the pallet frame are one wicket seen twice
+
+
+@dataclass(frozen=True)
+class Found:
+    """A wicket found from the first capture distance, in the pallet frame."""
+
+    recipe: Recipe
+    marker_mm: Array
+    pin_tops_mm: tuple[Array, Array]  # at +a, at -a
+
+
+@dataclass(frozen=True)
+class Overview:
+    """What one pass of shots over the pallet found: the wickets to pick, and those it could not complete."""
+
+    found: list[Found]
+    skipped: list[PickResult]
+    surface_z_mm: float | None  # the topmost marker seen: the layer the next pass shoots from above
+
+
+def reshoots(config: CellConfig) -> int:
+    """How many more shots a pin not found gets, by the policy."""
+    policy = config.file.policies.pin_not_found
+    return config.file.iterations.reshoots if policy == PinNotFoundPolicy.RESHOOT_THEN_SKIP else 0
+
+
+def pin_not_found(config: CellConfig, marker: Array, why: str) -> str:
+    """The policy's answer to a pin not found: the reason the wicket is skipped, or PinNotFound to hold."""
+    if config.file.policies.pin_not_found == PinNotFoundPolicy.HOLD:
+        raise PinNotFound(f"wicket at {np.round(marker).tolist()} mm: a pin was not found {why}")
+    return f"a pin was not found {why}"
+
+
+def _unreadable(config: CellConfig, marker: Array, reason: str) -> str:
+    if config.file.policies.marker_unreadable == MarkerUnreadablePolicy.HOLD:
+        raise MarkerUnreadable(f"marker at {np.round(marker).tolist()} mm: {reason}")
+    return reason
+
+
+def near(markers: list[Array], marker: Array) -> bool:
+    """Whether `marker` is one of `markers` seen again (pallet frame)."""
+    return any(np.linalg.norm(marker - m) < SAME_WICKET_MM for m in markers)
+
+
+class OverviewSearch:
+    def __init__(self, config: CellConfig, station: CaptureStation, pallet_zone: PalletZone) -> None:
+        self.config = config
+        self.station = station
+        self.pallet_zone = pallet_zone
+        f = config.file
+        self.reference_key = (f.reference_marker.dictionary, f.reference_marker.id)
+
+    def overview(self, surface_z_mm: float, settled: list[Array] | None = None) -> Overview:
+        """Four shots, one over each quarter of the pallet, from the first capture distance above
+        `surface_z_mm` (the top of the layer being worked); then, by the policies, a shot centred on each
+        marker whose wicket no shot completed, and the markers that name no recipe. Markers near one
+        in `settled` (wickets already skipped) are left alone."""
+        x, y = self.config.file.pallet.inner_mm
+        height = surface_z_mm + self.config.file.capture.first_distance_mm
+        found: list[Found] = []
+        incomplete: list[tuple[Array, str, Recipe | None]] = []
+        seen: list[Array] = []  # every marker of a wicket, pallet frame
+        self.pallet_zone.enter()
+        quarters = ((x / 4, y / 4), (3 * x / 4, y / 4), (x / 4, 3 * y / 4), (3 * x / 4, 3 * y / 4))
+        for shot, (cx, cy) in enumerate(quarters):
+            view = look_at([cx, cy, height], [cx, cy, 0.0])
+            self._search(view, f"{ShotKind.OVERVIEW}-{shot + 1}", found, incomplete, seen)
+        left: list[PickResult] = []
+        for index, (marker, reason, recipe) in enumerate(incomplete):
+            if near([f.marker_mm for f in found] + (settled or []), marker):
+                continue
+            if recipe is None:
+                left.append(_skipped("", _unreadable(self.config, marker, reason), marker))
+                continue
+            for reshoot in range(reshoots(self.config)):
+                over = marker + [0.0, 0.0, self.config.file.capture.first_distance_mm]
+                name = f"{ShotKind.OVERVIEW}-reshoot{index + 1}-{reshoot + 1}"
+                self._search(look_at(over, marker), name, found, [], [], marker)
+                if near([f.marker_mm for f in found], marker):
+                    break
+            else:
+                why = pin_not_found(self.config, marker, f"in the overview: {reason}")
+                left.append(_skipped(recipe.name, why, marker))
+        self.pallet_zone.leave()  # the shots are taken above the transit height
+        log.info("overview_done", wickets=len(found), skipped=len(left), captures=self.station.captures)
+        surface = max((float(m[2]) for m in seen), default=None)
+        to_pick = [f for f in found if not near(settled or [], f.marker_mm)]
+        return Overview(sorted(to_pick, key=lambda f: -f.marker_mm[2]), left, surface)  # topmost first
+
+    def _search(
+        self,
+        T_pallet_camera: Array,
+        name: str,
+        found: list[Found],
+        incomplete: list[tuple[Array, str, Recipe | None]],
+        seen: list[Array],
+        wanted: Array | None = None,
+    ) -> None:
+        """One shot: its complete wickets added to `found` (each once), the others to `incomplete`. The
+        shot failed if a marker named no recipe, or (a re-shoot) the `wanted` wicket is still not complete."""
+        image, T_pallet_camera = self.station.shoot(T_pallet_camera)
+        search = self.station.timed(lambda: find_wickets(image, self.config.camera, self.config.recipes))
+        for wicket in search.wickets:
+            marker = apply_transform(T_pallet_camera, wicket.marker.center_mm)
+            if not near([f.marker_mm for f in found], marker):
+                plus, minus = (apply_transform(T_pallet_camera, p.top_center_mm) for p in wicket.pins)
+                found.append(Found(wicket.recipe, marker, (plus, minus)))
+        for item in search.incomplete:
+            marker = apply_transform(T_pallet_camera, item.marker.center_mm)
+            if (item.marker.dictionary, item.marker.marker_id) == self.reference_key or near(
+                [f.marker_mm for f in found], marker
+            ):
+                continue
+            recipe = item.marker.recipe
+            beyond = self._beyond_the_image(item, recipe) if recipe is not None else None
+            if recipe is not None and beyond is not None:  # the close-ups find the pins outside this shot
+                plus, minus = (apply_transform(T_pallet_camera, t) for t in beyond)
+                found.append(Found(recipe, marker, (plus, minus)))
+            elif not near([m for m, _, _ in incomplete], marker):
+                incomplete.append((marker, item.reason, item.marker.recipe))
+        seen.extend(
+            apply_transform(T_pallet_camera, m.center_mm)
+            for m in search.markers
+            if (m.dictionary, m.marker_id) != self.reference_key
+        )
+        failed = any(item.marker.recipe is None for item in search.incomplete) or (
+            wanted is not None and not near([f.marker_mm for f in found], wanted)
+        )
+        self.station.report(
+            Shot(
+                name,
+                T_pallet_camera,
+                f"{len(search.wickets)} wickets, {len(search.incomplete)} incomplete",
+                failed,
+                lambda: draw_search(image, self.config.camera, search),
+            )
+        )
+
+    def _beyond_the_image(self, item: IncompleteWicket, recipe: Recipe) -> tuple[Array, Array] | None:
+        """The pin tops (camera frame) of a wicket whose missing pins lie outside the image: the measured
+        ones and, for the others, where the marker's frame puts them; None if a pin is missing in view."""
+        camera = self.config.camera
+        tops = []
+        for region, pin in zip(search_regions(item.marker, recipe, camera), item.pins, strict=True):
+            u, v = camera.project(region.center_mm)[0]
+            if pin is not None:
+                tops.append(pin.top_center_mm)
+            elif not (0 <= u < camera.width and 0 <= v < camera.height):
+                tops.append(region.center_mm)
+            else:
+                return None
+        return tops[0], tops[1]
+
+
+def _skipped(recipe: str, why: str, marker: Array) -> PickResult:
+    """A wicket skipped from the overview, without a move of its own."""
+    return PickResult(recipe, skipped(why), 0, marker_mm=marker.tolist(), ended_s=time.monotonic())

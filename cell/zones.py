@@ -1,0 +1,46 @@
+"""The interlocks with the line: the cell tells the PLC before the tool enters a zone and after it has
+left it (docs/plc-interface.md); the controller's LineZones speaks them on the PLC's words."""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+
+class Zones(Protocol):
+    def enter_pallet(self) -> None: ...
+
+    def leave_pallet(self) -> None: ...
+
+    def enter_conveyor(self) -> None: ...  # waits until the conveyor may take a wicket
+
+    def leave_conveyor(self) -> None: ...  # after the release: the wicket is on the conveyor
+
+
+class NoLine:
+    """No line around the cell (a bench, a test of the motion alone): every zone is free."""
+
+    def enter_pallet(self) -> None: ...
+
+    def leave_pallet(self) -> None: ...
+
+    def enter_conveyor(self) -> None: ...
+
+    def leave_conveyor(self) -> None: ...
+
+
+class PalletZone:
+    """The pallet zone told once on the way in and once on the way out, however many moves lie between."""
+
+    def __init__(self, zones: Zones) -> None:
+        self.zones = zones
+        self.inside = False
+
+    def enter(self) -> None:
+        if not self.inside:
+            self.zones.enter_pallet()
+            self.inside = True
+
+    def leave(self) -> None:
+        if self.inside:
+            self.zones.leave_pallet()
+            self.inside = False

@@ -31,18 +31,15 @@ from cell.alarms import ConveyorNotReady, DiskFull, JournalError, LineNotReady, 
 from cell.calibration import ReferenceCheck, check_reference
 from cell.captures import Keep, Shot, configure_camera
 from cell.config import CellConfig, ConveyorNotReadyPolicy, UnsuspendPolicy
+from cell.devices import Devices
 from cell.images import ImageFolder
 from cell.journal import Journal, OpenPallet, PickPhase
 from cell.packml import UnitController, Work, feed_from_plc
 from cell.pick import PickCycle
 from cell.results import DELIVERED, OutcomeKind, PickResult, failed
-from drivers.camera import Camera
 from drivers.errors import DeviceTimeout
-from drivers.gige import GigECamera
-from drivers.plc import PlcLink, PlcSettings
+from drivers.plc import PlcLink
 from drivers.plc_interface import COUNTER_MODULUS, ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, PalletStatus, State
-from drivers.ur import URRobot
-from drivers.v4l2 import V4L2Camera
 from vision.errors import CalibrationError
 
 log = structlog.get_logger("cell.controller")
@@ -105,22 +102,17 @@ def _unknown_in_gripper(held: tuple[bool, bool]) -> WicketInGripper:
     )
 
 
-def open_camera(config: CellConfig) -> Camera:
-    device = config.file.devices.camera
-    if device.kind == "gige":
-        return GigECamera(device.address, packet_size=device.packet_size)
-    return V4L2Camera(device.address)
-
-
 class CellController:
     def __init__(
         self,
         config: CellConfig,
+        devices: Devices,
         keep: Keep | None = None,
         journal: Journal | None = None,
         images: ImageFolder | None = None,
     ) -> None:
-        """`journal`, when given, records the pallets, the wickets, every capture, pick and state entered,
+        """`devices` (cell/devices.py: devices_of(config) for cell.yaml's) are connected by `open`.
+        `journal`, when given, records the pallets, the wickets, every capture, pick and state entered,
         each before the cell acts; `images` keeps the failed captures as annotated PNG files."""
         self.config = config
         self.keep = keep
@@ -130,18 +122,7 @@ class CellController:
         self._pick_id: int | None = None  # the journal's pick under way
         self._wicket_id: int | None = None  # and its wicket, for the captures
         self._carried_pick: int | None = None  # the journal's pick of a wicket carried when the cell stopped
-        devices = config.file.devices
-        self.plc = PlcLink(
-            PlcSettings(
-                devices.plc.host,
-                devices.plc.port,
-                base=devices.plc.base,
-                poll_hz=devices.plc.poll_hz,
-                heartbeat_timeout_s=devices.plc.heartbeat_timeout_s,
-            )
-        )
-        self.robot = URRobot(devices.robot.host, model=devices.robot.model)
-        self.camera = open_camera(config)
+        self.plc, self.robot, self.camera = devices.plc, devices.robot, devices.camera
         policies = config.file.policies
         self.zones = LineZones(
             self.plc,

@@ -25,6 +25,7 @@ import structlog
 from cell.alarms import JournalError
 from cell.config import HOST_PORT, CellConfig, Retention, load_cell
 from cell.controller import CellController
+from cell.devices import devices_of
 from cell.images import ImageFolder
 from cell.journal import Journal
 from cell.logs import configure_logging
@@ -69,7 +70,7 @@ class Daemon:
         retention = config.file.daemon.retention
         self.journal = Journal(state_dir / JOURNAL_FILE, reserve_bytes=int(retention.journal_reserve_mb * 1e6))
         self.images = ImageFolder(state_dir / IMAGES_FOLDER)
-        self.controller = CellController(config, journal=self.journal, images=self.images)
+        self.controller = CellController(config, devices_of(config), journal=self.journal, images=self.images)
         self.status = CellStatus(self.controller, self.journal, self.images, retention.min_free_mb)
         self.server = StatusServer(self.status, host, port)  # bound now: an address in use fails before anything moves
         self.stopping = threading.Event()

@@ -18,11 +18,10 @@ import structlog
 
 from cell.captures import CaptureStation, configure_camera
 from cell.config import CellConfig
-from cell.controller import open_camera
+from cell.devices import camera_of, robot_of
 from cell.motion import Motion
 from cell.pick import pin_gripper
 from drivers.errors import CommandRefused
-from drivers.ur import URRobot
 from vision.camera import CameraModel
 from vision.camera_calibration import Board
 from vision.errors import CalibrationError
@@ -43,8 +42,7 @@ class Capture:
 def cell_devices(config: CellConfig) -> Iterator[CaptureStation]:
     """The robot and the camera of cell.yaml, connected, the camera set up as for production and the arm
     backed out to transit height; the PLC is not asked (the cell's daemon must not be running)."""
-    robot = URRobot(config.file.devices.robot.host, model=config.file.devices.robot.model)
-    camera = open_camera(config)
+    robot, camera = robot_of(config), camera_of(config)
     try:
         robot.connect()
         camera.open()

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from cell.config import load_cell
 from cell.controller import CellController
+from cell.devices import devices_of
 from cell.journal import Journal
 from drivers.plc_interface import State
 from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
@@ -29,7 +30,8 @@ def main() -> int:
         plc = SimulatorControl(HOST, PLC_CONTROL_PORT)
         twin = SimulatorControl(HOST, TWIN_CONTROL_PORT)
         journal = Journal(Path(tempfile.mkdtemp()) / "journal.sqlite")
-        controller = CellController(load_cell(ROOT / "config" / "cell-twin.yaml"), journal=journal)
+        config = load_cell(ROOT / "config" / "cell-twin.yaml")
+        controller = CellController(config, devices_of(config), journal=journal)
         controller.open()
         try:
             states = []

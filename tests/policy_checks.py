@@ -20,6 +20,7 @@ import numpy as np
 
 from cell.config import load_cell
 from cell.controller import CellController
+from cell.devices import devices_of
 from drivers.plc_interface import State
 from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
@@ -104,7 +105,8 @@ def config(folder: Path, name: str = "cell.yaml", hand_eye_shift_mm: float = 0.0
 @contextmanager
 def twin(cell_yaml: Path) -> Iterator[Cell]:
     with simulator("cell", "--seed", SEED, "--pallet", PALLET, "--speedup", "20"):
-        controller = CellController(load_cell(cell_yaml))
+        config = load_cell(cell_yaml)
+        controller = CellController(config, devices_of(config))
         controller.open()
         cell = Cell(controller)
         try:

@@ -127,6 +127,7 @@ def run_pallet(
     simulator; wait for an end state."""
     from cell.config import load_cell
     from cell.controller import CellController
+    from cell.devices import devices_of
     from drivers.plc_interface import State
     from simulators.control import SimulatorControl
     from simulators.process import simulator, wait_until
@@ -141,7 +142,7 @@ def run_pallet(
             URControl("127.0.0.1"),
         )
         at_start = twin.request("truth")
-        controller = CellController(cell_config, keep)
+        controller = CellController(cell_config, devices_of(cell_config), keep)
         controller.open()
         try:
             plc.request("command", name="Reset")

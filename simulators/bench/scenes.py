@@ -1,4 +1,4 @@
-"""Scenes the benchmarks and the demo share: a single pin with a chosen tilt, seen from a chosen pose."""
+"""Scenes the benchmarks and the tests share: a single pin with a chosen tilt, seen from a chosen pose."""
 
 from __future__ import annotations
 

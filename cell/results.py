@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import Any
 
 
 class OutcomeKind(StrEnum):
@@ -47,3 +48,7 @@ class PickResult:
     started_s: float = field(default_factory=time.monotonic)  # monotonic clock, for the cycle-time account
     ended_s: float = 0.0
     vision_s: float = 0.0
+
+    def as_record(self) -> dict[str, Any]:
+        """JSON-ready, the outcome as the journal writes it."""
+        return {**self.__dict__, "outcome": None if self.outcome is None else str(self.outcome)}

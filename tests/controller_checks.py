@@ -55,7 +55,7 @@ def main() -> int:
             {
                 "states": states,
                 "history": [s.name for s in controller.unit.history],
-                "results": [r.__dict__ for r in controller.results],
+                "results": [r.as_record() for r in controller.results],
                 "plc": words,
                 "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")},
                 "journal": {table: journal.rows(table) for table in ("pallets", "picks", "events")},

@@ -22,9 +22,9 @@ import traceback
 from pathlib import Path
 
 from cell.journal import Journal
-from simulators.cell.service import STATUS_URL, CellService
 from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
+from simulators.harness.service import STATUS_URL, CellService
 from simulators.netns import private
 from simulators.process import simulator, wait_until
 from tests.sims import ROOT

@@ -12,7 +12,7 @@ import subprocess
 import sys
 import time
 
-from simulators.cell.faults import TwinCell, run_faults
+from simulators.harness.faults import TwinCell, run_faults
 from simulators.netns import private_mounts
 from tests.sims import ROOT
 

@@ -62,7 +62,7 @@ def main() -> int:
             configure_camera(camera, config)
             overview = cycle.overview(LAYER_TOP_MM)
             found, overview_captures, overview_shots = overview.found, cycle.station.captures, list(kept)
-            results = [cycle.pick(f).__dict__ for f in found]
+            results = [cycle.pick(f).as_record() for f in found]
             truth = twin.request("truth")
             swing = wall_swing(cycle, robot, twin)
         finally:

@@ -83,7 +83,7 @@ class Cell:
         return {
             "seen": self.seen,
             "history": [s.name for s in self.controller.unit.history],
-            "results": [r.__dict__ for r in self.controller.results],
+            "results": [r.as_record() for r in self.controller.results],
             "deliveries": len(truth["deliveries"]),
             "drops": len(truth["drops"]),
             "collisions": truth["collisions"],

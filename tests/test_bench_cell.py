@@ -10,7 +10,7 @@ import sys
 import pytest
 
 from simulators import netns
-from simulators.cell.run import PalletRun
+from simulators.harness.run import PalletRun
 from tests.sims import ON_THE_TWIN, ROOT
 
 pytestmark = ON_THE_TWIN

@@ -20,7 +20,7 @@ class Subcommand:
 
 
 SUBCOMMANDS: tuple[Subcommand, ...] = (
-    Subcommand(("demo",), "simulators.cell.demo", "the cell controller empties a simulated pallet on the digital twin"),
+    Subcommand(("demo",), "simulators.demo", "the cell controller empties a simulated pallet on the digital twin"),
     Subcommand(
         ("run",), "cell.daemon", "run the cell controller as a service (journal, HTTP status and metrics, systemd)"
     ),

@@ -44,7 +44,7 @@ def main(argv: list[str], prog: str) -> int:
         if why:
             parser.error(f"the twin needs a private network namespace: {why}")
         return netns.rerun_privately(["bench", "cell", *argv])
-    from simulators.cell.run import run_pallet
+    from simulators.harness.run import run_pallet
 
     rows = []
     for seed in args.seeds:

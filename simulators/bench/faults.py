@@ -25,7 +25,7 @@ FAULT_SEED = 52  # its top layer has 8 wickets the gripper takes beyond the cell
 
 
 def main(argv: list[str], prog: str) -> int:
-    from simulators.cell.faults import FAULTS, PHASES
+    from simulators.harness.faults import FAULTS, PHASES
 
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--faults", default=",".join(FAULTS), help="comma-separated (default: all)")
@@ -53,7 +53,7 @@ def main(argv: list[str], prog: str) -> int:
         if why:
             parser.error(f"the twin needs a private network namespace: {why}")
         return netns.rerun_privately(["bench", "faults", *argv])
-    from simulators.cell.faults import run_faults, run_long
+    from simulators.harness.faults import run_faults, run_long
 
     report: dict[str, Any] = {"seed": args.seed, "speedup": args.speedup, "matrix": {}, "kills": None, "long_run": None}
     for name in faults:

@@ -55,7 +55,7 @@ def main(argv: list[str], prog: str) -> int:
         if why:
             parser.error(f"the twin needs a private network namespace: {why}")
         return netns.rerun_privately(["bench", "realtime", *argv])
-    from simulators.cell.run import run_pallet
+    from simulators.harness.run import run_pallet
 
     with busy_loops(args.busy_cores):
         run = run_pallet(args.seed, args.pallet, args.speedup, args.timeout_s)

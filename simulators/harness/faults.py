@@ -26,10 +26,10 @@ from cell.captures import CAMERA_RETRIES, ShotKind
 from cell.config import load_cell
 from cell.journal import Journal, PickPhase
 from simulators import netns
-from simulators.cell.run import TWIN_CONFIG
-from simulators.cell.service import CellService
 from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
+from simulators.harness.run import TWIN_CONFIG
+from simulators.harness.service import CellService
 from simulators.process import simulator, wait_until
 from simulators.ur.control import URControl
 

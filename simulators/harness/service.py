@@ -17,7 +17,7 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
-from simulators.cell.run import TWIN_CONFIG
+from simulators.harness.run import TWIN_CONFIG
 from simulators.process import wait_until
 
 STATUS_URL = "http://127.0.0.1:8470"

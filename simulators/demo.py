@@ -31,8 +31,8 @@ def main(argv: list[str], prog: str) -> int:
         if why:
             parser.error(f"the twin needs a private network namespace: {why}")
         return netns.rerun_privately(["demo", *argv])
-    from simulators.cell.report import CaptureFolder, summary, write_report
-    from simulators.cell.run import run_pallet
+    from simulators.harness.report import CaptureFolder, summary, write_report
+    from simulators.harness.run import run_pallet
 
     print(f"digital twin: pallet {args.pallet}, seed {args.seed}, motion {args.speedup:g}x real time", flush=True)
     run = run_pallet(args.seed, args.pallet, args.speedup, args.timeout_s, keep=CaptureFolder(args.report / "captures"))

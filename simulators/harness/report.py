@@ -13,7 +13,7 @@ import numpy as np
 
 from cell.captures import Shot
 from cell.results import OutcomeKind
-from simulators.cell.run import PalletRun
+from simulators.harness.run import PalletRun
 
 IMAGE_SCALE = 0.5  # annotated captures are kept at half size
 MAX_IMAGES = 60
@@ -91,7 +91,7 @@ def write_report(run: PalletRun, folder: Path) -> None:
                 "seed": run.seed,
                 "pallet": run.pallet,
                 "end_state": run.end_state,
-                "results": [{**r.__dict__, "outcome": str(r.outcome)} for r in run.results],
+                "results": [r.as_record() for r in run.results],
                 "twin_at_end": run.at_end,
                 "moves": run.moves,
             },

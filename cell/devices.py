@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from cell.config import CellConfig
 from drivers.camera import Camera
 from drivers.gige import GigECamera
-from drivers.plc import PlcLink, PlcSettings
+from drivers.plc import PlcLink, PlcSettings, RegisterClient
 from drivers.robot import Robot
 from drivers.ur import URRobot
 from drivers.v4l2 import V4L2Camera
@@ -22,12 +22,13 @@ class Devices:
     camera: Camera
 
 
-def plc_of(config: CellConfig) -> PlcLink:
+def plc_of(config: CellConfig, client: RegisterClient | None = None) -> PlcLink:
+    """`client`: how the registers are reached, if not by Modbus TCP to cell.yaml's host."""
     plc = config.file.devices.plc
     settings = PlcSettings(
         plc.host, plc.port, base=plc.base, poll_hz=plc.poll_hz, heartbeat_timeout_s=plc.heartbeat_timeout_s
     )
-    return PlcLink(settings)
+    return PlcLink(settings, client)
 
 
 def robot_of(config: CellConfig) -> URRobot:

@@ -13,8 +13,9 @@ from __future__ import annotations
 import queue
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Protocol
 
 import structlog
 from pymodbus.client import ModbusTcpClient
@@ -74,8 +75,23 @@ class ExceptionAnswer(RequestFailed):
     """The PLC answered with a Modbus exception: it is there, the connection stays."""
 
 
+class RegisterClient(Protocol):
+    """What the link needs of a Modbus client: pymodbus's ModbusTcpClient, or a PLC program in the same
+    process (the simulators' in-process tier)."""
+
+    def connect(self) -> bool: ...
+
+    def close(self) -> None: ...
+
+    # Answers like pymodbus's: `registers`, and `isError()` true for an exception response (`exception_code`).
+    def read_holding_registers(self, address: int, *, count: int = 1, device_id: int = 1) -> Any: ...
+
+    def write_registers(self, address: int, values: Sequence[int], *, device_id: int = 1) -> Any: ...
+
+
 class PlcLink:
-    def __init__(self, settings: PlcSettings) -> None:
+    def __init__(self, settings: PlcSettings, client: RegisterClient | None = None) -> None:
+        """`client`: how the registers are reached; by default Modbus TCP to settings.host:port."""
         self.settings = settings
         self.device = f"PLC at {settings.host}:{settings.port}"
         self.events: queue.Queue[PlcEvent] = queue.Queue()
@@ -87,7 +103,7 @@ class PlcLink:
         self._heartbeat_stale = False
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="plc-link", daemon=True)
-        self._client = ModbusTcpClient(
+        self._client: RegisterClient = client or ModbusTcpClient(
             settings.host,
             port=settings.port,
             timeout=settings.timeout_s,

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
+from drivers.errors import CommandRefused, EmergencyStop, ProtectiveStop, SafetyFault
 from drivers.ur_interface import (
     EMERGENCY_STOPS,
     SAFE_TO_RUN,
@@ -58,6 +59,18 @@ class SafetyState:
     def __str__(self) -> str:
         program = "running" if self.program_running else "stopped"
         return f"safety {self.safety}, robot {self.robot}, program {program}"
+
+
+def raise_for_safety(device: str, state: SafetyState, what: str) -> None:
+    """The error a command meets in this state, if any: an arm stopped by its safety or not running."""
+    if state.emergency_stop:
+        raise EmergencyStop(device, f"{what}: emergency stop ({state})")
+    if state.protective_stop:
+        raise ProtectiveStop(device, f"{what}: protective stop ({state})")
+    if state.fault:
+        raise SafetyFault(device, f"{what}: safety {state.safety} ({state})")
+    if state.robot_mode != RobotMode.RUNNING:
+        raise CommandRefused(device, f"{what}: the arm is not running ({state})")
 
 
 @dataclass(frozen=True)

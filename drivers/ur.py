@@ -34,9 +34,8 @@ from drivers.errors import (
     EmergencyStop,
     MotionInterrupted,
     ProtectiveStop,
-    SafetyFault,
 )
-from drivers.robot import SafetyState, SteadyPose
+from drivers.robot import SafetyState, SteadyPose, raise_for_safety
 from drivers.ur_interface import TOOL_SHIFT, RobotMode, RuntimeState, SafetyMode
 from vision.geometry import Array, pose_transform, transform_pose
 
@@ -268,14 +267,7 @@ class URRobot:
         raise CommandRefused(self.device, f"{what}: refused by the controller")
 
     def _raise_for(self, state: SafetyState, what: str) -> None:
-        if state.emergency_stop:
-            raise EmergencyStop(self.device, f"{what}: emergency stop ({state})")
-        if state.protective_stop:
-            raise ProtectiveStop(self.device, f"{what}: protective stop ({state})")
-        if state.fault:
-            raise SafetyFault(self.device, f"{what}: safety {state.safety} ({state})")
-        if state.robot_mode != RobotMode.RUNNING:
-            raise CommandRefused(self.device, f"{what}: the arm is not running ({state})")
+        raise_for_safety(self.device, state, what)
 
     def _status(self) -> dict[str, Any]:
         """The latest state; one that has not changed for stale_s between reads is a stalled stream

@@ -13,21 +13,25 @@ import threading
 from collections.abc import Callable
 from typing import Any, BinaryIO
 
+Handle = Callable[[dict[str, Any]], dict[str, Any]]
 
-def answer_json_lines(stream: BinaryIO, handle: Callable[[dict[str, Any]], dict[str, Any]]) -> None:
-    """Answer each request line with `{"ok": true, ...}`, or `{"ok": false, "error": ...}` if it is bad."""
+
+def answer(handle: Handle, line: str | bytes) -> str:
+    """The reply line to a request line: `{"ok": true, ...}`, or `{"ok": false, "error": ...}` if it is bad."""
+    try:
+        reply = {"ok": True, **handle(json.loads(line))}
+    except (ValueError, KeyError, TypeError) as error:
+        reply = {"ok": False, "error": str(error)}
+    return json.dumps(reply)
+
+
+def answer_json_lines(stream: BinaryIO, handle: Handle) -> None:
+    """Answer each request line on the stream."""
     try:
         for raw in stream:
-            try:
-                reply = {"ok": True, **handle(json.loads(raw))}
-            except (ValueError, KeyError, TypeError) as error:
-                reply = {"ok": False, "error": str(error)}
-            stream.write(json.dumps(reply).encode() + b"\n")
+            stream.write(answer(handle, raw).encode() + b"\n")
     except OSError:
         pass
-
-
-Handle = Callable[[dict[str, Any]], dict[str, Any]]
 
 
 class ControlServer(socketserver.ThreadingTCPServer):
@@ -64,10 +68,7 @@ class SimulatorControl:
 
     def request(self, cmd: str, **fields: Any) -> dict[str, Any]:
         self._socket.sendall(json.dumps({"cmd": cmd, **fields}).encode() + b"\n")
-        reply = json.loads(self._reader.readline())
-        if not reply.pop("ok"):
-            raise RuntimeError(f"simulator refused {cmd}: {reply['error']}")
-        return reply
+        return _reply(cmd, json.loads(self._reader.readline()))
 
     def state(self) -> dict[str, Any]:
         return self.request("state")
@@ -78,3 +79,23 @@ class SimulatorControl:
     def close(self) -> None:
         self._reader.close()
         self._socket.close()
+
+
+class DirectControl(SimulatorControl):
+    """A simulator's control requests answered in the same process: the same handler, the same replies
+    (through JSON, as on the socket), no socket."""
+
+    def __init__(self, handle: Handle) -> None:
+        self.handle = handle
+
+    def request(self, cmd: str, **fields: Any) -> dict[str, Any]:
+        return _reply(cmd, json.loads(answer(self.handle, json.dumps({"cmd": cmd, **fields}))))
+
+    def close(self) -> None:
+        pass
+
+
+def _reply(cmd: str, reply: dict[str, Any]) -> dict[str, Any]:
+    if not reply.pop("ok"):
+        raise RuntimeError(f"simulator refused {cmd}: {reply['error']}")
+    return reply

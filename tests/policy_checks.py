@@ -1,17 +1,24 @@
-"""The cell's policies on the digital twin, run by tests/test_policies.py inside a private network namespace.
+"""The cell's policies on the digital twin, run by tests/test_policies.py and tests/test_policies_line.py.
 
 Each scenario starts a fresh twin with a small pallet (three wide wickets, two of them takeable),
-injects one fault through a simulator's control socket at a known moment, and drives the cell
+injects one fault through a simulator's control requests at a known moment, and drives the cell
 through the PLC simulator's operator commands as a line would: what the PLC saw (states, alarm,
 command answers) and what the twin judged come back as one JSON object per scenario.
+
+Two tiers run the same scenarios: the socket twin (`wicket-cell sim cell`, its devices' real
+protocols, inside a private network namespace), and with `--in-process` the twin's models in this
+process (simulators/inprocess/), in seconds and without a network.
 """
 
 from __future__ import annotations
 
 import json
+import multiprocessing
+import os
 import sys
 import tempfile
 from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -22,27 +29,28 @@ from cell.config import load_cell
 from cell.controller import CellController
 from cell.devices import devices_of
 from drivers.plc_interface import State
+from simulators.cell.cli import pallet_spec
 from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
+from simulators.inprocess.cell import InProcessCell
 from simulators.netns import private
 from simulators.process import simulator, wait_until
-from simulators.ur.control import URControl
+from simulators.ur.control import DirectURControl, URControl
 from tests.sims import ROOT, twin_config
+from vision.config import SHIPPED_RECIPES, load_recipes
 
-SEED, PALLET = "24", "1:s6-xlarge"
+SEED, PALLET, SPEEDUP = "24", "1:s6-xlarge", 20.0
 TWIN = ROOT / "config" / "cell-twin.yaml"
 
 
 class Cell:
     """The twin and the controller as the test drives them: through the PLC's operator, as a line would."""
 
-    def __init__(self, controller: CellController) -> None:
+    def __init__(
+        self, controller: CellController, plc: SimulatorControl, twin: SimulatorControl, ur: URControl | DirectURControl
+    ) -> None:
         self.controller = controller
-        self.plc, self.twin, self.ur = (
-            SimulatorControl(HOST, PLC_CONTROL_PORT),
-            SimulatorControl(HOST, TWIN_CONTROL_PORT),
-            URControl("127.0.0.1"),
-        )
+        self.plc, self.twin, self.ur = plc, twin, ur
         self.seen: list[tuple[str, int]] = []  # (state, alarm) as the PLC saw them, each change once
 
     def words(self) -> dict[str, Any]:
@@ -102,19 +110,50 @@ def config(folder: Path, name: str = "cell.yaml", hand_eye_shift_mm: float = 0.0
     return twin_config(folder, name, T_tool_camera, **changes)
 
 
+IN_PROCESS = "--in-process"
+IN_PROCESS_WORKERS = 2
+# In the suite the in-process scenarios run beside the socket twin's (docs/testing.md): a few niceness
+# steps after them, so that they take the cores the socket twin's real-time duties leave.
+IN_PROCESS_NICENESS = 5
+TIER = {"in_process": False}  # set by main: the tier the scenarios run on
+
+
 @contextmanager
 def twin(cell_yaml: Path) -> Iterator[Cell]:
-    with simulator("cell", "--seed", SEED, "--pallet", PALLET, "--speedup", "20"):
-        config = load_cell(cell_yaml)
-        controller = CellController(config, devices_of(config))
-        controller.open()
-        cell = Cell(controller)
+    config = load_cell(cell_yaml)
+    if TIER["in_process"]:
+        recipes, layers = pallet_spec(PALLET, list(load_recipes(SHIPPED_RECIPES).recipes), 1)
+        sim = InProcessCell(config, recipes, int(SEED), layers, SPEEDUP)
+        sim.start()
         try:
-            yield cell
+            with _working(CellController(config, sim.devices), sim.plc, sim.twin, sim.ur) as cell:
+                yield cell
         finally:
-            controller.close()
-            for control in (cell.plc, cell.twin, cell.ur):
+            sim.close()
+        return
+    with simulator("cell", "--seed", SEED, "--pallet", PALLET, "--speedup", str(SPEEDUP)):
+        plc, truth, ur = (
+            SimulatorControl(HOST, PLC_CONTROL_PORT),
+            SimulatorControl(HOST, TWIN_CONTROL_PORT),
+            URControl(HOST),
+        )
+        try:
+            with _working(CellController(config, devices_of(config)), plc, truth, ur) as cell:
+                yield cell
+        finally:
+            for control in (plc, truth, ur):
                 control.close()
+
+
+@contextmanager
+def _working(
+    controller: CellController, plc: SimulatorControl, truth: SimulatorControl, ur: URControl | DirectURControl
+) -> Iterator[Cell]:
+    controller.open()
+    try:
+        yield Cell(controller, plc, truth, ur)
+    finally:
+        controller.close()
 
 
 def grip_retried(folder: Path) -> dict:
@@ -327,15 +366,31 @@ def scenario(seen: dict, name: str) -> dict:
     return observed
 
 
-def main(names: list[str]) -> int:
-    assert private(), "run me inside unshare -n"
-    observed = {}
+def run(name: str, in_process: bool) -> dict:
+    """One scenario, in a folder of its own; what it observed, or the error that stopped it (one scenario
+    failing must not hide what the others saw)."""
+    TIER["in_process"] = in_process
     with tempfile.TemporaryDirectory() as folder:
-        for name in names or SCENARIOS:
-            try:
-                observed[name] = SCENARIOS[name](Path(folder))
-            except Exception as error:  # one scenario failing must not hide what the others saw
-                observed[name] = {"error": f"{type(error).__name__}: {error}"}
+        try:
+            return SCENARIOS[name](Path(folder))
+        except Exception as error:
+            return {"error": f"{type(error).__name__}: {error}"}
+
+
+def main(arguments: list[str]) -> int:
+    in_process = IN_PROCESS in arguments
+    names = [a for a in arguments if a != IN_PROCESS] or list(SCENARIOS)
+    if in_process:  # the in-process cells share no port: two at a time, each in a process of its own
+        with ProcessPoolExecutor(
+            IN_PROCESS_WORKERS,
+            multiprocessing.get_context("spawn"),
+            initializer=os.nice,
+            initargs=(IN_PROCESS_NICENESS,),
+        ) as pool:
+            observed = dict(zip(names, pool.map(run, names, [True] * len(names)), strict=True))
+    else:
+        assert private(), "run me inside unshare -n (or give --in-process)"
+        observed = {name: run(name, False) for name in names}
     print(json.dumps({"scenarios": observed}, default=str))
     return 0
 

@@ -62,13 +62,17 @@ def run_privately(module: str, key: str, *args: str, timeout_s: float = 900.0) -
     why = netns.available()
     if why:
         pytest.skip(f"no private network namespace here ({why}): GigE Vision must not run in the machine's own")
-    result = subprocess.run(
-        netns.command([sys.executable, "-m", module, *args]),
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=timeout_s,
-    )
+    return _printed(netns.command([sys.executable, "-m", module, *args]), key, timeout_s)
+
+
+def run_apart(module: str, key: str, *args: str, timeout_s: float = 900.0) -> dict:
+    """Run `python -m module ARGS` in a process of its own (no network namespace: it uses no network) and
+    return the JSON object it printed last, the one starting with `{"key"`."""
+    return _printed([sys.executable, "-m", module, *args], key, timeout_s)
+
+
+def _printed(command: list[str], key: str, timeout_s: float) -> dict:
+    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=timeout_s)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-10000:]
     line = next(line for line in reversed(result.stdout.splitlines()) if line.startswith('{"' + key + '"'))
     return json.loads(line)

@@ -1,8 +1,15 @@
-"""The PackML unit against the PLC simulator: commands through the handshake, refusals, faults, mirroring."""
+"""The PackML unit against the PLC simulator: commands through the handshake, refusals, faults, mirroring.
+
+Each scenario runs twice: over Modbus TCP to the simulator's process, and in-process (the same PLC
+program called by the cell's PlcLink in this process, its control requests answered without a socket).
+"""
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import replace
 
 import pytest
 
@@ -11,6 +18,10 @@ from cell.packml import Event, UnitController, feed_from_plc
 from drivers.errors import EmergencyStop, ProtectiveStop
 from drivers.plc import PlcLink, PlcSettings
 from drivers.plc_interface import Mode, State
+from simulators.control import DirectControl, SimulatorControl
+from simulators.plc.inprocess import ProgramClient
+from simulators.plc.program import LineSettings, PlcProgram
+from simulators.plc.server import PlcControl
 from simulators.process import wait_until
 from tests.sims import plc_simulator
 
@@ -33,10 +44,28 @@ class Cycles:
                 return
 
 
-@pytest.fixture
-def unit():
-    with plc_simulator("--cell-watchdog-s", "1.0") as (port, sim):
-        link = PlcLink(PlcSettings("127.0.0.1", port, heartbeat_timeout_s=1.0, backoff_s=0.05))
+@contextmanager
+def in_process(cell_watchdog_s: float) -> Iterator[tuple[PlcLink, SimulatorControl]]:
+    program = PlcProgram(LineSettings(cell_watchdog_s=cell_watchdog_s))
+    program.start()
+    try:
+        yield PlcLink(SETTINGS, client=ProgramClient(program)), DirectControl(PlcControl(program).handle)
+    finally:
+        program.close()
+
+
+@contextmanager
+def over_modbus(cell_watchdog_s: float) -> Iterator[tuple[PlcLink, SimulatorControl]]:
+    with plc_simulator("--cell-watchdog-s", str(cell_watchdog_s)) as (port, sim):
+        yield PlcLink(replace(SETTINGS, port=port)), sim
+
+
+SETTINGS = PlcSettings("127.0.0.1", 0, heartbeat_timeout_s=1.0, backoff_s=0.05)
+
+
+@pytest.fixture(params=[over_modbus, in_process], ids=["modbus", "in-process"])
+def unit(request):
+    with request.param(1.0) as (link, sim):
         link.start()
         wait_until(lambda: link.connected, what="the PLC link")  # commands before it are history
         cycles = Cycles()

@@ -35,15 +35,13 @@ gi.require_version("Aravis", "0.8")
 from gi.repository import Aravis  # noqa: E402
 
 from drivers.gige import SCP_HOST_PORT  # noqa: E402
-from simulators.camera.render_process import RenderProcess  # noqa: E402
+from simulators.camera.render_process import RenderProcess, exposure_scale  # noqa: E402
 from simulators.scene.render import Nuisances, Optics  # noqa: E402
 from simulators.scene.world import Pallet  # noqa: E402
 from vision.camera import CameraModel  # noqa: E402
 from vision.geometry import Array  # noqa: E402
 
-REFERENCE_EXPOSURE_US = 10_000  # the renderer's exposure 1.0
 MONO8, MONO16 = 0x01080001, 0x01100007  # GenICam pixel format codes
-DARK = 0.04  # share of the ring light's illumination that ambient light gives when the light is off
 TRIGGER_POLL_HZ = 500.0  # how often the fake camera looks for a software trigger (default 25 Hz)
 SHUTTER_POLL_S = 0.002  # how often the shutter looks at the trigger latch
 FRAMES_CACHED = 16
@@ -61,11 +59,6 @@ _lib.arv_buffer_get_data.restype = ctypes.c_void_p
 for _name in ("width", "height", "x", "y"):
     getattr(_lib, f"arv_buffer_get_image_{_name}").argtypes = [ctypes.c_void_p]
     getattr(_lib, f"arv_buffer_get_image_{_name}").restype = ctypes.c_int
-
-
-def gain_factor(gain: float) -> float:
-    """The fake camera's GainRaw (0-10) read as decibels of amplification."""
-    return float(10.0 ** (gain / 20.0))
 
 
 def latched_genicam(serial: str) -> bytes:
@@ -182,8 +175,7 @@ class GigECameraSimulator:
             key = _Key(self.T_pallet_camera.tobytes(), int(exposure_us), int(gain), self.light)
             pose, image = self.T_pallet_camera.copy(), self._cache.get(key)
         if image is None:
-            scale = exposure_us / REFERENCE_EXPOSURE_US * gain_factor(gain) * (1.0 if key.light else DARK)
-            image = self._renderer.render(pose, scale)
+            image = self._renderer.render(pose, exposure_scale(exposure_us, gain, key.light))
             with self.lock:
                 if len(self._cache) >= FRAMES_CACHED:
                     self._cache.clear()

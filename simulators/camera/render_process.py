@@ -27,8 +27,20 @@ from vision.geometry import Array
 NICENESS_BELOW = (
     5  # after the world's process that starts it (the PLC, the camera's shutter): the frame may wait, they may not
 )
+REFERENCE_EXPOSURE_US = 10_000  # the renderer's exposure 1.0
+DARK = 0.04  # share of the ring light's illumination that ambient light gives when the light is off
 RENDERERS_KEPT = 4  # one per exposure scale seen lately (each keeps its bag textures)
 CLOSE_WAIT_S = 5.0
+
+
+def gain_factor(gain: float) -> float:
+    """The camera's GainRaw (0-10) read as decibels of amplification."""
+    return float(10.0 ** (gain / 20.0))
+
+
+def exposure_scale(exposure_us: float, gain: float, light: bool) -> float:
+    """How much light a frame gathers against the renderer's exposure 1.0: exposure time, gain, ring light."""
+    return exposure_us / REFERENCE_EXPOSURE_US * gain_factor(gain) * (1.0 if light else DARK)
 
 
 def _serve(connection: Connection, camera: CameraModel, optics: Optics, nuisances: Nuisances) -> None:

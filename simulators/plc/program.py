@@ -12,6 +12,7 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
+from enum import Enum
 from typing import Any
 
 from drivers.plc_interface import (
@@ -73,6 +74,13 @@ class _Pending:
     started: float | None = None  # when the interlock let it start
 
 
+class Refusal(Enum):
+    """What a PLC answers a request it will not serve (Modbus exception responses)."""
+
+    ILLEGAL_ADDRESS = 2  # a write to the PLC's own words
+    DEVICE_FAILURE = 4  # an injected fault
+
+
 @dataclass
 class Faults:
     silent: bool = False  # no answers at all
@@ -126,6 +134,16 @@ class PlcProgram:
         with self.lock:
             self.image[offset : offset + len(values)] = values
         return True
+
+    def answer(self, offset: int, written: list[int] | None) -> Refusal | None:
+        """One request of a client, whatever carries it (Modbus TCP, or a call in the same process): a write
+        applied, or why the PLC refuses it. A refused request changes nothing."""
+        if self.faults.exceptions > 0:
+            self.faults.exceptions -= 1
+            return Refusal.DEVICE_FAILURE
+        if written is not None and not self.written_by_cell(offset, written):
+            return Refusal.ILLEGAL_ADDRESS
+        return None
 
     def snapshot(self) -> dict[str, Any]:
         with self.lock:

@@ -34,7 +34,8 @@ class PlcSimulator:
         self._loop = asyncio.new_event_loop()
         self._ready = threading.Event()
         self._modbus = threading.Thread(target=self._serve, name="plc-modbus", daemon=True)
-        self.control = ControlServer((host, control_port), self.handle)
+        self.answers = PlcControl(program, self.drop_connections)
+        self.control = ControlServer((host, control_port), self.answers.handle)
 
     # ------------------------------------------------------------------ Modbus
     async def _access(
@@ -48,13 +49,10 @@ class PlcSimulator:
     ) -> ExcCodes | None:
         """Every request passes here: faults first, then the program's image in and out."""
         program = self.program
-        if program.faults.exceptions > 0:
-            program.faults.exceptions -= 1
-            return ExcCodes.DEVICE_FAILURE
-        offset = address - self.base
-        if function_code in WRITE_CODES and values is not None:
-            if not program.written_by_cell(offset, [int(v) for v in values]):
-                return ExcCodes.ILLEGAL_ADDRESS
+        written = [int(v) for v in values] if function_code in WRITE_CODES and values is not None else None
+        refusal = program.answer(address - self.base, written)
+        if refusal is not None:
+            return ExcCodes(refusal.value)
         with program.lock:
             registers[:IMAGE_SIZE] = program.image
         return None
@@ -110,7 +108,22 @@ class PlcSimulator:
         self._modbus.join(timeout=5)
         self.program.close()
 
-    # ------------------------------------------------------------------ control
+
+def _done(act: Callable[[], None]) -> dict[str, Any]:
+    """The reply of a request that only acts."""
+    act()
+    return {}
+
+
+class PlcControl:
+    """The PLC simulator's control requests over its program: state, operator commands, pallets, modes,
+    presets and faults. Served on a socket by PlcSimulator, or called in the same process; `drop` cuts
+    the Modbus connections, where there are any."""
+
+    def __init__(self, program: PlcProgram, drop: Callable[[], int] | None = None) -> None:
+        self.program = program
+        self.drop = drop
+
     def handle(self, request: dict[str, Any]) -> dict[str, Any]:
         p = self.program
         cmd = request["cmd"]
@@ -143,7 +156,9 @@ class PlcSimulator:
         elif name == "conveyor_stopped":
             faults.conveyor_stopped = bool(request.get("on", True))
         elif name == "drop":
-            return {"dropped": self.drop_connections()}
+            if self.drop is None:
+                raise KeyError("drop: no Modbus connections to drop (the PLC program runs in the same process)")
+            return {"dropped": self.drop()}
         elif name == "clear":
             faults.silent, faults.late_s, faults.exceptions, faults.frozen_heartbeat = False, 0.0, 0, False
             faults.wrong_transaction_ids, faults.conveyor_stopped = 0, False
@@ -155,9 +170,3 @@ class PlcSimulator:
         with self.program.lock:
             self.program.log(f"fault {name} {request}")
         return {}
-
-
-def _done(act: Callable[[], None]) -> dict[str, Any]:
-    """The reply of a request that only acts."""
-    act()
-    return {}

@@ -341,10 +341,11 @@ class Simulator:
             (SCRIPT_PORT, ScriptHandler),
             (control_port, ControlHandler),
         ):
-            server = _Server((host, port), handler, controller, self.faults)
-            server.control = self.control
-            self.servers.append(server)
+            self.servers.append(_Server((host, port), handler, controller, self.faults))
         self.rtde = self.servers[0]
+        self.answers = ControllerControl(controller, self.faults, self.rtde)
+        for server in self.servers:
+            server.control = self.answers.handle
         self._threads = [
             threading.Thread(target=s.serve_forever, kwargs={"poll_interval": 0.1}, daemon=True) for s in self.servers
         ]
@@ -361,7 +362,18 @@ class Simulator:
             server.server_close()
         self.controller.close()
 
-    def control(self, request: dict) -> dict:
+
+class ControllerControl:
+    """The UR simulator's control requests over its controller: state, IO, the move log, timing, the
+    finger stand-in and the faults. Served on a socket by Simulator, or called in the same process
+    (`rtde`: the RTDE server whose connections the drop_rtde fault cuts, where there is one)."""
+
+    def __init__(self, controller: Controller, faults: Faults, rtde: _Server | None = None) -> None:
+        self.controller = controller
+        self.faults = faults
+        self.rtde = rtde
+
+    def handle(self, request: dict) -> dict:
         c = self.controller
         command = request["cmd"]
         handlers: dict[str, Callable[[], dict]] = {
@@ -413,6 +425,8 @@ class Simulator:
         c, f = self.controller, self.faults
         seconds = float(request.get("seconds", 0.0))
         if name == "drop_rtde":
+            if self.rtde is None:
+                raise KeyError("drop_rtde: no RTDE connections to drop (the controller runs in the same process)")
             f.refuse_rtde_until = time.monotonic() + seconds
             return {"dropped": self.rtde.drop_connections()}
         if name == "stall_stream":

@@ -1,0 +1,179 @@
+"""The digital twin's world coupled to the arm: the physics every twin tier shares (the socket twin of
+`wicket-cell sim cell`, simulators/cell/twin.py, and the in-process cell, simulators/inprocess/cell.py).
+
+Every 20 ms the coupling reads the arm's joints and outputs as a physical world would see them: the
+fingers close on the true pins (sensors after the fingers' travel), a held wicket moves with the tool,
+a release over the conveyor is judged, the tool touching a wall or the conveyor is a protective stop,
+and a pallet the PLC brings is a new one. The camera is told what it sees of the world.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from drivers.ur_interface import TOOL_SHIFT
+from simulators.cell.world import CellWorld
+from simulators.control import SimulatorControl
+from simulators.plc.program import PlcProgram
+from simulators.scene.world import Chessboard, Pallet, Sticker, generate_pallet
+from simulators.ur.fingers import Fingers
+from simulators.ur.kinematics import ArmModel, forward
+from vision.geometry import invert_transform, make_transform
+from vision.recipes import Recipe
+
+STEP_S = 0.02  # the coupling looks at the arm 50 times a second: five times within the fingers' travel
+
+
+class Scenery(Protocol):
+    """What the twin's camera needs of the world: what it sees, and how many packets it loses."""
+
+    def set_pallet(self, pallet: Pallet) -> None: ...
+
+    def set_lost_ratio(self, ratio: float) -> None: ...
+
+
+@dataclass
+class _Gripper:
+    """The fingers and what the twin last told the controller they sense."""
+
+    fingers: Fingers = field(default_factory=Fingers)
+    inputs: tuple[bool, bool] = (False, False)  # what the sensors show once the fingers arrive
+    sent: tuple[bool, bool] | None = None
+    dead_closings: int = 0  # fault: the sensors report nothing for this many closings
+
+
+class Coupling:
+    """`arm` is the UR controller's control requests (over its socket, or answered in this process),
+    `program` the PLC's, `camera` what renders the world."""
+
+    def __init__(
+        self,
+        world: CellWorld,
+        recipes: list[Recipe],
+        seed: int,
+        layers: int,
+        arm_model: ArmModel,
+        arm: SimulatorControl,
+        program: PlcProgram,
+    ) -> None:
+        self.world, self.recipes, self.seed, self.layers = world, recipes, seed, layers
+        self.layout = world.layout
+        self.arm_model, self.arm, self.program = arm_model, arm, program
+        self.camera: Scenery | None = None  # set by the owner, once its camera exists
+        self.T_pallet_base = invert_transform(self.layout.T_base_pallet)
+        self.gripper = _Gripper()
+        self.pallet_seq, self.pallets = 1, 1
+        self.collisions: list[str] = []
+        self.touching = ""
+        self._lock = threading.Lock()  # the coupling against the control requests
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._couple, name="twin", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+
+    def _couple(self) -> None:
+        while not self._stop.wait(STEP_S):
+            self.step()
+
+    def _show(self) -> None:
+        if self.camera is not None:
+            self.camera.set_pallet(self.world.visible)
+
+    def _tcp(self, joints: list[float]) -> tuple[np.ndarray, np.ndarray]:
+        """The flange and the tool centre point in the pallet frame, mm."""
+        T_pallet_flange = self.T_pallet_base @ _mm(forward(self.arm_model, np.array(joints)))
+        return T_pallet_flange, T_pallet_flange @ self.layout.T_flange_tcp
+
+    def seen_from(self, io: dict[str, Any]) -> tuple[np.ndarray, bool]:
+        """Where the camera is and whether the ring light is on, by the arm's `io` at the exposure."""
+        T_pallet_flange, _ = self._tcp(io["joints"])
+        light = bool(io["digital_outputs"] >> self.layout.light_output & 1)
+        return T_pallet_flange @ self.layout.T_flange_camera, light
+
+    def step(self) -> None:
+        io = self.arm.request("io")
+        now, outputs = io["sim_time_s"], io["digital_outputs"]
+        _, T_pallet_tcp = self._tcp(io["joints"])
+        gripper, world = self.gripper, self.world
+        with self._lock:
+            if gripper.fingers.valve(bool(outputs >> TOOL_SHIFT & 1), now):
+                if gripper.fingers.closed:
+                    gripper.inputs = world.close(T_pallet_tcp).held
+                    if gripper.dead_closings:  # the finger sensors report nothing, whatever the fingers hold
+                        gripper.dead_closings -= 1
+                        gripper.inputs = (False, False)
+                else:
+                    world.open(T_pallet_tcp)
+                    gripper.inputs = (False, False)
+                self._show()
+            if gripper.fingers.arrived(now) and gripper.sent != gripper.inputs:
+                self.arm.request("set_inputs", tool={str(i): held for i, held in enumerate(gripper.inputs)})
+                gripper.sent = gripper.inputs
+            touched = world.collision(world.tool_points(T_pallet_tcp))
+            if touched and touched != self.touching:  # on contact; once unlocked, the arm may back out
+                self.arm.fault("protective_stop", reason=f"the tool touched the {touched}")
+                self.collisions.append(touched)
+            self.touching = touched
+            seq = self.program.snapshot()["plc"]["pallet_seq"]
+            if seq != self.pallet_seq:  # the PLC brought a new pallet
+                self.pallet_seq = seq
+                pallet = generate_pallet(self.recipes, seed=self.seed + self.pallets, layers=self.layers)
+                world.pallet, world.removed = pallet, set()
+                self.pallets += 1
+                self._show()
+
+    # ------------------------------------------------------------------ the control socket
+    def handle(self, request: dict[str, Any]) -> dict[str, Any]:
+        """truth; a calibration chessboard laid in the cell; and the faults: dead finger sensors for the next
+        closings, camera packet loss, a marker of no known type laid on the pallet."""
+        cmd = request["cmd"]
+        if cmd == "dead_fingers":
+            with self._lock:
+                self.gripper.dead_closings = int(request["closings"])
+            return {}
+        if cmd == "camera_loss":
+            if self.camera is not None:
+                self.camera.set_lost_ratio(float(request["ratio"]))
+            return {}
+        if cmd == "foreign_marker":
+            with self._lock:
+                at = make_transform(np.eye(3), request["at_mm"])
+                self.world.foreign.append(Sticker(at, "DICT_4X4_250", int(request["id"]), 30.0))
+                self._show()
+            return {}
+        if cmd == "lay_board":
+            cols, rows = request["squares"]
+            board = Chessboard((int(cols), int(rows)), float(request["square_mm"]))
+            with self._lock:
+                T_pallet_board = self.world.lay_board(board, request["centre_mm"], float(request.get("turn_deg", 0.0)))
+                self._show()
+            return {"T_pallet_board": T_pallet_board.tolist()}
+        if cmd != "truth":
+            raise KeyError(
+                f"unknown cmd {cmd!r}; expected truth, lay_board, dead_fingers, camera_loss or foreign_marker"
+            )
+        with self._lock:
+            return {
+                **self.world.truth(),
+                "collisions": list(self.collisions),
+                "pallets": self.pallets,
+                "T_base_pallet": self.layout.T_base_pallet.tolist(),
+                "T_flange_camera": self.layout.T_flange_camera.tolist(),
+                "T_flange_tcp": self.layout.T_flange_tcp.tolist(),
+            }
+
+
+def _mm(T_m: np.ndarray) -> np.ndarray:
+    """A transform in metres (the controller's) in millimetres (the world's)."""
+    T = T_m.copy()
+    T[:3, 3] *= 1000.0
+    return T

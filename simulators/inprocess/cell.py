@@ -1,0 +1,56 @@
+"""The digital twin in one process, for the in-process test tier: the twin's world and its coupling
+(simulators/cell/coupling.py), the UR controller model, the PLC program and the twin camera's renderer,
+with the cell's devices over them (`devices`) and the simulators' control requests answered without
+sockets (`plc`, `twin`, `ur`), as the socket twin's are. No network is used, so no private namespace
+is needed; what only the wires do is the socket tier's to test.
+"""
+
+from __future__ import annotations
+
+from cell.config import CellConfig
+from cell.devices import Devices, plc_of
+from simulators.cell.coupling import Coupling
+from simulators.cell.world import CellWorld
+from simulators.control import DirectControl
+from simulators.inprocess.camera import RenderedCamera
+from simulators.inprocess.robot import ModelRobot
+from simulators.plc.inprocess import ProgramClient
+from simulators.plc.program import PlcProgram
+from simulators.plc.server import PlcControl
+from simulators.scene.lenses import WIDE_OPTICS
+from simulators.scene.world import generate_pallet
+from simulators.ur.control import DirectURControl
+from simulators.ur.controller import Controller
+from simulators.ur.kinematics import MODELS
+from simulators.ur.servers import ControllerControl, Faults
+from vision.config import WIDE_CAMERA, load_camera
+from vision.recipes import Recipe
+
+
+class InProcessCell:
+    def __init__(
+        self, config: CellConfig, recipes: list[Recipe], seed: int, layers: int, speedup: float, model: str = "ur10e"
+    ) -> None:
+        world = CellWorld(generate_pallet(recipes, seed=seed, layers=layers))
+        self.arm = Controller(model, speedup)
+        self.ur = DirectURControl(ControllerControl(self.arm, Faults()).handle)
+        self.program = PlcProgram()
+        self.plc = DirectControl(PlcControl(self.program).handle)
+        self.coupling = Coupling(world, recipes, seed, layers, MODELS[model], self.ur, self.program)
+        self.twin = DirectControl(self.coupling.handle)
+        self.camera = RenderedCamera(
+            load_camera(WIDE_CAMERA), WIDE_OPTICS, world.visible, lambda: self.coupling.seen_from(self.ur.request("io"))
+        )
+        self.coupling.camera = self.camera
+        self.devices = Devices(plc_of(config, ProgramClient(self.program)), ModelRobot(self.arm), self.camera)
+
+    def start(self) -> None:
+        self.arm.start()
+        self.program.start()
+        self.coupling.start()
+
+    def close(self) -> None:
+        self.coupling.close()
+        self.camera.close()
+        self.program.close()
+        self.arm.close()

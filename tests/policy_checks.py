@@ -111,9 +111,9 @@ def config(folder: Path, name: str = "cell.yaml", hand_eye_shift_mm: float = 0.0
 
 
 IN_PROCESS = "--in-process"
-IN_PROCESS_WORKERS = 2
-# In the suite the in-process scenarios run beside the socket twin's (docs/testing.md): a few niceness
-# steps after them, so that they take the cores the socket twin's real-time duties leave.
+WORKERS = "--workers="  # how many in-process scenarios at a time (default 2)
+# In the suite the in-process scenarios run one at a time beside the socket twin's (docs/testing.md), a
+# few niceness steps after them, so that they take the cores the socket twin's real-time duties leave.
 IN_PROCESS_NICENESS = 5
 TIER = {"in_process": False}  # set by main: the tier the scenarios run on
 
@@ -379,10 +379,11 @@ def run(name: str, in_process: bool) -> dict:
 
 def main(arguments: list[str]) -> int:
     in_process = IN_PROCESS in arguments
-    names = [a for a in arguments if a != IN_PROCESS] or list(SCENARIOS)
-    if in_process:  # the in-process cells share no port: two at a time, each in a process of its own
+    workers = int(next((a.removeprefix(WORKERS) for a in arguments if a.startswith(WORKERS)), "2"))
+    names = [a for a in arguments if a != IN_PROCESS and not a.startswith(WORKERS)] or list(SCENARIOS)
+    if in_process:  # the in-process cells share no port: several at a time, each in a process of its own
         with ProcessPoolExecutor(
-            IN_PROCESS_WORKERS,
+            workers,
             multiprocessing.get_context("spawn"),
             initializer=os.nice,
             initargs=(IN_PROCESS_NICENESS,),

@@ -15,4 +15,4 @@ for _module in (test_policies, test_policies_line):
 
 @pytest.fixture(scope="module")
 def seen() -> dict:
-    return run_apart("tests.policy_checks", "scenarios", "--in-process", timeout_s=900)["scenarios"]
+    return run_apart("tests.policy_checks", "scenarios", "--in-process", "--workers=1", timeout_s=900)["scenarios"]

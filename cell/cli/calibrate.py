@@ -192,14 +192,7 @@ def _image_distance_command(argv: list[str], prog: str) -> int:
     )
     robot = parser.add_argument_group("driving the robot")
     robot.add_argument("--config", type=Path, help="the cell.yaml whose robot and camera to use")
-    robot.add_argument(
-        "--look-at",
-        type=point_mm,
-        metavar="X,Y,Z",
-        help="the board's middle in the pallet frame, mm: start "
-        "straight above it (default: start where the arm stands, the camera over the board; lifted to "
-        "transit height first if below it)",
-    )
+    _look_at_option(robot)
     robot.add_argument(
         "--from-mm",
         type=float,
@@ -427,14 +420,7 @@ def _hand_eye_command(argv: list[str], prog: str) -> int:
         help="the cell.yaml whose robot and camera to use; its hand-eye file plans the "
         "poses and need only be roughly right",
     )
-    robot.add_argument(
-        "--look-at",
-        type=point_mm,
-        metavar="X,Y,Z",
-        help="the board's middle in the pallet frame, mm: start "
-        "straight above it (default: start where the arm stands, the camera over the board; lifted to "
-        "transit height first if below it)",
-    )
+    _look_at_option(robot)
     robot.add_argument(
         "--distance-mm", type=float, default=300.0, help="from the camera to the board's middle (default 300)"
     )
@@ -493,3 +479,14 @@ COMMANDS = {
 
 def main(argv: list[str], prog: str) -> int:
     return COMMANDS[prog.split()[-1]](argv, prog)
+
+
+def _look_at_option(robot: argparse._ArgumentGroup) -> None:
+    robot.add_argument(
+        "--look-at",
+        type=point_mm,
+        metavar="X,Y,Z",
+        help="the board's middle in the pallet frame, mm: start "
+        "straight above it (default: start where the arm stands, the camera over the board; lifted to "
+        "transit height first if below it)",
+    )

@@ -56,12 +56,22 @@ def plc_simulator(*args: str) -> Iterator[tuple[int, SimulatorControl]]:
             control.close()
 
 
-def run_privately(module: str, key: str, *args: str, timeout_s: float = 900.0) -> dict:
-    """Run `python -m module ARGS` in a private network namespace (skip the test where none can be made) and
-    return the JSON object it printed last: the one starting with `{"key"`."""
+def require_private_namespace() -> None:
+    """Skip the calling test where no private network namespace can be made here, but fail it under CI=true:
+    on CI a skipped end-to-end test would let the run pass having tested nothing of the twin."""
     why = netns.available()
-    if why:
-        pytest.skip(f"no private network namespace here ({why}): GigE Vision must not run in the machine's own")
+    if not why:
+        return
+    message = f"no private network namespace here ({why}): GigE Vision must not run in the machine's own"
+    if os.environ.get("CI", "").lower() == "true":
+        pytest.fail(message + "; with CI=true that is a failure, not a skip")
+    pytest.skip(message)
+
+
+def run_privately(module: str, key: str, *args: str, timeout_s: float = 900.0) -> dict:
+    """Run `python -m module ARGS` in a private network namespace (see require_private_namespace) and
+    return the JSON object it printed last: the one starting with `{"key"`."""
+    require_private_namespace()
     return _printed(netns.command([sys.executable, "-m", module, *args]), key, timeout_s)
 
 

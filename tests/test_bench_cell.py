@@ -7,11 +7,8 @@ import math
 import subprocess
 import sys
 
-import pytest
-
-from simulators import netns
 from simulators.harness.run import PalletRun
-from tests.sims import ON_THE_TWIN, ROOT
+from tests.sims import ON_THE_TWIN, ROOT, require_private_namespace
 
 pytestmark = ON_THE_TWIN
 
@@ -36,9 +33,7 @@ def test_a_missed_wicket_is_within_the_margin_when_only_the_full_tolerances_take
 
 
 def test_bench_cell_prints_what_the_twin_judged_per_pallet_and_in_total() -> None:
-    why = netns.available()
-    if why:
-        pytest.skip(f"no private network namespace here ({why})")
+    require_private_namespace()
     result = subprocess.run(
         [
             sys.executable,

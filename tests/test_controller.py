@@ -10,8 +10,7 @@ import sys
 import pytest
 
 from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, PalletStatus, State
-from simulators import netns
-from tests.sims import ON_THE_TWIN, ROOT, run_privately
+from tests.sims import ON_THE_TWIN, ROOT, require_private_namespace, run_privately
 
 pytestmark = ON_THE_TWIN
 
@@ -54,9 +53,7 @@ def test_the_robot_is_out_of_both_zones_at_the_end(run) -> None:
 
 
 def test_make_demo_runs_the_twin_and_reports_what_it_judged(tmp_path) -> None:
-    why = netns.available()
-    if why:
-        pytest.skip(f"no private network namespace here ({why})")
+    require_private_namespace()
     report = tmp_path / "report"
     result = subprocess.run(
         [sys.executable, "-m", "cell.cli", "demo", "--report", str(report)],

@@ -9,8 +9,7 @@ import sys
 
 import pytest
 
-from simulators import netns
-from tests.sims import ROOT, run_privately
+from tests.sims import ROOT, require_private_namespace, run_privately
 
 
 @pytest.fixture(scope="module")
@@ -87,9 +86,7 @@ def test_a_camera_another_controller_holds_is_waited_for_then_refused(observed) 
 
 
 def test_bench_camera_reports_trigger_to_numpy_latency() -> None:
-    why = netns.available()
-    if why:
-        pytest.skip(f"no private network namespace here ({why})")
+    require_private_namespace()
     result = subprocess.run(
         [sys.executable, "-m", "cell.cli", "bench", "camera", "--frames", "5", "--json"],
         cwd=ROOT,

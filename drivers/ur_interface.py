@@ -115,28 +115,6 @@ class ScriptCommand(IntEnum):
     STOP_SCRIPT = 255
 
 
-# The script answers these at once, ready for the next, without a "done": ur-rtde streams them.
-# 67 to 69 and 71 are real-time commands of the same script this project never sends.
-REALTIME_COMMANDS: frozenset[int] = frozenset(
-    {
-        ScriptCommand.FORCE_MODE,
-        ScriptCommand.SPEEDJ,
-        ScriptCommand.SPEEDL,
-        ScriptCommand.SERVOJ,
-        ScriptCommand.SERVOL,
-        ScriptCommand.TOOL_CONTACT,
-        ScriptCommand.GET_STEPTIME,
-        ScriptCommand.GET_ACTUAL_JOINT_POSITIONS_HISTORY,
-        ScriptCommand.GET_JOINT_TORQUES,
-        ScriptCommand.GET_ACTUAL_TOOL_FLANGE_POSE,
-        ScriptCommand.DIRECT_TORQUE,
-        67,
-        68,
-        69,
-        ScriptCommand.GET_JACOBIAN,
-        71,
-    }
-)
 MOVE_COMMANDS: dict[int, str] = {
     ScriptCommand.MOVEJ: "moveJ",
     ScriptCommand.MOVEJ_IK: "moveJ_IK",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import threading
 import time
@@ -24,9 +25,11 @@ from drivers.errors import (
 )
 from drivers.gripper import GripperSettings, PinGripper
 from drivers.ur import URRobot, URSettings
+from drivers.ur_interface import ScriptCommand
 from simulators.process import wait_until
+from simulators.ur.controller import EMULATED_COMMANDS
 from simulators.ur.kinematics import MODELS, forward
-from tests.sims import ur_simulator
+from tests.sims import ROOT, ur_simulator
 
 FAST = URSettings(backoff_s=0.1, connect_attempts=3)
 
@@ -383,3 +386,59 @@ def test_an_arm_of_another_model_than_configured_is_refused() -> None:
             assert robot.safety().ready
         finally:
             robot.close()
+
+
+# What each RTDEControlInterface method the driver calls sends to the control script (None: ur-rtde
+# answers it from its own registers or state, sending no script command).
+CONTROL_METHOD_COMMANDS: dict[str, ScriptCommand | None] = {
+    "moveJ": ScriptCommand.MOVEJ,
+    "moveL": ScriptCommand.MOVEL,
+    "stopJ": ScriptCommand.STOPJ,
+    "stopL": ScriptCommand.STOPL,
+    "setWatchdog": ScriptCommand.SET_WATCHDOG,
+    "setTcp": ScriptCommand.SET_TCP,
+    "setPayload": ScriptCommand.SET_PAYLOAD,
+    "isSteady": ScriptCommand.IS_STEADY,
+    "getInverseKinematics": ScriptCommand.GET_INVERSE_KINEMATICS_ARGS,
+    "getInverseKinematicsHasSolution": ScriptCommand.GET_INVERSE_KINEMATICS_HAS_SOLUTION_ARGS,
+    "getForwardKinematics": ScriptCommand.GET_FORWARD_KINEMATICS_ARGS,
+    "kickWatchdog": None,
+    "isProgramRunning": None,
+    "reuploadScript": None,
+    "getAsyncOperationProgress": None,
+}
+
+
+def control_methods_called() -> set[str]:
+    """The RTDEControlInterface methods named in the drivers' source: in `_call("control", ...)` and
+    `_round_trip("control", ...)` and as the names of the moves and stops the driver sends."""
+    source = "".join(p.read_text() for p in (ROOT / "drivers").glob("*.py"))
+    called = set(re.findall(r'"control",\s*"(\w+)"', source))
+    called |= set(re.findall(r'self\._move\(\s*"(\w+)"', source))
+    called |= set(re.findall(r'"(stop[LJ])" if', source)) | set(re.findall(r'else "(stop[LJ])"', source))
+    return called | set(re.findall(r"\b(getAsyncOperationProgress)\(", source))
+
+
+def test_every_script_command_the_driver_sends_is_emulated() -> None:
+    called = control_methods_called()
+    assert {"moveJ", "moveL", "stopJ", "stopL", "setWatchdog", "getInverseKinematics"} <= called
+    unknown = called - set(CONTROL_METHOD_COMMANDS)
+    assert not unknown, f"the driver calls {sorted(unknown)}: say here which script command each sends"
+    sent = {command for command in CONTROL_METHOD_COMMANDS.values() if command is not None}
+    assert sent <= EMULATED_COMMANDS, f"not emulated: {sorted(c.name for c in sent - EMULATED_COMMANDS)}"
+
+
+def test_the_drivers_commands_run_on_the_controller_without_a_refusal(cell) -> None:
+    robot, sim = cell
+    robot.set_payload(1.0, [0.0, 0.0, 50.0])
+    goal = robot.tcp_pose()
+    goal[:3, 3] += [30.0, 0.0, -40.0]
+    assert robot.inverse_kinematics(goal) is not None
+    robot.forward_kinematics(robot.joints())
+    robot.move_linear(goal, 250.0, 1200.0)
+    robot.move_joints(robot.joints() + [0.05, 0, 0, 0, 0, 0], 1.0, 1.0)
+    robot.wait_steady(5.0)
+    robot.stop()
+    events = sim.state()["events"]
+    assert not [e for e in events if "not emulated" in e or "program stopped" in e], events
+    assert sim.state()["runtime_state"] == "PLAYING"

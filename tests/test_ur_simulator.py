@@ -302,3 +302,17 @@ def test_bench_robot_reports_round_trips() -> None:
     ]
     assert all(r["samples"] == 5 and 0 < r["median_ms"] <= r["p95_ms"] for r in rows)
     assert rows[0]["median_ms"] > 2.0  # the script handshake needs at least one 2 ms controller cycle
+
+
+def test_a_script_command_not_emulated_stops_the_program_with_a_runtime_error(sim) -> None:
+    host, control_socket = sim
+    receive = rtde_receive.RTDEReceiveInterface(host)
+    control = rtde_control.RTDEControlInterface(host)  # its own client: the stopped script leaves it spent
+    try:
+        control.toolContact([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])  # a real controller would run it; this one cannot
+        wait_until(lambda: receive.getRuntimeState() == 1, what="the program to stop")
+        events = control_socket.state()["events"]
+        assert any("runtime error: script command tool_contact (25) is not emulated" in e for e in events), events
+    finally:
+        control.disconnect()
+        receive.disconnect()

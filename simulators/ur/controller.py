@@ -21,7 +21,6 @@ from drivers.ur_interface import (
     EMERGENCY_STOPPED_BIT,
     EMERGENCY_STOPS,
     MOVE_COMMANDS,
-    REALTIME_COMMANDS,
     SAFETY_STATUS_BIT,
     TOOL_SHIFT,
     RobotMode,
@@ -57,7 +56,36 @@ STOP_NAMES: dict[int, str] = {
     ScriptCommand.STOPJ: "stopJ",
     ScriptCommand.SPEED_STOP: "speedStop",
 }
+# The script commands this simulator carries out; any other stops the program with a runtime error, as a
+# controller does for a script function it cannot run, rather than answering "done" without effect.
+EMULATED_COMMANDS: frozenset[int] = frozenset(
+    {
+        *MOVE_COMMANDS,
+        *STOP_NAMES,
+        ScriptCommand.SET_PAYLOAD,
+        ScriptCommand.SET_TCP,
+        ScriptCommand.GET_TCP_OFFSET,
+        ScriptCommand.GET_INVERSE_KINEMATICS_ARGS,
+        ScriptCommand.GET_INVERSE_KINEMATICS_DEFAULT,
+        ScriptCommand.GET_INVERSE_KINEMATICS_HAS_SOLUTION_ARGS,
+        ScriptCommand.GET_FORWARD_KINEMATICS_DEFAULT,
+        ScriptCommand.GET_FORWARD_KINEMATICS_ARGS,
+        ScriptCommand.IS_POSE_WITHIN_SAFETY_LIMITS,
+        ScriptCommand.IS_JOINTS_WITHIN_SAFETY_LIMITS,
+        ScriptCommand.IS_STEADY,
+        ScriptCommand.PROTECTIVE_STOP,
+        ScriptCommand.SET_WATCHDOG,
+    }
+)
 _OFFSET = re.compile(r"# int register offset\s*\n\s*(\d+)|reg_offset_int\s*=\s*(\d+)")
+
+
+def command_name(command: int) -> str:
+    """ur-rtde's name of a script command id, for the log."""
+    try:
+        return f"script command {ScriptCommand(command).name.lower()} ({command})"
+    except ValueError:
+        return f"script command {command}"
 
 
 class ScriptError(Exception):
@@ -548,14 +576,14 @@ class Controller:
         command = self.input_int[o]
         if command == ScriptCommand.STOP_SCRIPT:
             self.stop_program("stopScript")
-        elif command in REALTIME_COMMANDS:
-            self.output_int[o] = 1
         elif command == ScriptCommand.NO_CMD:
             self._executing = False
             self.output_int[o] = 1
         elif not self._executing:
             self._executing = True
             try:
+                if command not in EMULATED_COMMANDS:
+                    raise ScriptError(f"{command_name(command)} is not emulated by this simulator")
                 if self._execute(command):
                     self.output_int[o] = 2
             except ScriptError as error:
@@ -630,8 +658,6 @@ class Controller:
             self._watchdog_kicked = time.monotonic()
             self._late_since_kick_s = 0.0
             self.log(f"watchdog armed at {self._watchdog_hz:g} Hz")
-        else:
-            self.log(f"command {command} not emulated: answered done without effect")
         return True
 
     # ------------------------------------------------------------------ RTDE values

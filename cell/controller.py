@@ -39,13 +39,23 @@ from cell.pick import PickCycle
 from cell.results import DELIVERED, OutcomeKind, PickResult, failed
 from drivers.errors import DeviceTimeout
 from drivers.plc import PlcLink
-from drivers.plc_interface import COUNTER_MODULUS, ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, Mode, PalletStatus, State
+from drivers.plc_interface import (
+    COUNTER_MODULUS,
+    ZONE_CONVEYOR_CLEAR,
+    ZONE_PALLET_CLEAR,
+    Mode,
+    PalletStatus,
+    State,
+    holder_spacing_ds,
+)
 from vision.errors import CalibrationError
+from vision.recipes import Recipe
 
 log = structlog.get_logger("cell.controller")
 LINE_WAIT_S = 0.05
 LAYER_DROP_MM = 50.0  # a pass whose topmost marker lies this much lower has a new layer in view
 RESULTS_KEPT = 1000  # the latest results, for reports and tests; a cell running for years keeps its memory flat
+HOLDER_MATCH_DS = 10  # the holders within 1 mm of the pin spacing take both pins (their capture is 10 mm)
 BOTTOM_LAYERS = 1.5  # markers lower than this many layer heights above the floor are on the bottom layer
 
 
@@ -68,8 +78,22 @@ class LineZones:
             time.sleep(LINE_WAIT_S)
 
     def _zones(self, bit: int, clear: bool) -> None:
+        """Tell the PLC; on the way in, only once it holds the bit: the line must know before the tool moves."""
         zones = self.plc.cell.zones
-        self.plc.set_status(zones=zones | bit if clear else zones & ~bit)
+        told = zones | bit if clear else zones & ~bit
+        self.plc.set_status(zones=told)
+        if not clear:
+            self._wait(LineNotReady, "the PLC to take the zone bits", lambda: self.plc.confirmed.zones == told)
+
+    def holders_set_for(self, recipe: Recipe) -> bool:
+        """Whether the line's holders are set for this recipe's pin spacing (the PLC's holder_spacing word)."""
+        words = self.plc.plc
+        return (
+            self.plc.connected
+            and words is not None
+            and self.plc.confirmed.placing_recipe == recipe.number
+            and abs(words.holder_spacing_ds - holder_spacing_ds(recipe.pin_spacing_mm)) <= HOLDER_MATCH_DS
+        )
 
     def pallet_present(self) -> bool:
         """As the PLC says now: words from before a lost connection let the tool into no zone."""
@@ -85,8 +109,13 @@ class LineZones:
     def leave_pallet(self) -> None:
         self._zones(ZONE_PALLET_CLEAR, clear=True)
 
-    def enter_conveyor(self) -> None:
-        self._wait(ConveyorNotReady, "the conveyor to be ready", self.conveyor_ready)
+    def enter_conveyor(self, recipe: Recipe) -> None:
+        self.plc.set_status(placing_recipe=recipe.number or 0)  # a recipe without a number gets no holders
+        self._wait(
+            ConveyorNotReady,
+            f"the conveyor to be ready, its holders set {recipe.pin_spacing_mm:g} mm apart for {recipe.name}",
+            lambda: self.conveyor_ready() and self.holders_set_for(recipe),
+        )
         self._zones(ZONE_CONVEYOR_CLEAR, clear=False)
 
     def leave_conveyor(self) -> None:

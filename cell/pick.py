@@ -257,7 +257,9 @@ class PickCycle:
         )  # turned grips hang turned: long side out
         over_place = place.copy()
         over_place[2, 3] += APPROACH_MM
-        self.zones.enter_conveyor()
+        recipe = self.config.recipes.by_name(carried.result.recipe)
+        assert recipe is not None, f"a wicket of a recipe the cell does not know: {carried.result.recipe}"
+        self.zones.enter_conveyor(recipe)
         try:
             self.motion.transit(
                 self.config.T_base_pallet

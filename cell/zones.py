@@ -5,13 +5,15 @@ from __future__ import annotations
 
 from typing import Protocol
 
+from vision.recipes import Recipe
+
 
 class Zones(Protocol):
     def enter_pallet(self) -> None: ...
 
     def leave_pallet(self) -> None: ...
 
-    def enter_conveyor(self) -> None: ...  # waits until the conveyor may take a wicket
+    def enter_conveyor(self, recipe: Recipe) -> None: ...  # waits until the conveyor may take this wicket type
 
     def leave_conveyor(self) -> None: ...  # after the release: the wicket is on the conveyor
 
@@ -23,7 +25,7 @@ class NoLine:
 
     def leave_pallet(self) -> None: ...
 
-    def enter_conveyor(self) -> None: ...
+    def enter_conveyor(self, recipe: Recipe) -> None: ...
 
     def leave_conveyor(self) -> None: ...
 

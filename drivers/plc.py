@@ -97,6 +97,7 @@ class PlcLink:
         self.events: queue.Queue[PlcEvent] = queue.Queue()
         self._lock = threading.Lock()
         self._cell = CellWords()
+        self._confirmed = CellWords()  # the cell's words as the PLC last acknowledged them
         self._plc: PlcWords | None = None
         self._connected = False
         self._heartbeat_seen = (0, time.monotonic())
@@ -140,6 +141,11 @@ class PlcLink:
                 placed_seq=(self._cell.placed_seq + 1) % COUNTER_MODULUS,
                 wickets_placed=self._cell.wickets_placed + 1,
             )
+
+    @property
+    def confirmed(self) -> CellWords:
+        """The cell's words as the PLC holds them: those of the last write it acknowledged."""
+        return self._confirmed
 
     @property
     def plc(self) -> PlcWords | None:
@@ -274,6 +280,7 @@ class PlcLink:
             ),
         )
         assert len(outgoing) == CELL_WORDS
+        self._confirmed = cell_words(outgoing)
         self.cycles += 1
 
     def _changes(self, old: PlcWords, new: PlcWords) -> None:

@@ -73,7 +73,7 @@ CELL_AREA = 100  # offset of the cell's words
 
 @dataclass(frozen=True)
 class PlcWords:
-    """Holding registers 0-7, written by the PLC."""
+    """Holding registers 0-8, written by the PLC."""
 
     plc_heartbeat: int = 0
     command: int = 0
@@ -83,11 +83,12 @@ class PlcWords:
     pallet_seq: int = 0
     conveyor_ready: int = 0
     recipe_request: int = 0
+    holder_spacing_ds: int = 0  # the conveyor's holders are set this far apart (0.1 mm); 0 while not set
 
 
 @dataclass(frozen=True)
 class CellWords:
-    """Holding registers 100-111, written by the cell."""
+    """Holding registers 100-112, written by the cell."""
 
     cell_heartbeat: int = 0
     state: int = 0
@@ -101,6 +102,12 @@ class CellWords:
     last_cycle_ds: int = 0
     captures_last: int = 0
     zones: int = 0
+    placing_recipe: int = 0  # the recipe number of the wicket the cell brings next: the line sets its holders
+
+
+def holder_spacing_ds(spacing_mm: float) -> int:
+    """A holder spacing as the PLC word carries it, in tenths of a millimetre."""
+    return int(round(spacing_mm * 10))
 
 
 PLC_WORDS = len(fields(PlcWords))

@@ -74,11 +74,99 @@ def test_a_release_off_the_holders_is_a_drop_back_onto_the_pallet_or_beside_it(w
     assert 2 not in [w.index for w in world.visible.wickets]
 
 
-def test_the_tool_inside_a_wall_or_the_conveyor_is_a_touch(world) -> None:
-    assert world.collision(np.array([[-10.0, 300.0, 100.0]])) == "pallet wall (x = 0)"
+def flange_at(world: CellWorld, tcp_mm) -> np.ndarray:
+    """The flange pose (1 x 4 x 4) that puts the TCP at this point, tool pointing straight down."""
+    T_pallet_tcp = make_transform(np.diag([1.0, -1.0, -1.0]), tcp_mm)
+    return (T_pallet_tcp @ invert_transform(world.layout.T_flange_tcp))[None]
+
+
+def test_the_tool_inside_a_wall_the_conveyor_or_a_wicket_stack_is_a_touch(world) -> None:
+    assert world.touch(flange_at(world, [-10.0, 300.0, 100.0]))[1].endswith("touched the pallet wall (x = 0)")
     cx, cy, cz = world.layout.holder_center
-    assert world.collision(np.array([[cx, cy, cz - 100.0]])) == "conveyor"
-    assert world.collision(np.array([[500.0, 300.0, 400.0]])) == ""
+    assert "touched the conveyor" in world.touch(flange_at(world, [cx, cy, cz - 100.0]))[1]
+    assert world.touch(flange_at(world, [500.0, 300.0, 600.0])) is None  # high above everything
+    middle = np.array([565.0, 365.0])
+    top = min(
+        (w for w in world.visible.wickets if w.layer == world.visible.top_layer),
+        key=lambda w: float(np.linalg.norm(w.marker_center[:2] - middle)),
+    )
+    world.finger_spacing_mm = 120.0  # the fingers set for the smallest wicket type: clear of the walls
+    over = top.marker_center - [0.0, 0.0, 40.0]  # the housing (down to 25 mm above the TCP) sinks into the stack
+    assert world.touch(flange_at(world, over))[1].startswith("the gripper housing touched the wicket ")
+
+
+def test_a_move_through_a_wall_is_a_touch_though_both_ends_are_clear(world) -> None:
+    inside, outside = flange_at(world, [60.0, 300.0, 150.0]), flange_at(world, [-80.0, 300.0, 150.0])
+    assert world.touch(inside) is None and world.touch(outside) is None
+    shares = np.linspace(0.0, 1.0, 2)[:, None, None]
+    ends = inside + shares * (outside - inside)  # the two cycles' poses alone: each clear of the wall ...
+    assert world.touch(ends) is None
+    swept = inside + np.linspace(0.0, 1.0, 40)[:, None, None] * (outside - inside)
+    k, what = world.touch(swept)  # ... the sweep along the move finds the wall
+    assert "pallet wall (x = 0)" in what and 0 < k < 39
+
+
+def test_the_arm_itself_touches_a_wall(world) -> None:
+    flange = flange_at(world, [500.0, 300.0, 700.0])
+    arm = np.array([[[500.0, 300.0, 900.0], [-10.0, 300.0, 120.0], [-5.0, 300.0, 120.0], [0.0, 300.0, 120.0]]])
+    assert world.touch(flange) is None
+    assert world.touch(flange, arm)[1] == "the forearm touched the pallet wall (x = 0)"
+
+
+def test_the_tool_in_a_zone_is_seen_there(world) -> None:
+    cx, cy, cz = world.layout.holder_center
+
+    def tool(tcp_mm):
+        return world.tool_points(make_transform(np.diag([1.0, -1.0, -1.0]), tcp_mm))
+
+    assert world.zones_occupied(tool([500.0, 300.0, 300.0])) == {"pallet"}
+    assert world.zones_occupied(tool([500.0, 300.0, 460.0])) == set()  # transit height
+    assert world.zones_occupied(tool([cx, cy, cz])) == {"conveyor"}
+
+
+def hung_pose(world: CellWorld, index: int) -> np.ndarray:
+    """The TCP pose, after a grip of this wicket, that hangs its pins' tops on the holders, long side out."""
+    wicket = next(w for w in world.pallet.wickets if w.index == index)
+    tops = np.array([p.top_center for p in wicket.pins])
+    in_marker = apply_transform(invert_transform(wicket.T_pallet_marker), tops)
+    rotation = np.diag([-1.0, -1.0, 1.0])  # the marker's y (the long side) points out, to -y
+    T_marker = make_transform(rotation, np.asarray(world.layout.holder_center) - rotation @ in_marker.mean(axis=0))
+    return T_marker @ invert_transform(world.T_tcp_wicket)
+
+
+def gripped_for_the_holders(world: CellWorld, index: int = 2) -> np.ndarray:
+    world.close(grip_pose(world, index))
+    assert world.held is not None
+    world.holder_spacing_mm = world.held.recipe.pin_spacing_mm
+    return hung_pose(world, index)
+
+
+def test_a_wicket_hung_on_the_holders_in_3d_is_delivered(world) -> None:
+    record = world.open(gripped_for_the_holders(world))
+    assert record in world.deliveries  # the pins' own spacing is off the recipe's by a few mm: within the hooks
+    assert max(record["pin_errors_mm"]) < world.layout.holder_tolerance_mm
+    assert max(abs(e) for e in record["height_errors_mm"]) < 1.0
+
+
+def test_a_wicket_let_go_above_the_holders_drops(world) -> None:
+    above = gripped_for_the_holders(world)
+    above[2, 3] += 300.0  # right over the holders in x and y: the old judgement counted this delivered
+    record = world.open(above)
+    assert world.deliveries == [] and record in world.drops
+    assert record["why"].startswith("a pin +300.") and record["why"].endswith("mm off its holder's height")
+
+
+def test_the_holders_are_the_lines_not_the_wickets(world) -> None:
+    pose = gripped_for_the_holders(world)
+    world.holder_spacing_mm += 30.0  # the line set for another recipe
+    record = world.open(pose)
+    assert record in world.drops and record["why"].endswith("mm beside its holder")
+
+
+def test_before_the_line_sets_its_holders_nothing_hangs(world) -> None:
+    pose = gripped_for_the_holders(world)
+    world.holder_spacing_mm = None  # the line never told its holders
+    assert world.open(pose)["why"] == "the line had not set its holders"
 
 
 def test_a_pallet_spec_picks_layers_and_recipes(book) -> None:
@@ -107,7 +195,7 @@ def test_the_twin_says_which_wickets_a_gripper_pose_can_take(world) -> None:
     near_wall = replace(
         wicket, pins=tuple(replace(p, top_center=p.top_center * [1.0, 0.0, 1.0] + [0.0, 5.0, 0.0]) for p in wicket.pins)
     )  # both pins 5 mm from the y = 0 wall
-    assert world.takeable(near_wall) == "the tool would touch a wall or the conveyor"
+    assert world.takeable(near_wall) == "the tool would touch a wall, the conveyor or another wicket"
 
 
 def test_a_wicket_under_another_is_not_takeable_until_that_one_is_gone(world) -> None:

@@ -15,17 +15,20 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR
 from drivers.ur_interface import TOOL_SHIFT
 from simulators.cell.world import CellWorld
 from simulators.control import SimulatorControl
 from simulators.plc.program import PlcProgram
 from simulators.scene.world import Chessboard, Pallet, Sticker, generate_pallet
 from simulators.ur.fingers import Fingers
-from simulators.ur.kinematics import ArmModel, forward
+from simulators.ur.kinematics import ArmModel, forward, link_frames
 from vision.geometry import invert_transform, make_transform
 from vision.recipes import Recipe
 
 STEP_S = 0.02  # the coupling looks at the arm 50 times a second: five times within the fingers' travel
+SWEEP_STEP_RAD = 0.004  # between two path samples farther apart, the arm is checked at this joint step (~5 mm)
+ZONE_BITS = {"pallet": ZONE_PALLET_CLEAR, "conveyor": ZONE_CONVEYOR_CLEAR}
 
 
 class Scenery(Protocol):
@@ -68,7 +71,12 @@ class Coupling:
         self.gripper = _Gripper()
         self.pallet_seq, self.pallets = 1, 1
         self.collisions: list[str] = []
-        self.touching = ""
+        self.touching = False
+        self.zone_violations: list[dict[str, Any]] = []  # the tool in a zone while its bit told the PLC it was clear
+        self._lying: set[str] = set()
+        self.path_seq = 0  # the last of the arm's path samples swept
+        self._last_sample: tuple[float, list[float]] | None = None
+        self.sweep_gaps = 0  # steps that found samples of the path already gone from the controller's buffer
         self._lock = threading.Lock()  # the coupling against the control requests
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._couple, name="twin", daemon=True)
@@ -100,11 +108,14 @@ class Coupling:
         return T_pallet_flange @ self.layout.T_flange_camera, light
 
     def step(self) -> None:
+        words = self.program.snapshot()["plc"]
+        path = self.arm.request("path", since=self.path_seq)
         io = self.arm.request("io")
         now, outputs = io["sim_time_s"], io["digital_outputs"]
         _, T_pallet_tcp = self._tcp(io["joints"])
         gripper, world = self.gripper, self.world
         with self._lock:
+            world.holder_spacing_mm = words["holder_spacing_ds"] / 10 or None
             if gripper.fingers.valve(bool(outputs >> TOOL_SHIFT & 1), now):
                 if gripper.fingers.closed:
                     gripper.inputs = world.close(T_pallet_tcp).held
@@ -118,18 +129,61 @@ class Coupling:
             if gripper.fingers.arrived(now) and gripper.sent != gripper.inputs:
                 self.arm.request("set_inputs", tool={str(i): held for i, held in enumerate(gripper.inputs)})
                 gripper.sent = gripper.inputs
-            touched = world.collision(world.tool_points(T_pallet_tcp))
-            if touched and touched != self.touching:  # on contact; once unlocked, the arm may back out
-                self.arm.fault("protective_stop", reason=f"the tool touched the {touched}")
-                self.collisions.append(touched)
-            self.touching = touched
-            seq = self.program.snapshot()["plc"]["pallet_seq"]
-            if seq != self.pallet_seq:  # the PLC brought a new pallet
-                self.pallet_seq = seq
+            self._sweep(path)
+            if words["pallet_seq"] != self.pallet_seq:  # the PLC brought a new pallet
+                self.pallet_seq = words["pallet_seq"]
                 pallet = generate_pallet(self.recipes, seed=self.seed + self.pallets, layers=self.layers)
                 world.pallet, world.removed = pallet, set()
                 self.pallets += 1
                 self._show()
+
+    def _sweep(self, path: dict[str, Any]) -> None:
+        """The tool and the arm swept along every controller cycle since the last step (and between two
+        cycles far apart, at points no more than SWEEP_STEP_RAD apart): a touch is a protective stop, a
+        tool inside a zone whose bit says clear a zone violation."""
+        if path["lost"]:
+            self.sweep_gaps += 1
+        self.path_seq = path["last"]
+        samples = path["samples"]
+        if not samples:
+            return
+        joints = [s[2] for s in samples]
+        walls = [s[1] for s in samples]
+        if self._last_sample is not None:
+            joints, walls = [self._last_sample[1], *joints], [self._last_sample[0], *walls]
+        self._last_sample = (walls[-1], joints[-1])
+        dense_joints, dense_walls = [joints[0]], [walls[0]]
+        for (q0, w0), (q1, w1) in zip(
+            zip(joints, walls, strict=True), zip(joints[1:], walls[1:], strict=True), strict=True
+        ):
+            steps = max(1, int(np.ceil(np.max(np.abs(np.subtract(q1, q0))) / SWEEP_STEP_RAD)))
+            for k in range(1, steps + 1):
+                share = k / steps
+                dense_joints.append((np.asarray(q0) + share * (np.subtract(q1, q0))).tolist())
+                dense_walls.append(w0 + share * (w1 - w0))
+        frames = [link_frames(self.arm_model, np.array(q)) for q in dense_joints]
+        flanges = np.array([self.T_pallet_base @ _mm(f[-1]) for f in frames])
+        arm = np.array([[(self.T_pallet_base @ _mm(f[i]))[:3, 3] for i in (1, 2, 3, 4)] for f in frames])
+        found = self.world.touch(flanges, arm)
+        if found is not None and not self.touching:  # on contact; once unlocked, the arm may back out
+            self.arm.fault("protective_stop", reason=found[1])
+            self.collisions.append(found[1])
+        self.touching = self.world.touch(flanges[-1:], arm[-1:]) is not None
+        T_flange_tcp = self.layout.T_flange_tcp
+        for T_pallet_flange, wall in zip(flanges, dense_walls, strict=True):
+            told = self.program.zones_at(wall)
+            inside = self.world.zones_occupied(self.world.tool_points(T_pallet_flange @ T_flange_tcp))
+            lying = {zone for zone in inside if told & ZONE_BITS[zone]}
+            for zone in lying - self._lying:
+                self.zone_violations.append(
+                    {
+                        "zone": zone,
+                        "wall_s": wall,
+                        "zones_told": told,
+                        "tcp_mm": (T_pallet_flange @ T_flange_tcp)[:3, 3].tolist(),
+                    }
+                )
+            self._lying = lying
 
     # ------------------------------------------------------------------ the control socket
     def handle(self, request: dict[str, Any]) -> dict[str, Any]:
@@ -165,6 +219,8 @@ class Coupling:
             return {
                 **self.world.truth(),
                 "collisions": list(self.collisions),
+                "zone_violations": list(self.zone_violations),
+                "sweep_gaps": self.sweep_gaps,
                 "pallets": self.pallets,
                 "T_base_pallet": self.layout.T_base_pallet.tolist(),
                 "T_flange_camera": self.layout.T_flange_camera.tolist(),

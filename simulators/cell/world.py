@@ -14,20 +14,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from simulators.cell.shape import Box, Capsule, first_touch
 from simulators.scene.world import PALLET_INNER_MM, PALLET_WALL_MM, Chessboard, LaidBoard, Pallet, Sticker, Wicket
 from vision.geometry import Array, apply_transform, invert_transform, make_transform, rot_z
 from vision.grip import fit_grip
-
-
-@dataclass(frozen=True)
-class Box:
-    """An axis-aligned box in the pallet frame, mm."""
-
-    low: tuple[float, float, float]
-    high: tuple[float, float, float]
-
-    def contains(self, point: Array) -> bool:
-        return bool(np.all(np.asarray(point) >= self.low) and np.all(np.asarray(point) <= self.high))
 
 
 @dataclass(frozen=True)
@@ -43,12 +33,25 @@ class CellLayout:
     capture_tolerance_mm: float = 5.0  # per tool axis (thesis)
     axis_tolerance_deg: float = 10.0
     holder_center: tuple[float, float, float] = (PALLET_INNER_MM[0] / 2, -900.0, 450.0)  # conveyor holders' midpoint
-    holder_tolerance_mm: float = 10.0
+    holder_tolerance_mm: float = 10.0  # a pin's top within this of its holder's hook, across (x, y) ...
+    holder_height_tolerance_mm: float = 15.0  # ... and this in height: lower it jams, higher it falls off
+    holder_axis_tolerance_deg: float = 15.0  # a pin tilted more than this from upright does not slide onto its hook
     long_side_tolerance_deg: float = 20.0
     light_output: int = 0  # standard digital output of the ring light
     wall_thickness_mm: float = 30.0
     approach_mm: float = 120.0  # the tool comes down its own axis this far onto the pins
-    tool_clearance_mm: float = 20.0  # the fingers' and the flange's half width: nearer a wall than this, they touch it
+    pallet_zone_above_walls_mm: float = (
+        100.0  # the line's pallet zone: the pallet's footprint up to this over the walls
+    )
+    conveyor_zone_above_holders_mm: float = 80.0  # the conveyor zone: its footprint up to this over the holders
+    # The tool's body in the flange frame (z toward the TCP, 180 mm down): housing, camera, fingers (at +-x, set
+    # apart by the finger spacing); the arm's forearm and wrist by their radii (docs/simulator.md, "Tool shape").
+    housing: Capsule = Capsule("gripper housing", (0.0, 0.0, 0.0), (0.0, 0.0, 110.0), 45.0)
+    camera_body: Capsule = Capsule("camera", (0.0, 90.0, 0.0), (0.0, 90.0, 60.0), 28.0)
+    finger_radius_mm: float = 9.0
+    finger_root_mm: float = 110.0  # the fingers leave the housing this far below the flange
+    forearm_radius_mm: float = 60.0
+    wrist_radius_mm: float = 48.0
     reference: Sticker = field(
         default_factory=lambda: Sticker(
             make_transform(np.eye(3), [-15.0, -15.0, PALLET_WALL_MM]), "DICT_4X4_250", 249, 60.0
@@ -65,6 +68,18 @@ class CellLayout:
             "pallet wall (y = 0)": Box((-t, -t, 0.0), (x + t, 0.0, h)),
             "pallet wall (y = max)": Box((-t, y, 0.0), (x + t, y + t, h)),
             "conveyor": Box((cx - 400.0, cy - 150.0, 0.0), (cx + 400.0, cy + 150.0, cz - 60.0)),
+        }
+
+    def zones(self) -> dict[str, Box]:
+        """The line's safety zones, by the PLC's zone bit that says the robot is clear of each."""
+        x, y = PALLET_INNER_MM
+        t, h = self.wall_thickness_mm, PALLET_WALL_MM
+        cx, cy, cz = self.holder_center
+        return {
+            "pallet": Box((-t, -t, -1e4), (x + t, y + t, h + self.pallet_zone_above_walls_mm)),
+            "conveyor": Box(
+                (cx - 400.0, cy - 150.0, -1e4), (cx + 400.0, cy + 150.0, cz + self.conveyor_zone_above_holders_mm)
+            ),
         }
 
 
@@ -90,6 +105,8 @@ class CellWorld:
         self.grips: list[Grip] = []
         self.deliveries: list[dict] = []
         self.drops: list[dict] = []
+        self.finger_spacing_mm = max(w.recipe.finger_spacing_mm or w.recipe.pin_spacing_mm for w in pallet.wickets)
+        self.holder_spacing_mm: float | None = None  # what the line set its holders to (the PLC's word), if it has
 
     @property
     def visible(self) -> Pallet:
@@ -139,6 +156,7 @@ class CellWorld:
             grip = Grip(None, (False, False), (None, None), (None, None))
         else:
             _, wicket, per_finger = best
+            self.finger_spacing_mm = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
             held = tuple(
                 float(np.max(np.abs(e))) <= self.layout.capture_tolerance_mm and a <= self.layout.axis_tolerance_deg
                 for e, a in per_finger
@@ -158,7 +176,8 @@ class CellWorld:
         return grip
 
     def open(self, T_pallet_tcp: Array) -> dict | None:
-        """The fingers open: a held wicket is delivered if it hangs on the holders, long side out, else dropped."""
+        """The fingers open: a held wicket is delivered if both pins hang on the holders (each pin's top within
+        the holders' capture across and in height, its axis near upright), long side out; else it drops."""
         if self.held is None or self.T_tcp_wicket is None:
             return None
         wicket, self.held = self.held, None
@@ -166,20 +185,38 @@ class CellWorld:
         self.T_tcp_wicket = None
         moved = T_pallet_marker @ invert_transform(wicket.T_pallet_marker)
         pins = [apply_transform(moved, pin.top_center) for pin in wicket.pins]
-        holders = self.holders(wicket)
-        pin_errors = min(
-            (
-                [float(np.linalg.norm(p[:2] - h[:2])) for p, h in zip(pins, order, strict=True)]
-                for order in (holders, holders[::-1])
-            ),
-            key=max,
-        )  # either pin may hang on either holder
+        tilts = [math.degrees(math.acos(max(-1.0, min(1.0, float((moved[:3, :3] @ p.axis)[2]))))) for p in wicket.pins]
+        record: dict = {"wicket": wicket.index, "pin_tilts_deg": tilts}
+        holders = self.holders()
+        if holders is None:
+            record["why"] = "the line had not set its holders"
+        else:
+            pin_errors, height_errors = min(
+                (
+                    (
+                        [float(np.linalg.norm(p[:2] - h[:2])) for p, h in zip(pins, order, strict=True)],
+                        [float(p[2] - h[2]) for p, h in zip(pins, order, strict=True)],
+                    )
+                    for order in (holders, holders[::-1])
+                ),
+                key=lambda errors: max(errors[0]),
+            )  # either pin may hang on either holder
+            record |= {"pin_errors_mm": pin_errors, "height_errors_mm": height_errors}
+            layout = self.layout
+            if max(pin_errors) > layout.holder_tolerance_mm:
+                record["why"] = f"a pin {max(pin_errors):.1f} mm beside its holder"
+            elif max(abs(e) for e in height_errors) > layout.holder_height_tolerance_mm:
+                record["why"] = f"a pin {max(height_errors, key=abs):+.1f} mm off its holder's height"
+            elif max(tilts) > layout.holder_axis_tolerance_deg:
+                record["why"] = f"a pin tilted {max(tilts):.1f} deg from upright"
         long_side = T_pallet_marker[:3, 1]  # the wicket's length runs along its marker's y
         out_deg = math.degrees(
             math.acos(max(-1.0, min(1.0, float(-long_side[1] / max(np.linalg.norm(long_side[:2]), 1e-9)))))
         )
-        record = {"wicket": wicket.index, "pin_errors_mm": pin_errors, "long_side_out_error_deg": out_deg}
-        if max(pin_errors) <= self.layout.holder_tolerance_mm and out_deg <= self.layout.long_side_tolerance_deg:
+        record["long_side_out_error_deg"] = out_deg
+        if "why" not in record and out_deg > self.layout.long_side_tolerance_deg:
+            record["why"] = f"long side {out_deg:.0f} deg from out"
+        if "why" not in record:
             self.deliveries.append(record)
         else:
             record["on_pallet"] = self._drop(wicket, T_pallet_marker)
@@ -234,21 +271,66 @@ class CellWorld:
             T_pallet_tcp = make_transform(fit.grip.rotation @ turn, fit.grip.point_mm)
             path = [
                 T_pallet_tcp @ make_transform(np.eye(3), [0.0, 0.0, -back])
-                for back in np.linspace(0.0, self.layout.approach_mm, 7)
+                for back in np.linspace(0.0, self.layout.approach_mm, 25)
             ]
-            if not any(self._near_wall(self.tool_points(T)) or self.collision(self.tool_points(T)) for T in path):
+            flanges = np.array([T @ invert_transform(self.layout.T_flange_tcp) for T in path])
+            if self._touch_without(flanges, wicket) is None:
                 return ""
-        return "the tool would touch a wall or the conveyor"
+        return "the tool would touch a wall, the conveyor or another wicket"
 
-    def _near_wall(self, points: Array) -> bool:
-        """Whether a tool point below the wall tops (and the clearance) is within the clearance of a wall."""
-        c, (x, y) = self.layout.tool_clearance_mm, self.pallet.inner_mm
-        low = points[:, 2] < self.pallet.wall_height_mm + c
-        inside = (points[:, 0] > c) & (points[:, 0] < x - c) & (points[:, 1] > c) & (points[:, 1] < y - c)
-        return bool(np.any(low & ~inside))
+    def bodies(
+        self, T_pallet_flanges: Array, arm_joints_mm: Array | None = None, finger_spacing_mm: float | None = None
+    ) -> dict:
+        """The tool's capsules (and the forearm's and wrist's, given the arm's joint origins: elbow, wrist 1,
+        wrist 2, wrist 3, k x 4 x 3) at k flange poses (k x 4 x 4): part -> (ends a, b, radius, near wickets)."""
+        layout = self.layout
+
+        def placed(a: tuple, b: tuple) -> tuple[Array, Array]:
+            ends = np.array([[*a, 1.0], [*b, 1.0]])
+            points = T_pallet_flanges @ ends.T  # k x 4 x 2
+            return points[:, :3, 0], points[:, :3, 1]
+
+        tcp_z = float(layout.T_flange_tcp[2, 3])
+        half = (finger_spacing_mm or self.finger_spacing_mm) / 2
+        parts = {c.name: (*placed(c.a, c.b), c.radius_mm, True) for c in (layout.housing, layout.camera_body)}
+        for sign, name in ((1.0, "finger 1"), (-1.0, "finger 2")):
+            parts[name] = (
+                *placed((sign * half, 0.0, layout.finger_root_mm), (sign * half, 0.0, tcp_z)),
+                layout.finger_radius_mm,
+                False,
+            )
+        if arm_joints_mm is not None:
+            parts["forearm"] = (arm_joints_mm[:, 0], arm_joints_mm[:, 1], layout.forearm_radius_mm, True)
+            parts["wrist"] = (arm_joints_mm[:, 1], arm_joints_mm[:, 3], layout.wrist_radius_mm, True)
+        return parts
+
+    def touch(self, T_pallet_flanges: Array, arm_joints_mm: Array | None = None) -> tuple[int, str] | None:
+        """The first of these k poses at which the tool (or the arm) touches a wall, the conveyor or a wicket
+        stack on the pallet, and what touched what; None when all are clear."""
+        found = first_touch(self.bodies(T_pallet_flanges, arm_joints_mm), self.layout.obstacles(), self.stacks())
+        return None if found is None else (found[0], f"the {found[1]} touched the {found[2]}")
+
+    def stacks(self) -> dict[str, Box]:
+        """The wickets on the pallet as boxes, each from its layer's floor to its surface."""
+        boxes = {}
+        for w in self.visible.wickets:
+            corners = w.footprint
+            top = float(np.max(corners[:, 2]))
+            (x0, y0), (x1, y1) = np.min(corners[:, :2], axis=0), np.max(corners[:, :2], axis=0)
+            boxes[f"wicket {w.index}"] = Box(
+                (float(x0), float(y0), top - self.pallet.layer_height_mm), (float(x1), float(y1), top)
+            )
+        return boxes
+
+    def _touch_without(self, T_pallet_flanges: Array, wicket: Wicket) -> tuple[int, str] | None:
+        """`touch` with this wicket's own stack left out: the tool comes down onto it by design."""
+        stacks = {k: v for k, v in self.stacks().items() if k != f"wicket {wicket.index}"}
+        spacing = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
+        found = first_touch(self.bodies(T_pallet_flanges, finger_spacing_mm=spacing), self.layout.obstacles(), stacks)
+        return None if found is None else (found[0], f"the {found[1]} touched the {found[2]}")
 
     def tool_points(self, T_pallet_tcp: Array) -> Array:
-        """The points of the tool that must stay clear of the walls: gripping point, flange, camera."""
+        """The tool's points the zones are judged by: the gripping point, the flange, the camera."""
         T_pallet_flange = T_pallet_tcp @ invert_transform(self.layout.T_flange_tcp)
         return np.array(
             [
@@ -258,18 +340,18 @@ class CellWorld:
             ]
         )
 
-    def holders(self, wicket: Wicket) -> list[Array]:
-        """Where the two pins of this wicket type must hang: the holders, the pin spacing apart along x."""
-        half = wicket.recipe.pin_spacing_mm / 2
+    def zones_occupied(self, points: Array) -> set[str]:
+        """The line's zones (pallet, conveyor) any of these tool points is in."""
+        return {name for name, box in self.layout.zones().items() if any(box.contains(p) for p in points)}
+
+    def holders(self) -> list[Array] | None:
+        """Where the two pins must hang: the holders, as far apart along x as the line set them; None before
+        the line has set them."""
+        if self.holder_spacing_mm is None:
+            return None
+        half = self.holder_spacing_mm / 2
         centre = np.array(self.layout.holder_center)
         return [centre + [half, 0.0, 0.0], centre - [half, 0.0, 0.0]]
-
-    def collision(self, points: Array) -> str:
-        """The obstacle one of these tool points is inside, or ''."""
-        for name, box in self.layout.obstacles().items():
-            if any(box.contains(p) for p in points):
-                return name
-        return ""
 
     def truth(self) -> dict:
         return {

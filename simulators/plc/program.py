@@ -9,8 +9,10 @@ an alarm of its own, as a PLC does.
 
 from __future__ import annotations
 
+import bisect
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
@@ -28,6 +30,7 @@ from drivers.plc_interface import (
     address,
     advanced,
     cell_words,
+    holder_spacing_ds,
     plc_words,
 )
 from simulators.events import EventLog
@@ -44,6 +47,7 @@ class LineSettings:
     cell_watchdog_s: float = 3.0  # the cell's heartbeat unchanged this long is an alarm
     index_time_s: float = 2.0  # the conveyor is not ready again for this long after a placed wicket
     exchange_time_s: float = 3.0  # a pallet exchange, from the old one leaving to the new one in place
+    changeover_s: float = 1.0  # the holders' servo moving them to another recipe's spacing
 
 
 @dataclass
@@ -91,10 +95,22 @@ class Faults:
     conveyor_stopped: bool = False  # the conveyor is stopped downstream: not ready, and no index completes
 
 
+def shipped_holder_spacings() -> dict[int, float]:
+    """The line's holder setting per recipe number: the pin spacing of each shipped recipe, as a plant's
+    PLC recipe table holds it."""
+    from vision.config import SHIPPED_RECIPES, load_recipes
+
+    return {r.number: r.pin_spacing_mm for r in load_recipes(SHIPPED_RECIPES).recipes if r.number is not None}
+
+
+ZONE_HISTORY = 4096  # zone-bit changes kept, with when each arrived, for the twin to judge the arm against
+
+
 @dataclass
 class PlcProgram:
     settings: LineSettings = field(default_factory=LineSettings)
     scenario: list[Step] = field(default_factory=list)
+    holder_spacings: dict[int, float] = field(default_factory=shipped_holder_spacings)
 
     def __post_init__(self) -> None:
         self.lock = threading.Lock()
@@ -110,6 +126,8 @@ class PlcProgram:
         self.cell_beats = 0  # changes of the cell's heartbeat seen, and the longest wait between two of them
         self.cell_beat_gap_max_s = 0.0
         self._placed_seq = 0
+        self._holders_for = 0  # the recipe the holders are set (or being set) for
+        self.zone_history: deque[tuple[float, int]] = deque([(self._started, 0)], maxlen=ZONE_HISTORY)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="plc-program", daemon=True)
         self._set("mode_request", Mode.PRODUCTION)
@@ -133,7 +151,16 @@ class PlcProgram:
             return False
         with self.lock:
             self.image[offset : offset + len(values)] = values
+            zones = self._get("zones")
+            if zones != self.zone_history[-1][1]:
+                self.zone_history.append((time.monotonic(), zones))
         return True
+
+    def zones_at(self, wall: float) -> int:
+        """The zone bits the cell had told the PLC at this wall-clock time (time.monotonic())."""
+        with self.lock:
+            k = bisect.bisect_right(self.zone_history, (wall, COUNTER_MODULUS))
+            return self.zone_history[max(k - 1, 0)][1]
 
     def answer(self, offset: int, written: list[int] | None) -> Refusal | None:
         """One request of a client, whatever carries it (Modbus TCP, or a call in the same process): a write
@@ -170,6 +197,15 @@ class PlcProgram:
         elif not active and name in self.alarms:
             self.alarms.discard(name)
             self.log(f"alarm cleared: {name}")
+
+    def _set_holders(self) -> None:
+        """The holders reach the setting of the recipe the cell brings; a recipe the table lacks leaves them
+        unset (0), with an alarm, and the cell waits."""
+        spacing = self.holder_spacings.get(self._holders_for)
+        self._alarm(f"no holder setting for recipe {self._holders_for}", spacing is None)
+        self._set("holder_spacing_ds", 0 if spacing is None else holder_spacing_ds(spacing))
+        if spacing is not None:
+            self.log(f"holders set for recipe {self._holders_for}: {spacing:g} mm apart")
 
     # ------------------------------------------------------------------ operator
     def command(self, name: str) -> int:
@@ -236,6 +272,11 @@ class PlcProgram:
             self._placed_seq = placed
             self._set("conveyor_ready", 0)
             self._pending.append(_Pending("index", now))
+        recipe = self._get("placing_recipe")
+        if recipe and recipe != self._holders_for:  # the cell brings another wicket type: set the holders for it
+            self._holders_for = recipe
+            self._set("conveyor_ready", 0)
+            self._pending.append(_Pending("changeover", now))
         if self.faults.conveyor_stopped:
             self._set("conveyor_ready", 0)
         self._run_pending(now)
@@ -247,12 +288,11 @@ class PlcProgram:
     def _run_pending(self, now: float) -> None:
         zones = self._get("zones")
         for pending in list(self._pending):
-            conveyor = pending.kind == "index"
+            conveyor = pending.kind in ("index", "changeover")
             where = "the conveyor" if conveyor else "the pallet zone"
             clear = bool(zones & (ZONE_CONVEYOR_CLEAR if conveyor else ZONE_PALLET_CLEAR))
-            waiting = (
-                f"interlock: {'conveyor index' if conveyor else 'pallet exchange'} waits for the robot to clear {where}"
-            )
+            what = {"index": "conveyor index", "changeover": "holder changeover"}.get(pending.kind, "pallet exchange")
+            waiting = f"interlock: {what} waits for the robot to clear {where}"
             entered = f"interlock: the robot entered {where} while it moved"
             if pending.started is None:
                 self._alarm(waiting, not clear)
@@ -264,15 +304,20 @@ class PlcProgram:
             elif not clear:
                 self._alarm(entered, True)
                 continue  # the line stops until the robot is out again
-            duration = self.settings.index_time_s if conveyor else self.settings.exchange_time_s
+            duration = {"index": self.settings.index_time_s, "changeover": self.settings.changeover_s}.get(
+                pending.kind, self.settings.exchange_time_s
+            )
             if now - pending.started < duration or (conveyor and self.faults.conveyor_stopped):
                 continue
             self._pending.remove(pending)
             self._alarm(entered, False)
-            if conveyor:
-                self._set("conveyor_ready", 1)
+            if pending.kind == "changeover":
+                self._set_holders()
+            elif conveyor:
                 self.delivered += 1
                 self.log("conveyor indexed")
+            if conveyor and not any(p.kind in ("index", "changeover") for p in self._pending):
+                self._set("conveyor_ready", 1)
             elif pending.kind == "arrive":
                 self._set("pallet_present", 1)
                 self._bump("pallet_seq")

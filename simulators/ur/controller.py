@@ -12,6 +12,7 @@ import math
 import re
 import threading
 import time
+from collections import deque
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -48,6 +49,7 @@ STEP_S = 0.002  # the controller's 500 Hz cycle
 PROTECTIVE_DECELERATION = 8.0  # rad/s^2 or m/s^2 of a category 2 stop
 LINE_SAMPLE = 0.005  # m (or rad) between the joint solutions a moveL is checked and followed at
 UNLOCK_DELAY_S = 5.0  # e-Series refuses to unlock a protective stop sooner
+PATH_SAMPLES = 20_000  # the joints of the last cycles that moved the arm: 40 s of motion for the world to sweep
 HOME_JOINTS = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
 
 
@@ -225,6 +227,8 @@ class Controller:
         self.kicks_lost_until = 0.0  # wall clock: the watchdog kicks are lost until then (an injected fault)
         self._late_since_kick_s = 0.0  # how late this simulator's own cycles came since the last kick
         self._tcp_pose = transform_pose(self._flange())
+        self.path: deque[tuple[int, float, list[float]]] = deque(maxlen=PATH_SAMPLES)
+        self._path_seq = 0
         self.timing = Timing()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="ur-controller", daemon=True)
@@ -263,6 +267,9 @@ class Controller:
         self._sim_time = (wall - self._wall_start) * self.speedup
         previous = self.q.copy()
         self._advance_motion()
+        if not np.array_equal(self.q, previous):
+            self._path_seq += 1
+            self.path.append((self._path_seq, wall, self.q.tolist()))
         self.qd = (self.q - previous) / (STEP_S * self.speedup)
         self._tcp_pose = transform_pose(self._flange() @ pose_transform(self.tcp_offset))
         self._fingers_step()
@@ -283,6 +290,13 @@ class Controller:
 
     def log(self, event: str) -> None:
         self.events.add(event)
+
+    def path_since(self, seq: int) -> dict[str, Any]:
+        """The joints of every cycle that moved the arm after sample `seq`, with the wall-clock time of each
+        (the world sweeps the tool along them); `lost` when the oldest asked for is gone from the buffer."""
+        samples = [sample for sample in self.path if sample[0] > seq]
+        lost = bool(samples) and samples[0][0] > seq + 1 and seq > 0
+        return {"samples": samples, "last": self._path_seq, "lost": lost, "joints": self.q.tolist()}
 
     # ------------------------------------------------------------------ kinematics
     def _flange(self, q: Array | None = None) -> Array:

@@ -58,10 +58,17 @@ def _link(model: ArmModel, i: int, q: float) -> Array:
 
 def forward(model: ArmModel, joints: Array) -> Array:
     """T_base_flange (4 x 4, metres) for six joint angles (radians)."""
-    transform = np.eye(4)
+    return link_frames(model, joints)[-1]
+
+
+def link_frames(model: ArmModel, joints: Array) -> list[Array]:
+    """The frame at the end of each of the six links in the base frame (metres): shoulder, elbow, wrist 1,
+    wrist 2, wrist 3, flange."""
+    frames, transform = [], np.eye(4)
     for i, q in enumerate(joints):
         transform = transform @ _link(model, i, float(q))
-    return transform
+        frames.append(transform)
+    return frames
 
 
 Branch = tuple[float, float, float]  # shoulder, wrist and elbow signs of one of the eight solutions

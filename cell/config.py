@@ -105,6 +105,12 @@ class Gripper(_Strict):
     )  # the gripper (and camera, light) on the flange: the payload without a wicket
     cog_mm: tuple[float, float, float] = (0.0, 0.0, 90.0)  # its centre of gravity, flange frame
     T_flange_tcp: Matrix4  # the fingers' gripping point in the flange frame
+    # The tool's body, for keeping it off the walls: the housing's half width about the flange axis, down
+    # to where the fingers leave it (mm below the flange); the fingers' half width; the camera body's.
+    housing_radius_mm: float = Field(default=45.0, ge=0)
+    finger_root_mm: float = Field(default=110.0, ge=0)
+    finger_radius_mm: float = Field(default=9.0, ge=0)
+    camera_radius_mm: float = Field(default=28.0, ge=0)
 
     _rigid = field_validator("T_flange_tcp")(_rigid)
 

@@ -17,7 +17,7 @@ from vision.geometry import Array, apply_transform, invert_transform, rot_z
 log = structlog.get_logger("cell.motion")
 WORKING_CONFIGURATION_RAD = (-np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2)  # shoulder, elbow, wrist 1, wrist 2
 PATH_CHECKS = 10  # points along a joint move inside the walls whose tool pose is checked off the walls
-WALL_MARGIN_MM = 20.0  # the flange, the camera and the gripping point keep this far from a wall
+WALL_MARGIN_MM = 10.0  # each part of the tool keeps this far from a wall beyond its own half width
 
 
 class Unreachable(Exception):
@@ -30,6 +30,10 @@ class Motion:
         self.robot = robot
         self.T_flange_tcp = np.asarray(config.file.gripper.T_flange_tcp, dtype=float)
         self.T_pallet_base = invert_transform(config.T_base_pallet)
+        # the fingers are set for the wicket type the cell works; before it knows one, for the widest
+        self.finger_spacing_mm = max(
+            (r.finger_spacing_mm or r.pin_spacing_mm for r in config.recipes.recipes), default=0.0
+        )
 
     def tool_pose(self) -> Array:
         """Where the tool is now, pallet frame."""
@@ -152,13 +156,31 @@ class Motion:
         self.robot.set_payload(total, (g.mass_kg * np.asarray(g.cog_mm) + wicket_kg * self.T_flange_tcp[:3, 3]) / total)
 
     def off_walls(self, T_pallet_tcp: Array) -> bool:
-        """The tool's flange, camera and gripping point inside the walls or above them."""
-        pallet = self.config.file.pallet
+        """Every part of the tool (housing, camera, both fingers at their spacing) inside the walls or above
+        them, by its own half width and the margin."""
+        pallet, g = self.config.file.pallet, self.config.file.gripper
         flange = T_pallet_tcp @ invert_transform(self.T_flange_tcp)
-        points = [T_pallet_tcp[:3, 3], flange[:3, 3], apply_transform(flange, self.config.T_tool_camera[:3, 3])]
+        half = self.finger_spacing_mm / 2
+        root = float(self.T_flange_tcp[2, 3]) - g.finger_root_mm  # the fingers' root above the TCP, tool z
+        parts = [
+            (flange[:3, 3], g.housing_radius_mm),
+            (apply_transform(flange, [0.0, 0.0, g.finger_root_mm]), g.housing_radius_mm),
+            (apply_transform(flange, self.config.T_tool_camera[:3, 3]), g.camera_radius_mm),
+            *(
+                (apply_transform(T_pallet_tcp, [sign * half, 0.0, z]), g.finger_radius_mm)
+                for sign in (1.0, -1.0)
+                for z in (0.0, -root)
+            ),
+        ]
         x, y = pallet.inner_mm
-        m = WALL_MARGIN_MM
-        return all(p[2] > pallet.wall_height_mm + m or (m < p[0] < x - m and m < p[1] < y - m) for p in points)
+        return all(
+            p[2] > pallet.wall_height_mm + r + WALL_MARGIN_MM
+            or (
+                r + WALL_MARGIN_MM < p[0] < x - r - WALL_MARGIN_MM
+                and r + WALL_MARGIN_MM < p[1] < y - r - WALL_MARGIN_MM
+            )
+            for p, r in parts
+        )
 
     def _away(self) -> bool:
         """Whether the flange is outside the pallet's walls (over the conveyor, or beside the cell)."""

@@ -152,6 +152,7 @@ class PickCycle:
     def pick(self, found: Found) -> PickResult:
         """Measure both pins, take them at once and hang the wicket on the conveyor."""
         result = PickResult(found.recipe.name, None, 0, marker_mm=found.marker_mm.tolist())
+        self.motion.finger_spacing_mm = found.recipe.finger_spacing_mm or found.recipe.pin_spacing_mm
         start = self.station.captures
         self.pallet_zone.enter()
         try:

@@ -9,6 +9,7 @@ and a pallet the PLC brings is a new one. The camera is told what it sees of the
 
 from __future__ import annotations
 
+import itertools
 import threading
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -153,9 +154,7 @@ class Coupling:
             joints, walls = [self._last_sample[1], *joints], [self._last_sample[0], *walls]
         self._last_sample = (walls[-1], joints[-1])
         dense_joints, dense_walls = [joints[0]], [walls[0]]
-        for (q0, w0), (q1, w1) in zip(
-            zip(joints, walls, strict=True), zip(joints[1:], walls[1:], strict=True), strict=True
-        ):
+        for (q0, w0), (q1, w1) in itertools.pairwise(zip(joints, walls, strict=True)):
             steps = max(1, int(np.ceil(np.max(np.abs(np.subtract(q1, q0))) / SWEEP_STEP_RAD)))
             for k in range(1, steps + 1):
                 share = k / steps
@@ -167,7 +166,8 @@ class Coupling:
         found = self.world.touch(flanges, arm)
         if found is not None and not self.touching:  # on contact; once unlocked, the arm may back out
             self.arm.fault("protective_stop", reason=found[1])
-            self.collisions.append(found[1])
+            tcp = (flanges[found[0]] @ self.layout.T_flange_tcp)[:3, 3]
+            self.collisions.append(f"{found[1]} (the TCP at {tcp[0]:.0f}, {tcp[1]:.0f}, {tcp[2]:.0f} mm)")
         self.touching = self.world.touch(flanges[-1:], arm[-1:]) is not None
         T_flange_tcp = self.layout.T_flange_tcp
         for T_pallet_flange, wall in zip(flanges, dense_walls, strict=True):

@@ -26,7 +26,6 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import gi
 import numpy as np
@@ -44,7 +43,6 @@ from vision.geometry import Array  # noqa: E402
 MONO8, MONO16 = 0x01080001, 0x01100007  # GenICam pixel format codes
 TRIGGER_POLL_HZ = 500.0  # how often the fake camera looks for a software trigger (default 25 Hz)
 SHUTTER_POLL_S = 0.002  # how often the shutter looks at the trigger latch
-FRAMES_CACHED = 16
 # The fake camera's registers (its GenICam file): the trigger's mode, source and command, exposure, gain.
 TRIGGER_MODE, TRIGGER_SOURCE, FAKE_TRIGGER_SOFTWARE = 0x300, 0x304, 0x30C
 EXPOSURE_TIME_US, GAIN_RAW, ACQUISITION, ACQUISITION_FRAME_PERIOD_US = 0x120, 0x110, 0x124, 0x138
@@ -73,14 +71,6 @@ def latched_genicam(serial: str) -> bytes:
     return xml.replace(command, f"<Address>{TRIGGER_LATCH:#x}</Address>").encode()
 
 
-@dataclass(frozen=True)
-class _Key:
-    pose: bytes
-    exposure_us: int
-    gain: int
-    light: bool
-
-
 class GigECameraSimulator:
     def __init__(
         self,
@@ -104,7 +94,6 @@ class GigECameraSimulator:
         self.frames_served = 0
         self.triggers = 0
         self.last_settings: dict[str, int] = {}
-        self._cache: dict[_Key, np.ndarray] = {}
         self._exposed: np.ndarray | None = None  # the frame of the last exposure, for the fill callback
         self._stall_s = 0.0
         self._renderer = RenderProcess(camera, optics, nuisances or Nuisances(), pallet)
@@ -139,7 +128,6 @@ class GigECameraSimulator:
         """The scene changed (a wicket taken, a new pallet): frames are rendered afresh. Never waits."""
         with self.lock:
             self._renderer.set_pallet(pallet)
-            self._cache.clear()
 
     def set_light(self, on: bool) -> None:
         with self.lock:
@@ -165,22 +153,15 @@ class GigECameraSimulator:
             self._stall_s = float(seconds)
 
     def frame(self, exposure_us: int, gain: int) -> np.ndarray:
-        """The full sensor image for the pose and light of this moment and these settings (Mono8), rendered
-        once per pose and setting; waits for the render process."""
+        """The full sensor image for the pose and light of this moment and these settings (Mono8), with noise
+        of its own (a re-shoot from the same pose is another exposure); waits for the render process."""
         if self.scene is not None:
             pose_now, light_now = self.scene()
             with self.lock:
                 self.T_pallet_camera, self.light = np.asarray(pose_now, dtype=float), bool(light_now)
         with self.lock:
-            key = _Key(self.T_pallet_camera.tobytes(), int(exposure_us), int(gain), self.light)
-            pose, image = self.T_pallet_camera.copy(), self._cache.get(key)
-        if image is None:
-            image = self._renderer.render(pose, exposure_scale(exposure_us, gain, key.light))
-            with self.lock:
-                if len(self._cache) >= FRAMES_CACHED:
-                    self._cache.clear()
-                self._cache[key] = image
-        return image
+            pose, light = self.T_pallet_camera.copy(), self.light
+        return self._renderer.render(pose, exposure_scale(exposure_us, gain, light))
 
     def _watch_trigger(self) -> None:
         """The shutter: a software trigger latched by the client becomes an exposure now, and the fake

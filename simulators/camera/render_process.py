@@ -5,15 +5,19 @@ process of the device simulators, it would hold the interpreter from the UR cont
 cycle, the RTDE stream and the camera's control channel; a real camera, controller and PLC never
 stall because light takes long to compute. Here it only makes the frame come later.
 
-The pallet travels with the first render after it changed (its version number tells the worker
-whether it has it), so handing over a new pallet never waits for a render in progress.
+The pallet travels with the first render after it changed (its digest tells the worker whether it has
+it), so handing over a new pallet never waits for a render in progress. The light of a scene and pose
+is computed once; every frame gets its own sensor noise.
 """
 
 from __future__ import annotations
 
+import hashlib
 import multiprocessing
 import os
+import pickle
 import threading
+from collections import OrderedDict
 from dataclasses import replace
 from multiprocessing.connection import Connection
 
@@ -29,7 +33,8 @@ NICENESS_BELOW = (
 )
 REFERENCE_EXPOSURE_US = 10_000  # the renderer's exposure 1.0
 DARK = 0.04  # share of the ring light's illumination that ambient light gives when the light is off
-RENDERERS_KEPT = 4  # one per exposure scale seen lately (each keeps its bag textures)
+RENDERERS_KEPT = 4  # one per exposure scale seen lately
+RADIANCE_KEPT = 24  # the light of the latest scenes and poses (some 8 MB each): a re-shoot computes no light again
 CLOSE_WAIT_S = 5.0
 
 
@@ -44,30 +49,45 @@ def exposure_scale(exposure_us: float, gain: float, light: bool) -> float:
 
 
 def _serve(connection: Connection, camera: CameraModel, optics: Optics, nuisances: Nuisances) -> None:
-    """The worker: render each request on the pallet of the version it names."""
+    """The worker: each request's light computed once per scene and pose (kept for the next exposure from
+    there), and exposed with sensor noise drawn afresh for every frame, as a real sensor's is."""
     os.nice(NICENESS_BELOW)
-    pallet: Pallet | None = None
-    version = -1
-    renderers: dict[float, Renderer] = {}
+    pallets: dict[bytes, Pallet] = {}
+    renderer = Renderer(camera, optics, nuisances)
+    light: OrderedDict[tuple[bytes, bytes], np.ndarray] = OrderedDict()
+    exposures: dict[float, Renderer] = {}
     while True:
         request = connection.recv()
         if request is None:
             return
-        request_version, sent_pallet, T_pallet_camera, exposure_scale = request
+        digest, sent_pallet, T_pallet_camera, scale, noise_seed = request
         if sent_pallet is not None:
-            pallet, version = sent_pallet, request_version
+            pallets = {digest: sent_pallet}
         try:
-            if pallet is None or version != request_version:
-                raise RuntimeError(f"pallet version {request_version} was never sent (have {version})")
-            renderer = renderers.get(exposure_scale)
-            if renderer is None:
-                if len(renderers) >= RENDERERS_KEPT:
-                    renderers.clear()
-                scaled = replace(nuisances, exposure=nuisances.exposure * exposure_scale)
-                renderer = renderers[exposure_scale] = Renderer(camera, optics, scaled)
-            connection.send(("image", renderer.render(pallet, T_pallet_camera, seed=0).image))
+            pallet = pallets.get(digest)
+            if pallet is None:
+                raise RuntimeError("a pallet was asked for that was never sent")
+            key = (digest, np.asarray(T_pallet_camera, dtype=float).tobytes())
+            radiance = light.get(key)
+            if radiance is None:
+                radiance = light[key] = renderer.radiance(pallet, T_pallet_camera)[0]
+                while len(light) > RADIANCE_KEPT:
+                    light.popitem(last=False)
+            exposed = exposures.get(scale)
+            if exposed is None:
+                if len(exposures) >= RENDERERS_KEPT:
+                    exposures.clear()
+                exposed = exposures[scale] = Renderer(
+                    camera, optics, replace(nuisances, exposure=nuisances.exposure * scale)
+                )
+            connection.send(("image", exposed.expose(radiance, pallet.seed, noise_seed)))
         except Exception as error:  # the caller raises it; the worker serves on
             connection.send(("error", repr(error)))
+
+
+def pallet_digest(pallet: Pallet) -> bytes:
+    """What names a scene: the same pallet (wickets, markers, boards) gives the same digest."""
+    return hashlib.sha1(pickle.dumps(pallet)).digest()
 
 
 class RenderProcess:
@@ -82,9 +102,9 @@ class RenderProcess:
         self._process.start()
         child.close()
         self._lock = threading.Lock()  # one request in flight
-        self._pallet = pallet
-        self._version = 0
-        self._worker_version = -1
+        self._pallet, self._digest = pallet, pallet_digest(pallet)
+        self._worker_digest = b""
+        self._shots = 0  # every frame's noise is drawn from its own seed
 
     @property
     def pid(self) -> int | None:
@@ -92,17 +112,21 @@ class RenderProcess:
 
     def set_pallet(self, pallet: Pallet) -> None:
         """The scene changed; never waits."""
-        self._pallet = pallet
-        self._version += 1
+        digest = pallet_digest(pallet)
+        with self._lock:
+            self._pallet, self._digest = pallet, digest
 
     def render(self, T_pallet_camera: Array, exposure_scale: float) -> np.ndarray:
-        """The image of the current pallet from this pose, at this exposure (1.0: the reference)."""
+        """The image of the current pallet from this pose, at this exposure (1.0: the reference), with
+        its own noise."""
         with self._lock:
-            pallet, version = self._pallet, self._version
-            sent = pallet if version != self._worker_version else None
-            self._connection.send((version, sent, np.asarray(T_pallet_camera, dtype=float), float(exposure_scale)))
+            pallet, digest = self._pallet, self._digest
+            sent = pallet if digest != self._worker_digest else None
+            self._shots += 1
+            request = (digest, sent, np.asarray(T_pallet_camera, dtype=float), float(exposure_scale), self._shots)
+            self._connection.send(request)
             kind, payload = self._connection.recv()
-            self._worker_version = version
+            self._worker_digest = digest
         if kind == "error":
             raise RuntimeError(f"the twin's renderer failed: {payload}")
         return payload

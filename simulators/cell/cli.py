@@ -38,6 +38,11 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--model", default="ur10e")
     parser.add_argument("--speedup", type=float, default=1.0)
     parser.add_argument(
+        "--ideal",
+        action="store_true",
+        help="the exact world: no commissioning errors between the cell's files and the twin's truth",
+    )
+    parser.add_argument(
         "--board",
         type=board_spec,
         metavar="COLSxROWS:SQUARE_MM@X,Y,Z",
@@ -52,6 +57,7 @@ def main(argv: list[str], prog: str) -> int:
             "the twin's camera speaks GigE Vision: run it in a private network namespace, "
             "e.g. unshare -n sh -c 'ip link set lo up; wicket-cell sim cell & ...'"
         )
+    from simulators.cell.commissioning import drawn, ideal
     from simulators.cell.twin import HOST, PLC_PORT, TWIN_CONTROL_PORT, CellTwin
     from simulators.cell.world import CellWorld
     from simulators.process import simulator
@@ -74,10 +80,12 @@ def main(argv: list[str], prog: str) -> int:
             MODELS[args.model],
             URControl(HOST),
             URControl(HOST),
+            ideal(args.seed) if args.ideal else drawn(args.seed),
         )
         twin.start()
         serve_until_terminated(
-            f"cell twin ready: {args.model} on {HOST}, PLC {HOST}:{PLC_PORT}, GigE camera {HOST}, "
+            f"cell twin ready ({'the ideal world' if args.ideal else 'commissioning errors drawn from the seed'}): "
+            f"{args.model} on {HOST}, PLC {HOST}:{PLC_PORT}, GigE camera {HOST}, "
             f"truth {HOST}:{TWIN_CONTROL_PORT}"
         )
         twin.close()

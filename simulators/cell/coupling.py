@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import itertools
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
 
 from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR
 from drivers.ur_interface import TOOL_SHIFT
+from simulators.cell.commissioning import Commissioning
 from simulators.cell.world import CellWorld
 from simulators.control import SimulatorControl
 from simulators.plc.program import PlcProgram
@@ -63,12 +64,14 @@ class Coupling:
         arm_model: ArmModel,
         arm: SimulatorControl,
         program: PlcProgram,
+        commissioning: Commissioning,
     ) -> None:
         self.world, self.recipes, self.seed, self.layers = world, recipes, seed, layers
-        self.layout = world.layout
+        self.commissioning = commissioning
+        self.files = world.layout  # the layout as the cell's files give it; the world's truth is off it
         self.arm_model, self.arm, self.program = arm_model, arm, program
         self.camera: Scenery | None = None  # set by the owner, once its camera exists
-        self.T_pallet_base = invert_transform(self.layout.T_base_pallet)
+        self._stand_pallet(1)
         self.gripper = _Gripper()
         self.pallet_seq, self.pallets = 1, 1
         self.collisions: list[str] = []
@@ -81,6 +84,24 @@ class Coupling:
         self._lock = threading.Lock()  # the coupling against the control requests
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._couple, name="twin", daemon=True)
+
+    def _stand_pallet(self, number: int) -> None:
+        """The world's true layout with pallet `number` where the line stood it: the camera and the fingers
+        where they truly are on the flange, the pallet frame displaced, the reference marker (fixed in the
+        cell, not on the pallet) where it always was."""
+        files, errors = self.files, self.commissioning
+        displacement = errors.T_pallet_displacement(number)
+        self.layout = replace(
+            files,
+            T_flange_camera=files.T_flange_camera @ errors.T_camera_error,
+            T_flange_tcp=files.T_flange_tcp @ errors.T_tcp_error,
+            T_base_pallet=files.T_base_pallet @ displacement,
+            reference=replace(
+                files.reference, T_pallet_marker=invert_transform(displacement) @ files.reference.T_pallet_marker
+            ),
+        )
+        self.world.layout = self.layout
+        self.T_pallet_base = invert_transform(self.layout.T_base_pallet)
 
     def start(self) -> None:
         self._thread.start()
@@ -136,6 +157,7 @@ class Coupling:
                 pallet = generate_pallet(self.recipes, seed=self.seed + self.pallets, layers=self.layers)
                 world.pallet, world.removed = pallet, set()
                 self.pallets += 1
+                self._stand_pallet(self.pallets)
                 self._show()
 
     def _sweep(self, path: dict[str, Any]) -> None:
@@ -222,6 +244,7 @@ class Coupling:
                 "zone_violations": list(self.zone_violations),
                 "sweep_gaps": self.sweep_gaps,
                 "pallets": self.pallets,
+                "commissioning": self.commissioning.summary(),
                 "T_base_pallet": self.layout.T_base_pallet.tolist(),
                 "T_flange_camera": self.layout.T_flange_camera.tolist(),
                 "T_flange_tcp": self.layout.T_flange_tcp.tolist(),

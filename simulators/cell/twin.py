@@ -9,6 +9,7 @@ import threading
 
 import numpy as np
 
+from simulators.cell.commissioning import Commissioning
 from simulators.cell.coupling import Coupling
 from simulators.cell.world import CellWorld
 from simulators.control import ControlServer
@@ -40,16 +41,18 @@ class CellTwin:
         arm_model: ArmModel,
         arm: URControl,
         camera_arm: URControl,
+        commissioning: Commissioning,
     ) -> None:
+        """`camera` is the cell's camera file: the twin's camera is as `commissioning` says it truly is."""
         from simulators.camera.gige import GigECameraSimulator  # loads Aravis: only where a twin runs
 
         program = PlcProgram()
-        self.coupling = Coupling(world, recipes, seed, layers, arm_model, arm, program)
+        self.coupling = Coupling(world, recipes, seed, layers, arm_model, arm, program, commissioning)
         self.camera_arm = camera_arm
         self.plc = PlcSimulator(HOST, PLC_PORT, PLC_CONTROL_PORT, program)
         self.camera = GigECameraSimulator(
             world.visible,
-            camera,
+            commissioning.camera(camera),
             quadrant_views(world.pallet, FIRST_DISTANCE_MM)[0],
             WIDE_OPTICS,
             scene=self.seen_now,

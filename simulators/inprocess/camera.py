@@ -10,7 +10,6 @@ import atexit
 import hashlib
 import pickle
 import time
-from collections import OrderedDict
 from collections.abc import Callable
 
 import numpy as np
@@ -23,8 +22,6 @@ from simulators.scene.world import Pallet
 from vision.camera import CameraModel
 
 Scene = Callable[[], tuple[np.ndarray, bool]]  # where the camera is, and whether the light is on
-FRAMES_KEPT = 48  # rendered frames kept for this process's cameras (some 2 MB each)
-_FRAMES: OrderedDict[tuple[bytes, bytes, float], np.ndarray] = OrderedDict()
 
 
 _RENDERERS: dict[bytes, RenderProcess] = {}
@@ -32,8 +29,10 @@ _RENDERERS: dict[bytes, RenderProcess] = {}
 
 def _renderer(lens: bytes, model: CameraModel, optics: Optics, pallet: Pallet) -> RenderProcess:
     """One render process per camera and lens for all of this process's cameras: its start (the imports,
-    the first frame's compilation) costs seconds, a scenario's frames not many more. It ends with this
-    process: closed by its PID at exit, or ended as a daemonic child where multiprocessing runs this one."""
+    the first frame's compilation) costs seconds, a scenario's frames not many more, and the light it
+    computed for one scenario's scene and pose serves the next's (simulators/camera/render_process.py).
+    It ends with this process: closed by its PID at exit, or ended as a daemonic child where multiprocessing
+    runs this one."""
     renderer = _RENDERERS.get(lens)
     if renderer is None:
         renderer = _RENDERERS[lens] = RenderProcess(model, optics, Nuisances(), pallet)
@@ -41,16 +40,12 @@ def _renderer(lens: bytes, model: CameraModel, optics: Optics, pallet: Pallet) -
     return renderer
 
 
-def _digest(pallet: Pallet) -> bytes:
-    return hashlib.sha1(pickle.dumps(pallet)).digest()
-
-
 class RenderedCamera:
     def __init__(self, model: CameraModel, optics: Optics, pallet: Pallet, scene: Scene, seed: int = 0) -> None:
         self.device = "rendered camera"
         self.scene = scene
-        self._scene_key = (_digest(pallet), repr((model, optics)).encode())
-        self._renderer = _renderer(self._scene_key[1], model, optics, pallet)
+        lens = hashlib.sha1(pickle.dumps((model, optics))).digest()  # the camera matrix too: a commissioned camera
+        self._renderer = _renderer(lens, model, optics, pallet)
         self._renderer.set_pallet(pallet)
         self._settings = CameraSettings()
         self._lost_ratio = 0.0
@@ -77,20 +72,9 @@ class RenderedCamera:
         T_pallet_camera, light = self.scene()
         s = self._settings
         scale = exposure_scale(s.exposure_us, s.gain, light)
-        image = self._frame(np.asarray(T_pallet_camera, dtype=float), scale)
+        image = self._renderer.render(np.asarray(T_pallet_camera, dtype=float), scale)
         self.frames += 1
         return Frame(image, time.monotonic_ns(), s.exposure_us, s.gain, self.frames)
-
-    def _frame(self, T_pallet_camera: np.ndarray, scale: float) -> np.ndarray:
-        """The renderer's frame; the same scene from the same pose is the same frame (the render's noise is
-        seeded), so this process's cameras keep the last few and render each once."""
-        key = (b"".join(self._scene_key), T_pallet_camera.tobytes(), scale)
-        image = _FRAMES.get(key)
-        if image is None:
-            image = _FRAMES[key] = self._renderer.render(T_pallet_camera, scale)
-            while len(_FRAMES) > FRAMES_KEPT:
-                _FRAMES.popitem(last=False)
-        return image
 
     def statistics(self) -> dict[str, int]:
         return {"frames": self.frames, "lost": self.lost}
@@ -98,7 +82,6 @@ class RenderedCamera:
     # ------------------------------------------------------------------ the world's side (Scenery)
     def set_pallet(self, pallet: Pallet) -> None:
         self._renderer.set_pallet(pallet)
-        self._scene_key = (_digest(pallet), self._scene_key[1])
 
     def set_lost_ratio(self, ratio: float) -> None:
         self._lost_ratio = float(ratio)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from cell.config import CellConfig
 from cell.devices import Devices, plc_of
+from simulators.cell.commissioning import drawn, ideal
 from simulators.cell.coupling import Coupling
 from simulators.cell.world import CellWorld
 from simulators.control import DirectControl
@@ -29,17 +30,28 @@ from vision.recipes import Recipe
 
 class InProcessCell:
     def __init__(
-        self, config: CellConfig, recipes: list[Recipe], seed: int, layers: int, speedup: float, model: str = "ur10e"
+        self,
+        config: CellConfig,
+        recipes: list[Recipe],
+        seed: int,
+        layers: int,
+        speedup: float,
+        model: str = "ur10e",
+        ideal_world: bool = False,
     ) -> None:
+        commissioning = ideal(seed) if ideal_world else drawn(seed)
         world = CellWorld(generate_pallet(recipes, seed=seed, layers=layers))
         self.arm = Controller(model, speedup)
         self.ur = DirectURControl(ControllerControl(self.arm, Faults()).handle)
         self.program = PlcProgram()
         self.plc = DirectControl(PlcControl(self.program).handle)
-        self.coupling = Coupling(world, recipes, seed, layers, MODELS[model], self.ur, self.program)
+        self.coupling = Coupling(world, recipes, seed, layers, MODELS[model], self.ur, self.program, commissioning)
         self.twin = DirectControl(self.coupling.handle)
         self.camera = RenderedCamera(
-            load_camera(WIDE_CAMERA), WIDE_OPTICS, world.visible, lambda: self.coupling.seen_from(self.ur.request("io"))
+            commissioning.camera(load_camera(WIDE_CAMERA)),
+            WIDE_OPTICS,
+            world.visible,
+            lambda: self.coupling.seen_from(self.ur.request("io")),
         )
         self.coupling.camera = self.camera
         self.devices = Devices(plc_of(config, ProgramClient(self.program)), ModelRobot(self.arm), self.camera)

@@ -617,6 +617,14 @@ class Renderer:
         self, pallet: Pallet, T_pallet_camera: Array, seed: int = 0, extra_pins: tuple[Pin, ...] = ()
     ) -> RenderResult:
         """One image of `pallet` from a camera at `T_pallet_camera`; `seed` draws the noise and shadow."""
+        radiance, frame = self.radiance(pallet, T_pallet_camera, seed, extra_pins)
+        image = self.expose(radiance, pallet.seed, seed)
+        return RenderResult(image, scene_truth(pallet, self.camera, frame.T_pallet_camera), frame.depth)
+
+    def radiance(
+        self, pallet: Pallet, T_pallet_camera: Array, seed: int = 0, extra_pins: tuple[Pin, ...] = ()
+    ) -> tuple[np.ndarray, _Frame]:
+        """The light reaching the sensor (before its noise): the same for every exposure of one scene and pose."""
         frame = _Frame(self.camera, np.asarray(T_pallet_camera, dtype=float))
         _draw_pallet(frame, pallet)
         for sticker in pallet.stickers:
@@ -632,5 +640,8 @@ class Renderer:
         radiance = _apply_optics(frame, self.optics)
         if self.nuisances.shadow > 0:
             radiance *= _shadow(frame, self.nuisances.shadow, seed)
-        image = _sensor(radiance, self.nuisances, np.random.default_rng([seed, pallet.seed, 101]))
-        return RenderResult(image, scene_truth(pallet, self.camera, frame.T_pallet_camera), frame.depth)
+        return radiance, frame
+
+    def expose(self, radiance: np.ndarray, pallet_seed: int, noise_seed: int) -> np.ndarray:
+        """The sensor's image of this light: its read and shot noise drawn afresh for each `noise_seed`."""
+        return _sensor(radiance, self.nuisances, np.random.default_rng([noise_seed, pallet_seed, 101]))

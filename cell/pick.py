@@ -36,6 +36,7 @@ from vision.recipes import Recipe
 
 log = structlog.get_logger("cell.pick")
 APPROACH_MM = 120.0  # above the gripping point before and after the grip
+CONVEYOR_EXIT_MM = 100.0  # above the approach, once released: the conveyor's zone is left there
 RESHOOT_BACK_OFF = 1.5  # a close-up that found no pin is shot again from this much farther: a wider view
 
 PhaseHook = Callable[[PickPhase, PickResult, "bool | None"], None]  # a pick's phase, its result, turned
@@ -275,7 +276,9 @@ class PickCycle:
             self.gripper.open()
             self.motion.payload(0.0)
             self.motion.straight(over_place)
-            self.motion.straight(self.motion.at_transit(over_place))
+            clear = over_place.copy()  # the next joint move may sag below its ends: start it well above the hooks
+            clear[2, 3] += CONVEYOR_EXIT_MM
+            self.motion.straight(self.motion.at_transit(clear))
         except Unreachable as error:  # the place pose is the cell's, not the wicket's: the cell must hold
             raise CommandRefused("robot", f"placing on the conveyor: {error}") from error
         self.carrying = None  # only now: a stop on the way out leaves a released wicket to be counted delivered

@@ -98,6 +98,11 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
         "worst gaps of the twin's and the cell's real-time duties, under load (in unshare -n)",
     ),
     Subcommand(
+        ("bench", "all"),
+        "simulators.bench.all",
+        "every bench on its documented seeds, written into docs/benchmarks.md (in unshare -n)",
+    ),
+    Subcommand(
         ("bench", "faults"),
         "simulators.bench.faults",
         "fault matrix, kill -9 and the long run of the daemon on the twin (in unshare -n)",

@@ -4,6 +4,10 @@ Test 3: pins from the first capture distance, camera translated in z, x, xy, xyz
 Tests 4-5: pin top, gripping point and theta from the second capture distance, for pins tilted 0 to
 80 deg and lying anywhere within +-20 mm of the image centre (and +-20 mm in distance). Errors are
 against the renderer's truth: 4.5 sigma is 4.5 x the sample SD of the error, max the largest |error|.
+A close-up whose pin nearest the truth is more than 10 mm off it is a wrong measurement, counted as
+such (and left out of the spreads); one with no pin found is lost. The renderer's camera is the
+true one, off the camera file the vision measures with by the commissioning errors drawn from the
+seed (simulators/cell/commissioning.py); `--ideal` renders with the file itself.
 The thesis' own scaling model runs on the same images for comparison.
 """
 
@@ -18,10 +22,12 @@ import numpy as np
 
 from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
 from simulators.bench.tables import markdown, mm
+from simulators.cell.commissioning import drawn
 from simulators.scene.lenses import CLOSE_OPTICS, FIRST_DISTANCE_MM, SECOND_DISTANCE_MM, WIDE_OPTICS
 from simulators.scene.render import HARSH, Nuisances, Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet
+from vision.camera import CameraModel
 from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
 from vision.pins import measure_pins
 from vision.stats import error_summary
@@ -30,7 +36,7 @@ from vision.wickets import find_wickets
 THETAS_DEG = (0.0, 10.0, 28.0, 45.0, 67.0, 80.0)
 MOTIONS = ("z", "x", "xy", "xyz", "shadow")
 MOTION_TILT_DEG = 28.0
-SEED_BASE = 900_000  # no test uses seeds this high
+SEED_BASE = 900_000  # kept out of the tests' seeds (tests/test_bench_seeds.py)
 # Thesis Tables 5.8 (first distance, max 4.5 sigma), 5.10 (top centre, with error correction) and
 # 5.13 (gripping point, with error correction), mm.
 THESIS_FIRST = {"x": 18.524, "y": 18.752, "z": 40.650}
@@ -63,10 +69,18 @@ def _summary(errors: list[np.ndarray]) -> dict:
     return out
 
 
-def first_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
+WRONG_MM = 10.0  # a pin measured farther than this from the truth is a wrong measurement
+
+
+def true_camera(camera: CameraModel, seed0: int, ideal: bool) -> CameraModel:
+    """The camera the renderer exposes with: the file's own (`ideal`) or as a commissioned cell's truly is."""
+    return camera if ideal else drawn(seed0).camera(camera)
+
+
+def first_distance(samples: int, nuisances: Nuisances, seed0: int, ideal: bool = False) -> dict:
     camera = load_camera(WIDE_CAMERA)
     book = load_recipes(SHIPPED_RECIPES)
-    renderer = Renderer(camera, WIDE_OPTICS, nuisances)
+    renderer = Renderer(true_camera(camera, seed0, ideal), WIDE_OPTICS, nuisances)
     rng = np.random.default_rng(seed0)
     results: dict[str, dict] = {}
     for v_index, variation in enumerate(MOTIONS):
@@ -103,7 +117,7 @@ def _close_up_errors(
     """Errors of the pins measured in close-ups of one tilt, the camera moved as `variation` says."""
     rng = np.random.default_rng(seed0)
     top, grip, tilt, thesis_top, thesis_grip, thesis_tilt = [], [], [], [], [], []
-    lost = 0
+    lost = wrong = 0
     for k in range(samples):
         pallet = generate_pallet([recipe], seed=seed0 + 31 * k + int(theta), layers=1)
         wicket = top_layer_wickets(pallet)[int(rng.integers(len(pallet.wickets)))]
@@ -118,15 +132,14 @@ def _close_up_errors(
         )
         result = renderer.render(pallet, view_over(pin.top_center, SECOND_DISTANCE_MM + dz, (dx, dy, 0.0)), seed=k)
         truth = next(t for t in result.truth["wickets"] if t["index"] == wicket.index)["pins"][0 if side > 0 else 1]
-        near = [
-            p
-            for p in measure_pins(result.image, camera, recipe.pin)
-            if np.linalg.norm(p.top_center_mm - truth["top_center_mm"]) < 10
-        ]
-        if not near:
+        found = measure_pins(result.image, camera, recipe.pin)
+        if not found:
             lost += 1
             continue
-        p = near[0]
+        p = min(found, key=lambda m: float(np.linalg.norm(m.top_center_mm - truth["top_center_mm"])))
+        if np.linalg.norm(p.top_center_mm - truth["top_center_mm"]) > WRONG_MM:
+            wrong += 1
+            continue
         top.append(p.top_center_mm - truth["top_center_mm"])
         grip.append(p.grip_point_mm - truth["grip_point_mm"])
         tilt.append(np.array([p.theta_deg - truth["theta_deg"]]))
@@ -134,10 +147,19 @@ def _close_up_errors(
         thesis_grip.append(p.thesis.grip_point_mm - truth["grip_point_mm"])
         thesis_tilt.append(np.array([p.thesis.theta_deg - truth["theta_deg"]]))
     if len(top) < 2:
-        return {"pins": len(top), "lost": lost, "top": None, "grip": None, "theta": None, "thesis_model": None}
+        return {
+            "pins": len(top),
+            "lost": lost,
+            "wrong": wrong,
+            "top": None,
+            "grip": None,
+            "theta": None,
+            "thesis_model": None,
+        }
     return {
         "pins": len(top),
         "lost": lost,
+        "wrong": wrong,
         "top": _summary(top),
         "grip": _summary(grip),
         "theta": _summary(tilt)["x"],
@@ -149,11 +171,11 @@ def _close_up_errors(
     }
 
 
-def second_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
+def second_distance(samples: int, nuisances: Nuisances, seed0: int, ideal: bool = False) -> dict:
     """Per tilt, the pin anywhere within +-20 mm of the image centre and +-20 mm in distance."""
     camera = load_camera(CLOSE_CAMERA)
     recipe = load_recipes(SHIPPED_RECIPES).by_name("s4-medium")
-    renderer = Renderer(camera, CLOSE_OPTICS, nuisances)
+    renderer = Renderer(true_camera(camera, seed0, ideal), CLOSE_OPTICS, nuisances)
     results = {}
     for theta in THETAS_DEG:
         row = _close_up_errors(camera, recipe, renderer, nuisances, theta, "xyz", samples, seed0 + int(theta) * 1000)
@@ -166,11 +188,11 @@ def second_distance(samples: int, nuisances: Nuisances, seed0: int) -> dict:
     return results
 
 
-def second_distance_motions(samples: int, nuisances: Nuisances, seed0: int) -> dict:
+def second_distance_motions(samples: int, nuisances: Nuisances, seed0: int, ideal: bool = False) -> dict:
     """The thesis' test 4: one tilt (28 deg), the camera moved in z, x, xy, xyz (+-20 mm) and under shadow."""
     camera = load_camera(CLOSE_CAMERA)
     recipe = load_recipes(SHIPPED_RECIPES).by_name("s4-medium")
-    renderer = Renderer(camera, CLOSE_OPTICS, nuisances)
+    renderer = Renderer(true_camera(camera, seed0, ideal), CLOSE_OPTICS, nuisances)
     return {
         variation: _close_up_errors(
             camera, recipe, renderer, nuisances, MOTION_TILT_DEG, variation, samples, seed0 + 7919 * index
@@ -184,7 +206,7 @@ def _spread(summary: dict | None, axes: str) -> list[str]:
     return [mm(summary[a][k]) for a in axes for k in ("4.5sigma", "max")] if summary else ["-"] * (2 * len(axes))
 
 
-def _table(report: dict) -> str:
+def tables(report: dict) -> str:
     parts = []
     for setting, data in report.items():
         parts.append(f"### {setting.capitalize()} nuisances\n")
@@ -208,12 +230,12 @@ def _table(report: dict) -> str:
             "+-20 mm. Gripping point, mm; theta, deg.\n"
         )
         header = (
-            ["moved", "pins", "lost"]
+            ["moved", "pins", "lost / wrong"]
             + [f"grip {a} {k}" for a in "xyz" for k in ("4.5σ", "max")]
             + ["theta 4.5σ", "theta max"]
         )
         rows = [
-            [v, str(r["pins"]), str(r["lost"])]
+            [v, str(r["pins"]), f"{r['lost']} / {r['wrong']}"]
             + _spread(r["grip"], "xyz")
             + _spread({"v": r["theta"]} if r["theta"] else None, "v")
             for v, r in data["second_distance_motions"].items()
@@ -228,7 +250,7 @@ def _table(report: dict) -> str:
         header = [
             "theta",
             "pins",
-            "lost",
+            "lost / wrong",
             "top x",
             "top y",
             "top z",
@@ -250,7 +272,7 @@ def _table(report: dict) -> str:
                 else ["-"] * 8
             )
             rows.append(
-                [theta, str(r["pins"]), str(r["lost"])]
+                [theta, str(r["pins"]), f"{r['lost']} / {r['wrong']}"]
                 + measured[:7]
                 + [" / ".join(mm(v) for v in ref) if ref else "-"]
                 + measured[7:]
@@ -259,21 +281,31 @@ def _table(report: dict) -> str:
     return "\n".join(parts)
 
 
+def run(samples: int, seed: int, settings: str = "both", ideal: bool = False) -> dict:
+    """The three tests under each chosen nuisance setting."""
+    chosen = {"nominal": Nuisances(), "harsh": HARSH}
+    if settings != "both":
+        chosen = {settings: chosen[settings]}
+    return {
+        name: {
+            "first_distance": first_distance(samples, nuisances, seed, ideal),
+            "second_distance_motions": second_distance_motions(samples, nuisances, seed + 30_000, ideal),
+            "second_distance": second_distance(samples, nuisances, seed + 50_000, ideal),
+        }
+        for name, nuisances in chosen.items()
+    }
+
+
 def main(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=30, help="scenes per row of the tables (default 30)")
     parser.add_argument("--seed", type=int, default=SEED_BASE)
     parser.add_argument("--settings", choices=["nominal", "harsh", "both"], default="both")
+    parser.add_argument(
+        "--ideal", action="store_true", help="render with the camera file itself (no calibration error)"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
-    settings = {"nominal": Nuisances(), "harsh": HARSH}
-    chosen = settings if args.settings == "both" else {args.settings: settings[args.settings]}
-    report = {}
-    for name, nuisances in chosen.items():
-        report[name] = {
-            "first_distance": first_distance(args.samples, nuisances, args.seed),
-            "second_distance_motions": second_distance_motions(args.samples, nuisances, args.seed + 30_000),
-            "second_distance": second_distance(args.samples, nuisances, args.seed + 50_000),
-        }
-    print(json.dumps(report, indent=1) if args.json else _table(report))
+    report = run(args.samples, args.seed, args.settings, args.ideal)
+    print(json.dumps(report, indent=1) if args.json else tables(report))
     return 0

@@ -3,21 +3,24 @@
 Each pallet is a fresh twin, worked from Reset and Start (sent through the PLC simulator) to its end
 state. The twin judges: which wickets a gripper pose can take at all, which were delivered, which
 grips held one pin only. Targets (issue 5): 100 % of the takeable wickets delivered, 0 wrong-pin
-grips, <= 4 captures per wicket on average, <= 12 s per wicket with the UR10e. Runs in a private
-network namespace (it re-runs itself in one).
+grips (one pin, or a wicket other than the one measured), no touch and no zone bit that lied, <= 4
+captures per delivered wicket, <= 12 s from one release to the next with the UR10e. The twin draws
+its commissioning errors from each seed (`--ideal`: none). It exits 1 when a touch or a zone lie
+was seen. Runs in a private network namespace (it re-runs itself in one).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 import numpy as np
 
 from simulators import netns
 from simulators.bench.tables import markdown
 
-DEFAULT_SEEDS = "1000-1019"  # no test uses these
+DEFAULT_SEEDS = "1000-1019"  # kept out of the tests' seeds (tests/test_bench_seeds.py)
 
 
 def seeds(spec: str) -> list[int]:
@@ -37,6 +40,8 @@ def main(argv: list[str], prog: str) -> int:
     )
     parser.add_argument("--speedup", type=float, default=10.0)
     parser.add_argument("--timeout-s", type=float, default=1800.0, help="per pallet")
+    parser.add_argument("--ideal", action="store_true", help="the twin without commissioning errors")
+    parser.add_argument("--config", type=Path, default=None, help="the cell's cell.yaml (default: the twin's)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     if not netns.private():
@@ -44,12 +49,30 @@ def main(argv: list[str], prog: str) -> int:
         if why:
             parser.error(f"the twin needs a private network namespace: {why}")
         return netns.rerun_privately(["bench", "cell", *argv])
-    from simulators.harness.run import run_pallet
+    report = run_bench(args.seeds, args.pallet, args.speedup, args.timeout_s, args.ideal, args.config, not args.json)
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        print()
+        print(tables(report))
+    return 0 if report["totals"]["sound"] else 1
+
+
+def run_bench(
+    seed_list: list[int],
+    pallet: str,
+    speedup: float,
+    timeout_s: float,
+    ideal: bool,
+    config: Path | None = None,
+    progress: bool = True,
+) -> dict:
+    """Every pallet worked on a fresh twin, what the twin judged per pallet and in total."""
+    from simulators.harness.run import TWIN_CONFIG, run_pallet
 
     rows = []
-    for seed in args.seeds:
-        run = run_pallet(seed, args.pallet, args.speedup, args.timeout_s)
-        picks = run.pick_cycles_s()
+    for seed in seed_list:
+        run = run_pallet(seed, pallet, speedup, timeout_s, config or TWIN_CONFIG, ideal=ideal)
         rows.append(
             {
                 "seed": seed,
@@ -61,110 +84,111 @@ def main(argv: list[str], prog: str) -> int:
                 "missed": len(run.missed),
                 "missed_within_margin": run.missed_within_margin,
                 "dropped": len(run.at_end["drops"]),
-                "touches": len(run.at_end["collisions"]),
+                "drops": [d.get("why", "") for d in run.at_end["drops"]],
+                "touches": run.at_end["collisions"],
+                "zone_violations": run.at_end["zone_violations"],
                 "single_pin_grips": run.single_pin_grips,
+                "wrong_wicket_grips": len(run.wrong_wicket_grips()),
                 "empty_grips": run.empty_grips,
                 "dealt_with": len(run.results),
                 "captures": run.captures,
-                "cycle_s_all_in": run.cycle_s,
-                "pick_cycles_s": picks,
+                "release_cycles_s": run.release_cycles_s(),
                 "grip_error_max_mm": np.max(np.abs(run.grip_errors_mm()), axis=0).tolist() if run.delivered else None,
+                "commissioning": run.at_end["commissioning"],
                 "wall_s": run.wall_s,
             }
         )
-        if not args.json:
+        if progress:
             print(
                 f"seed {seed}: {run.end_state}, {run.delivered} of {run.takeable} takeable delivered, "
                 f"{len(run.at_start['wickets'])} wickets, {run.wall_s:.0f} s",
                 flush=True,
             )
-    totals = _totals(rows)
-    if args.json:
-        print(json.dumps({"pallet": args.pallet, "speedup": args.speedup, "pallets": rows, "totals": totals}, indent=1))
-        return 0
-    print()
-    print(
-        markdown(
+    return {"pallet": pallet, "speedup": speedup, "ideal": ideal, "pallets": rows, "totals": _totals(rows)}
+
+
+def tables(report: dict) -> str:
+    """The per-pallet table and the targets' verdicts, in Markdown."""
+    rows, t = report["pallets"], report["totals"]
+    per_pallet = markdown(
+        [
+            "seed",
+            "recipe",
+            "end",
+            "wickets",
+            "takeable",
+            "delivered",
+            "missed (within the margin)",
+            "dropped",
+            "one-pin / wrong-wicket grips",
+            "touches / zone lies",
+            "captures / delivered",
+            "cycle median s",
+        ],
+        [
             [
-                "seed",
-                "recipe",
-                "end",
-                "wickets",
-                "takeable",
-                "delivered",
-                "missed (within the margin)",
-                "dropped",
-                "one-pin grips",
-                "captures / wicket",
-                "own cycle median s",
-                "all-in s / delivered",
-            ],
-            [
-                [
-                    str(r["seed"]),
-                    ",".join(r["recipes"]),
-                    r["end_state"],
-                    str(r["wickets"]),
-                    str(r["takeable"]),
-                    str(r["delivered"]),
-                    f"{r['missed']} ({r['missed_within_margin']})",
-                    str(r["dropped"]),
-                    str(r["single_pin_grips"]),
-                    f"{r['captures'] / max(r['dealt_with'], 1):.2f}",
-                    f"{np.median(r['pick_cycles_s']):.1f}" if r["pick_cycles_s"] else "-",
-                    f"{r['cycle_s_all_in']:.1f}" if r["cycle_s_all_in"] else "-",
-                ]
-                for r in rows
-            ],
-        )
+                str(r["seed"]),
+                ",".join(r["recipes"]),
+                r["end_state"],
+                str(r["wickets"]),
+                str(r["takeable"]),
+                str(r["delivered"]),
+                f"{r['missed']} ({r['missed_within_margin']})",
+                str(r["dropped"]),
+                f"{r['single_pin_grips']} / {r['wrong_wicket_grips']}",
+                f"{len(r['touches'])} / {len(r['zone_violations'])}",
+                f"{r['captures'] / r['delivered']:.2f}" if r["delivered"] else "-",
+                f"{np.median(r['release_cycles_s']):.1f}" if r["release_cycles_s"] else "-",
+            ]
+            for r in rows
+        ],
     )
-    print()
-    t = totals
-    print(
-        markdown(
-            ["target", "measured", ""],
+    verdicts = markdown(
+        ["target", "measured", ""],
+        [
             [
-                [
-                    "100 % of the takeable wickets delivered",
-                    f"{t['delivered']} of {t['takeable']} ({t['delivered_share'] * 100:.1f} %)",
-                    _met(t["delivered"] == t["takeable"]),
-                ],
-                [
-                    "100 % of those takeable beyond the cell's grip margin delivered",
-                    f"{t['delivered']} of {t['takeable'] - t['missed_within_margin']} ({t['missed_within_margin']} "
-                    "missed within the margin)",
-                    _met(t["delivered"] == t["takeable"] - t["missed_within_margin"]),
-                ],
-                [
-                    "0 wrong-pin grips",
-                    f"{t['single_pin_grips']} one-pin grips ({t['empty_grips']} closings on no pin)",
-                    _met(t["single_pin_grips"] == 0),
-                ],
-                [
-                    "<= 4 captures per wicket",
-                    f"{t['captures_per_wicket']:.2f} (every capture over every wicket dealt with)",
-                    _met(t["captures_per_wicket"] <= 4),
-                ],
-                [
-                    "<= 12 s per wicket (UR10e): a delivered wicket's own cycle",
-                    f"median {t['own_cycle_median_s']:.1f} s, p95 {t['own_cycle_p95_s']:.1f} s",
-                    _met(t["own_cycle_median_s"] <= 12),
-                ],
-                [
-                    "<= 12 s per wicket (UR10e): all the pallets' time per delivered wicket",
-                    f"{t['all_in_s']:.1f} s (overview shots and the skipped wickets' close-ups included)",
-                    _met(t["all_in_s"] <= 12),
-                ],
+                "100 % of the takeable wickets delivered",
+                f"{t['delivered']} of {t['takeable']} ({t['delivered_share'] * 100:.1f} %)",
+                _met(t["delivered"] == t["takeable"]),
             ],
-        )
+            [
+                "100 % of those takeable beyond the cell's grip margin delivered",
+                f"{t['delivered']} of {t['takeable'] - t['missed_within_margin']} ({t['missed_within_margin']} "
+                "missed within the margin)",
+                _met(t["delivered"] == t["takeable"] - t["missed_within_margin"]),
+            ],
+            [
+                "0 wrong-pin grips (one pin, or a wicket other than the one measured)",
+                f"{t['single_pin_grips']} one-pin, {t['wrong_wicket_grips']} wrong-wicket "
+                f"({t['empty_grips']} closings on no pin)",
+                _met(t["single_pin_grips"] == 0 and t["wrong_wicket_grips"] == 0),
+            ],
+            [
+                "0 touches and 0 zone bits that lied",
+                f"{t['touches']} touches, {t['zone_violations']} zone violations",
+                _met(t["sound"]),
+            ],
+            [
+                "<= 4 captures per wicket",
+                f"{t['captures_per_delivered']:.2f} per delivered wicket ({t['captures_per_wicket']:.2f} per wicket "
+                "dealt with, skipped ones included)",
+                _met(t["captures_per_delivered"] <= 4),
+            ],
+            [
+                "<= 12 s per wicket (UR10e), release to release, every wait included",
+                f"median {t['cycle_median_s']:.1f} s, p95 {t['cycle_p95_s']:.1f} s, mean {t['cycle_mean_s']:.1f} s",
+                _met(t["cycle_median_s"] <= 12),
+            ],
+        ],
     )
-    return 0
+    return per_pallet + "\n\n" + verdicts
 
 
 def _totals(rows: list[dict]) -> dict:
-    picks = [c for r in rows for c in r["pick_cycles_s"]]
+    cycles = [c for r in rows for c in r["release_cycles_s"]]
     delivered, takeable = sum(r["delivered"] for r in rows), sum(r["takeable"] for r in rows)
-    all_in = [r["cycle_s_all_in"] * r["delivered"] for r in rows if r["cycle_s_all_in"]]
+    touches, zone_violations = sum(len(r["touches"]) for r in rows), sum(len(r["zone_violations"]) for r in rows)
+    captures = sum(r["captures"] for r in rows)
     return {
         "pallets": len(rows),
         "delivered": delivered,
@@ -172,13 +196,17 @@ def _totals(rows: list[dict]) -> dict:
         "missed_within_margin": sum(r["missed_within_margin"] for r in rows),
         "delivered_share": delivered / takeable if takeable else 1.0,
         "single_pin_grips": sum(r["single_pin_grips"] for r in rows),
+        "wrong_wicket_grips": sum(r["wrong_wicket_grips"] for r in rows),
         "empty_grips": sum(r["empty_grips"] for r in rows),
         "dropped": sum(r["dropped"] for r in rows),
-        "touches": sum(r["touches"] for r in rows),
-        "captures_per_wicket": sum(r["captures"] for r in rows) / max(sum(r["dealt_with"] for r in rows), 1),
-        "own_cycle_median_s": float(np.median(picks)) if picks else float("nan"),
-        "own_cycle_p95_s": float(np.percentile(picks, 95)) if picks else float("nan"),
-        "all_in_s": sum(all_in) / delivered if delivered else float("nan"),
+        "touches": touches,
+        "zone_violations": zone_violations,
+        "sound": touches == 0 and zone_violations == 0,
+        "captures_per_wicket": captures / max(sum(r["dealt_with"] for r in rows), 1),
+        "captures_per_delivered": captures / delivered if delivered else float("inf"),
+        "cycle_median_s": float(np.median(cycles)) if cycles else float("nan"),
+        "cycle_p95_s": float(np.percentile(cycles, 95)) if cycles else float("nan"),
+        "cycle_mean_s": float(np.mean(cycles)) if cycles else float("nan"),
         "end_states": sorted({r["end_state"] for r in rows}),
     }
 

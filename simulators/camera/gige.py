@@ -141,6 +141,10 @@ class GigECameraSimulator:
         """The host port stream channel 0 sends to, as the client last wrote it (GigE Vision register 0x0D00)."""
         return self._register(SCP_HOST_PORT) & 0xFFFF
 
+    def render_spans(self) -> list[tuple[float, float]]:
+        """When each of the latest frames' renders began and ended (wall clock): time a real camera does not take."""
+        return list(self._renderer.spans)
+
     def set_lost_ratio(self, ratio: float) -> None:
         """Share of stream packets dropped before they leave (GVSP packet loss)."""
         self._gv.set_property("gvsp-lost-ratio", float(ratio))

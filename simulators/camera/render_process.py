@@ -17,7 +17,8 @@ import multiprocessing
 import os
 import pickle
 import threading
-from collections import OrderedDict
+import time
+from collections import OrderedDict, deque
 from dataclasses import replace
 from multiprocessing.connection import Connection
 
@@ -34,6 +35,7 @@ NICENESS_BELOW = (
 REFERENCE_EXPOSURE_US = 10_000  # the renderer's exposure 1.0
 DARK = 0.04  # share of the ring light's illumination that ambient light gives when the light is off
 RENDERERS_KEPT = 4  # one per exposure scale seen lately
+SPANS_KEPT = 10_000  # renders whose time the benches take out of the cycle (a real camera's frame is 36 ms)
 RADIANCE_KEPT = 24  # the light of the latest scenes and poses (some 8 MB each): a re-shoot computes no light again
 CLOSE_WAIT_S = 5.0
 
@@ -105,6 +107,7 @@ class RenderProcess:
         self._pallet, self._digest = pallet, pallet_digest(pallet)
         self._worker_digest = b""
         self._shots = 0  # every frame's noise is drawn from its own seed
+        self.spans: deque[tuple[float, float]] = deque(maxlen=SPANS_KEPT)  # when each render began and ended
 
     @property
     def pid(self) -> int | None:
@@ -119,6 +122,7 @@ class RenderProcess:
     def render(self, T_pallet_camera: Array, exposure_scale: float) -> np.ndarray:
         """The image of the current pallet from this pose, at this exposure (1.0: the reference), with
         its own noise."""
+        started = time.monotonic()
         with self._lock:
             pallet, digest = self._pallet, self._digest
             sent = pallet if digest != self._worker_digest else None
@@ -127,6 +131,7 @@ class RenderProcess:
             self._connection.send(request)
             kind, payload = self._connection.recv()
             self._worker_digest = digest
+            self.spans.append((started, time.monotonic()))
         if kind == "error":
             raise RuntimeError(f"the twin's renderer failed: {payload}")
         return payload

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import threading
+import time
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
@@ -39,6 +40,8 @@ class Scenery(Protocol):
     def set_pallet(self, pallet: Pallet) -> None: ...
 
     def set_lost_ratio(self, ratio: float) -> None: ...
+
+    def render_spans(self) -> list[tuple[float, float]]: ...  # wall-clock start and end of the latest renders
 
 
 @dataclass
@@ -96,6 +99,7 @@ class Coupling:
             T_flange_camera=files.T_flange_camera @ errors.T_camera_error,
             T_flange_tcp=files.T_flange_tcp @ errors.T_tcp_error,
             T_base_pallet=files.T_base_pallet @ displacement,
+            T_pallet_cell=invert_transform(displacement),
             reference=replace(
                 files.reference, T_pallet_marker=invert_transform(displacement) @ files.reference.T_pallet_marker
             ),
@@ -145,7 +149,9 @@ class Coupling:
                         gripper.dead_closings -= 1
                         gripper.inputs = (False, False)
                 else:
-                    world.open(T_pallet_tcp)
+                    released = world.open(T_pallet_tcp)
+                    if released is not None:  # when, on both clocks: the benches' cycle runs release to release
+                        released |= {"wall_s": time.monotonic(), "sim_s": now}
                     gripper.inputs = (False, False)
                 self._show()
             if gripper.fingers.arrived(now) and gripper.sent != gripper.inputs:
@@ -242,6 +248,7 @@ class Coupling:
                 **self.world.truth(),
                 "collisions": list(self.collisions),
                 "zone_violations": list(self.zone_violations),
+                "renders": self.camera.render_spans() if self.camera is not None else [],
                 "sweep_gaps": self.sweep_gaps,
                 "pallets": self.pallets,
                 "commissioning": self.commissioning.summary(),

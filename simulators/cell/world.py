@@ -30,6 +30,10 @@ class CellLayout:
     )
     T_flange_camera: Array = field(default_factory=lambda: make_transform(np.eye(3), [0.0, 90.0, 60.0]))
     T_flange_tcp: Array = field(default_factory=lambda: make_transform(np.eye(3), [0.0, 0.0, 180.0]))
+    # The cell's own frame (where its files put the pallet) in this pallet's frame: the conveyor, its holders,
+    # the line's zones and the reference marker are fixed in the cell; a pallet the line stood off its place
+    # is not (simulators/cell/commissioning.py).
+    T_pallet_cell: Array = field(default_factory=lambda: np.eye(4))
     capture_tolerance_mm: float = 5.0  # per tool axis (thesis)
     axis_tolerance_deg: float = 10.0
     holder_center: tuple[float, float, float] = (PALLET_INNER_MM[0] / 2, -900.0, 450.0)  # conveyor holders' midpoint
@@ -43,7 +47,9 @@ class CellLayout:
     pallet_zone_above_walls_mm: float = (
         100.0  # the line's pallet zone: the pallet's footprint up to this over the walls
     )
-    conveyor_zone_above_holders_mm: float = 80.0  # the conveyor zone: its footprint up to this over the holders
+    # the conveyor zone: its footprint up to this over the hooks (the pins' heads stand ~25 mm above them, the
+    # fingers keep 25 mm more)
+    conveyor_zone_above_holders_mm: float = 50.0
     # The tool's body in the flange frame (z toward the TCP, 180 mm down): housing, camera, fingers (at +-x, set
     # apart by the finger spacing); the arm's forearm and wrist by their radii (docs/simulator.md, "Tool shape").
     housing: Capsule = Capsule("gripper housing", (0.0, 0.0, 0.0), (0.0, 0.0, 110.0), 45.0)
@@ -58,6 +64,17 @@ class CellLayout:
         )
     )  # on a plate at a pallet corner
 
+    def in_pallet(self, cell_mm: tuple[float, float, float]) -> tuple[float, float, float]:
+        """A point fixed in the cell, in this pallet's frame."""
+        x, y, z = apply_transform(self.T_pallet_cell, np.asarray(cell_mm, dtype=float))
+        return float(x), float(y), float(z)
+
+    def _cell_box(self, low: tuple[float, float, float], high: tuple[float, float, float]) -> Box:
+        """A box fixed in the cell, in this pallet's frame: moved with the pallet's displacement; its turn (a
+        fraction of a degree) is left out, a millimetre or two at the far corners."""
+        dx, dy, dz = self.in_pallet((0.0, 0.0, 0.0))
+        return Box((low[0] + dx, low[1] + dy, low[2] + dz), (high[0] + dx, high[1] + dy, high[2] + dz))
+
     def obstacles(self) -> dict[str, Box]:
         x, y = PALLET_INNER_MM
         t, h = self.wall_thickness_mm, PALLET_WALL_MM
@@ -67,7 +84,7 @@ class CellLayout:
             "pallet wall (x = max)": Box((x, -t, 0.0), (x + t, y + t, h)),
             "pallet wall (y = 0)": Box((-t, -t, 0.0), (x + t, 0.0, h)),
             "pallet wall (y = max)": Box((-t, y, 0.0), (x + t, y + t, h)),
-            "conveyor": Box((cx - 400.0, cy - 150.0, 0.0), (cx + 400.0, cy + 150.0, cz - 60.0)),
+            "conveyor": self._cell_box((cx - 400.0, cy - 150.0, 0.0), (cx + 400.0, cy + 150.0, cz - 60.0)),
         }
 
     def zones(self) -> dict[str, Box]:
@@ -76,8 +93,8 @@ class CellLayout:
         t, h = self.wall_thickness_mm, PALLET_WALL_MM
         cx, cy, cz = self.holder_center
         return {
-            "pallet": Box((-t, -t, -1e4), (x + t, y + t, h + self.pallet_zone_above_walls_mm)),
-            "conveyor": Box(
+            "pallet": self._cell_box((-t, -t, -1e4), (x + t, y + t, h + self.pallet_zone_above_walls_mm)),
+            "conveyor": self._cell_box(
                 (cx - 400.0, cy - 150.0, -1e4), (cx + 400.0, cy + 150.0, cz + self.conveyor_zone_above_holders_mm)
             ),
         }
@@ -91,6 +108,8 @@ class Grip:
     held: tuple[bool, bool]
     errors_mm: tuple[list[float] | None, list[float] | None]  # tool-frame error to the nearest gripping point
     axis_errors_deg: tuple[float | None, float | None]
+    tcp_mm: list[float] | None = None  # where the fingers closed
+    marker_mm: list[float] | None = None  # the held wicket's true marker centre: which wicket the cell took
 
 
 class CellWorld:
@@ -153,7 +172,7 @@ class CellWorld:
             if best is None or worst < best[0]:
                 best = (worst, wicket, per_finger)
         if best is None:
-            grip = Grip(None, (False, False), (None, None), (None, None))
+            grip = Grip(None, (False, False), (None, None), (None, None), T_pallet_tcp[:3, 3].tolist())
         else:
             _, wicket, per_finger = best
             self.finger_spacing_mm = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
@@ -171,6 +190,8 @@ class CellWorld:
                 (bool(held[0]), bool(held[1])),
                 (per_finger[0][0], per_finger[1][0]),
                 (per_finger[0][1], per_finger[1][1]),
+                T_pallet_tcp[:3, 3].tolist(),
+                wicket.marker_center.tolist() if both else None,
             )
         self.grips.append(grip)
         return grip
@@ -350,8 +371,8 @@ class CellWorld:
         if self.holder_spacing_mm is None:
             return None
         half = self.holder_spacing_mm / 2
-        centre = np.array(self.layout.holder_center)
-        return [centre + [half, 0.0, 0.0], centre - [half, 0.0, 0.0]]
+        x, y, z = self.layout.holder_center
+        return [np.array(self.layout.in_pallet((x + side * half, y, z))) for side in (1.0, -1.0)]
 
     def truth(self) -> dict:
         return {

@@ -45,16 +45,21 @@ def summary(run: PalletRun) -> str:
         f"delivered (as the twin judged): {run.delivered}; dropped: {len(run.at_end['drops'])}; "
         f"touches: {len(run.at_end['collisions'])}; takeable left on the pallet: {len(run.missed)} "
         f"({run.missed_within_margin} within the cell's grip margin: skipped on purpose)",
-        f"grips on one pin only: {run.single_pin_grips}; closings on no pin: {run.empty_grips}",
+        f"grips on one pin only: {run.single_pin_grips}; closings on no pin: {run.empty_grips}; "
+        f"grips of a wicket other than the one measured: {len(run.wrong_wicket_grips())}; "
+        f"zone bits that lied: {len(run.at_end['zone_violations'])}",
+        f"the twin's commissioning errors: {run.at_end['commissioning']}",
     ]
     reasons = [r.outcome.reason for r in run.results if r.outcome is not None and r.outcome.kind == OutcomeKind.SKIPPED]
     kinds = Counter(_kind(reason) for reason in reasons)  # one line per kind of reason
     for kind, count in kinds.most_common():
         example = next(r for r in reasons if _kind(r) == kind)
         lines.append(f"skipped {count}: {kind} (e.g. {example})")
+    per_delivered = run.captures_per_delivered()
     lines.append(
         f"captures: {run.captures} for {len(run.results)} wickets dealt with ({run.captures_per_wicket():.1f} each, "
-        f"overview shots and the calibration check included)"
+        f"overview shots and the calibration check included); "
+        + (f"{per_delivered:.1f} per delivered wicket" if per_delivered is not None else "none delivered")
     )
     errors = run.grip_errors_mm()
     if len(errors):
@@ -62,11 +67,11 @@ def summary(run: PalletRun) -> str:
             "grip error against the truth, per finger, tool frame (mm): "
             + ", ".join(f"{axis} max {np.max(np.abs(errors[:, k])):.2f}" for k, axis in enumerate("xyz"))
         )
-    if run.cycle_s is not None:
-        picks = run.pick_cycles_s()
+    cycles = run.release_cycles_s()
+    if cycles:
         lines.append(
-            f"cycle time per delivered wicket: {run.cycle_s:.1f} s with everything (skipped wickets and overview "
-            f"shots included); a delivered wicket's own cycle: median {np.median(picks):.1f} s, max {max(picks):.1f} s"
+            f"cycle time, release to release, every wait included: median {np.median(cycles):.1f} s, "
+            f"mean {np.mean(cycles):.1f} s, max {max(cycles):.1f} s over {len(cycles)} intervals"
         )
     lines.append(f"wall time: {run.wall_s:.0f} s")
     return "\n".join(lines)
@@ -108,8 +113,8 @@ def write_report(run: PalletRun, folder: Path) -> None:
     plt.close(figure)
 
     figure, axis = plt.subplots(figsize=(6, 3.5))
-    axis.hist(run.pick_cycles_s(), bins=15, color="tab:green")
-    axis.set(title="cycle time per delivered wicket (its own cycle)", xlabel="s", ylabel="wickets")
+    axis.hist(run.release_cycles_s(), bins=15, color="tab:green")
+    axis.set(title="cycle time, one release to the next", xlabel="s", ylabel="intervals")
     figure.tight_layout()
     figure.savefig(folder / "cycle-times.png", dpi=100)
     plt.close(figure)

@@ -2,13 +2,15 @@
 what the twin judged and the cycle-time account (`wicket-cell demo` and `wicket-cell bench cell`).
 
 The twin and the controller must run inside a private network namespace (the camera is GigE).
-The cycle time is the motion at real speed (the UR simulator's profiles, whatever the speed-up),
-plus the vision's computation, plus a modelled exposure and transfer per capture and the gripper's
-finger time per closing and opening; never the renderer's time.
+The cycle time runs from one wicket's release on the holders to the next's, every wait included
+(the line's, the links', the vision's, skipped wickets and overview shots), with two corrections for
+what only a twin does: the arm's moves count at their simulated duration, whatever the speed-up, and
+each frame's render counts as a real camera's exposure and transfer.
 """
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,14 +18,15 @@ from pathlib import Path
 import numpy as np
 
 from cell.captures import Keep
-from cell.results import DELIVERED, PickResult
+from cell.results import PickResult
 from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
-from simulators.ur.fingers import FINGER_DELAY_S
 from vision.config import SHIPPED_CONFIG
 from vision.grip import fit_grip
 
 TWIN_CONFIG = SHIPPED_CONFIG / "cell-twin.yaml"
 EXPOSURE_S, TRANSFER_S = 0.020, 0.016  # per capture: the real camera's exposure and a 1 Gbit/s frame transfer
+GRIP_MATCH_MM = 20.0  # a twin's grip belongs to the cell's result planned within this of where the fingers closed
+SAME_WICKET_MM = 40.0  # the held wicket's marker this near the cell's measured marker: the wicket it meant
 END_STATES = ("COMPLETE", "HELD", "ABORTED", "SUSPENDED", "STOPPED")
 
 
@@ -86,29 +89,47 @@ class PalletRun:
     def empty_grips(self) -> int:
         return sum(1 for g in self.at_end["grips"] if sum(g["held"]) == 0)
 
-    def _account_s(self, moves: list[dict], vision_s: float, captures: int, closings: int) -> float:
-        motion = sum(m["sim_s"] or 0.0 for m in moves)
-        return motion + vision_s + captures * (EXPOSURE_S + TRANSFER_S) + 2 * closings * FINGER_DELAY_S
-
-    @property
-    def cycle_s(self) -> float | None:
-        """All the pallet's time (skipped wickets and overview shots included) per delivered wicket."""
-        if not self.delivered:
-            return None
-        return self._account_s(self.moves, self.vision_s, self.captures, len(self.at_end["grips"])) / self.delivered
-
-    def pick_cycles_s(self) -> list[float]:
-        """Each delivered wicket's own cycle: from its first close-up to the tool back at transit height."""
-        return [
-            self._account_s(
-                [m for m in self.moves if r.started_s <= m["started_wall"] <= r.ended_s],
-                r.vision_s,
-                r.captures,
-                r.grip_attempts,
-            )
+    def wrong_wicket_grips(self) -> list[dict]:
+        """Grips that took a wicket other than the one the cell measured: the held wicket's true marker is
+        not where the cell's result of that grip (the one planned at that gripping point) saw its marker.
+        A grip no result planned counts too: the cell took something it did not account for."""
+        planned = [
+            (np.asarray(r.grip_mm), np.asarray(r.marker_mm))
             for r in self.results
-            if r.outcome == DELIVERED
+            if r.grip_mm is not None and r.marker_mm is not None
         ]
+        wrong = []
+        for grip in self.at_end["grips"]:
+            if grip.get("marker_mm") is None:
+                continue
+            at = np.asarray(grip["tcp_mm"])
+            nearest = min(planned, key=lambda p: float(np.linalg.norm(p[0] - at)), default=None)
+            if nearest is None or np.linalg.norm(nearest[0] - at) > GRIP_MATCH_MM:
+                wrong.append({"grip": grip, "why": "no result of the cell planned this grip"})
+            elif np.linalg.norm(nearest[1][:2] - np.asarray(grip["marker_mm"])[:2]) > SAME_WICKET_MM:
+                wrong.append({"grip": grip, "why": f"the cell measured the wicket at {np.round(nearest[1]).tolist()}"})
+        return wrong
+
+    def release_cycles_s(self) -> list[float]:
+        """Each interval from one delivered wicket's release to the next's, on the line's clock: the wall
+        time between the two, the moves counted at their simulated duration instead of the time the
+        speed-up gave them, and every render in it counted as a real camera's frame (exposure, transfer)."""
+        releases = sorted(d["wall_s"] for d in self.at_end["deliveries"])
+        renders = self.at_end["renders"]
+        cycles = []
+        for start, end in itertools.pairwise(releases):
+            cycle = end - start
+            for move in self.moves:
+                shown = _overlap(move["started_wall"], move["started_wall"] + (move["wall_s"] or 0.0), start, end)
+                if shown and move["wall_s"]:
+                    cycle += shown / move["wall_s"] * (move["sim_s"] or 0.0) - shown
+            for began, ended in renders:
+                shown = _overlap(began, ended, start, end)
+                cycle -= shown
+                if shown:
+                    cycle += (EXPOSURE_S + TRANSFER_S) * shown / max(ended - began, 1e-9)
+            cycles.append(cycle)
+        return cycles
 
     def grip_errors_mm(self) -> np.ndarray:
         """The true error of every finger that held a pin, tool frame (n x 3)."""
@@ -119,12 +140,31 @@ class PalletRun:
         """All captures (overview shots included) per wicket the cell dealt with."""
         return self.captures / max(len(self.results), 1)
 
+    def captures_per_delivered(self) -> float | None:
+        """All captures per wicket that reached the conveyor: what a delivered wicket cost in images."""
+        return self.captures / self.delivered if self.delivered else None
+
+    @property
+    def sound(self) -> bool:
+        """No touch and no zone bit that lied: the twin saw nothing a plant's safety would stop for."""
+        return not self.at_end["collisions"] and not self.at_end["zone_violations"]
+
+
+def _overlap(a0: float, a1: float, b0: float, b1: float) -> float:
+    return max(0.0, min(a1, b1) - max(a0, b0))
+
 
 def run_pallet(
-    seed: int, pallet: str, speedup: float, timeout_s: float, config: Path = TWIN_CONFIG, keep: Keep | None = None
+    seed: int,
+    pallet: str,
+    speedup: float,
+    timeout_s: float,
+    config: Path = TWIN_CONFIG,
+    keep: Keep | None = None,
+    ideal: bool = False,
 ) -> PalletRun:
-    """Start the twin with this pallet and the controller on `config`; Reset and Start through the PLC
-    simulator; wait for an end state."""
+    """Start the twin with this pallet (`ideal`: without commissioning errors) and the controller on
+    `config`; Reset and Start through the PLC simulator; wait for an end state."""
     from cell.config import load_cell
     from cell.controller import CellController
     from cell.devices import devices_of
@@ -135,7 +175,8 @@ def run_pallet(
 
     started = time.monotonic()
     cell_config = load_cell(config)
-    with simulator("cell", "--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup)):
+    world = ["--ideal"] if ideal else []
+    with simulator("cell", "--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup), *world):
         plc, twin, robot = (
             SimulatorControl(HOST, PLC_CONTROL_PORT),
             SimulatorControl(HOST, TWIN_CONTROL_PORT),

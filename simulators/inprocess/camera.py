@@ -83,5 +83,9 @@ class RenderedCamera:
     def set_pallet(self, pallet: Pallet) -> None:
         self._renderer.set_pallet(pallet)
 
+    def render_spans(self) -> list[tuple[float, float]]:
+        """When each of the latest frames' renders began and ended (wall clock): time a real camera does not take."""
+        return list(self._renderer.spans)
+
     def set_lost_ratio(self, ratio: float) -> None:
         self._lost_ratio = float(ratio)

@@ -10,6 +10,8 @@ from simulators.bench import assignment
 from simulators.bench.scenes import top_layer_wickets
 from simulators.scene.world import generate_pallet
 
+TEST_SEED = 500_000  # the tests' own: the bench's seeds are its figures' (tests/test_bench_seeds.py)
+
 
 def test_neighbour_pin_is_placed_inside_the_region_and_clear_of_the_own_pins(book) -> None:
     pallet = generate_pallet([book.by_name("s4-medium")], seed=31, layers=1)
@@ -37,7 +39,7 @@ def test_neighbour_pin_is_placed_inside_the_region_and_clear_of_the_own_pins(boo
 
 
 def test_small_run_has_no_wrong_pin_and_places_the_foreign_pins() -> None:
-    report = assignment.run(pallets=6, adversarial=4, seed0=assignment.SEED_BASE, workers=1)
+    report = assignment.run(pallets=6, adversarial=4, seed0=TEST_SEED, workers=1)
     assert report["total_wrong"] == 0
     assert report["neighbour"]["pallets"] == 2 and report["gap"]["pallets"] == 2 and report["random"]["pallets"] == 2
     assert report["neighbour"]["foreign_pin_placed"] + report["gap"]["foreign_pin_placed"] >= 3
@@ -53,5 +55,5 @@ def test_the_check_counts_swapped_pins_as_wrong(monkeypatch) -> None:
         return replace(search, wickets=tuple(replace(w, pins=(w.pins[1], w.pins[0])) for w in search.wickets))
 
     monkeypatch.setattr(assignment, "find_wickets", swapped)
-    outcome = assignment._check(0, "random", assignment.SEED_BASE + 3)
+    outcome = assignment._check(0, "random", TEST_SEED + 3)
     assert outcome.wickets_checked >= 1 and outcome.wrong == 2 * outcome.wickets_checked

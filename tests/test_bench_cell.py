@@ -7,7 +7,10 @@ import math
 import subprocess
 import sys
 
-from simulators.harness.run import PalletRun
+import pytest
+
+from cell.results import DELIVERED, PickResult
+from simulators.harness.run import EXPOSURE_S, TRANSFER_S, PalletRun
 from tests.sims import ON_THE_TWIN, ROOT, require_private_namespace
 
 pytestmark = ON_THE_TWIN
@@ -63,10 +66,46 @@ def test_bench_cell_prints_what_the_twin_judged_per_pallet_and_in_total() -> Non
         and pallet["takeable"] == 2 == pallet["delivered"]
         and pallet["missed_within_margin"] == 0
     )
-    assert len(pallet["pick_cycles_s"]) == 2 and all(2.0 < c < 30.0 for c in pallet["pick_cycles_s"])
+    assert len(pallet["release_cycles_s"]) == 1 and 2.0 < pallet["release_cycles_s"][0] < 60.0  # two releases
+    assert pallet["touches"] == [] and pallet["zone_violations"] == [] and pallet["commissioning"]["pallet_placement"]
     totals = report["totals"]
-    assert totals["delivered_share"] == 1.0 and totals["single_pin_grips"] == 0
+    assert totals["delivered_share"] == 1.0 and totals["single_pin_grips"] == 0 == totals["wrong_wicket_grips"]
     assert totals["captures_per_wicket"] == pallet["captures"] / pallet["dealt_with"]
+    assert totals["captures_per_delivered"] == pallet["captures"] / 2 and totals["sound"]
+
+
+def pallet_run(at_end: dict, results: list | None = None, moves: list | None = None) -> PalletRun:
+    return PalletRun(1, "1", "COMPLETE", at_end, at_end, results or [], moves or [], 0.0, 6, 0.0, (4.5, 9.5), {})
+
+
+def grip_at(tcp_mm: list[float], marker_mm: list[float] | None) -> dict:
+    return {"wicket": 3 if marker_mm else None, "held": (True, True), "tcp_mm": tcp_mm, "marker_mm": marker_mm}
+
+
+def test_a_neighbour_gripped_on_both_pins_is_a_wrong_wicket_grip() -> None:
+    measured = PickResult("s1-mini", DELIVERED, 2, grip_mm=[500.0, 300.0, 100.0], marker_mm=[500.0, 240.0, 80.0])
+    right = grip_at([501.0, 300.5, 100.0], [502.0, 241.0, 80.0])  # the wicket the cell measured, within mm
+    neighbour = grip_at([500.5, 300.0, 100.0], [500.0, 420.0, 80.0])  # both pins of the next wicket along y
+    unplanned = grip_at([900.0, 100.0, 100.0], [900.0, 40.0, 80.0])  # a grip no result of the cell planned
+    at_end = {"grips": [right, neighbour, unplanned], "deliveries": [], "drops": [], "wickets": []}
+    wrong = pallet_run(at_end, [measured]).wrong_wicket_grips()
+    assert [w["grip"] for w in wrong] == [neighbour, unplanned]
+    assert wrong[1]["why"] == "no result of the cell planned this grip"
+
+
+def test_the_cycle_runs_release_to_release_with_moves_at_their_simulated_time_and_renders_as_a_camera() -> None:
+    at_end = {
+        "deliveries": [{"wall_s": 100.0}, {"wall_s": 112.0}, {"wall_s": 120.0}],
+        "renders": [(103.0, 104.0), (110.0, 110.5)],  # 1.5 s of the twin's rendering in the first interval
+        "drops": [],
+        "grips": [],
+        "wickets": [],
+    }
+    moves = [{"started_wall": 105.0, "wall_s": 0.5, "sim_s": 5.0}]  # a 5 s move the speed-up made 0.5 s
+    cycles = pallet_run(at_end, moves=moves).release_cycles_s()
+    camera = EXPOSURE_S + TRANSFER_S
+    assert cycles == pytest.approx([12.0 - 1.5 + 2 * camera + 4.5, 8.0])
+    assert pallet_run(at_end).captures_per_delivered() == 2.0  # six captures, three delivered
 
 
 def test_bench_cell_refuses_a_bad_seed_range() -> None:

@@ -149,3 +149,21 @@ def test_the_line_sets_its_holders_for_the_recipe_the_cell_brings() -> None:
     program.step(start + 2.5)
     assert "no holder setting for recipe 9" in program.snapshot()["alarms"]
     assert program.snapshot()["plc"]["holder_spacing_ds"] == 0
+
+
+def test_a_reshoot_from_the_same_pose_is_another_exposure_with_noise_of_its_own(book) -> None:
+    from simulators.camera.render_process import RenderProcess
+    from simulators.scene.lenses import FIRST_DISTANCE_MM, WIDE_OPTICS
+    from simulators.scene.render import Nuisances
+    from simulators.scene.views import quadrant_views
+
+    pallet = generate_pallet([book.by_name("s2-small")], seed=7, layers=1)
+    renderer = RenderProcess(load_camera(WIDE_CAMERA), WIDE_OPTICS, Nuisances(), pallet)
+    try:
+        pose = quadrant_views(pallet, FIRST_DISTANCE_MM)[0]
+        first, again = (renderer.render(pose, 1.0).astype(float) for _ in range(2))
+    finally:
+        renderer.close()
+    assert not np.array_equal(first, again)  # fresh sensor noise ...
+    assert abs(first.mean() - again.mean()) < 0.5 and np.mean(np.abs(first - again)) < 6.0  # ... on the same light
+    assert len(renderer.spans) == 2 and all(end > start for start, end in renderer.spans)

@@ -31,6 +31,7 @@ VIEWS_BOARD = Chessboard((14, 10), 15.0)  # for calibrateCamera: one that fills 
 OPTICS = Optics(f_number=11.0, focus_distance_mm=400.0)
 DZ_ROWS = (10, 50, 100, 150, 200)  # Table 5.1: 10 pairs
 N_ROWS = (5, 10, 15, 20)  # Table 5.2: dz 100 mm
+SEED_BASE = 600_000  # kept out of the tests' seeds (tests/test_bench_seeds.py)
 COVERED = ((10, 100), (10, 200), (20, 100))  # (pairs, dz) whose interval is checked over the seeds
 
 
@@ -127,7 +128,9 @@ def squares(radiances: list[np.ndarray], seed: int) -> list[float]:
     ]
 
 
-def run(seeds: int, images: int = 30, start_mm: float = 300.0, step_mm: float = 10.0) -> dict:
+def run(
+    seeds: int, images: int = 30, start_mm: float = 300.0, step_mm: float = 10.0, first_seed: int = SEED_BASE
+) -> dict:
     camera = load_camera(WIDE_CAMERA)
     truth = camera.camera_matrix[0, 0]
     heights, radiances = motion_radiances(camera, start_mm, step_mm, images)
@@ -148,7 +151,7 @@ def run(seeds: int, images: int = 30, start_mm: float = 300.0, step_mm: float = 
         }
 
     held = {f"{n}x{dz}": 0 for n, dz in COVERED}
-    for seed in range(seeds):
+    for seed in range(first_seed, first_seed + seeds):
         camera_crop, laid_heights, measured = laid_anew(seed)
         for n, dz in COVERED:
             found = image_distance(laid_heights, measured, MOTION_BOARD.square_mm, dz, n)

@@ -24,6 +24,8 @@ from drivers.plc import PlcSettings
 from simulators import netns
 from simulators.bench.tables import markdown
 
+DEFAULT_SEED = 1100  # kept out of the tests' seeds (tests/test_bench_seeds.py)
+
 BUSY_LOOP = "while True: pass"
 
 
@@ -41,7 +43,7 @@ def busy_loops(count: int) -> Iterator[list[int]]:
 
 def main(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
-    parser.add_argument("--seed", type=int, default=11)
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
     parser.add_argument("--pallet", default="1:s2-small", help="LAYERS or LAYERS:RECIPE[,RECIPE...] (as sim cell)")
     parser.add_argument("--speedup", type=float, default=10.0)
     parser.add_argument("--busy-cores", type=int, default=1, help="busy loops beside the run (default: %(default)s)")

@@ -23,6 +23,8 @@ from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camer
 from vision.pins import measure_pins
 from vision.wickets import find_wickets
 
+SEED_BASE = 800_000  # kept out of the tests' seeds (tests/test_bench_seeds.py)
+
 
 def _timings(function, frames: list[np.ndarray], repeats: int) -> dict:
     times = []
@@ -43,7 +45,7 @@ def main(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=10, help="distinct frames of each kind (default 10)")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--seed", type=int, default=800_000)
+    parser.add_argument("--seed", type=int, default=SEED_BASE)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     cv2.setNumThreads(1)

@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test venv clean
+.PHONY: demo test bench venv clean
 
 venv: $(STAMP)
 
@@ -32,6 +32,10 @@ test: $(STAMP)
 	$(BIN)/ruff check
 	$(BIN)/mypy
 	$(BIN)/python -m pytest
+
+# Every bench on its documented seeds, rewriting docs/benchmarks.md (an hour or two; not part of the tests).
+bench: $(STAMP)
+	$(BIN)/wicket-cell bench all
 
 clean:
 	rm -rf $(VENV) build *.egg-info

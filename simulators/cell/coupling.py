@@ -197,19 +197,15 @@ class Coupling:
             tcp = (flanges[found[0]] @ self.layout.T_flange_tcp)[:3, 3]
             self.collisions.append(f"{found[1]} (the TCP at {tcp[0]:.0f}, {tcp[1]:.0f}, {tcp[2]:.0f} mm)")
         self.touching = self.world.touch(flanges[-1:], arm[-1:]) is not None
-        T_flange_tcp = self.layout.T_flange_tcp
-        for T_pallet_flange, wall in zip(flanges, dense_walls, strict=True):
-            told = self.program.zones_at(wall)
-            inside = self.world.zones_occupied(self.world.tool_points(T_pallet_flange @ T_flange_tcp))
-            lying = {zone for zone in inside if told & ZONE_BITS[zone]}
+        points = self.world.tool_points_along(flanges)
+        inside = self.world.zones_along(points)
+        for k, wall in enumerate(dense_walls):
+            occupied = {zone for zone, flags in inside.items() if flags[k]}
+            told = self.program.zones_at(wall) if occupied else 0
+            lying = {zone for zone in occupied if told & ZONE_BITS[zone]}
             for zone in lying - self._lying:
                 self.zone_violations.append(
-                    {
-                        "zone": zone,
-                        "wall_s": wall,
-                        "zones_told": told,
-                        "tcp_mm": (T_pallet_flange @ T_flange_tcp)[:3, 3].tolist(),
-                    }
+                    {"zone": zone, "wall_s": wall, "zones_told": told, "tcp_mm": points[k, 0].tolist()}
                 )
             self._lying = lying
 

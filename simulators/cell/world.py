@@ -352,18 +352,25 @@ class CellWorld:
 
     def tool_points(self, T_pallet_tcp: Array) -> Array:
         """The tool's points the zones are judged by: the gripping point, the flange, the camera."""
-        T_pallet_flange = T_pallet_tcp @ invert_transform(self.layout.T_flange_tcp)
-        return np.array(
-            [
-                T_pallet_tcp[:3, 3],
-                T_pallet_flange[:3, 3],
-                apply_transform(T_pallet_flange, self.layout.T_flange_camera[:3, 3]),
-            ]
+        return self.tool_points_along(T_pallet_tcp[None] @ invert_transform(self.layout.T_flange_tcp))[0]
+
+    def tool_points_along(self, T_pallet_flanges: Array) -> Array:
+        """`tool_points` at k flange poses (k x 4 x 4): k x 3 x 3."""
+        offsets = np.array(
+            [[*self.layout.T_flange_tcp[:3, 3], 1.0], [0.0, 0.0, 0.0, 1.0], [*self.layout.T_flange_camera[:3, 3], 1.0]]
         )
+        return np.einsum("kij,pj->kpi", T_pallet_flanges, offsets)[:, :, :3]
 
     def zones_occupied(self, points: Array) -> set[str]:
         """The line's zones (pallet, conveyor) any of these tool points is in."""
-        return {name for name, box in self.layout.zones().items() if any(box.contains(p) for p in points)}
+        return {zone for zone, inside in self.zones_along(points[None]).items() if inside[0]}
+
+    def zones_along(self, points: Array) -> dict[str, Array]:
+        """For tool points at k poses (k x p x 3): per zone, whether any point of each pose is inside it."""
+        return {
+            name: np.all((points >= box.low) & (points <= box.high), axis=-1).any(axis=-1)
+            for name, box in self.layout.zones().items()
+        }
 
     def holders(self) -> list[Array] | None:
         """Where the two pins must hang: the holders, as far apart along x as the line set them; None before

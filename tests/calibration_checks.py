@@ -51,7 +51,20 @@ def main() -> int:
     out: dict = {}
     with (
         tempfile.TemporaryDirectory() as folder,
-        simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11", "--board", f"10x7:20@{LOOK_AT}"),
+        # the ideal world: these checks judge how exactly the calibrations recover the twin's transforms,
+        # which a camera file off its true intrinsics would blur (docs/benchmarks.md gives that cost)
+        simulator(
+            "cell",
+            "--speedup",
+            "10",
+            "--pallet",
+            "1:s2-small",
+            "--seed",
+            "11",
+            "--board",
+            f"10x7:20@{LOOK_AT}",
+            "--ideal",
+        ),
     ):
         work = Path(folder)
         twin = SimulatorControl(HOST, TWIN_CONTROL_PORT)

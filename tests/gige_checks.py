@@ -22,11 +22,10 @@ from simulators.process import simulator
 CONTROL_PORT = 3957
 
 
-def _matches(
-    camera_image: np.ndarray, sim: SimulatorControl, exposure_us: int, gain: int, region: tuple[int, int, int, int]
-) -> bool:
-    """The frame equals the simulator's own render of it, pixel for pixel (checked on sampled rows and the sum)."""
-    reference = sim.request("frame", exposure_us=exposure_us, gain=gain, rows=True, step=1)
+def _matches(camera_image: np.ndarray, sim: SimulatorControl, region: tuple[int, int, int, int]) -> bool:
+    """The frame equals the simulator's last exposure, the region of it, pixel for pixel: nothing lost or
+    shifted on the wire."""
+    reference = sim.request("frame", rows=True, step=1)
     x, y, w, h = region
     full = np.array(reference["rows"], dtype=np.uint8)
     return bool(np.array_equal(full[y : y + h, x : x + w], camera_image))
@@ -65,7 +64,7 @@ def main() -> int:
             "shape": list(frames[0].image.shape),
             "ids": [f.frame_id for f in frames],
             "served": sim.state()["frames_served"] - served,
-            "matches": _matches(frames[-1].image, sim, 10_000, 0, (0, 0, 1600, 1200)),
+            "matches": _matches(frames[-1].image, sim, (0, 0, 1600, 1200)),
             "mean": float(frames[-1].image.mean()),
         }
         out["during_render"] = control_during_render(camera, sim)
@@ -76,7 +75,7 @@ def main() -> int:
             "taken": [taken.exposure_us, taken.gain, list(taken.region)],
             "sim_saw": sim.state()["last_settings"],
             "shape": list(frame.image.shape),
-            "matches": _matches(frame.image, sim, 4_000, 3, (96, 48, 800, 600)),
+            "matches": _matches(frame.image, sim, (96, 48, 800, 600)),
         }
         camera.configure(CameraSettings(exposure_us=10_000, gain=0, region=(0, 0, 1600, 1200)))
         sim.request("light", on=False)
@@ -107,7 +106,7 @@ def main() -> int:
         out["stall"] = {
             "shapes": [list(stalled.image.shape), list(after_stall.image.shape)],
             "statistics": camera.statistics(),
-            "matches": _matches(after_stall.image, sim, 10_000, 0, (0, 0, 1600, 1200)),
+            "matches": _matches(after_stall.image, sim, (0, 0, 1600, 1200)),
         }
         camera.close()
         holder = GigECamera("127.0.0.1")

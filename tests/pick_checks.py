@@ -24,9 +24,9 @@ from simulators.ur.control import URControl
 from tests.sims import ROOT
 
 LAYER_TOP_MM = 80.0  # one layer of the twin's pallet
-# Two close-ups over the bottom layer near the y = max wall, the wrist turned 2 rad between them: seen
-# on the twin (2 layers of s1-mini, seed 12), where the straight joint move touched the wall.
-SWING_FROM_Q = [-1.481, -0.464, 1.299, -2.116, -1.24, 1.563]
+# Two close-ups over the bottom layer near the y = max wall, the wrist turned 3.5 rad between them: the
+# straight joint move would swing the tool's body (its fingers 190 mm apart) into the wall.
+SWING_FROM_Q = [-1.481, -0.464, 1.299, -2.116, -1.24, 3.063]
 SWING_TO_Q = [-1.956, -0.547, 1.602, -3.032, -1.736, -0.469]
 
 

@@ -10,7 +10,7 @@ from simulators.bench import assignment
 from simulators.bench.scenes import top_layer_wickets
 from simulators.scene.world import generate_pallet
 
-TEST_SEED = 500_000  # the tests' own: the bench's seeds are its figures' (tests/test_bench_seeds.py)
+TEST_SEED = 500_300  # the tests' own: the bench's seeds are its figures' (tests/test_bench_seeds.py)
 
 
 def test_neighbour_pin_is_placed_inside_the_region_and_clear_of_the_own_pins(book) -> None:

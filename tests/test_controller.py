@@ -71,7 +71,10 @@ def test_make_demo_runs_the_twin_and_reports_what_it_judged(tmp_path) -> None:
         int(n) for n in re.search(r"left on the pallet: (\d+) \((\d+) within the cell's grip margin", out).groups()
     )
     assert left == within  # every takeable wicket left was one the cell would not risk a one-pin grip on
-    assert "cycle time per delivered wicket:" in out and "grip error against the truth" in out
+    assert (
+        "cycle time, release to release, every wait included: median " in out and "grip error against the truth" in out
+    )
+    assert "zone bits that lied: 0" in out and "grips of a wicket other than the one measured: 0" in out
     assert (report / "summary.txt").read_text().strip() in out
     for plot in ("grip-errors.png", "cycle-times.png", "pallet-map.png"):
         assert (report / plot).stat().st_size > 10_000

@@ -36,7 +36,8 @@ def test_a_wicket_hung_long_side_out_on_the_holders_is_delivered(observed) -> No
 
 def test_touching_a_pallet_wall_is_a_protective_stop_and_recovers(observed) -> None:
     assert observed["wall"] == "ProtectiveStop"
-    assert observed["collisions"] == ["pallet wall (x = 0)"]
+    (touch,) = observed["collisions"]
+    assert "touched the pallet wall (x = 0) (the TCP at " in touch
     assert observed["recovered"]
 
 

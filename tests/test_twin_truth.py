@@ -95,40 +95,49 @@ def move_tcp(coupling: Coupling, robot: ModelRobot, tcp_mm: list[float]) -> None
     robot.move_linear(T_base_flange, 750.0, 3000.0)
 
 
+def sweep_all(coupling: Coupling, controller: Controller) -> None:
+    """Coupling steps until every path sample of the arm so far is swept (a step takes a batch at most)."""
+    for _ in range(1000):
+        coupling.step()
+        if coupling.path_seq >= controller.path[-1][0]:
+            return
+    raise AssertionError("the sweep did not catch up with the arm's path")
+
+
 def tell_zones(program: PlcProgram, zones: int) -> None:
     """The cell's words as its PLC link writes them, with these zone bits."""
     program.written_by_cell(CELL_AREA, words(CellWords(zones=zones)))
 
 
 def test_a_move_through_a_wall_between_two_steps_is_a_touch(arm, book) -> None:
-    _, robot = arm
+    controller, robot = arm
     coupling, program = coupled(arm, book, commissioning.ideal(7))
     tell_zones(program, 0)  # in both zones, as the bits say: no lie
     for point in ([300.0, 300.0, 600.0], [300.0, 300.0, 150.0], [150.0, 300.0, 150.0]):
         move_tcp(coupling, robot, point)
-    coupling.step()
+    sweep_all(coupling, controller)
     assert coupling.collisions == [], "the way in is clear"
     move_tcp(coupling, robot, [-150.0, 300.0, 150.0])  # through the x = 0 wall, in one go between two steps
     assert coupling.world.touch(np.array([coupling._tcp(robot.joints().tolist())[0]])) is None  # clear at the end
-    coupling.step()
+    sweep_all(coupling, controller)
     assert len(coupling.collisions) == 1 and "touched the pallet wall (x = 0)" in coupling.collisions[0]
     assert coupling.zone_violations == []
 
 
 def test_a_zone_bit_that_says_clear_while_the_tool_is_inside_is_a_violation(arm, book) -> None:
-    _, robot = arm
+    controller, robot = arm
     coupling, program = coupled(arm, book, commissioning.drawn(7))
     tell_zones(program, ZONE_PALLET_CLEAR | ZONE_CONVEYOR_CLEAR)
     move_tcp(coupling, robot, [400.0, 300.0, 600.0])
-    coupling.step()
+    sweep_all(coupling, controller)
     assert coupling.zone_violations == []  # above the pallet zone
     move_tcp(coupling, robot, [400.0, 300.0, 300.0])  # in, the bit still saying clear: a lie
-    coupling.step()
+    sweep_all(coupling, controller)
     assert [v["zone"] for v in coupling.zone_violations] == ["pallet"]
     tell_zones(program, ZONE_CONVEYOR_CLEAR)  # told, now
     move_tcp(coupling, robot, [400.0, 300.0, 280.0])
     move_tcp(coupling, robot, [400.0, 300.0, 600.0])
-    coupling.step()
+    sweep_all(coupling, controller)
     assert len(coupling.zone_violations) == 1  # the tool inside only while the bit said so
 
 

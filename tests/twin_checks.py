@@ -17,14 +17,14 @@ from pymodbus.client import ModbusTcpClient
 from drivers.camera import CameraSettings, RingLight
 from drivers.gige import GigECamera
 from drivers.gripper import PinGripper
-from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR
+from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, address
 from drivers.ur import URRobot
 from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator
 from simulators.scene.views import view_over
-from vision.config import WIDE_CAMERA, load_camera
+from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
 from vision.geometry import apply_transform, invert_transform, make_transform, unit
 from vision.pins import measure_pins
 
@@ -84,6 +84,9 @@ def main() -> int:
         x = unit(g0 - g1)  # the fingers' line through both gripping points: the tool tilts to meet them
         z = unit(np.array([0.0, 0.0, -1.0]) + x[2] * x)  # as near straight down as that allows
         T_pallet_tcp = make_transform(np.column_stack([x, np.cross(z, x), z]), (g0 + g1) / 2)
+        camera_at = apply_transform(T_pallet_tcp @ invert_transform(T_flange_tcp), T_flange_camera[:3, 3])
+        if abs(camera_at[1] - 365.0) > abs(T_pallet_tcp[1, 3] - 365.0):  # the camera would lean toward a wall
+            T_pallet_tcp = T_pallet_tcp @ np.diag([-1.0, -1.0, 1.0, 1.0])  # the tool turned round: it leans inward
         above = T_pallet_tcp.copy()
         above[2, 3] += 150.0
         gripper = PinGripper(robot)
@@ -94,6 +97,19 @@ def main() -> int:
         out["grip"] = after["grips"][-1]
         out["still_on_pallet"] = any(w["index"] == top["index"] for w in after["wickets"])
         move_to(robot, T_base_pallet @ above @ invert_transform(T_flange_tcp))
+        lifted = above.copy()
+        lifted[2, 3] = 500.0  # over the walls before the joint move across them
+        move_to(robot, T_base_pallet @ lifted @ invert_transform(T_flange_tcp))
+        # Tell the line which wicket comes, as the cell's PLC link does, and wait for its holders.
+        plc = ModbusTcpClient("127.0.0.1", port=502, timeout=2, retries=0)
+        plc.connect()
+        number = load_recipes(SHIPPED_RECIPES).by_name(top["recipe"]).number
+        plc.write_registers(address("zones"), [ZONE_PALLET_CLEAR | ZONE_CONVEYOR_CLEAR, number], device_id=1)
+        deadline = time.monotonic() + 15.0
+        while plc.read_holding_registers(address("holder_spacing_ds"), count=1, device_id=1).registers[0] == 0:
+            assert time.monotonic() < deadline, "the line did not set its holders"
+            time.sleep(0.05)
+        plc.write_registers(address("zones"), [ZONE_PALLET_CLEAR], device_id=1)  # into the conveyor zone
         # Hang it on the holders, long side out: the marker's y (the wicket's length) away from the robot.
         holders_mid = np.array(HOLDERS_MID)
         T_pallet_marker = np.array(top["T_pallet_marker"])
@@ -111,6 +127,9 @@ def main() -> int:
         out["deliveries"] = final["deliveries"]
         out["drops"] = final["drops"]
         # Drive the tool into a pallet wall: the twin stops the arm as the controller's safety would.
+        move_to(robot, T_base_pallet @ over @ invert_transform(T_flange_tcp))
+        inside = make_transform(np.diag([1.0, -1.0, -1.0]), [100.0, 365.0, 500.0])  # over the pallet, clear of all
+        move_to(robot, T_base_pallet @ inside @ invert_transform(T_flange_tcp))
         wall = make_transform(np.diag([1.0, -1.0, -1.0]), [-15.0, 365.0, 200.0])
         try:
             robot.move_linear(T_base_pallet @ wall @ invert_transform(T_flange_tcp), 250.0, 1000.0)
@@ -121,9 +140,7 @@ def main() -> int:
         robot.recover()
         out["recovered"] = robot.safety().ready
         # The PLC brings a new pallet once the robot is clear of the pallet zone: the twin's world follows.
-        plc = ModbusTcpClient("127.0.0.1", port=502, timeout=2, retries=0)
-        plc.connect()
-        plc.write_registers(111, [ZONE_PALLET_CLEAR | ZONE_CONVEYOR_CLEAR], device_id=1)
+        plc.write_registers(address("zones"), [ZONE_PALLET_CLEAR | ZONE_CONVEYOR_CLEAR], device_id=1)
         SimulatorControl(HOST, PLC_CONTROL_PORT).request("pallet", action="arrive")
         deadline = time.monotonic() + 15.0
         while twin.request("truth")["pallets"] < 2 and time.monotonic() < deadline:

@@ -90,8 +90,10 @@ def main(argv: list[str], prog: str) -> int:
             simulator.set_lost_ratio(float(request["ratio"]))
         elif cmd == "fault" and request.get("name") == "stall":
             simulator.stall_next_frame(float(request["seconds"]))
-        elif cmd == "frame":  # the frame the camera would send now, for pixel checks
-            image = simulator.frame(int(request["exposure_us"]), int(request["gain"]))
+        elif cmd == "frame":  # the frame the camera last exposed (what it sent), for pixel checks
+            image = simulator.last_exposure()
+            if image is None:
+                raise KeyError("frame: the camera has exposed no frame yet")
             return {
                 "shape": list(image.shape),
                 "sum": int(image.astype(np.int64).sum()),

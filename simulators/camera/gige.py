@@ -193,6 +193,11 @@ class GigECameraSimulator:
         with self.lock:
             self._exposed = image
 
+    def last_exposure(self) -> np.ndarray | None:
+        """The full frame of the last exposure: what the stream sent (each exposure has noise of its own)."""
+        with self.lock:
+            return self._exposed
+
     def _on_frame(self, buffer: int, _data: int, exposure_us: int, gain: int, pixel_format: int) -> None:
         """Aravis's fill pattern: copy the last exposure's frame into the stream buffer."""
         try:

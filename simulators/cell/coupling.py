@@ -30,6 +30,7 @@ from vision.geometry import invert_transform, make_transform
 from vision.recipes import Recipe
 
 STEP_S = 0.02  # the coupling looks at the arm 50 times a second: five times within the fingers' travel
+SWEEP_BATCH = 250  # path samples swept per step at most: the grip's sensors are never kept waiting on a backlog
 SWEEP_STEP_RAD = 0.004  # between two path samples farther apart, the arm is checked at this joint step (~5 mm)
 ZONE_BITS = {"pallet": ZONE_PALLET_CLEAR, "conveyor": ZONE_CONVEYOR_CLEAR}
 
@@ -135,7 +136,7 @@ class Coupling:
 
     def step(self) -> None:
         words = self.program.snapshot()["plc"]
-        path = self.arm.request("path", since=self.path_seq)
+        path = self.arm.request("path", since=self.path_seq, limit=SWEEP_BATCH)
         io = self.arm.request("io")
         now, outputs = io["sim_time_s"], io["digital_outputs"]
         _, T_pallet_tcp = self._tcp(io["joints"])
@@ -172,10 +173,10 @@ class Coupling:
         tool inside a zone whose bit says clear a zone violation."""
         if path["lost"]:
             self.sweep_gaps += 1
-        self.path_seq = path["last"]
         samples = path["samples"]
         if not samples:
             return
+        self.path_seq = samples[-1][0]
         joints = [s[2] for s in samples]
         walls = [s[1] for s in samples]
         if self._last_sample is not None:

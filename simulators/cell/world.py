@@ -124,7 +124,10 @@ class CellWorld:
         self.grips: list[Grip] = []
         self.deliveries: list[dict] = []
         self.drops: list[dict] = []
-        self.finger_spacing_mm = max(w.recipe.finger_spacing_mm or w.recipe.pin_spacing_mm for w in pallet.wickets)
+        # The gripper is set for the wicket type on top of the pallet, then for the type it last closed over:
+        # the cell commands no finger spacing of its own (its fingers are fixed per recipe).
+        top = max(pallet.wickets, key=lambda w: w.layer).recipe
+        self.finger_spacing_mm = top.finger_spacing_mm or top.pin_spacing_mm
         self.holder_spacing_mm: float | None = None  # what the line set its holders to (the PLC's word), if it has
 
     @property

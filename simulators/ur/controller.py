@@ -8,6 +8,7 @@ apply inputs through this object, so every connection sees one consistent contro
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 import threading
@@ -291,12 +292,15 @@ class Controller:
     def log(self, event: str) -> None:
         self.events.add(event)
 
-    def path_since(self, seq: int) -> dict[str, Any]:
-        """The joints of every cycle that moved the arm after sample `seq`, with the wall-clock time of each
-        (the world sweeps the tool along them); `lost` when the oldest asked for is gone from the buffer."""
-        samples = [sample for sample in self.path if sample[0] > seq]
+    def path_since(self, seq: int, limit: int) -> dict[str, Any]:
+        """The joints of the first `limit` cycles that moved the arm after sample `seq`, with the wall-clock
+        time of each (the world sweeps the tool along them); `lost` when the oldest asked for is gone from
+        the buffer."""
+        oldest = self.path[0][0] if self.path else self._path_seq + 1  # the samples' numbers run on by one
+        start = max(seq + 1 - oldest, 0)
+        samples = list(itertools.islice(self.path, start, start + limit))
         lost = bool(samples) and samples[0][0] > seq + 1 and seq > 0
-        return {"samples": samples, "last": self._path_seq, "lost": lost, "joints": self.q.tolist()}
+        return {"samples": samples, "lost": lost}
 
     # ------------------------------------------------------------------ kinematics
     def _flange(self, q: Array | None = None) -> Array:

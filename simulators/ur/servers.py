@@ -379,7 +379,7 @@ class ControllerControl:
         handlers: dict[str, Callable[[], dict]] = {
             "state": lambda: c.snapshot(),
             "io": lambda: {"joints": c.q.tolist(), "digital_outputs": c.digital_outputs, "sim_time_s": c.now()},
-            "path": lambda: c.path_since(int(request.get("since", 0))),
+            "path": lambda: c.path_since(int(request.get("since", 0)), int(request.get("limit", 1000))),
             "timing": lambda: self._timing(request),
             "moves": lambda: {"moves": c.move_log()},
             "set_inputs": lambda: self._set_inputs(request),

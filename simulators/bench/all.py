@@ -26,7 +26,7 @@ from simulators.bench.tables import markdown, mm
 ROOT = Path(__file__).resolve().parents[2]
 DOCUMENT = ROOT / "docs" / "benchmarks.md"
 ACCURACY_SAMPLES = 20
-CELL_SEEDS = cell.DEFAULT_SEEDS
+CELL_SEEDS = "1000-1009"  # ten pallets in each world: the two runs take some 20 minutes
 
 
 @dataclass(frozen=True)
@@ -148,7 +148,7 @@ SECTIONS = (
         "wicket-cell bench image-distance --seeds 100",
         _printed_section(["bench", "image-distance", "--seeds", "100"], ["bench", "image-distance", "--seeds", "3"]),
     ),
-    Section("cell", f"The cell on the twin, seeds {CELL_SEEDS}", "wicket-cell bench cell [--ideal]", _cell),
+    Section("cell", "The cell on the twin", f"wicket-cell bench cell --seeds {CELL_SEEDS} [--ideal]", _cell),
     Section(
         "realtime",
         "Real-time duties under load",

@@ -117,3 +117,28 @@ def test_bench_cell_refuses_a_bad_seed_range() -> None:
         timeout=60,
     )
     assert result.returncode == 2 and "'ten': expected N or N-M" in result.stderr
+
+
+def test_a_close_up_far_off_the_truth_is_a_wrong_measurement_not_a_lost_one(monkeypatch) -> None:
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from simulators.bench import accuracy
+    from simulators.scene.lenses import CLOSE_OPTICS
+    from simulators.scene.render import Nuisances, Renderer
+    from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, load_camera, load_recipes
+
+    camera = load_camera(CLOSE_CAMERA)
+    recipe = load_recipes(SHIPPED_RECIPES).by_name("s4-medium")
+    far_off = [SimpleNamespace(top_center_mm=np.array([0.0, 0.0, 5000.0]))]  # a pin measured metres from the truth
+    monkeypatch.setattr(accuracy, "measure_pins", lambda image, camera, pin: far_off)
+    row = accuracy._close_up_errors(
+        camera, recipe, Renderer(camera, CLOSE_OPTICS), Nuisances(), 28.0, "xyz", 2, 400_000
+    )
+    assert (row["pins"], row["lost"], row["wrong"]) == (0, 0, 2)
+    monkeypatch.setattr(accuracy, "measure_pins", lambda image, camera, pin: [])
+    row = accuracy._close_up_errors(
+        camera, recipe, Renderer(camera, CLOSE_OPTICS), Nuisances(), 28.0, "xyz", 2, 400_000
+    )
+    assert (row["lost"], row["wrong"]) == (2, 0)

@@ -13,6 +13,8 @@ import sys
 
 from cell.captures import configure_camera
 from cell.config import load_cell
+from cell.controller import LineZones
+from cell.devices import plc_of
 from cell.pick import PickCycle
 from drivers.gige import GigECamera
 from drivers.ur import URRobot
@@ -56,9 +58,12 @@ def main() -> int:
         robot.connect()
         camera = GigECamera("127.0.0.1", packet_size=8192)
         camera.open()
+        plc = plc_of(config)  # the line around the cycle: its zones, its conveyor and the holders it sets
+        plc.start()
         try:
             kept: list[str] = []
-            cycle = PickCycle(config, robot, camera, keep=lambda shot: kept.append(shot.name))
+            zones = LineZones(plc, 30.0)
+            cycle = PickCycle(config, robot, camera, keep=lambda shot: kept.append(shot.name), zones=zones)
             configure_camera(camera, config)
             overview = cycle.overview(LAYER_TOP_MM)
             found, overview_captures, overview_shots = overview.found, cycle.station.captures, list(kept)
@@ -66,6 +71,7 @@ def main() -> int:
             truth = twin.request("truth")
             swing = wall_swing(cycle, robot, twin)
         finally:
+            plc.close()
             camera.close()
             robot.close()
         twin.close()
@@ -78,7 +84,7 @@ def main() -> int:
                 "overview_shots": overview_shots,
                 "overview_skipped": [str(r.outcome) for r in overview.skipped],
                 "results": results,
-                "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")},
+                "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions", "zone_violations")},
                 "wall_swing": swing,
             }
         )

@@ -29,7 +29,7 @@ def test_every_wicket_the_cell_delivered_the_twin_saw_hung_on_the_holders(run) -
     delivered = [r for r in run["results"] if r["outcome"] == "delivered"]
     assert delivered, "nothing was delivered"
     assert len(run["truth"]["deliveries"]) == len(delivered)
-    assert run["truth"]["drops"] == [] and run["truth"]["collisions"] == []
+    assert run["truth"]["drops"] == [] and run["truth"]["collisions"] == [] == run["truth"]["zone_violations"]
     assert all(max(d["pin_errors_mm"]) <= 10.0 for d in run["truth"]["deliveries"])
 
 

@@ -102,7 +102,8 @@ def _cell(quick: bool) -> str:
     )
 
 
-SECTIONS = (
+SECTIONS = (  # what the verdicts rest on first: a run cut short keeps those
+    Section("cell", "The cell on the twin", f"wicket-cell bench cell --seeds {CELL_SEEDS} [--ideal]", _cell),
     Section(
         "accuracy",
         "Accuracy of the pin measurement",
@@ -148,7 +149,6 @@ SECTIONS = (
         "wicket-cell bench image-distance --seeds 100",
         _printed_section(["bench", "image-distance", "--seeds", "100"], ["bench", "image-distance", "--seeds", "3"]),
     ),
-    Section("cell", "The cell on the twin", f"wicket-cell bench cell --seeds {CELL_SEEDS} [--ideal]", _cell),
     Section(
         "realtime",
         "Real-time duties under load",

@@ -30,7 +30,7 @@ from vision.geometry import invert_transform, make_transform
 from vision.recipes import Recipe
 
 STEP_S = 0.02  # the coupling looks at the arm 50 times a second: five times within the fingers' travel
-SWEEP_BATCH = 250  # path samples swept per step at most: the grip's sensors are never kept waiting on a backlog
+SWEEP_BATCH = 50  # path samples swept per step at most (some 10 ms): the grip's sensors never wait on a backlog
 SWEEP_STEP_RAD = 0.004  # between two path samples farther apart, the arm is checked at this joint step (~5 mm)
 ZONE_BITS = {"pallet": ZONE_PALLET_CLEAR, "conveyor": ZONE_CONVEYOR_CLEAR}
 
@@ -136,8 +136,7 @@ class Coupling:
 
     def step(self) -> None:
         words = self.program.snapshot()["plc"]
-        path = self.arm.request("path", since=self.path_seq, limit=SWEEP_BATCH)
-        io = self.arm.request("io")
+        io = path = self.arm.request("path", since=self.path_seq, limit=SWEEP_BATCH)  # with the arm's io of now
         now, outputs = io["sim_time_s"], io["digital_outputs"]
         _, T_pallet_tcp = self._tcp(io["joints"])
         gripper, world = self.gripper, self.world

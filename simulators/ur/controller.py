@@ -294,13 +294,17 @@ class Controller:
 
     def path_since(self, seq: int, limit: int) -> dict[str, Any]:
         """The joints of the first `limit` cycles that moved the arm after sample `seq`, with the wall-clock
-        time of each (the world sweeps the tool along them); `lost` when the oldest asked for is gone from
-        the buffer."""
+        time of each (the world sweeps the tool along them), and the arm's `io` of this moment; `lost` when
+        the oldest asked for is gone from the buffer."""
         oldest = self.path[0][0] if self.path else self._path_seq + 1  # the samples' numbers run on by one
         start = max(seq + 1 - oldest, 0)
         samples = list(itertools.islice(self.path, start, start + limit))
         lost = bool(samples) and samples[0][0] > seq + 1 and seq > 0
-        return {"samples": samples, "lost": lost}
+        return {"samples": samples, "lost": lost, **self.io()}
+
+    def io(self) -> dict[str, Any]:
+        """What a physical world sees of the arm now: its joints, its outputs, its clock."""
+        return {"joints": self.q.tolist(), "digital_outputs": self.digital_outputs, "sim_time_s": self.now()}
 
     # ------------------------------------------------------------------ kinematics
     def _flange(self, q: Array | None = None) -> Array:

@@ -378,7 +378,7 @@ class ControllerControl:
         command = request["cmd"]
         handlers: dict[str, Callable[[], dict]] = {
             "state": lambda: c.snapshot(),
-            "io": lambda: {"joints": c.q.tolist(), "digital_outputs": c.digital_outputs, "sim_time_s": c.now()},
+            "io": c.io,
             "path": lambda: c.path_since(int(request.get("since", 0)), int(request.get("limit", 1000))),
             "timing": lambda: self._timing(request),
             "moves": lambda: {"moves": c.move_log()},

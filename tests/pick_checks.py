@@ -17,6 +17,7 @@ from cell.controller import LineZones
 from cell.devices import plc_of
 from cell.pick import PickCycle
 from drivers.gige import GigECamera
+from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR
 from drivers.ur import URRobot
 from simulators.cell.twin import HOST, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
@@ -59,6 +60,7 @@ def main() -> int:
         camera = GigECamera("127.0.0.1", packet_size=8192)
         camera.open()
         plc = plc_of(config)  # the line around the cycle: its zones, its conveyor and the holders it sets
+        plc.set_status(zones=ZONE_PALLET_CLEAR | ZONE_CONVEYOR_CLEAR)  # the arm starts clear of both
         plc.start()
         try:
             kept: list[str] = []

@@ -32,4 +32,4 @@ def test_bench_all_writes_each_benchs_tables_under_its_command_with_the_commit_a
 
 def test_bench_all_refuses_an_unknown_bench() -> None:
     done = bench_all("--only", "plc,nope")
-    assert done.returncode == 2 and "unknown bench nope; expected some of accuracy, assignment" in done.stderr
+    assert done.returncode == 2 and "unknown bench nope; expected some of cell, accuracy, assignment" in done.stderr

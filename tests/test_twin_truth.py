@@ -96,9 +96,10 @@ def move_tcp(coupling: Coupling, robot: ModelRobot, tcp_mm: list[float]) -> None
 
 
 def sweep_all(coupling: Coupling, controller: Controller) -> None:
-    """Coupling steps until every path sample of the arm so far is swept (a step takes a batch at most)."""
+    """Coupling steps until every path sample of the arm so far is swept (a sweep takes a batch at most)."""
     for _ in range(1000):
         coupling.step()
+        coupling.sweep_step()
         if coupling.path_seq >= controller.path[-1][0]:
             return
     raise AssertionError("the sweep did not catch up with the arm's path")

@@ -3,8 +3,9 @@
 
 Every 20 ms the coupling reads the arm's joints and outputs as a physical world would see them: the
 fingers close on the true pins (sensors after the fingers' travel), a held wicket moves with the tool,
-a release over the conveyor is judged, the tool touching a wall or the conveyor is a protective stop,
-and a pallet the PLC brings is a new one. The camera is told what it sees of the world.
+a release over the conveyor is judged, and a pallet the PLC brings is a new one. On a thread of its
+own, the sweep follows the arm's path cycle by cycle: a touch is a protective stop, a zone bit that
+lies a violation. The camera is told what it sees of the world.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import itertools
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
@@ -69,11 +71,14 @@ class Coupling:
         arm: SimulatorControl,
         program: PlcProgram,
         commissioning: Commissioning,
+        sweeper: SimulatorControl | None = None,
     ) -> None:
+        """`sweeper`: the sweep's own link to the arm's controller (one per thread), by default `arm`."""
         self.world, self.recipes, self.seed, self.layers = world, recipes, seed, layers
         self.commissioning = commissioning
         self.files = world.layout  # the layout as the cell's files give it; the world's truth is off it
         self.arm_model, self.arm, self.program = arm_model, arm, program
+        self.sweeper = sweeper or arm
         self.camera: Scenery | None = None  # set by the owner, once its camera exists
         self._stand_pallet(1)
         self.gripper = _Gripper()
@@ -87,7 +92,10 @@ class Coupling:
         self.sweep_gaps = 0  # steps that found samples of the path already gone from the controller's buffer
         self._lock = threading.Lock()  # the coupling against the control requests
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._couple, name="twin", daemon=True)
+        self._threads = [
+            threading.Thread(target=self._loop, args=(self.step,), name="twin", daemon=True),
+            threading.Thread(target=self._loop, args=(self.sweep_step,), name="twin-sweep", daemon=True),
+        ]  # the sweep in a thread of its own: the grip's sensors never wait on it
 
     def _stand_pallet(self, number: int) -> None:
         """The world's true layout with pallet `number` where the line stood it: the camera and the fingers
@@ -109,15 +117,17 @@ class Coupling:
         self.T_pallet_base = invert_transform(self.layout.T_base_pallet)
 
     def start(self) -> None:
-        self._thread.start()
+        for thread in self._threads:
+            thread.start()
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=2)
+        for thread in self._threads:
+            thread.join(timeout=2)
 
-    def _couple(self) -> None:
+    def _loop(self, step: Callable[[], None]) -> None:
         while not self._stop.wait(STEP_S):
-            self.step()
+            step()
 
     def _show(self) -> None:
         if self.camera is not None:
@@ -136,7 +146,7 @@ class Coupling:
 
     def step(self) -> None:
         words = self.program.snapshot()["plc"]
-        io = path = self.arm.request("path", since=self.path_seq, limit=SWEEP_BATCH)  # with the arm's io of now
+        io = self.arm.request("io")
         now, outputs = io["sim_time_s"], io["digital_outputs"]
         _, T_pallet_tcp = self._tcp(io["joints"])
         gripper, world = self.gripper, self.world
@@ -157,7 +167,6 @@ class Coupling:
             if gripper.fingers.arrived(now) and gripper.sent != gripper.inputs:
                 self.arm.request("set_inputs", tool={str(i): held for i, held in enumerate(gripper.inputs)})
                 gripper.sent = gripper.inputs
-            self._sweep(path)
             if words["pallet_seq"] != self.pallet_seq:  # the PLC brought a new pallet
                 self.pallet_seq = words["pallet_seq"]
                 pallet = generate_pallet(self.recipes, seed=self.seed + self.pallets, layers=self.layers)
@@ -166,10 +175,11 @@ class Coupling:
                 self._stand_pallet(self.pallets)
                 self._show()
 
-    def _sweep(self, path: dict[str, Any]) -> None:
-        """The tool and the arm swept along every controller cycle since the last step (and between two
-        cycles far apart, at points no more than SWEEP_STEP_RAD apart): a touch is a protective stop, a
-        tool inside a zone whose bit says clear a zone violation."""
+    def sweep_step(self) -> None:
+        """The tool and the arm swept along the controller cycles since the last sweep, a batch at a time (and
+        between two cycles far apart, at points no more than SWEEP_STEP_RAD apart): a touch is a protective
+        stop, a tool inside a zone whose bit says clear a zone violation."""
+        path = self.sweeper.request("path", since=self.path_seq, limit=SWEEP_BATCH)
         if path["lost"]:
             self.sweep_gaps += 1
         samples = path["samples"]
@@ -189,11 +199,15 @@ class Coupling:
                 dense_joints.append((np.asarray(q0) + share * (np.subtract(q1, q0))).tolist())
                 dense_walls.append(w0 + share * (w1 - w0))
         frames = [link_frames(self.arm_model, np.array(q)) for q in dense_joints]
+        with self._lock:  # the world as it stands now (a grip or a new pallet changes it)
+            self._judge_sweep(frames, dense_walls)
+
+    def _judge_sweep(self, frames: list[list[np.ndarray]], dense_walls: list[float]) -> None:
         flanges = np.array([self.T_pallet_base @ _mm(f[-1]) for f in frames])
         arm = np.array([[(self.T_pallet_base @ _mm(f[i]))[:3, 3] for i in (1, 2, 3, 4)] for f in frames])
         found = self.world.touch(flanges, arm)
         if found is not None and not self.touching:  # on contact; once unlocked, the arm may back out
-            self.arm.fault("protective_stop", reason=found[1])
+            self.sweeper.fault("protective_stop", reason=found[1])
             tcp = (flanges[found[0]] @ self.layout.T_flange_tcp)[:3, 3]
             self.collisions.append(f"{found[1]} (the TCP at {tcp[0]:.0f}, {tcp[1]:.0f}, {tcp[2]:.0f} mm)")
         self.touching = self.world.touch(flanges[-1:], arm[-1:]) is not None

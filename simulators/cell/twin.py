@@ -47,7 +47,7 @@ class CellTwin:
         from simulators.camera.gige import GigECameraSimulator  # loads Aravis: only where a twin runs
 
         program = PlcProgram()
-        self.coupling = Coupling(world, recipes, seed, layers, arm_model, arm, program, commissioning)
+        self.coupling = Coupling(world, recipes, seed, layers, arm_model, arm, program, commissioning, URControl(HOST))
         self.camera_arm = camera_arm
         self.plc = PlcSimulator(HOST, PLC_PORT, PLC_CONTROL_PORT, program)
         self.camera = GigECameraSimulator(
@@ -79,4 +79,5 @@ class CellTwin:
         self.plc.close()
         self.camera.close()
         self.coupling.arm.close()
+        self.coupling.sweeper.close()
         self.camera_arm.close()

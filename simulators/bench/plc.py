@@ -1,6 +1,6 @@
 """`wicket-cell bench plc`: Modbus TCP read and write round trips against the PLC simulator.
 
-The PLC's eight words read, the cell's twelve written, and both (one poll cycle of the driver), with
+The PLC's words read, the cell's written, and both (one poll cycle of the driver), with
 pymodbus's sync client as the driver uses it. Without --port it starts a simulator of its own.
 """
 
@@ -38,8 +38,8 @@ def measure(host: str, port: int, samples: int) -> list[dict[str, object]]:
             write()
 
         return [
-            {"request": "read 8 PLC words", **timed(read, samples)},
-            {"request": "write 12 cell words", **timed(write, samples)},
+            {"request": f"read {PLC_WORDS} PLC words", **timed(read, samples)},
+            {"request": f"write {CELL_WORDS} cell words", **timed(write, samples)},
             {"request": "poll cycle (read + write)", **timed(cycle, samples)},
         ]
     finally:

@@ -12,11 +12,21 @@ import structlog
 from cell.config import CellConfig
 from drivers.errors import CommandRefused
 from drivers.robot import Robot
-from vision.geometry import Array, apply_transform, invert_transform, rot_z
+from vision.geometry import (
+    Array,
+    apply_transform,
+    axis_angle_matrix,
+    invert_transform,
+    make_transform,
+    rot_z,
+    rotation_vector,
+)
 
 log = structlog.get_logger("cell.motion")
 WORKING_CONFIGURATION_RAD = (-np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2)  # shoulder, elbow, wrist 1, wrist 2
-PATH_CHECKS = 10  # points along a joint move inside the walls whose tool pose is checked off the walls
+PATH_CHECKS = 10  # points along a joint move inside the walls whose tool pose is checked off the walls, at least
+PATH_STEP_MM = 15.0  # and as many more as keep the tool's far end within half a wall's thickness between two
+PATH_LEVER_MM = 300.0  # the reach of the tool's far end about the wrist, beyond half the finger spacing
 WALL_MARGIN_MM = 10.0  # each part of the tool keeps this far from a wall beyond its own half width
 
 
@@ -91,11 +101,15 @@ class Motion:
         line is checked (the controller's kinematics at points along it) and, when it is not clear,
         the tool goes up to transit height, across there, and straight down."""
         start, joints = self.robot.joints(), self.joints_for(T_base_flange)
+        # checked often enough that the tool's far end (the outer finger, or the housing out on the arm)
+        # moves no more than PATH_STEP_MM between two checks
+        lever_mm = self.finger_spacing_mm / 2 + PATH_LEVER_MM
+        checks = max(PATH_CHECKS, int(np.ceil(float(np.max(np.abs(joints - start))) * lever_mm / PATH_STEP_MM)))
         clear = all(
             self.off_walls(
                 self.T_pallet_base @ self.robot.forward_kinematics(start + share * (joints - start)) @ self.T_flange_tcp
             )
-            for share in np.linspace(0.0, 1.0, PATH_CHECKS + 2)[1:-1]
+            for share in np.linspace(0.0, 1.0, checks + 2)[1:-1]
         )
         if clear:
             self.move_joints(joints)
@@ -120,8 +134,8 @@ class Motion:
 
     def transit(self, T_base_flange: Array) -> None:
         """Cross between zones at transit height: by way of a pose halfway round the base, at the larger
-        of the two radii, then the goal lifted to transit height, then the goal, so that the joint moves
-        do not sweep the tool low through what lies between."""
+        of the two radii, then the goal lifted to transit height, then straight down to the goal, so that
+        no joint move sweeps the tool low through what lies between."""
         start = self.robot.tcp_pose()  # the robot's TCP is its flange
         transit_z = (self.config.T_base_pallet @ [0.0, 0.0, self.config.file.pallet.transit_z_mm, 1.0])[2]
         a0, a1 = (np.arctan2(t[1, 3], t[0, 3]) for t in (start, T_base_flange))
@@ -134,8 +148,10 @@ class Motion:
         via = lifted.copy()
         via[:3, 3] = [radius * np.cos(middle), radius * np.sin(middle), max(start[2, 3], lifted[2, 3])]
         via[:3, :3] = rot_z(turn / 2) @ start[:3, :3]
-        for pose in (via, lifted, T_base_flange):
+        for pose in (via, lifted):
             self.move_flange(pose)
+        # straight down at last: a joint move there may swing the tool's far end (a wide finger pair) into a wall
+        self.straight(self.T_pallet_base @ T_base_flange @ self.T_flange_tcp)
 
     def back_out(self) -> None:
         """Lift the tool straight up to transit height if it is below it (after a restart, a stop or a
@@ -154,6 +170,21 @@ class Motion:
         g = self.config.file.gripper
         total = g.mass_kg + wicket_kg
         self.robot.set_payload(total, (g.mass_kg * np.asarray(g.cog_mm) + wicket_kg * self.T_flange_tcp[:3, 3]) / total)
+
+    def line_clear(self, T_from: Array, T_to: Array) -> bool:
+        """Whether a straight move between these tool poses (pallet frame) keeps the tool off the walls all the
+        way: the controller turns the tool about one axis as it goes, which can swing a wide finger pair
+        through a wall that neither end touches."""
+        turn = rotation_vector(T_from[:3, :3].T @ T_to[:3, :3])
+        lever_mm = self.finger_spacing_mm / 2 + PATH_LEVER_MM
+        span = max(float(np.linalg.norm(turn)) * lever_mm, float(np.linalg.norm(T_to[:3, 3] - T_from[:3, 3])))
+        checks = max(PATH_CHECKS, int(np.ceil(span / PATH_STEP_MM)))
+        for share in np.linspace(0.0, 1.0, checks + 2)[1:-1]:
+            angle = float(np.linalg.norm(turn)) * share
+            rotation = T_from[:3, :3] @ (axis_angle_matrix(turn, angle) if angle > 0 else np.eye(3))
+            if not self.off_walls(make_transform(rotation, T_from[:3, 3] + share * (T_to[:3, 3] - T_from[:3, 3]))):
+                return False
+        return True
 
     def off_walls(self, T_pallet_tcp: Array) -> bool:
         """Every part of the tool (housing, camera, both fingers at their spacing) inside the walls or above

@@ -214,9 +214,12 @@ class PickCycle:
                 self.phase(PickPhase.GRIPPING, result, bool(turn[0, 0] < 0))
             above = T_pallet_tcp.copy()
             above[:3, 3] -= APPROACH_MM * grip.rotation[:, 2]  # back along the approach
-            try:  # from the last close-up, which is over the wicket already
+            try:  # from the last close-up, which is over the wicket already, if the line keeps off the walls
+                if not self.motion.line_clear(self.motion.tool_pose(), above):
+                    raise Unreachable("the straight line from the close-up swings the tool into a wall")
                 self.motion.straight(above)
             except Unreachable:  # no straight line from there: by way of transit height
+                self.motion.straight(self.motion.at_transit(self.motion.tool_pose()))
                 self.motion.move_tool(self.motion.at_transit(above))
                 self.motion.straight(above)
             self.motion.straight(T_pallet_tcp)

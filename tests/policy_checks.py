@@ -366,6 +366,13 @@ def scenario(seen: dict, name: str) -> dict:
     return observed
 
 
+def ended(observed: dict) -> str:
+    """How a scenario ended, for an assertion's message: its last states with their alarms, the touches the
+    twin saw, and the outcome of every wicket."""
+    outcomes = [r["outcome"] for r in observed.get("results", [])]
+    return f"ended {observed.get('seen', [])[-4:]}, touches {observed.get('collisions')}, outcomes {outcomes}"
+
+
 def run(name: str, in_process: bool) -> dict:
     """One scenario, in a folder of its own; what it observed, or the error that stopped it (one scenario
     failing must not hide what the others saw)."""

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.policy_checks import DEVICE_SCENARIOS, scenario
+from tests.policy_checks import DEVICE_SCENARIOS, ended, scenario
 from tests.sims import ON_THE_TWIN, run_privately
 
 pytestmark = ON_THE_TWIN
@@ -20,7 +20,7 @@ def seen() -> dict:
 
 def test_a_grip_not_verified_is_let_go_measured_again_and_retried(seen) -> None:
     s = scenario(seen, "grip_retried")
-    assert s["end"] == "COMPLETE" and "HELD" not in s["history"]
+    assert s["end"] == "COMPLETE" and "HELD" not in s["history"], ended(s)
     assert [r["grip_attempts"] for r in s["results"] if r["outcome"] == "delivered"][0] == 2
     assert s["deliveries"] == 2 and s["takeable_left"] == 0 and s["collisions"] == []
 
@@ -29,14 +29,14 @@ def test_a_grip_not_verified_twice_holds_the_cell_and_unhold_carries_on(seen) ->
     s = scenario(seen, "grip_held")
     assert (s["held"], s["alarm"]) == ("HELD", 50)
     assert [r["outcome"] for r in s["results"]].count("failed: gripper: no pin in either finger after 1 s") == 1
-    assert s["end"] == "COMPLETE" and s["alarm_after"] == 0
+    assert s["end"] == "COMPLETE" and s["alarm_after"] == 0, ended(s)
     assert s["deliveries"] == 2 and s["takeable_left"] == 0
 
 
 def test_a_protective_stop_holds_and_unhold_runs_the_recovery(seen) -> None:
     s = scenario(seen, "protective_stop")
     assert (s["held"], s["alarm"]) == ("HELD", 45)
-    assert "UNHOLDING" in s["history"] and s["end"] == "COMPLETE" and s["deliveries"] == 2
+    assert "UNHOLDING" in s["history"] and s["end"] == "COMPLETE" and s["deliveries"] == 2, ended(s)
 
 
 def test_an_emergency_stop_aborts_and_clears_only_once_released(seen) -> None:
@@ -44,13 +44,13 @@ def test_an_emergency_stop_aborts_and_clears_only_once_released(seen) -> None:
     assert (s["aborted"], s["alarm"]) == ("ABORTED", 46)
     assert s["while_pressed"] == "ABORTED"  # Clear tried the recovery and failed back into Aborted
     assert s["history"].count("CLEARING") == 2
-    assert s["cleared"] == "STOPPED" and s["end"] == "COMPLETE"
+    assert s["cleared"] == "STOPPED" and s["end"] == "COMPLETE", ended(s)
 
 
 def test_a_camera_that_times_out_is_retried_then_holds(seen) -> None:
     s = scenario(seen, "camera_timeout")
     assert (s["held"], s["alarm"]) == ("HELD", 42)
-    assert s["end"] == "COMPLETE" and s["deliveries"] == 2
+    assert s["end"] == "COMPLETE" and s["deliveries"] == 2, ended(s)
 
 
 def test_the_calibration_check_refuses_production_with_a_shifted_hand_eye(seen) -> None:

@@ -330,8 +330,16 @@ class CellWorld:
 
     def touch(self, T_pallet_flanges: Array, arm_joints_mm: Array | None = None) -> tuple[int, str] | None:
         """The first of these k poses at which the tool (or the arm) touches a wall, the conveyor or a wicket
-        stack on the pallet, and what touched what; None when all are clear."""
-        found = first_touch(self.bodies(T_pallet_flanges, arm_joints_mm), self.layout.obstacles(), self.stacks())
+        stack on the pallet, and what touched what; None when all are clear. The stack under the gripping
+        point at the last pose is the one the tool works on: it comes down onto its pins by design (and a
+        tilted stack's box stands higher than its surface), so it is left out; its neighbours are not."""
+        tcp = (T_pallet_flanges[-1] @ self.layout.T_flange_tcp)[:3, 3]
+        stacks = {
+            name: box
+            for name, box in self.stacks().items()
+            if not (box.low[0] <= tcp[0] <= box.high[0] and box.low[1] <= tcp[1] <= box.high[1])
+        }
+        found = first_touch(self.bodies(T_pallet_flanges, arm_joints_mm), self.layout.obstacles(), stacks)
         return None if found is None else (found[0], f"the {found[1]} touched the {found[2]}")
 
     def stacks(self) -> dict[str, Box]:

@@ -6,7 +6,8 @@ are served over HTTP (cell.yaml `daemon.http`, loopback by default). Under syste
 says READY=1 once it serves, WATCHDOG=1 while its state machine runs, STOPPING=1
 on the way out. SIGTERM (or Ctrl-C) stops the cell safely: a PackML Stop (the motion in progress
 brakes; a wicket in the gripper stays there and holds the next start), then it exits. Retention
-prunes the journal and the images in the background. Logs are JSON lines on stderr.
+prunes the journal and the images in the background. Logs are JSON lines on stderr, what a
+library prints there included.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from cell.controller import CellController
 from cell.devices import devices_of
 from cell.images import ImageFolder
 from cell.journal import Journal
-from cell.logs import configure_logging
+from cell.logs import configure_logging, wrap_foreign_output
 from cell.status import CellStatus, StatusServer
 from cell.systemd import notify, watchdog_interval_s
 from drivers.plc_interface import State
@@ -51,6 +52,7 @@ def main(argv: list[str], prog: str) -> int:
     )
     args = parser.parse_args(argv)
     configure_logging(json=True)
+    wrap_foreign_output()
     config = load_cell(args.config)
     host, port = _address(args.http or config.file.daemon.http, args.config)
     state_dir = args.state_dir.resolve() if args.state_dir else config.state_dir

@@ -28,6 +28,10 @@ PATH_CHECKS = 10  # points along a joint move inside the walls whose tool pose i
 PATH_STEP_MM = 15.0  # and as many more as keep the tool's far end within half a wall's thickness between two
 PATH_LEVER_MM = 300.0  # the reach of the tool's far end about the wrist, beyond half the finger spacing
 WALL_MARGIN_MM = 10.0  # each part of the tool keeps this far from a wall beyond its own half width
+# The most any joint may turn between two checked points of a straight line (at most PATH_STEP_MM apart):
+# following a line, the joints turn a few hundredths of a radian per step; a wrist flipping through
+# its singularity turns by up to half a turn, and the controller refuses such a line and stops the program.
+LINE_JOINT_STEP_RAD = 0.3
 
 
 class Unreachable(Exception):
@@ -173,17 +177,29 @@ class Motion:
 
     def line_clear(self, T_from: Array, T_to: Array) -> bool:
         """Whether a straight move between these tool poses (pallet frame) keeps the tool off the walls all the
-        way: the controller turns the tool about one axis as it goes, which can swing a wide finger pair
-        through a wall that neither end touches."""
+        way (the controller turns the tool about one axis as it goes, which can swing a wide finger pair
+        through a wall that neither end touches), and the arm can follow it without a wrist flip."""
         turn = rotation_vector(T_from[:3, :3].T @ T_to[:3, :3])
         lever_mm = self.finger_spacing_mm / 2 + PATH_LEVER_MM
         span = max(float(np.linalg.norm(turn)) * lever_mm, float(np.linalg.norm(T_to[:3, 3] - T_from[:3, 3])))
         checks = max(PATH_CHECKS, int(np.ceil(span / PATH_STEP_MM)))
-        for share in np.linspace(0.0, 1.0, checks + 2)[1:-1]:
+        along = []
+        for share in np.linspace(0.0, 1.0, checks + 2)[1:]:
             angle = float(np.linalg.norm(turn)) * share
             rotation = T_from[:3, :3] @ (axis_angle_matrix(turn, angle) if angle > 0 else np.eye(3))
-            if not self.off_walls(make_transform(rotation, T_from[:3, 3] + share * (T_to[:3, 3] - T_from[:3, 3]))):
+            along.append(make_transform(rotation, T_from[:3, 3] + share * (T_to[:3, 3] - T_from[:3, 3])))
+        return all(self.off_walls(T) for T in along[:-1]) and self._followable(along)
+
+    def _followable(self, T_pallet_tcps: list[Array]) -> bool:
+        """Whether the joints follow these close tool poses, from where the arm is, without a jump (a flip
+        through a singularity) or a pose out of reach, by the controller's own kinematics."""
+        joints = self.robot.joints()
+        for T_pallet_tcp in T_pallet_tcps:
+            T_base_flange = self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp)
+            following = self.robot.inverse_kinematics(T_base_flange, joints.tolist())
+            if following is None or float(np.max(np.abs(following - joints))) > LINE_JOINT_STEP_RAD:
                 return False
+            joints = following
         return True
 
     def off_walls(self, T_pallet_tcp: Array) -> bool:

@@ -216,7 +216,7 @@ class PickCycle:
             above[:3, 3] -= APPROACH_MM * grip.rotation[:, 2]  # back along the approach
             try:  # from the last close-up, which is over the wicket already, if the line keeps off the walls
                 if not self.motion.line_clear(self.motion.tool_pose(), above):
-                    raise Unreachable("the straight line from the close-up swings the tool into a wall")
+                    raise Unreachable("no straight line from the close-up: a wall in the way or a wrist flip")
                 self.motion.straight(above)
             except Unreachable:  # no straight line from there: by way of transit height
                 self.motion.straight(self.motion.at_transit(self.motion.tool_pose()))

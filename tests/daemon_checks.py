@@ -27,6 +27,7 @@ from simulators.control import SimulatorControl
 from simulators.harness.service import STATUS_URL, CellService
 from simulators.netns import private
 from simulators.process import simulator, wait_until
+from simulators.ur.servers import CONTROL_PORT as UR_CONTROL_PORT
 from tests.sims import ROOT
 
 LOG_SHOWN = 6000  # characters of the daemon's log shown with a failure
@@ -137,6 +138,7 @@ def check(work: Path) -> int:
             final_rc = service.terminate()
             plc_counted = plc.state()["delivered"]
             truth = twin.request("truth")
+            robot_events = SimulatorControl(HOST, UR_CONTROL_PORT).state()["events"]
             journal = subprocess.run(
                 [
                     sys.executable,
@@ -191,7 +193,8 @@ def check(work: Path) -> int:
                 "journal_csv": [journal.returncode, journal.stdout, journal.stderr],
                 "alarms": [alarms.returncode, alarms.stdout, alarms.stderr],
                 "first_pallet": {k: first_pallet[k] for k in ("deliveries", "drops", "held")},
-                "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "held", "pallets")},
+                "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "held", "pallets", "collisions")},
+                "robot_events": robot_events,
                 "plc_counted": plc_counted,
                 "released_unannounced": placed,
                 "pallets": list(csv.DictReader(io.StringIO(pallets.stdout)))

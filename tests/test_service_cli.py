@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import csv
 import io
+import json
+import subprocess
+import sys
 
 import pytest
 
 from cell.cli import main
 from cell.journal import Journal
+from tests.sims import ROOT
 
 
 @pytest.fixture()
@@ -64,3 +68,26 @@ def test_bad_input_is_named(journal, tmp_path, capsys) -> None:
 def test_status_of_a_cell_that_does_not_answer(capsys) -> None:
     assert main(["status", "--url", "http://127.0.0.1:9", "--timeout-s", "1"]) == 2
     assert "the cell does not answer at http://127.0.0.1:9/status" in capsys.readouterr().err
+
+
+def test_what_a_library_prints_on_the_daemons_descriptors_becomes_a_json_event() -> None:
+    """ur-rtde's C++ writes to file descriptors 1 and 2 itself; the daemon's log must stay JSON lines."""
+    script = (
+        "import os, time, structlog\n"
+        "from cell.logs import configure_logging, wrap_foreign_output\n"
+        "configure_logging(json=True)\n"
+        "wrap_foreign_output()\n"
+        "os.write(2, b'RTDEControlInterface: RTDE control script is not running!\\n')\n"
+        "os.write(1, b'printed on stdout\\n')\n"
+        "structlog.get_logger('t').info('own_event')\n"
+        "time.sleep(0.5)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == ""
+    events = [json.loads(line) for line in done.stderr.splitlines()]
+    assert {e["event"] for e in events} == {"library_output", "own_event"}
+    assert sorted(e["line"] for e in events if e["event"] == "library_output") == [
+        "RTDEControlInterface: RTDE control script is not running!",
+        "printed on stdout",
+    ]

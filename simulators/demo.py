@@ -26,11 +26,9 @@ def main(argv: list[str], prog: str) -> int:
         "--report", type=Path, default=Path("demo-report"), help="folder for the report (default: %(default)s)"
     )
     args = parser.parse_args(argv)
-    if not netns.private():
-        why = netns.available()
-        if why:
-            parser.error(f"the twin needs a private network namespace: {why}")
-        return netns.rerun_privately(["demo", *argv])
+    rerun = netns.rerun_unless_private(parser, ["demo", *argv], "the twin")
+    if rerun is not None:
+        return rerun
     from simulators.harness.report import CaptureFolder, summary, write_report
     from simulators.harness.run import run_pallet
 

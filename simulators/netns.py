@@ -8,6 +8,7 @@ nothing outside sees.
 
 from __future__ import annotations
 
+import argparse
 import os
 import shutil
 import subprocess
@@ -45,6 +46,13 @@ def available() -> str:
     return "" if probe.returncode == 0 else f"unshare -n -m failed: {probe.stderr.strip()}"
 
 
-def rerun_privately(argv: list[str]) -> int:
-    """Run this command line again inside a private namespace, and return its exit status."""
+def rerun_unless_private(parser: argparse.ArgumentParser, argv: list[str], needs: str) -> int | None:
+    """None where this process runs in a private namespace already; else run the command line `argv`
+    (`wicket-cell ARGV`) again inside one and return its exit status, or stop with the parser's
+    error saying why none can be made (`needs`: what needs it, for that message)."""
+    if private():
+        return None
+    why = available()
+    if why:
+        parser.error(f"{needs} needs a private network namespace: {why}")
     return subprocess.run(command([sys.executable, "-m", "cell.cli", *argv])).returncode

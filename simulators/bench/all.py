@@ -223,11 +223,9 @@ def main(argv: list[str], prog: str) -> int:
     unknown = sorted(set(chosen) - set(names))
     if unknown:
         parser.error(f"unknown bench {', '.join(unknown)}; expected some of {', '.join(names)}")
-    if not netns.private():
-        why = netns.available()
-        if why:
-            parser.error(f"the camera and twin benches need a private network namespace: {why}")
-        return netns.rerun_privately(["bench", "all", *argv])
+    rerun = netns.rerun_unless_private(parser, ["bench", "all", *argv], "bench all (the camera and the twin)")
+    if rerun is not None:
+        return rerun
     parts = []
     for section in SECTIONS:
         if section.name not in chosen:

@@ -56,11 +56,9 @@ def main(argv: list[str], prog: str) -> int:
     args = parser.parse_args(argv)
     if args.frames < 1:
         parser.error("--frames must be at least 1")
-    if not netns.private():
-        why = netns.available()
-        if why:
-            parser.error(f"needs a private network namespace: {why}")
-        return netns.rerun_privately(["bench", "camera", *argv])
+    rerun = netns.rerun_unless_private(parser, ["bench", "camera", *argv], "the camera bench")
+    if rerun is not None:
+        return rerun
     result = measure(args.frames, args.packet_size)
     if args.json:
         print(json.dumps(result, indent=2))

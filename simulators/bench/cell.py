@@ -44,11 +44,9 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--config", type=Path, default=None, help="the cell's cell.yaml (default: the twin's)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
-    if not netns.private():
-        why = netns.available()
-        if why:
-            parser.error(f"the twin needs a private network namespace: {why}")
-        return netns.rerun_privately(["bench", "cell", *argv])
+    rerun = netns.rerun_unless_private(parser, ["bench", "cell", *argv], "the twin")
+    if rerun is not None:
+        return rerun
     report = run_bench(args.seeds, args.pallet, args.speedup, args.timeout_s, args.ideal, args.config, not args.json)
     if args.json:
         print(json.dumps(report, indent=1))

@@ -48,11 +48,9 @@ def main(argv: list[str], prog: str) -> int:
     for phase in phases:
         if phase not in PHASES:
             parser.error(f"--phases: no phase {phase!r}; expected some of {', '.join(PHASES)}")
-    if not netns.private():
-        why = netns.available()
-        if why:
-            parser.error(f"the twin needs a private network namespace: {why}")
-        return netns.rerun_privately(["bench", "faults", *argv])
+    rerun = netns.rerun_unless_private(parser, ["bench", "faults", *argv], "the twin")
+    if rerun is not None:
+        return rerun
     from simulators.harness.faults import run_faults, run_long
 
     report: dict[str, Any] = {"seed": args.seed, "speedup": args.speedup, "matrix": {}, "kills": None, "long_run": None}

@@ -52,11 +52,9 @@ def main(argv: list[str], prog: str) -> int:
     args = parser.parse_args(argv)
     if args.busy_cores < 0:
         parser.error("--busy-cores must be 0 or more")
-    if not netns.private():
-        why = netns.available()
-        if why:
-            parser.error(f"the twin needs a private network namespace: {why}")
-        return netns.rerun_privately(["bench", "realtime", *argv])
+    rerun = netns.rerun_unless_private(parser, ["bench", "realtime", *argv], "the twin")
+    if rerun is not None:
+        return rerun
     from simulators.harness.run import run_pallet
 
     with busy_loops(args.busy_cores):

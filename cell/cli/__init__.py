@@ -60,6 +60,9 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(("sim", "ur"), "simulators.ur.cli", "serve a simulated UR controller (RTDE, dashboard, script socket)"),
     Subcommand(("sim", "plc"), "simulators.plc.cli", "serve a simulated line PLC over Modbus TCP"),
     Subcommand(
+        ("sim", "axis"), "simulators.axis.cli", "serve a simulated pitch-axis servo drive (CiA 402 over Modbus TCP)"
+    ),
+    Subcommand(
         ("sim", "camera"), "simulators.camera.cli", "serve a simulated GigE Vision camera (run it in unshare -n)"
     ),
     Subcommand(

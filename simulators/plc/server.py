@@ -8,33 +8,25 @@ responses; a frozen heartbeat acts in the program.
 
 from __future__ import annotations
 
-import asyncio
-import threading
 import time
 from collections.abc import Callable
 from typing import Any
 
 from pymodbus.constants import ExcCodes
-from pymodbus.server import ModbusTcpServer
-from pymodbus.simulator import DataType, SimData, SimDevice
 
 from simulators.control import ControlServer
+from simulators.modbus import WRITE_CODES, ModbusServer
 from simulators.plc.program import IMAGE_SIZE, PlcProgram
 
 DEVICE_ID = 1
-WRITE_CODES = frozenset({6, 16, 22, 23})
 
 
 class PlcSimulator:
     def __init__(self, host: str, port: int, control_port: int, program: PlcProgram, base: int = 0) -> None:
         self.program = program
         self.base = base
-        self._address = (host, port)
-        self.server: ModbusTcpServer | None = None
-        self._loop = asyncio.new_event_loop()
-        self._ready = threading.Event()
-        self._modbus = threading.Thread(target=self._serve, name="plc-modbus", daemon=True)
-        self.answers = PlcControl(program, self.drop_connections)
+        self.modbus = ModbusServer((host, port), DEVICE_ID, base, IMAGE_SIZE, self._access, self._wire, "plc-modbus")
+        self.answers = PlcControl(program, self.modbus.drop_connections)
         self.control = ControlServer((host, control_port), self.answers.handle)
 
     # ------------------------------------------------------------------ Modbus
@@ -69,43 +61,15 @@ class PlcSimulator:
             return wrong.to_bytes(2, "big") + packet[2:]
         return packet
 
-    def drop_connections(self) -> int:
-        assert self.server is not None
-        connections = list(self.server.active_connections.values())
-        for connection in connections:
-            self._loop.call_soon_threadsafe(connection.close)
-        return len(connections)
-
-    def _serve(self) -> None:
-        asyncio.set_event_loop(self._loop)
-        self._loop.run_until_complete(self._listen())
-        self._ready.set()
-        self._loop.run_forever()
-
-    async def _listen(self) -> None:
-        """pymodbus builds its server inside a running event loop: this thread's."""
-        device = SimDevice(
-            id=DEVICE_ID,
-            simdata=[SimData(address=self.base, count=IMAGE_SIZE, values=0, datatype=DataType.REGISTERS)],
-            action=self._access,
-        )
-        self.server = ModbusTcpServer(device, address=self._address, trace_packet=self._wire)
-        await self.server.serve_forever(background=True)
-
     # ------------------------------------------------------------------ life cycle
     def start(self) -> None:
         self.program.start()
-        self._modbus.start()
-        if not self._ready.wait(10):
-            raise RuntimeError("the Modbus server did not start")
+        self.modbus.start()
         self.control.start()
 
     def close(self) -> None:
         self.control.close()
-        if self.server is not None:
-            asyncio.run_coroutine_threadsafe(self.server.shutdown(), self._loop).result(timeout=5)
-        self._loop.call_soon_threadsafe(self._loop.stop)
-        self._modbus.join(timeout=5)
+        self.modbus.close()
         self.program.close()
 
 

@@ -1,0 +1,200 @@
+"""The pitch axis: the CiA 402 driver (pymodbus) against the drive simulator's Modbus TCP server on loopback,
+and the drive model's state machine and motion on a clock the test sets."""
+
+from __future__ import annotations
+
+import socket
+from collections.abc import Iterator
+
+import pytest
+from pymodbus.client import ModbusTcpClient
+
+from drivers.axis_interface import (
+    ENABLE_OPERATION,
+    SHUTDOWN,
+    SWITCH_ON,
+    Control,
+    DriveState,
+    ErrorCode,
+    OperationMode,
+    Register,
+    Status,
+    drive_state,
+    split32,
+)
+from drivers.errors import CommandRefused, DeviceTimeout
+from drivers.pitch_axis import AxisFault, AxisNotHomed, AxisSettings, Cia402Axis
+from simulators.axis.drive import TRAVEL_MM, Drive
+from simulators.axis.server import AxisSimulator, wall_clock
+
+SPEEDUP = 20.0  # the drive is evaluated in closed form: any speed-up is exact, however slow the machine
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+@pytest.fixture()
+def rig() -> Iterator[tuple[Cia402Axis, AxisSimulator]]:
+    port = _free_port()
+    simulator = AxisSimulator("127.0.0.1", port, _free_port(), Drive(wall_clock(SPEEDUP), position_mm=400.0))
+    simulator.start()
+    axis = Cia402Axis(AxisSettings("127.0.0.1", port, timeout_s=0.3))
+    axis.connect()
+    try:
+        yield axis, simulator
+    finally:
+        axis.close()
+        simulator.close()
+
+
+def test_enabled_homed_and_moved_the_axis_stands_where_it_was_sent(rig) -> None:
+    axis, simulator = rig
+    assert axis.status().state == DriveState.SWITCH_ON_DISABLED
+    axis.enable()
+    assert axis.status().state == DriveState.OPERATION_ENABLED
+    assert axis.status().position_mm != pytest.approx(400.0, abs=1.0)  # unhomed: the encoder counts from power-up
+    with pytest.raises(AxisNotHomed):
+        axis.start_move(300.0)
+    axis.home()
+    assert axis.status().position_mm == pytest.approx(TRAVEL_MM[0], abs=0.01)
+    assert simulator.drive.true_mm() == pytest.approx(TRAVEL_MM[0], abs=0.01)
+    axis.start_move(612.5)
+    assert axis.status().moving  # it returns once the set-point is taken: the arm moves meanwhile
+    assert axis.wait_until_there(612.5) == pytest.approx(612.5, abs=0.01)
+    assert simulator.drive.true_mm() == pytest.approx(612.5, abs=0.01)
+
+
+def test_a_spacing_beyond_the_travel_is_refused_before_anything_moves(rig) -> None:
+    axis, simulator = rig
+    axis.enable()
+    axis.home()
+    with pytest.raises(CommandRefused, match="beyond the travel"):
+        axis.start_move(720.0)
+    assert simulator.drive.snapshot()["setpoints"] == 0
+
+
+def test_a_jammed_carriage_is_a_following_error_fault_and_reset_recovers(rig) -> None:
+    axis, simulator = rig
+    axis.enable()
+    axis.home()
+    simulator.answers.handle({"cmd": "fault", "name": "jam"})
+    axis.start_move(500.0)
+    with pytest.raises(AxisFault, match="0x8611") as raised:
+        axis.wait_until_there(500.0)
+    assert raised.value.code == ErrorCode.FOLLOWING_ERROR
+    assert axis.status().state in (DriveState.FAULT_REACTION_ACTIVE, DriveState.FAULT)  # braked, power stage off
+    simulator.answers.handle({"cmd": "fault", "name": "jam", "on": False})
+    axis.reset()
+    assert axis.status().state == DriveState.OPERATION_ENABLED
+    axis.start_move(250.0)
+    assert axis.wait_until_there(250.0) == pytest.approx(250.0, abs=0.01)
+
+
+def test_a_drive_fault_names_its_code_and_a_lost_position_asks_for_homing(rig) -> None:
+    axis, simulator = rig
+    axis.enable()
+    axis.home()
+    simulator.answers.handle({"cmd": "fault", "name": "drive_fault", "code": int(ErrorCode.OVERCURRENT)})
+    with pytest.raises(AxisFault, match="overcurrent"):
+        axis.start_move(300.0)
+    axis.reset()
+    simulator.answers.handle({"cmd": "fault", "name": "lose_home"})
+    axis.enable()
+    with pytest.raises(AxisNotHomed):
+        axis.start_move(300.0)
+    assert not axis.homed
+    axis.home()
+    axis.start_move(300.0)
+    assert axis.wait_until_there(300.0) == pytest.approx(300.0, abs=0.01)
+
+
+def test_a_silent_drive_is_a_timeout_and_its_own_objects_are_not_written(rig) -> None:
+    axis, simulator = rig
+    raw = ModbusTcpClient("127.0.0.1", port=simulator.modbus.address[1], timeout=1, retries=0)
+    raw.connect()
+    try:
+        assert raw.write_registers(int(Register.STATUSWORD), [0x27], device_id=1).isError()
+    finally:
+        raw.close()
+    simulator.answers.handle({"cmd": "fault", "name": "silent"})
+    with pytest.raises(DeviceTimeout):
+        axis.status()
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _enabled(clock: Clock) -> Drive:
+    drive = Drive(clock, position_mm=400.0)
+    for word in (SHUTDOWN, SWITCH_ON, ENABLE_OPERATION):
+        drive.write(Register.CONTROLWORD, [int(word)])
+    return drive
+
+
+def _status(drive: Drive) -> int:
+    return drive.registers()[Register.STATUSWORD]
+
+
+def test_the_power_state_machine_follows_the_profile() -> None:
+    clock = Clock()
+    drive = Drive(clock)
+    seen = []
+    for word in (SHUTDOWN, SWITCH_ON, ENABLE_OPERATION, Control.ENABLE_VOLTAGE):  # the last: quick stop
+        drive.write(Register.CONTROLWORD, [int(word)])
+        seen.append(drive_state(_status(drive)))
+    assert seen == [
+        DriveState.READY_TO_SWITCH_ON,
+        DriveState.SWITCHED_ON,
+        DriveState.OPERATION_ENABLED,
+        DriveState.SWITCH_ON_DISABLED,  # a quick stop at rest ends at once
+    ]
+    drive.write(Register.CONTROLWORD, [int(SWITCH_ON)])  # Switch on is no transition from Switch on disabled
+    assert drive_state(_status(drive)) == DriveState.SWITCH_ON_DISABLED
+    drive.raise_fault(ErrorCode.MOTOR_OVERTEMPERATURE)
+    assert drive_state(_status(drive)) == DriveState.FAULT_REACTION_ACTIVE
+    clock.now += 0.05
+    assert drive_state(_status(drive)) == DriveState.FAULT
+    assert drive.registers()[Register.ERROR_CODE] == ErrorCode.MOTOR_OVERTEMPERATURE
+    drive.write(Register.CONTROLWORD, [int(ENABLE_OPERATION)])  # nothing leaves Fault but a reset
+    assert drive_state(_status(drive)) == DriveState.FAULT
+    drive.write(Register.CONTROLWORD, [int(Control.FAULT_RESET)])
+    assert drive_state(_status(drive)) == DriveState.SWITCH_ON_DISABLED
+    assert drive.registers()[Register.ERROR_CODE] == ErrorCode.NONE
+
+
+def _home(drive: Drive, clock: Clock) -> None:
+    drive.write(Register.MODES_OF_OPERATION, [int(OperationMode.HOMING)])
+    drive.write(Register.CONTROLWORD, [int(ENABLE_OPERATION | Control.NEW_SETPOINT)])
+    clock.now += 10.0  # 300 mm at 50 mm/s
+    assert _status(drive) & Status.SETPOINT_ACK  # homing attained
+    drive.write(Register.CONTROLWORD, [int(ENABLE_OPERATION)])
+    drive.write(Register.MODES_OF_OPERATION, [int(OperationMode.PROFILE_POSITION)])
+
+
+def test_a_move_is_a_trapezoid_and_a_quick_stop_brakes_it() -> None:
+    clock = Clock()
+    drive = _enabled(clock)
+    _home(drive, clock)
+    drive.write(Register.PROFILE_VELOCITY, [500, 2500])
+    drive.write(Register.TARGET_POSITION, split32(40000))  # 400 mm: 300 from the home at 100
+    drive.write(Register.CONTROLWORD, [int(ENABLE_OPERATION | Control.NEW_SETPOINT)])
+    assert _status(drive) & Status.SETPOINT_ACK
+    # 0.2 s of ramp (50 mm), 200 mm at 500 mm/s (0.4 s), 0.2 s of ramp: 0.8 s in all
+    clock.now += 0.2
+    assert drive.true_mm() == pytest.approx(150.0, abs=0.01)
+    clock.now += 0.3
+    assert drive.true_mm() == pytest.approx(300.0, abs=0.01)
+    assert not _status(drive) & Status.TARGET_REACHED
+    drive.write(Register.CONTROLWORD, [int(Control.ENABLE_VOLTAGE)])  # quick stop at 500 mm/s, 6000 mm/s^2
+    assert drive_state(_status(drive)) == DriveState.QUICK_STOP_ACTIVE
+    clock.now += 0.1
+    assert drive.true_mm() == pytest.approx(300.0 + 500**2 / (2 * 6000), abs=0.01)
+    assert drive_state(_status(drive)) == DriveState.SWITCH_ON_DISABLED

@@ -227,6 +227,15 @@ def test_pins_too_far_apart_for_any_pose_are_not_taken_and_say_why() -> None:
     assert not fit.takes and fit.share > 1.0 and fit.limit in ("capture x", "capture z")
 
 
+def test_a_pitch_axis_sets_the_spacing_to_the_pins_within_its_travel() -> None:
+    up = [0.0, 0.0, 1.0]
+    fit = fit_grip([110.0, 0.0, 0.0], up, [-110.0, 0.0, 0.0], up, (100.0, 700.0), 5.0, 10.0)
+    assert fit.takes and fit.finger_spacing_mm == pytest.approx(220.0, abs=1e-9)
+    assert fit.finger_error_mm == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)
+    short = fit_grip([40.0, 0.0, 0.0], up, [-40.0, 0.0, 0.0], up, (100.0, 700.0), 5.0, 10.0)
+    assert short.finger_spacing_mm == 100.0 and not short.takes  # 80 mm apart: 10 mm short per finger
+
+
 # --- the thesis' scaling model ------------------------------------------------------------------
 
 

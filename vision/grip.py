@@ -52,6 +52,7 @@ class FittedGrip:
     finger_error_mm: tuple[float, float, float]
     share: float  # the worst error as a share of its tolerance: at most 1 takes the wicket
     limit: str  # which tolerance binds: "capture x", "capture y", "capture z" or "axis"
+    finger_spacing_mm: float  # where the fingers stand: the fixed spacing, or the one chosen within the range
 
     @property
     def takes(self) -> bool:
@@ -63,7 +64,7 @@ def fit_grip(
     axis_a: ArrayLike,
     grip_b: ArrayLike,
     axis_b: ArrayLike,
-    finger_spacing_mm: float,
+    finger_spacing_mm: float | tuple[float, float],
     capture_tolerance_mm: float,
     axis_tolerance_deg: float,
     max_tilt_deg: float = 15.0,
@@ -72,7 +73,11 @@ def fit_grip(
     """The common grip tilted about its own y (pins leaning along AB, or standing wider or closer than
     the fingers) as far as it gains margin: tilting moves the fingers off the pins along z by
     |AB|/2 sin(tilt) but brings the approach onto the axes. Fingers are at +-spacing/2 on the tool's x
-    around the midpoint, so both fingers' errors are equal and opposite; the tilt is searched on a grid."""
+    around the midpoint, so both fingers' errors are equal and opposite; the tilt is searched on a grid.
+
+    `finger_spacing_mm` a (low, high) range: a pitch axis sets the spacing, chosen for each tilt where
+    the fingers meet the pins along x (within the range)."""
+    low, high = finger_spacing_mm if isinstance(finger_spacing_mm, tuple) else (finger_spacing_mm, finger_spacing_mm)
     base = common_grip(grip_a, axis_a, grip_b, axis_b)
     a, b = np.asarray(grip_a, float), np.asarray(grip_b, float)
     na, nb = unit(axis_a), unit(axis_b)
@@ -82,7 +87,9 @@ def fit_grip(
         x = math.cos(tilt) * x0 - math.sin(tilt) * z0
         z = math.sin(tilt) * x0 + math.cos(tilt) * z0
         rotation = np.column_stack([x, y0, z])
-        error = rotation.T @ ((a - b) / 2.0) - np.array([finger_spacing_mm / 2.0, 0.0, 0.0])
+        half = rotation.T @ ((a - b) / 2.0)
+        spacing = min(max(2.0 * float(half[0]), low), high)
+        error = half - np.array([spacing / 2.0, 0.0, 0.0])
         misaligned = (math.degrees(angle_between_rad(na, -z)), math.degrees(angle_between_rad(nb, -z)))
         shares = [*(np.abs(error) / capture_tolerance_mm), max(misaligned) / axis_tolerance_deg]
         worst = int(np.argmax(shares))
@@ -95,6 +102,7 @@ def fit_grip(
                 (float(error[0]), float(error[1]), float(error[2])),
                 float(shares[worst]),
                 ("capture x", "capture y", "capture z", "axis")[worst],
+                spacing,
             )
     assert best is not None
     return best

@@ -19,6 +19,7 @@ from drivers.errors import (
     ProtectiveStop,
     SafetyFault,
 )
+from drivers.pitch_axis import AxisFault
 from vision.errors import (
     CalibrationError,
     ConfigError,
@@ -85,6 +86,7 @@ ALARM_CODES: dict[type[Exception], int] = {
     EmergencyStop: 46,
     SafetyFault: 47,
     PlcHeartbeatLost: 48,
+    AxisFault: 49,
     GripError: 50,
     WicketInGripper: 51,
     LineNotReady: 60,

@@ -61,10 +61,28 @@ class CameraDevice(_Strict):
     packet_size: int | None = Field(default=None, ge=576, le=9000)
 
 
+class PitchAxisDevice(_Strict):
+    """The servo drive (CiA 402 over Modbus TCP) that sets the finger spacing (docs/pitch-axis.md)."""
+
+    host: str
+    port: int = Field(default=502, ge=1, le=65535)
+    travel_mm: tuple[float, float] = (100.0, 700.0)  # the spacings it can set, closed end first
+    speed_mm_s: float = Field(default=500.0, gt=0)
+    acceleration_mm_s2: float = Field(default=2500.0, gt=0)
+    homing_speed_mm_s: float = Field(default=50.0, gt=0)
+
+    @model_validator(mode="after")
+    def _travel_rising(self) -> PitchAxisDevice:
+        if not 0 < self.travel_mm[0] < self.travel_mm[1]:
+            raise ValueError("travel_mm must be [closed end, open end] with 0 < closed < open")
+        return self
+
+
 class Devices(_Strict):
     robot: RobotDevice
     plc: PlcDevice
     camera: CameraDevice
+    pitch_axis: PitchAxisDevice | None = None  # none: the fingers are fixed, set for each type at changeover
 
 
 class ReferenceMarker(_Strict):

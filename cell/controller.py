@@ -151,7 +151,7 @@ class CellController:
         self._pick_id: int | None = None  # the journal's pick under way
         self._wicket_id: int | None = None  # and its wicket, for the captures
         self._carried_pick: int | None = None  # the journal's pick of a wicket carried when the cell stopped
-        self.plc, self.robot, self.camera = devices.plc, devices.robot, devices.camera
+        self.plc, self.robot, self.camera, self.axis = devices.plc, devices.robot, devices.camera, devices.axis
         policies = config.file.policies
         self.zones = LineZones(
             self.plc,
@@ -182,7 +182,13 @@ class CellController:
 
     def _new_cycle(self) -> PickCycle:
         return PickCycle(
-            self.config, self.robot, self.camera, self.zones, self._shot, self._phase if self.journal else None
+            self.config,
+            self.robot,
+            self.camera,
+            self.zones,
+            self._shot,
+            self._phase if self.journal else None,
+            self.axis,
         )
 
     def open(self, timeout_s: float = 30.0) -> None:
@@ -195,6 +201,8 @@ class CellController:
             time.sleep(LINE_WAIT_S)
         self.plc.set_status(zones=ZONE_PALLET_CLEAR | ZONE_CONVEYOR_CLEAR)
         self.robot.connect()
+        if self.axis is not None:
+            self.axis.connect()
         self.camera.open()
         configure_camera(self.camera, self.config)
         self.unit.launch(held_by=self._look_at_start())
@@ -243,6 +251,8 @@ class CellController:
         self._feeder.join(timeout=2)
         self.unit.close()
         self.camera.close()
+        if self.axis is not None:
+            self.axis.close()
         self.robot.close()
         self.plc.close()
 
@@ -262,6 +272,7 @@ class CellController:
         if not self.robot.safety().ready:
             self.robot.recover()
         self.cycle.back_out()
+        self.cycle.fingers.ready()
         if carried is None:
             self.cycle.carry_nothing()
         configure_camera(self.camera, self.config)

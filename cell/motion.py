@@ -32,6 +32,10 @@ WALL_MARGIN_MM = 10.0  # each part of the tool keeps this far from a wall beyond
 # following a line, the joints turn a few hundredths of a radian per step; a wrist flipping through
 # its singularity turns by up to half a turn, and the controller refuses such a line and stops the program.
 LINE_JOINT_STEP_RAD = 0.3
+# The farthest a joint move's goal may put the shoulder, elbow or a wrist from the working configuration:
+# the poses the cell works at need up to about 1.2 rad (reaching far, a tilted close-up); a pose beyond
+# this is on another branch (the shoulder or the wrist flipped), and the move there sweeps the arm wide.
+WORKING_SPREAD_RAD = 1.6
 
 
 class Unreachable(Exception):
@@ -94,10 +98,24 @@ class Motion:
         ]
         if not solutions:
             raise Unreachable("the pose is out of the arm's reach")
-        return min(
-            solutions,
-            key=lambda q: (round(float(np.max(np.abs(q[1:5] - WORKING_CONFIGURATION_RAD))), 1), abs(q[5] - current[5])),
-        )
+
+        def spread(q: Array) -> float:
+            return float(np.max(np.abs(q[1:5] - WORKING_CONFIGURATION_RAD)))
+
+        best = min(solutions, key=lambda q: (round(spread(q), 1), abs(q[5] - current[5])))
+        if spread(best) > WORKING_SPREAD_RAD:
+            raise Unreachable(
+                f"the pose needs a joint {spread(best):.1f} rad from the working configuration (another branch)"
+            )
+        return best
+
+    def reachable(self, T_pallet_tcp: Array) -> bool:
+        """Whether a joint move can take the tool to this pose in the working configuration."""
+        try:
+            self.joints_for(self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp))
+        except Unreachable:
+            return False
+        return True
 
     def within_pallet(self, T_base_flange: Array) -> None:
         """A joint move between two poses inside the walls. A joint move is a straight line in joint
@@ -177,17 +195,21 @@ class Motion:
 
     def line_clear(self, T_from: Array, T_to: Array) -> bool:
         """Whether a straight move between these tool poses (pallet frame) keeps the tool off the walls all the
-        way (the controller turns the tool about one axis as it goes, which can swing a wide finger pair
-        through a wall that neither end touches), and the arm can follow it without a wrist flip."""
-        turn = rotation_vector(T_from[:3, :3].T @ T_to[:3, :3])
+        way, and the arm can follow it without a wrist flip. The controller moves its TCP, the flange, along
+        the line and turns it about one axis as it goes: the gripping point, 180 mm out, swings off the
+        line, and a wide finger pair can swing through a wall that neither end touches."""
+        tool = invert_transform(self.T_flange_tcp)
+        F_from, F_to = T_from @ tool, T_to @ tool
+        turn = rotation_vector(F_from[:3, :3].T @ F_to[:3, :3])
         lever_mm = self.finger_spacing_mm / 2 + PATH_LEVER_MM
-        span = max(float(np.linalg.norm(turn)) * lever_mm, float(np.linalg.norm(T_to[:3, 3] - T_from[:3, 3])))
+        span = max(float(np.linalg.norm(turn)) * lever_mm, float(np.linalg.norm(F_to[:3, 3] - F_from[:3, 3])))
         checks = max(PATH_CHECKS, int(np.ceil(span / PATH_STEP_MM)))
         along = []
         for share in np.linspace(0.0, 1.0, checks + 2)[1:]:
             angle = float(np.linalg.norm(turn)) * share
-            rotation = T_from[:3, :3] @ (axis_angle_matrix(turn, angle) if angle > 0 else np.eye(3))
-            along.append(make_transform(rotation, T_from[:3, 3] + share * (T_to[:3, 3] - T_from[:3, 3])))
+            rotation = F_from[:3, :3] @ (axis_angle_matrix(turn, angle) if angle > 0 else np.eye(3))
+            flange = make_transform(rotation, F_from[:3, 3] + share * (F_to[:3, 3] - F_from[:3, 3]))
+            along.append(flange @ self.T_flange_tcp)
         return all(self.off_walls(T) for T in along[:-1]) and self._followable(along)
 
     def _followable(self, T_pallet_tcps: list[Array]) -> bool:

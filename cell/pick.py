@@ -19,6 +19,7 @@ import structlog
 
 from cell.captures import CaptureStation, Keep, Shot, ShotKind
 from cell.config import CellConfig, GripNotVerifiedPolicy
+from cell.fingers import Fingers
 from cell.journal import PickPhase
 from cell.motion import Motion, Unreachable
 from cell.overview import Found, Overview, OverviewSearch, pin_not_found, reshoots
@@ -27,10 +28,11 @@ from cell.zones import NoLine, PalletZone, Zones
 from drivers.camera import Camera
 from drivers.errors import CommandRefused, GripError
 from drivers.gripper import GripperSettings, PinGripper
+from drivers.pitch_axis import PitchAxis
 from drivers.robot import Robot
 from vision.annotate import draw_pins
 from vision.geometry import Array, apply_transform, invert_transform, look_at, make_transform, rot_z
-from vision.grip import CommonGrip, fit_grip
+from vision.grip import CommonGrip, FittedGrip, fit_grip
 from vision.pins import measure_pins
 from vision.recipes import Recipe
 
@@ -69,10 +71,11 @@ class PickCycle:
         zones: Zones | None = None,
         keep: Keep | None = None,
         phase: PhaseHook | None = None,
+        axis: PitchAxis | None = None,
     ) -> None:
         """`phase` hears, before the cycle acts, that the tool goes down to the pins (`gripping`, with
         whether the grip is turned half round), that the grip is verified (`carrying`) and that the
-        wicket is about to be released (`placing`)."""
+        wicket is about to be released (`placing`). `axis`: the gripper's pitch axis, if it has one."""
         self.config = config
         self.zones = zones or NoLine()
         self.phase = phase
@@ -81,6 +84,8 @@ class PickCycle:
         self.pallet_zone = PalletZone(self.zones)
         self.search = OverviewSearch(config, self.station, self.pallet_zone)
         self.gripper = pin_gripper(config, robot)
+        device = config.file.devices.pitch_axis
+        self.fingers = Fingers(self.motion, axis, device.travel_mm if device is not None else None)
         self.carrying: Carried | None = None
 
     def overview(self, surface_z_mm: float, settled: list[Array] | None = None) -> Overview:
@@ -133,27 +138,34 @@ class PickCycle:
         seen from straight above, a nearly upright pin's head is a circle whose tilt the ellipse cannot
         tell (thesis: theta is good from 10 deg on), seen obliquely it is not. Of the four sides it can
         look from, and the four quarter turns about its axis, the first whose eye is inside the walls
-        (looking over a wall, the wall hides a pin near it) and that keeps the flange, the camera and
-        the fingers off the walls (over a pin near a wall, the tool leans out); straight down if none."""
+        (looking over a wall, the wall hides a pin near it), that keeps the flange, the camera and the
+        fingers off the walls (over a pin near a wall, the tool leans out) and that the arm reaches in its
+        working configuration (a quarter turn may need the wrist flipped); then straight down, in
+        its four quarter turns. None of them clear: Unreachable (the wicket is skipped, never a wall
+        touched)."""
         tilt = np.radians(self.config.file.capture.close_up_tilt_deg)
         inner_x, inner_y = self.config.file.pallet.inner_mm
-        for side in range(4):
-            azimuth = side * np.pi / 2 + np.pi / 4
-            eye = target + distance_mm * np.array(
-                [np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)]
-            )
+        eyes = [
+            target
+            + distance_mm * np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)])
+            for azimuth in np.arange(4) * np.pi / 2 + np.pi / 4
+        ]
+        for eye in [*eyes, target + [0.0, 0.0, distance_mm]]:
             if not (0.0 < eye[0] < inner_x and 0.0 < eye[1] < inner_y):
                 continue
             for quarter in range(4):
                 view = look_at(eye, target) @ make_transform(rot_z(quarter * np.pi / 2), np.zeros(3))
-                if self.motion.off_walls(view @ invert_transform(self.config.T_tool_camera) @ self.motion.T_flange_tcp):
+                tool = view @ invert_transform(self.config.T_tool_camera) @ self.motion.T_flange_tcp
+                if self.motion.off_walls(tool) and self.motion.reachable(tool):
                     return view
-        return look_at(target + [0.0, 0.0, distance_mm], target)
+        raise Unreachable(
+            f"no close-up view of the pin at {np.round(target, 0).tolist()} mm keeps the tool off the walls in reach"
+        )
 
     def pick(self, found: Found) -> PickResult:
         """Measure both pins, take them at once and hang the wicket on the conveyor."""
         result = PickResult(found.recipe.name, None, 0, marker_mm=found.marker_mm.tolist())
-        self.motion.finger_spacing_mm = found.recipe.finger_spacing_mm or found.recipe.pin_spacing_mm
+        self.fingers.for_type(found.recipe)
         start = self.station.captures
         self.pallet_zone.enter()
         try:
@@ -168,8 +180,8 @@ class PickCycle:
             return result
         return self.deliver()
 
-    def _measure(self, found: Found, name: str) -> CommonGrip | str:
-        """Both pins measured from the second distance: their common grip, or why there is none."""
+    def _measure(self, found: Found, name: str) -> FittedGrip | str:
+        """Both pins measured from the second distance: their fitted grip, or why there is none."""
         measured = [
             self.measure_pin(top, found.recipe, f"{name}-pin{side}")
             for side, top in zip("AB", found.pin_tops_mm, strict=True)
@@ -179,17 +191,16 @@ class PickCycle:
             return pin_not_found(self.config, found.marker_mm, "at the second distance")
         (grip_a, axis_a), (grip_b, axis_b) = both
         g = self.config.file.gripper
-        spacing = found.recipe.finger_spacing_mm or found.recipe.pin_spacing_mm
-        fit = fit_grip(grip_a, axis_a, grip_b, axis_b, spacing, *g.planned_tolerances)
+        fit = fit_grip(grip_a, axis_a, grip_b, axis_b, self.fingers.planned(found.recipe), *g.planned_tolerances)
         if not fit.takes:
             return (
                 f"no gripper pose takes both pins: the best needs {fit.share * 100:.0f} % of the {fit.limit} "
                 "tolerance less its margin "
-                f"(pins {fit.grip.spacing_mm:.1f} mm apart, the fingers {spacing:.1f} mm; pin axes "
+                f"(pins {fit.grip.spacing_mm:.1f} mm apart, the fingers {fit.finger_spacing_mm:.1f} mm; pin axes "
                 f"{fit.grip.axes_apart_deg:.1f} deg apart, "
                 f"{max(fit.grip.axis_misalignment_deg):.1f} deg off the approach)"
             )
-        return fit.grip
+        return fit
 
     def _take(self, found: Found, result: PickResult, name: str) -> None:
         """Measure, grip (a grip not verified: let go, measure again, retry as the policy allows), lift out."""
@@ -200,11 +211,13 @@ class PickCycle:
             else 0
         )
         for attempt in range(retries + 1):
-            grip = self._measure(found, f"{name}-try{attempt + 1}" if attempt else name)
-            if isinstance(grip, str):
-                result.outcome = skipped(grip)
+            fit = self._measure(found, f"{name}-try{attempt + 1}" if attempt else name)
+            if isinstance(fit, str):
+                result.outcome = skipped(fit)
                 break
+            grip = fit.grip
             result.grip_mm = grip.point_mm.tolist()
+            self.fingers.start(fit.finger_spacing_mm)  # the axis moves while the arm approaches
             cleared = self._clear_grip(grip)
             if cleared is None:
                 result.outcome = skipped("the tool would touch a pallet wall")
@@ -222,6 +235,7 @@ class PickCycle:
                 self.motion.straight(self.motion.at_transit(self.motion.tool_pose()))
                 self.motion.move_tool(self.motion.at_transit(above))
                 self.motion.straight(above)
+            self.fingers.settle(fit.finger_spacing_mm)
             self.motion.straight(T_pallet_tcp)
             result.grip_attempts = attempt + 1
             try:
@@ -264,6 +278,7 @@ class PickCycle:
         over_place[2, 3] += APPROACH_MM
         recipe = self.config.recipes.by_name(carried.result.recipe)
         assert recipe is not None, f"a wicket of a recipe the cell does not know: {carried.result.recipe}"
+        self.fingers.start(recipe.pin_spacing_mm)  # the held pins spread (or close) to the holders' spacing
         self.zones.enter_conveyor(recipe)
         try:
             self.motion.transit(
@@ -272,6 +287,7 @@ class PickCycle:
                 @ invert_transform(self.motion.T_flange_tcp)
             )
             self.motion.straight(over_place)
+            self.fingers.settle(recipe.pin_spacing_mm)
             self.motion.straight(place)
             if self.phase is not None:
                 self.phase(PickPhase.PLACING, carried.result, None)

@@ -84,6 +84,8 @@ class AxisStatus:
 class PitchAxis(Protocol):
     """What the cell needs from the axis that sets the finger spacing, whatever drives it."""
 
+    homed: bool  # since it was last enabled, as far as the driver knows
+
     def connect(self) -> None: ...
 
     def close(self) -> None: ...

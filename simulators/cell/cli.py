@@ -9,8 +9,9 @@ The camera's renderer runs in a process of its own too (simulators/camera/render
 The camera exposes from where the arm's flange and the hand-eye transform put it at that moment,
 lit when the ring light's output is on; a coupling loop at 50 Hz closes the gripper on the true
 pins, carries a held wicket, judges releases on the conveyor, and turns the tool touching a
-pallet wall or the conveyor into a protective stop. The twin's own control socket (127.0.0.1:5600)
-reports the truth. It runs inside a private network namespace only (the camera speaks GigE Vision).
+pallet wall or the conveyor into a protective stop. With `--pitch-axis` the gripper's finger spacing is
+a CiA 402 servo drive's (Modbus TCP 127.0.0.1:1502, control 5700). The twin's own control socket
+(127.0.0.1:5600) reports the truth. It runs inside a private network namespace only (the camera speaks GigE Vision).
 """
 
 from __future__ import annotations
@@ -43,6 +44,13 @@ def main(argv: list[str], prog: str) -> int:
         help="the exact world: no commissioning errors between the cell's files and the twin's truth",
     )
     parser.add_argument(
+        "--pitch-axis",
+        action="store_true",
+        help="a gripper whose finger spacing a CiA 402 servo drive sets (Modbus TCP 1502, control 5700; "
+        "docs/pitch-axis.md): the fingers stand where the drive truly is. Without it the fingers are fixed, "
+        "set for each wicket type",
+    )
+    parser.add_argument(
         "--board",
         type=board_spec,
         metavar="COLSxROWS:SQUARE_MM@X,Y,Z",
@@ -58,7 +66,7 @@ def main(argv: list[str], prog: str) -> int:
             "e.g. unshare -n sh -c 'ip link set lo up; wicket-cell sim cell & ...'"
         )
     from simulators.cell.commissioning import drawn, ideal
-    from simulators.cell.twin import HOST, PLC_PORT, TWIN_CONTROL_PORT, CellTwin
+    from simulators.cell.twin import AXIS_PORT, HOST, PLC_PORT, TWIN_CONTROL_PORT, CellTwin
     from simulators.cell.world import CellWorld
     from simulators.process import simulator
     from simulators.scene.world import generate_pallet
@@ -81,12 +89,14 @@ def main(argv: list[str], prog: str) -> int:
             URControl(HOST),
             URControl(HOST),
             ideal(args.seed) if args.ideal else drawn(args.seed),
+            args.speedup if args.pitch_axis else None,
         )
         twin.start()
         serve_until_terminated(
             f"cell twin ready ({'the ideal world' if args.ideal else 'commissioning errors drawn from the seed'}): "
             f"{args.model} on {HOST}, PLC {HOST}:{PLC_PORT}, GigE camera {HOST}, "
-            f"truth {HOST}:{TWIN_CONTROL_PORT}"
+            + (f"pitch axis {HOST}:{AXIS_PORT}, " if args.pitch_axis else "")
+            + f"truth {HOST}:{TWIN_CONTROL_PORT}"
         )
         twin.close()
     print("cell twin stopped", flush=True)

@@ -9,6 +9,8 @@ import threading
 
 import numpy as np
 
+from simulators.axis.drive import TRAVEL_MM, Drive
+from simulators.axis.server import AxisSimulator, wall_clock
 from simulators.cell.commissioning import Commissioning
 from simulators.cell.coupling import Coupling
 from simulators.cell.world import CellWorld
@@ -24,6 +26,7 @@ from vision.recipes import Recipe
 
 HOST = "127.0.0.1"
 PLC_PORT, PLC_CONTROL_PORT = 502, 5502
+AXIS_PORT, AXIS_CONTROL_PORT = 1502, 5700
 TWIN_CONTROL_PORT = 5600
 
 
@@ -42,8 +45,11 @@ class CellTwin:
         arm: URControl,
         camera_arm: URControl,
         commissioning: Commissioning,
+        pitch_axis_speedup: float | None = None,
     ) -> None:
-        """`camera` is the cell's camera file: the twin's camera is as `commissioning` says it truly is."""
+        """`camera` is the cell's camera file: the twin's camera is as `commissioning` says it truly is.
+        `pitch_axis_speedup`: the gripper has a pitch axis, its drive's clock that much faster than the wall
+        (the arm's speed-up); None: fixed fingers."""
         from simulators.camera.gige import GigECameraSimulator  # loads Aravis: only where a twin runs
 
         program = PlcProgram()
@@ -60,6 +66,11 @@ class CellTwin:
         self.coupling.camera = self.camera
         self.control = ControlServer((HOST, TWIN_CONTROL_PORT), self.coupling.handle)
         self._camera_lock = threading.Lock()
+        self.axis: AxisSimulator | None = None
+        if pitch_axis_speedup is not None:
+            drive = Drive(wall_clock(pitch_axis_speedup))
+            self.axis = AxisSimulator(HOST, AXIS_PORT, AXIS_CONTROL_PORT, drive)
+            world.axis_spacing, world.axis_travel_mm = drive.true_mm, TRAVEL_MM
 
     def seen_now(self) -> tuple[np.ndarray, bool]:
         """Where the camera is and whether the ring light is on, at the moment of the exposure."""
@@ -69,6 +80,8 @@ class CellTwin:
 
     def start(self) -> None:
         self.plc.start()
+        if self.axis is not None:
+            self.axis.start()
         self.camera.frame(10_000, 0)
         self.control.start()
         self.coupling.start()
@@ -77,6 +90,8 @@ class CellTwin:
         self.coupling.close()
         self.control.close()
         self.plc.close()
+        if self.axis is not None:
+            self.axis.close()
         self.camera.close()
         self.coupling.arm.close()
         self.coupling.sweeper.close()

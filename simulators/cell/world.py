@@ -10,6 +10,7 @@ only when both pins hang on the conveyor's holders, long side out.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -18,6 +19,7 @@ from simulators.cell.shape import Box, Capsule, first_touch
 from simulators.scene.world import PALLET_INNER_MM, PALLET_WALL_MM, Chessboard, LaidBoard, Pallet, Sticker, Wicket
 from vision.geometry import Array, apply_transform, invert_transform, make_transform, rot_z
 from vision.grip import fit_grip
+from vision.recipes import Recipe
 
 
 @dataclass(frozen=True)
@@ -124,10 +126,15 @@ class CellWorld:
         self.grips: list[Grip] = []
         self.deliveries: list[dict] = []
         self.drops: list[dict] = []
-        # The gripper is set for the wicket type on top of the pallet, then for the type it last closed over:
-        # the cell commands no finger spacing of its own (its fingers are fixed per recipe).
+        # Fixed fingers are set for the wicket type on top of the pallet, then for the type they last closed
+        # over (a gripper set up per type at changeover). A gripper with a pitch axis has its fingers where
+        # the axis truly stands: `axis_spacing` (the drive's true spacing), set by the twin that has one.
         top = max(pallet.wickets, key=lambda w: w.layer).recipe
         self.finger_spacing_mm = top.finger_spacing_mm or top.pin_spacing_mm
+        self.axis_spacing: Callable[[], float] | None = None
+        self.axis_travel_mm: tuple[float, float] | None = None
+        self._held_by: tuple[int, int] = (0, 1)  # which pin of the held wicket is in finger 1, in finger 2
+        self._held_spacing_mm = 0.0  # the fingers' spacing when they closed on it
         self.holder_spacing_mm: float | None = None  # what the line set its holders to (the PLC's word), if it has
 
     @property
@@ -148,6 +155,15 @@ class CellWorld:
         self.boards.append(LaidBoard(board, T_pallet_board))
         return T_pallet_board
 
+    def spacing_for(self, recipe: Recipe) -> float:
+        """Where the fingers stand when they close over a wicket of this type."""
+        if self.axis_spacing is not None:
+            return self.axis_spacing()
+        return recipe.finger_spacing_mm or recipe.pin_spacing_mm
+
+    def spacing_now(self) -> float:
+        return self.axis_spacing() if self.axis_spacing is not None else self.finger_spacing_mm
+
     @staticmethod
     def fingers(T_pallet_tcp: Array, spacing_mm: float) -> Array:
         s = spacing_mm / 2
@@ -156,29 +172,30 @@ class CellWorld:
     def close(self, T_pallet_tcp: Array) -> Grip:
         """The fingers close at this TCP pose: which pins they hold, judged on the true geometry.
 
-        The fingers are set to the spacing of the wicket type they close over (as the cell sets them
-        from the recipe); finger 1 is at +x of the tool, finger 2 at -x.
+        The fingers stand at the spacing `spacing_for` says (fixed fingers: the type's; a pitch axis: where
+        it truly is); finger 1 is at +x of the tool, finger 2 at -x.
         """
         rotation = T_pallet_tcp[:3, :3]
         closing = -rotation[:, 2]  # the tool's z points down the pins; a pin's axis points up
-        best: tuple[float, Wicket, list[tuple[list[float], float]]] | None = None
+        best: tuple[float, Wicket, list[tuple[list[float], float]], list[int], float] | None = None
         for wicket in self.visible.wickets:
-            recipe = wicket.recipe
-            fingers = self.fingers(T_pallet_tcp, recipe.finger_spacing_mm or recipe.pin_spacing_mm)
-            per_finger = []
-            for finger in fingers:
-                pin = min(wicket.pins, key=lambda p: float(np.linalg.norm(p.grip_point - finger)))
+            spacing = self.spacing_for(wicket.recipe)
+            per_finger, taken = [], []
+            for finger in self.fingers(T_pallet_tcp, spacing):
+                k = min((0, 1), key=lambda i: float(np.linalg.norm(wicket.pins[i].grip_point - finger)))
+                pin = wicket.pins[k]
                 error = rotation.T @ (pin.grip_point - finger)
                 axis_deg = math.degrees(math.acos(max(-1.0, min(1.0, float(pin.axis @ closing)))))
                 per_finger.append((error.tolist(), axis_deg))
+                taken.append(k)
             worst = max(float(np.max(np.abs(e))) for e, _ in per_finger)
             if best is None or worst < best[0]:
-                best = (worst, wicket, per_finger)
+                best = (worst, wicket, per_finger, taken, spacing)
         if best is None:
             grip = Grip(None, (False, False), (None, None), (None, None), T_pallet_tcp[:3, 3].tolist())
         else:
-            _, wicket, per_finger = best
-            self.finger_spacing_mm = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
+            _, wicket, per_finger, taken, spacing = best
+            self.finger_spacing_mm = spacing
             held = tuple(
                 float(np.max(np.abs(e))) <= self.layout.capture_tolerance_mm and a <= self.layout.axis_tolerance_deg
                 for e, a in per_finger
@@ -188,6 +205,7 @@ class CellWorld:
                 self.held = wicket
                 self.T_tcp_wicket = invert_transform(T_pallet_tcp) @ wicket.T_pallet_marker
                 self.removed.add(wicket.index)
+                self._held_by, self._held_spacing_mm = (taken[0], taken[1]), spacing
             grip = Grip(
                 wicket.index if both else None,
                 (bool(held[0]), bool(held[1])),
@@ -208,8 +226,9 @@ class CellWorld:
         T_pallet_marker = T_pallet_tcp @ self.T_tcp_wicket
         self.T_tcp_wicket = None
         moved = T_pallet_marker @ invert_transform(wicket.T_pallet_marker)
-        pins = [apply_transform(moved, pin.top_center) for pin in wicket.pins]
-        tilts = [math.degrees(math.acos(max(-1.0, min(1.0, float((moved[:3, :3] @ p.axis)[2]))))) for p in wicket.pins]
+        tops, axes = self._held_pins(wicket, moved, T_pallet_tcp)
+        pins = list(tops)
+        tilts = [math.degrees(math.acos(max(-1.0, min(1.0, float(axis[2]))))) for axis in axes]
         record: dict = {"wicket": wicket.index, "pin_tilts_deg": tilts}
         holders = self.holders()
         if holders is None:
@@ -247,6 +266,29 @@ class CellWorld:
             self.drops.append(record)
         return record
 
+    def _held_pins(self, wicket: Wicket, moved: Array, T_pallet_tcp: Array) -> tuple[Array, Array]:
+        """The held pins' tops and axes (pallet frame) as the tool carries them. Where a pitch axis changed
+        the spacing since the fingers closed, each finger has pushed its pin's gripping point along the
+        tool's x, and the pin, stiff, turns about its foot in the wicket's base plate under the stack of
+        bags, a layer's height below the stack's surface (docs/simulator.md, "Pitch axis"): its top swings
+        with the gripping point."""
+        rotation = moved[:3, :3]
+        tops = np.array([apply_transform(moved, p.top_center) for p in wicket.pins])
+        axes = np.array([rotation @ p.axis for p in wicket.pins])
+        change = self.spacing_now() - self._held_spacing_mm if self.axis_spacing is not None else 0.0
+        if abs(change) < 1e-6:
+            return tops, axes
+        surface_z = float(wicket.T_pallet_marker[2, 3])
+        for finger, sign in zip(self._held_by, (1.0, -1.0), strict=True):
+            pin = wicket.pins[finger]
+            # from the top down the axis to the base plate, as the pin stood in the stack
+            reach = (float(pin.top_center[2]) - surface_z + self.pallet.layer_height_mm) / float(pin.axis[2])
+            foot = tops[finger] - reach * axes[finger]
+            grip = tops[finger] - pin.grip_offset_mm * axes[finger] + sign * change / 2 * T_pallet_tcp[:3, 0]
+            axes[finger] = (grip - foot) / np.linalg.norm(grip - foot)
+            tops[finger] = foot + reach * axes[finger]
+        return tops, axes
+
     def _drop(self, wicket: Wicket, T_pallet_marker: Array) -> bool:
         """A wicket let go away from the holders: over the pallet it lands on its layer where it was let
         go, displaced by the move; elsewhere it falls beside the cell and is gone."""
@@ -279,13 +321,12 @@ class CellWorld:
         if above:
             return f"under wicket {above[0].index}"
         a, b = wicket.pins
-        spacing = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
         fit = fit_grip(
             a.grip_point,
             a.axis,
             b.grip_point,
             b.axis,
-            spacing,
+            self.axis_travel_mm or (wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm),
             self.layout.capture_tolerance_mm,
             self.layout.axis_tolerance_deg,
         )
@@ -298,7 +339,7 @@ class CellWorld:
                 for back in np.linspace(0.0, self.layout.approach_mm, 25)
             ]
             flanges = np.array([T @ invert_transform(self.layout.T_flange_tcp) for T in path])
-            if self._touch_without(flanges, wicket) is None:
+            if self._touch_without(flanges, wicket, fit.finger_spacing_mm) is None:
                 return ""
         return "the tool would touch a wall, the conveyor or another wicket"
 
@@ -315,7 +356,7 @@ class CellWorld:
             return points[:, :3, 0], points[:, :3, 1]
 
         tcp_z = float(layout.T_flange_tcp[2, 3])
-        half = (finger_spacing_mm or self.finger_spacing_mm) / 2
+        half = (finger_spacing_mm or self.spacing_now()) / 2
         parts = {c.name: (*placed(c.a, c.b), c.radius_mm, True) for c in (layout.housing, layout.camera_body)}
         for sign, name in ((1.0, "finger 1"), (-1.0, "finger 2")):
             parts[name] = (
@@ -354,11 +395,13 @@ class CellWorld:
             )
         return boxes
 
-    def _touch_without(self, T_pallet_flanges: Array, wicket: Wicket) -> tuple[int, str] | None:
-        """`touch` with this wicket's own stack left out: the tool comes down onto it by design."""
+    def _touch_without(self, T_pallet_flanges: Array, wicket: Wicket, spacing_mm: float) -> tuple[int, str] | None:
+        """`touch` with this wicket's own stack left out (the tool comes down onto it by design), the fingers
+        at this spacing."""
         stacks = {k: v for k, v in self.stacks().items() if k != f"wicket {wicket.index}"}
-        spacing = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
-        found = first_touch(self.bodies(T_pallet_flanges, finger_spacing_mm=spacing), self.layout.obstacles(), stacks)
+        found = first_touch(
+            self.bodies(T_pallet_flanges, finger_spacing_mm=spacing_mm), self.layout.obstacles(), stacks
+        )
         return None if found is None else (found[0], f"the {found[1]} touched the {found[2]}")
 
     def tool_points(self, T_pallet_tcp: Array) -> Array:

@@ -162,9 +162,11 @@ def run_pallet(
     config: Path = TWIN_CONFIG,
     keep: Keep | None = None,
     ideal: bool = False,
+    pitch_axis: bool = False,
 ) -> PalletRun:
-    """Start the twin with this pallet (`ideal`: without commissioning errors) and the controller on
-    `config`; Reset and Start through the PLC simulator; wait for an end state."""
+    """Start the twin with this pallet (`ideal`: without commissioning errors; `pitch_axis`: a gripper whose
+    spacing a servo drive sets, which `config` must name) and the controller on `config`; Reset and Start
+    through the PLC simulator; wait for an end state."""
     from cell.config import load_cell
     from cell.controller import CellController
     from cell.devices import devices_of
@@ -175,7 +177,7 @@ def run_pallet(
 
     started = time.monotonic()
     cell_config = load_cell(config)
-    world = ["--ideal"] if ideal else []
+    world = (["--ideal"] if ideal else []) + (["--pitch-axis"] if pitch_axis else [])
     with simulator("cell", "--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup), *world):
         plc, twin, robot = (
             SimulatorControl(HOST, PLC_CONTROL_PORT),

@@ -1,0 +1,61 @@
+"""Where the gripper's fingers stand: fixed, at each wicket type's spacing (a gripper set up for the type
+at changeover), or set for each grip by a pitch axis (docs/pitch-axis.md), which moves while the arm
+does. The tool's body the motion keeps off the walls is as wide as the fingers are, or will be."""
+
+from __future__ import annotations
+
+import structlog
+
+from cell.motion import Motion
+from drivers.axis_interface import DriveState
+from drivers.pitch_axis import PitchAxis
+from vision.recipes import Recipe
+
+log = structlog.get_logger("cell.fingers")
+
+
+class Fingers:
+    def __init__(self, motion: Motion, axis: PitchAxis | None, travel_mm: tuple[float, float] | None) -> None:
+        self.motion = motion
+        self.axis = axis
+        self.travel_mm = travel_mm
+
+    def ready(self) -> None:
+        """At Reset: the axis enabled (a fault acknowledged: Reset is the operator's), and homed once."""
+        if self.axis is None:
+            return
+        if self.axis.status().state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
+            self.axis.reset()
+        else:
+            self.axis.enable()
+        if not self.axis.homed:
+            self.axis.home()
+
+    def planned(self, recipe: Recipe) -> float | tuple[float, float]:
+        """What a grip may plan with: the type's fixed spacing, or the axis' travel."""
+        if self.axis is None or self.travel_mm is None:
+            return recipe.finger_spacing_mm or recipe.pin_spacing_mm
+        return self.travel_mm
+
+    def for_type(self, recipe: Recipe) -> None:
+        """Before the close-ups of a wicket: the fingers at its type's spacing (fixed fingers are there)."""
+        spacing = recipe.finger_spacing_mm or recipe.pin_spacing_mm
+        if self.axis is None:
+            self.motion.finger_spacing_mm = spacing
+        else:
+            self.start(spacing)
+
+    def start(self, spacing_mm: float) -> None:
+        """Send the axis to this spacing; until it stands there the body is as wide as either spacing."""
+        if self.axis is None:
+            return
+        self.axis.start_move(spacing_mm)
+        log.info("fingers_moving", to_mm=round(spacing_mm, 1))
+        self.motion.finger_spacing_mm = max(self.motion.finger_spacing_mm, spacing_mm)
+
+    def settle(self, spacing_mm: float) -> None:
+        """Wait until the axis stands at this spacing (before the fingers reach the pins or the holders)."""
+        if self.axis is None:
+            return
+        self.axis.wait_until_there(spacing_mm)
+        self.motion.finger_spacing_mm = spacing_mm

@@ -81,8 +81,9 @@ class Motion:
         """The joints of a joint move, always in the cell's working configuration (elbow up, wrist down), so
         that no move flips the arm through its other branches (a flip sweeps the links wide, through the
         conveyor or a wall). The solution is asked for near that configuration turned toward the goal,
-        with the last wrist as it is or half a turn round (the branches differ there by half a turn);
-        the one nearest the working configuration is taken."""
+        with the last wrist as it is, half a turn round (the branches differ there by half a turn) or a
+        whole turn back (wound near its limit, the wrist finds no solution on its side); the one nearest
+        the working configuration is taken, and none near it is Unreachable."""
         current = self.robot.joints()
         # A UR's arm in this configuration reaches out opposite the base joint's zero (14 deg off at the
         # UR10e's shoulder offset: near enough). The base stays within +-180 deg, so it swings back the
@@ -92,7 +93,9 @@ class Motion:
             q
             for q in (
                 self.robot.inverse_kinematics(T_base_flange, [base, *WORKING_CONFIGURATION_RAD, current[5] + turn])
-                for turn in (0.0, np.pi, -np.pi)
+                # half turns either way, and whole ones: near its +-360 deg limit the last wrist must come back
+                for turn in (0.0, np.pi, -np.pi, 2 * np.pi, -2 * np.pi)
+                if abs(current[5] + turn) <= 2 * np.pi
             )
             if q is not None
         ]

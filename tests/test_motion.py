@@ -1,0 +1,94 @@
+"""The cell's motion planning against the UR controller model in this process: the straight line from a
+close-up is checked as the controller moves it, and no joint move goes to another branch of the arm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cell.config import load_cell
+from cell.motion import Motion, Unreachable
+from simulators.inprocess.robot import ModelRobot
+from simulators.ur.controller import Controller
+from tests.sims import ROOT
+from vision.geometry import apply_transform, axis_angle_matrix, invert_transform, make_transform
+
+
+@pytest.fixture()
+def motion() -> Motion:
+    config = load_cell(ROOT / "config" / "cell-twin.yaml")
+    controller = Controller("ur10e")
+    controller.q = np.array([-1.69, -0.68, 1.91, -2.44, -1.31, 0.5])  # the tool down over the pallet
+    return Motion(config, ModelRobot(controller))
+
+
+def test_a_turning_line_is_checked_where_the_controller_moves_the_flange(motion, monkeypatch) -> None:
+    """The controller moves its TCP, the flange, straight and turns it: the gripping point 180 mm out swings off
+    the straight line between its ends, and that swing is what may touch a wall."""
+    start = motion.tool_pose()
+    goal = start.copy()
+    goal[:3, :3] = start[:3, :3] @ axis_angle_matrix(np.array([0.0, 1.0, 0.0]), np.radians(40.0))
+    goal[:3, 3] += [30.0, -20.0, -60.0]
+    checked: list[np.ndarray] = []
+    monkeypatch.setattr(motion, "off_walls", lambda T: checked.append(T) or True)
+    assert motion.line_clear(start, goal)
+    assert len(checked) >= 10
+    tool = invert_transform(motion.T_flange_tcp)
+    a, b = (start @ tool)[:3, 3], (goal @ tool)[:3, 3]
+    for T in checked:
+        flange = (T @ tool)[:3, 3]
+        off_line = np.linalg.norm(np.cross(flange - a, b - a)) / np.linalg.norm(b - a)
+        assert off_line < 1e-6  # every checked flange on the straight line
+    tcp_a, tcp_b = start[:3, 3], goal[:3, 3]
+    swing = max(
+        np.linalg.norm(np.cross(T[:3, 3] - tcp_a, tcp_b - tcp_a)) / np.linalg.norm(tcp_b - tcp_a) for T in checked
+    )
+    assert swing > 5.0  # while the gripping point leaves it
+
+
+def test_a_pose_only_another_branch_of_the_arm_reaches_is_refused_and_a_working_one_is_not(motion) -> None:
+    working = motion.robot.forward_kinematics([-1.45, -0.6, 1.72, -2.97, -1.91, 1.59])
+    joints = motion.joints_for(working)
+    np.testing.assert_allclose(motion.robot.forward_kinematics(joints), working, atol=1e-6)
+    assert motion.reachable(motion.T_pallet_base @ working @ motion.T_flange_tcp)
+    upward = working.copy()
+    upward[:3, :3] = working[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # the tool pointing up: the wrist must flip
+    with pytest.raises(Unreachable, match="another branch"):
+        motion.joints_for(upward)
+    assert not motion.reachable(motion.T_pallet_base @ upward @ motion.T_flange_tcp)
+
+
+def test_a_last_wrist_wound_near_its_limit_comes_back_rather_than_flip_the_arm(motion) -> None:
+    """Wound to 6.06 rad, the wrist finds no solution on its side of the +-360 deg limit near the working
+    configuration; the cell asked only half turns round and took a shoulder-and-wrist flip that swept the
+    forearm through the pallet's near wall."""
+    motion.robot.controller.q = np.array([-1.69, -0.68, 1.91, -2.44, -1.31, 6.06])
+    goal = motion.robot.forward_kinematics([-4.13, -3.96, 1.27, 1.02, -2.0, 3.65])
+    joints = motion.joints_for(goal)
+    assert np.max(np.abs(joints[1:5] - np.array([-np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2]))) < 1.0
+    assert abs(joints[0] + 1.41) < 0.1  # the base stays on the pallet's side
+    np.testing.assert_allclose(motion.robot.forward_kinematics(joints), goal, atol=1e-6)
+
+
+def test_a_line_through_a_wrist_flip_is_not_taken(motion) -> None:
+    """Straight down from a pose beside the wrist's singularity the joints jump: the controller would refuse
+    the line and stop its program, so the cell never sends it."""
+    start = motion.tool_pose()
+    level = make_transform(np.eye(3), [0.0, 0.0, 0.0])
+    assert motion.line_clear(start, start @ level)  # staying put is no flip
+    flip_rotation = start[:3, :3] @ axis_angle_matrix(np.array([0.0, 0.0, 1.0]), np.pi)
+    turned = make_transform(flip_rotation, start[:3, 3])
+    far_joints = motion.robot.inverse_kinematics(
+        motion.config.T_base_pallet @ turned @ invert_transform(motion.T_flange_tcp)
+    )
+    assert far_joints is not None
+    # turning the tool half round about its own axis turns the last wrist by pi: followed in small steps, fine
+    assert motion._followable(
+        [
+            start @ make_transform(axis_angle_matrix(np.array([0.0, 0.0, 1.0]), s * np.pi), np.zeros(3))
+            for s in np.linspace(0.05, 1.0, 20)
+        ]
+    )
+    # but a jump of half a turn between two neighbouring points is a flip
+    assert not motion._followable([turned])
+    assert apply_transform(turned, np.zeros(3)) == pytest.approx(start[:3, 3])

@@ -30,7 +30,12 @@ def test_a_turning_line_is_checked_where_the_controller_moves_the_flange(motion,
     goal[:3, :3] = start[:3, :3] @ axis_angle_matrix(np.array([0.0, 1.0, 0.0]), np.radians(40.0))
     goal[:3, 3] += [30.0, -20.0, -60.0]
     checked: list[np.ndarray] = []
-    monkeypatch.setattr(motion, "off_walls", lambda T: checked.append(T) or True)
+
+    def clear(T: np.ndarray) -> bool:
+        checked.append(T)
+        return True
+
+    monkeypatch.setattr(motion, "off_walls", clear)
     assert motion.line_clear(start, goal)
     assert len(checked) >= 10
     tool = invert_transform(motion.T_flange_tcp)

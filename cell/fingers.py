@@ -45,6 +45,15 @@ class Fingers:
         else:
             self.start(spacing)
 
+    def release_spacing(self, grip_mm: float, tops_apart_mm: float, recipe: Recipe) -> float | None:
+        """Where the axis sets the held pins for the release: their tops, `tops_apart_mm` apart as measured
+        while the fingers held them `grip_mm` apart, moved onto the holders (the recipe's pin spacing,
+        which the line sets them to); within the travel. None for fixed fingers."""
+        if self.axis is None or self.travel_mm is None:
+            return None
+        low, high = self.travel_mm
+        return min(max(grip_mm + recipe.pin_spacing_mm - tops_apart_mm, low), high)
+
     def start(self, spacing_mm: float) -> None:
         """Send the axis to this spacing; until it stands there the body is as wide as either spacing."""
         if self.axis is None:

@@ -51,6 +51,8 @@ class Carried:
     result: PickResult
     turn: Array
     released: bool = False  # let go on the conveyor's holders (a stop may come before the cell saw the fingers open)
+    # where a pitch axis sets the fingers for the release: the held pins' tops at the holders' spacing
+    release_spacing_mm: float | None = None
 
 
 def pin_gripper(config: CellConfig, robot: Robot) -> PinGripper:
@@ -180,8 +182,9 @@ class PickCycle:
             return result
         return self.deliver()
 
-    def _measure(self, found: Found, name: str) -> FittedGrip | str:
-        """Both pins measured from the second distance: their fitted grip, or why there is none."""
+    def _measure(self, found: Found, name: str) -> tuple[FittedGrip, float] | str:
+        """Both pins measured from the second distance: their fitted grip and how far apart their tops
+        stand along its x, or why there is none."""
         measured = [
             self.measure_pin(top, found.recipe, f"{name}-pin{side}")
             for side, top in zip("AB", found.pin_tops_mm, strict=True)
@@ -200,7 +203,9 @@ class PickCycle:
                 f"{fit.grip.axes_apart_deg:.1f} deg apart, "
                 f"{max(fit.grip.axis_misalignment_deg):.1f} deg off the approach)"
             )
-        return fit
+        offset = found.recipe.pin.grip_offset_mm
+        tops = np.subtract(grip_a + offset * axis_a, grip_b + offset * axis_b)
+        return fit, abs(float(tops @ fit.grip.rotation[:, 0]))
 
     def _take(self, found: Found, result: PickResult, name: str) -> None:
         """Measure, grip (a grip not verified: let go, measure again, retry as the policy allows), lift out."""
@@ -211,10 +216,11 @@ class PickCycle:
             else 0
         )
         for attempt in range(retries + 1):
-            fit = self._measure(found, f"{name}-try{attempt + 1}" if attempt else name)
-            if isinstance(fit, str):
-                result.outcome = skipped(fit)
+            measured = self._measure(found, f"{name}-try{attempt + 1}" if attempt else name)
+            if isinstance(measured, str):
+                result.outcome = skipped(measured)
                 break
+            fit, tops_apart_mm = measured
             grip = fit.grip
             result.grip_mm = grip.point_mm.tolist()
             self.fingers.start(fit.finger_spacing_mm)  # the axis moves while the arm approaches
@@ -248,7 +254,8 @@ class PickCycle:
                 if attempt == retries:
                     raise
                 continue
-            self.carrying = Carried(result, turn)  # from here whatever fails leaves a wicket to hang, not to pick again
+            release = self.fingers.release_spacing(fit.finger_spacing_mm, tops_apart_mm, found.recipe)
+            self.carrying = Carried(result, turn, release_spacing_mm=release)  # from here a wicket to hang, not to pick
             if self.phase is not None:
                 self.phase(PickPhase.CARRYING, result, None)
             self.motion.payload(found.recipe.payload_kg)  # the arm carries the wicket from here: its dynamics must know
@@ -278,7 +285,8 @@ class PickCycle:
         over_place[2, 3] += APPROACH_MM
         recipe = self.config.recipes.by_name(carried.result.recipe)
         assert recipe is not None, f"a wicket of a recipe the cell does not know: {carried.result.recipe}"
-        self.fingers.start(recipe.pin_spacing_mm)  # the held pins spread (or close) to the holders' spacing
+        release_mm = carried.release_spacing_mm or recipe.pin_spacing_mm
+        self.fingers.start(release_mm)  # the held pins spread (or close) to the holders' spacing
         self.zones.enter_conveyor(recipe)
         try:
             self.motion.transit(
@@ -287,7 +295,7 @@ class PickCycle:
                 @ invert_transform(self.motion.T_flange_tcp)
             )
             self.motion.straight(over_place)
-            self.fingers.settle(recipe.pin_spacing_mm)
+            self.fingers.settle(release_mm)
             self.motion.straight(place)
             if self.phase is not None:
                 self.phase(PickPhase.PLACING, carried.result, None)

@@ -22,6 +22,7 @@ from drivers.axis_interface import (
     DISABLE_VOLTAGE,
     ENABLE_OPERATION,
     HOME_ON_NEGATIVE_LIMIT,
+    HOMING_ATTAINED,
     POSITION_UNIT_MM,
     REGISTER_COUNT,
     SHUTDOWN,
@@ -84,7 +85,7 @@ class AxisStatus:
 class PitchAxis(Protocol):
     """What the cell needs from the axis that sets the finger spacing, whatever drives it."""
 
-    homed: bool  # since it was last enabled, as far as the driver knows
+    homed: bool  # as the drive said when last enabled or homed
 
     def connect(self) -> None: ...
 
@@ -181,20 +182,27 @@ class Cia402Axis:
         state = drive_state(self._statusword())
         if state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
             raise AxisFault(self.device, self.status().error_code, "enabling")
-        if state == DriveState.OPERATION_ENABLED:
-            return
-        self._write(Register.PROFILE_VELOCITY, [round(s.speed_mm_s), round(s.acceleration_mm_s2)])
-        self._write(Register.FOLLOWING_ERROR_WINDOW, [round(s.following_window_mm / POSITION_UNIT_MM)])
-        for word, reached in (
-            (SHUTDOWN, DriveState.READY_TO_SWITCH_ON),
-            (SWITCH_ON, DriveState.SWITCHED_ON),
-            (ENABLE_OPERATION, DriveState.OPERATION_ENABLED),
-        ):
-            self._command(int(word))
-            self._wait(
-                f"enabling ({reached.name.lower()})", lambda w, r=reached: drive_state(w) == r, s.state_timeout_s
-            )
-        log.info("axis_enabled", device=self.device)
+        if state != DriveState.OPERATION_ENABLED:
+            self._write(Register.PROFILE_VELOCITY, [round(s.speed_mm_s), round(s.acceleration_mm_s2)])
+            self._write(Register.FOLLOWING_ERROR_WINDOW, [round(s.following_window_mm / POSITION_UNIT_MM)])
+            for word, reached in (
+                (SHUTDOWN, DriveState.READY_TO_SWITCH_ON),
+                (SWITCH_ON, DriveState.SWITCHED_ON),
+                (ENABLE_OPERATION, DriveState.OPERATION_ENABLED),
+            ):
+                self._command(int(word))
+                self._wait(
+                    f"enabling ({reached.name.lower()})", lambda w, r=reached: drive_state(w) == r, s.state_timeout_s
+                )
+        self.homed = self._homing_attained()
+        log.info("axis_enabled", device=self.device, homed=self.homed)
+
+    def _homing_attained(self) -> bool:
+        """Whether the drive still knows its position: in homing mode, statusword bit 12 says so."""
+        self._write(Register.MODES_OF_OPERATION, [int(OperationMode.HOMING)])
+        attained = bool(self._statusword() & HOMING_ATTAINED)
+        self._write(Register.MODES_OF_OPERATION, [int(OperationMode.PROFILE_POSITION)])
+        return attained
 
     def reset(self) -> None:
         """Acknowledge a fault (the rising edge of fault reset) once its reaction is over, then enable again."""

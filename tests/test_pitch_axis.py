@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import socket
 from collections.abc import Iterator
+from types import SimpleNamespace
 
 import pytest
 from pymodbus.client import ModbusTcpClient
 
+from cell.fingers import Fingers
 from drivers.axis_interface import (
     ENABLE_OPERATION,
     SHUTDOWN,
@@ -122,6 +124,23 @@ def test_a_silent_drive_is_a_timeout_and_its_own_objects_are_not_written(rig) ->
     simulator.answers.handle({"cmd": "fault", "name": "silent"})
     with pytest.raises(DeviceTimeout):
         axis.status()
+
+
+def test_reset_enables_the_axis_acknowledges_its_fault_and_homes_it_only_when_it_lost_its_position(rig) -> None:
+    axis, simulator = rig
+    motion = SimpleNamespace(finger_spacing_mm=640.0)
+    fingers = Fingers(motion, axis, (100.0, 700.0))  # type: ignore[arg-type]  # Fingers.ready moves no arm
+    fingers.ready()
+    assert axis.homed and axis.status().state == DriveState.OPERATION_ENABLED
+    axis.start_move(300.0)
+    axis.wait_until_there(300.0)
+    simulator.answers.handle({"cmd": "fault", "name": "drive_fault", "code": int(ErrorCode.DC_LINK_UNDERVOLTAGE)})
+    fingers.ready()  # acknowledged, and no homing: the drive kept its count
+    assert axis.status().state == DriveState.OPERATION_ENABLED
+    assert simulator.drive.true_mm() == pytest.approx(300.0, abs=0.01)
+    simulator.answers.handle({"cmd": "fault", "name": "lose_home"})
+    fingers.ready()  # the drive says it lost its position: homed again
+    assert axis.homed and simulator.drive.true_mm() == pytest.approx(TRAVEL_MM[0], abs=0.01)
 
 
 class Clock:

@@ -169,6 +169,38 @@ def test_before_the_line_sets_its_holders_nothing_hangs(world) -> None:
     assert world.open(pose)["why"] == "the line had not set its holders"
 
 
+def test_with_a_pitch_axis_the_fingers_stand_where_the_axis_is(world) -> None:
+    wicket = next(w for w in world.pallet.wickets if w.index == 2)
+    pins_apart = float(np.linalg.norm(wicket.pins[0].grip_point - wicket.pins[1].grip_point))
+    axis = {"mm": pins_apart + 30.0}  # 15 mm outside each pin
+    world.axis_spacing, world.axis_travel_mm = (lambda: axis["mm"]), (100.0, 700.0)
+    assert world.close(grip_pose(world, 2)).held == (False, False)
+    axis["mm"] = pins_apart
+    assert world.close(grip_pose(world, 2)).held == (True, True)
+
+
+def test_a_held_pin_spread_by_the_axis_turns_about_its_foot(world) -> None:
+    wicket = next(w for w in world.pallet.wickets if w.index == 2)
+    pins_apart = float(np.linalg.norm(wicket.pins[0].grip_point - wicket.pins[1].grip_point))
+    axis = {"mm": pins_apart}
+    world.axis_spacing, world.axis_travel_mm = (lambda: axis["mm"]), (100.0, 700.0)
+    pose = grip_pose(world, 2)
+    assert world.close(pose).held == (True, True)
+    still = world._held_pins(wicket, np.eye(4), pose)
+    axis["mm"] = pins_apart + 20.0  # each finger 10 mm outward
+    tops, axes = world._held_pins(wicket, np.eye(4), pose)
+    x = pose[:3, 0]
+    moved = [(tops[k] - still[0][k]) @ x for k in (0, 1)]
+    # the tops swing outward, farther than the fingers (they stand farther from the foot)
+    assert moved[0] > 10.0 and moved[1] < -10.0 and abs(moved[0] + moved[1]) < 3.0  # the pins stand unlike
+    # and each pin leans outward about its foot by the push's angle, 10 mm over some 60-150 mm: 4-10 deg
+    lean = [
+        float(np.degrees(np.arctan2(axes[k] @ x, axes[k][2]) - np.arctan2(still[1][k] @ x, still[1][k][2])))
+        for k in (0, 1)
+    ]
+    assert 3.0 < lean[0] < 12.0 and -12.0 < lean[1] < -3.0
+
+
 def test_a_pallet_spec_picks_layers_and_recipes(book) -> None:
     from simulators.cell.cli import pallet_spec
     from vision.errors import ConfigError

@@ -10,6 +10,7 @@ from types import SimpleNamespace
 import pytest
 from pymodbus.client import ModbusTcpClient
 
+from cell.config import load_cell
 from cell.fingers import Fingers
 from drivers.axis_interface import (
     ENABLE_OPERATION,
@@ -28,6 +29,9 @@ from drivers.errors import CommandRefused, DeviceTimeout
 from drivers.pitch_axis import AxisFault, AxisNotHomed, AxisSettings, Cia402Axis
 from simulators.axis.drive import TRAVEL_MM, Drive
 from simulators.axis.server import AxisSimulator, wall_clock
+from simulators.inprocess.cell import InProcessCell
+from tests.sims import twin_config
+from vision.config import SHIPPED_RECIPES, load_recipes
 
 SPEEDUP = 20.0  # the drive is evaluated in closed form: any speed-up is exact, however slow the machine
 
@@ -217,3 +221,22 @@ def test_a_move_is_a_trapezoid_and_a_quick_stop_brakes_it() -> None:
     clock.now += 0.1
     assert drive.true_mm() == pytest.approx(300.0 + 500**2 / (2 * 6000), abs=0.01)
     assert drive_state(_status(drive)) == DriveState.SWITCH_ON_DISABLED
+
+
+def test_the_in_process_twin_stands_its_fingers_where_its_drive_is(tmp_path) -> None:
+    """The in-process tier's drive runs on the arm's simulated clock, reached through the same driver."""
+    config = load_cell(twin_config(tmp_path, devices__pitch_axis={"host": "127.0.0.1", "port": 1502}))
+    recipes = [r for r in load_recipes(SHIPPED_RECIPES).recipes if r.name == "s2-small"]
+    sim = InProcessCell(config, recipes, 11, 1, 10.0, pitch_axis=True)
+    sim.start()
+    try:
+        axis = sim.devices.axis
+        assert axis is not None
+        axis.connect()
+        axis.enable()
+        axis.home()
+        axis.start_move(250.0)
+        assert axis.wait_until_there(250.0) == pytest.approx(250.0, abs=0.01)
+        assert sim.coupling.world.spacing_now() == pytest.approx(250.0, abs=0.01)
+    finally:
+        sim.close()

@@ -38,11 +38,10 @@ class AxisSimulator:
         registers: list[int],
         values: list[int] | list[bool] | None,
     ) -> ExcCodes | None:
-        if function_code in WRITE_CODES and values is not None:
-            written = [int(v) for v in values]
-            if any(address + k not in WRITABLE for k in range(len(written))):
-                return ExcCodes.ILLEGAL_ADDRESS
-            self.drive.write(address, written)
+        written = [int(v) for v in values] if function_code in WRITE_CODES and values is not None else None
+        refusal = answer(self.drive, address, written)
+        if refusal is not None:
+            return refusal
         registers[:REGISTER_COUNT] = self.drive.registers()
         return None
 
@@ -56,6 +55,15 @@ class AxisSimulator:
     def close(self) -> None:
         self.control.close()
         self.modbus.close()
+
+
+def answer(drive: Drive, address: int, written: list[int] | None) -> ExcCodes | None:
+    """A request's effect on the drive: a write of registers it keeps to itself is refused (ILLEGAL_ADDRESS)."""
+    if written is not None:
+        if any(address + k not in WRITABLE for k in range(len(written))):
+            return ExcCodes.ILLEGAL_ADDRESS
+        drive.write(address, written)
+    return None
 
 
 class AxisControl:

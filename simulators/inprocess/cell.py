@@ -1,5 +1,6 @@
 """The digital twin in one process, for the in-process test tier: the twin's world and its coupling
-(simulators/cell/coupling.py), the UR controller model, the PLC program and the twin camera's renderer,
+(simulators/cell/coupling.py), the UR controller model, the PLC program, the twin camera's renderer and,
+if asked, the gripper's pitch-axis drive,
 with the cell's devices over them (`devices`) and the simulators' control requests answered without
 sockets (`plc`, `twin`, `ur`), as the socket twin's are. No network is used, so no private namespace
 is needed; what only the wires do is the socket tier's to test.
@@ -8,7 +9,9 @@ is needed; what only the wires do is the socket tier's to test.
 from __future__ import annotations
 
 from cell.config import CellConfig
-from cell.devices import Devices, plc_of
+from cell.devices import Devices, axis_of, plc_of
+from simulators.axis.drive import TRAVEL_MM, Drive
+from simulators.axis.inprocess import DriveClient
 from simulators.cell.commissioning import drawn, ideal
 from simulators.cell.coupling import Coupling
 from simulators.cell.world import CellWorld
@@ -38,7 +41,9 @@ class InProcessCell:
         speedup: float,
         model: str = "ur10e",
         ideal_world: bool = False,
+        pitch_axis: bool = False,
     ) -> None:
+        """`pitch_axis`: the gripper's spacing set by a servo drive (on the arm's clock), which `config` names."""
         commissioning = ideal(seed) if ideal_world else drawn(seed)
         world = CellWorld(generate_pallet(recipes, seed=seed, layers=layers))
         self.arm = Controller(model, speedup)
@@ -54,7 +59,15 @@ class InProcessCell:
             lambda: self.coupling.seen_from(self.ur.request("io")),
         )
         self.coupling.camera = self.camera
-        self.devices = Devices(plc_of(config, ProgramClient(self.program)), ModelRobot(self.arm), self.camera)
+        self.drive: Drive | None = None
+        axis = None
+        if pitch_axis:
+            self.drive = Drive(self.arm.now)
+            world.axis_spacing, world.axis_travel_mm = self.drive.true_mm, TRAVEL_MM
+            axis = axis_of(config, DriveClient(self.drive))
+            if axis is None:
+                raise ValueError(f"{config.path}: a twin with a pitch axis needs devices.pitch_axis in cell.yaml")
+        self.devices = Devices(plc_of(config, ProgramClient(self.program)), ModelRobot(self.arm), self.camera, axis)
 
     def start(self) -> None:
         self.arm.start()

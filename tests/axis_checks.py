@@ -12,10 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from simulators.cell.twin import AXIS_CONTROL_PORT, AXIS_PORT, HOST
-from simulators.harness.run import run_pallet
+from simulators.cell.twin import AXIS_CONTROL_PORT, AXIS_PORT
+from simulators.harness.run import run_pallet, with_pitch_axis
 from simulators.netns import private
-from tests.sims import twin_config
 
 SEED, PALLET = 11, "1:s2-small"  # the demo's pallet: the pins of most stand off the recipe's 190 mm
 
@@ -23,8 +22,7 @@ SEED, PALLET = 11, "1:s2-small"  # the demo's pallet: the pins of most stand off
 def main() -> int:
     assert private(), "run me inside unshare -n"
     folder = Path(tempfile.mkdtemp())
-    config = twin_config(folder, devices__pitch_axis={"host": HOST, "port": AXIS_PORT})
-    run = run_pallet(SEED, PALLET, 10.0, 900.0, config=config, pitch_axis=True)
+    run = run_pallet(SEED, PALLET, 10.0, 900.0, config=with_pitch_axis(folder), pitch_axis=True)
     spacing = {
         w["index"]: float(np.linalg.norm(np.subtract(w["pins"][0]["grip_point_mm"], w["pins"][1]["grip_point_mm"])))
         for w in run.at_start["wickets"]

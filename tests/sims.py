@@ -17,6 +17,7 @@ import yaml
 
 from simulators import netns
 from simulators.control import SimulatorControl
+from simulators.harness.run import twin_config_with
 from simulators.process import simulator
 from simulators.process import ur_simulator as start_simulator
 from simulators.ur.control import URControl
@@ -93,17 +94,13 @@ def twin_config(
 ) -> Path:
     """The twin's cell.yaml with these changes (dotted keys, section__key) and, if given, another hand-eye
     transform, written to `folder` with its files' paths made absolute."""
-    twin = ROOT / "config" / "cell-twin.yaml"
-    data = yaml.safe_load(twin.read_text())
-    for key in ("camera_file", "hand_eye_file", "recipes"):
-        data[key] = str((twin.parent / data[key]).resolve())
+    sections: dict[str, dict] = {}
+    top: dict[str, object] = {}
     if T_tool_camera is not None:
         hand_eye = folder / f"hand-eye-{Path(name).stem}.yaml"
         hand_eye.write_text(yaml.safe_dump({"T_tool_camera": np.asarray(T_tool_camera, dtype=float).tolist()}))
-        data["hand_eye_file"] = str(hand_eye)
+        top["hand_eye_file"] = str(hand_eye)
     for dotted, value in changes.items():
         section, key = dotted.split("__")
-        data[section][key] = value
-    path = folder / name
-    path.write_text(yaml.safe_dump(data))
-    return path
+        sections.setdefault(section, {})[key] = value
+    return twin_config_with(folder / name, sections, **top)

@@ -13,12 +13,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
+import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from simulators import netns
 from simulators.bench.tables import markdown
+
+if TYPE_CHECKING:
+    from simulators.harness.run import PalletRun
 
 DEFAULT_SEEDS = "1000-1019"  # kept out of the tests' seeds (tests/test_bench_seeds.py)
 
@@ -42,12 +48,20 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--timeout-s", type=float, default=1800.0, help="per pallet")
     parser.add_argument("--ideal", action="store_true", help="the twin without commissioning errors")
     parser.add_argument("--config", type=Path, default=None, help="the cell's cell.yaml (default: the twin's)")
+    parser.add_argument(
+        "--pitch-axis",
+        action="store_true",
+        help="a gripper whose spacing a servo drive sets (sim cell --pitch-axis; the twin's cell.yaml with its "
+        "devices.pitch_axis, unless --config names one)",
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     rerun = netns.rerun_unless_private(parser, ["bench", "cell", *argv], "the twin")
     if rerun is not None:
         return rerun
-    report = run_bench(args.seeds, args.pallet, args.speedup, args.timeout_s, args.ideal, args.config, not args.json)
+    report = run_bench(
+        args.seeds, args.pallet, args.speedup, args.timeout_s, args.ideal, args.config, not args.json, args.pitch_axis
+    )
     if args.json:
         print(json.dumps(report, indent=1))
     else:
@@ -64,45 +78,66 @@ def run_bench(
     ideal: bool,
     config: Path | None = None,
     progress: bool = True,
+    pitch_axis: bool = False,
 ) -> dict:
     """Every pallet worked on a fresh twin, what the twin judged per pallet and in total."""
-    from simulators.harness.run import TWIN_CONFIG, run_pallet
+    from simulators.harness.run import TWIN_CONFIG, run_pallet, with_pitch_axis
 
     rows = []
-    for seed in seed_list:
-        run = run_pallet(seed, pallet, speedup, timeout_s, config or TWIN_CONFIG, ideal=ideal)
-        rows.append(
-            {
-                "seed": seed,
-                "end_state": run.end_state,
-                "wickets": len(run.at_start["wickets"]),
-                "recipes": sorted({w["recipe"] for w in run.at_start["wickets"]}),
-                "takeable": run.takeable,
-                "delivered": run.delivered,
-                "missed": len(run.missed),
-                "missed_within_margin": run.missed_within_margin,
-                "dropped": len(run.at_end["drops"]),
-                "drops": [d.get("why", "") for d in run.at_end["drops"]],
-                "touches": run.at_end["collisions"],
-                "zone_violations": run.at_end["zone_violations"],
-                "single_pin_grips": run.single_pin_grips,
-                "wrong_wicket_grips": len(run.wrong_wicket_grips()),
-                "empty_grips": run.empty_grips,
-                "dealt_with": len(run.results),
-                "captures": run.captures,
-                "release_cycles_s": run.release_cycles_s(),
-                "grip_error_max_mm": np.max(np.abs(run.grip_errors_mm()), axis=0).tolist() if run.delivered else None,
-                "commissioning": run.at_end["commissioning"],
-                "wall_s": run.wall_s,
-            }
-        )
-        if progress:
-            print(
-                f"seed {seed}: {run.end_state}, {run.delivered} of {run.takeable} takeable delivered, "
-                f"{len(run.at_start['wickets'])} wickets, {run.wall_s:.0f} s",
-                flush=True,
+    folder = Path(tempfile.mkdtemp())
+    try:
+        cell_yaml = config or (with_pitch_axis(folder) if pitch_axis else TWIN_CONFIG)
+        for seed in seed_list:
+            rows.append(
+                _row(
+                    seed,
+                    run_pallet(seed, pallet, speedup, timeout_s, cell_yaml, ideal=ideal, pitch_axis=pitch_axis),
+                    progress,
+                )
             )
-    return {"pallet": pallet, "speedup": speedup, "ideal": ideal, "pallets": rows, "totals": _totals(rows)}
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return {
+        "pallet": pallet,
+        "speedup": speedup,
+        "ideal": ideal,
+        "pitch_axis": pitch_axis,
+        "pallets": rows,
+        "totals": _totals(rows),
+    }
+
+
+def _row(seed: int, run: PalletRun, progress: bool) -> dict:
+    """What the twin judged on one pallet."""
+    if progress:
+        print(
+            f"seed {seed}: {run.end_state}, {run.delivered} of {run.takeable} takeable delivered, "
+            f"{len(run.at_start['wickets'])} wickets, {run.wall_s:.0f} s",
+            flush=True,
+        )
+    return {
+        "seed": seed,
+        "end_state": run.end_state,
+        "wickets": len(run.at_start["wickets"]),
+        "recipes": sorted({w["recipe"] for w in run.at_start["wickets"]}),
+        "takeable": run.takeable,
+        "delivered": run.delivered,
+        "missed": len(run.missed),
+        "missed_within_margin": run.missed_within_margin,
+        "dropped": len(run.at_end["drops"]),
+        "drops": [d.get("why", "") for d in run.at_end["drops"]],
+        "touches": run.at_end["collisions"],
+        "zone_violations": run.at_end["zone_violations"],
+        "single_pin_grips": run.single_pin_grips,
+        "wrong_wicket_grips": len(run.wrong_wicket_grips()),
+        "empty_grips": run.empty_grips,
+        "dealt_with": len(run.results),
+        "captures": run.captures,
+        "release_cycles_s": run.release_cycles_s(),
+        "grip_error_max_mm": np.max(np.abs(run.grip_errors_mm()), axis=0).tolist() if run.delivered else None,
+        "commissioning": run.at_end["commissioning"],
+        "wall_s": run.wall_s,
+    }
 
 
 def tables(report: dict) -> str:

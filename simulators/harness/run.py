@@ -16,14 +16,37 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from cell.captures import Keep
 from cell.results import PickResult
-from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
+from simulators.cell.twin import AXIS_PORT, HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from vision.config import SHIPPED_CONFIG
 from vision.grip import fit_grip
 
 TWIN_CONFIG = SHIPPED_CONFIG / "cell-twin.yaml"
+
+
+def twin_config_with(path: Path, sections: dict[str, dict], **top: object) -> Path:
+    """The twin's cell.yaml with these keys changed (section -> {key: value}, and top-level keys), written
+    to `path` with the paths of its files made absolute (so it reads the same from anywhere)."""
+    data = yaml.safe_load(TWIN_CONFIG.read_text())
+    for key in ("camera_file", "hand_eye_file", "recipes"):
+        data[key] = str((TWIN_CONFIG.parent / data[key]).resolve())
+    for section, keys in sections.items():
+        data[section] = {**(data.get(section) or {}), **keys}
+    data.update(top)
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def with_pitch_axis(folder: Path) -> Path:
+    """The twin's cell.yaml for a gripper with a pitch axis: the twin's drive (`sim cell --pitch-axis`)."""
+    return twin_config_with(
+        folder / "cell-pitch-axis.yaml", {"devices": {"pitch_axis": {"host": HOST, "port": AXIS_PORT}}}
+    )
+
+
 EXPOSURE_S, TRANSFER_S = 0.020, 0.016  # per capture: the real camera's exposure and a 1 Gbit/s frame transfer
 GRIP_MATCH_MM = 20.0  # a twin's grip belongs to the cell's result planned within this of where the fingers closed
 SAME_WICKET_MM = 40.0  # the held wicket's marker this near the cell's measured marker: the wicket it meant

@@ -1,46 +1,49 @@
-"""A pallet worked by a gripper with a pitch axis on the digital twin (`sim cell --pitch-axis`), run by
-tests/test_pitch_axis_twin.py inside a private network namespace. The cell drives the CiA 402 drive
-over Modbus TCP; the twin stands the fingers where the drive truly is. Prints one JSON object: the
-cell's results, the twin's truth and the drive's state at the end."""
+"""One pallet worked twice on the in-process twin, run by tests/test_pitch_axis_twin.py: with fixed fingers,
+and with a gripper whose spacing a CiA 402 servo drive sets (the twin stands the fingers where the drive
+truly is). Prints one JSON object: what the twin judged of each."""
 
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from simulators.cell.twin import AXIS_CONTROL_PORT, AXIS_PORT
-from simulators.harness.run import run_pallet, with_pitch_axis
-from simulators.netns import private
+from simulators.harness.run import TWIN_CONFIG, PalletRun, run_pallet, with_pitch_axis
 
-SEED, PALLET = 11, "1:s2-small"  # the demo's pallet: the pins of most stand off the recipe's 190 mm
+# Three wide wickets (520 mm pins) whose pins all stand beyond what fingers fixed at 520 mm take, two of
+# them within what the axis can (the twin's own judgement: world.takeable).
+SEED, PALLET, SPEEDUP = 44, "1:s6-xlarge", 20.0
 
 
-def main() -> int:
-    assert private(), "run me inside unshare -n"
-    folder = Path(tempfile.mkdtemp())
-    run = run_pallet(SEED, PALLET, 10.0, 900.0, config=with_pitch_axis(folder), pitch_axis=True)
+def judged(run: PalletRun) -> dict:
     spacing = {
         w["index"]: float(np.linalg.norm(np.subtract(w["pins"][0]["grip_point_mm"], w["pins"][1]["grip_point_mm"])))
         for w in run.at_start["wickets"]
     }
-    print(
-        json.dumps(
-            {
-                "axis": {"port": AXIS_PORT, "control_port": AXIS_CONTROL_PORT},
-                "end_state": run.end_state,
-                "outcomes": [r.outcome for r in run.results],
-                "delivered_spacings_mm": [spacing[d["wicket"]] for d in run.at_end["deliveries"]],
-                "grips": run.at_end["grips"],
-                "drops": run.at_end["drops"],
-                "touches": run.at_end["collisions"],
-                "zone_violations": run.at_end["zone_violations"],
-            }
-        )
-    )
+    return {
+        "end_state": run.end_state,
+        "takeable": run.takeable,
+        "outcomes": [str(r.outcome) for r in run.results],
+        "delivered_spacings_mm": [spacing[d["wicket"]] for d in run.at_end["deliveries"]],
+        "grips": run.at_end["grips"],
+        "drops": run.at_end["drops"],
+        "touches": run.at_end["collisions"],
+        "zone_violations": run.at_end["zone_violations"],
+    }
+
+
+def main() -> int:
+    folder = Path(tempfile.mkdtemp())
+    try:
+        fixed = run_pallet(SEED, PALLET, SPEEDUP, 600.0, TWIN_CONFIG, in_process=True)
+        axis = run_pallet(SEED, PALLET, SPEEDUP, 600.0, with_pitch_axis(folder), pitch_axis=True, in_process=True)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    print(json.dumps({"fixed": judged(fixed), "axis": judged(axis)}))
     return 0
 
 

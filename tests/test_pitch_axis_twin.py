@@ -1,29 +1,31 @@
 """A gripper with a pitch axis on the twin: the cell homes the drive, sets the spacing for each grip and
-takes wickets whose pins stand farther off the recipe's spacing than fixed fingers could reach."""
+takes wickets whose pins stand farther off the recipe's spacing than fixed fingers reach."""
 
 from __future__ import annotations
 
 import pytest
 
-from tests.sims import ON_THE_TWIN, run_privately
+from tests.sims import run_apart
 
-pytestmark = ON_THE_TWIN
-RECIPE_SPACING_MM, CAPTURE_TOLERANCE_MM = 190.0, 5.0
+RECIPE_SPACING_MM, CAPTURE_TOLERANCE_MM = 520.0, 5.0
 
 
 @pytest.fixture(scope="module")
 def run() -> dict:
-    return run_privately("tests.axis_checks", "axis", timeout_s=900)
+    return run_apart("tests.axis_checks", "fixed", timeout_s=900)
 
 
-def test_the_pallet_is_worked_to_complete_without_a_touch_or_a_one_pin_grip(run) -> None:
-    assert run["end_state"] == "COMPLETE", run["outcomes"]
-    assert run["touches"] == [] and run["zone_violations"] == []
-    assert all(g["held"] in ([True, True], [False, False]) for g in run["grips"]), run["grips"]
+def test_both_grippers_work_the_pallet_to_complete_without_a_touch_or_a_one_pin_grip(run) -> None:
+    for gripper in ("fixed", "axis"):
+        judged = run[gripper]
+        assert judged["end_state"] == "COMPLETE", (gripper, judged["outcomes"])
+        assert judged["touches"] == [] and judged["zone_violations"] == [], gripper
+        assert all(g["held"] in ([True, True], [False, False]) for g in judged["grips"]), (gripper, judged["grips"])
+        assert judged["drops"] == [], (gripper, judged["drops"])
 
 
-def test_wickets_beyond_the_reach_of_fixed_fingers_are_delivered(run) -> None:
-    """Fixed fingers at 190 mm take pins standing within 5 mm of it per finger; the axis takes the others."""
-    beyond = [s for s in run["delivered_spacings_mm"] if abs(s - RECIPE_SPACING_MM) > 2 * CAPTURE_TOLERANCE_MM]
-    assert beyond, run["delivered_spacings_mm"]
-    assert len(run["delivered_spacings_mm"]) >= 5, run["outcomes"]
+def test_the_axis_delivers_the_wickets_fixed_fingers_cannot_take(run) -> None:
+    fixed, axis = run["fixed"], run["axis"]
+    assert fixed["takeable"] == 0 and fixed["delivered_spacings_mm"] == []
+    assert axis["takeable"] == 2 and len(axis["delivered_spacings_mm"]) == 2, axis["outcomes"]
+    assert all(abs(s - RECIPE_SPACING_MM) > 2 * CAPTURE_TOLERANCE_MM for s in axis["delivered_spacings_mm"])

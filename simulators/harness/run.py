@@ -12,8 +12,11 @@ from __future__ import annotations
 
 import itertools
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -23,6 +26,10 @@ from cell.results import PickResult
 from simulators.cell.twin import AXIS_PORT, HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from vision.config import SHIPPED_CONFIG
 from vision.grip import fit_grip
+
+if TYPE_CHECKING:
+    from cell.config import CellConfig
+    from cell.devices import Devices
 
 TWIN_CONFIG = SHIPPED_CONFIG / "cell-twin.yaml"
 
@@ -67,7 +74,7 @@ class PalletRun:
     wall_s: float
     planned_tolerances: tuple[float, float]  # the cell's capture (mm) and axis (deg) tolerances less its margins
     # how well the devices and the cell kept their real-time duties (realtime_figures): from Start on,
-    # the PLC's since the cell connected
+    # the PLC's since the cell connected; none in the in-process tier
     realtime: dict
 
     @property
@@ -177,6 +184,39 @@ def _overlap(a0: float, a1: float, b0: float, b1: float) -> float:
     return max(0.0, min(a1, b1) - max(a0, b0))
 
 
+@contextmanager
+def _twin(
+    cell_config: CellConfig, seed: int, pallet: str, speedup: float, ideal: bool, pitch_axis: bool, in_process: bool
+) -> Iterator[tuple[Any, Any, Any, Devices]]:
+    """The twin's PLC, truth and UR controls and the cell's devices over it: the socket twin
+    (`sim cell`, in the private namespace this runs in) or, `in_process`, its models in this process."""
+    from cell.devices import devices_of
+    from simulators.cell.cli import pallet_spec
+    from simulators.control import SimulatorControl
+    from simulators.inprocess.cell import InProcessCell
+    from simulators.process import simulator
+    from simulators.ur.control import URControl
+    from vision.config import SHIPPED_RECIPES, load_recipes
+
+    if in_process:
+        recipes, layers = pallet_spec(pallet, list(load_recipes(SHIPPED_RECIPES).recipes), 1)
+        sim = InProcessCell(cell_config, recipes, seed, layers, speedup, ideal_world=ideal, pitch_axis=pitch_axis)
+        sim.start()
+        try:
+            yield sim.plc, sim.twin, sim.ur, sim.devices
+        finally:
+            sim.close()
+        return
+    world = (["--ideal"] if ideal else []) + (["--pitch-axis"] if pitch_axis else [])
+    with simulator("cell", "--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup), *world):
+        controls = SimulatorControl(HOST, PLC_CONTROL_PORT), SimulatorControl(HOST, TWIN_CONTROL_PORT), URControl(HOST)
+        try:
+            yield (*controls, devices_of(cell_config))
+        finally:
+            for control in controls:
+                control.close()
+
+
 def run_pallet(
     seed: int,
     pallet: str,
@@ -186,29 +226,21 @@ def run_pallet(
     keep: Keep | None = None,
     ideal: bool = False,
     pitch_axis: bool = False,
+    in_process: bool = False,
 ) -> PalletRun:
     """Start the twin with this pallet (`ideal`: without commissioning errors; `pitch_axis`: a gripper whose
-    spacing a servo drive sets, which `config` must name) and the controller on `config`; Reset and Start
-    through the PLC simulator; wait for an end state."""
+    spacing a servo drive sets, which `config` must name; `in_process`: the twin's models in this process)
+    and the controller on `config`; Reset and Start through the PLC simulator; wait for an end state."""
     from cell.config import load_cell
     from cell.controller import CellController
-    from cell.devices import devices_of
     from drivers.plc_interface import State
-    from simulators.control import SimulatorControl
-    from simulators.process import simulator, wait_until
-    from simulators.ur.control import URControl
+    from simulators.process import wait_until
 
     started = time.monotonic()
     cell_config = load_cell(config)
-    world = (["--ideal"] if ideal else []) + (["--pitch-axis"] if pitch_axis else [])
-    with simulator("cell", "--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup), *world):
-        plc, twin, robot = (
-            SimulatorControl(HOST, PLC_CONTROL_PORT),
-            SimulatorControl(HOST, TWIN_CONTROL_PORT),
-            URControl("127.0.0.1"),
-        )
+    with _twin(cell_config, seed, pallet, speedup, ideal, pitch_axis, in_process) as (plc, twin, robot, devices):
         at_start = twin.request("truth")
-        controller = CellController(cell_config, devices_of(cell_config), keep)
+        controller = CellController(cell_config, devices, keep)
         controller.open()
         try:
             plc.request("command", name="Reset")
@@ -218,12 +250,14 @@ def run_pallet(
                 plc.request("command", name="Start")
                 wait_until(lambda: State(plc.state()["cell"]["state"]).name in END_STATES, timeout_s, "an end state")
             end_state = State(plc.state()["cell"]["state"]).name
-            realtime = realtime_figures(robot.timing(), plc.state()["cell_heartbeat"], controller.camera.statistics())
+            realtime = (  # the in-process tier has no wires whose timing to judge
+                {}
+                if in_process
+                else realtime_figures(robot.timing(), plc.state()["cell_heartbeat"], controller.camera.statistics())
+            )
         finally:
             controller.close()
         at_end, moves = twin.request("truth"), robot.moves()
-        for control in (plc, twin, robot):
-            control.close()
     return PalletRun(
         seed,
         pallet,

@@ -183,23 +183,28 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, {memory_kb / 1024**2:.0f} GiB, Python {platform.python_version()}"
 
 
-def commit() -> str:
+def commit(out: Path = DOCUMENT) -> str:
+    """The commit the benches run on, and whether tracked files differ from it (the document being
+    written, `out`, aside: it changes with every section)."""
     head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
     dirty = subprocess.run(
-        ["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True, text=True
+        ["git", "status", "--porcelain", "--untracked-files=no", "--", ".", f":(exclude){out.resolve()}"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
     )
     name = head.stdout.strip() or "unknown (not a git checkout)"
     return name + (" with uncommitted changes" if dirty.stdout.strip() else "")
 
 
-def document(parts: list[tuple[Section, str, float]], quick: bool) -> str:
+def document(parts: list[tuple[Section, str, float]], quick: bool, out: Path = DOCUMENT) -> str:
     """docs/benchmarks.md: the header (commit, machine, date), then every section as its bench printed it."""
     lines = [
         "# Benchmarks",
         "",
         "Written by `wicket-cell bench all`"
         + (" --quick (a smoke run: too few samples to judge by)" if quick else "")
-        + f" on commit {commit()}, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, on {machine()}.",
+        + f" on commit {commit(out)}, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, on {machine()}.",
         "Every table and verdict below is what the bench printed; rerun the command above a section to check it.",
         "The benches' seeds are kept out of the tests' (tests/test_bench_seeds.py). Earlier runs, kept for the",
         "record: docs/benchmark-history.md.",
@@ -234,7 +239,7 @@ def main(argv: list[str], prog: str) -> int:
         started = time.monotonic()
         text = section.run(args.quick)
         parts.append((section, text, time.monotonic() - started))
-        args.out.write_text(document(parts, args.quick))  # what is done so far survives a failure later
+        args.out.write_text(document(parts, args.quick, args.out))  # what is done so far survives a failure later
         print(f"bench {section.name}: {(time.monotonic() - started) / 60:.1f} min", flush=True)
     print(f"wrote {args.out}")
     return 0

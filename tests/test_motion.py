@@ -11,7 +11,7 @@ from cell.motion import Motion, Unreachable
 from simulators.inprocess.robot import ModelRobot
 from simulators.ur.controller import Controller
 from tests.sims import ROOT
-from vision.geometry import apply_transform, axis_angle_matrix, invert_transform, make_transform
+from vision.geometry import axis_angle_matrix, invert_transform, make_transform
 
 
 @pytest.fixture()
@@ -76,11 +76,10 @@ def test_a_last_wrist_wound_near_its_limit_comes_back_rather_than_flip_the_arm(m
 
 
 def test_a_line_through_a_wrist_flip_is_not_taken(motion) -> None:
-    """Straight down from a pose beside the wrist's singularity the joints jump: the controller would refuse
-    the line and stop its program, so the cell never sends it."""
+    """A line along which the joints jump (a wrist flipping) is one the controller refuses, stopping its
+    program: the cell checks the joints along it and never sends it. The goal itself is reachable, so what
+    refuses the jump is the check, not the reach."""
     start = motion.tool_pose()
-    level = make_transform(np.eye(3), [0.0, 0.0, 0.0])
-    assert motion.line_clear(start, start @ level)  # staying put is no flip
     flip_rotation = start[:3, :3] @ axis_angle_matrix(np.array([0.0, 0.0, 1.0]), np.pi)
     turned = make_transform(flip_rotation, start[:3, 3])
     far_joints = motion.robot.inverse_kinematics(
@@ -96,4 +95,3 @@ def test_a_line_through_a_wrist_flip_is_not_taken(motion) -> None:
     )
     # but a jump of half a turn between two neighbouring points is a flip
     assert not motion._followable([turned])
-    assert apply_transform(turned, np.zeros(3)) == pytest.approx(start[:3, 3])

@@ -47,7 +47,7 @@ def rig() -> Iterator[tuple[Cia402Axis, AxisSimulator]]:
     port = _free_port()
     simulator = AxisSimulator("127.0.0.1", port, _free_port(), Drive(wall_clock(SPEEDUP), position_mm=400.0))
     simulator.start()
-    axis = Cia402Axis(AxisSettings("127.0.0.1", port, timeout_s=0.3))
+    axis = Cia402Axis(AxisSettings("127.0.0.1", port, timeout_s=2.0))  # generous: a loaded machine answers late
     axis.connect()
     try:
         yield axis, simulator

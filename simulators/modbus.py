@@ -6,17 +6,16 @@ from __future__ import annotations
 
 import asyncio
 import threading
-from collections.abc import Callable, Coroutine
+from collections.abc import Callable
 
 from pymodbus.constants import ExcCodes
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 WRITE_CODES = frozenset({6, 16, 22, 23})
-# (function code, start, address, count, the registers to fill, the values written) -> an exception or None
-Access = Callable[
-    [int, int, int, int, list[int], "list[int] | list[bool] | None"], Coroutine[None, None, "ExcCodes | None"]
-]
+# a request's effect on the device: (the address from the device's first register, the values written or
+# None for a read) -> the exception to answer, or None
+Answer = Callable[[int, "list[int] | None"], "ExcCodes | None"]
 
 
 class ModbusServer:
@@ -26,12 +25,15 @@ class ModbusServer:
         device_id: int,
         base: int,
         count: int,
-        access: Access,
+        answer: Answer,
+        image: Callable[[], list[int]],
         wire: Callable[[bool, bytes], bytes],
         name: str,
     ) -> None:
+        """`answer` acts on each request, `image` gives the registers every answer is read from, `wire`
+        sees every packet (where faults act on the bytes)."""
         self.address, self.device_id, self.base, self.count = address, device_id, base, count
-        self._access, self._wire = access, wire
+        self._answer, self._image, self._wire = answer, image, wire
         self.server: ModbusTcpServer | None = None
         self._loop = asyncio.new_event_loop()
         self._ready = threading.Event()
@@ -61,6 +63,22 @@ class ModbusServer:
         self._loop.run_until_complete(self._listen())
         self._ready.set()
         self._loop.run_forever()
+
+    async def _access(
+        self,
+        function_code: int,
+        start: int,
+        address: int,
+        count: int,
+        registers: list[int],
+        values: list[int] | list[bool] | None,
+    ) -> ExcCodes | None:
+        """pymodbus's hook for every request: the device acts on it, then the registers are its image."""
+        written = [int(v) for v in values] if function_code in WRITE_CODES and values is not None else None
+        refusal = self._answer(address - self.base, written)
+        if refusal is None:
+            registers[: self.count] = self._image()
+        return refusal
 
     async def _listen(self) -> None:
         """pymodbus builds its server inside a running event loop: this thread's."""

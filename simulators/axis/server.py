@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 from pymodbus.constants import ExcCodes
@@ -16,7 +17,7 @@ from pymodbus.constants import ExcCodes
 from drivers.axis_interface import REGISTER_COUNT, WRITABLE, ErrorCode
 from simulators.axis.drive import Drive
 from simulators.control import ControlServer
-from simulators.modbus import WRITE_CODES, ModbusServer
+from simulators.modbus import ModbusServer
 
 DEVICE_ID = 1
 DEFAULT_PORT, DEFAULT_CONTROL_PORT = 1502, 5700
@@ -25,25 +26,18 @@ DEFAULT_PORT, DEFAULT_CONTROL_PORT = 1502, 5700
 class AxisSimulator:
     def __init__(self, host: str, port: int, control_port: int, drive: Drive) -> None:
         self.drive = drive
-        self.modbus = ModbusServer((host, port), DEVICE_ID, 0, REGISTER_COUNT, self._access, self._wire, "axis-modbus")
+        self.modbus = ModbusServer(
+            (host, port),
+            DEVICE_ID,
+            0,
+            REGISTER_COUNT,
+            partial(answer, drive),
+            drive.registers,
+            self._wire,
+            "axis-modbus",
+        )
         self.answers = AxisControl(drive)
         self.control = ControlServer((host, control_port), self.answers.handle)
-
-    async def _access(
-        self,
-        function_code: int,
-        start: int,
-        address: int,
-        count: int,
-        registers: list[int],
-        values: list[int] | list[bool] | None,
-    ) -> ExcCodes | None:
-        written = [int(v) for v in values] if function_code in WRITE_CODES and values is not None else None
-        refusal = answer(self.drive, address, written)
-        if refusal is not None:
-            return refusal
-        registers[:REGISTER_COUNT] = self.drive.registers()
-        return None
 
     def _wire(self, sending: bool, packet: bytes) -> bytes:
         return b"" if sending and self.drive.faults.silent else packet

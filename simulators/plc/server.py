@@ -15,7 +15,7 @@ from typing import Any
 from pymodbus.constants import ExcCodes
 
 from simulators.control import ControlServer
-from simulators.modbus import WRITE_CODES, ModbusServer
+from simulators.modbus import ModbusServer
 from simulators.plc.program import IMAGE_SIZE, PlcProgram
 
 DEVICE_ID = 1
@@ -25,29 +25,21 @@ class PlcSimulator:
     def __init__(self, host: str, port: int, control_port: int, program: PlcProgram, base: int = 0) -> None:
         self.program = program
         self.base = base
-        self.modbus = ModbusServer((host, port), DEVICE_ID, base, IMAGE_SIZE, self._access, self._wire, "plc-modbus")
+        self.modbus = ModbusServer(
+            (host, port), DEVICE_ID, base, IMAGE_SIZE, self._answer, self._image, self._wire, "plc-modbus"
+        )
         self.answers = PlcControl(program, self.modbus.drop_connections)
         self.control = ControlServer((host, control_port), self.answers.handle)
 
     # ------------------------------------------------------------------ Modbus
-    async def _access(
-        self,
-        function_code: int,
-        start: int,
-        address: int,
-        count: int,
-        registers: list[int],
-        values: list[int] | list[bool] | None,
-    ) -> ExcCodes | None:
-        """Every request passes here: faults first, then the program's image in and out."""
-        program = self.program
-        written = [int(v) for v in values] if function_code in WRITE_CODES and values is not None else None
-        refusal = program.answer(address - self.base, written)
-        if refusal is not None:
-            return ExcCodes(refusal.value)
-        with program.lock:
-            registers[:IMAGE_SIZE] = program.image
-        return None
+    def _answer(self, offset: int, written: list[int] | None) -> ExcCodes | None:
+        """Every request passes here: faults first, then the program's image in (and out, by `_image`)."""
+        refusal = self.program.answer(offset, written)
+        return None if refusal is None else ExcCodes(refusal.value)
+
+    def _image(self) -> list[int]:
+        with self.program.lock:
+            return list(self.program.image)
 
     def _wire(self, sending: bool, packet: bytes) -> bytes:
         faults = self.program.faults

@@ -87,8 +87,8 @@ def test_a_jammed_carriage_is_a_following_error_fault_and_reset_recovers(rig) ->
     axis.enable()
     axis.home()
     simulator.answers.handle({"cmd": "fault", "name": "jam"})
-    axis.start_move(500.0)
-    with pytest.raises(AxisFault, match="0x8611") as raised:
+    with pytest.raises(AxisFault, match="0x8611") as raised:  # a slow poll may see it already while starting
+        axis.start_move(500.0)
         axis.wait_until_there(500.0)
     assert raised.value.code == ErrorCode.FOLLOWING_ERROR
     assert axis.status().state in (DriveState.FAULT_REACTION_ACTIVE, DriveState.FAULT)  # braked, power stage off

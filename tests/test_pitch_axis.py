@@ -42,10 +42,30 @@ def _free_port() -> int:
         return int(probe.getsockname()[1])
 
 
+class HeldClock:
+    """The drive's clock at SPEEDUP that a test can hold still, so that a move cannot end behind its back."""
+
+    def __init__(self) -> None:
+        self._wall = wall_clock(SPEEDUP)
+        self._held_at: float | None = None
+        self._lost_s = 0.0
+
+    def __call__(self) -> float:
+        return self._held_at if self._held_at is not None else self._wall() - self._lost_s
+
+    def hold(self) -> None:
+        self._held_at = self()
+
+    def go_on(self) -> None:
+        assert self._held_at is not None
+        self._lost_s = self._wall() - self._held_at
+        self._held_at = None
+
+
 @pytest.fixture()
 def rig() -> Iterator[tuple[Cia402Axis, AxisSimulator]]:
     port = _free_port()
-    simulator = AxisSimulator("127.0.0.1", port, _free_port(), Drive(wall_clock(SPEEDUP), position_mm=400.0))
+    simulator = AxisSimulator("127.0.0.1", port, _free_port(), Drive(HeldClock(), position_mm=400.0))
     simulator.start()
     axis = Cia402Axis(AxisSettings("127.0.0.1", port, timeout_s=2.0))  # generous: a loaded machine answers late
     axis.connect()
@@ -67,8 +87,11 @@ def test_enabled_homed_and_moved_the_axis_stands_where_it_was_sent(rig) -> None:
     axis.home()
     assert axis.status().position_mm == pytest.approx(TRAVEL_MM[0], abs=0.01)
     assert simulator.drive.true_mm() == pytest.approx(TRAVEL_MM[0], abs=0.01)
+    clock = simulator.drive.clock
+    clock.hold()
     axis.start_move(612.5)
     assert axis.status().moving  # it returns once the set-point is taken: the arm moves meanwhile
+    clock.go_on()
     assert axis.wait_until_there(612.5) == pytest.approx(612.5, abs=0.01)
     assert simulator.drive.true_mm() == pytest.approx(612.5, abs=0.01)
 

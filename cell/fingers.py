@@ -1,6 +1,7 @@
 """Where the gripper's fingers stand: fixed, at each wicket type's spacing (a gripper set up for the type
 at changeover), or set for each grip by a pitch axis (docs/pitch-axis.md), which moves while the arm
-does. The tool's body the motion keeps off the walls is as wide as the fingers are, or will be."""
+does. The motion keeps the fingers off the walls wherever they may stand: at their spacing, or anywhere
+between where the axis was and where it goes while it moves."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from drivers.pitch_axis import PitchAxis
 from vision.recipes import Recipe
 
 log = structlog.get_logger("cell.fingers")
+ARRIVED_MM = 0.5  # the axis at rest this near its goal has got there (it stops on its set-point to 0.01 mm)
 
 
 class Fingers:
@@ -19,6 +21,7 @@ class Fingers:
         self.motion = motion
         self.axis = axis
         self.travel_mm = travel_mm
+        self._goal_mm: float | None = None  # where the axis was last sent
 
     def ready(self) -> None:
         """At Reset: the axis enabled (a fault acknowledged: Reset is the operator's), and homed once."""
@@ -30,6 +33,8 @@ class Fingers:
             self.axis.enable()
         if not self.axis.homed:
             self.axis.home()
+        here = self.axis.status().position_mm
+        self.motion.finger_span_mm = (here, here)
 
     def planned(self, recipe: Recipe) -> float | tuple[float, float]:
         """What a grip may plan with: the type's fixed spacing, or the axis' travel."""
@@ -41,7 +46,7 @@ class Fingers:
         """Before the close-ups of a wicket: the fingers at its type's spacing (fixed fingers are there)."""
         spacing = recipe.finger_spacing_mm or recipe.pin_spacing_mm
         if self.axis is None:
-            self.motion.finger_spacing_mm = spacing
+            self.motion.finger_span_mm = (spacing, spacing)
         else:
             self.start(spacing)
 
@@ -55,16 +60,27 @@ class Fingers:
         return min(max(grip_mm + recipe.pin_spacing_mm - tops_apart_mm, low), high)
 
     def start(self, spacing_mm: float) -> None:
-        """Send the axis to this spacing; until it stands there the body is as wide as either spacing."""
+        """Send the axis to this spacing; until it stands there the fingers may be anywhere on the way."""
         if self.axis is None:
             return
+        narrow, wide = self.motion.finger_span_mm
         self.axis.start_move(spacing_mm)
+        self._goal_mm = spacing_mm
         log.info("fingers_moving", to_mm=round(spacing_mm, 1))
-        self.motion.finger_spacing_mm = max(self.motion.finger_spacing_mm, spacing_mm)
+        self.motion.finger_span_mm = (min(narrow, spacing_mm), max(wide, spacing_mm))
 
     def settle(self, spacing_mm: float) -> None:
         """Wait until the axis stands at this spacing (before the fingers reach the pins or the holders)."""
         if self.axis is None:
             return
         self.axis.wait_until_there(spacing_mm)
-        self.motion.finger_spacing_mm = spacing_mm
+        self.motion.finger_span_mm = (spacing_mm, spacing_mm)
+
+    def look(self) -> None:
+        """Before a pose is planned: an axis that has got where it was sent narrows the span to its spacing
+        again (one read of the drive), so that a move long done does not keep the tool from poses near a wall."""
+        if self.axis is None or self._goal_mm is None or self.motion.finger_span_mm == (self._goal_mm, self._goal_mm):
+            return
+        status = self.axis.status()
+        if not status.moving and abs(status.position_mm - self._goal_mm) <= ARRIVED_MM:
+            self.motion.finger_span_mm = (self._goal_mm, self._goal_mm)

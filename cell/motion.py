@@ -48,10 +48,10 @@ class Motion:
         self.robot = robot
         self.T_flange_tcp = np.asarray(config.file.gripper.T_flange_tcp, dtype=float)
         self.T_pallet_base = invert_transform(config.T_base_pallet)
-        # the fingers are set for the wicket type the cell works; before it knows one, for the widest
-        self.finger_spacing_mm = max(
-            (r.finger_spacing_mm or r.pin_spacing_mm for r in config.recipes.recipes), default=0.0
-        )
+        # Where the fingers may stand, from narrowest to widest: one spacing at rest, the span of a move
+        # while the pitch axis makes it; before the cell knows the type, any type's.
+        spacings = [r.finger_spacing_mm or r.pin_spacing_mm for r in config.recipes.recipes] or [0.0]
+        self.finger_span_mm = (min(spacings), max(spacings))
 
     def tool_pose(self) -> Array:
         """Where the tool is now, pallet frame."""
@@ -128,7 +128,7 @@ class Motion:
         start, joints = self.robot.joints(), self.joints_for(T_base_flange)
         # checked often enough that the tool's far end (the outer finger, or the housing out on the arm)
         # moves no more than PATH_STEP_MM between two checks
-        lever_mm = self.finger_spacing_mm / 2 + PATH_LEVER_MM
+        lever_mm = self.finger_span_mm[1] / 2 + PATH_LEVER_MM
         checks = max(PATH_CHECKS, int(np.ceil(float(np.max(np.abs(joints - start))) * lever_mm / PATH_STEP_MM)))
         clear = all(
             self.off_walls(
@@ -204,7 +204,7 @@ class Motion:
         tool = invert_transform(self.T_flange_tcp)
         F_from, F_to = T_from @ tool, T_to @ tool
         turn = rotation_vector(F_from[:3, :3].T @ F_to[:3, :3])
-        lever_mm = self.finger_spacing_mm / 2 + PATH_LEVER_MM
+        lever_mm = self.finger_span_mm[1] / 2 + PATH_LEVER_MM
         span = max(float(np.linalg.norm(turn)) * lever_mm, float(np.linalg.norm(F_to[:3, 3] - F_from[:3, 3])))
         checks = max(PATH_CHECKS, int(np.ceil(span / PATH_STEP_MM)))
         along = []
@@ -228,34 +228,46 @@ class Motion:
         return True
 
     def off_walls(self, T_pallet_tcp: Array) -> bool:
-        """Every part of the tool (housing, camera, both fingers at their spacing) inside the walls or above
-        them, by its own half width and the margin."""
+        """Every part of the tool (housing, camera, both fingers anywhere in their span) inside the walls or
+        above them, by its own half width and the margin. Each part is checked at points at most the
+        margin apart: a tilted finger can cross a wall's top edge between its root above the wall and
+        its tip inside it, and a tilted pair's wider spacing is no cover for its narrower one (the outer
+        finger rises over the wall that the inner one meets)."""
         pallet, g = self.config.file.pallet, self.config.file.gripper
         flange = T_pallet_tcp @ invert_transform(self.T_flange_tcp)
-        half = self.finger_spacing_mm / 2
         root = float(self.T_flange_tcp[2, 3]) - g.finger_root_mm  # the fingers' root above the TCP, tool z
+        narrow, wide = (spacing / 2 for spacing in self.finger_span_mm)
+        camera = self.config.T_tool_camera[:3, 3]
         parts = [
-            (flange[:3, 3], g.housing_radius_mm),
-            (apply_transform(flange, [0.0, 0.0, g.finger_root_mm]), g.housing_radius_mm),
-            (apply_transform(flange, self.config.T_tool_camera[:3, 3]), g.camera_radius_mm),
+            (_sampled(flange, [0.0, 0.0, 0.0], [0.0, 0.0, g.finger_root_mm]), g.housing_radius_mm),
+            (apply_transform(flange, np.array([camera])), g.camera_radius_mm),
             *(
-                (apply_transform(T_pallet_tcp, [sign * half, 0.0, z]), g.finger_radius_mm)
+                (_sampled(T_pallet_tcp, [sign * narrow, 0.0, -root], [sign * wide, 0.0, 0.0]), g.finger_radius_mm)
                 for sign in (1.0, -1.0)
-                for z in (0.0, -root)
             ),
         ]
         x, y = pallet.inner_mm
-        return all(
-            p[2] > pallet.wall_height_mm + r + WALL_MARGIN_MM
-            or (
-                r + WALL_MARGIN_MM < p[0] < x - r - WALL_MARGIN_MM
-                and r + WALL_MARGIN_MM < p[1] < y - r - WALL_MARGIN_MM
+        for points, radius in parts:
+            keep = radius + WALL_MARGIN_MM
+            above = points[:, 2] > pallet.wall_height_mm + keep
+            inside = (
+                (keep < points[:, 0]) & (points[:, 0] < x - keep) & (keep < points[:, 1]) & (points[:, 1] < y - keep)
             )
-            for p, r in parts
-        )
+            if not np.all(above | inside):
+                return False
+        return True
 
     def _away(self) -> bool:
         """Whether the flange is outside the pallet's walls (over the conveyor, or beside the cell)."""
         x, y, _ = apply_transform(self.T_pallet_base @ self.robot.tcp_pose(), np.zeros(3))
         inner_x, inner_y = self.config.file.pallet.inner_mm
         return not (0.0 <= x <= inner_x and 0.0 <= y <= inner_y)
+
+
+def _sampled(T: Array, low: list[float], high: list[float]) -> Array:
+    """Points of the box from `low` to `high` (a segment where they differ in one coordinate, a rectangle
+    in two) in frame T, at most WALL_MARGIN_MM apart along each edge."""
+    low_, high_ = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+    axes = [np.linspace(a, b, int(np.ceil(abs(b - a) / WALL_MARGIN_MM)) + 1) for a, b in zip(low_, high_, strict=True)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    return apply_transform(T, grid)

@@ -95,3 +95,34 @@ def test_a_line_through_a_wrist_flip_is_not_taken(motion) -> None:
     )
     # but a jump of half a turn between two neighbouring points is a flip
     assert not motion._followable([turned])
+
+
+def _tool(x_axis: list[float], z_axis: list[float], tcp_mm: list[float]) -> np.ndarray:
+    x, z = np.asarray(x_axis, dtype=float), np.asarray(z_axis, dtype=float)
+    return make_transform(np.column_stack([x, np.cross(z, x), z]), np.asarray(tcp_mm, dtype=float))
+
+
+def test_a_finger_crossing_a_walls_top_edge_between_its_root_and_tip_is_not_off_the_walls(motion) -> None:
+    """The tool leaning out over the x = max wall (1130 mm inside, 250 mm high): finger 1's tip is inside
+    the wall below its top and its root is above the wall outside it, both allowed; between them the
+    finger goes through the wall's top edge."""
+    b = np.radians(40.0)
+    x_axis, z_axis = [np.cos(b), 0.0, -np.sin(b)], [-np.sin(b), 0.0, -np.cos(b)]
+    motion.finger_span_mm = (100.0, 100.0)
+    leaning = _tool(x_axis, z_axis, [1061.7, 365.0, 272.1])  # finger 1's tip at (1100, 365, 240)
+    assert not motion.off_walls(leaning)
+    inward = _tool(x_axis, z_axis, [1031.7, 365.0, 272.1])  # 30 mm further in: the whole finger clears the edge
+    assert motion.off_walls(inward)
+
+
+def test_a_wider_spacing_is_no_cover_for_a_narrower_one_while_the_axis_moves(motion) -> None:
+    """A tool tilted about y near the x = max wall: at 640 mm finger 1 stands high over the wall, at 190 mm
+    it is inside it below its top. While the axis moves between the two, it may be at either."""
+    a = np.radians(18.0)
+    tilted = _tool([np.cos(a), 0.0, np.sin(a)], [np.sin(a), 0.0, -np.cos(a)], [1032.0, 365.0, 233.0])
+    motion.finger_span_mm = (640.0, 640.0)
+    assert motion.off_walls(tilted)
+    motion.finger_span_mm = (190.0, 190.0)
+    assert not motion.off_walls(tilted)
+    motion.finger_span_mm = (190.0, 640.0)
+    assert not motion.off_walls(tilted)

@@ -155,7 +155,7 @@ def test_a_silent_drive_is_a_timeout_and_its_own_objects_are_not_written(rig) ->
 
 def test_reset_enables_the_axis_acknowledges_its_fault_and_homes_it_only_when_it_lost_its_position(rig) -> None:
     axis, simulator = rig
-    motion = SimpleNamespace(finger_spacing_mm=640.0)
+    motion = SimpleNamespace(finger_span_mm=(120.0, 640.0))
     fingers = Fingers(motion, axis, (100.0, 700.0))  # type: ignore[arg-type]  # Fingers.ready moves no arm
     fingers.ready()
     assert axis.homed and axis.status().state == DriveState.OPERATION_ENABLED

@@ -69,6 +69,11 @@ class DiskFull(JournalError):
         super().__init__(message)
 
 
+class WicketsLeft(CellError):
+    """The pallet ended with wickets on it the cell could not take: not a fault (the cell is Complete), an
+    operator's task, shown as an alarm until the next Reset; `wicket-cell journal left` lists them."""
+
+
 ALARM_CODES: dict[type[Exception], int] = {
     CellError: 1,
     ConfigError: 10,
@@ -93,6 +98,7 @@ ALARM_CODES: dict[type[Exception], int] = {
     ConveyorNotReady: 61,
     PalletGone: 62,
     JournalError: 70,
+    WicketsLeft: 80,
 }
 
 EXPECTED_ERRORS: tuple[type[Exception], ...] = (*ALARM_CODES, OpticsError)

@@ -4,8 +4,11 @@ Reset recovers the arm if it needs it, sets the camera up, checks the calibratio
 marker (refusing Production when it is off) and starts a new pallet. Execute runs the cycle over
 it: passes of overview shots, layer by layer from the top, each wicket topmost first, until a pass
 delivers nothing and no lower layer came into view, or the pass worked the bottom layer (the
-pallet is empty of what a gripper pose can take): Completing, then Complete. Maintenance picks one
-wicket per Start; Manual moves nothing.
+pallet is empty of what a gripper pose can take): Completing, then Complete. A pallet that ends
+with wickets the cell skipped tells the PLC so (pallet_status 4 and their count in wickets_left)
+and shows alarm 80 until the next Reset; each one's reason is in its result, and its last capture
+is kept (docs/controller.md, "Wickets left on a pallet"). Maintenance picks one wicket per Start;
+Manual moves nothing.
 Before the tool enters the pallet zone or the conveyor, the line is asked (pallet_present,
 conveyor_ready) and the zone bits are cleared; once out, they are set again, and a released wicket
 steps placed_seq on. A line that stays not ready suspends the cell, which unsuspends by itself
@@ -27,16 +30,24 @@ from collections.abc import Callable
 import numpy as np
 import structlog
 
-from cell.alarms import ConveyorNotReady, DiskFull, JournalError, LineNotReady, PalletGone, WicketInGripper
+from cell.alarms import (
+    ConveyorNotReady,
+    DiskFull,
+    JournalError,
+    LineNotReady,
+    PalletGone,
+    WicketInGripper,
+    WicketsLeft,
+)
 from cell.calibration import ReferenceCheck, check_reference
 from cell.captures import Keep, Shot, configure_camera
 from cell.config import CellConfig, ConveyorNotReadyPolicy, UnsuspendPolicy
 from cell.devices import Devices
 from cell.images import ImageFolder
-from cell.journal import Journal, OpenPallet, PickPhase
+from cell.journal import Journal, OpenPallet, PickPhase, pick_result
 from cell.packml import UnitController, Work, feed_from_plc
 from cell.pick import PickCycle
-from cell.results import DELIVERED, OutcomeKind, PickResult, failed
+from cell.results import DELIVERED, OutcomeKind, PickResult, failed, left_behind
 from drivers.errors import DeviceTimeout
 from drivers.plc import PlcLink
 from drivers.plc_interface import (
@@ -177,6 +188,8 @@ class CellController:
         self.reference: ReferenceCheck | None = None  # the last calibration check
         self._surface_mm: float | None = None  # top of the layer being worked, pallet frame
         self._settled: list = []  # markers of wickets skipped on this pallet: not measured again
+        self._pallet_results: list[PickResult] = []  # this pallet's, from its Reset on: what it leaves on it
+        self._shots: dict[str, Shot] = {}  # this pass's overview shots and this pick's: a skip's last is saved
         self._stop = threading.Event()
         self._feeder = threading.Thread(target=feed_from_plc, args=(self.plc, self.unit, self._stop), daemon=True)
 
@@ -244,6 +257,8 @@ class CellController:
     def _resume(self, open_pallet: OpenPallet) -> None:
         self._pallet_id = open_pallet.id
         self._settled = [np.asarray(m, dtype=float) for m in open_pallet.settled_markers_mm]
+        if self.journal is not None:
+            self._pallet_results = [pick_result(row) for row in self.journal.ended_picks(open_pallet.id)]
         log.info("pallet_resumed", pallet=open_pallet.id, plc_seq=open_pallet.plc_seq, settled=len(self._settled))
 
     def close(self) -> None:
@@ -264,7 +279,8 @@ class CellController:
             raise _unknown_in_gripper(held)
         self.cycle = self._new_cycle()
         self.cycle.carrying = carried
-        self._surface_mm, self._settled = None, []
+        self._surface_mm, self._settled, self._pallet_results = None, [], []
+        self.plc.set_status(wickets_left=0)
         if self.journal is not None:
             self._start_pallet(self.journal)
         if self.unit.mode == Mode.MANUAL:
@@ -307,6 +323,7 @@ class CellController:
         one = self.unit.mode == Mode.MAINTENANCE
         while not leaving.is_set():
             surface = self._surface_mm if self._surface_mm is not None else self.config.file.pallet.wall_height_mm
+            self._shots = {}
             overview = self.cycle.overview(surface, self._settled)
             for skipped in overview.skipped:
                 self._journal_pick(skipped.recipe, skipped.marker_mm, self._record(skipped))
@@ -316,8 +333,11 @@ class CellController:
                 if leaving.is_set():
                     return
                 pick = self._journal_pick(found.recipe.name, found.marker_mm.tolist())
+                self._shots = {name: shot for name, shot in self._shots.items() if name == found.shot}
                 try:
-                    result = self._record(self.cycle.pick(found))
+                    result = self.cycle.pick(found)
+                    result.last_shot = next(reversed(self._shots), None)  # its last close-up, or the shot that found it
+                    result = self._record(result)
                 except Exception as error:  # the cell holds, suspends or aborts (an unexpected failure holds it too)
                     if self.cycle.carrying is not None:  # taken, not yet hung: its pick ends when it is
                         self._carried_pick = pick
@@ -339,9 +359,25 @@ class CellController:
             if (not delivered and not new_layer) or self._bottom_layer(overview.surface_z_mm):
                 break
         if not leaving.is_set():
-            self.plc.set_status(pallet_status=int(PalletStatus.COMPLETE))
-            if self.journal is not None and self._pallet_id is not None:
-                self.journal.pallet_ended(self._pallet_id, "complete")
+            self._pallet_done()
+
+    def _pallet_done(self) -> None:
+        """The pallet ended: empty, or with the wickets the cell skipped on it, told to the PLC and the operator."""
+        left = left_behind(self._pallet_results)
+        self.plc.set_status(
+            pallet_status=int(PalletStatus.COMPLETE_WICKETS_LEFT if left else PalletStatus.COMPLETE_EMPTY),
+            wickets_left=len(left),
+        )
+        if left:
+            log.warning("wickets_left", count=len(left), reasons=[str(r.outcome) for r in left])
+            self.unit.advise(
+                WicketsLeft(
+                    f"{len(left)} wicket(s) left on the pallet: take them off (`wicket-cell journal left` lists each "
+                    "with its reason and last capture)"
+                )
+            )
+        if self.journal is not None and self._pallet_id is not None:
+            self.journal.pallet_ended(self._pallet_id, "complete", len(left))
 
     # ------------------------------------------------------------------ the journal
     def _journal_state(self, state: State, mode: Mode, alarm: int) -> None:
@@ -380,6 +416,7 @@ class CellController:
                 wicket_id=self._wicket_id,
                 image=image,
             )
+        self._shots[shot.name] = shot
         if unsaved is not None:
             raise unsaved
         if self.keep is not None:
@@ -415,7 +452,19 @@ class CellController:
                 result.captures,
                 result.grip_mm,
                 outcome.reason if outcome.kind == OutcomeKind.FAILED else None,
+                self._saved_last_shot(result) if outcome.kind == OutcomeKind.SKIPPED else None,
             )
+
+    def _saved_last_shot(self, result: PickResult) -> str | None:
+        """A skipped wicket's last capture saved for the person who takes it off (None when it cannot be)."""
+        shot = self._shots.get(result.last_shot or "")
+        if shot is None or self.images is None or (self.journal is not None and self.journal.on_reserve):
+            return None
+        try:
+            return self.images.save(shot.name, shot.annotate())
+        except JournalError as error:  # the skip is recorded all the same
+            log.warning("left_image_not_saved", shot=shot.name, error=str(error))
+            return None
 
     def _bottom_layer(self, surface_z_mm: float | None) -> bool:
         """Whether the pass just done worked the bottom layer (nothing lies under it to uncover)."""
@@ -434,6 +483,8 @@ class CellController:
             )
         elif result.outcome is not None and result.outcome.kind == OutcomeKind.SKIPPED:  # not measured again here
             self._settled.append(np.asarray(result.marker_mm))
+        if result.outcome is not None:
+            self._pallet_results.append(result)
         return result
 
     def _until_line_ready(self, leaving: threading.Event) -> None:

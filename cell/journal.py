@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from cell.alarms import DiskFull, JournalError
+from cell.results import Outcome, PickResult
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS pallets (
@@ -59,6 +60,8 @@ CREATE INDEX IF NOT EXISTS wickets_by_pallet ON wickets(pallet_id);
 """
 ADDED_COLUMNS = (
     ("picks", "placed_seq", "INTEGER"),
+    ("picks", "image", "TEXT"),  # a skipped wicket's last capture, as a PNG in the images folder
+    ("pallets", "wickets_left", "INTEGER"),
 )  # (table, column, type) added to the schema since its first version
 
 
@@ -242,9 +245,11 @@ class Journal:
     def pallet_started(self, plc_seq: int) -> int:
         return self._insert("pallets", plc_seq=plc_seq, started_s=time.time())
 
-    def pallet_ended(self, pallet_id: int, status: str) -> None:
+    def pallet_ended(self, pallet_id: int, status: str, wickets_left: int | None = None) -> None:
         self._record(
-            "UPDATE pallets SET ended_s = ?, status = ? WHERE id = ?", (time.time(), status, pallet_id), keep=True
+            "UPDATE pallets SET ended_s = ?, status = ?, wickets_left = ? WHERE id = ?",
+            (time.time(), status, wickets_left, pallet_id),
+            keep=True,
         )
 
     def wicket_found(self, pallet_id: int, recipe: str, marker_mm: Sequence[float]) -> int:
@@ -318,10 +323,12 @@ class Journal:
         captures: int,
         grip_mm: Sequence[float] | None = None,
         error: str | None = None,
+        image: str | None = None,
     ) -> None:
+        """`image`: a skipped wicket's last capture, saved (its path in the images folder)."""
         self._record(
             "UPDATE picks SET ended_s = ?, outcome = ?, cycle_s = ?, captures = ?, grip_mm = COALESCE(?, grip_mm), "
-            "error = ? WHERE id = ?",
+            "error = ?, image = ? WHERE id = ?",
             (
                 time.time(),
                 outcome,
@@ -329,6 +336,7 @@ class Journal:
                 captures,
                 None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
                 error,
+                image,
                 pick_id,
             ),
             keep=True,
@@ -376,6 +384,17 @@ class Journal:
             for key in ("marker_mm", "grip_mm"):
                 under_way[key] = None if under_way[key] is None else json.loads(under_way[key])
         return OpenPallet(int(row["id"]), int(row["plc_seq"]), settled, under_way)
+
+    def ended_picks(self, pallet_id: int) -> list[dict[str, Any]]:
+        """A pallet's ended picks in the order they ended, each with its wicket's recipe and marker."""
+        with self._lock:
+            rows = self._db.execute(
+                "SELECT p.id, p.pallet_id, p.wicket_id, w.recipe, w.marker_mm, p.outcome, p.captures, p.image, "
+                "p.ended_s FROM picks p JOIN wickets w ON w.id = p.wicket_id "
+                "WHERE p.pallet_id = ? AND p.ended_s IS NOT NULL ORDER BY p.ended_s, p.id",
+                (pallet_id,),
+            ).fetchall()
+        return [{**dict(r), "marker_mm": json.loads(r["marker_mm"])} for r in rows]
 
     def rows(
         self,
@@ -460,3 +479,8 @@ def _disk_full(error: JournalError) -> bool:
 
 def _like_prefix(text: str) -> str:
     return text.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
+
+
+def pick_result(row: dict[str, Any]) -> PickResult:
+    """An ended pick of `Journal.ended_picks` as the cell's result."""
+    return PickResult(row["recipe"], Outcome.parse(row["outcome"]), row["captures"] or 0, marker_mm=row["marker_mm"])

@@ -15,7 +15,7 @@ import structlog
 
 from cell.captures import CaptureStation, Shot, ShotKind
 from cell.config import CellConfig, MarkerUnreadablePolicy, PinNotFoundPolicy
-from cell.results import PickResult, skipped
+from cell.results import SAME_WICKET_MM, PickResult, skipped
 from cell.zones import PalletZone
 from vision.annotate import draw_search
 from vision.errors import MarkerUnreadable, PinNotFound
@@ -24,7 +24,6 @@ from vision.recipes import Recipe
 from vision.wickets import IncompleteWicket, find_wickets, search_regions
 
 log = structlog.get_logger("cell.overview")
-SAME_WICKET_MM = 40.0  # markers closer than this in the pallet frame are one wicket seen twice
 
 
 @dataclass(frozen=True)
@@ -34,6 +33,7 @@ class Found:
     recipe: Recipe
     marker_mm: Array
     pin_tops_mm: tuple[Array, Array]  # at +a, at -a
+    shot: str  # the name of the capture that found it
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,7 @@ class OverviewSearch:
         x, y = self.config.file.pallet.inner_mm
         height = surface_z_mm + self.config.file.capture.first_distance_mm
         found: list[Found] = []
-        incomplete: list[tuple[Array, str, Recipe | None]] = []
+        incomplete: list[tuple[Array, str, Recipe | None, str]] = []  # marker, why, recipe, the shot
         seen: list[Array] = []  # every marker of a wicket, pallet frame
         self.pallet_zone.enter()
         quarters = ((x / 4, y / 4), (3 * x / 4, y / 4), (x / 4, 3 * y / 4), (3 * x / 4, 3 * y / 4))
@@ -93,21 +93,21 @@ class OverviewSearch:
             view = look_at([cx, cy, height], [cx, cy, 0.0])
             self._search(view, f"{ShotKind.OVERVIEW}-{shot + 1}", found, incomplete, seen)
         left: list[PickResult] = []
-        for index, (marker, reason, recipe) in enumerate(incomplete):
+        for index, (marker, reason, recipe, shot_name) in enumerate(incomplete):
             if near([f.marker_mm for f in found] + (settled or []), marker):
                 continue
             if recipe is None:
-                left.append(_skipped("", _unreadable(self.config, marker, reason), marker))
+                left.append(_skipped("", _unreadable(self.config, marker, reason), marker, shot_name))
                 continue
             for reshoot in range(reshoots(self.config)):
                 over = marker + [0.0, 0.0, self.config.file.capture.first_distance_mm]
-                name = f"{ShotKind.OVERVIEW}-reshoot{index + 1}-{reshoot + 1}"
-                self._search(look_at(over, marker), name, found, [], [], marker)
+                shot_name = f"{ShotKind.OVERVIEW}-reshoot{index + 1}-{reshoot + 1}"
+                self._search(look_at(over, marker), shot_name, found, [], [], marker)
                 if near([f.marker_mm for f in found], marker):
                     break
             else:
                 why = pin_not_found(self.config, marker, f"in the overview: {reason}")
-                left.append(_skipped(recipe.name, why, marker))
+                left.append(_skipped(recipe.name, why, marker, shot_name))
         self.pallet_zone.leave()  # the shots are taken above the transit height
         log.info("overview_done", wickets=len(found), skipped=len(left), captures=self.station.captures)
         surface = max((float(m[2]) for m in seen), default=None)
@@ -119,7 +119,7 @@ class OverviewSearch:
         T_pallet_camera: Array,
         name: str,
         found: list[Found],
-        incomplete: list[tuple[Array, str, Recipe | None]],
+        incomplete: list[tuple[Array, str, Recipe | None, str]],
         seen: list[Array],
         wanted: Array | None = None,
     ) -> None:
@@ -131,7 +131,7 @@ class OverviewSearch:
             marker = apply_transform(T_pallet_camera, wicket.marker.center_mm)
             if not near([f.marker_mm for f in found], marker):
                 plus, minus = (apply_transform(T_pallet_camera, p.top_center_mm) for p in wicket.pins)
-                found.append(Found(wicket.recipe, marker, (plus, minus)))
+                found.append(Found(wicket.recipe, marker, (plus, minus), name))
         for item in search.incomplete:
             marker = apply_transform(T_pallet_camera, item.marker.center_mm)
             if (item.marker.dictionary, item.marker.marker_id) == self.reference_key or near(
@@ -142,9 +142,9 @@ class OverviewSearch:
             beyond = self._beyond_the_image(item, recipe) if recipe is not None else None
             if recipe is not None and beyond is not None:  # the close-ups find the pins outside this shot
                 plus, minus = (apply_transform(T_pallet_camera, t) for t in beyond)
-                found.append(Found(recipe, marker, (plus, minus)))
-            elif not near([m for m, _, _ in incomplete], marker):
-                incomplete.append((marker, item.reason, item.marker.recipe))
+                found.append(Found(recipe, marker, (plus, minus), name))
+            elif not near([m for m, _, _, _ in incomplete], marker):
+                incomplete.append((marker, item.reason, item.marker.recipe, name))
         seen.extend(
             apply_transform(T_pallet_camera, m.center_mm)
             for m in search.markers
@@ -179,6 +179,6 @@ class OverviewSearch:
         return tops[0], tops[1]
 
 
-def _skipped(recipe: str, why: str, marker: Array) -> PickResult:
-    """A wicket skipped from the overview, without a move of its own."""
-    return PickResult(recipe, skipped(why), 0, marker_mm=marker.tolist(), ended_s=time.monotonic())
+def _skipped(recipe: str, why: str, marker: Array, shot: str) -> PickResult:
+    """A wicket skipped from the overview, without a move of its own; `shot`: the last that looked at it."""
+    return PickResult(recipe, skipped(why), 0, marker_mm=marker.tolist(), ended_s=time.monotonic(), last_shot=shot)

@@ -196,6 +196,10 @@ class UnitController:
     def post(self, event: Event) -> None:
         self.events.put(event)
 
+    def advise(self, error: CellError) -> None:
+        """Show this alarm to the PLC without a change of state (a Reset clears it)."""
+        self.post(Event("advice", {"error": error}))
+
     def command(self, name: str, seq: int | None) -> None:
         """A PackML command; `seq` None: the cell's own (SIGTERM's Stop), answered to no one."""
         self.post(Event("command", {"name": name.lower(), "seq": seq}))
@@ -218,6 +222,9 @@ class UnitController:
         elif event.kind in ("state_complete", "execute_done"):
             if State[event.detail["state"]] == self.current:  # late news of a state already left is dropped
                 self.trigger(event.kind)
+        elif event.kind == "advice":  # an alarm for a person that leaves the state as it is
+            self.alarm = alarm_code(event.detail["error"])
+            log.warning("packml_advice", alarm=self.alarm, message=str(event.detail["error"]))
         elif event.kind == "fault":
             error, source = event.detail["error"], event.detail.get("state")
             if source is None or State[source] == self.current or isinstance(error, ABORT_ERRORS):

@@ -4,9 +4,14 @@ figures, for the journal, the PLC, the status page and the reports."""
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
+
+import numpy as np
+
+SAME_WICKET_MM = 40.0  # markers closer than this in the pallet frame are one wicket seen twice
 
 
 class OutcomeKind(StrEnum):
@@ -24,6 +29,12 @@ class Outcome:
 
     def __str__(self) -> str:
         return f"{self.kind}: {self.reason}" if self.reason else str(self.kind)
+
+    @classmethod
+    def parse(cls, text: str) -> Outcome:
+        """The outcome as the journal wrote it."""
+        kind, _, reason = text.partition(": ")
+        return cls(OutcomeKind(kind), reason)
 
 
 DELIVERED = Outcome(OutcomeKind.DELIVERED)
@@ -48,7 +59,24 @@ class PickResult:
     started_s: float = field(default_factory=time.monotonic)  # monotonic clock, for the cycle-time account
     ended_s: float = 0.0
     vision_s: float = 0.0
+    last_shot: str | None = None  # the name of the last capture that looked at this wicket (its close-up)
 
     def as_record(self) -> dict[str, Any]:
         """JSON-ready, the outcome as the journal writes it."""
         return {**self.__dict__, "outcome": None if self.outcome is None else str(self.outcome)}
+
+
+def left_behind(results: Iterable[PickResult]) -> list[PickResult]:
+    """The wickets a pallet's results leave on it: each wicket's last result (wickets told apart by their
+    markers), where that was a skip. A failed try is tried again, and a skipped wicket taken later is gone."""
+    last: list[PickResult] = []
+    for result in results:
+        if result.marker_mm is not None:
+            marker = np.asarray(result.marker_mm, dtype=float)
+            last = [
+                r
+                for r in last
+                if r.marker_mm is None or np.linalg.norm(np.asarray(r.marker_mm) - marker) >= SAME_WICKET_MM
+            ]
+        last.append(result)
+    return [r for r in last if r.outcome is not None and r.outcome.kind == OutcomeKind.SKIPPED]

@@ -60,8 +60,9 @@ class CommandResult(IntEnum):
 class PalletStatus(IntEnum):
     NONE = 0
     WORKING = 1
-    COMPLETE = 2
+    COMPLETE_EMPTY = 2  # the cell ended the pallet with no wicket left on it
     REJECTED = 3
+    COMPLETE_WICKETS_LEFT = 4  # ended with wickets on it it could not take: `wickets_left` says how many
 
 
 ZONE_PALLET_CLEAR = 1  # bit 0 of `zones`: the robot is clear of the pallet zone
@@ -88,7 +89,7 @@ class PlcWords:
 
 @dataclass(frozen=True)
 class CellWords:
-    """Holding registers 100-112, written by the cell."""
+    """Holding registers 100-113, written by the cell."""
 
     cell_heartbeat: int = 0
     state: int = 0
@@ -103,6 +104,7 @@ class CellWords:
     captures_last: int = 0
     zones: int = 0
     placing_recipe: int = 0  # the recipe number of the wicket the cell brings next: the line sets its holders
+    wickets_left: int = 0  # on the pallet the cell ended, wickets it could not take (0 while it works one)
 
 
 def holder_spacing_ds(spacing_mm: float) -> int:

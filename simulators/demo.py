@@ -33,9 +33,10 @@ def main(argv: list[str], prog: str) -> int:
     from simulators.harness.run import run_pallet
 
     print(f"digital twin: pallet {args.pallet}, seed {args.seed}, motion {args.speedup:g}x real time", flush=True)
-    run = run_pallet(args.seed, args.pallet, args.speedup, args.timeout_s, keep=CaptureFolder(args.report / "captures"))
-    print("\n" + summary(run))
-    write_report(run, args.report)
+    captures = CaptureFolder(args.report / "captures")
+    run = run_pallet(args.seed, args.pallet, args.speedup, args.timeout_s, keep=captures)
+    print("\n" + summary(run, captures))
+    write_report(run, args.report, captures)
     print(
         f"report: {args.report.resolve()}/ (summary.txt, results.json, captures/, grip-errors.png, cycle-times.png, "
         "pallet-map.png)"

@@ -7,14 +7,19 @@ and the twin's truth as one JSON object.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import sys
 import tempfile
 from pathlib import Path
 
+from cell.cli import journal as journal_cli
 from cell.config import load_cell
 from cell.controller import CellController
+from cell.daemon import IMAGES_FOLDER, JOURNAL_FILE
 from cell.devices import devices_of
+from cell.images import ImageFolder
 from cell.journal import Journal
 from drivers.plc_interface import State
 from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
@@ -29,9 +34,11 @@ def main() -> int:
     with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
         plc = SimulatorControl(HOST, PLC_CONTROL_PORT)
         twin = SimulatorControl(HOST, TWIN_CONTROL_PORT)
-        journal = Journal(Path(tempfile.mkdtemp()) / "journal.sqlite")
+        state_dir = Path(tempfile.mkdtemp())  # laid out as the daemon's
+        journal = Journal(state_dir / JOURNAL_FILE)
         config = load_cell(ROOT / "config" / "cell-twin.yaml")
-        controller = CellController(config, devices_of(config), journal=journal)
+        images = ImageFolder(state_dir / IMAGES_FOLDER)
+        controller = CellController(config, devices_of(config), journal=journal, images=images)
         controller.open()
         try:
             states = []
@@ -50,6 +57,9 @@ def main() -> int:
         finally:
             controller.close()
         truth = twin.request("truth")
+    listed = io.StringIO()
+    with contextlib.redirect_stdout(listed):
+        journal_cli.main(["left", "--journal", str(state_dir / JOURNAL_FILE)], "wicket-cell journal")
     print(
         json.dumps(
             {
@@ -57,8 +67,10 @@ def main() -> int:
                 "history": [s.name for s in controller.unit.history],
                 "results": [r.as_record() for r in controller.results],
                 "plc": words,
-                "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions")},
+                "truth": {k: truth[k] for k in ("wickets", "deliveries", "drops", "grips", "collisions")},
                 "journal": {table: journal.rows(table) for table in ("pallets", "picks", "events")},
+                "journal_left": listed.getvalue(),
+                "images": [str(p.relative_to(images.folder)) for p in images.files()],
             }
         )
     )

@@ -31,7 +31,9 @@ def left_wicket(lean_deg: float) -> dict:
 
 def test_a_missed_wicket_is_within_the_margin_when_only_the_full_tolerances_take_it() -> None:
     at_end = {"wickets": [left_wicket(9.8), left_wicket(5.0)], "drops": [], "deliveries": []}
-    run = PalletRun(1, "1", "COMPLETE", at_end, at_end, [], [], 0.0, 0, 0.0, planned_tolerances=(4.5, 9.5), realtime={})
+    run = PalletRun(
+        1, "1", "COMPLETE", at_end, at_end, [], [], 0.0, 0, 0.0, planned_tolerances=(4.5, 9.5), realtime={}, plc_cell={}
+    )
     assert len(run.missed) == 2 and run.missed_within_margin == 1
 
 
@@ -75,7 +77,7 @@ def test_bench_cell_prints_what_the_twin_judged_per_pallet_and_in_total() -> Non
 
 
 def pallet_run(at_end: dict, results: list | None = None, moves: list | None = None) -> PalletRun:
-    return PalletRun(1, "1", "COMPLETE", at_end, at_end, results or [], moves or [], 0.0, 6, 0.0, (4.5, 9.5), {})
+    return PalletRun(1, "1", "COMPLETE", at_end, at_end, results or [], moves or [], 0.0, 6, 0.0, (4.5, 9.5), {}, {})
 
 
 def grip_at(tcp_mm: list[float], marker_mm: list[float] | None) -> dict:

@@ -23,8 +23,31 @@ def run() -> dict:
 def test_reset_and_start_from_the_plc_run_the_pallet_to_complete(run) -> None:
     assert run["history"] == ["RESETTING", "IDLE", "STARTING", "EXECUTE", "COMPLETING", "COMPLETE"]
     cell = run["plc"]["cell"]
-    assert cell["state"] == State.COMPLETE and cell["alarm"] == 0
-    assert cell["pallet_status"] == PalletStatus.COMPLETE
+    assert cell["state"] == State.COMPLETE
+
+
+def test_a_pallet_ended_with_wickets_on_it_says_how_many_to_the_plc_and_the_operator(run) -> None:
+    """The pallet of seed 11 keeps wickets no gripper pose takes: the cell ends it, and every one the twin
+    still has on it is one the cell reports, with its reason, in the journal and with its last capture."""
+    on_pallet = run["truth"]["wickets"]
+    skipped = [r for r in run["results"] if r["outcome"].startswith("skipped")]
+    assert on_pallet and len(skipped) == len(on_pallet)
+    cell = run["plc"]["cell"]
+    assert cell["pallet_status"] == PalletStatus.COMPLETE_WICKETS_LEFT
+    assert cell["wickets_left"] == len(on_pallet)
+    assert cell["alarm"] == 80  # WicketsLeft: shown in Complete until the next Reset
+    (pallet,) = run["journal"]["pallets"]
+    assert pallet["wickets_left"] == len(on_pallet)
+    listed = run["journal_left"].splitlines()
+    assert listed[0].split() == ["pallet_id", "wicket_id", "recipe", "marker_mm", "reason", "image"]
+    assert len(listed) == 1 + len(on_pallet)
+    for result in skipped:
+        assert any(result["outcome"].removeprefix("skipped: ") in line for line in listed[1:]), result["outcome"]
+    images = [p["image"] for p in run["journal"]["picks"] if p["outcome"].startswith("skipped")]
+    assert all(images) and set(images) <= set(run["images"])  # each one's last capture, saved
+    for truth in on_pallet:  # each left wicket is the one the twin has there
+        x, y = (row[3] for row in truth["T_pallet_marker"][:2])
+        assert any((r["marker_mm"][0] - x) ** 2 + (r["marker_mm"][1] - y) ** 2 < 40.0**2 for r in skipped), truth
 
 
 def test_the_plc_counts_each_wicket_the_twin_saw_delivered(run) -> None:
@@ -75,6 +98,14 @@ def test_make_demo_runs_the_twin_and_reports_what_it_judged(tmp_path) -> None:
         "cycle time, release to release, every wait included: median " in out and "grip error against the truth" in out
     )
     assert "zone bits that lied: 0" in out and "grips of a wicket other than the one measured: 0" in out
+    reported, words, on_pallet = re.search(
+        r"left on the pallet, as the cell reported: (\d+) \(to the PLC: wickets_left (\d+), pallet_status 4, "
+        r"alarm 80\); the twin has (\d+) on it",
+        out,
+    ).groups()
+    assert reported == words == on_pallet and int(on_pallet) > 0  # every wicket left is reported
+    left = re.findall(r"  left: .+ at \(-?\d+, -?\d+\) mm: .+; captures/(\S+\.png)", out)
+    assert len(left) == int(on_pallet) and all((report / "captures" / name).is_file() for name in left)
     assert (report / "summary.txt").read_text().strip() in out
     for plot in ("grip-errors.png", "cycle-times.png", "pallet-map.png"):
         assert (report / plot).stat().st_size > 10_000

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from cell.captures import Shot
-from cell.results import OutcomeKind
+from cell.results import OutcomeKind, left_behind
 from simulators.harness.run import PalletRun
 
 IMAGE_SCALE = 0.5  # annotated captures are kept at half size
@@ -25,6 +25,7 @@ class CaptureFolder:
     def __init__(self, folder: Path) -> None:
         self.folder = folder
         self.count = 0
+        self.files: dict[str, str] = {}  # a capture's name -> its file, the latest of that name
         folder.mkdir(parents=True, exist_ok=True)
         for old in folder.glob("*.png"):  # an earlier run's
             old.unlink()
@@ -33,11 +34,14 @@ class CaptureFolder:
         self.count += 1
         if self.count <= MAX_IMAGES:
             small = cv2.resize(shot.annotate(), None, fx=IMAGE_SCALE, fy=IMAGE_SCALE, interpolation=cv2.INTER_AREA)
-            cv2.imwrite(str(self.folder / f"{self.count:03d}-{shot.name}.png"), small)
+            file = f"{self.count:03d}-{shot.name}.png"
+            cv2.imwrite(str(self.folder / file), small)
+            self.files[shot.name] = file
 
 
-def summary(run: PalletRun) -> str:
-    """What the twin judged, the skip reasons, the captures, the true grip error and the cycle time."""
+def summary(run: PalletRun, captures: CaptureFolder | None = None) -> str:
+    """What the twin judged, the skip reasons, the wickets the cell said it left (each with its last capture
+    among `captures`), the captures, the true grip error and the cycle time."""
     lines = [
         f"end state {run.end_state}; {len(run.at_start['wickets'])} wickets on the pallet, "
         f"{sum(1 for w in run.at_start['wickets'] if not w['not_takeable'])} of them takeable at the start (as the "
@@ -55,6 +59,18 @@ def summary(run: PalletRun) -> str:
     for kind, count in kinds.most_common():
         example = next(r for r in reasons if _kind(r) == kind)
         lines.append(f"skipped {count}: {kind} (e.g. {example})")
+    left = left_behind(run.results)
+    lines.append(
+        f"left on the pallet, as the cell reported: {len(left)} (to the PLC: wickets_left "
+        f"{run.plc_cell.get('wickets_left')}, pallet_status {run.plc_cell.get('pallet_status')}, alarm "
+        f"{run.plc_cell.get('alarm')}); the twin has {len(run.at_end['wickets'])} on it"
+    )
+    for result in left:
+        assert result.outcome is not None and result.marker_mm is not None
+        file = captures.files.get(result.last_shot or "") if captures is not None else None
+        image = f"captures/{file}" if file else f"its capture not kept (the first {MAX_IMAGES} are)"
+        x, y = (round(v) for v in result.marker_mm[:2])
+        lines.append(f"  left: {result.recipe or 'unknown type'} at ({x}, {y}) mm: {result.outcome.reason}; {image}")
     per_delivered = run.captures_per_delivered()
     lines.append(
         f"captures: {run.captures} for {len(run.results)} wickets dealt with ({run.captures_per_wicket():.1f} each, "
@@ -82,14 +98,14 @@ def _kind(reason: str) -> str:
     return re.sub(r"-?\d+(\.\d+)?", "N", reason)
 
 
-def write_report(run: PalletRun, folder: Path) -> None:
+def write_report(run: PalletRun, folder: Path, captures: CaptureFolder | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "summary.txt").write_text(summary(run) + "\n")
+    (folder / "summary.txt").write_text(summary(run, captures) + "\n")
     (folder / "results.json").write_text(
         json.dumps(
             {

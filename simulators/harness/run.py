@@ -76,6 +76,7 @@ class PalletRun:
     # how well the devices and the cell kept their real-time duties (realtime_figures): from Start on,
     # the PLC's since the cell connected; none in the in-process tier
     realtime: dict
+    plc_cell: dict  # the cell's words at the PLC at the end (pallet_status, wickets_left, alarm, ...)
 
     @property
     def delivered(self) -> int:
@@ -249,7 +250,8 @@ def run_pallet(
             if plc.state()["cell"]["state"] == State.IDLE:
                 plc.request("command", name="Start")
                 wait_until(lambda: State(plc.state()["cell"]["state"]).name in END_STATES, timeout_s, "an end state")
-            end_state = State(plc.state()["cell"]["state"]).name
+            plc_cell = plc.state()["cell"]
+            end_state = State(plc_cell["state"]).name
             realtime = (  # the in-process tier has no wires whose timing to judge
                 {}
                 if in_process
@@ -271,6 +273,7 @@ def run_pallet(
         time.monotonic() - started,
         cell_config.file.gripper.planned_tolerances,
         realtime,
+        plc_cell,
     )
 
 

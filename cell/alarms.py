@@ -105,6 +105,11 @@ EXPECTED_ERRORS: tuple[type[Exception], ...] = (*ALARM_CODES, OpticsError)
 """Every error the project raises on purpose: its message is meant for a person, without a traceback."""
 
 
+def alarm_name(code: int) -> str:
+    """The alarm table's name for a code (as docs/plc-interface.md lists it)."""
+    return next((cls.__name__ for cls, c in ALARM_CODES.items() if c == code), f"unknown alarm {code}")
+
+
 def alarm_code(error: BaseException | type[BaseException]) -> int:
     """The code of the most specific class in the table that the error is an instance of."""
     kind = error if isinstance(error, type) else type(error)

@@ -230,6 +230,9 @@ class PickCycle:
                 result.outcome = skipped("the tool would touch a pallet wall")
                 break
             T_pallet_tcp, turn = cleared
+            # finger 1 is at the tool's +x: pin A's finger, or B's (the opposite offset) when turned
+            a_offset = np.asarray(fit.finger_error_mm) * (1.0 if turn[0, 0] > 0 else -1.0)
+            result.planned_error_mm = (turn[:3, :3].T @ a_offset).tolist()
             if self.phase is not None:
                 self.phase(PickPhase.GRIPPING, result, bool(turn[0, 0] < 0))
             above = T_pallet_tcp.copy()

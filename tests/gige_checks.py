@@ -98,6 +98,7 @@ def main() -> int:
             except DeviceTimeout as timeout:
                 timeouts[str(ratio)] = str(timeout)
         sim.fault("packet_loss", ratio=0.0)
+        regained_before = camera.statistics()["control_regained"]  # a loaded machine may have lost it before
         sim.fault("stall", seconds=4.0)  # past the camera's 3 s heartbeat timeout: it drops this controller
         stalled = camera.capture(10.0)  # the frame the stall delayed (or one a trigger left pending before it)
         after_stall = camera.capture(10.0)
@@ -106,6 +107,7 @@ def main() -> int:
         out["stall"] = {
             "shapes": [list(stalled.image.shape), list(after_stall.image.shape)],
             "statistics": camera.statistics(),
+            "regained_before": regained_before,
             "matches": _matches(after_stall.image, sim, (0, 0, 1600, 1200)),
         }
         camera.close()

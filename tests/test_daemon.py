@@ -105,7 +105,9 @@ def test_status_prints_the_same_for_a_person(run) -> None:
     code, text, errors = run["status_text"]
     counters = run["final_status"]["counters"]
     assert code == 0, errors
-    assert "state       COMPLETE (PRODUCTION), alarm none" in text
+    alarm = run["final_status"]["alarm"]
+    assert alarm in (0, 80)  # 80: it ended its pallet with wickets it could not take
+    assert "state       COMPLETE (PRODUCTION), alarm " + ("80 (WicketsLeft)" if alarm else "none") in text
     assert f"delivered {counters['delivered']}, skipped {counters['skipped']}, failed {counters['failed']}" in text
 
 

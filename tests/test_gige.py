@@ -71,7 +71,8 @@ def test_a_capture_that_times_out_says_whether_frames_came_and_how_incomplete(ob
 def test_a_camera_that_dropped_the_driver_after_a_stall_is_taken_back_and_triggered_again(observed) -> None:
     stall = observed["stall"]
     assert stall["shapes"] == [[1200, 1600], [1200, 1600]] and stall["matches"]
-    assert stall["statistics"]["control_regained"] == 1  # the drop seen, by whichever capture first asked the camera
+    # the drop seen, by whichever capture first asked the camera (the count is since the camera was opened)
+    assert stall["statistics"]["control_regained"] > stall["regained_before"]
 
 
 def test_one_stream_port_through_new_settings_and_control_taken_back(observed) -> None:

@@ -227,5 +227,5 @@ def test_bench_plc_reports_round_trips() -> None:
         )
     assert result.returncode == 0, result.stderr
     rows = json.loads(result.stdout)["results"]
-    assert [r["request"] for r in rows] == ["read 9 PLC words", "write 13 cell words", "poll cycle (read + write)"]
+    assert [r["request"] for r in rows] == ["read 9 PLC words", "write 14 cell words", "poll cycle (read + write)"]
     assert all(r["samples"] == 20 and 0 < r["median_ms"] <= r["p95_ms"] for r in rows)

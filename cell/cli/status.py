@@ -15,6 +15,7 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
+from cell.alarms import alarm_name
 from cell.config import load_cell
 
 
@@ -41,7 +42,8 @@ def describe(status: dict[str, Any]) -> str:
     counters = status["counters"]
     last = status["last_cycle"]
     lines = [
-        f"state       {status['state']} ({status['mode']}), alarm {status['alarm'] or 'none'}",
+        f"state       {status['state']} ({status['mode']}), alarm "
+        + (f"{status['alarm']} ({alarm_name(status['alarm'])})" if status["alarm"] else "none"),
         f"health      {'ok' if status['ok'] else 'NOT OK: ' + '; '.join(status['problems'])}",
         f"picks       delivered {counters.get('delivered', 0)}, skipped {counters.get('skipped', 0)}, failed "
         f"{counters.get('failed', 0)}",

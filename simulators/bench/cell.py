@@ -135,6 +135,9 @@ def _row(seed: int, run: PalletRun, progress: bool) -> dict:
         "captures": run.captures,
         "release_cycles_s": run.release_cycles_s(),
         "grip_error_max_mm": np.max(np.abs(run.grip_errors_mm()), axis=0).tolist() if run.delivered else None,
+        "grip_deviations_mm": run.grip_deviations_mm().tolist(),
+        "left_reported": run.plc_cell.get("wickets_left"),
+        "left_on_pallet": len(run.at_end["wickets"]),
         "commissioning": run.at_end["commissioning"],
         "wall_s": run.wall_s,
     }
@@ -155,6 +158,7 @@ def tables(report: dict) -> str:
             "dropped",
             "one-pin / wrong-wicket grips",
             "touches / zone lies",
+            "left: reported / on it",
             "captures / delivered",
             "cycle median s",
         ],
@@ -170,6 +174,7 @@ def tables(report: dict) -> str:
                 str(r["dropped"]),
                 f"{r['single_pin_grips']} / {r['wrong_wicket_grips']}",
                 f"{len(r['touches'])} / {len(r['zone_violations'])}",
+                f"{r['left_reported']} / {r['left_on_pallet']}",
                 f"{r['captures'] / r['delivered']:.2f}" if r["delivered"] else "-",
                 f"{np.median(r['release_cycles_s']):.1f}" if r["release_cycles_s"] else "-",
             ]
@@ -179,6 +184,16 @@ def tables(report: dict) -> str:
     verdicts = markdown(
         ["target", "measured", ""],
         [
+            [
+                ">= 95 % of all the wickets on the pallets delivered",
+                f"{t['delivered']} of {t['wickets']} ({t['delivered'] / max(t['wickets'], 1) * 100:.1f} %)",
+                _met(t["delivered"] >= 0.95 * t["wickets"]),
+            ],
+            [
+                "every wicket left on a pallet reported to the PLC",
+                f"{t['left_reported']} reported, {t['left_on_pallet']} on the pallets at their end",
+                _met(t["left_reported"] == t["left_on_pallet"]),
+            ],
             [
                 "100 % of the takeable wickets delivered",
                 f"{t['delivered']} of {t['takeable']} ({t['delivered_share'] * 100:.1f} %)",
@@ -214,7 +229,19 @@ def tables(report: dict) -> str:
             ],
         ],
     )
-    return per_pallet + "\n\n" + verdicts
+    deviations = np.asarray(t["grip_deviations_mm"]).reshape(-1, 3)
+    margin = (
+        "the fingers' true offset to the pins less the cell's plan, per finger, tool frame, over "
+        f"{len(deviations)} fingers closed: "
+        + ", ".join(
+            f"{axis} 4.5 sd {4.5 * np.std(deviations[:, k]):.2f} mm, max {np.max(np.abs(deviations[:, k])):.2f} mm"
+            for k, axis in enumerate("xyz")
+        )
+        + " (what the grip margin, gripper.capture_margin_mm, must cover)"
+        if len(deviations)
+        else "no closing to judge the grip against its plan"
+    )
+    return per_pallet + "\n\n" + verdicts + "\n\n" + margin
 
 
 def _totals(rows: list[dict]) -> dict:
@@ -224,6 +251,10 @@ def _totals(rows: list[dict]) -> dict:
     captures = sum(r["captures"] for r in rows)
     return {
         "pallets": len(rows),
+        "wickets": sum(r["wickets"] for r in rows),
+        "left_reported": sum(r["left_reported"] or 0 for r in rows),
+        "left_on_pallet": sum(r["left_on_pallet"] for r in rows),
+        "grip_deviations_mm": [d for r in rows for d in r["grip_deviations_mm"]],
         "delivered": delivered,
         "takeable": takeable,
         "missed_within_margin": sum(r["missed_within_margin"] for r in rows),

@@ -162,6 +162,24 @@ class PalletRun:
             cycles.append(cycle)
         return cycles
 
+    def grip_deviations_mm(self) -> np.ndarray:
+        """Each finger of each closing: how far its true offset to the pin is from the offset the cell planned
+        for that grip (tool frame, n x 3); what the cell's measurement, calibration and motion together
+        are off by, which its grip margin must cover."""
+        planned = [
+            (np.asarray(r.grip_mm), np.asarray(r.planned_error_mm))
+            for r in self.results
+            if r.grip_mm is not None and r.planned_error_mm is not None
+        ]
+        rows = []
+        for grip in self.at_end["grips"]:
+            at = np.asarray(grip["tcp_mm"])
+            nearest = min(planned, key=lambda p: float(np.linalg.norm(p[0] - at)), default=None)
+            if nearest is None or np.linalg.norm(nearest[0] - at) > GRIP_MATCH_MM:
+                continue
+            rows += [np.asarray(grip["errors_mm"][0]) - nearest[1], np.asarray(grip["errors_mm"][1]) + nearest[1]]
+        return np.array(rows).reshape(-1, 3)
+
     def grip_errors_mm(self) -> np.ndarray:
         """The true error of every finger that held a pin, tool frame (n x 3)."""
         errors = [e for g in self.at_end["grips"] if g["wicket"] is not None for e in g["errors_mm"]]

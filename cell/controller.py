@@ -45,6 +45,7 @@ from cell.config import CellConfig, ConveyorNotReadyPolicy, UnsuspendPolicy
 from cell.devices import Devices
 from cell.images import ImageFolder
 from cell.journal import Journal, OpenPallet, PickPhase, pick_result
+from cell.overview import Settled
 from cell.packml import UnitController, Work, feed_from_plc
 from cell.pick import PickCycle
 from cell.results import DELIVERED, OutcomeKind, PickResult, failed, left_behind
@@ -187,7 +188,7 @@ class CellController:
         self.on_result: Callable[[PickResult], None] | None = None  # hears of every result recorded (the metrics)
         self.reference: ReferenceCheck | None = None  # the last calibration check
         self._surface_mm: float | None = None  # top of the layer being worked, pallet frame
-        self._settled: list = []  # markers of wickets skipped on this pallet: not measured again
+        self._settled = Settled()  # the wickets skipped on this pallet
         self._pallet_results: list[PickResult] = []  # this pallet's, from its Reset on: what it leaves on it
         self._shots: dict[str, Shot] = {}  # this pass's overview shots and this pick's: a skip's last is saved
         self._stop = threading.Event()
@@ -256,10 +257,12 @@ class CellController:
 
     def _resume(self, open_pallet: OpenPallet) -> None:
         self._pallet_id = open_pallet.id
-        self._settled = [np.asarray(m, dtype=float) for m in open_pallet.settled_markers_mm]
+        self._settled = Settled([np.asarray(m, dtype=float) for m in open_pallet.settled_markers_mm])
         if self.journal is not None:
             self._pallet_results = [pick_result(row) for row in self.journal.ended_picks(open_pallet.id)]
-        log.info("pallet_resumed", pallet=open_pallet.id, plc_seq=open_pallet.plc_seq, settled=len(self._settled))
+        log.info(
+            "pallet_resumed", pallet=open_pallet.id, plc_seq=open_pallet.plc_seq, settled=len(self._settled.markers_mm)
+        )
 
     def close(self) -> None:
         self._stop.set()
@@ -279,7 +282,7 @@ class CellController:
             raise _unknown_in_gripper(held)
         self.cycle = self._new_cycle()
         self.cycle.carrying = carried
-        self._surface_mm, self._settled, self._pallet_results = None, [], []
+        self._surface_mm, self._settled, self._pallet_results = None, Settled(), []
         self.plc.set_status(wickets_left=0)
         if self.journal is not None:
             self._start_pallet(self.journal)
@@ -324,7 +327,7 @@ class CellController:
         while not leaving.is_set():
             surface = self._surface_mm if self._surface_mm is not None else self.config.file.pallet.wall_height_mm
             self._shots = {}
-            overview = self.cycle.overview(surface, self._settled)
+            overview = self.cycle.overview(surface, self._settled.markers_mm)
             for skipped in overview.skipped:
                 self._journal_pick(skipped.recipe, skipped.marker_mm, self._record(skipped))
             self._surface_mm = overview.surface_z_mm
@@ -481,8 +484,11 @@ class CellController:
                 last_cycle_ds=int((result.ended_s - result.started_s) * 10) % COUNTER_MODULUS,
                 captures_last=result.captures,
             )
+            again = self._settled.delivered(np.asarray(result.marker_mm)) if result.marker_mm is not None else 0
+            if again:
+                log.info("looking_again", wickets=again, near_mm=np.round(np.asarray(result.marker_mm)).tolist())
         elif result.outcome is not None and result.outcome.kind == OutcomeKind.SKIPPED:  # not measured again here
-            self._settled.append(np.asarray(result.marker_mm))
+            self._settled.skipped(np.asarray(result.marker_mm), result.outcome.reason)
         if result.outcome is not None:
             self._pallet_results.append(result)
         return result

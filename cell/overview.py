@@ -51,11 +51,14 @@ def reshoots(config: CellConfig) -> int:
     return config.file.iterations.reshoots if policy == PinNotFoundPolicy.RESHOOT_THEN_SKIP else 0
 
 
+PIN_NOT_FOUND = "a pin was not found"  # how a skip for a pin not seen reads: a neighbour may have hidden it
+
+
 def pin_not_found(config: CellConfig, marker: Array, why: str) -> str:
     """The policy's answer to a pin not found: the reason the wicket is skipped, or PinNotFound to hold."""
     if config.file.policies.pin_not_found == PinNotFoundPolicy.HOLD:
-        raise PinNotFound(f"wicket at {np.round(marker).tolist()} mm: a pin was not found {why}")
-    return f"a pin was not found {why}"
+        raise PinNotFound(f"wicket at {np.round(marker).tolist()} mm: {PIN_NOT_FOUND} {why}")
+    return f"{PIN_NOT_FOUND} {why}"
 
 
 def _unreadable(config: CellConfig, marker: Array, reason: str) -> str:
@@ -67,6 +70,33 @@ def _unreadable(config: CellConfig, marker: Array, reason: str) -> str:
 def near(markers: list[Array], marker: Array) -> bool:
     """Whether `marker` is one of `markers` seen again (pallet frame)."""
     return any(np.linalg.norm(marker - m) < SAME_WICKET_MM for m in markers)
+
+
+# A wicket whose marker is this near one taken off (across) may have had a pin hidden by its bags or
+# standing over it: the longest type's pins stand 640 mm apart, its bags a little beyond them.
+NEIGHBOUR_MM = 800.0
+
+
+class Settled:
+    """The wickets skipped on a pallet, by their markers: the overview leaves them alone, except that one
+    skipped for a pin not seen is looked at again once a neighbour has been taken off (each delivery
+    frees it once, so the passes stay bounded by the wickets on the pallet)."""
+
+    def __init__(self, markers_mm: list[Array] | None = None) -> None:
+        self.markers_mm: list[Array] = list(markers_mm or [])
+        self._hidden: list[Array] = []  # those skipped for a pin not seen
+
+    def skipped(self, marker_mm: Array, reason: str) -> None:
+        self.markers_mm.append(marker_mm)
+        if reason.startswith(PIN_NOT_FOUND):
+            self._hidden.append(marker_mm)
+
+    def delivered(self, marker_mm: Array) -> int:
+        """A wicket taken off here: how many skipped near it are to be looked at again."""
+        again = [m for m in self._hidden if np.linalg.norm(m[:2] - marker_mm[:2]) < NEIGHBOUR_MM]
+        self._hidden = [m for m in self._hidden if not any(m is a for a in again)]
+        self.markers_mm = [m for m in self.markers_mm if not any(m is a for a in again)]
+        return len(again)
 
 
 class OverviewSearch:

@@ -4,6 +4,7 @@ devices:
   robot: {host: 127.0.0.1, model: ur10e}
   plc: {host: 127.0.0.1, port: 502, base: 0}
   camera: {kind: gige, address: 127.0.0.1, packet_size: 8192}
+  pitch_axis: {host: 127.0.0.1, port: 1502}  # the servo drive that sets the finger spacing (docs/pitch-axis.md)
 camera_file: camera-8mm.yaml
 hand_eye_file: hand-eye-twin.yaml
 recipes: ../recipes

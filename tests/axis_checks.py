@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from simulators.harness.run import TWIN_CONFIG, PalletRun, run_pallet, with_pitch_axis
+from simulators.harness.run import TWIN_CONFIG, PalletRun, run_pallet, with_fixed_fingers
 
 # Three wide wickets (520 mm pins) whose pins all stand beyond what fingers fixed at 520 mm take, two of
 # them within what the axis can (the twin's own judgement: world.takeable).
@@ -39,8 +39,8 @@ def judged(run: PalletRun) -> dict:
 def main() -> int:
     folder = Path(tempfile.mkdtemp())
     try:
-        fixed = run_pallet(SEED, PALLET, SPEEDUP, 600.0, TWIN_CONFIG, in_process=True)
-        axis = run_pallet(SEED, PALLET, SPEEDUP, 600.0, with_pitch_axis(folder), pitch_axis=True, in_process=True)
+        fixed = run_pallet(SEED, PALLET, SPEEDUP, 600.0, with_fixed_fingers(folder), in_process=True)
+        axis = run_pallet(SEED, PALLET, SPEEDUP, 600.0, TWIN_CONFIG, in_process=True)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     print(json.dumps({"fixed": judged(fixed), "axis": judged(axis)}))

@@ -103,4 +103,4 @@ def twin_config(
     for dotted, value in changes.items():
         section, key = dotted.split("__")
         sections.setdefault(section, {})[key] = value
-    return twin_config_with(folder / name, sections, **top)
+    return twin_config_with(folder / name, sections, top)

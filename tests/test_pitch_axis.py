@@ -29,8 +29,8 @@ from drivers.errors import CommandRefused, DeviceTimeout
 from drivers.pitch_axis import AxisFault, AxisNotHomed, AxisSettings, Cia402Axis
 from simulators.axis.drive import TRAVEL_MM, Drive
 from simulators.axis.server import AxisSimulator, wall_clock
+from simulators.harness.run import TWIN_CONFIG
 from simulators.inprocess.cell import InProcessCell
-from tests.sims import twin_config
 from vision.config import SHIPPED_RECIPES, load_recipes
 
 SPEEDUP = 20.0  # the drive is evaluated in closed form: any speed-up is exact, however slow the machine
@@ -248,9 +248,9 @@ def test_a_move_is_a_trapezoid_and_a_quick_stop_brakes_it() -> None:
 
 def test_the_in_process_twin_stands_its_fingers_where_its_drive_is(tmp_path) -> None:
     """The in-process tier's drive runs on the arm's simulated clock, reached through the same driver."""
-    config = load_cell(twin_config(tmp_path, devices__pitch_axis={"host": "127.0.0.1", "port": 1502}))
+    config = load_cell(TWIN_CONFIG)  # the twin's gripper has the axis
     recipes = [r for r in load_recipes(SHIPPED_RECIPES).recipes if r.name == "s2-small"]
-    sim = InProcessCell(config, recipes, 11, 1, 10.0, pitch_axis=True)
+    sim = InProcessCell(config, recipes, 11, 1, 10.0)
     sim.start()
     try:
         axis = sim.devices.axis

@@ -49,10 +49,11 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--ideal", action="store_true", help="the twin without commissioning errors")
     parser.add_argument("--config", type=Path, default=None, help="the cell's cell.yaml (default: the twin's)")
     parser.add_argument(
-        "--pitch-axis",
+        "--fixed-fingers",
         action="store_true",
-        help="a gripper whose spacing a servo drive sets (sim cell --pitch-axis; the twin's cell.yaml with its "
-        "devices.pitch_axis, unless --config names one)",
+        help="a gripper without its pitch axis, the fingers set for each type (sim cell --fixed-fingers; the "
+        "twin's cell.yaml without devices.pitch_axis): what the axis is measured against. --config names a "
+        "gripper of its own",
     )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
@@ -60,7 +61,14 @@ def main(argv: list[str], prog: str) -> int:
     if rerun is not None:
         return rerun
     report = run_bench(
-        args.seeds, args.pallet, args.speedup, args.timeout_s, args.ideal, args.config, not args.json, args.pitch_axis
+        args.seeds,
+        args.pallet,
+        args.speedup,
+        args.timeout_s,
+        args.ideal,
+        args.config,
+        not args.json,
+        args.fixed_fingers,
     )
     if args.json:
         print(json.dumps(report, indent=1))
@@ -78,23 +86,19 @@ def run_bench(
     ideal: bool,
     config: Path | None = None,
     progress: bool = True,
-    pitch_axis: bool = False,
+    fixed_fingers: bool = False,
 ) -> dict:
     """Every pallet worked on a fresh twin, what the twin judged per pallet and in total."""
-    from simulators.harness.run import TWIN_CONFIG, run_pallet, with_pitch_axis
+    from cell.config import load_cell
+    from simulators.harness.run import TWIN_CONFIG, run_pallet, with_fixed_fingers
 
     rows = []
     folder = Path(tempfile.mkdtemp())
     try:
-        cell_yaml = config or (with_pitch_axis(folder) if pitch_axis else TWIN_CONFIG)
+        cell_yaml = config or (with_fixed_fingers(folder) if fixed_fingers else TWIN_CONFIG)
+        pitch_axis = load_cell(cell_yaml).file.devices.pitch_axis is not None
         for seed in seed_list:
-            rows.append(
-                _row(
-                    seed,
-                    run_pallet(seed, pallet, speedup, timeout_s, cell_yaml, ideal=ideal, pitch_axis=pitch_axis),
-                    progress,
-                )
-            )
+            rows.append(_row(seed, run_pallet(seed, pallet, speedup, timeout_s, cell_yaml, ideal=ideal), progress))
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     return {

@@ -9,9 +9,10 @@ The camera's renderer runs in a process of its own too (simulators/camera/render
 The camera exposes from where the arm's flange and the hand-eye transform put it at that moment,
 lit when the ring light's output is on; a coupling loop at 50 Hz closes the gripper on the true
 pins, carries a held wicket, judges releases on the conveyor, and turns the tool touching a
-pallet wall or the conveyor into a protective stop. With `--pitch-axis` the gripper's finger spacing is
-a CiA 402 servo drive's (Modbus TCP 127.0.0.1:1502, control 5700). The twin's own control socket
-(127.0.0.1:5600) reports the truth. It runs inside a private network namespace only (the camera speaks GigE Vision).
+pallet wall or the conveyor into a protective stop. The gripper's finger spacing is a CiA 402 servo
+drive's (Modbus TCP 127.0.0.1:1502, control 5700), or with `--fixed-fingers` set for each wicket type.
+The twin's own control socket (127.0.0.1:5600) reports the truth. It runs inside a private network
+namespace only (the camera speaks GigE Vision).
 """
 
 from __future__ import annotations
@@ -44,11 +45,11 @@ def main(argv: list[str], prog: str) -> int:
         help="the exact world: no commissioning errors between the cell's files and the twin's truth",
     )
     parser.add_argument(
-        "--pitch-axis",
+        "--fixed-fingers",
         action="store_true",
-        help="a gripper whose finger spacing a CiA 402 servo drive sets (Modbus TCP 1502, control 5700; "
-        "docs/pitch-axis.md): the fingers stand where the drive truly is. Without it the fingers are fixed, "
-        "set for each wicket type",
+        help="a gripper without its pitch axis, the fingers set for each wicket type at changeover. Without it "
+        "a CiA 402 servo drive sets the finger spacing (Modbus TCP 1502, control 5700; docs/pitch-axis.md) "
+        "and the fingers stand where the drive truly is",
     )
     parser.add_argument(
         "--board",
@@ -89,13 +90,13 @@ def main(argv: list[str], prog: str) -> int:
             URControl(HOST),
             URControl(HOST),
             ideal(args.seed) if args.ideal else drawn(args.seed),
-            args.speedup if args.pitch_axis else None,
+            None if args.fixed_fingers else args.speedup,
         )
         twin.start()
         serve_until_terminated(
             f"cell twin ready ({'the ideal world' if args.ideal else 'commissioning errors drawn from the seed'}): "
             f"{args.model} on {HOST}, PLC {HOST}:{PLC_PORT}, GigE camera {HOST}, "
-            + (f"pitch axis {HOST}:{AXIS_PORT}, " if args.pitch_axis else "")
+            + ("fixed fingers, " if args.fixed_fingers else f"pitch axis {HOST}:{AXIS_PORT}, ")
             + f"truth {HOST}:{TWIN_CONTROL_PORT}"
         )
         twin.close()

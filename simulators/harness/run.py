@@ -23,7 +23,7 @@ import yaml
 
 from cell.captures import Keep
 from cell.results import PickResult
-from simulators.cell.twin import AXIS_PORT, HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
+from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from vision.config import SHIPPED_CONFIG
 from vision.grip import fit_grip
 
@@ -34,24 +34,31 @@ if TYPE_CHECKING:
 TWIN_CONFIG = SHIPPED_CONFIG / "cell-twin.yaml"
 
 
-def twin_config_with(path: Path, sections: dict[str, dict], **top: object) -> Path:
-    """The twin's cell.yaml with these keys changed (section -> {key: value}, and top-level keys), written
-    to `path` with the paths of its files made absolute (so it reads the same from anywhere)."""
+def twin_config_with(
+    path: Path,
+    sections: dict[str, dict],
+    top: dict[str, object] | None = None,
+    without: tuple[tuple[str, str], ...] = (),
+) -> Path:
+    """The twin's cell.yaml with these keys changed (section -> {key: value}, and top-level keys) and the
+    (section, key) pairs `without` left out, written to `path` with the paths of its files made absolute
+    (so it reads the same from anywhere)."""
     data = yaml.safe_load(TWIN_CONFIG.read_text())
     for key in ("camera_file", "hand_eye_file", "recipes"):
         data[key] = str((TWIN_CONFIG.parent / data[key]).resolve())
     for section, keys in sections.items():
         data[section] = {**(data.get(section) or {}), **keys}
-    data.update(top)
+    for section, key in without:
+        data[section].pop(key)
+    data.update(top or {})
     path.write_text(yaml.safe_dump(data))
     return path
 
 
-def with_pitch_axis(folder: Path) -> Path:
-    """The twin's cell.yaml for a gripper with a pitch axis: the twin's drive (`sim cell --pitch-axis`)."""
-    return twin_config_with(
-        folder / "cell-pitch-axis.yaml", {"devices": {"pitch_axis": {"host": HOST, "port": AXIS_PORT}}}
-    )
+def with_fixed_fingers(folder: Path) -> Path:
+    """The twin's cell.yaml for a gripper without its pitch axis, the fingers set for each wicket type at
+    changeover (`sim cell --fixed-fingers`): the gripper the axis is measured against."""
+    return twin_config_with(folder / "cell-fixed-fingers.yaml", {}, without=(("devices", "pitch_axis"),))
 
 
 EXPOSURE_S, TRANSFER_S = 0.020, 0.016  # per capture: the real camera's exposure and a 1 Gbit/s frame transfer
@@ -205,10 +212,11 @@ def _overlap(a0: float, a1: float, b0: float, b1: float) -> float:
 
 @contextmanager
 def _twin(
-    cell_config: CellConfig, seed: int, pallet: str, speedup: float, ideal: bool, pitch_axis: bool, in_process: bool
+    cell_config: CellConfig, seed: int, pallet: str, speedup: float, ideal: bool, in_process: bool
 ) -> Iterator[tuple[Any, Any, Any, Devices]]:
     """The twin's PLC, truth and UR controls and the cell's devices over it: the socket twin
-    (`sim cell`, in the private namespace this runs in) or, `in_process`, its models in this process."""
+    (`sim cell`, in the private namespace this runs in) or, `in_process`, its models in this process.
+    Its gripper is the one cell.yaml names: a pitch axis, or fixed fingers."""
     from cell.devices import devices_of
     from simulators.cell.cli import pallet_spec
     from simulators.control import SimulatorControl
@@ -219,14 +227,15 @@ def _twin(
 
     if in_process:
         recipes, layers = pallet_spec(pallet, list(load_recipes(SHIPPED_RECIPES).recipes), 1)
-        sim = InProcessCell(cell_config, recipes, seed, layers, speedup, ideal_world=ideal, pitch_axis=pitch_axis)
+        sim = InProcessCell(cell_config, recipes, seed, layers, speedup, ideal_world=ideal)
         sim.start()
         try:
             yield sim.plc, sim.twin, sim.ur, sim.devices
         finally:
             sim.close()
         return
-    world = (["--ideal"] if ideal else []) + (["--pitch-axis"] if pitch_axis else [])
+    fixed = cell_config.file.devices.pitch_axis is None
+    world = (["--ideal"] if ideal else []) + (["--fixed-fingers"] if fixed else [])
     with simulator("cell", "--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup), *world):
         controls = SimulatorControl(HOST, PLC_CONTROL_PORT), SimulatorControl(HOST, TWIN_CONTROL_PORT), URControl(HOST)
         try:
@@ -244,12 +253,11 @@ def run_pallet(
     config: Path = TWIN_CONFIG,
     keep: Keep | None = None,
     ideal: bool = False,
-    pitch_axis: bool = False,
     in_process: bool = False,
 ) -> PalletRun:
-    """Start the twin with this pallet (`ideal`: without commissioning errors; `pitch_axis`: a gripper whose
-    spacing a servo drive sets, which `config` must name; `in_process`: the twin's models in this process)
-    and the controller on `config`; Reset and Start through the PLC simulator; wait for an end state."""
+    """Start the twin with this pallet (`ideal`: without commissioning errors; `in_process`: the twin's models
+    in this process), its gripper the one `config` names, and the controller on `config`; Reset and Start
+    through the PLC simulator; wait for an end state."""
     from cell.config import load_cell
     from cell.controller import CellController
     from drivers.plc_interface import State
@@ -257,7 +265,7 @@ def run_pallet(
 
     started = time.monotonic()
     cell_config = load_cell(config)
-    with _twin(cell_config, seed, pallet, speedup, ideal, pitch_axis, in_process) as (plc, twin, robot, devices):
+    with _twin(cell_config, seed, pallet, speedup, ideal, in_process) as (plc, twin, robot, devices):
         at_start = twin.request("truth")
         controller = CellController(cell_config, devices, keep)
         controller.open()

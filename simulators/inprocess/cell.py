@@ -41,9 +41,9 @@ class InProcessCell:
         speedup: float,
         model: str = "ur10e",
         ideal_world: bool = False,
-        pitch_axis: bool = False,
     ) -> None:
-        """`pitch_axis`: the gripper's spacing set by a servo drive (on the arm's clock), which `config` names."""
+        """The gripper is the one `config` names: with devices.pitch_axis, its spacing set by a servo drive
+        (on the arm's clock); without, fixed fingers."""
         commissioning = ideal(seed) if ideal_world else drawn(seed)
         world = CellWorld(generate_pallet(recipes, seed=seed, layers=layers))
         self.arm = Controller(model, speedup)
@@ -61,12 +61,10 @@ class InProcessCell:
         self.coupling.camera = self.camera
         self.drive: Drive | None = None
         axis = None
-        if pitch_axis:
+        if config.file.devices.pitch_axis is not None:
             self.drive = Drive(self.arm.now)
             world.axis_spacing, world.axis_travel_mm = self.drive.true_mm, TRAVEL_MM
             axis = axis_of(config, DriveClient(self.drive))
-            if axis is None:
-                raise ValueError(f"{config.path}: a twin with a pitch axis needs devices.pitch_axis in cell.yaml")
         self.devices = Devices(plc_of(config, ProgramClient(self.program)), ModelRobot(self.arm), self.camera, axis)
 
     def start(self) -> None:

@@ -81,6 +81,10 @@ def _cell(quick: bool) -> str:
     real, exact = worlds[False]["totals"], worlds[True]["totals"]
     keys = [
         (
+            "delivered of all wickets",
+            lambda t: f"{t['delivered']} of {t['wickets']} ({t['delivered'] / max(t['wickets'], 1) * 100:.1f} %)",
+        ),
+        (
             "delivered of takeable",
             lambda t: f"{t['delivered']} of {t['takeable']} ({t['delivered_share'] * 100:.1f} %)",
         ),

@@ -95,7 +95,7 @@ class Cell:
             "deliveries": len(truth["deliveries"]),
             "drops": len(truth["drops"]),
             "collisions": truth["collisions"],
-            "takeable_left": sum(1 for w in truth["wickets"] if not w["not_takeable"]),
+            "left": len(truth["wickets"]),  # still on the pallet
             "grips": [g["held"] for g in truth["grips"]],
             **extra,
         }
@@ -364,6 +364,11 @@ def scenario(seen: dict, name: str) -> dict:
     observed = seen[name]
     assert "error" not in observed, observed.get("error")
     return observed
+
+
+def skips(observed: dict) -> int:
+    """How many wickets the cell skipped: each one left on the pallet must be one of them."""
+    return sum(1 for r in observed["results"] if r["outcome"].startswith("skipped"))
 
 
 def ended(observed: dict) -> str:

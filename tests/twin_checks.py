@@ -34,7 +34,9 @@ HOLDERS_MID = (565.0, -900.0, 450.0)  # the twin's conveyor holders (simulators/
 def graspable(wicket: dict) -> float:
     """How hard the wicket is to take in one tool pose, as a share of the tolerances (below 1: it can be)."""
     g0, g1 = (np.array(p["grip_point_mm"]) for p in wicket["pins"])
-    finger_error = abs(float(np.linalg.norm(g0 - g1)) - wicket["finger_spacing_mm"]) / 2
+    apart, spacing = float(np.linalg.norm(g0 - g1)), wicket["finger_spacing_mm"]  # fixed, or the axis' travel
+    low, high = spacing if isinstance(spacing, list) else (spacing, spacing)
+    finger_error = max(0.0, low - apart, apart - high) / 2
     tilt = max(np.degrees(np.arccos(min(1.0, p["axis"][2]))) for p in wicket["pins"])
     return max(finger_error / 5.0, tilt / 10.0)
 

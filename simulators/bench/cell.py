@@ -194,8 +194,8 @@ def tables(report: dict) -> str:
                 _met(t["delivered"] >= 0.95 * t["wickets"]),
             ],
             [
-                "every wicket left on a pallet reported to the PLC",
-                f"{t['left_reported']} reported, {t['left_on_pallet']} on the pallets at their end",
+                "every wicket left on an ended pallet reported to the PLC",
+                f"{t['left_reported']} reported, {t['left_on_pallet']} on the {t['ended']} pallets that ended Complete",
                 _met(t["left_reported"] == t["left_on_pallet"]),
             ],
             [
@@ -256,8 +256,9 @@ def _totals(rows: list[dict]) -> dict:
     return {
         "pallets": len(rows),
         "wickets": sum(r["wickets"] for r in rows),
-        "left_reported": sum(r["left_reported"] or 0 for r in rows),
-        "left_on_pallet": sum(r["left_on_pallet"] for r in rows),
+        "ended": sum(1 for r in rows if r["end_state"] == "COMPLETE"),  # a held pallet has left nothing yet
+        "left_reported": sum(r["left_reported"] or 0 for r in rows if r["end_state"] == "COMPLETE"),
+        "left_on_pallet": sum(r["left_on_pallet"] for r in rows if r["end_state"] == "COMPLETE"),
         "grip_deviations_mm": [d for r in rows for d in r["grip_deviations_mm"]],
         "delivered": delivered,
         "takeable": takeable,

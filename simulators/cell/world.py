@@ -442,7 +442,8 @@ class CellWorld:
                     "index": w.index,
                     "layer": w.layer,
                     "recipe": w.recipe.name,
-                    "finger_spacing_mm": w.recipe.finger_spacing_mm or w.recipe.pin_spacing_mm,
+                    # where fixed fingers stand for it, or the pitch axis' travel
+                    "finger_spacing_mm": self.axis_travel_mm or (w.recipe.finger_spacing_mm or w.recipe.pin_spacing_mm),
                     "T_pallet_marker": w.T_pallet_marker.tolist(),
                     "not_takeable": self.takeable(w),
                     "pins": [

@@ -103,20 +103,8 @@ class PalletRun:
     def missed_within_margin(self) -> int:
         """Missed wickets that the true pins put within the margin the cell keeps off the tolerances:
         takeable, but not surely enough for the cell to plan a grip."""
-
-        def planned_takes(wicket: dict) -> bool:
-            a, b = wicket["pins"]
-            return fit_grip(
-                a["grip_point_mm"],
-                a["axis"],
-                b["grip_point_mm"],
-                b["axis"],
-                wicket["finger_spacing_mm"],
-                *self.planned_tolerances,
-            ).takes
-
         return sum(
-            1 for w in self.missed if "pins" in w and not planned_takes(w)
+            1 for w in self.missed if "pins" in w and not takes_as_planned(w, self.planned_tolerances)
         )  # a wicket lost off the pallet has no pins
 
     @property
@@ -204,6 +192,21 @@ class PalletRun:
     def sound(self) -> bool:
         """No touch and no zone bit that lied: the twin saw nothing a plant's safety would stop for."""
         return not self.at_end["collisions"] and not self.at_end["zone_violations"]
+
+
+def takes_as_planned(wicket: dict, planned_tolerances: tuple[float, float]) -> bool:
+    """Whether the cell would plan a grip on this wicket of the twin's truth, had it measured its pins
+    exactly: within its tolerances less its margins (beyond them the cell skips it on purpose)."""
+    a, b = wicket["pins"]
+    spacing = wicket["finger_spacing_mm"]  # fixed fingers' spacing, or the pitch axis' travel
+    return fit_grip(
+        a["grip_point_mm"],
+        a["axis"],
+        b["grip_point_mm"],
+        b["axis"],
+        (spacing[0], spacing[1]) if isinstance(spacing, list) else spacing,
+        *planned_tolerances,
+    ).takes
 
 
 def _overlap(a0: float, a1: float, b0: float, b1: float) -> float:

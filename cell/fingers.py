@@ -17,10 +17,19 @@ ARRIVED_MM = 0.5  # the axis at rest this near its goal has got there (it stops 
 
 
 class Fingers:
-    def __init__(self, motion: Motion, axis: PitchAxis | None, travel_mm: tuple[float, float] | None) -> None:
+    def __init__(
+        self,
+        motion: Motion,
+        axis: PitchAxis | None,
+        travel_mm: tuple[float, float] | None,
+        layer_height_mm: float | None = None,
+    ) -> None:
+        """`layer_height_mm`: how far below a stack's surface its pins' feet stand (the stack's height), where
+        a held pin turns when the fingers push it; None: unknown, the pins taken to slide in the fingers."""
         self.motion = motion
         self.axis = axis
         self.travel_mm = travel_mm
+        self.layer_height_mm = layer_height_mm
         self._goal_mm: float | None = None  # where the axis was last sent
 
     def ready(self) -> None:
@@ -53,11 +62,19 @@ class Fingers:
     def release_spacing(self, grip_mm: float, tops_apart_mm: float, recipe: Recipe) -> float | None:
         """Where the axis sets the held pins for the release: their tops, `tops_apart_mm` apart as measured
         while the fingers held them `grip_mm` apart, moved onto the holders (the recipe's pin spacing,
-        which the line sets them to); within the travel. None for fixed fingers."""
+        which the line sets them to); within the travel. None for fixed fingers.
+
+        A held pin turns about its foot, a layer's height under the stack's surface: its top, farther from
+        the foot than the gripping point, moves by the ratio of the two distances for each mm the finger
+        moves, so the fingers move that much less."""
         if self.axis is None or self.travel_mm is None:
             return None
+        lever = 1.0
+        if self.layer_height_mm is not None:
+            top_mm = recipe.pins.height_mm + self.layer_height_mm  # the top above the foot
+            lever = top_mm / (top_mm - recipe.pin.grip_offset_mm)
         low, high = self.travel_mm
-        return min(max(grip_mm + recipe.pin_spacing_mm - tops_apart_mm, low), high)
+        return min(max(grip_mm + (recipe.pin_spacing_mm - tops_apart_mm) / lever, low), high)
 
     def start(self, spacing_mm: float) -> None:
         """Send the axis to this spacing; until it stands there the fingers may be anywhere on the way."""

@@ -87,7 +87,9 @@ class PickCycle:
         self.search = OverviewSearch(config, self.station, self.pallet_zone)
         self.gripper = pin_gripper(config, robot)
         device = config.file.devices.pitch_axis
-        self.fingers = Fingers(self.motion, axis, device.travel_mm if device is not None else None)
+        self.fingers = Fingers(
+            self.motion, axis, device.travel_mm if device is not None else None, config.file.pallet.layer_height_mm
+        )
         self.carrying: Carried | None = None
 
     def overview(self, surface_z_mm: float, settled: list[Array] | None = None) -> Overview:

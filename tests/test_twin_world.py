@@ -255,3 +255,34 @@ def test_a_board_laid_in_the_cell_is_seen_where_it_lies(world) -> None:
     found = chessboard_corners(image, board.pattern, "the twin's view")
     assert np.sqrt(np.mean(np.sum((found - truth) ** 2, axis=1))) < 0.2  # px
     assert np.allclose(apply_transform(T_pallet_board, grid).mean(axis=0), [560.0, 370.0, 420.0])  # laid by its middle
+
+
+def test_the_cells_release_spacing_puts_the_twins_held_tops_on_the_holders(world) -> None:
+    """The cell moves the fingers by what the tops must move over the lever of a pin turning about its foot
+    (cell.fingers, from the recipe and cell.yaml's layer height): the twin's tops, turned about their true
+    feet, come to the holders' spacing; moving the fingers by the whole difference overshoots."""
+    from types import SimpleNamespace
+
+    from cell.fingers import Fingers
+
+    wicket = next(w for w in world.pallet.wickets if w.index == 2)
+    pins_apart = float(np.linalg.norm(wicket.pins[0].grip_point - wicket.pins[1].grip_point))
+    axis = {"mm": pins_apart}
+    world.axis_spacing, world.axis_travel_mm = (lambda: axis["mm"]), (100.0, 700.0)
+    pose = grip_pose(world, 2)
+    assert world.close(pose).held == (True, True)
+    x = pose[:3, 0]
+
+    def tops_apart() -> float:
+        tops, _ = world._held_pins(wicket, np.eye(4), pose)
+        return abs(float((tops[0] - tops[1]) @ x))
+
+    measured = tops_apart()
+    holders = replace(wicket.recipe, pins=replace(wicket.recipe.pins, a_mm=measured / 2 + 10.0))  # tops 10 mm out each
+    fingers = Fingers(SimpleNamespace(), SimpleNamespace(), (100.0, 700.0), world.pallet.layer_height_mm)  # type: ignore[arg-type]
+    release = fingers.release_spacing(pins_apart, measured, holders)
+    assert release is not None and release - pins_apart < 19.0  # less than the tops must move
+    axis["mm"] = release
+    assert tops_apart() == pytest.approx(holders.pin_spacing_mm, abs=0.5)
+    axis["mm"] = pins_apart + 20.0
+    assert tops_apart() > holders.pin_spacing_mm + 1.5  # the whole difference: beyond the holders

@@ -507,3 +507,4 @@ class CellController:
 
     def _recover(self, leaving: threading.Event) -> None:
         self.robot.recover()
+        self.cycle.fingers.ready(holding=self.cycle.carrying is not None)  # a restart left the axis disabled

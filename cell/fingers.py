@@ -9,7 +9,7 @@ import structlog
 
 from cell.motion import Motion
 from drivers.axis_interface import DriveState
-from drivers.pitch_axis import PitchAxis
+from drivers.pitch_axis import AxisNotHomed, PitchAxis
 from vision.recipes import Recipe
 
 log = structlog.get_logger("cell.fingers")
@@ -32,8 +32,11 @@ class Fingers:
         self.layer_height_mm = layer_height_mm
         self._goal_mm: float | None = None  # where the axis was last sent
 
-    def ready(self) -> None:
-        """At Reset: the axis enabled (a fault acknowledged: Reset is the operator's), and homed once."""
+    def ready(self, holding: bool = False) -> None:
+        """At Reset, Unhold and Clear: the axis enabled (a fault acknowledged: the command is the operator's),
+        and homed once. Homing runs the carriage to its end of travel: with a wicket `holding` in the
+        fingers it would tear the pins apart or together, so an axis that lost its position then is
+        refused, for a person to take the wicket out first."""
         if self.axis is None:
             return
         if self.axis.status().state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
@@ -41,6 +44,12 @@ class Fingers:
         else:
             self.axis.enable()
         if not self.axis.homed:
+            if holding:
+                raise AxisNotHomed(
+                    self.axis.device,
+                    "lost its position with a wicket in the fingers: homing would tear the pins; take the wicket "
+                    "out with the gripper's manual valve, then Reset homes the axis",
+                )
             self.axis.home()
         here = self.axis.status().position_mm
         self.motion.finger_span_mm = (here, here)

@@ -86,6 +86,7 @@ class PitchAxis(Protocol):
     """What the cell needs from the axis that sets the finger spacing, whatever drives it."""
 
     homed: bool  # as the drive said when last enabled or homed
+    device: str  # how its errors name it
 
     def connect(self) -> None: ...
 

@@ -14,7 +14,7 @@ import sys
 from cell.captures import configure_camera
 from cell.config import load_cell
 from cell.controller import LineZones
-from cell.devices import plc_of
+from cell.devices import axis_of, plc_of
 from cell.pick import PickCycle
 from drivers.gige import GigECamera
 from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR
@@ -62,10 +62,14 @@ def main() -> int:
         plc = plc_of(config)  # the line around the cycle: its zones, its conveyor and the holders it sets
         plc.set_status(zones=ZONE_PALLET_CLEAR | ZONE_CONVEYOR_CLEAR)  # the arm starts clear of both
         plc.start()
+        axis = axis_of(config)  # the gripper cell.yaml names: the twin's pitch axis
+        assert axis is not None
+        axis.connect()
         try:
             kept: list[str] = []
             zones = LineZones(plc, 30.0)
-            cycle = PickCycle(config, robot, camera, keep=lambda shot: kept.append(shot.name), zones=zones)
+            cycle = PickCycle(config, robot, camera, keep=lambda shot: kept.append(shot.name), zones=zones, axis=axis)
+            cycle.fingers.ready()  # enabled and homed, as at Reset
             configure_camera(camera, config)
             overview = cycle.overview(LAYER_TOP_MM)
             found, overview_captures, overview_shots = overview.found, cycle.station.captures, list(kept)
@@ -73,6 +77,7 @@ def main() -> int:
             truth = twin.request("truth")
             swing = wall_swing(cycle, robot, twin)
         finally:
+            axis.close()
             plc.close()
             camera.close()
             robot.close()

@@ -63,15 +63,14 @@ def test_bench_cell_prints_what_the_twin_judged_per_pallet_and_in_total() -> Non
     report = json.loads(result.stdout)
     (pallet,) = report["pallets"]
     assert pallet["seed"] == 24 and pallet["recipes"] == ["s6-xlarge"] and pallet["end_state"] == "COMPLETE"
-    assert (
-        pallet["wickets"] == 3
-        and pallet["takeable"] == 2 == pallet["delivered"]
-        and pallet["missed_within_margin"] == 0
-    )
+    # with the pitch axis all three are takeable; the third stands so near a wall that the cell, keeping
+    # 10 mm off it, leaves it, and says so
+    assert pallet["wickets"] == 3 and pallet["takeable"] == 3 and pallet["delivered"] == 2
+    assert pallet["left_reported"] == pallet["left_on_pallet"] == 1
     assert len(pallet["release_cycles_s"]) == 1 and 2.0 < pallet["release_cycles_s"][0] < 60.0  # two releases
     assert pallet["touches"] == [] and pallet["zone_violations"] == [] and pallet["commissioning"]["pallet_placement"]
     totals = report["totals"]
-    assert totals["delivered_share"] == 1.0 and totals["single_pin_grips"] == 0 == totals["wrong_wicket_grips"]
+    assert totals["delivered_share"] == 2 / 3 and totals["single_pin_grips"] == 0 == totals["wrong_wicket_grips"]
     assert totals["captures_per_wicket"] == pallet["captures"] / pallet["dealt_with"]
     assert totals["captures_per_delivered"] == pallet["captures"] / 2 and totals["sound"]
 

@@ -263,3 +263,18 @@ def test_the_in_process_twin_stands_its_fingers_where_its_drive_is(tmp_path) -> 
         assert sim.coupling.world.spacing_now() == pytest.approx(250.0, abs=0.01)
     finally:
         sim.close()
+
+
+def test_an_axis_that_lost_its_position_is_not_homed_with_a_wicket_in_the_fingers(rig) -> None:
+    """Homing runs the carriage to its end of travel: with a wicket held it would tear the pins."""
+    axis, simulator = rig
+    fingers = Fingers(SimpleNamespace(finger_span_mm=(120.0, 640.0)), axis, (100.0, 700.0))  # type: ignore[arg-type]
+    fingers.ready()
+    axis.start_move(300.0)
+    axis.wait_until_there(300.0)
+    simulator.answers.handle({"cmd": "fault", "name": "lose_home"})
+    with pytest.raises(AxisNotHomed, match="with a wicket in the fingers"):
+        fingers.ready(holding=True)
+    assert simulator.drive.true_mm() == pytest.approx(300.0, abs=0.01)  # not moved
+    fingers.ready()  # the wicket taken out: Reset homes it
+    assert axis.homed and simulator.drive.true_mm() == pytest.approx(TRAVEL_MM[0], abs=0.01)

@@ -455,7 +455,7 @@ class CellController:
                 result.captures,
                 result.grip_mm,
                 outcome.reason if outcome.kind == OutcomeKind.FAILED else None,
-                self._saved_last_shot(result) if outcome.kind == OutcomeKind.SKIPPED else None,
+                result.image,
             )
 
     def _saved_last_shot(self, result: PickResult) -> str | None:
@@ -489,6 +489,7 @@ class CellController:
                 log.info("looking_again", wickets=again, near_mm=np.round(np.asarray(result.marker_mm)).tolist())
         elif result.outcome is not None and result.outcome.kind == OutcomeKind.SKIPPED:  # not measured again here
             self._settled.skipped(np.asarray(result.marker_mm), result.outcome.reason)
+            result.image = self._saved_last_shot(result)
         if result.outcome is not None:
             self._pallet_results.append(result)
         return result

@@ -29,16 +29,19 @@ def main(argv: list[str], prog: str) -> int:
     rerun = netns.rerun_unless_private(parser, ["demo", *argv], "the twin")
     if rerun is not None:
         return rerun
+    from cell.images import ImageFolder
     from simulators.harness.report import CaptureFolder, summary, write_report
     from simulators.harness.run import run_pallet
 
     print(f"digital twin: pallet {args.pallet}, seed {args.seed}, motion {args.speedup:g}x real time", flush=True)
-    captures = CaptureFolder(args.report / "captures")
-    run = run_pallet(args.seed, args.pallet, args.speedup, args.timeout_s, keep=captures)
-    print("\n" + summary(run, captures))
-    write_report(run, args.report, captures)
+    left = ImageFolder(args.report / "left")  # each left wicket's last capture, as the cell saves it
+    run = run_pallet(
+        args.seed, args.pallet, args.speedup, args.timeout_s, keep=CaptureFolder(args.report / "captures"), images=left
+    )
+    print("\n" + summary(run))
+    write_report(run, args.report)
     print(
-        f"report: {args.report.resolve()}/ (summary.txt, results.json, captures/, grip-errors.png, cycle-times.png, "
-        "pallet-map.png)"
+        f"report: {args.report.resolve()}/ (summary.txt, results.json, captures/, left/, grip-errors.png, "
+        "cycle-times.png, pallet-map.png)"
     )
     return 0 if run.end_state == "COMPLETE" else 1

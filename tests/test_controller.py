@@ -104,8 +104,9 @@ def test_make_demo_runs_the_twin_and_reports_what_it_judged(tmp_path) -> None:
         out,
     ).groups()
     assert reported == words == on_pallet and int(on_pallet) > 0  # every wicket left is reported
-    images = re.findall(r"  left: .+ at \(-?\d+, -?\d+\) mm: .+; captures/(\S+\.png)", out)
-    assert len(images) == int(on_pallet) and all((report / "captures" / name).is_file() for name in images)
+    images = re.findall(r"  left: .+ at \(-?\d+, -?\d+\) mm: .+; left/(\S+\.png)", out)
+    assert len(set(images)) == len(images) == int(on_pallet)  # each its own wicket's
+    assert all((report / "left" / name).is_file() for name in images)
     assert (report / "summary.txt").read_text().strip() in out
     for plot in ("grip-errors.png", "cycle-times.png", "pallet-map.png"):
         assert (report / plot).stat().st_size > 10_000

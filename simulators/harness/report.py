@@ -25,7 +25,6 @@ class CaptureFolder:
     def __init__(self, folder: Path) -> None:
         self.folder = folder
         self.count = 0
-        self.files: dict[str, str] = {}  # a capture's name -> its file, the latest of that name
         folder.mkdir(parents=True, exist_ok=True)
         for old in folder.glob("*.png"):  # an earlier run's
             old.unlink()
@@ -34,14 +33,12 @@ class CaptureFolder:
         self.count += 1
         if self.count <= MAX_IMAGES:
             small = cv2.resize(shot.annotate(), None, fx=IMAGE_SCALE, fy=IMAGE_SCALE, interpolation=cv2.INTER_AREA)
-            file = f"{self.count:03d}-{shot.name}.png"
-            cv2.imwrite(str(self.folder / file), small)
-            self.files[shot.name] = file
+            cv2.imwrite(str(self.folder / f"{self.count:03d}-{shot.name}.png"), small)
 
 
-def summary(run: PalletRun, captures: CaptureFolder | None = None) -> str:
-    """What the twin judged, the skip reasons, the wickets the cell said it left (each with its last capture
-    among `captures`), the captures, the true grip error and the cycle time."""
+def summary(run: PalletRun) -> str:
+    """What the twin judged, the skip reasons, the wickets the cell said it left (each with its last capture,
+    as the cell saved it in the report's left/), the captures, the true grip error and the cycle time."""
     lines = [
         f"end state {run.end_state}; {len(run.at_start['wickets'])} wickets on the pallet, "
         f"{sum(1 for w in run.at_start['wickets'] if not w['not_takeable'])} of them takeable at the start (as the "
@@ -67,8 +64,7 @@ def summary(run: PalletRun, captures: CaptureFolder | None = None) -> str:
     )
     for result in left:
         assert result.outcome is not None and result.marker_mm is not None
-        file = captures.files.get(result.last_shot or "") if captures is not None else None
-        image = f"captures/{file}" if file else f"its capture not kept (the first {MAX_IMAGES} are)"
+        image = f"left/{result.image}" if result.image else "its capture not saved"
         x, y = (round(v) for v in result.marker_mm[:2])
         lines.append(f"  left: {result.recipe or 'unknown type'} at ({x}, {y}) mm: {result.outcome.reason}; {image}")
     per_delivered = run.captures_per_delivered()
@@ -98,14 +94,14 @@ def _kind(reason: str) -> str:
     return re.sub(r"-?\d+(\.\d+)?", "N", reason)
 
 
-def write_report(run: PalletRun, folder: Path, captures: CaptureFolder | None = None) -> None:
+def write_report(run: PalletRun, folder: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "summary.txt").write_text(summary(run, captures) + "\n")
+    (folder / "summary.txt").write_text(summary(run) + "\n")
     (folder / "results.json").write_text(
         json.dumps(
             {

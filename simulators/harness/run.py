@@ -30,6 +30,7 @@ from vision.grip import fit_grip
 if TYPE_CHECKING:
     from cell.config import CellConfig
     from cell.devices import Devices
+    from cell.images import ImageFolder
 
 TWIN_CONFIG = SHIPPED_CONFIG / "cell-twin.yaml"
 
@@ -256,6 +257,7 @@ def run_pallet(
     config: Path = TWIN_CONFIG,
     keep: Keep | None = None,
     ideal: bool = False,
+    images: ImageFolder | None = None,
     in_process: bool = False,
 ) -> PalletRun:
     """Start the twin with this pallet (`ideal`: without commissioning errors; `in_process`: the twin's models
@@ -270,7 +272,7 @@ def run_pallet(
     cell_config = load_cell(config)
     with _twin(cell_config, seed, pallet, speedup, ideal, in_process) as (plc, twin, robot, devices):
         at_start = twin.request("truth")
-        controller = CellController(cell_config, devices, keep)
+        controller = CellController(cell_config, devices, keep, images=images)
         controller.open()
         try:
             plc.request("command", name="Reset")

@@ -102,7 +102,7 @@ class Fingers:
         self.axis.wait_until_there(spacing_mm)
         self.motion.finger_span_mm = (spacing_mm, spacing_mm)
 
-    def look(self) -> None:
+    def narrow_if_arrived(self) -> None:
         """Before a pose is planned: an axis that has got where it was sent narrows the span to its spacing
         again (one read of the drive), so that a move long done does not keep the tool from poses near a wall."""
         if self.axis is None or self._goal_mm is None or self.motion.finger_span_mm == (self._goal_mm, self._goal_mm):

@@ -147,7 +147,7 @@ class PickCycle:
         working configuration (a quarter turn may need the wrist flipped); then straight down, in
         its four quarter turns. None of them clear: Unreachable (the wicket is skipped, never a wall
         touched)."""
-        self.fingers.look()
+        self.fingers.narrow_if_arrived()
         tilt = np.radians(self.config.file.capture.close_up_tilt_deg)
         inner_x, inner_y = self.config.file.pallet.inner_mm
         eyes = [

@@ -278,3 +278,22 @@ def test_an_axis_that_lost_its_position_is_not_homed_with_a_wicket_in_the_finger
     assert simulator.drive.true_mm() == pytest.approx(300.0, abs=0.01)  # not moved
     fingers.ready()  # the wicket taken out: Reset homes it
     assert axis.homed and simulator.drive.true_mm() == pytest.approx(TRAVEL_MM[0], abs=0.01)
+
+
+def test_the_fingers_span_the_whole_move_until_the_axis_is_seen_to_have_arrived(rig) -> None:
+    """While the axis moves the fingers may be anywhere between where it was and where it goes: the walls
+    are kept off that whole span, and only a drive seen at rest at its goal narrows it again."""
+    axis, simulator = rig
+    motion = SimpleNamespace(finger_span_mm=(120.0, 640.0))
+    fingers = Fingers(motion, axis, (100.0, 700.0))  # type: ignore[arg-type]
+    fingers.ready()
+    assert motion.finger_span_mm == pytest.approx((TRAVEL_MM[0], TRAVEL_MM[0]))  # where homing left it
+    clock = simulator.drive.clock
+    clock.hold()
+    fingers.start(300.0)
+    fingers.narrow_if_arrived()
+    assert motion.finger_span_mm == pytest.approx((TRAVEL_MM[0], 300.0))  # still under way
+    clock.go_on()
+    axis.wait_until_there(300.0)
+    fingers.narrow_if_arrived()
+    assert motion.finger_span_mm == (300.0, 300.0)

@@ -120,22 +120,27 @@ class PalletRun:
         """Grips that took a wicket other than the one the cell measured: the held wicket's true marker is
         not where the cell's result of that grip (the one planned at that gripping point) saw its marker.
         A grip no result planned counts too: the cell took something it did not account for."""
-        planned = [
-            (np.asarray(r.grip_mm), np.asarray(r.marker_mm))
-            for r in self.results
-            if r.grip_mm is not None and r.marker_mm is not None
-        ]
         wrong = []
         for grip in self.at_end["grips"]:
             if grip.get("marker_mm") is None:
                 continue
-            at = np.asarray(grip["tcp_mm"])
-            nearest = min(planned, key=lambda p: float(np.linalg.norm(p[0] - at)), default=None)
-            if nearest is None or np.linalg.norm(nearest[0] - at) > GRIP_MATCH_MM:
+            planned = self._planned(grip)
+            if planned is None or planned.marker_mm is None:
                 wrong.append({"grip": grip, "why": "no result of the cell planned this grip"})
-            elif np.linalg.norm(nearest[1][:2] - np.asarray(grip["marker_mm"])[:2]) > SAME_WICKET_MM:
-                wrong.append({"grip": grip, "why": f"the cell measured the wicket at {np.round(nearest[1]).tolist()}"})
+            elif np.linalg.norm(np.asarray(planned.marker_mm)[:2] - np.asarray(grip["marker_mm"])[:2]) > SAME_WICKET_MM:
+                wrong.append(
+                    {"grip": grip, "why": f"the cell measured the wicket at {np.round(planned.marker_mm).tolist()}"}
+                )
         return wrong
+
+    def _planned(self, grip: dict) -> PickResult | None:
+        """The cell's result whose grip was planned where the twin saw the fingers close (within GRIP_MATCH_MM)."""
+        at = np.asarray(grip["tcp_mm"])
+        planned = [r for r in self.results if r.grip_mm is not None]
+        nearest = min(planned, key=lambda r: float(np.linalg.norm(np.asarray(r.grip_mm) - at)), default=None)
+        if nearest is None or np.linalg.norm(np.asarray(nearest.grip_mm) - at) > GRIP_MATCH_MM:
+            return None
+        return nearest
 
     def release_cycles_s(self) -> list[float]:
         """Each interval from one delivered wicket's release to the next's, on the line's clock: the wall
@@ -162,18 +167,13 @@ class PalletRun:
         """Each finger of each closing: how far its true offset to the pin is from the offset the cell planned
         for that grip (tool frame, n x 3); what the cell's measurement, calibration and motion together
         are off by, which its grip margin must cover."""
-        planned = [
-            (np.asarray(r.grip_mm), np.asarray(r.planned_error_mm))
-            for r in self.results
-            if r.grip_mm is not None and r.planned_error_mm is not None
-        ]
         rows = []
         for grip in self.at_end["grips"]:
-            at = np.asarray(grip["tcp_mm"])
-            nearest = min(planned, key=lambda p: float(np.linalg.norm(p[0] - at)), default=None)
-            if nearest is None or np.linalg.norm(nearest[0] - at) > GRIP_MATCH_MM:
+            planned = self._planned(grip)
+            if planned is None or planned.planned_error_mm is None:
                 continue
-            rows += [np.asarray(grip["errors_mm"][0]) - nearest[1], np.asarray(grip["errors_mm"][1]) + nearest[1]]
+            offset = np.asarray(planned.planned_error_mm)
+            rows += [np.asarray(grip["errors_mm"][0]) - offset, np.asarray(grip["errors_mm"][1]) + offset]
         return np.array(rows).reshape(-1, 3)
 
     def grip_errors_mm(self) -> np.ndarray:

@@ -179,13 +179,20 @@ def test_with_a_pitch_axis_the_fingers_stand_where_the_axis_is(world) -> None:
     assert world.close(grip_pose(world, 2)).held == (True, True)
 
 
-def test_a_held_pin_spread_by_the_axis_turns_about_its_foot(world) -> None:
+def _held_by_the_axis(world: CellWorld) -> tuple:
+    """Wicket 2 gripped by fingers a pitch axis set to its pins' spacing: the wicket, that spacing, the axis
+    (its "mm" the spacing the test sets) and the grip pose."""
     wicket = next(w for w in world.pallet.wickets if w.index == 2)
     pins_apart = float(np.linalg.norm(wicket.pins[0].grip_point - wicket.pins[1].grip_point))
     axis = {"mm": pins_apart}
     world.axis_spacing, world.axis_travel_mm = (lambda: axis["mm"]), (100.0, 700.0)
     pose = grip_pose(world, 2)
     assert world.close(pose).held == (True, True)
+    return wicket, pins_apart, axis, pose
+
+
+def test_a_held_pin_spread_by_the_axis_turns_about_its_foot(world) -> None:
+    wicket, pins_apart, axis, pose = _held_by_the_axis(world)
     still = world._held_pins(wicket, np.eye(4), pose)
     axis["mm"] = pins_apart + 20.0  # each finger 10 mm outward
     tops, axes = world._held_pins(wicket, np.eye(4), pose)
@@ -265,12 +272,7 @@ def test_the_cells_release_spacing_puts_the_twins_held_tops_on_the_holders(world
 
     from cell.fingers import Fingers
 
-    wicket = next(w for w in world.pallet.wickets if w.index == 2)
-    pins_apart = float(np.linalg.norm(wicket.pins[0].grip_point - wicket.pins[1].grip_point))
-    axis = {"mm": pins_apart}
-    world.axis_spacing, world.axis_travel_mm = (lambda: axis["mm"]), (100.0, 700.0)
-    pose = grip_pose(world, 2)
-    assert world.close(pose).held == (True, True)
+    wicket, pins_apart, axis, pose = _held_by_the_axis(world)
     x = pose[:3, 0]
 
     def tops_apart() -> float:

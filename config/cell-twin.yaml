@@ -49,7 +49,7 @@ gripper:
   # Kept off the tolerances when a grip is planned: what the grip may be off its plan (measurement, calibration
   # and motion together). On the twin the fingers stood 0.5-0.7 mm (one sd per axis, 1.7 mm at most) from
   # the planned offsets to their pins (56 fingers, `wicket-cell bench cell --seeds 1000-1009`, docs/benchmarks.md):
-  # 2 mm is some 3 sd, a grip planned within it closes on both pins but for about 1 in 100.
+  # 2 mm is some 3 sd of that (with 0.5 mm the same bench made 2 one-pin grips, with 2 mm none).
   capture_margin_mm: 2.0
   axis_margin_deg: 0.5
   close_timeout_s: 1.0

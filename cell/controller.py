@@ -362,6 +362,7 @@ class CellController:
             if (not delivered and not new_layer) or self._bottom_layer(overview.surface_z_mm):
                 break
         if not leaving.is_set():
+            self.cycle.back_out()  # a skip may have left the tool down at its last close-up
             self._pallet_done()
 
     def _pallet_done(self) -> None:

@@ -27,6 +27,7 @@ WORKING_CONFIGURATION_RAD = (-np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2)  # s
 PATH_CHECKS = 10  # points along a joint move inside the walls whose tool pose is checked off the walls, at least
 PATH_STEP_MM = 15.0  # and as many more as keep the tool's far end within half a wall's thickness between two
 PATH_LEVER_MM = 300.0  # the reach of the tool's far end about the wrist, beyond half the finger spacing
+TRANSIT_SLACK_MM = 1.0  # a tool this little below transit height stands there (the arm's stopping accuracy)
 WALL_MARGIN_MM = 10.0  # each part of the tool keeps this far from a wall beyond its own half width
 # The most any joint may turn between two checked points of a straight line (at most PATH_STEP_MM apart):
 # following a line, the joints turn a few hundredths of a radian per step; a wrist flipping through
@@ -62,6 +63,10 @@ class Motion:
         lifted = T_pallet_tcp.copy()
         lifted[2, 3] = max(lifted[2, 3], self.config.file.pallet.transit_z_mm)
         return lifted
+
+    def above_walls(self) -> bool:
+        """Whether the tool stands at transit height, above the line's pallet zone."""
+        return bool(self.tool_pose()[2, 3] >= self.config.file.pallet.transit_z_mm - TRANSIT_SLACK_MM)
 
     def go_to(self, T_base_flange: Array) -> None:
         """The flange there: across at transit height from outside the walls, checked inside them."""
@@ -182,13 +187,14 @@ class Motion:
         """Lift the tool straight up to transit height if it is below it (after a restart, a stop or a
         hold the arm may stand anywhere: down at the pins, on the holders), so the next joint move
         sweeps nothing."""
+        if self.above_walls():
+            return
         T_pallet_tcp = self.tool_pose()
-        if T_pallet_tcp[2, 3] < self.config.file.pallet.transit_z_mm - 1.0:
-            log.info("backing_out", z_mm=round(float(T_pallet_tcp[2, 3]), 1))
-            try:
-                self.straight(self.at_transit(T_pallet_tcp))
-            except Unreachable as error:
-                raise CommandRefused("robot", f"backing out to transit height: {error}") from error
+        log.info("backing_out", z_mm=round(float(T_pallet_tcp[2, 3]), 1))
+        try:
+            self.straight(self.at_transit(T_pallet_tcp))
+        except Unreachable as error:
+            raise CommandRefused("robot", f"backing out to transit height: {error}") from error
 
     def payload(self, wicket_kg: float) -> None:
         """The payload the arm carries: the gripper, and a wicket held at the gripping point."""

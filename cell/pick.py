@@ -96,7 +96,9 @@ class PickCycle:
         return self.search.overview(surface_z_mm, settled)
 
     def back_out(self) -> None:
+        """The tool up to transit height, and the line told it is out of the pallet zone."""
         self.motion.back_out()
+        self.pallet_zone.backed_out()
 
     # ------------------------------------------------------------------ one wicket
     def measure_pin(self, estimate: Array, recipe: Recipe, name: str) -> tuple[Array, Array] | None:
@@ -177,9 +179,10 @@ class PickCycle:
             self._take(found, result, ShotKind.WICKET)
         except Unreachable as error:
             result.outcome = skipped(error)
-        finally:
-            self.pallet_zone.leave()  # every way out of _take ends at transit height, or raised
+        finally:  # raised, the tool may be anywhere: the zone stays told until a back-out lifts it
             result.captures = self.station.captures - start
+        if self.motion.above_walls():  # a take ends at transit height; a skip at its last close-up
+            self.pallet_zone.leave()
         if result.outcome is not None:
             result.ended_s = time.monotonic()
             return result

@@ -31,7 +31,9 @@ class NoLine:
 
 
 class PalletZone:
-    """The pallet zone told once on the way in and once on the way out, however many moves lie between."""
+    """The pallet zone told once on the way in and once on the way out, however many moves lie between:
+    the way out is told only once the tool is above the zone (a skip leaves it down at a close-up, from
+    where the next pick goes on)."""
 
     def __init__(self, zones: Zones) -> None:
         self.zones = zones
@@ -46,3 +48,9 @@ class PalletZone:
         if self.inside:
             self.zones.leave_pallet()
             self.inside = False
+
+    def backed_out(self) -> None:
+        """The tool stands above the zone, whatever was told before (a new cycle after a stop does not
+        know what the last one told)."""
+        self.zones.leave_pallet()
+        self.inside = False

@@ -15,8 +15,10 @@ from cell.captures import configure_camera
 from cell.config import load_cell
 from cell.controller import LineZones
 from cell.devices import axis_of, plc_of
+from cell.motion import Motion
 from cell.pick import PickCycle
 from drivers.gige import GigECamera
+from drivers.plc import PlcLink
 from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR
 from drivers.ur import URRobot
 from simulators.cell.twin import HOST, TWIN_CONTROL_PORT
@@ -31,6 +33,20 @@ LAYER_TOP_MM = 80.0  # one layer of the twin's pallet
 # straight joint move would swing the tool's body (its fingers 190 mm apart) into the wall.
 SWING_FROM_Q = [-1.481, -0.464, 1.299, -2.116, -1.24, 3.063]
 SWING_TO_Q = [-1.956, -0.547, 1.602, -3.032, -1.736, -0.469]
+
+
+class ToldZones(LineZones):
+    """The line's zones, and how high the tool stood each time the cell told the PLC it left the pallet zone."""
+
+    def __init__(self, plc: PlcLink, wait_s: float | None) -> None:
+        super().__init__(plc, wait_s)
+        self.motion: Motion | None = None
+        self.left_at_z_mm: list[float] = []
+
+    def leave_pallet(self) -> None:
+        assert self.motion is not None
+        self.left_at_z_mm.append(float(self.motion.tool_pose()[2, 3]))
+        super().leave_pallet()
 
 
 def wall_swing(cycle: PickCycle, robot: URRobot, twin: SimulatorControl) -> dict:
@@ -67,8 +83,9 @@ def main() -> int:
         axis.connect()
         try:
             kept: list[str] = []
-            zones = LineZones(plc, 30.0)
+            zones = ToldZones(plc, 30.0)
             cycle = PickCycle(config, robot, camera, keep=lambda shot: kept.append(shot.name), zones=zones, axis=axis)
+            zones.motion = cycle.motion
             cycle.fingers.ready()  # enabled and homed, as at Reset
             configure_camera(camera, config)
             overview = cycle.overview(LAYER_TOP_MM)
@@ -93,6 +110,8 @@ def main() -> int:
                 "results": results,
                 "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions", "zone_violations")},
                 "wall_swing": swing,
+                "pallet_left_at_z_mm": zones.left_at_z_mm,
+                "transit_z_mm": config.file.pallet.transit_z_mm,
             }
         )
     )

@@ -48,6 +48,13 @@ def test_a_wicket_not_taken_is_skipped_with_its_reason(run) -> None:
         assert 2 <= result["captures"] <= 8  # two pins, re-centered at most three times each, one re-shoot each
 
 
+def test_the_line_is_told_the_tool_left_the_pallet_zone_only_once_it_stands_above_it(run) -> None:
+    from_close_ups = [r for r in run["results"] if r["outcome"].startswith("skipped: no gripper pose")]
+    assert from_close_ups, "no wicket was skipped after its close-ups: the case is not exercised"
+    assert run["pallet_left_at_z_mm"], "the pallet zone was never left"
+    assert min(run["pallet_left_at_z_mm"]) >= run["transit_z_mm"] - 1.0
+
+
 def test_a_joint_move_that_would_swing_the_tool_into_a_wall_goes_by_way_of_transit_height(run) -> None:
     swing = run["wall_swing"]
     assert swing["commands"][:3] == ["moveL", "moveJ", "moveL"]  # up, across, straight down: not the one joint move

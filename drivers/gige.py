@@ -24,6 +24,7 @@ CONTROL_WAIT_S = 10.0  # GigE Vision's heartbeat timeout is 3 s by default: a de
 CONTROL_RETRY_S = 0.5
 PIXEL_FORMATS = {"Mono8": (0x01080001, np.uint8), "Mono16": (0x01100007, np.uint16)}
 WIDEST_PIXEL_BYTES = max(np.dtype(dtype).itemsize for _, dtype in PIXEL_FORMATS.values())
+BLOCK_IDS = 65535  # GVSP block ids of a stream (16 bits, 0 never used)
 CONTROL_CHECK_S = (
     0.5  # how often a capture waiting for its frame checks that the camera still takes this controller's orders
 )
@@ -31,6 +32,7 @@ CONTROL_CHECK_S = (
 TIMEOUT_ACCOUNT = {
     "incomplete": "incomplete frames",
     "late_triggers": "unacknowledged triggers",
+    "owed_frames": "frames of an earlier capture's triggers passed over",
     "control_regained": "times control was taken back",
     "resent_packets": "packets resent",
     "missing_packets": "packets missing",
@@ -48,6 +50,11 @@ def _aravis() -> Any:
     from gi.repository import Aravis
 
     return Aravis
+
+
+def _ids_after(frame_id: int, count: int) -> set[int]:
+    """The camera's next `count` frame ids after this one (block ids run 1 to 65535 and round again)."""
+    return {(frame_id - 1 + k) % BLOCK_IDS + 1 for k in range(1, count + 1)}
 
 
 def _holds_control(device: Any) -> bool:
@@ -86,6 +93,12 @@ class GigECamera:
         self._timeouts = 0
         self._incomplete = 0
         self._late_triggers = 0
+        self._owed_frames = 0
+        # The camera numbers its frames (GVSP block ids, 1 to 65535 and round again) in the order of its
+        # triggers: a capture that triggered again may still be owed frames, and those ids are not the next
+        # capture's. The id of the last frame seen, and the ids owed after it:
+        self._last_frame_id = 0
+        self._owed_ids: set[int] = set()
         self._control_regained = 0
 
     def open(self, control_wait_s: float = CONTROL_WAIT_S) -> None:
@@ -154,8 +167,10 @@ class GigECamera:
         return taken
 
     def capture(self, timeout_s: float) -> Frame:
-        """One frame: a software trigger (in software mode) and the next complete buffer. While it waits,
-        it checks that the camera still takes this controller's orders, and takes control back if not."""
+        """One frame: a software trigger (in software mode) and the next complete buffer this capture's
+        triggers can have made. While it waits, it checks that the camera still takes this controller's
+        orders, and takes control back if not, triggering again (the trigger may have been lost with the
+        stream). A frame of a trigger the last capture sent again is never taken for this one's."""
         camera = self._require()
         if self._stream is None:
             raise DeviceConnectionError(self.device, "not configured")
@@ -163,24 +178,38 @@ class GigECamera:
         deadline = time.monotonic() + timeout_s
         before = self.statistics()
         self._keep_control()
+        owed = self._owed_ids
         while (stale := self._stream.try_pop_buffer()) is not None:  # a frame that came after an earlier timeout
+            owed.discard(self._seen(stale))
             self._stream.push_buffer(stale)
-        self._trigger(camera)
+        sent, seen = self._trigger(camera), 0
+        doubted = False  # an owed frame came: this capture's own, if the trigger it was owed for had been lost
         while True:
             left_s = deadline - time.monotonic()
             if left_s <= 0:
                 self._timeouts += 1
+                self._owed_ids = _ids_after(self._last_frame_id, len(owed) + sent - seen)  # late, or lost
                 raise DeviceTimeout(self.device, f"no complete frame within {timeout_s:g} s ({self._since(before)})")
             buffer = self._stream.timeout_pop_buffer(max(int(min(left_s, CONTROL_CHECK_S) * 1e6), 1))
             if buffer is None:
-                if self._keep_control():  # the stream started again: the trigger was lost with it
-                    self._trigger(camera)
+                if self._keep_control() or doubted:  # the stream started again, or the doubted frame was ours
+                    sent += self._trigger(camera)
+                    doubted = False
                 continue
+            if (frame_id := self._seen(buffer)) in owed:
+                owed.discard(frame_id)
+                self._owed_frames += 1
+                self._stream.push_buffer(buffer)
+                doubted = True
+                continue
+            seen += 1
             if buffer.get_status() == Aravis.BufferStatus.SUCCESS:
                 break
             self._incomplete += 1  # missing packets the resend did not recover
             self._stream.push_buffer(buffer)
-            self._trigger(camera)
+            sent += self._trigger(camera)
+        # the owed frames not come before this one were lost with their triggers; this capture's extra ones
+        self._owed_ids = _ids_after(self._last_frame_id, sent - seen)
         dtype = PIXEL_FORMATS[self.settings.pixel_format][1]
         image = (
             np.frombuffer(buffer.get_data(), dtype).reshape(buffer.get_image_height(), buffer.get_image_width()).copy()
@@ -190,11 +219,22 @@ class GigECamera:
             int(buffer.get_timestamp()) or time.time_ns(),
             self.settings.exposure_us,
             self.settings.gain,
-            int(buffer.get_frame_id()),
+            self._last_frame_id,
         )
         self._stream.push_buffer(buffer)
         self._frames += 1
         return frame
+
+    def _seen(self, buffer: Any) -> int:
+        """The frame id of a buffer the stream gave: the last the camera is known to have sent."""
+        self._last_frame_id = int(buffer.get_frame_id())
+        return self._last_frame_id
+
+    def _stream_counts(self) -> tuple[int, ...]:
+        if self._stream is None:
+            return (0,) * len(STREAM_COUNTS)
+        Aravis = _aravis()
+        return (*Aravis.Stream.get_statistics(self._stream), *Aravis.GvStream.get_statistics(self._stream))
 
     def _since(self, before: dict[str, int]) -> str:
         """What the stream did during a capture that timed out: whether frames came at all, and whole."""
@@ -228,31 +268,31 @@ class GigECamera:
         self.configure(self.settings)
         return True
 
-    def _trigger(self, camera: Any) -> None:
-        """A software trigger (in software mode). A trigger whose register write was not acknowledged in
-        time may still have reached a busy camera: the capture goes on waiting for the frame until its deadline."""
+    def _trigger(self, camera: Any) -> int:
+        """A software trigger (in software mode): how many were sent. A trigger whose register write was not
+        acknowledged in time may still have reached a busy camera: the capture goes on waiting for the frame
+        until its deadline."""
         from gi.repository import GLib
 
         if self.settings.trigger != "software":
-            return
+            return 0
         try:
             camera.software_trigger()
         except GLib.Error as error:
             self._late_triggers += 1
             log.warning("camera_trigger_unacknowledged", device=self.device, error=str(error))
+        return 1
 
     def statistics(self) -> dict[str, int]:
         """Frames, timeouts, incomplete frames, late triggers and control taken back by this driver; the
         stream's own counts (resent and missing packets among them), 0 before the first configure."""
-        counts = (0,) * len(STREAM_COUNTS)
-        if self._stream is not None:
-            Aravis = _aravis()
-            counts = (*Aravis.Stream.get_statistics(self._stream), *Aravis.GvStream.get_statistics(self._stream))
+        counts = self._stream_counts()
         return {
             "frames": self._frames,
             "timeouts": self._timeouts,
             "incomplete": self._incomplete,
             "late_triggers": self._late_triggers,
+            "owed_frames": self._owed_frames,
             "control_regained": self._control_regained,
             **{key: int(count) for key, count in zip(STREAM_COUNTS, counts, strict=True)},
         }

@@ -210,6 +210,23 @@ class PalletGeometry(_Strict):
         return self.wall_height_mm + self.transit_clearance_mm
 
 
+class Straightening(_Strict):
+    """A pin leaning too far from its partner for one grip is pushed upright by a finger first
+    (docs/straightening.md). The pins' answer is what pushing some twenty pins of real wickets upright
+    by hand and letting go shows: the share of the bend they give back, and where they turn."""
+
+    enabled: bool = False
+    springback: float = Field(default=0.25, ge=0, lt=0.9)  # the mean share of a push's bend a pin gives back
+    # where a pin turns, below its stack's surface; None: one layer's height (a foot in the base plate)
+    pivot_below_surface_mm: float | None = Field(default=None, gt=0)
+    pushes_per_wicket: int = Field(default=3, ge=1, le=6)
+    max_tilt_deg: float = Field(default=50.0, gt=0, le=80)  # a pin leaning farther is not pushed
+    # the other finger stands this much higher than the pushing one (the tool tilted): it stays over the bags
+    lift_mm: float = Field(default=60.0, ge=0)
+    clearance_mm: float = Field(default=6.0, gt=0)  # the finger comes down this far off the pin's head and shaft
+    push_speed_mm_s: float = Field(default=60.0, gt=0, le=250.0)
+
+
 HOST_PORT = r"([^:\s]+):(\d{1,5})"  # an address to listen on: daemon.http, `wicket-cell run --http`
 
 
@@ -252,6 +269,7 @@ class CellFile(_Strict):
     tolerances: Tolerances = Tolerances()
     iterations: Iterations = Iterations()
     policies: Policies = Policies()
+    straightening: Straightening = Straightening()
     daemon: Daemon = Daemon()
 
     _rigid = field_validator("T_base_pallet", "T_base_place")(_rigid)

@@ -150,13 +150,14 @@ class Motion:
         self.move_tool(self.at_transit(goal))
         self.straight(goal)
 
-    def straight(self, T_pallet_tcp: Array) -> None:
-        """A straight line of the tool (into and out of the pallet, onto and off the holders)."""
+    def straight(self, T_pallet_tcp: Array, speed_mm_s: float | None = None) -> None:
+        """A straight line of the tool (into and out of the pallet, onto and off the holders), at the linear
+        speed or slower."""
         speeds = self.config.file.speeds
         try:
             self.robot.move_linear(
                 self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp),
-                speeds.linear_mm_s,
+                min(speed_mm_s or speeds.linear_mm_s, speeds.linear_mm_s),
                 speeds.linear_mm_s2,
             )
         except CommandRefused as refusal:

@@ -24,6 +24,7 @@ from cell.journal import PickPhase
 from cell.motion import Motion, Unreachable
 from cell.overview import Found, Overview, OverviewSearch, pin_not_found, reshoots
 from cell.results import DELIVERED, PickResult, skipped
+from cell.straighten import LeaningPin, PushPlan, Straightener, plan_push
 from cell.zones import NoLine, PalletZone, Zones
 from drivers.camera import Camera
 from drivers.errors import CommandRefused, GripError
@@ -41,6 +42,7 @@ APPROACH_MM = 120.0  # above the gripping point before and after the grip
 CONVEYOR_EXIT_MM = 100.0  # above the approach, once released: the conveyor's zone is left there
 RESHOOT_BACK_OFF = 1.5  # a close-up that found no pin is shot again from this much farther: a wider view
 
+MeasuredPin = tuple[Array, Array]  # a pin's gripping point and axis, pallet frame
 PhaseHook = Callable[[PickPhase, PickResult, "bool | None"], None]  # a pick's phase, its result, turned
 
 
@@ -53,6 +55,32 @@ class Carried:
     released: bool = False  # let go on the conveyor's holders (a stop may come before the cell saw the fingers open)
     # where a pitch axis sets the fingers for the release: the held pins' tops at the holders' spacing
     release_spacing_mm: float | None = None
+
+
+@dataclass(frozen=True)
+class Measured:
+    """Both pins measured from the second distance, and the best grip of them."""
+
+    pins: tuple[MeasuredPin, MeasuredPin]  # A's, B's
+    fit: FittedGrip
+
+    def tops_apart_mm(self, recipe: Recipe) -> float:
+        """How far apart the pins' tops stand along the grip's x."""
+        (grip_a, axis_a), (grip_b, axis_b) = self.pins
+        offset = recipe.pin.grip_offset_mm
+        return abs(
+            float(np.subtract(grip_a + offset * axis_a, grip_b + offset * axis_b) @ self.fit.grip.rotation[:, 0])
+        )
+
+
+def _untakeable(fit: FittedGrip, pushes: int) -> str:
+    after = f" after {pushes} push{'es' if pushes > 1 else ''}" if pushes else ""
+    return (
+        f"no gripper pose takes both pins{after}: the best needs {fit.share * 100:.0f} % of the {fit.limit} "
+        "tolerance less its margin "
+        f"(pins {fit.grip.spacing_mm:.1f} mm apart, the fingers {fit.finger_spacing_mm:.1f} mm; pin axes "
+        f"{fit.grip.axes_apart_deg:.1f} deg apart, {max(fit.grip.axis_misalignment_deg):.1f} deg off the approach)"
+    )
 
 
 def pin_gripper(config: CellConfig, robot: Robot) -> PinGripper:
@@ -86,6 +114,7 @@ class PickCycle:
         self.pallet_zone = PalletZone(self.zones)
         self.search = OverviewSearch(config, self.station, self.pallet_zone)
         self.gripper = pin_gripper(config, robot)
+        self.straightener = Straightener(config, self.motion)
         device = config.file.devices.pitch_axis
         self.fingers = Fingers(
             self.motion, axis, device.travel_mm if device is not None else None, config.file.pallet.layer_height_mm
@@ -188,30 +217,66 @@ class PickCycle:
             return result
         return self.deliver()
 
-    def _measure(self, found: Found, name: str) -> tuple[FittedGrip, float] | str:
-        """Both pins measured from the second distance: their fitted grip and how far apart their tops
-        stand along its x, or why there is none."""
+    def _measure(self, found: Found, name: str) -> Measured | str:
+        """Both pins measured from the second distance, and their best grip; or why there is none."""
         measured = [
             self.measure_pin(top, found.recipe, f"{name}-pin{side}")
             for side, top in zip("AB", found.pin_tops_mm, strict=True)
         ]
-        both = [m for m in measured if m is not None]
-        if len(both) < 2:
+        if measured[0] is None or measured[1] is None:
             return pin_not_found(self.config, found.marker_mm, "at the second distance")
-        (grip_a, axis_a), (grip_b, axis_b) = both
+        return self._fitted(found, (measured[0], measured[1]))
+
+    def _fitted(self, found: Found, pins: tuple[MeasuredPin, MeasuredPin]) -> Measured:
+        (grip_a, axis_a), (grip_b, axis_b) = pins
         g = self.config.file.gripper
         fit = fit_grip(grip_a, axis_a, grip_b, axis_b, self.fingers.planned(found.recipe), *g.planned_tolerances)
-        if not fit.takes:
-            return (
-                f"no gripper pose takes both pins: the best needs {fit.share * 100:.0f} % of the {fit.limit} "
-                "tolerance less its margin "
-                f"(pins {fit.grip.spacing_mm:.1f} mm apart, the fingers {fit.finger_spacing_mm:.1f} mm; pin axes "
-                f"{fit.grip.axes_apart_deg:.1f} deg apart, "
-                f"{max(fit.grip.axis_misalignment_deg):.1f} deg off the approach)"
-            )
-        offset = found.recipe.pin.grip_offset_mm
-        tops = np.subtract(grip_a + offset * axis_a, grip_b + offset * axis_b)
-        return fit, abs(float(tops @ fit.grip.rotation[:, 0]))
+        return Measured(pins, fit)
+
+    def _straightened(self, found: Found, measured: Measured, result: PickResult, name: str) -> Measured | str:
+        """While the pins lean too far apart for one grip: the one leaning farther pushed upright and measured
+        again, as often as straightening.pushes_per_wicket allows."""
+        s = self.config.file.straightening
+        while (
+            s.enabled
+            and not measured.fit.takes
+            and measured.fit.limit == "axis"
+            and result.pushes < s.pushes_per_wicket
+        ):
+            plan = self._push_plan(found, measured)
+            if isinstance(plan, str):
+                log.info("pin_not_pushed", why=plan)
+                break
+            self.straightener.push(plan)
+            result.pushes += 1
+            side = "AB"[plan.pin]
+            again = self.measure_pin(plan.expected_top_mm, found.recipe, f"{name}-push{result.pushes}-pin{side}")
+            if again is None:
+                return pin_not_found(self.config, found.marker_mm, f"after pin {side} was pushed")
+            pins = (again, measured.pins[1]) if plan.pin == 0 else (measured.pins[0], again)
+            measured = self._fitted(found, pins)
+        return measured
+
+    def _push_plan(self, found: Found, measured: Measured) -> PushPlan | str:
+        """The push of the pin leaning farther that the tool can make off the walls, else of the other."""
+        recipe = found.recipe
+        spacing = recipe.finger_spacing_mm or recipe.pin_spacing_mm
+        self.fingers.settle(spacing)  # the type's spacing, where for_type sent the axis
+        tilts = [float(np.degrees(np.arccos(min(1.0, axis[2] / np.linalg.norm(axis))))) for _, axis in measured.pins]
+        why = "no pin to push"
+        for index in sorted((0, 1), key=lambda i: -tilts[i]):
+            grip, axis = measured.pins[index]
+            plan = plan_push(index, LeaningPin(grip, axis, float(found.marker_mm[2])), recipe.pin, spacing, self.config)
+            if isinstance(plan, str):
+                why = f"pin {'AB'[index]}: {plan}"
+                continue
+            if all(
+                self.motion.off_walls(pose) and self.motion.reachable(pose)
+                for pose in (plan.above, plan.start, plan.end)
+            ):
+                return plan
+            why = f"pin {'AB'[index]}: the push would take the tool into a wall or out of reach"
+        return why
 
     def _take(self, found: Found, result: PickResult, name: str) -> None:
         """Measure, grip (a grip not verified: let go, measure again, retry as the policy allows), lift out."""
@@ -222,11 +287,17 @@ class PickCycle:
             else 0
         )
         for attempt in range(retries + 1):
-            measured = self._measure(found, f"{name}-try{attempt + 1}" if attempt else name)
+            tried = f"{name}-try{attempt + 1}" if attempt else name
+            measured = self._measure(found, tried)
+            if not isinstance(measured, str):
+                measured = self._straightened(found, measured, result, tried)
             if isinstance(measured, str):
                 result.outcome = skipped(measured)
                 break
-            fit, tops_apart_mm = measured
+            if not measured.fit.takes:
+                result.outcome = skipped(_untakeable(measured.fit, result.pushes))
+                break
+            fit, tops_apart_mm = measured.fit, measured.tops_apart_mm(found.recipe)
             grip = fit.grip
             result.grip_mm = grip.point_mm.tolist()
             self.fingers.start(fit.finger_spacing_mm)  # the axis moves while the arm approaches

@@ -142,3 +142,35 @@ def transform_pose(transform: ArrayLike, scale: float = 1.0) -> Array:
     """The UR pose [x, y, z, rx, ry, rz] of a 4x4 transform, its translation times `scale`."""
     t = np.asarray(transform, dtype=float)
     return np.concatenate([t[:3, 3] * scale, rotation_vector(t[:3, :3])])
+
+
+def closest_points(p0: ArrayLike, p1: ArrayLike, q0: ArrayLike, q1: ArrayLike) -> tuple[Array, Array]:
+    """The nearest points of the segments p0-p1 and q0-q1 to each other (a finger against a pin, both rods)."""
+    p0, p1, q0, q1 = (np.asarray(v, dtype=float) for v in (p0, p1, q0, q1))
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
+    if a < 1e-12 and e < 1e-12:
+        return p0, q0
+    if a < 1e-12:
+        return p0, q0 + min(max(f / e, 0.0), 1.0) * d2
+    c = float(d1 @ r)
+    if e < 1e-12:
+        return p0 + min(max(-c / a, 0.0), 1.0) * d1, q0
+    b = float(d1 @ d2)
+    denominator = a * e - b * b
+    s = min(max((b * f - c * e) / denominator, 0.0), 1.0) if denominator > 1e-12 else 0.0
+    t = (b * s + f) / e
+    if t < 0.0:
+        t, s = 0.0, min(max(-c / a, 0.0), 1.0)
+    elif t > 1.0:
+        t, s = 1.0, min(max((b - c) / a, 0.0), 1.0)
+    return p0 + s * d1, q0 + t * d2
+
+
+def turned_toward(a: ArrayLike, b: ArrayLike, share: float) -> Array:
+    """The unit vector a turned toward the unit vector b by this share of the angle between them."""
+    a, b = unit(a), unit(b)
+    angle = angle_between_rad(a, b)
+    if angle < 1e-9:
+        return a
+    return unit((np.sin((1.0 - share) * angle) * a + np.sin(share * angle) * b) / np.sin(angle))

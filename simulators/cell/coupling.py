@@ -22,6 +22,7 @@ import numpy as np
 from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR
 from drivers.ur_interface import TOOL_SHIFT
 from simulators.cell.commissioning import Commissioning
+from simulators.cell.pushes import PinPushes, PinResponse
 from simulators.cell.world import CellWorld
 from simulators.control import SimulatorControl
 from simulators.plc.program import PlcProgram
@@ -34,6 +35,7 @@ from vision.recipes import Recipe
 STEP_S = 0.02  # the coupling looks at the arm 50 times a second: five times within the fingers' travel
 SWEEP_BATCH = 50  # path samples swept per step at most (some 10 ms): the grip's sensors never wait on a backlog
 SWEEP_STEP_RAD = 0.004  # between two path samples farther apart, the arm is checked at this joint step (~5 mm)
+CATCH_UP_BATCHES = 400  # an exposure sweeps the path up to its moment first: this many batches at most
 ZONE_BITS = {"pallet": ZONE_PALLET_CLEAR, "conveyor": ZONE_CONVEYOR_CLEAR}
 
 
@@ -80,6 +82,8 @@ class Coupling:
         self.arm_model, self.arm, self.program = arm_model, arm, program
         self.sweeper = sweeper or arm
         self.camera: Scenery | None = None  # set by the owner, once its camera exists
+        self.pin_response = PinResponse()
+        self.push_record: list[dict[str, Any]] = []  # every push a finger made on a pin, of every pallet
         self._stand_pallet(1)
         self.gripper = _Gripper()
         self.pallet_seq, self.pallets = 1, 1
@@ -91,6 +95,7 @@ class Coupling:
         self._last_sample: tuple[float, list[float]] | None = None
         self.sweep_gaps = 0  # steps that found samples of the path already gone from the controller's buffer
         self._lock = threading.Lock()  # the coupling against the control requests
+        self._sweep_lock = threading.Lock()  # the sweep's thread against an exposure catching up
         self._stop = threading.Event()
         self._threads = [
             threading.Thread(target=self._loop, args=(self.step,), name="twin", daemon=True),
@@ -115,6 +120,15 @@ class Coupling:
         )
         self.world.layout = self.layout
         self.T_pallet_base = invert_transform(self.layout.T_base_pallet)
+        self.pushes = PinPushes(
+            self.pin_response,
+            (self.seed, number),
+            self.world.pallet.layer_height_mm,
+            self.layout.capture_tolerance_mm,
+            self.layout.axis_tolerance_deg,
+            self.layout.finger_radius_mm,
+            record=self.push_record,
+        )
 
     def start(self) -> None:
         for thread in self._threads:
@@ -139,7 +153,11 @@ class Coupling:
         return T_pallet_flange, T_pallet_flange @ self.layout.T_flange_tcp
 
     def seen_from(self, io: dict[str, Any]) -> tuple[np.ndarray, bool]:
-        """Where the camera is and whether the ring light is on, by the arm's `io` at the exposure."""
+        """Where the camera is and whether the ring light is on, by the arm's `io` at the exposure; the path
+        swept up to then first, so that a pin a finger has just pushed is seen where it now stands."""
+        for _ in range(CATCH_UP_BATCHES):
+            if not self.sweep_step():
+                break
         T_pallet_flange, _ = self._tcp(io["joints"])
         light = bool(io["digital_outputs"] >> self.layout.light_output & 1)
         return T_pallet_flange @ self.layout.T_flange_camera, light
@@ -175,16 +193,21 @@ class Coupling:
                 self._stand_pallet(self.pallets)
                 self._show()
 
-    def sweep_step(self) -> None:
+    def sweep_step(self) -> bool:
         """The tool and the arm swept along the controller cycles since the last sweep, a batch at a time (and
         between two cycles far apart, at points no more than SWEEP_STEP_RAD apart): a touch is a protective
-        stop, a tool inside a zone whose bit says clear a zone violation."""
+        stop, a tool inside a zone whose bit says clear a zone violation, a finger against a pin a push.
+        True when it swept a whole batch: more may be waiting."""
+        with self._sweep_lock:
+            return self._sweep_batch()
+
+    def _sweep_batch(self) -> bool:
         path = self.sweeper.request("path", since=self.path_seq, limit=SWEEP_BATCH)
         if path["lost"]:
             self.sweep_gaps += 1
         samples = path["samples"]
         if not samples:
-            return
+            return False
         self.path_seq = samples[-1][0]
         joints = [s[2] for s in samples]
         walls = [s[1] for s in samples]
@@ -201,6 +224,7 @@ class Coupling:
         frames = [link_frames(self.arm_model, np.array(q)) for q in dense_joints]
         with self._lock:  # the world as it stands now (a grip or a new pallet changes it)
             self._judge_sweep(frames, dense_walls)
+        return len(samples) == SWEEP_BATCH
 
     def _judge_sweep(self, frames: list[list[np.ndarray]], dense_walls: list[float]) -> None:
         flanges = np.array([self.T_pallet_base @ _mm(f[-1]) for f in frames])
@@ -222,6 +246,12 @@ class Coupling:
                     {"zone": zone, "wall_s": wall, "zones_told": told, "tcp_mm": points[k, 0].tolist()}
                 )
             self._lying = lying
+        bodies = self.world.bodies(flanges)
+        gone = self.world.removed | ({self.world.held.index} if self.world.held is not None else set())
+        pushed = self.pushes.sweep(self.world.pallet, gone, [bodies[f][:2] for f in ("finger 1", "finger 2")])
+        if pushed is not None:
+            self.world.pallet = pushed
+            self._show()
 
     # ------------------------------------------------------------------ the control socket
     def handle(self, request: dict[str, Any]) -> dict[str, Any]:
@@ -258,6 +288,7 @@ class Coupling:
                 **self.world.truth(),
                 "collisions": list(self.collisions),
                 "zone_violations": list(self.zone_violations),
+                "pushes": list(self.push_record),
                 "renders": self.camera.render_spans() if self.camera is not None else [],
                 "sweep_gaps": self.sweep_gaps,
                 "pallets": self.pallets,

@@ -1,0 +1,120 @@
+"""A leaning pin pushed upright: the cell's plan of the push (cell/straighten.py) played through the twin's
+model of how a pin answers a finger (simulators/cell/pushes.py), the finger's path in 0.25 mm steps."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from cell.config import CellConfig, Straightening, load_cell
+from cell.straighten import LeaningPin, PushPlan, plan_push
+from simulators.cell.pushes import PinPushes, PinResponse
+from simulators.scene.world import Pallet, Pin, Wicket, generate_pallet
+from tests.sims import ROOT
+from vision.geometry import apply_transform, axis_angle_matrix, unit
+
+LAYER_MM, SPRINGBACK = 80.0, 0.25
+
+
+@pytest.fixture(scope="module")
+def config() -> CellConfig:
+    config = load_cell(ROOT / "config" / "cell-twin.yaml")
+    config.file = config.file.model_copy(update={"straightening": Straightening(enabled=True, springback=SPRINGBACK)})
+    return config
+
+
+def leaning(tilt_deg: float, azimuth_deg: float) -> tuple[Pallet, Wicket]:
+    """A one-layer pallet whose first wicket's pin A is turned about its foot to lean this far, this way."""
+    pallet = generate_pallet(
+        [load_cell(ROOT / "config" / "cell-twin.yaml").recipes.by_name("s2-small")], seed=3, layers=1
+    )
+    wicket = pallet.wickets[0]
+    pin = wicket.pins[0]
+    surface_z = float(wicket.T_pallet_marker[2, 3])
+    reach = (float(pin.top_center[2]) - surface_z + LAYER_MM) / float(pin.axis[2])
+    foot = pin.top_center - reach * pin.axis
+    way = np.radians(azimuth_deg)
+    axis = axis_angle_matrix([-math.sin(way), math.cos(way), 0.0], math.radians(tilt_deg)) @ [0.0, 0.0, 1.0]
+    turned = replace(pin, top_center=foot + reach * axis, axis=axis)
+    wicket = replace(wicket, pins=(turned, wicket.pins[1]))
+    return replace(pallet, wickets=(wicket, *pallet.wickets[1:])), wicket
+
+
+def plan_for(config: CellConfig, wicket: Wicket) -> PushPlan | str:
+    pin = wicket.pins[0]
+    spacing = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
+    return plan_push(
+        0,
+        LeaningPin(pin.grip_point, pin.axis, float(wicket.T_pallet_marker[2, 3])),
+        wicket.recipe.pin,
+        spacing,
+        config,
+    )
+
+
+def play(config: CellConfig, pallet: Pallet, plan: PushPlan, response: PinResponse) -> tuple[Pallet, PinPushes]:
+    """The fingers along the plan's path (above, down, push, back, up), through the twin's pins."""
+    g = config.file.gripper
+    tcp_z = float(g.T_flange_tcp[2][3])
+    spacing = pallet.wickets[0].recipe.finger_spacing_mm or pallet.wickets[0].recipe.pin_spacing_mm
+    pushes = PinPushes(response, (1, 1), LAYER_MM, g.capture_tolerance_mm, g.axis_tolerance_deg, g.finger_radius_mm)
+    path = [plan.above, plan.start, plan.end, plan.start, plan.above]
+    for a, b in zip(path, path[1:], strict=False):
+        steps = max(2, int(np.linalg.norm(b[:3, 3] - a[:3, 3]) / 0.25))
+        poses = [replace_translation(a, a[:3, 3] + t * (b[:3, 3] - a[:3, 3])) for t in np.linspace(0.0, 1.0, steps)]
+        fingers = []
+        for sign in (1.0, -1.0):
+            offsets = np.array([[sign * spacing / 2, 0.0, g.finger_root_mm - tcp_z], [sign * spacing / 2, 0.0, 0.0]])
+            ends = np.array([apply_transform(T, offsets) for T in poses])
+            fingers.append((ends[:, 0], ends[:, 1]))
+        pallet = pushes.sweep(pallet, set(), fingers) or pallet
+    return pallet, pushes
+
+
+def replace_translation(T: np.ndarray, t: np.ndarray) -> np.ndarray:
+    moved = T.copy()
+    moved[:3, 3] = t
+    return moved
+
+
+@pytest.mark.parametrize(("tilt_deg", "azimuth_deg"), [(12.0, 0.0), (20.0, 135.0), (35.0, 250.0)])
+def test_a_planned_push_leaves_the_pin_upright_once_it_has_sprung_back(config, tilt_deg, azimuth_deg) -> None:
+    pallet, wicket = leaning(tilt_deg, azimuth_deg)
+    plan = plan_for(config, wicket)
+    assert isinstance(plan, PushPlan), plan
+    after, pushes = play(config, pallet, plan, PinResponse(SPRINGBACK, 0.0, 0.0))
+    pin = after.wickets[0].pins[0]
+    assert [r["pin"] for r in pushes.record] == [0]
+    assert pin.tilt_deg < 1.5, pushes.record
+    assert np.linalg.norm(pin.top_center - plan.expected_top_mm) < 2.0  # where the close-up looks for it
+    assert after.wickets[0].pins[1] is wicket.pins[1]  # the other pin untouched
+
+
+def test_a_pin_that_takes_no_set_springs_all_the_way_back(config) -> None:
+    pallet, wicket = leaning(20.0, 45.0)
+    plan = plan_for(config, wicket)
+    assert isinstance(plan, PushPlan)
+    after, pushes = play(config, pallet, plan, PinResponse(SPRINGBACK, 0.0, 1.0))
+    assert pushes.record[0]["no_set"] and abs(after.wickets[0].pins[0].tilt_deg - 20.0) < 0.5
+
+
+def test_a_pin_too_steep_or_already_upright_is_not_pushed(config) -> None:
+    assert "more than straightening.max_tilt_deg" in str(plan_for(config, leaning(65.0, 0.0)[1]))
+    assert "nothing to push" in str(plan_for(config, leaning(1.0, 0.0)[1]))
+
+
+def test_a_finger_that_takes_a_pin_into_its_jaw_does_not_push_it(config) -> None:
+    """The grip's approach: a finger coming down the pin's own line is not a push."""
+    pallet, wicket = leaning(15.0, 0.0)
+    pin: Pin = wicket.pins[0]
+    g = config.file.gripper
+    tips = np.array([pin.grip_point + (60.0 - h) * unit(pin.axis) for h in np.linspace(0.0, 60.0, 200)])
+    roots = tips + (g.T_flange_tcp[2][3] - g.finger_root_mm) * unit(pin.axis)
+    pushes = PinPushes(
+        PinResponse(), (1, 1), LAYER_MM, g.capture_tolerance_mm, g.axis_tolerance_deg, g.finger_radius_mm
+    )
+    far = tips + [0.0, 500.0, 0.0]
+    assert pushes.sweep(pallet, set(), [(roots, tips), (far + 70.0, far)]) is None and pushes.record == []

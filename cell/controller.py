@@ -457,6 +457,7 @@ class CellController:
                 result.grip_mm,
                 outcome.reason if outcome.kind == OutcomeKind.FAILED else None,
                 result.image,
+                result.pushes,
             )
 
     def _saved_last_shot(self, result: PickResult) -> str | None:

@@ -62,6 +62,7 @@ ADDED_COLUMNS = (
     ("picks", "placed_seq", "INTEGER"),
     ("picks", "image", "TEXT"),  # a skipped wicket's last capture, as a PNG in the images folder
     ("pallets", "wickets_left", "INTEGER"),
+    ("picks", "pushes", "INTEGER"),  # leaning pins pushed upright before the grip
 )  # (table, column, type) added to the schema since its first version
 
 
@@ -324,11 +325,13 @@ class Journal:
         grip_mm: Sequence[float] | None = None,
         error: str | None = None,
         image: str | None = None,
+        pushes: int = 0,
     ) -> None:
-        """`image`: a skipped wicket's last capture, saved (its path in the images folder)."""
+        """`image`: a skipped wicket's last capture, saved (its path in the images folder). `pushes`: the
+        leaning pins pushed upright before the grip."""
         self._record(
             "UPDATE picks SET ended_s = ?, outcome = ?, cycle_s = ?, captures = ?, grip_mm = COALESCE(?, grip_mm), "
-            "error = ?, image = ? WHERE id = ?",
+            "error = ?, image = ?, pushes = ? WHERE id = ?",
             (
                 time.time(),
                 outcome,
@@ -337,6 +340,7 @@ class Journal:
                 None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
                 error,
                 image,
+                pushes,
                 pick_id,
             ),
             keep=True,

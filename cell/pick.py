@@ -266,16 +266,25 @@ class PickCycle:
         why = "no pin to push"
         for index in sorted((0, 1), key=lambda i: -tilts[i]):
             grip, axis = measured.pins[index]
-            plan = plan_push(index, LeaningPin(grip, axis, float(found.marker_mm[2])), recipe.pin, spacing, self.config)
-            if isinstance(plan, str):
-                why = f"pin {'AB'[index]}: {plan}"
-                continue
-            if all(
-                self.motion.off_walls(pose) and self.motion.reachable(pose)
-                for pose in (plan.above, plan.start, plan.end)
-            ):
-                return plan
-            why = f"pin {'AB'[index]}: the push would take the tool into a wall or out of reach"
+            for finger in (1, 2):
+                plan = plan_push(
+                    index,
+                    LeaningPin(grip, axis, float(found.marker_mm[2])),
+                    recipe.pin,
+                    spacing,
+                    self.config,
+                    finger,
+                )
+                if isinstance(plan, str):
+                    why = f"pin {'AB'[index]}: {plan}"
+                    break
+                poses = (plan.above, plan.start, plan.end)
+                if not all(self.motion.off_walls(pose) for pose in poses):
+                    why = f"pin {'AB'[index]}: pushing it would take the tool into a wall"
+                elif not all(self.motion.reachable(pose) for pose in poses):
+                    why = f"pin {'AB'[index]}: pushing it is out of the arm's reach in its working configuration"
+                else:
+                    return plan
         return why
 
     def _take(self, found: Found, result: PickResult, name: str) -> None:

@@ -55,10 +55,14 @@ class LeaningPin:
     surface_z_mm: float
 
 
-def plan_push(index: int, pin: LeaningPin, spec: PinSpec, spacing_mm: float, config: CellConfig) -> PushPlan | str:
+def plan_push(
+    index: int, pin: LeaningPin, spec: PinSpec, spacing_mm: float, config: CellConfig, finger: int = 1
+) -> PushPlan | str:
     """The push that stands this pin upright once it has sprung back, or why there is none. The fingers
-    line up along the push, the other one ahead of the pushing one and higher: the pushing finger leans
-    back from the pin in the plane the pin turns in, so it presses the pin only in that plane."""
+    line up along the push, the other one ahead of the pushing one (`finger`, 1 at the tool's +x or 2)
+    and higher: the pushing finger leans back from the pin in the plane the pin turns in, so it presses
+    the pin only in that plane. Finger 2 pushing is the same push with the tool turned half round about
+    the vertical: another wrist, another reach."""
     s = config.file.straightening
     g = config.file.gripper
     axis = unit(pin.axis)
@@ -76,7 +80,8 @@ def plan_push(index: int, pin: LeaningPin, spec: PinSpec, spacing_mm: float, con
     pushed = math.cos(over) * UP - math.sin(over) * lean
     low, high = (math.sin(math.radians(t)) for t in TOOL_TILT_DEG)
     lift = math.asin(min(max(s.lift_mm / spacing_mm, low), high))
-    x = math.cos(lift) * lean - math.sin(lift) * UP  # finger 1, at +x, pushes; finger 2, ahead, is higher
+    side = 1.0 if finger == 1 else -1.0  # where the pushing finger stands on the tool's x
+    x = side * (math.cos(lift) * lean - math.sin(lift) * UP)  # from the finger ahead (higher) to the pushing one
     z = -math.sin(lift) * lean - math.cos(lift) * UP
     rotation = np.column_stack([x, np.cross(z, x), z])
     finger_mm = float(g.T_flange_tcp[2][3]) - g.finger_root_mm
@@ -105,7 +110,7 @@ def plan_push(index: int, pin: LeaningPin, spec: PinSpec, spacing_mm: float, con
     springs_back = turned_toward(pushed, axis, s.springback)
 
     def tool_at(tip: Array) -> Array:
-        return make_transform(rotation, tip - spacing_mm / 2 * x)
+        return make_transform(rotation, tip - side * spacing_mm / 2 * x)
 
     start = tool_at(tip_at(start_mm))
     above = tool_at(tip_at(start_mm) + DESCENT_MM * UP)

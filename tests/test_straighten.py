@@ -43,7 +43,7 @@ def leaning(tilt_deg: float, azimuth_deg: float) -> tuple[Pallet, Wicket]:
     return replace(pallet, wickets=(wicket, *pallet.wickets[1:])), wicket
 
 
-def plan_for(config: CellConfig, wicket: Wicket) -> PushPlan | str:
+def plan_for(config: CellConfig, wicket: Wicket, finger: int = 1) -> PushPlan | str:
     pin = wicket.pins[0]
     spacing = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
     return plan_push(
@@ -52,6 +52,7 @@ def plan_for(config: CellConfig, wicket: Wicket) -> PushPlan | str:
         wicket.recipe.pin,
         spacing,
         config,
+        finger,
     )
 
 
@@ -80,10 +81,12 @@ def replace_translation(T: np.ndarray, t: np.ndarray) -> np.ndarray:
     return moved
 
 
-@pytest.mark.parametrize(("tilt_deg", "azimuth_deg"), [(12.0, 0.0), (20.0, 135.0), (35.0, 250.0)])
-def test_a_planned_push_leaves_the_pin_upright_once_it_has_sprung_back(config, tilt_deg, azimuth_deg) -> None:
+@pytest.mark.parametrize(
+    ("tilt_deg", "azimuth_deg", "finger"), [(12.0, 0.0, 1), (20.0, 135.0, 2), (35.0, 250.0, 1), (28.0, 300.0, 2)]
+)
+def test_a_planned_push_leaves_the_pin_upright_once_it_has_sprung_back(config, tilt_deg, azimuth_deg, finger) -> None:
     pallet, wicket = leaning(tilt_deg, azimuth_deg)
-    plan = plan_for(config, wicket)
+    plan = plan_for(config, wicket, finger)
     assert isinstance(plan, PushPlan), plan
     after, pushes = play(config, pallet, plan, PinResponse(SPRINGBACK, 0.0, 0.0))
     pin = after.wickets[0].pins[0]

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cell.results import DELIVERED
 from simulators import netns
 from simulators.bench.tables import markdown
 
@@ -136,6 +137,8 @@ def _row(seed: int, run: PalletRun, progress: bool) -> dict:
         "wrong_wicket_grips": len(run.wrong_wicket_grips()),
         "empty_grips": run.empty_grips,
         "dealt_with": len(run.results),
+        "straightened": sum(1 for r in run.results if r.outcome == DELIVERED and r.pushes),
+        "pushes": len(run.at_end["pushes"]),
         "captures": run.captures,
         "release_cycles_s": run.release_cycles_s(),
         "grip_error_max_mm": np.max(np.abs(run.grip_errors_mm()), axis=0).tolist() if run.delivered else None,
@@ -158,6 +161,7 @@ def tables(report: dict) -> str:
             "wickets",
             "takeable",
             "delivered",
+            "of them straightened / pushes",
             "missed (within the margin)",
             "dropped",
             "one-pin / wrong-wicket grips",
@@ -174,6 +178,7 @@ def tables(report: dict) -> str:
                 str(r["wickets"]),
                 str(r["takeable"]),
                 str(r["delivered"]),
+                f"{r['straightened']} / {r['pushes']}",
                 f"{r['missed']} ({r['missed_within_margin']})",
                 str(r["dropped"]),
                 f"{r['single_pin_grips']} / {r['wrong_wicket_grips']}",
@@ -192,6 +197,12 @@ def tables(report: dict) -> str:
                 ">= 95 % of all the wickets on the pallets delivered",
                 f"{t['delivered']} of {t['wickets']} ({t['delivered'] / max(t['wickets'], 1) * 100:.1f} %)",
                 _met(t["delivered"] >= 0.95 * t["wickets"]),
+            ],
+            [
+                "each remedy's share: delivered after a leaning pin was pushed upright",
+                f"{t['straightened']} of {t['delivered']} delivered "
+                f"({t['straightened'] / max(t['wickets'], 1) * 100:.1f} % of all), {t['pushes']} pushes",
+                "",
             ],
             [
                 "every wicket left on an ended pallet reported to the PLC",
@@ -263,6 +274,8 @@ def _totals(rows: list[dict]) -> dict:
         "delivered": delivered,
         "takeable": takeable,
         "missed_within_margin": sum(r["missed_within_margin"] for r in rows),
+        "straightened": sum(r["straightened"] for r in rows),
+        "pushes": sum(r["pushes"] for r in rows),
         "delivered_share": delivered / takeable if takeable else 1.0,
         "single_pin_grips": sum(r["single_pin_grips"] for r in rows),
         "wrong_wicket_grips": sum(r["wrong_wicket_grips"] for r in rows),

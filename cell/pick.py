@@ -9,6 +9,7 @@ a retry, a skipped wicket (its reason recorded), or an error that holds the cell
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -258,7 +259,8 @@ class PickCycle:
         return measured
 
     def _push_plan(self, found: Found, measured: Measured) -> PushPlan | str:
-        """The push of the pin leaning farther that the tool can make off the walls, else of the other."""
+        """The push of the pin leaning farther that the tool can make off the walls and in reach (of the four
+        ways to stand the fingers for it, the first that can), else of the other."""
         recipe = found.recipe
         spacing = recipe.finger_spacing_mm or recipe.pin_spacing_mm
         self.fingers.settle(spacing)  # the type's spacing, where for_type sent the axis
@@ -266,7 +268,7 @@ class PickCycle:
         why = "no pin to push"
         for index in sorted((0, 1), key=lambda i: -tilts[i]):
             grip, axis = measured.pins[index]
-            for finger in (1, 2):
+            for finger, ahead in itertools.product((1, 2), (True, False)):
                 plan = plan_push(
                     index,
                     LeaningPin(grip, axis, float(found.marker_mm[2])),
@@ -274,6 +276,7 @@ class PickCycle:
                     spacing,
                     self.config,
                     finger,
+                    ahead,
                 )
                 if isinstance(plan, str):
                     why = f"pin {'AB'[index]}: {plan}"

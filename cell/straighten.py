@@ -56,13 +56,19 @@ class LeaningPin:
 
 
 def plan_push(
-    index: int, pin: LeaningPin, spec: PinSpec, spacing_mm: float, config: CellConfig, finger: int = 1
+    index: int,
+    pin: LeaningPin,
+    spec: PinSpec,
+    spacing_mm: float,
+    config: CellConfig,
+    finger: int = 1,
+    ahead: bool = True,
 ) -> PushPlan | str:
     """The push that stands this pin upright once it has sprung back, or why there is none. The fingers
-    line up along the push, the other one ahead of the pushing one (`finger`, 1 at the tool's +x or 2)
-    and higher: the pushing finger leans back from the pin in the plane the pin turns in, so it presses
-    the pin only in that plane. Finger 2 pushing is the same push with the tool turned half round about
-    the vertical: another wrist, another reach."""
+    line up along the push, the other one higher than the pushing one (`finger`, 1 at the tool's +x or 2)
+    and `ahead` of it (beyond the pin) or behind it: in the plane the pin turns in, so that the finger
+    presses the pin only in that plane. The four ways are the same push with the tool turned about the
+    vertical: other wrists, other reaches, the other finger nearer a wall or farther."""
     s = config.file.straightening
     g = config.file.gripper
     axis = unit(pin.axis)
@@ -81,8 +87,9 @@ def plan_push(
     low, high = (math.sin(math.radians(t)) for t in TOOL_TILT_DEG)
     lift = math.asin(min(max(s.lift_mm / spacing_mm, low), high))
     side = 1.0 if finger == 1 else -1.0  # where the pushing finger stands on the tool's x
-    x = side * (math.cos(lift) * lean - math.sin(lift) * UP)  # from the finger ahead (higher) to the pushing one
-    z = -math.sin(lift) * lean - math.cos(lift) * UP
+    other = (-lean if ahead else lean) * math.cos(lift) + math.sin(lift) * UP  # from the pushing finger to the other
+    x = -side * other
+    z = unit(-UP + float(UP @ x) * x)  # down the fingers
     rotation = np.column_stack([x, np.cross(z, x), z])
     finger_mm = float(g.T_flange_tcp[2][3]) - g.finger_root_mm
     tip_z = float(foot[2]) + (reach - spec.grip_offset_mm) * math.cos(over)  # the gripping point's height, upright

@@ -222,7 +222,8 @@ class Straightening(_Strict):
     pushes_per_wicket: int = Field(default=3, ge=1, le=6)
     max_tilt_deg: float = Field(default=50.0, gt=0, le=80)  # a pin leaning farther is not pushed
     # the other finger stands this much higher than the pushing one (the tool tilted): it stays over the bags
-    lift_mm: float = Field(default=60.0, ge=0)
+    # while the pushing one goes down to the gripping point's depth among them
+    lift_mm: float = Field(default=45.0, ge=0)
     clearance_mm: float = Field(default=6.0, gt=0)  # the finger comes down this far off the pin's head and shaft
     push_speed_mm_s: float = Field(default=60.0, gt=0, le=250.0)
 

@@ -234,16 +234,16 @@ class Motion:
             joints = following
         return True
 
-    def off_walls(self, T_pallet_tcp: Array) -> bool:
+    def off_walls(self, T_pallet_tcp: Array, span_mm: tuple[float, float] | None = None) -> bool:
         """Every part of the tool (housing, camera, both fingers anywhere in their span) inside the walls or
         above them, by its own half width and the margin. Each part is checked at points at most the
         margin apart: a tilted finger can cross a wall's top edge between its root above the wall and
         its tip inside it, and a tilted pair's wider spacing is no cover for its narrower one (the outer
-        finger rises over the wall that the inner one meets)."""
+        finger rises over the wall that the inner one meets). `span_mm`: the fingers' span then, if not now's."""
         pallet, g = self.config.file.pallet, self.config.file.gripper
         flange = T_pallet_tcp @ invert_transform(self.T_flange_tcp)
         root = float(self.T_flange_tcp[2, 3]) - g.finger_root_mm  # the fingers' root above the TCP, tool z
-        narrow, wide = (spacing / 2 for spacing in self.finger_span_mm)
+        narrow, wide = (spacing / 2 for spacing in span_mm or self.finger_span_mm)
         camera = self.config.T_tool_camera[:3, 3]
         parts = [
             (_sampled(flange, [0.0, 0.0, 0.0], [0.0, 0.0, g.finger_root_mm]), g.housing_radius_mm),

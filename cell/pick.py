@@ -247,7 +247,9 @@ class PickCycle:
             plan = self._push_plan(found, measured)
             if isinstance(plan, str):
                 log.info("pin_not_pushed", why=plan)
-                break
+                return f"{_untakeable(measured.fit, result.pushes)}; not pushed: {plan}"
+            self.fingers.start(plan.spacing_mm)
+            self.fingers.settle(plan.spacing_mm)
             self.straightener.push(plan)
             result.pushes += 1
             side = "AB"[plan.pin]
@@ -260,15 +262,18 @@ class PickCycle:
 
     def _push_plan(self, found: Found, measured: Measured) -> PushPlan | str:
         """The push of the pin leaning farther that the tool can make off the walls and in reach (of the four
-        ways to stand the fingers for it, the first that can), else of the other."""
+        ways to stand the fingers for it, the first that can; at the type's spacing, else nearer the pitch
+        axis' narrowest: the other finger off a wall the wide pair meets), else of the other."""
         recipe = found.recipe
-        spacing = recipe.finger_spacing_mm or recipe.pin_spacing_mm
-        self.fingers.settle(spacing)  # the type's spacing, where for_type sent the axis
+        spacings = [recipe.finger_spacing_mm or recipe.pin_spacing_mm]
+        if self.fingers.travel_mm is not None and self.fingers.axis is not None:  # the other finger nearer
+            narrowest = self.fingers.travel_mm[0]
+            spacings += [(spacings[0] + narrowest) / 2, narrowest]
         tilts = [float(np.degrees(np.arccos(min(1.0, axis[2] / np.linalg.norm(axis))))) for _, axis in measured.pins]
-        why = "no pin to push"
+        why: dict[str, str] = {}
         for index in sorted((0, 1), key=lambda i: -tilts[i]):
             grip, axis = measured.pins[index]
-            for finger, ahead in itertools.product((1, 2), (True, False)):
+            for spacing, finger, ahead in itertools.product(spacings, (1, 2), (True, False)):
                 plan = plan_push(
                     index,
                     LeaningPin(grip, axis, float(found.marker_mm[2])),
@@ -278,17 +283,18 @@ class PickCycle:
                     finger,
                     ahead,
                 )
+                side = "AB"[index]
                 if isinstance(plan, str):
-                    why = f"pin {'AB'[index]}: {plan}"
+                    why[side] = plan
                     break
                 poses = (plan.above, plan.start, plan.end)
-                if not all(self.motion.off_walls(pose) for pose in poses):
-                    why = f"pin {'AB'[index]}: pushing it would take the tool into a wall"
+                if not all(self.motion.off_walls(pose, (spacing, spacing)) for pose in poses):
+                    why[side] = "pushing it would take the tool into a wall"
                 elif not all(self.motion.reachable(pose) for pose in poses):
-                    why = f"pin {'AB'[index]}: pushing it is out of the arm's reach in its working configuration"
+                    why[side] = "pushing it is out of the arm's reach in its working configuration"
                 else:
                     return plan
-        return why
+        return "; ".join(f"pin {side}: {reason}" for side, reason in sorted(why.items()))
 
     def _take(self, found: Found, result: PickResult, name: str) -> None:
         """Measure, grip (a grip not verified: let go, measure again, retry as the policy allows), lift out."""

@@ -23,13 +23,10 @@ from vision.recipes import PinSpec
 log = structlog.get_logger("cell.straighten")
 UP = np.array([0.0, 0.0, 1.0])
 MIN_TILT_DEG = 2.0  # a pin this near upright is not pushed: a push would not bring it nearer
-# The tool tilted this much at least and at most to lift the other finger: the pushing finger then crosses
-# an upright pin by more than the jaw's axis tolerance (a jaw takes in a pin aligned with it), and its
-# housing stays up.
-TOOL_TILT_DEG = (15.0, 40.0)
+MAX_TOOL_TILT_DEG = 40.0  # the tool tilted at most this much to lift the other finger
 SHAFT_BELOW_GRIP_MM = 20.0  # the shaft a finger may meet: from this far below the gripping point up to the head
 DESCENT_MM = 120.0  # the finger comes straight down beside the pin from this high over where it pushes
-STEP_MM = 0.5  # the finger's start and end are searched at this step
+START_STEP_MM, END_STEP_MM = 2.0, 0.5  # the finger's start and end are searched at these steps
 SEARCH_MM = 200.0  # and no farther than this from the pin
 
 
@@ -40,6 +37,7 @@ class PushPlan:
 
     pin: int  # 0: pin A, 1: pin B
     tilt_deg: float
+    spacing_mm: float  # where the fingers stand for it
     above: Array
     start: Array
     end: Array
@@ -84,8 +82,7 @@ def plan_push(
     lean = unit(axis - float(axis[2]) * UP)  # the way its top leans: the finger pushes from there
     over = math.radians(tilt_deg) * s.springback / (1.0 - s.springback)  # past upright by what it gives back
     pushed = math.cos(over) * UP - math.sin(over) * lean
-    low, high = (math.sin(math.radians(t)) for t in TOOL_TILT_DEG)
-    lift = math.asin(min(max(s.lift_mm / spacing_mm, low), high))
+    lift = math.asin(min(s.lift_mm / spacing_mm, math.sin(math.radians(MAX_TOOL_TILT_DEG))))
     side = 1.0 if finger == 1 else -1.0  # where the pushing finger stands on the tool's x
     other = (-lean if ahead else lean) * math.cos(lift) + math.sin(lift) * UP  # from the pushing finger to the other
     x = -side * other
@@ -104,14 +101,16 @@ def plan_push(
     start_mm = next(
         (
             d
-            for d in np.arange(0.0, SEARCH_MM, STEP_MM)
+            for d in np.arange(0.0, SEARCH_MM, START_STEP_MM)
             if all(clearance(tip_at(d) + h * UP, axis) >= s.clearance_mm for h in np.linspace(0.0, DESCENT_MM, 9))
         ),
         None,
     )
     if start_mm is None:
         return "no way down beside the pin keeps the finger off it"
-    end_mm = next((d for d in np.arange(start_mm, -SEARCH_MM, -STEP_MM) if clearance(tip_at(d), pushed) <= 0.0), None)
+    end_mm = next(
+        (d for d in np.arange(start_mm, -SEARCH_MM, -END_STEP_MM) if clearance(tip_at(d), pushed) <= 0.0), None
+    )
     if end_mm is None:
         return "the finger would not reach the pin"
     springs_back = turned_toward(pushed, axis, s.springback)
@@ -121,7 +120,7 @@ def plan_push(
 
     start = tool_at(tip_at(start_mm))
     above = tool_at(tip_at(start_mm) + DESCENT_MM * UP)
-    return PushPlan(index, tilt_deg, above, start, tool_at(tip_at(end_mm)), foot + reach * springs_back)
+    return PushPlan(index, tilt_deg, spacing_mm, above, start, tool_at(tip_at(end_mm)), foot + reach * springs_back)
 
 
 def _clearance(root: Array, tip: Array, foot: Array, reach: float, axis: Array, spec: PinSpec) -> float:

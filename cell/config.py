@@ -220,7 +220,7 @@ class Straightening(_Strict):
     # where a pin turns, below its stack's surface; None: one layer's height (a foot in the base plate)
     pivot_below_surface_mm: float | None = Field(default=None, gt=0)
     pushes_per_wicket: int = Field(default=3, ge=1, le=6)
-    max_tilt_deg: float = Field(default=50.0, gt=0, le=80)  # a pin leaning farther is not pushed
+    max_tilt_deg: float = Field(default=40.0, gt=0, le=80)  # a pin leaning farther is not pushed
     # the other finger stands this much higher than the pushing one (the tool tilted): it stays over the bags
     # while the pushing one goes down to the gripping point's depth among them
     lift_mm: float = Field(default=45.0, ge=0)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 
 import numpy as np
@@ -41,6 +41,7 @@ from vision.recipes import Recipe
 log = structlog.get_logger("cell.pick")
 APPROACH_MM = 120.0  # above the gripping point before and after the grip
 CONVEYOR_EXIT_MM = 100.0  # above the approach, once released: the conveyor's zone is left there
+PIVOT_MATCH_MM = 15.0  # a pushed pin's top stands this near the circle about its foot (the foot is an estimate)
 RESHOOT_BACK_OFF = 1.5  # a close-up that found no pin is shot again from this much farther: a wider view
 
 MeasuredPin = tuple[Array, Array]  # a pin's gripping point and axis, pallet frame
@@ -65,13 +66,15 @@ class Measured:
     pins: tuple[MeasuredPin, MeasuredPin]  # A's, B's
     fit: FittedGrip
 
-    def tops_apart_mm(self, recipe: Recipe) -> float:
-        """How far apart the pins' tops stand along the grip's x."""
+    def tops_mm(self, recipe: Recipe) -> tuple[Array, Array]:
         (grip_a, axis_a), (grip_b, axis_b) = self.pins
         offset = recipe.pin.grip_offset_mm
-        return abs(
-            float(np.subtract(grip_a + offset * axis_a, grip_b + offset * axis_b) @ self.fit.grip.rotation[:, 0])
-        )
+        return grip_a + offset * axis_a, grip_b + offset * axis_b
+
+    def tops_apart_mm(self, recipe: Recipe) -> float:
+        """How far apart the pins' tops stand along the grip's x."""
+        top_a, top_b = self.tops_mm(recipe)
+        return abs(float(np.subtract(top_a, top_b) @ self.fit.grip.rotation[:, 0]))
 
 
 def _untakeable(fit: FittedGrip, pushes: int) -> str:
@@ -236,14 +239,20 @@ class PickCycle:
 
     def _straightened(self, found: Found, measured: Measured, result: PickResult, name: str) -> Measured | str:
         """While the pins lean too far apart for one grip: the one leaning farther pushed upright and measured
-        again, as often as straightening.pushes_per_wicket allows."""
+        again, as often as straightening.pushes_per_wicket allows; the other pin measured again once the
+        pushes are done (a finger may have brushed it)."""
         s = self.config.file.straightening
-        while (
-            s.enabled
-            and not measured.fit.takes
-            and measured.fit.limit == "axis"
-            and result.pushes < s.pushes_per_wicket
-        ):
+        brushed: int | None = None  # the pin not measured since the last push
+        while True:
+            more = s.enabled and measured.fit.limit == "axis" and result.pushes < s.pushes_per_wicket
+            if measured.fit.takes or not more:
+                if brushed is None:
+                    return measured
+                again = self._measured_again(found, measured, brushed, f"{name}-after-pushes")
+                if isinstance(again, str):
+                    return again
+                measured, brushed = again, None
+                continue
             plan = self._push_plan(found, measured)
             if isinstance(plan, str):
                 log.info("pin_not_pushed", why=plan)
@@ -252,18 +261,41 @@ class PickCycle:
             self.fingers.settle(plan.spacing_mm)
             self.straightener.push(plan)
             result.pushes += 1
-            side = "AB"[plan.pin]
-            again = self.measure_pin(plan.expected_top_mm, found.recipe, f"{name}-push{result.pushes}-pin{side}")
-            if again is None:
-                return pin_not_found(self.config, found.marker_mm, f"after pin {side} was pushed")
-            pins = (again, measured.pins[1]) if plan.pin == 0 else (measured.pins[0], again)
-            measured = self._fitted(found, pins)
-        return measured
+            again = self._measured_again(found, measured, plan.pin, f"{name}-push{result.pushes}", plan)
+            if isinstance(again, str):
+                return again
+            measured, brushed = again, 1 - plan.pin
+
+    def _measured_again(
+        self, found: Found, measured: Measured, index: int, name: str, plan: PushPlan | None = None
+    ) -> Measured | str:
+        """One pin measured again and the grip fitted again: a pushed one where it should stand now (or, if
+        it sprang back, where it stood), and only if it is the pin that turned about the pushed one's foot."""
+        side = "AB"[index]
+        grip, axis = measured.pins[index]
+        before = grip + found.recipe.pin.grip_offset_mm * axis
+        estimates = [before] if plan is None else [plan.expected_top_mm, before]
+        again = next(
+            (m for m in (self.measure_pin(e, found.recipe, f"{name}-pin{side}") for e in estimates) if m is not None),
+            None,
+        )
+        if again is None:
+            return pin_not_found(self.config, found.marker_mm, f"when pin {side} was measured again after a push")
+        if plan is not None:
+            top = again[0] + found.recipe.pin.grip_offset_mm * again[1]
+            off = abs(float(np.linalg.norm(top - plan.foot_mm)) - plan.reach_mm)
+            if off > PIVOT_MATCH_MM:
+                return (
+                    f"the pin measured after pin {side} was pushed is not the pushed one: its top is {off:.0f} mm off "
+                    "the circle it can turn on"
+                )
+        pins = (again, measured.pins[1]) if index == 0 else (measured.pins[0], again)
+        return self._fitted(found, pins)
 
     def _push_plan(self, found: Found, measured: Measured) -> PushPlan | str:
-        """The push of the pin leaning farther that the tool can make off the walls and in reach (of the four
-        ways to stand the fingers for it, the first that can; at the type's spacing, else nearer the pitch
-        axis' narrowest: the other finger off a wall the wide pair meets), else of the other."""
+        """The push of the pin leaning farther that the tool can make off the walls and in reach (either finger
+        pushing, at the type's spacing, else nearer the pitch axis' narrowest: the other finger off a wall
+        the wide pair meets), else of the other."""
         recipe = found.recipe
         spacings = [recipe.finger_spacing_mm or recipe.pin_spacing_mm]
         if self.fingers.travel_mm is not None and self.fingers.axis is not None:  # the other finger nearer
@@ -273,7 +305,7 @@ class PickCycle:
         why: dict[str, str] = {}
         for index in sorted((0, 1), key=lambda i: -tilts[i]):
             grip, axis = measured.pins[index]
-            for spacing, finger, ahead in itertools.product(spacings, (1, 2), (True, False)):
+            for spacing, finger in itertools.product(spacings, (1, 2)):
                 plan = plan_push(
                     index,
                     LeaningPin(grip, axis, float(found.marker_mm[2])),
@@ -281,13 +313,12 @@ class PickCycle:
                     spacing,
                     self.config,
                     finger,
-                    ahead,
                 )
                 side = "AB"[index]
                 if isinstance(plan, str):
                     why[side] = plan
                     break
-                poses = (plan.above, plan.start, plan.end)
+                poses = plan.poses
                 if not all(self.motion.off_walls(pose, (spacing, spacing)) for pose in poses):
                     why[side] = "pushing it would take the tool into a wall"
                 elif not all(self.motion.reachable(pose) for pose in poses):
@@ -309,6 +340,8 @@ class PickCycle:
             measured = self._measure(found, tried)
             if not isinstance(measured, str):
                 measured = self._straightened(found, measured, result, tried)
+                if not isinstance(measured, str):  # a retry looks for the pins where they stand now
+                    found = replace(found, pin_tops_mm=measured.tops_mm(found.recipe))
             if isinstance(measured, str):
                 result.outcome = skipped(measured)
                 break

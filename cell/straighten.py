@@ -38,10 +38,22 @@ class PushPlan:
     pin: int  # 0: pin A, 1: pin B
     tilt_deg: float
     spacing_mm: float  # where the fingers stand for it
+    foot_mm: Array  # where the pin turns, and how far its top is from there
+    reach_mm: float
     above: Array
     start: Array
     end: Array
     expected_top_mm: Array
+
+    @property
+    def poses(self) -> tuple[Array, ...]:
+        """Every pose of its way: above, down beside the pin, the push's end."""
+        return self.above, self.start, self.end
+
+    @property
+    def path(self) -> tuple[Array, ...]:
+        """Its way: down, the push, back off the same way, up."""
+        return self.above, self.start, self.end, self.start, self.above
 
 
 @dataclass(frozen=True)
@@ -60,13 +72,13 @@ def plan_push(
     spacing_mm: float,
     config: CellConfig,
     finger: int = 1,
-    ahead: bool = True,
 ) -> PushPlan | str:
     """The push that stands this pin upright once it has sprung back, or why there is none. The fingers
-    line up along the push, the other one higher than the pushing one (`finger`, 1 at the tool's +x or 2)
-    and `ahead` of it (beyond the pin) or behind it: in the plane the pin turns in, so that the finger
-    presses the pin only in that plane. The four ways are the same push with the tool turned about the
-    vertical: other wrists, other reaches, the other finger nearer a wall or farther."""
+    line up along the push in the plane the pin turns in, the other one ahead of the pushing one
+    (`finger`, 1 at the tool's +x or 2) and higher: the pushing finger leans back from the pin, its tip
+    under the shaft, and presses it only in that plane. (Behind it, the pushing finger would lean over
+    the pin and meet its head first, and a round finger on a round head rolls off it.) Finger 2
+    pushing is the same push with the tool turned half round: another wrist, another reach."""
     s = config.file.straightening
     g = config.file.gripper
     axis = unit(pin.axis)
@@ -84,12 +96,14 @@ def plan_push(
     pushed = math.cos(over) * UP - math.sin(over) * lean
     lift = math.asin(min(s.lift_mm / spacing_mm, math.sin(math.radians(MAX_TOOL_TILT_DEG))))
     side = 1.0 if finger == 1 else -1.0  # where the pushing finger stands on the tool's x
-    other = (-lean if ahead else lean) * math.cos(lift) + math.sin(lift) * UP  # from the pushing finger to the other
+    other = -lean * math.cos(lift) + math.sin(lift) * UP  # from the pushing finger to the other, ahead
     x = -side * other
     z = unit(-UP + float(UP @ x) * x)  # down the fingers
     rotation = np.column_stack([x, np.cross(z, x), z])
     finger_mm = float(g.T_flange_tcp[2][3]) - g.finger_root_mm
-    tip_z = float(foot[2]) + (reach - spec.grip_offset_mm) * math.cos(over)  # the gripping point's height, upright
+    # Under the leaning pin's gripping point, and the upright one's: a steep pin's head lies low, and the
+    # finger must come from under it, not over it.
+    tip_z = float(foot[2]) + (reach - spec.grip_offset_mm) * min(math.cos(over), float(axis[2]))
     on_line = foot + (tip_z - float(foot[2])) / float(axis[2]) * axis  # the leaning pin's axis at that height
 
     def clearance(tip: Array, pin_axis: Array) -> float:
@@ -120,7 +134,9 @@ def plan_push(
 
     start = tool_at(tip_at(start_mm))
     above = tool_at(tip_at(start_mm) + DESCENT_MM * UP)
-    return PushPlan(index, tilt_deg, spacing_mm, above, start, tool_at(tip_at(end_mm)), foot + reach * springs_back)
+    return PushPlan(
+        index, tilt_deg, spacing_mm, foot, reach, above, start, tool_at(tip_at(end_mm)), foot + reach * springs_back
+    )
 
 
 def _clearance(root: Array, tip: Array, foot: Array, reach: float, axis: Array, spec: PinSpec) -> float:
@@ -145,7 +161,13 @@ class Straightener:
     def push(self, plan: PushPlan) -> None:
         """Above the start, straight down beside the pin, the push, back off, and up again."""
         s = self.config.file.straightening
-        log.info("pushing_pin", pin="AB"[plan.pin], tilt_deg=round(plan.tilt_deg, 1))
+        log.info(
+            "pushing_pin",
+            pin="AB"[plan.pin],
+            tilt_deg=round(plan.tilt_deg, 1),
+            spacing_mm=round(plan.spacing_mm, 1),
+            expected_top_mm=np.round(plan.expected_top_mm, 1).tolist(),
+        )
         if not self.motion.line_clear(self.motion.tool_pose(), plan.above):
             self.motion.straight(self.motion.at_transit(self.motion.tool_pose()))
             self.motion.move_tool(self.motion.at_transit(plan.above))

@@ -74,7 +74,7 @@ policies:
 # A pin leaning too far from its partner for one grip is pushed upright by a finger first
 # (docs/straightening.md): its springback is what pushing twenty of the twin's pins upright shows
 # (docs/simulator.md, "Pins pushed"), the pivot the stack's height (pallet.layer_height_mm).
-straightening: {enabled: true, springback: 0.25, pushes_per_wicket: 3, max_tilt_deg: 50.0}
+straightening: {enabled: true, springback: 0.25, pushes_per_wicket: 3, max_tilt_deg: 40.0}
 daemon:
   state_dir: ../var                 # journal.sqlite and failed-captures/ (wicket-cell run --state-dir overrides)
   http: 127.0.0.1:8470              # /health, /status, /metrics

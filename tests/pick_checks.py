@@ -108,7 +108,9 @@ def main() -> int:
                 "overview_shots": overview_shots,
                 "overview_skipped": [str(r.outcome) for r in overview.skipped],
                 "results": results,
-                "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "collisions", "zone_violations")},
+                "truth": {
+                    k: truth[k] for k in ("deliveries", "drops", "grips", "collisions", "zone_violations", "pushes")
+                },
                 "wall_swing": swing,
                 "pallet_left_at_z_mm": zones.left_at_z_mm,
                 "transit_z_mm": config.file.pallet.transit_z_mm,

@@ -57,12 +57,12 @@ def plan_for(config: CellConfig, wicket: Wicket, finger: int = 1) -> PushPlan | 
 
 
 def play(config: CellConfig, pallet: Pallet, plan: PushPlan, response: PinResponse) -> tuple[Pallet, PinPushes]:
-    """The fingers along the plan's path (above, down, push, back, up), through the twin's pins."""
+    """The fingers along the plan's path (down, the push, back, up), through the twin's pins."""
     g = config.file.gripper
     tcp_z = float(g.T_flange_tcp[2][3])
     spacing = pallet.wickets[0].recipe.finger_spacing_mm or pallet.wickets[0].recipe.pin_spacing_mm
     pushes = PinPushes(response, (1, 1), LAYER_MM, g.capture_tolerance_mm, g.axis_tolerance_deg, g.finger_radius_mm)
-    path = [plan.above, plan.start, plan.end, plan.start, plan.above]
+    path = list(plan.path)
     for a, b in zip(path, path[1:], strict=False):
         steps = max(2, int(np.linalg.norm(b[:3, 3] - a[:3, 3]) / 0.25))
         poses = [replace_translation(a, a[:3, 3] + t * (b[:3, 3] - a[:3, 3])) for t in np.linspace(0.0, 1.0, steps)]
@@ -121,3 +121,29 @@ def test_a_finger_that_takes_a_pin_into_its_jaw_does_not_push_it(config) -> None
     )
     far = tips + [0.0, 500.0, 0.0]
     assert pushes.sweep(pallet, set(), [(roots, tips), (far + 70.0, far)]) is None and pushes.record == []
+
+
+@pytest.mark.parametrize("friction", [PinResponse().friction, 0.0])
+def test_a_push_planned_from_a_measurement_a_little_off_still_stands_the_pin_up_where_friction_holds(
+    config, friction
+) -> None:
+    """The close-up's pin is off the truth by some 1.5 mm and 1 deg; a finger that holds the pin by friction
+    carries it round all the same. Without friction (the contrast) a round finger rolls a round pin off."""
+    pallet, wicket = leaning(32.0, 160.0)
+    pin = wicket.pins[0]
+    rng = np.random.default_rng(5)
+    tilts = []
+    for draw in range(6):
+        turn = axis_angle_matrix(unit(rng.normal(size=3)), math.radians(rng.normal(0.0, 1.0)))
+        measured = LeaningPin(
+            pin.grip_point + rng.normal(0.0, 1.5, 3), turn @ pin.axis, float(wicket.T_pallet_marker[2, 3])
+        )
+        spacing = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
+        plan = plan_push(0, measured, wicket.recipe.pin, spacing, config, 1 + draw % 2)
+        assert isinstance(plan, PushPlan), plan
+        after, _ = play(config, pallet, plan, PinResponse(SPRINGBACK, 0.0, 0.0, friction))
+        tilts.append(after.wickets[0].pins[0].tilt_deg)
+    if friction:
+        assert max(tilts) < 4.0, tilts
+    else:
+        assert min(tilts) > 4.0, tilts

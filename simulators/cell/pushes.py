@@ -36,6 +36,7 @@ class PinResponse:
     springback_mean: float = 0.25
     springback_sd: float = 0.08
     no_set_rate: float = 0.05
+    friction: float = 0.35  # between the finger and the pin's shaft or head
 
 
 @dataclass
@@ -61,6 +62,7 @@ class PinPushes:
     axis_tolerance_deg: float
     finger_radius_mm: float
     pushed: dict[tuple[int, int], _Pushed] = field(default_factory=dict)  # (wicket, pin) -> its push under way
+    _last_tips: list[Array] = field(default_factory=list)  # the fingers' tips at the last pose swept
     record: list[dict] = field(default_factory=list)  # each push ended: the truth's "pushes"
 
     def sweep(self, pallet: Pallet, gone: set[int], fingers: list[tuple[Array, Array]]) -> Pallet | None:
@@ -68,6 +70,11 @@ class PinPushes:
         wickets `gone` (taken, held) left out: None when no pin was pushed or let go."""
         changed = False
         wickets = {w.index: w for w in pallet.wickets}
+        moves = []  # each finger's tip from the pose before (a pure move of the tool: the whole finger's)
+        for f, (_, tip) in enumerate(fingers):
+            before = np.vstack([self._last_tips[f][None] if self._last_tips else tip[:1], tip[:-1]])
+            moves.append(tip - before)
+        self._last_tips = [tip[-1] for _, tip in fingers]
         for w in pallet.wickets:
             if w.index in gone:
                 continue
@@ -76,25 +83,33 @@ class PinPushes:
                 if (w.index, k) in self.pushed:
                     near[:] = True  # until it is let go
                 for pose in np.flatnonzero(near):
-                    moved = self._at_pose(wickets[w.index], k, [(root[pose], tip[pose]) for root, tip in fingers])
+                    moved = self._at_pose(
+                        wickets[w.index],
+                        k,
+                        [(root[pose], tip[pose]) for root, tip in fingers],
+                        [move[pose] for move in moves],
+                    )
                     if moved is not None:
                         wickets[w.index], changed = moved, True
         if not changed:
             return None
         return replace(pallet, wickets=tuple(wickets[w.index] for w in pallet.wickets))
 
-    def _at_pose(self, wicket: Wicket, k: int, fingers: list[tuple[Array, Array]]) -> Wicket | None:
-        """The wicket with pin k pushed by these fingers, or following a finger that draws back, or let go;
-        None if nothing changed."""
+    def _at_pose(self, wicket: Wicket, k: int, fingers: list[tuple[Array, Array]], moves: list[Array]) -> Wicket | None:
+        """The wicket with pin k pushed by these fingers (each moved by `moves` since the pose before), or
+        following a finger that draws back, or let go; None if nothing changed."""
         pin, key = wicket.pins[k], (wicket.index, k)
         push = self.pushed.get(key)
         pressed = False
         for _ in range(RESOLVE_PASSES):
-            depth, point, normal = self._deepest(pin, fingers)
+            (depth, point, normal), finger = max(
+                ((self._press(pin, root, tip), f) for f, (root, tip) in enumerate(fingers)), key=lambda p: p[0][0]
+            )
             if depth <= 0.0:
                 break
             push = push or self._begin(wicket, pin, key)
-            pin = _turned(pin, push, unit(point + depth * normal - push.foot))  # the point is on the axis
+            way, distance = self._carried(pin, normal, moves[finger], depth)
+            pin = _turned(pin, push, unit(point + distance * way - push.foot))  # the point is on the axis
             pressed = True
         if push is None:
             return None
@@ -112,6 +127,20 @@ class PinPushes:
             touching = self._deepest(_turned(pin, push, turned_toward(pin.axis, push.rest, middle)), fingers)[0] > 0.0
             low, high = (low, middle) if touching else (middle, high)
         return _with_pin(wicket, k, _turned(pin, push, turned_toward(pin.axis, push.rest, low)))
+
+    def _carried(self, pin: Pin, normal: Array, move: Array, depth: float) -> tuple[Array, float]:
+        """Which way, and how far, the finger's press moves the pin's point it touches: with the finger, where
+        friction holds the contact (the finger moves within the friction angle of the contact's normal), else
+        straight out along the normal (it slides). Without friction a round finger on a round pin would roll
+        the pin off sideways at the slightest misalignment."""
+        across = move - float(move @ pin.axis) * pin.axis  # the pin's point can only move across the pin
+        if np.linalg.norm(across) < 1e-9:
+            return normal, depth
+        way = unit(across)
+        along = float(normal @ way)
+        if along >= math.cos(math.atan(self.response.friction)):
+            return way, depth / along
+        return normal, depth
 
     def _deepest(self, pin: Pin, fingers: list[tuple[Array, Array]]) -> tuple[float, Array, Array]:
         return max((self._press(pin, root, tip) for root, tip in fingers), key=lambda p: p[0])

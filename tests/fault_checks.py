@@ -16,7 +16,12 @@ from simulators.harness.faults import TwinCell, run_faults
 from simulators.netns import private_mounts
 from tests.sims import ROOT
 
-PLAN = [("disk_full", "approach"), ("plc_silent", "shots"), ("watchdog_expired", "transfer")]
+PLAN = [
+    ("disk_full", "approach"),
+    ("plc_silent", "shots"),
+    ("watchdog_expired", "transfer"),
+    ("axis_drive_fault", "approach"),
+]
 
 
 def sigterm_with_the_devices_gone() -> dict:

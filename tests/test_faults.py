@@ -38,6 +38,9 @@ def test_each_fault_reaches_its_defined_state_and_alarm_and_recovers(outcome) ->
         True,
     )  # no heartbeat seen: the interlocks cannot be trusted
     assert seen[("watchdog_expired", "transfer")] == ("transfer", "HELD", 44, True)  # the program stopped mid-move
+    # the pitch axis' drive faulted as the arm went down: the cell holds (the fingers may not stand where
+    # planned), Unhold resets the drive and the pick goes on
+    assert seen[("axis_drive_fault", "approach")] == ("approach", "HELD", 49, True)
 
 
 def test_the_kills_restart_where_the_cell_was(outcome) -> None:

@@ -26,7 +26,7 @@ from cell.captures import CAMERA_RETRIES, ShotKind
 from cell.config import load_cell
 from cell.journal import Journal, PickPhase
 from simulators import netns
-from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
+from simulators.cell.twin import AXIS_CONTROL_PORT, HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
 from simulators.harness.run import TWIN_CONFIG
 from simulators.harness.service import CellService
@@ -79,6 +79,13 @@ def _plc(name: str, **detail: Any) -> Callable[[TwinCell], None]:
     return act
 
 
+def _axis(name: str, **detail: Any) -> Callable[[TwinCell], None]:
+    def act(cell: TwinCell) -> None:
+        cell.axis.request("fault", name=name, **detail)
+
+    return act
+
+
 def _camera_loss(ratio: float) -> Callable[[TwinCell], None]:
     def act(cell: TwinCell) -> None:
         cell.twin.request("camera_loss", ratio=ratio)
@@ -116,6 +123,14 @@ FAULTS = {
         Fault("camera_packet_loss", _camera_loss(0.02), _camera_loss(0.0), (("EXECUTE", 0),), active_s=6.0),
         Fault("camera_timeout", _camera_loss(1.0), _camera_loss(0.0), (("HELD", 42),), active_s=_camera_dark_s()),
         Fault("disk_full", lambda cell: cell.fill_disk(), lambda cell: cell.free_disk(), (("HELD", 70),)),
+        # the gripper's pitch axis (docs/pitch-axis.md): its drive faults (reset at Unhold, the operator's
+        # command); a carriage jammed while it moves (a following error), or standing still meanwhile (ridden
+        # out); a drive that stops answering; an encoder that lost its count (homed again at Unhold, unless
+        # the fingers hold a wicket: then a person takes it out first)
+        Fault("axis_drive_fault", _axis("drive_fault"), _nothing, (("HELD", 49),)),
+        Fault("axis_jam", _axis("jam"), _axis("jam", on=False), (("HELD", 49), ("EXECUTE", 0))),
+        Fault("axis_silent", _axis("silent"), _axis("silent", on=False), (("HELD", 41), ("HELD", 42), ("EXECUTE", 0))),
+        Fault("axis_lost_home", _axis("lose_home"), _nothing, (("HELD", 43),)),
     )
 }
 
@@ -202,17 +217,18 @@ class TwinCell:
     def __enter__(self) -> TwinCell:
         self._twin = simulator("cell", *self.args)
         self.twin_process = self._twin.__enter__()
-        self.plc, self.twin, self.ur = (
+        self.plc, self.twin, self.ur, self.axis = (
             SimulatorControl(HOST, PLC_CONTROL_PORT),
             SimulatorControl(HOST, TWIN_CONTROL_PORT),
             URControl("127.0.0.1"),
+            SimulatorControl(HOST, AXIS_CONTROL_PORT),
         )
         self.service.start()
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.service.close()
-        for control in (self.plc, self.twin, self.ur):
+        for control in (self.plc, self.twin, self.ur, self.axis):
             control.close()
         self._twin.__exit__(None, None, None)
         if self.keep_log is not None and (self.work / "daemon.log").exists():

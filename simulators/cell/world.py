@@ -252,7 +252,10 @@ class CellWorld:
                 record["why"] = f"a pin {max(height_errors, key=abs):+.1f} mm off its holder's height"
             elif max(tilts) > layout.holder_axis_tolerance_deg:
                 record["why"] = f"a pin tilted {max(tilts):.1f} deg from upright"
-        long_side = T_pallet_marker[:3, 1]  # the wicket's length runs along its marker's y
+        # The bags hang from their holes on the pins: the wicket's length runs square to the line between
+        # its pins (its marker's y, unless a finger has pushed a pin since, dragging the holes with it).
+        across = np.cross([0.0, 0.0, 1.0], np.subtract(tops[0], tops[1]))
+        long_side = across if float(across @ T_pallet_marker[:3, 1]) >= 0.0 else -across
         out_deg = math.degrees(
             math.acos(max(-1.0, min(1.0, float(-long_side[1] / max(np.linalg.norm(long_side[:2]), 1e-9)))))
         )

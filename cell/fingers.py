@@ -86,14 +86,19 @@ class Fingers:
         return min(max(grip_mm + (recipe.pin_spacing_mm - tops_apart_mm) / lever, low), high)
 
     def start(self, spacing_mm: float) -> None:
-        """Send the axis to this spacing; until it stands there the fingers may be anywhere on the way."""
+        """Send the axis to this spacing; until it stands there the fingers may be anywhere on the way. A tool
+        standing where the wider span would meet a wall is lifted to transit height first."""
         if self.axis is None:
             return
         narrow, wide = self.motion.finger_span_mm
+        span = (min(narrow, spacing_mm), max(wide, spacing_mm))
+        if span != (narrow, wide) and not self.motion.off_walls(self.motion.tool_pose(), span):
+            log.info("lifting_before_the_fingers_spread", to_mm=round(spacing_mm, 1))
+            self.motion.back_out()  # down near a wall (a close-up), wider fingers would reach into it
         self.axis.start_move(spacing_mm)
         self._goal_mm = spacing_mm
         log.info("fingers_moving", to_mm=round(spacing_mm, 1))
-        self.motion.finger_span_mm = (min(narrow, spacing_mm), max(wide, spacing_mm))
+        self.motion.finger_span_mm = span
 
     def settle(self, spacing_mm: float) -> None:
         """Wait until the axis stands at this spacing (before the fingers reach the pins or the holders)."""

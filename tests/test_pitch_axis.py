@@ -7,11 +7,13 @@ import socket
 from collections.abc import Iterator
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 from pymodbus.client import ModbusTcpClient
 
 from cell.config import load_cell
 from cell.fingers import Fingers
+from cell.motion import Motion
 from drivers.axis_interface import (
     ENABLE_OPERATION,
     SHUTDOWN,
@@ -31,7 +33,10 @@ from simulators.axis.drive import TRAVEL_MM, Drive
 from simulators.axis.server import AxisSimulator, wall_clock
 from simulators.harness.run import TWIN_CONFIG
 from simulators.inprocess.cell import InProcessCell
+from simulators.inprocess.robot import ModelRobot
+from simulators.ur.controller import Controller
 from vision.config import SHIPPED_RECIPES, load_recipes
+from vision.geometry import invert_transform, make_transform
 
 SPEEDUP = 20.0  # the drive is evaluated in closed form: any speed-up is exact, however slow the machine
 
@@ -284,7 +289,7 @@ def test_the_fingers_span_the_whole_move_until_the_axis_is_seen_to_have_arrived(
     """While the axis moves the fingers may be anywhere between where it was and where it goes: the walls
     are kept off that whole span, and only a drive seen at rest at its goal narrows it again."""
     axis, simulator = rig
-    motion = SimpleNamespace(finger_span_mm=(120.0, 640.0))
+    motion = SimpleNamespace(finger_span_mm=(120.0, 640.0), tool_pose=lambda: None, off_walls=lambda pose, span: True)
     fingers = Fingers(motion, axis, (100.0, 700.0))  # type: ignore[arg-type]
     fingers.ready()
     assert motion.finger_span_mm == pytest.approx((TRAVEL_MM[0], TRAVEL_MM[0]))  # where homing left it
@@ -297,3 +302,27 @@ def test_the_fingers_span_the_whole_move_until_the_axis_is_seen_to_have_arrived(
     axis.wait_until_there(300.0)
     fingers.narrow_if_arrived()
     assert motion.finger_span_mm == (300.0, 300.0)
+
+
+def test_fingers_about_to_spread_into_a_wall_lift_the_tool_clear_first(rig) -> None:
+    """The tool down beside the x = max wall (a close-up after a wicket was skipped), the fingers at 190 mm:
+    spread to 280 mm, finger 1 would stand in the wall. The arm lifts the tool to transit height first."""
+    axis, _ = rig
+    config = load_cell(TWIN_CONFIG)
+    controller = Controller("ur10e", 10.0)
+    motion = Motion(config, ModelRobot(controller))
+    down = make_transform(np.diag([1.0, -1.0, -1.0]), [1000.0, 365.0, 200.0])  # the tool vertical, x along the pallet's
+    controller.q = motion.joints_for(config.T_base_pallet @ down @ invert_transform(motion.T_flange_tcp))
+    controller.start()
+    try:
+        fingers = Fingers(motion, axis, (100.0, 700.0))
+        fingers.ready()
+        fingers.start(190.0)
+        fingers.settle(190.0)
+        assert motion.off_walls(motion.tool_pose()) and motion.tool_pose()[2, 3] == pytest.approx(200.0, abs=0.5)
+        assert not motion.off_walls(motion.tool_pose(), (190.0, 280.0))
+        fingers.start(280.0)
+        assert motion.tool_pose()[2, 3] >= config.file.pallet.transit_z_mm - 1.0  # lifted before the spread
+        assert motion.off_walls(motion.tool_pose(), motion.finger_span_mm)
+    finally:
+        controller.close()

@@ -61,7 +61,7 @@ def play(config: CellConfig, pallet: Pallet, plan: PushPlan, response: PinRespon
     g = config.file.gripper
     tcp_z = float(g.T_flange_tcp[2][3])
     spacing = pallet.wickets[0].recipe.finger_spacing_mm or pallet.wickets[0].recipe.pin_spacing_mm
-    pushes = PinPushes(response, (1, 1), LAYER_MM, g.capture_tolerance_mm, g.axis_tolerance_deg, g.finger_radius_mm)
+    pushes = PinPushes(response, (1, 1), LAYER_MM, g.capture_tolerance_mm, g.finger_radius_mm)
     path = list(plan.path)
     for a, b in zip(path, path[1:], strict=False):
         steps = max(2, int(np.linalg.norm(b[:3, 3] - a[:3, 3]) / 0.25))
@@ -116,9 +116,7 @@ def test_a_finger_that_takes_a_pin_into_its_jaw_does_not_push_it(config) -> None
     g = config.file.gripper
     tips = np.array([pin.grip_point + (60.0 - h) * unit(pin.axis) for h in np.linspace(0.0, 60.0, 200)])
     roots = tips + (g.T_flange_tcp[2][3] - g.finger_root_mm) * unit(pin.axis)
-    pushes = PinPushes(
-        PinResponse(), (1, 1), LAYER_MM, g.capture_tolerance_mm, g.axis_tolerance_deg, g.finger_radius_mm
-    )
+    pushes = PinPushes(PinResponse(), (1, 1), LAYER_MM, g.capture_tolerance_mm, g.finger_radius_mm)
     far = tips + [0.0, 500.0, 0.0]
     assert pushes.sweep(pallet, set(), [(roots, tips), (far + 70.0, far)]) is None and pushes.record == []
 

@@ -125,7 +125,6 @@ class Coupling:
             (self.seed, number),
             self.world.pallet.layer_height_mm,
             self.layout.capture_tolerance_mm,
-            self.layout.axis_tolerance_deg,
             self.layout.finger_radius_mm,
             record=self.push_record,
         )

@@ -3,12 +3,13 @@
 
 A pin is a stiff rod whose foot sits in the wicket's base plate under the stack of bags, a layer's height
 below the stack's surface (the pivot of the pitch axis' model too). A finger that comes nearer a pin's
-shaft or head than their two radii, without taking it into its jaw (a pin within the capture and axis
-tolerances of the finger's line is in the jaw: a grip, not a push), turns the pin about its foot until they just touch.
-When the finger leaves it, the pin springs back toward where the push found it by a share of the bend:
-the base plate and the bags' holes take the rest as a set. Now and then a pin takes no set at all (its
-foot is clamped by the stack) and springs all the way back. The shares are drawn per push from the
-pallet's seed: the same seed, the same pins.
+shaft or head than their two radii, without taking it into its jaw (a pin whose gripping point is ahead
+of the finger's tip, or at it, and within the capture tolerance of the finger's line is in the jaw's
+mouth, however it leans: a grip, not a push; whether the closing holds it is the grip's affair), turns
+the pin about its foot until they just touch. When the finger leaves it, the pin springs back toward
+where the push found it by a share of the bend: the base plate and the bags' holes take the rest as a
+set. Now and then a pin takes no set at all (its foot is clamped by the stack) and springs all the way
+back. The shares are drawn per push from the pallet's seed: the same seed, the same pins.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from vision.geometry import Array, angle_between_rad, closest_points, turned_tow
 
 NEAR_MM = 110.0  # a pin's top farther than this from both fingers' tips (70 mm fingers) cannot be touched by them
 SHAFT_BELOW_GRIP_MM = 20.0  # the shaft a finger can reach: from this far below the gripping point up to the head
+JAW_DEPTH_MM = 5.0  # the jaw's mouth is at the finger's tip: a gripping point farther up beside the finger is not in it
 LEFT_MM = 0.5  # a finger this far off the pin it pushed has let go of it
 RESOLVE_PASSES = 3  # a contact is resolved in this many passes (a finger may touch the shaft and the head)
 FOLLOW_STEPS = 12  # a pin springing back against a finger that draws back: where it touches, to 0.02 % of the way
@@ -59,7 +61,6 @@ class PinPushes:
     seed: tuple[int, int]  # the twin's seed, the pallet's number
     layer_height_mm: float
     capture_tolerance_mm: float
-    axis_tolerance_deg: float
     finger_radius_mm: float
     pushed: dict[tuple[int, int], _Pushed] = field(default_factory=dict)  # (wicket, pin) -> its push under way
     _last_tips: list[Array] = field(default_factory=list)  # the fingers' tips at the last pose swept
@@ -151,10 +152,10 @@ class PinPushes:
         grip = pin.grip_point
         shaft = (grip - SHAFT_BELOW_GRIP_MM * pin.axis, pin.top_center - pin.head_thickness_mm * pin.axis)
         along = unit(root - tip)
-        off_line = (grip - tip) - float((grip - tip) @ along) * along  # the pin's offset across the finger's line
-        aligned = float(along @ pin.axis) >= math.cos(math.radians(self.axis_tolerance_deg))
-        if aligned and np.linalg.norm(off_line) <= self.capture_tolerance_mm:
-            return -np.inf, grip, pin.axis  # on the jaw's line: it comes down round the pin, as a grip does
+        up_the_finger = float((grip - tip) @ along)  # the gripping point ahead of the tip (< 0) or up beside it
+        off_line = (grip - tip) - up_the_finger * along  # the pin's offset across the finger's line
+        if up_the_finger <= JAW_DEPTH_MM and np.linalg.norm(off_line) <= self.capture_tolerance_mm:
+            return -np.inf, grip, pin.axis  # in the jaw's mouth: it comes down round the pin, as a grip does
         best = (-np.inf, grip, pin.axis)
         for (a, b), radius in (
             (shaft, pin.shaft_diameter_mm / 2),

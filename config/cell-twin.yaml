@@ -71,10 +71,12 @@ policies:
   grip_not_verified: retry_then_hold
   conveyor_not_ready: suspend
   unsuspend: automatic
-# A pin leaning too far from its partner for one grip is pushed upright by a finger first
-# (docs/straightening.md): its springback is what pushing twenty of the twin's pins upright shows
-# (docs/simulator.md, "Pins pushed"), the pivot the stack's height (pallet.layer_height_mm).
-straightening: {enabled: true, springback: 0.25, pushes_per_wicket: 3, max_tilt_deg: 40.0}
+# A pin leaning too far from its partner for one grip can be pushed upright by a finger first
+# (docs/straightening.md): the twin's pins give back 0.25 of a bend on average (docs/simulator.md,
+# "Pins pushed"), which is what pushing twenty of them upright would find; the pivot is the stack's
+# height (pallet.layer_height_mm). Off here until a held pin's lean at the release is planned for
+# (docs/straightening.md, "What it does not do"): `bench cell --config` with it on measures it.
+straightening: {enabled: false, springback: 0.25, pushes_per_wicket: 3, max_tilt_deg: 40.0}
 daemon:
   state_dir: ../var                 # journal.sqlite and failed-captures/ (wicket-cell run --state-dir overrides)
   http: 127.0.0.1:8470              # /health, /status, /metrics

@@ -55,6 +55,13 @@ def test_the_line_is_told_the_tool_left_the_pallet_zone_only_once_it_stands_abov
     assert min(run["pallet_left_at_z_mm"]) >= run["transit_z_mm"] - 1.0
 
 
+def test_leaning_pins_were_pushed_and_the_twin_saw_each_push(run) -> None:
+    pushed = sum(r["pushes"] for r in run["results"])
+    assert pushed >= 1, "no pin was pushed: the straightening is not exercised"
+    assert len(run["truth"]["pushes"]) >= pushed  # the twin saw the fingers press the pins (and any brush besides)
+    assert all(r["pushes"] <= 3 for r in run["results"])  # straightening.pushes_per_wicket
+
+
 def test_a_joint_move_that_would_swing_the_tool_into_a_wall_goes_by_way_of_transit_height(run) -> None:
     swing = run["wall_swing"]
     assert swing["commands"][:3] == ["moveL", "moveJ", "moveL"]  # up, across, straight down: not the one joint move

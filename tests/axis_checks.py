@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from simulators.harness.run import TWIN_CONFIG, PalletRun, run_pallet, with_fixed_fingers
+from simulators.harness.run import TWIN_CONFIG, PalletRun, run_pallet, twin_variant
 
 # Three wide wickets (520 mm pins) whose pins all stand beyond what fingers fixed at 520 mm take, two of
 # them within what the axis can (the twin's own judgement: world.takeable).
@@ -39,7 +39,7 @@ def judged(run: PalletRun) -> dict:
 def main() -> int:
     folder = Path(tempfile.mkdtemp())
     try:
-        fixed = run_pallet(SEED, PALLET, SPEEDUP, 600.0, with_fixed_fingers(folder), in_process=True)
+        fixed = run_pallet(SEED, PALLET, SPEEDUP, 600.0, twin_variant(folder, fixed_fingers=True), in_process=True)
         axis = run_pallet(SEED, PALLET, SPEEDUP, 600.0, TWIN_CONFIG, in_process=True)
     finally:
         shutil.rmtree(folder, ignore_errors=True)

@@ -143,3 +143,22 @@ def test_a_close_up_far_off_the_truth_is_a_wrong_measurement_not_a_lost_one(monk
         camera, recipe, Renderer(camera, CLOSE_OPTICS), Nuisances(), 28.0, "xyz", 2, 400_000
     )
     assert (row["lost"], row["wrong"]) == (2, 0)
+
+
+def test_the_twins_variants_name_the_gripper_and_the_straightening_asked_for(tmp_path) -> None:
+    """`bench cell --fixed-fingers` and `--straightening`: the twin's cell.yaml with them, and nothing else changed."""
+    from cell.config import load_cell
+    from simulators.harness.run import TWIN_CONFIG, twin_variant
+
+    twin = load_cell(TWIN_CONFIG).file
+    fixed = load_cell(twin_variant(tmp_path, fixed_fingers=True)).file
+    both = load_cell(twin_variant(tmp_path, fixed_fingers=True, straightening=True)).file
+    straightening = load_cell(twin_variant(tmp_path, straightening=True)).file
+    assert twin.devices.pitch_axis is not None and not twin.straightening.enabled
+    assert fixed.devices.pitch_axis is None and not fixed.straightening.enabled
+    assert both.devices.pitch_axis is None and both.straightening.enabled
+    assert straightening.devices.pitch_axis == twin.devices.pitch_axis and straightening.straightening.enabled
+    assert (
+        straightening.gripper == twin.gripper
+        and straightening.straightening.springback == twin.straightening.springback
+    )

@@ -56,6 +56,11 @@ def main(argv: list[str], prog: str) -> int:
         "twin's cell.yaml without devices.pitch_axis): what the axis is measured against. --config names a "
         "gripper of its own",
     )
+    parser.add_argument(
+        "--straightening",
+        action="store_true",
+        help="leaning pins pushed upright before the grip (straightening.enabled; docs/straightening.md)",
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     rerun = netns.rerun_unless_private(parser, ["bench", "cell", *argv], "the twin")
@@ -70,6 +75,7 @@ def main(argv: list[str], prog: str) -> int:
         args.config,
         not args.json,
         args.fixed_fingers,
+        args.straightening,
     )
     if args.json:
         print(json.dumps(report, indent=1))
@@ -88,15 +94,17 @@ def run_bench(
     config: Path | None = None,
     progress: bool = True,
     fixed_fingers: bool = False,
+    straightening: bool = False,
 ) -> dict:
     """Every pallet worked on a fresh twin, what the twin judged per pallet and in total."""
     from cell.config import load_cell
-    from simulators.harness.run import TWIN_CONFIG, run_pallet, with_fixed_fingers
+    from simulators.harness.run import TWIN_CONFIG, run_pallet, twin_variant
 
     rows = []
     folder = Path(tempfile.mkdtemp())
     try:
-        cell_yaml = config or (with_fixed_fingers(folder) if fixed_fingers else TWIN_CONFIG)
+        variant = fixed_fingers or straightening
+        cell_yaml = config or (twin_variant(folder, fixed_fingers, straightening) if variant else TWIN_CONFIG)
         pitch_axis = load_cell(cell_yaml).file.devices.pitch_axis is not None
         for seed in seed_list:
             rows.append(_row(seed, run_pallet(seed, pallet, speedup, timeout_s, cell_yaml, ideal=ideal), progress))

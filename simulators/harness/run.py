@@ -56,10 +56,15 @@ def twin_config_with(
     return path
 
 
-def with_fixed_fingers(folder: Path) -> Path:
-    """The twin's cell.yaml for a gripper without its pitch axis, the fingers set for each wicket type at
-    changeover (`sim cell --fixed-fingers`): the gripper the axis is measured against."""
-    return twin_config_with(folder / "cell-fixed-fingers.yaml", {}, without=(("devices", "pitch_axis"),))
+def twin_variant(folder: Path, fixed_fingers: bool = False, straightening: bool = False) -> Path:
+    """The twin's cell.yaml, as asked with fixed fingers (a gripper without its pitch axis, the fingers set
+    for each wicket type at changeover, `sim cell --fixed-fingers`: what the axis is measured against) and
+    with leaning pins pushed upright (docs/straightening.md), written to `folder`."""
+    return twin_config_with(
+        folder / f"cell{'-fixed-fingers' if fixed_fingers else ''}{'-straightening' if straightening else ''}.yaml",
+        {"straightening": {"enabled": True}} if straightening else {},
+        without=(("devices", "pitch_axis"),) if fixed_fingers else (),
+    )
 
 
 EXPOSURE_S, TRANSFER_S = 0.020, 0.016  # per capture: the real camera's exposure and a 1 Gbit/s frame transfer

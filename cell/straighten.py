@@ -168,11 +168,12 @@ class Straightener:
             spacing_mm=round(plan.spacing_mm, 1),
             expected_top_mm=np.round(plan.expected_top_mm, 1).tolist(),
         )
-        if not self.motion.line_clear(self.motion.tool_pose(), plan.above):
+        above, start, end, back, up = plan.path
+        if not self.motion.line_clear(self.motion.tool_pose(), above):
             self.motion.straight(self.motion.at_transit(self.motion.tool_pose()))
-            self.motion.move_tool(self.motion.at_transit(plan.above))
-        self.motion.straight(plan.above)
-        self.motion.straight(plan.start)
-        self.motion.straight(plan.end, s.push_speed_mm_s)
-        self.motion.straight(plan.start, s.push_speed_mm_s)
-        self.motion.straight(plan.above)
+            self.motion.move_tool(self.motion.at_transit(above))
+        self.motion.straight(above)
+        self.motion.straight(start)
+        self.motion.straight(end, s.push_speed_mm_s)
+        self.motion.straight(back, s.push_speed_mm_s)
+        self.motion.straight(up)

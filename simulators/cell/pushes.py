@@ -103,9 +103,7 @@ class PinPushes:
         push = self.pushed.get(key)
         pressed = False
         for _ in range(RESOLVE_PASSES):
-            (depth, point, normal), finger = max(
-                ((self._press(pin, root, tip), f) for f, (root, tip) in enumerate(fingers)), key=lambda p: p[0][0]
-            )
+            (depth, point, normal), finger = self._deepest(pin, fingers)
             if depth <= 0.0:
                 break
             push = push or self._begin(wicket, pin, key)
@@ -120,12 +118,12 @@ class PinPushes:
                 push.bend_rad, push.rest = bend, turned_toward(pin.axis, push.axis_before, push.springback)
             return _with_pin(wicket, k, pin)
         free = _turned(pin, push, push.rest)
-        if self._deepest(free, fingers)[0] < -LEFT_MM:
+        if self._deepest(free, fingers)[0][0] < -LEFT_MM:
             return _with_pin(wicket, k, self._let_go(wicket, k, free, push))
         low, high = 0.0, 1.0  # springing back, it follows the finger as far as the finger lets it
         for _ in range(FOLLOW_STEPS):
             middle = (low + high) / 2
-            touching = self._deepest(_turned(pin, push, turned_toward(pin.axis, push.rest, middle)), fingers)[0] > 0.0
+            touching = self._deepest(_turned(pin, push, turned_toward(pin.axis, push.rest, middle)), fingers)[0][0] > 0
             low, high = (low, middle) if touching else (middle, high)
         return _with_pin(wicket, k, _turned(pin, push, turned_toward(pin.axis, push.rest, low)))
 
@@ -143,8 +141,9 @@ class PinPushes:
             return way, depth / along
         return normal, depth
 
-    def _deepest(self, pin: Pin, fingers: list[tuple[Array, Array]]) -> tuple[float, Array, Array]:
-        return max((self._press(pin, root, tip) for root, tip in fingers), key=lambda p: p[0])
+    def _deepest(self, pin: Pin, fingers: list[tuple[Array, Array]]) -> tuple[tuple[float, Array, Array], int]:
+        """The deepest press of any finger on the pin (`_press`), and which finger's it is."""
+        return max(((self._press(pin, root, tip), f) for f, (root, tip) in enumerate(fingers)), key=lambda p: p[0][0])
 
     def _press(self, pin: Pin, root: Array, tip: Array) -> tuple[float, Array, Array]:
         """How deep the finger presses into the pin (negative: how far it is off), the pin's point it presses

@@ -235,7 +235,12 @@ class CellController:
                 self._carried_pick = under_way["id"]
                 self.cycle.carry(
                     PickResult(
-                        under_way["recipe"], None, 0, grip_mm=under_way["grip_mm"], marker_mm=under_way["marker_mm"]
+                        under_way["recipe"],
+                        None,
+                        0,
+                        grip_mm=under_way["grip_mm"],
+                        marker_mm=under_way["marker_mm"],
+                        release_spacing_mm=under_way["release_mm"],
                     ),
                     bool(under_way["turned"]),
                 )
@@ -434,6 +439,7 @@ class CellController:
                 result.grip_mm,
                 turned,
                 self.plc.cell.placed_seq if phase == PickPhase.PLACING else None,
+                result.release_spacing_mm,
             )
 
     def _journal_pick(self, recipe: str, marker_mm: list[float] | None, done: PickResult | None = None) -> int | None:

@@ -57,16 +57,14 @@ class Fingers:
     def planned(self, recipe: Recipe) -> float | tuple[float, float]:
         """What a grip may plan with: the type's fixed spacing, or the axis' travel."""
         if self.axis is None or self.travel_mm is None:
-            return recipe.finger_spacing_mm or recipe.pin_spacing_mm
+            return recipe.type_spacing_mm
         return self.travel_mm
 
-    def for_type(self, recipe: Recipe) -> None:
-        """Before the close-ups of a wicket: the fingers at its type's spacing (fixed fingers are there)."""
-        spacing = recipe.finger_spacing_mm or recipe.pin_spacing_mm
+    def fixed_for(self, recipe: Recipe) -> None:
+        """Before the close-ups of a wicket: fixed fingers stand at its type's spacing (set at changeover);
+        a pitch axis is sent there by `start`."""
         if self.axis is None:
-            self.motion.finger_span_mm = (spacing, spacing)
-        else:
-            self.start(spacing)
+            self.motion.finger_span_mm = (recipe.type_spacing_mm, recipe.type_spacing_mm)
 
     def release_spacing(self, grip_mm: float, tops_apart_mm: float, recipe: Recipe) -> float | None:
         """Where the axis sets the held pins for the release: their tops, `tops_apart_mm` apart as measured
@@ -85,16 +83,32 @@ class Fingers:
         low, high = self.travel_mm
         return min(max(grip_mm + (recipe.pin_spacing_mm - tops_apart_mm) / lever, low), high)
 
+    def _span_to(self, spacing_mm: float) -> tuple[float, float]:
+        """Where the fingers may stand while the axis moves from where it may be now to this spacing."""
+        narrow, wide = self.motion.finger_span_mm
+        return min(narrow, spacing_mm), max(wide, spacing_mm)
+
+    def spreads_into_wall(self, spacing_mm: float) -> bool:
+        """Whether the fingers, on their way to this spacing, would meet a wall where the tool stands (down at
+        a close-up, wider fingers reach into it)."""
+        if self.axis is None:
+            return False
+        span = self._span_to(spacing_mm)
+        return span != self.motion.finger_span_mm and not self.motion.off_walls(self.motion.tool_pose(), span)
+
+    def release_as_held(self, recipe: Recipe) -> float | None:
+        """Where the release sets held pins whose tops were not measured (a restart found them in the
+        fingers before the release was planned): taken to stand as far apart as the fingers hold them."""
+        if self.axis is None:
+            return None
+        here_mm = self.axis.status().position_mm
+        return self.release_spacing(here_mm, here_mm, recipe)
+
     def start(self, spacing_mm: float) -> None:
-        """Send the axis to this spacing; until it stands there the fingers may be anywhere on the way. A tool
-        standing where the wider span would meet a wall is lifted to transit height first."""
+        """Send the axis to this spacing; until it stands there the fingers may be anywhere on the way."""
         if self.axis is None:
             return
-        narrow, wide = self.motion.finger_span_mm
-        span = (min(narrow, spacing_mm), max(wide, spacing_mm))
-        if span != (narrow, wide) and not self.motion.off_walls(self.motion.tool_pose(), span):
-            log.info("lifting_before_the_fingers_spread", to_mm=round(spacing_mm, 1))
-            self.motion.back_out()  # down near a wall (a close-up), wider fingers would reach into it
+        span = self._span_to(spacing_mm)
         self.axis.start_move(spacing_mm)
         self._goal_mm = spacing_mm
         log.info("fingers_moving", to_mm=round(spacing_mm, 1))

@@ -63,6 +63,7 @@ ADDED_COLUMNS = (
     ("picks", "image", "TEXT"),  # a skipped wicket's last capture, as a PNG in the images folder
     ("pallets", "wickets_left", "INTEGER"),
     ("picks", "pushes", "INTEGER"),  # leaning pins pushed upright before the grip
+    ("picks", "release_mm", "REAL"),  # where a pitch axis sets the held pins for the release
 )  # (table, column, type) added to the schema since its first version
 
 
@@ -95,7 +96,7 @@ class OpenPallet:
     settled_markers_mm: list[list[float]]  # wickets delivered or skipped: not to be picked again
     pick_under_way: (
         dict[str, Any] | None
-    )  # a pick started and not ended (id, wicket_id, recipe, marker_mm, phase, grip_mm, turned, placed_seq)
+    )  # a pick started and not ended (id, wicket_id, recipe, marker_mm, phase, grip_mm, turned, placed_seq, release_mm)
 
 
 class Journal:
@@ -296,21 +297,24 @@ class Journal:
         grip_mm: Sequence[float] | None = None,
         turned: bool | None = None,
         placed_seq: int | None = None,
+        release_mm: float | None = None,
     ) -> None:
         """Written before the pick acts on it: `gripping` before the tool goes down to the pins (with the
-        grip and whether it is turned half round), `carrying` once the grip is verified, `placing`
-        before the release on the conveyor (with the placed_seq the PLC had: a restart tells from it
-        whether the PLC was told of the placement)."""
+        grip and whether it is turned half round), `carrying` once the grip is verified (with where a pitch
+        axis sets the held pins for the release: a restart hangs the wicket as planned), `placing` before
+        the release on the conveyor (with the placed_seq the PLC had: a restart tells from it whether the
+        PLC was told of the placement)."""
         if phase not in PickPhase._value2member_map_:
             raise ValueError(f"no pick phase {phase!r}; expected one of {', '.join(PickPhase)}")
         self._record(
             "UPDATE picks SET phase = ?, grip_mm = COALESCE(?, grip_mm), turned = COALESCE(?, turned), "
-            "placed_seq = COALESCE(?, placed_seq) WHERE id = ?",
+            "placed_seq = COALESCE(?, placed_seq), release_mm = COALESCE(?, release_mm) WHERE id = ?",
             (
                 phase,
                 None if grip_mm is None else json.dumps([float(v) for v in grip_mm]),
                 None if turned is None else int(turned),
                 placed_seq,
+                release_mm,
                 pick_id,
             ),
             keep=True,
@@ -377,8 +381,8 @@ class Journal:
                 )
             ]
             under_way = self._db.execute(
-                "SELECT p.id, p.wicket_id, w.recipe, w.marker_mm, p.phase, p.grip_mm, p.turned, p.placed_seq FROM "
-                "picks p "
+                "SELECT p.id, p.wicket_id, w.recipe, w.marker_mm, p.phase, p.grip_mm, p.turned, p.placed_seq, "
+                "p.release_mm FROM picks p "
                 "JOIN wickets w ON w.id = p.wicket_id WHERE p.pallet_id = ? AND p.ended_s IS NULL ORDER BY p.id DESC "
                 "LIMIT 1",
                 (row["id"],),

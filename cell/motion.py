@@ -51,7 +51,7 @@ class Motion:
         self.T_pallet_base = invert_transform(config.T_base_pallet)
         # Where the fingers may stand, from narrowest to widest: one spacing at rest, the span of a move
         # while the pitch axis makes it; before the cell knows the type, any type's.
-        spacings = [r.finger_spacing_mm or r.pin_spacing_mm for r in config.recipes.recipes] or [0.0]
+        spacings = [r.type_spacing_mm for r in config.recipes.recipes] or [0.0]
         self.finger_span_mm = (min(spacings), max(spacings))
 
     def tool_pose(self) -> Array:

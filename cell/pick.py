@@ -55,8 +55,6 @@ class Carried:
     result: PickResult
     turn: Array
     released: bool = False  # let go on the conveyor's holders (a stop may come before the cell saw the fingers open)
-    # where a pitch axis sets the fingers for the release: the held pins' tops at the holders' spacing
-    release_spacing_mm: float | None = None
 
 
 @dataclass(frozen=True)
@@ -133,6 +131,14 @@ class PickCycle:
         self.motion.back_out()
         self.pallet_zone.backed_out()
 
+    def fingers_to(self, spacing_mm: float) -> None:
+        """The pitch axis sent to this spacing (fixed fingers stay); a tool down where the fingers on their
+        way would meet a wall is lifted to transit height first."""
+        if self.fingers.spreads_into_wall(spacing_mm):
+            log.info("lifting_before_the_fingers_spread", to_mm=round(spacing_mm, 1))
+            self.motion.back_out()
+        self.fingers.start(spacing_mm)
+
     # ------------------------------------------------------------------ one wicket
     def measure_pin(self, estimate: Array, recipe: Recipe, name: str) -> tuple[Array, Array] | None:
         """Re-center over the pin until its top is within tolerance of the image centre or the iteration
@@ -205,7 +211,8 @@ class PickCycle:
     def pick(self, found: Found) -> PickResult:
         """Measure both pins, take them at once and hang the wicket on the conveyor."""
         result = PickResult(found.recipe.name, None, 0, marker_mm=found.marker_mm.tolist())
-        self.fingers.for_type(found.recipe)
+        self.fingers.fixed_for(found.recipe)
+        self.fingers_to(found.recipe.type_spacing_mm)
         start = self.station.captures
         self.pallet_zone.enter()
         try:
@@ -257,7 +264,7 @@ class PickCycle:
             if isinstance(plan, str):
                 log.info("pin_not_pushed", why=plan)
                 return f"{_untakeable(measured.fit, result.pushes)}; not pushed: {plan}"
-            self.fingers.start(plan.spacing_mm)
+            self.fingers_to(plan.spacing_mm)
             self.fingers.settle(plan.spacing_mm)
             self.straightener.push(plan)
             result.pushes += 1
@@ -297,7 +304,7 @@ class PickCycle:
         pushing, at the type's spacing, else nearer the pitch axis' narrowest: the other finger off a wall
         the wide pair meets), else of the other."""
         recipe = found.recipe
-        spacings = [recipe.finger_spacing_mm or recipe.pin_spacing_mm]
+        spacings = [recipe.type_spacing_mm]
         if self.fingers.travel_mm is not None and self.fingers.axis is not None:  # the other finger nearer
             narrowest = self.fingers.travel_mm[0]
             spacings += [(spacings[0] + narrowest) / 2, narrowest]
@@ -351,7 +358,7 @@ class PickCycle:
             fit, tops_apart_mm = measured.fit, measured.tops_apart_mm(found.recipe)
             grip = fit.grip
             result.grip_mm = grip.point_mm.tolist()
-            self.fingers.start(fit.finger_spacing_mm)  # the axis moves while the arm approaches
+            self.fingers_to(fit.finger_spacing_mm)  # the axis moves while the arm approaches
             cleared = self._clear_grip(grip)
             if cleared is None:
                 result.outcome = skipped("the tool would touch a pallet wall")
@@ -385,8 +392,8 @@ class PickCycle:
                 if attempt == retries:
                     raise
                 continue
-            release = self.fingers.release_spacing(fit.finger_spacing_mm, tops_apart_mm, found.recipe)
-            self.carrying = Carried(result, turn, release_spacing_mm=release)  # from here a wicket to hang, not to pick
+            result.release_spacing_mm = self.fingers.release_spacing(fit.finger_spacing_mm, tops_apart_mm, found.recipe)
+            self.carrying = Carried(result, turn)  # from here a wicket to hang, not to pick
             if self.phase is not None:
                 self.phase(PickPhase.CARRYING, result, None)
             self.motion.payload(found.recipe.payload_kg)  # the arm carries the wicket from here: its dynamics must know
@@ -416,8 +423,9 @@ class PickCycle:
         over_place[2, 3] += APPROACH_MM
         recipe = self.config.recipes.by_name(carried.result.recipe)
         assert recipe is not None, f"a wicket of a recipe the cell does not know: {carried.result.recipe}"
-        release_mm = carried.release_spacing_mm or recipe.pin_spacing_mm
-        self.fingers.start(release_mm)  # the held pins spread (or close) to the holders' spacing
+        release_mm = carried.result.release_spacing_mm or self.fingers.release_as_held(recipe)
+        if release_mm is not None:
+            self.fingers_to(release_mm)  # the held pins spread (or close) to the holders' spacing
         self.zones.enter_conveyor(recipe)
         try:
             self.motion.transit(
@@ -426,7 +434,8 @@ class PickCycle:
                 @ invert_transform(self.motion.T_flange_tcp)
             )
             self.motion.straight(over_place)
-            self.fingers.settle(release_mm)
+            if release_mm is not None:
+                self.fingers.settle(release_mm)
             self.motion.straight(place)
             if self.phase is not None:
                 self.phase(PickPhase.PLACING, carried.result, None)

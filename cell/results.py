@@ -63,6 +63,7 @@ class PickResult:
     planned_error_mm: list[float] | None = None  # finger 1's planned offset to its pin, tool frame (2's: opposite)
     image: str | None = None  # a skipped wicket's last capture, saved in the images folder (its path there)
     pushes: int = 0  # leaning pins pushed upright before the grip (docs/straightening.md)
+    release_spacing_mm: float | None = None  # where a pitch axis sets the held pins for the release (None: fixed)
 
     def as_record(self) -> dict[str, Any]:
         """JSON-ready, the outcome as the journal writes it."""

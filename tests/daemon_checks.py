@@ -109,6 +109,9 @@ def check(work: Path) -> int:
             metrics = service.get("/metrics")
             terminated = service.terminate()
             after_term = twin.request("truth")
+            reader = Journal(journal_file, readonly=True)
+            held_pick = reader.open_pallet().pick_under_way  # how the cell planned to hang the held wicket
+            reader.close()
 
             service.start()
             restarted = service.wait_state(("HELD", "STOPPED"), 60)
@@ -183,6 +186,7 @@ def check(work: Path) -> int:
                 "metrics": metrics[1].decode() if metrics else "",
                 "suspended": suspended,
                 "held_at_term": held_at_term,
+                "held_pick": held_pick,
                 "terminated": terminated,
                 "after_term": after_term,
                 "notifications": heard,

@@ -71,6 +71,9 @@ def test_the_restart_holds_with_alarm_51_and_unhold_hangs_the_wicket_then_finish
     assert run["held_at_term"] in delivered
     assert len(delivered) == len(set(delivered))  # nothing picked twice
     assert run["first_pallet"]["drops"] == [] and run["first_pallet"]["held"] is None
+    # the fingers set the held pins where the cell planned before it stopped, not at the type's spacing
+    (hung,) = [d for d in run["first_pallet"]["deliveries"] if d["wicket"] == run["held_at_term"]]
+    assert hung["finger_spacing_mm"] == pytest.approx(run["held_pick"]["release_mm"], abs=0.5)
 
 
 def test_the_next_pallet_is_a_new_one_in_the_journal_worked_to_complete(run) -> None:

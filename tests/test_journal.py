@@ -106,9 +106,16 @@ def test_a_restart_finds_how_far_the_pick_got_and_a_failed_try_is_not_settled(tm
     with pytest.raises(ValueError, match="no pick phase 'lifting'"):
         Journal(tmp_path / "journal.sqlite").pick_phase(carried, "lifting")
     again = Journal(tmp_path / "journal.sqlite")
+    assert under_way["release_mm"] is None  # not planned before the grip is verified
+    again.pick_phase(carried, "carrying", release_mm=183.5)  # where the pitch axis sets the held pins to hang them
     again.pick_phase(carried, "placing", placed_seq=41)  # the PLC's placed_seq before the release
     under_way = again.open_pallet().pick_under_way
-    assert (under_way["phase"], under_way["placed_seq"], under_way["grip_mm"]) == ("placing", 41, [501.0, 99.0, 60.0])
+    assert (under_way["phase"], under_way["placed_seq"], under_way["grip_mm"], under_way["release_mm"]) == (
+        "placing",
+        41,
+        [501.0, 99.0, 60.0],
+        183.5,
+    )
 
 
 def test_a_journal_from_before_a_column_was_added_gets_it(tmp_path) -> None:

@@ -13,7 +13,7 @@ from pymodbus.client import ModbusTcpClient
 
 from cell.config import load_cell
 from cell.fingers import Fingers
-from cell.motion import Motion
+from cell.pick import PickCycle
 from drivers.axis_interface import (
     ENABLE_OPERATION,
     SHUTDOWN,
@@ -306,22 +306,24 @@ def test_the_fingers_span_the_whole_move_until_the_axis_is_seen_to_have_arrived(
 
 def test_fingers_about_to_spread_into_a_wall_lift_the_tool_clear_first(rig) -> None:
     """The tool down beside the x = max wall (a close-up after a wicket was skipped), the fingers at 190 mm:
-    spread to 280 mm, finger 1 would stand in the wall. The arm lifts the tool to transit height first."""
+    spread to 280 mm, finger 1 would stand in the wall. The pick cycle lifts the tool to transit height
+    first; a spread that stays off the walls moves no arm."""
     axis, _ = rig
     config = load_cell(TWIN_CONFIG)
     controller = Controller("ur10e", 10.0)
-    motion = Motion(config, ModelRobot(controller))
+    cycle = PickCycle(config, ModelRobot(controller), None, axis=axis)  # no shot taken: no camera
+    motion, fingers = cycle.motion, cycle.fingers
     down = make_transform(np.diag([1.0, -1.0, -1.0]), [1000.0, 365.0, 200.0])  # the tool vertical, x along the pallet's
     controller.q = motion.joints_for(config.T_base_pallet @ down @ invert_transform(motion.T_flange_tcp))
     controller.start()
     try:
-        fingers = Fingers(motion, axis, (100.0, 700.0))
         fingers.ready()
-        fingers.start(190.0)
+        cycle.fingers_to(190.0)
         fingers.settle(190.0)
         assert motion.off_walls(motion.tool_pose()) and motion.tool_pose()[2, 3] == pytest.approx(200.0, abs=0.5)
-        assert not motion.off_walls(motion.tool_pose(), (190.0, 280.0))
-        fingers.start(280.0)
+        assert not fingers.spreads_into_wall(170.0)  # narrower: off the walls as it is
+        assert fingers.spreads_into_wall(280.0) and not motion.off_walls(motion.tool_pose(), (190.0, 280.0))
+        cycle.fingers_to(280.0)
         assert motion.tool_pose()[2, 3] >= config.file.pallet.transit_z_mm - 1.0  # lifted before the spread
         assert motion.off_walls(motion.tool_pose(), motion.finger_span_mm)
     finally:

@@ -48,7 +48,7 @@ def test_close_up_measurement_matches_truth(close_renderer, close_camera, book, 
         generate_pallet([recipe], seed=11, layers=1), 0, +1, tilt_deg, azimuth_rad=1.0 + tilt_deg / 20
     )
     pin = pallet.wickets[0].pins[0]
-    result = close_renderer.render(pallet, view_over(pin.top_center, 290.0, (*offset, 0.0)), seed=1)
+    result = close_renderer.render(pallet, view_over(pin.top_center, 290.0, (offset[0], offset[1], 0.0)), seed=1)
     truth = result.truth["wickets"][0]["pins"][0]
     measured = measure_pins(result.image, close_camera, recipe.pin)
     assert measured, "no pin found"
@@ -69,7 +69,7 @@ def test_close_up_at_low_tilt_keeps_the_grip_within_its_floor(
     recipe = book.by_name("s4-medium")
     pallet = with_pin_tilt(generate_pallet([recipe], seed=12, layers=1), 0, -1, tilt_deg, azimuth_rad=2.0)
     pin = pallet.wickets[0].pins[1]
-    result = close_renderer.render(pallet, view_over(pin.top_center, 305.0, (*offset, 0.0)), seed=2)
+    result = close_renderer.render(pallet, view_over(pin.top_center, 305.0, (offset[0], offset[1], 0.0)), seed=2)
     truth = result.truth["wickets"][0]["pins"][1]
     best = min(
         measure_pins(result.image, close_camera, recipe.pin),

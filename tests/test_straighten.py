@@ -45,7 +45,7 @@ def leaning(tilt_deg: float, azimuth_deg: float) -> tuple[Pallet, Wicket]:
 
 def plan_for(config: CellConfig, wicket: Wicket, finger: int = 1) -> PushPlan | str:
     pin = wicket.pins[0]
-    spacing = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
+    spacing = wicket.recipe.type_spacing_mm
     return plan_push(
         0,
         LeaningPin(pin.grip_point, pin.axis, float(wicket.T_pallet_marker[2, 3])),
@@ -60,7 +60,7 @@ def play(config: CellConfig, pallet: Pallet, plan: PushPlan, response: PinRespon
     """The fingers along the plan's path (down, the push, back, up), through the twin's pins."""
     g = config.file.gripper
     tcp_z = float(g.T_flange_tcp[2][3])
-    spacing = pallet.wickets[0].recipe.finger_spacing_mm or pallet.wickets[0].recipe.pin_spacing_mm
+    spacing = pallet.wickets[0].recipe.type_spacing_mm
     pushes = PinPushes(response, (1, 1), LAYER_MM, g.capture_tolerance_mm, g.finger_radius_mm)
     path = list(plan.path)
     for a, b in zip(path, path[1:], strict=False):
@@ -136,7 +136,7 @@ def test_a_push_planned_from_a_measurement_a_little_off_still_stands_the_pin_up_
         measured = LeaningPin(
             pin.grip_point + rng.normal(0.0, 1.5, 3), turn @ pin.axis, float(wicket.T_pallet_marker[2, 3])
         )
-        spacing = wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm
+        spacing = wicket.recipe.type_spacing_mm
         plan = plan_push(0, measured, wicket.recipe.pin, spacing, config, 1 + draw % 2)
         assert isinstance(plan, PushPlan), plan
         after, _ = play(config, pallet, plan, PinResponse(SPRINGBACK, 0.0, 0.0, friction))

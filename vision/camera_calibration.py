@@ -88,9 +88,9 @@ class Board:
                 f"{name}: no ChArUco board found ({0 if ids is None else len(ids)} corners, at least {MIN_CORNERS} "
                 "needed)"
             )
-        return np.asarray(board.getChessboardCorners())[ids.ravel()].astype(np.float32), corners.reshape(-1, 2).astype(
+        return np.asarray(board.getChessboardCorners())[np.asarray(ids, dtype=np.intp).ravel()].astype(
             np.float32
-        )
+        ), corners.reshape(-1, 2).astype(np.float32)
 
 
 @dataclass(frozen=True)

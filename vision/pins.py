@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numpy.typing import NDArray
 
 from vision.camera import CameraModel
 from vision.conic import (
@@ -172,7 +173,9 @@ def _ellipse_samples(ellipse: Ellipse, spacing_px: float) -> tuple[Array, Array]
     return base, normal / np.linalg.norm(normal, axis=1, keepdims=True)
 
 
-def _edges_along(image: np.ndarray, base: Array, normal: Array, half: float, bag_level: float) -> tuple[Array, Array]:
+def _edges_along(
+    image: np.ndarray, base: Array, normal: Array, half: float, bag_level: float
+) -> tuple[Array, NDArray[np.bool_]]:
     """Points of steepest dark-to-bright ascent within +-half px along each normal (raw pixels), and
     which normals gave one."""
     count = len(base)

@@ -52,6 +52,11 @@ class Recipe:
         return 2.0 * self.pins.a_mm
 
     @property
+    def type_spacing_mm(self) -> float:
+        """Where fingers set up for this type stand apart: its finger spacing, else its pins' nominal spacing."""
+        return self.finger_spacing_mm or self.pin_spacing_mm
+
+    @property
     def marker_key(self) -> tuple[str, int]:
         return (self.marker.dictionary, self.marker.id)
 

@@ -169,8 +169,7 @@ class PinPushes:
         return best
 
     def _begin(self, wicket: Wicket, pin: Pin, key: tuple[int, int]) -> _Pushed:
-        surface_z = float(wicket.T_pallet_marker[2, 3])
-        reach = (float(pin.top_center[2]) - surface_z + self.layer_height_mm) / float(pin.axis[2])
+        reach = wicket.pin_reach_mm(pin, self.layer_height_mm)
         pushes = sum(1 for r in self.record if (r["pallet"], r["wicket"], r["pin"]) == (self.seed[1], *key))
         rng = np.random.default_rng([*self.seed, *key, pushes])
         no_set = bool(rng.random() < self.response.no_set_rate)

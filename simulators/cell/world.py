@@ -130,7 +130,7 @@ class CellWorld:
         # over (a gripper set up per type at changeover). A gripper with a pitch axis has its fingers where
         # the axis truly stands: `axis_spacing` (the drive's true spacing), set by the twin that has one.
         top = max(pallet.wickets, key=lambda w: w.layer).recipe
-        self.finger_spacing_mm = top.finger_spacing_mm or top.pin_spacing_mm
+        self.finger_spacing_mm = top.type_spacing_mm
         self.axis_spacing: Callable[[], float] | None = None
         self.axis_travel_mm: tuple[float, float] | None = None
         self._held_by: tuple[int, int] = (0, 1)  # which pin of the held wicket is in finger 1, in finger 2
@@ -159,7 +159,7 @@ class CellWorld:
         """Where the fingers stand when they close over a wicket of this type."""
         if self.axis_spacing is not None:
             return self.axis_spacing()
-        return recipe.finger_spacing_mm or recipe.pin_spacing_mm
+        return recipe.type_spacing_mm
 
     def spacing_now(self) -> float:
         return self.axis_spacing() if self.axis_spacing is not None else self.finger_spacing_mm
@@ -229,7 +229,7 @@ class CellWorld:
         tops, axes = self._held_pins(wicket, moved, T_pallet_tcp)
         pins = list(tops)
         tilts = [math.degrees(math.acos(max(-1.0, min(1.0, float(axis[2]))))) for axis in axes]
-        record: dict = {"wicket": wicket.index, "pin_tilts_deg": tilts}
+        record: dict = {"wicket": wicket.index, "pin_tilts_deg": tilts, "finger_spacing_mm": self.spacing_now()}
         holders = self.holders()
         if holders is None:
             record["why"] = "the line had not set its holders"
@@ -281,11 +281,9 @@ class CellWorld:
         change = self.spacing_now() - self._held_spacing_mm if self.axis_spacing is not None else 0.0
         if abs(change) < 1e-6:
             return tops, axes
-        surface_z = float(wicket.T_pallet_marker[2, 3])
         for finger, sign in zip(self._held_by, (1.0, -1.0), strict=True):
             pin = wicket.pins[finger]
-            # from the top down the axis to the base plate, as the pin stood in the stack
-            reach = (float(pin.top_center[2]) - surface_z + self.pallet.layer_height_mm) / float(pin.axis[2])
+            reach = wicket.pin_reach_mm(pin, self.pallet.layer_height_mm)  # as the pin stood in the stack
             foot = tops[finger] - reach * axes[finger]
             grip = tops[finger] - pin.grip_offset_mm * axes[finger] + sign * change / 2 * T_pallet_tcp[:3, 0]
             axes[finger] = (grip - foot) / np.linalg.norm(grip - foot)
@@ -329,7 +327,7 @@ class CellWorld:
             a.axis,
             b.grip_point,
             b.axis,
-            self.axis_travel_mm or (wicket.recipe.finger_spacing_mm or wicket.recipe.pin_spacing_mm),
+            self.axis_travel_mm or wicket.recipe.type_spacing_mm,
             self.layout.capture_tolerance_mm,
             self.layout.axis_tolerance_deg,
         )
@@ -446,7 +444,7 @@ class CellWorld:
                     "layer": w.layer,
                     "recipe": w.recipe.name,
                     # where fixed fingers stand for it, or the pitch axis' travel
-                    "finger_spacing_mm": self.axis_travel_mm or (w.recipe.finger_spacing_mm or w.recipe.pin_spacing_mm),
+                    "finger_spacing_mm": self.axis_travel_mm or w.recipe.type_spacing_mm,
                     "T_pallet_marker": w.T_pallet_marker.tolist(),
                     "not_takeable": self.takeable(w),
                     "pins": [

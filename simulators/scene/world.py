@@ -67,6 +67,12 @@ class Wicket:
     def marker_center(self) -> Array:
         return self.T_pallet_marker[:3, 3].copy()
 
+    def pin_reach_mm(self, pin: Pin, layer_height_mm: float) -> float:
+        """From the pin's top down its axis to the base plate it stands in, a layer's height under the
+        stack's surface: the length a pushed pin turns about the end of (its foot)."""
+        surface_z = float(self.T_pallet_marker[2, 3])
+        return (float(pin.top_center[2]) - surface_z + layer_height_mm) / float(pin.axis[2])
+
 
 @dataclass(frozen=True)
 class Sticker:

@@ -228,6 +228,26 @@ class Straightening(_Strict):
     push_speed_mm_s: float = Field(default=60.0, gt=0, le=250.0)
 
 
+class Holders(_Strict):
+    """What the conveyor's two wicket holders take, from their maker's drawing: each pin's top within
+    `capture_mm` of its hook across and `height_mm` of it in height, leaning at most `max_tilt_deg` from
+    upright. The cell plans each release within these less its margins (what its measurement of the pins
+    and its model of how a held pin turns may be off by); a wicket it cannot hang so it leaves on the
+    pallet with the reason, rather than drop it beside the line (docs/controller.md, "The release")."""
+
+    capture_mm: float = Field(default=10.0, gt=0)
+    height_mm: float = Field(default=15.0, gt=0)
+    max_tilt_deg: float = Field(default=15.0, gt=0, le=45)
+    margin_mm: float = Field(default=2.0, ge=0)
+    margin_deg: float = Field(default=2.0, ge=0)
+
+    @model_validator(mode="after")
+    def _margins_inside(self) -> Holders:
+        if self.margin_mm >= min(self.capture_mm, self.height_mm) or self.margin_deg >= self.max_tilt_deg:
+            raise ValueError("the margins must be smaller than what the holders take")
+        return self
+
+
 HOST_PORT = r"([^:\s]+):(\d{1,5})"  # an address to listen on: daemon.http, `wicket-cell run --http`
 
 
@@ -263,6 +283,7 @@ class CellFile(_Strict):
     T_base_pallet: Matrix4
     pallet: PalletGeometry = PalletGeometry()
     T_base_place: Matrix4  # the gripping point's pose when the pins hang on the conveyor's holders
+    holders: Holders = Holders()
     reference_marker: ReferenceMarker
     capture: Capture = Capture()
     gripper: Gripper

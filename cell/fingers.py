@@ -22,14 +22,10 @@ class Fingers:
         motion: Motion,
         axis: PitchAxis | None,
         travel_mm: tuple[float, float] | None,
-        layer_height_mm: float | None = None,
     ) -> None:
-        """`layer_height_mm`: how far below a stack's surface its pins' feet stand (the stack's height), where
-        a held pin turns when the fingers push it; None: unknown, the pins taken to slide in the fingers."""
         self.motion = motion
         self.axis = axis
         self.travel_mm = travel_mm
-        self.layer_height_mm = layer_height_mm
         self._goal_mm: float | None = None  # where the axis was last sent
 
     def ready(self, holding: bool = False) -> None:
@@ -66,23 +62,6 @@ class Fingers:
         if self.axis is None:
             self.motion.finger_span_mm = (recipe.type_spacing_mm, recipe.type_spacing_mm)
 
-    def release_spacing(self, grip_mm: float, tops_apart_mm: float, recipe: Recipe) -> float | None:
-        """Where the axis sets the held pins for the release: their tops, `tops_apart_mm` apart as measured
-        while the fingers held them `grip_mm` apart, moved onto the holders (the recipe's pin spacing,
-        which the line sets them to); within the travel. None for fixed fingers.
-
-        A held pin turns about its foot, a layer's height under the stack's surface: its top, farther from
-        the foot than the gripping point, moves by the ratio of the two distances for each mm the finger
-        moves, so the fingers move that much less."""
-        if self.axis is None or self.travel_mm is None:
-            return None
-        lever = 1.0
-        if self.layer_height_mm is not None:
-            top_mm = recipe.pins.height_mm + self.layer_height_mm  # the top above the foot
-            lever = top_mm / (top_mm - recipe.pin.grip_offset_mm)
-        low, high = self.travel_mm
-        return min(max(grip_mm + (recipe.pin_spacing_mm - tops_apart_mm) / lever, low), high)
-
     def _span_to(self, spacing_mm: float) -> tuple[float, float]:
         """Where the fingers may stand while the axis moves from where it may be now to this spacing."""
         narrow, wide = self.motion.finger_span_mm
@@ -96,13 +75,10 @@ class Fingers:
         span = self._span_to(spacing_mm)
         return span != self.motion.finger_span_mm and not self.motion.off_walls(self.motion.tool_pose(), span)
 
-    def release_as_held(self, recipe: Recipe) -> float | None:
-        """Where the release sets held pins whose tops were not measured (a restart found them in the
-        fingers before the release was planned): taken to stand as far apart as the fingers hold them."""
-        if self.axis is None:
-            return None
-        here_mm = self.axis.status().position_mm
-        return self.release_spacing(here_mm, here_mm, recipe)
+    def release_as_held(self) -> float | None:
+        """Where the release sets held pins whose release was not planned (a restart found them in the
+        fingers before the plan was written): where they are, so that they turn no farther (None: fixed)."""
+        return None if self.axis is None else self.axis.status().position_mm
 
     def start(self, spacing_mm: float) -> None:
         """Send the axis to this spacing; until it stands there the fingers may be anywhere on the way."""

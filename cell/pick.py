@@ -24,8 +24,9 @@ from cell.fingers import Fingers
 from cell.journal import PickPhase
 from cell.motion import Motion, Unreachable
 from cell.overview import Found, Overview, OverviewSearch, pin_not_found, reshoots
+from cell.release import Hanging, plan_hanging
 from cell.results import DELIVERED, PickResult, skipped
-from cell.straighten import LeaningPin, PushPlan, Straightener, plan_push
+from cell.straighten import LeaningPin, PushPlan, Straightener, pivot_mm, plan_push
 from cell.zones import NoLine, PalletZone, Zones
 from drivers.camera import Camera
 from drivers.errors import CommandRefused, GripError
@@ -68,11 +69,6 @@ class Measured:
         (grip_a, axis_a), (grip_b, axis_b) = self.pins
         offset = recipe.pin.grip_offset_mm
         return grip_a + offset * axis_a, grip_b + offset * axis_b
-
-    def tops_apart_mm(self, recipe: Recipe) -> float:
-        """How far apart the pins' tops stand along the grip's x."""
-        top_a, top_b = self.tops_mm(recipe)
-        return abs(float(np.subtract(top_a, top_b) @ self.fit.grip.rotation[:, 0]))
 
 
 def _untakeable(fit: FittedGrip, pushes: int) -> str:
@@ -118,9 +114,7 @@ class PickCycle:
         self.gripper = pin_gripper(config, robot)
         self.straightener = Straightener(config, self.motion)
         device = config.file.devices.pitch_axis
-        self.fingers = Fingers(
-            self.motion, axis, device.travel_mm if device is not None else None, config.file.pallet.layer_height_mm
-        )
+        self.fingers = Fingers(self.motion, axis, device.travel_mm if device is not None else None)
         self.carrying: Carried | None = None
 
     def overview(self, surface_z_mm: float, settled: list[Array] | None = None) -> Overview:
@@ -244,6 +238,23 @@ class PickCycle:
         fit = fit_grip(grip_a, axis_a, grip_b, axis_b, self.fingers.planned(found.recipe), *g.planned_tolerances)
         return Measured(pins, fit)
 
+    def _hanging(self, found: Found, measured: Measured) -> Hanging:
+        """How the wicket would hang on the conveyor, taken as measured (cell/release.py)."""
+        surface_z = float(found.marker_mm[2])
+        (grip_a, axis_a), (grip_b, axis_b) = measured.pins
+        place = self.motion.T_pallet_base @ self.config.T_base_place
+        return plan_hanging(
+            (LeaningPin(grip_a, axis_a, surface_z), LeaningPin(grip_b, axis_b, surface_z)),
+            found.recipe.pin,
+            pivot_mm(self.config),
+            make_transform(measured.fit.grip.rotation, measured.fit.grip.point_mm),
+            measured.fit.finger_spacing_mm,
+            self.fingers.travel_mm if self.fingers.axis is not None else None,
+            found.recipe.pin_spacing_mm,
+            place[:3, :3].T @ np.array([0.0, 0.0, 1.0]),
+            self.config.file.holders,
+        )
+
     def _straightened(self, found: Found, measured: Measured, result: PickResult, name: str) -> Measured | str:
         """While the pins lean too far apart for one grip: the one leaning farther pushed upright and measured
         again, as often as straightening.pushes_per_wicket allows; the other pin measured again once the
@@ -355,7 +366,11 @@ class PickCycle:
             if not measured.fit.takes:
                 result.outcome = skipped(_untakeable(measured.fit, result.pushes))
                 break
-            fit, tops_apart_mm = measured.fit, measured.tops_apart_mm(found.recipe)
+            hanging = self._hanging(found, measured)
+            if not hanging.hangs:
+                result.outcome = skipped(hanging.why(self.config.file.holders))
+                break
+            fit = measured.fit
             grip = fit.grip
             result.grip_mm = grip.point_mm.tolist()
             self.fingers_to(fit.finger_spacing_mm)  # the axis moves while the arm approaches
@@ -392,7 +407,7 @@ class PickCycle:
                 if attempt == retries:
                     raise
                 continue
-            result.release_spacing_mm = self.fingers.release_spacing(fit.finger_spacing_mm, tops_apart_mm, found.recipe)
+            result.release_spacing_mm = hanging.spacing_mm if self.fingers.axis is not None else None
             self.carrying = Carried(result, turn)  # from here a wicket to hang, not to pick
             if self.phase is not None:
                 self.phase(PickPhase.CARRYING, result, None)
@@ -423,7 +438,7 @@ class PickCycle:
         over_place[2, 3] += APPROACH_MM
         recipe = self.config.recipes.by_name(carried.result.recipe)
         assert recipe is not None, f"a wicket of a recipe the cell does not know: {carried.result.recipe}"
-        release_mm = carried.result.release_spacing_mm or self.fingers.release_as_held(recipe)
+        release_mm = carried.result.release_spacing_mm or self.fingers.release_as_held()
         if release_mm is not None:
             self.fingers_to(release_mm)  # the held pins spread (or close) to the holders' spacing
         self.zones.enter_conveyor(recipe)

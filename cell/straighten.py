@@ -64,6 +64,20 @@ class LeaningPin:
     axis: Array
     surface_z_mm: float
 
+    def foot(self, spec: PinSpec, pivot_mm: float) -> tuple[Array, float]:
+        """Where the pin turns when a finger moves it, on its axis `pivot_mm` below the stack's surface (its
+        foot in the base plate), and how far its top stands from there."""
+        axis = unit(self.axis)
+        top = self.grip_mm + spec.grip_offset_mm * axis
+        reach = (float(top[2]) - self.surface_z_mm + pivot_mm) / float(axis[2])
+        return top - reach * axis, reach
+
+
+def pivot_mm(config: CellConfig) -> float:
+    """How far below a stack's surface its pins turn (straightening.pivot_below_surface_mm, else a layer's
+    height: their feet in the base plate)."""
+    return config.file.straightening.pivot_below_surface_mm or config.file.pallet.layer_height_mm or 0.0
+
 
 def plan_push(
     index: int,
@@ -87,10 +101,7 @@ def plan_push(
         return f"the pin leans {tilt_deg:.1f} deg: nothing to push"
     if tilt_deg > s.max_tilt_deg:
         return f"the pin leans {tilt_deg:.0f} deg, more than straightening.max_tilt_deg ({s.max_tilt_deg:g})"
-    top = pin.grip_mm + spec.grip_offset_mm * axis
-    pivot = s.pivot_below_surface_mm or config.file.pallet.layer_height_mm or 0.0
-    reach = (float(top[2]) - pin.surface_z_mm + pivot) / float(axis[2])
-    foot = top - reach * axis
+    foot, reach = pin.foot(spec, pivot_mm(config))
     lean = unit(axis - float(axis[2]) * UP)  # the way its top leans: the finger pushes from there
     over = math.radians(tilt_deg) * s.springback / (1.0 - s.springback)  # past upright by what it gives back
     pushed = math.cos(over) * UP - math.sin(over) * lean

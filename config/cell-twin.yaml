@@ -26,6 +26,11 @@ T_base_place:
   - [0.0, 0.0, -1.0, -75.0]
   - [0.0, 0.0, 0.0, 1.0]
 
+# What the conveyor's holders take, from their drawing: a pin's top within 10 mm of its hook across and
+# 15 mm in height, leaning at most 15 deg; each release is planned within these less the margins, and a
+# wicket no release hangs so is left on the pallet with its reason (docs/controller.md, "The release").
+holders: {capture_mm: 10.0, height_mm: 15.0, max_tilt_deg: 15.0, margin_mm: 2.0, margin_deg: 2.0}
+
 reference_marker:
   dictionary: DICT_4X4_250
   id: 249
@@ -74,9 +79,8 @@ policies:
 # A pin leaning too far from its partner for one grip can be pushed upright by a finger first
 # (docs/straightening.md): the twin's pins give back 0.25 of a bend on average (docs/simulator.md,
 # "Pins pushed"), which is what pushing twenty of them upright would find; the pivot is the stack's
-# height (pallet.layer_height_mm). Off here until a held pin's lean at the release is planned for
-# (docs/straightening.md, "What it does not do"): `bench cell --config` with it on measures it.
-straightening: {enabled: false, springback: 0.25, pushes_per_wicket: 3, max_tilt_deg: 40.0}
+# height (pallet.layer_height_mm).
+straightening: {enabled: true, springback: 0.25, pushes_per_wicket: 3, max_tilt_deg: 40.0}
 daemon:
   state_dir: ../var                 # journal.sqlite and failed-captures/ (wicket-cell run --state-dir overrides)
   http: 127.0.0.1:8470              # /health, /status, /metrics

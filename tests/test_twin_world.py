@@ -264,27 +264,46 @@ def test_a_board_laid_in_the_cell_is_seen_where_it_lies(world) -> None:
     assert np.allclose(apply_transform(T_pallet_board, grid).mean(axis=0), [560.0, 370.0, 420.0])  # laid by its middle
 
 
-def test_the_cells_release_spacing_puts_the_twins_held_tops_on_the_holders(world) -> None:
-    """The cell moves the fingers by what the tops must move over the lever of a pin turning about its foot
-    (cell.fingers, from the recipe and cell.yaml's layer height): the twin's tops, turned about their true
-    feet, come to the holders' spacing; moving the fingers by the whole difference overshoots."""
-    from types import SimpleNamespace
-
-    from cell.fingers import Fingers
+def test_the_cells_release_plan_foresees_how_the_twins_held_pins_stand(world) -> None:
+    """The cell plans the release (cell.release) from the pins as they stand, each turning about its foot a
+    layer's height under the stack: given the twin's true pins, the twin's held pins, turned about their
+    true feet to the planned spacing, stand as planned: each top across and in height from its hook, each
+    pin's lean. The fingers move less than the tops must (the lever)."""
+    from cell.config import Holders
+    from cell.release import plan_hanging
+    from cell.straighten import LeaningPin
 
     wicket, pins_apart, axis, pose = _held_by_the_axis(world)
-    x = pose[:3, 0]
-
-    def tops_apart() -> float:
-        tops, _ = world._held_pins(wicket, np.eye(4), pose)
-        return abs(float((tops[0] - tops[1]) @ x))
-
-    measured = tops_apart()
-    holders = replace(wicket.recipe, pins=replace(wicket.recipe.pins, a_mm=measured / 2 + 10.0))  # tops 10 mm out each
-    fingers = Fingers(SimpleNamespace(), SimpleNamespace(), (100.0, 700.0), world.pallet.layer_height_mm)  # type: ignore[arg-type]
-    release = fingers.release_spacing(pins_apart, measured, holders)
-    assert release is not None and release - pins_apart < 19.0  # less than the tops must move
-    axis["mm"] = release
-    assert tops_apart() == pytest.approx(holders.pin_spacing_mm, abs=0.5)
-    axis["mm"] = pins_apart + 20.0
-    assert tops_apart() > holders.pin_spacing_mm + 1.5  # the whole difference: beyond the holders
+    rotation, origin = pose[:3, :3], pose[:3, 3]
+    up = rotation.T @ np.array([0.0, 0.0, 1.0])
+    surface_z = float(wicket.T_pallet_marker[2, 3])
+    pins = (
+        LeaningPin(wicket.pins[0].grip_point, wicket.pins[0].axis, surface_z),
+        LeaningPin(wicket.pins[1].grip_point, wicket.pins[1].axis, surface_z),
+    )
+    spec = wicket.recipe.pin
+    tops_apart = abs(float((wicket.pins[0].top_center - wicket.pins[1].top_center) @ rotation[:, 0]))
+    hooks_apart = tops_apart + 12.0  # each top must move 6 mm out
+    plan = plan_hanging(
+        pins,
+        spec,
+        world.pallet.layer_height_mm,
+        pose,
+        pins_apart,
+        (100.0, 700.0),
+        hooks_apart,
+        up,
+        Holders(),
+    )
+    assert plan.hangs and pins_apart < plan.spacing_mm < pins_apart + 12.0
+    axis["mm"] = plan.spacing_mm
+    tops, axes = world._held_pins(wicket, np.eye(4), pose)
+    for k in (0, 1):
+        top = rotation.T @ (tops[k] - origin)
+        hook = np.sign(top[0]) * hooks_apart / 2 * np.array([1.0, 0.0, 0.0]) + spec.grip_offset_mm * up
+        height = float((top - hook) @ up)
+        beside = float(np.linalg.norm(top - hook - height * up))
+        tilt = float(np.degrees(np.arccos(np.clip((rotation.T @ axes[k]) @ up, -1.0, 1.0))))
+        assert beside == pytest.approx(plan.beside_mm[k], abs=0.3)
+        assert height == pytest.approx(plan.height_mm[k], abs=0.3)
+        assert tilt == pytest.approx(plan.tilts_deg[k], abs=0.2)

@@ -1,9 +1,9 @@
 """The pick cycle on the digital twin, run by tests/test_pick.py inside a private network namespace.
 
 The cell's own code (cell/pick.py) with the real drivers finds the wickets of a one-layer pallet,
-measures their pins, pushes leaning pins upright (straightening on), picks what a gripper pose can
-take and hangs it on the conveyor; the twin judges. Then two close-ups low between the walls whose
-joint move would swing the tool into a wall. Prints one JSON object: the cell's results and the
+measures their pins, pushes leaning pins upright (straightening on, as in the twin's cell.yaml), picks
+what a gripper pose can take and hangs it on the conveyor; the twin judges. Then two close-ups low
+between the walls whose joint move would swing the tool into a wall. Prints one JSON object: the cell's results and the
 twin's truth.
 """
 
@@ -70,8 +70,7 @@ def main() -> int:
     assert private(), "run me inside unshare -n"
     with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
         config = load_cell(ROOT / "config" / "cell-twin.yaml")
-        straightening = config.file.straightening.model_copy(update={"enabled": True})  # the pushes exercised too
-        config.file = config.file.model_copy(update={"straightening": straightening})
+        assert config.file.straightening.enabled  # the pushes exercised too
         twin = SimulatorControl(HOST, TWIN_CONTROL_PORT)
         on_pallet = len(twin.request("truth")["wickets"])
         robot = URRobot("127.0.0.1")

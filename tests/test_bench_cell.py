@@ -146,19 +146,17 @@ def test_a_close_up_far_off_the_truth_is_a_wrong_measurement_not_a_lost_one(monk
 
 
 def test_the_twins_variants_name_the_gripper_and_the_straightening_asked_for(tmp_path) -> None:
-    """`bench cell --fixed-fingers` and `--straightening`: the twin's cell.yaml with them, and nothing else changed."""
+    """`bench cell --fixed-fingers` and `--no-straightening`: the twin's cell.yaml without them, and nothing else
+    changed."""
     from cell.config import load_cell
     from simulators.harness.run import TWIN_CONFIG, twin_variant
 
     twin = load_cell(TWIN_CONFIG).file
     fixed = load_cell(twin_variant(tmp_path, fixed_fingers=True)).file
-    both = load_cell(twin_variant(tmp_path, fixed_fingers=True, straightening=True)).file
-    straightening = load_cell(twin_variant(tmp_path, straightening=True)).file
-    assert twin.devices.pitch_axis is not None and not twin.straightening.enabled
-    assert fixed.devices.pitch_axis is None and not fixed.straightening.enabled
-    assert both.devices.pitch_axis is None and both.straightening.enabled
-    assert straightening.devices.pitch_axis == twin.devices.pitch_axis and straightening.straightening.enabled
-    assert (
-        straightening.gripper == twin.gripper
-        and straightening.straightening.springback == twin.straightening.springback
-    )
+    both = load_cell(twin_variant(tmp_path, fixed_fingers=True, no_straightening=True)).file
+    leaning = load_cell(twin_variant(tmp_path, no_straightening=True)).file
+    assert twin.devices.pitch_axis is not None and twin.straightening.enabled
+    assert fixed.devices.pitch_axis is None and fixed.straightening.enabled
+    assert both.devices.pitch_axis is None and not both.straightening.enabled
+    assert leaning.devices.pitch_axis == twin.devices.pitch_axis and not leaning.straightening.enabled
+    assert leaning.gripper == twin.gripper and leaning.straightening.springback == twin.straightening.springback

@@ -57,9 +57,10 @@ def main(argv: list[str], prog: str) -> int:
         "gripper of its own",
     )
     parser.add_argument(
-        "--straightening",
+        "--no-straightening",
         action="store_true",
-        help="leaning pins pushed upright before the grip (straightening.enabled; docs/straightening.md)",
+        help="leaning pins left as they lean (the twin's cell.yaml with straightening.enabled false): what "
+        "straightening is measured against (docs/straightening.md)",
     )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
@@ -75,7 +76,7 @@ def main(argv: list[str], prog: str) -> int:
         args.config,
         not args.json,
         args.fixed_fingers,
-        args.straightening,
+        args.no_straightening,
     )
     if args.json:
         print(json.dumps(report, indent=1))
@@ -94,7 +95,7 @@ def run_bench(
     config: Path | None = None,
     progress: bool = True,
     fixed_fingers: bool = False,
-    straightening: bool = False,
+    no_straightening: bool = False,
 ) -> dict:
     """Every pallet worked on a fresh twin, what the twin judged per pallet and in total."""
     from cell.config import load_cell
@@ -103,8 +104,8 @@ def run_bench(
     rows = []
     folder = Path(tempfile.mkdtemp())
     try:
-        variant = fixed_fingers or straightening
-        cell_yaml = config or (twin_variant(folder, fixed_fingers, straightening) if variant else TWIN_CONFIG)
+        variant = fixed_fingers or no_straightening
+        cell_yaml = config or (twin_variant(folder, fixed_fingers, no_straightening) if variant else TWIN_CONFIG)
         pitch_axis = load_cell(cell_yaml).file.devices.pitch_axis is not None
         for seed in seed_list:
             rows.append(_row(seed, run_pallet(seed, pallet, speedup, timeout_s, cell_yaml, ideal=ideal), progress))

@@ -56,13 +56,15 @@ def twin_config_with(
     return path
 
 
-def twin_variant(folder: Path, fixed_fingers: bool = False, straightening: bool = False) -> Path:
+def twin_variant(folder: Path, fixed_fingers: bool = False, no_straightening: bool = False) -> Path:
     """The twin's cell.yaml, as asked with fixed fingers (a gripper without its pitch axis, the fingers set
     for each wicket type at changeover, `sim cell --fixed-fingers`: what the axis is measured against) and
-    with leaning pins pushed upright (docs/straightening.md), written to `folder`."""
+    without straightening (leaning pins left as they lean: what straightening is measured against,
+    docs/straightening.md), written to `folder`."""
+    name = f"cell{'-fixed-fingers' if fixed_fingers else ''}{'-no-straightening' if no_straightening else ''}.yaml"
     return twin_config_with(
-        folder / f"cell{'-fixed-fingers' if fixed_fingers else ''}{'-straightening' if straightening else ''}.yaml",
-        {"straightening": {"enabled": True}} if straightening else {},
+        folder / name,
+        {"straightening": {"enabled": False}} if no_straightening else {},
         without=(("devices", "pitch_axis"),) if fixed_fingers else (),
     )
 

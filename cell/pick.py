@@ -374,7 +374,7 @@ class PickCycle:
             grip = fit.grip
             result.grip_mm = grip.point_mm.tolist()
             self.fingers_to(fit.finger_spacing_mm)  # the axis moves while the arm approaches
-            cleared = self._clear_grip(grip)
+            cleared = self._clear_grip(grip, fit.finger_spacing_mm)
             if cleared is None:
                 result.outcome = skipped("the tool would touch a pallet wall")
                 break
@@ -386,6 +386,8 @@ class PickCycle:
                 self.phase(PickPhase.GRIPPING, result, bool(turn[0, 0] < 0))
             above = T_pallet_tcp.copy()
             above[:3, 3] -= APPROACH_MM * grip.rotation[:, 2]  # back along the approach
+            if not self.motion.off_walls(above):  # the fingers on their way would meet a wall there: set them first
+                self.fingers.settle(fit.finger_spacing_mm)
             try:  # from the last close-up, which is over the wicket already, if the line keeps off the walls
                 if not self.motion.line_clear(self.motion.tool_pose(), above):
                     raise Unreachable("no straight line from the close-up: a wall in the way or a wrist flip")
@@ -478,15 +480,16 @@ class PickCycle:
         """The payload of the gripper alone (at Reset: the arm may have been left set for a wicket)."""
         self.motion.payload(0.0)
 
-    def _clear_grip(self, grip: CommonGrip) -> tuple[Array, Array] | None:
+    def _clear_grip(self, grip: CommonGrip, spacing_mm: float) -> tuple[Array, Array] | None:
         """The grip pose, or the same turned half round its approach (the fingers are alike), that keeps
-        the flange and the camera off the walls at the grip and on the way in, with the turn (4 x 4)
-        the place pose must take too; None if neither does."""
+        the tool off the walls at the grip and on the way in, the fingers at `spacing_mm` (where the axis
+        stands before they go down: on the way there they may stand wider, and then the axis is waited
+        for), with the turn (4 x 4) the place pose must take too; None if neither does."""
         for turn in (np.eye(4), np.diag([-1.0, -1.0, 1.0, 1.0])):
             pose = np.eye(4)
             pose[:3, :3], pose[:3, 3] = grip.rotation @ turn[:3, :3], grip.point_mm
             above = pose.copy()
             above[:3, 3] -= APPROACH_MM * pose[:3, 2]
-            if all(self.motion.off_walls(p) for p in (pose, above)):
+            if all(self.motion.off_walls(p, (spacing_mm, spacing_mm)) for p in (pose, above)):
                 return pose, turn
         return None

@@ -37,6 +37,7 @@ from simulators.inprocess.robot import ModelRobot
 from simulators.ur.controller import Controller
 from vision.config import SHIPPED_RECIPES, load_recipes
 from vision.geometry import invert_transform, make_transform
+from vision.grip import CommonGrip
 
 SPEEDUP = 20.0  # the drive is evaluated in closed form: any speed-up is exact, however slow the machine
 
@@ -328,3 +329,20 @@ def test_fingers_about_to_spread_into_a_wall_lift_the_tool_clear_first(rig) -> N
         assert motion.off_walls(motion.tool_pose(), motion.finger_span_mm)
     finally:
         controller.close()
+
+
+def test_a_grip_beside_a_wall_is_cleared_at_its_own_spacing_not_the_span_the_axis_crosses() -> None:
+    """The axis still on its way from a wide spacing (280 mm) to the grip's (100 mm), beside the x = max
+    wall: the fingers stand at 100 mm once the tool goes down (the pick cycle waits for the axis where the
+    wider span would meet a wall), so the grip is not refused for the span it crosses."""
+    config = load_cell(TWIN_CONFIG)
+    cycle = PickCycle(config, ModelRobot(Controller("ur10e", 10.0)), None)  # no shot taken, no move made
+    grip = CommonGrip(
+        np.array([1040.0, 365.0, 100.0]), np.diag([1.0, -1.0, -1.0]), (0.0, 0.0, 0.0), 100.0, 0.0, (0.0, 0.0)
+    )
+    cycle.motion.finger_span_mm = (100.0, 280.0)
+    cleared = cycle._clear_grip(grip, 100.0)
+    assert cleared is not None
+    pose, _ = cleared
+    assert not cycle.motion.off_walls(pose) and cycle.motion.off_walls(pose, (100.0, 100.0))
+    assert cycle._clear_grip(grip, 280.0) is None  # at the wide spacing itself the grip is refused

@@ -35,11 +35,12 @@ from drivers.pitch_axis import PitchAxis
 from drivers.robot import Robot
 from vision.annotate import draw_pins
 from vision.geometry import Array, apply_transform, invert_transform, look_at, make_transform, rot_z
-from vision.grip import CommonGrip, FittedGrip, fit_grip
+from vision.grip import CommonGrip, FittedGrip, fit_grip, leaned_across
 from vision.pins import measure_pins
 from vision.recipes import Recipe
 
 log = structlog.get_logger("cell.pick")
+LEANS_OFF_WALLS_DEG = (3.0, -3.0, 6.0, -6.0, 9.0, -9.0, 12.0, -12.0)  # a grip's approach leaned across the pin line
 APPROACH_MM = 120.0  # above the gripping point before and after the grip
 CONVEYOR_EXIT_MM = 100.0  # above the approach, once released: the conveyor's zone is left there
 PIVOT_MATCH_MM = 15.0  # a pushed pin's top stands this near the circle about its foot (the foot is an estimate)
@@ -238,8 +239,23 @@ class PickCycle:
         fit = fit_grip(grip_a, axis_a, grip_b, axis_b, self.fingers.planned(found.recipe), *g.planned_tolerances)
         return Measured(pins, fit)
 
-    def _hanging(self, found: Found, measured: Measured) -> Hanging:
-        """How the wicket would hang on the conveyor, taken as measured (cell/release.py)."""
+    def _leaned_off_walls(self, recipe: Recipe, measured: Measured) -> tuple[FittedGrip, tuple[Array, Array]] | None:
+        """Where the tool's body would meet a wall over the grip (pins near a wall): the grip leaned across
+        the pin line, least first, as far as it still takes both pins, and its clear pose and turn."""
+        tolerances = self.config.file.gripper.planned_tolerances
+        pins = (*measured.pins[0], *measured.pins[1])
+        for lean in LEANS_OFF_WALLS_DEG:
+            fit = leaned_across(measured.fit, pins, self.fingers.planned(recipe), *tolerances, lean)
+            if not fit.takes:
+                continue
+            cleared = self._clear_grip(fit.grip, fit.finger_spacing_mm)
+            if cleared is not None:
+                log.info("grip_leaned_off_a_wall", lean_deg=lean)
+                return fit, cleared
+        return None
+
+    def _hanging(self, found: Found, measured: Measured, fit: FittedGrip) -> Hanging:
+        """How the wicket would hang on the conveyor, taken as measured with this grip (cell/release.py)."""
         surface_z = float(found.marker_mm[2])
         (grip_a, axis_a), (grip_b, axis_b) = measured.pins
         place = self.motion.T_pallet_base @ self.config.T_base_place
@@ -247,8 +263,8 @@ class PickCycle:
             (LeaningPin(grip_a, axis_a, surface_z), LeaningPin(grip_b, axis_b, surface_z)),
             found.recipe.pin,
             pivot_mm(self.config),
-            make_transform(measured.fit.grip.rotation, measured.fit.grip.point_mm),
-            measured.fit.finger_spacing_mm,
+            make_transform(fit.grip.rotation, fit.grip.point_mm),
+            fit.finger_spacing_mm,
             self.fingers.travel_mm if self.fingers.axis is not None else None,
             found.recipe.pin_spacing_mm,
             place[:3, :3].T @ np.array([0.0, 0.0, 1.0]),
@@ -366,18 +382,21 @@ class PickCycle:
             if not measured.fit.takes:
                 result.outcome = skipped(_untakeable(measured.fit, result.pushes))
                 break
-            hanging = self._hanging(found, measured)
+            fit = measured.fit
+            cleared = self._clear_grip(fit.grip, fit.finger_spacing_mm)
+            if cleared is None:
+                leaned = self._leaned_off_walls(found.recipe, measured)
+                if leaned is None:
+                    result.outcome = skipped("the tool would touch a pallet wall")
+                    break
+                fit, cleared = leaned
+            hanging = self._hanging(found, measured, fit)
             if not hanging.hangs:
                 result.outcome = skipped(hanging.why(self.config.file.holders))
                 break
-            fit = measured.fit
             grip = fit.grip
             result.grip_mm = grip.point_mm.tolist()
             self.fingers_to(fit.finger_spacing_mm)  # the axis moves while the arm approaches
-            cleared = self._clear_grip(grip, fit.finger_spacing_mm)
-            if cleared is None:
-                result.outcome = skipped("the tool would touch a pallet wall")
-                break
             T_pallet_tcp, turn = cleared
             # finger 1 is at the tool's +x: pin A's finger, or B's (the opposite offset) when turned
             a_offset = np.asarray(fit.finger_error_mm) * (1.0 if turn[0, 0] > 0 else -1.0)

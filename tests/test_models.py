@@ -19,7 +19,7 @@ from vision.geometry import (
     rot_z,
     tilt_matrix,
 )
-from vision.grip import common_grip, fit_grip
+from vision.grip import common_grip, fit_grip, leaned_across
 from vision.pins import thesis_estimate
 from vision.recipes import DEFAULT_PIN
 
@@ -234,6 +234,18 @@ def test_a_pitch_axis_sets_the_spacing_to_the_pins_within_its_travel() -> None:
     assert fit.finger_error_mm == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)
     short = fit_grip([40.0, 0.0, 0.0], up, [-40.0, 0.0, 0.0], up, (100.0, 700.0), 5.0, 10.0)
     assert short.finger_spacing_mm == 100.0 and not short.takes  # 80 mm apart: 10 mm short per finger
+
+
+def test_a_grip_leaned_across_the_pin_line_keeps_the_fingers_on_the_pins_at_the_cost_of_axis_margin() -> None:
+    up = [0.0, 0.0, 1.0]
+    pins = ([95.0, 0.0, 0.0], up, [-95.0, 0.0, 0.0], up)
+    fit = fit_grip(*pins, (100.0, 700.0), 5.0, 10.0)
+    leaned = leaned_across(fit, pins, (100.0, 700.0), 5.0, 10.0, 6.0)
+    assert leaned.takes and leaned.limit == "axis" and leaned.share == pytest.approx(0.6, abs=1e-9)
+    assert leaned.finger_error_mm == pytest.approx((0.0, 0.0, 0.0), abs=1e-9) and leaned.finger_spacing_mm == 190.0
+    np.testing.assert_allclose(leaned.grip.rotation[:, 0], fit.grip.rotation[:, 0], atol=1e-12)  # about its x
+    assert leaned.grip.rotation[1, 2] == pytest.approx(math.sin(math.radians(6.0)), abs=1e-12)  # approach leaned
+    assert not leaned_across(fit, pins, (100.0, 700.0), 5.0, 10.0, 12.0).takes  # beyond the axis tolerance
 
 
 # --- the thesis' scaling model ------------------------------------------------------------------

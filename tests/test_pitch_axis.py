@@ -37,7 +37,7 @@ from simulators.inprocess.robot import ModelRobot
 from simulators.ur.controller import Controller
 from vision.config import SHIPPED_RECIPES, load_recipes
 from vision.geometry import invert_transform, make_transform
-from vision.grip import CommonGrip
+from vision.grip import CommonGrip, fit_grip
 
 SPEEDUP = 20.0  # the drive is evaluated in closed form: any speed-up is exact, however slow the machine
 
@@ -346,3 +346,24 @@ def test_a_grip_beside_a_wall_is_cleared_at_its_own_spacing_not_the_span_the_axi
     pose, _ = cleared
     assert not cycle.motion.off_walls(pose) and cycle.motion.off_walls(pose, (100.0, 100.0))
     assert cycle._clear_grip(grip, 280.0) is None  # at the wide spacing itself the grip is refused
+
+
+def test_a_grip_whose_tool_body_would_meet_a_wall_leans_away_from_it_while_it_still_takes_the_pins() -> None:
+    """Upright pins 50 mm from the y = 0 wall: the housing over an upright grip reaches into the wall's
+    margin. The grip leans across the pin line, the body away from the wall, as little as clears it."""
+    from cell.pick import Measured
+
+    config = load_cell(TWIN_CONFIG)
+    cycle = PickCycle(config, ModelRobot(Controller("ur10e", 10.0)), None)  # no shot taken, no move made
+    recipe = next(r for r in config.recipes.recipes if r.name == "s1-mini")
+    up = np.array([0.0, 0.0, 1.0])
+    pins = ((np.array([620.0, 50.0, 65.0]), up), (np.array([500.0, 50.0, 65.0]), up))
+    fit = fit_grip(*pins[0], *pins[1], (100.0, 700.0), *config.file.gripper.planned_tolerances)
+    assert fit.takes and cycle._clear_grip(fit.grip, fit.finger_spacing_mm) is None  # upright: the body in the wall
+    leaned = cycle._leaned_off_walls(recipe, Measured(pins, fit))
+    assert leaned is not None
+    leaned_fit, (pose, _) = leaned
+    assert leaned_fit.takes and 0.0 < max(leaned_fit.grip.axis_misalignment_deg) < 10.0
+    flange = pose @ invert_transform(cycle.motion.T_flange_tcp)
+    assert flange[1, 3] > 50.0  # the body leans away from the wall
+    assert cycle.motion.off_walls(pose, (leaned_fit.finger_spacing_mm, leaned_fit.finger_spacing_mm))

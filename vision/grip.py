@@ -77,32 +77,74 @@ def fit_grip(
 
     `finger_spacing_mm` a (low, high) range: a pitch axis sets the spacing, chosen for each tilt where
     the fingers meet the pins along x (within the range)."""
-    low, high = finger_spacing_mm if isinstance(finger_spacing_mm, tuple) else (finger_spacing_mm, finger_spacing_mm)
     base = common_grip(grip_a, axis_a, grip_b, axis_b)
-    a, b = np.asarray(grip_a, float), np.asarray(grip_b, float)
-    na, nb = unit(axis_a), unit(axis_b)
     x0, y0, z0 = base.rotation.T
     best: FittedGrip | None = None
     for tilt in np.radians(np.arange(-max_tilt_deg, max_tilt_deg + step_deg / 2, step_deg)):
         x = math.cos(tilt) * x0 - math.sin(tilt) * z0
         z = math.sin(tilt) * x0 + math.cos(tilt) * z0
-        rotation = np.column_stack([x, y0, z])
-        half = rotation.T @ ((a - b) / 2.0)
-        spacing = min(max(2.0 * float(half[0]), low), high)
-        error = half - np.array([spacing / 2.0, 0.0, 0.0])
-        misaligned = (math.degrees(angle_between_rad(na, -z)), math.degrees(angle_between_rad(nb, -z)))
-        shares = [*(np.abs(error) / capture_tolerance_mm), max(misaligned) / axis_tolerance_deg]
-        worst = int(np.argmax(shares))
-        if best is None or shares[worst] < best.share - 1e-12:
-            grip = CommonGrip(
-                base.point_mm, rotation, euler_zyx_deg(rotation), base.spacing_mm, base.axes_apart_deg, misaligned
-            )
-            best = FittedGrip(
-                grip,
-                (float(error[0]), float(error[1]), float(error[2])),
-                float(shares[worst]),
-                ("capture x", "capture y", "capture z", "axis")[worst],
-                spacing,
-            )
+        fitted = judge_grip(
+            np.column_stack([x, y0, z]),
+            (grip_a, axis_a, grip_b, axis_b),
+            finger_spacing_mm,
+            capture_tolerance_mm,
+            axis_tolerance_deg,
+        )
+        if best is None or fitted.share < best.share - 1e-12:
+            best = fitted
     assert best is not None
     return best
+
+
+def judge_grip(
+    rotation: Array,
+    pins: tuple[ArrayLike, ArrayLike, ArrayLike, ArrayLike],
+    finger_spacing_mm: float | tuple[float, float],
+    capture_tolerance_mm: float,
+    axis_tolerance_deg: float,
+) -> FittedGrip:
+    """The grip at the pins' midpoint with this rotation (x toward pin A), the fingers at the spacing (or
+    the one within the range where they meet the pins along x): how near each tolerance it comes."""
+    grip_a, axis_a, grip_b, axis_b = pins
+    low, high = finger_spacing_mm if isinstance(finger_spacing_mm, tuple) else (finger_spacing_mm, finger_spacing_mm)
+    a, b = np.asarray(grip_a, float), np.asarray(grip_b, float)
+    na, nb = unit(axis_a), unit(axis_b)
+    z = rotation[:, 2]
+    half = rotation.T @ ((a - b) / 2.0)
+    spacing = min(max(2.0 * float(half[0]), low), high)
+    error = half - np.array([spacing / 2.0, 0.0, 0.0])
+    misaligned = (math.degrees(angle_between_rad(na, -z)), math.degrees(angle_between_rad(nb, -z)))
+    shares = [*(np.abs(error) / capture_tolerance_mm), max(misaligned) / axis_tolerance_deg]
+    worst = int(np.argmax(shares))
+    grip = CommonGrip(
+        (a + b) / 2.0,
+        rotation,
+        euler_zyx_deg(rotation),
+        float(np.linalg.norm(a - b)),
+        math.degrees(angle_between_rad(na, nb)),
+        misaligned,
+    )
+    return FittedGrip(
+        grip,
+        (float(error[0]), float(error[1]), float(error[2])),
+        float(shares[worst]),
+        ("capture x", "capture y", "capture z", "axis")[worst],
+        spacing,
+    )
+
+
+def leaned_across(
+    fit: FittedGrip,
+    pins: tuple[ArrayLike, ArrayLike, ArrayLike, ArrayLike],
+    finger_spacing_mm: float | tuple[float, float],
+    capture_tolerance_mm: float,
+    axis_tolerance_deg: float,
+    lean_deg: float,
+) -> FittedGrip:
+    """The fitted grip turned about its own x (the line between the fingers) by `lean_deg`: its approach
+    leans across the pin line, the tool's body away from a wall it would meet upright, at the cost of
+    the margin on the pins' axes (the fingers stay on the pins)."""
+    angle = math.radians(lean_deg)
+    c, s = math.cos(angle), math.sin(angle)
+    about_x = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    return judge_grip(fit.grip.rotation @ about_x, pins, finger_spacing_mm, capture_tolerance_mm, axis_tolerance_deg)

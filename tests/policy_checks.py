@@ -40,6 +40,9 @@ from tests.sims import ROOT, twin_config
 from vision.config import SHIPPED_RECIPES, load_recipes
 
 SEED, PALLET, SPEEDUP = "24", "1:s6-xlarge", 20.0
+# what the cell delivers of that pallet's three wickets with no fault (`wicket-cell bench cell --seeds 24
+# --pallet 1:s6-xlarge`): a fault it recovers from costs none of them
+DELIVERED = 3
 TWIN = ROOT / "config" / "cell-twin.yaml"
 
 

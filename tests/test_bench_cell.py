@@ -63,16 +63,16 @@ def test_bench_cell_prints_what_the_twin_judged_per_pallet_and_in_total() -> Non
     report = json.loads(result.stdout)
     (pallet,) = report["pallets"]
     assert pallet["seed"] == 24 and pallet["recipes"] == ["s6-xlarge"] and pallet["end_state"] == "COMPLETE"
-    # with the pitch axis all three are takeable; the third stands so near a wall that the cell, keeping
-    # 10 mm off it, leaves it, and says so
-    assert pallet["wickets"] == 3 and pallet["takeable"] == 3 and pallet["delivered"] == 2
-    assert pallet["left_reported"] == pallet["left_on_pallet"] == 1
-    assert len(pallet["release_cycles_s"]) == 1 and 2.0 < pallet["release_cycles_s"][0] < 60.0  # two releases
+    # with the pitch axis all three are takeable; the third stands so near a wall that the tool's body, kept
+    # 10 mm off it, fits only with the grip leaned away from it
+    assert pallet["wickets"] == 3 and pallet["takeable"] == 3 and pallet["delivered"] == 3
+    assert pallet["left_reported"] == pallet["left_on_pallet"] == 0
+    assert len(pallet["release_cycles_s"]) == 2 and all(2.0 < s < 60.0 for s in pallet["release_cycles_s"])
     assert pallet["touches"] == [] and pallet["zone_violations"] == [] and pallet["commissioning"]["pallet_placement"]
     totals = report["totals"]
-    assert totals["delivered_share"] == 2 / 3 and totals["single_pin_grips"] == 0 == totals["wrong_wicket_grips"]
+    assert totals["delivered_share"] == 1.0 and totals["single_pin_grips"] == 0 == totals["wrong_wicket_grips"]
     assert totals["captures_per_wicket"] == pallet["captures"] / pallet["dealt_with"]
-    assert totals["captures_per_delivered"] == pallet["captures"] / 2 and totals["sound"]
+    assert totals["captures_per_delivered"] == pallet["captures"] / 3 and totals["sound"]
 
 
 def pallet_run(at_end: dict, results: list | None = None, moves: list | None = None) -> PalletRun:

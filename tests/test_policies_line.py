@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.policy_checks import LINE_SCENARIOS, ended, scenario
+from tests.policy_checks import DELIVERED, LINE_SCENARIOS, ended, scenario
 from tests.sims import ON_THE_TWIN, run_privately
 
 pytestmark = ON_THE_TWIN
@@ -29,15 +29,17 @@ def test_a_conveyor_not_ready_suspends_and_the_cell_unsuspends_by_itself(seen) -
     assert s["carrying"]  # the wicket waited in the gripper, the arm told of its weight ...
     assert s["payload_carrying"] == pytest.approx(1.5 + 3.5) and s["payload_end"] == pytest.approx(1.5)
     assert "UNSUSPENDING" in s["history"] and s["end"] == "COMPLETE", ended(s)
-    assert s["deliveries"] == 2 and s["drops"] == 0  # ... and was hung on the conveyor once it was ready
-    assert [r["outcome"] for r in s["results"]].count("delivered") == 2  # the waiting pick ended delivered, not failed
+    assert s["deliveries"] == DELIVERED and s["drops"] == 0  # ... and was hung on the conveyor once it was ready
+    assert [r["outcome"] for r in s["results"]].count(
+        "delivered"
+    ) == DELIVERED  # the waiting pick ended delivered, not failed
     assert not any(r["outcome"].startswith("failed") for r in s["results"])
 
 
 def test_no_pallet_suspends_and_a_pallet_in_place_unsuspends(seen) -> None:
     s = scenario(seen, "pallet_gone")
     assert (s["suspended"], s["alarm"]) == ("SUSPENDED", 62)
-    assert s["end"] == "COMPLETE" and s["deliveries"] == 2, ended(s)
+    assert s["end"] == "COMPLETE" and s["deliveries"] == DELIVERED, ended(s)
 
 
 def test_commands_the_state_does_not_allow_are_refused_with_result_1(seen) -> None:
@@ -56,7 +58,7 @@ def test_commands_the_state_does_not_allow_are_refused_with_result_1(seen) -> No
 def test_a_marker_of_no_known_type_is_skipped_or_holds_by_policy(seen) -> None:
     skipped = scenario(seen, "marker_skipped")
     assert any("id 200 names no known recipe" in r["outcome"] for r in skipped["results"])
-    assert skipped["end"] == "COMPLETE" and skipped["deliveries"] == 2, ended(skipped)
+    assert skipped["end"] == "COMPLETE" and skipped["deliveries"] == DELIVERED, ended(skipped)
     held = scenario(seen, "marker_held")
     assert (held["end"], held["alarm"]) == ("HELD", 32) and held["deliveries"] == 0
 

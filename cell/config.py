@@ -241,6 +241,15 @@ class Holders(_Strict):
     margin_mm: float = Field(default=2.0, ge=0)
     margin_deg: float = Field(default=2.0, ge=0)
 
+    @property
+    def planned_limits(self) -> tuple[float, float, float]:
+        """What a release plan may use: lean (deg), across and height (mm), each less its margin."""
+        return (
+            self.max_tilt_deg - self.margin_deg,
+            self.capture_mm - self.margin_mm,
+            self.height_mm - self.margin_mm,
+        )
+
     @model_validator(mode="after")
     def _margins_inside(self) -> Holders:
         if self.margin_mm >= min(self.capture_mm, self.height_mm) or self.margin_deg >= self.max_tilt_deg:

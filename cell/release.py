@@ -38,11 +38,7 @@ class Hanging:
 
     def why(self, holders: Holders) -> str:
         """Why the wicket would not hang: the worse pin, and what of it the holders would not take."""
-        limits = (
-            holders.max_tilt_deg - holders.margin_deg,
-            holders.capture_mm - holders.margin_mm,
-            holders.height_mm - holders.margin_mm,
-        )
+        limits = holders.planned_limits
         worst = max(
             ((k, m) for k in range(2) for m in range(3)),
             key=lambda km: abs((self.tilts_deg, self.beside_mm, self.height_mm)[km[1]][km[0]]) / limits[km[1]],
@@ -102,11 +98,12 @@ def plan_hanging(
         tilts.append(np.degrees(np.arccos(np.clip(axes @ up, -1.0, 1.0))))
         besides.append(np.linalg.norm(off - np.outer(height, up), axis=1))
         heights.append(height)
+    tilt_limit, across_limit, height_limit = holders.planned_limits
     shares = np.max(
         [
-            *(t / (holders.max_tilt_deg - holders.margin_deg) for t in tilts),
-            *(b / (holders.capture_mm - holders.margin_mm) for b in besides),
-            *(np.abs(h) / (holders.height_mm - holders.margin_mm) for h in heights),
+            *(t / tilt_limit for t in tilts),
+            *(b / across_limit for b in besides),
+            *(np.abs(h) / height_limit for h in heights),
         ],
         axis=0,
     )

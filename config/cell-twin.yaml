@@ -57,8 +57,12 @@ gripper:
   # 2 mm is some 3 sd of that (with 0.5 mm the same bench made 2 one-pin grips, with 2 mm none).
   capture_margin_mm: 2.0
   axis_margin_deg: 0.5
-  close_timeout_s: 1.0
-  open_timeout_s: 1.0
+  # A real gripper's sensors answer its valve within a second. The twin's answer comes from a simulator that
+  # shares the machine's cores with the cell (the world's threads, the UR simulator's RTDE stream): on a loaded
+  # machine it has lagged the valve by more than a second of wall time, and a grip the twin made was let go as
+  # not verified and dropped. 5 s bounds the wait for that event, not the gripper's speed.
+  close_timeout_s: 5.0
+  open_timeout_s: 5.0
   mass_kg: 1.5
   cog_mm: [0.0, 0.0, 90.0]
   T_flange_tcp:

@@ -90,8 +90,8 @@ def check(work: Path) -> int:
     listener = threading.Thread(target=hear, daemon=True)
     listener.start()
 
-    # speed-up 5: at 10, with the suite's other worker and a busy core beside it, the twin fell behind the
-    # gripper's 1 s verification (docs/testing.md, run 28)
+    # speed-up 5: at 10, with the suite's other worker and a busy core beside it, the twin fell behind
+    # (docs/testing.md, run 28)
     with simulator("cell", "--speedup", "5", "--pallet", "1:s2-small", "--seed", "11"):
         plc, twin = SimulatorControl(HOST, PLC_CONTROL_PORT), SimulatorControl(HOST, TWIN_CONTROL_PORT)
         service = CellService(

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import pytest
 
+from cell.config import load_cell
+from simulators.harness.run import TWIN_CONFIG
 from tests.policy_checks import DELIVERED, DEVICE_SCENARIOS, ended, scenario, skips
 from tests.sims import ON_THE_TWIN, run_privately
 
@@ -28,7 +30,10 @@ def test_a_grip_not_verified_is_let_go_measured_again_and_retried(seen) -> None:
 def test_a_grip_not_verified_twice_holds_the_cell_and_unhold_carries_on(seen) -> None:
     s = scenario(seen, "grip_held")
     assert (s["held"], s["alarm"]) == ("HELD", 50)
-    assert [r["outcome"] for r in s["results"]].count("failed: gripper: no pin in either finger after 1 s") == 1
+    timeout_s = load_cell(TWIN_CONFIG).file.gripper.close_timeout_s
+    assert [r["outcome"] for r in s["results"]].count(
+        f"failed: gripper: no pin in either finger after {timeout_s:g} s"
+    ) == 1
     left = any(r["outcome"].startswith("skipped") for r in s["results"])
     assert s["end"] == "COMPLETE" and s["alarm_after"] == (80 if left else 0), ended(s)  # 80: wickets left
     assert s["deliveries"] == DELIVERED and s["left"] == skips(s)

@@ -62,7 +62,8 @@ def test_bench_cell_prints_what_the_twin_judged_per_pallet_and_in_total() -> Non
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     report = json.loads(result.stdout)
     (pallet,) = report["pallets"]
-    assert pallet["seed"] == 24 and pallet["recipes"] == ["s6-xlarge"] and pallet["end_state"] == "COMPLETE"
+    assert pallet["seed"] == 24 and pallet["recipes"] == ["s6-xlarge"]
+    assert pallet["end_state"] == "COMPLETE", result.stderr[-3000:]  # the cell's log says why it held
     # with the pitch axis all three are takeable; the third stands so near a wall that the tool's body, kept
     # 10 mm off it, fits only with the grip leaned away from it
     assert pallet["wickets"] == 3 and pallet["takeable"] == 3 and pallet["delivered"] == 3

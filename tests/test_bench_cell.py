@@ -7,10 +7,14 @@ import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
+from cell.config import load_cell
 from cell.results import DELIVERED, PickResult
-from simulators.harness.run import EXPOSURE_S, TRANSFER_S, PalletRun
+from cell.straighten import LeaningPin, plan_push
+from simulators.bench.cell import left_causes
+from simulators.harness.run import EXPOSURE_S, TRANSFER_S, TWIN_CONFIG, PalletRun
 from tests.sims import ON_THE_TWIN, ROOT, require_private_namespace
 
 pytestmark = ON_THE_TWIN
@@ -161,3 +165,21 @@ def test_the_twins_variants_name_the_gripper_and_the_straightening_asked_for(tmp
     assert both.devices.pitch_axis is None and not both.straightening.enabled
     assert leaning.devices.pitch_axis == twin.devices.pitch_axis and not leaning.straightening.enabled
     assert leaning.gripper == twin.gripper and leaning.straightening.springback == twin.straightening.springback
+
+
+def test_the_reasons_of_the_wickets_left_are_counted_by_what_they_name() -> None:
+    config = load_cell(TWIN_CONFIG)
+    steep = LeaningPin(np.array([500.0, 300.0, 150.0]), np.array([np.sin(1.1), 0.0, np.cos(1.1)]), 120.0)
+    too_steep = plan_push(0, steep, config.recipes.by_name("s2-small").pin, 190.0, config)
+    assert isinstance(too_steep, str)
+    reasons = [
+        "no gripper pose takes both pins: the best needs 150 % of the axis tolerance less its margin; not pushed: "
+        f"pin A: pushing it is out of the arm's reach in its working configuration; pin B: {too_steep}",
+        "the tool would touch a pallet wall",
+        "a pin was not found at the second distance",
+        "the wicket was lost from the gripper",
+    ]
+    counts = left_causes(reasons)
+    assert counts["a push out of the arm's reach"] == counts["a pin steeper than a push may take"] == 1
+    assert counts["the tool would touch a wall"] == counts["a pin not found"] == 1
+    assert counts["a push into a wall"] == 0 and counts["none of these"] == 1

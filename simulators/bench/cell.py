@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cell.results import DELIVERED
+from cell.results import DELIVERED, OutcomeKind
 from simulators import netns
 from simulators.bench.tables import markdown
 
@@ -28,6 +28,17 @@ if TYPE_CHECKING:
     from simulators.harness.run import PalletRun
 
 DEFAULT_SEEDS = "1000-1019"  # kept out of the tests' seeds (tests/test_bench_seeds.py)
+# What a left wicket's reason names, in the words the cell writes it with (cell/pick.py, cell/straighten.py,
+# cell/release.py): where the work on the remedies stands. A reason may name several (one per pin).
+LEFT_CAUSES = {
+    "a push out of the arm's reach": "pushing it is out of the arm's reach",
+    "a push into a wall": "pushing it would take the tool into a wall",
+    "a pin steeper than a push may take": "more than straightening.max_tilt_deg",
+    "the tool would touch a wall": "the tool would touch a pallet wall",
+    "pins still apart after their pushes": "no gripper pose takes both pins after",
+    "a pin not found": "not found",
+    "it would not hang on the conveyor": "it would not hang on the conveyor",
+}
 
 
 def seeds(spec: str) -> list[int]:
@@ -154,6 +165,11 @@ def _row(seed: int, run: PalletRun, progress: bool) -> dict:
         "grip_deviations_mm": run.grip_deviations_mm().tolist(),
         "left_reported": run.plc_cell.get("wickets_left"),
         "left_on_pallet": len(run.at_end["wickets"]),
+        "left": [
+            {"recipe": r.recipe, "marker_mm": r.marker_mm, "why": r.outcome.reason}
+            for r in run.results
+            if r.outcome is not None and r.outcome.kind == OutcomeKind.SKIPPED
+        ],
         "commissioning": run.at_end["commissioning"],
         "wall_s": run.wall_s,
     }
@@ -265,7 +281,18 @@ def tables(report: dict) -> str:
         if len(deviations)
         else "no closing to judge the grip against its plan"
     )
-    return per_pallet + "\n\n" + verdicts + "\n\n" + margin
+    causes = markdown(
+        ["what the reasons of the wickets left name", "wickets"],
+        [[cause, str(count)] for cause, count in t["left_causes"].items()],
+    )
+    return per_pallet + "\n\n" + verdicts + "\n\n" + margin + "\n\n" + causes
+
+
+def left_causes(reasons: list[str]) -> dict[str, int]:
+    """How many of these reasons name each of LEFT_CAUSES, and how many none of them."""
+    counts = {cause: sum(1 for why in reasons if words in why) for cause, words in LEFT_CAUSES.items()}
+    counts["none of these"] = sum(1 for why in reasons if not any(words in why for words in LEFT_CAUSES.values()))
+    return counts
 
 
 def _totals(rows: list[dict]) -> dict:
@@ -299,6 +326,7 @@ def _totals(rows: list[dict]) -> dict:
         "cycle_p95_s": float(np.percentile(cycles, 95)) if cycles else float("nan"),
         "cycle_mean_s": float(np.mean(cycles)) if cycles else float("nan"),
         "end_states": sorted({r["end_state"] for r in rows}),
+        "left_causes": left_causes([left["why"] for r in rows for left in r["left"]]),
     }
 
 

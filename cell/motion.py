@@ -33,10 +33,14 @@ WALL_MARGIN_MM = 10.0  # each part of the tool keeps this far from a wall beyond
 # following a line, the joints turn a few hundredths of a radian per step; a wrist flipping through
 # its singularity turns by up to half a turn, and the controller refuses such a line and stops the program.
 LINE_JOINT_STEP_RAD = 0.3
-# The farthest a joint move's goal may put the shoulder, elbow or a wrist from the working configuration:
-# the poses the cell works at need up to about 1.2 rad (reaching far, a tilted close-up); a pose beyond
-# this is on another branch (the shoulder or the wrist flipped), and the move there sweeps the arm wide.
-WORKING_SPREAD_RAD = 1.6
+# The farthest a joint move's goal may put the shoulder, elbow, wrist 1 and wrist 2 below and above their
+# angles in the working configuration. Beyond 1.6 rad the shoulder, the elbow or wrist 2 has gone over to
+# another branch (the shoulder or the elbow flipped, wrist 2 through its singularity at 0), or wrist 1
+# turns the tool up, and a move there sweeps the arm wide. Near the base, where the arm folds, a tool
+# tilted back toward the base (a push's lifted finger) needs wrist 1 up to some 2.4 rad below its angle:
+# the same branch, the tool still pointing down.
+WORKING_SPREAD_RAD = (np.array([1.6, 1.6, 2.6, 1.6]), np.array([1.6, 1.6, 1.6, 1.6]))
+JOINT_NAMES = ("shoulder", "elbow", "wrist 1", "wrist 2")
 
 
 class Unreachable(Exception):
@@ -107,13 +111,19 @@ class Motion:
         if not solutions:
             raise Unreachable("the pose is out of the arm's reach")
 
-        def spread(q: Array) -> float:
-            return float(np.max(np.abs(q[1:5] - WORKING_CONFIGURATION_RAD)))
+        def spread(q: Array) -> Array:
+            """Each of the four joints' distance from the working configuration, as a share of its limit."""
+            off = q[1:5] - WORKING_CONFIGURATION_RAD
+            below, above = WORKING_SPREAD_RAD
+            return np.abs(off) / np.where(off < 0, below, above)
 
-        best = min(solutions, key=lambda q: (round(spread(q), 1), abs(q[5] - current[5])))
-        if spread(best) > WORKING_SPREAD_RAD:
+        best = min(solutions, key=lambda q: (round(float(np.max(spread(q))), 1), abs(q[5] - current[5])))
+        farthest = int(np.argmax(spread(best)))
+        if spread(best)[farthest] > 1.0:
+            off = abs(best[1 + farthest] - WORKING_CONFIGURATION_RAD[farthest])
             raise Unreachable(
-                f"the pose needs a joint {spread(best):.1f} rad from the working configuration (another branch)"
+                f"the pose needs the {JOINT_NAMES[farthest]} {off:.1f} rad from the working configuration "
+                "(another branch)"
             )
         return best
 

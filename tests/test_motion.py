@@ -8,6 +8,7 @@ import pytest
 
 from cell.config import load_cell
 from cell.motion import Motion, Unreachable
+from cell.straighten import LeaningPin, plan_push
 from simulators.inprocess.robot import ModelRobot
 from simulators.ur.controller import Controller
 from tests.sims import ROOT
@@ -61,6 +62,21 @@ def test_a_pose_only_another_branch_of_the_arm_reaches_is_refused_and_a_working_
     with pytest.raises(Unreachable, match="another branch"):
         motion.joints_for(upward)
     assert not motion.reachable(motion.T_pallet_base @ upward @ motion.T_flange_tcp)
+
+
+def test_a_push_near_the_base_tilts_the_tool_back_on_the_working_branch(motion) -> None:
+    """Near the base the arm folds, and a push's tool tilted back toward it turns wrist 1 some 2 rad below
+    its working angle: the same branch, reachable; its joints still elbow up, wrist 2 down."""
+    config = motion.config
+    recipe = config.recipes.by_name("s4-medium")
+    lean = np.radians(20.0)
+    pin = LeaningPin(np.array([565.0, 120.0, 65.0]), np.array([np.sin(lean), 0.0, np.cos(lean)]), 80.0)
+    plan = plan_push(0, pin, recipe.pin, 190.0, config)
+    assert not isinstance(plan, str), plan
+    for pose in plan.poses:
+        joints = motion.joints_for(config.T_base_pallet @ pose @ invert_transform(motion.T_flange_tcp))
+        assert joints[2] > 0 and joints[4] < 0 and joints[3] < -np.pi / 2 - 1.6  # beyond the old 1.6 rad
+        assert motion.reachable(pose)
 
 
 def test_a_last_wrist_wound_near_its_limit_comes_back_rather_than_flip_the_arm(motion) -> None:

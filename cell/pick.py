@@ -41,6 +41,10 @@ from vision.recipes import Recipe
 
 log = structlog.get_logger("cell.pick")
 LEANS_OFF_WALLS_DEG = (3.0, -3.0, 6.0, -6.0, 9.0, -9.0, 12.0, -12.0)  # a grip's approach leaned across the pin line
+# What a pin leaning from the other makes bind, and a push upright frees: its axis off the approach, or,
+# the approach tilted toward it, the gripping points off along the approach (the fingers meet one pin
+# higher than the other).
+LEANS_BIND = ("axis", "capture z")
 APPROACH_MM = 120.0  # above the gripping point before and after the grip
 CONVEYOR_EXIT_MM = 100.0  # above the approach, once released: the conveyor's zone is left there
 PIVOT_MATCH_MM = 15.0  # a pushed pin's top stands this near the circle about its foot (the foot is an estimate)
@@ -278,7 +282,7 @@ class PickCycle:
         s = self.config.file.straightening
         brushed: int | None = None  # the pin not measured since the last push
         while True:
-            more = s.enabled and measured.fit.limit == "axis" and result.pushes < s.pushes_per_wicket
+            more = s.enabled and measured.fit.limit in LEANS_BIND and result.pushes < s.pushes_per_wicket
             if measured.fit.takes or not more:
                 if brushed is None:
                     return measured

@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 
 from cell.config import CellConfig, Straightening, load_cell
+from cell.pick import LEANS_BIND
 from cell.straighten import LeaningPin, PushPlan, plan_push
 from simulators.cell.pushes import PinPushes, PinResponse
 from simulators.scene.world import Pallet, Pin, Wicket, generate_pallet
 from tests.sims import ROOT
 from vision.geometry import apply_transform, axis_angle_matrix, unit
+from vision.grip import fit_grip
 
 LAYER_MM, SPRINGBACK = 80.0, 0.25
 
@@ -145,3 +147,14 @@ def test_a_push_planned_from_a_measurement_a_little_off_still_stands_the_pin_up_
         assert max(tilts) < 4.0, tilts
     else:
         assert min(tilts) > 4.0, tilts
+
+
+def test_one_pin_leaning_from_the_other_may_bind_on_the_grips_height_and_a_push_frees_it_too() -> None:
+    """A wide wicket, pin A leaning 13.9 deg along the pin line and its gripping point 4 mm low: the approach
+    tilted toward it meets A and B at heights the fingers cannot both take (capture z binds, not the
+    axis); upright, both are taken. The cell pushes for either."""
+    lean = np.array([math.sin(math.radians(13.9)), 0.0, math.cos(math.radians(13.9))])
+    up = np.array([0.0, 0.0, 1.0])
+    leaning = fit_grip([202.75, 0.0, -4.0], lean, [-202.75, 0.0, 0.0], up, (100.0, 700.0), 3.0, 9.5)
+    assert not leaning.takes and leaning.limit == "capture z" and leaning.limit in LEANS_BIND
+    assert fit_grip([202.75, 0.0, -4.0], up, [-202.75, 0.0, 0.0], up, (100.0, 700.0), 3.0, 9.5).takes

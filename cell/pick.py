@@ -275,15 +275,25 @@ class PickCycle:
             self.config.file.holders,
         )
 
+    def _unpushed(self, found: Found, measured: Measured, pushes: int) -> str | None:
+        """What a push upright would mend, said as the reason the wicket would be left for: the pins leaning
+        too far apart for one grip, or a pin that would lean off its hook once hung; None if neither."""
+        fit = measured.fit
+        if not fit.takes:
+            return _untakeable(fit, pushes) if fit.limit in LEANS_BIND else None
+        hanging = self._hanging(found, measured, fit)
+        return hanging.why(self.config.file.holders) if hanging.leans_too_far(self.config.file.holders) else None
+
     def _straightened(self, found: Found, measured: Measured, result: PickResult, name: str) -> Measured | str:
-        """While the pins lean too far apart for one grip: the one leaning farther pushed upright and measured
-        again, as often as straightening.pushes_per_wicket allows; the other pin measured again once the
-        pushes are done (a finger may have brushed it)."""
+        """While the pins lean too far apart for one grip, or a pin would lean off its hook once hung: the
+        one leaning farther pushed upright and measured again, as often as straightening.pushes_per_wicket
+        allows; the other pin measured again once the pushes are done (a finger may have brushed it)."""
         s = self.config.file.straightening
         brushed: int | None = None  # the pin not measured since the last push
         while True:
-            more = s.enabled and measured.fit.limit in LEANS_BIND and result.pushes < s.pushes_per_wicket
-            if measured.fit.takes or not more:
+            mended = self._unpushed(found, measured, result.pushes)
+            more = s.enabled and mended is not None and result.pushes < s.pushes_per_wicket
+            if not more:
                 if brushed is None:
                     return measured
                 again = self._measured_again(found, measured, brushed, f"{name}-after-pushes")
@@ -294,7 +304,7 @@ class PickCycle:
             plan = self._push_plan(found, measured)
             if isinstance(plan, str):
                 log.info("pin_not_pushed", why=plan)
-                return f"{_untakeable(measured.fit, result.pushes)}; not pushed: {plan}"
+                return f"{mended}; not pushed: {plan}"
             self.fingers_to(plan.spacing_mm)
             self.fingers.settle(plan.spacing_mm)
             self.straightener.push(plan)

@@ -36,14 +36,21 @@ class Hanging:
     def hangs(self) -> bool:
         return self.share <= 1.0
 
-    def why(self, holders: Holders) -> str:
-        """Why the wicket would not hang: the worse pin, and what of it the holders would not take."""
+    def _worst(self, holders: Holders) -> tuple[int, int]:
+        """The pin (0: A, 1: B) and the measure (0: tilt, 1: beside, 2: height) nearest its limit."""
         limits = holders.planned_limits
-        worst = max(
+        return max(
             ((k, m) for k in range(2) for m in range(3)),
             key=lambda km: abs((self.tilts_deg, self.beside_mm, self.height_mm)[km[1]][km[0]]) / limits[km[1]],
         )
-        k, measure = worst
+
+    def leans_too_far(self, holders: Holders) -> bool:
+        """Whether what keeps it off the hooks is a pin's lean (a push upright before the grip helps)."""
+        return not self.hangs and self._worst(holders)[1] == 0
+
+    def why(self, holders: Holders) -> str:
+        """Why the wicket would not hang: the worse pin, and what of it the holders would not take."""
+        k, measure = self._worst(holders)
         said = (
             f"lean {self.tilts_deg[k]:.0f} deg from upright (the holders take {holders.max_tilt_deg:g}, "
             f"{holders.margin_deg:g} kept for the measurement)",

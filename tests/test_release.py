@@ -64,3 +64,16 @@ def test_fixed_fingers_release_at_the_grips_spacing() -> None:
 def test_the_holders_margins_must_leave_something_to_take() -> None:
     with pytest.raises(ValueError, match="margins must be smaller"):
         Holders(max_tilt_deg=5.0, margin_deg=5.0)
+
+
+def test_a_pin_that_would_lean_off_its_hook_is_one_a_push_upright_mends_a_top_beside_it_is_not() -> None:
+    """Pin A leaning 14 deg across the pin line, at the hooks' spacing: no spacing stands it up (the axis
+    moves the tops along the line), so it would hang too steep, its lean what fails. Upright pins 230 mm
+    apart on fixed fingers fail beside their hooks instead: no push mends that."""
+    a, b = pins(95.0, 0.0)
+    lean = np.radians(14.0)
+    leaning = (LeaningPin(a.grip_mm, np.array([0.0, np.sin(lean), np.cos(lean)]), SURFACE_Z_MM), b)
+    plan = plan_hanging(leaning, SPEC, PIVOT_MM, DOWN_GRIP, 190.0, (100.0, 700.0), 190.0, UP_IN_TOOL, Holders())
+    assert not plan.hangs and plan.leans_too_far(Holders()) and "pin A would lean" in plan.why(Holders())
+    wide = plan_hanging(pins(115.0, 0.0), SPEC, PIVOT_MM, DOWN_GRIP, 230.0, None, 190.0, UP_IN_TOOL, Holders())
+    assert not wide.hangs and not wide.leans_too_far(Holders()) and "beside its hook" in wide.why(Holders())

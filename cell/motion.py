@@ -118,8 +118,9 @@ class Motion:
             return np.abs(off) / np.where(off < 0, below, above)
 
         best = min(solutions, key=lambda q: (round(float(np.max(spread(q))), 1), abs(q[5] - current[5])))
-        farthest = int(np.argmax(spread(best)))
-        if spread(best)[farthest] > 1.0:
+        shares = spread(best)
+        farthest = int(np.argmax(shares))
+        if shares[farthest] > 1.0:
             off = abs(best[1 + farthest] - WORKING_CONFIGURATION_RAD[farthest])
             raise Unreachable(
                 f"the pose needs the {JOINT_NAMES[farthest]} {off:.1f} rad from the working configuration "

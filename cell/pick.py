@@ -47,6 +47,11 @@ LEANS_OFF_WALLS_DEG = (3.0, -3.0, 6.0, -6.0, 9.0, -9.0, 12.0, -12.0)  # a grip's
 LEANS_BIND = ("axis", "capture z")
 APPROACH_MM = 120.0  # above the gripping point before and after the grip
 CONVEYOR_EXIT_MM = 100.0  # above the approach, once released: the conveyor's zone is left there
+# The words of the reasons a wicket is left for (`wicket-cell bench cell` counts its left wickets by them).
+UNTAKEABLE = "no gripper pose takes both pins"
+PUSH_INTO_WALL = "pushing it would take the tool into a wall"
+PUSH_OUT_OF_REACH = "pushing it is out of the arm's reach in its working configuration"
+TOUCHES_WALL = "the tool would touch a pallet wall"
 PIVOT_MATCH_MM = 15.0  # a pushed pin's top stands this near the circle about its foot (the foot is an estimate)
 RESHOOT_BACK_OFF = 1.5  # a close-up that found no pin is shot again from this much farther: a wider view
 
@@ -79,7 +84,7 @@ class Measured:
 def _untakeable(fit: FittedGrip, pushes: int) -> str:
     after = f" after {pushes} push{'es' if pushes > 1 else ''}" if pushes else ""
     return (
-        f"no gripper pose takes both pins{after}: the best needs {fit.share * 100:.0f} % of the {fit.limit} "
+        f"{UNTAKEABLE}{after}: the best needs {fit.share * 100:.0f} % of the {fit.limit} "
         "tolerance less its margin "
         f"(pins {fit.grip.spacing_mm:.1f} mm apart, the fingers {fit.finger_spacing_mm:.1f} mm; pin axes "
         f"{fit.grip.axes_apart_deg:.1f} deg apart, {max(fit.grip.axis_misalignment_deg):.1f} deg off the approach)"
@@ -368,9 +373,9 @@ class PickCycle:
                     break
                 poses = plan.poses
                 if not all(self.motion.off_walls(pose, (spacing, spacing)) for pose in poses):
-                    why[side] = "pushing it would take the tool into a wall"
+                    why[side] = PUSH_INTO_WALL
                 elif not all(self.motion.reachable(pose) for pose in poses):
-                    why[side] = "pushing it is out of the arm's reach in its working configuration"
+                    why[side] = PUSH_OUT_OF_REACH
                 else:
                     return plan
         return "; ".join(f"pin {side}: {reason}" for side, reason in sorted(why.items()))
@@ -401,7 +406,7 @@ class PickCycle:
             if cleared is None:
                 leaned = self._leaned_off_walls(found.recipe, measured)
                 if leaned is None:
-                    result.outcome = skipped("the tool would touch a pallet wall")
+                    result.outcome = skipped(TOUCHES_WALL)
                     break
                 fit, cleared = leaned
             hanging = self._hanging(found, measured, fit)

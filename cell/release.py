@@ -22,6 +22,9 @@ from vision.recipes import PinSpec
 SPACING_STEP_MM = 0.5  # the release spacings tried over the axis' travel
 
 
+WOULD_NOT_HANG = "it would not hang on the conveyor"  # how a release plan's refusal begins
+
+
 @dataclass(frozen=True)
 class Hanging:
     """The release planned: where the fingers stand, and how each pin (A, B) will stand on its hook."""
@@ -59,10 +62,7 @@ class Hanging:
             f"stand {self.height_mm[k]:+.1f} mm off its hook's height (the holders take {holders.height_mm:g}, "
             f"{holders.margin_mm:g} kept)",
         )[measure]
-        return (
-            f"it would not hang on the conveyor: at the best release spacing, {self.spacing_mm:.1f} mm, "
-            f"pin {'AB'[k]} would {said}"
-        )
+        return f"{WOULD_NOT_HANG}: at the best release spacing, {self.spacing_mm:.1f} mm, pin {'AB'[k]} would {said}"
 
 
 def plan_hanging(

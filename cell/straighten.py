@@ -27,6 +27,7 @@ MAX_TOOL_TILT_DEG = 40.0  # the tool tilted at most this much to lift the other 
 SHAFT_BELOW_GRIP_MM = 20.0  # the shaft a finger may meet: from this far below the gripping point up to the head
 DESCENT_MM = 120.0  # the finger comes straight down beside the pin from this high over where it pushes
 START_STEP_MM, END_STEP_MM = 2.0, 0.5  # the finger's start and end are searched at these steps
+TOO_STEEP = "more than straightening.max_tilt_deg"  # how the reason for a pin too steep to push reads
 SEARCH_MM = 200.0  # and no farther than this from the pin
 
 
@@ -100,7 +101,7 @@ def plan_push(
     if tilt_deg < MIN_TILT_DEG:
         return f"the pin leans {tilt_deg:.1f} deg: nothing to push"
     if tilt_deg > s.max_tilt_deg:
-        return f"the pin leans {tilt_deg:.0f} deg, more than straightening.max_tilt_deg ({s.max_tilt_deg:g})"
+        return f"the pin leans {tilt_deg:.0f} deg, {TOO_STEEP} ({s.max_tilt_deg:g})"
     foot, reach = pin.foot(spec, pivot_mm(config))
     lean = unit(axis - float(axis[2]) * UP)  # the way its top leans: the finger pushes from there
     over = math.radians(tilt_deg) * s.springback / (1.0 - s.springback)  # past upright by what it gives back

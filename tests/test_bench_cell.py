@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 
 from cell.config import load_cell
+from cell.overview import PIN_NOT_FOUND
+from cell.pick import PUSH_OUT_OF_REACH, TOUCHES_WALL, UNTAKEABLE
 from cell.results import DELIVERED, PickResult
 from cell.straighten import LeaningPin, plan_push
 from simulators.bench.cell import left_causes
@@ -173,10 +175,10 @@ def test_the_reasons_of_the_wickets_left_are_counted_by_what_they_name() -> None
     too_steep = plan_push(0, steep, config.recipes.by_name("s2-small").pin, 190.0, config)
     assert isinstance(too_steep, str)
     reasons = [
-        "no gripper pose takes both pins: the best needs 150 % of the axis tolerance less its margin; not pushed: "
-        f"pin A: pushing it is out of the arm's reach in its working configuration; pin B: {too_steep}",
-        "the tool would touch a pallet wall",
-        "a pin was not found at the second distance",
+        f"{UNTAKEABLE}: the best needs 150 % of the axis tolerance less its margin; not pushed: "
+        f"pin A: {PUSH_OUT_OF_REACH}; pin B: {too_steep}",
+        TOUCHES_WALL,
+        f"{PIN_NOT_FOUND} at the second distance",
         "the wicket was lost from the gripper",
     ]
     counts = left_causes(reasons)

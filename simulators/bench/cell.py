@@ -20,7 +20,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cell.overview import PIN_NOT_FOUND
+from cell.pick import PUSH_INTO_WALL, PUSH_OUT_OF_REACH, TOUCHES_WALL, UNTAKEABLE
+from cell.release import WOULD_NOT_HANG
 from cell.results import DELIVERED, OutcomeKind
+from cell.straighten import TOO_STEEP
 from simulators import netns
 from simulators.bench.tables import markdown
 
@@ -28,16 +32,16 @@ if TYPE_CHECKING:
     from simulators.harness.run import PalletRun
 
 DEFAULT_SEEDS = "1000-1019"  # kept out of the tests' seeds (tests/test_bench_seeds.py)
-# What a left wicket's reason names, in the words the cell writes it with (cell/pick.py, cell/straighten.py,
-# cell/release.py): where the work on the remedies stands. A reason may name several (one per pin).
+# What a left wicket's reason names, in the cell's own words for it: where the work on the remedies
+# stands. A reason may name several (one per pin).
 LEFT_CAUSES = {
-    "a push out of the arm's reach": "pushing it is out of the arm's reach",
-    "a push into a wall": "pushing it would take the tool into a wall",
-    "a pin steeper than a push may take": "more than straightening.max_tilt_deg",
-    "the tool would touch a wall": "the tool would touch a pallet wall",
-    "pins still apart after their pushes": "no gripper pose takes both pins after",
-    "a pin not found": "not found",
-    "it would not hang on the conveyor": "it would not hang on the conveyor",
+    "a push out of the arm's reach": PUSH_OUT_OF_REACH,
+    "a push into a wall": PUSH_INTO_WALL,
+    "a pin steeper than a push may take": TOO_STEEP,
+    "the tool would touch a wall": TOUCHES_WALL,
+    "pins still apart after their pushes": f"{UNTAKEABLE} after",
+    "a pin not found": PIN_NOT_FOUND,
+    "it would not hang on the conveyor": WOULD_NOT_HANG,
 }
 
 

@@ -30,6 +30,7 @@ from simulators.process import simulator, wait_until
 from simulators.ur.servers import CONTROL_PORT as UR_CONTROL_PORT
 from tests.sims import ROOT
 
+RECIPE = "s6-xlarge"  # three wickets a layer
 LOG_SHOWN = 6000  # characters of the daemon's log shown with a failure
 
 
@@ -40,7 +41,7 @@ def released_unannounced(service: CellService, plc: SimulatorControl, journal_fi
     before = plc.state()["cell"]["placed_seq"]
     journal = Journal(journal_file)
     pallet = journal.pallet_started(pallet_seq)
-    pick = journal.pick_started(pallet, journal.wicket_found(pallet, "s2-small", [500.0, 300.0, 90.0]))
+    pick = journal.pick_started(pallet, journal.wicket_found(pallet, RECIPE, [500.0, 300.0, 90.0]))
     journal.pick_phase(pick, "placing", [500.0, 300.0, 60.0], turned=False, placed_seq=before)
     journal.close()
     service.start()
@@ -91,8 +92,8 @@ def check(work: Path) -> int:
     listener.start()
 
     # speed-up 5: at 10, with the suite's other worker and a busy core beside it, the twin fell behind
-    # (docs/testing.md, run 28)
-    with simulator("cell", "--speedup", "5", "--pallet", "1:s2-small", "--seed", "11"):
+    # (docs/testing.md, run 28). Three wickets a pallet: a held one, one before it and one after
+    with simulator("cell", "--speedup", "5", "--pallet", f"1:{RECIPE}", "--seed", "24"):
         plc, twin = SimulatorControl(HOST, PLC_CONTROL_PORT), SimulatorControl(HOST, TWIN_CONTROL_PORT)
         service = CellService(
             work / "state", work / "daemon.log", env={"NOTIFY_SOCKET": str(work / "notify"), "WATCHDOG_USEC": "1000000"}

@@ -10,6 +10,7 @@ import re
 
 import pytest
 
+from tests.daemon_checks import RECIPE
 from tests.sims import ON_THE_TWIN, run_privately
 
 pytestmark = ON_THE_TWIN
@@ -39,7 +40,7 @@ def test_health_and_status_answer_over_http(run) -> None:
     assert (first["journal_on_reserve"], first["journal_unwritten"]) == (False, 0)
     final = run["final_status"]
     assert final["state"] == "COMPLETE" and final["counters"]["delivered"] >= 1
-    assert final["last_cycle"]["recipe"] == "s2-small" and final["journal_bytes"] > first["journal_bytes"]
+    assert final["last_cycle"]["recipe"] == RECIPE and final["journal_bytes"] > first["journal_bytes"]
 
 
 def test_the_metrics_count_what_the_cell_did_when_they_were_read(run) -> None:

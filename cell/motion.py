@@ -12,6 +12,7 @@ import structlog
 from cell.config import CellConfig
 from drivers.errors import CommandRefused
 from drivers.robot import Robot
+from drivers.ur_kinematics import MODELS, forward, inverse, nearest
 from vision.geometry import (
     Array,
     apply_transform,
@@ -43,6 +44,20 @@ WORKING_SPREAD_RAD = (np.array([1.6, 1.6, 2.6, 1.6]), np.array([1.6, 1.6, 1.6, 1
 JOINT_NAMES = ("shoulder", "elbow", "wrist 1", "wrist 2")
 
 
+def metres(T: Array) -> Array:
+    """A pose in mm as the arm's kinematics take it, in metres."""
+    scaled = np.array(T, dtype=float)
+    scaled[:3, 3] *= 0.001
+    return scaled
+
+
+def millimetres(T: Array) -> Array:
+    """A pose in metres from the arm's kinematics, in mm."""
+    scaled = np.array(T, dtype=float)
+    scaled[:3, 3] *= 1000.0
+    return scaled
+
+
 class Unreachable(Exception):
     """A planned pose the arm cannot reach: the wicket is skipped, not forced."""
 
@@ -53,6 +68,7 @@ class Motion:
         self.robot = robot
         self.T_flange_tcp = np.asarray(config.file.gripper.T_flange_tcp, dtype=float)
         self.T_pallet_base = invert_transform(config.T_base_pallet)
+        self.arm = MODELS[config.file.devices.robot.model]
         # Where the fingers may stand, from narrowest to widest: one spacing at rest, the span of a move
         # while the pitch axis makes it; before the cell knows the type, any type's.
         spacings = [r.type_spacing_mm for r in config.recipes.recipes] or [0.0]
@@ -77,7 +93,25 @@ class Motion:
         (self.transit if self._away() else self.within_pallet)(T_base_flange)
 
     def move_flange(self, T_base_flange: Array) -> None:
-        self.move_joints(self.joints_for(T_base_flange))
+        self.move_joints(self.commanded(T_base_flange, self.joints_for(T_base_flange)))
+
+    def solve(self, T_base_flange: Array, near: list[float]) -> Array | None:
+        """The joints nearest `near` that put the flange at this pose, by UR's published kinematics of the
+        arm, or None: a plan tries hundreds of poses, and each of the controller's answers is a round trip
+        of milliseconds; its calibrated arm differs by about a millimetre, well within the walls' margin."""
+        return nearest(inverse(self.arm, metres(T_base_flange)), np.asarray(near, dtype=float))
+
+    def flange_at(self, joints: Array) -> Array:
+        """The flange's pose (base frame, mm) at these joints, by the published kinematics (as `solve`)."""
+        return millimetres(forward(self.arm, joints))
+
+    def commanded(self, T_base_flange: Array, planned: Array) -> Array:
+        """The joints a joint move is sent to: the controller's own solution near the planned one, so that its
+        calibrated arm ends at the pose itself (the same branch: the plan's checks hold)."""
+        joints = self.robot.inverse_kinematics(T_base_flange, planned.tolist())
+        if joints is None:
+            raise Unreachable("the pose is out of the arm's reach")
+        return joints
 
     def move_joints(self, joints: Array) -> None:
         speeds = self.config.file.speeds
@@ -101,7 +135,7 @@ class Motion:
         solutions = [
             q
             for q in (
-                self.robot.inverse_kinematics(T_base_flange, [base, *WORKING_CONFIGURATION_RAD, current[5] + turn])
+                self.solve(T_base_flange, [base, *WORKING_CONFIGURATION_RAD, current[5] + turn])
                 # half turns either way, and whole ones: near its +-360 deg limit the last wrist must come back
                 for turn in (0.0, np.pi, -np.pi, 2 * np.pi, -2 * np.pi)
                 if abs(current[5] + turn) <= 2 * np.pi
@@ -139,7 +173,7 @@ class Motion:
     def within_pallet(self, T_base_flange: Array) -> None:
         """A joint move between two poses inside the walls. A joint move is a straight line in joint
         space; down between the walls a wrist turning through it can swing the tool into a wall, so the
-        line is checked (the controller's kinematics at points along it) and, when it is not clear,
+        line is checked (the arm's kinematics at points along it) and, when it is not clear,
         the tool goes up to transit height, across there, and straight down."""
         start, joints = self.robot.joints(), self.joints_for(T_base_flange)
         # checked often enough that the tool's far end (the outer finger, or the housing out on the arm)
@@ -147,13 +181,11 @@ class Motion:
         lever_mm = self.finger_span_mm[1] / 2 + PATH_LEVER_MM
         checks = max(PATH_CHECKS, int(np.ceil(float(np.max(np.abs(joints - start))) * lever_mm / PATH_STEP_MM)))
         clear = all(
-            self.off_walls(
-                self.T_pallet_base @ self.robot.forward_kinematics(start + share * (joints - start)) @ self.T_flange_tcp
-            )
+            self.off_walls(self.T_pallet_base @ self.flange_at(start + share * (joints - start)) @ self.T_flange_tcp)
             for share in np.linspace(0.0, 1.0, checks + 2)[1:-1]
         )
         if clear:
-            self.move_joints(joints)
+            self.move_joints(self.commanded(T_base_flange, joints))
             return
         log.info("by_way_of_transit_height")
         goal = self.T_pallet_base @ T_base_flange @ self.T_flange_tcp
@@ -235,11 +267,11 @@ class Motion:
 
     def _followable(self, T_pallet_tcps: list[Array]) -> bool:
         """Whether the joints follow these close tool poses, from where the arm is, without a jump (a flip
-        through a singularity) or a pose out of reach, by the controller's own kinematics."""
+        through a singularity) or a pose out of reach, by the arm's published kinematics (`solve`)."""
         joints = self.robot.joints()
         for T_pallet_tcp in T_pallet_tcps:
             T_base_flange = self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp)
-            following = self.robot.inverse_kinematics(T_base_flange, joints.tolist())
+            following = self.solve(T_base_flange, joints.tolist())
             if following is None or float(np.max(np.abs(following - joints))) > LINE_JOINT_STEP_RAD:
                 return False
             joints = following

@@ -3,6 +3,8 @@ close-up is checked as the controller moves it, and no joint move goes to anothe
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pytest
 
@@ -142,3 +144,43 @@ def test_a_wider_spacing_is_no_cover_for_a_narrower_one_while_the_axis_moves(mot
     assert not motion.off_walls(tilted)
     motion.finger_span_mm = (190.0, 640.0)
     assert not motion.off_walls(tilted)
+
+
+class AskedRobot(ModelRobot):
+    """The controller model, counting the kinematics questions the cell sends it."""
+
+    def __init__(self, controller: Controller) -> None:
+        super().__init__(controller)
+        self.asked: list[str] = []
+
+    def inverse_kinematics(self, T_base_tool: np.ndarray, near: Sequence[float] | None = None) -> np.ndarray | None:
+        self.asked.append("inverse")
+        return super().inverse_kinematics(T_base_tool, near)
+
+    def forward_kinematics(self, joints: Sequence[float]) -> np.ndarray:
+        self.asked.append("forward")
+        return super().forward_kinematics(joints)
+
+
+def test_plans_are_checked_without_asking_the_controller_and_each_joint_move_asks_it_once(motion, monkeypatch) -> None:
+    """Each kinematics question to a UR is a round trip of milliseconds, and a plan asks hundreds: the cell plans
+    with the arm's published kinematics, which give the controller's own answers, and asks the controller
+    only for the joints of a move it sends."""
+    robot = AskedRobot(motion.robot.controller)
+    planning = Motion(motion.config, robot)
+    start = planning.tool_pose()
+    goal = start.copy()
+    goal[:3, 3] += [40.0, -30.0, -50.0]
+    T_base_flange = motion.config.T_base_pallet @ goal @ invert_transform(motion.T_flange_tcp)
+    assert planning.reachable(goal) and planning.line_clear(start, goal)
+    planned = planning.joints_for(T_base_flange)
+    assert robot.asked == []
+    np.testing.assert_allclose(planning.solve(T_base_flange, planned.tolist()), planned, atol=1e-9)
+    controllers = robot.inverse_kinematics(T_base_flange, planned.tolist())
+    np.testing.assert_allclose(controllers, planned, atol=1e-6)  # the controller's answer, on the same branch
+    robot.asked.clear()
+    sent: list[np.ndarray] = []
+    monkeypatch.setattr(planning, "move_joints", sent.append)
+    planning.within_pallet(T_base_flange)
+    assert robot.asked == ["inverse"] and len(sent) == 1
+    np.testing.assert_allclose(robot.forward_kinematics(sent[0].tolist()), T_base_flange, atol=1e-6)

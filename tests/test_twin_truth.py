@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from drivers.plc_interface import CELL_AREA, ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, CellWords, address, words
+from drivers.ur_kinematics import MODELS
 from simulators.cell import commissioning
 from simulators.cell.coupling import Coupling
 from simulators.cell.world import CellLayout, CellWorld
@@ -15,7 +16,6 @@ from simulators.plc.program import LineSettings, PlcProgram
 from simulators.scene.world import generate_pallet
 from simulators.ur.control import DirectURControl
 from simulators.ur.controller import Controller
-from simulators.ur.kinematics import MODELS
 from simulators.ur.servers import ControllerControl, Faults
 from vision.config import WIDE_CAMERA, load_camera
 from vision.geometry import apply_transform, invert_transform, make_transform

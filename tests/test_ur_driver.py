@@ -26,9 +26,9 @@ from drivers.errors import (
 from drivers.gripper import GripperSettings, PinGripper
 from drivers.ur import URRobot, URSettings
 from drivers.ur_interface import ScriptCommand
+from drivers.ur_kinematics import MODELS, forward
 from simulators.process import wait_until
 from simulators.ur.controller import EMULATED_COMMANDS
-from simulators.ur.kinematics import MODELS, forward
 from tests.sims import ROOT, ur_simulator
 
 FAST = URSettings(backoff_s=0.1, connect_attempts=3)

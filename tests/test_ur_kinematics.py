@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from simulators.ur.kinematics import MODELS, branch_of, forward, inverse, nearest, solve_branch
+from drivers.ur_kinematics import MODELS, branch_of, forward, inverse, nearest, solve_branch
 
 
 @pytest.mark.parametrize("name", sorted(MODELS))

@@ -66,13 +66,13 @@ def main(argv: list[str], prog: str) -> int:
             "the twin's camera speaks GigE Vision: run it in a private network namespace, "
             "e.g. unshare -n sh -c 'ip link set lo up; wicket-cell sim cell & ...'"
         )
+    from drivers.ur_kinematics import MODELS
     from simulators.cell.commissioning import drawn, ideal
     from simulators.cell.twin import AXIS_PORT, HOST, PLC_PORT, TWIN_CONTROL_PORT, CellTwin
     from simulators.cell.world import CellWorld
     from simulators.process import simulator
     from simulators.scene.world import generate_pallet
     from simulators.ur.control import URControl
-    from simulators.ur.kinematics import MODELS
 
     recipes, layers = pallet_spec(args.pallet, list(load_recipes(SHIPPED_RECIPES).recipes), args.layers)
     args.layers = layers

@@ -21,6 +21,7 @@ import numpy as np
 
 from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR
 from drivers.ur_interface import TOOL_SHIFT
+from drivers.ur_kinematics import ArmModel, forward, link_frames
 from simulators.cell.commissioning import Commissioning
 from simulators.cell.pushes import PinPushes, PinResponse
 from simulators.cell.world import CellWorld
@@ -28,7 +29,6 @@ from simulators.control import SimulatorControl
 from simulators.plc.program import PlcProgram
 from simulators.scene.world import Chessboard, Pallet, Sticker, generate_pallet
 from simulators.ur.fingers import Fingers
-from simulators.ur.kinematics import ArmModel, forward, link_frames
 from vision.geometry import invert_transform, make_transform
 from vision.recipes import Recipe
 

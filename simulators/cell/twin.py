@@ -9,6 +9,7 @@ import threading
 
 import numpy as np
 
+from drivers.ur_kinematics import ArmModel
 from simulators.axis.drive import TRAVEL_MM, Drive
 from simulators.axis.server import AxisSimulator, wall_clock
 from simulators.cell.commissioning import Commissioning
@@ -20,7 +21,6 @@ from simulators.plc.server import PlcSimulator
 from simulators.scene.lenses import FIRST_DISTANCE_MM, WIDE_OPTICS
 from simulators.scene.views import quadrant_views
 from simulators.ur.control import URControl
-from simulators.ur.kinematics import ArmModel
 from vision.camera import CameraModel
 from vision.recipes import Recipe
 

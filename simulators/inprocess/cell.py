@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from cell.config import CellConfig
 from cell.devices import Devices, axis_of, plc_of
+from drivers.ur_kinematics import MODELS
 from simulators.axis.drive import TRAVEL_MM, Drive
 from simulators.axis.inprocess import DriveClient
 from simulators.cell.commissioning import drawn, ideal
@@ -25,7 +26,6 @@ from simulators.scene.lenses import WIDE_OPTICS
 from simulators.scene.world import generate_pallet
 from simulators.ur.control import DirectURControl
 from simulators.ur.controller import Controller
-from simulators.ur.kinematics import MODELS
 from simulators.ur.servers import ControllerControl, Faults
 from vision.config import WIDE_CAMERA, load_camera
 from vision.recipes import Recipe

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
+from drivers.ur_kinematics import MODELS
 from simulators.lifecycle import serve_until_terminated
 from simulators.ur.controller import Controller
-from simulators.ur.kinematics import MODELS
 from simulators.ur.servers import CONTROL_PORT, Simulator
 
 

@@ -30,9 +30,7 @@ from drivers.ur_interface import (
     SafetyMode,
     ScriptCommand,
 )
-from simulators.events import EventLog
-from simulators.ur.fingers import Fingers
-from simulators.ur.kinematics import (
+from drivers.ur_kinematics import (
     JOINT_LIMIT_RAD,
     MODELS,
     ArmModel,
@@ -42,6 +40,8 @@ from simulators.ur.kinematics import (
     nearest,
     solve_branch,
 )
+from simulators.events import EventLog
+from simulators.ur.fingers import Fingers
 from simulators.ur.motion import Braking, JointMove, LinearMove
 from simulators.ur.rtde_types import REGISTER_COUNT, TYPES, register
 from vision.geometry import Array, invert_transform, pose_transform, transform_pose

@@ -1,4 +1,5 @@
-"""Forward and analytic inverse kinematics of the UR e-Series arms, from UR's published DH parameters.
+"""Forward and analytic inverse kinematics of the UR e-Series arms, from UR's published DH parameters: the
+UR simulator's arm, and the cell's own check of a path before it asks the controller to move it.
 
 Standard DH: T_i = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i). Poses are of the flange (no TCP offset) in
 the base frame, metres, as the controller reports them. The inverse is the closed form for the

@@ -152,7 +152,8 @@ class Speeds(_Strict):
 
 
 class Tolerances(_Strict):
-    recenter_mm: float = Field(default=1.0, gt=0)
+    # a close-up is shot again over its pin when the pin stands farther than this from the image centre
+    recenter_mm: float = Field(default=10.0, gt=0)
     steady_timeout_s: float = Field(default=5.0, gt=0)
     line_wait_s: float = Field(default=10.0, gt=0)  # for the conveyor or the pallet, before the cell suspends
 

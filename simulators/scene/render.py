@@ -95,6 +95,45 @@ class Nuisances:
 HARSH = Nuisances().scaled(2.0)
 
 
+@dataclass(frozen=True)
+class Appearance:
+    """The materials of the pins and bags and the light on them; the default is the twin's own look.
+
+    The pin's surfaces reflect `ambient + (1 - ambient) cos i` of their albedo, i the angle of
+    incidence of the lamp's light, plus a glossy head's highlight (Blinn-Phong). The bag's texture
+    is its radiance under the ring light, seen face-on; an off-axis lamp scales it by the same law.
+    """
+
+    head_albedo: float = HEAD_ALBEDO
+    rim_albedo: float = HEAD_ALBEDO * 1.3  # the head's cylindrical rim, turned smoother than its faces
+    head_gloss: float = 0.0  # peak of the head's specular highlight, in units of a white matte surface
+    head_shininess: float = 40.0  # Blinn-Phong exponent: the highlight's narrowness
+    shaft_albedo: float = SHAFT_ALBEDO
+    shaft_ribs: float = 0.0  # depth of the shading of moulded rings along the shaft, 0..1
+    shaft_rib_pitch_mm: float = 1.5
+    shaft_dirt: float = 0.0  # darkening of grime blotches on the shaft, 0..1
+    bag_albedo: float = 0.78
+    print_items: float = 1.0  # how many printed shapes and lines, as a multiple of the twin's
+    lamp: tuple[float, float, float] | None = None  # toward an off-axis lamp, pallet frame; None: the ring light
+    ambient: float = 0.25  # share of the light that comes from everywhere (the hall, reflections)
+
+    def lamp_direction(self) -> Array | None:
+        return None if self.lamp is None else np.asarray(self.lamp, float) / np.linalg.norm(self.lamp)
+
+
+APPEARANCES = {
+    "twin": Appearance(),
+    "matte-rim": Appearance(rim_albedo=HEAD_ALBEDO),
+    "glossy-head": Appearance(rim_albedo=HEAD_ALBEDO, head_gloss=1.2, head_shininess=12.0),
+    "grey-ribbed-shaft": Appearance(shaft_albedo=0.4, shaft_ribs=0.5),
+    "dirty-dark-shaft": Appearance(shaft_albedo=0.22, shaft_dirt=0.6),
+    "dark-bag": Appearance(bag_albedo=0.3, print_items=0.5),
+    "plain-white-bag": Appearance(bag_albedo=0.95, print_items=0.0),
+    "busy-print": Appearance(print_items=10.0),
+    "side-lamp": Appearance(lamp=(0.55, -0.35, 0.76), ambient=0.35, head_gloss=0.5),
+}
+
+
 @dataclass
 class RenderResult:
     image: np.ndarray
@@ -129,20 +168,24 @@ def _marker_texture(dictionary: str, marker_id: int) -> np.ndarray:
     return (sticker.astype(np.float32) / 255.0) * 0.86 + 0.04
 
 
-def _bag_texture(wicket: Wicket, seed: int, nuisances: Nuisances) -> np.ndarray:
-    """Reflectance of a wicket's top bag: wrinkle shading, printed artwork, glossy streaks."""
+def _bag_texture(wicket: Wicket, seed: int, nuisances: Nuisances, appearance: Appearance) -> np.ndarray:
+    """Reflectance of a wicket's top bag: wrinkle shading, printed artwork, glossy streaks.
+
+    The wrinkles' shading and the inks darken in proportion to the film's own albedo; the glossy
+    streaks are the film's surface reflection, the same on any film."""
     rng = np.random.default_rng([seed, wicket.index, 7919])
     w = int(wicket.recipe.wicket.width_mm * TEXTURE_PX_PER_MM)
     h = int(wicket.recipe.wicket.length_mm * TEXTURE_PX_PER_MM)
-    base = np.full((h, w), 0.78, np.float32)
+    base = np.full((h, w), appearance.bag_albedo, np.float32)
+    relative = appearance.bag_albedo / Appearance.bag_albedo
     # Wrinkles: smooth random shading.
     coarse = rng.normal(0.0, 1.0, (max(2, h // 40), max(2, w // 40))).astype(np.float32)
     shading = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_CUBIC)
-    base += 0.05 * nuisances.wrinkles * shading
+    base += 0.05 * relative * nuisances.wrinkles * shading
     # Printed artwork: blocks, discs and lettering in grey levels (mono camera), away from the marker.
-    if nuisances.artwork > 0:
+    if nuisances.artwork > 0 and appearance.print_items > 0:
         ink = np.zeros((h, w), np.uint8)  # 255 = full ink
-        for _ in range(int(rng.integers(3, 9))):
+        for _ in range(round(int(rng.integers(3, 9)) * appearance.print_items)):
             level = int(rng.integers(50, 255))
             x, y = int(rng.integers(0, w)), int(rng.integers(h // 3, h))
             if rng.random() < 0.5:
@@ -151,7 +194,7 @@ def _bag_texture(wicket: Wicket, seed: int, nuisances: Nuisances) -> np.ndarray:
                 )
             else:
                 cv2.circle(ink, (x, y), int(rng.integers(10, 60)), level, -1)
-        for _ in range(int(rng.integers(1, 4))):
+        for _ in range(round(int(rng.integers(1, 4)) * appearance.print_items)):
             org = (int(rng.integers(0, max(1, w - 200))), int(rng.integers(h // 2, h)))
             cv2.putText(
                 ink,
@@ -162,7 +205,7 @@ def _bag_texture(wicket: Wicket, seed: int, nuisances: Nuisances) -> np.ndarray:
                 int(rng.integers(150, 255)),
                 3,
             )
-        base -= nuisances.artwork * 0.6 * ink.astype(np.float32) / 255.0
+        base -= relative * nuisances.artwork * 0.6 * ink.astype(np.float32) / 255.0
     # Glossy reflections: thin bright curved streaks along the wrinkles.
     streaks = np.zeros_like(base)
     count = rng.poisson(4.0 * nuisances.reflections) if nuisances.reflections > 0 else 0
@@ -273,7 +316,9 @@ def _sample(texture: np.ndarray, x_px: np.ndarray, y_px: np.ndarray) -> np.ndarr
     )
 
 
-def _draw_wicket(frame: _Frame, wicket: Wicket, seed: int, nuisances: Nuisances, cache: dict) -> None:
+def _draw_wicket(
+    frame: _Frame, wicket: Wicket, seed: int, nuisances: Nuisances, appearance: Appearance, cache: dict
+) -> None:
     box = frame.bbox(wicket.footprint)
     if box is None:
         return
@@ -283,9 +328,9 @@ def _draw_wicket(frame: _Frame, wicket: Wicket, seed: int, nuisances: Nuisances,
     inside = (x >= x0) & (x <= corners[2, 0]) & (y >= y0) & (y <= corners[2, 1])
     if not inside.any():
         return
-    key = (seed, wicket.index, nuisances)
+    key = (seed, wicket.index, nuisances, appearance)
     if key not in cache:
-        cache[key] = _bag_texture(wicket, seed, nuisances)
+        cache[key] = _bag_texture(wicket, seed, nuisances, appearance)
     texture = cache[key]
     # Texture rows run along +y of the marker frame; the marker frame's y is "up" in the print, so flip.
     tex = _sample(texture, (x - x0) * TEXTURE_PX_PER_MM, (corners[2, 1] - y) * TEXTURE_PX_PER_MM)
@@ -294,6 +339,10 @@ def _draw_wicket(frame: _Frame, wicket: Wicket, seed: int, nuisances: Nuisances,
         x, y, wicket.recipe.marker.dictionary, wicket.recipe.marker.id, wicket.recipe.marker.size_mm
     )
     tex = np.where(on_sticker, printed, tex)
+    lamp = appearance.lamp_direction()
+    if lamp is not None:
+        cos_lamp = max(float(wicket.T_pallet_marker[:3, 2] @ lamp), 0.0)
+        tex = tex * (appearance.ambient + (1 - appearance.ambient) * cos_lamp)
     frame.paint(*box, np.where(inside, t, np.inf), tex.astype(np.float32))
 
 
@@ -368,17 +417,73 @@ def _draw_board(frame: _Frame, laid: LaidBoard) -> None:
     frame.paint(*box, np.where(on_board, t, np.inf), albedo.astype(np.float32))
 
 
-def _intersect_pin(o: np.ndarray, d: np.ndarray, pin: Pin) -> tuple[np.ndarray, np.ndarray]:
-    """Distance along the rays to a pin (inf for a miss) and the radiance there (ring light at the camera).
+@lru_cache(maxsize=1)
+def _grime() -> np.ndarray:
+    """Blotches of grime, 0..1, over the shaft's surface unrolled: 64 columns round it, a row per 0.5 mm."""
+    rng = np.random.default_rng(6151)
+    coarse = rng.normal(0.0, 1.0, (32, 8)).astype(np.float32)
+    smooth = cv2.resize(coarse, (64, 256), interpolation=cv2.INTER_CUBIC)
+    blotches = np.clip(smooth - 0.3, 0.0, 1.0)
+    blotches.flags.writeable = False
+    return blotches
+
+
+def _shaft_albedo(appearance: Appearance, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray | float:
+    """The shaft's albedo at points on it (pin frame, mm): the grooves between moulded rings shade
+    darker, grime darkens in blotches."""
+    if appearance.shaft_ribs == 0 and appearance.shaft_dirt == 0:
+        return appearance.shaft_albedo
+    ribs = 0.5 * (1.0 - np.cos(2 * math.pi * z / appearance.shaft_rib_pitch_mm))
+    grime = _grime()
+    column = ((np.arctan2(y, x) + math.pi) / (2 * math.pi) * grime.shape[1]).astype(int) % grime.shape[1]
+    row = (np.abs(z) * 2).astype(int) % grime.shape[0]
+    return (
+        appearance.shaft_albedo
+        * (1.0 - appearance.shaft_ribs * ribs)
+        * (1.0 - appearance.shaft_dirt * grime[row, column])
+    )
+
+
+def _intersect_pin(
+    o: np.ndarray, d: np.ndarray, pin: Pin, appearance: Appearance, lamp: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Distance along the rays to a pin (inf for a miss) and the radiance there.
 
     `o` is the ray origin (3,) and `d` the unit directions (..., 3), both in the pin's frame:
-    origin at the top centre, z along the axis.
+    origin at the top centre, z along the axis; `lamp` points toward the lamp in that frame, None
+    for the ring light at the camera.
     """
     r = pin.top_diameter_mm / 2
     rs = pin.shaft_diameter_mm / 2
     th = pin.head_thickness_mm
     best = np.full(d.shape[:-1], np.inf, np.float32)
     shade = np.zeros(d.shape[:-1], np.float32)
+    ambient = appearance.ambient
+
+    def lit(
+        hit: np.ndarray,
+        nx: np.ndarray | float,
+        ny: np.ndarray | float,
+        nz: np.ndarray | float,
+        albedo: np.ndarray | float,
+        glossy: bool,
+    ) -> None:
+        """The radiance of one surface's hits, from its outward normal there."""
+        dx, dy, dz = d[..., 0][hit], d[..., 1][hit], d[..., 2][hit]
+        facing = nx * dx + ny * dy + nz * dz  # negative where the outward side faces the camera
+        if lamp is None:
+            incidence = np.abs(facing)
+            alignment = incidence  # the highlight's half vector is the viewing ray
+        else:
+            side = np.where(facing > 0, -1.0, 1.0)  # the side the camera sees
+            incidence = np.maximum(side * (nx * lamp[0] + ny * lamp[1] + nz * lamp[2]), 0.0)
+            hx, hy, hz = lamp[0] - dx, lamp[1] - dy, lamp[2] - dz
+            alignment = np.maximum(side * (nx * hx + ny * hy + nz * hz), 0.0) / np.sqrt(hx * hx + hy * hy + hz * hz)
+            alignment = np.where(incidence > 0, alignment, 0.0)
+        value = albedo * (ambient + (1 - ambient) * incidence)
+        if glossy and appearance.head_gloss > 0:
+            value = value + appearance.head_gloss * alignment**appearance.head_shininess
+        shade[hit] = value
 
     def disk(z_plane: float, r_in: float, r_out: float, normal_z: float, albedo: float) -> None:
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -388,9 +493,9 @@ def _intersect_pin(o: np.ndarray, d: np.ndarray, pin: Pin) -> tuple[np.ndarray, 
         rho2 = px * px + py * py
         hit = (t > 0) & (rho2 <= r_out * r_out) & (rho2 >= r_in * r_in) & (t < best)
         best[hit] = t[hit]
-        shade[hit] = albedo * (0.25 + 0.75 * np.abs(d[..., 2][hit] * normal_z))
+        lit(hit, 0.0, 0.0, normal_z, albedo, glossy=True)
 
-    def tube(radius: float, z_lo: float, z_hi: float, albedo: float) -> None:
+    def tube(radius: float, z_lo: float, z_hi: float, shaft: bool) -> None:
         a = d[..., 0] ** 2 + d[..., 1] ** 2
         b = 2 * (o[0] * d[..., 0] + o[1] * d[..., 1])
         c = o[0] ** 2 + o[1] ** 2 - radius * radius
@@ -406,14 +511,14 @@ def _intersect_pin(o: np.ndarray, d: np.ndarray, pin: Pin) -> tuple[np.ndarray, 
                 continue
             nx = (o[0] + t * d[..., 0]) / radius
             ny = (o[1] + t * d[..., 1]) / radius
-            cosine = np.abs(nx * d[..., 0] + ny * d[..., 1])
             best[hit] = t[hit]
-            shade[hit] = albedo * (0.25 + 0.75 * cosine[hit])
+            albedo = _shaft_albedo(appearance, nx[hit], ny[hit], z[hit]) if shaft else appearance.rim_albedo
+            lit(hit, nx[hit], ny[hit], 0.0, albedo, glossy=not shaft)
 
-    disk(0.0, 0.0, r, 1.0, HEAD_ALBEDO)  # upper face of the head
-    tube(r, -th, 0.0, HEAD_ALBEDO * 1.3)  # rim of the head
-    disk(-th, rs, r, -1.0, HEAD_ALBEDO)  # lower face of the head
-    tube(rs, -th - pin.shaft_length_mm, -th, SHAFT_ALBEDO)  # the white shaft
+    disk(0.0, 0.0, r, 1.0, appearance.head_albedo)  # upper face of the head
+    tube(r, -th, 0.0, shaft=False)  # rim of the head
+    disk(-th, rs, r, -1.0, appearance.head_albedo)  # lower face of the head
+    tube(rs, -th - pin.shaft_length_mm, -th, shaft=True)  # the shaft
     return best, shade
 
 
@@ -443,7 +548,7 @@ def _nearest_possible_mm(frame: _Frame, pin: Pin) -> float:
     return float(np.linalg.norm(center - frame.origin)) - radius_mm
 
 
-def _draw_pin(frame: _Frame, pin: Pin) -> None:
+def _draw_pin(frame: _Frame, pin: Pin, appearance: Appearance) -> None:
     box = frame.bbox(_pin_outline(pin), margin=3)
     if box is None:
         return
@@ -465,7 +570,8 @@ def _draw_pin(frame: _Frame, pin: Pin) -> None:
     T_local = invert_transform(_pin_frame(pin)).astype(np.float32)
     d = rays @ T_local[:3, :3].T
     o = T_local[:3, :3] @ frame.origin + T_local[:3, 3]
-    t, shade = _intersect_pin(o, d, pin)
+    lamp = appearance.lamp_direction()
+    t, shade = _intersect_pin(o, d, pin, appearance, None if lamp is None else T_local[:3, :3] @ lamp)
     # Depth test per sample against the surface behind (per pixel), then average the samples.
     background_depth = np.repeat(np.repeat(frame.depth[rows, cols], ss, axis=0), ss, axis=1)
     background = np.repeat(np.repeat(frame.radiance[rows, cols], ss, axis=0), ss, axis=1)
@@ -607,10 +713,17 @@ def scene_truth(pallet: Pallet, camera: CameraModel, T_pallet_camera: Array) -> 
 class Renderer:
     """Renders views of pallets; keeps the bag textures of the pallets it has seen."""
 
-    def __init__(self, camera: CameraModel, optics: Optics | None = None, nuisances: Nuisances | None = None) -> None:
+    def __init__(
+        self,
+        camera: CameraModel,
+        optics: Optics | None = None,
+        nuisances: Nuisances | None = None,
+        appearance: Appearance | None = None,
+    ) -> None:
         self.camera = camera
         self.optics = optics or Optics()
         self.nuisances = nuisances or Nuisances()
+        self.appearance = appearance or Appearance()
         self._textures: dict = {}
 
     def render(
@@ -633,10 +746,10 @@ class Renderer:
             _draw_board(frame, board)
         camera_position = frame.origin.astype(float)
         for wicket in sorted(pallet.wickets, key=lambda w: w.layer):
-            _draw_wicket(frame, wicket, pallet.seed, self.nuisances, self._textures)
+            _draw_wicket(frame, wicket, pallet.seed, self.nuisances, self.appearance, self._textures)
         pins = [pin for wicket in pallet.wickets for pin in wicket.pins] + list(extra_pins)
         for pin in sorted(pins, key=lambda p: -np.linalg.norm(p.top_center - camera_position)):
-            _draw_pin(frame, pin)
+            _draw_pin(frame, pin, self.appearance)
         radiance = _apply_optics(frame, self.optics)
         if self.nuisances.shadow > 0:
             radiance *= _shadow(frame, self.nuisances.shadow, seed)

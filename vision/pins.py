@@ -45,10 +45,14 @@ MIN_DARK_FRACTION = 0.9  # of a candidate head's region
 # of measure-pin); below what heads merged with dark print or partly hidden fit to.
 MAX_OUTLINE_RMS_PX = 0.6
 MIN_OUTLINE_SUPPORT = 0.7  # share of the fitted outline along which an edge lies within 1 px
-BLOB_THRESHOLD = 0.3  # from the darkest grey (heads) toward the bag's: printed artwork stays above it
+# From the heads' grey toward the bag's: printed artwork stays above the first; the second parts a
+# head from a shaft nearly as dark (a black or grimy shaft merges with the head at the first).
+BLOB_THRESHOLDS = (0.3, 0.15)
+STEEPEST_HEAD_SHARE = 0.25  # of its disc that a head's outline covers at 80 deg: cos 80 + (t / D) sin 80
+MIN_SOLIDITY = 0.6  # of a candidate's dark region within its convex hull
 HIDING_AREA_HEADS = 6.0  # dark regions up to this many of the largest heads can hide one
 MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are searched in
-LEVEL_SAMPLES = 12_000  # pixels sampled for the image's dark and bag grey levels
+LEVEL_SAMPLES = 12_000  # pixels sampled for the bag's grey level
 BAG_PERCENTILE = 95.0
 DECISIVE_EVIDENCE = 20.0  # chi-square units; below it the circle-pose solutions are averaged
 EDGE_SEARCH_PX = 3.0  # along the fitted outline's normals
@@ -88,13 +92,6 @@ class Blob:
     ellipse: Ellipse
 
 
-def contrast_converted(image: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """The image with every grey level above the bag's median clipped to it; and the dark and bag levels."""
-    values = image.ravel()[:: max(image.size // LEVEL_SAMPLES, 1)]
-    dark, bag = (float(v) for v in np.percentile(values, [0.5, 50.0]))
-    return np.minimum(image, np.uint8(bag)), dark, bag
-
-
 def _dark_fraction(binary: np.ndarray, contour: np.ndarray) -> float:
     """The share of the region inside an outer contour that is dark itself."""
     x, y, w, h = cv2.boundingRect(contour)
@@ -102,6 +99,14 @@ def _dark_fraction(binary: np.ndarray, contour: np.ndarray) -> float:
     cv2.drawContours(inside, [contour - [x, y]], -1, 1, thickness=-1)
     filled = int(np.count_nonzero(inside))
     return int(np.count_nonzero(binary[y : y + h, x : x + w] & inside)) / max(filled, 1)
+
+
+def _dark_level(small: np.ndarray, diameter_px: float, scale: int) -> float:
+    """The grey level of the darkest patch as large as a quarter of the smallest head could show
+    (on the reduced image): the heads' own level wherever one is in view, however little of the
+    image it covers."""
+    patch = max(int(0.25 * STEEPEST_HEAD_SHARE * math.pi * diameter_px**2 / 4 / scale**2), 4)
+    return float(np.partition(small.ravel(), patch)[patch])
 
 
 def find_candidates(image: np.ndarray, diameter_px: tuple[float, float]) -> tuple[list[Blob], list[Array]]:
@@ -117,11 +122,28 @@ def find_candidates(image: np.ndarray, diameter_px: tuple[float, float]) -> tupl
         if scale > 1
         else image
     )
-    clipped, dark, bag = contrast_converted(small)
+    bag = float(np.median(small.ravel()[:: max(small.size // LEVEL_SAMPLES, 1)]))
+    dark = _dark_level(small, diameter_px[0], scale)
     if bag - dark < 25:
         return [], []
-    threshold = dark + BLOB_THRESHOLD * (bag - dark)
-    binary = cv2.morphologyEx((clipped < threshold).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    clipped = np.minimum(small, np.uint8(bag))
+    blobs: list[Blob] = []
+    others: list[Array] = []
+    for level, share in enumerate(BLOB_THRESHOLDS):
+        binary = cv2.morphologyEx(
+            (clipped < dark + share * (bag - dark)).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)
+        )
+        found, dark_regions = _dark_regions(binary, diameter_px, scale)
+        blobs += [b for b in found if not any(_same_blob(b, kept) for kept in blobs)]
+        if level == 0:
+            others = dark_regions
+    # A region that holds a blob found at another threshold is that blob's (measured, or else a hiding place).
+    others = [o for o in others if not any(_encloses(o, b.ellipse.center) for b in blobs)]
+    return blobs, others
+
+
+def _dark_regions(binary: np.ndarray, diameter_px: tuple[float, float], scale: int) -> tuple[list[Blob], list[Array]]:
+    """The head-like blobs of one binary image, and its other dark regions of about a head's size."""
     contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     blobs, others = [], []
     lo, hi = diameter_px
@@ -129,31 +151,48 @@ def find_candidates(image: np.ndarray, diameter_px: tuple[float, float]) -> tupl
         if len(contour) < 8:
             continue
         area = cv2.contourArea(contour) * scale * scale
+        points = (contour.reshape(-1, 2).astype(float) + 0.5) * scale - 0.5
         if not (0.08 * math.pi * lo * lo / 4 <= area <= 1.3 * math.pi * hi * hi / 4):
             if 0.3 * math.pi * lo * lo / 4 <= area <= HIDING_AREA_HEADS * math.pi * hi * hi / 4:
-                others.append((contour.reshape(-1, 2).astype(float) + 0.5) * scale - 0.5)
+                others.append(points)
             continue
-        points = (contour.reshape(-1, 2).astype(np.float32) + 0.5) * scale - 0.5
-        ellipse = fit_ellipse(points)
-        if _is_head_blob(binary, contour, ellipse, area, diameter_px, scale):
-            blobs.append(Blob(ellipse))
+        ellipse = _head_ellipse(binary, contour, area, diameter_px, scale)
+        if ellipse is None:
+            others.append(points)
         else:
-            others.append(points.astype(float))
+            blobs.append(Blob(ellipse))
     return blobs, others
 
 
-def _is_head_blob(
-    binary: np.ndarray, contour: np.ndarray, ellipse: Ellipse, area: float, diameter_px: tuple[float, float], scale: int
-) -> bool:
-    hull_area = cv2.contourArea(cv2.convexHull(contour)) * scale * scale
-    if hull_area <= 0 or area / hull_area < 0.85:
-        return False
+def _head_ellipse(
+    binary: np.ndarray, contour: np.ndarray, area: float, diameter_px: tuple[float, float], scale: int
+) -> Ellipse | None:
+    """The ellipse of a dark region's convex hull where the region can be a head, else None.
+
+    The hull, not the region: a highlight on a glossy rim, or a rim lighter than the faces, bites
+    into the dark region from its outline, never into the head's silhouette."""
+    hull = cv2.convexHull(contour)
+    hull_area = cv2.contourArea(hull) * scale * scale
+    if hull_area <= 0 or area / hull_area < MIN_SOLIDITY or len(hull) < 5:
+        return None
+    ellipse = fit_ellipse((hull.reshape(-1, 2).astype(np.float32) + 0.5) * scale - 0.5)
     major, minor = ellipse.axes
     if not (diameter_px[0] <= major <= diameter_px[1]) or minor < 0.12 * major:
-        return False
-    if abs(math.pi * major * minor / 4 - area) > 0.25 * area:
-        return False  # not elliptical (two blobs merged, a blob cut by the image edge)
-    return _dark_fraction(binary, contour) >= MIN_DARK_FRACTION  # light inside: a marker's pattern, printed artwork
+        return None
+    if abs(math.pi * major * minor / 4 - hull_area) > 0.2 * hull_area:
+        return None  # not elliptical (two blobs merged, a head and a dark shaft, a blob cut by the image edge)
+    # Light inside: a marker's pattern, printed artwork.
+    return ellipse if _dark_fraction(binary, contour) >= MIN_DARK_FRACTION else None
+
+
+def _same_blob(a: Blob, b: Blob) -> bool:
+    """Two thresholds' blobs of one head: centres and major axes within a tenth of its size."""
+    shift = math.dist(a.ellipse.center, b.ellipse.center)
+    return shift < 0.1 * b.ellipse.axes[0] and abs(a.ellipse.axes[0] - b.ellipse.axes[0]) < 0.1 * b.ellipse.axes[0]
+
+
+def _encloses(outline: Array, point: tuple[float, float]) -> bool:
+    return cv2.pointPolygonTest(outline.astype(np.float32).reshape(-1, 1, 2), point, False) >= 0
 
 
 def find_blobs(image: np.ndarray, diameter_px: tuple[float, float]) -> list[Blob]:

@@ -9,6 +9,8 @@ such (and left out of the spreads); one with no pin found is lost. The renderer'
 true one, off the camera file the vision measures with by the commissioning errors drawn from the
 seed (simulators/cell/commissioning.py); `--ideal` renders with the file itself.
 The thesis' own scaling model runs on the same images for comparison.
+`--variants` runs the steep pins (50-80 deg) instead, once per renderer appearance
+(simulators/scene/render.py: APPEARANCES): the same scenes in another look each time.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
 from simulators.bench.tables import markdown, mm
 from simulators.cell.commissioning import drawn
 from simulators.scene.lenses import CLOSE_OPTICS, FIRST_DISTANCE_MM, SECOND_DISTANCE_MM, WIDE_OPTICS
-from simulators.scene.render import HARSH, Nuisances, Renderer
+from simulators.scene.render import APPEARANCES, HARSH, Nuisances, Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet
 from vision.camera import CameraModel
@@ -34,6 +36,7 @@ from vision.stats import error_summary
 from vision.wickets import find_wickets
 
 THETAS_DEG = (0.0, 10.0, 28.0, 45.0, 67.0, 80.0)
+STEEP_THETAS_DEG = (50.0, 60.0, 70.0, 80.0)
 MOTIONS = ("z", "x", "xy", "xyz", "shadow")
 MOTION_TILT_DEG = 28.0
 SEED_BASE = 900_000  # kept out of the tests' seeds (tests/test_bench_seeds.py)
@@ -201,15 +204,56 @@ def second_distance_motions(samples: int, nuisances: Nuisances, seed0: int, idea
     }
 
 
+def steep_variants(samples: int, nuisances: Nuisances, seed0: int, names: list[str], ideal: bool = False) -> dict:
+    """Per appearance and steep tilt, the test-5 close-ups (the same scenes for every appearance)."""
+    camera = load_camera(CLOSE_CAMERA)
+    recipe = load_recipes(SHIPPED_RECIPES).by_name("s4-medium")
+    results: dict[str, dict] = {}
+    for name in names:
+        renderer = Renderer(true_camera(camera, seed0, ideal), CLOSE_OPTICS, nuisances, APPEARANCES[name])
+        results[name] = {
+            f"{theta:g}": _close_up_errors(
+                camera, recipe, renderer, nuisances, theta, "xyz", samples, seed0 + int(theta) * 1000
+            )
+            for theta in STEEP_THETAS_DEG
+        }
+    return results
+
+
 def _spread(summary: dict | None, axes: str) -> list[str]:
     """4.5 sigma and max for each axis, or dashes where too few pins were measured."""
     return [mm(summary[a][k]) for a in axes for k in ("4.5sigma", "max")] if summary else ["-"] * (2 * len(axes))
+
+
+def _variant_table(data: dict) -> str:
+    header = ["appearance", "theta", "pins", "lost / wrong", "grip 4.5σ x/y/z", "top 4.5σ x/y/z", "theta max (deg)"]
+    rows = []
+    for name, by_theta in data.items():
+        for theta, r in by_theta.items():
+            spreads = (
+                [" / ".join(mm(r[part][a]["4.5sigma"]) for a in "xyz") for part in ("grip", "top")]
+                + [mm(r["theta"]["max"])]
+                if r["top"]
+                else ["-"] * 3
+            )
+            rows.append(
+                [name, theta, f"{r['pins']} of {r['pins'] + r['lost'] + r['wrong']}", f"{r['lost']} / {r['wrong']}"]
+                + spreads
+            )
+    return markdown(header, rows)
 
 
 def tables(report: dict) -> str:
     parts = []
     for setting, data in report.items():
         parts.append(f"### {setting.capitalize()} nuisances\n")
+        if "steep_variants" in data:
+            parts.append(
+                "Second capture distance, steep pins in every renderer appearance: 300 +- 20 mm, the pin anywhere "
+                "within +-20 mm of the image centre. 4.5 sigma, mm.\n"
+            )
+            parts.append(_variant_table(data["steep_variants"]) + "\n")
+            continue
         parts.append(
             "First capture distance (about 650 mm, 8 mm lens, f/11; camera moved in z +-50, x +-60, y +-40 mm, and "
             "under a shadow band). "
@@ -281,11 +325,18 @@ def tables(report: dict) -> str:
     return "\n".join(parts)
 
 
-def run(samples: int, seed: int, settings: str = "both", ideal: bool = False) -> dict:
-    """The three tests under each chosen nuisance setting."""
+def run(
+    samples: int, seed: int, settings: str = "both", ideal: bool = False, variants: list[str] | None = None
+) -> dict:
+    """The three tests under each chosen nuisance setting; or, given appearances, the steep pins in each."""
     chosen = {"nominal": Nuisances(), "harsh": HARSH}
     if settings != "both":
         chosen = {settings: chosen[settings]}
+    if variants:
+        return {
+            name: {"steep_variants": steep_variants(samples, nuisances, seed + 70_000, variants, ideal)}
+            for name, nuisances in chosen.items()
+        }
     return {
         name: {
             "first_distance": first_distance(samples, nuisances, seed, ideal),
@@ -296,6 +347,14 @@ def run(samples: int, seed: int, settings: str = "both", ideal: bool = False) ->
     }
 
 
+def _appearances(text: str) -> list[str]:
+    names = list(APPEARANCES) if text == "all" else text.split(",")
+    unknown = [n for n in names if n not in APPEARANCES]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"no renderer appearance {', '.join(unknown)}")
+    return names
+
+
 def main(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=30, help="scenes per row of the tables (default 30)")
@@ -304,8 +363,13 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument(
         "--ideal", action="store_true", help="render with the camera file itself (no calibration error)"
     )
+    parser.add_argument(
+        "--variants",
+        type=_appearances,
+        help=f"steep pins only, in these renderer appearances: 'all' or names from {', '.join(APPEARANCES)}",
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
-    report = run(args.samples, args.seed, args.settings, args.ideal)
+    report = run(args.samples, args.seed, args.settings, args.ideal, args.variants)
     print(json.dumps(report, indent=1) if args.json else tables(report))
     return 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import replace
 
@@ -9,7 +10,8 @@ import numpy as np
 import pytest
 
 from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
-from simulators.scene.lenses import FIRST_DISTANCE_MM
+from simulators.scene.lenses import CLOSE_OPTICS, FIRST_DISTANCE_MM
+from simulators.scene.render import APPEARANCES, Appearance, Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet, make_pin
 from vision.errors import VisionError
@@ -58,6 +60,56 @@ def test_close_up_measurement_matches_truth(close_renderer, close_camera, book, 
     assert abs(best.theta_deg - truth["theta_deg"]) < 1.0
     assert np.allclose(best.ellipse_px.center, truth["ellipse_px"]["center"], atol=0.5)
     assert abs(best.ellipse_px.axes[0] - truth["ellipse_px"]["axes"][0]) < 1.0
+
+
+# SHA-1 of the close-up below, rendered before the renderer had appearances (numpy 2.4, OpenCV 5.1: another
+# version of either may round differently, and then the digest is to be taken anew from the commit before).
+TWIN_LOOK_SHA1 = "543e2efcab4f91a70fd585741bce585e7b13ae2d"
+
+
+def test_the_default_appearance_renders_the_twins_look_as_before(close_renderer, book) -> None:
+    """Every figure of docs/benchmarks.md was measured on this look: the appearances leave it alone."""
+    pallet = with_pin_tilt(generate_pallet([book.by_name("s4-medium")], seed=11, layers=1), 0, +1, 70.0, 1.3)
+    view = view_over(pallet.wickets[0].pins[0].top_center, 300.0, (5.0, -3.0, 0.0))
+    assert close_renderer.appearance == Appearance() == APPEARANCES["twin"]
+    image = close_renderer.render(pallet, view, seed=2).image
+    assert hashlib.sha1(image.tobytes()).hexdigest() == TWIN_LOOK_SHA1
+
+
+def test_every_appearance_changes_what_it_names(close_camera, close_renderer, book) -> None:
+    """Each appearance other than the twin's alters the pin or the bag, and only its own seeded way."""
+    pallet = with_pin_tilt(generate_pallet([book.by_name("s4-medium")], seed=14, layers=1), 0, +1, 75.0, 2.0)
+    view = view_over(pallet.wickets[0].pins[0].top_center, 300.0)
+    twin = close_renderer.render(pallet, view, seed=1).image
+    for name, appearance in APPEARANCES.items():
+        renderer = Renderer(close_camera, CLOSE_OPTICS, appearance=appearance)
+        image = renderer.render(pallet, view, seed=1).image
+        assert np.array_equal(image, renderer.render(pallet, view, seed=1).image), name
+        assert np.array_equal(image, twin) == (name == "twin"), name
+
+
+STEEP_TILTS_DEG = (50.0, 60.0, 70.0, 80.0)
+
+
+@pytest.mark.parametrize("appearance", list(APPEARANCES))
+@pytest.mark.parametrize("tilt_deg", STEEP_TILTS_DEG)
+def test_a_steep_pin_is_measured_in_every_appearance(close_camera, book, appearance, tilt_deg) -> None:
+    """Pins at 50-80 deg in other looks than the twin's (rim, shaft, bag and lamp): found, and where they are."""
+    recipe = book.by_name("s4-medium")
+    pallet = with_pin_tilt(
+        generate_pallet([recipe], seed=16, layers=1), 0, +1, tilt_deg, azimuth_rad=0.3 + tilt_deg / 17
+    )
+    pin = pallet.wickets[0].pins[0]
+    offset = (12.0 * math.cos(tilt_deg), 12.0 * math.sin(tilt_deg), 0.0)
+    renderer = Renderer(close_camera, CLOSE_OPTICS, appearance=APPEARANCES[appearance])
+    result = renderer.render(pallet, view_over(pin.top_center, 310.0, offset), seed=4)
+    truth = result.truth["wickets"][0]["pins"][0]
+    measured = measure_pins(result.image, close_camera, recipe.pin)
+    assert measured, "the steep pin was refused"
+    best = measured[0]
+    assert np.linalg.norm(best.top_center_mm - truth["top_center_mm"]) < 0.5
+    assert np.linalg.norm(best.grip_point_mm - truth["grip_point_mm"]) < 0.7
+    assert abs(best.theta_deg - truth["theta_deg"]) < 1.0
 
 
 @pytest.mark.parametrize(("tilt_deg", "offset"), [(0.0, (15.0, -12.0)), (3.0, (-18.0, 10.0)), (6.0, (5.0, 17.0))])

@@ -179,7 +179,8 @@ def _head_ellipse(
     major, minor = ellipse.axes
     if not (diameter_px[0] <= major <= diameter_px[1]) or minor < 0.12 * major:
         return None
-    if abs(math.pi * major * minor / 4 - hull_area) > 0.2 * hull_area:
+    ellipse_area = math.pi * major * minor / 4
+    if abs(ellipse_area - hull_area) > 0.25 * ellipse_area:
         return None  # not elliptical (two blobs merged, a head and a dark shaft, a blob cut by the image edge)
     # Light inside: a marker's pattern, printed artwork.
     return ellipse if _dark_fraction(binary, contour) >= MIN_DARK_FRACTION else None

@@ -334,7 +334,7 @@ def run(
         chosen = {settings: chosen[settings]}
     if variants:
         return {
-            name: {"steep_variants": steep_variants(samples, nuisances, seed + 70_000, variants, ideal)}
+            name: {"steep_variants": steep_variants(samples, nuisances, seed + 100_000, variants, ideal)}
             for name, nuisances in chosen.items()
         }
     return {

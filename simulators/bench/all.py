@@ -168,6 +168,25 @@ SECTIONS = (  # what the issue's verdicts rest on first: a run cut short keeps t
             ["bench", "faults", "--faults", "plc_silent", "--phases", "approach", "--kills", "0", "--pallets", "0"],
         ),
     ),
+    Section(
+        "accuracy-looks",
+        "Steep pins in every renderer appearance",
+        f"wicket-cell bench accuracy --samples {ACCURACY_SAMPLES} --settings nominal --ideal --variants all",
+        _printed_section(
+            [
+                "bench",
+                "accuracy",
+                "--samples",
+                str(ACCURACY_SAMPLES),
+                "--settings",
+                "nominal",
+                "--ideal",
+                "--variants",
+                "all",
+            ],
+            ["bench", "accuracy", "--samples", "2", "--settings", "nominal", "--ideal", "--variants", "all"],
+        ),
+    ),
 )
 
 

@@ -49,7 +49,11 @@ MIN_OUTLINE_SUPPORT = 0.7  # share of the fitted outline along which an edge lie
 # head from a shaft nearly as dark (a black or grimy shaft merges with the head at the first).
 BLOB_THRESHOLDS = (0.3, 0.15)
 STEEPEST_HEAD_SHARE = 0.25  # of its disc that a head's outline covers at 80 deg: cos 80 + (t / D) sin 80
+CONSENSUS_SAMPLES = 200
+CONSENSUS_PX = 1.5  # on the reduced image: how near its ellipse a point of a candidate's outline lies
 MIN_SOLIDITY = 0.6  # of a candidate's dark region within its convex hull
+MIN_ON_ELLIPSE = 0.6  # share of a candidate's outline on its ellipse (the rest: a highlight's bite, a shaft)
+FILL_OF_ELLIPSE = (0.5, 1.5)  # a candidate's area over its ellipse's: bitten by a highlight, a shaft stuck on
 HIDING_AREA_HEADS = 6.0  # dark regions up to this many of the largest heads can hide one
 MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are searched in
 LEVEL_SAMPLES = 12_000  # pixels sampled for the bag's grey level
@@ -90,6 +94,7 @@ class Blob:
     """A dark, roughly elliptical region that may be a pin head (raw pixels)."""
 
     ellipse: Ellipse
+    fallback: Ellipse | None = None  # another the region's outline may be a head's by: measured if the first is not
 
 
 def _dark_fraction(binary: np.ndarray, contour: np.ndarray) -> float:
@@ -134,7 +139,7 @@ def find_candidates(image: np.ndarray, diameter_px: tuple[float, float]) -> tupl
             (clipped < dark + share * (bag - dark)).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)
         )
         found, dark_regions = _dark_regions(binary, diameter_px, scale)
-        blobs += [b for b in found if not any(_same_blob(b, kept) for kept in blobs)]
+        blobs += [b for b in found if not any(_same_ellipse(b.ellipse, kept.ellipse) for kept in blobs)]
         if level == 0:
             others = dark_regions
     # A region that holds a blob found at another threshold is that blob's (measured, or else a hiding place).
@@ -156,40 +161,78 @@ def _dark_regions(binary: np.ndarray, diameter_px: tuple[float, float], scale: i
             if 0.3 * math.pi * lo * lo / 4 <= area <= HIDING_AREA_HEADS * math.pi * hi * hi / 4:
                 others.append(points)
             continue
-        ellipse = _head_ellipse(binary, contour, area, diameter_px, scale)
-        if ellipse is None:
-            others.append(points)
+        ellipses = _head_ellipses(binary, contour, area, diameter_px, scale)
+        if ellipses:
+            blobs.append(Blob(ellipses[0], ellipses[1] if len(ellipses) > 1 else None))
         else:
-            blobs.append(Blob(ellipse))
+            others.append(points)
     return blobs, others
 
 
-def _head_ellipse(
+def _head_ellipses(
     binary: np.ndarray, contour: np.ndarray, area: float, diameter_px: tuple[float, float], scale: int
-) -> Ellipse | None:
-    """The ellipse of a dark region's convex hull where the region can be a head, else None.
+) -> list[Ellipse]:
+    """The ellipses a dark region can be a head's outline by, the likelier first; none if it cannot be one.
 
-    The hull, not the region: a highlight on a glossy rim, or a rim lighter than the faces, bites
-    into the dark region from its outline, never into the head's silhouette."""
+    A highlight on a glossy rim, or a rim lighter than the faces, bites into the dark region, and a
+    shaft as dark as the head sticks out of it. The first is the ellipse of the region's convex hull,
+    into which no bite reaches; the other the one that most of the region's outline follows (a
+    shaft's sides and a bite's edge fall off it)."""
+    if _dark_fraction(binary, contour) < MIN_DARK_FRACTION:
+        return []  # light inside: a marker's pattern, printed artwork
+    points = (contour.reshape(-1, 2).astype(float) + 0.5) * scale - 0.5
+    found = []
     hull = cv2.convexHull(contour)
     hull_area = cv2.contourArea(hull) * scale * scale
-    if hull_area <= 0 or area / hull_area < MIN_SOLIDITY or len(hull) < 5:
-        return None
-    ellipse = fit_ellipse((hull.reshape(-1, 2).astype(np.float32) + 0.5) * scale - 0.5)
+    if hull_area > 0 and area / hull_area >= MIN_SOLIDITY and len(hull) >= 5:
+        ellipse = fit_ellipse((hull.reshape(-1, 2).astype(np.float32) + 0.5) * scale - 0.5)
+        if _head_sized(ellipse, diameter_px) and abs(_area(ellipse) - hull_area) <= 0.25 * _area(ellipse):
+            found.append(ellipse)
+    on_ellipse = _consensus(points, CONSENSUS_PX * scale)
+    if np.count_nonzero(on_ellipse) >= max(MIN_ON_ELLIPSE * len(points), 6):
+        try:
+            ellipse = conic_to_ellipse(fit_conic(points[on_ellipse]))
+        except ValueError:
+            return found  # no ellipse at all
+        fill = area / _area(ellipse)
+        if _head_sized(ellipse, diameter_px) and FILL_OF_ELLIPSE[0] <= fill <= FILL_OF_ELLIPSE[1]:
+            found += [ellipse] if not any(_same_ellipse(ellipse, e) for e in found) else []
+    return found
+
+
+def _area(ellipse: Ellipse) -> float:
+    return math.pi * ellipse.axes[0] * ellipse.axes[1] / 4
+
+
+def _head_sized(ellipse: Ellipse, diameter_px: tuple[float, float]) -> bool:
     major, minor = ellipse.axes
-    if not (diameter_px[0] <= major <= diameter_px[1]) or minor < 0.12 * major:
-        return None
-    ellipse_area = math.pi * major * minor / 4
-    if abs(ellipse_area - hull_area) > 0.25 * ellipse_area:
-        return None  # not elliptical (two blobs merged, a head and a dark shaft, a blob cut by the image edge)
-    # Light inside: a marker's pattern, printed artwork.
-    return ellipse if _dark_fraction(binary, contour) >= MIN_DARK_FRACTION else None
+    return diameter_px[0] <= major <= diameter_px[1] and minor >= 0.12 * major
 
 
-def _same_blob(a: Blob, b: Blob) -> bool:
-    """Two thresholds' blobs of one head: centres and major axes within a tenth of its size."""
-    shift = math.dist(a.ellipse.center, b.ellipse.center)
-    return shift < 0.1 * b.ellipse.axes[0] and abs(a.ellipse.axes[0] - b.ellipse.axes[0]) < 0.1 * b.ellipse.axes[0]
+def _consensus(points: Array, tolerance_px: float) -> NDArray[np.bool_]:
+    """The points of the largest share of an outline that one ellipse follows (RANSAC over conics
+    through five of its points, drawn from a fixed seed: the same image, the same candidates)."""
+    mean = points.mean(axis=0)
+    spread = max(float(points.std()), 1e-9)
+    x, y = ((points - mean) / spread).T
+    design = np.column_stack([x * x, x * y, y * y, x, y, np.ones_like(x)])
+    picks = np.random.default_rng(0).integers(0, len(points), (CONSENSUS_SAMPLES, 5))
+    conics = np.linalg.svd(design[picks])[2][:, -1, :]  # the conic through each five (their null space)
+    a, b, c, d, e = (conics[:, i] for i in range(5))
+    values = design @ conics.T
+    gx = 2 * a * x[:, None] + b * y[:, None] + d
+    gy = b * x[:, None] + 2 * c * y[:, None] + e
+    near = np.abs(values) < tolerance_px / spread * np.hypot(gx, gy)
+    near[:, b * b - 4 * a * c >= 0] = False  # not an ellipse
+    return near[:, int(np.argmax(near.sum(axis=0)))]
+
+
+def _same_ellipse(a: Ellipse, b: Ellipse) -> bool:
+    """Two ellipses of one head: centres and axes within a tenth of its size."""
+    size = b.axes[0]
+    return math.dist(a.center, b.center) < 0.1 * size and all(
+        abs(p - q) < 0.1 * size for p, q in zip(a.axes, b.axes, strict=True)
+    )
 
 
 def _encloses(outline: Array, point: tuple[float, float]) -> bool:
@@ -347,15 +390,21 @@ def measure_blob(
     image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSpec = DEFAULT_PIN
 ) -> PinMeasurement | None:
     """Measure one pin from a candidate blob; None when its outline is not a pin head's."""
-    r = int(blob.ellipse.axes[0])
-    u, v = (int(c) for c in blob.ellipse.center)
+    first = _measure_from(image, camera, blob.ellipse, spec)
+    return first if first is not None or blob.fallback is None else _measure_from(image, camera, blob.fallback, spec)
+
+
+def _measure_from(image: np.ndarray, camera: CameraModel, ellipse: Ellipse, spec: PinSpec) -> PinMeasurement | None:
+    """Measure one pin from a coarse ellipse of its head's outline; None when the outline is not a pin head's."""
+    r = int(ellipse.axes[0])
+    u, v = (int(c) for c in ellipse.center)
     # The bright end of the bag's own grey levels around the head: reflections above it are clipped
     # (thesis sec. 3.3.5). Clipping lower, at the bag's median, would flatten the top of the edge
     # profile on a textured bag and pull the edges inward.
     bag_level = float(
         np.percentile(image[max(v - 2 * r, 0) : v + 2 * r : 4, max(u - 2 * r, 0) : u + 2 * r : 4], BAG_PERCENTILE)
     )
-    raw = _subpixel_edges(image, blob.ellipse, bag_level)
+    raw = _subpixel_edges(image, ellipse, bag_level)
     if len(raw) < MIN_EDGE_POINTS:
         return None
     points = camera.undistort_pixels(raw)

@@ -14,9 +14,10 @@ from simulators.scene.lenses import CLOSE_OPTICS, FIRST_DISTANCE_MM
 from simulators.scene.render import APPEARANCES, Appearance, Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet, make_pin
+from vision.conic import Ellipse
 from vision.errors import VisionError
 from vision.images import check_image
-from vision.pins import expected_diameter_px, find_blobs, measure_blob, measure_pins
+from vision.pins import Blob, expected_diameter_px, find_blobs, measure_blob, measure_pins
 from vision.wickets import find_wickets
 
 
@@ -110,6 +111,21 @@ def test_a_steep_pin_is_measured_in_every_appearance(close_camera, book, appeara
     assert np.linalg.norm(best.top_center_mm - truth["top_center_mm"]) < 0.5
     assert np.linalg.norm(best.grip_point_mm - truth["grip_point_mm"]) < 0.7
     assert abs(best.theta_deg - truth["theta_deg"]) < 1.0
+
+
+def test_a_glossy_heads_face_alone_gives_no_wrong_pin(close_camera, book) -> None:
+    """A steep glossy head's rim shines, and its dark face alone is an ellipse too: a smaller head farther
+    away, tilted either way, explains that face's outline alike. Seeded with it, the measurement is
+    refused, or right; never a pin somewhere else."""
+    recipe = book.by_name("s4-medium")
+    pallet = with_pin_tilt(generate_pallet([recipe], seed=100, layers=1), 0, +1, 80.0, azimuth_rad=4.4767)
+    pin = pallet.wickets[0].pins[0]
+    renderer = Renderer(close_camera, CLOSE_OPTICS, appearance=APPEARANCES["glossy-head"])
+    result = renderer.render(pallet, view_over(pin.top_center, 288.66, (-15.65, 18.45, 0.0)), seed=0)
+    truth = result.truth["wickets"][0]["pins"][0]
+    blob = Blob(Ellipse((952.38, 779.49), (174.30, 21.43), 13.14))  # what most of the dark face's outline follows
+    measured = measure_blob(result.image, close_camera, blob, recipe.pin)
+    assert measured is None or np.linalg.norm(measured.top_center_mm - truth["top_center_mm"]) < 0.5
 
 
 @pytest.mark.parametrize(("tilt_deg", "offset"), [(0.0, (15.0, -12.0)), (3.0, (-18.0, 10.0)), (6.0, (5.0, 17.0))])

@@ -59,6 +59,8 @@ MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are sear
 LEVEL_SAMPLES = 12_000  # pixels sampled for the bag's grey level
 BAG_PERCENTILE = 95.0
 DECISIVE_EVIDENCE = 20.0  # chi-square units; below it the circle-pose solutions are averaged
+# ... when they lie within this of each other (both near the viewing ray); farther apart, the pin is refused.
+MAX_AVERAGED_DEG = 30.0
 EDGE_SEARCH_PX = 3.0  # along the fitted outline's normals
 COARSE_SPACING_PX = 2.0  # between the first edges, along the blob's ellipse (the final ones: 1.5 px along the outline)
 SEARCH_ITERATIONS = 12
@@ -439,6 +441,8 @@ def _measure_from(image: np.ndarray, camera: CameraModel, ellipse: Ellipse, spec
         return None  # not a head's outline: a head merged with dark artwork, partly hidden, a dark print
     pose = CirclePose(best.centers[0], best.normals[0])
     if len(finals) > 1 and _evidence(best, finals[1]) < DECISIVE_EVIDENCE:
+        if angle_between_rad(best.normals[0], finals[1].normals[0]) > math.radians(MAX_AVERAGED_DEG):
+            return None  # two poses far apart explain the edges alike: no measurement, not a guess
         # Tilted only slightly from the viewing ray, the lower rim hides (or nearly) inside the upper
         # rim's image, and both solutions explain the outline alike: their mean is the estimate whose
         # error is smallest whichever is true (half the angle between them).

@@ -59,8 +59,9 @@ MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are sear
 LEVEL_SAMPLES = 12_000  # pixels sampled for the bag's grey level
 BAG_PERCENTILE = 95.0
 DECISIVE_EVIDENCE = 20.0  # chi-square units; below it the circle-pose solutions are averaged
-# ... when they lie within this of each other (both near the viewing ray); farther apart, the pin is refused.
-MAX_AVERAGED_DEG = 30.0
+# ... when they lie within this of each other; farther apart (each 60 deg or more from the viewing ray,
+# where the lower rim's sliver decides) the edges are not a head's outline, and the pin is refused.
+MAX_AVERAGED_DEG = 120.0
 EDGE_SEARCH_PX = 3.0  # along the fitted outline's normals
 COARSE_SPACING_PX = 2.0  # between the first edges, along the blob's ellipse (the final ones: 1.5 px along the outline)
 SEARCH_ITERATIONS = 12

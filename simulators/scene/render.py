@@ -4,7 +4,9 @@ Rays are cast through every raw (distorted) pixel, so perspective and lens disto
 Pins are ray-traced with supersampling (their edges carry the accuracy), surfaces and markers are
 texture-mapped. Then the optics: defocus from the thin-lens circle of confusion at each pixel's
 depth (thesis eq. 2.7) combined with diffraction (Airy disk 2.44 lambda N), and the nuisances:
-vignetting, shadows, glossy reflections, printed artwork and sensor noise.
+vignetting, shadows, glossy reflections, printed artwork and sensor noise. The materials of the pins
+and bags and the light on them are an `Appearance`: the twin's own by default, or one of the looks
+of real pins, bags and lamps in `APPEARANCES` (docs/simulator.md).
 """
 
 from __future__ import annotations

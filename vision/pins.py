@@ -16,7 +16,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -53,7 +53,6 @@ CONSENSUS_SAMPLES = 200
 CONSENSUS_PX = 1.5  # on the reduced image: how near its ellipse a point of a candidate's outline lies
 MIN_SOLIDITY = 0.6  # of a candidate's dark region within its convex hull
 MIN_ON_ELLIPSE = 0.6  # share of a candidate's outline on its ellipse (the rest: a highlight's bite, a shaft)
-FILL_OF_ELLIPSE = (0.5, 1.5)  # a candidate's area over its ellipse's: bitten by a highlight, a shaft stuck on
 HIDING_AREA_HEADS = 6.0  # dark regions up to this many of the largest heads can hide one
 MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are searched in
 LEVEL_SAMPLES = 12_000  # pixels sampled for the bag's grey level
@@ -97,7 +96,8 @@ class Blob:
     """A dark, roughly elliptical region that may be a pin head (raw pixels)."""
 
     ellipse: Ellipse
-    fallback: Ellipse | None = None  # another the region's outline may be a head's by: measured if the first is not
+    outline: Array | None = field(default=None, repr=False)  # the dark region's, for a second ellipse
+    outline_tolerance_px: float = 0.0  # how near that ellipse its points lie (the outline's own resolution)
 
 
 def _dark_fraction(binary: np.ndarray, contour: np.ndarray) -> float:
@@ -164,43 +164,44 @@ def _dark_regions(binary: np.ndarray, diameter_px: tuple[float, float], scale: i
             if 0.3 * math.pi * lo * lo / 4 <= area <= HIDING_AREA_HEADS * math.pi * hi * hi / 4:
                 others.append(points)
             continue
-        ellipses = _head_ellipses(binary, contour, area, diameter_px, scale)
-        if ellipses:
-            blobs.append(Blob(ellipses[0], ellipses[1] if len(ellipses) > 1 else None))
-        else:
+        ellipse = _head_ellipse(binary, contour, area, diameter_px, scale)
+        if ellipse is None:
             others.append(points)
+        else:
+            blobs.append(Blob(ellipse, points, CONSENSUS_PX * scale))
     return blobs, others
 
 
-def _head_ellipses(
+def _head_ellipse(
     binary: np.ndarray, contour: np.ndarray, area: float, diameter_px: tuple[float, float], scale: int
-) -> list[Ellipse]:
-    """The ellipses a dark region can be a head's outline by, the likelier first; none if it cannot be one.
+) -> Ellipse | None:
+    """The ellipse of a dark region's convex hull where the region can be a head, else None.
 
-    A highlight on a glossy rim, or a rim lighter than the faces, bites into the dark region, and a
-    shaft as dark as the head sticks out of it. The first is the ellipse of the region's convex hull,
-    into which no bite reaches; the other the one that most of the region's outline follows (a
-    shaft's sides and a bite's edge fall off it)."""
-    if _dark_fraction(binary, contour) < MIN_DARK_FRACTION:
-        return []  # light inside: a marker's pattern, printed artwork
-    points = (contour.reshape(-1, 2).astype(float) + 0.5) * scale - 0.5
-    found = []
+    The hull, not the region: a highlight on a glossy rim, or a rim lighter than the faces, bites
+    into the dark region from its outline, never into the head's silhouette."""
     hull = cv2.convexHull(contour)
     hull_area = cv2.contourArea(hull) * scale * scale
-    if hull_area > 0 and area / hull_area >= MIN_SOLIDITY and len(hull) >= 5:
-        ellipse = fit_ellipse((hull.reshape(-1, 2).astype(np.float32) + 0.5) * scale - 0.5)
-        if _head_sized(ellipse, diameter_px) and abs(_area(ellipse) - hull_area) <= 0.25 * _area(ellipse):
-            found.append(ellipse)
-    on_ellipse = _consensus(points, CONSENSUS_PX * scale)
-    if np.count_nonzero(on_ellipse) >= max(MIN_ON_ELLIPSE * len(points), 6):
-        try:
-            ellipse = conic_to_ellipse(fit_conic(points[on_ellipse]))
-        except ValueError:
-            return found  # no ellipse at all
-        fill = area / _area(ellipse)
-        if _head_sized(ellipse, diameter_px) and FILL_OF_ELLIPSE[0] <= fill <= FILL_OF_ELLIPSE[1]:
-            found += [ellipse] if not any(_same_ellipse(ellipse, e) for e in found) else []
-    return found
+    if hull_area <= 0 or area / hull_area < MIN_SOLIDITY or len(hull) < 5:
+        return None
+    ellipse = fit_ellipse((hull.reshape(-1, 2).astype(np.float32) + 0.5) * scale - 0.5)
+    if not _head_sized(ellipse, diameter_px) or abs(_area(ellipse) - hull_area) > 0.25 * _area(ellipse):
+        return None  # not elliptical (two blobs merged, a head and a long dark shaft, a blob cut by the image edge)
+    # Light inside: a marker's pattern, printed artwork.
+    return ellipse if _dark_fraction(binary, contour) >= MIN_DARK_FRACTION else None
+
+
+def _outline_ellipse(outline: Array, tolerance_px: float) -> Ellipse | None:
+    """The ellipse that most of a dark region's outline follows (None if no ellipse does): a shaft as
+    dark as the head sticks out of the region and lengthens its hull, but its sides fall off the
+    head's ellipse."""
+    on_ellipse = _consensus(outline, tolerance_px)
+    if np.count_nonzero(on_ellipse) < max(MIN_ON_ELLIPSE * len(outline), 6):
+        return None
+    try:
+        ellipse = conic_to_ellipse(fit_conic(outline[on_ellipse]))
+    except ValueError:
+        return None
+    return ellipse if ellipse.axes[1] >= 0.12 * ellipse.axes[0] else None
 
 
 def _area(ellipse: Ellipse) -> float:
@@ -394,7 +395,14 @@ def measure_blob(
 ) -> PinMeasurement | None:
     """Measure one pin from a candidate blob; None when its outline is not a pin head's."""
     first = _measure_from(image, camera, blob.ellipse, spec)
-    return first if first is not None or blob.fallback is None else _measure_from(image, camera, blob.fallback, spec)
+    if first is not None or blob.outline is None:
+        return first
+    # The second ellipse comes after the hull's: a steep glossy head's dark face alone is an ellipse
+    # too, and it can lead the outline fit to a smaller head farther away.
+    second = _outline_ellipse(blob.outline, blob.outline_tolerance_px)
+    if second is None or _same_ellipse(second, blob.ellipse):
+        return None
+    return _measure_from(image, camera, second, spec)
 
 
 def _measure_from(image: np.ndarray, camera: CameraModel, ellipse: Ellipse, spec: PinSpec) -> PinMeasurement | None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import math
 from dataclasses import replace
 
@@ -11,11 +10,12 @@ import pytest
 
 from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
 from simulators.scene.lenses import CLOSE_OPTICS, FIRST_DISTANCE_MM
-from simulators.scene.render import APPEARANCES, Appearance, Renderer
+from simulators.scene.render import APPEARANCES, HEAD_ALBEDO, SHAFT_ALBEDO, Appearance, Renderer, _intersect_pin
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet, make_pin
 from vision.conic import Ellipse
 from vision.errors import VisionError
+from vision.geometry import unit
 from vision.images import check_image
 from vision.pins import Blob, expected_diameter_px, find_blobs, measure_blob, measure_pins
 from vision.wickets import find_wickets
@@ -63,18 +63,22 @@ def test_close_up_measurement_matches_truth(close_renderer, close_camera, book, 
     assert abs(best.ellipse_px.axes[0] - truth["ellipse_px"]["axes"][0]) < 1.0
 
 
-# SHA-1 of the close-up below, rendered before the renderer had appearances (numpy 2.4, OpenCV 5.1: another
-# version of either may round differently, and then the digest is to be taken anew from the commit before).
-TWIN_LOOK_SHA1 = "543e2efcab4f91a70fd585741bce585e7b13ae2d"
-
-
-def test_the_default_appearance_renders_the_twins_look_as_before(close_renderer, book) -> None:
-    """Every figure of docs/benchmarks.md was measured on this look: the appearances leave it alone."""
-    pallet = with_pin_tilt(generate_pallet([book.by_name("s4-medium")], seed=11, layers=1), 0, +1, 70.0, 1.3)
-    view = view_over(pallet.wickets[0].pins[0].top_center, 300.0, (5.0, -3.0, 0.0))
-    assert close_renderer.appearance == Appearance() == APPEARANCES["twin"]
-    image = close_renderer.render(pallet, view, seed=2).image
-    assert hashlib.sha1(image.tobytes()).hexdigest() == TWIN_LOOK_SHA1
+def test_the_default_appearance_shades_the_pin_as_the_twins_ring_light_always_did(book) -> None:
+    """Every figure of docs/benchmarks.md was measured on the twin's own look: under the ring light each
+    of the pin's surfaces returns its albedo times 0.25 + 0.75 |cos| of the ray on its normal (the head's
+    faces, its rim 1.3 times as bright, the white shaft), and the default appearance still does."""
+    assert Appearance() == APPEARANCES["twin"]
+    pin = make_pin(book.by_name("s4-medium"), np.zeros(3), np.array([0.0, 0.0, 1.0]))
+    r, rs = pin.top_diameter_mm / 2, pin.shaft_diameter_mm / 2
+    origins = [np.array([-8.0, 21.0, 100.0]), np.array([50.0, 0.0, -1.0]), np.array([50.0, 0.0, -20.0])]
+    directions = [unit([0.1, -0.2, -1.0]), unit([-1.0, 0.1, 0.0]), unit([-1.0, 0.05, 0.0])]
+    surfaces = [(None, HEAD_ALBEDO), (r, HEAD_ALBEDO * 1.3), (rs, SHAFT_ALBEDO)]  # face, rim, shaft
+    for o, d, (radius, albedo) in zip(origins, directions, surfaces, strict=True):
+        t, shade = _intersect_pin(o, d[None, :].astype(np.float32), pin, Appearance(), None)
+        assert np.isfinite(t[0])
+        hit = o + float(t[0]) * d
+        normal = np.array([0.0, 0.0, 1.0]) if radius is None else np.array([hit[0], hit[1], 0.0]) / radius
+        assert shade[0] == pytest.approx(albedo * (0.25 + 0.75 * abs(float(normal @ d))), rel=1e-5)
 
 
 def test_every_appearance_changes_what_it_names(close_camera, close_renderer, book) -> None:

@@ -41,8 +41,17 @@ from vision.recipes import Recipe
 
 log = structlog.get_logger("cell.pick")
 LEANS_OFF_WALLS_DEG = (3.0, -3.0, 6.0, -6.0, 9.0, -9.0, 12.0, -12.0)  # a grip's approach leaned across the pin line
+# What a pin leaning from the other makes bind, and a push upright frees: its axis off the approach, or,
+# the approach tilted toward it, the gripping points off along the approach (the fingers meet one pin
+# higher than the other).
+LEANS_BIND = ("axis", "capture z")
 APPROACH_MM = 120.0  # above the gripping point before and after the grip
 CONVEYOR_EXIT_MM = 100.0  # above the approach, once released: the conveyor's zone is left there
+# The words of the reasons a wicket is left for (`wicket-cell bench cell` counts its left wickets by them).
+UNTAKEABLE = "no gripper pose takes both pins"
+PUSH_INTO_WALL = "pushing it would take the tool into a wall"
+PUSH_OUT_OF_REACH = "pushing it is out of the arm's reach in its working configuration"
+TOUCHES_WALL = "the tool would touch a pallet wall"
 PIVOT_MATCH_MM = 15.0  # a pushed pin's top stands this near the circle about its foot (the foot is an estimate)
 RESHOOT_BACK_OFF = 1.5  # a close-up that found no pin is shot again from this much farther: a wider view
 
@@ -75,7 +84,7 @@ class Measured:
 def _untakeable(fit: FittedGrip, pushes: int) -> str:
     after = f" after {pushes} push{'es' if pushes > 1 else ''}" if pushes else ""
     return (
-        f"no gripper pose takes both pins{after}: the best needs {fit.share * 100:.0f} % of the {fit.limit} "
+        f"{UNTAKEABLE}{after}: the best needs {fit.share * 100:.0f} % of the {fit.limit} "
         "tolerance less its margin "
         f"(pins {fit.grip.spacing_mm:.1f} mm apart, the fingers {fit.finger_spacing_mm:.1f} mm; pin axes "
         f"{fit.grip.axes_apart_deg:.1f} deg apart, {max(fit.grip.axis_misalignment_deg):.1f} deg off the approach)"
@@ -271,15 +280,25 @@ class PickCycle:
             self.config.file.holders,
         )
 
+    def _unpushed(self, found: Found, measured: Measured, pushes: int) -> str | None:
+        """What a push upright would mend, said as the reason the wicket would be left for: the pins leaning
+        too far apart for one grip, or a pin that would lean off its hook once hung; None if neither."""
+        fit = measured.fit
+        if not fit.takes:
+            return _untakeable(fit, pushes) if fit.limit in LEANS_BIND else None
+        hanging = self._hanging(found, measured, fit)
+        return hanging.why(self.config.file.holders) if hanging.leans_too_far(self.config.file.holders) else None
+
     def _straightened(self, found: Found, measured: Measured, result: PickResult, name: str) -> Measured | str:
-        """While the pins lean too far apart for one grip: the one leaning farther pushed upright and measured
-        again, as often as straightening.pushes_per_wicket allows; the other pin measured again once the
-        pushes are done (a finger may have brushed it)."""
+        """While the pins lean too far apart for one grip, or a pin would lean off its hook once hung: the
+        one leaning farther pushed upright and measured again, as often as straightening.pushes_per_wicket
+        allows; the other pin measured again once the pushes are done (a finger may have brushed it)."""
         s = self.config.file.straightening
         brushed: int | None = None  # the pin not measured since the last push
         while True:
-            more = s.enabled and measured.fit.limit == "axis" and result.pushes < s.pushes_per_wicket
-            if measured.fit.takes or not more:
+            mended = self._unpushed(found, measured, result.pushes)
+            more = s.enabled and mended is not None and result.pushes < s.pushes_per_wicket
+            if not more:
                 if brushed is None:
                     return measured
                 again = self._measured_again(found, measured, brushed, f"{name}-after-pushes")
@@ -290,7 +309,7 @@ class PickCycle:
             plan = self._push_plan(found, measured)
             if isinstance(plan, str):
                 log.info("pin_not_pushed", why=plan)
-                return f"{_untakeable(measured.fit, result.pushes)}; not pushed: {plan}"
+                return f"{mended}; not pushed: {plan}"
             self.fingers_to(plan.spacing_mm)
             self.fingers.settle(plan.spacing_mm)
             self.straightener.push(plan)
@@ -354,9 +373,9 @@ class PickCycle:
                     break
                 poses = plan.poses
                 if not all(self.motion.off_walls(pose, (spacing, spacing)) for pose in poses):
-                    why[side] = "pushing it would take the tool into a wall"
+                    why[side] = PUSH_INTO_WALL
                 elif not all(self.motion.reachable(pose) for pose in poses):
-                    why[side] = "pushing it is out of the arm's reach in its working configuration"
+                    why[side] = PUSH_OUT_OF_REACH
                 else:
                     return plan
         return "; ".join(f"pin {side}: {reason}" for side, reason in sorted(why.items()))
@@ -387,7 +406,7 @@ class PickCycle:
             if cleared is None:
                 leaned = self._leaned_off_walls(found.recipe, measured)
                 if leaned is None:
-                    result.outcome = skipped("the tool would touch a pallet wall")
+                    result.outcome = skipped(TOUCHES_WALL)
                     break
                 fit, cleared = leaned
             hanging = self._hanging(found, measured, fit)

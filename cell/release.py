@@ -22,6 +22,9 @@ from vision.recipes import PinSpec
 SPACING_STEP_MM = 0.5  # the release spacings tried over the axis' travel
 
 
+WOULD_NOT_HANG = "it would not hang on the conveyor"  # how a release plan's refusal begins
+
+
 @dataclass(frozen=True)
 class Hanging:
     """The release planned: where the fingers stand, and how each pin (A, B) will stand on its hook."""
@@ -36,14 +39,21 @@ class Hanging:
     def hangs(self) -> bool:
         return self.share <= 1.0
 
-    def why(self, holders: Holders) -> str:
-        """Why the wicket would not hang: the worse pin, and what of it the holders would not take."""
+    def _worst(self, holders: Holders) -> tuple[int, int]:
+        """The pin (0: A, 1: B) and the measure (0: tilt, 1: beside, 2: height) nearest its limit."""
         limits = holders.planned_limits
-        worst = max(
+        return max(
             ((k, m) for k in range(2) for m in range(3)),
             key=lambda km: abs((self.tilts_deg, self.beside_mm, self.height_mm)[km[1]][km[0]]) / limits[km[1]],
         )
-        k, measure = worst
+
+    def leans_too_far(self, holders: Holders) -> bool:
+        """Whether what keeps it off the hooks is a pin's lean (a push upright before the grip helps)."""
+        return not self.hangs and self._worst(holders)[1] == 0
+
+    def why(self, holders: Holders) -> str:
+        """Why the wicket would not hang: the worse pin, and what of it the holders would not take."""
+        k, measure = self._worst(holders)
         said = (
             f"lean {self.tilts_deg[k]:.0f} deg from upright (the holders take {holders.max_tilt_deg:g}, "
             f"{holders.margin_deg:g} kept for the measurement)",
@@ -52,10 +62,7 @@ class Hanging:
             f"stand {self.height_mm[k]:+.1f} mm off its hook's height (the holders take {holders.height_mm:g}, "
             f"{holders.margin_mm:g} kept)",
         )[measure]
-        return (
-            f"it would not hang on the conveyor: at the best release spacing, {self.spacing_mm:.1f} mm, "
-            f"pin {'AB'[k]} would {said}"
-        )
+        return f"{WOULD_NOT_HANG}: at the best release spacing, {self.spacing_mm:.1f} mm, pin {'AB'[k]} would {said}"
 
 
 def plan_hanging(

@@ -7,10 +7,16 @@ import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
+from cell.config import load_cell
+from cell.overview import PIN_NOT_FOUND
+from cell.pick import PUSH_OUT_OF_REACH, TOUCHES_WALL, UNTAKEABLE
 from cell.results import DELIVERED, PickResult
-from simulators.harness.run import EXPOSURE_S, TRANSFER_S, PalletRun
+from cell.straighten import LeaningPin, plan_push
+from simulators.bench.cell import left_causes
+from simulators.harness.run import EXPOSURE_S, TRANSFER_S, TWIN_CONFIG, PalletRun
 from tests.sims import ON_THE_TWIN, ROOT, require_private_namespace
 
 pytestmark = ON_THE_TWIN
@@ -62,7 +68,8 @@ def test_bench_cell_prints_what_the_twin_judged_per_pallet_and_in_total() -> Non
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     report = json.loads(result.stdout)
     (pallet,) = report["pallets"]
-    assert pallet["seed"] == 24 and pallet["recipes"] == ["s6-xlarge"] and pallet["end_state"] == "COMPLETE"
+    assert pallet["seed"] == 24 and pallet["recipes"] == ["s6-xlarge"]
+    assert pallet["end_state"] == "COMPLETE", result.stderr[-3000:]  # the cell's log says why it held
     # with the pitch axis all three are takeable; the third stands so near a wall that the tool's body, kept
     # 10 mm off it, fits only with the grip leaned away from it
     assert pallet["wickets"] == 3 and pallet["takeable"] == 3 and pallet["delivered"] == 3
@@ -160,3 +167,21 @@ def test_the_twins_variants_name_the_gripper_and_the_straightening_asked_for(tmp
     assert both.devices.pitch_axis is None and not both.straightening.enabled
     assert leaning.devices.pitch_axis == twin.devices.pitch_axis and not leaning.straightening.enabled
     assert leaning.gripper == twin.gripper and leaning.straightening.springback == twin.straightening.springback
+
+
+def test_the_reasons_of_the_wickets_left_are_counted_by_what_they_name() -> None:
+    config = load_cell(TWIN_CONFIG)
+    steep = LeaningPin(np.array([500.0, 300.0, 150.0]), np.array([np.sin(1.1), 0.0, np.cos(1.1)]), 120.0)
+    too_steep = plan_push(0, steep, config.recipes.by_name("s2-small").pin, 190.0, config)
+    assert isinstance(too_steep, str)
+    reasons = [
+        f"{UNTAKEABLE}: the best needs 150 % of the axis tolerance less its margin; not pushed: "
+        f"pin A: {PUSH_OUT_OF_REACH}; pin B: {too_steep}",
+        TOUCHES_WALL,
+        f"{PIN_NOT_FOUND} at the second distance",
+        "the wicket was lost from the gripper",
+    ]
+    counts = left_causes(reasons)
+    assert counts["a push out of the arm's reach"] == counts["a pin steeper than a push may take"] == 1
+    assert counts["the tool would touch a wall"] == counts["a pin not found"] == 1
+    assert counts["a push into a wall"] == 0 and counts["none of these"] == 1

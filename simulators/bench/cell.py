@@ -20,7 +20,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cell.results import DELIVERED
+from cell.overview import PIN_NOT_FOUND
+from cell.pick import PUSH_INTO_WALL, PUSH_OUT_OF_REACH, TOUCHES_WALL, UNTAKEABLE
+from cell.release import WOULD_NOT_HANG
+from cell.results import DELIVERED, OutcomeKind
+from cell.straighten import TOO_STEEP
 from simulators import netns
 from simulators.bench.tables import markdown
 
@@ -28,6 +32,17 @@ if TYPE_CHECKING:
     from simulators.harness.run import PalletRun
 
 DEFAULT_SEEDS = "1000-1019"  # kept out of the tests' seeds (tests/test_bench_seeds.py)
+# What a left wicket's reason names, in the cell's own words for it: where the work on the remedies
+# stands. A reason may name several (one per pin).
+LEFT_CAUSES = {
+    "a push out of the arm's reach": PUSH_OUT_OF_REACH,
+    "a push into a wall": PUSH_INTO_WALL,
+    "a pin steeper than a push may take": TOO_STEEP,
+    "the tool would touch a wall": TOUCHES_WALL,
+    "pins still apart after their pushes": f"{UNTAKEABLE} after",
+    "a pin not found": PIN_NOT_FOUND,
+    "it would not hang on the conveyor": WOULD_NOT_HANG,
+}
 
 
 def seeds(spec: str) -> list[int]:
@@ -154,6 +169,11 @@ def _row(seed: int, run: PalletRun, progress: bool) -> dict:
         "grip_deviations_mm": run.grip_deviations_mm().tolist(),
         "left_reported": run.plc_cell.get("wickets_left"),
         "left_on_pallet": len(run.at_end["wickets"]),
+        "left": [
+            {"recipe": r.recipe, "marker_mm": r.marker_mm, "why": r.outcome.reason}
+            for r in run.results
+            if r.outcome is not None and r.outcome.kind == OutcomeKind.SKIPPED
+        ],
         "commissioning": run.at_end["commissioning"],
         "wall_s": run.wall_s,
     }
@@ -265,7 +285,18 @@ def tables(report: dict) -> str:
         if len(deviations)
         else "no closing to judge the grip against its plan"
     )
-    return per_pallet + "\n\n" + verdicts + "\n\n" + margin
+    causes = markdown(
+        ["what the reasons of the wickets left name", "wickets"],
+        [[cause, str(count)] for cause, count in t["left_causes"].items()],
+    )
+    return per_pallet + "\n\n" + verdicts + "\n\n" + margin + "\n\n" + causes
+
+
+def left_causes(reasons: list[str]) -> dict[str, int]:
+    """How many of these reasons name each of LEFT_CAUSES, and how many none of them."""
+    counts = {cause: sum(1 for why in reasons if words in why) for cause, words in LEFT_CAUSES.items()}
+    counts["none of these"] = sum(1 for why in reasons if not any(words in why for words in LEFT_CAUSES.values()))
+    return counts
 
 
 def _totals(rows: list[dict]) -> dict:
@@ -299,6 +330,7 @@ def _totals(rows: list[dict]) -> dict:
         "cycle_p95_s": float(np.percentile(cycles, 95)) if cycles else float("nan"),
         "cycle_mean_s": float(np.mean(cycles)) if cycles else float("nan"),
         "end_states": sorted({r["end_state"] for r in rows}),
+        "left_causes": left_causes([left["why"] for r in rows for left in r["left"]]),
     }
 
 

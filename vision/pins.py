@@ -58,9 +58,13 @@ MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are sear
 LEVEL_SAMPLES = 12_000  # pixels sampled for the bag's grey level
 BAG_PERCENTILE = 95.0
 DECISIVE_EVIDENCE = 20.0  # chi-square units; below it the circle-pose solutions are averaged
-# ... when they lie within this of each other; farther apart (each 60 deg or more from the viewing ray,
-# where the lower rim's sliver decides) the edges are not a head's outline, and the pin is refused.
-MAX_AVERAGED_DEG = 120.0
+# Two alike poses farther apart than this (each 60 deg or more from the viewing ray) can only be a head
+# seen nearly edge-on, either face toward the camera, ...
+EDGE_ON_DEG = 120.0
+# ... and then both put the head's middle (half-way between its faces) in one place: within 0.2-0.7 mm
+# on the twin's overviews. Farther apart, as for a steep glossy head's dark face alone (4.7 mm), the
+# edges are no head's outline and the pin is refused; the bound is the gripping point's target.
+MAX_HEAD_SPREAD_MM = 1.5
 EDGE_SEARCH_PX = 3.0  # along the fitted outline's normals
 COARSE_SPACING_PX = 2.0  # between the first edges, along the blob's ellipse (the final ones: 1.5 px along the outline)
 SEARCH_ITERATIONS = 12
@@ -343,6 +347,12 @@ def _refine(k: Array, shape: HeadShape, center: Array, normal: Array, points: Ar
     return fit_outline(k, shape, center[None], normal[None], points, directions, iterations=8)
 
 
+def _head_middle(shape: HeadShape, fit: OutlineFit) -> Array:
+    """Half-way between the head's faces: where a head seen edge-on and its mirror pose, the other face
+    toward the camera, agree."""
+    return fit.centers[0] - shape.thickness_mm / 2 * fit.normals[0]
+
+
 def _evidence(best: OutlineFit, rival: OutlineFit) -> float:
     """How much better the best fit explains the edges: the chi-square difference, in units of its own noise."""
     return 2 * float(rival.costs[0] - best.costs[0]) / max(float(best.rms_px[0]) ** 2, 1e-6)
@@ -450,12 +460,17 @@ def _measure_from(image: np.ndarray, camera: CameraModel, ellipse: Ellipse, spec
         return None  # not a head's outline: a head merged with dark artwork, partly hidden, a dark print
     pose = CirclePose(best.centers[0], best.normals[0])
     if len(finals) > 1 and _evidence(best, finals[1]) < DECISIVE_EVIDENCE:
-        if angle_between_rad(best.normals[0], finals[1].normals[0]) > math.radians(MAX_AVERAGED_DEG):
-            return None  # two poses far apart explain the edges alike: no measurement, not a guess
+        rival = finals[1]
+        if (
+            angle_between_rad(best.normals[0], rival.normals[0]) > math.radians(EDGE_ON_DEG)
+            and np.linalg.norm(_head_middle(shape, best) - _head_middle(shape, rival)) > MAX_HEAD_SPREAD_MM
+        ):
+            return None  # two poses of no one head explain the edges alike: no measurement, not a guess
         # Tilted only slightly from the viewing ray, the lower rim hides (or nearly) inside the upper
         # rim's image, and both solutions explain the outline alike: their mean is the estimate whose
-        # error is smallest whichever is true (half the angle between them).
-        pose = CirclePose((best.centers[0] + finals[1].centers[0]) / 2, unit(best.normals[0] + finals[1].normals[0]))
+        # error is smallest whichever is true (half the angle between them). Seen edge-on, their mean
+        # is the head's middle; its axis is not known.
+        pose = CirclePose((best.centers[0] + rival.centers[0]) / 2, unit(best.normals[0] + rival.normals[0]))
     return _measurement(camera, pose, spec, conic, len(points), float(best.rms_px[0]))
 
 

@@ -120,7 +120,8 @@ def test_a_steep_pin_is_measured_in_every_appearance(close_camera, book, appeara
 def test_a_glossy_heads_face_alone_gives_no_wrong_pin(close_camera, book) -> None:
     """A steep glossy head's rim shines, and its dark face alone is an ellipse too: a smaller head farther
     away, tilted either way, explains that face's outline alike. Seeded with it, the measurement is
-    refused, or right; never a pin somewhere else."""
+    refused, or right; never a pin somewhere else, also where only the head's position is wanted (the two
+    poses do not put the head's middle in one place)."""
     recipe = book.by_name("s4-medium")
     pallet = with_pin_tilt(generate_pallet([recipe], seed=100, layers=1), 0, +1, 80.0, azimuth_rad=4.4767)
     pin = pallet.wickets[0].pins[0]
@@ -128,8 +129,9 @@ def test_a_glossy_heads_face_alone_gives_no_wrong_pin(close_camera, book) -> Non
     result = renderer.render(pallet, view_over(pin.top_center, 288.66, (-15.65, 18.45, 0.0)), seed=0)
     truth = result.truth["wickets"][0]["pins"][0]
     blob = Blob(Ellipse((952.38, 779.49), (174.30, 21.43), 13.14))  # what most of the dark face's outline follows
-    measured = measure_blob(result.image, close_camera, blob, recipe.pin)
-    assert measured is None or np.linalg.norm(measured.top_center_mm - truth["top_center_mm"]) < 0.5
+    for axis_needed in (True, False):
+        measured = measure_blob(result.image, close_camera, blob, recipe.pin, axis_needed)
+        assert measured is None or np.linalg.norm(measured.top_center_mm - truth["top_center_mm"]) < 0.5
 
 
 @pytest.mark.parametrize(("tilt_deg", "offset"), [(0.0, (15.0, -12.0)), (3.0, (-18.0, 10.0)), (6.0, (5.0, 17.0))])

@@ -58,12 +58,13 @@ MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are sear
 LEVEL_SAMPLES = 12_000  # pixels sampled for the bag's grey level
 BAG_PERCENTILE = 95.0
 DECISIVE_EVIDENCE = 20.0  # chi-square units; below it the circle-pose solutions are averaged
-# Two alike poses farther apart than this (each 60 deg or more from the viewing ray) can only be a head
-# seen nearly edge-on, either face toward the camera, ...
+# Two alike poses farther apart than this (each 60 deg or more from the viewing ray) leave the axis
+# unknown: no gripping point. Where only the head's position is wanted (the overviews) they may be a
+# head seen nearly edge-on, either face toward the camera, ...
 EDGE_ON_DEG = 120.0
-# ... and then both put the head's middle (half-way between its faces) in one place: within 0.2-0.7 mm
-# on the twin's overviews. Farther apart, as for a steep glossy head's dark face alone (4.7 mm), the
-# edges are no head's outline and the pin is refused; the bound is the gripping point's target.
+# ... and then both put the head's middle (half-way between its faces) in one place: 0.1-0.7 mm apart
+# on bench assignment's overviews. Farther apart, as for a steep glossy head's dark face alone (4.7 mm),
+# the edges are no head's outline and the pin is refused; the bound is the gripping point's target.
 MAX_HEAD_SPREAD_MM = 1.5
 EDGE_SEARCH_PX = 3.0  # along the fitted outline's normals
 COARSE_SPACING_PX = 2.0  # between the first edges, along the blob's ellipse (the final ones: 1.5 px along the outline)
@@ -401,10 +402,12 @@ def _search(k: Array, shape: HeadShape, conic: Array, points: Array) -> list[Out
 
 
 def measure_blob(
-    image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSpec = DEFAULT_PIN
+    image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSpec = DEFAULT_PIN, axis_needed: bool = True
 ) -> PinMeasurement | None:
-    """Measure one pin from a candidate blob; None when its outline is not a pin head's."""
-    first = _measure_from(image, camera, blob.ellipse, spec)
+    """Measure one pin from a candidate blob; None when its outline is not a pin head's. Without
+    `axis_needed` (only the head's position is used) a head seen edge-on is measured too, its axis and
+    gripping point unknown."""
+    first = _measure_from(image, camera, blob.ellipse, spec, axis_needed)
     if first is not None or blob.outline is None:
         return first
     # The second ellipse comes after the hull's: a steep glossy head's dark face alone is an ellipse
@@ -412,10 +415,12 @@ def measure_blob(
     second = _outline_ellipse(blob.outline, blob.outline_tolerance_px)
     if second is None or _same_ellipse(second, blob.ellipse):
         return None
-    return _measure_from(image, camera, second, spec)
+    return _measure_from(image, camera, second, spec, axis_needed)
 
 
-def _measure_from(image: np.ndarray, camera: CameraModel, ellipse: Ellipse, spec: PinSpec) -> PinMeasurement | None:
+def _measure_from(
+    image: np.ndarray, camera: CameraModel, ellipse: Ellipse, spec: PinSpec, axis_needed: bool
+) -> PinMeasurement | None:
     """Measure one pin from a coarse ellipse of its head's outline; None when the outline is not a pin head's."""
     r = int(ellipse.axes[0])
     u, v = (int(c) for c in ellipse.center)
@@ -461,15 +466,14 @@ def _measure_from(image: np.ndarray, camera: CameraModel, ellipse: Ellipse, spec
     pose = CirclePose(best.centers[0], best.normals[0])
     if len(finals) > 1 and _evidence(best, finals[1]) < DECISIVE_EVIDENCE:
         rival = finals[1]
-        if (
-            angle_between_rad(best.normals[0], rival.normals[0]) > math.radians(EDGE_ON_DEG)
-            and np.linalg.norm(_head_middle(shape, best) - _head_middle(shape, rival)) > MAX_HEAD_SPREAD_MM
+        if angle_between_rad(best.normals[0], rival.normals[0]) > math.radians(EDGE_ON_DEG) and (
+            axis_needed or np.linalg.norm(_head_middle(shape, best) - _head_middle(shape, rival)) > MAX_HEAD_SPREAD_MM
         ):
-            return None  # two poses of no one head explain the edges alike: no measurement, not a guess
+            return None  # two poses far apart explain the edges alike: no measurement, not a guess
         # Tilted only slightly from the viewing ray, the lower rim hides (or nearly) inside the upper
         # rim's image, and both solutions explain the outline alike: their mean is the estimate whose
         # error is smallest whichever is true (half the angle between them). Seen edge-on, their mean
-        # is the head's middle; its axis is not known.
+        # is the head's middle, and its axis is no estimate.
         pose = CirclePose((best.centers[0] + rival.centers[0]) / 2, unit(best.normals[0] + rival.normals[0]))
     return _measurement(camera, pose, spec, conic, len(points), float(best.rms_px[0]))
 

@@ -156,7 +156,8 @@ def find_wickets(
     measured: dict[int, PinMeasurement] = {}
     for b_index, blob in enumerate(blobs):
         if spec is not None and any(r.contains_px(blob.ellipse.center) for pair in regions.values() for r in pair):
-            pin = measure_blob(image, camera, blob, spec)
+            # Only the heads' positions decide the assignment, and the close-ups measure the axes.
+            pin = measure_blob(image, camera, blob, spec, axis_needed=False)
             if pin is not None:
                 measured[b_index] = pin
             else:

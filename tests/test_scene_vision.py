@@ -9,12 +9,15 @@ import numpy as np
 import pytest
 
 from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
-from simulators.scene.lenses import FIRST_DISTANCE_MM
+from simulators.scene.lenses import CLOSE_OPTICS, FIRST_DISTANCE_MM
+from simulators.scene.render import APPEARANCES, HEAD_ALBEDO, SHAFT_ALBEDO, Appearance, Renderer, _intersect_pin
 from simulators.scene.views import view_over
 from simulators.scene.world import generate_pallet, make_pin
+from vision.conic import Ellipse
 from vision.errors import VisionError
+from vision.geometry import unit
 from vision.images import check_image
-from vision.pins import expected_diameter_px, find_blobs, measure_blob, measure_pins
+from vision.pins import Blob, expected_diameter_px, find_blobs, measure_blob, measure_pins
 from vision.wickets import find_wickets
 
 
@@ -58,6 +61,77 @@ def test_close_up_measurement_matches_truth(close_renderer, close_camera, book, 
     assert abs(best.theta_deg - truth["theta_deg"]) < 1.0
     assert np.allclose(best.ellipse_px.center, truth["ellipse_px"]["center"], atol=0.5)
     assert abs(best.ellipse_px.axes[0] - truth["ellipse_px"]["axes"][0]) < 1.0
+
+
+def test_the_default_appearance_shades_the_pin_as_the_twins_ring_light_always_did(book) -> None:
+    """Every figure of docs/benchmarks.md was measured on the twin's own look: under the ring light each
+    of the pin's surfaces returns its albedo times 0.25 + 0.75 |cos| of the ray on its normal (the head's
+    faces, its rim 1.3 times as bright, the white shaft), and the default appearance still does."""
+    assert Appearance() == APPEARANCES["twin"]
+    pin = make_pin(book.by_name("s4-medium"), np.zeros(3), np.array([0.0, 0.0, 1.0]))
+    r, rs = pin.top_diameter_mm / 2, pin.shaft_diameter_mm / 2
+    origins = [np.array([-8.0, 21.0, 100.0]), np.array([50.0, 0.0, -1.0]), np.array([50.0, 0.0, -20.0])]
+    directions = [unit([0.1, -0.2, -1.0]), unit([-1.0, 0.1, 0.0]), unit([-1.0, 0.05, 0.0])]
+    surfaces = [(None, HEAD_ALBEDO), (r, HEAD_ALBEDO * 1.3), (rs, SHAFT_ALBEDO)]  # face, rim, shaft
+    for o, d, (radius, albedo) in zip(origins, directions, surfaces, strict=True):
+        t, shade = _intersect_pin(o, d[None, :].astype(np.float32), pin, Appearance(), None)
+        assert np.isfinite(t[0])
+        hit = o + float(t[0]) * d
+        normal = np.array([0.0, 0.0, 1.0]) if radius is None else np.array([hit[0], hit[1], 0.0]) / radius
+        assert shade[0] == pytest.approx(albedo * (0.25 + 0.75 * abs(float(normal @ d))), rel=1e-5)
+
+
+def test_every_appearance_changes_what_it_names(close_camera, close_renderer, book) -> None:
+    """Each appearance other than the twin's alters the pin or the bag, and only its own seeded way."""
+    pallet = with_pin_tilt(generate_pallet([book.by_name("s4-medium")], seed=14, layers=1), 0, +1, 75.0, 2.0)
+    view = view_over(pallet.wickets[0].pins[0].top_center, 300.0)
+    twin = close_renderer.render(pallet, view, seed=1).image
+    for name, appearance in APPEARANCES.items():
+        renderer = Renderer(close_camera, CLOSE_OPTICS, appearance=appearance)
+        image = renderer.render(pallet, view, seed=1).image
+        assert np.array_equal(image, renderer.render(pallet, view, seed=1).image), name
+        assert np.array_equal(image, twin) == (name == "twin"), name
+
+
+STEEP_TILTS_DEG = (50.0, 60.0, 70.0, 80.0)
+
+
+@pytest.mark.parametrize("appearance", list(APPEARANCES))
+@pytest.mark.parametrize("tilt_deg", STEEP_TILTS_DEG)
+def test_a_steep_pin_is_measured_in_every_appearance(close_camera, book, appearance, tilt_deg) -> None:
+    """Pins at 50-80 deg in other looks than the twin's (rim, shaft, bag and lamp): found, and where they are."""
+    recipe = book.by_name("s4-medium")
+    pallet = with_pin_tilt(
+        generate_pallet([recipe], seed=16, layers=1), 0, +1, tilt_deg, azimuth_rad=0.3 + tilt_deg / 17
+    )
+    pin = pallet.wickets[0].pins[0]
+    offset = (12.0 * math.cos(tilt_deg), 12.0 * math.sin(tilt_deg), 0.0)
+    renderer = Renderer(close_camera, CLOSE_OPTICS, appearance=APPEARANCES[appearance])
+    result = renderer.render(pallet, view_over(pin.top_center, 310.0, offset), seed=4)
+    truth = result.truth["wickets"][0]["pins"][0]
+    measured = measure_pins(result.image, close_camera, recipe.pin)
+    assert measured, "the steep pin was refused"
+    best = measured[0]
+    assert np.linalg.norm(best.top_center_mm - truth["top_center_mm"]) < 0.5
+    assert np.linalg.norm(best.grip_point_mm - truth["grip_point_mm"]) < 0.7
+    assert abs(best.theta_deg - truth["theta_deg"]) < 1.0
+
+
+def test_a_glossy_heads_face_alone_gives_no_wrong_pin(close_camera, book) -> None:
+    """A steep glossy head's rim shines, and its dark face alone is an ellipse too: a smaller head farther
+    away, tilted either way, explains that face's outline alike. Seeded with it, the measurement is
+    refused, or right; never a pin somewhere else, also where only the head's position is wanted (the two
+    poses do not put the head's middle in one place)."""
+    recipe = book.by_name("s4-medium")
+    pallet = with_pin_tilt(generate_pallet([recipe], seed=100, layers=1), 0, +1, 80.0, azimuth_rad=4.4767)
+    pin = pallet.wickets[0].pins[0]
+    renderer = Renderer(close_camera, CLOSE_OPTICS, appearance=APPEARANCES["glossy-head"])
+    result = renderer.render(pallet, view_over(pin.top_center, 288.66, (-15.65, 18.45, 0.0)), seed=0)
+    truth = result.truth["wickets"][0]["pins"][0]
+    blob = Blob(Ellipse((952.38, 779.49), (174.30, 21.43), 13.14))  # what most of the dark face's outline follows
+    for axis_needed in (True, False):
+        measured = measure_blob(result.image, close_camera, blob, recipe.pin, axis_needed)
+        assert measured is None or np.linalg.norm(measured.top_center_mm - truth["top_center_mm"]) < 0.5
 
 
 @pytest.mark.parametrize(("tilt_deg", "offset"), [(0.0, (15.0, -12.0)), (3.0, (-18.0, 10.0)), (6.0, (5.0, 17.0))])

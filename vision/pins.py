@@ -16,7 +16,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -45,12 +45,27 @@ MIN_DARK_FRACTION = 0.9  # of a candidate head's region
 # of measure-pin); below what heads merged with dark print or partly hidden fit to.
 MAX_OUTLINE_RMS_PX = 0.6
 MIN_OUTLINE_SUPPORT = 0.7  # share of the fitted outline along which an edge lies within 1 px
-BLOB_THRESHOLD = 0.3  # from the darkest grey (heads) toward the bag's: printed artwork stays above it
+# From the heads' grey toward the bag's: printed artwork stays above the first; the second parts a
+# head from a shaft nearly as dark (a black or grimy shaft merges with the head at the first).
+BLOB_THRESHOLDS = (0.3, 0.15)
+STEEPEST_HEAD_SHARE = 0.25  # of its disc that a head's outline covers at 80 deg: cos 80 + (t / D) sin 80
+CONSENSUS_SAMPLES = 200
+CONSENSUS_PX = 1.5  # on the reduced image: how near its ellipse a point of a candidate's outline lies
+MIN_SOLIDITY = 0.6  # of a candidate's dark region within its convex hull
+MIN_ON_ELLIPSE = 0.6  # share of a candidate's outline on its ellipse (the rest: a highlight's bite, a shaft)
 HIDING_AREA_HEADS = 6.0  # dark regions up to this many of the largest heads can hide one
 MIN_BLOB_PX = 10.0  # the smallest head on the reduced image that blobs are searched in
-LEVEL_SAMPLES = 12_000  # pixels sampled for the image's dark and bag grey levels
+LEVEL_SAMPLES = 12_000  # pixels sampled for the bag's grey level
 BAG_PERCENTILE = 95.0
 DECISIVE_EVIDENCE = 20.0  # chi-square units; below it the circle-pose solutions are averaged
+# Two alike poses farther apart than this (each 60 deg or more from the viewing ray) leave the axis
+# unknown: no gripping point. Where only the head's position is wanted (the overviews) they may be a
+# head seen nearly edge-on, either face toward the camera, ...
+EDGE_ON_DEG = 120.0
+# ... and then both put the head's middle (half-way between its faces) in one place: 0.1-0.7 mm apart
+# on bench assignment's overviews. Farther apart, as for a steep glossy head's dark face alone (4.7 mm),
+# the edges are no head's outline and the pin is refused; the bound is the gripping point's target.
+MAX_HEAD_SPREAD_MM = 1.5
 EDGE_SEARCH_PX = 3.0  # along the fitted outline's normals
 COARSE_SPACING_PX = 2.0  # between the first edges, along the blob's ellipse (the final ones: 1.5 px along the outline)
 SEARCH_ITERATIONS = 12
@@ -86,13 +101,8 @@ class Blob:
     """A dark, roughly elliptical region that may be a pin head (raw pixels)."""
 
     ellipse: Ellipse
-
-
-def contrast_converted(image: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """The image with every grey level above the bag's median clipped to it; and the dark and bag levels."""
-    values = image.ravel()[:: max(image.size // LEVEL_SAMPLES, 1)]
-    dark, bag = (float(v) for v in np.percentile(values, [0.5, 50.0]))
-    return np.minimum(image, np.uint8(bag)), dark, bag
+    outline: Array | None = field(default=None, repr=False)  # the dark region's, for a second ellipse
+    outline_tolerance_px: float = 0.0  # how near that ellipse its points lie (the outline's own resolution)
 
 
 def _dark_fraction(binary: np.ndarray, contour: np.ndarray) -> float:
@@ -102,6 +112,14 @@ def _dark_fraction(binary: np.ndarray, contour: np.ndarray) -> float:
     cv2.drawContours(inside, [contour - [x, y]], -1, 1, thickness=-1)
     filled = int(np.count_nonzero(inside))
     return int(np.count_nonzero(binary[y : y + h, x : x + w] & inside)) / max(filled, 1)
+
+
+def _dark_level(small: np.ndarray, diameter_px: float, scale: int) -> float:
+    """The grey level of the darkest patch as large as a quarter of the smallest head could show
+    (on the reduced image): the heads' own level wherever one is in view, however little of the
+    image it covers."""
+    patch = max(int(0.25 * STEEPEST_HEAD_SHARE * math.pi * diameter_px**2 / 4 / scale**2), 4)
+    return float(np.partition(small.ravel(), patch)[patch])
 
 
 def find_candidates(image: np.ndarray, diameter_px: tuple[float, float]) -> tuple[list[Blob], list[Array]]:
@@ -117,11 +135,28 @@ def find_candidates(image: np.ndarray, diameter_px: tuple[float, float]) -> tupl
         if scale > 1
         else image
     )
-    clipped, dark, bag = contrast_converted(small)
+    bag = float(np.median(small.ravel()[:: max(small.size // LEVEL_SAMPLES, 1)]))
+    dark = _dark_level(small, diameter_px[0], scale)
     if bag - dark < 25:
         return [], []
-    threshold = dark + BLOB_THRESHOLD * (bag - dark)
-    binary = cv2.morphologyEx((clipped < threshold).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    clipped = np.minimum(small, np.uint8(bag))
+    blobs: list[Blob] = []
+    others: list[Array] = []
+    for level, share in enumerate(BLOB_THRESHOLDS):
+        binary = cv2.morphologyEx(
+            (clipped < dark + share * (bag - dark)).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)
+        )
+        found, dark_regions = _dark_regions(binary, diameter_px, scale)
+        blobs += [b for b in found if not any(_same_ellipse(b.ellipse, kept.ellipse) for kept in blobs)]
+        if level == 0:
+            others = dark_regions
+    # A region that holds a blob found at another threshold is that blob's (measured, or else a hiding place).
+    others = [o for o in others if not any(_encloses(o, b.ellipse.center) for b in blobs)]
+    return blobs, others
+
+
+def _dark_regions(binary: np.ndarray, diameter_px: tuple[float, float], scale: int) -> tuple[list[Blob], list[Array]]:
+    """The head-like blobs of one binary image, and its other dark regions of about a head's size."""
     contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     blobs, others = [], []
     lo, hi = diameter_px
@@ -129,31 +164,88 @@ def find_candidates(image: np.ndarray, diameter_px: tuple[float, float]) -> tupl
         if len(contour) < 8:
             continue
         area = cv2.contourArea(contour) * scale * scale
+        points = (contour.reshape(-1, 2).astype(float) + 0.5) * scale - 0.5
         if not (0.08 * math.pi * lo * lo / 4 <= area <= 1.3 * math.pi * hi * hi / 4):
             if 0.3 * math.pi * lo * lo / 4 <= area <= HIDING_AREA_HEADS * math.pi * hi * hi / 4:
-                others.append((contour.reshape(-1, 2).astype(float) + 0.5) * scale - 0.5)
+                others.append(points)
             continue
-        points = (contour.reshape(-1, 2).astype(np.float32) + 0.5) * scale - 0.5
-        ellipse = fit_ellipse(points)
-        if _is_head_blob(binary, contour, ellipse, area, diameter_px, scale):
-            blobs.append(Blob(ellipse))
+        ellipse = _head_ellipse(binary, contour, area, diameter_px, scale)
+        if ellipse is None:
+            others.append(points)
         else:
-            others.append(points.astype(float))
+            blobs.append(Blob(ellipse, points, CONSENSUS_PX * scale))
     return blobs, others
 
 
-def _is_head_blob(
-    binary: np.ndarray, contour: np.ndarray, ellipse: Ellipse, area: float, diameter_px: tuple[float, float], scale: int
-) -> bool:
-    hull_area = cv2.contourArea(cv2.convexHull(contour)) * scale * scale
-    if hull_area <= 0 or area / hull_area < 0.85:
-        return False
+def _head_ellipse(
+    binary: np.ndarray, contour: np.ndarray, area: float, diameter_px: tuple[float, float], scale: int
+) -> Ellipse | None:
+    """The ellipse of a dark region's convex hull where the region can be a head, else None.
+
+    The hull, not the region: a highlight on a glossy rim, or a rim lighter than the faces, bites
+    into the dark region from its outline, never into the head's silhouette."""
+    hull = cv2.convexHull(contour)
+    hull_area = cv2.contourArea(hull) * scale * scale
+    if hull_area <= 0 or area / hull_area < MIN_SOLIDITY or len(hull) < 5:
+        return None
+    ellipse = fit_ellipse((hull.reshape(-1, 2).astype(np.float32) + 0.5) * scale - 0.5)
+    if not _head_sized(ellipse, diameter_px) or abs(_area(ellipse) - hull_area) > 0.25 * _area(ellipse):
+        return None  # not elliptical (two blobs merged, a head and a long dark shaft, a blob cut by the image edge)
+    # Light inside: a marker's pattern, printed artwork.
+    return ellipse if _dark_fraction(binary, contour) >= MIN_DARK_FRACTION else None
+
+
+def _outline_ellipse(outline: Array, tolerance_px: float) -> Ellipse | None:
+    """The ellipse that most of a dark region's outline follows (None if no ellipse does): a shaft as
+    dark as the head sticks out of the region and lengthens its hull, but its sides fall off the
+    head's ellipse."""
+    on_ellipse = _consensus(outline, tolerance_px)
+    if np.count_nonzero(on_ellipse) < max(MIN_ON_ELLIPSE * len(outline), 6):
+        return None
+    try:
+        ellipse = conic_to_ellipse(fit_conic(outline[on_ellipse]))
+    except ValueError:
+        return None
+    return ellipse if ellipse.axes[1] >= 0.12 * ellipse.axes[0] else None
+
+
+def _area(ellipse: Ellipse) -> float:
+    return math.pi * ellipse.axes[0] * ellipse.axes[1] / 4
+
+
+def _head_sized(ellipse: Ellipse, diameter_px: tuple[float, float]) -> bool:
     major, minor = ellipse.axes
-    if not (diameter_px[0] <= major <= diameter_px[1]) or minor < 0.12 * major:
-        return False
-    if abs(math.pi * major * minor / 4 - area) > 0.25 * area:
-        return False  # not elliptical (two blobs merged, a blob cut by the image edge)
-    return _dark_fraction(binary, contour) >= MIN_DARK_FRACTION  # light inside: a marker's pattern, printed artwork
+    return diameter_px[0] <= major <= diameter_px[1] and minor >= 0.12 * major
+
+
+def _consensus(points: Array, tolerance_px: float) -> NDArray[np.bool_]:
+    """The points of the largest share of an outline that one ellipse follows (RANSAC over conics
+    through five of its points, drawn from a fixed seed: the same image, the same candidates)."""
+    mean = points.mean(axis=0)
+    spread = max(float(points.std()), 1e-9)
+    x, y = ((points - mean) / spread).T
+    design = np.column_stack([x * x, x * y, y * y, x, y, np.ones_like(x)])
+    picks = np.random.default_rng(0).integers(0, len(points), (CONSENSUS_SAMPLES, 5))
+    conics = np.linalg.svd(design[picks])[2][:, -1, :]  # the conic through each five (their null space)
+    a, b, c, d, e = (conics[:, i] for i in range(5))
+    values = design @ conics.T
+    gx = 2 * a * x[:, None] + b * y[:, None] + d
+    gy = b * x[:, None] + 2 * c * y[:, None] + e
+    near = np.abs(values) < tolerance_px / spread * np.hypot(gx, gy)
+    near[:, b * b - 4 * a * c >= 0] = False  # not an ellipse
+    return near[:, int(np.argmax(near.sum(axis=0)))]
+
+
+def _same_ellipse(a: Ellipse, b: Ellipse) -> bool:
+    """Two ellipses of one head: centres and axes within a tenth of its size."""
+    size = b.axes[0]
+    return math.dist(a.center, b.center) < 0.1 * size and all(
+        abs(p - q) < 0.1 * size for p, q in zip(a.axes, b.axes, strict=True)
+    )
+
+
+def _encloses(outline: Array, point: tuple[float, float]) -> bool:
+    return cv2.pointPolygonTest(outline.astype(np.float32).reshape(-1, 1, 2), point, False) >= 0
 
 
 def find_blobs(image: np.ndarray, diameter_px: tuple[float, float]) -> list[Blob]:
@@ -256,6 +348,12 @@ def _refine(k: Array, shape: HeadShape, center: Array, normal: Array, points: Ar
     return fit_outline(k, shape, center[None], normal[None], points, directions, iterations=8)
 
 
+def _head_middle(shape: HeadShape, fit: OutlineFit) -> Array:
+    """Half-way between the head's faces: where a head seen edge-on and its mirror pose, the other face
+    toward the camera, agree."""
+    return fit.centers[0] - shape.thickness_mm / 2 * fit.normals[0]
+
+
 def _evidence(best: OutlineFit, rival: OutlineFit) -> float:
     """How much better the best fit explains the edges: the chi-square difference, in units of its own noise."""
     return 2 * float(rival.costs[0] - best.costs[0]) / max(float(best.rms_px[0]) ** 2, 1e-6)
@@ -304,18 +402,35 @@ def _search(k: Array, shape: HeadShape, conic: Array, points: Array) -> list[Out
 
 
 def measure_blob(
-    image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSpec = DEFAULT_PIN
+    image: np.ndarray, camera: CameraModel, blob: Blob, spec: PinSpec = DEFAULT_PIN, axis_needed: bool = True
 ) -> PinMeasurement | None:
-    """Measure one pin from a candidate blob; None when its outline is not a pin head's."""
-    r = int(blob.ellipse.axes[0])
-    u, v = (int(c) for c in blob.ellipse.center)
+    """Measure one pin from a candidate blob; None when its outline is not a pin head's. Without
+    `axis_needed` (only the head's position is used) a head seen edge-on is measured too, its axis and
+    gripping point unknown."""
+    first = _measure_from(image, camera, blob.ellipse, spec, axis_needed)
+    if first is not None or blob.outline is None:
+        return first
+    # The second ellipse comes after the hull's: a steep glossy head's dark face alone is an ellipse
+    # too, and it can lead the outline fit to a smaller head farther away.
+    second = _outline_ellipse(blob.outline, blob.outline_tolerance_px)
+    if second is None or _same_ellipse(second, blob.ellipse):
+        return None
+    return _measure_from(image, camera, second, spec, axis_needed)
+
+
+def _measure_from(
+    image: np.ndarray, camera: CameraModel, ellipse: Ellipse, spec: PinSpec, axis_needed: bool
+) -> PinMeasurement | None:
+    """Measure one pin from a coarse ellipse of its head's outline; None when the outline is not a pin head's."""
+    r = int(ellipse.axes[0])
+    u, v = (int(c) for c in ellipse.center)
     # The bright end of the bag's own grey levels around the head: reflections above it are clipped
     # (thesis sec. 3.3.5). Clipping lower, at the bag's median, would flatten the top of the edge
     # profile on a textured bag and pull the edges inward.
     bag_level = float(
         np.percentile(image[max(v - 2 * r, 0) : v + 2 * r : 4, max(u - 2 * r, 0) : u + 2 * r : 4], BAG_PERCENTILE)
     )
-    raw = _subpixel_edges(image, blob.ellipse, bag_level)
+    raw = _subpixel_edges(image, ellipse, bag_level)
     if len(raw) < MIN_EDGE_POINTS:
         return None
     points = camera.undistort_pixels(raw)
@@ -350,10 +465,16 @@ def measure_blob(
         return None  # not a head's outline: a head merged with dark artwork, partly hidden, a dark print
     pose = CirclePose(best.centers[0], best.normals[0])
     if len(finals) > 1 and _evidence(best, finals[1]) < DECISIVE_EVIDENCE:
+        rival = finals[1]
+        if angle_between_rad(best.normals[0], rival.normals[0]) > math.radians(EDGE_ON_DEG) and (
+            axis_needed or np.linalg.norm(_head_middle(shape, best) - _head_middle(shape, rival)) > MAX_HEAD_SPREAD_MM
+        ):
+            return None  # two poses far apart explain the edges alike: no measurement, not a guess
         # Tilted only slightly from the viewing ray, the lower rim hides (or nearly) inside the upper
         # rim's image, and both solutions explain the outline alike: their mean is the estimate whose
-        # error is smallest whichever is true (half the angle between them).
-        pose = CirclePose((best.centers[0] + finals[1].centers[0]) / 2, unit(best.normals[0] + finals[1].normals[0]))
+        # error is smallest whichever is true (half the angle between them). Seen edge-on, their mean
+        # is the head's middle, and its axis is no estimate.
+        pose = CirclePose((best.centers[0] + rival.centers[0]) / 2, unit(best.normals[0] + rival.normals[0]))
     return _measurement(camera, pose, spec, conic, len(points), float(best.rms_px[0]))
 
 

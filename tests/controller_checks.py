@@ -31,7 +31,7 @@ from tests.sims import ROOT
 
 def main() -> int:
     assert private(), "run me inside unshare -n"
-    with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
+    with simulator("cell", "--speedup", "10", "--pallet", "1:s6-xlarge", "--seed", "25"):
         plc = SimulatorControl(HOST, PLC_CONTROL_PORT)
         twin = SimulatorControl(HOST, TWIN_CONTROL_PORT)
         state_dir = Path(tempfile.mkdtemp())  # laid out as the daemon's

@@ -68,7 +68,7 @@ def wall_swing(cycle: PickCycle, robot: URRobot, twin: SimulatorControl) -> dict
 
 def main() -> int:
     assert private(), "run me inside unshare -n"
-    with simulator("cell", "--speedup", "10", "--pallet", "1:s2-small", "--seed", "11"):
+    with simulator("cell", "--speedup", "10", "--pallet", "1:s6-xlarge", "--seed", "25"):
         config = load_cell(ROOT / "config" / "cell-twin.yaml")
         assert config.file.straightening.enabled  # the pushes exercised too
         twin = SimulatorControl(HOST, TWIN_CONTROL_PORT)

@@ -27,7 +27,7 @@ def test_reset_and_start_from_the_plc_run_the_pallet_to_complete(run) -> None:
 
 
 def test_a_pallet_ended_with_wickets_on_it_says_how_many_to_the_plc_and_the_operator(run) -> None:
-    """The pallet of seed 11 keeps wickets no gripper pose takes: the cell ends it, and every one the twin
+    """The pallet of seed 25 (three wickets) keeps one no gripper pose takes: the cell ends it, and every one the twin
     still has on it is one the cell reports, with its reason, in the journal and with its last capture."""
     on_pallet = run["truth"]["wickets"]
     skipped = [r for r in run["results"] if r["outcome"].startswith("skipped")]

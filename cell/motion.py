@@ -12,7 +12,7 @@ import structlog
 from cell.config import CellConfig
 from drivers.errors import CommandRefused
 from drivers.robot import Robot
-from drivers.ur_kinematics import MODELS, forward, inverse, nearest
+from drivers.ur_kinematics import MODELS, forward, inverse, nearest, singularity
 from vision.geometry import (
     Array,
     apply_transform,
@@ -34,6 +34,9 @@ WALL_MARGIN_MM = 10.0  # each part of the tool keeps this far from a wall beyond
 # following a line, the joints turn a few hundredths of a radian per step; a wrist flipping through
 # its singularity turns by up to half a turn, and the controller refuses such a line and stops the program.
 LINE_JOINT_STEP_RAD = 0.3
+# A UR refuses a straight line that passes within some hundredths of a radian of a singularity (the wrist's,
+# the stretched elbow's, the wrist over the base) and stops its program: the cell keeps its lines farther off.
+SINGULAR_MARGIN = 0.05
 # The farthest a joint move's goal may put the shoulder, elbow, wrist 1 and wrist 2 below and above their
 # angles in the working configuration. Beyond 1.6 rad the shoulder, the elbow or wrist 2 has gone over to
 # another branch (the shoulder or the elbow flipped, wrist 2 through its singularity at 0), or wrist 1
@@ -251,6 +254,22 @@ class Motion:
         way, and the arm can follow it without a wrist flip. The controller moves its TCP, the flange, along
         the line and turns it about one axis as it goes: the gripping point, 180 mm out, swings off the
         line, and a wide finger pair can swing through a wall that neither end touches."""
+        along = self._along(T_from, T_to)
+        return all(self.off_walls(T) for T in along[:-1]) and self._followable(along, self.robot.joints())
+
+    def path_followable(self, T_pallet_tcps: list[Array]) -> bool:
+        """Whether the arm, brought by a joint move to the first of these tool poses, can follow straight lines
+        through the rest (a push's way down and along) off its singularities and without a flip."""
+        try:
+            joints = self.joints_for(self.config.T_base_pallet @ T_pallet_tcps[0] @ invert_transform(self.T_flange_tcp))
+        except Unreachable:
+            return False
+        legs = zip(T_pallet_tcps, T_pallet_tcps[1:], strict=False)
+        return self._followable([T for a, b in legs for T in self._along(a, b)], joints)
+
+    def _along(self, T_from: Array, T_to: Array) -> list[Array]:
+        """The tool's poses where the controller's straight move from the one to the other puts them, the
+        tool's far end at most PATH_STEP_MM apart: after the start, up to the end."""
         tool = invert_transform(self.T_flange_tcp)
         F_from, F_to = T_from @ tool, T_to @ tool
         turn = rotation_vector(F_from[:3, :3].T @ F_to[:3, :3])
@@ -263,16 +282,17 @@ class Motion:
             rotation = F_from[:3, :3] @ (axis_angle_matrix(turn, angle) if angle > 0 else np.eye(3))
             flange = make_transform(rotation, F_from[:3, 3] + share * (F_to[:3, 3] - F_from[:3, 3]))
             along.append(flange @ self.T_flange_tcp)
-        return all(self.off_walls(T) for T in along[:-1]) and self._followable(along)
+        return along
 
-    def _followable(self, T_pallet_tcps: list[Array]) -> bool:
-        """Whether the joints follow these close tool poses, from where the arm is, without a jump (a flip
-        through a singularity) or a pose out of reach, by the arm's published kinematics (`solve`)."""
-        joints = self.robot.joints()
+    def _followable(self, T_pallet_tcps: list[Array], joints: Array) -> bool:
+        """Whether the joints follow these close tool poses from `joints` without a jump (a flip through a
+        singularity), a pose near a singularity or out of reach, by the arm's published kinematics (`solve`)."""
         for T_pallet_tcp in T_pallet_tcps:
             T_base_flange = self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp)
             following = self.solve(T_base_flange, joints.tolist())
             if following is None or float(np.max(np.abs(following - joints))) > LINE_JOINT_STEP_RAD:
+                return False
+            if singularity(self.arm, following, SINGULAR_MARGIN):
                 return False
             joints = following
         return True

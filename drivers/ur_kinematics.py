@@ -126,6 +126,21 @@ def solve_branch(model: ArmModel, T_base_flange: Array, branch: Branch, toleranc
     return solution if bool(np.all(np.abs(forward(model, solution) - t) <= 1e-6 + 1e-5 * np.abs(t))) else None
 
 
+def singularity(model: ArmModel, q: Array, margin: float) -> str:
+    """Why these joints are within `margin` (rad, or m for the shoulder) of one of the arm's singularities,
+    or '': wrist 2 at 0 or half a turn (wrist 1 and 3 in line), the elbow stretched or folded, the wrist
+    over the base's axis. A UR refuses a straight line that passes one."""
+    if abs(math.sin(q[4])) < margin:
+        return "wrist singularity"
+    if abs(math.sin(q[2])) < margin:
+        return "elbow singularity"
+    flange = forward(model, q)
+    wrist = flange[:3, 3] - model.d[5] * flange[:3, 2]
+    if math.hypot(wrist[0], wrist[1]) < abs(model.d[3]) + margin:
+        return "shoulder singularity"
+    return ""
+
+
 def branch_of(model: ArmModel, joints: Array) -> Branch:
     """The branch whose solution for these joints' own pose is these joints."""
     pose = forward(model, joints)

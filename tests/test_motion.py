@@ -109,10 +109,38 @@ def test_a_line_through_a_wrist_flip_is_not_taken(motion) -> None:
         [
             start @ make_transform(axis_angle_matrix(np.array([0.0, 0.0, 1.0]), s * np.pi), np.zeros(3))
             for s in np.linspace(0.05, 1.0, 20)
-        ]
+        ],
+        motion.robot.joints(),
     )
     # but a jump of half a turn between two neighbouring points is a flip
-    assert not motion._followable([turned])
+    assert not motion._followable([turned], motion.robot.joints())
+
+
+def test_a_line_that_passes_near_a_singularity_is_not_taken(motion) -> None:
+    """A UR refuses a straight line that passes a singularity and stops its program, even where the joints do
+    not jump: the cell keeps its lines off them. Tool poses along which wrist 2 turns toward 0 (wrists 1
+    and 3 in line) are followed while it stays a fifth of a radian off, and refused once it comes nearer."""
+    start = motion.robot.joints()
+
+    def poses(to_rad: float) -> list[np.ndarray]:
+        joints = [np.array([*start[:4], q5, start[5]]) for q5 in np.linspace(start[4], to_rad, 60)[1:]]
+        return [motion.T_pallet_base @ motion.flange_at(q) @ motion.T_flange_tcp for q in joints]
+
+    assert motion._followable(poses(-0.2), start)
+    assert not motion._followable(poses(-0.03), start)
+
+
+def test_a_push_whose_way_cannot_be_followed_is_not_planned(motion) -> None:
+    """A push's way (down beside the pin, along it) is straight lines from a joint move to its first pose:
+    checked as one, the legs from where the joint move leaves the arm."""
+    start = motion.tool_pose()
+    down = start @ make_transform(np.eye(3), np.array([0.0, 0.0, 60.0]))
+    assert motion.path_followable([start, down])
+    q = motion.robot.joints()
+    near_wrist = np.array([*q[:4], -0.03, q[5]])  # wrist 2 near 0: the second leg ends by a singularity
+    assert not motion.path_followable(
+        [start, down, motion.T_pallet_base @ motion.flange_at(near_wrist) @ motion.T_flange_tcp]
+    )
 
 
 def _tool(x_axis: list[float], z_axis: list[float], tcp_mm: list[float]) -> np.ndarray:

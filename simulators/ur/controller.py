@@ -38,6 +38,7 @@ from drivers.ur_kinematics import (
     forward,
     inverse,
     nearest,
+    singularity,
     solve_branch,
 )
 from simulators.events import EventLog
@@ -48,6 +49,7 @@ from vision.geometry import Array, invert_transform, pose_transform, transform_p
 
 STEP_S = 0.002  # the controller's 500 Hz cycle
 PROTECTIVE_DECELERATION = 8.0  # rad/s^2 or m/s^2 of a category 2 stop
+SINGULAR_MARGIN = 0.02  # rad (m at the shoulder): a moveL this near a singularity is refused, as a UR refuses one
 LINE_SAMPLE = 0.005  # m (or rad) between the joint solutions a moveL is checked and followed at
 UNLOCK_DELAY_S = 5.0  # e-Series refuses to unlock a protective stop sooner
 PATH_SAMPLES = 20_000  # the joints of the last cycles that moved the arm: 40 s of motion for the world to sweep
@@ -318,18 +320,6 @@ class Controller:
         flange = pose_transform(pose) @ invert_transform(pose_transform(self.tcp_offset))
         return nearest(inverse(self.model, flange), self.q if near is None else near)
 
-    def singular(self, q: Array, margin: float = 0.02) -> str:
-        """Why these joints are within `margin` (rad, or m for the shoulder) of a singularity, or ''."""
-        if abs(math.sin(q[4])) < margin:
-            return "wrist singularity"
-        if abs(math.sin(q[2])) < margin:
-            return "elbow singularity"
-        flange = forward(self.model, q)
-        wrist = flange[:3, 3] - self.model.d[5] * flange[:3, 2]
-        if math.hypot(wrist[0], wrist[1]) < abs(self.model.d[3]) + margin:
-            return "shoulder singularity"
-        return ""
-
     # ------------------------------------------------------------------ motion
     @property
     def moving(self) -> bool:
@@ -364,10 +354,10 @@ class Controller:
             solution = None if on_branch is None else nearest([on_branch], path[-1])
             if solution is None:
                 raise ScriptError(f"{command}: the line leaves the reachable space")
-            reason = self.singular(solution)
+            reason = singularity(self.model, solution, SINGULAR_MARGIN)
             if not reason and float(np.max(np.abs(solution - path[-1]))) > 0.2:
                 # the joints jump where the line passes close to a singularity between two samples
-                reason = self.singular(path[-1], margin=0.2) or "a joint flip"
+                reason = singularity(self.model, path[-1], 0.2) or "a joint flip"
             if reason:
                 raise ScriptError(f"{command}: {reason} on the line")
             path.append(solution)

@@ -6,6 +6,8 @@ flange, the tool (the gripping point) is cell.yaml's `gripper.T_flange_tcp` from
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import structlog
 
@@ -21,6 +23,7 @@ from vision.geometry import (
     make_transform,
     rot_z,
     rotation_vector,
+    scaled,
 )
 
 log = structlog.get_logger("cell.motion")
@@ -45,20 +48,6 @@ SINGULAR_MARGIN = 0.05
 # the same branch, the tool still pointing down.
 WORKING_SPREAD_RAD = (np.array([1.6, 1.6, 2.6, 1.6]), np.array([1.6, 1.6, 1.6, 1.6]))
 JOINT_NAMES = ("shoulder", "elbow", "wrist 1", "wrist 2")
-
-
-def metres(T: Array) -> Array:
-    """A pose in mm as the arm's kinematics take it, in metres."""
-    scaled = np.array(T, dtype=float)
-    scaled[:3, 3] *= 0.001
-    return scaled
-
-
-def millimetres(T: Array) -> Array:
-    """A pose in metres from the arm's kinematics, in mm."""
-    scaled = np.array(T, dtype=float)
-    scaled[:3, 3] *= 1000.0
-    return scaled
 
 
 class Unreachable(Exception):
@@ -102,11 +91,11 @@ class Motion:
         """The joints nearest `near` that put the flange at this pose, by UR's published kinematics of the
         arm, or None: a plan tries hundreds of poses, and each of the controller's answers is a round trip
         of milliseconds; its calibrated arm differs by about a millimetre, well within the walls' margin."""
-        return nearest(inverse(self.arm, metres(T_base_flange)), np.asarray(near, dtype=float))
+        return nearest(inverse(self.arm, scaled(T_base_flange, 0.001)), np.asarray(near, dtype=float))
 
     def flange_at(self, joints: Array) -> Array:
         """The flange's pose (base frame, mm) at these joints, by the published kinematics (as `solve`)."""
-        return millimetres(forward(self.arm, joints))
+        return scaled(forward(self.arm, joints), 1000.0)
 
     def commanded(self, T_base_flange: Array, planned: Array) -> Array:
         """The joints a joint move is sent to: the controller's own solution near the planned one, so that its
@@ -257,7 +246,7 @@ class Motion:
         along = self._along(T_from, T_to)
         return all(self.off_walls(T) for T in along[:-1]) and self._followable(along, self.robot.joints())
 
-    def path_followable(self, T_pallet_tcps: list[Array]) -> bool:
+    def path_followable(self, T_pallet_tcps: Sequence[Array]) -> bool:
         """Whether the arm, brought by a joint move to the first of these tool poses, can follow straight lines
         through the rest (a push's way down and along) off its singularities and without a flip."""
         try:

@@ -374,9 +374,7 @@ class PickCycle:
                 poses = plan.poses
                 if not all(self.motion.off_walls(pose, (spacing, spacing)) for pose in poses):
                     why[side] = PUSH_INTO_WALL
-                elif not all(self.motion.reachable(pose) for pose in poses) or not self.motion.path_followable(
-                    list(poses)
-                ):
+                elif not all(self.motion.reachable(pose) for pose in poses) or not self.motion.path_followable(poses):
                     why[side] = PUSH_OUT_OF_REACH
                 else:
                     return plan

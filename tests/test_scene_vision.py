@@ -34,6 +34,18 @@ def test_render_is_deterministic(close_renderer, book) -> None:
     assert pin["top_center_mm"][2] == pytest.approx(300.0)
 
 
+def _close_up_of_a_tilted_pin(
+    renderer: Renderer, camera, recipe, pallet_seed: int, tilt_deg: float, azimuth_rad: float, view, render_seed: int
+) -> tuple:
+    """The best pin measured in a close-up of the first wicket's +a pin tilted so, and that pin's truth;
+    `view`: the camera's distance (mm) over the pin and its offset (mm)."""
+    pallet = with_pin_tilt(generate_pallet([recipe], seed=pallet_seed, layers=1), 0, +1, tilt_deg, azimuth_rad)
+    distance_mm, offset = view
+    result = renderer.render(pallet, view_over(pallet.wickets[0].pins[0].top_center, distance_mm, offset), render_seed)
+    measured = measure_pins(result.image, camera, recipe.pin)
+    return (measured[0] if measured else None), result.truth["wickets"][0]["pins"][0]
+
+
 @pytest.mark.parametrize(
     ("tilt_deg", "offset"),
     [
@@ -47,15 +59,11 @@ def test_render_is_deterministic(close_renderer, book) -> None:
 )
 def test_close_up_measurement_matches_truth(close_renderer, close_camera, book, tilt_deg, offset) -> None:
     recipe = book.by_name("s4-medium")
-    pallet = with_pin_tilt(
-        generate_pallet([recipe], seed=11, layers=1), 0, +1, tilt_deg, azimuth_rad=1.0 + tilt_deg / 20
+    view = (290.0, (offset[0], offset[1], 0.0))
+    best, truth = _close_up_of_a_tilted_pin(
+        close_renderer, close_camera, recipe, 11, tilt_deg, 1.0 + tilt_deg / 20, view, 1
     )
-    pin = pallet.wickets[0].pins[0]
-    result = close_renderer.render(pallet, view_over(pin.top_center, 290.0, (offset[0], offset[1], 0.0)), seed=1)
-    truth = result.truth["wickets"][0]["pins"][0]
-    measured = measure_pins(result.image, close_camera, recipe.pin)
-    assert measured, "no pin found"
-    best = measured[0]
+    assert best is not None, "no pin found"
     assert np.linalg.norm(best.top_center_mm - truth["top_center_mm"]) < 0.4
     assert np.linalg.norm(best.grip_point_mm - truth["grip_point_mm"]) < 0.6
     assert abs(best.theta_deg - truth["theta_deg"]) < 1.0
@@ -101,17 +109,10 @@ STEEP_TILTS_DEG = (50.0, 60.0, 70.0, 80.0)
 def test_a_steep_pin_is_measured_in_every_appearance(close_camera, book, appearance, tilt_deg) -> None:
     """Pins at 50-80 deg in other looks than the twin's (rim, shaft, bag and lamp): found, and where they are."""
     recipe = book.by_name("s4-medium")
-    pallet = with_pin_tilt(
-        generate_pallet([recipe], seed=16, layers=1), 0, +1, tilt_deg, azimuth_rad=0.3 + tilt_deg / 17
-    )
-    pin = pallet.wickets[0].pins[0]
-    offset = (12.0 * math.cos(tilt_deg), 12.0 * math.sin(tilt_deg), 0.0)
+    view = (310.0, (12.0 * math.cos(tilt_deg), 12.0 * math.sin(tilt_deg), 0.0))
     renderer = Renderer(close_camera, CLOSE_OPTICS, appearance=APPEARANCES[appearance])
-    result = renderer.render(pallet, view_over(pin.top_center, 310.0, offset), seed=4)
-    truth = result.truth["wickets"][0]["pins"][0]
-    measured = measure_pins(result.image, close_camera, recipe.pin)
-    assert measured, "the steep pin was refused"
-    best = measured[0]
+    best, truth = _close_up_of_a_tilted_pin(renderer, close_camera, recipe, 16, tilt_deg, 0.3 + tilt_deg / 17, view, 4)
+    assert best is not None, "the steep pin was refused"
     assert np.linalg.norm(best.top_center_mm - truth["top_center_mm"]) < 0.5
     assert np.linalg.norm(best.grip_point_mm - truth["grip_point_mm"]) < 0.7
     assert abs(best.theta_deg - truth["theta_deg"]) < 1.0

@@ -138,6 +138,13 @@ def pose_transform(pose: ArrayLike, scale: float = 1.0) -> Array:
     return make_transform(axis_angle_matrix(p[3:], float(np.linalg.norm(p[3:]))), p[:3] * scale)
 
 
+def scaled(transform: ArrayLike, scale: float) -> Array:
+    """The 4x4 transform with its translation times `scale` (metres to mm and back: a UR's kinematics work in m)."""
+    t = np.array(transform, dtype=float)
+    t[:3, 3] *= scale
+    return t
+
+
 def transform_pose(transform: ArrayLike, scale: float = 1.0) -> Array:
     """The UR pose [x, y, z, rx, ry, rz] of a 4x4 transform, its translation times `scale`."""
     t = np.asarray(transform, dtype=float)

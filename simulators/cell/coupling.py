@@ -29,7 +29,7 @@ from simulators.control import SimulatorControl
 from simulators.plc.program import PlcProgram
 from simulators.scene.world import Chessboard, Pallet, Sticker, generate_pallet
 from simulators.ur.fingers import Fingers
-from vision.geometry import invert_transform, make_transform
+from vision.geometry import invert_transform, make_transform, scaled
 from vision.recipes import Recipe
 
 STEP_S = 0.02  # the coupling looks at the arm 50 times a second: five times within the fingers' travel
@@ -148,7 +148,7 @@ class Coupling:
 
     def _tcp(self, joints: list[float]) -> tuple[np.ndarray, np.ndarray]:
         """The flange and the tool centre point in the pallet frame, mm."""
-        T_pallet_flange = self.T_pallet_base @ _mm(forward(self.arm_model, np.array(joints)))
+        T_pallet_flange = self.T_pallet_base @ scaled(forward(self.arm_model, np.array(joints)), 1000.0)
         return T_pallet_flange, T_pallet_flange @ self.layout.T_flange_tcp
 
     def seen_from(self, io: dict[str, Any]) -> tuple[np.ndarray, bool]:
@@ -226,8 +226,8 @@ class Coupling:
         return len(samples) == SWEEP_BATCH
 
     def _judge_sweep(self, frames: list[list[np.ndarray]], dense_walls: list[float]) -> None:
-        flanges = np.array([self.T_pallet_base @ _mm(f[-1]) for f in frames])
-        arm = np.array([[(self.T_pallet_base @ _mm(f[i]))[:3, 3] for i in (1, 2, 3, 4)] for f in frames])
+        flanges = np.array([self.T_pallet_base @ scaled(f[-1], 1000.0) for f in frames])
+        arm = np.array([[(self.T_pallet_base @ scaled(f[i], 1000.0))[:3, 3] for i in (1, 2, 3, 4)] for f in frames])
         found = self.world.touch(flanges, arm)
         if found is not None and not self.touching:  # on contact; once unlocked, the arm may back out
             self.sweeper.fault("protective_stop", reason=found[1])
@@ -296,10 +296,3 @@ class Coupling:
                 "T_flange_camera": self.layout.T_flange_camera.tolist(),
                 "T_flange_tcp": self.layout.T_flange_tcp.tolist(),
             }
-
-
-def _mm(T_m: np.ndarray) -> np.ndarray:
-    """A transform in metres (the controller's) in millimetres (the world's)."""
-    T = T_m.copy()
-    T[:3, 3] *= 1000.0
-    return T

@@ -15,17 +15,11 @@ from drivers.errors import CommandRefused, DeviceTimeout, EmergencyStop, MotionI
 from drivers.robot import SafetyState, SteadyPose, raise_for_safety
 from drivers.ur_interface import TOOL_SHIFT, RuntimeState, SafetyMode
 from simulators.ur.controller import UNLOCK_DELAY_S, Controller, ScriptError
-from vision.geometry import Array, transform_pose
+from vision.geometry import Array, scaled, transform_pose
 
 POLL_S = 0.002  # the controller's cycle
 CONTROL_SCRIPT = "def rtde_control():\n  # int register offset\n  0\nend\n"
 STOP_DECELERATION = 2.0  # rad/s^2 or m/s^2, as the UR driver's stopJ and stopL
-
-
-def _mm(T_m: Array) -> Array:
-    T = np.array(T_m, dtype=float)
-    T[:3, 3] *= 1000.0
-    return T
 
 
 class ModelRobot:
@@ -62,7 +56,7 @@ class ModelRobot:
 
     def tcp_pose(self) -> Array:
         with self.controller.lock:
-            return _mm(self.controller.tcp_transform())
+            return scaled(self.controller.tcp_transform(), 1000.0)
 
     def joints(self) -> Array:
         with self.controller.lock:
@@ -75,7 +69,7 @@ class ModelRobot:
 
     def forward_kinematics(self, joints: Sequence[float]) -> Array:
         with self.controller.lock:
-            return _mm(self.controller.tcp_transform(np.asarray(joints, dtype=float)))
+            return scaled(self.controller.tcp_transform(np.asarray(joints, dtype=float)), 1000.0)
 
     def wait_steady(self, timeout_s: float) -> SteadyPose:
         deadline = time.monotonic() + timeout_s
@@ -83,7 +77,7 @@ class ModelRobot:
             c = self.controller
             with c.lock:
                 if c.steady():
-                    return SteadyPose(_mm(c.tcp_transform()), c.q.copy(), c.now())
+                    return SteadyPose(scaled(c.tcp_transform(), 1000.0), c.q.copy(), c.now())
             raise_for_safety(self.device, self.safety(), "wait for rest")
             if time.monotonic() > deadline:
                 raise DeviceTimeout(self.device, f"the arm did not come to rest in {timeout_s:g} s")

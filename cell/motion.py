@@ -14,7 +14,7 @@ import structlog
 from cell.config import CellConfig
 from drivers.errors import CommandRefused
 from drivers.robot import Robot
-from drivers.ur_kinematics import MODELS, forward, inverse, nearest, singularity
+from drivers.ur_kinematics import MODELS, forward, half_turn_wrapped, inverse, nearest, singularity
 from vision.geometry import (
     Array,
     apply_transform,
@@ -123,7 +123,7 @@ class Motion:
         # A UR's arm in this configuration reaches out opposite the base joint's zero (14 deg off at the
         # UR10e's shoulder offset: near enough). The base stays within +-180 deg, so it swings back the
         # way it came and never winds up: the cell is laid out so that no swing crosses 180 deg.
-        base = (np.arctan2(T_base_flange[1, 3], T_base_flange[0, 3]) + 2 * np.pi) % (2 * np.pi) - np.pi
+        base = half_turn_wrapped(np.arctan2(T_base_flange[1, 3], T_base_flange[0, 3]) - np.pi)
         solutions = [
             q
             for q in (
@@ -204,13 +204,16 @@ class Motion:
         no joint move sweeps the tool low through what lies between."""
         start = self.robot.tcp_pose()  # the robot's TCP is its flange
         transit_z = (self.config.T_base_pallet @ [0.0, 0.0, self.config.file.pallet.transit_z_mm, 1.0])[2]
-        a0, a1 = (np.arctan2(t[1, 3], t[0, 3]) for t in (start, T_base_flange))
-        turn = (a1 - a0 + np.pi) % (2 * np.pi) - np.pi
-        radius = max(np.hypot(start[0, 3], start[1, 3]), np.hypot(T_base_flange[0, 3], T_base_flange[1, 3]))
-        middle = a0 + turn / 2
         lifted = T_base_flange.copy()
         # the gripping point at transit height
         lifted[2, 3] += max(0.0, transit_z - (T_base_flange @ self.T_flange_tcp)[2, 3])
+        # halfway round the way the base joint will turn (within +-180 deg, the long way where the short
+        # one crosses 180 deg): a via the other way round sends the base a whole turn back after it
+        swing = float(self.joints_for(lifted)[0] - self.robot.joints()[0])
+        a0, a1 = (np.arctan2(t[1, 3], t[0, 3]) for t in (start, T_base_flange))
+        turn = swing + half_turn_wrapped(a1 - a0 - swing)
+        radius = max(np.hypot(start[0, 3], start[1, 3]), np.hypot(T_base_flange[0, 3], T_base_flange[1, 3]))
+        middle = a0 + turn / 2
         via = lifted.copy()
         via[:3, 3] = [radius * np.cos(middle), radius * np.sin(middle), max(start[2, 3], lifted[2, 3])]
         via[:3, :3] = rot_z(turn / 2) @ start[:3, :3]

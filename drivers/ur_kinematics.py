@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +43,11 @@ MODELS = {
         "ur16e", (0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655), (0.0, -0.4784, -0.36, 0.0, 0.0, 0.0), 0.900
     ),
 }
+
+
+def half_turn_wrapped(angles: Any) -> Any:
+    """The same angles (radians) within +-pi: the short way round."""
+    return np.arctan2(np.sin(angles), np.cos(angles))
 
 
 def _link(model: ArmModel, i: int, q: float) -> Array:
@@ -121,7 +127,7 @@ def solve_branch(model: ArmModel, T_base_flange: Array, branch: Branch, toleranc
     t34 = invert_transform(_link(model, 1, q2) @ _link(model, 2, q3)) @ t14
     q4 = math.atan2(t34[1, 0], t34[0, 0])
     joints = np.array([q1, q2, q3, q4, q5, q6])
-    solution = np.arctan2(np.sin(joints), np.cos(joints))
+    solution = half_turn_wrapped(joints)
     # np.allclose(forward, t, atol=1e-6) written out: a moveL solves this for every 5 mm of its line
     return solution if bool(np.all(np.abs(forward(model, solution) - t) <= 1e-6 + 1e-5 * np.abs(t))) else None
 
@@ -144,10 +150,10 @@ def singularity(model: ArmModel, q: Array, margin: float) -> str:
 def branch_of(model: ArmModel, joints: Array) -> Branch:
     """The branch whose solution for these joints' own pose is these joints."""
     pose = forward(model, joints)
-    wrapped = np.arctan2(np.sin(joints), np.cos(joints))
+    wrapped = half_turn_wrapped(joints)
     for branch in BRANCHES:
         q = solve_branch(model, pose, branch)
-        if q is not None and np.allclose(np.arctan2(np.sin(q - wrapped), np.cos(q - wrapped)), 0.0, atol=1e-6):
+        if q is not None and np.allclose(half_turn_wrapped(q - wrapped), 0.0, atol=1e-6):
             return branch
     raise ValueError("no branch reproduces these joints (a singular configuration)")
 
@@ -157,7 +163,7 @@ def nearest(solutions: list[Array], current: Array) -> Array | None:
     best, best_distance = None, math.inf
     current = np.asarray(current, dtype=float)
     for solution in solutions:
-        wrapped = current + np.arctan2(np.sin(solution - current), np.cos(solution - current))
+        wrapped = current + half_turn_wrapped(solution - current)
         if np.any(np.abs(wrapped) > JOINT_LIMIT_RAD):
             wrapped = np.where(np.abs(wrapped) > JOINT_LIMIT_RAD, wrapped - np.sign(wrapped) * 2 * math.pi, wrapped)
         distance = float(np.max(np.abs(wrapped - current)))

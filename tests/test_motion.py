@@ -212,3 +212,23 @@ def test_plans_are_checked_without_asking_the_controller_and_each_joint_move_ask
     planning.within_pallet(T_base_flange)
     assert robot.asked == ["inverse"] and len(sent) == 1
     np.testing.assert_allclose(robot.forward_kinematics(sent[0].tolist()), T_base_flange, atol=1e-6)
+
+
+@pytest.mark.parametrize("base_rad", [-2.3, -1.0])
+def test_a_transit_turns_the_base_one_way_by_way_of_a_pose_on_that_way(motion, monkeypatch, base_rad) -> None:
+    """The base stays within +-180 deg, so from the pallet to the conveyor it may have to turn the long way
+    round; the transit's pose halfway round must lie on that way, or the base turns to it and then a whole
+    turn back (seen on the twin: 1.4 rad out, 4.9 rad back, 2 s of a 15 s cycle)."""
+    config = motion.config
+    motion.robot.controller.q[0] = base_rad  # over the pallet's one end or the other
+    start_joints = motion.robot.joints()
+    sent: list[np.ndarray] = []
+    monkeypatch.setattr(motion, "move_joints", sent.append)
+    monkeypatch.setattr(motion, "straight", lambda pose: None)
+    motion.transit(config.T_base_place @ invert_transform(motion.T_flange_tcp))
+    assert len(sent) == 2
+    via, goal = (float(q[0]) for q in sent)
+    swing = goal - start_joints[0]
+    assert abs(swing) > 2.0  # the place lies across the pallet from here
+    assert abs(via - start_joints[0]) + abs(goal - via) == pytest.approx(abs(swing), abs=1e-6)
+    assert abs(via - start_joints[0]) == pytest.approx(abs(swing) / 2, abs=0.3)

@@ -14,7 +14,15 @@ import structlog
 from cell.config import CellConfig
 from drivers.errors import CommandRefused
 from drivers.robot import Robot
-from drivers.ur_kinematics import MODELS, forward, half_turn_wrapped, inverse, nearest, singularity
+from drivers.ur_kinematics import (
+    MODELS,
+    forward,
+    half_turn_wrapped,
+    inverse,
+    leading_speed,
+    nearest,
+    singularity,
+)
 from vision.geometry import (
     Array,
     apply_transform,
@@ -106,8 +114,11 @@ class Motion:
         return joints
 
     def move_joints(self, joints: Array) -> None:
+        """A joint move at the configured speed of its leading joint, or slower where another joint would
+        exceed its rated speed (the controller's speed is the leading joint's)."""
         speeds = self.config.file.speeds
-        self.robot.move_joints(joints, speeds.joint_rad_s, speeds.joint_rad_s2)
+        speed = leading_speed(self.arm, self.robot.joints(), joints, speeds.joint_rad_s)
+        self.robot.move_joints(joints, speed, speeds.joint_rad_s2)
 
     def move_tool(self, T_pallet_tcp: Array) -> None:
         self.move_flange(self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp))

@@ -71,7 +71,9 @@ gripper:
     - [0.0, 0.0, 1.0, 180.0]
     - [0.0, 0.0, 0.0, 1.0]
 
-speeds: {joint_rad_s: 2.0, joint_rad_s2: 8.0, linear_mm_s: 750.0, linear_mm_s2: 3000.0}
+# joint_rad_s is the leading joint's speed: the UR10e's wrists are rated 180 deg/s, its base and shoulder
+# 120 deg/s, and the cell slows a move that the base or shoulder leads (or shares) to their rating.
+speeds: {joint_rad_s: 3.14, joint_rad_s2: 8.0, linear_mm_s: 750.0, linear_mm_s2: 3000.0}
 # recenter_mm: the pin is measured as well anywhere within 20 mm of the image centre (docs/controller.md,
 # re-centering), so a close-up is shot again over the pin only where the overview put it more than 10 mm off.
 tolerances: {recenter_mm: 10.0, steady_timeout_s: 5.0, line_wait_s: 10.0}

@@ -28,19 +28,42 @@ class ArmModel:
     d: tuple[float, float, float, float, float, float]
     a: tuple[float, float, float, float, float, float]
     reach_m: float
+    # each joint's rated top speed, base to last wrist (UR's technical specifications of the arm)
+    joint_speed_rad_s: tuple[float, float, float, float, float, float]
 
 
-# UR's "DH parameters for calculations of kinematics and dynamics" (universal-robots.com).
+# UR's "DH parameters for calculations of kinematics and dynamics" (universal-robots.com), and the rated
+# joint speeds of each arm's technical specifications: 180 and 360 deg/s (UR3e), 180 deg/s (UR5e),
+# 120 deg/s for the base and shoulder and 180 deg/s for the rest (UR10e, UR16e).
+_DEG_S = math.pi / 180.0
 MODELS = {
     "ur3e": ArmModel(
-        "ur3e", (0.15185, 0.0, 0.0, 0.13105, 0.08535, 0.0921), (0.0, -0.24355, -0.2132, 0.0, 0.0, 0.0), 0.500
+        "ur3e",
+        (0.15185, 0.0, 0.0, 0.13105, 0.08535, 0.0921),
+        (0.0, -0.24355, -0.2132, 0.0, 0.0, 0.0),
+        0.500,
+        (180 * _DEG_S,) * 3 + (360 * _DEG_S,) * 3,
     ),
-    "ur5e": ArmModel("ur5e", (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996), (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0), 0.850),
+    "ur5e": ArmModel(
+        "ur5e",
+        (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996),
+        (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0),
+        0.850,
+        (180 * _DEG_S,) * 6,
+    ),
     "ur10e": ArmModel(
-        "ur10e", (0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655), (0.0, -0.6127, -0.57155, 0.0, 0.0, 0.0), 1.300
+        "ur10e",
+        (0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655),
+        (0.0, -0.6127, -0.57155, 0.0, 0.0, 0.0),
+        1.300,
+        (120 * _DEG_S,) * 2 + (180 * _DEG_S,) * 4,
     ),
     "ur16e": ArmModel(
-        "ur16e", (0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655), (0.0, -0.4784, -0.36, 0.0, 0.0, 0.0), 0.900
+        "ur16e",
+        (0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655),
+        (0.0, -0.4784, -0.36, 0.0, 0.0, 0.0),
+        0.900,
+        (120 * _DEG_S,) * 2 + (180 * _DEG_S,) * 4,
     ),
 }
 
@@ -48,6 +71,18 @@ MODELS = {
 def half_turn_wrapped(angles: Any) -> Any:
     """The same angles (radians) within +-pi: the short way round."""
     return np.arctan2(np.sin(angles), np.cos(angles))
+
+
+def leading_speed(model: ArmModel, start: Array, target: Array, speed: float) -> float:
+    """The speed of a joint move's leading joint (the one that turns farthest; all turn in step, as movej's
+    `v`), at most `speed`, at which no joint exceeds its rated speed: a wrist-led move may go faster than a
+    base-led one."""
+    turns = np.abs(np.asarray(target, dtype=float) - np.asarray(start, dtype=float))
+    leading = float(np.max(turns))
+    if leading == 0.0:
+        return speed
+    moving = turns > 0.0
+    return min(speed, float(np.min(np.asarray(model.joint_speed_rad_s)[moving] * leading / turns[moving])))
 
 
 def _link(model: ArmModel, i: int, q: float) -> Array:

@@ -232,3 +232,14 @@ def test_a_transit_turns_the_base_one_way_by_way_of_a_pose_on_that_way(motion, m
     assert abs(swing) > 2.0  # the place lies across the pallet from here
     assert abs(via - start_joints[0]) + abs(goal - via) == pytest.approx(abs(swing), abs=1e-6)
     assert abs(via - start_joints[0]) == pytest.approx(abs(swing) / 2, abs=0.3)
+
+
+def test_a_joint_move_led_by_the_base_is_sent_at_the_base_joints_rated_speed(motion, monkeypatch) -> None:
+    """The twin's cell asks 3.14 rad/s of the leading joint, which a UR10e's wrists may turn and its base may not."""
+    sent: list[float] = []
+    monkeypatch.setattr(motion.robot, "move_joints", lambda joints, speed, acceleration: sent.append(speed))
+    start = motion.robot.joints()
+    motion.move_joints(start + np.array([1.5, 0.0, 0.0, 0.0, 0.0, 0.3]))
+    motion.move_joints(start + np.array([0.3, 0.0, 0.0, 0.0, 0.0, 1.5]))
+    assert sent == pytest.approx([np.radians(120.0), motion.config.file.speeds.joint_rad_s])
+    assert motion.config.file.speeds.joint_rad_s > np.radians(120.0)

@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from drivers.ur_kinematics import MODELS, leading_speed
+from simulators.ur.controller import Controller
 from simulators.ur.motion import JointMove, LinearMove, Trapezoid
 from vision.geometry import axis_angle_matrix
 
@@ -41,6 +43,24 @@ def test_move_j_is_timed_by_the_joint_that_travels_farthest() -> None:
     assert np.allclose(move.at(move.duration), target) and np.allclose(move.at(0.0), start)
     middle = move.at(move.duration / 2)
     assert np.allclose(middle, target / 2)  # all joints in step
+
+
+def test_no_joint_of_a_move_j_goes_faster_than_its_rating() -> None:
+    """movej's speed is its leading joint's: a UR10e's wrists may turn at 180 deg/s, its base at 120 deg/s; the
+    controller's move is timed so that neither exceeds its rating, and the cell asks for that speed itself."""
+    ur10e = MODELS["ur10e"]
+    controller = Controller("ur10e")
+    start = controller.q.copy()
+    wrist_led = start + np.array([0.5, 0.0, 0.0, 0.0, 0.0, 2.0])
+    base_led = start + np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.5])
+    assert leading_speed(ur10e, start, wrist_led, 3.1) == pytest.approx(3.1)
+    assert leading_speed(ur10e, start, base_led, 3.1) == pytest.approx(math.radians(120.0))
+    assert leading_speed(ur10e, start, base_led, 1.0) == pytest.approx(1.0)
+    # the base turning a quarter of the leading wrist's way may go 4 x 120 deg/s: the wrist binds
+    assert leading_speed(ur10e, start, wrist_led, 9.0) == pytest.approx(math.radians(180.0))
+    fast, slow = (controller.plan_move("moveJ", target, 3.1, 8.0).move for target in (wrist_led, base_led))
+    assert fast.duration == pytest.approx(Trapezoid.plan(2.0, 3.1, 8.0).duration)
+    assert slow.duration == pytest.approx(Trapezoid.plan(2.0, math.radians(120.0), 8.0).duration)
 
 
 def test_move_l_keeps_the_tool_on_a_straight_line_and_turns_it_in_step() -> None:

@@ -37,6 +37,7 @@ from drivers.ur_kinematics import (
     branch_of,
     forward,
     inverse,
+    leading_speed,
     nearest,
     singularity,
     solve_branch,
@@ -338,7 +339,8 @@ class Controller:
                 raise ScriptError(f"{command}: inverse kinematics failed, the pose is out of reach")
             if np.any(np.abs(joints) > JOINT_LIMIT_RAD):
                 raise ScriptError(f"{command}: target joints beyond the joint limits")
-            move = JointMove.plan(self.q, joints, speed, acceleration)
+            # the arm's motors go no faster than their rating, whatever the command asks
+            move = JointMove.plan(self.q, joints, leading_speed(self.model, self.q, joints, speed), acceleration)
             return _Plan(move, np.array([0.0, 1.0]), np.array([self.q, joints]))
         end = pose_transform(target) if command == "moveL" else self.tcp_transform(np.asarray(target))
         line = LinearMove.plan(self.tcp_transform(), end, speed, acceleration)

@@ -56,6 +56,19 @@ SINGULAR_MARGIN = 0.05
 # the same branch, the tool still pointing down.
 WORKING_SPREAD_RAD = (np.array([1.6, 1.6, 2.6, 1.6]), np.array([1.6, 1.6, 1.6, 1.6]))
 JOINT_NAMES = ("shoulder", "elbow", "wrist 1", "wrist 2")
+# The last wrist turns the nearest way, but keeps within this of its angle at the conveyor's place pose:
+# every wicket's yaw has an angle within half a turn of it, so the way to the conveyor and back is the
+# short one (or an eighth of a turn longer near the window's edge, where the close-ups of one wicket may
+# stray across), and the wrist never winds toward its +-360 deg limit, where it would have to unwind
+# by most of a turn (seen on the twin: 4.8 rad, 1.5 s of a cycle).
+WRIST_WINDOW_RAD = 1.25 * np.pi
+
+
+def facing_base(T_base_flange: Array) -> float:
+    """The base joint's angle that faces the flange in the working configuration: a UR's arm there reaches
+    out opposite the base joint's zero (14 deg off at the UR10e's shoulder offset: near enough). The base
+    stays within +-180 deg, so it swings back the way it came and never winds up."""
+    return float(half_turn_wrapped(np.arctan2(T_base_flange[1, 3], T_base_flange[0, 3]) - np.pi))
 
 
 class Unreachable(Exception):
@@ -73,6 +86,9 @@ class Motion:
         # while the pitch axis makes it; before the cell knows the type, any type's.
         spacings = [r.type_spacing_mm for r in config.recipes.recipes] or [0.0]
         self.finger_span_mm = (min(spacings), max(spacings))
+        T_base_place_flange = config.T_base_place @ invert_transform(self.T_flange_tcp)
+        place = self.solve(T_base_place_flange, [facing_base(T_base_place_flange), *WORKING_CONFIGURATION_RAD, 0.0])
+        self.wrist_centre_rad = 0.0 if place is None else float(half_turn_wrapped(place[5]))
 
     def tool_pose(self) -> Array:
         """Where the tool is now, pallet frame."""
@@ -131,10 +147,7 @@ class Motion:
         whole turn back (wound near its limit, the wrist finds no solution on its side); the one nearest
         the working configuration is taken, and none near it is Unreachable."""
         current = self.robot.joints()
-        # A UR's arm in this configuration reaches out opposite the base joint's zero (14 deg off at the
-        # UR10e's shoulder offset: near enough). The base stays within +-180 deg, so it swings back the
-        # way it came and never winds up: the cell is laid out so that no swing crosses 180 deg.
-        base = half_turn_wrapped(np.arctan2(T_base_flange[1, 3], T_base_flange[0, 3]) - np.pi)
+        base = facing_base(T_base_flange)
         solutions = [
             q
             for q in (
@@ -154,7 +167,13 @@ class Motion:
             below, above = WORKING_SPREAD_RAD
             return np.abs(off) / np.where(off < 0, below, above)
 
-        best = min(solutions, key=lambda q: (round(float(np.max(spread(q))), 1), abs(q[5] - current[5])))
+        def unwound(q: Array) -> bool:
+            return abs(q[5] - self.wrist_centre_rad) <= WRIST_WINDOW_RAD
+
+        best = min(
+            solutions,
+            key=lambda q: (round(float(np.max(spread(q))), 1), not unwound(q), abs(q[5] - current[5])),
+        )
         shares = spread(best)
         farthest = int(np.argmax(shares))
         if shares[farthest] > 1.0:

@@ -243,3 +243,21 @@ def test_a_joint_move_led_by_the_base_is_sent_at_the_base_joints_rated_speed(mot
     motion.move_joints(start + np.array([0.3, 0.0, 0.0, 0.0, 0.0, 1.5]))
     assert sent == pytest.approx([np.radians(120.0), motion.config.file.speeds.joint_rad_s])
     assert motion.config.file.speeds.joint_rad_s > np.radians(120.0)
+
+
+@pytest.mark.parametrize("wound_rad", [2 * np.pi - 0.8, -2 * np.pi + 0.8])
+def test_the_last_wrist_goes_to_the_conveyor_unwound(motion, wound_rad) -> None:
+    """Each wicket's yaw has a wrist angle within half a turn of the conveyor's: the wrist is brought to the
+    conveyor at that angle, not a turn further the nearest way, so that it never winds up toward its limit
+    (where it must unwind by most of a turn, 1.5 s of a cycle on the twin)."""
+    centre = motion.wrist_centre_rad
+    motion.robot.controller.q[5] = centre + wound_rad  # wound most of a turn past it, in either direction
+    place = motion.joints_for(motion.config.T_base_place @ invert_transform(motion.T_flange_tcp))
+    assert place[5] == pytest.approx(centre, abs=1e-6)
+    # and from there a pose within the window is reached the short way, even across half a turn
+    motion.robot.controller.q = place
+    turned = motion.config.T_base_place @ make_transform(
+        axis_angle_matrix(np.array([0.0, 0.0, 1.0]), np.radians(170.0)), np.zeros(3)
+    )
+    q = motion.joints_for(turned @ invert_transform(motion.T_flange_tcp))
+    assert abs(q[5] - place[5]) == pytest.approx(np.radians(170.0), abs=1e-3)

@@ -40,6 +40,7 @@ PATH_CHECKS = 10  # points along a joint move inside the walls whose tool pose i
 PATH_STEP_MM = 15.0  # and as many more as keep the tool's far end within half a wall's thickness between two
 PATH_LEVER_MM = 300.0  # the reach of the tool's far end about the wrist, beyond half the finger spacing
 TRANSIT_SLACK_MM = 1.0  # a tool this little below transit height stands there (the arm's stopping accuracy)
+TRANSIT_RAISES = 2  # times a direct transit's goal is raised to keep its joint move at transit height
 WALL_MARGIN_MM = 10.0  # each part of the tool keeps this far from a wall beyond its own half width
 # The most any joint may turn between two checked points of a straight line (at most PATH_STEP_MM apart):
 # following a line, the joints turn a few hundredths of a radian per step; a wrist flipping through
@@ -229,28 +230,64 @@ class Motion:
             raise Unreachable(f"a straight move was refused: {refusal}") from refusal
 
     def transit(self, T_base_flange: Array) -> None:
-        """Cross between zones at transit height: by way of a pose halfway round the base, at the larger
-        of the two radii, then the goal lifted to transit height, then straight down to the goal, so that
-        no joint move sweeps the tool low through what lies between."""
+        """Cross between zones at transit height: the goal lifted to transit height, then straight down to
+        the goal, so that no joint move sweeps the tool low through what lies between. The joint move goes
+        there directly where the gripping point keeps at transit height all the way; else by way of a pose
+        halfway round the base, at the larger of the two radii (a stop there costs some 0.4 s)."""
         start = self.robot.tcp_pose()  # the robot's TCP is its flange
         transit_z = (self.config.T_base_pallet @ [0.0, 0.0, self.config.file.pallet.transit_z_mm, 1.0])[2]
         lifted = T_base_flange.copy()
         # the gripping point at transit height
         lifted[2, 3] += max(0.0, transit_z - (T_base_flange @ self.T_flange_tcp)[2, 3])
-        # halfway round the way the base joint will turn (within +-180 deg, the long way where the short
-        # one crosses 180 deg): a via the other way round sends the base a whole turn back after it
-        swing = float(self.joints_for(lifted)[0] - self.robot.joints()[0])
-        a0, a1 = (np.arctan2(t[1, 3], t[0, 3]) for t in (start, T_base_flange))
-        turn = swing + half_turn_wrapped(a1 - a0 - swing)
-        radius = max(np.hypot(start[0, 3], start[1, 3]), np.hypot(T_base_flange[0, 3], T_base_flange[1, 3]))
-        middle = a0 + turn / 2
-        via = lifted.copy()
-        via[:3, 3] = [radius * np.cos(middle), radius * np.sin(middle), max(start[2, 3], lifted[2, 3])]
-        via[:3, :3] = rot_z(turn / 2) @ start[:3, :3]
-        for pose in (via, lifted):
-            self.move_flange(pose)
+        start_joints = self.robot.joints()
+        direct = self._direct_transit(start_joints, lifted, transit_z)
+        if direct is not None:
+            self.move_joints(self.commanded(*direct))
+        else:
+            lifted_joints = self.joints_for(lifted)
+            # halfway round the way the base joint will turn (within +-180 deg, the long way where the short
+            # one crosses 180 deg): a via the other way round sends the base a whole turn back after it
+            swing = float(lifted_joints[0] - start_joints[0])
+            a0, a1 = (np.arctan2(t[1, 3], t[0, 3]) for t in (start, T_base_flange))
+            turn = swing + half_turn_wrapped(a1 - a0 - swing)
+            radius = max(np.hypot(start[0, 3], start[1, 3]), np.hypot(T_base_flange[0, 3], T_base_flange[1, 3]))
+            middle = a0 + turn / 2
+            via = lifted.copy()
+            via[:3, 3] = [radius * np.cos(middle), radius * np.sin(middle), max(start[2, 3], lifted[2, 3])]
+            via[:3, :3] = rot_z(turn / 2) @ start[:3, :3]
+            for pose in (via, lifted):
+                self.move_flange(pose)
         # straight down at last: a joint move there may swing the tool's far end (a wide finger pair) into a wall
         self.straight(self.T_pallet_base @ T_base_flange @ self.T_flange_tcp)
+
+    def _direct_transit(self, start: Array, lifted: Array, transit_z: float) -> tuple[Array, Array] | None:
+        """The goal and joints of a direct joint move to the lifted goal that keeps the gripping point at
+        transit height (base frame z) all the way, or None. A joint move between two poses at that height
+        sags between them (some millimetres over a half turn of the base), so the goal is raised by twice
+        the sag and checked again, up to TRANSIT_RAISES times: the straight line down takes the rest."""
+        goal = lifted.copy()
+        for _ in range(TRANSIT_RAISES + 1):
+            joints = self.joints_for(goal)
+            sag = self._transit_sag(start, joints, transit_z)
+            if sag is None:
+                return None
+            if sag <= TRANSIT_SLACK_MM:
+                return goal, joints
+            goal[2, 3] += 2 * sag
+        return None
+
+    def _transit_sag(self, start: Array, goal: Array, transit_z: float) -> float | None:
+        """How far the gripping point sinks below transit height (base frame z) along the joint move between
+        these joints, or None if the tool passes nearer the base than the nearer end (where the arm folds
+        toward itself): checked often enough that the tool's far end moves no more than PATH_STEP_MM between
+        two checks."""
+        lever_mm = self.finger_span_mm[1] / 2 + PATH_LEVER_MM
+        checks = max(PATH_CHECKS, int(np.ceil(float(np.max(np.abs(goal - start))) * lever_mm / PATH_STEP_MM)))
+        flanges = [self.flange_at(start + share * (goal - start)) for share in np.linspace(0.0, 1.0, checks + 2)]
+        radii = [float(np.hypot(T[0, 3], T[1, 3])) for T in flanges]
+        if min(radii) < min(radii[0], radii[-1]) - TRANSIT_SLACK_MM:
+            return None
+        return max(0.0, transit_z - min(float((T @ self.T_flange_tcp)[2, 3]) for T in flanges))
 
     def back_out(self) -> None:
         """Lift the tool straight up to transit height if it is below it (after a restart, a stop or a

@@ -221,6 +221,7 @@ def test_a_transit_turns_the_base_one_way_by_way_of_a_pose_on_that_way(motion, m
     turn back (seen on the twin: 1.4 rad out, 4.9 rad back, 2 s of a 15 s cycle)."""
     config = motion.config
     motion.robot.controller.q[0] = base_rad  # over the pallet's one end or the other
+    assert not motion.above_walls()  # low in the pallet: no direct joint move keeps at transit height
     start_joints = motion.robot.joints()
     sent: list[np.ndarray] = []
     monkeypatch.setattr(motion, "move_joints", sent.append)
@@ -261,3 +262,27 @@ def test_the_last_wrist_goes_to_the_conveyor_unwound(motion, wound_rad) -> None:
     )
     q = motion.joints_for(turned @ invert_transform(motion.T_flange_tcp))
     assert abs(q[5] - place[5]) == pytest.approx(np.radians(170.0), abs=1e-3)
+
+
+def test_a_transit_from_transit_height_goes_straight_there_in_one_joint_move_that_keeps_up(motion, monkeypatch) -> None:
+    """From over the pallet at transit height, the direct joint move to the conveyor keeps the gripping point
+    at transit height all the way (checked by the arm's kinematics): no stop halfway round."""
+    config = motion.config
+    lifted = motion.at_transit(motion.tool_pose())
+    motion.robot.controller.q = motion.joints_for(config.T_base_pallet @ lifted @ invert_transform(motion.T_flange_tcp))
+    start_joints = motion.robot.joints()
+    sent: list[np.ndarray] = []
+    monkeypatch.setattr(motion, "move_joints", sent.append)
+    monkeypatch.setattr(motion, "straight", lambda pose: None)
+    motion.transit(config.T_base_place @ invert_transform(motion.T_flange_tcp))
+    assert len(sent) == 1
+    transit_z = (config.T_base_pallet @ [0.0, 0.0, config.file.pallet.transit_z_mm, 1.0])[2]
+    for share in np.linspace(0.0, 1.0, 101):
+        flange = motion.robot.forward_kinematics((start_joints + share * (sent[0] - start_joints)).tolist())
+        assert (flange @ motion.T_flange_tcp)[2, 3] >= transit_z - 1.0
+    assert abs(sent[0][0] - start_joints[0]) > 2.0  # a long swing of the base, in one move
+    # a move that ends 300 mm lower sinks below transit height on its way
+    low = motion.robot.forward_kinematics(sent[0].tolist())
+    low[2, 3] -= 300.0
+    sag = motion._transit_sag(start_joints, motion.joints_for(low), transit_z)
+    assert sag is not None and sag > 250.0

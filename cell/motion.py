@@ -40,6 +40,9 @@ PATH_CHECKS = 10  # points along a joint move inside the walls whose tool pose i
 PATH_STEP_MM = 15.0  # and as many more as keep the tool's far end within half a wall's thickness between two
 PATH_LEVER_MM = 300.0  # the reach of the tool's far end about the wrist, beyond half the finger spacing
 TRANSIT_SLACK_MM = 1.0  # a tool this little below transit height stands there (the arm's stopping accuracy)
+# Two straight lines in line are one move where the pose between them is passed this close: the arm's own
+# path accuracy over a line (a UR's repeatability is 0.05 mm, its path some tenths of a millimetre).
+LINE_MERGE_MM = 0.5
 TRANSIT_RAISES = 2  # times a direct transit's goal is raised to keep its joint move at transit height
 WALL_MARGIN_MM = 10.0  # each part of the tool keeps this far from a wall beyond its own half width
 # The most any joint may turn between two checked points of a straight line (at most PATH_STEP_MM apart):
@@ -229,6 +232,19 @@ class Motion:
         except CommandRefused as refusal:
             raise Unreachable(f"a straight move was refused: {refusal}") from refusal
 
+    def straight_through(self, T_pallet_tcps: Sequence[Array]) -> None:
+        """Straight lines through these tool poses, one after the other; where one runs on in line with the
+        last (its pose passed within LINE_MERGE_MM of the longer line, the tool not turning), the two are one
+        move: a stop between them costs the arm's braking and starting again (some 0.25 s)."""
+        start = self.tool_pose()
+        poses = list(T_pallet_tcps)
+        for i, pose in enumerate(poses):
+            following = poses[i + 1] if i + 1 < len(poses) else None
+            if following is not None and _in_line(start, pose, following):
+                continue
+            self.straight(pose)
+            start = pose
+
     def transit(self, T_base_flange: Array) -> None:
         """Cross between zones at transit height: the goal lifted to transit height, then straight down to
         the goal, so that no joint move sweeps the tool low through what lies between. The joint move goes
@@ -391,6 +407,19 @@ class Motion:
         x, y, _ = apply_transform(self.T_pallet_base @ self.robot.tcp_pose(), np.zeros(3))
         inner_x, inner_y = self.config.file.pallet.inner_mm
         return not (0.0 <= x <= inner_x and 0.0 <= y <= inner_y)
+
+
+def _in_line(start: Array, middle: Array, end: Array) -> bool:
+    """Whether the middle tool pose lies on the straight line from start to end (within LINE_MERGE_MM, between
+    them) with the same orientation as both."""
+    a, b, m = start[:3, 3], end[:3, 3], middle[:3, 3]
+    length = float(np.linalg.norm(b - a))
+    if length == 0.0:
+        return False
+    along = float(np.dot(m - a, b - a)) / length
+    off_line = float(np.linalg.norm(np.cross(m - a, b - a))) / length
+    same_turn = all(np.allclose(T[:3, :3], middle[:3, :3], atol=1e-6) for T in (start, end))
+    return 0.0 <= along <= length and off_line <= LINE_MERGE_MM and same_turn
 
 
 def _sampled(T: Array, low: list[float], high: list[float]) -> Array:

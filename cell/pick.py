@@ -442,8 +442,7 @@ class PickCycle:
             except GripError as error:
                 log.warning("grip_not_verified", attempt=attempt + 1, error=str(error))
                 self.gripper.open()  # let go of whatever one finger may hold
-                self.motion.straight(above)
-                self.motion.straight(self.motion.at_transit(above))
+                self.motion.straight_through([above, self.motion.at_transit(above)])
                 if attempt == retries:
                     raise
                 continue
@@ -452,8 +451,7 @@ class PickCycle:
             if self.phase is not None:
                 self.phase(PickPhase.CARRYING, result, None)
             self.motion.payload(found.recipe.payload_kg)  # the arm carries the wicket from here: its dynamics must know
-            self.motion.straight(above)
-            self.motion.straight(self.motion.at_transit(above))
+            self.motion.straight_through([above, self.motion.at_transit(above)])
             break
         result.vision_s = self.station.vision_s - vision_before
 
@@ -497,10 +495,9 @@ class PickCycle:
             carried.released = True
             self.gripper.open()
             self.motion.payload(0.0)
-            self.motion.straight(over_place)
             clear = over_place.copy()  # the next joint move may sag below its ends: start it well above the hooks
             clear[2, 3] += CONVEYOR_EXIT_MM
-            self.motion.straight(self.motion.at_transit(clear))
+            self.motion.straight_through([over_place, self.motion.at_transit(clear)])
         except Unreachable as error:  # the place pose is the cell's, not the wicket's: the cell must hold
             raise CommandRefused("robot", f"placing on the conveyor: {error}") from error
         self.carrying = None  # only now: a stop on the way out leaves a released wicket to be counted delivered

@@ -286,3 +286,29 @@ def test_a_transit_from_transit_height_goes_straight_there_in_one_joint_move_tha
     low[2, 3] -= 300.0
     sag = motion._transit_sag(start_joints, motion.joints_for(low), transit_z)
     assert sag is not None and sag > 250.0
+
+
+def test_straight_lines_in_line_are_one_move_and_a_corner_is_two(motion, monkeypatch) -> None:
+    """Off the conveyor's holders the tool goes up to the approach height and on up to leave the zone: in line,
+    one move, with no stop between (the arm's braking and starting again)."""
+    moved: list[np.ndarray] = []
+    monkeypatch.setattr(motion, "straight", lambda pose, speed_mm_s=None: moved.append(pose))
+    start = motion.tool_pose()
+    up, higher = start.copy(), start.copy()
+    up[2, 3] += 120.0
+    higher[2, 3] += 320.0
+    motion.straight_through([up, higher])
+    assert len(moved) == 1 and np.allclose(moved[0], higher)
+    moved.clear()
+    aside = higher.copy()
+    aside[0, 3] += 2.0  # 2 mm off the line up: a corner, taken as two lines
+    motion.straight_through([up, aside])
+    assert len(moved) == 2
+    moved.clear()
+    turned = higher.copy()
+    turned[:3, :3] = higher[:3, :3] @ axis_angle_matrix(np.array([0.0, 0.0, 1.0]), 0.1)
+    motion.straight_through([up, turned])  # the tool turns on the second line only: two moves
+    assert len(moved) == 2
+    moved.clear()
+    motion.straight_through([higher, up])  # back down past the first pose: not in line between them
+    assert len(moved) == 2

@@ -251,7 +251,7 @@ def test_the_last_wrist_goes_to_the_conveyor_unwound(motion, wound_rad) -> None:
     """Each wicket's yaw has a wrist angle within half a turn of the conveyor's: the wrist is brought to the
     conveyor at that angle, not a turn further the nearest way, so that it never winds up toward its limit
     (where it must unwind by most of a turn, 1.5 s of a cycle on the twin)."""
-    centre = motion.wrist_centre_rad
+    centre = motion.place_wrist_rad
     motion.robot.controller.q[5] = centre + wound_rad  # wound most of a turn past it, in either direction
     place = motion.joints_for(motion.config.T_base_place @ invert_transform(motion.T_flange_tcp))
     assert place[5] == pytest.approx(centre, abs=1e-6)
@@ -312,3 +312,20 @@ def test_straight_lines_in_line_are_one_move_and_a_corner_is_two(motion, monkeyp
     moved.clear()
     motion.straight_through([higher, up])  # back down past the first pose: not in line between them
     assert len(moved) == 2
+
+
+@pytest.mark.parametrize("base_rad", [-2.6, -2.0, -1.0, -0.5])
+def test_the_base_turns_to_the_conveyor_and_back_the_short_way_from_anywhere_over_the_pallet(motion, base_rad) -> None:
+    """The conveyor lies across the base from the pallet's middle: kept within +-180 deg, the base turned the
+    long way round (up to 0.8 rad more, each way) for a third of the pallet. Within half a turn (and an
+    eighth) of its angle at the conveyor, every swing there and back is the short one."""
+    motion.robot.controller.q[0] = base_rad
+    over_pallet = motion.robot.tcp_pose()
+    place_flange = motion.config.T_base_place @ invert_transform(motion.T_flange_tcp)
+    motion.robot.controller.q = place = motion.joints_for(place_flange)
+    assert place[0] == pytest.approx(motion.place_base_rad, abs=1e-6)
+    motion.robot.controller.q = there = motion.joints_for(over_pallet)  # from the conveyor to the pallet
+    np.testing.assert_allclose(motion.robot.forward_kinematics(there.tolist()), over_pallet, atol=1e-6)
+    assert abs(there[0] - place[0]) <= np.pi + 0.3  # the short way (the arm's shoulder offset aside)
+    back = motion.joints_for(place_flange)
+    assert back[0] == pytest.approx(place[0], abs=1e-6)  # and back the way it came

@@ -267,9 +267,10 @@ def tables(report: dict) -> str:
                 _met(t["captures_per_delivered"] <= 4),
             ],
             [
-                "<= 12 s per wicket (UR10e), release to release, every wait included",
-                f"median {t['cycle_median_s']:.1f} s, p95 {t['cycle_p95_s']:.1f} s, mean {t['cycle_mean_s']:.1f} s",
-                _met(t["cycle_median_s"] <= 12),
+                "<= 12 s per delivered wicket (UR10e), all in: the mean from release to release, every wait, "
+                "push and skipped wicket between included (a pallet's overview before its first release not)",
+                f"mean {t['cycle_mean_s']:.1f} s (median {t['cycle_median_s']:.1f} s, p95 {t['cycle_p95_s']:.1f} s)",
+                _met(t["cycle_mean_s"] <= 12),
             ],
         ],
     )

@@ -34,7 +34,7 @@ from drivers.gripper import GripperSettings, PinGripper
 from drivers.pitch_axis import PitchAxis
 from drivers.robot import Robot
 from vision.annotate import draw_pins
-from vision.geometry import Array, apply_transform, invert_transform, look_at, make_transform, rot_z
+from vision.geometry import Array, apply_transform, invert_transform, look_at, make_transform, rot_z, unit
 from vision.grip import CommonGrip, FittedGrip, fit_grip, leaned_across
 from vision.pins import measure_pins
 from vision.recipes import Recipe
@@ -51,6 +51,7 @@ CONVEYOR_EXIT_MM = 100.0  # above the approach, once released: the conveyor's zo
 UNTAKEABLE = "no gripper pose takes both pins"
 PUSH_INTO_WALL = "pushing it would take the tool into a wall"
 PUSH_OUT_OF_REACH = "pushing it is out of the arm's reach in its working configuration"
+FUTILE_PUSH = "pushed upright, it would still lean too far from the other for one grip"
 TOUCHES_WALL = "the tool would touch a pallet wall"
 PIVOT_MATCH_MM = 15.0  # a pushed pin's top stands this near the circle about its foot (the foot is an estimate)
 RESHOOT_BACK_OFF = 1.5  # a close-up that found no pin is shot again from this much farther: a wider view
@@ -382,9 +383,24 @@ class PickCycle:
                     why[side] = PUSH_INTO_WALL
                 elif not all(self.motion.reachable(pose) for pose in poses) or not self.motion.path_followable(poses):
                     why[side] = PUSH_OUT_OF_REACH
+                elif "AB"[1 - index] in why and not self._takes_once_upright(found, measured, plan):
+                    # the other pin leans too far for a push of its own, and too far for a grip with this one
+                    # upright: the push would cost its seconds and mend nothing
+                    why[side] = FUTILE_PUSH
+                    break
                 else:
                     return plan
         return "; ".join(f"pin {side}: {reason}" for side, reason in sorted(why.items()))
+
+    def _takes_once_upright(self, found: Found, measured: Measured, plan: PushPlan) -> bool:
+        """Whether a grip would take both pins with the pushed one where the push should leave it, the other
+        as measured; a grip that takes them already (pushed for the hanging) is not in question."""
+        if measured.fit.takes:
+            return True
+        pins = list(measured.pins)
+        axis = unit(plan.expected_top_mm - plan.foot_mm)
+        pins[plan.pin] = (plan.expected_top_mm - found.recipe.pin.grip_offset_mm * axis, axis)
+        return self._fitted(found, (pins[0], pins[1])).fit.takes
 
     def _take(self, found: Found, result: PickResult, name: str) -> None:
         """Measure, grip (a grip not verified: let go, measure again, retry as the policy allows), lift out."""

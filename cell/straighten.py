@@ -171,7 +171,9 @@ class Straightener:
         self.motion = motion
 
     def push(self, plan: PushPlan) -> None:
-        """Above the start, straight down beside the pin, the push, back off, and up again."""
+        """Above the start, straight down beside the pin, the push, back off, and up again. Only the push is
+        slow (a finger that meets the pin fast would knock it rather than turn it); backing off, the finger
+        leaves a pin that springs back by its own stiffness, whatever the finger's speed."""
         s = self.config.file.straightening
         log.info(
             "pushing_pin",
@@ -187,5 +189,4 @@ class Straightener:
         self.motion.straight(above)
         self.motion.straight(start)
         self.motion.straight(end, s.push_speed_mm_s)
-        self.motion.straight(back, s.push_speed_mm_s)
-        self.motion.straight(up)
+        self.motion.straight_through([back, up])

@@ -158,3 +158,35 @@ def test_one_pin_leaning_from_the_other_may_bind_on_the_grips_height_and_a_push_
     leaning = fit_grip([202.75, 0.0, -4.0], lean, [-202.75, 0.0, 0.0], up, (100.0, 700.0), 3.0, 9.5)
     assert not leaning.takes and leaning.limit == "capture z" and leaning.limit in LEANS_BIND
     assert fit_grip([202.75, 0.0, -4.0], up, [-202.75, 0.0, 0.0], up, (100.0, 700.0), 3.0, 9.5).takes
+
+
+@pytest.mark.parametrize(("steep_deg", "futile"), [(60.0, True), (8.0, False)])
+def test_a_push_that_would_leave_the_pins_too_far_apart_for_one_grip_is_not_made(config, steep_deg, futile) -> None:
+    """Pin A leans beyond what a push may take; pin B, 20 deg, may be pushed. With A at 60 deg, B upright
+    would still lean too far from it for one grip: the push would cost its seconds and mend nothing, and
+    the wicket is left at once, saying so. With A at 8 deg, B upright makes the pair grippable: it is pushed."""
+    from cell.overview import Found
+    from cell.pick import FUTILE_PUSH, PickCycle
+    from simulators.inprocess.robot import ModelRobot
+    from simulators.ur.controller import Controller
+
+    cycle = PickCycle(config, ModelRobot(Controller("ur10e", 10.0)), None)  # no shot taken, no move made
+    recipe = config.recipes.by_name("s2-small")
+    assert recipe is not None
+    surface = 75.0
+    half = recipe.type_spacing_mm / 2
+    a_axis = unit([math.sin(math.radians(steep_deg)), 0.0, math.cos(math.radians(steep_deg))])
+    b_axis = unit([0.0, math.sin(math.radians(20.0)), math.cos(math.radians(20.0))])
+    pins = (
+        (np.array([565.0 + half, 365.0, surface + 10.0]), a_axis),
+        (np.array([565.0 - half, 365.0, surface + 10.0]), b_axis),
+    )
+    marker = np.array([565.0, 365.0, surface])
+    found = Found(recipe, marker, (pins[0][0], pins[1][0]), "overview-1")
+    measured = cycle._fitted(found, pins)
+    assert not measured.fit.takes
+    plan = cycle._push_plan(found, measured)
+    if futile:
+        assert isinstance(plan, str) and "pin A: the pin leans 60" in plan and f"pin B: {FUTILE_PUSH}" in plan
+    else:
+        assert not isinstance(plan, str) and plan.pin == 1

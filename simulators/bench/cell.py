@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cell.overview import PIN_NOT_FOUND
-from cell.pick import PUSH_INTO_WALL, PUSH_OUT_OF_REACH, TOUCHES_WALL, UNTAKEABLE
+from cell.pick import FUTILE_PUSH, PUSH_INTO_WALL, PUSH_OUT_OF_REACH, TOUCHES_WALL, UNTAKEABLE
 from cell.release import WOULD_NOT_HANG
 from cell.results import DELIVERED, OutcomeKind
 from cell.straighten import TOO_STEEP
@@ -38,6 +38,7 @@ LEFT_CAUSES = {
     "a push out of the arm's reach": PUSH_OUT_OF_REACH,
     "a push into a wall": PUSH_INTO_WALL,
     "a pin steeper than a push may take": TOO_STEEP,
+    "a push that would mend nothing (the other pin too steep or blocked)": FUTILE_PUSH,
     "the tool would touch a wall": TOUCHES_WALL,
     "pins still apart after their pushes": f"{UNTAKEABLE} after",
     "a pin not found": PIN_NOT_FOUND,

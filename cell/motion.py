@@ -15,7 +15,6 @@ from cell.config import CellConfig
 from drivers.errors import CommandRefused
 from drivers.robot import Robot
 from drivers.ur_kinematics import (
-    JOINT_LIMIT_RAD,
     MODELS,
     forward,
     half_turn_wrapped,
@@ -61,14 +60,15 @@ SINGULAR_MARGIN = 0.05
 # the same branch, the tool still pointing down.
 WORKING_SPREAD_RAD = (np.array([1.6, 1.6, 2.6, 1.6]), np.array([1.6, 1.6, 1.6, 1.6]))
 JOINT_NAMES = ("shoulder", "elbow", "wrist 1", "wrist 2")
-# The base and the last wrist turn the nearest way, but keep within this of their angles at the conveyor's
-# place pose: every pose has a base angle and a wrist angle within half a turn of those, so the way to the
-# conveyor and back is the short one (or an eighth of a turn longer near the window's edge, where the
-# close-ups of one wicket may stray across it), and neither winds toward its +-360 deg limit, where it
-# would have to unwind by most of a turn. Seen on the twin: the base kept within +-180 deg turned the
-# long way round to a third of the pallet (up to 0.8 rad more, each way), and the wrist turned the
-# nearest way alone wandered to its limit and unwound by 4.8 rad (1.5 s of a cycle).
-PLACE_WINDOW_RAD = 1.25 * np.pi
+# The base stays within +-180 deg: the cell is laid out so that no swing between the pallet and the
+# conveyor crosses 180 deg, and the short way round may (from a third of the twin's pallet it passes
+# over the conveyor's far end, where a finger touched it). The last wrist turns the nearest way, but keeps
+# within this of its angle at the conveyor's place pose: every pose has a wrist angle within half a turn
+# of it, so the way to the conveyor and back is the short one (or an eighth of a turn longer near the
+# window's edge, where the close-ups of one wicket may stray across it), and it never winds toward its
+# +-360 deg limit, where it would have to unwind by most of a turn (seen on the twin: 4.8 rad, 1.5 s of a
+# cycle).
+WRIST_WINDOW_RAD = 1.25 * np.pi
 
 
 def facing_base(T_base_flange: Array) -> float:
@@ -94,12 +94,9 @@ class Motion:
         spacings = [r.type_spacing_mm for r in config.recipes.recipes] or [0.0]
         self.finger_span_mm = (min(spacings), max(spacings))
         T_base_place_flange = config.T_base_place @ invert_transform(self.T_flange_tcp)
-        facing = facing_base(T_base_place_flange)
-        place = self.solve(T_base_place_flange, [facing, *WORKING_CONFIGURATION_RAD, 0.0])
-        # the base and last wrist angles at the conveyor, the centres of their windows (PLACE_WINDOW_RAD)
-        self.place_base_rad, self.place_wrist_rad = (
-            (facing, 0.0) if place is None else (float(place[0]), float(half_turn_wrapped(place[5])))
-        )
+        place = self.solve(T_base_place_flange, [facing_base(T_base_place_flange), *WORKING_CONFIGURATION_RAD, 0.0])
+        # the last wrist's angle at the conveyor, the centre of its window (WRIST_WINDOW_RAD)
+        self.place_wrist_rad = 0.0 if place is None else float(half_turn_wrapped(place[5]))
 
     def tool_pose(self) -> Array:
         """Where the tool is now, pallet frame."""
@@ -158,13 +155,7 @@ class Motion:
         whole turn back (wound near its limit, the wrist finds no solution on its side); the one nearest
         the working configuration is taken, and none near it is Unreachable."""
         current = self.robot.joints()
-        facing = facing_base(T_base_flange)
-        bases = [
-            b
-            for b in (facing + turns * 2 * np.pi for turns in (-2, -1, 0, 1, 2))
-            if abs(b - self.place_base_rad) <= PLACE_WINDOW_RAD and abs(b) <= JOINT_LIMIT_RAD
-        ]
-        base = min(bases, key=lambda b: abs(b - current[0])) if bases else facing
+        base = facing_base(T_base_flange)
         solutions = [
             q
             for q in (
@@ -185,7 +176,7 @@ class Motion:
             return np.abs(off) / np.where(off < 0, below, above)
 
         def unwound(q: Array) -> bool:
-            return abs(q[5] - self.place_wrist_rad) <= PLACE_WINDOW_RAD
+            return abs(q[5] - self.place_wrist_rad) <= WRIST_WINDOW_RAD
 
         best = min(
             solutions,
@@ -283,8 +274,8 @@ class Motion:
             self.move_joints(self.commanded(*direct))
         else:
             lifted_joints = self.joints_for(lifted)
-            # halfway round the way the base joint will turn (within its window: the long way where the short
-            # one leaves it): a via the other way round sends the base a whole turn back after it
+            # halfway round the way the base joint will turn (within +-180 deg, the long way where the short
+            # one crosses 180 deg): a via the other way round sends the base a whole turn back after it
             swing = float(lifted_joints[0] - start_joints[0])
             a0, a1 = (np.arctan2(t[1, 3], t[0, 3]) for t in (start, T_base_flange))
             turn = swing + half_turn_wrapped(a1 - a0 - swing)

@@ -315,17 +315,15 @@ def test_straight_lines_in_line_are_one_move_and_a_corner_is_two(motion, monkeyp
 
 
 @pytest.mark.parametrize("base_rad", [-2.6, -2.0, -1.0, -0.5])
-def test_the_base_turns_to_the_conveyor_and_back_the_short_way_from_anywhere_over_the_pallet(motion, base_rad) -> None:
-    """The conveyor lies across the base from the pallet's middle: kept within +-180 deg, the base turned the
-    long way round (up to 0.8 rad more, each way) for a third of the pallet. Within half a turn (and an
-    eighth) of its angle at the conveyor, every swing there and back is the short one."""
+def test_the_base_stays_within_half_a_turn_either_way_even_where_the_short_way_crosses_it(motion, base_rad) -> None:
+    """The cell is laid out so that no swing between the pallet and the conveyor crosses 180 deg; from a third
+    of the twin's pallet the short way does, over the conveyor's far end (a base turned the short way there,
+    a finger touched the conveyor). To the conveyor and back, the base stays within +-180 deg."""
     motion.robot.controller.q[0] = base_rad
     over_pallet = motion.robot.tcp_pose()
     place_flange = motion.config.T_base_place @ invert_transform(motion.T_flange_tcp)
     motion.robot.controller.q = place = motion.joints_for(place_flange)
-    assert place[0] == pytest.approx(motion.place_base_rad, abs=1e-6)
-    motion.robot.controller.q = there = motion.joints_for(over_pallet)  # from the conveyor to the pallet
+    assert abs(place[0]) <= np.pi
+    there = motion.joints_for(over_pallet)
     np.testing.assert_allclose(motion.robot.forward_kinematics(there.tolist()), over_pallet, atol=1e-6)
-    assert abs(there[0] - place[0]) <= np.pi + 0.3  # the short way (the arm's shoulder offset aside)
-    back = motion.joints_for(place_flange)
-    assert back[0] == pytest.approx(place[0], abs=1e-6)  # and back the way it came
+    assert there[0] == pytest.approx(base_rad, abs=1e-6)

@@ -10,7 +10,7 @@ import pytest
 from drivers.ur_kinematics import MODELS, leading_speed
 from simulators.ur.controller import Controller
 from simulators.ur.motion import JointMove, LinearMove, Trapezoid
-from vision.geometry import axis_angle_matrix
+from vision.geometry import axis_angle_matrix, transform_pose
 
 
 def test_trapezoid_and_triangle_durations() -> None:
@@ -86,3 +86,22 @@ def test_move_l_that_only_turns_is_timed_by_the_angle() -> None:
     move = LinearMove.plan(start, target, speed=0.5, acceleration=1.0)
     assert move.duration == pytest.approx(Trapezoid.plan(1.0, 0.5, 1.0).duration)
     assert np.allclose(move.at(move.duration), target)
+
+
+def test_a_short_line_that_turns_the_tool_far_is_followed_and_timed_by_the_turning_wrist() -> None:
+    """64 mm with the tool turned 150 deg about its axis: the last wrist turns 2.6 rad, some 0.2 rad per 5 mm
+    of the line. Followed in steps of 5 mm alone that looked like a flip, and timed by the translation alone
+    the wrist would have turned at 11 rad/s; followed in steps of the turn too, and slowed to the wrist's
+    rating, it takes what the wrist needs."""
+    controller = Controller("ur10e")
+    controller.q = np.array([-1.69, -0.68, 1.91, -2.44, -1.31, 0.5])
+    start = controller.tcp_transform()
+    end = start.copy()
+    end[:3, 3] += [0.06, 0.02, -0.01]
+    end[:3, :3] = start[:3, :3] @ axis_angle_matrix([0.0, 0.0, 1.0], math.radians(150.0))
+    plan = controller.plan_move("moveL", transform_pose(end), 0.75, 3.0)
+    wrist_turn = abs(plan.joints[-1][5] - plan.joints[0][5])
+    assert wrist_turn > 2.5
+    assert plan.move.duration >= wrist_turn / MODELS["ur10e"].joint_speed_rad_s[5]
+    steps = np.abs(np.diff(plan.joints, axis=0))
+    assert float(np.max(steps)) < 0.05  # followed closely all the way

@@ -52,6 +52,9 @@ STEP_S = 0.002  # the controller's 500 Hz cycle
 PROTECTIVE_DECELERATION = 8.0  # rad/s^2 or m/s^2 of a category 2 stop
 SINGULAR_MARGIN = 0.02  # rad (m at the shoulder): a moveL this near a singularity is refused, as a UR refuses one
 LINE_SAMPLE = 0.005  # m (or rad) between the joint solutions a moveL is checked and followed at
+LINE_TURN_SAMPLE = (
+    0.02  # rad of the tool's turn between them at most: a line that turns the tool far is followed as closely
+)
 UNLOCK_DELAY_S = 5.0  # e-Series refuses to unlock a protective stop sooner
 PATH_SAMPLES = 20_000  # the joints of the last cycles that moved the arm: 40 s of motion for the world to sweep
 HOME_JOINTS = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
@@ -344,7 +347,8 @@ class Controller:
             return _Plan(move, np.array([0.0, 1.0]), np.array([self.q, joints]))
         end = pose_transform(target) if command == "moveL" else self.tcp_transform(np.asarray(target))
         line = LinearMove.plan(self.tcp_transform(), end, speed, acceleration)
-        shares = np.linspace(0.0, 1.0, max(2, int(line.profile.distance / LINE_SAMPLE) + 2))
+        samples = max(line.profile.distance / LINE_SAMPLE, line.angle / LINE_TURN_SAMPLE)
+        shares = np.linspace(0.0, 1.0, max(2, int(samples) + 2))
         try:
             branch = branch_of(self.model, self.q)
         except ValueError:
@@ -363,7 +367,15 @@ class Controller:
             if reason:
                 raise ScriptError(f"{command}: {reason} on the line")
             path.append(solution)
-        return _Plan(line, shares, np.array(path))
+        joints = np.array(path)
+        # the arm's motors go no faster than their rating: a line that turns the tool far over a short way
+        # (the last wrist half round in 60 mm) is slowed until no joint exceeds it
+        turns_per_share = np.abs(np.diff(joints, axis=0)) / np.diff(shares)[:, None]
+        fastest = np.max(turns_per_share / np.asarray(self.model.joint_speed_rad_s), axis=0)
+        needed = float(np.max(fastest)) / max(line.profile.distance, 1e-12)  # joint rating used per m/s of path speed
+        if needed * speed > 1.0:
+            line = LinearMove.plan(line.start, line.target, 1.0 / needed, acceleration)
+        return _Plan(line, shares, joints)
 
     def start_move(self, command: str, target: Array, speed: float, acceleration: float, asynchronous: bool) -> None:
         plan = self.plan_move(command, np.asarray(target, dtype=float), speed, acceleration)

@@ -194,20 +194,11 @@ class Motion:
 
     def reachable(self, T_pallet_tcp: Array) -> bool:
         """Whether a joint move can take the tool to this pose in the working configuration."""
-        return self.reach(T_pallet_tcp) is not None
-
-    def reach(self, T_pallet_tcp: Array) -> Array | None:
-        """The joints a joint move to this tool pose would go to, in the working configuration, or None."""
         try:
-            return self.joints_for(self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp))
+            self.joints_for(self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp))
         except Unreachable:
-            return None
-
-    def joint_move_s(self, joints: Array) -> float:
-        """About how long a joint move from here to these joints takes at speed: the joint that needs longest
-        at its rated speed (or the configured one), braking and starting aside."""
-        speeds = np.minimum(np.asarray(self.arm.joint_speed_rad_s), self.config.file.speeds.joint_rad_s)
-        return float(np.max(np.abs(np.asarray(joints) - self.robot.joints()) / speeds))
+            return False
+        return True
 
     def within_pallet(self, T_base_flange: Array) -> None:
         """A joint move between two poses inside the walls. A joint move is a straight line in joint

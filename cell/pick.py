@@ -187,34 +187,28 @@ class PickCycle:
         """The camera `distance_mm` from `target`, looking at it from the close-up tilt off the vertical:
         seen from straight above, a nearly upright pin's head is a circle whose tilt the ellipse cannot
         tell (thesis: theta is good from 10 deg on), seen obliquely it is not. Of the four sides it can
-        look from, and the four quarter turns about its axis, those whose eye is inside the walls
-        (looking over a wall, the wall hides a pin near it), that keep the flange, the camera and the
+        look from, and the four quarter turns about its axis, the first whose eye is inside the walls
+        (looking over a wall, the wall hides a pin near it), that keeps the flange, the camera and the
         fingers off the walls (over a pin near a wall, the tool leans out) and that the arm reaches in its
-        working configuration (a quarter turn may need the wrist flipped); of them, the one the arm gets
-        to soonest from where it stands (the next pin's view half a turn of the wrist away cost a second).
-        None of them: straight down, in its four quarter turns. None of those clear: Unreachable (the
-        wicket is skipped, never a wall touched)."""
+        working configuration (a quarter turn may need the wrist flipped); then straight down, in
+        its four quarter turns. None of them clear: Unreachable (the wicket is skipped, never a wall
+        touched)."""
         self.fingers.narrow_if_arrived()
         tilt = np.radians(self.config.file.capture.close_up_tilt_deg)
         inner_x, inner_y = self.config.file.pallet.inner_mm
-        oblique = [
+        eyes = [
             target
             + distance_mm * np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)])
             for azimuth in np.arange(4) * np.pi / 2 + np.pi / 4
         ]
-        for eyes in (oblique, [target + [0.0, 0.0, distance_mm]]):
-            views: list[tuple[float, Array]] = []
-            for eye in eyes:
-                if not (0.0 < eye[0] < inner_x and 0.0 < eye[1] < inner_y):
-                    continue
-                for quarter in range(4):
-                    view = look_at(eye, target) @ make_transform(rot_z(quarter * np.pi / 2), np.zeros(3))
-                    tool = view @ invert_transform(self.config.T_tool_camera) @ self.motion.T_flange_tcp
-                    joints = self.motion.reach(tool) if self.motion.off_walls(tool) else None
-                    if joints is not None:
-                        views.append((self.motion.joint_move_s(joints), view))
-            if views:
-                return min(views, key=lambda timed: timed[0])[1]
+        for eye in [*eyes, target + [0.0, 0.0, distance_mm]]:
+            if not (0.0 < eye[0] < inner_x and 0.0 < eye[1] < inner_y):
+                continue
+            for quarter in range(4):
+                view = look_at(eye, target) @ make_transform(rot_z(quarter * np.pi / 2), np.zeros(3))
+                tool = view @ invert_transform(self.config.T_tool_camera) @ self.motion.T_flange_tcp
+                if self.motion.off_walls(tool) and self.motion.reachable(tool):
+                    return view
         raise Unreachable(
             f"no close-up view of the pin at {np.round(target, 0).tolist()} mm keeps the tool off the walls in reach"
         )

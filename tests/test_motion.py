@@ -214,19 +214,25 @@ def test_plans_are_checked_without_asking_the_controller_and_each_joint_move_ask
     np.testing.assert_allclose(robot.forward_kinematics(sent[0].tolist()), T_base_flange, atol=1e-6)
 
 
+def _transit_to_the_place(motion: Motion, monkeypatch: pytest.MonkeyPatch) -> list[np.ndarray]:
+    """The joints of each joint move a transit to the conveyor's place pose sends (the straight line down
+    not made, no move made)."""
+    sent: list[np.ndarray] = []
+    monkeypatch.setattr(motion, "move_joints", sent.append)
+    monkeypatch.setattr(motion, "straight", lambda pose: None)
+    motion.transit(motion.config.T_base_place @ invert_transform(motion.T_flange_tcp))
+    return sent
+
+
 @pytest.mark.parametrize("base_rad", [-2.3, -1.0])
 def test_a_transit_turns_the_base_one_way_by_way_of_a_pose_on_that_way(motion, monkeypatch, base_rad) -> None:
     """The base stays within +-180 deg, so from the pallet to the conveyor it may have to turn the long way
     round; the transit's pose halfway round must lie on that way, or the base turns to it and then a whole
     turn back (seen on the twin: 1.4 rad out, 4.9 rad back, 2 s of a 15 s cycle)."""
-    config = motion.config
     motion.robot.controller.q[0] = base_rad  # over the pallet's one end or the other
     assert not motion.above_walls()  # low in the pallet: no direct joint move keeps at transit height
     start_joints = motion.robot.joints()
-    sent: list[np.ndarray] = []
-    monkeypatch.setattr(motion, "move_joints", sent.append)
-    monkeypatch.setattr(motion, "straight", lambda pose: None)
-    motion.transit(config.T_base_place @ invert_transform(motion.T_flange_tcp))
+    sent = _transit_to_the_place(motion, monkeypatch)
     assert len(sent) == 2
     via, goal = (float(q[0]) for q in sent)
     swing = goal - start_joints[0]
@@ -271,10 +277,7 @@ def test_a_transit_from_transit_height_goes_straight_there_in_one_joint_move_tha
     lifted = motion.at_transit(motion.tool_pose())
     motion.robot.controller.q = motion.joints_for(config.T_base_pallet @ lifted @ invert_transform(motion.T_flange_tcp))
     start_joints = motion.robot.joints()
-    sent: list[np.ndarray] = []
-    monkeypatch.setattr(motion, "move_joints", sent.append)
-    monkeypatch.setattr(motion, "straight", lambda pose: None)
-    motion.transit(config.T_base_place @ invert_transform(motion.T_flange_tcp))
+    sent = _transit_to_the_place(motion, monkeypatch)
     assert len(sent) == 1
     transit_z = (config.T_base_pallet @ [0.0, 0.0, config.file.pallet.transit_z_mm, 1.0])[2]
     for share in np.linspace(0.0, 1.0, 101):

@@ -206,10 +206,7 @@ class Motion:
         line is checked (the arm's kinematics at points along it) and, when it is not clear,
         the tool goes up to transit height, across there, and straight down."""
         start, joints = self.robot.joints(), self.joints_for(T_base_flange)
-        # checked often enough that the tool's far end (the outer finger, or the housing out on the arm)
-        # moves no more than PATH_STEP_MM between two checks
-        lever_mm = self.finger_span_mm[1] / 2 + PATH_LEVER_MM
-        checks = max(PATH_CHECKS, int(np.ceil(float(np.max(np.abs(joints - start))) * lever_mm / PATH_STEP_MM)))
+        checks = self._joint_path_checks(start, joints)
         clear = all(
             self.off_walls(self.T_pallet_base @ self.flange_at(start + share * (joints - start)) @ self.T_flange_tcp)
             for share in np.linspace(0.0, 1.0, checks + 2)[1:-1]
@@ -280,6 +277,13 @@ class Motion:
         # straight down at last: a joint move there may swing the tool's far end (a wide finger pair) into a wall
         self.straight(self.T_pallet_base @ T_base_flange @ self.T_flange_tcp)
 
+    def _joint_path_checks(self, start: Array, goal: Array) -> int:
+        """How many points of a joint move between these joints to check: PATH_CHECKS at least, and as many as
+        keep the tool's far end (the outer finger, or the housing out on the arm) within PATH_STEP_MM of the
+        last."""
+        lever_mm = self.finger_span_mm[1] / 2 + PATH_LEVER_MM
+        return max(PATH_CHECKS, int(np.ceil(float(np.max(np.abs(goal - start))) * lever_mm / PATH_STEP_MM)))
+
     def _direct_transit(self, start: Array, lifted: Array, transit_z: float) -> tuple[Array, Array] | None:
         """The goal and joints of a direct joint move to the lifted goal that keeps the gripping point at
         transit height (base frame z) all the way, or None. A joint move between two poses at that height
@@ -299,10 +303,8 @@ class Motion:
     def _transit_sag(self, start: Array, goal: Array, transit_z: float) -> float | None:
         """How far the gripping point sinks below transit height (base frame z) along the joint move between
         these joints, or None if the tool passes nearer the base than the nearer end (where the arm folds
-        toward itself): checked often enough that the tool's far end moves no more than PATH_STEP_MM between
-        two checks."""
-        lever_mm = self.finger_span_mm[1] / 2 + PATH_LEVER_MM
-        checks = max(PATH_CHECKS, int(np.ceil(float(np.max(np.abs(goal - start))) * lever_mm / PATH_STEP_MM)))
+        toward itself)."""
+        checks = self._joint_path_checks(start, goal)
         flanges = [self.flange_at(start + share * (goal - start)) for share in np.linspace(0.0, 1.0, checks + 2)]
         radii = [float(np.hypot(T[0, 3], T[1, 3])) for T in flanges]
         if min(radii) < min(radii[0], radii[-1]) - TRANSIT_SLACK_MM:

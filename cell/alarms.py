@@ -50,6 +50,12 @@ class PalletGone(LineNotReady):
     """The pallet is not in place (being exchanged, or taken away)."""
 
 
+class PalletPulled(CellError):
+    """The pallet went while the tool was in the pallet zone: the line broke its interlock (a pallet is
+    exchanged only while zone bit 0 says the tool is clear). The arm is stopped and the cell holds: a
+    person looks at the tool and what is left of the pallet before Unhold."""
+
+
 class WicketInGripper(GripError):
     """A wicket was in the gripper when the cell started (it stopped with one held): the cell holds
     until a person has looked; Unhold hangs it on the conveyor when the journal knows its grip."""
@@ -72,6 +78,11 @@ class DiskFull(JournalError):
 class WicketsLeft(CellError):
     """The pallet ended with wickets on it the cell could not take: not a fault (the cell is Complete), an
     operator's task, shown as an alarm until the next Reset; `wicket-cell journal left` lists them."""
+
+
+class PalletRejected(CellError):
+    """The pallet holds no wicket of the type the line asks for (`recipe_request`): none is fed, the
+    pallet ends rejected (pallet_status 3), shown as an alarm until the next Reset."""
 
 
 ALARM_CODES: dict[type[Exception], int] = {
@@ -97,8 +108,10 @@ ALARM_CODES: dict[type[Exception], int] = {
     LineNotReady: 60,
     ConveyorNotReady: 61,
     PalletGone: 62,
+    PalletPulled: 63,
     JournalError: 70,
     WicketsLeft: 80,
+    PalletRejected: 81,
 }
 
 EXPECTED_ERRORS: tuple[type[Exception], ...] = (*ALARM_CODES, OpticsError)

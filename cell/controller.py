@@ -24,8 +24,9 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
+from enum import Enum
 
 import numpy as np
 import structlog
@@ -36,6 +37,8 @@ from cell.alarms import (
     JournalError,
     LineNotReady,
     PalletGone,
+    PalletPulled,
+    PalletRejected,
     WicketInGripper,
     WicketsLeft,
 )
@@ -45,10 +48,10 @@ from cell.config import CellConfig, ConveyorNotReadyPolicy, UnsuspendPolicy
 from cell.devices import Devices
 from cell.images import ImageFolder
 from cell.journal import Journal, OpenPallet, PickPhase, pick_result
-from cell.overview import Settled
+from cell.overview import Found, Settled
 from cell.packml import UnitController, Work, feed_from_plc
 from cell.pick import PickCycle
-from cell.results import DELIVERED, OutcomeKind, PickResult, failed, left_behind
+from cell.results import DELIVERED, OutcomeKind, PickResult, delivered_on, failed, left_behind, skipped
 from drivers.errors import DeviceTimeout
 from drivers.plc import PlcLink
 from drivers.plc_interface import (
@@ -60,7 +63,7 @@ from drivers.plc_interface import (
     State,
     holder_spacing_ds,
 )
-from vision.errors import CalibrationError
+from vision.errors import CalibrationError, RecipeError
 from vision.recipes import Recipe
 
 log = structlog.get_logger("cell.controller")
@@ -71,6 +74,25 @@ HOLDER_MATCH_DS = 10  # the holders within 1 mm of the pin spacing take both pin
 BOTTOM_LAYERS = 1.5  # markers lower than this many layer heights above the floor are on the bottom layer
 
 
+class PalletExchanged(Exception):
+    """The PLC has another pallet in place than the one the cell works: not a fault, the cell starts it."""
+
+    def __init__(self, seq: int) -> None:
+        self.seq = seq
+        super().__init__(f"the PLC has pallet {seq} in place")
+
+
+class Pass(Enum):
+    """How a pass of the cycle over the pallet ended."""
+
+    AGAIN = "again"  # it delivered, or a lower layer came into view: another pass
+    ENDED = "ended"  # the pallet is done
+    STOPPED = "stopped"  # the cell left Execute, or Maintenance delivered its one wicket
+
+
+OTHER_TYPE = "a wicket of another type:"  # how the skip of a wicket the line did not ask for reads
+
+
 class LineZones:
     """The pick cycle's zones on the PLC's interlock words. A line not ready within `wait_s` raises
     (the cell suspends); with `wait_s` None the cell waits as long as it stays in its state."""
@@ -79,6 +101,10 @@ class LineZones:
         self.plc = plc
         self.wait_s = wait_s
         self.leaving = threading.Event()  # the state whose work waits; set by the controller for each Execute
+        self.pallet_seq: int | None = None  # the pallet the cell works, as the PLC numbers it (None: any)
+        # The tool may be in the pallet zone: bit 0 cleared, and a read of the PLC's words since showed the
+        # pallet worked in place. The pallet going now is the line breaking its interlock.
+        self.in_pallet = False
 
     def _wait(self, not_ready: type[LineNotReady], what: str, ready: Callable[[], bool]) -> None:
         deadline = time.monotonic() + self.wait_s if self.wait_s is not None else None
@@ -115,11 +141,32 @@ class LineZones:
         return self.plc.connected and self.plc.plc is not None and self.plc.plc.conveyor_ready == 1
 
     def enter_pallet(self) -> None:
-        self._wait(PalletGone, "a pallet in place", self.pallet_present)
-        self._zones(ZONE_PALLET_CLEAR, clear=False)
+        """Bit 0 cleared once a pallet is in place; then, on the first read of the PLC's words after the PLC
+        took the bit (an exchange it began just before is seen only there), the pallet must still be the
+        one worked: another raises PalletExchanged, none is waited for again. Either way the bit is set
+        again first: the tool has not moved."""
+        while True:
+            self._wait(PalletGone, "a pallet in place", self.pallet_present)
+            self._zones(ZONE_PALLET_CLEAR, clear=False)
+            self._read_after(self.plc.cycles)
+            seq = self.plc.plc.pallet_seq if self.plc.plc is not None else None
+            if self.pallet_present() and self.pallet_seq in (None, seq):
+                self.in_pallet = True
+                return
+            self._zones(ZONE_PALLET_CLEAR, clear=True)
+            if self.pallet_present() and seq is not None:
+                raise PalletExchanged(seq)
+
+    def _read_after(self, cycles: int) -> None:
+        self._wait(LineNotReady, "a read of the PLC's words after the zone bits", lambda: self.plc.cycles > cycles)
 
     def leave_pallet(self) -> None:
+        self.in_pallet = False
         self._zones(ZONE_PALLET_CLEAR, clear=True)
+
+    def broken_by(self, present: bool, seq: int) -> bool:
+        """Whether these pallet words, read with the tool in the pallet zone, break the interlock."""
+        return self.in_pallet and (not present or (self.pallet_seq is not None and seq != self.pallet_seq))
 
     def enter_conveyor(self, recipe: Recipe) -> None:
         self.plc.set_status(placing_recipe=recipe.number or 0)  # a recipe without a number gets no holders
@@ -182,7 +229,9 @@ class CellController:
         }
         if policies.unsuspend == UnsuspendPolicy.AUTOMATIC:
             work[State.SUSPENDED] = self._until_line_ready
-        self.unit = UnitController(self.plc, work, on_state=self._journal_state if journal else None)
+        self.unit = UnitController(
+            self.plc, work, on_state=self._journal_state if journal else None, on_pallet=self._pallet_changed
+        )
         self.cycle = self._new_cycle()
         self.results: deque[PickResult] = deque(maxlen=RESULTS_KEPT)
         self.on_result: Callable[[PickResult], None] | None = None  # hears of every result recorded (the metrics)
@@ -289,6 +338,7 @@ class CellController:
         self.cycle.carrying = carried
         self._surface_mm, self._settled, self._pallet_results = None, Settled(), []
         self.plc.set_status(wickets_left=0)
+        self.zones.pallet_seq = self.plc.plc.pallet_seq if self.plc.plc is not None else None
         if self.journal is not None:
             self._start_pallet(self.journal)
         if self.unit.mode == Mode.MANUAL:
@@ -308,19 +358,50 @@ class CellController:
 
     def _start_pallet(self, journal: Journal) -> None:
         """The journal's open pallet goes on if the PLC still has it in place; else a new one starts."""
-        seq = self.plc.plc.pallet_seq if self.plc.plc is not None else 0
+        seq = self.zones.pallet_seq or 0
         open_pallet = journal.open_pallet()
         if open_pallet is not None and open_pallet.plc_seq == seq:
             self._resume(open_pallet)
             return
-        if open_pallet is not None:
-            journal.pallet_ended(open_pallet.id, "abandoned")  # the PLC has a new pallet in place
+        if open_pallet is not None:  # the PLC has a new pallet in place
+            ended = [pick_result(row) for row in journal.ended_picks(open_pallet.id)]
+            journal.pallet_ended(open_pallet.id, "abandoned", len(left_behind(ended)), delivered_on(ended))
         self._pallet_id = journal.pallet_started(seq)
+
+    def _next_pallet(self, seq: int) -> None:
+        """The line exchanged the pallet while the tool was out of its zone: the old one ends abandoned, with
+        what the cell delivered from it and what it left; the new one starts with nothing known of it."""
+        left, delivered = left_behind(self._pallet_results), delivered_on(self._pallet_results)
+        log.warning("pallet_exchanged", seq=seq, was=self.zones.pallet_seq, delivered=delivered, left=len(left))
+        if self.journal is not None and self._pallet_id is not None:
+            self.journal.pallet_ended(self._pallet_id, "abandoned", len(left), delivered)
+        self._surface_mm, self._settled, self._pallet_results = None, Settled(), []
+        self.zones.pallet_seq = seq
+        self.plc.set_status(wickets_placed=0, wickets_left=0, pallet_status=int(PalletStatus.WORKING))
+        if self.journal is not None:
+            self._pallet_id = self.journal.pallet_started(seq)
+
+    def _pallet_changed(self, present: bool, seq: int) -> PalletPulled | None:
+        """The PLC's pallet words changed (on the unit's event thread). With the tool out of the pallet zone
+        that is the line's to do: a new pallet is started at the tool's next entry. With the tool in it, the
+        arm is stopped at once, and the error is the unit's to hold on."""
+        if not self.zones.broken_by(present, seq):
+            log.info("pallet_changed", present=present, seq=seq, working=self.zones.pallet_seq)
+            return None
+        what = "went" if not present else f"was exchanged for pallet {seq}"
+        why = f"the pallet {what} while the tool was in the pallet zone (zone bit 0 cleared)"
+        log.error("pallet_pulled", present=present, seq=seq, working=self.zones.pallet_seq)
+        try:
+            self.cycle.motion.halt(why)
+        except Exception as error:  # a stop that cannot reach the arm: the controller's watchdog stops it
+            log.warning("robot_stop_failed", error=str(error))
+        return PalletPulled(f"{why}: the arm was stopped; look at the tool and the pallet, then Unhold")
 
     def _execute(self, leaving: threading.Event) -> None:
         if self.unit.mode == Mode.MANUAL:
             return
         self.zones.leaving = leaving
+        self.cycle.motion.resume()
         self.plc.set_status(pallet_status=int(PalletStatus.WORKING))
         self.cycle.back_out()
         if self.cycle.carrying is not None:  # taken before the cell was suspended, held or restarted: its pick ends now
@@ -328,56 +409,127 @@ class CellController:
             self._journal_ended(self._carried_pick, self._record(self.cycle.deliver()))
         elif any(held := self.cycle.gripper.holding()):
             raise _unknown_in_gripper(held)
-        one = self.unit.mode == Mode.MAINTENANCE
-        while not leaving.is_set():
-            surface = self._surface_mm if self._surface_mm is not None else self.config.file.pallet.wall_height_mm
-            self._shots = {}
-            overview = self.cycle.overview(surface, self._settled.markers_mm)
-            for skipped in overview.skipped:
-                self._journal_pick(skipped.recipe, skipped.marker_mm, self._record(skipped))
-            self._surface_mm = overview.surface_z_mm
-            delivered = 0
-            for found in overview.found:
-                if leaving.is_set():
-                    return
-                pick = self._journal_pick(found.recipe.name, found.marker_mm.tolist())
-                self._shots = {name: shot for name, shot in self._shots.items() if name == found.shot}
-                try:
-                    result = self.cycle.pick(found)
-                    result.last_shot = next(reversed(self._shots), None)  # its last close-up, or the shot that found it
-                    result = self._record(result)
-                except Exception as error:  # the cell holds, suspends or aborts (an unexpected failure holds it too)
-                    if self.cycle.carrying is not None:  # taken, not yet hung: its pick ends when it is
-                        self._carried_pick = pick
-                    else:  # this try failed; the wicket is tried again afterwards
-                        stopped = PickResult(
-                            found.recipe.name,
-                            failed(error),
-                            0,
-                            marker_mm=found.marker_mm.tolist(),
-                            ended_s=time.monotonic(),
-                        )
-                        self._journal_ended(pick, self._record(stopped))
-                    raise
-                self._journal_ended(pick, result)
-                delivered += result.outcome == DELIVERED
-                if one and delivered:
-                    return
-            new_layer = overview.surface_z_mm is not None and overview.surface_z_mm < surface - LAYER_DROP_MM
-            if (not delivered and not new_layer) or self._bottom_layer(overview.surface_z_mm):
-                break
-        if not leaving.is_set():
+        passed = Pass.AGAIN
+        while passed == Pass.AGAIN and not leaving.is_set():
+            try:
+                passed = self._pass(leaving)
+            except PalletExchanged as exchanged:
+                self._next_pallet(exchanged.seq)
+        if passed == Pass.ENDED and not leaving.is_set():
             self.cycle.back_out()  # a skip may have left the tool down at its last close-up
             self._pallet_done()
 
-    def _pallet_done(self) -> None:
-        """The pallet ended: empty, or with the wickets the cell skipped on it, told to the PLC and the operator."""
-        left = left_behind(self._pallet_results)
-        self.plc.set_status(
-            pallet_status=int(PalletStatus.COMPLETE_WICKETS_LEFT if left else PalletStatus.COMPLETE_EMPTY),
-            wickets_left=len(left),
+    def _pass(self, leaving: threading.Event) -> Pass:
+        """One pass of overview shots over the layer on top, and a pick of each wicket of the type the line
+        asks for; the pallet ends when a pass delivers nothing and no lower layer came into view, or worked
+        the bottom layer. Maintenance stops after one wicket delivered."""
+        surface = self._surface_mm if self._surface_mm is not None else self.config.file.pallet.wall_height_mm
+        self._shots = {}
+        overview = self.cycle.overview(surface, self._settled.markers_mm)
+        for left in overview.skipped:
+            self._journal_pick(left.recipe, left.marker_mm, self._record(left))
+        self._surface_mm = overview.surface_z_mm
+        to_pick, other_types = self._requested(overview.found)
+        for other in other_types:
+            self._journal_pick(other.recipe, other.marker_mm, self._record(other))
+        delivered = 0
+        for found in to_pick:
+            if leaving.is_set():
+                return Pass.STOPPED
+            pick = self._journal_pick(found.recipe.name, found.marker_mm.tolist())
+            self._shots = {name: shot for name, shot in self._shots.items() if name == found.shot}
+            try:
+                result = self.cycle.pick(found)
+                result.last_shot = next(reversed(self._shots), None)  # its last close-up, or the shot that found it
+                result = self._record(result)
+            except PalletExchanged:  # found on the pallet before: the pick never moved in
+                self._journal_ended(pick, self._record(self._stopped(found, "the line exchanged the pallet")))
+                raise
+            except Exception as error:  # the cell holds, suspends or aborts (an unexpected failure holds it too)
+                if self.cycle.carrying is not None:  # taken, not yet hung: its pick ends when it is
+                    self._carried_pick = pick
+                else:  # this try failed; the wicket is tried again afterwards
+                    self._journal_ended(pick, self._record(self._stopped(found, error)))
+                raise
+            self._journal_ended(pick, result)
+            delivered += result.outcome == DELIVERED
+            if self.unit.mode == Mode.MAINTENANCE and delivered:
+                return Pass.STOPPED
+        new_layer = overview.surface_z_mm is not None and overview.surface_z_mm < surface - LAYER_DROP_MM
+        if (not delivered and not new_layer) or self._bottom_layer(overview.surface_z_mm):
+            return Pass.ENDED
+        return Pass.AGAIN
+
+    @staticmethod
+    def _stopped(found: Found, why: object) -> PickResult:
+        return PickResult(
+            found.recipe.name, failed(why), 0, marker_mm=found.marker_mm.tolist(), ended_s=time.monotonic()
         )
-        if left:
+
+    def _requested(self, found: list[Found]) -> tuple[list[Found], list[PickResult]]:
+        """The wickets of the type the line asks for (`recipe_request`; 0: any the markers name), and the
+        others, skipped: a wicket of another type is not fed to the line."""
+        number = self.plc.plc.recipe_request if self.plc.plc is not None else 0
+        if not number:
+            return found, []
+        asked = self._asked(number)
+        wanted = [f for f in found if f.recipe.number == number]
+        others = [
+            PickResult(
+                f.recipe.name,
+                skipped(f"{OTHER_TYPE} {f.recipe.name} ({f.recipe.number}); the line asks for {asked.name} ({number})"),
+                0,
+                marker_mm=f.marker_mm.tolist(),
+                ended_s=time.monotonic(),
+                last_shot=f.shot,
+            )
+            for f in found
+            if f.recipe.number != number
+        ]
+        return wanted, others
+
+    def _asked(self, number: int) -> Recipe:
+        """The recipe the line asks for by number; one the cell does not have holds it (the line and the cell
+        disagree on the recipe table, which a person must settle)."""
+        recipe = self.config.recipes.by_number(number)
+        if recipe is None:
+            known = ", ".join(f"{r.number} {r.name}" for r in self.config.recipes.recipes if r.number is not None)
+            raise RecipeError(
+                "the PLC's recipe_request (word 7)", str(number), f"a number of a recipe the cell has ({known})"
+            )
+        return recipe
+
+    def _pallet_done(self) -> None:
+        """The pallet ended: empty, with the wickets the cell skipped on it, or rejected (none of the type the
+        line asks for was on it), told to the PLC and the operator."""
+        left = left_behind(self._pallet_results)
+        delivered = delivered_on(self._pallet_results)
+        number = self.plc.plc.recipe_request if self.plc.plc is not None else 0
+        asked = self._asked(number) if number else None
+        other_types = Counter(
+            r.recipe for r in left if r.outcome is not None and r.outcome.reason.startswith(OTHER_TYPE)
+        )
+        rejected = (
+            asked is not None and bool(other_types) and not any(r.recipe == asked.name for r in self._pallet_results)
+        )
+        status = (
+            PalletStatus.REJECTED
+            if rejected
+            else PalletStatus.COMPLETE_WICKETS_LEFT
+            if left
+            else PalletStatus.COMPLETE_EMPTY
+        )
+        self.plc.set_status(pallet_status=int(status), wickets_left=len(left))
+        if rejected and asked is not None:
+            log.warning("pallet_rejected", asked=number, found=dict(other_types))
+            found = ", ".join(f"{count} x {recipe}" for recipe, count in sorted(other_types.items()))
+            self.unit.advise(
+                PalletRejected(
+                    f"pallet {self.zones.pallet_seq} rejected: the line asks for {asked.name} (recipe {number}), the "
+                    f"cell found {found} and fed none: send the pallet back, or ask for the type it holds"
+                )
+            )
+        elif left:
             log.warning("wickets_left", count=len(left), reasons=[str(r.outcome) for r in left])
             self.unit.advise(
                 WicketsLeft(
@@ -386,7 +538,7 @@ class CellController:
                 )
             )
         if self.journal is not None and self._pallet_id is not None:
-            self.journal.pallet_ended(self._pallet_id, "complete", len(left))
+            self.journal.pallet_ended(self._pallet_id, "rejected" if rejected else "complete", len(left), delivered)
 
     # ------------------------------------------------------------------ the journal
     def _journal_state(self, state: State, mode: Mode, alarm: int) -> None:

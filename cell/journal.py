@@ -64,6 +64,7 @@ ADDED_COLUMNS = (
     ("pallets", "wickets_left", "INTEGER"),
     ("picks", "pushes", "INTEGER"),  # leaning pins pushed upright before the grip
     ("picks", "release_mm", "REAL"),  # where a pitch axis sets the held pins for the release
+    ("pallets", "delivered", "INTEGER"),  # the wickets the cell took off it, however it ended
 )  # (table, column, type) added to the schema since its first version
 
 
@@ -247,10 +248,13 @@ class Journal:
     def pallet_started(self, plc_seq: int) -> int:
         return self._insert("pallets", plc_seq=plc_seq, started_s=time.time())
 
-    def pallet_ended(self, pallet_id: int, status: str, wickets_left: int | None = None) -> None:
+    def pallet_ended(
+        self, pallet_id: int, status: str, wickets_left: int | None = None, delivered: int | None = None
+    ) -> None:
+        """`status`: complete, rejected or abandoned (the line took it away before the cell ended it)."""
         self._record(
-            "UPDATE pallets SET ended_s = ?, status = ?, wickets_left = ? WHERE id = ?",
-            (time.time(), status, wickets_left, pallet_id),
+            "UPDATE pallets SET ended_s = ?, status = ?, wickets_left = ?, delivered = ? WHERE id = ?",
+            (time.time(), status, wickets_left, delivered, pallet_id),
             keep=True,
         )
 

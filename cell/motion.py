@@ -12,7 +12,7 @@ import numpy as np
 import structlog
 
 from cell.config import CellConfig
-from drivers.errors import CommandRefused
+from drivers.errors import CommandRefused, MotionInterrupted
 from drivers.robot import Robot
 from drivers.ur_kinematics import (
     MODELS,
@@ -97,6 +97,21 @@ class Motion:
         place = self.solve(T_base_place_flange, [facing_base(T_base_place_flange), *WORKING_CONFIGURATION_RAD, 0.0])
         # the last wrist's angle at the conveyor, the centre of its window (WRIST_WINDOW_RAD)
         self.place_wrist_rad = 0.0 if place is None else float(half_turn_wrapped(place[5]))
+        self._halted: str | None = None  # why the motion was stopped from outside the cycle, until resumed
+
+    def halt(self, why: str) -> None:
+        """Stop the arm now and refuse every further move until `resume` (an interlock broken under the
+        tool): callable from any thread. The move under way ends short; the cycle's next move, had it
+        been about to start, is refused."""
+        self._halted = why
+        self.robot.stop()
+
+    def resume(self) -> None:
+        self._halted = None
+
+    def _may_move(self) -> None:
+        if self._halted is not None:
+            raise MotionInterrupted(self.robot.device, f"halted: {self._halted}")
 
     def tool_pose(self) -> Array:
         """Where the tool is now, pallet frame."""
@@ -142,7 +157,9 @@ class Motion:
         exceed its rated speed (the controller's speed is the leading joint's)."""
         speeds = self.config.file.speeds
         speed = leading_speed(self.arm, self.robot.joints(), joints, speeds.joint_rad_s)
+        self._may_move()
         self.robot.move_joints(joints, speed, speeds.joint_rad_s2)
+        self._may_move()  # halted as the move began: it ran on, but the cycle goes no further
 
     def move_tool(self, T_pallet_tcp: Array) -> None:
         self.move_flange(self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp))
@@ -224,6 +241,7 @@ class Motion:
         """A straight line of the tool (into and out of the pallet, onto and off the holders), at the linear
         speed or slower."""
         speeds = self.config.file.speeds
+        self._may_move()
         try:
             self.robot.move_linear(
                 self.config.T_base_pallet @ T_pallet_tcp @ invert_transform(self.T_flange_tcp),

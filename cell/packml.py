@@ -94,7 +94,7 @@ PLC_EVENTS = {"heartbeat_lost": PlcHeartbeatLost}
 
 @dataclass(frozen=True)
 class Event:
-    kind: str  # command | mode | state_complete | execute_done | fault
+    kind: str  # command | mode | pallet | advice | state_complete | execute_done | fault
     detail: dict[str, Any] = field(default_factory=dict)
 
 
@@ -123,13 +123,18 @@ class UnitController:
         work: dict[State, Work] | None = None,
         mode: Mode = Mode.PRODUCTION,
         on_state: Callable[[State, Mode, int], None] | None = None,
+        on_pallet: Callable[[bool, int], CellError | None] | None = None,
     ) -> None:
-        """`on_state` hears of every state entered (with the mode and alarm) before the state's work starts."""
+        """`on_state` hears of every state entered (with the mode and alarm) before the state's work starts;
+        `on_pallet` of every change of the PLC's pallet words (present, seq), on the event thread, and
+        answers the error a change under the tool is (the cell holds where its arm may move)."""
         self.plc = plc
         self.work = work or {}
         self.on_state = on_state
+        self.on_pallet = on_pallet
         self.mode = mode
         self.alarm = NO_ALARM
+        self.alarm_text = ""  # the message of the error behind the alarm, for a person
         self.events: queue.Queue[Event | None] = queue.Queue()
         self.history: list[State] = []
         self._works: queue.Queue[tuple[State, Work | None, threading.Event] | None] = queue.Queue()
@@ -163,7 +168,7 @@ class UnitController:
         """Start the event thread (`start` is the PackML command's trigger). `held_by`: the unit starts
         in Held with that alarm (the cell found something at start-up a person must look at)."""
         if held_by is not None:
-            self.alarm = alarm_code(held_by)
+            self.alarm, self.alarm_text = alarm_code(held_by), str(held_by)
             log.error("packml_held_at_start", alarm=self.alarm, error=str(held_by))
             self.machine.set_state(S.HELD.name)
             self._entered(None)
@@ -223,8 +228,11 @@ class UnitController:
             if State[event.detail["state"]] == self.current:  # late news of a state already left is dropped
                 self.trigger(event.kind)
         elif event.kind == "advice":  # an alarm for a person that leaves the state as it is
-            self.alarm = alarm_code(event.detail["error"])
-            log.warning("packml_advice", alarm=self.alarm, message=str(event.detail["error"]))
+            self._advise(event.detail["error"])
+        elif event.kind == "pallet" and self.on_pallet is not None:
+            broken = self.on_pallet(event.detail["present"], event.detail["seq"])
+            if broken is not None:
+                (self._fault if self.may_trigger("hold") else self._advise)(broken)
         elif event.kind == "fault":
             error, source = event.detail["error"], event.detail.get("state")
             if source is None or State[source] == self.current or isinstance(error, ABORT_ERRORS):
@@ -241,7 +249,7 @@ class UnitController:
                 self.plc.acknowledge(seq, CommandResult.REFUSED)
             return
         if name in CLEARS_ALARM:
-            self.alarm = NO_ALARM
+            self.alarm, self.alarm_text = NO_ALARM, ""
         log.info("packml_command_accepted", command=name, state=self.current.name)
         if seq is not None:
             self.plc.acknowledge(seq, CommandResult.ACCEPTED)
@@ -253,8 +261,12 @@ class UnitController:
         else:
             log.info("packml_mode_refused", mode=mode.name, state=self.current.name)
 
+    def _advise(self, error: Exception) -> None:
+        self.alarm, self.alarm_text = alarm_code(error), str(error)
+        log.warning("packml_advice", alarm=self.alarm, message=str(error))
+
     def _fault(self, error: Exception) -> None:
-        self.alarm = alarm_code(error)
+        self.alarm, self.alarm_text = alarm_code(error), str(error)
         log.error("packml_fault", alarm=self.alarm, error=str(error), state=self.current.name)
         trigger = (
             "abort" if isinstance(error, ABORT_ERRORS) else "suspend" if isinstance(error, SUSPEND_ERRORS) else "hold"
@@ -274,7 +286,7 @@ class UnitController:
         self.history.append(state)
         log.info("packml_state", state=state.name)
         if state == S.UNSUSPENDING:
-            self.alarm = NO_ALARM  # the line is ready again
+            self.alarm, self.alarm_text = NO_ALARM, ""  # the line is ready again
         if self.on_state is not None:
             self.on_state(state, self.mode, self.alarm)
         if state in ACTING or state == S.EXECUTE or (state in WAITING and state in self.work):
@@ -307,7 +319,8 @@ class UnitController:
 
 
 def feed_from_plc(link: Any, unit: UnitController, stop: threading.Event) -> None:
-    """Turn the PLC link's events into the unit's: commands, mode requests, a lost line as a fault."""
+    """Turn the PLC link's events into the unit's: commands, mode requests, pallet changes, a lost line as
+    a fault."""
     while not stop.is_set():
         event = link.next_event(0.1)
         if event is None:
@@ -316,5 +329,7 @@ def feed_from_plc(link: Any, unit: UnitController, stop: threading.Event) -> Non
             unit.command(event.detail["command"], event.detail["seq"])
         elif event.kind == "mode_request":
             unit.post(Event("mode", {"mode": event.detail["mode"]}))
+        elif event.kind == "pallet":
+            unit.post(Event("pallet", event.detail))
         elif event.kind in PLC_EVENTS:
             unit.post(Event("fault", {"error": PLC_EVENTS[event.kind](link.device, event.kind.replace("_", " "))}))

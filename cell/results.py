@@ -84,3 +84,8 @@ def left_behind(results: Iterable[PickResult]) -> list[PickResult]:
             ]
         last.append(result)
     return [r for r in last if r.outcome is not None and r.outcome.kind == OutcomeKind.SKIPPED]
+
+
+def delivered_on(results: Iterable[PickResult]) -> int:
+    """How many wickets a pallet's results took off it."""
+    return sum(result.outcome == DELIVERED for result in results)

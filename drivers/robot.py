@@ -83,6 +83,8 @@ class SteadyPose:
 
 
 class Robot(Protocol):
+    device: str  # how errors name the arm
+
     def connect(self) -> None: ...
 
     def close(self) -> None: ...

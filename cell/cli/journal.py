@@ -24,7 +24,7 @@ from cell.journal import Journal, pick_result
 from cell.results import left_behind
 
 VIEWS = {  # the columns a person reads first, per view
-    "pallets": ("id", "plc_seq", "started", "ended", "status"),
+    "pallets": ("id", "plc_seq", "started", "ended", "status", "delivered", "wickets_left"),
     "picks": ("id", "pallet_id", "wicket_id", "started", "outcome", "cycle_s", "captures", "phase", "grip_mm", "error"),
     "alarms": ("id", "at", "state", "mode", "alarm"),
     "captures": ("id", "pallet_id", "wicket_id", "taken", "name", "result", "image"),

@@ -56,7 +56,7 @@ def main(argv: list[str], prog: str) -> int:
     report: dict[str, Any] = {"seed": args.seed, "speedup": args.speedup, "matrix": {}, "kills": None, "long_run": None}
     for name in faults:
         outcome = run_faults(
-            [(name, phase) for phase in phases],
+            [(name, phase) for phase in phases if phase in FAULTS[name].phases],
             0,
             args.seed,
             FAULT_PALLET,

@@ -188,6 +188,7 @@ class Coupling:
                 self.pallet_seq = words["pallet_seq"]
                 pallet = generate_pallet(self.recipes, seed=self.seed + self.pallets, layers=self.layers)
                 world.pallet, world.removed = pallet, set()
+                world.pallet_number += 1
                 self.pallets += 1
                 self._stand_pallet(self.pallets)
                 self._show()

@@ -118,6 +118,7 @@ class CellWorld:
     def __init__(self, pallet: Pallet, layout: CellLayout | None = None) -> None:
         self.layout = layout or CellLayout()
         self.pallet = pallet
+        self.pallet_number = 1  # the pallets the line has stood in the cell, this one included
         self.removed: set[int] = set()
         self.foreign: list[Sticker] = []  # markers laid on the pallet that name no wicket type (a fault to inject)
         self.boards: list[LaidBoard] = []  # calibration boards laid in the cell
@@ -229,7 +230,12 @@ class CellWorld:
         tops, axes = self._held_pins(wicket, moved, T_pallet_tcp)
         pins = list(tops)
         tilts = [math.degrees(math.acos(max(-1.0, min(1.0, float(axis[2]))))) for axis in axes]
-        record: dict = {"wicket": wicket.index, "pin_tilts_deg": tilts, "finger_spacing_mm": self.spacing_now()}
+        record: dict = {
+            "pallet": self.pallet_number,
+            "wicket": wicket.index,
+            "pin_tilts_deg": tilts,
+            "finger_spacing_mm": self.spacing_now(),
+        }
         holders = self.holders()
         if holders is None:
             record["why"] = "the line had not set its holders"

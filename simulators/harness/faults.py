@@ -59,6 +59,7 @@ class Fault:
     clear: Callable[[TwinCell], None]
     expected: tuple[tuple[str, int], ...]  # the defined end states and alarms; EXECUTE, 0: the cell rides it out
     active_s: float = 3.0  # how long the cause lasts before it is cleared
+    phases: tuple[str, ...] = tuple(FaultPhase)  # where it means what `expected` says
 
 
 def _nothing(cell: TwinCell) -> None:
@@ -75,6 +76,13 @@ def _ur(name: str, **detail: Any) -> Callable[[TwinCell], None]:
 def _plc(name: str, **detail: Any) -> Callable[[TwinCell], None]:
     def act(cell: TwinCell) -> None:
         cell.plc.request("fault", name=name, **detail)
+
+    return act
+
+
+def _pallet(action: str) -> Callable[[TwinCell], None]:
+    def act(cell: TwinCell) -> None:
+        cell.plc.request("pallet", action=action)
 
     return act
 
@@ -122,6 +130,17 @@ FAULTS = {
         Fault("plc_heartbeat_frozen", _plc("frozen_heartbeat"), _plc("clear"), (("ABORTED", 48),), active_s=5.0),
         Fault("camera_packet_loss", _camera_loss(0.02), _camera_loss(0.0), (("EXECUTE", 0),), active_s=6.0),
         Fault("camera_timeout", _camera_loss(1.0), _camera_loss(0.0), (("HELD", 42),), active_s=_camera_dark_s()),
+        # the line: a pallet exchanged as the contract has it (once the tool is clear of the pallet zone; the
+        # cell starts the new pallet at its next entry), and one pulled out under the tool (the interlock
+        # broken: the arm stopped, held; the line then brings another pallet)
+        Fault("pallet_exchanged", _pallet("arrive"), _nothing, (("EXECUTE", 0),)),
+        Fault(
+            "pallet_pulled",
+            _pallet("pull"),
+            _pallet("arrive"),
+            (("HELD", 63),),
+            phases=(FaultPhase.RECENTERING, FaultPhase.APPROACH, FaultPhase.GRIP),  # with the tool in the zone
+        ),
         Fault("disk_full", lambda cell: cell.fill_disk(), lambda cell: cell.free_disk(), (("HELD", 70),)),
         # the gripper's pitch axis (docs/pitch-axis.md): its drive faults (reset at Unhold, the operator's
         # command); a carriage jammed while it moves (a following error), or standing still meanwhile (ridden
@@ -157,7 +176,7 @@ class Outcome:
 
     end_state: str
     deliveries: int
-    delivered_twice: list[int]
+    delivered_twice: list[str]  # "pallet P wicket W"
     lost: int  # wickets let go off the pallet (one let go over the pallet after a failed grip lies there still)
     touches: int
     journal_delivered: int
@@ -166,6 +185,7 @@ class Outcome:
     injections: list[Injection] = field(default_factory=list)
     kills: list[dict[str, Any]] = field(default_factory=list)
     pallets: list[dict[str, Any]] = field(default_factory=list)
+    journal_pallets: list[dict[str, Any]] = field(default_factory=list)  # how the journal saw each pallet end
 
     @property
     def problems(self) -> list[str]:
@@ -347,10 +367,11 @@ class TwinCell:
     # ------------------------------------------------------------------ the end
     def outcome(self, end_state: str) -> Outcome:
         truth = self.truth()
-        delivered = [d["wicket"] for d in truth["deliveries"]]
+        delivered = [_delivered(d) for d in truth["deliveries"]]
         journal = self.journal()
         try:
             picks = journal.rows("picks")
+            pallets = journal.rows("pallets")
             integrity = journal.integrity()
         finally:
             journal.close()
@@ -363,6 +384,7 @@ class TwinCell:
             sum(p["outcome"] == "delivered" for p in picks),
             sum(p["ended_s"] is None for p in picks),
             integrity,
+            journal_pallets=pallets,
         )
 
 
@@ -441,7 +463,7 @@ def run_long(
             before = len(cell.truth()["deliveries"])
             started = time.monotonic()
             end = _finish(cell, pallet_timeout_s)
-            delivered = [d["wicket"] for d in cell.truth()["deliveries"][before:]]
+            delivered = [_delivered(d) for d in cell.truth()["deliveries"][before:]]
             records.append(
                 {
                     "pallet": n + 1,
@@ -459,6 +481,11 @@ def run_long(
     outcome.delivered_twice = sorted({w for r in records for w in r["delivered_twice"]})
     outcome.pallets = records
     return outcome
+
+
+def _delivered(delivery: dict[str, Any]) -> str:
+    """A delivered wicket, told apart from those of the other pallets the line brought."""
+    return f"pallet {delivery['pallet']} wicket {delivery['wicket']}"
 
 
 def _finish(cell: TwinCell, timeout_s: float) -> str:

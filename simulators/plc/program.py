@@ -226,11 +226,17 @@ class PlcProgram:
             self._set("recipe_request", int(number))
 
     def pallet(self, action: str) -> None:
-        """`arrive` (exchange for a new pallet) or `leave` (take the pallet away)."""
-        if action not in ("arrive", "leave"):
-            raise ValueError(f"pallet action {action!r}: expected arrive or leave")
+        """`arrive` (exchange for a new pallet) or `leave` (take the pallet away), each once the robot is clear
+        of the pallet zone; `pull`: the pallet gone at once, whatever the zone bits say (a forklift driver
+        who pulls it out under the robot, a line program that ignores its interlock)."""
+        if action not in ("arrive", "leave", "pull"):
+            raise ValueError(f"pallet action {action!r}: expected arrive, leave or pull")
         with self.lock:
-            self._pending.append(_Pending(action, time.monotonic()))
+            if action == "pull":
+                self._set("pallet_present", 0)
+                self.log(f"pallet pulled out, zone bits {self._get('zones')}")
+            else:
+                self._pending.append(_Pending(action, time.monotonic()))
 
     def preset(self, name: str, value: int) -> None:
         """Set a PLC word directly (counters near their wrap, for tests)."""

@@ -2,6 +2,8 @@
 
 The twin (UR, PLC and GigE camera simulators on one world) and the controller run in a private
 network namespace; the PLC's operator sends Reset and Start; the controller works until Complete.
+Then the line asks for a wicket type the pallets do not hold and brings the next one: the cell
+rejects it.
 The summary says what the twin judged, not what the cell believed; the report folder holds the
 annotated captures and the plots.
 """
@@ -36,7 +38,13 @@ def main(argv: list[str], prog: str) -> int:
     print(f"digital twin: pallet {args.pallet}, seed {args.seed}, motion {args.speedup:g}x real time", flush=True)
     left = ImageFolder(args.report / "left")  # each left wicket's last capture, as the cell saves it
     run = run_pallet(
-        args.seed, args.pallet, args.speedup, args.timeout_s, keep=CaptureFolder(args.report / "captures"), images=left
+        args.seed,
+        args.pallet,
+        args.speedup,
+        args.timeout_s,
+        keep=CaptureFolder(args.report / "captures"),
+        images=left,
+        next_asking_for=_another_type(args.pallet),
     )
     print("\n" + summary(run))
     write_report(run, args.report)
@@ -45,3 +53,14 @@ def main(argv: list[str], prog: str) -> int:
         "cycle-times.png, pallet-map.png)"
     )
     return 0 if run.end_state == "COMPLETE" else 1
+
+
+def _another_type(pallet: str) -> int | None:
+    """A shipped recipe's number that none of the pallet's wickets has: the next pallet, of the same types,
+    is one the line asks the wrong type of, and the cell must reject it."""
+    from simulators.cell.cli import pallet_spec
+    from vision.config import SHIPPED_RECIPES, load_recipes
+
+    shipped = list(load_recipes(SHIPPED_RECIPES).recipes)
+    on_pallet, _ = pallet_spec(pallet, shipped, 1)
+    return next((r.number for r in shipped if r not in on_pallet and r.number is not None), None)

@@ -11,7 +11,7 @@ from simulators.netns import private
 
 # Exchanged as the contract has it: asked for during the overview (the PLC waits until the tool is out of
 # the zone), while the wicket is carried and while it is placed. Pulled out with the tool in the zone.
-PLAN = [
+PLAN: list[tuple[str, str]] = [
     ("pallet_exchanged", FaultPhase.SHOTS),
     ("pallet_exchanged", FaultPhase.TRANSFER),
     ("pallet_exchanged", FaultPhase.PLACE),

@@ -108,6 +108,15 @@ def test_make_demo_runs_the_twin_and_reports_what_it_judged(tmp_path) -> None:
     assert len(set(images)) == len(images) == int(on_pallet)  # each its own wicket's
     assert all((report / "left" / name).is_file() for name in images)
     assert (report / "summary.txt").read_text().strip() in out
+    # the next pallet, of the same type, is one the line asks another type of: rejected, none of it fed
+    asked, alarm_text = re.search(
+        r"next pallet, the line asking for recipe (\d+): end state COMPLETE; pallet_status 3 \(rejected\), alarm 81: "
+        r"(.+)",
+        out,
+    ).groups()
+    assert "rejected: the line asks for " in alarm_text and f"(recipe {asked}), the cell found " in alarm_text
+    assert "s2-small" in alarm_text.split("the cell found ")[1]  # what it found, by name
+    assert "delivered from it (as the twin judged): 0;" in out
     for plot in ("grip-errors.png", "cycle-times.png", "pallet-map.png"):
         assert (report / plot).stat().st_size > 10_000
     captures = sorted(p.name for p in (report / "captures").glob("*.png"))

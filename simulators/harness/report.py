@@ -13,6 +13,7 @@ import numpy as np
 
 from cell.captures import Shot
 from cell.results import OutcomeKind, left_behind
+from drivers.plc_interface import PalletStatus
 from simulators.harness.run import PalletRun
 
 IMAGE_SCALE = 0.5  # annotated captures are kept at half size
@@ -86,7 +87,22 @@ def summary(run: PalletRun) -> str:
             f"mean {np.mean(cycles):.1f} s, max {max(cycles):.1f} s over {len(cycles)} intervals"
         )
     lines.append(f"wall time: {run.wall_s:.0f} s")
+    if run.next_pallet is not None:
+        lines += _next_pallet(run.next_pallet)
     return "\n".join(lines)
+
+
+def _next_pallet(next_pallet: dict) -> list[str]:
+    """The pallet the line brought next, asking for a recipe by number: what the cell did with it."""
+    cell = next_pallet["plc_cell"]
+    status = PalletStatus(cell["pallet_status"])
+    return [
+        f"next pallet, the line asking for recipe {next_pallet['asked_for']}: end state {next_pallet['end_state']}; "
+        f"pallet_status {int(status)} ({status.name.lower().replace('_', ' ')}), alarm {cell['alarm']}: "
+        f"{next_pallet['alarm_text'] or 'none'}",
+        f"  delivered from it (as the twin judged): {next_pallet['delivered']}; the twin has "
+        f"{next_pallet['wickets']} on it",
+    ]
 
 
 def _kind(reason: str) -> str:
@@ -111,6 +127,7 @@ def write_report(run: PalletRun, folder: Path) -> None:
                 "results": [r.as_record() for r in run.results],
                 "twin_at_end": run.at_end,
                 "moves": run.moves,
+                "next_pallet": run.next_pallet,
             },
             indent=1,
         )

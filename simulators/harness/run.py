@@ -92,6 +92,7 @@ class PalletRun:
     # the PLC's since the cell connected; none in the in-process tier
     realtime: dict
     plc_cell: dict  # the cell's words at the PLC at the end (pallet_status, wickets_left, alarm, ...)
+    next_pallet: dict | None = None  # the pallet the line brought after it, asking for a recipe (next_asking_for)
 
     @property
     def delivered(self) -> int:
@@ -266,10 +267,12 @@ def run_pallet(
     ideal: bool = False,
     images: ImageFolder | None = None,
     in_process: bool = False,
+    next_asking_for: int | None = None,
 ) -> PalletRun:
     """Start the twin with this pallet (`ideal`: without commissioning errors; `in_process`: the twin's models
     in this process), its gripper the one `config` names, and the controller on `config`; Reset and Start
-    through the PLC simulator; wait for an end state."""
+    through the PLC simulator; wait for an end state. `next_asking_for`: then the line asks for that recipe
+    number and brings the next pallet, which Reset and Start work too (`PalletRun.next_pallet`)."""
     from cell.config import load_cell
     from cell.controller import CellController
     from drivers.plc_interface import State
@@ -295,24 +298,58 @@ def run_pallet(
                 if in_process
                 else realtime_figures(robot.timing(), plc.state()["cell_heartbeat"], controller.camera.statistics())
             )
+            at_end, moves, results = twin.request("truth"), robot.moves(), list(controller.results)
+            vision_s, captures = controller.cycle.station.vision_s, controller.cycle.station.captures
+            next_pallet = (
+                _next_pallet(plc, twin, controller, next_asking_for, timeout_s)
+                if next_asking_for is not None and end_state == "COMPLETE"
+                else None
+            )
         finally:
             controller.close()
-        at_end, moves = twin.request("truth"), robot.moves()
     return PalletRun(
         seed,
         pallet,
         end_state,
         at_start,
         at_end,
-        list(controller.results),
+        results,
         moves,
-        controller.cycle.station.vision_s,
-        controller.cycle.station.captures,
+        vision_s,
+        captures,
         time.monotonic() - started,
         cell_config.file.gripper.planned_tolerances,
         realtime,
         plc_cell,
+        next_pallet,
     )
+
+
+def _next_pallet(plc: Any, twin: Any, controller: Any, number: int, timeout_s: float) -> dict:
+    """The line asks for recipe `number` and brings the next pallet; Reset and Start from the PLC work it
+    to an end state: what the cell did with it, its words at the PLC and its alarm's text."""
+    from drivers.plc_interface import State
+    from simulators.process import wait_until
+
+    before, truth = len(controller.results), twin.request("truth")
+    pallets, delivered = truth["pallets"], len(truth["deliveries"])
+    plc.request("recipe", number=number)
+    plc.request("pallet", action="arrive")
+    wait_until(lambda: twin.request("truth")["pallets"] > pallets, 60.0, "the next pallet")
+    plc.request("command", name="Reset")
+    wait_until(lambda: plc.state()["cell"]["state"] in (State.IDLE, State.ABORTED), 120.0, "Idle")
+    plc.request("command", name="Start")
+    wait_until(lambda: State(plc.state()["cell"]["state"]).name in END_STATES, timeout_s, "an end state")
+    cell, truth = plc.state()["cell"], twin.request("truth")
+    return {
+        "asked_for": number,
+        "end_state": State(cell["state"]).name,
+        "plc_cell": cell,
+        "alarm_text": controller.unit.alarm_text,
+        "results": [r.as_record() for r in list(controller.results)[before:]],
+        "wickets": len(truth["wickets"]),  # on the pallet at the end
+        "delivered": len(truth["deliveries"]) - delivered,
+    }
 
 
 def realtime_figures(ur_timing: dict, cell_heartbeat: dict, camera: dict) -> dict:

@@ -116,6 +116,16 @@ def test_a_pallet_is_exchanged_only_while_the_pallet_zone_is_clear(line) -> None
     assert expect(link, "pallet").detail == {"present": True, "seq": 2}
 
 
+def test_a_pallet_pulled_out_goes_at_once_whatever_the_zone_bits_say(line) -> None:
+    link, sim = line
+    link.set_status(zones=ZONE_CONVEYOR_CLEAR)  # the robot in the pallet zone
+    sim.request("pallet", action="pull")
+    assert expect(link, "pallet").detail == {"present": False, "seq": 1}
+    sim.request("pallet", action="arrive")  # the line's next pallet waits for the robot to leave, as ever
+    wait_until(lambda: any("pallet exchange waits" in a for a in sim.state()["alarms"]))
+    assert link.plc.pallet_present == 0
+
+
 def test_watchdogs_both_ways(line) -> None:
     link, sim = line
     wait_until(lambda: sim.state()["cell"]["cell_heartbeat"] > 5, what="the cell heartbeat")

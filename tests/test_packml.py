@@ -13,7 +13,7 @@ from dataclasses import replace
 
 import pytest
 
-from cell.alarms import alarm_code
+from cell.alarms import CellError, PalletPulled, alarm_code
 from cell.packml import Event, UnitController, feed_from_plc
 from drivers.errors import EmergencyStop, ProtectiveStop
 from drivers.plc import PlcLink, PlcSettings
@@ -176,3 +176,40 @@ def test_modes_change_only_in_a_resting_state(unit) -> None:
     seq = command(sim, "Reset")  # refused in Execute; its answer comes after the mode request was handled
     wait_until(lambda: answered(sim, seq, 1))
     assert controller.mode == Mode.MAINTENANCE  # not while executing
+
+
+def test_a_pallet_change_reaches_the_unit_in_any_state_and_one_it_is_told_breaks_the_interlock_holds() -> None:
+    changes: list[tuple[bool, int]] = []
+
+    def on_pallet(present: bool, seq: int) -> CellError | None:
+        changes.append((present, seq))
+        return None if present else PalletPulled("the pallet went under the tool")
+
+    with in_process(1.0) as (link, sim):
+        link.start()
+        wait_until(lambda: link.connected, what="the PLC link")
+        cycles = Cycles()
+        controller = UnitController(link, {State.EXECUTE: cycles}, on_pallet=on_pallet)
+        controller.launch()
+        stop = threading.Event()
+        feeder = threading.Thread(target=feed_from_plc, args=(link, controller, stop), daemon=True)
+        feeder.start()
+        try:
+            sim.request("pallet", action="pull")  # Stopped: nothing moves, the alarm is shown all the same
+            wait_until(lambda: controller.alarm == alarm_code(PalletPulled))
+            assert controller.current == State.STOPPED and changes == [(False, 1)]
+            command(sim, "Reset")
+            assert controller.wait_for(State.IDLE, 3.0) and controller.alarm == 0
+            sim.request("preset", name="pallet_present", value=1)
+            cycles.count = 200
+            command(sim, "Start")
+            assert controller.wait_for(State.EXECUTE, 3.0)
+            sim.request("pallet", action="pull")
+            assert controller.wait_for(State.HELD, 3.0)
+            assert controller.alarm == alarm_code(PalletPulled) == 63
+            assert changes == [(False, 1), (True, 1), (False, 1)]
+        finally:
+            stop.set()
+            feeder.join(timeout=2)
+            controller.close()
+            link.close()

@@ -15,6 +15,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from cell.shots import ShotPlan, plan_overview
 from vision.camera import CameraModel
 from vision.config import load_camera, load_recipes, read_yaml, validation_error
 from vision.errors import ConfigError
@@ -337,6 +338,13 @@ class CellConfig:
     def state_dir(self) -> Path:
         return (self.path.parent / self.file.daemon.state_dir).resolve()
 
+    @property
+    def overview_plan(self) -> ShotPlan:
+        """The overview's shots over the pallet's inner area from the first capture distance, for the
+        largest marker of the recipes (cell/shots.py)."""
+        largest = max(r.marker.size_mm for r in self.recipes.recipes)
+        return plan_overview(self.camera, self.file.capture.first_distance_mm, self.file.pallet.inner_mm, largest)
+
 
 def _beside(path: Path, key: str, relative: str) -> Path:
     target = (path.parent / relative).resolve()
@@ -355,7 +363,25 @@ def load_cell(path: str | Path) -> CellConfig:
     camera = load_camera(_beside(path, "camera_file", file.camera_file))
     T_tool_camera = load_hand_eye(_beside(path, "hand_eye_file", file.hand_eye_file))
     recipes = load_recipes(_beside(path, "recipes", file.recipes))
-    return CellConfig(path, file, camera, T_tool_camera, recipes)
+    config = CellConfig(path, file, camera, T_tool_camera, recipes)
+    _covered(config)
+    return config
+
+
+def _covered(config: CellConfig) -> None:
+    """Refuses a first capture distance from which no number of overview shots leaves no gap: one shot
+    sees no more than the overlap a marker needs between neighbours."""
+    plan = config.overview_plan
+    if not plan.covers:
+        width, height = plan.size_mm
+        raise ConfigError(
+            str(config.path),
+            "capture.first_distance_mm",
+            f"from {config.file.capture.first_distance_mm:g} mm a shot of the camera ({config.file.camera_file}) "
+            f"sees {width:.0f} x {height:.0f} mm, not more than the {plan.needed_mm:.0f} mm neighbouring "
+            "shots must overlap by (the largest recipe's marker diagonal and the margin): no number of "
+            "shots covers pallet.inner_mm without a gap; expected a larger distance",
+        )
 
 
 def save_hand_eye(T_tool_camera: np.ndarray, path: Path, how: str) -> None:

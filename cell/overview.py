@@ -1,4 +1,4 @@
-"""The overview: shots over the pallet from the first capture distance find the wickets of the layer
+"""The overview: the planned shots over the pallet from the first capture distance find the wickets of the layer
 and estimate their pins, merged in the pallet frame (a wicket seen in two shots is one); a wicket no
 shot completed gets a shot of its own, as the policies allow. The policies of cell.yaml decide what a
 pin not found and a marker naming no recipe lead to: a re-shoot, a skipped wicket (its reason
@@ -106,20 +106,20 @@ class OverviewSearch:
         self.pallet_zone = pallet_zone
         f = config.file
         self.reference_key = (f.reference_marker.dictionary, f.reference_marker.id)
+        self.plan = config.overview_plan
 
     def overview(self, surface_z_mm: float, settled: list[Array] | None = None) -> Overview:
-        """Four shots, one over each quarter of the pallet, from the first capture distance above
-        `surface_z_mm` (the top of the layer being worked); then, by the policies, a shot centred on each
-        marker whose wicket no shot completed, and the markers that name no recipe. Markers near one
-        in `settled` (wickets already skipped) are left alone."""
-        x, y = self.config.file.pallet.inner_mm
+        """The plan's shots (cell/shots.py: a grid over the pallet whose neighbours overlap by a marker and
+        a margin), from the first capture distance above `surface_z_mm` (the top of the layer being
+        worked); then, by the policies, a shot centred on each marker whose wicket no shot completed, and
+        the markers that name no recipe. Markers near one in `settled` (wickets already skipped) are left
+        alone."""
         height = surface_z_mm + self.config.file.capture.first_distance_mm
         found: list[Found] = []
         incomplete: list[tuple[Array, str, Recipe | None, str]] = []  # marker, why, recipe, the shot
         seen: list[Array] = []  # every marker of a wicket, pallet frame
         self.pallet_zone.enter()
-        quarters = ((x / 4, y / 4), (3 * x / 4, y / 4), (x / 4, 3 * y / 4), (3 * x / 4, 3 * y / 4))
-        for shot, (cx, cy) in enumerate(quarters):
+        for shot, (cx, cy) in enumerate(self.plan.centres_mm):
             view = look_at([cx, cy, height], [cx, cy, 0.0])
             self._search(view, f"{ShotKind.OVERVIEW}-{shot + 1}", found, incomplete, seen)
         left: list[PickResult] = []

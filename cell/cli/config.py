@@ -17,6 +17,7 @@ def main(argv: list[str], prog: str) -> int:
     args = parser.parse_args(argv)
     config = load_cell(args.config)  # a ConfigError reaches the dispatcher: one line naming file and key
     devices = config.file.devices
+    plan = config.overview_plan  # one that leaves a gap was refused at load
     summary = {
         "file": str(config.path),
         "robot": f"{devices.robot.model} at {devices.robot.host}",
@@ -26,6 +27,13 @@ def main(argv: list[str], prog: str) -> int:
         "hand_eye_offset_mm": np.round(config.T_tool_camera[:3, 3], 2).tolist(),
         "recipes": [r.name for r in config.recipes.recipes],
         "policies": config.file.policies.model_dump(mode="json"),
+        "overview": {
+            "shots": len(plan.centres_mm),
+            "grid": list(plan.grid),
+            "footprint_mm": [round(side, 1) for side in plan.size_mm],
+            "least_overlap_mm": None if plan.overlap_mm is None else round(plan.overlap_mm, 1),
+            "needed_overlap_mm": round(plan.needed_mm, 1),
+        },
     }
     if args.json:
         print(json.dumps(summary, indent=2))

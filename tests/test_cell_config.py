@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -56,6 +59,11 @@ def broken(tmp_path: Path, change: Callable[[dict], object]) -> Path:
         (lambda d: d["capture"].update(close_up_tilt_deg=60), "capture.close_up_tilt_deg", "less than or equal to 45"),
         (lambda d: d["pallet"].update(layer_height_mm=0), "pallet.layer_height_mm", "greater than 0"),
         (lambda d: d["gripper"].update(axis_margin_deg=10), "gripper", "smaller than their tolerances"),
+        (  # a shot 51 x 38 mm: no number of shots overlaps by a marker's diagonal and the margin
+            lambda d: d["capture"].update(first_distance_mm=60),
+            "capture.first_distance_mm",
+            "no number of shots covers pallet.inner_mm without a gap",
+        ),
     ],
 )
 def test_a_mistake_names_the_file_the_key_and_what_was_expected(tmp_path, change, key, expected) -> None:
@@ -96,27 +104,36 @@ def test_a_bad_hand_eye_file_is_named_with_its_key(tmp_path) -> None:
     assert error.value.path.endswith("hand-eye-twin.yaml") and error.value.key.startswith("T_tool_camera")
 
 
-def test_config_check_reports_a_valid_file_and_one_line_for_a_bad_one(tmp_path) -> None:
-    import json
-    import subprocess
-    import sys
+def config_check(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "cell.cli", "config", "check", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
-    ok = subprocess.run(
-        [sys.executable, "-m", "cell.cli", "config", "check", str(TWIN), "--json"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+
+def test_config_check_reports_a_valid_file_and_one_line_for_a_bad_one(tmp_path) -> None:
+    ok = config_check(str(TWIN), "--json")
     assert ok.returncode == 0, ok.stderr
-    assert json.loads(ok.stdout)["robot"] == "ur10e at 127.0.0.1"
+    summary = json.loads(ok.stdout)
+    assert summary["robot"] == "ur10e at 127.0.0.1"
+    overview = summary["overview"]  # the twin's 8 mm lens from 650 mm: 3 x 2 shots of 556 x 415 mm
+    assert overview["shots"] == 6 and overview["grid"] == [3, 2] and overview["footprint_mm"] == [555.9, 414.8]
+    assert overview["least_overlap_mm"] >= overview["needed_overlap_mm"] == 52.4
+    text = config_check(str(TWIN))
+    assert text.returncode == 0 and "  overview: {'shots': 6, 'grid': [3, 2]" in text.stdout
     bad = broken(tmp_path, lambda d: d["devices"]["plc"].update(port=70000))
-    result = subprocess.run(
-        [sys.executable, "-m", "cell.cli", "config", "check", str(bad)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    result = config_check(str(bad))
     assert result.returncode == 2
     assert result.stderr.strip().splitlines()[-1].startswith(f"wicket-cell config check: {bad}: devices.plc.port:")
+
+
+def test_config_check_refuses_a_first_capture_distance_no_overview_covers(tmp_path) -> None:
+    blind = broken(tmp_path, lambda d: d["capture"].update(first_distance_mm=60))  # a shot sees 51 x 38 mm
+    result = config_check(str(blind))
+    assert result.returncode == 2
+    refusal = result.stderr.strip().splitlines()[-1]
+    assert refusal.startswith(f"wicket-cell config check: {blind}: capture.first_distance_mm: from 60 mm")
+    assert "camera-8mm.yaml" in refusal and "pallet.inner_mm" in refusal

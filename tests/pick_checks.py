@@ -108,6 +108,7 @@ def main() -> int:
                 "found": len(found),
                 "overview_captures": overview_captures,
                 "overview_shots": overview_shots,
+                "overview_planned": len(config.overview_plan.centres_mm),
                 "overview_skipped": [str(r.outcome) for r in overview.skipped],
                 "results": results,
                 "truth": {

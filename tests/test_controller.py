@@ -9,6 +9,7 @@ import sys
 
 import pytest
 
+from cell.config import load_cell
 from drivers.plc_interface import ZONE_CONVEYOR_CLEAR, ZONE_PALLET_CLEAR, PalletStatus, State
 from tests.sims import ON_THE_TWIN, ROOT, require_private_namespace, run_privately
 
@@ -111,8 +112,9 @@ def test_make_demo_runs_the_twin_and_reports_what_it_judged(tmp_path) -> None:
     for plot in ("grip-errors.png", "cycle-times.png", "pallet-map.png"):
         assert (report / plot).stat().st_size > 10_000
     captures = sorted(p.name for p in (report / "captures").glob("*.png"))
-    assert captures[:5] == ["001-reference.png"] + [
-        f"00{i + 1}-overview-{i}.png" for i in range(1, 5)
+    shots = len(load_cell(ROOT / "config" / "cell-twin.yaml").overview_plan.centres_mm)  # the twin's 6
+    assert captures[: shots + 1] == ["001-reference.png"] + [
+        f"{i + 1:03d}-overview-{i}.png" for i in range(1, shots + 1)
     ]  # in the order taken
     assert any("-pinA-" in c for c in captures)
     results = json.loads((report / "results.json").read_text())

@@ -14,10 +14,10 @@ def run() -> dict:
     return run_privately("tests.pick_checks", "on_pallet", timeout_s=900)
 
 
-def test_the_overview_finds_the_wickets_of_the_layer_in_four_shots_and_reshoots_the_incomplete(run) -> None:
-    shots = run["overview_shots"]
-    assert shots[:4] == ["overview-1", "overview-2", "overview-3", "overview-4"]
-    assert all(name.startswith("overview-reshoot") for name in shots[4:])  # one per marker no quarter completed
+def test_the_overview_finds_the_wickets_of_the_layer_in_its_planned_shots_and_reshoots_the_incomplete(run) -> None:
+    shots, planned = run["overview_shots"], run["overview_planned"]  # the twin's plan: 3 x 2 shots
+    assert planned == 6 and shots[:planned] == [f"overview-{k}" for k in range(1, planned + 1)]
+    assert all(name.startswith("overview-reshoot") for name in shots[planned:])  # one per marker no shot completed
     assert run["overview_captures"] == len(shots)
     assert run["found"] + len(run["overview_skipped"]) >= run["on_pallet"] * 0.9
     assert all(

@@ -60,7 +60,8 @@ def footprint(camera: CameraModel, distance_mm: float) -> tuple[float, float, fl
 
 def _axis(length_mm: float, low: float, high: float, needed_mm: float) -> tuple[list[float], float | None]:
     """The camera positions along one side of the pallet, and the overlap of neighbouring shots (None: one
-    shot). The outer shots reach half the margin past the walls, so that a marker against a wall keeps it."""
+    shot). The outer shots reach half the margin past the walls: a marker against a wall keeps that half
+    margin from the image's edge too."""
     span = length_mm + MARGIN_MM  # from half the margin before the wall to half the margin past the other
     width = high - low
     count = max(1, math.ceil((span - needed_mm) / (width - needed_mm) - 1e-9))

@@ -18,6 +18,7 @@ from cell.config import CellConfig, MarkerUnreadablePolicy, PinNotFoundPolicy
 from cell.results import SAME_WICKET_MM, PickResult, skipped
 from cell.zones import PalletZone
 from vision.annotate import draw_search
+from vision.camera import CameraModel
 from vision.errors import MarkerUnreadable, PinNotFound
 from vision.geometry import Array, apply_transform, look_at
 from vision.recipes import Recipe
@@ -34,6 +35,24 @@ class Found:
     marker_mm: Array
     pin_tops_mm: tuple[Array, Array]  # at +a, at -a
     shot: str  # the name of the capture that found it
+    T_pallet_marker: Array  # the marker's pose in that shot: the frame a predicted pin is assigned in
+    predicted: tuple[bool, bool] = (False, False)  # which tops the marker's frame put (outside the shot), not measured
+
+    def prediction(self, index: int) -> Prediction | None:
+        """What the close-up of pin `index` (0: at +a) assigns it by, if the marker's frame predicted it."""
+        if not self.predicted[index]:
+            return None
+        return Prediction(self.T_pallet_marker, 1 - 2 * index, self.pin_tops_mm[1 - index])
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """A pin outside the overview's shot, where its marker's frame put it: its close-up assigns it by the
+    overview's rule, in the marker's frame as that shot measured it."""
+
+    T_pallet_marker: Array
+    side: int  # +1: the pin at +a, -1: at -a
+    partner_mm: Array  # the other pin's top, pallet frame (measured in the overview, or predicted too)
 
 
 @dataclass(frozen=True)
@@ -161,18 +180,18 @@ class OverviewSearch:
             marker = apply_transform(T_pallet_camera, wicket.marker.center_mm)
             if not near([f.marker_mm for f in found], marker):
                 plus, minus = (apply_transform(T_pallet_camera, p.top_center_mm) for p in wicket.pins)
-                found.append(Found(wicket.recipe, marker, (plus, minus), name))
+                found.append(
+                    Found(wicket.recipe, marker, (plus, minus), name, T_pallet_camera @ wicket.marker.T_camera_marker)
+                )
         for item in search.incomplete:
             marker = apply_transform(T_pallet_camera, item.marker.center_mm)
             if (item.marker.dictionary, item.marker.marker_id) == self.reference_key or near(
                 [f.marker_mm for f in found], marker
             ):
                 continue
-            recipe = item.marker.recipe
-            beyond = self._beyond_the_image(item, recipe) if recipe is not None else None
-            if recipe is not None and beyond is not None:  # the close-ups find the pins outside this shot
-                plus, minus = (apply_transform(T_pallet_camera, t) for t in beyond)
-                found.append(Found(recipe, marker, (plus, minus), name))
+            beyond = beyond_the_image(item, self.config.camera, T_pallet_camera, name)
+            if beyond is not None:  # the close-ups find the pins outside this shot
+                found.append(beyond)
             elif not near([m for m, _, _, _ in incomplete], marker):
                 incomplete.append((marker, item.reason, item.marker.recipe, name))
         seen.extend(
@@ -193,20 +212,28 @@ class OverviewSearch:
             )
         )
 
-    def _beyond_the_image(self, item: IncompleteWicket, recipe: Recipe) -> tuple[Array, Array] | None:
-        """The pin tops (camera frame) of a wicket whose missing pins lie outside the image: the measured
-        ones and, for the others, where the marker's frame puts them; None if a pin is missing in view."""
-        camera = self.config.camera
-        tops = []
-        for region, pin in zip(search_regions(item.marker, recipe, camera), item.pins, strict=True):
-            u, v = camera.project(region.center_mm)[0]
-            if pin is not None:
-                tops.append(pin.top_center_mm)
-            elif not (0 <= u < camera.width and 0 <= v < camera.height):
-                tops.append(region.center_mm)
-            else:
-                return None
-        return tops[0], tops[1]
+
+def beyond_the_image(item: IncompleteWicket, camera: CameraModel, T_pallet_camera: Array, shot: str) -> Found | None:
+    """A wicket whose missing pins lie outside the image of `shot` (taken from `T_pallet_camera`): its
+    measured pins and, for the others, where the marker's frame puts them (the close-ups assign them by
+    the same rule as the overview, vision/wickets.py `assign_predicted`); None if a pin is missing in view."""
+    recipe = item.marker.recipe
+    if recipe is None:
+        return None
+    tops, predicted = [], []
+    for region, pin in zip(search_regions(item.marker, recipe, camera), item.pins, strict=True):
+        u, v = camera.project(region.center_mm)[0]
+        if pin is not None:
+            tops.append(pin.top_center_mm)
+        elif not (0 <= u < camera.width and 0 <= v < camera.height):
+            tops.append(region.center_mm)
+        else:
+            return None
+        predicted.append(pin is None)
+    plus, minus = (apply_transform(T_pallet_camera, t) for t in tops)
+    marker = apply_transform(T_pallet_camera, item.marker.center_mm)
+    T_pallet_marker = T_pallet_camera @ item.marker.T_camera_marker
+    return Found(recipe, marker, (plus, minus), shot, T_pallet_marker, (predicted[0], predicted[1]))
 
 
 def _skipped(recipe: str, why: str, marker: Array, shot: str) -> PickResult:

@@ -23,7 +23,7 @@ from cell.config import CellConfig, GripNotVerifiedPolicy
 from cell.fingers import Fingers
 from cell.journal import PickPhase
 from cell.motion import Motion, Unreachable
-from cell.overview import Found, Overview, OverviewSearch, pin_not_found, reshoots
+from cell.overview import Found, Overview, OverviewSearch, Prediction, pin_not_found, reshoots
 from cell.release import Hanging, plan_hanging
 from cell.results import DELIVERED, PickResult, skipped
 from cell.straighten import LeaningPin, PushPlan, Straightener, pivot_mm, plan_push
@@ -36,8 +36,9 @@ from drivers.robot import Robot
 from vision.annotate import draw_pins
 from vision.geometry import Array, apply_transform, invert_transform, look_at, make_transform, rot_z, unit
 from vision.grip import CommonGrip, FittedGrip, fit_grip, leaned_across
-from vision.pins import measure_pins
+from vision.pins import PinMeasurement, measure_pins
 from vision.recipes import Recipe
+from vision.wickets import assign_predicted
 
 log = structlog.get_logger("cell.pick")
 LEANS_OFF_WALLS_DEG = (3.0, -3.0, 6.0, -6.0, 9.0, -9.0, 12.0, -12.0)  # a grip's approach leaned across the pin line
@@ -90,6 +91,17 @@ def _untakeable(fit: FittedGrip, pushes: int) -> str:
         f"(pins {fit.grip.spacing_mm:.1f} mm apart, the fingers {fit.finger_spacing_mm:.1f} mm; pin axes "
         f"{fit.grip.axes_apart_deg:.1f} deg apart, {max(fit.grip.axis_misalignment_deg):.1f} deg off the approach)"
     )
+
+
+def assigned(
+    seen: list[tuple[Array, PinMeasurement]], prediction: Prediction, recipe: Recipe
+) -> tuple[Array, PinMeasurement] | str | None:
+    """Of a close-up's pins (each with its top in the pallet frame), the predicted pin's by the overview's
+    own rule (vision/wickets.py `assign_predicted`): None if none fits, the reason if two do."""
+    choice = assign_predicted(
+        [top for top, _ in seen], prediction.T_pallet_marker, prediction.side, prediction.partner_mm, recipe
+    )
+    return seen[choice] if isinstance(choice, int) else choice
 
 
 def pin_gripper(config: CellConfig, robot: Robot) -> PinGripper:
@@ -145,12 +157,16 @@ class PickCycle:
         self.fingers.start(spacing_mm)
 
     # ------------------------------------------------------------------ one wicket
-    def measure_pin(self, estimate: Array, recipe: Recipe, name: str) -> tuple[Array, Array] | None:
+    def measure_pin(
+        self, estimate: Array, recipe: Recipe, name: str, prediction: Prediction | None = None
+    ) -> MeasuredPin | str | None:
         """Re-center over the pin until its top is within tolerance of the image centre or the iteration
-        limit: its grip point and axis. The pin is the one nearest where the last shot put it, and it
-        must stand within its search region of the estimate (else it is a neighbour's). A shot that
-        finds no such pin is taken again from farther back (a wider view) as often as the policy
-        allows; None if the pin is still not found."""
+        limit: its grip point and axis. A pin the overview measured is the one nearest where the last shot
+        put it, and it must stand within its search region of the estimate (else it is a neighbour's); a
+        pin the marker's frame predicted (`prediction`) is assigned in its first close-up by the
+        overview's rule (`assigned`), and the re-centres follow it. A shot that finds no such pin is taken
+        again from farther back (a wider view) as often as the policy allows; None if the pin is still
+        not found, the reason if the assignment is ambiguous."""
         distance = self.config.file.capture.second_distance_mm
         estimate = np.asarray(estimate, dtype=float)
         target = estimate
@@ -160,24 +176,34 @@ class PickCycle:
             image, T_pallet_camera = self.station.capture_from(self._close_up(target, distance * back_off))
             pins = self.station.timed(partial(measure_pins, image, self.config.camera, recipe.pin))
             seen = [(apply_transform(T_pallet_camera, p.top_center_mm), p) for p in pins]
-            top, pin = min(seen, key=lambda tp: float(np.linalg.norm(tp[0] - target)), default=(None, None))
-            missed = top is None or bool(np.linalg.norm(top[:2] - estimate[:2]) > reach)  # none, or a neighbour's
+            chosen: tuple[Array, PinMeasurement] | str | None
+            if prediction is not None and not recenters:
+                chosen = assigned(seen, prediction, recipe)
+            else:
+                nearest = min(seen, key=lambda tp: float(np.linalg.norm(tp[0] - target)), default=None)
+                far = nearest is None or bool(np.linalg.norm(nearest[0][:2] - estimate[:2]) > reach)
+                chosen = None if far else nearest  # none, or a neighbour's
+            if isinstance(chosen, tuple):
+                said = f"pin top at {np.round(chosen[0], 1).tolist()} mm"
+            else:
+                said = chosen or "no pin near the estimate"
             self.station.report(
                 Shot(
                     f"{name}-{recenters + 1}",
                     T_pallet_camera,
-                    "no pin near the estimate"
-                    if missed or top is None
-                    else f"pin top at {np.round(top, 1).tolist()} mm",
-                    missed,
+                    said,
+                    not isinstance(chosen, tuple),
                     partial(draw_pins, image, self.config.camera, pins),
                 )
             )
-            if missed or top is None or pin is None:
+            if isinstance(chosen, str):  # a wider view would not tell the candidates apart
+                return chosen
+            if chosen is None:
                 if not reshoots_left:
                     return None
                 reshoots_left, back_off = reshoots_left - 1, back_off * RESHOOT_BACK_OFF
                 continue
+            top, pin = chosen
             back_off, recenters, target = 1.0, recenters + 1, top
             centred = np.linalg.norm(pin.top_center_mm[:2]) < self.config.file.tolerances.recenter_mm
             if centred or recenters == self.config.file.iterations.recenter_max:
@@ -235,10 +261,12 @@ class PickCycle:
 
     def _measure(self, found: Found, name: str) -> Measured | str:
         """Both pins measured from the second distance, and their best grip; or why there is none."""
-        measured = [
-            self.measure_pin(top, found.recipe, f"{name}-pin{side}")
-            for side, top in zip("AB", found.pin_tops_mm, strict=True)
-        ]
+        measured: list[MeasuredPin | None] = []
+        for index, side in enumerate("AB"):
+            pin = self.measure_pin(found.pin_tops_mm[index], found.recipe, f"{name}-pin{side}", found.prediction(index))
+            if isinstance(pin, str):
+                return pin_not_found(self.config, found.marker_mm, f"at the second distance: {pin}")
+            measured.append(pin)
         if measured[0] is None or measured[1] is None:
             return pin_not_found(self.config, found.marker_mm, "at the second distance")
         return self._fitted(found, (measured[0], measured[1]))
@@ -330,7 +358,11 @@ class PickCycle:
         before = grip + found.recipe.pin.grip_offset_mm * axis
         estimates = [before] if plan is None else [plan.expected_top_mm, before]
         again = next(
-            (m for m in (self.measure_pin(e, found.recipe, f"{name}-pin{side}") for e in estimates) if m is not None),
+            (
+                m
+                for m in (self.measure_pin(e, found.recipe, f"{name}-pin{side}") for e in estimates)
+                if m is not None and not isinstance(m, str)
+            ),
             None,
         )
         if again is None:
@@ -410,7 +442,7 @@ class PickCycle:
             if not isinstance(measured, str):
                 measured = self._straightened(found, measured, result, tried)
                 if not isinstance(measured, str):  # a retry looks for the pins where they stand now
-                    found = replace(found, pin_tops_mm=measured.tops_mm(found.recipe))
+                    found = replace(found, pin_tops_mm=measured.tops_mm(found.recipe), predicted=(False, False))
             if isinstance(measured, str):
                 result.outcome = skipped(measured)
                 break

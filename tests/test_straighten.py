@@ -15,7 +15,7 @@ from cell.straighten import LeaningPin, PushPlan, plan_push
 from simulators.cell.pushes import PinPushes, PinResponse
 from simulators.scene.world import Pallet, Pin, Wicket, generate_pallet
 from tests.sims import ROOT
-from vision.geometry import apply_transform, axis_angle_matrix, unit
+from vision.geometry import apply_transform, axis_angle_matrix, make_transform, unit
 from vision.grip import fit_grip
 
 LAYER_MM, SPRINGBACK = 80.0, 0.25
@@ -182,7 +182,7 @@ def test_a_push_that_would_leave_the_pins_too_far_apart_for_one_grip_is_not_made
         (np.array([565.0 - half, 365.0, surface + 10.0]), b_axis),
     )
     marker = np.array([565.0, 365.0, surface])
-    found = Found(recipe, marker, (pins[0][0], pins[1][0]), "overview-1")
+    found = Found(recipe, marker, (pins[0][0], pins[1][0]), "overview-1", make_transform(np.eye(3), marker))
     measured = cycle._fitted(found, pins)
     assert not measured.fit.takes
     plan = cycle._push_plan(found, measured)

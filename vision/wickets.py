@@ -22,6 +22,7 @@ from vision.pins import PinMeasurement, expected_diameter_px, find_candidates, m
 from vision.recipes import Recipe, RecipeBook
 
 SIDES = (+1, -1)  # the pin at +a first, then the one at -a
+AMBIGUOUS_CANDIDATES = "ambiguous: two candidates in a region fit the wicket"
 
 
 @dataclass(frozen=True)
@@ -97,11 +98,9 @@ def _in_marker_frame(marker: MarkerDetection, point: Array) -> Array:
     return apply_transform(invert_transform(marker.T_camera_marker), point)
 
 
-def _fits(
-    marker: MarkerDetection, recipe: Recipe, side: int, pin: PinMeasurement, tol: AssignmentTolerances
-) -> float | None:
-    """In-plane distance of a pin from its predicted spot, or None when it cannot be this wicket's pin."""
-    local = _in_marker_frame(marker, pin.top_center_mm)
+def spot_distance(local: Array, recipe: Recipe, side: int, tol: AssignmentTolerances) -> float | None:
+    """In-plane distance of a pin top (marker frame) from its predicted spot, or None when it cannot be
+    this wicket's pin at `side`: outside its search region, off the pins' height, or too far from the spot."""
     if abs(local[2] - recipe.pins.height_mm) > tol.height_mm:
         return None  # a lower layer seen through a gap, or something standing on the wicket
     width, height = recipe.pins.search_region_mm
@@ -110,6 +109,36 @@ def _fits(
     if abs(dx) > width / 2 or abs(dy) > height / 2 or distance > tol.spot_mm:
         return None
     return distance
+
+
+def spaced(top_a: Array, top_b: Array, recipe: Recipe, tol: AssignmentTolerances) -> bool:
+    """Whether two pin tops (one frame) stand the recipe's spacing apart."""
+    return abs(float(np.linalg.norm(top_a - top_b)) - recipe.pin_spacing_mm) <= tol.spacing_mm
+
+
+def assign_predicted(
+    tops: list[Array],
+    T_frame_marker: Array,
+    side: int,
+    partner: Array,
+    recipe: Recipe,
+    tolerances: AssignmentTolerances | None = None,
+) -> int | str | None:
+    """A pin that the marker's frame predicted, found in a later image: of its candidate `tops` (all
+    heads measured there, in one frame, whose marker pose is `T_frame_marker`), the index of the one
+    that fits the wicket at `side` by the checks of `find_wickets`, its spacing to the `partner`'s top
+    included; None if none fits; the reason if two do (ambiguous, never the nearer one's to decide)."""
+    tol = tolerances or AssignmentTolerances()
+    to_marker = invert_transform(T_frame_marker)
+    fitting = [
+        index
+        for index, top in enumerate(tops)
+        if spot_distance(apply_transform(to_marker, top), recipe, side, tol) is not None
+        and spaced(top, partner, recipe, tol)
+    ]
+    if len(fitting) > 1:
+        return AMBIGUOUS_CANDIDATES
+    return fitting[0] if fitting else None
 
 
 def _could_hide(
@@ -170,7 +199,9 @@ def find_wickets(
             found = []
             for b_index, pin in measured.items():
                 if region.contains_px(pin.pixel):
-                    distance = _fits(marker, known[index], region.side, pin, tol)
+                    distance = spot_distance(
+                        _in_marker_frame(marker, pin.top_center_mm), known[index], region.side, tol
+                    )
                     if distance is not None:
                         found.append((distance, b_index))
             candidates[(index, region.side)] = sorted(found)
@@ -204,11 +235,7 @@ def find_wickets(
         pairs = [
             (ia, ib)
             for (_, ia), (_, ib) in itertools.product(plus, minus)
-            if ia != ib
-            and abs(
-                float(np.linalg.norm(measured[ia].top_center_mm - measured[ib].top_center_mm)) - recipe.pin_spacing_mm
-            )
-            <= tol.spacing_mm
+            if ia != ib and spaced(measured[ia].top_center_mm, measured[ib].top_center_mm, recipe, tol)
         ]
         if not pairs:
             incomplete.append(IncompleteWicket(marker, "the pins found are not the recipe's spacing apart"))
@@ -216,7 +243,7 @@ def find_wickets(
         if len({ia for ia, _ in pairs}) > 1 or len({ib for _, ib in pairs}) > 1:
             # Two heads in one region that both pass the 3D checks: which is the wicket's own is
             # not for the nearer one to decide (a neighbour's can stand nearer the spot).
-            incomplete.append(IncompleteWicket(marker, "ambiguous: two candidates in a region fit the wicket"))
+            incomplete.append(IncompleteWicket(marker, AMBIGUOUS_CANDIDATES))
             continue
         choices[index] = pairs[0]
     # A pin claimed by two wickets goes to neither: which wicket it stands on is not for the fit to say.

@@ -34,9 +34,10 @@ from drivers.gripper import GripperSettings, PinGripper
 from drivers.pitch_axis import PitchAxis
 from drivers.robot import Robot
 from vision.annotate import draw_pins
+from vision.camera import CameraModel
 from vision.geometry import Array, apply_transform, invert_transform, look_at, make_transform, rot_z, unit
 from vision.grip import CommonGrip, FittedGrip, fit_grip, leaned_across
-from vision.pins import PinMeasurement, measure_pins
+from vision.pins import PinMeasurement, measure_pins_and_hiding
 from vision.recipes import Recipe
 from vision.wickets import assign_predicted
 
@@ -94,12 +95,25 @@ def _untakeable(fit: FittedGrip, pushes: int) -> str:
 
 
 def assigned(
-    seen: list[tuple[Array, PinMeasurement]], prediction: Prediction, recipe: Recipe
+    seen: list[tuple[Array, PinMeasurement]],
+    hiding: list[Array],
+    T_pallet_camera: Array,
+    prediction: Prediction,
+    recipe: Recipe,
+    camera: CameraModel,
 ) -> tuple[Array, PinMeasurement] | str | None:
-    """Of a close-up's pins (each with its top in the pallet frame), the predicted pin's by the overview's
-    own rule (vision/wickets.py `assign_predicted`): None if none fits, the reason if two do."""
+    """Of a close-up's pins (each with its top in the pallet frame; `hiding`: what could hide one), the
+    predicted pin's by the overview's own rule (vision/wickets.py `assign_predicted`), in the marker's
+    frame as the overview measured it: None if none fits, the reason if it is ambiguous."""
+    T_camera_pallet = invert_transform(T_pallet_camera)
     choice = assign_predicted(
-        [top for top, _ in seen], prediction.T_pallet_marker, prediction.side, prediction.partner_mm, recipe
+        [pin for _, pin in seen],
+        hiding,
+        T_camera_pallet @ prediction.T_pallet_marker,
+        prediction.side,
+        apply_transform(T_camera_pallet, prediction.partner_mm),
+        recipe,
+        camera,
     )
     return seen[choice] if isinstance(choice, int) else choice
 
@@ -173,12 +187,12 @@ class PickCycle:
         reach = float(np.hypot(*recipe.pins.search_region_mm)) / 2  # the pin stands within its search region
         reshoots_left, back_off, recenters = reshoots(self.config), 1.0, 0
         while True:  # each pass re-centers once or spends a re-shoot: bounded
-            image, T_pallet_camera = self.station.capture_from(self._close_up(target, distance * back_off))
-            pins = self.station.timed(partial(measure_pins, image, self.config.camera, recipe.pin))
+            image, T_pallet_camera = self.station.capture_from(self.close_up_view(target, distance * back_off))
+            pins, hiding = self.station.timed(partial(measure_pins_and_hiding, image, self.config.camera, recipe.pin))
             seen = [(apply_transform(T_pallet_camera, p.top_center_mm), p) for p in pins]
             chosen: tuple[Array, PinMeasurement] | str | None
             if prediction is not None and not recenters:
-                chosen = assigned(seen, prediction, recipe)
+                chosen = assigned(seen, hiding, T_pallet_camera, prediction, recipe, self.config.camera)
             else:
                 nearest = min(seen, key=lambda tp: float(np.linalg.norm(tp[0] - target)), default=None)
                 far = nearest is None or bool(np.linalg.norm(nearest[0][:2] - estimate[:2]) > reach)
@@ -209,7 +223,7 @@ class PickCycle:
             if centred or recenters == self.config.file.iterations.recenter_max:
                 return apply_transform(T_pallet_camera, pin.grip_point_mm), T_pallet_camera[:3, :3] @ pin.axis
 
-    def _close_up(self, target: Array, distance_mm: float) -> Array:
+    def close_up_view(self, target: Array, distance_mm: float) -> Array:
         """The camera `distance_mm` from `target`, looking at it from the close-up tilt off the vertical:
         seen from straight above, a nearly upright pin's head is a circle whose tilt the ellipse cannot
         tell (thesis: theta is good from 10 deg on), seen obliquely it is not. Of the four sides it can

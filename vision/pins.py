@@ -517,11 +517,25 @@ def measure_pins(
     depth_range_mm: tuple[float, float] = (120.0, 1200.0),
 ) -> list[PinMeasurement]:
     """Every pin in an image, sorted by distance from the image centre."""
-    blobs = [
-        b
-        for b in find_blobs(image, expected_diameter_px(camera, spec, depth_range_mm))
-        if not _touches_border(b, camera)
-    ]
-    pins = [m for m in (measure_blob(image, camera, b, spec) for b in blobs) if m is not None]
+    return measure_pins_and_hiding(image, camera, spec, depth_range_mm)[0]
+
+
+def measure_pins_and_hiding(
+    image: np.ndarray,
+    camera: CameraModel,
+    spec: PinSpec = DEFAULT_PIN,
+    depth_range_mm: tuple[float, float] = (120.0, 1200.0),
+) -> tuple[list[PinMeasurement], list[Array]]:
+    """Every pin in an image, sorted by distance from the image centre, and the outlines of what could
+    hide one (raw pixels): the dark regions of about a head's size, and the head-like blobs that measure
+    as no head (cut by the border, merged with a bag's edge or print)."""
+    blobs, hiding = find_candidates(image, expected_diameter_px(camera, spec, depth_range_mm))
+    pins = []
+    for blob in blobs:
+        pin = None if _touches_border(blob, camera) else measure_blob(image, camera, blob, spec)
+        if pin is not None:
+            pins.append(pin)
+        else:
+            hiding.append(np.array([blob.ellipse.center]))
     centre = np.array([camera.width / 2, camera.height / 2])
-    return sorted(pins, key=lambda m: float(np.linalg.norm(np.asarray(m.pixel) - centre)))
+    return sorted(pins, key=lambda m: float(np.linalg.norm(np.asarray(m.pixel) - centre))), hiding

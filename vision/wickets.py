@@ -76,6 +76,12 @@ class WicketSearch:
 
 def search_regions(marker: MarkerDetection, recipe: Recipe, camera: CameraModel) -> tuple[SearchRegion, SearchRegion]:
     """The two regions at (+a, -b) and (-a, -b) of the marker frame, at the pins' height, projected."""
+    return regions_in_view(marker.T_camera_marker, recipe, camera)
+
+
+def regions_in_view(T_camera_marker: Array, recipe: Recipe, camera: CameraModel) -> tuple[SearchRegion, SearchRegion]:
+    """The two search regions of a marker at `T_camera_marker` (measured in this image, or in an
+    earlier one and carried over), projected into this camera."""
     width, height = recipe.pins.search_region_mm
     regions = []
     for side in SIDES:
@@ -88,8 +94,8 @@ def search_regions(marker: MarkerDetection, recipe: Recipe, camera: CameraModel)
                 [cx - width / 2, cy - height / 2, cz],
             ]
         )
-        corners = apply_transform(marker.T_camera_marker, local)
-        center = apply_transform(marker.T_camera_marker, np.array([cx, cy, cz]))
+        corners = apply_transform(T_camera_marker, local)
+        center = apply_transform(T_camera_marker, np.array([cx, cy, cz]))
         regions.append(SearchRegion(side, center, corners, camera.project(corners)))
     return regions[0], regions[1]
 
@@ -117,28 +123,34 @@ def spaced(top_a: Array, top_b: Array, recipe: Recipe, tol: AssignmentTolerances
 
 
 def assign_predicted(
-    tops: list[Array],
-    T_frame_marker: Array,
+    pins: list[PinMeasurement],
+    hiding: list[Array],
+    T_camera_marker: Array,
     side: int,
-    partner: Array,
+    partner_mm: Array,
     recipe: Recipe,
+    camera: CameraModel,
     tolerances: AssignmentTolerances | None = None,
 ) -> int | str | None:
-    """A pin that the marker's frame predicted, found in a later image: of its candidate `tops` (all
-    heads measured there, in one frame, whose marker pose is `T_frame_marker`), the index of the one
-    that fits the wicket at `side` by the checks of `find_wickets`, its spacing to the `partner`'s top
-    included; None if none fits; the reason if two do (ambiguous, never the nearer one's to decide)."""
+    """A pin that the marker's frame predicted, found in a later image (a close-up) by the rule of
+    `find_wickets`: of all the heads measured there (`pins`; `hiding`: the outlines of what could hide
+    one), the index of the one that fits the wicket at `side` (region, height, spot, spacing to the
+    `partner_mm`'s top), with the marker at `T_camera_marker` and all in this camera's frame; None if
+    none fits; the reason if two fit or a dark region near the spot could hide the own pin."""
     tol = tolerances or AssignmentTolerances()
-    to_marker = invert_transform(T_frame_marker)
+    to_marker = invert_transform(T_camera_marker)
     fitting = [
         index
-        for index, top in enumerate(tops)
-        if spot_distance(apply_transform(to_marker, top), recipe, side, tol) is not None
-        and spaced(top, partner, recipe, tol)
+        for index, pin in enumerate(pins)
+        if spot_distance(apply_transform(to_marker, pin.top_center_mm), recipe, side, tol) is not None
+        and spaced(pin.top_center_mm, partner_mm, recipe, tol)
     ]
-    if len(fitting) > 1:
-        return AMBIGUOUS_CANDIDATES
-    return fitting[0] if fitting else None
+    if not fitting:
+        return None
+    region = regions_in_view(T_camera_marker, recipe, camera)[SIDES.index(side)]
+    if _could_hide(region, hiding, recipe, camera, tol):
+        return _hiding_reason([region])
+    return AMBIGUOUS_CANDIDATES if len(fitting) > 1 else fitting[0]
 
 
 def _could_hide(
@@ -157,6 +169,10 @@ def _could_hide(
 
 def _side_names(regions: list[SearchRegion]) -> str:
     return " and ".join("+a" if r.side > 0 else "-a" for r in regions)
+
+
+def _hiding_reason(regions: list[SearchRegion]) -> str:
+    return f"ambiguous: a dark region in the {_side_names(regions)} region could hide the wicket's own pin"
 
 
 def _region_in_image(region: SearchRegion, camera: CameraModel) -> bool:
@@ -225,12 +241,7 @@ def find_wickets(
             continue
         obscured = [region for region in regions[index] if _could_hide(region, hiding, recipe, camera, tol)]
         if obscured:
-            incomplete.append(
-                IncompleteWicket(
-                    marker,
-                    f"ambiguous: a dark region in the {_side_names(obscured)} region could hide the wicket's own pin",
-                )
-            )
+            incomplete.append(IncompleteWicket(marker, _hiding_reason(obscured)))
             continue
         pairs = [
             (ia, ib)

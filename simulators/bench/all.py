@@ -118,7 +118,9 @@ SECTIONS = (  # what the issue's verdicts rest on first: a run cut short keeps t
         "assignment",
         "Pin assignment",
         "wicket-cell bench assignment",
-        _printed_section(["bench", "assignment"], ["bench", "assignment", "--pallets", "20", "--adversarial", "5"]),
+        _printed_section(
+            ["bench", "assignment"], ["bench", "assignment", "--pallets", "20", "--adversarial", "5", "--beyond", "4"]
+        ),
     ),
     Section(
         "vision",

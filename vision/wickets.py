@@ -2,7 +2,9 @@
 
 Pins are assigned only inside their own marker's regions and only when their 3D position fits the
 wicket (height over the marker plane, distance from the predicted spot, spacing to the partner);
-a region whose candidates these checks cannot separate is reported ambiguous, never guessed.
+a region whose candidates these checks cannot separate is reported ambiguous, never guessed. A pin
+outside the image, predicted from the marker frame, is assigned by the same checks in a later image
+(`assign_predicted`: the cell's close-up).
 """
 
 from __future__ import annotations

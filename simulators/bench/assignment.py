@@ -49,6 +49,7 @@ from simulators.scene.render import Renderer
 from simulators.scene.views import view_over
 from simulators.scene.world import HEADER_MARGIN_MM, Pallet, Pin, Wicket, generate_pallet, make_pin
 from simulators.ur.controller import Controller
+from vision.camera import CameraModel
 from vision.config import SHIPPED_CONFIG, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
 from vision.geometry import apply_transform, invert_transform, make_transform
 from vision.pins import measure_pins_and_hiding
@@ -334,10 +335,11 @@ def _twin_cell() -> tuple[CellConfig, PickCycle]:
     return config, PickCycle(config, ModelRobot(Controller(config.file.devices.robot.model, 1.0)), no_camera)
 
 
-def _one_pin_outside(target: Wicket, distance_mm: float, rng: np.random.Generator) -> tuple[np.ndarray, int] | None:
+def _one_pin_outside(
+    target: Wicket, camera: CameraModel, distance_mm: float, rng: np.random.Generator
+) -> tuple[np.ndarray, int] | None:
     """A view from `distance_mm` above the target's marker, shifted along its pin line so that the marker and
     one pin's spot are in the image and the other's (its side index returned) is not."""
-    camera = load_camera(WIDE_CAMERA)
     outside = int(rng.integers(2))
     toward_kept = target.T_pallet_marker[:3, 0] * (1.0 if outside == 1 else -1.0)  # +a is side index 0
     spots = [_spot(target, i) for i in (0, 1)]
@@ -365,7 +367,7 @@ def _check_beyond(index: int, seed0: int) -> Outcome:
     gap, crowded = index % 2 == 1, index % 4 == 0
     pallet = generate_pallet([wide[int(rng.integers(len(wide)))]], seed=seed, layers=2 if gap else 1)
     target = top_layer_wickets(pallet)[int(rng.integers(len(top_layer_wickets(pallet))))]
-    chosen = _one_pin_outside(target, config.file.capture.first_distance_mm, rng)
+    chosen = _one_pin_outside(target, camera, config.file.capture.first_distance_mm, rng)
     if chosen is None:
         return Outcome("beyond", 0, 0, 1, 0, 0, False, ())  # no view leaves one pin outside
     view, outside = chosen

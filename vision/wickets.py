@@ -2,7 +2,9 @@
 
 Pins are assigned only inside their own marker's regions and only when their 3D position fits the
 wicket (height over the marker plane, distance from the predicted spot, spacing to the partner);
-a region whose candidates these checks cannot separate is reported ambiguous, never guessed.
+a region whose candidates these checks cannot separate is reported ambiguous, never guessed. A pin
+outside the image, predicted from the marker frame, is assigned by the same checks in a later image
+(`assign_predicted`: the cell's close-up).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from vision.pins import PinMeasurement, expected_diameter_px, find_candidates, m
 from vision.recipes import Recipe, RecipeBook
 
 SIDES = (+1, -1)  # the pin at +a first, then the one at -a
+AMBIGUOUS_CANDIDATES = "ambiguous: two candidates in a region fit the wicket"
 
 
 @dataclass(frozen=True)
@@ -75,6 +78,12 @@ class WicketSearch:
 
 def search_regions(marker: MarkerDetection, recipe: Recipe, camera: CameraModel) -> tuple[SearchRegion, SearchRegion]:
     """The two regions at (+a, -b) and (-a, -b) of the marker frame, at the pins' height, projected."""
+    return regions_in_view(marker.T_camera_marker, recipe, camera)
+
+
+def regions_in_view(T_camera_marker: Array, recipe: Recipe, camera: CameraModel) -> tuple[SearchRegion, SearchRegion]:
+    """The two search regions of a marker at `T_camera_marker` (measured in this image, or in an
+    earlier one and carried over), projected into this camera."""
     width, height = recipe.pins.search_region_mm
     regions = []
     for side in SIDES:
@@ -87,8 +96,8 @@ def search_regions(marker: MarkerDetection, recipe: Recipe, camera: CameraModel)
                 [cx - width / 2, cy - height / 2, cz],
             ]
         )
-        corners = apply_transform(marker.T_camera_marker, local)
-        center = apply_transform(marker.T_camera_marker, np.array([cx, cy, cz]))
+        corners = apply_transform(T_camera_marker, local)
+        center = apply_transform(T_camera_marker, np.array([cx, cy, cz]))
         regions.append(SearchRegion(side, center, corners, camera.project(corners)))
     return regions[0], regions[1]
 
@@ -97,11 +106,9 @@ def _in_marker_frame(marker: MarkerDetection, point: Array) -> Array:
     return apply_transform(invert_transform(marker.T_camera_marker), point)
 
 
-def _fits(
-    marker: MarkerDetection, recipe: Recipe, side: int, pin: PinMeasurement, tol: AssignmentTolerances
-) -> float | None:
-    """In-plane distance of a pin from its predicted spot, or None when it cannot be this wicket's pin."""
-    local = _in_marker_frame(marker, pin.top_center_mm)
+def spot_distance(local: Array, recipe: Recipe, side: int, tol: AssignmentTolerances) -> float | None:
+    """In-plane distance of a pin top (marker frame) from its predicted spot, or None when it cannot be
+    this wicket's pin at `side`: outside its search region, off the pins' height, or too far from the spot."""
     if abs(local[2] - recipe.pins.height_mm) > tol.height_mm:
         return None  # a lower layer seen through a gap, or something standing on the wicket
     width, height = recipe.pins.search_region_mm
@@ -110,6 +117,42 @@ def _fits(
     if abs(dx) > width / 2 or abs(dy) > height / 2 or distance > tol.spot_mm:
         return None
     return distance
+
+
+def spaced(top_a: Array, top_b: Array, recipe: Recipe, tol: AssignmentTolerances) -> bool:
+    """Whether two pin tops (one frame) stand the recipe's spacing apart."""
+    return abs(float(np.linalg.norm(top_a - top_b)) - recipe.pin_spacing_mm) <= tol.spacing_mm
+
+
+def assign_predicted(
+    pins: list[PinMeasurement],
+    hiding: list[Array],
+    T_camera_marker: Array,
+    side: int,
+    partner_mm: Array,
+    recipe: Recipe,
+    camera: CameraModel,
+    tolerances: AssignmentTolerances | None = None,
+) -> int | str | None:
+    """A pin that the marker's frame predicted, found in a later image (a close-up) by the rule of
+    `find_wickets`: of all the heads measured there (`pins`; `hiding`: the outlines of what could hide
+    one), the index of the one that fits the wicket at `side` (region, height, spot, spacing to the
+    `partner_mm`'s top), with the marker at `T_camera_marker` and all in this camera's frame; None if
+    none fits; the reason if two fit or a dark region near the spot could hide the own pin."""
+    tol = tolerances or AssignmentTolerances()
+    to_marker = invert_transform(T_camera_marker)
+    fitting = [
+        index
+        for index, pin in enumerate(pins)
+        if spot_distance(apply_transform(to_marker, pin.top_center_mm), recipe, side, tol) is not None
+        and spaced(pin.top_center_mm, partner_mm, recipe, tol)
+    ]
+    if not fitting:
+        return None
+    region = regions_in_view(T_camera_marker, recipe, camera)[SIDES.index(side)]
+    if _could_hide(region, hiding, recipe, camera, tol):
+        return _hiding_reason([region])
+    return AMBIGUOUS_CANDIDATES if len(fitting) > 1 else fitting[0]
 
 
 def _could_hide(
@@ -128,6 +171,10 @@ def _could_hide(
 
 def _side_names(regions: list[SearchRegion]) -> str:
     return " and ".join("+a" if r.side > 0 else "-a" for r in regions)
+
+
+def _hiding_reason(regions: list[SearchRegion]) -> str:
+    return f"ambiguous: a dark region in the {_side_names(regions)} region could hide the wicket's own pin"
 
 
 def _region_in_image(region: SearchRegion, camera: CameraModel) -> bool:
@@ -170,7 +217,9 @@ def find_wickets(
             found = []
             for b_index, pin in measured.items():
                 if region.contains_px(pin.pixel):
-                    distance = _fits(marker, known[index], region.side, pin, tol)
+                    distance = spot_distance(
+                        _in_marker_frame(marker, pin.top_center_mm), known[index], region.side, tol
+                    )
                     if distance is not None:
                         found.append((distance, b_index))
             candidates[(index, region.side)] = sorted(found)
@@ -194,21 +243,12 @@ def find_wickets(
             continue
         obscured = [region for region in regions[index] if _could_hide(region, hiding, recipe, camera, tol)]
         if obscured:
-            incomplete.append(
-                IncompleteWicket(
-                    marker,
-                    f"ambiguous: a dark region in the {_side_names(obscured)} region could hide the wicket's own pin",
-                )
-            )
+            incomplete.append(IncompleteWicket(marker, _hiding_reason(obscured)))
             continue
         pairs = [
             (ia, ib)
             for (_, ia), (_, ib) in itertools.product(plus, minus)
-            if ia != ib
-            and abs(
-                float(np.linalg.norm(measured[ia].top_center_mm - measured[ib].top_center_mm)) - recipe.pin_spacing_mm
-            )
-            <= tol.spacing_mm
+            if ia != ib and spaced(measured[ia].top_center_mm, measured[ib].top_center_mm, recipe, tol)
         ]
         if not pairs:
             incomplete.append(IncompleteWicket(marker, "the pins found are not the recipe's spacing apart"))
@@ -216,7 +256,7 @@ def find_wickets(
         if len({ia for ia, _ in pairs}) > 1 or len({ib for _, ib in pairs}) > 1:
             # Two heads in one region that both pass the 3D checks: which is the wicket's own is
             # not for the nearer one to decide (a neighbour's can stand nearer the spot).
-            incomplete.append(IncompleteWicket(marker, "ambiguous: two candidates in a region fit the wicket"))
+            incomplete.append(IncompleteWicket(marker, AMBIGUOUS_CANDIDATES))
             continue
         choices[index] = pairs[0]
     # A pin claimed by two wickets goes to neither: which wicket it stands on is not for the fit to say.

@@ -96,6 +96,9 @@ def near(markers: list[Array], marker: Array) -> bool:
 NEIGHBOUR_MM = 800.0
 
 
+OFF_THE_PALLET_MM = 50.0  # a marker this far outside the walls or under the floor is no wicket of the pallet
+
+
 class Settled:
     """The wickets skipped on a pallet, by their markers: the overview leaves them alone, except that one
     skipped for a pin not seen is looked at again once a neighbour has been taken off (each delivery
@@ -163,6 +166,17 @@ class OverviewSearch:
         to_pick = [f for f in found if not near(settled or [], f.marker_mm)]
         return Overview(sorted(to_pick, key=lambda f: -f.marker_mm[2]), left, surface)  # topmost first
 
+    def _on_the_pallet(self, marker_mm: Array) -> bool:
+        """Whether a marker the shot puts here can be a wicket's on this pallet: within the walls (give or
+        take the first distance's error) and above the floor. The outer shots see past the walls, and a
+        square misread far off in a corner of the image comes out metres away, under the floor."""
+        x, y = self.config.file.pallet.inner_mm
+        return bool(
+            -OFF_THE_PALLET_MM <= marker_mm[0] <= x + OFF_THE_PALLET_MM
+            and -OFF_THE_PALLET_MM <= marker_mm[1] <= y + OFF_THE_PALLET_MM
+            and marker_mm[2] >= -OFF_THE_PALLET_MM
+        )
+
     def _search(
         self,
         T_pallet_camera: Array,
@@ -176,8 +190,15 @@ class OverviewSearch:
         shot failed if a marker named no recipe, or (a re-shoot) the `wanted` wicket is still not complete."""
         image, T_pallet_camera = self.station.shoot(T_pallet_camera)
         search = self.station.timed(lambda: find_wickets(image, self.config.camera, self.config.recipes))
+        off = {
+            id(m): m for m in search.markers if not self._on_the_pallet(apply_transform(T_pallet_camera, m.center_mm))
+        }
+        if off:
+            log.info("markers_off_the_pallet", shot=name, ids=[m.marker_id for m in off.values()])
         for wicket in search.wickets:
             marker = apply_transform(T_pallet_camera, wicket.marker.center_mm)
+            if id(wicket.marker) in off:
+                continue
             if not near([f.marker_mm for f in found], marker):
                 plus, minus = (apply_transform(T_pallet_camera, p.top_center_mm) for p in wicket.pins)
                 found.append(
@@ -185,8 +206,10 @@ class OverviewSearch:
                 )
         for item in search.incomplete:
             marker = apply_transform(T_pallet_camera, item.marker.center_mm)
-            if (item.marker.dictionary, item.marker.marker_id) == self.reference_key or near(
-                [f.marker_mm for f in found], marker
+            if (
+                (item.marker.dictionary, item.marker.marker_id) == self.reference_key
+                or id(item.marker) in off
+                or near([f.marker_mm for f in found], marker)
             ):
                 continue
             beyond = beyond_the_image(item, self.config.camera, T_pallet_camera, name)
@@ -197,9 +220,9 @@ class OverviewSearch:
         seen.extend(
             apply_transform(T_pallet_camera, m.center_mm)
             for m in search.markers
-            if (m.dictionary, m.marker_id) != self.reference_key
+            if (m.dictionary, m.marker_id) != self.reference_key and id(m) not in off
         )
-        failed = any(item.marker.recipe is None for item in search.incomplete) or (
+        failed = any(item.marker.recipe is None and id(item.marker) not in off for item in search.incomplete) or (
             wanted is not None and not near([f.marker_mm for f in found], wanted)
         )
         self.station.report(

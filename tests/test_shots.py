@@ -165,3 +165,16 @@ def test_the_overview_finds_the_wickets_whose_markers_lie_on_the_old_blind_strip
         found = min(overview.found, key=lambda f: float(np.linalg.norm(f.marker_mm - wicket.marker_center)))
         assert np.linalg.norm(found.marker_mm - wicket.marker_center) < 5.0 and found.recipe.name == "s1-mini"
     assert [shot.name for shot in station.shots] == [f"overview-{k}" for k in range(1, 7)]  # none re-shot
+
+
+def test_a_marker_the_outer_shots_put_outside_the_walls_or_under_the_floor_is_no_wicket_of_the_pallet(
+    twin: CellConfig, wide_renderer: Renderer
+) -> None:
+    """bench cell's seeds 1011 and 1019 saw such misreads in the outer shots, at (1554, 668, -2201) and
+    (394, 86, -452) mm: each was reported a wicket of no known type left on the pallet."""
+    search = OverviewSearch(twin, RenderedStation(twin, wide_renderer, strip_pallet(twin)), PalletZone(NoLine()))
+    x, y = twin.file.pallet.inner_mm
+    for misread in ([1554.0, 668.0, -2201.0], [394.0, 86.0, -452.0], [x + 80.0, y / 2, 80.0], [x / 2, -80.0, 80.0]):
+        assert not search._on_the_pallet(np.array(misread)), misread
+    for marker in ([STRIP_X_MM, 130.0, LAYER_TOP_MM], [5.0, y - 5.0, 40.0], [x + 20.0, -20.0, 300.0]):
+        assert search._on_the_pallet(np.array(marker)), marker

@@ -9,10 +9,9 @@ import sys
 from simulators.harness.faults import FaultPhase, run_faults
 from simulators.netns import private
 
-# Exchanged as the contract has it: asked for during the overview (the PLC waits until the tool is out of
-# the zone), while the wicket is carried and while it is placed. Pulled out with the tool in the zone.
+# Exchanged as the contract has it, while the wicket is carried (asked for as the tool leaves the zone with
+# it: the PLC waits until it is out) and while it is placed. Pulled out with the tool in the zone.
 PLAN: list[tuple[str, str]] = [
-    ("pallet_exchanged", FaultPhase.SHOTS),
     ("pallet_exchanged", FaultPhase.TRANSFER),
     ("pallet_exchanged", FaultPhase.PLACE),
     ("pallet_pulled", FaultPhase.RECENTERING),

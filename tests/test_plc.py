@@ -116,6 +116,18 @@ def test_a_pallet_is_exchanged_only_while_the_pallet_zone_is_clear(line) -> None
     assert expect(link, "pallet").detail == {"present": True, "seq": 2}
 
 
+def test_two_pallet_exchanges_asked_for_at_once_are_made_one_after_the_other(line) -> None:
+    link, sim = line
+    link.set_status(zones=ZONE_CONVEYOR_CLEAR | ZONE_PALLET_CLEAR)
+    sim.request("pallet", action="arrive")
+    sim.request("pallet", action="arrive")
+    seen = [expect(link, "pallet", timeout_s=10.0).detail]
+    while seen[-1] != {"present": True, "seq": 3}:
+        seen.append(expect(link, "pallet", timeout_s=10.0).detail)
+    assert seen[0] == {"present": False, "seq": 1}
+    assert sorted({e["seq"] for e in seen}) == [1, 2, 3]  # pallet 2 stood in place before pallet 3 came
+
+
 def test_a_pallet_pulled_out_goes_at_once_whatever_the_zone_bits_say(line) -> None:
     link, sim = line
     link.set_status(zones=ZONE_CONVEYOR_CLEAR)  # the robot in the pallet zone

@@ -301,6 +301,10 @@ class PlcProgram:
             waiting = f"interlock: {what} waits for the robot to clear {where}"
             entered = f"interlock: the robot entered {where} while it moved"
             if pending.started is None:
+                if not conveyor and any(
+                    p.started is not None and p.kind not in ("index", "changeover") for p in self._pending
+                ):
+                    continue  # one pallet movement at a time: the next waits for the one under way
                 self._alarm(waiting, not clear)
                 if not clear:
                     continue

@@ -21,6 +21,14 @@ PLAN = [
     ("plc_silent", "shots"),
     ("watchdog_expired", "transfer"),
     ("axis_drive_fault", "approach"),
+    # The line's pallet: exchanged as the contract has it, while the wicket is carried (asked for as the tool
+    # leaves the zone with it: the PLC waits until it is out) and while it is placed; pulled out with the
+    # tool in the zone.
+    ("pallet_exchanged", "transfer"),
+    ("pallet_exchanged", "place"),
+    ("pallet_pulled", "recentering"),
+    ("pallet_pulled", "approach"),
+    ("pallet_pulled", "grip"),
 ]
 
 

@@ -1,6 +1,8 @@
 """The daemon under faults on the digital twin: each injected fault ends in its defined state with its
-alarm and is recovered from the PLC; kill -9 at random moments loses nothing and picks nothing twice;
-a SIGTERM with the devices gone still ends the daemon."""
+alarm and is recovered from the PLC; the line's pallet exchanged out of the pallet zone ends the old
+pallet (abandoned, with what was delivered from it) and the cell starts the new one at its next entry,
+one pulled out under the tool stops the arm and holds (63); kill -9 at random moments loses nothing and
+picks nothing twice; a SIGTERM with the devices gone still ends the daemon."""
 
 from __future__ import annotations
 
@@ -41,6 +43,35 @@ def test_each_fault_reaches_its_defined_state_and_alarm_and_recovers(outcome) ->
     # the pitch axis' drive faulted as the arm went down: the cell holds (the fingers may not stand where
     # planned), Unhold resets the drive and the pick goes on
     assert seen[("axis_drive_fault", "approach")] == ("approach", "HELD", 49, True)
+
+
+def test_a_pallet_exchanged_out_of_the_zone_is_ridden_out_and_one_pulled_under_the_tool_holds_with_alarm_63(
+    outcome,
+) -> None:
+    seen = [
+        (i["fault"], i["phase"], i["seen_phase"], i["state"], i["alarm"], i["recovered"])
+        for i in outcome["injections"]
+        if i["fault"].startswith("pallet_")
+    ]
+    assert seen == [
+        ("pallet_exchanged", "transfer", "transfer", "EXECUTE", 0, True),
+        ("pallet_exchanged", "place", "place", "EXECUTE", 0, True),
+        ("pallet_pulled", "recentering", "recentering", "HELD", 63, True),
+        ("pallet_pulled", "approach", "approach", "HELD", 63, True),
+        ("pallet_pulled", "grip", "grip", "HELD", 63, True),
+    ]
+
+
+def test_each_pallet_the_line_took_away_ends_abandoned_with_what_was_delivered_from_it(outcome) -> None:
+    pallets = outcome["journal_pallets"]
+    # Each pallet the line brought after one was pulled is a new pallet in the journal: the cell waited for it.
+    # An exchange the line makes while the cell is away at the conveyor may be followed by the next before
+    # the cell is back (a slow machine): the cell then sees only the later pallet, as a cell on a line would.
+    seqs = [p["plc_seq"] for p in pallets]
+    assert seqs[0] == 1 and seqs[-1] == 6 and seqs == sorted(set(seqs)) and len(seqs) >= 5
+    assert [p["status"] for p in pallets] == ["abandoned"] * (len(pallets) - 1) + ["complete"]
+    assert all(p["delivered"] is not None and p["wickets_left"] is not None for p in pallets)
+    assert sum(p["delivered"] for p in pallets) == outcome["journal_delivered"] == outcome["deliveries"]
 
 
 def test_the_kills_restart_where_the_cell_was(outcome) -> None:

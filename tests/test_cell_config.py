@@ -126,14 +126,14 @@ def test_config_check_reports_a_valid_file_and_one_line_for_a_bad_one(tmp_path) 
     assert text.returncode == 0 and "  overview: {'shots': 6, 'grid': [3, 2]" in text.stdout
     bad = broken(tmp_path, lambda d: d["devices"]["plc"].update(port=70000))
     result = config_check(str(bad))
-    assert result.returncode == 2
+    assert result.returncode == 78  # EX_CONFIG: the unit file's RestartPreventExitStatus
     assert result.stderr.strip().splitlines()[-1].startswith(f"wicket-cell config check: {bad}: devices.plc.port:")
 
 
 def test_config_check_refuses_a_first_capture_distance_no_overview_covers(tmp_path) -> None:
     blind = broken(tmp_path, lambda d: d["capture"].update(first_distance_mm=60))  # a shot sees 51 x 38 mm
     result = config_check(str(blind))
-    assert result.returncode == 2
+    assert result.returncode == 78
     refusal = result.stderr.strip().splitlines()[-1]
     assert refusal.startswith(f"wicket-cell config check: {blind}: capture.first_distance_mm: from 60 mm")
     assert "camera-8mm.yaml" in refusal and "pallet.inner_mm" in refusal

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -77,20 +78,26 @@ def test_find_wickets_and_annotate(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("args", "words"),
+    ("args", "words", "code"),
     [
-        (["vision", "measure-pin", "/nonexistent.png", "--camera", "config/camera-12mm.yaml"], "no such image file"),
-        (["vision", "measure-pin", "README.md", "--camera", "config/camera-12mm.yaml"], "not an image OpenCV can read"),
-        (["vision", "measure-pin", "x.png", "--camera", "/nonexistent.yaml"], "cannot read the file"),
+        (["vision", "measure-pin", "/nonexistent.png", "--camera", "config/camera-12mm.yaml"], "no such image file", 2),
+        (
+            ["vision", "measure-pin", "README.md", "--camera", "config/camera-12mm.yaml"],
+            "not an image OpenCV can read",
+            2,
+        ),
+        # a configuration file that cannot be read exits 78 (EX_CONFIG): systemd does not restart for it
+        (["vision", "measure-pin", "x.png", "--camera", "/nonexistent.yaml"], "cannot read the file", 78),
         (
             ["vision", "find-wickets", "x.png", "--camera", "config/camera-12mm.yaml", "--recipes", "/nonexistent"],
             "expected a folder",
+            78,
         ),
     ],
 )
-def test_bad_input_gives_one_line_and_no_traceback(args: list[str], words: str) -> None:
+def test_bad_input_gives_one_line_and_no_traceback(args: list[str], words: str, code: int) -> None:
     result = run(*args)
-    assert result.returncode == 2
+    assert result.returncode == code
     assert words in result.stderr and "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
 
@@ -99,7 +106,13 @@ def test_corrupted_camera_file(tmp_path: Path) -> None:
     bad = tmp_path / "camera.yaml"
     bad.write_text("image_size: [1600, 1200]\ncamera_matrix: [[1, 0, 800], [0, 1, 600]]\n")
     result = run("vision", "measure-pin", "x.png", "--camera", str(bad))
-    assert result.returncode == 2 and "camera_matrix" in result.stderr and str(bad) in result.stderr
+    assert result.returncode == 78 and "camera_matrix" in result.stderr and str(bad) in result.stderr
+
+
+def test_the_version_is_the_one_the_package_was_built_as() -> None:
+    result = run("--version")
+    built = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    assert result.returncode == 0 and result.stdout.strip() == f"wicket-cell {built}"
 
 
 def test_unknown_command_lists_the_commands() -> None:

@@ -229,7 +229,7 @@ def test_a_bad_scenario_is_refused_with_the_file_and_the_step(tmp_path) -> None:
         text=True,
         timeout=60,
     )
-    assert result.returncode == 2
+    assert result.returncode == 78  # a scenario file is the simulator's configuration
     assert "bad.yaml" in result.stderr and "step 1" in result.stderr
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import re
 import subprocess
 import sys
 
@@ -91,3 +92,11 @@ def test_what_a_library_prints_on_the_daemons_descriptors_becomes_a_json_event()
         "RTDEControlInterface: RTDE control script is not running!",
         "printed on stdout",
     ]
+
+
+def test_the_unit_does_not_restart_a_cell_whose_configuration_is_invalid() -> None:
+    """A bad cell.yaml exits 78 (EX_CONFIG, tests/test_cell_config.py): restarting every RestartSec would
+    mend nothing and fill the journal, so the unit names 78 among the statuses it does not restart for."""
+    unit = (ROOT / "deploy" / "wicket-cell.service").read_text()
+    assert re.search(r"^Restart=on-failure$", unit, re.M)
+    assert re.search(r"^RestartPreventExitStatus=.*\b78\b", unit, re.M)

@@ -10,6 +10,9 @@ from __future__ import annotations
 import importlib
 import sys
 from dataclasses import dataclass
+from importlib.metadata import version
+
+EX_CONFIG = 78  # sysexits.h: a configuration error (any other refusal of input exits 2)
 
 
 @dataclass(frozen=True)
@@ -117,7 +120,11 @@ def _usage() -> str:
     width = max(len(" ".join(s.words)) for s in SUBCOMMANDS)
     lines = ["usage: wicket-cell COMMAND [ARGS...]", "", "commands:"]
     lines += [f"  {' '.join(s.words):<{width}}  {s.summary}" for s in SUBCOMMANDS]
-    lines += ["", "`wicket-cell COMMAND --help` describes one command."]
+    lines += [
+        "",
+        "`wicket-cell COMMAND --help` describes one command; `wicket-cell --version` names the version.",
+        "Exit status: 0 done, 78 a configuration file invalid (named with its key), 2 any other refusal.",
+    ]
     return "\n".join(lines)
 
 
@@ -136,6 +143,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args or args[0] in ("-h", "--help", "help"):
         print(_usage())
         return 0
+    if args[0] == "--version":
+        print(f"wicket-cell {version('wicket-cell')}")
+        return 0
     found = find_subcommand(args)
     if found is None:
         print(f"wicket-cell: unknown command {' '.join(args[:2])!r}\n\n{_usage()}", file=sys.stderr)
@@ -143,6 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     sub, rest = found
     from cell.alarms import EXPECTED_ERRORS
     from cell.logs import configure_logging
+    from vision.errors import ConfigError
 
     configure_logging()
     module = importlib.import_module(sub.module)
@@ -150,6 +161,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(module.main(rest, prog="wicket-cell " + " ".join(sub.words)))
     except EXPECTED_ERRORS as exc:
         print(f"wicket-cell {' '.join(sub.words)}: {exc}", file=sys.stderr)
-        return 2
+        # a file a person must mend: systemd's RestartPreventExitStatus keeps it from restarting in vain
+        return EX_CONFIG if isinstance(exc, ConfigError) else 2
     except KeyboardInterrupt:
         return 130

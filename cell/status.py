@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import threading
 import time
@@ -139,7 +140,7 @@ class CellStatus:
             "alarm": self.unit.alarm,
             "counters": dict(self.counts),
             "last_cycle": self.last_cycle,
-            "robot_safety_mode": self._safety_mode(),
+            "robot_safety_mode": _known(self._safety_mode()),
             "plc_heartbeat_age_s": round(self.controller.plc.heartbeat_age_s(), 2),
             "journal": str(self.journal.path) if self.journal else None,
             "journal_bytes": self.journal.size_bytes() if self.journal else 0,
@@ -153,6 +154,11 @@ class CellStatus:
 
     def metrics(self) -> bytes:
         return generate_latest(self.registry)
+
+
+def _known(value: float) -> float | None:
+    """A gauge's value for JSON: NaN (not known, as Prometheus reads it) is null there."""
+    return None if math.isnan(value) else value
 
 
 class StatusServer:

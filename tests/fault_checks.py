@@ -6,7 +6,6 @@ one JSON object."""
 from __future__ import annotations
 
 import json
-import math
 import re
 import subprocess
 import sys
@@ -34,7 +33,8 @@ PLAN = [
 
 def sigterm_with_the_devices_gone() -> dict:
     """The twin (robot, PLC, camera) stopped while the cell re-centers over a pin, then SIGTERM: the
-    daemon must exit, and within the unit file's TimeoutStopSec (else systemd kills it)."""
+    daemon must exit, and within the unit file's TimeoutStopSec (else systemd kills it). Meanwhile its
+    /status, read strictly, says the safety mode is not known (null)."""
     limit_s = float(
         re.search(r"^TimeoutStopSec=(\d+)", (ROOT / "deploy" / "wicket-cell.service").read_text(), re.M).group(1)
     )
@@ -46,8 +46,8 @@ def sigterm_with_the_devices_gone() -> dict:
         safety_modes = []  # the status while the arm is gone: it answers, and says the safety mode is not known
         for _ in range(20):
             status = cell.service.status()
-            safety_modes.append(None if status is None else status["robot_safety_mode"])
-            if status is not None and math.isnan(status["robot_safety_mode"]):
+            safety_modes.append("no answer" if status is None else status["robot_safety_mode"])
+            if status is not None and status["robot_safety_mode"] is None:
                 break
             time.sleep(0.5)
         started = time.monotonic()

@@ -6,7 +6,6 @@ picks nothing twice; a SIGTERM with the devices gone still ends the daemon."""
 
 from __future__ import annotations
 
-import math
 import subprocess
 import sys
 
@@ -94,7 +93,8 @@ def test_after_everything_the_pallet_is_done_and_the_record_whole(outcome) -> No
 def test_sigterm_with_the_devices_gone_exits_before_systemd_would_kill_it(checks) -> None:
     gone = checks["devices_gone"]
     assert (gone["working"], gone["phase"]) == ("EXECUTE", "recentering")
-    assert math.isnan(gone["safety_modes"][-1]) and None not in gone["safety_modes"]  # the status answered each time
+    # the status answered each time, in JSON a strict parser takes: the mode not known is null, not NaN
+    assert gone["safety_modes"][-1] is None and "no answer" not in gone["safety_modes"]
     assert gone["exit_code"] == 0, gone  # None: still running after TimeoutStopSec
 
 

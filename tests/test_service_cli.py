@@ -100,3 +100,29 @@ def test_the_unit_does_not_restart_a_cell_whose_configuration_is_invalid() -> No
     unit = (ROOT / "deploy" / "wicket-cell.service").read_text()
     assert re.search(r"^Restart=on-failure$", unit, re.M)
     assert re.search(r"^RestartPreventExitStatus=.*\b78\b", unit, re.M)
+
+
+def test_the_status_for_a_person_says_the_safety_mode_is_not_known_while_the_arm_is_unreachable() -> None:
+    from cell.cli.status import describe
+
+    document = {
+        "ok": True,
+        "problems": [],
+        "state": "EXECUTE",
+        "mode": "PRODUCTION",
+        "alarm": 0,
+        "counters": {"delivered": 1, "skipped": 0, "failed": 0},
+        "last_cycle": None,
+        "robot_safety_mode": None,  # /status sends null while the arm cannot be reached
+        "plc_heartbeat_age_s": 0.2,
+        "journal": "journal.sqlite",
+        "journal_bytes": 1000,
+        "failed_captures_bytes": 0,
+        "disk_free_mb": 900.0,
+        "disk_low": False,
+        "journal_on_reserve": False,
+        "journal_unwritten": 0,
+        "uptime_s": 10.0,
+    }
+    assert "robot       safety mode not known (the arm unreachable)" in describe(document)
+    assert "robot       safety mode 1" in describe({**document, "robot_safety_mode": 1.0})

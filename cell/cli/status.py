@@ -54,7 +54,8 @@ def describe(status: dict[str, Any]) -> str:
             if last
             else "none yet"
         ),
-        f"robot       safety mode {status['robot_safety_mode']:g}",
+        "robot       safety mode "
+        + (f"{mode:g}" if (mode := status["robot_safety_mode"]) is not None else "not known (the arm unreachable)"),
         f"PLC         heartbeat {status['plc_heartbeat_age_s']:.1f} s ago",
         f"journal     {status['journal']} ({status['journal_bytes'] / 1e6:.1f} MB), failed captures "
         f"{status['failed_captures_bytes'] / 1e6:.1f} MB",

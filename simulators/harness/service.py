@@ -66,8 +66,9 @@ class CellService:
             return None
 
     def status(self) -> dict[str, Any] | None:
+        """/status as a strict JSON parser reads it (NaN and Infinity are not JSON: such a body is refused)."""
         answer = self.get("/status")
-        return None if answer is None else json.loads(answer[1])
+        return None if answer is None else json.loads(answer[1], parse_constant=_not_json)
 
     def wait_state(self, states: tuple[str, ...], timeout_s: float) -> dict[str, Any]:
         """The status once its state is one of these; a timeout says where the daemon was instead."""
@@ -101,3 +102,7 @@ class CellService:
         """Whatever happened, no daemon is left running."""
         if self.process is not None and self.process.poll() is None:
             self.kill()
+
+
+def _not_json(constant: str) -> Any:
+    raise ValueError(f"/status sent {constant}, which is not JSON")

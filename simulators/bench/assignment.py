@@ -92,18 +92,16 @@ def _spot(target: Wicket, side_index: int) -> np.ndarray:
     )
 
 
-def _foreign_point(target: Wicket, side_index: int, rng: np.random.Generator) -> np.ndarray | None:
-    """A point inside the target's search region, farther from the spot than the target's own pin
-    and clear of it (two heads cannot overlap)."""
+def _region_point(
+    target: Wicket, side_index: int, rng: np.random.Generator, low_mm: float, high_mm: float
+) -> np.ndarray | None:
+    """A point of the target's search region at one side, `low_mm` to `high_mm` from the predicted spot in
+    the marker plane at the pins' height, clear of the own pin (two heads cannot overlap); None after 50 draws."""
     recipe = target.recipe
-    half = min(recipe.pins.search_region_mm) / 2 - 2.0
     own_pin = target.pins[side_index].top_center
-    own = float(np.linalg.norm((own_pin - _spot(target, side_index))[:2]))
-    if own + 8.0 > half:
-        return None
     sign = 1.0 if side_index == 0 else -1.0
     for _ in range(50):
-        distance = rng.uniform(own + 8.0, half)
+        distance = rng.uniform(low_mm, high_mm)
         angle = rng.uniform(0, 2 * math.pi)
         local = np.array(
             [
@@ -118,29 +116,27 @@ def _foreign_point(target: Wicket, side_index: int, rng: np.random.Generator) ->
     return None
 
 
+def _half_region_mm(target: Wicket) -> float:
+    return min(target.recipe.pins.search_region_mm) / 2 - 2.0
+
+
+def _foreign_point(target: Wicket, side_index: int, rng: np.random.Generator) -> np.ndarray | None:
+    """A point inside the target's search region, farther from the spot than the target's own pin
+    and clear of it (two heads cannot overlap)."""
+    half = _half_region_mm(target)
+    own = float(np.linalg.norm((target.pins[side_index].top_center - _spot(target, side_index))[:2]))
+    if own + 8.0 > half:
+        return None
+    return _region_point(target, side_index, rng, own + 8.0, half)
+
+
 Placement = Callable[[Wicket, int, np.random.Generator], "np.ndarray | None"]  # target, side index -> a point
 
 
 def _near_the_spot(target: Wicket, side_index: int, rng: np.random.Generator) -> np.ndarray | None:
     """A point of the target's search region at one side, drawn the denser the nearer the predicted spot
     (nearer it than the own pin, or farther), clear of the own pin."""
-    recipe = target.recipe
-    half = min(recipe.pins.search_region_mm) / 2 - 2.0
-    own_pin = target.pins[side_index].top_center
-    sign = 1.0 if side_index == 0 else -1.0
-    for _ in range(50):
-        distance, angle = rng.uniform(0.0, half), rng.uniform(0, 2 * math.pi)
-        local = np.array(
-            [
-                sign * recipe.pins.a_mm + distance * math.cos(angle),
-                -recipe.pins.b_mm + distance * math.sin(angle),
-                recipe.pins.height_mm,
-            ]
-        )
-        point = apply_transform(target.T_pallet_marker, local)
-        if float(np.linalg.norm((point - own_pin)[:2])) >= recipe.pin.top_diameter_mm + HEAD_CLEARANCE_MM:
-            return point
-    return None
+    return _region_point(target, side_index, rng, 0.0, _half_region_mm(target))
 
 
 def _nearer_than_own(target: Wicket, side_index: int, rng: np.random.Generator) -> np.ndarray | None:

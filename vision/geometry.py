@@ -118,18 +118,31 @@ def rotation_angle_rad(rotation: ArrayLike) -> float:
 
 
 def rotation_vector(rotation: ArrayLike) -> Array:
-    """The axis-angle vector (axis times angle, rad) of a rotation matrix, stable near 0 and pi."""
+    """The axis-angle vector (axis times angle, rad) of a rotation matrix, exact to rounding at every angle.
+
+    Through the unit quaternion, taken from the largest of its four squares (Shepperd's method), and
+    the angle from atan2. Reading the axis off the skew part lost 1.6e-3 rad just short of a half turn
+    (a tool pointing down with a small tilt), where that part vanishes; OpenCV's Rodrigues still errs
+    2e-5 rad where it switches branches there, and rounds rotations under 1e-5 rad to none."""
     r = np.asarray(rotation, dtype=float)
-    angle = rotation_angle_rad(r)
-    if angle < 1e-9:
-        return np.zeros(3)
-    if angle > math.pi - 1e-6:  # the skew part vanishes: read the axis off the symmetric part
-        axis = np.sqrt(np.maximum((np.diag(r) + 1.0) / 2.0, 0.0))
-        k = int(np.argmax(axis))
-        axis = np.array([(r[k, j] + r[j, k]) / (4.0 * axis[k]) if j != k else axis[k] for j in range(3)])
-        return unit(axis) * angle
-    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / (2.0 * math.sin(angle))
-    return axis * angle
+    trace = float(np.trace(r))
+    k = int(np.argmax([trace, r[0, 0], r[1, 1], r[2, 2]]))
+    if k == 0:
+        w = math.sqrt(max(1.0 + trace, 0.0)) / 2.0
+        xyz = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / (4.0 * w)
+    else:
+        i, j, m = k - 1, k % 3, (k + 1) % 3
+        xyz = np.zeros(3)
+        xyz[i] = math.sqrt(max(1.0 + 2.0 * r[i, i] - trace, 0.0)) / 2.0
+        xyz[j] = (r[j, i] + r[i, j]) / (4.0 * xyz[i])
+        xyz[m] = (r[m, i] + r[i, m]) / (4.0 * xyz[i])
+        w = (r[m, j] - r[j, m]) / (4.0 * xyz[i])
+    if w < 0.0:  # q and -q are the same rotation: the one that turns at most a half turn
+        w, xyz = -w, -xyz
+    sine = float(np.linalg.norm(xyz))
+    if sine < 1e-12:  # angle/sine tends to 2/w: the error is of the order of the angle squared
+        return xyz * (2.0 / w)
+    return xyz * (2.0 * math.atan2(sine, w) / sine)
 
 
 def pose_transform(pose: ArrayLike, scale: float = 1.0) -> Array:

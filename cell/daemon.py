@@ -3,9 +3,10 @@
 It opens the journal and the folder of failed captures in the state folder, connects the devices,
 resumes what the journal has open, and then works as the PLC commands. Health, status and metrics
 are served over HTTP (cell.yaml `daemon.http`, loopback by default). Under systemd (Type=notify) it
-says READY=1 once it serves, WATCHDOG=1 while its state machine runs, STOPPING=1
-on the way out. SIGTERM (or Ctrl-C) stops the cell safely: a PackML Stop (the motion in progress
-brakes; a wicket in the gripper stays there and holds the next start), then it exits. Retention
+says READY=1 once it serves, WATCHDOG=1 while its state machine takes the events posted to it (a
+deadlocked machine is restarted), STOPPING=1 on the way out. SIGTERM (or Ctrl-C) stops the cell
+safely: a PackML Stop (the motion in progress brakes; a wicket in the gripper stays there and holds
+the next start), then it exits. Retention
 prunes the journal and the images in the background. Logs are JSON lines on stderr, what a
 library prints there included.
 """
@@ -18,6 +19,7 @@ import shutil
 import signal
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 
@@ -30,6 +32,7 @@ from cell.devices import devices_of
 from cell.images import ImageFolder
 from cell.journal import Journal
 from cell.logs import configure_logging, wrap_foreign_output
+from cell.packml import UnitController
 from cell.status import CellStatus, StatusServer
 from cell.systemd import notify, watchdog_interval_s
 from drivers.plc_interface import State
@@ -104,17 +107,8 @@ class Daemon:
         self.stopping.set()
 
     def _watch(self) -> None:
-        """Until a signal: the watchdog fed while the cell is sound (a hung state machine is restarted by systemd)."""
-        interval = watchdog_interval_s()
-        fed = time.monotonic()
-        while not self.stopping.wait(TICK_S):
-            if interval is not None and time.monotonic() - fed >= interval and self.controller.unit.running:
-                ok, problems = self.status.health()
-                notify(
-                    "WATCHDOG=1",
-                    f"STATUS={self.controller.unit.current.name}" + ("" if ok else f": {'; '.join(problems)}"),
-                )
-                fed = time.monotonic()
+        """Until a signal: the watchdog fed while the state machine makes progress."""
+        feed_watchdog(self.controller.unit, self.stopping, watchdog_interval_s(), self.status.health)
 
     def _stop_safely(self) -> None:
         unit = self.controller.unit
@@ -130,6 +124,26 @@ class Daemon:
             prune(self.journal, self.images, retention)
             if self.stopping.wait(retention.prune_every_s):
                 return
+
+
+def feed_watchdog(
+    unit: UnitController,
+    stopping: threading.Event,
+    interval_s: float | None,
+    health: Callable[[], tuple[bool, list[str]]],
+    tick_s: float = TICK_S,
+) -> None:
+    """Until `stopping`: a ping to the state machine each tick, and WATCHDOG=1 each interval in which it took
+    one posted since the last feed. A thread merely alive is not enough: one deadlocked in an event never
+    takes the next, the feeding stops, and systemd restarts the daemon after WatchdogSec (the journal
+    resumes the pallet). The STATUS line says the state and any health problem."""
+    fed = time.monotonic()
+    while not stopping.wait(tick_s):
+        unit.ping()
+        if interval_s is not None and time.monotonic() - fed >= interval_s and unit.answered_since(fed):
+            ok, problems = health()
+            notify("WATCHDOG=1", f"STATUS={unit.current.name}" + ("" if ok else f": {'; '.join(problems)}"))
+            fed = time.monotonic()
 
 
 def prune(journal: Journal, images: ImageFolder, retention: Retention) -> None:

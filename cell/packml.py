@@ -12,8 +12,10 @@ this state, or (by the PLC driver) unknown.
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -94,7 +96,7 @@ PLC_EVENTS = {"heartbeat_lost": PlcHeartbeatLost}
 
 @dataclass(frozen=True)
 class Event:
-    kind: str  # command | mode | pallet | advice | state_complete | execute_done | fault
+    kind: str  # command | mode | pallet | advice | state_complete | execute_done | fault | ping
     detail: dict[str, Any] = field(default_factory=dict)
 
 
@@ -142,6 +144,7 @@ class UnitController:
         self._leaving = threading.Event()  # set when the machine leaves the state whose work runs
         self._thread = threading.Thread(target=self._run, name="cell-packml", daemon=True)
         self._settled = threading.Condition()
+        self._answered_ping = -math.inf  # monotonic time of the latest ping the event thread took off its queue
         self.machine = Machine(
             model=self,
             states=[s.name for s in State],
@@ -178,8 +181,18 @@ class UnitController:
 
     @property
     def running(self) -> bool:
-        """Whether the event thread is alive (the daemon's watchdog asks)."""
+        """Whether the event thread is alive."""
         return self._thread.is_alive()
+
+    def ping(self) -> None:
+        """Ask the event thread to show that it takes events: the daemon feeds systemd's watchdog on the answer,
+        since a thread alive but stuck (a deadlock, a callback that never returns) keeps the cell from acting
+        on anything the PLC or its work tells it."""
+        self.post(Event("ping", {"at": time.monotonic()}))
+
+    def answered_since(self, at: float) -> bool:
+        """Whether a ping posted at or after `at` (time.monotonic) has been taken by the event thread."""
+        return self._answered_ping >= at
 
     def close(self) -> None:
         self.events.put(None)
@@ -211,6 +224,9 @@ class UnitController:
 
     def _run(self) -> None:
         while (event := self.events.get()) is not None:
+            if event.kind == "ping":  # nothing changes: no mirroring, no one to wake
+                self._answered_ping = event.detail["at"]
+                continue
             try:
                 self._handle(event)
             except Exception as error:  # a bug must not kill the only thread that runs the machine

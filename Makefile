@@ -13,14 +13,22 @@ venv: $(STAMP)
 # private network namespaces the GigE tests run in.
 DEBIAN_PACKAGES := gir1.2-aravis-0.8 libgirepository1.0-dev libcairo2-dev pkg-config gcc iproute2
 
-$(STAMP): pyproject.toml
+# ur-rtde 1.6.5, the UR client, ships wheels for CPython 3.11 and 3.12 on x86_64 Linux only (of the Pythons
+# the project supports): on another, pip would try to build it from source and fail deep in cmake's output.
+UR_RTDE_PYTHONS := 3.11 3.12
+
+$(STAMP): pyproject.toml constraints.txt
+	@$(PYTHON) -c 'import platform, sys; v = "%d.%d" % sys.version_info[:2]; sys.exit(v not in "$(UR_RTDE_PYTHONS)".split() or platform.machine() != "x86_64")' || \
+		{ echo "$(PYTHON) is Python $$($(PYTHON) -c 'import platform; print(platform.python_version(), "on", platform.machine())'):"; \
+		  echo "ur-rtde 1.6.5 (the UR client) ships wheels for CPython $(UR_RTDE_PYTHONS) on x86_64 Linux only."; \
+		  echo "Run make with one of those, e.g. 'make test PYTHON=python3.11' (Debian 12's python3 is 3.11)."; exit 1; }
 	@$(PYTHON) -m venv --help >/dev/null 2>&1 && $(PYTHON) -c "import ensurepip" 2>/dev/null || \
 		{ echo "installing python3-venv with apt-get"; apt-get update -q && apt-get install -y -q python3-venv python3-pip; }
 	@dpkg -s $(DEBIAN_PACKAGES) >/dev/null 2>&1 || \
 		{ echo "installing $(DEBIAN_PACKAGES) with apt-get"; apt-get update -q && apt-get install -y -q $(DEBIAN_PACKAGES); }
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[test]'
+	$(BIN)/pip install -q -c constraints.txt --upgrade pip
+	$(BIN)/pip install -q -c constraints.txt -e '.[test]'
 	touch $(STAMP)
 
 demo: $(STAMP)

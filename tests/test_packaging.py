@@ -1,4 +1,5 @@
-"""An installed wheel, not only the source tree, finds the recipes and camera files it ships."""
+"""An installed wheel, not only the source tree, finds the recipes and camera files it ships; installs are
+reproducible (bounded requirements, the pins the suite ran with)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,12 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import tomllib
 from pathlib import Path
+
+from packaging.requirements import Requirement
+from packaging.utils import canonicalize_name
+from packaging.version import Version
 
 from tests.sims import ROOT
 
@@ -48,3 +54,36 @@ def test_an_installed_wheel_finds_the_shipped_recipes_and_cameras(tmp_path: Path
     package, recipes, loaded = result.stdout.splitlines()
     assert Path(package).is_relative_to(venv) and Path(recipes) == venv / "share" / "wicket-cell" / "recipes"
     assert loaded == f"{len(list((ROOT / 'recipes').glob('*.yaml')))} (1600, 1200)"
+
+
+def _requirements() -> list[Requirement]:
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    names = project["build-system"]["requires"] + project["project"]["dependencies"]
+    return [Requirement(text) for text in names + project["project"]["optional-dependencies"]["test"]]
+
+
+def _pins() -> dict[str, Version]:
+    pins = {}
+    for line in (ROOT / "constraints.txt").read_text(encoding="utf-8").splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, version = line.split("==")
+            pins[canonicalize_name(name)] = Version(version)
+    return pins
+
+
+def test_every_dependency_has_an_upper_bound_and_a_pin_the_suite_ran_with_inside_it() -> None:
+    """A release nobody ran the tests with (OpenCV 5 through an open bound) never arrives by itself."""
+    pins = _pins()
+    for requirement in _requirements():
+        assert any(spec.operator in ("<", "<=", "==", "~=") for spec in requirement.specifier), requirement
+        if requirement.name in ("setuptools", "wheel"):  # the build's own environment: pip takes no -c there
+            continue
+        pinned = pins.get(canonicalize_name(requirement.name))
+        assert pinned is not None and requirement.specifier.contains(pinned), (requirement, pinned)
+
+
+def test_make_installs_with_the_constraints() -> None:
+    makefile = (ROOT / "Makefile").read_text(encoding="utf-8")
+    installs = [line for line in makefile.splitlines() if "pip install" in line]
+    assert installs and all("-c constraints.txt" in line for line in installs)
+    assert "$(STAMP): pyproject.toml constraints.txt" in makefile  # a new pin rebuilds the environment

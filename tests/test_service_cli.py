@@ -126,3 +126,19 @@ def test_the_status_for_a_person_says_the_safety_mode_is_not_known_while_the_arm
     }
     assert "robot       safety mode not known (the arm unreachable)" in describe(document)
     assert "robot       safety mode 1" in describe({**document, "robot_safety_mode": 1.0})
+
+
+def test_the_unit_gives_the_gige_camera_its_receive_path_and_the_sysctl_its_buffer() -> None:
+    """Aravis's packet socket needs CAP_NET_RAW, given to the unprivileged user and nothing more; the UDP
+    fallback needs a receive buffer that holds the widest frame the driver allocates for."""
+    from drivers.gige import WIDEST_PIXEL_BYTES
+    from vision.config import load_camera
+
+    unit = (ROOT / "deploy" / "wicket-cell.service").read_text()
+    assert re.search(r"^User=wicket-cell$", unit, re.M)
+    assert re.search(r"^AmbientCapabilities=CAP_NET_RAW$", unit, re.M)
+    assert re.search(r"^CapabilityBoundingSet=CAP_NET_RAW$", unit, re.M)
+    sysctl = (ROOT / "deploy" / "99-wicket-cell-gige.conf").read_text()
+    (rmem_max,) = re.findall(r"^net\.core\.rmem_max = (\d+)$", sysctl, re.M)
+    width, height = load_camera(ROOT / "config" / "camera-8mm.yaml").image_size
+    assert int(rmem_max) >= width * height * WIDEST_PIXEL_BYTES

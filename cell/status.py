@@ -70,7 +70,7 @@ class CellStatus:
                 controller.plc.heartbeat_age_s,
             ),
             "wicket_cell_robot_safety_mode": (
-                "The UR controller's safety mode (1 normal, 3 protective stop, 7 system e-stop)",
+                "The UR controller's safety mode (1 normal, 3 protective stop, 6 system e-stop, 7 robot e-stop)",
                 self._safety_mode,
             ),
             "wicket_cell_journal_bytes": (

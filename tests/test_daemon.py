@@ -11,6 +11,7 @@ import re
 import pytest
 
 from tests.daemon_checks import RECIPE
+from tests.fleet_queries import metric_names, queries
 from tests.sims import ON_THE_TWIN, run_privately
 
 pytestmark = ON_THE_TWIN
@@ -58,6 +59,12 @@ def test_the_metrics_count_what_the_cell_did_when_they_were_read(run) -> None:
         "disk_free_bytes",
     ):
         assert re.search(rf"^wicket_cell_{gauge} [0-9.e+]+$", metrics, re.M), gauge
+
+
+def test_the_fleet_dashboard_reads_only_metrics_the_daemon_exports(run) -> None:
+    exported = set(re.findall(r"^(wicket_cell_\w+?)(?:{| )", run["metrics"], re.M))
+    read = set().union(*(metric_names(expression) for expression in queries()))
+    assert len(read) >= 8 and read <= exported, read - exported
 
 
 def test_sigterm_stops_the_cell_with_the_wicket_kept_in_the_gripper(run) -> None:

@@ -1,7 +1,7 @@
 """The cell's side of the PLC interface (docs/plc-interface.md), over Modbus TCP with pymodbus.
 
-One thread polls: each cycle reads the PLC's eight words and writes the cell's twelve, one request
-after the other on one sync client, so there are never two requests in flight. It beats the cell
+One thread polls: each cycle reads the PLC's nine words (FC3) and writes the cell's fourteen (FC16), one
+request after the other on one sync client, so there are never two requests in flight. It beats the cell
 heartbeat every cycle, turns what changed into events (a new command, a pallet, the conveyor, a
 stale PLC heartbeat, a lost connection) and reconnects with backoff. The cell takes events from
 `events` and answers commands with `acknowledge`; what it sets with `set_status` goes out on the

@@ -32,6 +32,11 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     Subcommand(
         ("config", "check"), "cell.cli.config", "validate a cell.yaml with its camera, hand-eye and recipe files"
     ),
+    Subcommand(
+        ("plc", "registers"),
+        "cell.cli.plc",
+        "the PLC register map (4xxxx, offsets, types, units, PackTags) as CSV or Markdown",
+    ),
     Subcommand(("vision", "measure-pin"), "cell.cli.vision", "measure the pins in a close-up image"),
     Subcommand(
         ("vision", "find-wickets"), "cell.cli.vision", "find wickets (marker and both pins) in an overview image"

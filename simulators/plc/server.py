@@ -1,7 +1,7 @@
 """The PLC simulator's sockets: a pymodbus Modbus TCP server over the program's image, and a control socket.
 
 Clients read and write holding registers of device id 1 from the base address on; the cell's words
-(100-111) are writable, the PLC's (0-7) answer ILLEGAL_ADDRESS to a write, as a PLC's protected
+(100-113) are writable, the PLC's (0-8) answer ILLEGAL_ADDRESS to a write, as a PLC's protected
 area does. Faults act on the wire: silence, late answers, dropped connections, exception
 responses; a frozen heartbeat acts in the program.
 """

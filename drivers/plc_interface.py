@@ -122,7 +122,8 @@ class PlcWords:
     )
     mode_request: int = register(
         Word(
-            "the unit mode the line asks for: taken on a change, in Stopped, Idle, Aborted or Complete only",
+            "the unit mode the line asks for: taken on a change, in Stopped, Idle, Aborted or Complete only "
+            "(a cell process starts in Production)",
             codes=Mode,
             packtags="Command.UnitMode",
         )
@@ -167,7 +168,7 @@ class CellWords:
     mode: int = register(Word("the cell's current unit mode", codes=Mode, packtags="Status.UnitModeCurrent"))
     alarm: int = register(
         Word(
-            "the code of the error that stopped, held or suspended the cell (or an advice: 80, 81); 0 none",
+            "the code of the error that held, suspended or aborted the cell, or of an advice (80, 81); 0 none",
             units="alarm code",
             value_range="0-65535 (alarm table)",
             packtags="Admin.Alarm[0].ID",
@@ -257,8 +258,8 @@ class Block:
 
 BLOCKS = (
     Block("PLC", PlcWords, PLC_AREA, "PLC->cell", "FC3"),  # read, all in one request, every poll cycle
-    # written, all in one request, every poll cycle; read once when the cell first connects (its counters)
-    Block("cell", CellWords, CELL_AREA, "cell->PLC", "FC16; FC3 at connect"),
+    # written, all in one request, every poll cycle; read once when a cell process first connects (its counters)
+    Block("cell", CellWords, CELL_AREA, "cell->PLC", "FC16; FC3 at start-up"),
 )
 
 

@@ -70,7 +70,7 @@ class RegisterRow:
         )
 
 
-def code_list(codes: type[IntEnum]) -> str:
+def _code_list(codes: type[IntEnum]) -> str:
     """The codes of a word, as a person reads them: '0 None, 1 Reset, ...'."""
     return ", ".join(f"{code.value} {code.name.replace('_', ' ').capitalize()}" for code in codes)
 
@@ -85,7 +85,7 @@ def _value_range(spec: Word) -> str:
 
 def _description(spec: Word) -> str:
     if spec.codes is not None:
-        return f"{spec.meaning}; {code_list(spec.codes)}"
+        return f"{spec.meaning}; {_code_list(spec.codes)}"
     if spec.bits:
         highest = max(mask.bit_length() for mask, _ in spec.bits)
         return f"{spec.meaning}; bits {highest}-15 are 0"

@@ -14,6 +14,7 @@ from typing import Any
 
 import pytest
 
+from cell.alarms import ALARM_CODES
 from drivers.plc import PlcLink, PlcSettings
 from drivers.plc_interface import BLOCKS, CELL_AREA, CELL_WORDS, PLC_AREA, PLC_WORDS, CellWords, PlcWords, address
 from drivers.plc_registers import register_csv, register_markdown, register_rows
@@ -38,6 +39,13 @@ def test_the_interface_page_shows_the_map_the_contract_gives_now() -> None:
     assert register_markdown() in INTERFACE_PAGE.read_text(encoding="utf-8"), (
         "docs/plc-interface.md: paste the output of `wicket-cell plc registers --markdown` as its register map"
     )
+
+
+def test_the_interface_page_lists_every_alarm_code_and_no_other() -> None:
+    page = INTERFACE_PAGE.read_text(encoding="utf-8")
+    table = page[page.index("## Alarm table") : page.index("## The simulator")]
+    listed = sorted((int(code), name) for code, name in re.findall(r"^\| (\d+) \| (\w+) \|", table, re.M))
+    assert listed == sorted((code, error.__name__) for error, code in ALARM_CODES.items())
 
 
 @pytest.mark.parametrize("block", [PlcWords, CellWords])

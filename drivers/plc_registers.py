@@ -76,6 +76,7 @@ def _code_list(codes: type[IntEnum]) -> str:
 
 
 def _value_range(spec: Word) -> str:
+    """A word's range as given, else what its codes or its 16 bits allow."""
     if spec.value_range:
         return spec.value_range
     if spec.codes is not None:
@@ -84,6 +85,7 @@ def _value_range(spec: Word) -> str:
 
 
 def _description(spec: Word) -> str:
+    """A word's meaning, with its codes or the bits it leaves 0, so that one row says all a reader needs."""
     if spec.codes is not None:
         return f"{spec.meaning}; {_code_list(spec.codes)}"
     if spec.bits:

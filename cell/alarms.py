@@ -114,6 +114,37 @@ ALARM_CODES: dict[type[Exception], int] = {
     PalletRejected: 81,
 }
 
+# What a person does about each alarm (the operator's page shows it beside the alarm's own text). The
+# commands named are the line's, given on the PLC's panel: the cell takes none of its own.
+ALARM_ACTIONS: dict[int, str] = {
+    1: "read the alarm text and the daemon's log; Unhold, or Clear and Reset",
+    10: "mend the file the text names, then restart the daemon",
+    11: "mend the recipe file the text names, then restart the daemon",
+    20: "check the camera and the hand-eye calibration in Maintenance (docs/calibration.md), then Reset",
+    30: "look at the capture that failed; Unhold",
+    31: "look at the wicket: a pin bent, hidden or missing; set it right or take it off, then Unhold",
+    32: "look at the wicket's marker: dirty, torn or of a type the cell does not have; then Unhold",
+    40: "look at the device the text names; Unhold, or Clear and Reset",
+    41: "check the device's cable and power; the cell reconnects; Unhold, or Clear and Reset",
+    42: "check the device the text names (the camera's light and cable, the arm); Unhold",
+    43: "the arm refused a move: check cell.yaml's geometry and the pallet's place; Unhold",
+    44: "a move ended short: look at the arm and its controller's log; Unhold",
+    45: "find what the arm touched and clear it; Unhold (the arm is unlocked by the cell)",
+    46: "release the e-stop once the cell is safe; then Clear, Reset, Start",
+    47: "read the arm's safety log on its teach pendant and mend the fault; Clear, Reset",
+    48: "check the PLC and its network; Clear, Reset, Start",
+    49: "read the drive's error in the text (docs/pitch-axis.md); Reset acknowledges it",
+    50: "look into the gripper: take out what is half held with the manual valve; Unhold",
+    51: "look at the wicket in the gripper; Unhold hangs it on the conveyor",
+    60: "the line is not ready: the cell goes on by itself once it is",
+    61: "start the conveyor (or set its holders): the cell goes on by itself once it is ready",
+    62: "bring a pallet in place: the cell goes on by itself",
+    63: "look at the tool and what is left of the pallet, then Unhold",
+    70: "free space in the state folder (the failed captures, old journals), then Unhold",
+    80: "take the highlighted wickets off the pallet (their close-ups are below), then Reset",
+    81: "send the pallet back, or ask for the type it holds; then Reset",
+}
+
 EXPECTED_ERRORS: tuple[type[Exception], ...] = (*ALARM_CODES, OpticsError)
 """Every error the project raises on purpose: its message is meant for a person, without a traceback."""
 

@@ -239,9 +239,15 @@ class CellController:
         self._surface_mm: float | None = None  # top of the layer being worked, pallet frame
         self._settled = Settled()  # the wickets skipped on this pallet
         self._pallet_results: list[PickResult] = []  # this pallet's, from its Reset on: what it leaves on it
+        self.pallet_found: list[Found] = []  # the last pass's wickets to pick: the operator's page maps those not done
         self._shots: dict[str, Shot] = {}  # this pass's overview shots and this pick's: a skip's last is saved
         self._stop = threading.Event()
         self._feeder = threading.Thread(target=feed_from_plc, args=(self.plc, self.unit, self._stop), daemon=True)
+
+    @property
+    def pallet_results(self) -> list[PickResult]:
+        """This pallet's results so far, a copy: the operator's page reads them from the HTTP threads."""
+        return list(self._pallet_results)
 
     def _new_cycle(self) -> PickCycle:
         return PickCycle(
@@ -336,7 +342,7 @@ class CellController:
             raise _unknown_in_gripper(held)
         self.cycle = self._new_cycle()
         self.cycle.carrying = carried
-        self._surface_mm, self._settled, self._pallet_results = None, Settled(), []
+        self._surface_mm, self._settled, self._pallet_results, self.pallet_found = None, Settled(), [], []
         self.plc.set_status(wickets_left=0)
         self.zones.pallet_seq = self.plc.plc.pallet_seq if self.plc.plc is not None else None
         if self.journal is not None:
@@ -375,7 +381,7 @@ class CellController:
         log.warning("pallet_exchanged", seq=seq, was=self.zones.pallet_seq, delivered=delivered, left=len(left))
         if self.journal is not None and self._pallet_id is not None:
             self.journal.pallet_ended(self._pallet_id, "abandoned", len(left), delivered)
-        self._surface_mm, self._settled, self._pallet_results = None, Settled(), []
+        self._surface_mm, self._settled, self._pallet_results, self.pallet_found = None, Settled(), [], []
         self.zones.pallet_seq = seq
         self.plc.set_status(wickets_placed=0, wickets_left=0, pallet_status=int(PalletStatus.WORKING))
         if self.journal is not None:
@@ -430,6 +436,7 @@ class CellController:
             self._journal_pick(left.recipe, left.marker_mm, self._record(left))
         self._surface_mm = overview.surface_z_mm
         to_pick, other_types = self._requested(overview.found)
+        self.pallet_found = to_pick
         for other in other_types:
             self._journal_pick(other.recipe, other.marker_mm, self._record(other))
         delivered = 0

@@ -1,8 +1,8 @@
 """`wicket-cell run --config cell.yaml`: the cell controller as a long-running service.
 
 It opens the journal and the folder of failed captures in the state folder, connects the devices,
-resumes what the journal has open, and then works as the PLC commands. Health, status and metrics
-are served over HTTP (cell.yaml `daemon.http`, loopback by default). Under systemd (Type=notify) it
+resumes what the journal has open, and then works as the PLC commands. Health, status, metrics and
+the operator's page are served over HTTP (cell.yaml `daemon.http`, loopback by default). Under systemd (Type=notify) it
 says READY=1 once it serves, WATCHDOG=1 while its state machine runs, STOPPING=1
 on the way out. SIGTERM (or Ctrl-C) stops the cell safely: a PackML Stop (the motion in progress
 brakes; a wicket in the gripper stays there and holds the next start), then it exits. Retention
@@ -30,6 +30,7 @@ from cell.devices import devices_of
 from cell.images import ImageFolder
 from cell.journal import Journal
 from cell.logs import configure_logging, wrap_foreign_output
+from cell.operator_page import RecentCaptures
 from cell.status import CellStatus, StatusServer
 from cell.systemd import notify, watchdog_interval_s
 from drivers.plc_interface import State
@@ -72,8 +73,12 @@ class Daemon:
         retention = config.file.daemon.retention
         self.journal = Journal(state_dir / JOURNAL_FILE, reserve_bytes=int(retention.journal_reserve_mb * 1e6))
         self.images = ImageFolder(state_dir / IMAGES_FOLDER)
-        self.controller = CellController(config, devices_of(config), journal=self.journal, images=self.images)
-        self.status = CellStatus(self.controller, self.journal, self.images, retention.min_free_mb)
+        devices = devices_of(config)
+        self.captures = RecentCaptures(devices.camera)  # the operator's page shows the last ones
+        self.controller = CellController(
+            config, devices, keep=self.captures.keep, journal=self.journal, images=self.images
+        )
+        self.status = CellStatus(self.controller, self.journal, self.images, retention.min_free_mb, self.captures)
         self.server = StatusServer(self.status, host, port)  # bound now: an address in use fails before anything moves
         self.stopping = threading.Event()
 

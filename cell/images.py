@@ -42,6 +42,13 @@ class ImageFolder:
             raise JournalError(f"failed capture {path}: cannot be written: {error}") from error
         return str(relative)
 
+    def file(self, relative: str) -> Path | None:
+        """A saved capture by its path relative to the folder, as the journal keeps it; None for any path
+        that is not a PNG inside the folder (the HTTP server serves only these)."""
+        folder = self.folder.resolve()
+        path = (folder / relative).resolve()
+        return path if path.suffix == ".png" and path.is_relative_to(folder) and path.is_file() else None
+
     def files(self) -> list[Path]:
         """Every saved capture, oldest first."""
         return sorted(self.folder.glob("*/*.png")) if self.folder.exists() else []

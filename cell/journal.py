@@ -495,4 +495,10 @@ def _like_prefix(text: str) -> str:
 
 def pick_result(row: dict[str, Any]) -> PickResult:
     """An ended pick of `Journal.ended_picks` as the cell's result."""
-    return PickResult(row["recipe"], Outcome.parse(row["outcome"]), row["captures"] or 0, marker_mm=row["marker_mm"])
+    return PickResult(
+        row["recipe"],
+        Outcome.parse(row["outcome"]),
+        row["captures"] or 0,
+        marker_mm=row["marker_mm"],
+        image=row["image"],
+    )

@@ -70,9 +70,9 @@ class PickResult:
         return {**self.__dict__, "outcome": None if self.outcome is None else str(self.outcome)}
 
 
-def left_behind(results: Iterable[PickResult]) -> list[PickResult]:
-    """The wickets a pallet's results leave on it: each wicket's last result (wickets told apart by their
-    markers), where that was a skip. A failed try is tried again, and a skipped wicket taken later is gone."""
+def last_per_wicket(results: Iterable[PickResult]) -> list[PickResult]:
+    """Each wicket's last result, in the order they came (wickets told apart by their markers; a result
+    without a marker stands alone)."""
     last: list[PickResult] = []
     for result in results:
         if result.marker_mm is not None:
@@ -83,7 +83,13 @@ def left_behind(results: Iterable[PickResult]) -> list[PickResult]:
                 if r.marker_mm is None or np.linalg.norm(np.asarray(r.marker_mm) - marker) >= SAME_WICKET_MM
             ]
         last.append(result)
-    return [r for r in last if r.outcome is not None and r.outcome.kind == OutcomeKind.SKIPPED]
+    return last
+
+
+def left_behind(results: Iterable[PickResult]) -> list[PickResult]:
+    """The wickets a pallet's results leave on it: each wicket's last result, where that was a skip. A
+    failed try is tried again, and a skipped wicket taken later is gone."""
+    return [r for r in last_per_wicket(results) if r.outcome is not None and r.outcome.kind == OutcomeKind.SKIPPED]
 
 
 def delivered_on(results: Iterable[PickResult]) -> int:

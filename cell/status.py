@@ -6,6 +6,11 @@
   age, the journal's and failed captures' size, free disk (JSON; `wicket-cell status` prints it).
 - `GET /metrics`: the same as Prometheus metrics, with the cycle-time and captures-per-wicket
   histograms and the picks by result.
+- `GET /`: the operator's page, and what it polls: `/pallet` (the open pallet's map), `/captures` (the
+  last captures; each at `/captures/ID.jpg`, drawn in), `/images/PATH` (a saved failed capture, the
+  close-up of a wicket left), `/cycles` (the latest cycle times). cell/operator_page.py reads them.
+
+The server answers GET only: nothing here commands the cell (commands belong to the line's PLC).
 """
 
 from __future__ import annotations
@@ -15,38 +20,52 @@ import math
 import shutil
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
+from urllib.parse import unquote
 
 import structlog
 from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Gauge, Histogram, generate_latest
 
+from cell.alarms import ALARM_ACTIONS, alarm_name
 from cell.controller import CellController
 from cell.images import ImageFolder
 from cell.journal import Journal
+from cell.operator_page import RecentCaptures, page_html, pallet_map
 from cell.packml import UnitController
 from cell.results import PickResult
 from drivers.plc_interface import State
+from drivers.ur_interface import SafetyMode
 
 log = structlog.get_logger("cell.status")
 CYCLE_BUCKETS_S = (4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 30.0, 60.0)
 CAPTURE_BUCKETS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 15.0)
+CYCLES_KEPT = 200  # the delivered cycles the page plots: a shift's last hour or so, in bounded memory
+IMAGE_KINDS = {".jpg": "image/jpeg", ".png": "image/png"}
 
 
 class CellStatus:
     """What the cell reports of itself: the status document and the Prometheus registry, read live."""
 
     def __init__(
-        self, controller: CellController, journal: Journal | None, images: ImageFolder | None, min_free_mb: float
+        self,
+        controller: CellController,
+        journal: Journal | None,
+        images: ImageFolder | None,
+        min_free_mb: float,
+        last_captures: RecentCaptures | None = None,
     ) -> None:
+        """`last_captures`: the last captures, when the controller hands them over (its `keep` hook)."""
         self.controller = controller
         self.journal = journal
         self.images = images
         self.min_free_mb = min_free_mb
+        self.last_captures = last_captures
         self.started = time.time()
         self.counts = {"delivered": 0, "skipped": 0, "failed": 0}
-        self.last_cycle: dict[str, Any] | None = None
+        self.cycles: deque[dict[str, Any]] = deque(maxlen=CYCLES_KEPT)  # the delivered wickets' cycles, oldest first
         self.registry = CollectorRegistry()
         r = self.registry
         self.cycle_s = Histogram(
@@ -100,13 +119,19 @@ class CellStatus:
         if kind == "delivered":
             cycle_s = result.ended_s - result.started_s
             self.cycle_s.observe(cycle_s)
-            self.last_cycle = {
-                "recipe": result.recipe,
-                "cycle_s": round(cycle_s, 2),
-                "captures": result.captures,
-                "grip_mm": result.grip_mm,
-                "at": time.time(),
-            }
+            self.cycles.append(
+                {
+                    "recipe": result.recipe,
+                    "cycle_s": round(cycle_s, 2),
+                    "captures": result.captures,
+                    "grip_mm": result.grip_mm,
+                    "at": time.time(),
+                }
+            )
+
+    @property
+    def last_cycle(self) -> dict[str, Any] | None:
+        return self.cycles[-1] if self.cycles else None
 
     def _safety_mode(self) -> float:
         """NaN while the link is down: a status request must not wait for (or start) a reconnection."""
@@ -138,9 +163,13 @@ class CellStatus:
             "state": State(self.unit.current).name,
             "mode": self.unit.mode.name,
             "alarm": self.unit.alarm,
+            "alarm_name": alarm_name(self.unit.alarm) if self.unit.alarm else None,
+            "alarm_text": self.unit.alarm_text,
+            "alarm_action": ALARM_ACTIONS.get(self.unit.alarm, ""),
             "counters": dict(self.counts),
             "last_cycle": self.last_cycle,
-            "robot_safety_mode": _known(self._safety_mode()),
+            "robot_safety_mode": (mode := _known(self._safety_mode())),
+            "robot_safety": None if mode is None else _safety_name(mode),
             "plc_heartbeat_age_s": round(self.controller.plc.heartbeat_age_s(), 2),
             "journal": str(self.journal.path) if self.journal else None,
             "journal_bytes": self.journal.size_bytes() if self.journal else 0,
@@ -154,6 +183,31 @@ class CellStatus:
 
     def metrics(self) -> bytes:
         return generate_latest(self.registry)
+
+    def pallet(self) -> dict[str, Any]:
+        """The open pallet's map, as the controller knows it now."""
+        c = self.controller
+        return pallet_map(c.pallet_results, c.pallet_found, c.config.file.pallet.inner_mm, c.zones.pallet_seq)
+
+    def image(self, path: str) -> tuple[bytes, str] | None:
+        """`/captures/ID.jpg` (a kept capture, drawn in) or `/images/PATH` (a saved failed capture): its
+        bytes and content type; None for no such image."""
+        if path.startswith("/captures/") and path.endswith(".jpg") and self.last_captures is not None:
+            number = path.removeprefix("/captures/").removesuffix(".jpg")
+            jpeg = self.last_captures.jpeg(int(number)) if number.isdigit() else None
+            return (jpeg, IMAGE_KINDS[".jpg"]) if jpeg is not None else None
+        if path.startswith("/images/") and self.images is not None:
+            file = self.images.file(unquote(path.removeprefix("/images/")))
+            return (file.read_bytes(), IMAGE_KINDS[".png"]) if file is not None else None
+        return None
+
+
+def _safety_name(mode: float) -> str:
+    """The UR's name for a safety mode, for a person: "normal", "protective stop", ..."""
+    try:
+        return SafetyMode(int(mode)).name.lower().replace("_", " ")
+    except ValueError:
+        return f"safety mode {mode:g}"
 
 
 def _known(value: float) -> float | None:
@@ -187,6 +241,13 @@ class StatusServer:
 
 
 def _handler(status: CellStatus) -> type[BaseHTTPRequestHandler]:
+    json_views: dict[str, Callable[[], dict[str, Any]]] = {
+        "/status": status.document,
+        "/pallet": status.pallet,
+        "/captures": lambda: status.last_captures.listing() if status.last_captures else {"taken": 0, "captures": []},
+        "/cycles": lambda: {"kept": CYCLES_KEPT, "cycles": list(status.cycles)},
+    }
+
     class Handler(BaseHTTPRequestHandler):
         def do_GET(self) -> None:  # noqa: N802 (the standard library's name)
             path = self.path.split("?", 1)[0]
@@ -195,21 +256,44 @@ def _handler(status: CellStatus) -> type[BaseHTTPRequestHandler]:
                 self._send(
                     200 if ok else 503, "application/json", json.dumps({"ok": ok, "problems": problems}).encode()
                 )
-            elif path == "/status":
-                self._send(200, "application/json", json.dumps(status.document()).encode())
+            elif path in json_views:
+                self._send(200, "application/json", json.dumps(json_views[path]()).encode())
             elif path == "/metrics":
                 self._send(200, CONTENT_TYPE_LATEST, status.metrics())
+            elif path in ("/", "/index.html"):
+                self._send(200, "text/html; charset=utf-8", page_html())
+            elif (image := status.image(path)) is not None:
+                self._send(200, image[1], image[0])
             else:
                 self._send(
                     404,
                     "application/json",
-                    json.dumps({"error": f"no {path}; try /health, /status or /metrics"}).encode(),
+                    json.dumps(
+                        {"error": f"no {path}; try /, /health, /status, /metrics, /pallet, /captures or /cycles"}
+                    ).encode(),
                 )
+
+        def _refuse(self) -> None:
+            """Any method but GET: the cell takes its commands from the line's PLC, never over HTTP."""
+            self.send_response(405)
+            body = json.dumps(
+                {"error": f"{self.command} refused: read-only; commands belong to the line's PLC"}
+            ).encode()
+            self.send_header("Allow", "GET")
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(len(body)))
+            self.send_header("Connection", "close")
+            self.end_headers()
+            self.wfile.write(body)
+
+        do_POST = do_PUT = do_DELETE = do_PATCH = do_OPTIONS = _refuse  # noqa: N815 (the standard library's names)
 
         def _send(self, code: int, kind: str, body: bytes) -> None:
             self.send_response(code)
             self.send_header("Content-Type", kind)
             self.send_header("Content-Length", str(len(body)))
+            if kind.startswith(("application/json", "text/html")):
+                self.send_header("Cache-Control", "no-store")  # the page polls: always what the cell knows now
             self.end_headers()
             try:
                 self.wfile.write(body)

@@ -185,9 +185,11 @@ class CellStatus:
         return generate_latest(self.registry)
 
     def pallet(self) -> dict[str, Any]:
-        """The open pallet's map, as the controller knows it now."""
+        """The open pallet's map, as the controller knows it now (its number the PLC's until a Reset names it:
+        a restart resumes the pallet in place)."""
         c = self.controller
-        return pallet_map(c.pallet_results, c.pallet_found, c.config.file.pallet.inner_mm, c.zones.pallet_seq)
+        seq = c.zones.pallet_seq if c.zones.pallet_seq is not None else c.plc.plc.pallet_seq if c.plc.plc else None
+        return pallet_map(c.pallet_results, c.pallet_found, c.config.file.pallet.inner_mm, seq)
 
     def image(self, path: str) -> tuple[bytes, str] | None:
         """`/captures/ID.jpg` (a kept capture, drawn in) or `/images/PATH` (a saved failed capture): its

@@ -28,6 +28,7 @@ from simulators.harness.service import STATUS_URL, CellService
 from simulators.netns import private
 from simulators.process import simulator, wait_until
 from simulators.ur.servers import CONTROL_PORT as UR_CONTROL_PORT
+from tests.page_watch import PageWatch
 from tests.sims import ROOT
 
 RECIPE = "s6-xlarge"  # three wickets a layer
@@ -98,8 +99,10 @@ def check(work: Path) -> int:
         service = CellService(
             work / "state", work / "daemon.log", env={"NOTIFY_SOCKET": str(work / "notify"), "WATCHDOG_USEC": "1000000"}
         )
+        page = PageWatch(STATUS_URL + "/", ROOT / "build" / "page")  # the operator's page, in chromium
         try:
             service.start()
+            page.start()
             health = service.get("/health")
             first_status = service.status()
             plc.request("command", name="Reset")
@@ -141,6 +144,7 @@ def check(work: Path) -> int:
                 text=True,
             )
             final_status = service.status()
+            page_seen = page.stop()
             final_rc = service.terminate()
             plc_counted = plc.state()["delivered"]
             truth = twin.request("truth")
@@ -176,6 +180,7 @@ def check(work: Path) -> int:
             )
             placed = released_unannounced(service, plc, journal_file, truth["pallets"])
         finally:
+            page.stop()
             service.close()
         for control in (plc, twin):
             control.close()
@@ -202,6 +207,7 @@ def check(work: Path) -> int:
                 "first_pallet": {k: first_pallet[k] for k in ("deliveries", "drops", "held")},
                 "truth": {k: truth[k] for k in ("deliveries", "drops", "grips", "held", "pallets", "collisions")},
                 "robot_events": robot_events,
+                "page": {**page_seen, "twin_wickets_left": len(truth["wickets"])},
                 "plc_counted": plc_counted,
                 "released_unannounced": placed,
                 "pallets": list(csv.DictReader(io.StringIO(pallets.stdout)))

@@ -7,6 +7,7 @@ import csv
 import io
 import json
 import re
+from pathlib import Path
 
 import pytest
 
@@ -119,3 +120,43 @@ def test_every_log_line_is_json(run) -> None:
     lines = [line for line in run["log"].splitlines()[1:] if line]  # the first may be cut
     events = [json.loads(line) for line in lines]
     assert {"daemon_ready", "daemon_signal", "daemon_stopped", "packml_held_at_start"} <= {e["event"] for e in events}
+
+
+@pytest.fixture(scope="module")
+def page(run) -> dict:
+    """What the operator's page showed in chromium through the whole run (tests/page_watch.py)."""
+    seen = run["page"]
+    if "missing" in seen:
+        pytest.skip(seen["missing"])
+    assert seen["failure"] is None, seen["failure"]
+    assert seen["errors"] == []  # the page's script threw nothing, logged no error
+    return seen
+
+
+def in_order(wanted: list[str], seen: list[str]) -> bool:
+    remaining = iter(seen)
+    return all(state in remaining for state in wanted)
+
+
+def test_the_operators_page_shows_the_states_through_the_pallets_and_carries_on_through_the_restart(page) -> None:
+    # at rest, reset, working, the conveyor stopped, the restart holding with the wicket, the pallet done, the next
+    wanted = ["STOPPED", "IDLE", "EXECUTE", "SUSPENDED", "HELD", "EXECUTE", "COMPLETE", "IDLE", "EXECUTE", "COMPLETE"]
+    assert in_order(wanted, page["states"]), page["states"]
+    assert page["not_answering"] and page["last"]["connection"] == "live"  # said so while the daemon was down
+
+
+def test_the_operators_page_shows_the_injected_faults_alarm_text_and_what_to_do(page, run) -> None:
+    suspended = run["suspended"]
+    assert suspended["alarm_text"] and suspended["alarm_text"] in page["alarm_texts"]
+    action = page["alarm_actions"][page["alarm_texts"].index(suspended["alarm_text"])]
+    assert action == f"What to do: {suspended['alarm_action']}" and "conveyor" in action
+    for screenshot in page["screenshots"].values():
+        assert Path(screenshot).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert set(page["screenshots"]) == {"alarm", "end"}
+
+
+def test_the_operators_page_maps_every_wicket_of_the_pallet(page, run) -> None:
+    delivered = len(run["truth"]["deliveries"]) - len(run["first_pallet"]["deliveries"])
+    on_the_second = delivered + page["twin_wickets_left"]  # taken off it, and still on it
+    assert page["map_wickets"][str(run["truth"]["pallets"])] == on_the_second
+    assert page["last"]["wickets"] == on_the_second and page["last"]["cycle_points"] >= 1

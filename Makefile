@@ -26,8 +26,14 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/wicket-cell demo
 
+# Debian's chromium: the operator's page is loaded in it by the tests (tests/page_watch.py; playwright
+# drives it, no browser is downloaded). Only `make test` needs it.
+TEST_DEBIAN_PACKAGES := chromium
+
 # The layers, the lint and the types first: they take seconds, the suite minutes.
 test: $(STAMP)
+	@dpkg -s $(TEST_DEBIAN_PACKAGES) >/dev/null 2>&1 || \
+		{ echo "installing $(TEST_DEBIAN_PACKAGES) with apt-get"; apt-get update -q && apt-get install -y -q $(TEST_DEBIAN_PACKAGES); }
 	$(BIN)/lint-imports
 	$(BIN)/ruff check
 	$(BIN)/mypy

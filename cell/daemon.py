@@ -49,7 +49,8 @@ def main(argv: list[str], prog: str) -> int:
         "--state-dir", type=Path, help="journal and failed captures (default: cell.yaml daemon.state_dir)"
     )
     parser.add_argument(
-        "--http", help="HOST:PORT of /health, /status, /metrics (default: cell.yaml daemon.http); port 0 picks one"
+        "--http",
+        help="HOST:PORT of the operator's page, /health, /status, /metrics (default: cell.yaml daemon.http); port 0 picks one",
     )
     args = parser.parse_args(argv)
     configure_logging(json=True)

@@ -1,4 +1,5 @@
-"""An installed wheel, not only the source tree, finds the recipes and camera files it ships."""
+"""An installed wheel, not only the source tree, finds the recipes and camera files it ships, and the
+operator's page."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from pathlib import Path
 from tests.sims import ROOT
 
 
-def test_an_installed_wheel_finds_the_shipped_recipes_and_cameras(tmp_path: Path) -> None:
+def test_an_installed_wheel_finds_the_shipped_recipes_cameras_and_page(tmp_path: Path) -> None:
     source, wheels = tmp_path / "source", tmp_path / "wheels"  # a copy: the build writes into its tree
     shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(".*", "build", "*.egg-info", "__pycache__", "tests"))
     subprocess.run(
@@ -41,10 +42,13 @@ def test_an_installed_wheel_finds_the_shipped_recipes_and_cameras(tmp_path: Path
     probe = (
         "import vision; from vision.config import SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes; "
         "print(vision.__file__); print(SHIPPED_RECIPES); "
-        "print(len(load_recipes(SHIPPED_RECIPES).recipes), load_camera(WIDE_CAMERA).image_size)"
+        "print(len(load_recipes(SHIPPED_RECIPES).recipes), load_camera(WIDE_CAMERA).image_size); "
+        "import cell.operator_page as page; print(page.__file__); print(page.page_html() == PAGE)"
     )
+    probe = f"PAGE = {(ROOT / 'cell' / 'page' / 'index.html').read_bytes()!r}; " + probe
     result = subprocess.run([str(python), "-c", probe], capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert result.returncode == 0, result.stderr
-    package, recipes, loaded = result.stdout.splitlines()
+    package, recipes, loaded, page, page_shipped = result.stdout.splitlines()
     assert Path(package).is_relative_to(venv) and Path(recipes) == venv / "share" / "wicket-cell" / "recipes"
     assert loaded == f"{len(list((ROOT / 'recipes').glob('*.yaml')))} (1600, 1200)"
+    assert Path(page).is_relative_to(venv) and page_shipped == "True"

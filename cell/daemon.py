@@ -50,7 +50,8 @@ def main(argv: list[str], prog: str) -> int:
     )
     parser.add_argument(
         "--http",
-        help="HOST:PORT of the operator's page, /health, /status, /metrics (default: cell.yaml daemon.http); port 0 picks one",
+        help="HOST:PORT of the operator's page, /health, /status, /metrics (default: cell.yaml daemon.http); "
+        "port 0 picks one",
     )
     args = parser.parse_args(argv)
     configure_logging(json=True)

@@ -72,9 +72,9 @@ def watch_errors(page: Page, errors: list[str]) -> None:
 
 class PageWatch(threading.Thread):
     """Loads `url` and looks at the page every POLL_S until `stop`: the states it showed (in order, each
-    change once), the alarm texts, whether it said the daemon was not answering, the map's wicket count
-    per pallet, the script's errors; a screenshot when it first shows an alarm and one at the end, in
-    `screenshots` (a folder)."""
+    change once; NOT_ANSWERING among them while it said the daemon did not answer), the alarm texts,
+    the map's wicket count per pallet, the script's errors; a screenshot when it first shows an alarm
+    and one at the end, in `screenshots` (a folder)."""
 
     def __init__(self, url: str, screenshots: Path) -> None:
         super().__init__(name="page-watch", daemon=True)
@@ -85,7 +85,6 @@ class PageWatch(threading.Thread):
             "states": [],
             "alarm_texts": [],
             "alarm_actions": [],
-            "not_answering": False,
             "map_wickets": {},  # pallet seq -> the most wickets its map showed
             "errors": [],
             "looks": 0,
@@ -133,14 +132,14 @@ class PageWatch(threading.Thread):
         record = self.record
         record["looks"] += 1
         record["last"] = now
-        if now["state"] and (not record["states"] or record["states"][-1] != now["state"]):
-            record["states"].append(now["state"])
+        showing = NOT_ANSWERING if NOT_ANSWERING in now["connection"] else now["state"]
+        if showing and (not record["states"] or record["states"][-1] != showing):
+            record["states"].append(showing)
         if now["alarm_text"] and now["alarm_text"] not in record["alarm_texts"]:
             record["alarm_texts"].append(now["alarm_text"])
             record["alarm_actions"].append(now["alarm_action"])
             if "alarm" not in record["screenshots"]:
                 self._screenshot(page, "alarm")
-        record["not_answering"] |= NOT_ANSWERING in now["connection"]
         if now["pallet"] is not None:
             seen = record["map_wickets"]
             seen[now["pallet"]] = max(seen.get(now["pallet"], 0), now["wickets"])

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from tests.daemon_checks import RECIPE
+from tests.page_watch import NOT_ANSWERING
 from tests.sims import ON_THE_TWIN, run_privately
 
 pytestmark = ON_THE_TWIN
@@ -139,10 +140,11 @@ def in_order(wanted: list[str], seen: list[str]) -> bool:
 
 
 def test_the_operators_page_shows_the_states_through_the_pallets_and_carries_on_through_the_restart(page) -> None:
-    # at rest, reset, working, the conveyor stopped, the restart holding with the wicket, the pallet done, the next
-    wanted = ["STOPPED", "IDLE", "EXECUTE", "SUSPENDED", "HELD", "EXECUTE", "COMPLETE", "IDLE", "EXECUTE", "COMPLETE"]
+    # The page looks once a second, so it shows the states that last: working, the conveyor stopped, the
+    # daemon down (SIGTERM), working again once restarted, the pallet done, the next one reset and done.
+    wanted = ["EXECUTE", "SUSPENDED", NOT_ANSWERING, "EXECUTE", "COMPLETE", "RESETTING", "EXECUTE", "COMPLETE"]
     assert in_order(wanted, page["states"]), page["states"]
-    assert page["not_answering"] and page["last"]["connection"] == "live"  # said so while the daemon was down
+    assert page["last"]["connection"] == "live"
 
 
 def test_the_operators_page_shows_the_injected_faults_alarm_text_and_what_to_do(page, run) -> None:

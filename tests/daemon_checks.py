@@ -111,6 +111,7 @@ def check(work: Path) -> int:
             wait_until(lambda: len(twin.request("truth")["deliveries"]) >= 1, 300, "the first delivery", poll_s=0.1)
             plc.request("fault", name="conveyor_stopped")  # the next wicket waits in the gripper
             suspended = service.wait_state(("SUSPENDED",), 120)  # a wicket in the gripper, the conveyor not ready
+            page.wait_shown("SUSPENDED")  # the operator's page shows it before the SIGTERM
             held_at_term = twin.request("truth")["held"]
             metrics = service.get("/metrics")
             terminated = service.terminate()

@@ -100,6 +100,16 @@ class PageWatch(threading.Thread):
             return
         super().start()
 
+    def wait_shown(self, state: str, timeout_s: float = 30.0) -> bool:
+        """Wait (bounded) until the page has shown `state`: a state the run leaves at once is seen by the
+        page's once-a-second look only if the run waits for it. At once when no browser watches."""
+        deadline = time.monotonic() + timeout_s
+        while self.is_alive() and state not in self.record["states"]:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(POLL_S)
+        return state in self.record["states"]
+
     def stop(self, timeout_s: float = 60.0) -> dict[str, Any]:
         """Stop looking (a screenshot first) and the browser; what the page showed."""
         self._stopping.set()

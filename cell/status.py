@@ -43,7 +43,7 @@ log = structlog.get_logger("cell.status")
 CYCLE_BUCKETS_S = (4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 30.0, 60.0)
 CAPTURE_BUCKETS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 15.0)
 CYCLES_KEPT = 200  # the delivered cycles the page plots: a shift's last hour or so, in bounded memory
-IMAGE_KINDS = {".jpg": "image/jpeg", ".png": "image/png"}
+JPEG, PNG = "image/jpeg", "image/png"
 
 
 class CellStatus:
@@ -197,10 +197,10 @@ class CellStatus:
         if path.startswith("/captures/") and path.endswith(".jpg") and self.last_captures is not None:
             number = path.removeprefix("/captures/").removesuffix(".jpg")
             jpeg = self.last_captures.jpeg(int(number)) if number.isdigit() else None
-            return (jpeg, IMAGE_KINDS[".jpg"]) if jpeg is not None else None
+            return (jpeg, JPEG) if jpeg is not None else None
         if path.startswith("/images/") and self.images is not None:
             file = self.images.file(unquote(path.removeprefix("/images/")))
-            return (file.read_bytes(), IMAGE_KINDS[".png"]) if file is not None else None
+            return (file.read_bytes(), PNG) if file is not None else None
         return None
 
 

@@ -1,12 +1,12 @@
 """`wicket-cell run --config cell.yaml`: the cell controller as a long-running service.
 
 It opens the journal and the folder of failed captures in the state folder, connects the devices,
-resumes what the journal has open, and then works as the PLC commands. Health, status and metrics
-are served over HTTP (cell.yaml `daemon.http`, loopback by default). Under systemd (Type=notify) it
-says READY=1 once it serves, WATCHDOG=1 while its state machine takes the events posted to it (a
-deadlocked machine is restarted), STOPPING=1 on the way out. SIGTERM (or Ctrl-C) stops the cell
-safely: a PackML Stop (the motion in progress brakes; a wicket in the gripper stays there and holds
-the next start), then it exits. Retention
+resumes what the journal has open, and then works as the PLC commands. Health, status, metrics and
+the operator's page are served over HTTP (cell.yaml `daemon.http`, loopback by default). Under
+systemd (Type=notify) it says READY=1 once it serves, WATCHDOG=1 while its state machine takes the
+events posted to it (a deadlocked machine is restarted), STOPPING=1 on the way out. SIGTERM (or
+Ctrl-C) stops the cell safely: a PackML Stop (the motion in progress brakes; a wicket in the gripper
+stays there and holds the next start), then it exits. Retention
 prunes the journal and the images in the background. Logs are JSON lines on stderr, what a
 library prints there included.
 """
@@ -32,6 +32,7 @@ from cell.devices import devices_of
 from cell.images import ImageFolder
 from cell.journal import Journal
 from cell.logs import configure_logging, wrap_foreign_output
+from cell.operator_page import RecentCaptures
 from cell.packml import UnitController
 from cell.status import CellStatus, StatusServer
 from cell.systemd import notify, watchdog_interval_s
@@ -51,7 +52,9 @@ def main(argv: list[str], prog: str) -> int:
         "--state-dir", type=Path, help="journal and failed captures (default: cell.yaml daemon.state_dir)"
     )
     parser.add_argument(
-        "--http", help="HOST:PORT of /health, /status, /metrics (default: cell.yaml daemon.http); port 0 picks one"
+        "--http",
+        help="HOST:PORT of the operator's page, /health, /status, /metrics (default: cell.yaml daemon.http); "
+        "port 0 picks one",
     )
     args = parser.parse_args(argv)
     configure_logging(json=True)
@@ -75,8 +78,12 @@ class Daemon:
         retention = config.file.daemon.retention
         self.journal = Journal(state_dir / JOURNAL_FILE, reserve_bytes=int(retention.journal_reserve_mb * 1e6))
         self.images = ImageFolder(state_dir / IMAGES_FOLDER)
-        self.controller = CellController(config, devices_of(config), journal=self.journal, images=self.images)
-        self.status = CellStatus(self.controller, self.journal, self.images, retention.min_free_mb)
+        devices = devices_of(config)
+        self.captures = RecentCaptures(devices.camera)  # the operator's page shows the last ones
+        self.controller = CellController(
+            config, devices, keep=self.captures.keep, journal=self.journal, images=self.images
+        )
+        self.status = CellStatus(self.controller, self.journal, self.images, retention.min_free_mb, self.captures)
         self.server = StatusServer(self.status, host, port)  # bound now: an address in use fails before anything moves
         self.stopping = threading.Event()
 

@@ -306,6 +306,11 @@ class GigECamera:
         width, height = camera.get_sensor_size()
         size = max(camera.get_payload(), width * height * WIDEST_PIXEL_BYTES)
         self._stream = camera.create_stream(None, None)
+        # Without CAP_NET_RAW Aravis reads through a UDP socket, whose receive buffer it leaves at the system's
+        # default (rmem_default, 212992 bytes) unless told: a 1.92 MB frame sent back to back overruns that
+        # and comes incomplete every time. Sized to each frame buffer instead, up to net.core.rmem_max
+        # (deploy/99-wicket-cell-gige.conf raises it); the packet socket CAP_NET_RAW allows ignores it.
+        self._stream.set_property("socket-buffer", Aravis.GvStreamSocketBuffer.AUTO)
         for _ in range(self.buffers):
             self._stream.push_buffer(Aravis.Buffer.new_allocate(size))
         device = camera.get_device()

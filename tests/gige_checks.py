@@ -48,8 +48,32 @@ def control_during_render(camera: GigECamera, sim: SimulatorControl) -> dict[str
     return {"reads_while_rendering": reads, "captured": [list(shape) for shape in captured]}
 
 
+def udp_socket_path() -> dict[str, object]:
+    """Frames through Aravis's UDP socket, as a process without CAP_NET_RAW receives them (tests/test_gige.py
+    runs this with that capability dropped): the socket buffer sized to the frame."""
+    Aravis = _aravis()
+    with simulator("camera", "--control-port", str(CONTROL_PORT)):
+        camera = GigECamera("127.0.0.1", packet_size=8192)
+        camera.open()
+        try:
+            camera.configure(CameraSettings(exposure_us=10_000, gain=0, region=(0, 0, 1600, 1200)))
+            socket_buffer = camera._stream.get_property("socket-buffer")
+            shapes = [list(camera.capture(10.0).image.shape) for _ in range(3)]
+            statistics = camera.statistics()
+        finally:
+            camera.close()
+    return {
+        "socket_buffer_auto": socket_buffer == Aravis.GvStreamSocketBuffer.AUTO,
+        "shapes": shapes,
+        "incomplete": statistics["incomplete"],
+    }
+
+
 def main() -> int:
     assert private(), "run me inside unshare -n"
+    if sys.argv[1:] == ["udp"]:
+        print(json.dumps({"udp": udp_socket_path()}))
+        return 0
     out: dict[str, object] = {}
     with simulator("camera", "--control-port", str(CONTROL_PORT)):
         sim = SimulatorControl("127.0.0.1", CONTROL_PORT)

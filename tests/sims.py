@@ -69,11 +69,12 @@ def require_private_namespace() -> None:
     pytest.skip(message)
 
 
-def run_privately(module: str, key: str, *args: str, timeout_s: float = 900.0) -> dict:
-    """Run `python -m module ARGS` in a private network namespace (see require_private_namespace) and
-    return the JSON object it printed last: the one starting with `{"key"`."""
+def run_privately(module: str, key: str, *args: str, timeout_s: float = 900.0, prefix: tuple[str, ...] = ()) -> dict:
+    """Run `python -m module ARGS` in a private network namespace (see require_private_namespace), after
+    `prefix` (a command that runs the rest, setpriv), and return the JSON object it printed last: the one
+    starting with `{"key"`."""
     require_private_namespace()
-    return _printed(netns.command([sys.executable, "-m", module, *args]), key, timeout_s)
+    return _printed(netns.command([*prefix, sys.executable, "-m", module, *args]), key, timeout_s)
 
 
 def run_apart(module: str, key: str, *args: str, timeout_s: float = 900.0) -> dict:

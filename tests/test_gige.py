@@ -11,6 +11,28 @@ import pytest
 
 from tests.sims import ROOT, require_private_namespace, run_privately
 
+FRAME_BYTES = 1600 * 1200  # Mono8
+
+
+def test_a_process_without_cap_net_raw_gets_whole_frames_through_a_socket_buffer_sized_to_them() -> None:
+    """The cell under systemd runs as its own user; should it lack CAP_NET_RAW (the unit gives it), Aravis falls
+    back to a UDP socket, which the driver asks to buffer a whole frame. Root's packet socket is taken away
+    here by dropping the capability from the process's bounding set."""
+    rmem_max = int(open("/proc/sys/net/core/rmem_max").read())
+    udp = run_privately(
+        "tests.gige_checks",
+        "udp",
+        "udp",
+        timeout_s=300,
+        prefix=("setpriv", "--inh-caps=-net_raw", "--bounding-set=-net_raw"),
+    )["udp"]
+    assert udp["socket_buffer_auto"]
+    if rmem_max < FRAME_BYTES:
+        pytest.skip(
+            f"net.core.rmem_max is {rmem_max} here, less than a frame: deploy/99-wicket-cell-gige.conf raises it"
+        )
+    assert udp["shapes"] == [[1200, 1600]] * 3
+
 
 @pytest.fixture(scope="module")
 def observed() -> dict:

@@ -7,6 +7,8 @@ digital twin.
 
 from __future__ import annotations
 
+import ipaddress
+import re
 from enum import StrEnum
 from pathlib import Path
 from typing import Literal
@@ -277,6 +279,62 @@ class Retention(_Strict):
     )  # room kept for the records of work done when the disk fills (0: none)
 
 
+OPC_TCP = r"opc\.tcp://(\[[0-9A-Fa-f:.]+\]|[^:/\s\[\]]+):(\d{1,5})/?"  # daemon.opcua.endpoint: HOST:PORT, no path
+
+
+class OpcUa(_Strict):
+    """The PackML tags served over OPC UA (cell/opcua.py, docs/daemon.md "PackML over OPC UA"): opt-in.
+    On a loopback endpoint it may be open (SecurityPolicy None, anonymous); anywhere else it must be
+    secured (Basic256Sha256 with the server's certificate, a user and password): `load_cell` refuses
+    it otherwise. The password lives in a file of its own, never in cell.yaml."""
+
+    enabled: bool = False
+    endpoint: str = Field(default="opc.tcp://127.0.0.1:4840", pattern=f"^{OPC_TCP}$")
+    update_s: float = Field(default=0.2, gt=0, le=5.0)  # how often the tags are read from the cell
+    application_uri: str = Field(default="urn:wicket-cell", min_length=1)  # the certificate's URI SAN
+    certificate_file: str | None = None  # PEM or DER, relative to cell.yaml; given: the endpoint is secured
+    private_key_file: str | None = None  # PEM, relative to cell.yaml
+    user: str | None = Field(default=None, min_length=1)  # the one user a secured endpoint lets in
+    password_file: str | None = None  # the user's password: the file's text, its last newline dropped
+
+    @field_validator("endpoint")
+    @classmethod
+    def _port_in_range(cls, endpoint: str) -> str:
+        if opc_tcp_address(endpoint)[1] > 65535:
+            raise ValueError(f"the port of {endpoint!r} is beyond 65535")
+        return endpoint
+
+    @property
+    def host(self) -> str:
+        return opc_tcp_address(self.endpoint)[0]
+
+    @property
+    def port(self) -> int:
+        return opc_tcp_address(self.endpoint)[1]
+
+    @property
+    def secured(self) -> bool:
+        return self.certificate_file is not None
+
+
+def opc_tcp_address(endpoint: str) -> tuple[str, int]:
+    """The host (without an IPv6 address's brackets) and port of an opc.tcp:// endpoint."""
+    match = re.fullmatch(OPC_TCP, endpoint)
+    if match is None:
+        raise ValueError(f"expected opc.tcp://HOST:PORT, got {endpoint!r}")
+    return match.group(1).strip("[]"), int(match.group(2))
+
+
+def is_loopback(host: str) -> bool:
+    """Whether only this machine can reach `host`: localhost, 127.0.0.0/8, ::1."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:  # a name other than localhost may resolve anywhere
+        return False
+
+
 class Daemon(_Strict):
     """`wicket-cell run`: where it keeps its state, where it answers for its status."""
 
@@ -284,6 +342,7 @@ class Daemon(_Strict):
     http: str = Field(default="127.0.0.1:8470", pattern=f"^{HOST_PORT}$")  # HOST:PORT of health, status and metrics
     stop_timeout_s: float = Field(default=30.0, gt=0)  # SIGTERM: how long the motion in progress may take to stop
     retention: Retention = Retention()
+    opcua: OpcUa = OpcUa()
 
 
 class CellFile(_Strict):
@@ -363,9 +422,46 @@ def load_cell(path: str | Path) -> CellConfig:
     camera = load_camera(_beside(path, "camera_file", file.camera_file))
     T_tool_camera = load_hand_eye(_beside(path, "hand_eye_file", file.hand_eye_file))
     recipes = load_recipes(_beside(path, "recipes", file.recipes))
+    _opcua_secured(path, file.daemon.opcua)
     config = CellConfig(path, file, camera, T_tool_camera, recipes)
     _covered(config)
     return config
+
+
+OPCUA_SECURITY_KEYS = ("certificate_file", "private_key_file", "user", "password_file")
+
+
+def _opcua_secured(path: Path, opcua: OpcUa) -> None:
+    """Refuses an OPC UA endpoint that anyone but this machine may reach without its security, and half
+    of the security given: the certificate, its key, the user and the password file go together."""
+    if not opcua.enabled:
+        return
+    given = {key: getattr(opcua, key) for key in OPCUA_SECURITY_KEYS}
+    if not opcua.secured and is_loopback(opcua.host):
+        stray = [key for key, value in given.items() if value is not None]
+        if stray:
+            raise ConfigError(
+                str(path),
+                f"daemon.opcua.{stray[0]}",
+                "given without daemon.opcua.certificate_file: a secured endpoint needs "
+                + ", ".join(OPCUA_SECURITY_KEYS),
+            )
+        return
+    missing = [key for key, value in given.items() if value is None]
+    if missing:
+        why = (
+            f"the endpoint {opcua.endpoint} is not on loopback, so it must be secured"
+            if not is_loopback(opcua.host)
+            else "a secured endpoint needs it"
+        )
+        raise ConfigError(
+            str(path),
+            f"daemon.opcua.{missing[0]}",
+            f"required key is missing: {why} (Basic256Sha256 with the server's certificate and private key, "
+            "a user and a password file; docs/daemon.md, PackML over OPC UA)",
+        )
+    for key in ("certificate_file", "private_key_file", "password_file"):
+        _beside(path, f"daemon.opcua.{key}", given[key])
 
 
 def _covered(config: CellConfig) -> None:

@@ -239,6 +239,7 @@ class CellController:
         self._surface_mm: float | None = None  # top of the layer being worked, pallet frame
         self._settled = Settled()  # the wickets skipped on this pallet
         self._pallet_results: list[PickResult] = []  # this pallet's, from its Reset on: what it leaves on it
+        self.left_on_pallets = 0  # the wickets left on the pallets this controller ended (OPC UA's defective)
         self._shots: dict[str, Shot] = {}  # this pass's overview shots and this pick's: a skip's last is saved
         self._stop = threading.Event()
         self._feeder = threading.Thread(target=feed_from_plc, args=(self.plc, self.unit, self._stop), daemon=True)
@@ -520,6 +521,7 @@ class CellController:
             else PalletStatus.COMPLETE_EMPTY
         )
         self.plc.set_status(pallet_status=int(status), wickets_left=len(left))
+        self.left_on_pallets += len(left)
         if rejected and asked is not None:
             log.warning("pallet_rejected", asked=number, found=dict(other_types))
             found = ", ".join(f"{count} x {recipe}" for recipe, count in sorted(other_types.items()))

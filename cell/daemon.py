@@ -2,7 +2,8 @@
 
 It opens the journal and the folder of failed captures in the state folder, connects the devices,
 resumes what the journal has open, and then works as the PLC commands. Health, status and metrics
-are served over HTTP (cell.yaml `daemon.http`, loopback by default). Under systemd (Type=notify) it
+are served over HTTP (cell.yaml `daemon.http`, loopback by default), and the PackML tags over OPC UA
+where cell.yaml enables it (`daemon.opcua`, cell/opcua.py). Under systemd (Type=notify) it
 says READY=1 once it serves, WATCHDOG=1 while its state machine runs, STOPPING=1
 on the way out. SIGTERM (or Ctrl-C) stops the cell safely: a PackML Stop (the motion in progress
 brakes; a wicket in the gripper stays there and holds the next start), then it exits. Retention
@@ -30,6 +31,7 @@ from cell.devices import devices_of
 from cell.images import ImageFolder
 from cell.journal import Journal
 from cell.logs import configure_logging, wrap_foreign_output
+from cell.opcua import CellTags, PackMLServer
 from cell.status import CellStatus, StatusServer
 from cell.systemd import notify, watchdog_interval_s
 from drivers.plc_interface import State
@@ -75,6 +77,10 @@ class Daemon:
         self.controller = CellController(config, devices_of(config), journal=self.journal, images=self.images)
         self.status = CellStatus(self.controller, self.journal, self.images, retention.min_free_mb)
         self.server = StatusServer(self.status, host, port)  # bound now: an address in use fails before anything moves
+        opcua = config.file.daemon.opcua
+        self.opcua = PackMLServer(opcua, config.path, CellTags(self.status)) if opcua.enabled else None
+        if self.opcua is not None:
+            self.opcua.start()  # bound now too
         self.stopping = threading.Event()
 
     def run(self) -> int:
@@ -93,6 +99,8 @@ class Daemon:
             self._stop_safely()
         finally:  # the journal and the status server are closed even when a device failed to let go
             pruner.join(timeout=5)
+            if self.opcua is not None:
+                self.opcua.close()
             self.server.close()
             self.journal.event("daemon", detail="stopped")
             self.journal.close()

@@ -94,3 +94,4 @@ daemon:
   http: 127.0.0.1:8470              # /health, /status, /metrics
   stop_timeout_s: 30.0
   retention: {max_age_days: 90, journal_max_mb: 1024, images_max_mb: 2048, prune_every_s: 600, min_free_mb: 500}
+  opcua: {enabled: true, endpoint: opc.tcp://127.0.0.1:4840}  # the PackML tags, open on loopback (docs/daemon.md)

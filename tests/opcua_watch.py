@@ -1,0 +1,124 @@
+"""An OPC UA client of the cell's PackML tags, as a line's SCADA would be one: it finds StateCurrent from
+the Objects folder by browse names, subscribes to the state's changes and records every one.
+
+`OpcUaWatch` runs on a thread of its own with its own asyncio loop, beside a check that drives the cell
+(tests/daemon_checks.py); tests/test_opcua.py uses the same browsing against the server alone.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+import time
+from typing import Any
+
+from asyncua import Client, Node, ua
+
+from cell.opcua import NAMESPACE_URI, OBJECT_NAME
+
+STATE_PATH = (OBJECT_NAME, "Status", "StateCurrent")
+CURRENT_STATE_PATH = (OBJECT_NAME, "BaseStateMachine", "CurrentState")
+ADMIN_READ = ("ProdProcessedCount", "ProdDefectiveCount")
+ALARM_PATH = (OBJECT_NAME, "Admin", "Alarm")
+PUBLISHING_MS = 50.0
+
+
+async def browse(client: Client, *names: str) -> Node:
+    """The node at this path of browse names (in the cell's namespace) from the Objects folder."""
+    index = await client.get_namespace_index(NAMESPACE_URI)
+    node = client.nodes.objects
+    for name in names:
+        for child in await node.get_children():
+            if await child.read_browse_name() == ua.QualifiedName(name, index):
+                node = child
+                break
+        else:
+            raise LookupError(f"no {name!r} under {await node.read_browse_name()}")
+    return node
+
+
+async def tree(node: Node) -> dict[str, Any]:
+    """Browse names below `node`: an object's children as a dict, a variable as its value's type name."""
+    found: dict[str, Any] = {}
+    for child in await node.get_children():
+        name = (await child.read_browse_name()).Name
+        if await child.read_node_class() == ua.NodeClass.Variable:
+            found[name] = (await child.read_data_type_as_variant_type()).name
+        else:
+            found[name] = await tree(child)
+    return found
+
+
+class _Record:
+    """The subscription's handler: each data change, in the order the server sent them."""
+
+    def __init__(self, nodes: dict[ua.NodeId, str]) -> None:
+        self.nodes = nodes
+        self.changes: list[tuple[str, Any]] = []
+
+    def datachange_notification(self, node: Node, value: Any, data: Any) -> None:
+        self.changes.append((self.nodes[node.nodeid], value.Text if isinstance(value, ua.LocalizedText) else value))
+
+
+class OpcUaWatch:
+    """Connects, browses, subscribes to StateCurrent and CurrentState; `stop` gives what it saw."""
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self._subscribed = threading.Event()
+        self._stopping = threading.Event()
+        self._failure: BaseException | None = None
+        self._result: dict[str, Any] = {}
+        self._thread = threading.Thread(target=self._run, name="opcua-watch", daemon=True)
+
+    def start(self, timeout_s: float = 120.0) -> None:
+        self._thread.start()
+        if not self._subscribed.wait(timeout_s):
+            raise TimeoutError(f"no OPC UA subscription to {self.url} in {timeout_s:g} s")
+        if self._failure is not None:
+            raise RuntimeError(f"the OPC UA watch of {self.url} failed: {self._failure!r}")
+
+    def stop(self, timeout_s: float = 60.0) -> dict[str, Any]:
+        """Once the state the server shows now has come in by the subscription: the record."""
+        self._stopping.set()
+        self._thread.join(timeout_s)
+        if self._failure is not None:
+            return {"error": repr(self._failure), **self._result}
+        return self._result
+
+    def _run(self) -> None:
+        try:
+            asyncio.run(self._watch())
+        except BaseException as error:  # told to the check by start or stop
+            self._failure = error
+        finally:
+            self._subscribed.set()
+
+    async def _watch(self) -> None:
+        async with Client(self.url, timeout=30) as client:
+            state, current = await browse(client, *STATE_PATH), await browse(client, *CURRENT_STATE_PATH)
+            record = _Record({state.nodeid: "StateCurrent", current.nodeid: "CurrentState"})
+            subscription = await client.create_subscription(PUBLISHING_MS, record)
+            await subscription.subscribe_data_change([state, current], queuesize=100)
+            self._subscribed.set()
+            while not self._stopping.is_set():
+                await asyncio.sleep(0.1)
+            shown = await state.read_value()
+            deadline = time.monotonic() + 30.0
+            while _last(record, "StateCurrent") != shown and time.monotonic() < deadline:
+                await asyncio.sleep(0.1)
+            await subscription.delete()
+            admin = {name: await (await browse(client, OBJECT_NAME, "Admin", name)).read_value() for name in ADMIN_READ}
+            alarm = [await (await browse(client, *ALARM_PATH, name)).read_value() for name in ("ID", "Message")]
+            self._result = {
+                "state_current": [v for name, v in record.changes if name == "StateCurrent"],
+                "current_state": [v for name, v in record.changes if name == "CurrentState"],
+                "shown_at_stop": shown,
+                "admin": admin,
+                "alarm": alarm,
+                "tree": await tree(await browse(client, OBJECT_NAME)),
+            }
+
+
+def _last(record: _Record, name: str) -> Any:
+    return next((v for n, v in reversed(record.changes) if n == name), None)

@@ -1,0 +1,382 @@
+"""The PackML tags over OPC UA (cell/opcua.py): cell.yaml's keys checked, the node tree browsed by names,
+the states passing by a subscription, a client's write refused, and the security a non-loopback endpoint
+must have: only Basic256Sha256 endpoints, only the configured user. The server is served from a stand-in
+of the cell, to a real asyncua client over loopback; its certificates are made by docs/daemon.md's command."""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import socket
+import subprocess
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import pytest
+from asyncua import Client, ua
+from asyncua.ua.uaerrors import BadIdentityTokenRejected, BadUserAccessDenied
+
+from cell.alarms import CellError
+from cell.config import OpcUa, load_cell
+from cell.opcua import NAMESPACE_URI, VARIABLES, PackMLServer, PackMLTags
+from drivers.plc_interface import Mode, State
+from simulators.harness.run import TWIN_CONFIG
+from tests.opcua_watch import CURRENT_STATE_PATH, STATE_PATH, browse, tree
+from tests.sims import twin_config
+from vision.errors import ConfigError
+
+USER, PASSWORD = "line-scada", "not in cell.yaml"
+CLIENT_URI = "urn:wicket-cell:test-client"
+TIMEOUT_S = 60.0  # for a data change to arrive: generous, CI may be slow
+
+
+def make_certificate(folder: Path, name: str, uri: str | None) -> tuple[Path, Path]:
+    """docs/daemon.md's openssl command: a self-signed certificate with the URI SAN OPC UA asks for."""
+    cert, key = folder / f"{name}-cert.pem", folder / f"{name}-key.pem"
+    san = f"URI:{uri},DNS:localhost" if uri else "DNS:localhost"
+    subprocess.run(
+        ["openssl", "req", "-x509", "-newkey", "rsa:2048", "-sha256", "-days", "825", "-nodes"]
+        + ["-keyout", str(key), "-out", str(cert), "-subj", f"/CN={name}", "-addext", f"subjectAltName={san}"]
+        + ["-addext", "keyUsage=critical,digitalSignature,nonRepudiation,keyEncipherment,dataEncipherment"]
+        + ["-addext", "extendedKeyUsage=serverAuth,clientAuth"],
+        check=True,
+        capture_output=True,
+    )
+    return cert, key
+
+
+@pytest.fixture(scope="module")
+def keys(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("opcua-keys")
+    server_cert, server_key = make_certificate(folder, "server", "urn:wicket-cell")
+    client_cert, client_key = make_certificate(folder, "client", CLIENT_URI)
+    no_uri_cert, no_uri_key = make_certificate(folder, "no-uri", None)
+    password = folder / "opcua-password"
+    password.write_text(PASSWORD + "\n")
+    return {
+        "server_cert": server_cert,
+        "server_key": server_key,
+        "client_cert": client_cert,
+        "client_key": client_key,
+        "no_uri_cert": no_uri_cert,
+        "no_uri_key": no_uri_key,
+        "password": password,
+    }
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+class StandIn:
+    """What the server reads: a cell in whatever state the test puts it."""
+
+    def __init__(self) -> None:
+        self.tags = PackMLTags(
+            states=(State.STOPPED,),
+            mode=Mode.PRODUCTION,
+            mach_speed=4.0,
+            cur_mach_speed=2.5,
+            blocked=False,
+            starved=True,
+            processed=7,
+            defective=1,
+            alarm=(80, "1 wicket(s) left on the pallet"),
+            stop_reason=(61, "the conveyor did not become ready"),
+        )
+        self._entered: list[State] = []
+
+    def enter(self, *states: State) -> None:
+        self._entered += states
+
+    def __call__(self) -> PackMLTags:
+        entered, self._entered = self._entered, []
+        states = tuple(entered) or (self.tags.states[-1],)
+        self.tags = dataclasses.replace(self.tags, states=states)
+        return self.tags
+
+
+@contextmanager
+def serving(settings: OpcUa, source: Path, cell: StandIn) -> Iterator[PackMLServer]:
+    server = PackMLServer(settings, source, cell)
+    server.start()
+    try:
+        yield server
+    finally:
+        server.close()
+
+
+def open_settings() -> OpcUa:
+    return OpcUa(enabled=True, endpoint=f"opc.tcp://127.0.0.1:{free_port()}", update_s=0.05)
+
+
+def secured_settings(keys: dict[str, Path], certificate: str = "server") -> OpcUa:
+    return OpcUa(
+        enabled=True,
+        endpoint=f"opc.tcp://127.0.0.1:{free_port()}",
+        update_s=0.05,
+        certificate_file=str(keys[f"{certificate}_cert"]),
+        private_key_file=str(keys[f"{certificate}_key"]),
+        user=USER,
+        password_file=str(keys["password"]),
+    )
+
+
+async def secured_client(url: str, keys: dict[str, Path], user: str | None, password: str | None) -> Client:
+    client = Client(url, timeout=30)
+    client.application_uri = CLIENT_URI
+    await client.set_security_string(f"Basic256Sha256,SignAndEncrypt,{keys['client_cert']},{keys['client_key']}")
+    if user is not None and password is not None:
+        client.set_user(user)
+        client.set_password(password)
+    return client
+
+
+# ---------------------------------------------------------------------------------------------- cell.yaml
+
+
+def test_it_is_off_by_default_on_loopback_and_on_in_the_twins_example() -> None:
+    default = OpcUa()
+    assert (default.enabled, default.endpoint, default.secured) == (False, "opc.tcp://127.0.0.1:4840", False)
+    twin = load_cell(TWIN_CONFIG).file.daemon.opcua
+    assert twin.enabled and twin.host == "127.0.0.1" and not twin.secured
+
+
+@pytest.mark.parametrize(
+    ("opcua", "key", "words"),
+    [
+        ({"enabled": True, "endpoint": "http://127.0.0.1:4840"}, "daemon.opcua.endpoint", "should match pattern"),
+        ({"enabled": True, "endpoint": "opc.tcp://127.0.0.1:70000"}, "daemon.opcua.endpoint", "beyond 65535"),
+        ({"enabled": True, "endpoint": "opc.tcp://127.0.0.1"}, "daemon.opcua.endpoint", "should match pattern"),
+        ({"enabled": True, "update_s": 0}, "daemon.opcua.update_s", "greater than 0"),
+        ({"enabled": True, "passwrd_file": "x"}, "daemon.opcua.passwrd_file", "unknown key"),
+        (
+            {"enabled": True, "endpoint": "opc.tcp://0.0.0.0:4840"},
+            "daemon.opcua.certificate_file",
+            "opc.tcp://0.0.0.0:4840 is not on loopback, so it must be secured",
+        ),
+        (
+            {"enabled": True, "endpoint": "opc.tcp://cell-7.plant:4840"},
+            "daemon.opcua.certificate_file",
+            "is not on loopback",
+        ),
+        ({"enabled": True, "user": "line"}, "daemon.opcua.user", "given without daemon.opcua.certificate_file"),
+    ],
+)
+def test_a_bad_opcua_key_names_the_file_and_the_key(tmp_path, opcua, key, words) -> None:
+    path = twin_config(tmp_path, daemon__opcua=opcua)
+    with pytest.raises(ConfigError) as raised:
+        load_cell(path)
+    assert (raised.value.path, raised.value.key) == (str(path), key)
+    assert words in raised.value.expected
+
+
+def test_an_endpoint_off_loopback_needs_every_key_of_its_security_and_its_files(tmp_path, keys) -> None:
+    secured = {
+        "enabled": True,
+        "endpoint": "opc.tcp://10.20.0.5:4840",
+        "certificate_file": str(keys["server_cert"]),
+        "private_key_file": str(keys["server_key"]),
+        "user": USER,
+        "password_file": str(keys["password"]),
+    }
+    assert load_cell(twin_config(tmp_path, daemon__opcua=secured)).file.daemon.opcua.secured
+    for key in ("private_key_file", "user", "password_file"):
+        path = twin_config(
+            tmp_path, f"without-{key}.yaml", daemon__opcua={k: v for k, v in secured.items() if k != key}
+        )
+        with pytest.raises(ConfigError, match="is not on loopback, so it must be secured") as raised:
+            load_cell(path)
+        assert raised.value.key == f"daemon.opcua.{key}"
+    path = twin_config(tmp_path, "no-password.yaml", daemon__opcua={**secured, "password_file": "nowhere/password"})
+    with pytest.raises(ConfigError, match="does not exist") as raised:
+        load_cell(path)
+    assert raised.value.key == "daemon.opcua.password_file"
+    path = twin_config(tmp_path, "disabled.yaml", daemon__opcua={"endpoint": "opc.tcp://10.20.0.5:4840"})
+    assert not load_cell(path).file.daemon.opcua.enabled  # off: nothing is served, nothing to secure
+
+
+# ---------------------------------------------------------------------------------------------- open, on loopback
+
+
+def test_a_client_browses_the_packml_tree_by_names_and_reads_the_cells_tags(tmp_path) -> None:
+    cell, settings = StandIn(), open_settings()
+
+    async def read() -> dict[str, Any]:
+        async with Client(settings.endpoint, timeout=30) as client:
+            values = {
+                path: await (await browse(client, "WicketCell", *path.split("/"))).read_value() for path in VARIABLES
+            }
+            state = await browse(client, *STATE_PATH)
+            return {
+                "values": values,
+                "tree": await tree(await browse(client, "WicketCell")),
+                "namespace": (await client.get_namespace_array())[(await state.read_browse_name()).NamespaceIndex],
+                "access": await state.read_attribute(ua.AttributeIds.AccessLevel),
+                "endpoints": [(e.SecurityPolicyUri, e.SecurityMode) for e in await client.get_endpoints()],
+            }
+
+    with serving(settings, tmp_path / "cell.yaml", cell):
+        seen = asyncio.run(read())
+    assert seen["tree"] == {
+        "BaseStateMachine": {"CurrentState": "LocalizedText"},
+        "Status": {
+            "StateCurrent": "Int32",
+            "UnitModeCurrent": "Int32",
+            "MachSpeed": "Float",
+            "CurMachSpeed": "Float",
+            "EquipmentBlocked": "Boolean",
+            "EquipmentStarved": "Boolean",
+        },
+        "Admin": {
+            "ProdProcessedCount": "Int32",
+            "ProdDefectiveCount": "Int32",
+            "Alarm": {"ID": "Int32", "Message": "String"},
+            "StopReason": {"ID": "Int32", "Message": "String"},
+        },
+    }
+    assert seen["namespace"] == NAMESPACE_URI
+    values = seen["values"]
+    assert (
+        values["Status/StateCurrent"] == int(State.STOPPED)
+        and values["BaseStateMachine/CurrentState"].Text == "Stopped"
+    )
+    assert (values["Status/UnitModeCurrent"], values["Status/MachSpeed"], values["Status/CurMachSpeed"]) == (
+        1,
+        4.0,
+        2.5,
+    )
+    assert (values["Status/EquipmentBlocked"], values["Status/EquipmentStarved"]) == (False, True)
+    assert (values["Admin/ProdProcessedCount"], values["Admin/ProdDefectiveCount"]) == (7, 1)
+    assert (values["Admin/Alarm/ID"], values["Admin/Alarm/Message"]) == (80, "1 wicket(s) left on the pallet")
+    assert values["Admin/StopReason/ID"] == 61
+    assert seen["access"].Value.Value == ua.AccessLevel.CurrentRead.mask
+    assert seen["endpoints"] == [("http://opcfoundation.org/UA/SecurityPolicy#None", ua.MessageSecurityMode.None_)]
+
+
+def test_a_subscriber_sees_every_state_the_cell_enters_in_order(tmp_path) -> None:
+    cell, settings = StandIn(), open_settings()
+    passing = [State.RESETTING, State.IDLE, State.STARTING, State.EXECUTE, State.COMPLETING, State.COMPLETE]
+
+    async def watch() -> list[tuple[str, Any]]:
+        changes: list[tuple[str, Any]] = []
+
+        class Handler:
+            def datachange_notification(self, node: Any, value: Any, data: Any) -> None:
+                changes.append((node.nodeid.Identifier, value.Text if isinstance(value, ua.LocalizedText) else value))
+
+        async with Client(settings.endpoint, timeout=30) as client:
+            state, current = await browse(client, *STATE_PATH), await browse(client, *CURRENT_STATE_PATH)
+            subscription = await client.create_subscription(50, Handler())
+            await subscription.subscribe_data_change([state, current], queuesize=100)
+            await _until(lambda: len(changes) >= 2)  # the values as they are now
+            cell.enter(*passing)  # all within one update: each must still pass by
+            await _until(lambda: len(changes) >= 2 + 2 * len(passing))
+            await subscription.delete()
+        return changes
+
+    with serving(settings, tmp_path / "cell.yaml", cell):
+        changes = asyncio.run(watch())
+    numbers = [v for node, v in changes if node.endswith("StateCurrent")]
+    names = [v for node, v in changes if node.endswith("CurrentState")]
+    assert numbers == [int(State.STOPPED)] + [int(s) for s in passing]
+    assert names == ["Stopped", "Resetting", "Idle", "Starting", "Execute", "Completing", "Complete"]
+
+
+def test_a_clients_write_is_refused(tmp_path) -> None:
+    cell, settings = StandIn(), open_settings()
+
+    async def write() -> tuple[type[BaseException] | None, int]:
+        async with Client(settings.endpoint, timeout=30) as client:
+            state = await browse(client, *STATE_PATH)
+            refused: type[BaseException] | None = None
+            try:
+                await state.write_value(ua.Variant(int(State.EXECUTE), ua.VariantType.Int32))
+            except BadUserAccessDenied as error:
+                refused = type(error)
+            return refused, await state.read_value()
+
+    with serving(settings, tmp_path / "cell.yaml", cell):
+        refused, after = asyncio.run(write())
+    assert refused is BadUserAccessDenied and after == int(State.STOPPED)
+
+
+def test_an_endpoint_in_use_is_a_clear_error_at_start(tmp_path) -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        settings = OpcUa(enabled=True, endpoint=f"opc.tcp://127.0.0.1:{port}")
+        with pytest.raises(CellError, match=f"cannot serve OPC UA on opc.tcp://127.0.0.1:{port}"):
+            PackMLServer(settings, tmp_path / "cell.yaml", StandIn()).start()
+
+
+# ---------------------------------------------------------------------------------------------- secured
+
+
+def test_a_secured_server_offers_only_basic256sha256_and_lets_in_only_its_user(tmp_path, keys) -> None:
+    settings = secured_settings(keys)
+
+    async def endpoints() -> list[tuple[str, str, list[str]]]:
+        client = Client(settings.endpoint, timeout=30)
+        listed = await client.connect_and_get_server_endpoints()
+        return sorted(
+            (
+                e.SecurityPolicyUri.rsplit("#", 1)[1],
+                e.SecurityMode.name,
+                [t.TokenType.name for t in e.UserIdentityTokens],
+            )
+            for e in listed
+        )
+
+    async def outcome(client: Client) -> str:
+        try:
+            async with client:
+                return f"read {await (await browse(client, *STATE_PATH)).read_value()}"
+        except (BadIdentityTokenRejected, BadUserAccessDenied) as error:
+            return type(error).__name__
+        except Exception as error:  # the channel itself refused: how asyncua says so varies
+            return f"no channel: {type(error).__name__}"
+
+    async def clients() -> dict[str, str]:
+        return {
+            "anonymous, no security": await outcome(Client(settings.endpoint, timeout=10)),
+            "anonymous, secured": await outcome(await secured_client(settings.endpoint, keys, None, None)),
+            "wrong password": await outcome(await secured_client(settings.endpoint, keys, USER, "guess")),
+            "other user": await outcome(await secured_client(settings.endpoint, keys, "admin", PASSWORD)),
+            "the user": await outcome(await secured_client(settings.endpoint, keys, USER, PASSWORD)),
+        }
+
+    with serving(settings, tmp_path / "cell.yaml", StandIn()):
+        listed = asyncio.run(endpoints())
+        outcomes = asyncio.run(clients())
+    assert listed == [
+        ("Basic256Sha256", "Sign", ["UserName"]),
+        ("Basic256Sha256", "SignAndEncrypt", ["UserName"]),
+    ]
+    assert outcomes["anonymous, no security"].startswith("no channel")
+    assert outcomes["anonymous, secured"] == "BadIdentityTokenRejected"
+    assert outcomes["wrong password"] == outcomes["other user"] == "BadUserAccessDenied"
+    assert outcomes["the user"] == f"read {int(State.STOPPED)}"
+
+
+def test_a_certificate_without_the_application_uri_or_with_another_key_is_named(tmp_path, keys) -> None:
+    without_uri = secured_settings(keys, certificate="no_uri")
+    with pytest.raises(ConfigError, match="subjectAltName has no URI:urn:wicket-cell") as raised:
+        PackMLServer(without_uri, tmp_path / "cell.yaml", StandIn()).start()
+    assert raised.value.key == "daemon.opcua.certificate_file"
+    other_key = secured_settings(keys).model_copy(update={"private_key_file": str(keys["client_key"])})
+    with pytest.raises(ConfigError, match="is not the key of daemon.opcua.certificate_file") as raised:
+        PackMLServer(other_key, tmp_path / "cell.yaml", StandIn()).start()
+    assert raised.value.key == "daemon.opcua.private_key_file"
+
+
+async def _until(condition: Any) -> None:
+    """Wait for a data change the server must send, within a generous bound."""
+    async with asyncio.timeout(TIMEOUT_S):
+        while not condition():
+            await asyncio.sleep(0.02)

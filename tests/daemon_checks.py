@@ -28,6 +28,7 @@ from simulators.harness.service import STATUS_URL, CellService
 from simulators.netns import private
 from simulators.process import simulator, wait_until
 from simulators.ur.servers import CONTROL_PORT as UR_CONTROL_PORT
+from tests.opcua_watch import OPCUA_ENDPOINT, OpcUaWatch
 from tests.sims import ROOT
 
 RECIPE = "s6-xlarge"  # three wickets a layer
@@ -130,10 +131,13 @@ def check(work: Path) -> int:
             first_pallet = twin.request("truth")
             plc.request("pallet", action="arrive")  # the next pallet, as the line brings it
             wait_until(lambda: twin.request("truth")["pallets"] == 2, 60, "the next pallet", poll_s=0.2)
+            opcua = OpcUaWatch(OPCUA_ENDPOINT)  # the PackML tags as a line's client sees the next pallet
+            opcua.start()
             plc.request("command", name="Reset")
             service.wait_state(("IDLE",), 120)
             plc.request("command", name="Start")
             service.wait_state(("COMPLETE", "HELD", "ABORTED", "SUSPENDED"), 600)
+            opcua_seen = opcua.stop()
             status_text = subprocess.run(
                 [sys.executable, "-m", "cell.cli", "status", "--url", STATUS_URL],
                 cwd=ROOT,
@@ -207,6 +211,7 @@ def check(work: Path) -> int:
                 "pallets": list(csv.DictReader(io.StringIO(pallets.stdout)))
                 if pallets.returncode == 0
                 else pallets.stderr,
+                "opcua": opcua_seen,
                 "log": (work / "daemon.log").read_text()[-200_000:],
             }
         )

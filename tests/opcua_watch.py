@@ -14,13 +14,35 @@ from typing import Any
 
 from asyncua import Client, Node, ua
 
+from cell.config import load_cell
 from cell.opcua import NAMESPACE_URI, OBJECT_NAME
+from simulators.harness.run import TWIN_CONFIG
 
+OPCUA_ENDPOINT = load_cell(TWIN_CONFIG).file.daemon.opcua.endpoint  # where the twin's daemon serves the tags
 STATE_PATH = (OBJECT_NAME, "Status", "StateCurrent")
 CURRENT_STATE_PATH = (OBJECT_NAME, "BaseStateMachine", "CurrentState")
 ADMIN_READ = ("ProdProcessedCount", "ProdDefectiveCount")
 ALARM_PATH = (OBJECT_NAME, "Admin", "Alarm")
 PUBLISHING_MS = 50.0
+PACKML_TREE: dict[
+    str, Any
+] = {  # the browse names under Objects/WicketCell and the variables' types, as cell/opcua.py makes them
+    "BaseStateMachine": {"CurrentState": "LocalizedText"},
+    "Status": {
+        "StateCurrent": "Int32",
+        "UnitModeCurrent": "Int32",
+        "MachSpeed": "Float",
+        "CurMachSpeed": "Float",
+        "EquipmentBlocked": "Boolean",
+        "EquipmentStarved": "Boolean",
+    },
+    "Admin": {
+        "ProdProcessedCount": "Int32",
+        "ProdDefectiveCount": "Int32",
+        "Alarm": {"ID": "Int32", "Message": "String"},
+        "StopReason": {"ID": "Int32", "Message": "String"},
+    },
+}
 
 
 async def browse(client: Client, *names: str) -> Node:

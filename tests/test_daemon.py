@@ -1,5 +1,6 @@
 """`wicket-cell run` on the digital twin: systemd's notifications, HTTP health, status and metrics,
-SIGTERM with a wicket in the gripper, and the restart that holds, hangs it and finishes the pallet."""
+SIGTERM with a wicket in the gripper, and the restart that holds, hangs it and finishes the pallet; the
+next pallet as a line's OPC UA client sees it."""
 
 from __future__ import annotations
 
@@ -10,7 +11,10 @@ import re
 
 import pytest
 
+from cell.opcua import state_name
+from drivers.plc_interface import State
 from tests.daemon_checks import RECIPE
+from tests.opcua_watch import PACKML_TREE
 from tests.sims import ON_THE_TWIN, run_privately
 
 pytestmark = ON_THE_TWIN
@@ -119,3 +123,23 @@ def test_every_log_line_is_json(run) -> None:
     lines = [line for line in run["log"].splitlines()[1:] if line]  # the first may be cut
     events = [json.loads(line) for line in lines]
     assert {"daemon_ready", "daemon_signal", "daemon_stopped", "packml_held_at_start"} <= {e["event"] for e in events}
+
+
+def test_a_line_client_over_opc_ua_sees_idle_execute_and_complete_pass_by_on_the_next_pallet(run) -> None:
+    seen = run["opcua"]
+    assert "error" not in seen, seen.get("error")
+    numbers = seen["state_current"]
+    complete, resetting, idle, starting, execute, completing = (
+        int(s) for s in (State.COMPLETE, State.RESETTING, State.IDLE, State.STARTING, State.EXECUTE, State.COMPLETING)
+    )
+    assert numbers[:5] == [complete, resetting, idle, starting, execute]  # subscribed at the first pallet's end
+    assert numbers[-2:] == [completing, complete] and seen["shown_at_stop"] == complete
+    assert seen["current_state"] == [state_name(State(n)) for n in numbers]  # "Complete", "Resetting", "Idle", ...
+
+
+def test_the_opc_ua_counts_are_the_cells_and_its_tree_has_packmls_browse_names(run) -> None:
+    seen, final = run["opcua"], run["final_status"]
+    assert seen["tree"] == PACKML_TREE
+    assert seen["admin"]["ProdProcessedCount"] == final["counters"]["delivered"] > 0  # since the daemon's restart
+    assert seen["admin"]["ProdDefectiveCount"] == sum(int(p["wickets_left"]) for p in run["pallets"])  # it ended both
+    assert seen["alarm"][0] == final["alarm"]

@@ -23,7 +23,7 @@ from cell.config import OpcUa, load_cell
 from cell.opcua import NAMESPACE_URI, VARIABLES, PackMLServer, PackMLTags
 from drivers.plc_interface import Mode, State
 from simulators.harness.run import TWIN_CONFIG
-from tests.opcua_watch import CURRENT_STATE_PATH, STATE_PATH, browse, tree
+from tests.opcua_watch import CURRENT_STATE_PATH, PACKML_TREE, STATE_PATH, browse, tree
 from tests.sims import twin_config
 from vision.errors import ConfigError
 
@@ -222,23 +222,7 @@ def test_a_client_browses_the_packml_tree_by_names_and_reads_the_cells_tags(tmp_
 
     with serving(settings, tmp_path / "cell.yaml", cell):
         seen = asyncio.run(read())
-    assert seen["tree"] == {
-        "BaseStateMachine": {"CurrentState": "LocalizedText"},
-        "Status": {
-            "StateCurrent": "Int32",
-            "UnitModeCurrent": "Int32",
-            "MachSpeed": "Float",
-            "CurMachSpeed": "Float",
-            "EquipmentBlocked": "Boolean",
-            "EquipmentStarved": "Boolean",
-        },
-        "Admin": {
-            "ProdProcessedCount": "Int32",
-            "ProdDefectiveCount": "Int32",
-            "Alarm": {"ID": "Int32", "Message": "String"},
-            "StopReason": {"ID": "Int32", "Message": "String"},
-        },
-    }
+    assert seen["tree"] == PACKML_TREE
     assert seen["namespace"] == NAMESPACE_URI
     values = seen["values"]
     assert (

@@ -206,16 +206,20 @@ class PackMLServer:
         shown: dict[str, object] = {}
         try:
             while not self._closing.is_set():
-                try:
-                    await _show(server, nodes, shown, self.read())
-                except Exception as error:  # a reading that failed is tried again at the next update
-                    log.exception("opcua_update_failed", error=str(error))
+                await self._update(server, nodes, shown)
                 try:
                     await asyncio.wait_for(self._closing.wait(), self.settings.update_s)
                 except TimeoutError:
                     pass
+            await self._update(server, nodes, shown)  # the cell as it ended (Stopped), for a last read
         finally:
             await server.stop()
+
+    async def _update(self, server: Server, nodes: dict[str, Node], shown: dict[str, object]) -> None:
+        try:
+            await _show(server, nodes, shown, self.read())
+        except Exception as error:  # a reading that failed is tried again at the next update
+            log.exception("opcua_update_failed", error=str(error))
 
     async def _server(self) -> Server:
         settings = self.settings

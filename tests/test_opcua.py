@@ -6,108 +6,36 @@ of the cell, to a real asyncua client over loopback; its certificates are made b
 from __future__ import annotations
 
 import asyncio
-import dataclasses
 import socket
-import subprocess
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import pytest
 from asyncua import Client, ua
-from asyncua.ua.uaerrors import BadIdentityTokenRejected, BadUserAccessDenied
+from asyncua.ua.uaerrors import BadUserAccessDenied
 
 from cell.alarms import CellError
 from cell.config import OpcUa, load_cell
-from cell.opcua import NAMESPACE_URI, VARIABLES, PackMLServer, PackMLTags
-from drivers.plc_interface import Mode, State
+from cell.opcua import NAMESPACE_URI, VARIABLES, PackMLServer
+from drivers.plc_interface import State
 from simulators.harness.run import TWIN_CONFIG
+from tests.opcua_checks import OFF_LOOPBACK, USER, StandIn, make_keys, probe_secured, serving
 from tests.opcua_watch import CURRENT_STATE_PATH, PACKML_TREE, STATE_PATH, browse, tree
-from tests.sims import twin_config
+from tests.sims import run_privately, twin_config
 from vision.errors import ConfigError
 
-USER, PASSWORD = "line-scada", "not in cell.yaml"
-CLIENT_URI = "urn:wicket-cell:test-client"
 TIMEOUT_S = 60.0  # for a data change to arrive: generous, CI may be slow
-
-
-def make_certificate(folder: Path, name: str, uri: str | None) -> tuple[Path, Path]:
-    """docs/daemon.md's openssl command: a self-signed certificate with the URI SAN OPC UA asks for."""
-    cert, key = folder / f"{name}-cert.pem", folder / f"{name}-key.pem"
-    san = f"URI:{uri},DNS:localhost" if uri else "DNS:localhost"
-    subprocess.run(
-        ["openssl", "req", "-x509", "-newkey", "rsa:2048", "-sha256", "-days", "825", "-nodes"]
-        + ["-keyout", str(key), "-out", str(cert), "-subj", f"/CN={name}", "-addext", f"subjectAltName={san}"]
-        + ["-addext", "keyUsage=critical,digitalSignature,nonRepudiation,keyEncipherment,dataEncipherment"]
-        + ["-addext", "extendedKeyUsage=serverAuth,clientAuth"],
-        check=True,
-        capture_output=True,
-    )
-    return cert, key
 
 
 @pytest.fixture(scope="module")
 def keys(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    folder = tmp_path_factory.mktemp("opcua-keys")
-    server_cert, server_key = make_certificate(folder, "server", "urn:wicket-cell")
-    client_cert, client_key = make_certificate(folder, "client", CLIENT_URI)
-    no_uri_cert, no_uri_key = make_certificate(folder, "no-uri", None)
-    password = folder / "opcua-password"
-    password.write_text(PASSWORD + "\n")
-    return {
-        "server_cert": server_cert,
-        "server_key": server_key,
-        "client_cert": client_cert,
-        "client_key": client_key,
-        "no_uri_cert": no_uri_cert,
-        "no_uri_key": no_uri_key,
-        "password": password,
-    }
+    return make_keys(tmp_path_factory.mktemp("opcua-keys"))
 
 
 def free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         return int(probe.getsockname()[1])
-
-
-class StandIn:
-    """What the server reads: a cell in whatever state the test puts it."""
-
-    def __init__(self) -> None:
-        self.tags = PackMLTags(
-            states=(State.STOPPED,),
-            mode=Mode.PRODUCTION,
-            mach_speed=4.0,
-            cur_mach_speed=2.5,
-            blocked=False,
-            starved=True,
-            processed=7,
-            defective=1,
-            alarm=(80, "1 wicket(s) left on the pallet"),
-            stop_reason=(61, "the conveyor did not become ready"),
-        )
-        self._entered: list[State] = []
-
-    def enter(self, *states: State) -> None:
-        self._entered += states
-
-    def __call__(self) -> PackMLTags:
-        entered, self._entered = self._entered, []
-        states = tuple(entered) or (self.tags.states[-1],)
-        self.tags = dataclasses.replace(self.tags, states=states)
-        return self.tags
-
-
-@contextmanager
-def serving(settings: OpcUa, source: Path, cell: StandIn) -> Iterator[PackMLServer]:
-    server = PackMLServer(settings, source, cell)
-    server.start()
-    try:
-        yield server
-    finally:
-        server.close()
 
 
 def open_settings() -> OpcUa:
@@ -124,16 +52,6 @@ def secured_settings(keys: dict[str, Path], certificate: str = "server") -> OpcU
         user=USER,
         password_file=str(keys["password"]),
     )
-
-
-async def secured_client(url: str, keys: dict[str, Path], user: str | None, password: str | None) -> Client:
-    client = Client(url, timeout=30)
-    client.application_uri = CLIENT_URI
-    await client.set_security_string(f"Basic256Sha256,SignAndEncrypt,{keys['client_cert']},{keys['client_key']}")
-    if user is not None and password is not None:
-        client.set_user(user)
-        client.set_password(password)
-    return client
 
 
 # ---------------------------------------------------------------------------------------------- cell.yaml
@@ -304,44 +222,25 @@ def test_an_endpoint_in_use_is_a_clear_error_at_start(tmp_path) -> None:
 
 def test_a_secured_server_offers_only_basic256sha256_and_lets_in_only_its_user(tmp_path, keys) -> None:
     settings = secured_settings(keys)
-
-    async def endpoints() -> list[tuple[str, str, list[str]]]:
-        client = Client(settings.endpoint, timeout=30)
-        listed = await client.connect_and_get_server_endpoints()
-        return sorted(
-            (
-                e.SecurityPolicyUri.rsplit("#", 1)[1],
-                e.SecurityMode.name,
-                [t.TokenType.name for t in e.UserIdentityTokens],
-            )
-            for e in listed
-        )
-
-    async def outcome(client: Client) -> str:
-        try:
-            async with client:
-                return f"read {await (await browse(client, *STATE_PATH)).read_value()}"
-        except (BadIdentityTokenRejected, BadUserAccessDenied) as error:
-            return type(error).__name__
-        except Exception as error:  # the channel itself refused: how asyncua says so varies
-            return f"no channel: {type(error).__name__}"
-
-    async def clients() -> dict[str, str]:
-        return {
-            "anonymous, no security": await outcome(Client(settings.endpoint, timeout=10)),
-            "anonymous, secured": await outcome(await secured_client(settings.endpoint, keys, None, None)),
-            "wrong password": await outcome(await secured_client(settings.endpoint, keys, USER, "guess")),
-            "other user": await outcome(await secured_client(settings.endpoint, keys, "admin", PASSWORD)),
-            "the user": await outcome(await secured_client(settings.endpoint, keys, USER, PASSWORD)),
-        }
-
     with serving(settings, tmp_path / "cell.yaml", StandIn()):
-        listed = asyncio.run(endpoints())
-        outcomes = asyncio.run(clients())
-    assert listed == [
-        ("Basic256Sha256", "Sign", ["UserName"]),
-        ("Basic256Sha256", "SignAndEncrypt", ["UserName"]),
+        probed = asyncio.run(probe_secured(settings.endpoint, keys))
+    assert_secured(probed)
+
+
+def test_off_loopback_in_a_private_namespace_the_same_security_is_served(keys) -> None:
+    """On an address of a network interface (not loopback), as cell.yaml must then have it."""
+    probed = run_privately("tests.opcua_checks", "endpoint", str(keys["password"].parent), timeout_s=300)
+    assert probed["endpoint"] == f"opc.tcp://{OFF_LOOPBACK}:4840"
+    assert "is not on loopback, so it must be secured" in probed["unsecured_refused"]
+    assert_secured(probed)
+
+
+def assert_secured(probed: dict[str, Any]) -> None:
+    assert probed["endpoints"] == [
+        ["Basic256Sha256", "Sign", ["UserName"]],
+        ["Basic256Sha256", "SignAndEncrypt", ["UserName"]],
     ]
+    outcomes = probed["outcomes"]
     assert outcomes["anonymous, no security"].startswith("no channel")
     assert outcomes["anonymous, secured"] == "BadIdentityTokenRejected"
     assert outcomes["wrong password"] == outcomes["other user"] == "BadUserAccessDenied"

@@ -309,10 +309,6 @@ class OpcUa(_Strict):
         return opc_tcp_address(self.endpoint)[0]
 
     @property
-    def port(self) -> int:
-        return opc_tcp_address(self.endpoint)[1]
-
-    @property
     def secured(self) -> bool:
         return self.certificate_file is not None
 

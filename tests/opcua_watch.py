@@ -15,14 +15,12 @@ from typing import Any
 from asyncua import Client, Node, ua
 
 from cell.config import load_cell
-from cell.opcua import NAMESPACE_URI, OBJECT_NAME
+from cell.opcua import NAMESPACE_URI, OBJECT_NAME, VARIABLES
 from simulators.harness.run import TWIN_CONFIG
 
 OPCUA_ENDPOINT = load_cell(TWIN_CONFIG).file.daemon.opcua.endpoint  # where the twin's daemon serves the tags
 STATE_PATH = (OBJECT_NAME, "Status", "StateCurrent")
 CURRENT_STATE_PATH = (OBJECT_NAME, "BaseStateMachine", "CurrentState")
-ADMIN_READ = ("ProdProcessedCount", "ProdDefectiveCount")
-ALARM_PATH = (OBJECT_NAME, "Admin", "Alarm")
 PUBLISHING_MS = 50.0
 PACKML_TREE: dict[
     str, Any
@@ -79,11 +77,12 @@ class _Record:
         self.changes: list[tuple[str, Any]] = []
 
     def datachange_notification(self, node: Node, value: Any, data: Any) -> None:
-        self.changes.append((self.nodes[node.nodeid], value.Text if isinstance(value, ua.LocalizedText) else value))
+        self.changes.append((self.nodes[node.nodeid], _plain(value)))
 
 
 class OpcUaWatch:
-    """Connects, browses, subscribes to StateCurrent and CurrentState; `stop` gives what it saw."""
+    """Connects, browses, subscribes to StateCurrent and CurrentState; `stop` gives what it saw, and every
+    variable's value then."""
 
     def __init__(self, url: str) -> None:
         self.url = url
@@ -130,16 +129,22 @@ class OpcUaWatch:
             while _last(record, "StateCurrent") != shown and time.monotonic() < deadline:
                 await asyncio.sleep(0.1)
             await subscription.delete()
-            admin = {name: await (await browse(client, OBJECT_NAME, "Admin", name)).read_value() for name in ADMIN_READ}
-            alarm = [await (await browse(client, *ALARM_PATH, name)).read_value() for name in ("ID", "Message")]
+            values = {
+                path: _plain(await (await browse(client, OBJECT_NAME, *path.split("/"))).read_value())
+                for path in VARIABLES
+            }
             self._result = {
                 "state_current": [v for name, v in record.changes if name == "StateCurrent"],
                 "current_state": [v for name, v in record.changes if name == "CurrentState"],
                 "shown_at_stop": shown,
-                "admin": admin,
-                "alarm": alarm,
+                "values": values,  # every variable's, by its path ("Admin/ProdProcessedCount")
                 "tree": await tree(await browse(client, OBJECT_NAME)),
             }
+
+
+def _plain(value: Any) -> Any:
+    """A value as JSON carries it: a LocalizedText's text."""
+    return value.Text if isinstance(value, ua.LocalizedText) else value
 
 
 def _last(record: _Record, name: str) -> Any:

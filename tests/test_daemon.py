@@ -137,9 +137,16 @@ def test_a_line_client_over_opc_ua_sees_idle_execute_and_complete_pass_by_on_the
     assert seen["current_state"] == [state_name(State(n)) for n in numbers]  # "Complete", "Resetting", "Idle", ...
 
 
-def test_the_opc_ua_counts_are_the_cells_and_its_tree_has_packmls_browse_names(run) -> None:
+def test_the_opc_ua_tags_are_the_cells_and_its_tree_has_packmls_browse_names(run) -> None:
     seen, final = run["opcua"], run["final_status"]
     assert seen["tree"] == PACKML_TREE
-    assert seen["admin"]["ProdProcessedCount"] == final["counters"]["delivered"] > 0  # since the daemon's restart
-    assert seen["admin"]["ProdDefectiveCount"] == sum(int(p["wickets_left"]) for p in run["pallets"])  # it ended both
-    assert seen["alarm"][0] == final["alarm"]
+    values = seen["values"]
+    assert values["Admin/ProdProcessedCount"] == final["counters"]["delivered"] > 0  # since the daemon's restart
+    assert values["Admin/ProdDefectiveCount"] == sum(int(p["wickets_left"]) for p in run["pallets"])  # it ended both
+    assert values["Admin/Alarm/ID"] == final["alarm"]
+    assert (values["Admin/StopReason/ID"], values["Admin/StopReason/Message"]) == (
+        0,
+        "",
+    )  # the Reset cleared alarm 51's
+    assert values["Status/UnitModeCurrent"] == 1 and values["Status/EquipmentStarved"]  # Complete: nothing left to take
+    assert values["Status/MachSpeed"] > 0 and values["Status/CurMachSpeed"] > 0  # it delivered in the last minutes

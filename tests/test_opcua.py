@@ -7,8 +7,11 @@ from __future__ import annotations
 
 import asyncio
 import socket
+import time
+from collections import deque
 from pathlib import Path
-from typing import Any
+from types import SimpleNamespace
+from typing import Any, cast
 
 import pytest
 from asyncua import Client, ua
@@ -16,8 +19,10 @@ from asyncua.ua.uaerrors import BadUserAccessDenied
 
 from cell.alarms import CellError
 from cell.config import OpcUa, load_cell
-from cell.opcua import NAMESPACE_URI, VARIABLES, PackMLServer
-from drivers.plc_interface import State
+from cell.opcua import NAMESPACE_URI, VARIABLES, CellTags, PackMLServer
+from cell.results import DELIVERED, PickResult, skipped
+from cell.status import CellStatus
+from drivers.plc_interface import Mode, State
 from simulators.harness.run import TWIN_CONFIG
 from tests.opcua_checks import OFF_LOOPBACK, USER, StandIn, make_keys, probe_secured, serving
 from tests.opcua_watch import CURRENT_STATE_PATH, PACKML_TREE, STATE_PATH, browse, tree
@@ -116,6 +121,46 @@ def test_an_endpoint_off_loopback_needs_every_key_of_its_security_and_its_files(
     assert raised.value.key == "daemon.opcua.password_file"
     path = twin_config(tmp_path, "disabled.yaml", daemon__opcua={"endpoint": "opc.tcp://10.20.0.5:4840"})
     assert not load_cell(path).file.daemon.opcua.enabled  # off: nothing is served, nothing to secure
+
+
+# ---------------------------------------------------------------------------------------------- the cell's tags
+
+
+def delivered(cycle_s: float, ended_ago_s: float) -> PickResult:
+    now = time.monotonic()
+    return PickResult("s2-small", DELIVERED, 3, started_s=now - ended_ago_s - cycle_s, ended_s=now - ended_ago_s)
+
+
+def test_the_tags_are_read_off_the_cells_status_every_state_entered_once() -> None:
+    unit = SimpleNamespace(
+        history=[State.STOPPED, State.RESETTING, State.IDLE, State.STARTING, State.EXECUTE, State.HOLDING, State.HELD],
+        current=State.HELD,
+        mode=Mode.PRODUCTION,
+        alarm=42,
+        alarm_text="the camera sent no frame in 10 s",
+    )
+    zones = SimpleNamespace(conveyor_ready=lambda: False, pallet_present=lambda: True)
+    results = deque([delivered(10.0, 400.0), delivered(12.0, 200.0), delivered(14.0, 100.0), delivered(20.0, 10.0)])
+    results.append(PickResult("s2-small", skipped("pin not found"), 2, ended_s=time.monotonic()))
+    controller = SimpleNamespace(results=results, zones=zones, left_on_pallets=2)
+    status = SimpleNamespace(unit=unit, controller=controller, counts={"delivered": 4, "skipped": 1, "failed": 0})
+    read = CellTags(cast(CellStatus, status))
+    first = read()
+    assert first.states == tuple(unit.history)
+    assert first.stop_reason == first.alarm == (42, "the camera sent no frame in 10 s")
+    assert first.mach_speed == pytest.approx(60.0 / 13.0)  # the median own cycle of the delivered
+    assert first.cur_mach_speed == pytest.approx(3 * 60.0 / 300.0)  # three delivered in the last five minutes
+    assert (first.blocked, first.starved, first.processed, first.defective) == (True, False, 4, 2)
+    assert read().states == (State.HELD,)  # nothing entered since: the state as it is
+    unit.history += [State.UNHOLDING, State.EXECUTE, State.COMPLETING, State.COMPLETE]
+    unit.current, unit.alarm, unit.alarm_text = State.COMPLETE, 0, ""
+    complete = read()
+    assert complete.states == (State.UNHOLDING, State.EXECUTE, State.COMPLETING, State.COMPLETE)
+    assert complete.stop_reason == (42, "the camera sent no frame in 10 s") and complete.alarm == (0, "")
+    assert complete.starved  # Complete: nothing left on the pallet it can take
+    unit.history += [State.RESETTING, State.IDLE]
+    unit.current = State.IDLE
+    assert read().stop_reason == (0, "")  # a Reset clears it
 
 
 # ---------------------------------------------------------------------------------------------- open, on loopback

@@ -178,8 +178,11 @@ class PackMLServer:
 
     def close(self) -> None:
         loop, closing = self._loop, self._closing
-        if loop is not None and closing is not None:
-            loop.call_soon_threadsafe(closing.set)
+        if loop is not None and closing is not None and self._thread.is_alive():
+            try:
+                loop.call_soon_threadsafe(closing.set)
+            except RuntimeError:  # its loop ended meanwhile (the server failed): nothing left to close
+                pass
         self._thread.join(timeout=CLOSE_TIMEOUT_S)
 
     def _run(self) -> None:
@@ -187,6 +190,8 @@ class PackMLServer:
             asyncio.run(self._serve())
         except Exception as error:  # the server died: the cell goes on without it, and says so
             log.exception("opcua_failed", error=str(error))
+            if not self._started.is_set():  # it never served: the daemon must not start as if it did
+                self._failure = CellError(f"the OPC UA server could not start on {self.settings.endpoint}: {error}")
         finally:
             self._started.set()  # a start that failed before it could say so is not left waiting
 

@@ -11,7 +11,7 @@ import dataclasses
 import json
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -76,7 +76,7 @@ class StandIn:
 
 
 @contextmanager
-def serving(settings: OpcUa, source: Path, cell: StandIn) -> Iterator[PackMLServer]:
+def serving(settings: OpcUa, source: Path, cell: Callable[[], PackMLTags]) -> Iterator[PackMLServer]:
     server = PackMLServer(settings, source, cell)
     server.start()
     try:

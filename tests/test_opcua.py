@@ -19,7 +19,7 @@ from asyncua.ua.uaerrors import BadUserAccessDenied
 
 from cell.alarms import CellError
 from cell.config import OpcUa, load_cell
-from cell.opcua import NAMESPACE_URI, VARIABLES, CellTags, PackMLServer
+from cell.opcua import NAMESPACE_URI, VARIABLES, CellTags, PackMLServer, PackMLTags
 from cell.results import DELIVERED, PickResult, skipped
 from cell.status import CellStatus
 from drivers.plc_interface import Mode, State
@@ -250,6 +250,26 @@ def test_a_clients_write_is_refused(tmp_path) -> None:
     with serving(settings, tmp_path / "cell.yaml", cell):
         refused, after = asyncio.run(write())
     assert refused is BadUserAccessDenied and after == int(State.STOPPED)
+
+
+def test_a_reading_that_fails_leaves_the_server_serving_and_the_next_one_shown(tmp_path) -> None:
+    cell, settings, failures = StandIn(), open_settings(), [RuntimeError("the status half-built")] * 3
+
+    def flaky() -> PackMLTags:
+        if failures:
+            raise failures.pop()
+        return cell()
+
+    async def shown() -> int:
+        async with Client(settings.endpoint, timeout=30) as client:
+            state = await browse(client, *STATE_PATH)
+            async with asyncio.timeout(TIMEOUT_S):
+                while await state.read_value() != int(State.STOPPED):  # UNDEFINED (0) until a reading worked
+                    await asyncio.sleep(0.05)
+            return len(failures)
+
+    with serving(settings, tmp_path / "cell.yaml", flaky):
+        assert asyncio.run(shown()) == 0
 
 
 def test_an_endpoint_in_use_is_a_clear_error_at_start(tmp_path) -> None:

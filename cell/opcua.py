@@ -325,11 +325,11 @@ def _initial(kind: ua.VariantType) -> object:
 
 
 async def _show(server: Server, nodes: dict[str, Node], shown: dict[str, object], tags: PackMLTags) -> None:
-    """Write what changed: each state entered, one after the other (a subscriber sees every one), then the rest."""
-    changes: list[tuple[str, object]] = []
+    """Write what changed: the counts, speeds and alarm first (a client told of the state reads them as they
+    were then), then each state entered, one after the other (a subscriber sees every one)."""
+    changes = list(tags.values().items())
     for state in tags.states:
         changes += [("Status/StateCurrent", int(state)), ("BaseStateMachine/CurrentState", state_name(state))]
-    changes += list(tags.values().items())
     for path, value in changes:
         if shown.get(path) == value:
             continue

@@ -137,7 +137,7 @@ def check(work: Path) -> int:
             service.wait_state(("IDLE",), 120)
             plc.request("command", name="Start")
             service.wait_state(("COMPLETE", "HELD", "ABORTED", "SUSPENDED"), 600)
-            opcua_seen = opcua.stop()
+            opcua_seen = opcua.stop(service.status()["state"])
             status_text = subprocess.run(
                 [sys.executable, "-m", "cell.cli", "status", "--url", STATUS_URL],
                 cwd=ROOT,

@@ -15,7 +15,8 @@ from typing import Any
 from asyncua import Client, Node, ua
 
 from cell.config import load_cell
-from cell.opcua import NAMESPACE_URI, OBJECT_NAME, VARIABLES
+from cell.opcua import NAMESPACE_URI, OBJECT_NAME, VARIABLES, state_name
+from drivers.plc_interface import State
 from simulators.harness.run import TWIN_CONFIG
 
 OPCUA_ENDPOINT = load_cell(TWIN_CONFIG).file.daemon.opcua.endpoint  # where the twin's daemon serves the tags
@@ -90,6 +91,7 @@ class OpcUaWatch:
         self._stopping = threading.Event()
         self._failure: BaseException | None = None
         self._result: dict[str, Any] = {}
+        self._until = ""  # the CurrentState to wait for before the record ends
         self._thread = threading.Thread(target=self._run, name="opcua-watch", daemon=True)
 
     def start(self, timeout_s: float = 120.0) -> None:
@@ -99,8 +101,10 @@ class OpcUaWatch:
         if self._failure is not None:
             raise RuntimeError(f"the OPC UA watch of {self.url} failed: {self._failure!r}")
 
-    def stop(self, timeout_s: float = 60.0) -> dict[str, Any]:
-        """Once the state the server shows now has come in by the subscription: the record."""
+    def stop(self, state: str, timeout_s: float = 60.0) -> dict[str, Any]:
+        """Once `state` (its name in /status: "COMPLETE"), where the cell is now, has come in by the
+        subscription (the server shows it within an update): the record."""
+        self._until = state_name(State[state])
         self._stopping.set()
         self._thread.join(timeout_s)
         if self._failure is not None:
@@ -124,10 +128,10 @@ class OpcUaWatch:
             self._subscribed.set()
             while not self._stopping.is_set():
                 await asyncio.sleep(0.1)
-            shown = await state.read_value()
             deadline = time.monotonic() + 30.0
-            while _last(record, "StateCurrent") != shown and time.monotonic() < deadline:
+            while _last(record, "CurrentState") != self._until and time.monotonic() < deadline:
                 await asyncio.sleep(0.1)
+            shown = await state.read_value()
             await subscription.delete()
             values = {
                 path: _plain(await (await browse(client, OBJECT_NAME, *path.split("/"))).read_value())

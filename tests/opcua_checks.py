@@ -1,7 +1,8 @@
-"""A secured PackML server on an address that is not loopback, run by tests/test_opcua.py inside a private
-network namespace: a veth pair of its own gives the address, cell.yaml must secure the endpoint there,
-and the clients' tries (no security, anonymous, a wrong password, the user) are printed as one JSON
-object. Also the helpers test_opcua.py serves and probes the server with on loopback.
+"""The OPC UA checks tests/test_opcua.py runs inside a private network namespace, each printing one JSON
+object: a secured PackML server on an address that is not loopback (a veth pair of its own gives it;
+cell.yaml must secure the endpoint there), with the clients' tries (no security, anonymous, a wrong
+password, the user); and the daemon refusing to start while its endpoint is taken. Also the helpers
+test_opcua.py serves and probes the server with on loopback.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import json
+import socket
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -19,9 +21,10 @@ from typing import Any
 from asyncua import Client
 from asyncua.ua.uaerrors import BadIdentityTokenRejected, BadUserAccessDenied
 
-from cell.config import OpcUa, load_cell
+from cell.config import OpcUa, load_cell, opc_tcp_address
 from cell.opcua import PackMLServer, PackMLTags
 from drivers.plc_interface import Mode, State
+from simulators.harness.run import TWIN_CONFIG
 from simulators.netns import private
 from tests.opcua_watch import STATE_PATH, browse
 from tests.sims import twin_config
@@ -151,9 +154,8 @@ def keys_in(folder: Path) -> dict[str, Path]:
     return {name: folder / file for name, file in KEY_FILES.items()}
 
 
-def main(folder: Path) -> int:
+def off_loopback(folder: Path) -> dict[str, Any]:
     """`folder`: where test_opcua.py made the keys (make_keys); the cell.yaml files are written there too."""
-    assert private(), "run me inside unshare -n"
     for command in (
         "ip link add opcua0 type veth peer name opcua1",
         f"ip addr add {OFF_LOOPBACK}/24 dev opcua0",
@@ -181,9 +183,42 @@ def main(folder: Path) -> int:
     settings = config.file.daemon.opcua
     with serving(settings, config.path, StandIn()):
         probed = asyncio.run(probe_secured(settings.endpoint, keys))
-    print(json.dumps({"endpoint": settings.endpoint, "unsecured_refused": refused, **probed}))
+    return {"endpoint": settings.endpoint, "unsecured_refused": refused, **probed}
+
+
+def daemon_on_a_taken_endpoint(folder: Path) -> dict[str, Any]:
+    """`wicket-cell run` with the twin's cell.yaml while another process listens on its OPC UA endpoint
+    (nothing else of the twin runs: the daemon must refuse before it connects anything)."""
+    settings = load_cell(TWIN_CONFIG).file.daemon.opcua
+    with socket.socket() as taken:
+        taken.bind((settings.host, opc_tcp_address(settings.endpoint)[1]))
+        taken.listen()
+        daemon = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "cell.cli",
+                "run",
+                "--config",
+                str(TWIN_CONFIG),
+                "--state-dir",
+                str(folder / "state"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+    return {"endpoint": settings.endpoint, "returncode": daemon.returncode, "stderr": daemon.stderr[-4000:]}
+
+
+CHECKS = {"off_loopback": off_loopback, "daemon_on_a_taken_endpoint": daemon_on_a_taken_endpoint}
+
+
+def main(check: str, folder: Path) -> int:
+    assert private(), "run me inside unshare -n"
+    print(json.dumps({"check": check, **CHECKS[check](folder)}))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main(Path(sys.argv[1])))
+    sys.exit(main(sys.argv[1], Path(sys.argv[2])))

@@ -282,6 +282,14 @@ def test_an_endpoint_in_use_is_a_clear_error_at_start(tmp_path) -> None:
             PackMLServer(settings, tmp_path / "cell.yaml", StandIn()).start()
 
 
+def test_the_daemon_refuses_to_start_while_its_endpoint_is_taken(tmp_path) -> None:
+    """Before it connects a device or serves its status: a clear line, and exit 2 (systemd tries again)."""
+    seen = run_privately("tests.opcua_checks", "check", "daemon_on_a_taken_endpoint", str(tmp_path), timeout_s=300)
+    assert seen["returncode"] == 2, seen["stderr"]
+    assert f"wicket-cell run: cannot serve OPC UA on {seen['endpoint']}: " in seen["stderr"]
+    assert "address already in use" in seen["stderr"]
+
+
 # ---------------------------------------------------------------------------------------------- secured
 
 
@@ -294,7 +302,7 @@ def test_a_secured_server_offers_only_basic256sha256_and_lets_in_only_its_user(t
 
 def test_off_loopback_in_a_private_namespace_the_same_security_is_served(keys) -> None:
     """On an address of a network interface (not loopback), as cell.yaml must then have it."""
-    probed = run_privately("tests.opcua_checks", "endpoint", str(keys["password"].parent), timeout_s=300)
+    probed = run_privately("tests.opcua_checks", "check", "off_loopback", str(keys["password"].parent), timeout_s=300)
     assert probed["endpoint"] == f"opc.tcp://{OFF_LOOPBACK}:4840"
     assert "is not on loopback, so it must be secured" in probed["unsecured_refused"]
     assert_secured(probed)

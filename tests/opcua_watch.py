@@ -13,6 +13,7 @@ import time
 from typing import Any
 
 from asyncua import Client, Node, ua
+from asyncua.common.subscription import Subscription
 
 from cell.config import load_cell
 from cell.opcua import NAMESPACE_URI, OBJECT_NAME, VARIABLES, state_name
@@ -23,6 +24,7 @@ OPCUA_ENDPOINT = load_cell(TWIN_CONFIG).file.daemon.opcua.endpoint  # where the 
 STATE_PATH = (OBJECT_NAME, "Status", "StateCurrent")
 CURRENT_STATE_PATH = (OBJECT_NAME, "BaseStateMachine", "CurrentState")
 PUBLISHING_MS = 50.0
+CAUGHT_UP_S = 30.0  # for the state /status names to come in: the server shows it within an update
 PACKML_TREE: dict[
     str, Any
 ] = {  # the browse names under Objects/WicketCell and the variables' types, as cell/opcua.py makes them
@@ -70,15 +72,28 @@ async def tree(node: Node) -> dict[str, Any]:
     return found
 
 
-class _Record:
-    """The subscription's handler: each data change, in the order the server sent them."""
+class Changes:
+    """A subscription's handler: each data change of StateCurrent and CurrentState, in the order the server
+    sent them."""
 
     def __init__(self, nodes: dict[ua.NodeId, str]) -> None:
         self.nodes = nodes
-        self.changes: list[tuple[str, Any]] = []
+        self.seen: list[tuple[str, Any]] = []
 
     def datachange_notification(self, node: Node, value: Any, data: Any) -> None:
-        self.changes.append((self.nodes[node.nodeid], _plain(value)))
+        self.seen.append((self.nodes[node.nodeid], _plain(value)))
+
+    def of(self, name: str) -> list[Any]:
+        return [value for variable, value in self.seen if variable == name]
+
+
+async def subscribe_to_the_state(client: Client) -> tuple[Subscription, Changes]:
+    """StateCurrent and CurrentState, found by browse names, subscribed with a queue (no change is lost)."""
+    state, current = await browse(client, *STATE_PATH), await browse(client, *CURRENT_STATE_PATH)
+    changes = Changes({state.nodeid: "StateCurrent", current.nodeid: "CurrentState"})
+    subscription = await client.create_subscription(PUBLISHING_MS, changes)
+    await subscription.subscribe_data_change([state, current], queuesize=100)
+    return subscription, changes
 
 
 class OpcUaWatch:
@@ -121,25 +136,22 @@ class OpcUaWatch:
 
     async def _watch(self) -> None:
         async with Client(self.url, timeout=30) as client:
-            state, current = await browse(client, *STATE_PATH), await browse(client, *CURRENT_STATE_PATH)
-            record = _Record({state.nodeid: "StateCurrent", current.nodeid: "CurrentState"})
-            subscription = await client.create_subscription(PUBLISHING_MS, record)
-            await subscription.subscribe_data_change([state, current], queuesize=100)
+            subscription, changes = await subscribe_to_the_state(client)
             self._subscribed.set()
             while not self._stopping.is_set():
                 await asyncio.sleep(0.1)
-            deadline = time.monotonic() + 30.0
-            while _last(record, "CurrentState") != self._until and time.monotonic() < deadline:
+            deadline = time.monotonic() + CAUGHT_UP_S
+            while changes.of("CurrentState")[-1:] != [self._until] and time.monotonic() < deadline:
                 await asyncio.sleep(0.1)
-            shown = await state.read_value()
+            shown = await (await browse(client, *STATE_PATH)).read_value()
             await subscription.delete()
             values = {
                 path: _plain(await (await browse(client, OBJECT_NAME, *path.split("/"))).read_value())
                 for path in VARIABLES
             }
             self._result = {
-                "state_current": [v for name, v in record.changes if name == "StateCurrent"],
-                "current_state": [v for name, v in record.changes if name == "CurrentState"],
+                "state_current": changes.of("StateCurrent"),
+                "current_state": changes.of("CurrentState"),
                 "shown_at_stop": shown,
                 "values": values,  # every variable's, by its path ("Admin/ProdProcessedCount")
                 "tree": await tree(await browse(client, OBJECT_NAME)),
@@ -149,7 +161,3 @@ class OpcUaWatch:
 def _plain(value: Any) -> Any:
     """A value as JSON carries it: a LocalizedText's text."""
     return value.Text if isinstance(value, ua.LocalizedText) else value
-
-
-def _last(record: _Record, name: str) -> Any:
-    return next((v for n, v in reversed(record.changes) if n == name), None)

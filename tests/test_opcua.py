@@ -25,7 +25,7 @@ from cell.status import CellStatus
 from drivers.plc_interface import Mode, State
 from simulators.harness.run import TWIN_CONFIG
 from tests.opcua_checks import OFF_LOOPBACK, USER, StandIn, make_keys, probe_secured, serving
-from tests.opcua_watch import CURRENT_STATE_PATH, PACKML_TREE, STATE_PATH, browse, tree
+from tests.opcua_watch import PACKML_TREE, STATE_PATH, Changes, browse, subscribe_to_the_state, tree
 from tests.sims import run_privately, twin_config
 from vision.errors import ConfigError
 
@@ -209,27 +209,18 @@ def test_a_subscriber_sees_every_state_the_cell_enters_in_order(tmp_path) -> Non
     cell, settings = StandIn(), open_settings()
     passing = [State.RESETTING, State.IDLE, State.STARTING, State.EXECUTE, State.COMPLETING, State.COMPLETE]
 
-    async def watch() -> list[tuple[str, Any]]:
-        changes: list[tuple[str, Any]] = []
-
-        class Handler:
-            def datachange_notification(self, node: Any, value: Any, data: Any) -> None:
-                changes.append((node.nodeid.Identifier, value.Text if isinstance(value, ua.LocalizedText) else value))
-
+    async def watch() -> Changes:
         async with Client(settings.endpoint, timeout=30) as client:
-            state, current = await browse(client, *STATE_PATH), await browse(client, *CURRENT_STATE_PATH)
-            subscription = await client.create_subscription(50, Handler())
-            await subscription.subscribe_data_change([state, current], queuesize=100)
-            await _until(lambda: len(changes) >= 2)  # the values as they are now
+            subscription, changes = await subscribe_to_the_state(client)
+            await _until(lambda: len(changes.seen) >= 2)  # the values as they are now
             cell.enter(*passing)  # all within one update: each must still pass by
-            await _until(lambda: len(changes) >= 2 + 2 * len(passing))
+            await _until(lambda: len(changes.seen) >= 2 + 2 * len(passing))
             await subscription.delete()
         return changes
 
     with serving(settings, tmp_path / "cell.yaml", cell):
         changes = asyncio.run(watch())
-    numbers = [v for node, v in changes if node.endswith("StateCurrent")]
-    names = [v for node, v in changes if node.endswith("CurrentState")]
+    numbers, names = changes.of("StateCurrent"), changes.of("CurrentState")
     assert numbers == [int(State.STOPPED)] + [int(s) for s in passing]
     assert names == ["Stopped", "Resetting", "Idle", "Starting", "Execute", "Completing", "Complete"]
 

@@ -2,11 +2,12 @@
 
 It opens the journal and the folder of failed captures in the state folder, connects the devices,
 resumes what the journal has open, and then works as the PLC commands. Health, status, metrics and
-the operator's page are served over HTTP (cell.yaml `daemon.http`, loopback by default). Under
-systemd (Type=notify) it says READY=1 once it serves, WATCHDOG=1 while its state machine takes the
-events posted to it (a deadlocked machine is restarted), STOPPING=1 on the way out. SIGTERM (or
-Ctrl-C) stops the cell safely: a PackML Stop (the motion in progress brakes; a wicket in the gripper
-stays there and holds the next start), then it exits. Retention
+the operator's page are served over HTTP (cell.yaml `daemon.http`, loopback by default), and the
+PackML tags over OPC UA where cell.yaml enables it (`daemon.opcua`, cell/opcua.py). Under systemd
+(Type=notify) it says READY=1 once it serves, WATCHDOG=1 while its state machine takes the events
+posted to it (a deadlocked machine is restarted), STOPPING=1 on the way out. SIGTERM (or Ctrl-C)
+stops the cell safely: a PackML Stop (the motion in progress brakes; a wicket in the gripper stays
+there and holds the next start), then it exits. Retention
 prunes the journal and the images in the background. Logs are JSON lines on stderr, what a
 library prints there included.
 """
@@ -32,6 +33,7 @@ from cell.devices import devices_of
 from cell.images import ImageFolder
 from cell.journal import Journal
 from cell.logs import configure_logging, wrap_foreign_output
+from cell.opcua import CellTags, PackMLServer
 from cell.operator_page import RecentCaptures
 from cell.packml import UnitController
 from cell.status import CellStatus, StatusServer
@@ -85,6 +87,10 @@ class Daemon:
         )
         self.status = CellStatus(self.controller, self.journal, self.images, retention.min_free_mb, self.captures)
         self.server = StatusServer(self.status, host, port)  # bound now: an address in use fails before anything moves
+        opcua = config.file.daemon.opcua
+        self.opcua = PackMLServer(opcua, config.path, CellTags(self.status)) if opcua.enabled else None
+        if self.opcua is not None:
+            self.opcua.start()  # bound now too
         self.stopping = threading.Event()
 
     def run(self) -> int:
@@ -103,6 +109,8 @@ class Daemon:
             self._stop_safely()
         finally:  # the journal and the status server are closed even when a device failed to let go
             pruner.join(timeout=5)
+            if self.opcua is not None:
+                self.opcua.close()
             self.server.close()
             self.journal.event("daemon", detail="stopped")
             self.journal.close()

@@ -1,5 +1,6 @@
 """`wicket-cell run` on the digital twin: systemd's notifications, HTTP health, status and metrics,
-SIGTERM with a wicket in the gripper, and the restart that holds, hangs it and finishes the pallet."""
+SIGTERM with a wicket in the gripper, and the restart that holds, hangs it and finishes the pallet; the
+next pallet as a line's OPC UA client sees it."""
 
 from __future__ import annotations
 
@@ -11,8 +12,11 @@ from pathlib import Path
 
 import pytest
 
+from cell.opcua import state_name
+from drivers.plc_interface import State
 from tests.daemon_checks import RECIPE
 from tests.fleet_queries import metric_names, queries
+from tests.opcua_watch import PACKML_TREE
 from tests.page_watch import NOT_ANSWERING
 from tests.sims import ON_THE_TWIN, run_privately
 
@@ -169,3 +173,30 @@ def test_the_operators_page_maps_every_wicket_of_the_pallet(page, run) -> None:
     on_the_second = delivered + page["twin_wickets_left"]  # taken off it, and still on it
     assert page["map_wickets"][str(run["truth"]["pallets"])] == on_the_second
     assert page["last"]["wickets"] == on_the_second and page["last"]["cycle_points"] >= 1
+
+
+def test_a_line_client_over_opc_ua_sees_idle_execute_and_complete_pass_by_on_the_next_pallet(run) -> None:
+    seen = run["opcua"]
+    assert "error" not in seen, seen.get("error")
+    numbers = seen["state_current"]
+    complete, resetting, idle, starting, execute, completing = (
+        int(s) for s in (State.COMPLETE, State.RESETTING, State.IDLE, State.STARTING, State.EXECUTE, State.COMPLETING)
+    )
+    assert numbers[:5] == [complete, resetting, idle, starting, execute]  # subscribed at the first pallet's end
+    assert numbers[-2:] == [completing, complete] and seen["shown_at_stop"] == complete
+    assert seen["current_state"] == [state_name(State(n)) for n in numbers]  # "Complete", "Resetting", "Idle", ...
+
+
+def test_the_opc_ua_tags_are_the_cells_and_its_tree_has_packmls_browse_names(run) -> None:
+    seen, final = run["opcua"], run["final_status"]
+    assert seen["tree"] == PACKML_TREE
+    values = seen["values"]
+    assert values["Admin/ProdProcessedCount"] == final["counters"]["delivered"] > 0  # since the daemon's restart
+    assert values["Admin/ProdDefectiveCount"] == sum(int(p["wickets_left"]) for p in run["pallets"])  # it ended both
+    assert values["Admin/Alarm/ID"] == final["alarm"]
+    assert (values["Admin/StopReason/ID"], values["Admin/StopReason/Message"]) == (
+        0,
+        "",
+    )  # the Reset cleared alarm 51's
+    assert values["Status/UnitModeCurrent"] == 1 and values["Status/EquipmentStarved"]  # Complete: nothing left to take
+    assert values["Status/MachSpeed"] > 0 and values["Status/CurMachSpeed"] > 0  # it delivered in the last minutes

@@ -42,6 +42,7 @@ from drivers.ur_interface import SafetyMode
 log = structlog.get_logger("cell.status")
 CYCLE_BUCKETS_S = (4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 30.0, 60.0)
 CAPTURE_BUCKETS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 15.0)
+RECENT_STATES = 12  # the states the page lists, newest last: a Reset, a Start and a pallet's end fit
 CYCLES_KEPT = 200  # the delivered cycles the page plots: a shift's last hour or so, in bounded memory
 JPEG, PNG = "image/jpeg", "image/png"
 
@@ -179,6 +180,8 @@ class CellStatus:
             "journal_on_reserve": self.journal.on_reserve if self.journal else False,
             "journal_unwritten": self.journal.unwritten if self.journal else 0,
             "uptime_s": round(time.time() - self.started, 1),
+            "states_entered": len(history := self.unit.history),  # since the daemon started
+            "recent_states": [state.name for state in history[-RECENT_STATES:]],  # a state shorter than a poll too
         }
 
     def metrics(self) -> bytes:

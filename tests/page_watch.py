@@ -42,6 +42,8 @@ SHOWN_JS = """() => ({
   wickets: Number(document.getElementById("map").dataset.wickets),
   captures: document.querySelectorAll("#captures img").length,
   cycle_points: Number(document.getElementById("cycles").dataset.points || 0),
+  states_entered: Number(document.getElementById("history").dataset.entered),
+  recent_states: JSON.parse(document.getElementById("history").dataset.recent),
 })"""
 
 
@@ -71,8 +73,8 @@ def watch_errors(page: Page, errors: list[str]) -> None:
 
 
 class PageWatch(threading.Thread):
-    """Loads `url` and looks at the page every POLL_S until `stop`: the states it showed (in order, each
-    change once; NOT_ANSWERING among them while it said the daemon did not answer), the alarm texts,
+    """Loads `url` and looks at the page every POLL_S until `stop`: every state the page listed as
+    entered, in order (NOT_ANSWERING among them while it said the daemon did not answer), the alarm texts,
     the map's wicket count per pallet, the script's errors; a screenshot when it first shows an alarm
     and one at the end, in `screenshots` (a folder)."""
 
@@ -81,6 +83,7 @@ class PageWatch(threading.Thread):
         self.url = url
         self.screenshots = screenshots
         self._stopping = threading.Event()
+        self._entered = 0  # how many states the daemon had entered at the last look
         self.record: dict[str, Any] = {
             "states": [],
             "alarm_texts": [],
@@ -142,9 +145,12 @@ class PageWatch(threading.Thread):
         record = self.record
         record["looks"] += 1
         record["last"] = now
-        showing = NOT_ANSWERING if NOT_ANSWERING in now["connection"] else now["state"]
-        if showing and (not record["states"] or record["states"][-1] != showing):
-            record["states"].append(showing)
+        if NOT_ANSWERING in now["connection"]:
+            self._entered = 0  # the daemon that answers next counts its states from its own start
+            if record["states"][-1:] != [NOT_ANSWERING]:
+                record["states"].append(NOT_ANSWERING)
+        else:
+            record["states"].extend(self._entered_since_last_look(now["states_entered"], now["recent_states"]))
         if now["alarm_text"] and now["alarm_text"] not in record["alarm_texts"]:
             record["alarm_texts"].append(now["alarm_text"])
             record["alarm_actions"].append(now["alarm_action"])
@@ -153,6 +159,13 @@ class PageWatch(threading.Thread):
         if now["pallet"] is not None:
             seen = record["map_wickets"]
             seen[now["pallet"]] = max(seen.get(now["pallet"], 0), now["wickets"])
+
+    def _entered_since_last_look(self, entered: int, recent: list[str]) -> list[str]:
+        """The states the page's list of the latest ones gained since the last look (all of them, should the
+        count have begun again unseen)."""
+        new = entered if entered < self._entered else entered - self._entered
+        self._entered = entered
+        return recent[len(recent) - min(new, len(recent)) :]
 
     def _screenshot(self, page: Page, name: str) -> None:
         path = self.screenshots / f"operator-page-{name}.png"

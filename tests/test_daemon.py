@@ -151,9 +151,11 @@ def in_order(wanted: list[str], seen: list[str]) -> bool:
 
 
 def test_the_operators_page_shows_the_states_through_the_pallets_and_carries_on_through_the_restart(page) -> None:
-    # The page looks once a second, so it shows the states that last: working, the conveyor stopped, the
-    # daemon down (SIGTERM), working again once restarted, the pallet done, the next one reset and done.
-    wanted = ["EXECUTE", "SUSPENDED", NOT_ANSWERING, "EXECUTE", "COMPLETE", "RESETTING", "EXECUTE", "COMPLETE"]
+    # The page lists every state entered, however short: working, the conveyor stopped, the daemon down
+    # (SIGTERM), held with the wicket at the restart and working again, the pallet done, the next one.
+    wanted = ["RESETTING", "IDLE", "STARTING", "EXECUTE", "SUSPENDING", "SUSPENDED", NOT_ANSWERING, "HELD"]
+    wanted += ["UNHOLDING", "EXECUTE", "COMPLETING", "COMPLETE", "RESETTING", "IDLE", "STARTING", "EXECUTE"]
+    wanted += ["COMPLETING", "COMPLETE"]
     assert in_order(wanted, page["states"]), page["states"]
     assert page["last"]["connection"] == "live"
 

@@ -37,6 +37,7 @@ LEFT_REASON = "a pin was not found in the overview: hidden"
 
 class Unit:
     current, mode, alarm, alarm_text, running = State.SUSPENDED, Mode.PRODUCTION, 61, ALARM_TEXT, True
+    history = [State.RESETTING, State.IDLE, State.STARTING, State.EXECUTE, State.SUSPENDING, State.SUSPENDED]
 
 
 class Plc:
@@ -125,6 +126,7 @@ def test_the_status_carries_the_alarm_its_text_and_what_to_do(served) -> None:
     assert (status["state"], status["alarm"], status["alarm_name"]) == ("SUSPENDED", 61, "ConveyorNotReady")
     assert status["alarm_text"] == ALARM_TEXT and "conveyor" in status["alarm_action"]
     assert status["robot_safety_mode"] is None and status["robot_safety"] is None
+    assert status["states_entered"] == 6 and status["recent_states"][-2:] == ["SUSPENDING", "SUSPENDED"]
 
 
 def test_the_pallet_map_has_each_wicket_once_with_its_outcome_and_the_left_ones_marked(served) -> None:
@@ -197,6 +199,7 @@ def test_the_page_shows_the_cell_in_chromium_and_carries_on_through_a_daemon_not
             shown = page_watch.wait_for(page, lambda s: s["state"] == "SUSPENDED" and s["wickets"] == 3)
             assert shown["alarm_text"] == ALARM_TEXT and "conveyor" in shown["alarm_action"]
             assert (shown["pallet"], shown["captures"], shown["cycle_points"]) == ("4", 2, 1)
+            assert shown["states_entered"] == 6 and shown["recent_states"] == [s.name for s in Unit.history]
             assert page.locator("#map .wicket[data-outcome=skipped]").count() == 1
             assert page.locator("#left img").count() == 1
             server.close()  # the daemon stops: the page says so and goes on asking

@@ -5,7 +5,7 @@ network namespace; the PLC's operator sends Reset and Start; the controller work
 Then the line asks for a wicket type the pallets do not hold and brings the next one: the cell
 rejects it.
 The summary says what the twin judged, not what the cell believed; the report folder holds the
-annotated captures and the plots.
+annotated captures, the plots and the log (on a terminal, a progress line stands for it).
 """
 
 from __future__ import annotations
@@ -13,7 +13,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from simulators import netns
+from simulators import netns, progress
+
+LOG_FILE = "demo.log"  # in the report folder: the log the terminal's progress line stands for
 
 
 def main(argv: list[str], prog: str) -> int:
@@ -37,20 +39,22 @@ def main(argv: list[str], prog: str) -> int:
 
     print(f"digital twin: pallet {args.pallet}, seed {args.seed}, motion {args.speedup:g}x real time", flush=True)
     left = ImageFolder(args.report / "left")  # each left wicket's last capture, as the cell saves it
-    run = run_pallet(
-        args.seed,
-        args.pallet,
-        args.speedup,
-        args.timeout_s,
-        keep=CaptureFolder(args.report / "captures"),
-        images=left,
-        next_asking_for=_another_type(args.pallet),
-    )
+    log = args.report / LOG_FILE
+    with progress.shown("demo", 1, "pallets", log, default_log=log):
+        run = run_pallet(
+            args.seed,
+            args.pallet,
+            args.speedup,
+            args.timeout_s,
+            keep=CaptureFolder(args.report / "captures"),
+            images=left,
+            next_asking_for=_another_type(args.pallet),
+        )
     print("\n" + summary(run))
     write_report(run, args.report)
     print(
         f"report: {args.report.resolve()}/ (summary.txt, results.json, captures/, left/, grip-errors.png, "
-        "cycle-times.png, pallet-map.png)"
+        f"cycle-times.png, pallet-map.png, {LOG_FILE})"
     )
     return 0 if run.end_state == "COMPLETE" else 1
 

@@ -152,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     sub, rest = found
     from cell.alarms import EXPECTED_ERRORS
-    from cell.logs import configure_logging
+    from cell.logs import configure_logging, priority_prefix
     from vision.errors import ConfigError
 
     configure_logging()
@@ -160,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(module.main(rest, prog="wicket-cell " + " ".join(sub.words)))
     except EXPECTED_ERRORS as exc:
-        print(f"wicket-cell {' '.join(sub.words)}: {exc}", file=sys.stderr)
+        print(f"{priority_prefix('error')}wicket-cell {' '.join(sub.words)}: {exc}", file=sys.stderr)
         # a file a person must mend: systemd's RestartPreventExitStatus keeps it from restarting in vain
         return EX_CONFIG if isinstance(exc, ConfigError) else 2
     except KeyboardInterrupt:

@@ -19,9 +19,11 @@ import argparse
 import json
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
+from simulators import progress
 from simulators.bench.scenes import top_layer_wickets, with_pin_tilt
 from simulators.bench.tables import markdown, mm
 from simulators.cell.commissioning import drawn
@@ -39,6 +41,7 @@ THETAS_DEG = (0.0, 10.0, 28.0, 45.0, 67.0, 80.0)
 STEEP_THETAS_DEG = (50.0, 60.0, 70.0, 80.0)
 MOTIONS = ("z", "x", "xy", "xyz", "shadow")
 MOTION_TILT_DEG = 28.0
+LOG_FILE = "bench-accuracy.log"  # on a terminal, where the log goes (a progress line stands for it)
 SEED_BASE = 900_000  # kept out of the tests' seeds (tests/test_bench_seeds.py)
 # Thesis Tables 5.8 (first distance, max 4.5 sigma), 5.10 (top centre, with error correction) and
 # 5.13 (gripping point, with error correction), mm.
@@ -87,8 +90,9 @@ def first_distance(samples: int, nuisances: Nuisances, seed0: int, ideal: bool =
     rng = np.random.default_rng(seed0)
     results: dict[str, dict] = {}
     for v_index, variation in enumerate(MOTIONS):
+        progress.doing(f"first distance, camera moved {variation}")
         errors, lost = [], 0
-        for k in range(samples):
+        for k in progress.each(range(samples)):
             pallet = generate_pallet(list(book.recipes), seed=seed0 + 17 * k + 1000 * v_index, layers=2)
             wicket = top_layer_wickets(pallet)[int(rng.integers(len(top_layer_wickets(pallet))))]
             dx = rng.uniform(-60, 60) if "x" in variation else 0.0
@@ -121,7 +125,8 @@ def _close_up_errors(
     rng = np.random.default_rng(seed0)
     top, grip, tilt, thesis_top, thesis_grip, thesis_tilt = [], [], [], [], [], []
     lost = wrong = 0
-    for k in range(samples):
+    progress.doing(f"close-ups at {theta:g} deg, camera moved {variation}")
+    for k in progress.each(range(samples)):
         pallet = generate_pallet([recipe], seed=seed0 + 31 * k + int(theta), layers=1)
         wicket = top_layer_wickets(pallet)[int(rng.integers(len(pallet.wickets)))]
         side = 1 if rng.random() < 0.5 else -1
@@ -347,6 +352,12 @@ def run(
     }
 
 
+def scenes(samples: int, settings: str = "both", variants: list[str] | None = None) -> int:
+    """How many scenes `run` renders and measures."""
+    per_setting = len(variants) * len(STEEP_THETAS_DEG) if variants else 2 * len(MOTIONS) + len(THETAS_DEG)
+    return (2 if settings == "both" else 1) * per_setting * samples
+
+
 def _appearances(text: str) -> list[str]:
     names = list(APPEARANCES) if text == "all" else text.split(",")
     unknown = [n for n in names if n not in APPEARANCES]
@@ -369,7 +380,10 @@ def main(argv: list[str], prog: str) -> int:
         help=f"steep pins only, in these renderer appearances: 'all' or names from {', '.join(APPEARANCES)}",
     )
     parser.add_argument("--json", action="store_true")
+    progress.add_log_option(parser, LOG_FILE)
     args = parser.parse_args(argv)
-    report = run(args.samples, args.seed, args.settings, args.ideal, args.variants)
+    total = scenes(args.samples, args.settings, args.variants)
+    with progress.shown("bench accuracy", total, "scenes", args.log, Path(LOG_FILE)):
+        report = run(args.samples, args.seed, args.settings, args.ideal, args.variants)
     print(json.dumps(report, indent=1) if args.json else tables(report))
     return 0

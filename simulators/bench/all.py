@@ -77,7 +77,7 @@ def _accuracy(quick: bool) -> str:
 
 def _cell(quick: bool) -> str:
     seed_list = cell.seeds("1000-1001" if quick else CELL_SEEDS)
-    worlds = {ideal: cell.run_bench(seed_list, "1", 10.0, 1800.0, ideal, progress=False) for ideal in (False, True)}
+    worlds = {ideal: cell.run_bench(seed_list, "1", 10.0, 1800.0, ideal, each_seed=False) for ideal in (False, True)}
     real, exact = worlds[False]["totals"], worlds[True]["totals"]
     keys = [
         (

@@ -32,6 +32,7 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from functools import cache
+from pathlib import Path
 from typing import cast
 
 import numpy as np
@@ -41,6 +42,7 @@ from cell.overview import beyond_the_image
 from cell.pick import PickCycle, assigned
 from cell.results import SAME_WICKET_MM
 from drivers.camera import Camera
+from simulators import progress
 from simulators.bench.scenes import top_layer_wickets
 from simulators.bench.tables import markdown
 from simulators.inprocess.robot import ModelRobot
@@ -56,6 +58,7 @@ from vision.pins import measure_pins_and_hiding
 from vision.wickets import find_wickets
 
 SEED_BASE = 700_000  # no test uses seeds this high
+LOG_FILE = "bench-assignment.log"  # on a terminal, where the log goes (a progress line stands for it)
 KINDS = ("random", "neighbour", "gap", "beyond")
 TWIN_CONFIG = SHIPPED_CONFIG / "cell-twin.yaml"  # the cell whose overview and close-ups the beyond kind takes
 # A reported pin is its own wicket's pin when no other pin is nearer and it lies within the first
@@ -419,7 +422,7 @@ def run(pallets: int, adversarial: int, seed0: int, workers: int, beyond: int) -
     kinds = ["neighbour", "gap"] * (adversarial // 2) + ["neighbour"] * (adversarial % 2)
     kinds += ["random"] * (pallets - len(kinds)) + ["beyond"] * beyond
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        outcomes = list(pool.map(_check, range(len(kinds)), kinds, [seed0] * len(kinds), chunksize=8))
+        outcomes = list(progress.each(pool.map(_check, range(len(kinds)), kinds, [seed0] * len(kinds), chunksize=8)))
     report: dict = {}
     for kind in KINDS:
         rows = [o for o in outcomes if o.kind == kind]
@@ -455,12 +458,14 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--seed", type=int, default=SEED_BASE)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--json", action="store_true")
+    progress.add_log_option(parser, LOG_FILE)
     args = parser.parse_args(argv)
     if not 0 <= args.adversarial <= args.pallets:
         parser.error("--adversarial must lie between 0 and --pallets")
     if args.beyond < 0:
         parser.error("--beyond must not be negative")
-    report = run(args.pallets, args.adversarial, args.seed, args.workers, args.beyond)
+    with progress.shown("bench assignment", args.pallets + args.beyond, "pallets", args.log, Path(LOG_FILE)):
+        report = run(args.pallets, args.adversarial, args.seed, args.workers, args.beyond)
     if args.json:
         print(json.dumps(report, indent=1))
         return 0

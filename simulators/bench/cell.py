@@ -25,12 +25,13 @@ from cell.pick import FUTILE_PUSH, PUSH_INTO_WALL, PUSH_OUT_OF_REACH, TOUCHES_WA
 from cell.release import WOULD_NOT_HANG
 from cell.results import DELIVERED, OutcomeKind
 from cell.straighten import TOO_STEEP
-from simulators import netns
+from simulators import netns, progress
 from simulators.bench.tables import markdown
 
 if TYPE_CHECKING:
     from simulators.harness.run import PalletRun
 
+LOG_FILE = "bench-cell.log"  # on a terminal, where the log goes (a progress line stands for it)
 DEFAULT_SEEDS = "1000-1019"  # kept out of the tests' seeds (tests/test_bench_seeds.py)
 # What a left wicket's reason names, in the cell's own words for it: where the work on the remedies
 # stands. A reason may name several (one per pin).
@@ -79,21 +80,23 @@ def main(argv: list[str], prog: str) -> int:
         "straightening is measured against (docs/straightening.md)",
     )
     parser.add_argument("--json", action="store_true")
+    progress.add_log_option(parser, LOG_FILE)
     args = parser.parse_args(argv)
     rerun = netns.rerun_unless_private(parser, ["bench", "cell", *argv], "the twin")
     if rerun is not None:
         return rerun
-    report = run_bench(
-        args.seeds,
-        args.pallet,
-        args.speedup,
-        args.timeout_s,
-        args.ideal,
-        args.config,
-        not args.json,
-        args.fixed_fingers,
-        args.no_straightening,
-    )
+    with progress.shown("bench cell", len(args.seeds), "pallets", args.log, Path(LOG_FILE)):
+        report = run_bench(
+            args.seeds,
+            args.pallet,
+            args.speedup,
+            args.timeout_s,
+            args.ideal,
+            args.config,
+            not args.json and not progress.on_terminal(),  # on a terminal the progress line says as much
+            args.fixed_fingers,
+            args.no_straightening,
+        )
     if args.json:
         print(json.dumps(report, indent=1))
     else:
@@ -109,11 +112,12 @@ def run_bench(
     timeout_s: float,
     ideal: bool,
     config: Path | None = None,
-    progress: bool = True,
+    each_seed: bool = True,
     fixed_fingers: bool = False,
     no_straightening: bool = False,
 ) -> dict:
-    """Every pallet worked on a fresh twin, what the twin judged per pallet and in total."""
+    """Every pallet worked on a fresh twin, what the twin judged per pallet and in total (`each_seed`: a
+    line on stdout as each pallet ends)."""
     from cell.config import load_cell
     from simulators.harness.run import TWIN_CONFIG, run_pallet, twin_variant
 
@@ -124,7 +128,9 @@ def run_bench(
         cell_yaml = config or (twin_variant(folder, fixed_fingers, no_straightening) if variant else TWIN_CONFIG)
         pitch_axis = load_cell(cell_yaml).file.devices.pitch_axis is not None
         for seed in seed_list:
-            rows.append(_row(seed, run_pallet(seed, pallet, speedup, timeout_s, cell_yaml, ideal=ideal), progress))
+            progress.doing(f"seed {seed}")
+            rows.append(_row(seed, run_pallet(seed, pallet, speedup, timeout_s, cell_yaml, ideal=ideal), each_seed))
+            progress.advance()
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     return {
@@ -137,9 +143,9 @@ def run_bench(
     }
 
 
-def _row(seed: int, run: PalletRun, progress: bool) -> dict:
-    """What the twin judged on one pallet."""
-    if progress:
+def _row(seed: int, run: PalletRun, printed: bool) -> dict:
+    """What the twin judged on one pallet (`printed`: and a line of it on stdout)."""
+    if printed:
         print(
             f"seed {seed}: {run.end_state}, {run.delivered} of {run.takeable} takeable delivered, "
             f"{len(run.at_start['wickets'])} wickets, {run.wall_s:.0f} s",

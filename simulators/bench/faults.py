@@ -17,9 +17,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-from simulators import netns
+from simulators import netns, progress
 from simulators.bench.tables import markdown
 
+LOG_FILE = "bench-faults.log"  # on a terminal, where the bench's own log goes (a progress line stands for it)
 FAULT_PALLET = "2:s2-small"  # two layers: enough wickets left for every phase of a row (a failed pick is tried again)
 FAULT_SEED = 52  # its top layer has 8 wickets the gripper takes beyond the cell's margin (the next ones follow on)
 
@@ -40,6 +41,7 @@ def main(argv: list[str], prog: str) -> int:
         "--logs", type=Path, help="a folder for the daemon's log of each row, the kills and the long run"
     )
     parser.add_argument("--json", action="store_true")
+    progress.add_log_option(parser, f"{LOG_FILE}, in --logs DIR where given")
     args = parser.parse_args(argv)
     faults, phases = args.faults.split(",") if args.faults else [], args.phases.split(",") if args.phases else []
     for name in faults:
@@ -54,32 +56,39 @@ def main(argv: list[str], prog: str) -> int:
     from simulators.harness.faults import run_faults, run_long
 
     report: dict[str, Any] = {"seed": args.seed, "speedup": args.speedup, "matrix": {}, "kills": None, "long_run": None}
-    for name in faults:
-        outcome = run_faults(
-            [(name, phase) for phase in phases if phase in FAULTS[name].phases],
-            0,
-            args.seed,
-            FAULT_PALLET,
-            args.speedup,
-            keep_log=_log(args.logs, name),
-        )
-        report["matrix"][name] = outcome.as_dict()
-        if not args.json:
-            print(
-                f"{name}: "
-                + ", ".join(f"{i.phase} {i.state} {i.alarm}{'' if i.ok else ' (!)'}" for i in outcome.injections)
-                + f"; pallet {outcome.end_state}, "
-                f"{'sound' if outcome.sound else 'NOT SOUND: ' + '; '.join(outcome.problems)}",
-                flush=True,
+    steps = len(faults) + (1 if args.kills else 0) + args.pallets
+    default_log = (args.logs or Path()) / LOG_FILE
+    with progress.shown("bench faults", steps, "steps", args.log, default_log, estimate=False):  # rows differ
+        for name in faults:
+            progress.doing(f"fault {name}")
+            outcome = run_faults(
+                [(name, phase) for phase in phases if phase in FAULTS[name].phases],
+                0,
+                args.seed,
+                FAULT_PALLET,
+                args.speedup,
+                keep_log=_log(args.logs, name),
             )
-    if args.kills:
-        report["kills"] = run_faults(
-            [], args.kills, args.seed, FAULT_PALLET, 10.0, rng_seed=args.seed, keep_log=_log(args.logs, "kills")
-        ).as_dict()
-    if args.pallets:
-        report["long_run"] = run_long(
-            args.pallets, args.seed, FAULT_PALLET, 10.0, keep_log=_log(args.logs, "long-run")
-        ).as_dict()
+            report["matrix"][name] = outcome.as_dict()
+            if not args.json and not progress.on_terminal():  # on a terminal the progress line says how far
+                print(
+                    f"{name}: "
+                    + ", ".join(f"{i.phase} {i.state} {i.alarm}{'' if i.ok else ' (!)'}" for i in outcome.injections)
+                    + f"; pallet {outcome.end_state}, "
+                    f"{'sound' if outcome.sound else 'NOT SOUND: ' + '; '.join(outcome.problems)}",
+                    flush=True,
+                )
+            progress.advance()
+        if args.kills:
+            progress.doing(f"kill -9 at {args.kills} moments")
+            report["kills"] = run_faults(
+                [], args.kills, args.seed, FAULT_PALLET, 10.0, rng_seed=args.seed, keep_log=_log(args.logs, "kills")
+            ).as_dict()
+            progress.advance()
+        if args.pallets:
+            report["long_run"] = run_long(
+                args.pallets, args.seed, FAULT_PALLET, 10.0, keep_log=_log(args.logs, "long-run")
+            ).as_dict()
     if args.json:
         print(json.dumps(report, indent=1))
         return 0

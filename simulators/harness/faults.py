@@ -25,7 +25,7 @@ from typing import Any
 from cell.captures import CAMERA_RETRIES, ShotKind
 from cell.config import load_cell
 from cell.journal import Journal, PickPhase
-from simulators import netns
+from simulators import netns, progress
 from simulators.cell.twin import AXIS_CONTROL_PORT, HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
 from simulators.harness.run import TWIN_CONFIG
@@ -423,7 +423,10 @@ def run_faults(
     rng = random.Random(rng_seed)
     records: list[dict[str, Any]] = []
     with TwinCell(seed, pallet, speedup, tmpfs=any(name == "disk_full" for name, _ in plan), keep_log=keep_log) as cell:
-        injections = [inject(cell, FAULTS[name], phase) for name, phase in plan]
+        injections = []
+        for fault, when in plan:
+            progress.detail(f"injected at {when}")
+            injections.append(inject(cell, FAULTS[fault], when))
         for _ in range(kills):
             if cell.to_work() == "COMPLETE":
                 break
@@ -437,6 +440,7 @@ def run_faults(
             records.append({"phase": phase, "state": state, "held": cell.truth()["held"] is not None})
             cell.service.start()
             records[-1]["restarted_in"] = list(cell.state())
+        progress.detail("the pallet to its end")
         end = _finish(cell, finish_s)
         outcome = cell.outcome(end)
     outcome.injections, outcome.kills = injections, records
@@ -452,6 +456,7 @@ def run_long(
     with TwinCell(seed, pallet, speedup, keep_log=keep_log) as cell:
         end = "DOWN"
         for n in range(pallets):
+            progress.doing(f"long run, pallet {n + 1} of {pallets}")
             if n:  # the line brings the next pallet; Reset and Start from the PLC work it
                 cell.plc.request("pallet", action="arrive")
                 brought = n + 1  # waited on within this pass of the loop
@@ -474,6 +479,7 @@ def run_long(
                     **_footprint(cell),
                 }
             )
+            progress.advance()
             if end != "COMPLETE":
                 break
         outcome = cell.outcome(end)

@@ -22,7 +22,8 @@ import numpy as np
 import yaml
 
 from cell.captures import Keep
-from cell.results import PickResult
+from cell.results import PickResult, delivered_on, left_behind
+from simulators import progress
 from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
 from vision.config import SHIPPED_CONFIG
 from vision.grip import fit_grip
@@ -290,7 +291,8 @@ def run_pallet(
             robot.timing(restart=True)
             if plc.state()["cell"]["state"] == State.IDLE:
                 plc.request("command", name="Start")
-                wait_until(lambda: State(plc.state()["cell"]["state"]).name in END_STATES, timeout_s, "an end state")
+                wickets = len(at_start["wickets"])
+                wait_until(lambda: _ended(plc, controller, wickets), timeout_s, "an end state")
             plc_cell = plc.state()["cell"]
             end_state = State(plc_cell["state"]).name
             realtime = (  # the in-process tier has no wires whose timing to judge
@@ -323,6 +325,19 @@ def run_pallet(
         plc_cell,
         next_pallet,
     )
+
+
+def _ended(plc: Any, controller: Any, wickets: int) -> bool:
+    """Whether the cell reached an end state; until then the progress line says how far the pallet is."""
+    from drivers.plc_interface import State
+
+    results = list(controller.results)
+    delivered, left = delivered_on(results), len(left_behind(results))
+    progress.detail(
+        f"wickets {delivered} delivered, {left} left on the pallet, {max(wickets - delivered - left, 0)} to go",
+        (delivered + left) / max(wickets, 1),
+    )
+    return State(plc.state()["cell"]["state"]).name in END_STATES
 
 
 def _next_pallet(plc: Any, twin: Any, controller: Any, number: int, timeout_s: float) -> dict:

@@ -109,6 +109,8 @@ def test_make_demo_runs_the_twin_and_reports_what_it_judged(tmp_path) -> None:
     assert len(set(images)) == len(images) == int(on_pallet)  # each its own wicket's
     assert all((report / "left" / name).is_file() for name in images)
     assert (report / "summary.txt").read_text().strip() in out
+    logged = [json.loads(line) for line in (report / "demo.log").read_text().splitlines()]  # the log, as on stderr
+    assert logged[0]["event"] == "work_started" and {"cell.controller", "cell.packml"} <= {e["logger"] for e in logged}
     # the next pallet, of the same type, is one the line asks another type of: rejected, none of it fed
     asked, alarm_text = re.search(
         r"next pallet, the line asking for recipe (\d+): end state COMPLETE; pallet_status 3 \(rejected\), alarm 81: "

@@ -234,6 +234,14 @@ def document(parts: list[tuple[Section, str, float]], quick: bool, out: Path = D
         "The benches' seeds are kept out of the tests' (tests/test_bench_seeds.py). Earlier runs, kept for the",
         "record: docs/benchmark-history.md.",
         "",
+        "On a terminal, `bench cell`, `bench faults`, `bench accuracy` and `bench assignment` show one progress",
+        "line on stderr instead of their log: the pallets, steps or scenes done of all, what is under way,",
+        "the time elapsed and, where the units take about alike (not the fault bench's steps), about how",
+        "long is left. Their log (JSON lines) goes to `--log FILE`, by default `bench-NAME.log` in the",
+        "current folder (`bench faults`: in its `--logs DIR` where given), its path printed at the end.",
+        "Elsewhere (a pipe, CI, `bench all`) the log stays on stderr, and goes to a file only where `--log`",
+        "names one.",
+        "",
     ]
     for section, text, seconds in parts:
         lines += [f"## {section.title}: `{section.command}`", "", f"({seconds / 60:.1f} min)", "", text, ""]

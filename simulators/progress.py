@@ -61,15 +61,14 @@ class _Work:
         return time.monotonic() - self.started
 
     def text(self) -> str:
-        parts = [f"{self.what}: {self.done}/{self.total} {self.unit}"]
-        if self.what_now or self.how_far:
-            parts.append(": ".join(p for p in (self.what_now, self.how_far) if p))
+        """How far, then the time (before what is under way: a narrow terminal cuts the line's end)."""
         elapsed_s = self.elapsed_s()
-        timing = f"{_duration(elapsed_s)} elapsed"
+        parts = [f"{self.what}: {self.done}/{self.total} {self.unit}, {_duration(elapsed_s)} elapsed"]
         progressed = self.done + self.fraction
         if self.estimate and 0 < progressed < self.total:
-            timing += f", about {_duration(elapsed_s / progressed * (self.total - progressed))} left"
-        parts.append(timing)
+            parts[0] += f", about {_duration(elapsed_s / progressed * (self.total - progressed))} left"
+        if self.what_now or self.how_far:
+            parts.append(": ".join(p for p in (self.what_now, self.how_far) if p))
         return " | ".join(parts)
 
     def draw(self) -> None:

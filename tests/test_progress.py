@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import select
 import subprocess
 import sys
@@ -70,8 +71,9 @@ def test_on_a_terminal_one_line_is_rewritten_and_the_log_goes_to_a_file(tmp_path
     assert status == 0
     assert "{" not in shown  # no JSON on the terminal
     drawn = [part for part in shown.split("\r\x1b[K") if part]
-    assert "work: 0/3 steps | counting | 0s elapsed" in drawn
-    assert any(d.startswith("work: 1/3 steps | counting: at 1 | ") and " left" in d for d in drawn)
+    elapsed = r"(\d+m)?\d+s elapsed"  # however slow the machine
+    assert any(re.fullmatch(rf"work: 0/3 steps, {elapsed} \| counting", d) for d in drawn)
+    assert any(re.fullmatch(rf"work: 1/3 steps, {elapsed}, about (\d+m)?\d+s left \| counting: at 1", d) for d in drawn)
     assert any(d.startswith("work: 3/3 steps") for d in drawn)
     assert drawn[-1] == f"log: {log_file}\r\n"  # the line cleared, then the log's path
     assert all("\n" not in d for d in drawn[:-1])  # each drawn over the last, never a line of its own

@@ -334,7 +334,7 @@ def _ended(plc: Any, controller: Any, wickets: int) -> bool:
     results = list(controller.results)
     delivered, left = delivered_on(results), len(left_behind(results))
     progress.detail(
-        f"wickets {delivered} delivered, {left} left on the pallet, {max(wickets - delivered - left, 0)} to go",
+        f"wickets: {delivered} delivered, {left} left on the pallet, {max(wickets - delivered - left, 0)} to go",
         (delivered + left) / max(wickets, 1),
     )
     return State(plc.state()["cell"]["state"]).name in END_STATES
@@ -346,6 +346,7 @@ def _next_pallet(plc: Any, twin: Any, controller: Any, number: int, timeout_s: f
     from drivers.plc_interface import State
     from simulators.process import wait_until
 
+    progress.doing(f"the next pallet, the line asking for recipe {number}")
     before, truth = len(controller.results), twin.request("truth")
     pallets, delivered = truth["pallets"], len(truth["deliveries"])
     plc.request("recipe", number=number)

@@ -50,10 +50,8 @@ class _Output:
 
     def write(self, line: str, level: str) -> None:
         with self.lock:
-            if self.on_stderr:
-                sys.stderr.write(
-                    priority_prefix(level) + line + "\n"
-                )  # whatever sys.stderr is now: a test's capture, the daemon's
+            if self.on_stderr:  # whatever sys.stderr is now: a test's capture, the daemon's
+                sys.stderr.write(priority_prefix(level) + line + "\n")
                 sys.stderr.flush()
             if self.file is not None:
                 self.file.write(line + "\n")

@@ -119,3 +119,4 @@ def test_every_log_line_is_json(run) -> None:
     lines = [line for line in run["log"].splitlines()[1:] if line]  # the first may be cut
     events = [json.loads(line) for line in lines]
     assert {"daemon_ready", "daemon_signal", "daemon_stopped", "packml_held_at_start"} <= {e["event"] for e in events}
+    assert all(e["logger"] and e["level"] for e in events)  # the libraries' records named as the cell's own

@@ -39,7 +39,8 @@ def add_log_option(parser: argparse.ArgumentParser, default: str) -> None:
     parser.add_argument(
         "--log",
         type=Path,
-        help=f"the JSON log lines (default on a terminal: {default}; elsewhere they go to stderr only)",
+        help=f"a file for the JSON log lines (default on a terminal, which shows a progress line instead: "
+        f"{default}; elsewhere none: the log stays on stderr, copied to the file where one is named)",
     )
 
 

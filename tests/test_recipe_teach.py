@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import shutil
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -15,16 +14,12 @@ import pytest
 from cell.cli import EX_CONFIG, main
 from simulators.scene.lenses import FIRST_DISTANCE_MM
 from simulators.scene.render import Renderer
-from simulators.scene.views import view_over
-from simulators.scene.world import Disturbance, Pallet, Wicket, make_pin, place_wicket
+from simulators.scene.views import teach_views, view_over
+from simulators.scene.world import Disturbance, Pallet, make_pin, still_pallet
 from vision.camera import CameraModel
 from vision.config import SHIPPED_CONFIG, SHIPPED_RECIPES, WIDE_CAMERA, load_recipe, recipe_from_dict
-from vision.geometry import make_transform, rot_z, tilt_matrix
 from vision.recipes import PinSpec, Recipe
 
-STILL = Disturbance(pin_offset_max_mm=0.0, pin_height_sd_mm=0.0, tilt_sd_deg=0.0, tilt_tail_fraction=0.0)
-# Around the first capture distance, the camera shifted and raised or lowered between the views.
-TEACH_OFFSETS_MM = ((0.0, 0.0, 0.0), (70.0, -50.0, 40.0), (-60.0, 60.0, -50.0))
 CHECK_OFFSET_MM = (-40.0, -30.0, 20.0)
 
 
@@ -46,11 +41,6 @@ NARROW = _recipe("t-narrow", 101, 85.0, 12.0, 14.0, 240.0, 200.0)
 WIDE = _recipe("t-wide", 102, 140.0, -5.0, 8.0, 360.0, 260.0)
 
 
-def _wicket(recipe: Recipe, yaw_deg: float, x_mm: float = 565.0, disturbance: Disturbance = STILL) -> Wicket:
-    pose = make_transform(tilt_matrix(math.radians(1.5), 0.7) @ rot_z(math.radians(yaw_deg)), [x_mm, 365.0, 80.0])
-    return place_wicket(0, 0, recipe, pose, np.random.default_rng(1), disturbance)
-
-
 @dataclass(frozen=True)
 class Images:
     folder: Path
@@ -63,9 +53,11 @@ class Images:
     moved_pin: str  # the narrow type's marker, its +a pin 10 mm farther out
 
 
-def _write(folder: Path, name: str, renderer: Renderer, pallet: Pallet, offset=(0.0, 0.0, 0.0), **extra) -> str:
+def _write(folder: Path, name: str, renderer: Renderer, pallet: Pallet, view: np.ndarray | None = None) -> str:
+    """One render (by default straight over the markers' middle from the first distance) as a PNG."""
     centre = np.mean([w.marker_center for w in pallet.wickets], axis=0)
-    result = renderer.render(pallet, view_over(centre, FIRST_DISTANCE_MM, offset), seed=len(name), **extra)
+    view = view_over(centre, FIRST_DISTANCE_MM) if view is None else view
+    result = renderer.render(pallet, view, seed=len(name))
     path = folder / f"{name}.png"
     cv2.imwrite(str(path), result.image)
     return str(path)
@@ -78,37 +70,34 @@ def images(tmp_path_factory, wide_renderer: Renderer, wide_camera: CameraModel) 
     teach: dict[str, list[str]] = {}
     check: dict[str, str] = {}
     for recipe, yaw in ((NARROW, 17.0), (WIDE, -160.0)):
-        still = Pallet((_wicket(recipe, yaw),), 80.0, 7)
+        still = still_pallet(recipe, yaw, seed=7)
+        views = teach_views(still.wickets[0].marker_center, FIRST_DISTANCE_MM)
         teach[recipe.name] = [
-            _write(folder, f"{recipe.name}-{i}", wide_renderer, still, offset)
-            for i, offset in enumerate(TEACH_OFFSETS_MM)
+            _write(folder, f"{recipe.name}-{i}", wide_renderer, still, view) for i, view in enumerate(views)
         ]
-        moved = Pallet((_wicket(recipe, yaw + 35.0, disturbance=Disturbance()),), 80.0, 8)
-        check[recipe.name] = _write(folder, f"{recipe.name}-check", wide_renderer, moved, CHECK_OFFSET_MM)
-    narrow = _wicket(NARROW, 17.0)
-    neighbour = replace(_wicket(NARROW, 12.0, x_mm=830.0), index=1)
+        moved = still_pallet(recipe, yaw + 35.0, seed=8, disturbance=Disturbance())
+        check_view = view_over(moved.wickets[0].marker_center, FIRST_DISTANCE_MM, CHECK_OFFSET_MM)
+        check[recipe.name] = _write(folder, f"{recipe.name}-check", wide_renderer, moved, check_view)
+    narrow = still_pallet(NARROW, 17.0, seed=7).wickets[0]
+    neighbour = replace(still_pallet(NARROW, 12.0, seed=7, centre_x_mm=830.0).wickets[0], index=1)
     marker_twice = _write(folder, "marker-twice", wide_renderer, Pallet((narrow, neighbour), 80.0, 7))
     gone = make_pin(NARROW, narrow.pins[0].top_center + [0.0, 0.0, -500.0], narrow.pins[0].axis)
     pin_missing = _write(
         folder, "pin-missing", wide_renderer, Pallet((replace(narrow, pins=(gone, narrow.pins[1])),), 80.0, 7)
     )
     big_heads = replace(NARROW, pin=PinSpec(top_diameter_mm=25.0))
-    wide_top = _write(folder, "wide-top", wide_renderer, Pallet((_wicket(big_heads, 17.0),), 80.0, 7))
+    wide_top = _write(folder, "wide-top", wide_renderer, still_pallet(big_heads, 17.0, seed=7))
     farther = replace(NARROW, pins=replace(NARROW.pins, a_mm=NARROW.pins.a_mm + 10.0))
-    moved_pin = _write(folder, "moved-pin", wide_renderer, Pallet((_wicket(farther, 17.0),), 80.0, 7))
+    moved_pin = _write(folder, "moved-pin", wide_renderer, still_pallet(farther, 17.0, seed=7))
     # The marker painted over with the bag's grey: the view without it.
     picture = cv2.imread(teach[NARROW.name][0], cv2.IMREAD_GRAYSCALE)
-    u, v = (int(c) for c in wide_camera.project(narrow_marker_in_view(narrow, TEACH_OFFSETS_MM[0]))[0])
+    first_view = teach_views(narrow.marker_center, FIRST_DISTANCE_MM)[0]
+    marker_mm = (np.linalg.inv(first_view) @ np.append(narrow.marker_center, 1.0))[:3]
+    u, v = (int(c) for c in wide_camera.project(marker_mm)[0])
     picture[v - 75 : v + 75, u - 75 : u + 75] = int(np.median(picture))
     no_marker = str(folder / "no-marker.png")
     cv2.imwrite(no_marker, picture)
     return Images(folder, teach, check, no_marker, marker_twice, pin_missing, wide_top, moved_pin)
-
-
-def narrow_marker_in_view(wicket: Wicket, offset: tuple[float, float, float]) -> np.ndarray:
-    """The marker's centre in the camera frame of the view over it shifted by `offset`."""
-    T_pallet_camera = view_over(wicket.marker_center, FIRST_DISTANCE_MM, offset)
-    return (np.linalg.inv(T_pallet_camera) @ np.append(wicket.marker_center, 1.0))[:3]
 
 
 def _teach(recipe: Recipe, image_paths: list[str], output: Path, *extra: str) -> list[str]:

@@ -26,9 +26,10 @@ from vision.wickets import SIDES, AssignmentTolerances
 # by height / distance: 1.5 % for 10 mm from 650 mm, 9 % for a 60 mm pin.
 DIAMETER_SHARE = 0.10
 # How far apart the images' values may lie (max - min) before the teach refuses them: beyond what the
-# overview's measurement explains. On the twin three views of one wicket spread by 0.1-0.6 mm in a and
-# b and 0.5-1.5 mm in height (docs/recipes.md); a pin's top from the first distance lies within 3 mm
-# (x, y) of the truth (tests/test_scene_vision.py), and its height leans on the marker's tilt.
+# overview's measurement explains. Three views of one still wicket on the twin lay at most 1.1 mm apart
+# in a and b and 3.0 mm in height (docs/recipes.md; the height leans on the marker's tilt, which one
+# 30 mm marker resolves less well than its position); the bounds are about twice that. A pin moved by
+# a wrinkle, or a view of another wicket of the type, moves a or b by more.
 AGREEMENT_MM = {"a_mm": 3.0, "b_mm": 3.0, "height_mm": 6.0}
 REGION_STEP_MM = 5.0  # search regions are rounded up to this
 SPREADS_FOR_REGION = 3.0  # the taught centre's own uncertainty: this many of its spreads

@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from vision.camera import CameraModel
 from vision.errors import ConfigError, RecipeError
-from vision.recipes import MarkerSpec, PinLayout, PinSpec, Recipe, RecipeBook, WicketSize
+from vision.recipes import DEFAULT_PAYLOAD_KG, MarkerSpec, PinLayout, PinSpec, Recipe, RecipeBook, WicketSize
 
 _DIST_LENGTHS = (4, 5, 8, 12, 14)
 
@@ -126,7 +126,7 @@ class RecipeFile(_Strict):
     pins: _PinsModel
     pin: _PinModel = _PinModel()
     wicket: _WicketModel
-    payload_kg: float = Field(default=2.0, gt=0)
+    payload_kg: float = Field(default=DEFAULT_PAYLOAD_KG, gt=0)
     finger_spacing_mm: float | None = Field(default=None, gt=0)
 
     @model_validator(mode="after")

@@ -16,12 +16,9 @@ from vision.camera import CameraModel
 from vision.config import load_camera, load_recipe, marker_spec, recipe_files, save_recipe
 from vision.errors import RecipeError, VisionError
 from vision.geometry import apply_transform, invert_transform
-from vision.recipes import DEFAULT_PIN, MarkerSpec, PinSpec, Recipe, RecipeBook, WicketSize
+from vision.recipes import DEFAULT_PAYLOAD_KG, DEFAULT_PIN, MarkerSpec, PinSpec, Recipe, RecipeBook, WicketSize
 from vision.teach import TaughtType, teach, teach_view
 from vision.wickets import find_wickets
-
-# The payload the shipped recipes assume where none is given (vision/config.py's default).
-DEFAULT_PAYLOAD_KG = 2.0
 
 
 def _marker_option(text: str) -> tuple[str, int, float]:

@@ -17,7 +17,7 @@ from simulators.scene.render import Renderer
 from simulators.scene.views import teach_views, view_over
 from simulators.scene.world import Disturbance, Pallet, make_pin, still_pallet
 from vision.camera import CameraModel
-from vision.config import SHIPPED_CONFIG, SHIPPED_RECIPES, WIDE_CAMERA, load_recipe, recipe_from_dict
+from vision.config import SHIPPED_CONFIG, SHIPPED_RECIPES, WIDE_CAMERA, load_recipe, recipe_from_dict, save_recipe
 from vision.recipes import PinSpec, Recipe
 
 CHECK_OFFSET_MM = (-40.0, -30.0, 20.0)
@@ -65,16 +65,24 @@ def _write(folder: Path, name: str, renderer: Renderer, pallet: Pallet, view: np
 
 @pytest.fixture(scope="module")
 def images(tmp_path_factory, wide_renderer: Renderer, wide_camera: CameraModel) -> Images:
-    """Twelve renders (and one image painted over), shared by the module's tests."""
+    """Eleven renders (and one image painted over), shared by the module's tests. The narrow type's views
+    come from `sim render --shots teach`, as docs/recipes.md takes them on the twin (its seed, 17, turns
+    the wicket by 17 deg); the wide type's from the same scene and views rendered here."""
     folder = tmp_path_factory.mktemp("teach")
-    teach: dict[str, list[str]] = {}
+    truth = folder / "truth"
+    truth.mkdir()
+    save_recipe(NARROW, truth / "t-narrow.yaml", "The twin's truth of the narrow type.")
+    rendered = folder / "narrow"
+    assert (
+        main(["sim", "render", "--seed", "17", "--shots", "teach", "--recipes", str(truth), "-o", str(rendered)]) == 0
+    )
+    teach = {NARROW.name: sorted(str(path) for path in rendered.glob("teach-*.png"))}
+    assert len(teach[NARROW.name]) == len(teach_views(np.zeros(3), FIRST_DISTANCE_MM))
+    still = still_pallet(WIDE, -160.0, seed=7)
+    views = teach_views(still.wickets[0].marker_center, FIRST_DISTANCE_MM)
+    teach[WIDE.name] = [_write(folder, f"{WIDE.name}-{i}", wide_renderer, still, view) for i, view in enumerate(views)]
     check: dict[str, str] = {}
     for recipe, yaw in ((NARROW, 17.0), (WIDE, -160.0)):
-        still = still_pallet(recipe, yaw, seed=7)
-        views = teach_views(still.wickets[0].marker_center, FIRST_DISTANCE_MM)
-        teach[recipe.name] = [
-            _write(folder, f"{recipe.name}-{i}", wide_renderer, still, view) for i, view in enumerate(views)
-        ]
         moved = still_pallet(recipe, yaw + 35.0, seed=8, disturbance=Disturbance())
         check_view = view_over(moved.wickets[0].marker_center, FIRST_DISTANCE_MM, CHECK_OFFSET_MM)
         check[recipe.name] = _write(folder, f"{recipe.name}-check", wide_renderer, moved, check_view)

@@ -18,6 +18,7 @@ from simulators.scene.views import teach_views, view_over
 from simulators.scene.world import Disturbance, Pallet, make_pin, still_pallet
 from vision.camera import CameraModel
 from vision.config import SHIPPED_CONFIG, SHIPPED_RECIPES, WIDE_CAMERA, load_recipe, recipe_from_dict, save_recipe
+from vision.geometry import apply_transform
 from vision.recipes import PinSpec, Recipe
 
 CHECK_OFFSET_MM = (-40.0, -30.0, 20.0)
@@ -49,15 +50,18 @@ class Images:
     no_marker: str
     marker_twice: str
     pin_missing: str
+    two_pins: str  # a second pin on the +a side
     wide_top: str  # the narrow type with 25 mm pin tops
     moved_pin: str  # the narrow type's marker, its +a pin 10 mm farther out
 
 
-def _write(folder: Path, name: str, renderer: Renderer, pallet: Pallet, view: np.ndarray | None = None) -> str:
+def _write(
+    folder: Path, name: str, renderer: Renderer, pallet: Pallet, view: np.ndarray | None = None, extra_pins=()
+) -> str:
     """One render (by default straight over the markers' middle from the first distance) as a PNG."""
     centre = np.mean([w.marker_center for w in pallet.wickets], axis=0)
     view = view_over(centre, FIRST_DISTANCE_MM) if view is None else view
-    result = renderer.render(pallet, view, seed=len(name))
+    result = renderer.render(pallet, view, seed=len(name), extra_pins=extra_pins)
     path = folder / f"{name}.png"
     cv2.imwrite(str(path), result.image)
     return str(path)
@@ -65,7 +69,7 @@ def _write(folder: Path, name: str, renderer: Renderer, pallet: Pallet, view: np
 
 @pytest.fixture(scope="module")
 def images(tmp_path_factory, wide_renderer: Renderer, wide_camera: CameraModel) -> Images:
-    """Eleven renders (and one image painted over), shared by the module's tests. The narrow type's views
+    """Twelve renders (and one image painted over), shared by the module's tests. The narrow type's views
     come from `sim render --shots teach`, as docs/recipes.md takes them on the twin (its seed, 17, turns
     the wicket by 17 deg); the wide type's from the same scene and views rendered here."""
     folder = tmp_path_factory.mktemp("teach")
@@ -93,6 +97,10 @@ def images(tmp_path_factory, wide_renderer: Renderer, wide_camera: CameraModel) 
     pin_missing = _write(
         folder, "pin-missing", wide_renderer, Pallet((replace(narrow, pins=(gone, narrow.pins[1])),), 80.0, 7)
     )
+    # A second pin on the +a side, 40 mm nearer the marker, at the pins' height: which is the wicket's?
+    second = apply_transform(narrow.T_pallet_marker, np.array([45.0, -12.0, 14.0]))
+    extra = (make_pin(NARROW, second, narrow.T_pallet_marker[:3, 2]),)
+    two_pins = _write(folder, "two-pins", wide_renderer, Pallet((narrow,), 80.0, 7), extra_pins=extra)
     big_heads = replace(NARROW, pin=PinSpec(top_diameter_mm=25.0))
     wide_top = _write(folder, "wide-top", wide_renderer, still_pallet(big_heads, 17.0, seed=7))
     farther = replace(NARROW, pins=replace(NARROW.pins, a_mm=NARROW.pins.a_mm + 10.0))
@@ -105,7 +113,7 @@ def images(tmp_path_factory, wide_renderer: Renderer, wide_camera: CameraModel) 
     picture[v - 75 : v + 75, u - 75 : u + 75] = int(np.median(picture))
     no_marker = str(folder / "no-marker.png")
     cv2.imwrite(no_marker, picture)
-    return Images(folder, teach, check, no_marker, marker_twice, pin_missing, wide_top, moved_pin)
+    return Images(folder, teach, check, no_marker, marker_twice, pin_missing, two_pins, wide_top, moved_pin)
 
 
 def _teach(recipe: Recipe, image_paths: list[str], output: Path, *extra: str) -> list[str]:
@@ -217,6 +225,11 @@ def test_a_marker_found_twice_is_refused(images: Images, tmp_path: Path, capsys)
 def test_a_missing_pin_is_refused(images: Images, tmp_path: Path, capsys) -> None:
     err = _refused(_teach(NARROW, [images.pin_missing], tmp_path / "r.yaml"), capsys)
     assert f"{images.pin_missing}: no pin found on the +a side of marker 101" in err
+
+
+def test_two_pins_on_one_side_are_refused_as_ambiguous(images: Images, tmp_path: Path, capsys) -> None:
+    err = _refused(_teach(NARROW, [images.two_pins], tmp_path / "r.yaml"), capsys)
+    assert f"{images.two_pins}: ambiguous: 2 pins on the +a side of marker 101" in err
 
 
 def test_a_pin_top_of_another_diameter_is_refused(images: Images, tmp_path: Path, capsys) -> None:

@@ -69,7 +69,7 @@ def _write(
 
 @pytest.fixture(scope="module")
 def images(tmp_path_factory, wide_renderer: Renderer, wide_camera: CameraModel) -> Images:
-    """Twelve renders (and one image painted over), shared by the module's tests. The narrow type's views
+    """Twelve renders (and two images painted over), shared by the module's tests. The narrow type's views
     come from `sim render --shots teach`, as docs/recipes.md takes them on the twin (its seed, 17, turns
     the wicket by 17 deg); the wide type's from the same scene and views rendered here."""
     folder = tmp_path_factory.mktemp("teach")
@@ -93,10 +93,6 @@ def images(tmp_path_factory, wide_renderer: Renderer, wide_camera: CameraModel) 
     narrow = still_pallet(NARROW, 17.0, seed=7).wickets[0]
     neighbour = replace(still_pallet(NARROW, 12.0, seed=7, centre_x_mm=830.0).wickets[0], index=1)
     marker_twice = _write(folder, "marker-twice", wide_renderer, Pallet((narrow, neighbour), 80.0, 7))
-    gone = make_pin(NARROW, narrow.pins[0].top_center + [0.0, 0.0, -500.0], narrow.pins[0].axis)
-    pin_missing = _write(
-        folder, "pin-missing", wide_renderer, Pallet((replace(narrow, pins=(gone, narrow.pins[1])),), 80.0, 7)
-    )
     # A second pin on the +a side, 40 mm nearer the marker, at the pins' height: which is the wicket's?
     second = apply_transform(narrow.T_pallet_marker, np.array([45.0, -12.0, 14.0]))
     extra = (make_pin(NARROW, second, narrow.T_pallet_marker[:3, 2]),)
@@ -105,14 +101,20 @@ def images(tmp_path_factory, wide_renderer: Renderer, wide_camera: CameraModel) 
     wide_top = _write(folder, "wide-top", wide_renderer, still_pallet(big_heads, 17.0, seed=7))
     farther = replace(NARROW, pins=replace(NARROW.pins, a_mm=NARROW.pins.a_mm + 10.0))
     moved_pin = _write(folder, "moved-pin", wide_renderer, still_pallet(farther, 17.0, seed=7))
-    # The marker painted over with the bag's grey: the view without it.
-    picture = cv2.imread(teach[NARROW.name][0], cv2.IMREAD_GRAYSCALE)
-    first_view = teach_views(narrow.marker_center, FIRST_DISTANCE_MM)[0]
-    marker_mm = (np.linalg.inv(first_view) @ np.append(narrow.marker_center, 1.0))[:3]
-    u, v = (int(c) for c in wide_camera.project(marker_mm)[0])
-    picture[v - 75 : v + 75, u - 75 : u + 75] = int(np.median(picture))
-    no_marker = str(folder / "no-marker.png")
-    cv2.imwrite(no_marker, picture)
+    # The first view with the marker, or the +a pin's head, painted over in the bag's grey.
+    first_view = np.linalg.inv(teach_views(narrow.marker_center, FIRST_DISTANCE_MM)[0])
+    painted = []
+    for name, point, half_px in (
+        ("no-marker", narrow.marker_center, 75),
+        ("pin-missing", narrow.pins[0].top_center, 40),
+    ):
+        picture = cv2.imread(teach[NARROW.name][0], cv2.IMREAD_GRAYSCALE)
+        u, v = (int(c) for c in wide_camera.project((first_view @ np.append(point, 1.0))[:3])[0])
+        bag = int(np.median(picture[v - 2 * half_px : v + 2 * half_px, u - 2 * half_px : u + 2 * half_px]))
+        picture[v - half_px : v + half_px, u - half_px : u + half_px] = bag
+        painted.append(str(folder / f"{name}.png"))
+        cv2.imwrite(painted[-1], picture)
+    no_marker, pin_missing = painted
     return Images(folder, teach, check, no_marker, marker_twice, pin_missing, two_pins, wide_top, moved_pin)
 
 

@@ -171,6 +171,9 @@ def test_json_prints_the_values_with_their_spreads(images: Images, tmp_path: Pat
     assert len(a["per_image"]) == 3 and a["spread"] is not None and a["spread"] < 1.5
     assert abs(a["mean"] - NARROW.pins.a_mm) <= 1.5
     assert report["search_region_mm"] == [70.0, 70.0]
+    diameters = report["top_diameters_mm"]
+    assert set(diameters) == set(images.teach[NARROW.name])
+    assert all(abs(d - 19.8) < 1.0 for pair in diameters.values() for d in pair)
 
 
 def test_each_view_is_annotated(images: Images, taught: dict[str, Path]) -> None:

@@ -101,7 +101,7 @@ def _side_name(side: int) -> str:
 
 def on_marker_plane(marker: MarkerDetection, point_mm: Array) -> tuple[Array, float]:
     """Where the viewing ray through a point (camera frame) meets the marker plane (marker frame), and
-    how much farther from the camera that is than the point: free of the scale a head's size gives."""
+    how many times as far from the camera that is as the point: free of the scale a head's size gives."""
     to_marker = invert_transform(marker.T_camera_marker)
     origin = to_marker[:3, 3]
     direction = to_marker[:3, :3] @ point_mm

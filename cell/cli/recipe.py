@@ -117,6 +117,9 @@ def teach_command(argv: list[str], prog: str) -> int:
                     "recipe": str(args.output),
                     "values": _value_dict(taught),
                     "search_region_mm": list(taught.search_region_mm),
+                    "top_diameters_mm": {  # read against the marker plane, +a and -a per image
+                        view.source: [round(d, 2) for d in view.diameters_mm] for view in taught.views
+                    },
                 }
             )
         )

@@ -57,9 +57,7 @@ def test_bench_cell_prints_what_the_twin_judged_per_pallet_and_in_total() -> Non
             "--pallet",
             "1:s6-xlarge",
             "--speedup",
-            # at 20 the twin and the cell ask for four times the CPU a second: beside the suite's other worker
-            # and a busy core the cell's RTDE kicks came late at its first move (run 44, Held 44)
-            "5",
+            "20",
             "--json",
         ],
         cwd=ROOT,

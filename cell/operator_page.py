@@ -113,32 +113,28 @@ def pallet_map(
     """The open pallet as the page draws it: each wicket by its marker (pallet frame, mm) with its last
     outcome and reason, those the last pass found and not yet dealt with as "to pick"; `left` marks a
     wicket skipped (a person takes it off), with its saved close-up where there is one."""
-    wickets: list[dict[str, Any]] = []
-    for result in last_per_wicket(results):
-        if result.marker_mm is None or result.outcome is None:
-            continue
-        wickets.append(
-            {
-                "marker_mm": [round(float(v), 1) for v in result.marker_mm],
-                "recipe": result.recipe,
-                "outcome": str(result.outcome.kind),
-                "reason": result.outcome.reason,
-                "left": result.outcome.kind == OutcomeKind.SKIPPED,
-                "image": f"/images/{quote(result.image)}" if result.image else None,
-            }
-        )
+    wickets = [
+        _mapped(result.marker_mm, result.recipe, str(result.outcome.kind), result.outcome.reason, result.image)
+        for result in last_per_wicket(results)
+        if result.marker_mm is not None and result.outcome is not None
+    ]
     settled = [np.asarray(w["marker_mm"]) for w in wickets]
-    for wicket in found:
-        if not near(settled, wicket.marker_mm):
-            wickets.append(
-                {
-                    "marker_mm": [round(float(v), 1) for v in wicket.marker_mm],
-                    "recipe": wicket.recipe.name,
-                    "outcome": TO_PICK,
-                    "reason": "",
-                    "left": False,
-                    "image": None,
-                }
-            )
+    wickets += [
+        _mapped(wicket.marker_mm, wicket.recipe.name, TO_PICK, "", None)
+        for wicket in found
+        if not near(settled, wicket.marker_mm)
+    ]
     counts = {kind: sum(w["outcome"] == kind for w in wickets) for kind in [*OutcomeKind, TO_PICK]}
     return {"pallet_seq": pallet_seq, "inner_mm": list(inner_mm), "wickets": wickets, "counts": counts}
+
+
+def _mapped(marker_mm: Any, recipe: str, outcome: str, reason: str, image: str | None) -> dict[str, Any]:
+    """One wicket of the map; `left` marks one skipped (a person takes it off)."""
+    return {
+        "marker_mm": [round(float(v), 1) for v in marker_mm],
+        "recipe": recipe,
+        "outcome": outcome,
+        "reason": reason,
+        "left": outcome == str(OutcomeKind.SKIPPED),
+        "image": f"/images/{quote(image)}" if image else None,
+    }

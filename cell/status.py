@@ -280,21 +280,17 @@ def _handler(status: CellStatus) -> type[BaseHTTPRequestHandler]:
 
         def _refuse(self) -> None:
             """Any method but GET: the cell takes its commands from the line's PLC, never over HTTP."""
-            self.send_response(405)
             body = json.dumps(
                 {"error": f"{self.command} refused: read-only; commands belong to the line's PLC"}
             ).encode()
-            self.send_header("Allow", "GET")
-            self.send_header("Content-Type", "application/json")
-            self.send_header("Content-Length", str(len(body)))
-            self.send_header("Connection", "close")
-            self.end_headers()
-            self.wfile.write(body)
+            self._send(405, "application/json", body, {"Allow": "GET", "Connection": "close"})
 
         do_POST = do_PUT = do_DELETE = do_PATCH = do_OPTIONS = _refuse  # noqa: N815 (the standard library's names)
 
-        def _send(self, code: int, kind: str, body: bytes) -> None:
+        def _send(self, code: int, kind: str, body: bytes, headers: dict[str, str] | None = None) -> None:
             self.send_response(code)
+            for name, value in (headers or {}).items():
+                self.send_header(name, value)
             self.send_header("Content-Type", kind)
             self.send_header("Content-Length", str(len(body)))
             if kind.startswith(("application/json", "text/html")):

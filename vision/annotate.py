@@ -6,8 +6,11 @@ import cv2
 import numpy as np
 
 from vision.camera import CameraModel
+from vision.geometry import apply_transform
 from vision.markers import MarkerDetection
 from vision.pins import PinMeasurement
+from vision.recipes import Recipe
+from vision.teach import TaughtView
 from vision.wickets import WicketSearch
 
 GREEN, RED, BLUE, YELLOW, MAGENTA = (60, 200, 60), (40, 40, 230), (230, 120, 40), (0, 220, 230), (220, 60, 220)
@@ -83,4 +86,38 @@ def draw_search(image: np.ndarray, camera: CameraModel, search: WicketSearch) ->
             1,
             cv2.LINE_AA,
         )
+    return picture
+
+
+def draw_taught(image: np.ndarray, camera: CameraModel, view: TaughtView, recipe: Recipe) -> np.ndarray:
+    """One view of a teach: the marker and its frame (x, y), the pins found, and a and b as measured
+    along the frame's axes at the pins' height."""
+    picture = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    marker = view.marker
+    _draw_marker(picture, marker)
+    pins = recipe.pins
+
+    def at(x: float, y: float, z: float) -> tuple[int, int]:
+        return _pt(camera.project(apply_transform(marker.T_camera_marker, np.array([x, y, z])))[0])
+
+    for end, colour, name in (((50.0, 0.0, 0.0), RED, "x"), ((0.0, 50.0, 0.0), GREEN, "y")):
+        cv2.arrowedLine(picture, at(0, 0, 0), at(*end), colour, 2, cv2.LINE_AA, shift=2, tipLength=0.2)
+        tip = at(*end)
+        cv2.putText(picture, name, (tip[0] // 4 + 4, tip[1] // 4 - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.6, colour, 2)
+    for side, label, pin in zip((+1, -1), ("+a", "-a"), view.pins, strict=True):
+        _draw_pin(picture, camera, pin, label)
+        foot, corner = at(0, 0, pins.height_mm), at(side * pins.a_mm, 0, pins.height_mm)
+        cv2.line(picture, foot, corner, YELLOW, 1, cv2.LINE_AA, shift=2)
+        cv2.line(picture, corner, at(side * pins.a_mm, -pins.b_mm, pins.height_mm), MAGENTA, 1, cv2.LINE_AA, shift=2)
+    middle = at(pins.a_mm / 2, 0, pins.height_mm)
+    cv2.putText(
+        picture,
+        f"a {pins.a_mm:.1f}  b {pins.b_mm:.1f}  height {pins.height_mm:.1f} mm",
+        (middle[0] // 4 - 60, middle[1] // 4 + 40),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.6,
+        YELLOW,
+        2,
+        cv2.LINE_AA,
+    )
     return picture

@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from vision.camera import CameraModel
 from vision.errors import ConfigError, RecipeError
-from vision.recipes import MarkerSpec, PinLayout, PinSpec, Recipe, RecipeBook, WicketSize
+from vision.recipes import DEFAULT_PAYLOAD_KG, MarkerSpec, PinLayout, PinSpec, Recipe, RecipeBook, WicketSize
 
 _DIST_LENGTHS = (4, 5, 8, 12, 14)
 
@@ -126,7 +126,7 @@ class RecipeFile(_Strict):
     pins: _PinsModel
     pin: _PinModel = _PinModel()
     wicket: _WicketModel
-    payload_kg: float = Field(default=2.0, gt=0)
+    payload_kg: float = Field(default=DEFAULT_PAYLOAD_KG, gt=0)
     finger_spacing_mm: float | None = Field(default=None, gt=0)
 
     @model_validator(mode="after")
@@ -224,8 +224,51 @@ def load_recipe(path: str | Path) -> Recipe:
     return recipe_from_dict(read_yaml(path), str(path))
 
 
-def load_recipes(directory: str | Path) -> RecipeBook:
-    """Every `*.yaml` in a folder; refuses two recipes with one marker, one name or one number."""
+def recipe_to_dict(recipe: Recipe) -> dict[str, Any]:
+    """A recipe as its YAML file holds it (the keys of docs/recipes.md)."""
+    data: dict[str, Any] = {"name": recipe.name}
+    if recipe.number is not None:
+        data["number"] = recipe.number
+    data["marker"] = {"dictionary": recipe.marker.dictionary, "id": recipe.marker.id, "size_mm": recipe.marker.size_mm}
+    data["pins"] = {
+        "a_mm": recipe.pins.a_mm,
+        "b_mm": recipe.pins.b_mm,
+        "search_region_mm": list(recipe.pins.search_region_mm),
+        "height_mm": recipe.pins.height_mm,
+    }
+    data["pin"] = {
+        "top_diameter_mm": recipe.pin.top_diameter_mm,
+        "grip_offset_mm": recipe.pin.grip_offset_mm,
+        "head_thickness_mm": recipe.pin.head_thickness_mm,
+        "shaft_diameter_mm": recipe.pin.shaft_diameter_mm,
+    }
+    data["wicket"] = {"width_mm": recipe.wicket.width_mm, "length_mm": recipe.wicket.length_mm}
+    data["payload_kg"] = recipe.payload_kg
+    if recipe.finger_spacing_mm is not None:
+        data["finger_spacing_mm"] = recipe.finger_spacing_mm
+    return data
+
+
+def save_recipe(recipe: Recipe, path: str | Path, comment: str) -> None:
+    """Write a recipe file that loads back as this recipe (validated first: nothing invalid is written)."""
+    data = recipe_to_dict(recipe)
+    recipe_from_dict(data, str(path))
+    lines = [f"# {line}" for line in comment.splitlines()]
+    body = yaml.safe_dump({"name": data.pop("name"), **data}, sort_keys=False, default_flow_style=None)
+    Path(path).write_text("\n".join(lines) + "\n" + body, encoding="utf-8")
+
+
+def marker_spec(dictionary: str, marker_id: int, size_mm: float, source: str) -> MarkerSpec:
+    """A marker as a recipe would hold it, validated as a recipe's `marker` key is."""
+    try:
+        parsed = _MarkerModel(dictionary=dictionary, id=marker_id, size_mm=size_mm)
+    except ValidationError as exc:
+        raise validation_error(Path(source), exc, RecipeError) from None
+    return MarkerSpec(parsed.dictionary, parsed.id, parsed.size_mm)
+
+
+def recipe_files(directory: str | Path) -> list[tuple[Path, Recipe]]:
+    """Every `*.yaml` in a folder with its recipe; refuses two recipes with one marker, one name or one number."""
     directory = Path(directory)
     if not directory.is_dir():
         raise RecipeError(str(directory), "", "expected a folder of recipe YAML files")
@@ -242,5 +285,10 @@ def load_recipes(directory: str | Path) -> RecipeBook:
             if (key, value) in seen:
                 raise RecipeError(str(path), key, f"{value} is already used by {seen[(key, value)]}")
             seen[(key, value)] = path
-        recipes.append(recipe)
-    return RecipeBook(tuple(recipes))
+        recipes.append((path, recipe))
+    return recipes
+
+
+def load_recipes(directory: str | Path) -> RecipeBook:
+    """Every `*.yaml` in a folder; refuses two recipes with one marker, one name or one number."""
+    return RecipeBook(tuple(recipe for _, recipe in recipe_files(directory)))

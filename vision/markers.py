@@ -91,18 +91,23 @@ def marker_pose(corners_px: Array, size_mm: float, camera: CameraModel) -> tuple
 
 
 def detect_markers(
-    image: np.ndarray, camera: CameraModel, recipes: RecipeBook | None, size_mm: float = 30.0
+    image: np.ndarray,
+    camera: CameraModel,
+    recipes: RecipeBook | None,
+    size_mm: float = 30.0,
+    dictionary: str = "DICT_4X4_250",
 ) -> list[MarkerDetection]:
-    """All markers of the recipes' dictionaries (or DICT_4X4_250 without recipes), with their poses."""
-    dictionaries = recipes.dictionaries if recipes is not None and recipes.recipes else ("DICT_4X4_250",)
+    """All markers of the recipes' dictionaries, with their poses; without recipes, those of `dictionary`,
+    `size_mm` wide."""
+    dictionaries = recipes.dictionaries if recipes is not None and recipes.recipes else (dictionary,)
     small = cv2.resize(
         image, (image.shape[1] // DETECTION_SCALE, image.shape[0] // DETECTION_SCALE), interpolation=cv2.INTER_AREA
     )
     found: list[MarkerDetection] = []
-    for dictionary in dictionaries:
-        for quad, marker_id in _find(image, small, dictionary):
-            recipe = recipes.by_marker(dictionary, marker_id) if recipes is not None else None
+    for name in dictionaries:
+        for quad, marker_id in _find(image, small, name):
+            recipe = recipes.by_marker(name, marker_id) if recipes is not None else None
             side = recipe.marker.size_mm if recipe is not None else size_mm
             transform, error = marker_pose(quad, side, camera)
-            found.append(MarkerDetection(dictionary, marker_id, quad, transform, error, recipe))
+            found.append(MarkerDetection(name, marker_id, quad, transform, error, recipe))
     return found

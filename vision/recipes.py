@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+DEFAULT_PAYLOAD_KG = 2.0  # what a recipe that names none lifts
+
 
 @dataclass(frozen=True)
 class MarkerSpec:
@@ -44,7 +46,7 @@ class Recipe:
     pin: PinSpec
     wicket: WicketSize
     number: int | None = None
-    payload_kg: float = 2.0
+    payload_kg: float = DEFAULT_PAYLOAD_KG
     finger_spacing_mm: float | None = None  # None: the nominal pin spacing 2a
 
     @property

@@ -43,6 +43,12 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
     ),
     Subcommand(("vision", "annotate"), "cell.cli.vision", "draw what the vision found into a PNG"),
     Subcommand(
+        ("recipe", "teach"),
+        "cell.cli.recipe",
+        "teach a new wicket type (pins in the marker frame) from overview images",
+    ),
+    Subcommand(("recipe", "check"), "cell.cli.recipe", "find a recipe's wicket in images, as the overview would"),
+    Subcommand(
         ("calibrate", "image-distance"),
         "cell.cli.calibrate",
         "the image distance from images along the camera's axis (thesis 4.4)",

@@ -10,10 +10,12 @@ import cv2
 
 from simulators.scene.lenses import FIRST_DISTANCE_MM, SECOND_DISTANCE_MM
 from simulators.scene.render import Nuisances, Optics, Renderer
-from simulators.scene.views import quadrant_views, view_over
-from simulators.scene.world import generate_pallet
+from simulators.scene.views import quadrant_views, teach_views, view_over
+from simulators.scene.world import generate_pallet, still_pallet
 from vision.config import CLOSE_CAMERA, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes, save_camera
 from vision.errors import ConfigError
+
+SHOT_NAMES = {"quadrants": "quadrant", "closeups": "closeup", "teach": "teach"}  # of the files they write
 
 
 def main(argv: list[str], prog: str) -> int:
@@ -23,9 +25,10 @@ def main(argv: list[str], prog: str) -> int:
     parser.add_argument("--recipes", default=str(SHIPPED_RECIPES))
     parser.add_argument(
         "--shots",
-        choices=["quadrants", "closeups"],
+        choices=["quadrants", "closeups", "teach"],
         default="quadrants",
-        help="quadrants: four overview shots; closeups: one shot over each top-layer pin",
+        help="quadrants: four overview shots; closeups: one shot over each top-layer pin; teach: three overviews "
+        "of one still wicket of the first of --recipes alone on the pallet (for `recipe teach`)",
     )
     parser.add_argument("--camera", help="camera YAML (default: 8 mm lens for quadrants, 12 mm for close-ups)")
     parser.add_argument("--distance-mm", type=float, help="capture distance above the top layer (default 650 / 300)")
@@ -45,8 +48,14 @@ def main(argv: list[str], prog: str) -> int:
     focus = args.focus_mm or (300.0 if closeups else 250.0)
     nuisances = Nuisances(shadow=args.shadow).scaled(args.nuisance_scale)
     renderer = Renderer(camera, Optics(f_number=args.f_number, focus_distance_mm=focus), nuisances)
-    pallet = generate_pallet(list(load_recipes(args.recipes).recipes), seed=args.seed, layers=args.layers)
-    if closeups:
+    recipes = list(load_recipes(args.recipes).recipes)
+    if args.shots == "teach":
+        pallet = still_pallet(recipes[0], yaw_deg=float(args.seed % 360), seed=args.seed)
+    else:
+        pallet = generate_pallet(recipes, seed=args.seed, layers=args.layers)
+    if args.shots == "teach":
+        views = teach_views(pallet.wickets[0].marker_center, distance)
+    elif closeups:
         pins = [pin for w in pallet.wickets if w.layer == pallet.top_layer for pin in w.pins]
         views = [view_over(pin.top_center, distance) for pin in pins]
     else:
@@ -56,7 +65,7 @@ def main(argv: list[str], prog: str) -> int:
     save_camera(camera, out / "camera.yaml")
     for i, view in enumerate(views):
         result = renderer.render(pallet, view, seed=args.seed * 1000 + i)
-        name = f"{'closeup' if closeups else 'quadrant'}-{i:02d}"
+        name = f"{SHOT_NAMES[args.shots]}-{i:02d}"
         cv2.imwrite(str(out / f"{name}.png"), result.image)
         truth = dict(result.truth, seed=args.seed, image=f"{name}.png", f_number=args.f_number, focus_mm=focus)
         (out / f"{name}.json").write_text(json.dumps(truth, indent=1), encoding="utf-8")

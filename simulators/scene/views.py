@@ -26,3 +26,13 @@ def view_over(point: Array, distance_mm: float, offset_mm: tuple[float, float, f
     """A camera looking straight down on `point` from `distance_mm` above, shifted by `offset_mm`."""
     p = np.asarray(point, dtype=float) + np.asarray(offset_mm, dtype=float)
     return look_at(p + [0.0, 0.0, distance_mm], p)
+
+
+# The views of a teach: over the marker from the first distance, the camera shifted and raised or lowered
+# between them so that the images are not all alike.
+TEACH_OFFSETS_MM = ((0.0, 0.0, 0.0), (70.0, -50.0, 40.0), (-60.0, 60.0, -50.0))
+
+
+def teach_views(point: Array, distance_mm: float) -> list[Array]:
+    """T_pallet_camera of the teach's three views over `point`."""
+    return [view_over(point, distance_mm, offset) for offset in TEACH_OFFSETS_MM]

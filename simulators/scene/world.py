@@ -281,3 +281,21 @@ def generate_pallet(
                 origin = np.array([center[0], center[1], z]) - rotation @ footprint_center_local
                 wickets.append(place_wicket(len(wickets), layer, recipe, make_transform(rotation, origin), rng, d))
     return Pallet(tuple(wickets), layer_height_mm, seed)
+
+
+# A wicket as an integrator lays one out to teach its type: no wrinkles, its pins upright at their spots.
+STILL = Disturbance(pin_offset_max_mm=0.0, pin_height_sd_mm=0.0, tilt_sd_deg=0.0, tilt_tail_fraction=0.0)
+
+
+def still_pallet(
+    recipe: Recipe, yaw_deg: float, seed: int, disturbance: Disturbance = STILL, centre_x_mm: float | None = None
+) -> Pallet:
+    """One wicket of `recipe` on an empty pallet, its marker on the pallet's middle (or at `centre_x_mm`),
+    one layer high, its surface tilted 1.5 deg: the pins stand at (+-a, -b, height) of its marker frame
+    unless `disturbance` moves them."""
+    x = PALLET_INNER_MM[0] / 2 if centre_x_mm is None else centre_x_mm
+    pose = make_transform(
+        tilt_matrix(math.radians(1.5), 0.7) @ rot_z(math.radians(yaw_deg)), [x, PALLET_INNER_MM[1] / 2, 80.0]
+    )
+    wicket = place_wicket(0, 0, recipe, pose, np.random.default_rng(seed), disturbance)
+    return Pallet((wicket,), 80.0, seed)

@@ -101,6 +101,17 @@ class ReferenceMarker(_Strict):
     _rigid = field_validator("T_pallet_marker")(_rigid)
 
 
+class Teach(_Strict):
+    """Where `recipe teach --config` looks for the one wicket an integrator lays out to teach its type: a
+    place marked on the pallet (or a table) within the arm's reach, clear of the walls."""
+
+    look_at_mm: tuple[float, float, float]  # pallet frame: the middle of the teach place, at a laid wicket's top
+    # the views around the wicket look this far off the vertical, so that they are not all alike (half of them
+    # half as far); 10 deg moves the pins' images by tens of pixels and keeps marker and pins in view
+    tilt_deg: float = Field(default=10.0, gt=0, le=30)
+    distance_mm: float | None = Field(default=None, gt=0)  # None: the first capture distance, as the overview's
+
+
 class Capture(_Strict):
     first_distance_mm: float = Field(default=650.0, gt=0)
     second_distance_mm: float = Field(default=300.0, gt=0)
@@ -358,6 +369,7 @@ class CellFile(_Strict):
     iterations: Iterations = Iterations()
     policies: Policies = Policies()
     straightening: Straightening = Straightening()
+    teach: Teach | None = None  # none: `recipe teach` works from images only
     daemon: Daemon = Daemon()
 
     _rigid = field_validator("T_base_pallet", "T_base_place")(_rigid)

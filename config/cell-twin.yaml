@@ -89,6 +89,9 @@ policies:
 # "Pins pushed"), which is what pushing twenty of them upright would find; the pivot is the stack's
 # height (pallet.layer_height_mm).
 straightening: {enabled: true, springback: 0.25, pushes_per_wicket: 3, max_tilt_deg: 40.0}
+# Where `recipe teach --config` looks for the one wicket laid out to teach its type: the pallet's middle, one
+# layer (80 mm) up, where the twin lays it (`sim cell --still`).
+teach: {look_at_mm: [565.0, 365.0, 80.0], tilt_deg: 10.0}
 daemon:
   state_dir: ../var                 # journal.sqlite and failed-captures/ (wicket-cell run --state-dir overrides)
   http: 127.0.0.1:8470              # /health, /status, /metrics

@@ -17,29 +17,15 @@ from simulators.scene.render import Renderer
 from simulators.scene.views import teach_views, view_over
 from simulators.scene.world import Disturbance, Pallet, make_pin, still_pallet
 from vision.camera import CameraModel
-from vision.config import SHIPPED_CONFIG, SHIPPED_RECIPES, WIDE_CAMERA, load_recipe, recipe_from_dict, save_recipe
+from vision.config import NEW_TYPES, SHIPPED_CONFIG, SHIPPED_RECIPES, WIDE_CAMERA, load_recipe, save_recipe
 from vision.geometry import apply_transform
 from vision.recipes import PinSpec, Recipe
 
 CHECK_OFFSET_MM = (-40.0, -30.0, 20.0)
 
 
-def _recipe(name: str, number: int, a: float, b: float, height: float, width: float, length: float) -> Recipe:
-    return recipe_from_dict(
-        {
-            "name": name,
-            "number": number,
-            "marker": {"dictionary": "DICT_4X4_250", "id": number, "size_mm": 30.0},
-            "pins": {"a_mm": a, "b_mm": b, "height_mm": height},
-            "wicket": {"width_mm": width, "length_mm": length},
-        }
-    )
-
-
-# b = -5, not -20: the twin's bag ends 30 mm beyond the pin line, and a marker (with its quiet zone, 22.5 mm
-# from its centre) nearer the pins than 7.5 mm would be printed past the bag's edge.
-NARROW = _recipe("t-narrow", 101, 85.0, 12.0, 14.0, 240.0, 200.0)
-WIDE = _recipe("t-wide", 102, 140.0, -5.0, 8.0, 360.0, 260.0)
+NARROW = load_recipe(NEW_TYPES / "t-narrow.yaml")
+WIDE = load_recipe(NEW_TYPES / "t-wide.yaml")
 
 
 @dataclass(frozen=True)

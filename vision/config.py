@@ -30,6 +30,7 @@ def shipped(folder: str) -> Path:
 
 SHIPPED_RECIPES = shipped("recipes")
 SHIPPED_CONFIG = shipped("config")
+NEW_TYPES = shipped("new-types")  # wicket types none of the shipped recipes has: the twin's truth to teach from
 WIDE_CAMERA = SHIPPED_CONFIG / "camera-8mm.yaml"  # quadrant shots from the first capture distance
 CLOSE_CAMERA = SHIPPED_CONFIG / "camera-12mm.yaml"  # close-ups from the second capture distance
 

@@ -16,8 +16,9 @@ from vision.camera import CameraModel
 from vision.config import load_camera, load_recipe, marker_spec, recipe_files, save_recipe
 from vision.errors import RecipeError, VisionError
 from vision.geometry import apply_transform, invert_transform
+from vision.hand_eye import MIN_POSES
 from vision.recipes import DEFAULT_PAYLOAD_KG, DEFAULT_PIN, MarkerSpec, PinSpec, Recipe, RecipeBook, WicketSize
-from vision.teach import TaughtType, teach, teach_view
+from vision.teach import TaughtType, TaughtView, teach, teach_view
 from vision.wickets import find_wickets
 
 
@@ -70,12 +71,44 @@ def _annotate(
             raise VisionError(f"{target}: cannot write the picture")
 
 
+def _teach_from_robot(
+    config_path: Path, marker: MarkerSpec, pin: PinSpec, wicket: WicketSize, count: int, save: Path | None
+) -> tuple[CameraModel, dict[str, np.ndarray], list[TaughtView], list[str]]:
+    """The views the robot of cell.yaml takes around the wicket at its teach place (`save`: as PNGs there,
+    which `recipe teach IMAGE...` reads again)."""
+    from cell.config import load_cell
+    from cell.robot_calibration import cell_devices
+    from cell.robot_teach import teach_place, views_around_wicket
+
+    config = load_cell(config_path)
+    teach_place(config)  # refused before anything moves
+    with cell_devices(config) as station:
+        taken = views_around_wicket(station, marker, pin, wicket, count)
+    images = {capture.name: capture.image for capture in taken.captures}
+    if save is not None:
+        save.mkdir(parents=True, exist_ok=True)
+        for name, image in images.items():
+            if not cv2.imwrite(str(save / f"{name}.png"), image):
+                raise VisionError(f"{save / name}.png: cannot write the view")
+        print(f"views saved: {save}")
+    return config.camera, images, taken.views, taken.unreachable
+
+
 def teach_command(argv: list[str], prog: str) -> int:
     parser = argparse.ArgumentParser(
-        prog=prog, description="Teach a new wicket type from overview images of one well-placed wicket of it."
+        prog=prog,
+        description="Teach a new wicket type from overview images of one well-placed wicket of it, or (--config) "
+        "from views the robot takes around one laid at cell.yaml's teach place.",
     )
-    parser.add_argument("images", nargs="+", metavar="IMAGE", help="overviews: the marker and both pins in view")
-    parser.add_argument("--camera", required=True, help="camera YAML (image_size, camera_matrix, dist_coeffs)")
+    parser.add_argument(
+        "images", nargs="*", metavar="IMAGE", help="overviews: the marker and both pins in view (not with --config)"
+    )
+    parser.add_argument("--camera", help="camera YAML (image_size, camera_matrix, dist_coeffs); with IMAGE")
+    parser.add_argument(
+        "--config", type=Path, help="a cell.yaml: its robot and camera take the views around its teach place"
+    )
+    parser.add_argument("--views", type=int, default=3, help="with --config: views around the wicket (3 or more)")
+    parser.add_argument("--save", type=Path, metavar="DIR", help="with --config: write the views taken as PNGs")
     parser.add_argument("--marker", required=True, type=_marker_option, help="DICTIONARY:ID:SIZE_MM")
     parser.add_argument("--name", required=True)
     parser.add_argument("--number", required=True, type=int, help="1..65535: the PLC's recipe number")
@@ -87,27 +120,41 @@ def teach_command(argv: list[str], prog: str) -> int:
     parser.add_argument("--head-thickness-mm", type=float, default=DEFAULT_PIN.head_thickness_mm)
     parser.add_argument("--shaft-diameter-mm", type=float, default=DEFAULT_PIN.shaft_diameter_mm)
     parser.add_argument("--payload-kg", type=float, default=DEFAULT_PAYLOAD_KG)
-    parser.add_argument("--recipes", help="folder of the cell's recipes: refuse a marker, number or name used there")
+    parser.add_argument(
+        "--recipes",
+        help="folder of the cell's recipes: refuse a marker, number or name used there (with --config: "
+        "cell.yaml's recipes unless given)",
+    )
     parser.add_argument(
         "--annotate", type=Path, metavar="DIR", help="write each view annotated (marker frame, pins, a, b)"
     )
     parser.add_argument("--json", action="store_true", help="print the values with their spreads as JSON")
     args = parser.parse_args(argv)
+    if (args.config is None) == (not args.images):
+        parser.error("give overview IMAGEs (with --camera) or --config cell.yaml (the robot takes the views)")
+    if args.config is None and args.camera is None:
+        parser.error("IMAGEs need --camera: the calibrated camera YAML they were taken with")
+    if args.config is not None and args.views < MIN_POSES:
+        parser.error(f"--views: at least {MIN_POSES}, got {args.views}")
     dictionary, marker_id, size_mm = args.marker
     marker = marker_spec(dictionary, marker_id, size_mm, "--marker")
-    if args.recipes:
-        _refuse_clashes(args.recipes, marker, args.name, args.number, args.output)
-    camera = load_camera(args.camera)
+    recipes = args.recipes or (_cell_recipes(args.config) if args.config is not None else None)
+    if recipes:
+        _refuse_clashes(recipes, marker, args.name, args.number, args.output)
     pin = PinSpec(args.top_diameter_mm, args.grip_offset_mm, args.head_thickness_mm, args.shaft_diameter_mm)
     wicket = WicketSize(args.width_mm, args.length_mm)
-    images = {path: read_image(path) for path in args.images}
-    taught = teach([teach_view(image, camera, marker, pin, wicket, path) for path, image in images.items()], pin)
+    unreachable: list[str] = []
+    if args.config is not None:
+        camera, images, views, unreachable = _teach_from_robot(args.config, marker, pin, wicket, args.views, args.save)
+        source = f"{len(views)} views the robot took around the teach place of {args.config}"
+    else:
+        camera = load_camera(args.camera)
+        images = {path: read_image(path) for path in args.images}
+        views = [teach_view(image, camera, marker, pin, wicket, path) for path, image in images.items()]
+        source = f"{len(images)} overview image(s)"
+    taught = teach(views, pin)
     recipe = taught.recipe(args.name, args.number, marker, pin, wicket, args.payload_kg)
-    save_recipe(
-        recipe,
-        args.output,
-        f"Wicket type {args.name}: taught from {len(images)} overview image(s) by `wicket-cell recipe teach`.",
-    )
+    save_recipe(recipe, args.output, f"Wicket type {args.name}: taught from {source} by `wicket-cell recipe teach`.")
     if args.annotate:
         _annotate(args.annotate, taught, images, recipe, camera)
     if args.json:
@@ -120,6 +167,7 @@ def teach_command(argv: list[str], prog: str) -> int:
                     "top_diameters_mm": {  # read against the marker plane, +a and -a per image
                         view.source: [round(d, 2) for d in view.diameters_mm] for view in taught.views
                     },
+                    "unreachable": unreachable,
                 }
             )
         )
@@ -128,8 +176,18 @@ def teach_command(argv: list[str], prog: str) -> int:
             spread = "" if value.spread is None else f" (spread {value.spread:.2f} mm over {len(value.values)} images)"
             print(f"{key}: {value.mean:.2f}{spread}")
         print(f"search_region_mm: {taught.search_region_mm[0]:g} x {taught.search_region_mm[1]:g}")
+        for line in unreachable:
+            print(f"{line} (not taken)")
         print(f"written: {args.output}")
     return 0
+
+
+def _cell_recipes(config_path: Path) -> str:
+    """cell.yaml's recipe folder, where a taught recipe goes into production."""
+    from cell.config import load_cell
+
+    config = load_cell(config_path)
+    return str((config.path.parent / config.file.recipes).resolve())
 
 
 def check_command(argv: list[str], prog: str) -> int:

@@ -27,6 +27,7 @@ from cell.results import DELIVERED, OutcomeKind
 from cell.straighten import TOO_STEEP
 from simulators import netns, progress
 from simulators.bench.tables import markdown
+from vision.config import SHIPPED_RECIPES
 
 if TYPE_CHECKING:
     from simulators.harness.run import PalletRun
@@ -79,6 +80,21 @@ def main(argv: list[str], prog: str) -> int:
         help="leaning pins left as they lean (the twin's cell.yaml with straightening.enabled false): what "
         "straightening is measured against (docs/straightening.md)",
     )
+    parser.add_argument(
+        "--types",
+        type=Path,
+        default=SHIPPED_RECIPES,
+        metavar="DIR",
+        help="the wicket types the twin's pallets are made of (its truth, as recipe YAMLs; default: the shipped "
+        "recipes, new-types/ holds others)",
+    )
+    parser.add_argument(
+        "--recipes",
+        type=Path,
+        metavar="DIR",
+        help="the cell's recipes instead of cell.yaml's (the twin's cell.yaml; --config names its own): a taught "
+        "recipe against a hand-written one",
+    )
     parser.add_argument("--json", action="store_true")
     progress.add_log_option(parser, LOG_FILE)
     args = parser.parse_args(argv)
@@ -96,6 +112,8 @@ def main(argv: list[str], prog: str) -> int:
             not args.json and not progress.on_terminal(),  # on a terminal the progress line says as much
             args.fixed_fingers,
             args.no_straightening,
+            args.types,
+            args.recipes,
         )
     if args.json:
         print(json.dumps(report, indent=1))
@@ -115,26 +133,35 @@ def run_bench(
     each_seed: bool = True,
     fixed_fingers: bool = False,
     no_straightening: bool = False,
+    types: Path = SHIPPED_RECIPES,
+    recipes: Path | None = None,
 ) -> dict:
-    """Every pallet worked on a fresh twin, what the twin judged per pallet and in total (`each_seed`: a
-    line on stdout as each pallet ends)."""
+    """Every pallet worked on a fresh twin, its pallets made of the wicket `types`, what the twin judged per
+    pallet and in total (`each_seed`: a line on stdout as each pallet ends); `recipes`: the cell's, instead of
+    the twin's cell.yaml's."""
     from cell.config import load_cell
     from simulators.harness.run import TWIN_CONFIG, run_pallet, twin_variant
 
     rows = []
     folder = Path(tempfile.mkdtemp())
     try:
-        variant = fixed_fingers or no_straightening
-        cell_yaml = config or (twin_variant(folder, fixed_fingers, no_straightening) if variant else TWIN_CONFIG)
-        pitch_axis = load_cell(cell_yaml).file.devices.pitch_axis is not None
+        variant = fixed_fingers or no_straightening or recipes is not None
+        cell_yaml = config or (
+            twin_variant(folder, fixed_fingers, no_straightening, recipes) if variant else TWIN_CONFIG
+        )
+        cell_config = load_cell(cell_yaml)
+        pitch_axis = cell_config.file.devices.pitch_axis is not None
         for seed in seed_list:
             progress.doing(f"seed {seed}")
-            rows.append(_row(seed, run_pallet(seed, pallet, speedup, timeout_s, cell_yaml, ideal=ideal), each_seed))
+            run = run_pallet(seed, pallet, speedup, timeout_s, cell_yaml, ideal=ideal, types=types)
+            rows.append(_row(seed, run, each_seed))
             progress.advance()
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     return {
         "pallet": pallet,
+        "types": str(types),
+        "cell_recipes": str((cell_config.path.parent / cell_config.file.recipes).resolve()),
         "speedup": speedup,
         "ideal": ideal,
         "pitch_axis": pitch_axis,

@@ -34,7 +34,20 @@ def main(argv: list[str], prog: str) -> int:
         "--pallet",
         metavar="SPEC",
         help="LAYERS or LAYERS:RECIPE[,RECIPE...]: how many layers, "
-        "each drawn from these recipes (default: all shipped)",
+        "each drawn from these recipes (default: all of --types)",
+    )
+    parser.add_argument(
+        "--types",
+        default=str(SHIPPED_RECIPES),
+        metavar="DIR",
+        help="the wicket types the pallets are made of, as recipe YAMLs: the twin's truth (default: the shipped "
+        "recipes; new-types/ holds types none of them has, to teach)",
+    )
+    parser.add_argument(
+        "--still",
+        action="store_true",
+        help="the first pallet one still wicket of the first type of --pallet alone, its marker on the pallet's "
+        "middle one layer up: as an integrator lays one out to teach its type (`recipe teach --config`)",
     )
     parser.add_argument("--camera", default=str(WIDE_CAMERA))
     parser.add_argument("--model", default="ur10e")
@@ -71,12 +84,17 @@ def main(argv: list[str], prog: str) -> int:
     from simulators.cell.twin import AXIS_PORT, HOST, PLC_PORT, TWIN_CONTROL_PORT, CellTwin
     from simulators.cell.world import CellWorld
     from simulators.process import simulator
-    from simulators.scene.world import generate_pallet
+    from simulators.scene.world import generate_pallet, still_pallet
     from simulators.ur.control import URControl
 
-    recipes, layers = pallet_spec(args.pallet, list(load_recipes(SHIPPED_RECIPES).recipes), args.layers)
+    recipes, layers = pallet_spec(args.pallet, list(load_recipes(args.types).recipes), args.layers)
     args.layers = layers
-    world = CellWorld(generate_pallet(recipes, seed=args.seed, layers=args.layers))
+    first = (
+        still_pallet(recipes[0], yaw_deg=float(args.seed % 360), seed=args.seed)
+        if args.still
+        else generate_pallet(recipes, seed=args.seed, layers=args.layers)
+    )
+    world = CellWorld(first)
     if args.board is not None:
         world.lay_board(*args.board)
     with simulator("ur", "--host", HOST, "--model", args.model, "--speedup", str(args.speedup)):

@@ -25,7 +25,7 @@ from cell.captures import Keep
 from cell.results import PickResult, delivered_on, left_behind
 from simulators import progress
 from simulators.cell.twin import HOST, PLC_CONTROL_PORT, TWIN_CONTROL_PORT
-from vision.config import SHIPPED_CONFIG
+from vision.config import SHIPPED_CONFIG, SHIPPED_RECIPES
 from vision.grip import fit_grip
 
 if TYPE_CHECKING:
@@ -57,15 +57,19 @@ def twin_config_with(
     return path
 
 
-def twin_variant(folder: Path, fixed_fingers: bool = False, no_straightening: bool = False) -> Path:
+def twin_variant(
+    folder: Path, fixed_fingers: bool = False, no_straightening: bool = False, recipes: Path | None = None
+) -> Path:
     """The twin's cell.yaml, as asked with fixed fingers (a gripper without its pitch axis, the fingers set
-    for each wicket type at changeover, `sim cell --fixed-fingers`: what the axis is measured against) and
+    for each wicket type at changeover, `sim cell --fixed-fingers`: what the axis is measured against),
     without straightening (leaning pins left as they lean: what straightening is measured against,
-    docs/straightening.md), written to `folder`."""
+    docs/straightening.md) and with another folder of `recipes` (a taught one against a hand-written one),
+    written to `folder`."""
     name = f"cell{'-fixed-fingers' if fixed_fingers else ''}{'-no-straightening' if no_straightening else ''}.yaml"
     return twin_config_with(
         folder / name,
         {"straightening": {"enabled": False}} if no_straightening else {},
+        top={"recipes": str(recipes.resolve())} if recipes is not None else None,
         without=(("devices", "pitch_axis"),) if fixed_fingers else (),
     )
 
@@ -225,21 +229,22 @@ def _overlap(a0: float, a1: float, b0: float, b1: float) -> float:
 
 @contextmanager
 def _twin(
-    cell_config: CellConfig, seed: int, pallet: str, speedup: float, ideal: bool, in_process: bool
+    cell_config: CellConfig, seed: int, pallet: str, speedup: float, ideal: bool, in_process: bool, types: Path
 ) -> Iterator[tuple[Any, Any, Any, Devices]]:
     """The twin's PLC, truth and UR controls and the cell's devices over it: the socket twin
-    (`sim cell`, in the private namespace this runs in) or, `in_process`, its models in this process.
-    Its gripper is the one cell.yaml names: a pitch axis, or fixed fingers."""
+    (`sim cell`, in the private namespace this runs in) or, `in_process`, its models in this process; its
+    pallets made of the wicket `types` (a folder of recipe YAMLs). Its gripper is the one cell.yaml names:
+    a pitch axis, or fixed fingers."""
     from cell.devices import devices_of
     from simulators.cell.cli import pallet_spec
     from simulators.control import SimulatorControl
     from simulators.inprocess.cell import InProcessCell
     from simulators.process import simulator
     from simulators.ur.control import URControl
-    from vision.config import SHIPPED_RECIPES, load_recipes
+    from vision.config import load_recipes
 
     if in_process:
-        recipes, layers = pallet_spec(pallet, list(load_recipes(SHIPPED_RECIPES).recipes), 1)
+        recipes, layers = pallet_spec(pallet, list(load_recipes(types).recipes), 1)
         sim = InProcessCell(cell_config, recipes, seed, layers, speedup, ideal_world=ideal)
         sim.start()
         try:
@@ -249,7 +254,9 @@ def _twin(
         return
     fixed = cell_config.file.devices.pitch_axis is None
     world = (["--ideal"] if ideal else []) + (["--fixed-fingers"] if fixed else [])
-    with simulator("cell", "--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup), *world):
+    with simulator(
+        "cell", "--seed", str(seed), "--pallet", pallet, "--speedup", str(speedup), "--types", str(types), *world
+    ):
         controls = SimulatorControl(HOST, PLC_CONTROL_PORT), SimulatorControl(HOST, TWIN_CONTROL_PORT), URControl(HOST)
         try:
             yield (*controls, devices_of(cell_config))
@@ -269,11 +276,13 @@ def run_pallet(
     images: ImageFolder | None = None,
     in_process: bool = False,
     next_asking_for: int | None = None,
+    types: Path = SHIPPED_RECIPES,
 ) -> PalletRun:
     """Start the twin with this pallet (`ideal`: without commissioning errors; `in_process`: the twin's models
     in this process), its gripper the one `config` names, and the controller on `config`; Reset and Start
     through the PLC simulator; wait for an end state. `next_asking_for`: then the line asks for that recipe
-    number and brings the next pallet, which Reset and Start work too (`PalletRun.next_pallet`)."""
+    number and brings the next pallet, which Reset and Start work too (`PalletRun.next_pallet`). The pallets
+    are made of the wicket `types` (the twin's truth; the cell knows only its cell.yaml's recipes)."""
     from cell.config import load_cell
     from cell.controller import CellController
     from drivers.plc_interface import State
@@ -281,7 +290,7 @@ def run_pallet(
 
     started = time.monotonic()
     cell_config = load_cell(config)
-    with _twin(cell_config, seed, pallet, speedup, ideal, in_process) as (plc, twin, robot, devices):
+    with _twin(cell_config, seed, pallet, speedup, ideal, in_process, types) as (plc, twin, robot, devices):
         at_start = twin.request("truth")
         controller = CellController(cell_config, devices, keep, images=images)
         controller.open()

@@ -27,6 +27,10 @@ from vision.teach import TaughtView, teach_view
 
 log = structlog.get_logger("cell.robot_teach")
 
+# The views turn about their axis from -20 to +20 deg, so that the marker's edges and the pins' rims cross
+# the sensor's pixel rows in other directions in each (what a view only tilted, not turned, repeats).
+ROLL_DEG = 20.0
+
 FIRST_VIEW = "over-teach-place"
 
 
@@ -71,7 +75,8 @@ def views_around_wicket(
     captures: list[Capture] = []
     views: list[TaughtView] = []
     unreachable: list[str] = []
-    for k, pose in enumerate(poses_around(T_base_middle, config.T_tool_camera, distance, teach.tilt_deg, count)):
+    rolls = np.linspace(-ROLL_DEG, ROLL_DEG, count).tolist()
+    for k, pose in enumerate(poses_around(T_base_middle, config.T_tool_camera, distance, teach.tilt_deg, count, rolls)):
         name = f"teach-{k:02d}"
         try:
             image, read = station.shoot_at(pose)

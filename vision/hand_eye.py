@@ -14,6 +14,7 @@ the translation along it undetermined.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -140,12 +141,20 @@ def solve(T_base_flange: list[Array], T_camera_board: list[Array]) -> HandEye:
 
 
 def poses_around(
-    T_base_board: Array, T_flange_camera: Array, distance_mm: float, tilt_deg: float = 25.0, count: int = 12
+    T_base_board: Array,
+    T_flange_camera: Array,
+    distance_mm: float,
+    tilt_deg: float = 25.0,
+    count: int = 12,
+    rolls_deg: Sequence[float] | None = None,
 ) -> list[Array]:
     """Flange poses that look at the board's origin from `distance_mm`, tilted up to `tilt_deg` all round
-    and rolled about the view: rich in rotation, small in translation."""
+    and rolled about the view (by `rolls_deg`, one per pose; by default 20 deg * sin(3 azimuth), which three
+    poses would all meet at 0): rich in rotation, small in translation."""
     if count < MIN_POSES:
         raise CalibrationError(f"{count} poses; at least {MIN_POSES} are needed")
+    if rolls_deg is not None and len(rolls_deg) != count:
+        raise CalibrationError(f"{len(rolls_deg)} rolls for {count} poses")
     T_camera_flange = invert_transform(T_flange_camera)
     poses = []
     for k in range(count):
@@ -155,8 +164,7 @@ def poses_around(
             [math.sin(tilt) * math.cos(azimuth), math.sin(tilt) * math.sin(azimuth), -math.cos(tilt)]
         )  # board to camera, board frame
         T_board_camera = look_at(view * distance_mm, np.zeros(3), down_hint=(0.0, 1.0, 0.0))
-        T_board_camera[:3, :3] = T_board_camera[:3, :3] @ rot_z(
-            math.radians(20.0 * math.sin(3 * azimuth))
-        )  # rolled about the view
+        roll = 20.0 * math.sin(3 * azimuth) if rolls_deg is None else rolls_deg[k]
+        T_board_camera[:3, :3] = T_board_camera[:3, :3] @ rot_z(math.radians(roll))  # rolled about the view
         poses.append(T_base_board @ T_board_camera @ T_camera_flange)
     return poses

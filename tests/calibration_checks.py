@@ -12,7 +12,6 @@ captures again from files must give the same; `calibrate check` with the hand-ey
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -23,7 +22,7 @@ from simulators.cell.twin import HOST, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
 from simulators.netns import private
 from simulators.process import simulator
-from tests.sims import ROOT, twin_config
+from tests.sims import ROOT, twin_config, wicket_cell_json
 from vision.geometry import axis_angle_matrix, make_transform
 
 LOOK_AT = "560,370,420"
@@ -33,17 +32,7 @@ OFF = make_transform(axis_angle_matrix([1.0, 1.0, 0.0], np.radians(1.5)), [4.0, 
 
 
 def calibrate(*args: str) -> tuple[int, dict | None, str]:
-    """`wicket-cell calibrate ARGS --json`: its exit code, the JSON it printed, and its error output."""
-    result = subprocess.run(
-        [sys.executable, "-m", "cell.cli", "calibrate", *args, "--json"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    lines = result.stdout.splitlines()
-    start = next((k for k, line in enumerate(lines) if line.startswith("{")), None)  # the object may span lines
-    return result.returncode, json.loads("\n".join(lines[start:])) if start is not None else None, result.stderr[-3000:]
+    return wicket_cell_json("calibrate", *args)
 
 
 def main() -> int:

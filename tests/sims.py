@@ -90,6 +90,17 @@ def _printed(command: list[str], key: str, timeout_s: float) -> dict:
     return json.loads(line)
 
 
+def wicket_cell_json(*args: str) -> tuple[int, dict | None, str]:
+    """`wicket-cell ARGS --json` in a process of its own: its exit code, the JSON object it printed (which may
+    span lines, after lines of other output), and the end of its error output."""
+    result = subprocess.run(
+        [sys.executable, "-m", "cell.cli", *args, "--json"], cwd=ROOT, capture_output=True, text=True, timeout=600
+    )
+    lines = result.stdout.splitlines()
+    start = next((k for k, line in enumerate(lines) if line.startswith("{")), None)
+    return result.returncode, json.loads("\n".join(lines[start:])) if start is not None else None, result.stderr[-3000:]
+
+
 def twin_config(
     folder: Path, name: str = "cell.yaml", T_tool_camera: np.ndarray | None = None, **changes: object
 ) -> Path:

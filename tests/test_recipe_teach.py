@@ -10,8 +10,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+import yaml
 
 from cell.cli import EX_CONFIG, main
+from simulators.harness.run import twin_config_with
 from simulators.scene.lenses import FIRST_DISTANCE_MM
 from simulators.scene.render import Renderer
 from simulators.scene.views import teach_views, view_over
@@ -242,3 +244,41 @@ def test_a_marker_or_number_another_recipe_uses_is_refused(images: Images, tmp_p
     err = capsys.readouterr().err
     assert f"r.yaml: {key}:" in err and "s4-medium.yaml" in err
     assert not (tmp_path / "r.yaml").exists()
+
+
+def test_teaching_by_the_robot_needs_a_teach_place_in_cell_yaml(tmp_path: Path, capsys) -> None:
+    """Refused before anything connects or moves (no robot answers here: a later refusal would say so)."""
+    written = twin_config_with(tmp_path / "cell.yaml", {})
+    data = yaml.safe_load(written.read_text())
+    del data["teach"]
+    written.write_text(yaml.safe_dump(data))
+    argv = _teach(WIDE, [], tmp_path / "r.yaml")
+    argv[argv.index("--camera") : argv.index("--camera") + 2] = ["--config", str(written)]
+    assert main(argv) == EX_CONFIG
+    assert f"{written}: teach: a teach section: look_at_mm" in capsys.readouterr().err
+    assert not (tmp_path / "r.yaml").exists()
+
+
+@pytest.mark.parametrize(
+    ("extra", "said"),
+    [
+        (["--config", str(SHIPPED_CONFIG / "cell-twin.yaml")], "give overview IMAGEs (with --camera) or --config"),
+        (["--views", "2"], "--views: at least 3, got 2"),
+    ],
+    ids=["images-and-config", "two-views"],
+)
+def test_teach_options_that_do_not_fit_are_refused(images: Images, tmp_path: Path, capsys, extra, said) -> None:
+    argv = _teach(NARROW, images.teach[NARROW.name], tmp_path / "r.yaml", *extra)
+    if extra[0] == "--views":  # views are the robot's: asked of a teach by the robot
+        argv = [a for a in argv if a not in images.teach[NARROW.name]]
+        argv[argv.index("--camera") : argv.index("--camera") + 2] = ["--config", str(SHIPPED_CONFIG / "cell-twin.yaml")]
+    with pytest.raises(SystemExit) as exited:
+        main(argv)
+    assert exited.value.code == 2 and said in capsys.readouterr().err
+
+
+def test_the_first_recipe_of_an_empty_folder_is_taught(images: Images, tmp_path: Path) -> None:
+    (tmp_path / "recipes").mkdir()
+    output = tmp_path / "recipes" / "t-narrow.yaml"
+    argv = _teach(NARROW, images.teach[NARROW.name], output, "--recipes", str(tmp_path / "recipes"))
+    assert main(argv) == 0 and load_recipe(output).name == NARROW.name

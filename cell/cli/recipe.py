@@ -36,7 +36,10 @@ def _marker_option(text: str) -> tuple[str, int, float]:
 
 
 def _refuse_clashes(directory: str, marker: MarkerSpec, name: str, number: int, output: Path) -> None:
-    """A marker, number or name another recipe of the folder uses would make the cell feed one type as another."""
+    """A marker, number or name another recipe of the folder uses would make the cell feed one type as another.
+    A folder still empty holds none (the cell's first recipe being taught)."""
+    if Path(directory).is_dir() and not any(Path(directory).glob("*.yaml")):
+        return
     for path, other in recipe_files(directory):
         if path.resolve() == output.resolve():
             continue  # the recipe being taught again

@@ -12,12 +12,12 @@ from simulators.cell import commissioning
 from simulators.cell.coupling import Coupling
 from simulators.cell.world import CellLayout, CellWorld
 from simulators.inprocess.robot import ModelRobot
-from simulators.plc.program import LineSettings, PlcProgram
+from simulators.plc.program import LineSettings, PlcProgram, holder_spacings
 from simulators.scene.world import generate_pallet
 from simulators.ur.control import DirectURControl
 from simulators.ur.controller import Controller
 from simulators.ur.servers import ControllerControl, Faults
-from vision.config import WIDE_CAMERA, load_camera
+from vision.config import NEW_TYPES, SHIPPED_RECIPES, WIDE_CAMERA, load_camera, load_recipes
 from vision.geometry import apply_transform, invert_transform, make_transform
 
 
@@ -177,3 +177,13 @@ def test_a_reshoot_from_the_same_pose_is_another_exposure_with_noise_of_its_own(
     assert not np.array_equal(first, again)  # fresh sensor noise ...
     assert abs(first.mean() - again.mean()) < 0.5 and np.mean(np.abs(first - again)) < 6.0  # ... on the same light
     assert len(renderer.spans) == 2 and all(end > start for start, end in renderer.spans)
+
+
+def test_the_lines_holder_table_holds_the_twins_new_types_beside_the_shipped_ones() -> None:
+    """A type none of the shipped recipes has is in the line's table as the plant adds it: else the holders
+    would never be set for it and the cell would wait at the conveyor for ever (alarm 61)."""
+    new = list(load_recipes(NEW_TYPES).recipes)
+    table = holder_spacings(new)
+    assert {r.number: r.pin_spacing_mm for r in new} == {101: 170.0, 102: 280.0}
+    assert all(table[r.number] == r.pin_spacing_mm for r in [*new, *load_recipes(SHIPPED_RECIPES).recipes])
+    assert 101 not in holder_spacings()

@@ -16,7 +16,7 @@ from simulators.cell.commissioning import Commissioning
 from simulators.cell.coupling import Coupling
 from simulators.cell.world import CellWorld
 from simulators.control import ControlServer
-from simulators.plc.program import PlcProgram
+from simulators.plc.program import PlcProgram, holder_spacings
 from simulators.plc.server import PlcSimulator
 from simulators.scene.lenses import FIRST_DISTANCE_MM, WIDE_OPTICS
 from simulators.scene.views import quadrant_views
@@ -52,7 +52,7 @@ class CellTwin:
         (the arm's speed-up); None: fixed fingers."""
         from simulators.camera.gige import GigECameraSimulator  # loads Aravis: only where a twin runs
 
-        program = PlcProgram()
+        program = PlcProgram(holder_spacings=holder_spacings(recipes))
         self.coupling = Coupling(world, recipes, seed, layers, arm_model, arm, program, commissioning, URControl(HOST))
         self.camera_arm = camera_arm
         self.plc = PlcSimulator(HOST, PLC_PORT, PLC_CONTROL_PORT, program)

@@ -20,7 +20,7 @@ from simulators.control import DirectControl
 from simulators.inprocess.camera import RenderedCamera
 from simulators.inprocess.robot import ModelRobot
 from simulators.plc.inprocess import ProgramClient
-from simulators.plc.program import PlcProgram
+from simulators.plc.program import PlcProgram, holder_spacings
 from simulators.plc.server import PlcControl
 from simulators.scene.lenses import WIDE_OPTICS
 from simulators.scene.world import generate_pallet
@@ -48,7 +48,7 @@ class InProcessCell:
         world = CellWorld(generate_pallet(recipes, seed=seed, layers=layers))
         self.arm = Controller(model, speedup)
         self.ur = DirectURControl(ControllerControl(self.arm, Faults()).handle)
-        self.program = PlcProgram()
+        self.program = PlcProgram(holder_spacings=holder_spacings(recipes))
         self.plc = DirectControl(PlcControl(self.program).handle)
         self.coupling = Coupling(world, recipes, seed, layers, MODELS[model], self.ur, self.program, commissioning)
         self.twin = DirectControl(self.coupling.handle)

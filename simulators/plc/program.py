@@ -13,6 +13,7 @@ import bisect
 import threading
 import time
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
@@ -34,6 +35,7 @@ from drivers.plc_interface import (
     plc_words,
 )
 from simulators.events import EventLog
+from vision.recipes import Recipe
 
 IMAGE_SIZE = CELL_AREA + CELL_WORDS
 STEP_S = 0.02
@@ -95,12 +97,14 @@ class Faults:
     conveyor_stopped: bool = False  # the conveyor is stopped downstream: not ready, and no index completes
 
 
-def shipped_holder_spacings() -> dict[int, float]:
-    """The line's holder setting per recipe number: the pin spacing of each shipped recipe, as a plant's
-    PLC recipe table holds it."""
+def holder_spacings(types: Sequence[Recipe] = ()) -> dict[int, float]:
+    """The line's holder setting per recipe number, as a plant's PLC recipe table holds it: the pin spacing
+    of each shipped recipe and of the twin's wicket `types` (a plant adds a new type to the line's table
+    as the cell's recipe is taught)."""
     from vision.config import SHIPPED_RECIPES, load_recipes
 
-    return {r.number: r.pin_spacing_mm for r in load_recipes(SHIPPED_RECIPES).recipes if r.number is not None}
+    every = [*load_recipes(SHIPPED_RECIPES).recipes, *types]
+    return {r.number: r.pin_spacing_mm for r in every if r.number is not None}
 
 
 ZONE_HISTORY = 4096  # zone-bit changes kept, with when each arrived, for the twin to judge the arm against
@@ -110,7 +114,7 @@ ZONE_HISTORY = 4096  # zone-bit changes kept, with when each arrived, for the tw
 class PlcProgram:
     settings: LineSettings = field(default_factory=LineSettings)
     scenario: list[Step] = field(default_factory=list)
-    holder_spacings: dict[int, float] = field(default_factory=shipped_holder_spacings)
+    holder_spacings: dict[int, float] = field(default_factory=holder_spacings)
 
     def __post_init__(self) -> None:
         self.lock = threading.Lock()

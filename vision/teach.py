@@ -27,7 +27,7 @@ from vision.wickets import SIDES, AssignmentTolerances
 DIAMETER_SHARE = 0.10
 # How far apart the images' values may lie (max - min) before the teach refuses them: beyond what the
 # overview's measurement explains. Three views of one still wicket on the twin lay at most 1.1 mm apart
-# in a and b and 3.0 mm in height (docs/recipes.md; the height leans on the marker's tilt, which one
+# in a and b and 3.3 mm in height (docs/recipes.md; the height leans on the marker's tilt, which one
 # 30 mm marker resolves less well than its position); the bounds are about twice that. A pin moved by
 # a wrinkle, or a view of another wicket of the type, moves a or b by more.
 AGREEMENT_MM = {"a_mm": 3.0, "b_mm": 3.0, "height_mm": 6.0}

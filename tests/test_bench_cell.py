@@ -6,6 +6,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from cell.straighten import LeaningPin, plan_push
 from simulators.bench.cell import left_causes
 from simulators.harness.run import EXPOSURE_S, TRANSFER_S, TWIN_CONFIG, PalletRun
 from tests.sims import ON_THE_TWIN, ROOT, require_private_namespace
+from vision.config import NEW_TYPES, SHIPPED_RECIPES
 
 pytestmark = ON_THE_TWIN
 
@@ -80,6 +82,7 @@ def test_bench_cell_prints_what_the_twin_judged_per_pallet_and_in_total() -> Non
     assert totals["delivered_share"] == 1.0 and totals["single_pin_grips"] == 0 == totals["wrong_wicket_grips"]
     assert totals["captures_per_wicket"] == pallet["captures"] / pallet["dealt_with"]
     assert totals["captures_per_delivered"] == pallet["captures"] / 3 and totals["sound"]
+    assert Path(report["types"]) == Path(report["cell_recipes"]) == SHIPPED_RECIPES.resolve()  # the twin's own
 
 
 def pallet_run(at_end: dict, results: list | None = None, moves: list | None = None) -> PalletRun:
@@ -167,6 +170,10 @@ def test_the_twins_variants_name_the_gripper_and_the_straightening_asked_for(tmp
     assert both.devices.pitch_axis is None and not both.straightening.enabled
     assert leaning.devices.pitch_axis == twin.devices.pitch_axis and not leaning.straightening.enabled
     assert leaning.gripper == twin.gripper and leaning.straightening.springback == twin.straightening.springback
+    taught = load_cell(twin_variant(tmp_path, recipes=NEW_TYPES))
+    assert {r.name for r in taught.recipes.recipes} == {"t-narrow", "t-wide"}
+    files = ("recipes", "camera_file", "hand_eye_file")  # the variant's paths are absolute
+    assert taught.file.model_copy(update={key: getattr(twin, key) for key in files}) == twin  # nothing else changed
 
 
 def test_the_reasons_of_the_wickets_left_are_counted_by_what_they_name() -> None:

@@ -324,7 +324,11 @@ def tables(report: dict) -> str:
         ["what the reasons of the wickets left name", "wickets"],
         [[cause, str(count)] for cause, count in t["left_causes"].items()],
     )
-    return per_pallet + "\n\n" + verdicts + "\n\n" + margin + "\n\n" + causes
+    recipes = (  # the folders by name: the report's paths are this machine's
+        f"the twin's wicket types from {Path(report['types']).name}/, "
+        f"the cell's recipes from {Path(report['cell_recipes']).name}/"
+    )
+    return recipes + "\n\n" + per_pallet + "\n\n" + verdicts + "\n\n" + margin + "\n\n" + causes
 
 
 def left_causes(reasons: list[str]) -> dict[str, int]:

@@ -264,8 +264,9 @@ def test_teaching_by_the_robot_needs_a_teach_place_in_cell_yaml(tmp_path: Path, 
     [
         (["--config", str(SHIPPED_CONFIG / "cell-twin.yaml")], "give overview IMAGEs (with --camera) or --config"),
         (["--views", "2"], "--views: at least 3, got 2"),
+        (["--save", "views"], "--views and --save are for the robot's views: give them with --config"),
     ],
-    ids=["images-and-config", "two-views"],
+    ids=["images-and-config", "two-views", "save-without-config"],
 )
 def test_teach_options_that_do_not_fit_are_refused(images: Images, tmp_path: Path, capsys, extra, said) -> None:
     argv = _teach(NARROW, images.teach[NARROW.name], tmp_path / "r.yaml", *extra)

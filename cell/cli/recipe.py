@@ -21,6 +21,8 @@ from vision.recipes import DEFAULT_PAYLOAD_KG, DEFAULT_PIN, MarkerSpec, PinSpec,
 from vision.teach import TaughtType, TaughtView, teach, teach_view
 from vision.wickets import find_wickets
 
+DEFAULT_VIEWS = 3  # the robot's views around the wicket: the fewest that give each value a spread
+
 
 def _marker_option(text: str) -> tuple[str, int, float]:
     """DICTIONARY:ID:SIZE_MM, e.g. DICT_4X4_250:17:30."""
@@ -110,7 +112,7 @@ def teach_command(argv: list[str], prog: str) -> int:
     parser.add_argument(
         "--config", type=Path, help="a cell.yaml: its robot and camera take the views around its teach place"
     )
-    parser.add_argument("--views", type=int, default=3, help="with --config: views around the wicket (3 or more)")
+    parser.add_argument("--views", type=int, help="with --config: views around the wicket (3 or more; default 3)")
     parser.add_argument("--save", type=Path, metavar="DIR", help="with --config: write the views taken as PNGs")
     parser.add_argument("--marker", required=True, type=_marker_option, help="DICTIONARY:ID:SIZE_MM")
     parser.add_argument("--name", required=True)
@@ -137,8 +139,11 @@ def teach_command(argv: list[str], prog: str) -> int:
         parser.error("give overview IMAGEs (with --camera) or --config cell.yaml (the robot takes the views)")
     if args.config is None and args.camera is None:
         parser.error("IMAGEs need --camera: the calibrated camera YAML they were taken with")
-    if args.config is not None and args.views < MIN_POSES:
-        parser.error(f"--views: at least {MIN_POSES}, got {args.views}")
+    if args.config is None and (args.views is not None or args.save is not None):
+        parser.error("--views and --save are for the robot's views: give them with --config")
+    views_asked = DEFAULT_VIEWS if args.views is None else args.views
+    if views_asked < MIN_POSES:
+        parser.error(f"--views: at least {MIN_POSES}, got {views_asked}")
     dictionary, marker_id, size_mm = args.marker
     marker = marker_spec(dictionary, marker_id, size_mm, "--marker")
     recipes = args.recipes or (_cell_recipes(args.config) if args.config is not None else None)
@@ -148,7 +153,7 @@ def teach_command(argv: list[str], prog: str) -> int:
     wicket = WicketSize(args.width_mm, args.length_mm)
     unreachable: list[str] = []
     if args.config is not None:
-        camera, images, views, unreachable = _teach_from_robot(args.config, marker, pin, wicket, args.views, args.save)
+        camera, images, views, unreachable = _teach_from_robot(args.config, marker, pin, wicket, views_asked, args.save)
         source = f"{len(views)} views the robot took around the teach place of {args.config}"
     else:
         camera = load_camera(args.camera)

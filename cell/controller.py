@@ -133,6 +133,16 @@ class LineZones:
             and abs(words.holder_spacing_ds - holder_spacing_ds(recipe.pin_spacing_mm)) <= HOLDER_MATCH_DS
         )
 
+    def holder_spacing_mm(self, recipe: Recipe) -> float:
+        """The spacing a release of this recipe is planned against: the holders' as the PLC reports it once
+        they are set for it (the line's table may hold a type's spacing a few tenths of a mm off the
+        recipe's: a taught recipe's a against the drawing's), else the recipe's pin spacing, which they
+        will be set to."""
+        words = self.plc.plc
+        if words is not None and self.holders_set_for(recipe):
+            return words.holder_spacing_ds / 10
+        return recipe.pin_spacing_mm
+
     def pallet_present(self) -> bool:
         """As the PLC says now: words from before a lost connection let the tool into no zone."""
         return self.plc.connected and self.plc.plc is not None and self.plc.plc.pallet_present == 1

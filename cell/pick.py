@@ -318,7 +318,7 @@ class PickCycle:
             make_transform(fit.grip.rotation, fit.grip.point_mm),
             fit.finger_spacing_mm,
             self.fingers.travel_mm if self.fingers.axis is not None else None,
-            found.recipe.pin_spacing_mm,
+            self.zones.holder_spacing_mm(found.recipe),
             place[:3, :3].T @ np.array([0.0, 0.0, 1.0]),
             self.config.file.holders,
         )

@@ -17,6 +17,8 @@ class Zones(Protocol):
 
     def leave_conveyor(self) -> None: ...  # after the release: the wicket is on the conveyor
 
+    def holder_spacing_mm(self, recipe: Recipe) -> float: ...  # where the holders stand for it: releases plan on it
+
 
 class NoLine:
     """No line around the cell (a bench, a test of the motion alone): every zone is free."""
@@ -28,6 +30,9 @@ class NoLine:
     def enter_conveyor(self, recipe: Recipe) -> None: ...
 
     def leave_conveyor(self) -> None: ...
+
+    def holder_spacing_mm(self, recipe: Recipe) -> float:
+        return recipe.pin_spacing_mm  # holders set as the recipe says
 
 
 class PalletZone:

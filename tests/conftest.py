@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -29,6 +30,21 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     items.sort(
         key=lambda item: item.get_closest_marker("xdist_group").args[0] != TWIN_GROUP
     )  # stable: files keep their order
+
+
+# A worker gives way to the twin's modules once it runs anything else: the socket twin's UR simulator keeps
+# a 2 ms cycle and an RTDE stream, which a starved process stalls for a second (the cell then holds, as
+# it must when a real controller's stream stalls). Beside a busy core and the other worker's renders,
+# bench cell's pallet held so (alarm 42 or 44) in suite runs 44-46, 48 and 49 (docs/testing.md).
+OTHER_TESTS_NICENESS = 5
+_GAVE_WAY: list[bool] = []
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    group = item.get_closest_marker("xdist_group")
+    if not _GAVE_WAY and group is not None and group.args[0] != TWIN_GROUP:
+        os.nice(OTHER_TESTS_NICENESS)  # for the rest of this worker's life: niceness only rises
+        _GAVE_WAY.append(True)
 
 
 @pytest.fixture(scope="session")

@@ -225,15 +225,17 @@ def heartbeat_lost(folder: Path) -> dict:
 
 
 def conveyor_not_ready(folder: Path) -> dict:
-    """The conveyor stays not ready: Suspended with a wicket in the gripper; ready again, the cell goes on."""
+    """The conveyor stopped downstream stays not ready: Suspended with a wicket in the gripper; running again,
+    the cell goes on. (A conveyor_ready word preset to 0 would not do: the holders' changeover for the first
+    wicket sets it again after 1 s, a race with the cell's 1 s wait that a loaded machine lost.)"""
     with twin(config(folder, tolerances__line_wait_s=1.0)) as cell:
-        cell.plc.request("preset", name="conveyor_ready", value=0)
+        cell.plc.request("fault", name="conveyor_stopped")
         cell.reset_and_start()
         suspended = cell.wait(State.SUSPENDED, State.COMPLETE, State.HELD)
         alarm = cell.words()["alarm"]
         carrying = cell.controller.cycle.carrying is not None
         payload_carrying = cell.ur.state()["payload_kg"]
-        cell.plc.request("preset", name="conveyor_ready", value=1)
+        cell.plc.request("fault", name="conveyor_stopped", on=False)
         end = cell.wait(State.COMPLETE, State.HELD)
         return cell.report(
             suspended=suspended,

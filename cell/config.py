@@ -394,6 +394,11 @@ class CellConfig:
         self.recipes = recipes
 
     @property
+    def recipes_folder(self) -> Path:
+        """The folder of the recipes the cell works by, where a taught recipe goes into production."""
+        return (self.path.parent / self.file.recipes).resolve()
+
+    @property
     def T_base_pallet(self) -> np.ndarray:
         return np.asarray(self.file.T_base_pallet, dtype=float)
 

@@ -16,6 +16,7 @@ import pytest
 import yaml
 
 from simulators import netns
+from simulators.cell.twin import HOST, TWIN_CONTROL_PORT
 from simulators.control import SimulatorControl
 from simulators.harness.run import twin_config_with
 from simulators.process import simulator
@@ -90,15 +91,29 @@ def _printed(command: list[str], key: str, timeout_s: float) -> dict:
     return json.loads(line)
 
 
-def wicket_cell_json(*args: str) -> tuple[int, dict | None, str]:
-    """`wicket-cell ARGS --json` in a process of its own: its exit code, the JSON object it printed (which may
-    span lines, after lines of other output), and the end of its error output."""
-    result = subprocess.run(
-        [sys.executable, "-m", "cell.cli", *args, "--json"], cwd=ROOT, capture_output=True, text=True, timeout=600
+def wicket_cell(*args: str) -> subprocess.CompletedProcess[str]:
+    """`wicket-cell ARGS` in a process of its own, from the repository's root."""
+    return subprocess.run(
+        [sys.executable, "-m", "cell.cli", *args], cwd=ROOT, capture_output=True, text=True, timeout=600
     )
+
+
+def wicket_cell_json(*args: str) -> tuple[int, dict | None, str]:
+    """`wicket-cell ARGS --json`: its exit code, the JSON object it printed (which may span lines, after lines
+    of other output), and the end of its error output."""
+    result = wicket_cell(*args, "--json")
     lines = result.stdout.splitlines()
     start = next((k for k, line in enumerate(lines) if line.startswith("{")), None)
     return result.returncode, json.loads("\n".join(lines[start:])) if start is not None else None, result.stderr[-3000:]
+
+
+def twin_truth() -> dict:
+    """What the running twin's control socket says is true now."""
+    twin = SimulatorControl(HOST, TWIN_CONTROL_PORT)
+    try:
+        return twin.request("truth")
+    finally:
+        twin.close()
 
 
 def twin_config(

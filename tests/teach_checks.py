@@ -11,19 +11,16 @@ taught recipe in the views it saved. Prints one JSON object: what each command d
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import yaml
 
-from simulators.cell.twin import HOST, TWIN_CONTROL_PORT
-from simulators.control import SimulatorControl
 from simulators.harness.run import TWIN_CONFIG
 from simulators.netns import private
 from simulators.process import simulator
-from tests.sims import ROOT, wicket_cell_json
+from tests.sims import twin_truth, wicket_cell, wicket_cell_json
 from vision.config import NEW_TYPES, load_recipe
 
 TYPE = load_recipe(NEW_TYPES / "t-wide.yaml")
@@ -71,11 +68,7 @@ def main() -> int:
         ),
     ):
         work = Path(folder)
-        twin = SimulatorControl(HOST, TWIN_CONTROL_PORT)
-        try:
-            out["truth"] = twin.request("truth")["wickets"]
-        finally:
-            twin.close()
+        out["truth"] = twin_truth()["wickets"]
         taught = work / "taught.yaml"
         out["teach"] = teach(taught, TYPE.marker.id, "--save", str(work / "views"), "--annotate", str(work / "shown"))
         out["recipe"] = yaml.safe_load(taught.read_text()) if taught.exists() else None
@@ -83,13 +76,7 @@ def main() -> int:
         out["annotated"] = sorted(path.name for path in (work / "shown").glob("*.png"))
         views = sorted(str(path) for path in (work / "views").glob("*.png"))
         camera = TWIN_CONFIG.parent / "camera-8mm.yaml"  # the cell's camera file: what the views were taken with
-        checked = subprocess.run(
-            [sys.executable, "-m", "cell.cli", "recipe", "check", str(taught), *views, "--camera", str(camera)],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            timeout=600,
-        )
+        checked = wicket_cell("recipe", "check", str(taught), *views, "--camera", str(camera))
         out["check"] = [checked.returncode, checked.stdout, checked.stderr[-3000:]]
         out["wrong_marker"] = teach(work / "wrong.yaml", TYPE.marker.id + 50)
         out["wrong_written"] = (work / "wrong.yaml").exists()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -20,6 +20,9 @@ from vision.hand_eye import MIN_POSES
 from vision.recipes import DEFAULT_PAYLOAD_KG, DEFAULT_PIN, MarkerSpec, PinSpec, Recipe, RecipeBook, WicketSize
 from vision.teach import TaughtType, TaughtView, teach, teach_view
 from vision.wickets import find_wickets
+
+if TYPE_CHECKING:
+    from cell.config import CellConfig
 
 DEFAULT_VIEWS = 3  # the robot's views around the wicket: the fewest that give each value a spread
 
@@ -77,16 +80,13 @@ def _annotate(
 
 
 def _teach_from_robot(
-    config_path: Path, marker: MarkerSpec, pin: PinSpec, wicket: WicketSize, count: int, save: Path | None
-) -> tuple[CameraModel, dict[str, np.ndarray], list[TaughtView], list[str]]:
+    config: CellConfig, marker: MarkerSpec, pin: PinSpec, wicket: WicketSize, count: int, save: Path | None
+) -> tuple[dict[str, np.ndarray], list[TaughtView], list[str]]:
     """The views the robot of cell.yaml takes around the wicket at its teach place (`save`: as PNGs there,
     which `recipe teach IMAGE...` reads again)."""
-    from cell.config import load_cell
     from cell.robot_calibration import cell_devices
-    from cell.robot_teach import teach_place, views_around_wicket
+    from cell.robot_teach import views_around_wicket
 
-    config = load_cell(config_path)
-    teach_place(config)  # refused before anything moves
     with cell_devices(config) as station:
         taken = views_around_wicket(station, marker, pin, wicket, count)
     images = {capture.name: capture.image for capture in taken.captures}
@@ -96,7 +96,7 @@ def _teach_from_robot(
             if not cv2.imwrite(str(save / f"{name}.png"), image):
                 raise VisionError(f"{save / name}.png: cannot write the view")
         print(f"views saved: {save}")
-    return config.camera, images, taken.views, taken.unreachable
+    return images, taken.views, taken.unreachable
 
 
 def teach_command(argv: list[str], prog: str) -> int:
@@ -146,14 +146,16 @@ def teach_command(argv: list[str], prog: str) -> int:
         parser.error(f"--views: at least {MIN_POSES}, got {views_asked}")
     dictionary, marker_id, size_mm = args.marker
     marker = marker_spec(dictionary, marker_id, size_mm, "--marker")
-    recipes = args.recipes or (_cell_recipes(args.config) if args.config is not None else None)
+    config = _teach_config(args.config) if args.config is not None else None
+    recipes = args.recipes or (str(config.recipes_folder) if config is not None else None)
     if recipes:
         _refuse_clashes(recipes, marker, args.name, args.number, args.output)
     pin = PinSpec(args.top_diameter_mm, args.grip_offset_mm, args.head_thickness_mm, args.shaft_diameter_mm)
     wicket = WicketSize(args.width_mm, args.length_mm)
     unreachable: list[str] = []
-    if args.config is not None:
-        camera, images, views, unreachable = _teach_from_robot(args.config, marker, pin, wicket, views_asked, args.save)
+    if config is not None:
+        camera = config.camera
+        images, views, unreachable = _teach_from_robot(config, marker, pin, wicket, views_asked, args.save)
         source = f"{len(views)} views the robot took around the teach place of {args.config}"
     else:
         camera = load_camera(args.camera)
@@ -190,12 +192,14 @@ def teach_command(argv: list[str], prog: str) -> int:
     return 0
 
 
-def _cell_recipes(config_path: Path) -> str:
-    """cell.yaml's recipe folder, where a taught recipe goes into production."""
+def _teach_config(path: Path) -> CellConfig:
+    """cell.yaml, refused before anything connects where it names no teach place."""
     from cell.config import load_cell
+    from cell.robot_teach import teach_place
 
-    config = load_cell(config_path)
-    return str((config.path.parent / config.file.recipes).resolve())
+    config = load_cell(path)
+    teach_place(config)
+    return config
 
 
 def check_command(argv: list[str], prog: str) -> int:

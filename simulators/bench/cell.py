@@ -161,7 +161,7 @@ def run_bench(
     return {
         "pallet": pallet,
         "types": str(types),
-        "cell_recipes": str((cell_config.path.parent / cell_config.file.recipes).resolve()),
+        "cell_recipes": str(cell_config.recipes_folder),
         "speedup": speedup,
         "ideal": ideal,
         "pitch_axis": pitch_axis,
